@@ -1,0 +1,84 @@
+//! Command-line parsing and the subcommands. Each is a thin user of the library.
+
+mod render;
+
+use std::path::{Path, PathBuf};
+
+use clap::{Parser, Subcommand};
+
+pub use render::RenderArgs;
+
+/// The DEM opened when none is named: bundled with the program.
+pub const BUNDLED_DEM: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/N42E001.hgt");
+
+/// Realistic shaded views of digital elevation models, with cast shadows, by indirect ray
+/// tracing: the terrain is fitted with a bicubic B-spline, cut into triangles, z-buffered
+/// from the light to flag the lit triangles, then z-buffered from the eye and shaded.
+///
+/// Coordinates are metres in a frame centred on the DEM: x east, y north, z up from the
+/// DEM's datum. Without a subcommand, opens the viewer on the bundled DEM (or DEM).
+#[derive(Parser, Debug)]
+#[command(name = "demray", version, about, long_about)]
+pub struct Args {
+    #[command(subcommand)]
+    pub command: Option<Command>,
+    /// A DEM to open in the viewer.
+    pub dem: Option<PathBuf>,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Render a still to a PNG file.
+    Render(RenderArgs),
+    /// Print a DEM's size, cell size in metres, height range and nodata count as JSON.
+    Info {
+        /// The DEM file (SRTM .hgt, PNG heightmap).
+        dem: PathBuf,
+    },
+    /// Open the interactive viewer.
+    View {
+        /// The DEM to open (default: the bundled Pyrenees tile).
+        dem: Option<PathBuf>,
+    },
+}
+
+pub type CliResult = Result<(), Box<dyn std::error::Error>>;
+
+pub fn run(args: Args) -> CliResult {
+    match args.command {
+        Some(Command::Render(r)) => render::run(r),
+        Some(Command::Info { dem }) => info(&dem),
+        Some(Command::View { dem }) => view(dem.or(args.dem)),
+        None => view(args.dem),
+    }
+}
+
+fn info(path: &Path) -> CliResult {
+    let dem = demray::dem::format::load(path)?;
+    println!("{}", serde_json::to_string_pretty(&info_json(&dem))?);
+    Ok(())
+}
+
+pub fn info_json(dem: &demray::Dem) -> serde_json::Value {
+    let (lo, hi) = dem.height_range();
+    serde_json::json!({
+        "file": dem.source,
+        "format": dem.format,
+        "width": dem.width,
+        "height": dem.height,
+        "cell_size_m": dem.cell_size,
+        "extent_m": [dem.extent().0, dem.extent().1],
+        "height_range_m": [lo, hi],
+        "nodata_count": dem.void_count(),
+        "crs": dem.georef.as_ref().map(|g| &g.crs),
+    })
+}
+
+/// Until the viewer lands, the default action renders the DEM to a PNG.
+fn view(dem: Option<PathBuf>) -> CliResult {
+    let dem = dem.unwrap_or_else(|| PathBuf::from(BUNDLED_DEM));
+    let output = PathBuf::from("demray.png");
+    render::run(RenderArgs::for_file(dem, output.clone()))?;
+    eprintln!("demray: built without the viewer; wrote {}", output.display());
+    Ok(())
+}

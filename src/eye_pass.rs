@@ -1,0 +1,145 @@
+//! The paper's step 5: what the eye sees. Visibility is a z-buffer of triangle ids, from the
+//! rasteriser or (for the reference) from primary rays; the G-buffer then rebuilds, per
+//! pixel, the exact point where the pixel's ray meets that triangle and the surface normal
+//! there, so every shadow method and every material change reuses the same geometry.
+
+use glam::{DVec3, Vec3};
+use rayon::prelude::*;
+
+use crate::camera::View;
+use crate::dem::Dem;
+use crate::mesh::Mesh;
+use crate::raster::{Cancelled, Cull, RasterStats, ZBuffer, rasterise};
+use crate::reference::Bvh;
+use crate::surface::Surface;
+
+/// The nearest triangle at each pixel of a view.
+pub struct Visibility {
+    pub view: View,
+    pub buffer: ZBuffer,
+    pub raster: RasterStats,
+}
+
+impl Visibility {
+    /// Z-buffers the mesh from the eye, skipping back faces.
+    pub fn rasterise(mesh: &Mesh, view: &View, cancelled: &(dyn Fn() -> bool + Sync)) -> Result<Visibility, Cancelled> {
+        let buffer = ZBuffer::new(view.width, view.height);
+        let raster = rasterise(view, mesh, Cull::BackFaces, &buffer, cancelled)?;
+        Ok(Visibility { view: *view, buffer, raster })
+    }
+
+    /// One primary ray per pixel centre through the reference's hierarchy.
+    pub fn trace(mesh: &Mesh, bvh: &Bvh, view: &View, cancelled: &(dyn Fn() -> bool + Sync)) -> Result<Visibility, Cancelled> {
+        let buffer = ZBuffer::new(view.width, view.height);
+        let w = view.width as usize;
+        (0..view.height as usize).into_par_iter().try_for_each(|y| {
+            if cancelled() {
+                return Err(Cancelled);
+            }
+            for x in 0..w {
+                let ray = view.ray(x as f64 + 0.5, y as f64 + 0.5);
+                if let Some(hit) = bvh.closest(mesh, &ray, 0.0, f64::INFINITY, false) {
+                    let p = ray.origin + ray.dir * hit.t;
+                    if let Some((_, _, nearness)) = view.project(p) {
+                        buffer.offer(y * w + x, nearness as f32, hit.triangle);
+                    }
+                }
+            }
+            Ok(())
+        })?;
+        Ok(Visibility { view: *view, buffer, raster: RasterStats::default() })
+    }
+
+    /// How many distinct triangles own at least one pixel.
+    pub fn drawn_triangles(&self, triangle_count: usize) -> usize {
+        let mut seen = vec![false; triangle_count];
+        for i in 0..self.buffer.len() {
+            if let Some(s) = self.buffer.at(i) {
+                seen[s.id as usize] = true;
+            }
+        }
+        seen.iter().filter(|s| **s).count()
+    }
+}
+
+/// What shading needs at a pixel that sees terrain.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Texel {
+    pub triangle: u32,
+    /// The point in the local frame, relative to the eye (so f32 keeps millimetres).
+    pub offset_from_eye: Vec3,
+    /// Normal from the surface's derivatives at the point.
+    pub smooth_normal: Vec3,
+    /// The triangle's own normal (the paper's gradient normal).
+    pub flat_normal: Vec3,
+    /// Height above the datum in metres (not exaggerated).
+    pub height: f32,
+    /// Whether the nearest DEM sample was a void.
+    pub void: bool,
+}
+
+pub struct GBuffer {
+    pub width: u32,
+    pub height: u32,
+    pub eye: DVec3,
+    pub texels: Vec<Option<Texel>>,
+}
+
+impl GBuffer {
+    pub fn build(visibility: &Visibility, mesh: &Mesh, surface: &Surface, dem: &Dem) -> GBuffer {
+        let view = &visibility.view;
+        let w = view.width as usize;
+        let e = mesh.exaggeration;
+        let texels = (0..visibility.buffer.len())
+            .into_par_iter()
+            .map(|i| {
+                let sample = visibility.buffer.at(i)?;
+                let t = sample.id as usize;
+                let ray = view.ray((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
+                let [a, b, c] = mesh.vertices(t);
+                let bary = plane_barycentrics(a, b, c, ray.origin, ray.dir);
+                let point = a * bary[0] + b * bary[1] + c * bary[2];
+                let (u, v) = mesh.surface_param(t, bary);
+                let (h, [gx, gy]) = surface.height_and_gradient(u, v);
+                let smooth = DVec3::new(-e * gx, -e * gy, 1.0).normalize_or(DVec3::Z);
+                let (col, row) = (u.round() as usize, v.round() as usize);
+                let void = dem.valid.get(row * dem.width + col).is_some_and(|v| !v);
+                Some(Texel {
+                    triangle: sample.id,
+                    offset_from_eye: (point - view.origin).as_vec3(),
+                    smooth_normal: smooth.as_vec3(),
+                    flat_normal: mesh.flat_normal(t).as_vec3(),
+                    height: h as f32,
+                    void,
+                })
+            })
+            .collect();
+        GBuffer { width: view.width, height: view.height, eye: view.origin, texels }
+    }
+
+    pub fn point(&self, texel: &Texel) -> DVec3 {
+        self.eye + texel.offset_from_eye.as_dvec3()
+    }
+}
+
+/// Barycentric weights of where the ray meets the plane of (a, b, c), clamped into the
+/// triangle: a pixel centre on an edge may fall a hair outside after snapping, and a ray
+/// parallel to the plane falls back to the centroid.
+fn plane_barycentrics(a: DVec3, b: DVec3, c: DVec3, origin: DVec3, dir: DVec3) -> [f64; 3] {
+    let (e1, e2) = (b - a, c - a);
+    let p = dir.cross(e2);
+    let det = e1.dot(p);
+    if det.abs() < 1e-300 || !det.is_finite() {
+        return [1.0 / 3.0; 3];
+    }
+    let s = origin - a;
+    let u = s.dot(p) / det;
+    let v = dir.dot(s.cross(e1)) / det;
+    let mut bary = [1.0 - u - v, u, v].map(|x| if x.is_finite() { x.max(0.0) } else { 0.0 });
+    let sum: f64 = bary.iter().sum();
+    if sum <= 0.0 {
+        return [1.0 / 3.0; 3];
+    }
+    bary.iter_mut().for_each(|x| *x /= sum);
+    bary
+}

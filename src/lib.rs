@@ -1,0 +1,26 @@
+//! demray: realistic rendering of digital elevation models with cast shadows, by the
+//! *indirect ray tracing* of "An indirect ray tracing algorithm for geographic data".
+//!
+//! The pipeline, one module per stage:
+//! [`dem`] -> [`surface`] (bicubic B-spline) -> [`mesh`] -> [`light_pass`] (lit flags) ->
+//! [`eye_pass`] (visibility and G-buffer) -> [`shadow`] (the decision) -> [`shade`] -> image,
+//! with [`camera`] (the viewing transform T and f) and [`raster`] (the one z-buffer
+//! scan-line rasteriser) beneath the passes, [`reference`] (an exact ray tracer over the same
+//! triangles) beside them, and [`renderer`] caching each stage by the inputs it used.
+
+pub mod camera;
+pub mod dem;
+pub mod eye_pass;
+pub mod light_pass;
+pub mod mesh;
+pub mod raster;
+pub mod reference;
+pub mod renderer;
+pub mod scene;
+pub mod shade;
+pub mod shadow;
+pub mod surface;
+
+pub use dem::Dem;
+pub use renderer::{Frame, RenderError, Renderer, Stats};
+pub use scene::{Light, Scene};

@@ -1,0 +1,18 @@
+//! The `demray` command: the viewer, and stills, facts and benchmarks from the command line.
+
+mod cli;
+
+use std::process::ExitCode;
+
+use clap::Parser;
+
+fn main() -> ExitCode {
+    let args = cli::Args::parse();
+    match cli::run(args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("demray: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,178 @@
+//! The surface cut into triangles at a precision p (vertices per DEM cell along each axis:
+//! 1 puts a vertex on every DEM sample, 0.25 on every fourth, 2 subdivides each cell).
+//!
+//! The mesh is a regular grid, so triangles are implicit: cell (i, j) of the grid holds
+//! triangles 2k and 2k + 1, k = j * (cols - 1) + i, split along the same diagonal
+//! everywhere and wound counter-clockwise seen from above.
+
+use glam::{DVec3, Vec3};
+use rayon::prelude::*;
+
+use crate::surface::Surface;
+
+/// The most vertices a mesh may have; checked before allocating (24 bytes each).
+pub const MAX_VERTICES: usize = 64 << 20;
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MeshError {
+    #[error("precision {precision} gives {cols} x {rows} vertices, more than the limit of {limit}")]
+    TooManyVertices { precision: f64, cols: usize, rows: usize, limit: usize },
+    #[error("precision must be a positive number, got {0}")]
+    BadPrecision(f64),
+}
+
+#[derive(Clone, Debug)]
+pub struct Mesh {
+    /// Vertices per grid row (east-west) and per column (north-south).
+    pub cols: usize,
+    pub rows: usize,
+    /// Positions in the scene's local frame (metres, origin at the DEM's centre, z exaggerated).
+    pub positions: Vec<Vec3>,
+    /// Unit normals from the surface's analytic derivatives.
+    pub normals: Vec<Vec3>,
+    /// DEM samples between neighbouring vertices: [along u, along v].
+    pub step: [f64; 2],
+    pub precision: f64,
+    pub exaggeration: f64,
+    /// Axis-aligned bounds of the positions.
+    pub min: DVec3,
+    pub max: DVec3,
+}
+
+/// Vertices along an axis of `samples` DEM samples at precision p.
+fn vertex_count(samples: usize, precision: f64) -> usize {
+    if samples < 2 {
+        return samples;
+    }
+    ((((samples - 1) as f64) * precision).round() as usize).max(1) + 1
+}
+
+impl Mesh {
+    /// Samples `surface` at `precision` with heights scaled by `exaggeration`.
+    pub fn build(surface: &Surface, precision: f64, exaggeration: f64) -> Result<Mesh, MeshError> {
+        if !(precision.is_finite() && precision > 0.0) {
+            return Err(MeshError::BadPrecision(precision));
+        }
+        let (w, h) = (surface.width(), surface.height());
+        let (cols, rows) = (vertex_count(w, precision.min(1e6)), vertex_count(h, precision.min(1e6)));
+        if cols.saturating_mul(rows) > MAX_VERTICES {
+            return Err(MeshError::TooManyVertices { precision, cols, rows, limit: MAX_VERTICES });
+        }
+        let step = [
+            if cols > 1 { (w - 1) as f64 / (cols - 1) as f64 } else { 0.0 },
+            if rows > 1 { (h - 1) as f64 / (rows - 1) as f64 } else { 0.0 },
+        ];
+        let [cx, cy] = surface.cell_size;
+        let (half_u, half_v) = ((w.max(1) - 1) as f64 / 2.0, (h.max(1) - 1) as f64 / 2.0);
+        let e = if exaggeration.is_finite() { exaggeration } else { 1.0 };
+        let vertices: Vec<(Vec3, Vec3)> = (0..cols * rows)
+            .into_par_iter()
+            .map(|k| {
+                let (u, v) = ((k % cols) as f64 * step[0], (k / cols) as f64 * step[1]);
+                let (z, [gx, gy]) = surface.height_and_gradient(u, v);
+                let p = DVec3::new((u - half_u) * cx, (half_v - v) * cy, z * e);
+                let n = DVec3::new(-e * gx, -e * gy, 1.0).normalize_or(DVec3::Z);
+                (p.as_vec3(), n.as_vec3())
+            })
+            .collect();
+        let (positions, normals): (Vec<Vec3>, Vec<Vec3>) = vertices.into_iter().unzip();
+        let (min, max) = positions.par_iter().fold(
+            || (DVec3::INFINITY, DVec3::NEG_INFINITY),
+            |(lo, hi), p| (lo.min(p.as_dvec3()), hi.max(p.as_dvec3())),
+        ).reduce(
+            || (DVec3::INFINITY, DVec3::NEG_INFINITY),
+            |a, b| (a.0.min(b.0), a.1.max(b.1)),
+        );
+        let (min, max) = if positions.is_empty() { (DVec3::ZERO, DVec3::ZERO) } else { (min, max) };
+        Ok(Mesh { cols, rows, positions, normals, step, precision, exaggeration: e, min, max })
+    }
+
+    pub fn triangle_count(&self) -> usize {
+        2 * self.cols.saturating_sub(1) * self.rows.saturating_sub(1)
+    }
+
+    /// Vertex indices of triangle `t`, counter-clockwise seen from above.
+    #[inline]
+    pub fn triangle(&self, t: usize) -> [u32; 3] {
+        let cell = t / 2;
+        let cells_per_row = self.cols - 1;
+        let (i, j) = (cell % cells_per_row, cell / cells_per_row);
+        let a = (j * self.cols + i) as u32;
+        let (b, c, d) = (a + 1, a + 1 + self.cols as u32, a + self.cols as u32);
+        if t % 2 == 0 { [a, d, c] } else { [a, c, b] }
+    }
+
+    #[inline]
+    pub fn vertices(&self, t: usize) -> [DVec3; 3] {
+        self.triangle(t).map(|i| self.positions[i as usize].as_dvec3())
+    }
+
+    /// The DEM sample coordinates (u, v) of a point given by barycentric weights on triangle t.
+    pub fn surface_param(&self, t: usize, bary: [f64; 3]) -> (f64, f64) {
+        let idx = self.triangle(t);
+        let (mut u, mut v) = (0.0, 0.0);
+        for (k, b) in idx.iter().zip(bary) {
+            let k = *k as usize;
+            u += b * (k % self.cols) as f64 * self.step[0];
+            v += b * (k / self.cols) as f64 * self.step[1];
+        }
+        (u, v)
+    }
+
+    /// The paper's per-triangle normal: the gradient from the differences of its corners.
+    pub fn flat_normal(&self, t: usize) -> DVec3 {
+        let [a, b, c] = self.vertices(t);
+        (b - a).cross(c - a).normalize_or(DVec3::Z)
+    }
+
+    /// Centre and radius of a sphere around every vertex.
+    pub fn bounding_sphere(&self) -> (DVec3, f64) {
+        let centre = (self.min + self.max) / 2.0;
+        (centre, ((self.max - self.min).length() / 2.0).max(1e-3))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dem::Dem;
+
+    fn surface(w: usize, h: usize) -> Surface {
+        let heights = (0..w * h).map(|i| (i % w) as f32 * 2.0).collect();
+        Surface::fit(&Dem::from_heights(w, h, heights, [10.0, 20.0]))
+    }
+
+    #[test]
+    fn precision_sets_the_vertex_spacing() {
+        let s = surface(9, 5);
+        let m = Mesh::build(&s, 1.0, 1.0).unwrap();
+        assert_eq!((m.cols, m.rows, m.triangle_count()), (9, 5, 2 * 8 * 4));
+        let m = Mesh::build(&s, 0.25, 1.0).unwrap();
+        assert_eq!((m.cols, m.rows), (3, 2));
+        let m = Mesh::build(&s, 2.0, 1.0).unwrap();
+        assert_eq!((m.cols, m.rows), (17, 9));
+        assert!((m.min.x + 40.0).abs() < 1e-4 && (m.max.y - 40.0).abs() < 1e-4);
+    }
+
+    #[test]
+    fn triangles_face_up_and_tile_each_cell() {
+        let m = Mesh::build(&surface(4, 3), 1.0, 0.0).unwrap();
+        for t in 0..m.triangle_count() {
+            assert!(m.flat_normal(t).z > 0.999, "triangle {t} faces down");
+        }
+        let area: f64 = (0..m.triangle_count())
+            .map(|t| {
+                let [a, b, c] = m.vertices(t);
+                (b - a).cross(c - a).length() / 2.0
+            })
+            .sum();
+        assert!((area - 30.0 * 40.0).abs() < 1e-3);
+    }
+
+    #[test]
+    fn absurd_precision_is_refused_before_allocating() {
+        let s = surface(100, 100);
+        assert!(matches!(Mesh::build(&s, 1e5, 1.0), Err(MeshError::TooManyVertices { .. })));
+        assert!(matches!(Mesh::build(&s, f64::NAN, 1.0), Err(MeshError::BadPrecision(_))));
+    }
+}

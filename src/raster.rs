@@ -1,0 +1,449 @@
+//! One z-buffer scan-line rasteriser for both passes (the paper's steps 4 and 5).
+//!
+//! Coverage: vertices are snapped to 1/256 pixel and every edge test is exact integer
+//! arithmetic with the top-left rule, so the triangles of a closed mesh cover each pixel
+//! centre exactly once (no cracks, no double hits). Each row's span is solved for directly
+//! from the three edge equations, so only covered pixels are visited.
+//!
+//! Depth: the buffer keeps, per pixel, the *nearness* (1 / Ze for a perspective view, a
+//! linear depth for an orthographic one; larger is nearer), which is linear in screen space,
+//! packed above the triangle's id in one `u64`. Triangles are drawn in parallel and a pixel
+//! is updated with an atomic maximum, so the result is the same whatever the thread order:
+//! the nearest triangle wins, and on exact ties the lower id.
+//!
+//! Clipping: a triangle reaching behind the near plane or outside a guard band of
+//! `GUARD_BAND` pixels is clipped in clip space before the perspective division; the
+//! intersection on a shared edge is computed from its inside end in both triangles, so
+//! clipped edges stay watertight too.
+
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering::Relaxed};
+
+use rayon::prelude::*;
+
+use crate::camera::{ClipVertex, View};
+use crate::mesh::Mesh;
+
+/// Half-width in pixels of the region around the image centre where vertices are kept
+/// unclipped. 2^15 keeps fixed-point coordinates within 2^24 so that edge equations
+/// (products of two coordinates plus a sum) stay far below 2^63.
+const GUARD_BAND: f64 = 32768.0;
+const SUBPIXEL: f64 = 256.0;
+const CHUNK: usize = 1 << 14;
+
+/// The operation was cancelled by its caller.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("cancelled")]
+pub struct Cancelled;
+
+/// What a pixel of a z-buffer holds once something was drawn there.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sample {
+    pub nearness: f32,
+    pub id: u32,
+}
+
+/// A depth buffer with the id of the nearest triangle at each pixel.
+pub struct ZBuffer {
+    width: u32,
+    height: u32,
+    texels: Vec<AtomicU64>,
+}
+
+impl ZBuffer {
+    pub fn new(width: u32, height: u32) -> ZBuffer {
+        let n = width as usize * height as usize;
+        ZBuffer { width, height, texels: (0..n).map(|_| AtomicU64::new(0)).collect() }
+    }
+
+    pub fn width(&self) -> u32 {
+        self.width
+    }
+
+    pub fn height(&self) -> u32 {
+        self.height
+    }
+
+    pub fn len(&self) -> usize {
+        self.texels.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.texels.is_empty()
+    }
+
+    pub fn clear(&mut self) {
+        self.texels.par_iter_mut().for_each(|t| *t.get_mut() = 0);
+    }
+
+    #[inline]
+    pub fn at(&self, index: usize) -> Option<Sample> {
+        let v = self.texels[index].load(Relaxed);
+        (v != 0).then(|| Sample {
+            nearness: f32::from_bits((v >> 32) as u32),
+            id: u32::MAX - v as u32,
+        })
+    }
+
+    #[inline]
+    pub fn get(&self, x: u32, y: u32) -> Option<Sample> {
+        self.at(y as usize * self.width as usize + x as usize)
+    }
+
+    /// Keeps (nearness, id) at `index` if it is nearer than what is there.
+    #[inline]
+    pub fn offer(&self, index: usize, nearness: f32, id: u32) {
+        let v = ((nearness.max(f32::MIN_POSITIVE).to_bits() as u64) << 32) | (u32::MAX - id) as u64;
+        let slot = &self.texels[index];
+        if slot.load(Relaxed) < v {
+            slot.fetch_max(v, Relaxed);
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Cull {
+    /// Draw both sides (the light pass: any surface can cast a shadow).
+    Nothing,
+    /// Skip triangles seen from below (the eye pass: they are hidden or the terrain's underside).
+    BackFaces,
+}
+
+/// What a rasterisation did, for statistics.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RasterStats {
+    /// Triangles that reached set-up (inside the view and facing it where culling is on).
+    pub set_up: usize,
+    /// Triangles that had to be clipped.
+    pub clipped: usize,
+}
+
+#[derive(Clone, Copy)]
+struct Projected {
+    clip: ClipVertex,
+    outcode: u8,
+}
+
+fn outcode(c: &ClipVertex, near: f64) -> u8 {
+    let g = GUARD_BAND * c.w;
+    (c.w < near) as u8
+        | ((c.x > g) as u8) << 1
+        | ((c.x < -g) as u8) << 2
+        | ((c.y > g) as u8) << 3
+        | ((c.y < -g) as u8) << 4
+}
+
+/// Signed distance of `c` to clip plane `k` (inside when >= 0).
+fn plane_distance(c: &ClipVertex, k: usize, near: f64) -> f64 {
+    let g = GUARD_BAND * c.w;
+    match k {
+        0 => c.w - near,
+        1 => g - c.x,
+        2 => g + c.x,
+        3 => g - c.y,
+        _ => g + c.y,
+    }
+}
+
+/// Draws every triangle of `mesh` seen by `view` into `buffer` (which must match the view's
+/// size and be cleared by the caller).
+pub fn rasterise(
+    view: &View,
+    mesh: &Mesh,
+    cull: Cull,
+    buffer: &ZBuffer,
+    cancelled: &(dyn Fn() -> bool + Sync),
+) -> Result<RasterStats, Cancelled> {
+    debug_assert_eq!((buffer.width, buffer.height), (view.width, view.height));
+    let near = view.near();
+    let projected: Vec<Projected> = mesh
+        .positions
+        .par_iter()
+        .with_min_len(4096)
+        .map(|p| {
+            let clip = view.clip(view.to_eye(p.as_dvec3()));
+            Projected { clip, outcode: outcode(&clip, near) }
+        })
+        .collect();
+    let target = Target::new(view, buffer, cull);
+    let set_up = AtomicUsize::new(0);
+    let clipped = AtomicUsize::new(0);
+    let n = mesh.triangle_count();
+    (0..n.div_ceil(CHUNK)).into_par_iter().try_for_each(|chunk| {
+        if cancelled() {
+            return Err(Cancelled);
+        }
+        let (mut local_set_up, mut local_clipped) = (0, 0);
+        for t in chunk * CHUNK..((chunk + 1) * CHUNK).min(n) {
+            let [a, b, c] = mesh.triangle(t).map(|i| projected[i as usize]);
+            if a.outcode & b.outcode & c.outcode != 0 {
+                continue; // wholly outside one plane
+            }
+            if a.outcode | b.outcode | c.outcode == 0 {
+                local_set_up += target.triangle([a.clip, b.clip, c.clip], t as u32) as usize;
+            } else {
+                local_clipped += 1;
+                local_set_up += target.clipped_triangle([a.clip, b.clip, c.clip], t as u32, near) as usize;
+            }
+        }
+        set_up.fetch_add(local_set_up, Relaxed);
+        clipped.fetch_add(local_clipped, Relaxed);
+        Ok(())
+    })?;
+    Ok(RasterStats { set_up: set_up.into_inner(), clipped: clipped.into_inner() })
+}
+
+/// A vertex snapped to the sub-pixel grid, with its nearness.
+#[derive(Clone, Copy)]
+struct Fixed {
+    x: i64,
+    y: i64,
+    nearness: f64,
+}
+
+struct Target<'a> {
+    buffer: &'a ZBuffer,
+    half_width: f64,
+    half_height: f64,
+    cull: Cull,
+}
+
+impl<'a> Target<'a> {
+    fn new(view: &View, buffer: &'a ZBuffer, cull: Cull) -> Self {
+        Target {
+            buffer,
+            half_width: view.width as f64 / 2.0,
+            half_height: view.height as f64 / 2.0,
+            cull,
+        }
+    }
+
+    fn snap(&self, c: &ClipVertex) -> Fixed {
+        let inv_w = 1.0 / c.w;
+        Fixed {
+            x: ((self.half_width + c.x * inv_w) * SUBPIXEL).round() as i64,
+            y: ((self.half_height + c.y * inv_w) * SUBPIXEL).round() as i64,
+            nearness: c.d * inv_w,
+        }
+    }
+
+    /// Clips against the near plane and the guard band, then draws the pieces.
+    fn clipped_triangle(&self, v: [ClipVertex; 3], id: u32, near: f64) -> bool {
+        let mut poly = [v[0]; 9];
+        poly[1] = v[1];
+        poly[2] = v[2];
+        let mut len = 3;
+        let mut next = [v[0]; 9];
+        for k in 0..5 {
+            let mut out = 0;
+            for i in 0..len {
+                let (p, q) = (poly[i], poly[(i + 1) % len]);
+                let (dp, dq) = (plane_distance(&p, k, near), plane_distance(&q, k, near));
+                if dp >= 0.0 {
+                    next[out] = p;
+                    out += 1;
+                }
+                if (dp >= 0.0) != (dq >= 0.0) {
+                    // From the inside end, so both triangles on an edge get the same point.
+                    let (inside, outside, di, d_o) = if dp >= 0.0 { (p, q, dp, dq) } else { (q, p, dq, dp) };
+                    let s = di / (di - d_o);
+                    next[out] = ClipVertex {
+                        x: inside.x + s * (outside.x - inside.x),
+                        y: inside.y + s * (outside.y - inside.y),
+                        w: inside.w + s * (outside.w - inside.w),
+                        d: inside.d + s * (outside.d - inside.d),
+                    };
+                    out += 1;
+                }
+            }
+            std::mem::swap(&mut poly, &mut next);
+            len = out;
+            if len < 3 {
+                return false;
+            }
+        }
+        let mut any = false;
+        for i in 1..len - 1 {
+            any |= self.triangle([poly[0], poly[i], poly[i + 1]], id);
+        }
+        any
+    }
+
+    /// Draws one triangle whose vertices lie in front of the near plane and inside the guard
+    /// band. Returns whether it got past culling.
+    fn triangle(&self, v: [ClipVertex; 3], id: u32) -> bool {
+        let [a, mut b, mut c] = v.map(|c| self.snap(&c));
+        let area = (b.x - a.x) * (c.y - a.y) - (b.y - a.y) * (c.x - a.x);
+        if area == 0 {
+            return false;
+        }
+        // A counter-clockwise triangle seen from above has a negative area in y-down pixels.
+        if area > 0 && self.cull == Cull::BackFaces {
+            return false;
+        }
+        if area < 0 {
+            std::mem::swap(&mut b, &mut c);
+        }
+        let area = area.abs();
+        let (w, h) = (self.buffer.width as i64, self.buffer.height as i64);
+        // Pixel (px, py) is sampled at its centre, (px + 0.5, py + 0.5) * SUBPIXEL.
+        let sub = SUBPIXEL as i64;
+        let first = |lo: i64| ceil_div(lo - sub / 2, sub);
+        let last = |hi: i64| floor_div(hi - sub / 2, sub);
+        let x0 = first(a.x.min(b.x).min(c.x)).max(0);
+        let x1 = last(a.x.max(b.x).max(c.x)).min(w - 1);
+        let y0 = first(a.y.min(b.y).min(c.y)).max(0);
+        let y1 = last(a.y.max(b.y).max(c.y)).min(h - 1);
+        if x0 > x1 || y0 > y1 {
+            return true;
+        }
+        let edges = [Edge::new(&a, &b), Edge::new(&b, &c), Edge::new(&c, &a)];
+        // Nearness as a plane over the screen, in pixel units.
+        let s = 1.0 / SUBPIXEL;
+        let (ax, ay) = (a.x as f64 * s, a.y as f64 * s);
+        let (bx, by, cx, cy) = (b.x as f64 * s - ax, b.y as f64 * s - ay, c.x as f64 * s - ax, c.y as f64 * s - ay);
+        let (dn1, dn2) = (b.nearness - a.nearness, c.nearness - a.nearness);
+        let inv = 1.0 / (area as f64 * s * s);
+        let gx = (dn1 * cy - dn2 * by) * inv;
+        let gy = (dn2 * bx - dn1 * cx) * inv;
+        let lo = a.nearness.min(b.nearness).min(c.nearness);
+        let hi = a.nearness.max(b.nearness).max(c.nearness);
+        for py in y0..=y1 {
+            let yc = py * sub + sub / 2;
+            let (mut from, mut to) = (x0, x1);
+            for e in &edges {
+                match e.span(yc) {
+                    Span::All => {}
+                    Span::None => {
+                        from = 1;
+                        to = 0;
+                    }
+                    Span::From(x) => from = from.max(x),
+                    Span::To(x) => to = to.min(x),
+                }
+            }
+            if from > to {
+                continue;
+            }
+            let row = py as usize * w as usize;
+            let n_row = a.nearness + gy * (py as f64 + 0.5 - ay) - gx * ax;
+            for px in from..=to {
+                let n = (n_row + gx * (px as f64 + 0.5)).clamp(lo, hi);
+                self.buffer.offer(row + px as usize, n as f32, id);
+            }
+        }
+        true
+    }
+}
+
+/// One edge equation E(x, y) = ax * x + ay * y + c, positive inside, in sub-pixel units.
+struct Edge {
+    ax: i64,
+    ay: i64,
+    c: i64,
+    /// 0 on top and left edges (a pixel centre exactly on them is inside), 1 elsewhere.
+    bias: i64,
+}
+
+enum Span {
+    All,
+    None,
+    From(i64),
+    To(i64),
+}
+
+impl Edge {
+    fn new(a: &Fixed, b: &Fixed) -> Edge {
+        let (ax, ay) = (-(b.y - a.y), b.x - a.x);
+        let top_left = b.y < a.y || (b.y == a.y && b.x > a.x);
+        Edge { ax, ay, c: -(ax * a.x + ay * a.y), bias: if top_left { 0 } else { 1 } }
+    }
+
+    /// The pixel columns on the inside of this edge for the row sampled at `yc`.
+    #[inline]
+    fn span(&self, yc: i64) -> Span {
+        let sub = SUBPIXEL as i64;
+        let b = self.ay * yc + self.c;
+        // ax * (sub * px + sub / 2) + b >= bias  <=>  sub * ax * px >= k
+        let k = self.bias - b - self.ax * (sub / 2);
+        match self.ax.signum() {
+            0 => if b >= self.bias { Span::All } else { Span::None },
+            1 => Span::From(ceil_div(k, sub * self.ax)),
+            _ => Span::To(floor_div(k, sub * self.ax)),
+        }
+    }
+}
+
+#[inline]
+fn floor_div(n: i64, d: i64) -> i64 {
+    let q = n / d;
+    if n % d != 0 && ((n < 0) != (d < 0)) { q - 1 } else { q }
+}
+
+#[inline]
+fn ceil_div(n: i64, d: i64) -> i64 {
+    let q = n / d;
+    if n % d != 0 && ((n < 0) == (d < 0)) { q + 1 } else { q }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dem::Dem;
+    use crate::surface::Surface;
+    use glam::DVec3;
+
+    #[test]
+    fn integer_division_rounds_the_right_way() {
+        assert_eq!((floor_div(7, 2), floor_div(-7, 2), floor_div(7, -2), floor_div(-6, 2)), (3, -4, -4, -3));
+        assert_eq!((ceil_div(7, 2), ceil_div(-7, 2), ceil_div(7, -2), ceil_div(6, 2)), (4, -3, -3, 3));
+    }
+
+    fn counts(view: &View, mesh: &Mesh) -> Vec<u32> {
+        // Draw each triangle alone and count how often each pixel is hit.
+        let mut hits = vec![0u32; (view.width * view.height) as usize];
+        let buffer = ZBuffer::new(view.width, view.height);
+        let target = Target::new(view, &buffer, Cull::Nothing);
+        for t in 0..mesh.triangle_count() {
+            let mut single = ZBuffer::new(view.width, view.height);
+            single.clear();
+            let tgt = Target { buffer: &single, ..Target::new(view, &buffer, Cull::Nothing) };
+            let v = mesh.vertices(t).map(|p| view.clip(view.to_eye(p)));
+            tgt.clipped_triangle(v, t as u32, view.near());
+            for (i, h) in hits.iter_mut().enumerate() {
+                *h += single.at(i).is_some() as u32;
+            }
+        }
+        let _ = target;
+        hits
+    }
+
+    #[test]
+    fn a_closed_mesh_covers_every_pixel_exactly_once() {
+        // A bumpy grid seen from straight above, larger than the image, with an odd rotation
+        // and a perspective that puts vertices behind the eye's near plane at the edges.
+        let (w, h) = (13, 11);
+        let heights = (0..w * h).map(|i| ((i * 37) % 11) as f32).collect();
+        let dem = Dem::from_heights(w, h, heights, [7.3, 5.9]);
+        let mesh = Mesh::build(&Surface::fit(&dem), 1.0, 1.0).unwrap();
+        let eye = DVec3::new(3.1, -2.7, 40.0);
+        let view = View::perspective(eye, DVec3::new(1.3, 0.4, 0.0), 0.35, 0.5, 37, 29).unwrap();
+        let hits = counts(&view, &mesh);
+        assert!(hits.iter().all(|h| *h == 1), "coverage: {hits:?}");
+    }
+
+    #[test]
+    fn nearer_triangles_win() {
+        let dem = Dem::from_heights(2, 2, vec![0.0; 4], [10.0, 10.0]);
+        let low = Mesh::build(&Surface::fit(&dem), 1.0, 1.0).unwrap();
+        let mut high = low.clone();
+        high.positions.iter_mut().for_each(|p| p.z += 5.0);
+        let view = View::perspective(DVec3::new(0.0, 0.0, 50.0), DVec3::ZERO, 1.0, 0.1, 16, 16).unwrap();
+        let buffer = ZBuffer::new(16, 16);
+        let never = || false;
+        rasterise(&view, &low, Cull::BackFaces, &buffer, &never).unwrap();
+        let before = buffer.get(8, 8).unwrap().nearness;
+        rasterise(&view, &high, Cull::BackFaces, &buffer, &never).unwrap();
+        let after = buffer.get(8, 8).unwrap().nearness;
+        assert!((before - 1.0 / 50.0).abs() < 1e-6 && (after - 1.0 / 45.0).abs() < 1e-6);
+    }
+}

@@ -1,0 +1,384 @@
+//! The pipeline with its caches: Dem -> Surface -> Mesh -> light pass -> visibility ->
+//! G-buffer -> shadow mask -> shading -> Image.
+//!
+//! Each stage's result is kept with the key of the inputs it was made from. A new scene
+//! reruns a stage only when its key changed, so a material change only re-shades, a light
+//! move reruns the light pass, the shadow decision and shading, and an eye move the eye pass
+//! onward. The statistics say which stages ran.
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use serde::Serialize;
+
+use crate::camera::{CameraError, View};
+use crate::dem::Dem;
+use crate::eye_pass::{GBuffer, Visibility};
+use crate::light_pass::{LightPass, LightSource};
+use crate::mesh::{Mesh, MeshError};
+use crate::raster::Cancelled;
+use crate::reference::Bvh;
+use crate::scene::Scene;
+use crate::shade::{Image, Lighting, shade};
+use crate::shadow::{ShadowMask, ShadowMethod};
+use crate::surface::Surface;
+
+/// The largest image side accepted, and the most pixels.
+pub const MAX_IMAGE_SIDE: u32 = 16384;
+pub const MAX_IMAGE_PIXELS: u64 = 8192 * 8192;
+/// The largest light-buffer side.
+pub const MAX_LIGHT_RESOLUTION: u32 = 16384;
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RenderError {
+    #[error(transparent)]
+    Camera(#[from] CameraError),
+    #[error(transparent)]
+    Mesh(#[from] MeshError),
+    #[error("the render was cancelled")]
+    Cancelled,
+    #[error("{0}")]
+    Settings(String),
+}
+
+impl From<Cancelled> for RenderError {
+    fn from(_: Cancelled) -> Self {
+        RenderError::Cancelled
+    }
+}
+
+/// The pipeline's stages, in order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Stage {
+    Surface,
+    Mesh,
+    Bvh,
+    LightPass,
+    EyePass,
+    GBuffer,
+    Shadows,
+    Shading,
+}
+
+impl Stage {
+    pub fn name(self) -> &'static str {
+        match self {
+            Stage::Surface => "surface",
+            Stage::Mesh => "mesh",
+            Stage::Bvh => "bvh",
+            Stage::LightPass => "light_pass",
+            Stage::EyePass => "eye_pass",
+            Stage::GBuffer => "gbuffer",
+            Stage::Shadows => "shadows",
+            Stage::Shading => "shading",
+        }
+    }
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct StageTime {
+    pub stage: Stage,
+    pub ms: f64,
+    /// False when the stage's cached result was reused.
+    pub ran: bool,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct Stats {
+    pub width: u32,
+    pub height: u32,
+    pub stages: Vec<StageTime>,
+    pub total_ms: f64,
+    pub triangles: usize,
+    /// Triangles that own at least one pixel of the image.
+    pub drawn: usize,
+    /// Triangles flagged lit by the light pass (0 when it did not run).
+    pub lit: usize,
+    /// Pixels that show terrain.
+    pub terrain_pixels: usize,
+    pub shadows: ShadowMethod,
+}
+
+impl Stats {
+    /// The stages that ran, by name.
+    pub fn ran(&self) -> Vec<&'static str> {
+        self.stages.iter().filter(|s| s.ran).map(|s| s.stage.name()).collect()
+    }
+
+    /// One JSON object: milliseconds per stage, which ran, and the counts.
+    pub fn to_json(&self) -> serde_json::Value {
+        let ms: serde_json::Map<String, serde_json::Value> =
+            self.stages.iter().map(|s| (s.stage.name().to_owned(), (round3(s.ms)).into())).collect();
+        serde_json::json!({
+            "width": self.width,
+            "height": self.height,
+            "ms": ms,
+            "total_ms": round3(self.total_ms),
+            "ran": self.ran(),
+            "triangles": { "total": self.triangles, "drawn": self.drawn, "lit": self.lit },
+            "terrain_pixels": self.terrain_pixels,
+            "shadows": self.shadows,
+        })
+    }
+}
+
+fn round3(v: f64) -> f64 {
+    (v * 1000.0).round() / 1000.0
+}
+
+/// A finished still.
+pub struct Frame {
+    pub image: Image,
+    pub stats: Stats,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct MeshKey {
+    precision: f64,
+    exaggeration: f64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct LightKey {
+    mesh: MeshKey,
+    light: LightSource,
+    resolution: u32,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct EyeKey {
+    mesh: MeshKey,
+    view: View,
+    traced: bool,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct MaskKey {
+    eye: EyeKey,
+    light: LightSource,
+    method: ShadowMethod,
+    /// Only for the indirect method.
+    resolution: u32,
+}
+
+/// A cached value with the key of the inputs it was made from.
+struct Slot<K, V> {
+    entry: Option<(K, Arc<V>)>,
+}
+
+impl<K: PartialEq + Copy, V> Slot<K, V> {
+    fn new() -> Self {
+        Slot { entry: None }
+    }
+
+    fn get(&self, key: &K) -> Option<Arc<V>> {
+        self.entry.as_ref().filter(|(k, _)| k == key).map(|(_, v)| v.clone())
+    }
+
+    /// The cached value for `key`, or a new one from `make`, timed into `stages`.
+    fn get_or_make<E>(
+        &mut self,
+        key: K,
+        stage: Stage,
+        stages: &mut Vec<StageTime>,
+        make: impl FnOnce() -> Result<V, E>,
+    ) -> Result<Arc<V>, E> {
+        if let Some(v) = self.get(&key) {
+            stages.push(StageTime { stage, ms: 0.0, ran: false });
+            return Ok(v);
+        }
+        self.entry = None; // free the old value before making the new one
+        let start = Instant::now();
+        let v = Arc::new(make()?);
+        stages.push(StageTime { stage, ms: start.elapsed().as_secs_f64() * 1e3, ran: true });
+        self.entry = Some((key, v.clone()));
+        Ok(v)
+    }
+}
+
+/// Renders stills of one DEM, reusing whatever the previous still left valid.
+pub struct Renderer {
+    dem: Arc<Dem>,
+    surface: Arc<Surface>,
+    surface_ms: Option<f64>,
+    mesh: Slot<MeshKey, Mesh>,
+    bvh: Slot<MeshKey, Bvh>,
+    light_pass: Slot<LightKey, LightPass>,
+    visibility: Slot<EyeKey, Visibility>,
+    gbuffer: Slot<EyeKey, GBuffer>,
+    mask: Slot<MaskKey, ShadowMask>,
+}
+
+/// The near clipping distance of the eye in metres. Depth is stored as 1 / Ze, whose
+/// floating-point precision does not depend on the near distance, so it can be small.
+const EYE_NEAR: f64 = 0.01;
+
+impl Renderer {
+    /// Fits the surface to `dem` (the one stage that depends on the DEM alone).
+    pub fn new(dem: Arc<Dem>) -> Renderer {
+        let start = Instant::now();
+        let surface = Arc::new(Surface::fit(&dem));
+        Renderer {
+            dem,
+            surface,
+            surface_ms: Some(start.elapsed().as_secs_f64() * 1e3),
+            mesh: Slot::new(),
+            bvh: Slot::new(),
+            light_pass: Slot::new(),
+            visibility: Slot::new(),
+            gbuffer: Slot::new(),
+            mask: Slot::new(),
+        }
+    }
+
+    pub fn dem(&self) -> &Arc<Dem> {
+        &self.dem
+    }
+
+    pub fn surface(&self) -> &Arc<Surface> {
+        &self.surface
+    }
+
+    /// The mesh of the last render, if any.
+    pub fn mesh(&self) -> Option<Arc<Mesh>> {
+        self.mesh.entry.as_ref().map(|(_, m)| m.clone())
+    }
+
+    /// Renders `scene`. `cancelled` is polled between chunks of work; `progress` hears of
+    /// each stage as it starts.
+    pub fn render(
+        &mut self,
+        scene: &Scene,
+        cancelled: &(dyn Fn() -> bool + Sync),
+        progress: &mut dyn FnMut(Stage),
+    ) -> Result<Frame, RenderError> {
+        let start = Instant::now();
+        let [width, height] = scene.size;
+        check_settings(scene)?;
+        let mut stages = Vec::new();
+        stages.push(StageTime { stage: Stage::Surface, ms: self.surface_ms.take().unwrap_or(0.0), ran: false });
+        stages[0].ran = stages[0].ms > 0.0;
+
+        let mesh_key = MeshKey { precision: scene.precision, exaggeration: scene.exaggeration };
+        progress(Stage::Mesh);
+        let surface = self.surface.clone();
+        let mesh = self.mesh.get_or_make(mesh_key, Stage::Mesh, &mut stages, || {
+            Mesh::build(&surface, scene.precision, scene.exaggeration)
+        })?;
+
+        let eye = scene.local_eye();
+        let view = View::perspective(eye, scene.local_target(), scene.f, EYE_NEAR, width, height)?;
+        let light = scene.local_light();
+        let method = scene.shadows;
+        let traced = method == ShadowMethod::Reference;
+
+        let bvh = if method.needs_bvh() {
+            progress(Stage::Bvh);
+            Some(self.bvh.get_or_make(mesh_key, Stage::Bvh, &mut stages, || Ok::<_, RenderError>(Bvh::build(&mesh)))?)
+        } else {
+            None
+        };
+
+        let light_key = LightKey { mesh: mesh_key, light, resolution: scene.light_resolution };
+        let light_pass = if method.needs_light_pass() {
+            progress(Stage::LightPass);
+            Some(self.light_pass.get_or_make(light_key, Stage::LightPass, &mut stages, || {
+                LightPass::run(&mesh, &light, scene.light_resolution, cancelled)
+            })?)
+        } else {
+            None
+        };
+
+        let eye_key = EyeKey { mesh: mesh_key, view, traced };
+        progress(Stage::EyePass);
+        let visibility = self.visibility.get_or_make(eye_key, Stage::EyePass, &mut stages, || match &bvh {
+            Some(bvh) if traced => Visibility::trace(&mesh, bvh, &view, cancelled),
+            _ => Visibility::rasterise(&mesh, &view, cancelled),
+        })?;
+        progress(Stage::GBuffer);
+        let dem = self.dem.clone();
+        let gbuffer = self.gbuffer.get_or_make(eye_key, Stage::GBuffer, &mut stages, || {
+            Ok::<_, RenderError>(GBuffer::build(&visibility, &mesh, &surface, &dem))
+        })?;
+
+        let mask_key = MaskKey {
+            eye: eye_key,
+            light,
+            method,
+            resolution: if method.needs_light_pass() { scene.light_resolution } else { 0 },
+        };
+        progress(Stage::Shadows);
+        let mask = self.mask.get_or_make(mask_key, Stage::Shadows, &mut stages, || {
+            ShadowMask::decide(method, &gbuffer, &mesh, &light, light_pass.as_deref(), bvh.as_deref(), cancelled)
+        })?;
+
+        progress(Stage::Shading);
+        let shading_start = Instant::now();
+        let lighting = Lighting {
+            light,
+            colour: scene.light_colour,
+            intensity: scene.light_intensity,
+            material: scene.material,
+            normals: scene.normals,
+            height_range: self.dem.height_range(),
+            show_voids: scene.show_voids,
+        };
+        let w = width as usize;
+        let rays = |i: usize| view.ray((i % w) as f64 + 0.5, (i / w) as f64 + 0.5).dir;
+        let image = shade(&gbuffer, &mask, &lighting, &rays);
+        stages.push(StageTime { stage: Stage::Shading, ms: shading_start.elapsed().as_secs_f64() * 1e3, ran: true });
+
+        let stats = Stats {
+            width,
+            height,
+            stages,
+            total_ms: start.elapsed().as_secs_f64() * 1e3,
+            triangles: mesh.triangle_count(),
+            drawn: visibility.drawn_triangles(mesh.triangle_count()),
+            lit: light_pass.as_ref().map_or(0, |l| l.lit_count),
+            terrain_pixels: gbuffer.texels.iter().filter(|t| t.is_some()).count(),
+            shadows: method,
+        };
+        Ok(Frame { image, stats })
+    }
+
+    /// The shadow mask and G-buffer of the last render (for comparing methods).
+    pub fn last_mask(&self) -> Option<(Arc<GBuffer>, Arc<ShadowMask>)> {
+        Some((self.gbuffer.entry.as_ref()?.1.clone(), self.mask.entry.as_ref()?.1.clone()))
+    }
+}
+
+fn check_settings(scene: &Scene) -> Result<(), RenderError> {
+    let [w, h] = scene.size;
+    if w == 0 || h == 0 || w > MAX_IMAGE_SIDE || h > MAX_IMAGE_SIDE || w as u64 * h as u64 > MAX_IMAGE_PIXELS {
+        return Err(RenderError::Settings(format!(
+            "an image of {w} x {h} pixels is outside 1 x 1 to {MAX_IMAGE_SIDE} x {MAX_IMAGE_SIDE} \
+             ({MAX_IMAGE_PIXELS} pixels at most)"
+        )));
+    }
+    if scene.light_resolution == 0 || scene.light_resolution > MAX_LIGHT_RESOLUTION {
+        return Err(RenderError::Settings(format!(
+            "the light-buffer resolution {} is outside 1 to {MAX_LIGHT_RESOLUTION}",
+            scene.light_resolution
+        )));
+    }
+    if !scene.exaggeration.is_finite() {
+        return Err(RenderError::Settings("the vertical exaggeration must be a finite number".into()));
+    }
+    let finite = |v: &[f64; 3]| v.iter().all(|x| x.is_finite());
+    if !finite(&scene.world_offset) {
+        return Err(RenderError::Settings("the world offset must be finite".into()));
+    }
+    if let crate::scene::Light::Sun { azimuth, altitude } = scene.light {
+        if !(azimuth.is_finite() && altitude.is_finite()) {
+            return Err(RenderError::Settings("the sun's azimuth and altitude must be finite".into()));
+        }
+    }
+    if let crate::scene::Light::Point { position } = scene.light {
+        if !finite(&position) {
+            return Err(CameraError::NotFinite("light").into());
+        }
+    }
+    Ok(())
+}
