@@ -174,8 +174,8 @@ pub fn intersect(mesh: &Mesh, t: usize, ray: &Ray, t_lo: f64, t_hi: f64, two_sid
     let (e1, e2) = (b - a, c - a);
     let p = ray.dir.cross(e2);
     let det = e1.dot(p);
-    // det < 0 means the ray meets the face from its front (the normal e1 x e2 faces it).
-    if det == 0.0 || (!two_sided && det > 0.0) || !det.is_finite() {
+    // det = -dir . (e1 x e2): positive when the ray meets the face from its front.
+    if det == 0.0 || (!two_sided && det < 0.0) || !det.is_finite() {
         return None;
     }
     let inv = 1.0 / det;
