@@ -73,7 +73,11 @@ pub enum Projection {
     Perspective { f: f64, near: f64 },
     /// `metres_per_pixel` across the image, centred on eye-space (x, y) = `centre`; depth is
     /// measured from the eye up to `far`.
-    Orthographic { metres_per_pixel: f64, centre: [f64; 2], far: f64 },
+    Orthographic {
+        metres_per_pixel: f64,
+        centre: [f64; 2],
+        far: f64,
+    },
 }
 
 /// A vertex in clip space: the screen position is (W/2 + x / w, H/2 + y / w) in pixels and
@@ -124,7 +128,13 @@ impl View {
             return Err(CameraError::BadViewDistance(f));
         }
         let frame = Frame::looking_along(target - eye)?;
-        Ok(View { origin: eye, frame, projection: Projection::Perspective { f, near }, width, height })
+        Ok(View {
+            origin: eye,
+            frame,
+            projection: Projection::Perspective { f, near },
+            width,
+            height,
+        })
     }
 
     /// Pixels per unit of x / z (perspective) or per metre (orthographic).
@@ -132,7 +142,9 @@ impl View {
     fn scale(&self) -> f64 {
         match self.projection {
             Projection::Perspective { f, .. } => f * self.width as f64,
-            Projection::Orthographic { metres_per_pixel, .. } => 1.0 / metres_per_pixel,
+            Projection::Orthographic {
+                metres_per_pixel, ..
+            } => 1.0 / metres_per_pixel,
         }
     }
 
@@ -153,7 +165,12 @@ impl View {
     pub fn clip(&self, e: DVec3) -> ClipVertex {
         let s = self.scale();
         match self.projection {
-            Projection::Perspective { .. } => ClipVertex { x: s * e.x, y: -s * e.y, w: e.z, d: 1.0 },
+            Projection::Perspective { .. } => ClipVertex {
+                x: s * e.x,
+                y: -s * e.y,
+                w: e.z,
+                d: 1.0,
+            },
             Projection::Orthographic { centre, far, .. } => ClipVertex {
                 x: s * (e.x - centre[0]),
                 y: -s * (e.y - centre[1]),
@@ -168,8 +185,30 @@ impl View {
     pub fn project(&self, p: DVec3) -> Option<(f64, f64, f64)> {
         let c = self.clip(self.to_eye(p));
         (c.w >= self.near()).then(|| {
-            (self.width as f64 / 2.0 + c.x / c.w, self.height as f64 / 2.0 + c.y / c.w, c.d / c.w)
+            (
+                self.width as f64 / 2.0 + c.x / c.w,
+                self.height as f64 / 2.0 + c.y / c.w,
+                c.d / c.w,
+            )
         })
+    }
+
+    /// Eye-space depth Ze in metres of a nearness stored in a z-buffer of this view.
+    pub fn depth_of_nearness(&self, nearness: f64) -> f64 {
+        match self.projection {
+            Projection::Perspective { .. } => 1.0 / nearness,
+            Projection::Orthographic { far, .. } => far * (2.0 - nearness),
+        }
+    }
+
+    /// Ground size in metres of one pixel of this view at depth `depth`.
+    pub fn footprint(&self, depth: f64) -> f64 {
+        match self.projection {
+            Projection::Perspective { .. } => depth.max(0.0) / self.scale(),
+            Projection::Orthographic {
+                metres_per_pixel, ..
+            } => metres_per_pixel,
+        }
     }
 
     /// The ray through a point of the image (in pixels; pixel centres at k + 0.5).
@@ -179,11 +218,16 @@ impl View {
         match self.projection {
             Projection::Perspective { .. } => Ray {
                 origin: self.origin,
-                dir: self.frame.to_world(DVec3::new(dx / s, dy / s, 1.0)).normalize(),
+                dir: self
+                    .frame
+                    .to_world(DVec3::new(dx / s, dy / s, 1.0))
+                    .normalize(),
             },
             Projection::Orthographic { centre, .. } => Ray {
                 origin: self.origin
-                    + self.frame.to_world(DVec3::new(centre[0] + dx / s, centre[1] + dy / s, 0.0)),
+                    + self
+                        .frame
+                        .to_world(DVec3::new(centre[0] + dx / s, centre[1] + dy / s, 0.0)),
                 dir: self.frame.forward,
             },
         }
@@ -239,15 +283,25 @@ mod tests {
 
     #[test]
     fn eye_at_target_is_an_error() {
-        assert_eq!(Frame::looking_along(DVec3::ZERO), Err(CameraError::EyeAtTarget));
+        assert_eq!(
+            Frame::looking_along(DVec3::ZERO),
+            Err(CameraError::EyeAtTarget)
+        );
         let e = View::perspective(DVec3::ONE, DVec3::ONE, 1.0, 0.1, 10, 10);
         assert_eq!(e, Err(CameraError::EyeAtTarget));
     }
 
     #[test]
     fn projection_and_ray_agree() {
-        let v = View::perspective(DVec3::new(0.0, -100.0, 50.0), DVec3::ZERO, 0.8, 0.1, 640, 480)
-            .unwrap();
+        let v = View::perspective(
+            DVec3::new(0.0, -100.0, 50.0),
+            DVec3::ZERO,
+            0.8,
+            0.1,
+            640,
+            480,
+        )
+        .unwrap();
         assert!((v.horizontal_fov_degrees() - 2.0 * (0.625f64).atan().to_degrees()).abs() < 1e-9);
         let p = DVec3::new(12.0, 7.0, 3.0);
         let (sx, sy, _) = v.project(p).unwrap();

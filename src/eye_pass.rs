@@ -22,32 +22,51 @@ pub struct Visibility {
 
 impl Visibility {
     /// Z-buffers the mesh from the eye, skipping back faces.
-    pub fn rasterise(mesh: &Mesh, view: &View, cancelled: &(dyn Fn() -> bool + Sync)) -> Result<Visibility, Cancelled> {
+    pub fn rasterise(
+        mesh: &Mesh,
+        view: &View,
+        cancelled: &(dyn Fn() -> bool + Sync),
+    ) -> Result<Visibility, Cancelled> {
         let buffer = ZBuffer::new(view.width, view.height);
         let raster = rasterise(view, mesh, Cull::BackFaces, &buffer, cancelled)?;
-        Ok(Visibility { view: *view, buffer, raster })
+        Ok(Visibility {
+            view: *view,
+            buffer,
+            raster,
+        })
     }
 
     /// One primary ray per pixel centre through the reference's hierarchy.
-    pub fn trace(mesh: &Mesh, bvh: &Bvh, view: &View, cancelled: &(dyn Fn() -> bool + Sync)) -> Result<Visibility, Cancelled> {
+    pub fn trace(
+        mesh: &Mesh,
+        bvh: &Bvh,
+        view: &View,
+        cancelled: &(dyn Fn() -> bool + Sync),
+    ) -> Result<Visibility, Cancelled> {
         let buffer = ZBuffer::new(view.width, view.height);
         let w = view.width as usize;
-        (0..view.height as usize).into_par_iter().try_for_each(|y| {
-            if cancelled() {
-                return Err(Cancelled);
-            }
-            for x in 0..w {
-                let ray = view.ray(x as f64 + 0.5, y as f64 + 0.5);
-                if let Some(hit) = bvh.closest(mesh, &ray, 0.0, f64::INFINITY, false) {
-                    let p = ray.origin + ray.dir * hit.t;
-                    if let Some((_, _, nearness)) = view.project(p) {
-                        buffer.offer(y * w + x, nearness as f32, hit.triangle);
+        (0..view.height as usize)
+            .into_par_iter()
+            .try_for_each(|y| {
+                if cancelled() {
+                    return Err(Cancelled);
+                }
+                for x in 0..w {
+                    let ray = view.ray(x as f64 + 0.5, y as f64 + 0.5);
+                    if let Some(hit) = bvh.closest(mesh, &ray, 0.0, f64::INFINITY, false) {
+                        let p = ray.origin + ray.dir * hit.t;
+                        if let Some((_, _, nearness)) = view.project(p) {
+                            buffer.offer(y * w + x, nearness as f32, hit.triangle);
+                        }
                     }
                 }
-            }
-            Ok(())
-        })?;
-        Ok(Visibility { view: *view, buffer, raster: RasterStats::default() })
+                Ok(())
+            })?;
+        Ok(Visibility {
+            view: *view,
+            buffer,
+            raster: RasterStats::default(),
+        })
     }
 
     /// How many distinct triangles own at least one pixel.
@@ -114,7 +133,12 @@ impl GBuffer {
                 })
             })
             .collect();
-        GBuffer { width: view.width, height: view.height, eye: view.origin, texels }
+        GBuffer {
+            width: view.width,
+            height: view.height,
+            eye: view.origin,
+            texels,
+        }
     }
 
     pub fn point(&self, texel: &Texel) -> DVec3 {

@@ -10,6 +10,7 @@
 
 pub mod camera;
 pub mod dem;
+pub mod evaluate;
 pub mod eye_pass;
 pub mod light_pass;
 pub mod mesh;

@@ -115,7 +115,14 @@ pub fn light_views(mesh: &Mesh, light: &LightSource, resolution: u32) -> Vec<Vie
                     }];
                 }
             }
-            let axes = [DVec3::X, -DVec3::X, DVec3::Y, -DVec3::Y, DVec3::Z, -DVec3::Z];
+            let axes = [
+                DVec3::X,
+                -DVec3::X,
+                DVec3::Y,
+                -DVec3::Y,
+                DVec3::Z,
+                -DVec3::Z,
+            ];
             axes.iter()
                 .map(|axis| View {
                     origin: position,
@@ -151,6 +158,11 @@ impl LightPass {
             buffers.push(buffer);
         }
         let lit_count = lit.iter().filter(|l| **l).count();
-        Ok(LightPass { views, buffers, lit, lit_count })
+        Ok(LightPass {
+            views,
+            buffers,
+            lit,
+            lit_count,
+        })
     }
 }

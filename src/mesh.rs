@@ -16,7 +16,12 @@ pub const MAX_VERTICES: usize = 64 << 20;
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum MeshError {
     #[error("precision {precision} gives {cols} x {rows} vertices, more than the limit of {limit}")]
-    TooManyVertices { precision: f64, cols: usize, rows: usize, limit: usize },
+    TooManyVertices {
+        precision: f64,
+        cols: usize,
+        rows: usize,
+        limit: usize,
+    },
     #[error("precision must be a positive number, got {0}")]
     BadPrecision(f64),
 }
@@ -37,6 +42,9 @@ pub struct Mesh {
     /// Axis-aligned bounds of the positions.
     pub min: DVec3,
     pub max: DVec3,
+    /// The steepest triangle's gradient (tan of its slope): a sun higher than this can cast
+    /// no shadow on this mesh.
+    pub max_slope: f64,
 }
 
 /// Vertices along an axis of `samples` DEM samples at precision p.
@@ -54,17 +62,37 @@ impl Mesh {
             return Err(MeshError::BadPrecision(precision));
         }
         let (w, h) = (surface.width(), surface.height());
-        let (cols, rows) = (vertex_count(w, precision.min(1e6)), vertex_count(h, precision.min(1e6)));
+        let (cols, rows) = (
+            vertex_count(w, precision.min(1e6)),
+            vertex_count(h, precision.min(1e6)),
+        );
         if cols.saturating_mul(rows) > MAX_VERTICES {
-            return Err(MeshError::TooManyVertices { precision, cols, rows, limit: MAX_VERTICES });
+            return Err(MeshError::TooManyVertices {
+                precision,
+                cols,
+                rows,
+                limit: MAX_VERTICES,
+            });
         }
         let step = [
-            if cols > 1 { (w - 1) as f64 / (cols - 1) as f64 } else { 0.0 },
-            if rows > 1 { (h - 1) as f64 / (rows - 1) as f64 } else { 0.0 },
+            if cols > 1 {
+                (w - 1) as f64 / (cols - 1) as f64
+            } else {
+                0.0
+            },
+            if rows > 1 {
+                (h - 1) as f64 / (rows - 1) as f64
+            } else {
+                0.0
+            },
         ];
         let [cx, cy] = surface.cell_size;
         let (half_u, half_v) = ((w.max(1) - 1) as f64 / 2.0, (h.max(1) - 1) as f64 / 2.0);
-        let e = if exaggeration.is_finite() { exaggeration } else { 1.0 };
+        let e = if exaggeration.is_finite() {
+            exaggeration
+        } else {
+            1.0
+        };
         let vertices: Vec<(Vec3, Vec3)> = (0..cols * rows)
             .into_par_iter()
             .map(|k| {
@@ -76,15 +104,45 @@ impl Mesh {
             })
             .collect();
         let (positions, normals): (Vec<Vec3>, Vec<Vec3>) = vertices.into_iter().unzip();
-        let (min, max) = positions.par_iter().fold(
-            || (DVec3::INFINITY, DVec3::NEG_INFINITY),
-            |(lo, hi), p| (lo.min(p.as_dvec3()), hi.max(p.as_dvec3())),
-        ).reduce(
-            || (DVec3::INFINITY, DVec3::NEG_INFINITY),
-            |a, b| (a.0.min(b.0), a.1.max(b.1)),
-        );
-        let (min, max) = if positions.is_empty() { (DVec3::ZERO, DVec3::ZERO) } else { (min, max) };
-        Ok(Mesh { cols, rows, positions, normals, step, precision, exaggeration: e, min, max })
+        let (min, max) = positions
+            .par_iter()
+            .fold(
+                || (DVec3::INFINITY, DVec3::NEG_INFINITY),
+                |(lo, hi), p| (lo.min(p.as_dvec3()), hi.max(p.as_dvec3())),
+            )
+            .reduce(
+                || (DVec3::INFINITY, DVec3::NEG_INFINITY),
+                |a, b| (a.0.min(b.0), a.1.max(b.1)),
+            );
+        let (min, max) = if positions.is_empty() {
+            (DVec3::ZERO, DVec3::ZERO)
+        } else {
+            (min, max)
+        };
+        let mut mesh = Mesh {
+            cols,
+            rows,
+            positions,
+            normals,
+            step,
+            precision,
+            exaggeration: e,
+            min,
+            max,
+            max_slope: 0.0,
+        };
+        mesh.max_slope = (0..mesh.triangle_count())
+            .into_par_iter()
+            .map(|t| {
+                let n = mesh.flat_normal(t);
+                if n.z.abs() < 1e-12 {
+                    f64::INFINITY
+                } else {
+                    n.x.hypot(n.y) / n.z.abs()
+                }
+            })
+            .reduce(|| 0.0, f64::max);
+        Ok(mesh)
     }
 
     pub fn triangle_count(&self) -> usize {
@@ -104,7 +162,8 @@ impl Mesh {
 
     #[inline]
     pub fn vertices(&self, t: usize) -> [DVec3; 3] {
-        self.triangle(t).map(|i| self.positions[i as usize].as_dvec3())
+        self.triangle(t)
+            .map(|i| self.positions[i as usize].as_dvec3())
     }
 
     /// The DEM sample coordinates (u, v) of a point given by barycentric weights on triangle t.
@@ -172,7 +231,13 @@ mod tests {
     #[test]
     fn absurd_precision_is_refused_before_allocating() {
         let s = surface(100, 100);
-        assert!(matches!(Mesh::build(&s, 1e5, 1.0), Err(MeshError::TooManyVertices { .. })));
-        assert!(matches!(Mesh::build(&s, f64::NAN, 1.0), Err(MeshError::BadPrecision(_))));
+        assert!(matches!(
+            Mesh::build(&s, 1e5, 1.0),
+            Err(MeshError::TooManyVertices { .. })
+        ));
+        assert!(matches!(
+            Mesh::build(&s, f64::NAN, 1.0),
+            Err(MeshError::BadPrecision(_))
+        ));
     }
 }

@@ -52,7 +52,11 @@ pub struct ZBuffer {
 impl ZBuffer {
     pub fn new(width: u32, height: u32) -> ZBuffer {
         let n = width as usize * height as usize;
-        ZBuffer { width, height, texels: (0..n).map(|_| AtomicU64::new(0)).collect() }
+        ZBuffer {
+            width,
+            height,
+            texels: (0..n).map(|_| AtomicU64::new(0)).collect(),
+        }
     }
 
     pub fn width(&self) -> u32 {
@@ -117,9 +121,10 @@ pub struct RasterStats {
     pub clipped: usize,
 }
 
+/// A vertex after projection: snapped to the sub-pixel grid when it needs no clipping.
 #[derive(Clone, Copy)]
 struct Projected {
-    clip: ClipVertex,
+    fixed: Fixed,
     outcode: u8,
 }
 
@@ -155,41 +160,61 @@ pub fn rasterise(
 ) -> Result<RasterStats, Cancelled> {
     debug_assert_eq!((buffer.width, buffer.height), (view.width, view.height));
     let near = view.near();
+    let target = Target::new(view, buffer, cull);
+    let clip_of = |p: glam::Vec3| view.clip(view.to_eye(p.as_dvec3()));
+    // Each vertex is shared by up to six triangles: project and snap it once.
     let projected: Vec<Projected> = mesh
         .positions
         .par_iter()
         .with_min_len(4096)
         .map(|p| {
-            let clip = view.clip(view.to_eye(p.as_dvec3()));
-            Projected { clip, outcode: outcode(&clip, near) }
+            let clip = clip_of(*p);
+            let outcode = outcode(&clip, near);
+            let fixed = if outcode == 0 {
+                target.snap(&clip)
+            } else {
+                Fixed {
+                    x: 0,
+                    y: 0,
+                    nearness: 0.0,
+                }
+            };
+            Projected { fixed, outcode }
         })
         .collect();
-    let target = Target::new(view, buffer, cull);
     let set_up = AtomicUsize::new(0);
     let clipped = AtomicUsize::new(0);
     let n = mesh.triangle_count();
-    (0..n.div_ceil(CHUNK)).into_par_iter().try_for_each(|chunk| {
-        if cancelled() {
-            return Err(Cancelled);
-        }
-        let (mut local_set_up, mut local_clipped) = (0, 0);
-        for t in chunk * CHUNK..((chunk + 1) * CHUNK).min(n) {
-            let [a, b, c] = mesh.triangle(t).map(|i| projected[i as usize]);
-            if a.outcode & b.outcode & c.outcode != 0 {
-                continue; // wholly outside one plane
+    (0..n.div_ceil(CHUNK))
+        .into_par_iter()
+        .try_for_each(|chunk| {
+            if cancelled() {
+                return Err(Cancelled);
             }
-            if a.outcode | b.outcode | c.outcode == 0 {
-                local_set_up += target.triangle([a.clip, b.clip, c.clip], t as u32) as usize;
-            } else {
-                local_clipped += 1;
-                local_set_up += target.clipped_triangle([a.clip, b.clip, c.clip], t as u32, near) as usize;
+            let (mut local_set_up, mut local_clipped) = (0, 0);
+            for t in chunk * CHUNK..((chunk + 1) * CHUNK).min(n) {
+                let indices = mesh.triangle(t);
+                let [a, b, c] = indices.map(|i| projected[i as usize]);
+                if a.outcode & b.outcode & c.outcode != 0 {
+                    continue; // wholly outside one plane
+                }
+                if a.outcode | b.outcode | c.outcode == 0 {
+                    local_set_up +=
+                        target.fixed_triangle([a.fixed, b.fixed, c.fixed], t as u32) as usize;
+                } else {
+                    local_clipped += 1;
+                    let clip = indices.map(|i| clip_of(mesh.positions[i as usize]));
+                    local_set_up += target.clipped_triangle(clip, t as u32, near) as usize;
+                }
             }
-        }
-        set_up.fetch_add(local_set_up, Relaxed);
-        clipped.fetch_add(local_clipped, Relaxed);
-        Ok(())
-    })?;
-    Ok(RasterStats { set_up: set_up.into_inner(), clipped: clipped.into_inner() })
+            set_up.fetch_add(local_set_up, Relaxed);
+            clipped.fetch_add(local_clipped, Relaxed);
+            Ok(())
+        })?;
+    Ok(RasterStats {
+        set_up: set_up.into_inner(),
+        clipped: clipped.into_inner(),
+    })
 }
 
 /// A vertex snapped to the sub-pixel grid, with its nearness.
@@ -244,7 +269,11 @@ impl<'a> Target<'a> {
                 }
                 if (dp >= 0.0) != (dq >= 0.0) {
                     // From the inside end, so both triangles on an edge get the same point.
-                    let (inside, outside, di, d_o) = if dp >= 0.0 { (p, q, dp, dq) } else { (q, p, dq, dp) };
+                    let (inside, outside, di, d_o) = if dp >= 0.0 {
+                        (p, q, dp, dq)
+                    } else {
+                        (q, p, dq, dp)
+                    };
                     let s = di / (di - d_o);
                     next[out] = ClipVertex {
                         x: inside.x + s * (outside.x - inside.x),
@@ -271,7 +300,10 @@ impl<'a> Target<'a> {
     /// Draws one triangle whose vertices lie in front of the near plane and inside the guard
     /// band. Returns whether it got past culling.
     fn triangle(&self, v: [ClipVertex; 3], id: u32) -> bool {
-        let [a, mut b, mut c] = v.map(|c| self.snap(&c));
+        self.fixed_triangle(v.map(|c| self.snap(&c)), id)
+    }
+
+    fn fixed_triangle(&self, [a, mut b, mut c]: [Fixed; 3], id: u32) -> bool {
         let area = (b.x - a.x) * (c.y - a.y) - (b.y - a.y) * (c.x - a.x);
         if area == 0 {
             return false;
@@ -300,7 +332,12 @@ impl<'a> Target<'a> {
         // Nearness as a plane over the screen, in pixel units.
         let s = 1.0 / SUBPIXEL;
         let (ax, ay) = (a.x as f64 * s, a.y as f64 * s);
-        let (bx, by, cx, cy) = (b.x as f64 * s - ax, b.y as f64 * s - ay, c.x as f64 * s - ax, c.y as f64 * s - ay);
+        let (bx, by, cx, cy) = (
+            b.x as f64 * s - ax,
+            b.y as f64 * s - ay,
+            c.x as f64 * s - ax,
+            c.y as f64 * s - ay,
+        );
         let (dn1, dn2) = (b.nearness - a.nearness, c.nearness - a.nearness);
         let inv = 1.0 / (area as f64 * s * s);
         let gx = (dn1 * cy - dn2 * by) * inv;
@@ -355,7 +392,12 @@ impl Edge {
     fn new(a: &Fixed, b: &Fixed) -> Edge {
         let (ax, ay) = (-(b.y - a.y), b.x - a.x);
         let top_left = b.y < a.y || (b.y == a.y && b.x > a.x);
-        Edge { ax, ay, c: -(ax * a.x + ay * a.y), bias: if top_left { 0 } else { 1 } }
+        Edge {
+            ax,
+            ay,
+            c: -(ax * a.x + ay * a.y),
+            bias: if top_left { 0 } else { 1 },
+        }
     }
 
     /// The pixel columns on the inside of this edge for the row sampled at `yc`.
@@ -366,7 +408,13 @@ impl Edge {
         // ax * (sub * px + sub / 2) + b >= bias  <=>  sub * ax * px >= k
         let k = self.bias - b - self.ax * (sub / 2);
         match self.ax.signum() {
-            0 => if b >= self.bias { Span::All } else { Span::None },
+            0 => {
+                if b >= self.bias {
+                    Span::All
+                } else {
+                    Span::None
+                }
+            }
             1 => Span::From(ceil_div(k, sub * self.ax)),
             _ => Span::To(floor_div(k, sub * self.ax)),
         }
@@ -376,13 +424,21 @@ impl Edge {
 #[inline]
 fn floor_div(n: i64, d: i64) -> i64 {
     let q = n / d;
-    if n % d != 0 && ((n < 0) != (d < 0)) { q - 1 } else { q }
+    if n % d != 0 && ((n < 0) != (d < 0)) {
+        q - 1
+    } else {
+        q
+    }
 }
 
 #[inline]
 fn ceil_div(n: i64, d: i64) -> i64 {
     let q = n / d;
-    if n % d != 0 && ((n < 0) == (d < 0)) { q + 1 } else { q }
+    if n % d != 0 && ((n < 0) == (d < 0)) {
+        q + 1
+    } else {
+        q
+    }
 }
 
 #[cfg(test)]
@@ -394,41 +450,86 @@ mod tests {
 
     #[test]
     fn integer_division_rounds_the_right_way() {
-        assert_eq!((floor_div(7, 2), floor_div(-7, 2), floor_div(7, -2), floor_div(-6, 2)), (3, -4, -4, -3));
-        assert_eq!((ceil_div(7, 2), ceil_div(-7, 2), ceil_div(7, -2), ceil_div(6, 2)), (4, -3, -3, 3));
+        assert_eq!(
+            (
+                floor_div(7, 2),
+                floor_div(-7, 2),
+                floor_div(7, -2),
+                floor_div(-6, 2)
+            ),
+            (3, -4, -4, -3)
+        );
+        assert_eq!(
+            (
+                ceil_div(7, 2),
+                ceil_div(-7, 2),
+                ceil_div(7, -2),
+                ceil_div(6, 2)
+            ),
+            (4, -3, -3, 3)
+        );
     }
 
+    /// Draws each triangle alone (through the clipper) and counts how often each pixel is hit.
     fn counts(view: &View, mesh: &Mesh) -> Vec<u32> {
-        // Draw each triangle alone and count how often each pixel is hit.
         let mut hits = vec![0u32; (view.width * view.height) as usize];
-        let buffer = ZBuffer::new(view.width, view.height);
-        let target = Target::new(view, &buffer, Cull::Nothing);
         for t in 0..mesh.triangle_count() {
-            let mut single = ZBuffer::new(view.width, view.height);
-            single.clear();
-            let tgt = Target { buffer: &single, ..Target::new(view, &buffer, Cull::Nothing) };
+            let single = ZBuffer::new(view.width, view.height);
             let v = mesh.vertices(t).map(|p| view.clip(view.to_eye(p)));
-            tgt.clipped_triangle(v, t as u32, view.near());
+            Target::new(view, &single, Cull::Nothing).clipped_triangle(v, t as u32, view.near());
             for (i, h) in hits.iter_mut().enumerate() {
                 *h += single.at(i).is_some() as u32;
             }
         }
-        let _ = target;
         hits
     }
 
+    fn plane(cols: usize, rows: usize) -> Mesh {
+        let dem = Dem::from_heights(cols, rows, vec![0.0; cols * rows], [7.3, 5.9]);
+        Mesh::build(&Surface::fit(&dem), 1.0, 1.0).unwrap()
+    }
+
     #[test]
-    fn a_closed_mesh_covers_every_pixel_exactly_once() {
-        // A bumpy grid seen from straight above, larger than the image, with an odd rotation
-        // and a perspective that puts vertices behind the eye's near plane at the edges.
-        let (w, h) = (13, 11);
-        let heights = (0..w * h).map(|i| ((i * 37) % 11) as f32).collect();
-        let dem = Dem::from_heights(w, h, heights, [7.3, 5.9]);
-        let mesh = Mesh::build(&Surface::fit(&dem), 1.0, 1.0).unwrap();
-        let eye = DVec3::new(3.1, -2.7, 40.0);
-        let view = View::perspective(eye, DVec3::new(1.3, 0.4, 0.0), 0.35, 0.5, 37, 29).unwrap();
-        let hits = counts(&view, &mesh);
+    fn a_plane_larger_than_the_view_covers_every_pixel_exactly_once() {
+        // Seen from above at an odd angle with a wide field, so that edges cross pixel centres
+        // at every slope.
+        let view = View::perspective(
+            DVec3::new(3.1, -2.7, 40.0),
+            DVec3::new(1.3, 0.4, 0.0),
+            0.35,
+            0.5,
+            37,
+            29,
+        )
+        .unwrap();
+        let hits = counts(&view, &plane(41, 37));
         assert!(hits.iter().all(|h| *h == 1), "coverage: {hits:?}");
+    }
+
+    #[test]
+    fn clipping_at_the_near_plane_leaves_no_cracks() {
+        // The eye 2 m above a plane that runs on behind it: the triangles under and behind the
+        // eye are clipped, the rest reach the horizon in the middle of the image.
+        let view = View::perspective(
+            DVec3::new(0.3, -20.0, 2.0),
+            DVec3::new(0.0, 100.0, 2.0),
+            0.8,
+            0.5,
+            40,
+            30,
+        )
+        .unwrap();
+        let hits = counts(&view, &plane(61, 81));
+        assert!(hits.iter().all(|h| *h <= 1), "double coverage: {hits:?}");
+        for y in 17..30 {
+            for x in 0..40 {
+                assert_eq!(
+                    hits[y * 40 + x],
+                    1,
+                    "pixel ({x}, {y}) of the ground is not covered"
+                );
+            }
+        }
     }
 
     #[test]
@@ -437,7 +538,8 @@ mod tests {
         let low = Mesh::build(&Surface::fit(&dem), 1.0, 1.0).unwrap();
         let mut high = low.clone();
         high.positions.iter_mut().for_each(|p| p.z += 5.0);
-        let view = View::perspective(DVec3::new(0.0, 0.0, 50.0), DVec3::ZERO, 1.0, 0.1, 16, 16).unwrap();
+        let view =
+            View::perspective(DVec3::new(0.0, 0.0, 50.0), DVec3::ZERO, 1.0, 0.1, 16, 16).unwrap();
         let buffer = ZBuffer::new(16, 16);
         let never = || false;
         rasterise(&view, &low, Cull::BackFaces, &buffer, &never).unwrap();

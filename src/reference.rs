@@ -31,7 +31,9 @@ impl Bvh {
     pub fn build(mesh: &Mesh) -> Bvh {
         let (cw, ch) = (mesh.cols.saturating_sub(1), mesh.rows.saturating_sub(1));
         let xs = (0..mesh.cols).map(|i| mesh.positions[i].x as f64).collect();
-        let ys = (0..mesh.rows).map(|j| mesh.positions[j * mesh.cols].y as f64).collect();
+        let ys = (0..mesh.rows)
+            .map(|j| mesh.positions[j * mesh.cols].y as f64)
+            .collect();
         let mut levels = Vec::new();
         if cw == 0 || ch == 0 {
             return Bvh { levels, xs, ys };
@@ -42,7 +44,10 @@ impl Bvh {
                 let (i, j) = (k % cw, k / cw);
                 let a = j * mesh.cols + i;
                 let z = [a, a + 1, a + mesh.cols, a + mesh.cols + 1].map(|v| mesh.positions[v].z);
-                [z.iter().copied().fold(f32::INFINITY, f32::min), z.iter().copied().fold(f32::NEG_INFINITY, f32::max)]
+                [
+                    z.iter().copied().fold(f32::INFINITY, f32::min),
+                    z.iter().copied().fold(f32::NEG_INFINITY, f32::max),
+                ]
             })
             .collect();
         levels.push((cw, ch, base));
@@ -57,7 +62,12 @@ impl Bvh {
                 .map(|k| {
                     let (i, j) = (k % nw, k / nw);
                     let mut b = [f32::INFINITY, f32::NEG_INFINITY];
-                    for (ci, cj) in [(2 * i, 2 * j), (2 * i + 1, 2 * j), (2 * i, 2 * j + 1), (2 * i + 1, 2 * j + 1)] {
+                    for (ci, cj) in [
+                        (2 * i, 2 * j),
+                        (2 * i + 1, 2 * j),
+                        (2 * i, 2 * j + 1),
+                        (2 * i + 1, 2 * j + 1),
+                    ] {
                         if ci < *w && cj < *h {
                             let c = prev[cj * w + ci];
                             b = [b[0].min(c[0]), b[1].max(c[1])];
@@ -72,13 +82,23 @@ impl Bvh {
     }
 
     /// The nearest front-facing hit with t in (t_min, t_max), or with any face if `two_sided`.
-    pub fn closest(&self, mesh: &Mesh, ray: &Ray, t_min: f64, t_max: f64, two_sided: bool) -> Option<TraceHit> {
+    pub fn closest(
+        &self,
+        mesh: &Mesh,
+        ray: &Ray,
+        t_min: f64,
+        t_max: f64,
+        two_sided: bool,
+    ) -> Option<TraceHit> {
         let mut best: Option<TraceHit> = None;
         let mut t_max = t_max;
         self.traverse(ray, t_min, &mut t_max, |t, t_lo, t_hi| {
             let hit = intersect(mesh, t, ray, t_lo, *t_hi, two_sided)?;
             *t_hi = hit;
-            best = Some(TraceHit { triangle: t as u32, t: hit });
+            best = Some(TraceHit {
+                triangle: t as u32,
+                t: hit,
+            });
             Some(false)
         });
         best
@@ -108,8 +128,14 @@ impl Bvh {
         t_max: &mut f64,
         mut leaf: impl FnMut(usize, f64, &mut f64) -> Option<bool>,
     ) {
-        let Some(top) = self.levels.len().checked_sub(1) else { return };
-        let inv = DVec3::new(safe_inv(ray.dir.x), safe_inv(ray.dir.y), safe_inv(ray.dir.z));
+        let Some(top) = self.levels.len().checked_sub(1) else {
+            return;
+        };
+        let inv = DVec3::new(
+            safe_inv(ray.dir.x),
+            safe_inv(ray.dir.y),
+            safe_inv(ray.dir.z),
+        );
         // Columns grow eastward (+x), rows southward (-y): visit the near side first.
         let flip_i = ray.dir.x < 0.0;
         let flip_j = ray.dir.y > 0.0;
@@ -121,7 +147,10 @@ impl Bvh {
             let [z0, z1] = nodes[j * w + i];
             let span = 1usize << level;
             let (c0, r0) = (i * span, j * span);
-            let (c1, r1) = (((i + 1) * span).min(cells_x), ((j + 1) * span).min(self.levels[0].1));
+            let (c1, r1) = (
+                ((i + 1) * span).min(cells_x),
+                ((j + 1) * span).min(self.levels[0].1),
+            );
             let lo = DVec3::new(self.xs[c0], self.ys[r1], z0 as f64);
             let hi = DVec3::new(self.xs[c1], self.ys[r0], z1 as f64);
             if !slab(ray, inv, lo, hi, t_min, *t_max) {
@@ -151,7 +180,11 @@ impl Bvh {
 }
 
 fn safe_inv(d: f64) -> f64 {
-    if d.abs() < 1e-300 { 1e300_f64.copysign(d) } else { 1.0 / d }
+    if d.abs() < 1e-300 {
+        1e300_f64.copysign(d)
+    } else {
+        1.0 / d
+    }
 }
 
 /// Slab test with a small relative pad, so that rays grazing a box face are not lost.
@@ -169,7 +202,14 @@ fn slab(ray: &Ray, inv: DVec3, lo: DVec3, hi: DVec3, t_min: f64, t_max: f64) -> 
 /// Möller-Trumbore in f64: the distance to triangle t if the ray meets it in (t_lo, t_hi).
 /// One-sided unless `two_sided`: a front face is one seen from above (counter-clockwise).
 #[inline]
-pub fn intersect(mesh: &Mesh, t: usize, ray: &Ray, t_lo: f64, t_hi: f64, two_sided: bool) -> Option<f64> {
+pub fn intersect(
+    mesh: &Mesh,
+    t: usize,
+    ray: &Ray,
+    t_lo: f64,
+    t_hi: f64,
+    two_sided: bool,
+) -> Option<f64> {
     let [a, b, c] = mesh.vertices(t);
     let (e1, e2) = (b - a, c - a);
     let p = ray.dir.cross(e2);
@@ -201,8 +241,15 @@ mod tests {
 
     fn mesh() -> Mesh {
         let (w, h) = (21, 17);
-        let heights = (0..w * h).map(|i| (((i % w) as f32 * 0.7).sin() * 20.0 + (i / w) as f32)).collect();
-        Mesh::build(&Surface::fit(&Dem::from_heights(w, h, heights, [10.0, 12.0])), 1.0, 1.0).unwrap()
+        let heights = (0..w * h)
+            .map(|i| ((i % w) as f32 * 0.7).sin() * 20.0 + (i / w) as f32)
+            .collect();
+        Mesh::build(
+            &Surface::fit(&Dem::from_heights(w, h, heights, [10.0, 12.0])),
+            1.0,
+            1.0,
+        )
+        .unwrap()
     }
 
     #[test]
@@ -214,16 +261,37 @@ mod tests {
             let a = k as f64 * 0.37;
             let ray = Ray {
                 origin: DVec3::new(a.cos() * 150.0, a.sin() * 120.0, 80.0),
-                dir: DVec3::new(-a.cos() * 0.5 + (k as f64 * 0.1).sin() * 0.3, -a.sin() * 0.6, -0.7).normalize(),
+                dir: DVec3::new(
+                    -a.cos() * 0.5 + (k as f64 * 0.1).sin() * 0.3,
+                    -a.sin() * 0.6,
+                    -0.7,
+                )
+                .normalize(),
             };
             let brute = (0..m.triangle_count())
                 .filter_map(|t| intersect(&m, t, &ray, 0.0, f64::INFINITY, false).map(|d| (t, d)))
                 .min_by(|x, y| x.1.total_cmp(&y.1));
             let fast = bvh.closest(&m, &ray, 0.0, f64::INFINITY, false);
-            assert_eq!(brute.map(|b| b.0 as u32), fast.map(|f| f.triangle), "ray {k}");
+            assert_eq!(
+                brute.map(|b| b.0 as u32),
+                fast.map(|f| f.triangle),
+                "ray {k}"
+            );
             hits += fast.is_some() as usize;
             let occluded = bvh.occluded(&m, &ray, 0.0, f64::INFINITY, u32::MAX);
-            assert_eq!(occluded, brute.is_some() || (0..m.triangle_count()).any(|t| intersect(&m, t, &ray, 0.0, f64::INFINITY, true).is_some()));
+            assert_eq!(
+                occluded,
+                brute.is_some()
+                    || (0..m.triangle_count()).any(|t| intersect(
+                        &m,
+                        t,
+                        &ray,
+                        0.0,
+                        f64::INFINITY,
+                        true
+                    )
+                    .is_some())
+            );
         }
         assert!(hits > 50, "too few rays hit: {hits}");
     }

@@ -20,7 +20,7 @@ use crate::raster::Cancelled;
 use crate::reference::Bvh;
 use crate::scene::Scene;
 use crate::shade::{Image, Lighting, shade};
-use crate::shadow::{ShadowMask, ShadowMethod};
+use crate::shadow::{ShadowInputs, ShadowMask, ShadowMethod};
 use crate::surface::Surface;
 
 /// The largest image side accepted, and the most pixels.
@@ -98,18 +98,29 @@ pub struct Stats {
     /// Pixels that show terrain.
     pub terrain_pixels: usize,
     pub shadows: ShadowMethod,
+    /// Exact shadow rays traced.
+    pub shadow_rays: usize,
+    /// True when the light was too high for any shadow and the shadow work was skipped.
+    pub shadows_skipped: bool,
 }
 
 impl Stats {
     /// The stages that ran, by name.
     pub fn ran(&self) -> Vec<&'static str> {
-        self.stages.iter().filter(|s| s.ran).map(|s| s.stage.name()).collect()
+        self.stages
+            .iter()
+            .filter(|s| s.ran)
+            .map(|s| s.stage.name())
+            .collect()
     }
 
     /// One JSON object: milliseconds per stage, which ran, and the counts.
     pub fn to_json(&self) -> serde_json::Value {
-        let ms: serde_json::Map<String, serde_json::Value> =
-            self.stages.iter().map(|s| (s.stage.name().to_owned(), (round3(s.ms)).into())).collect();
+        let ms: serde_json::Map<String, serde_json::Value> = self
+            .stages
+            .iter()
+            .map(|s| (s.stage.name().to_owned(), (round3(s.ms)).into()))
+            .collect();
         serde_json::json!({
             "width": self.width,
             "height": self.height,
@@ -119,6 +130,8 @@ impl Stats {
             "triangles": { "total": self.triangles, "drawn": self.drawn, "lit": self.lit },
             "terrain_pixels": self.terrain_pixels,
             "shadows": self.shadows,
+            "shadow_rays": self.shadow_rays,
+            "shadows_skipped": self.shadows_skipped,
         })
     }
 }
@@ -173,7 +186,10 @@ impl<K: PartialEq + Copy, V> Slot<K, V> {
     }
 
     fn get(&self, key: &K) -> Option<Arc<V>> {
-        self.entry.as_ref().filter(|(k, _)| k == key).map(|(_, v)| v.clone())
+        self.entry
+            .as_ref()
+            .filter(|(k, _)| k == key)
+            .map(|(_, v)| v.clone())
     }
 
     /// The cached value for `key`, or a new one from `make`, timed into `stages`.
@@ -185,13 +201,21 @@ impl<K: PartialEq + Copy, V> Slot<K, V> {
         make: impl FnOnce() -> Result<V, E>,
     ) -> Result<Arc<V>, E> {
         if let Some(v) = self.get(&key) {
-            stages.push(StageTime { stage, ms: 0.0, ran: false });
+            stages.push(StageTime {
+                stage,
+                ms: 0.0,
+                ran: false,
+            });
             return Ok(v);
         }
         self.entry = None; // free the old value before making the new one
         let start = Instant::now();
         let v = Arc::new(make()?);
-        stages.push(StageTime { stage, ms: start.elapsed().as_secs_f64() * 1e3, ran: true });
+        stages.push(StageTime {
+            stage,
+            ms: start.elapsed().as_secs_f64() * 1e3,
+            ran: true,
+        });
         self.entry = Some((key, v.clone()));
         Ok(v)
     }
@@ -257,61 +281,114 @@ impl Renderer {
         let [width, height] = scene.size;
         check_settings(scene)?;
         let mut stages = Vec::new();
-        stages.push(StageTime { stage: Stage::Surface, ms: self.surface_ms.take().unwrap_or(0.0), ran: false });
+        stages.push(StageTime {
+            stage: Stage::Surface,
+            ms: self.surface_ms.take().unwrap_or(0.0),
+            ran: false,
+        });
         stages[0].ran = stages[0].ms > 0.0;
 
-        let mesh_key = MeshKey { precision: scene.precision, exaggeration: scene.exaggeration };
+        let mesh_key = MeshKey {
+            precision: scene.precision,
+            exaggeration: scene.exaggeration,
+        };
         progress(Stage::Mesh);
         let surface = self.surface.clone();
-        let mesh = self.mesh.get_or_make(mesh_key, Stage::Mesh, &mut stages, || {
-            Mesh::build(&surface, scene.precision, scene.exaggeration)
-        })?;
+        let mesh = self
+            .mesh
+            .get_or_make(mesh_key, Stage::Mesh, &mut stages, || {
+                Mesh::build(&surface, scene.precision, scene.exaggeration)
+            })?;
 
         let eye = scene.local_eye();
         let view = View::perspective(eye, scene.local_target(), scene.f, EYE_NEAR, width, height)?;
         let light = scene.local_light();
-        let method = scene.shadows;
-        let traced = method == ShadowMethod::Reference;
+        // A sun steeper than every face can cast no shadow: skip the shadow work entirely.
+        let shadows_possible = match light {
+            LightSource::Sun { direction } => {
+                direction.z <= direction.truncate().length() * mesh.max_slope
+            }
+            LightSource::Point { .. } => true,
+        };
+        let method = if shadows_possible {
+            scene.shadows
+        } else {
+            ShadowMethod::None
+        };
+        let traced = scene.shadows == ShadowMethod::Reference;
 
-        let bvh = if method.needs_bvh() {
+        let bvh = if traced || method.needs_bvh() {
             progress(Stage::Bvh);
-            Some(self.bvh.get_or_make(mesh_key, Stage::Bvh, &mut stages, || Ok::<_, RenderError>(Bvh::build(&mesh)))?)
+            Some(
+                self.bvh
+                    .get_or_make(mesh_key, Stage::Bvh, &mut stages, || {
+                        Ok::<_, RenderError>(Bvh::build(&mesh))
+                    })?,
+            )
         } else {
             None
         };
 
-        let light_key = LightKey { mesh: mesh_key, light, resolution: scene.light_resolution };
+        let light_key = LightKey {
+            mesh: mesh_key,
+            light,
+            resolution: scene.light_resolution,
+        };
         let light_pass = if method.needs_light_pass() {
             progress(Stage::LightPass);
-            Some(self.light_pass.get_or_make(light_key, Stage::LightPass, &mut stages, || {
-                LightPass::run(&mesh, &light, scene.light_resolution, cancelled)
-            })?)
+            Some(
+                self.light_pass
+                    .get_or_make(light_key, Stage::LightPass, &mut stages, || {
+                        LightPass::run(&mesh, &light, scene.light_resolution, cancelled)
+                    })?,
+            )
         } else {
             None
         };
 
-        let eye_key = EyeKey { mesh: mesh_key, view, traced };
+        let eye_key = EyeKey {
+            mesh: mesh_key,
+            view,
+            traced,
+        };
         progress(Stage::EyePass);
-        let visibility = self.visibility.get_or_make(eye_key, Stage::EyePass, &mut stages, || match &bvh {
-            Some(bvh) if traced => Visibility::trace(&mesh, bvh, &view, cancelled),
-            _ => Visibility::rasterise(&mesh, &view, cancelled),
-        })?;
+        let visibility =
+            self.visibility
+                .get_or_make(eye_key, Stage::EyePass, &mut stages, || match &bvh {
+                    Some(bvh) if traced => Visibility::trace(&mesh, bvh, &view, cancelled),
+                    _ => Visibility::rasterise(&mesh, &view, cancelled),
+                })?;
         progress(Stage::GBuffer);
         let dem = self.dem.clone();
-        let gbuffer = self.gbuffer.get_or_make(eye_key, Stage::GBuffer, &mut stages, || {
-            Ok::<_, RenderError>(GBuffer::build(&visibility, &mesh, &surface, &dem))
-        })?;
+        let gbuffer = self
+            .gbuffer
+            .get_or_make(eye_key, Stage::GBuffer, &mut stages, || {
+                Ok::<_, RenderError>(GBuffer::build(&visibility, &mesh, &surface, &dem))
+            })?;
 
         let mask_key = MaskKey {
             eye: eye_key,
             light,
             method,
-            resolution: if method.needs_light_pass() { scene.light_resolution } else { 0 },
+            resolution: if method.needs_light_pass() {
+                scene.light_resolution
+            } else {
+                0
+            },
         };
         progress(Stage::Shadows);
-        let mask = self.mask.get_or_make(mask_key, Stage::Shadows, &mut stages, || {
-            ShadowMask::decide(method, &gbuffer, &mesh, &light, light_pass.as_deref(), bvh.as_deref(), cancelled)
-        })?;
+        let mask = self
+            .mask
+            .get_or_make(mask_key, Stage::Shadows, &mut stages, || {
+                let inputs = ShadowInputs {
+                    gbuffer: &gbuffer,
+                    mesh: &mesh,
+                    light: &light,
+                    light_pass: light_pass.as_deref(),
+                    bvh: bvh.as_deref(),
+                };
+                ShadowMask::decide(method, &inputs, cancelled)
+            })?;
 
         progress(Stage::Shading);
         let shading_start = Instant::now();
@@ -327,7 +404,11 @@ impl Renderer {
         let w = width as usize;
         let rays = |i: usize| view.ray((i % w) as f64 + 0.5, (i / w) as f64 + 0.5).dir;
         let image = shade(&gbuffer, &mask, &lighting, &rays);
-        stages.push(StageTime { stage: Stage::Shading, ms: shading_start.elapsed().as_secs_f64() * 1e3, ran: true });
+        stages.push(StageTime {
+            stage: Stage::Shading,
+            ms: shading_start.elapsed().as_secs_f64() * 1e3,
+            ran: true,
+        });
 
         let stats = Stats {
             width,
@@ -338,20 +419,39 @@ impl Renderer {
             drawn: visibility.drawn_triangles(mesh.triangle_count()),
             lit: light_pass.as_ref().map_or(0, |l| l.lit_count),
             terrain_pixels: gbuffer.texels.iter().filter(|t| t.is_some()).count(),
-            shadows: method,
+            shadows: scene.shadows,
+            shadows_skipped: !shadows_possible,
+            shadow_rays: mask.rays,
         };
         Ok(Frame { image, stats })
     }
 
+    /// Forgets every per-frame result (passes, G-buffer, shadows) but keeps the surface, the
+    /// mesh and the hierarchy: the state a benchmark times a full frame from.
+    pub fn forget_frame(&mut self) {
+        self.light_pass = Slot::new();
+        self.visibility = Slot::new();
+        self.gbuffer = Slot::new();
+        self.mask = Slot::new();
+    }
+
     /// The shadow mask and G-buffer of the last render (for comparing methods).
     pub fn last_mask(&self) -> Option<(Arc<GBuffer>, Arc<ShadowMask>)> {
-        Some((self.gbuffer.entry.as_ref()?.1.clone(), self.mask.entry.as_ref()?.1.clone()))
+        Some((
+            self.gbuffer.entry.as_ref()?.1.clone(),
+            self.mask.entry.as_ref()?.1.clone(),
+        ))
     }
 }
 
 fn check_settings(scene: &Scene) -> Result<(), RenderError> {
     let [w, h] = scene.size;
-    if w == 0 || h == 0 || w > MAX_IMAGE_SIDE || h > MAX_IMAGE_SIDE || w as u64 * h as u64 > MAX_IMAGE_PIXELS {
+    if w == 0
+        || h == 0
+        || w > MAX_IMAGE_SIDE
+        || h > MAX_IMAGE_SIDE
+        || w as u64 * h as u64 > MAX_IMAGE_PIXELS
+    {
         return Err(RenderError::Settings(format!(
             "an image of {w} x {h} pixels is outside 1 x 1 to {MAX_IMAGE_SIDE} x {MAX_IMAGE_SIDE} \
              ({MAX_IMAGE_PIXELS} pixels at most)"
@@ -364,15 +464,21 @@ fn check_settings(scene: &Scene) -> Result<(), RenderError> {
         )));
     }
     if !scene.exaggeration.is_finite() {
-        return Err(RenderError::Settings("the vertical exaggeration must be a finite number".into()));
+        return Err(RenderError::Settings(
+            "the vertical exaggeration must be a finite number".into(),
+        ));
     }
     let finite = |v: &[f64; 3]| v.iter().all(|x| x.is_finite());
     if !finite(&scene.world_offset) {
-        return Err(RenderError::Settings("the world offset must be finite".into()));
+        return Err(RenderError::Settings(
+            "the world offset must be finite".into(),
+        ));
     }
     if let crate::scene::Light::Sun { azimuth, altitude } = scene.light {
         if !(azimuth.is_finite() && altitude.is_finite()) {
-            return Err(RenderError::Settings("the sun's azimuth and altitude must be finite".into()));
+            return Err(RenderError::Settings(
+                "the sun's azimuth and altitude must be finite".into(),
+            ));
         }
     }
     if let crate::scene::Light::Point { position } = scene.light {

@@ -54,12 +54,15 @@ impl Default for Scene {
             eye: [0.0, -10_000.0, 8_000.0],
             target: [0.0; 3],
             f: 1.0,
-            light: Light::Sun { azimuth: 315.0, altitude: 25.0 },
+            light: Light::Sun {
+                azimuth: 315.0,
+                altitude: 25.0,
+            },
             light_colour: [1.0, 0.97, 0.92],
             light_intensity: 1.0,
             precision: 1.0,
             light_resolution: 2048,
-            shadows: ShadowMethod::Indirect,
+            shadows: ShadowMethod::Hybrid,
             material: Material::default(),
             normals: Normals::Smooth,
             exaggeration: 1.0,
@@ -88,9 +91,13 @@ impl Scene {
         let (ex, ey) = dem.extent();
         let span = ex.max(ey).max(1.0);
         let target = DVec3::new(0.0, 0.0, dem.mean_height() * self.exaggeration);
-        let distance = span * 0.62 * self.f.clamp(0.3, 3.0) + span * 0.25;
-        let (az, el) = (DEFAULT_EYE_AZIMUTH_DEG.to_radians(), DEFAULT_EYE_ELEVATION_DEG.to_radians());
-        let eye = target + distance * DVec3::new(az.sin() * el.cos(), az.cos() * el.cos(), el.sin());
+        let distance = span * (0.95 * self.f.clamp(0.3, 3.0) + 0.25);
+        let (az, el) = (
+            DEFAULT_EYE_AZIMUTH_DEG.to_radians(),
+            DEFAULT_EYE_ELEVATION_DEG.to_radians(),
+        );
+        let eye =
+            target + distance * DVec3::new(az.sin() * el.cos(), az.cos() * el.cos(), el.sin());
         let offset = DVec3::from(self.world_offset);
         self.target = (target + offset).to_array();
         self.eye = (eye + offset).to_array();
@@ -99,10 +106,12 @@ impl Scene {
     /// The light in the DEM-centred local frame.
     pub fn local_light(&self) -> LightSource {
         match self.light {
-            Light::Sun { azimuth, altitude } => LightSource::Sun { direction: sun_direction(azimuth, altitude) },
-            Light::Point { position } => {
-                LightSource::Point { position: DVec3::from(position) - DVec3::from(self.world_offset) }
-            }
+            Light::Sun { azimuth, altitude } => LightSource::Sun {
+                direction: sun_direction(azimuth, altitude),
+            },
+            Light::Point { position } => LightSource::Point {
+                position: DVec3::from(position) - DVec3::from(self.world_offset),
+            },
         }
     }
 

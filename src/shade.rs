@@ -80,7 +80,11 @@ fn elevation_tint(height: f32, (lo, hi): (f32, f32)) -> Vec3 {
     if height <= 0.0 && lo <= 0.0 {
         return WATER;
     }
-    let s = if hi > lo { ((height - lo) / (hi - lo)).clamp(0.0, 1.0) } else { 0.0 };
+    let s = if hi > lo {
+        ((height - lo) / (hi - lo)).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     for pair in RAMP.windows(2) {
         let ((s0, c0), (s1, c1)) = (pair[0], pair[1]);
         if s <= s1 {
@@ -97,13 +101,25 @@ pub fn sky(dir: DVec3) -> Vec3 {
 }
 
 /// The colour of one terrain point. `lit` is the shadow decision; `to_eye` points at the eye.
-pub fn shade_point(lighting: &Lighting, point: DVec3, normal: Vec3, to_eye: Vec3, height: f32, lit: bool, void: bool) -> Vec3 {
+pub fn shade_point(
+    lighting: &Lighting,
+    point: DVec3,
+    normal: Vec3,
+    to_eye: Vec3,
+    height: f32,
+    lit: bool,
+    void: bool,
+) -> Vec3 {
     let m = &lighting.material;
     let albedo = match m.texture {
         Texture::None => Vec3::ONE,
         Texture::Elevation => elevation_tint(height, lighting.height_range),
     };
-    let albedo = if void && lighting.show_voids { albedo.lerp(VOID_TINT, 0.7) } else { albedo };
+    let albedo = if void && lighting.show_voids {
+        albedo.lerp(VOID_TINT, 0.7)
+    } else {
+        albedo
+    };
     let mut c = Vec3::from(m.ambient) * albedo;
     if lit {
         let l = lighting.light.toward(point).as_vec3();
@@ -122,7 +138,11 @@ pub fn shade_point(lighting: &Lighting, point: DVec3, normal: Vec3, to_eye: Vec3
 
 /// Display value of a colour channel, with anything not finite drawn black.
 fn to_byte(v: f32) -> u8 {
-    if v.is_finite() { (v.clamp(0.0, 1.0) * 255.0).round() as u8 } else { 0 }
+    if v.is_finite() {
+        (v.clamp(0.0, 1.0) * 255.0).round() as u8
+    } else {
+        0
+    }
 }
 
 /// An RGBA image, 8 bits per channel, rows from the top.
@@ -136,12 +156,18 @@ pub struct Image {
 impl Image {
     pub fn to_rgba(&self) -> image::RgbaImage {
         let raw = self.pixels.iter().flatten().copied().collect();
-        image::RgbaImage::from_raw(self.width, self.height, raw).expect("pixel count matches the size")
+        image::RgbaImage::from_raw(self.width, self.height, raw)
+            .expect("pixel count matches the size")
     }
 }
 
 /// Shades every pixel of the G-buffer.
-pub fn shade(gbuffer: &GBuffer, mask: &ShadowMask, lighting: &Lighting, rays: &(dyn Fn(usize) -> DVec3 + Sync)) -> Image {
+pub fn shade(
+    gbuffer: &GBuffer,
+    mask: &ShadowMask,
+    lighting: &Lighting,
+    rays: &(dyn Fn(usize) -> DVec3 + Sync),
+) -> Image {
     let pixels = gbuffer
         .texels
         .par_iter()
@@ -156,13 +182,25 @@ pub fn shade(gbuffer: &GBuffer, mask: &ShadowMask, lighting: &Lighting, rays: &(
                         Normals::Flat => t.flat_normal,
                     };
                     let to_eye = (-t.offset_from_eye).normalize_or(Vec3::Z);
-                    shade_point(lighting, point, normal, to_eye, t.height, mask.lit[i], t.void)
+                    shade_point(
+                        lighting,
+                        point,
+                        normal,
+                        to_eye,
+                        t.height,
+                        mask.lit[i],
+                        t.void,
+                    )
                 }
             };
             [to_byte(c.x), to_byte(c.y), to_byte(c.z), 255]
         })
         .collect();
-    Image { width: gbuffer.width, height: gbuffer.height, pixels }
+    Image {
+        width: gbuffer.width,
+        height: gbuffer.height,
+        pixels,
+    }
 }
 
 #[cfg(test)]

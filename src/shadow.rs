@@ -3,87 +3,223 @@
 //! Every method first asks whether the triangle faces the light at all (a face turned away
 //! is in its own shadow); they differ only in how they decide occlusion by other terrain.
 
+use glam::DVec3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::camera::Ray;
-use crate::eye_pass::GBuffer;
+use crate::camera::{Ray, View};
+use crate::eye_pass::{GBuffer, Texel};
 use crate::light_pass::{LightPass, LightSource};
 use crate::mesh::Mesh;
-use crate::raster::Cancelled;
+use crate::raster::{Cancelled, ZBuffer};
 use crate::reference::Bvh;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "lowercase")]
+#[serde(rename_all = "kebab-case")]
 pub enum ShadowMethod {
+    /// The light buffer decides where it is clear; an exact shadow ray where it is not.
+    Hybrid,
     /// The paper: a pixel is lit when its triangle won a light-buffer sample.
     Indirect,
-    /// Exact: a shadow ray per pixel through the reference's hierarchy.
+    /// Classic shadow mapping: the pixel's depth from the light against the light buffer's,
+    /// with a slope-scaled bias.
+    ShadowMap,
+    /// Exact: primary rays and a shadow ray per pixel through the reference's hierarchy.
     Reference,
     /// No cast shadows (faces turned from the light are still dark).
     None,
 }
 
 impl ShadowMethod {
+    pub const ALL: [ShadowMethod; 5] = [
+        ShadowMethod::Hybrid,
+        ShadowMethod::Indirect,
+        ShadowMethod::ShadowMap,
+        ShadowMethod::Reference,
+        ShadowMethod::None,
+    ];
+
     pub fn needs_light_pass(self) -> bool {
-        self == ShadowMethod::Indirect
+        matches!(
+            self,
+            ShadowMethod::Indirect | ShadowMethod::ShadowMap | ShadowMethod::Hybrid
+        )
     }
+
     pub fn needs_bvh(self) -> bool {
-        self == ShadowMethod::Reference
+        matches!(self, ShadowMethod::Reference | ShadowMethod::Hybrid)
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            ShadowMethod::Hybrid => "hybrid",
+            ShadowMethod::Indirect => "indirect",
+            ShadowMethod::ShadowMap => "shadow-map",
+            ShadowMethod::Reference => "reference",
+            ShadowMethod::None => "none",
+        }
     }
 }
 
 /// Per pixel: true where the light reaches the visible point.
 pub struct ShadowMask {
     pub lit: Vec<bool>,
+    /// Pixels that needed an exact shadow ray (hybrid and reference).
+    pub rays: usize,
 }
 
 /// Offset of a shadow ray's origin along the face normal, relative to the scene's size:
 /// enough to leave the triangle's own plane in f64, far below a DEM cell.
 const SHADOW_RAY_OFFSET: f64 = 1e-7;
 
+/// Below this cosine between normal and light the light buffer cannot resolve a face.
+const GRAZING_COS: f64 = 0.05;
+
+/// What the inputs of a decision are.
+pub struct ShadowInputs<'a> {
+    pub gbuffer: &'a GBuffer,
+    pub mesh: &'a Mesh,
+    pub light: &'a LightSource,
+    pub light_pass: Option<&'a LightPass>,
+    pub bvh: Option<&'a Bvh>,
+}
+
+/// The light buffer's answer for one point.
+enum Verdict {
+    Lit,
+    Shadowed,
+    Unsure,
+}
+
+impl ShadowInputs<'_> {
+    fn exact(&self, texel: &Texel, p: DVec3, n: DVec3, to_light: DVec3) -> bool {
+        let bvh = self.bvh.expect("exact shadow rays need the hierarchy");
+        let (_, radius) = self.mesh.bounding_sphere();
+        let ray = Ray {
+            origin: p + n * (SHADOW_RAY_OFFSET * radius.max(1.0)),
+            dir: to_light,
+        };
+        !bvh.occluded(self.mesh, &ray, 0.0, self.light.distance(p), texel.triangle)
+    }
+
+    /// Compares the point's depth from the light with the light buffer's around it.
+    /// `neighbourhood` is 0 for the single nearest sample, 1 for the 3 x 3 block around it.
+    fn light_buffer(
+        &self,
+        texel: &Texel,
+        p: DVec3,
+        cos: f64,
+        neighbourhood: i64,
+        bias_scale: f64,
+    ) -> Verdict {
+        let pass = self
+            .light_pass
+            .expect("the light buffer needs the light pass");
+        let Some((view, buffer, sx, sy, depth)) = locate(pass, p) else {
+            return Verdict::Unsure;
+        };
+        let tan = (1.0 - cos * cos).max(0.0).sqrt() / cos.max(GRAZING_COS);
+        // The surface's depth changes by footprint * tan across one sample; allow that
+        // across the whole neighbourhood plus one sample of slack.
+        let margin = view.footprint(depth) * (bias_scale * tan + 1.0) * (1 + neighbourhood) as f64;
+        let (cx, cy) = (sx.floor() as i64, sy.floor() as i64);
+        let (mut lit, mut shadowed) = (0, 0);
+        for dy in -neighbourhood..=neighbourhood {
+            for dx in -neighbourhood..=neighbourhood {
+                let (x, y) = (cx + dx, cy + dy);
+                if x < 0 || y < 0 || x >= buffer.width() as i64 || y >= buffer.height() as i64 {
+                    return Verdict::Unsure;
+                }
+                match buffer.get(x as u32, y as u32) {
+                    Some(s)
+                        if s.id != texel.triangle
+                            && view.depth_of_nearness(s.nearness as f64) < depth - margin =>
+                    {
+                        shadowed += 1
+                    }
+                    _ => lit += 1,
+                }
+            }
+        }
+        match (lit, shadowed) {
+            (_, 0) => Verdict::Lit,
+            (0, _) => Verdict::Shadowed,
+            _ => Verdict::Unsure,
+        }
+    }
+}
+
+/// The light view whose buffer holds `p`, with p's position and depth in it.
+fn locate(pass: &LightPass, p: DVec3) -> Option<(&View, &ZBuffer, f64, f64, f64)> {
+    pass.views
+        .iter()
+        .zip(&pass.buffers)
+        .find_map(|(view, buffer)| {
+            let (sx, sy, nearness) = view.project(p)?;
+            let inside =
+                sx >= 0.0 && sy >= 0.0 && sx < view.width as f64 && sy < view.height as f64;
+            inside.then(|| (view, buffer, sx, sy, view.depth_of_nearness(nearness)))
+        })
+}
+
 impl ShadowMask {
     pub fn decide(
         method: ShadowMethod,
-        gbuffer: &GBuffer,
-        mesh: &Mesh,
-        light: &LightSource,
-        light_pass: Option<&LightPass>,
-        bvh: Option<&Bvh>,
+        inputs: &ShadowInputs,
         cancelled: &(dyn Fn() -> bool + Sync),
     ) -> Result<ShadowMask, Cancelled> {
-        let (_, radius) = mesh.bounding_sphere();
-        let offset = SHADOW_RAY_OFFSET * radius.max(1.0);
+        let gbuffer = inputs.gbuffer;
         let w = gbuffer.width as usize;
         let mut lit = vec![false; gbuffer.texels.len()];
-        lit.par_chunks_mut(w.max(1)).enumerate().try_for_each(|(y, row)| {
-            if cancelled() {
-                return Err(Cancelled);
-            }
-            for (x, out) in row.iter_mut().enumerate() {
-                let Some(texel) = &gbuffer.texels[y * w + x] else { continue };
-                let p = gbuffer.point(texel);
-                let to_light = light.toward(p);
-                let n = texel.flat_normal.as_dvec3();
-                if n.dot(to_light) <= 0.0 {
-                    continue;
+        let rays: usize = lit
+            .par_chunks_mut(w.max(1))
+            .enumerate()
+            .map(|(y, row)| {
+                if cancelled() {
+                    return Err(Cancelled);
                 }
-                *out = match method {
-                    ShadowMethod::None => true,
-                    ShadowMethod::Indirect => {
-                        light_pass.expect("the indirect method needs the light pass").lit[texel.triangle as usize]
+                let mut rays = 0;
+                for (x, out) in row.iter_mut().enumerate() {
+                    let Some(texel) = &gbuffer.texels[y * w + x] else {
+                        continue;
+                    };
+                    let p = gbuffer.point(texel);
+                    let to_light = inputs.light.toward(p);
+                    let n = texel.flat_normal.as_dvec3();
+                    let cos = n.dot(to_light);
+                    if cos <= 0.0 {
+                        continue;
                     }
-                    ShadowMethod::Reference => {
-                        let bvh = bvh.expect("the reference needs its hierarchy");
-                        let ray = Ray { origin: p + n * offset, dir: to_light };
-                        let dist = light.distance(p);
-                        !bvh.occluded(mesh, &ray, 0.0, dist, texel.triangle)
-                    }
-                };
-            }
-            Ok(())
-        })?;
-        Ok(ShadowMask { lit })
+                    *out = match method {
+                        ShadowMethod::None => true,
+                        ShadowMethod::Indirect => {
+                            inputs
+                                .light_pass
+                                .expect("the indirect method needs the light pass")
+                                .lit[texel.triangle as usize]
+                        }
+                        ShadowMethod::ShadowMap => !matches!(
+                            inputs.light_buffer(texel, p, cos, 0, 2.0),
+                            Verdict::Shadowed
+                        ),
+                        ShadowMethod::Reference => {
+                            rays += 1;
+                            inputs.exact(texel, p, n, to_light)
+                        }
+                        ShadowMethod::Hybrid => match inputs.light_buffer(texel, p, cos, 1, 1.5) {
+                            Verdict::Lit => true,
+                            Verdict::Shadowed => false,
+                            Verdict::Unsure => {
+                                rays += 1;
+                                inputs.exact(texel, p, n, to_light)
+                            }
+                        },
+                    };
+                }
+                Ok(rays)
+            })
+            .try_reduce(|| 0, |a, b| Ok(a + b))?;
+        Ok(ShadowMask { lit, rays })
     }
 }
 
@@ -96,6 +232,9 @@ pub fn disagreement(gbuffer: &GBuffer, a: &ShadowMask, b: &ShadowMask) -> f64 {
             differ += (a.lit[i] != b.lit[i]) as usize;
         }
     }
-    if terrain == 0 { 0.0 } else { differ as f64 / terrain as f64 }
+    if terrain == 0 {
+        0.0
+    } else {
+        differ as f64 / terrain as f64
+    }
 }
-

@@ -1,11 +1,12 @@
 //! The DEM fitted by a uniform bicubic B-spline that interpolates every sample (the paper's
 //! theta(u, w) = sum B_ij N_i(u) N_j(w)).
 //!
-//! The control net comes from the standard recursive B-spline prefilter (Unser 1991; the
-//! mirror-boundary form of Thevenaz, Blu and Unser 2000): one causal and one anti-causal
-//! pass per row and per column with the pole sqrt(3) - 2. Outside the grid the samples are
-//! mirrored, so the surface keeps a zero normal slope across the border instead of
-//! overshooting. Parameters are in samples: u along a row (east), v down the columns
+//! The control net comes from the standard recursive B-spline prefilter (Unser 1991) with
+//! the pole sqrt(3) - 2, one causal and one anti-causal pass per row and per column. Beyond
+//! the grid the samples are continued point-symmetrically about the edge sample
+//! (s[-k] = 2 s[0] - s[k]), so the surface keeps its slope across the border and reproduces
+//! planes exactly; the net keeps one coefficient beyond each edge, all that evaluation inside
+//! the grid needs. Parameters are in samples: u along a row (east), v down the columns
 //! (south); sample (col, row) sits at (u, v) = (col, row).
 
 use rayon::prelude::*;
@@ -35,36 +36,55 @@ pub struct SurfacePoint {
 impl Surface {
     pub fn fit(dem: &Dem) -> Surface {
         let (w, h) = (dem.width, dem.height);
-        let mut control = dem.heights.clone();
-        if w > 0 {
-            control.par_chunks_mut(w).for_each(|row| {
-                let mut line: Vec<f64> = row.iter().map(|v| *v as f64).collect();
-                prefilter(&mut line);
-                row.iter_mut().zip(&line).for_each(|(c, l)| *c = *l as f32);
-            });
+        if w == 0 || h == 0 {
+            return Surface {
+                width: w,
+                height: h,
+                control: Vec::new(),
+                cell_size: dem.cell_size,
+            };
         }
-        // Columns: gather blocks of columns so that each thread reads rows contiguously.
+        // Rows first: h lines of w samples become h lines of w + 2 coefficients.
+        let mut rows = vec![0f32; (w + 2) * h];
+        rows.par_chunks_mut(w + 2).enumerate().for_each(|(r, out)| {
+            let line: Vec<f64> = dem.heights[r * w..(r + 1) * w]
+                .iter()
+                .map(|v| *v as f64)
+                .collect();
+            out.iter_mut()
+                .zip(coefficients(&line))
+                .for_each(|(o, c)| *o = c as f32);
+        });
+        // Then columns, a block of them per task so that rows are read contiguously.
         const BLOCK: usize = 16;
-        let columns: Vec<(usize, Vec<Vec<f64>>)> = (0..w.div_ceil(BLOCK))
+        let blocks: Vec<Vec<Vec<f64>>> = (0..(w + 2).div_ceil(BLOCK))
             .into_par_iter()
             .map(|b| {
-                let cols = (b * BLOCK)..((b + 1) * BLOCK).min(w);
-                let mut lines: Vec<Vec<f64>> = cols
-                    .clone()
-                    .map(|c| (0..h).map(|r| control[r * w + c] as f64).collect())
-                    .collect();
-                lines.iter_mut().for_each(|l| prefilter(l));
-                (cols.start, lines)
+                (b * BLOCK..((b + 1) * BLOCK).min(w + 2))
+                    .map(|c| {
+                        coefficients(
+                            &(0..h)
+                                .map(|r| rows[r * (w + 2) + c] as f64)
+                                .collect::<Vec<_>>(),
+                        )
+                    })
+                    .collect()
             })
             .collect();
-        for (start, lines) in columns {
-            for (k, line) in lines.iter().enumerate() {
-                for (r, v) in line.iter().enumerate() {
-                    control[r * w + start + k] = *v as f32;
+        let mut control = vec![0f32; (w + 2) * (h + 2)];
+        for (b, columns) in blocks.iter().enumerate() {
+            for (k, column) in columns.iter().enumerate() {
+                for (r, v) in column.iter().enumerate() {
+                    control[r * (w + 2) + b * BLOCK + k] = *v as f32;
                 }
             }
         }
-        Surface { width: w, height: h, control, cell_size: dem.cell_size }
+        Surface {
+            width: w,
+            height: h,
+            control,
+            cell_size: dem.cell_size,
+        }
     }
 
     pub fn width(&self) -> usize {
@@ -78,20 +98,39 @@ impl Surface {
     /// The height and its derivatives at (u, v) in sample coordinates (clamped to the grid).
     pub fn eval(&self, u: f64, v: f64) -> SurfacePoint {
         if self.width == 0 || self.height == 0 {
-            return SurfacePoint { height: 0.0, d_du: 0.0, d_dv: 0.0 };
+            return SurfacePoint {
+                height: 0.0,
+                d_du: 0.0,
+                d_dv: 0.0,
+            };
         }
-        let u = if u.is_finite() { u.clamp(0.0, (self.width - 1) as f64) } else { 0.0 };
-        let v = if v.is_finite() { v.clamp(0.0, (self.height - 1) as f64) } else { 0.0 };
-        let (iu, iv) = (u.floor(), v.floor());
-        let (bu, du) = basis(u - iu);
-        let (bv, dv) = basis(v - iv);
-        let (iu, iv) = (iu as isize, iv as isize);
-        let mut p = SurfacePoint { height: 0.0, d_du: 0.0, d_dv: 0.0 };
+        let u = if u.is_finite() {
+            u.clamp(0.0, (self.width - 1) as f64)
+        } else {
+            0.0
+        };
+        let v = if v.is_finite() {
+            v.clamp(0.0, (self.height - 1) as f64)
+        } else {
+            0.0
+        };
+        // The net has one coefficient beyond each edge (sample k's is stored at k + 1), and
+        // the last interval is evaluated from its left end so that sample k + 2 stays inside.
+        let iu = (u.floor() as usize).min(self.width.saturating_sub(2));
+        let iv = (v.floor() as usize).min(self.height.saturating_sub(2));
+        let (bu, du) = basis(u - iu as f64);
+        let (bv, dv) = basis(v - iv as f64);
+        let stride = self.width + 2;
+        let mut p = SurfacePoint {
+            height: 0.0,
+            d_du: 0.0,
+            d_dv: 0.0,
+        };
         for (j, (bvj, dvj)) in bv.iter().zip(&dv).enumerate() {
-            let row = mirror(iv + j as isize - 1, self.height) * self.width;
+            let row = (iv + j).min(self.height + 1) * stride;
             let (mut s, mut su) = (0.0, 0.0);
             for (i, (bui, dui)) in bu.iter().zip(&du).enumerate() {
-                let c = self.control[row + mirror(iu + i as isize - 1, self.width)] as f64;
+                let c = self.control[row + (iu + i).min(self.width + 1)] as f64;
                 s += bui * c;
                 su += dui * c;
             }
@@ -105,8 +144,16 @@ impl Surface {
     /// Height and ground gradient (dh/dx east, dh/dy north, in metres per metre) at (u, v).
     pub fn height_and_gradient(&self, u: f64, v: f64) -> (f64, [f64; 2]) {
         let p = self.eval(u, v);
-        let gx = if self.cell_size[0] > 0.0 { p.d_du / self.cell_size[0] } else { 0.0 };
-        let gy = if self.cell_size[1] > 0.0 { -p.d_dv / self.cell_size[1] } else { 0.0 };
+        let gx = if self.cell_size[0] > 0.0 {
+            p.d_du / self.cell_size[0]
+        } else {
+            0.0
+        };
+        let gy = if self.cell_size[1] > 0.0 {
+            -p.d_dv / self.cell_size[1]
+        } else {
+            0.0
+        };
         (p.height, [gx, gy])
     }
 }
@@ -117,22 +164,55 @@ fn basis(t: f64) -> ([f64; 4], [f64; 4]) {
     let s = 1.0 - t;
     let (t2, t3) = (t * t, t * t * t);
     (
-        [s * s * s / 6.0, (3.0 * t3 - 6.0 * t2 + 4.0) / 6.0, (-3.0 * t3 + 3.0 * t2 + 3.0 * t + 1.0) / 6.0, t3 / 6.0],
-        [-0.5 * s * s, 1.5 * t2 - 2.0 * t, -1.5 * t2 + t + 0.5, 0.5 * t2],
+        [
+            s * s * s / 6.0,
+            (3.0 * t3 - 6.0 * t2 + 4.0) / 6.0,
+            (-3.0 * t3 + 3.0 * t2 + 3.0 * t + 1.0) / 6.0,
+            t3 / 6.0,
+        ],
+        [
+            -0.5 * s * s,
+            1.5 * t2 - 2.0 * t,
+            -1.5 * t2 + t + 0.5,
+            0.5 * t2,
+        ],
     )
 }
 
-/// Whole-sample mirroring of an index into 0..n (period 2n - 2).
-fn mirror(i: isize, n: usize) -> usize {
-    if n == 1 {
-        return 0;
-    }
-    let period = 2 * (n as isize - 1);
-    let mut k = i.rem_euclid(period);
-    if k >= n as isize {
-        k = period - k;
-    }
-    k as usize
+/// Samples continued beyond each end before filtering: z^PADDING < 1e-9, so the far ends'
+/// boundary conditions do not reach the kept coefficients.
+const PADDING: usize = 16;
+
+/// The coefficients of one line of n samples, with one more beyond each end (n + 2 values).
+fn coefficients(samples: &[f64]) -> Vec<f64> {
+    let n = samples.len();
+    let outside = |k: isize| -> f64 {
+        // Point-symmetric about the edge sample; lines too short for that continue linearly.
+        let (edge, inward, k) = if k < 0 {
+            (0, 1, (-k) as usize)
+        } else {
+            (n - 1, -1, k as usize - (n - 1))
+        };
+        let s0 = samples[edge];
+        if n > PADDING {
+            2.0 * s0 - samples[(edge as isize + inward * k as isize) as usize]
+        } else if n >= 2 {
+            s0 - (samples[(edge as isize + inward) as usize] - s0) * k as f64
+        } else {
+            s0
+        }
+    };
+    let mut line: Vec<f64> = (-(PADDING as isize)..(n + PADDING) as isize)
+        .map(|k| {
+            if k >= 0 && (k as usize) < n {
+                samples[k as usize]
+            } else {
+                outside(k)
+            }
+        })
+        .collect();
+    prefilter(&mut line);
+    line[PADDING - 1..PADDING + n + 1].to_vec()
 }
 
 /// Turns samples into cubic B-spline coefficients in place, with mirror boundaries.
@@ -197,7 +277,10 @@ mod tests {
             for r in 0..h {
                 for c in 0..w {
                     let got = s.eval(c as f64, r as f64).height;
-                    assert!((got - d.at(c, r) as f64).abs() < 1e-3, "{w}x{h} ({c},{r}): {got}");
+                    assert!(
+                        (got - d.at(c, r) as f64).abs() < 1e-3,
+                        "{w}x{h} ({c},{r}): {got}"
+                    );
                 }
             }
         }
@@ -207,7 +290,14 @@ mod tests {
     fn reproduces_a_plane_and_its_slope_exactly() {
         let d = dem(20, 15, |c, r| 3.0 * c as f32 - 2.0 * r as f32 + 100.0);
         let s = Surface::fit(&d);
-        for (u, v) in [(3.3, 4.7), (10.5, 2.25), (15.9, 12.1)] {
+        for (u, v) in [
+            (0.0, 0.0),
+            (3.3, 4.7),
+            (10.5, 2.25),
+            (15.9, 12.1),
+            (19.0, 14.0),
+            (0.2, 13.9),
+        ] {
             let p = s.eval(u, v);
             assert!((p.height - (3.0 * u - 2.0 * v + 100.0)).abs() < 1e-3);
             assert!((p.d_du - 3.0).abs() < 1e-3 && (p.d_dv + 2.0).abs() < 1e-3);
@@ -218,7 +308,9 @@ mod tests {
 
     #[test]
     fn derivatives_match_finite_differences() {
-        let d = dem(30, 30, |c, r| ((c as f32 * 0.4).sin() * 50.0 + (r as f32 * 0.3).cos() * 30.0));
+        let d = dem(30, 30, |c, r| {
+            (c as f32 * 0.4).sin() * 50.0 + (r as f32 * 0.3).cos() * 30.0
+        });
         let s = Surface::fit(&d);
         let e = 1e-5;
         for (u, v) in [(5.3, 7.1), (12.8, 20.4)] {
@@ -227,13 +319,5 @@ mod tests {
             let dv = (s.eval(u, v + e).height - s.eval(u, v - e).height) / (2.0 * e);
             assert!((p.d_du - du).abs() < 1e-4 && (p.d_dv - dv).abs() < 1e-4);
         }
-    }
-
-    #[test]
-    fn mirror_folds_indices_into_the_grid() {
-        assert_eq!(mirror(-1, 5), 1);
-        assert_eq!(mirror(5, 5), 3);
-        assert_eq!(mirror(-9, 5), 1);
-        assert_eq!(mirror(3, 1), 0);
     }
 }

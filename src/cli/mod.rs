@@ -1,5 +1,7 @@
 //! Command-line parsing and the subcommands. Each is a thin user of the library.
 
+mod bench;
+mod plot;
 mod render;
 
 use std::path::{Path, PathBuf};
@@ -35,6 +37,9 @@ pub enum Command {
         /// The DEM file (SRTM .hgt, PNG heightmap).
         dem: PathBuf,
     },
+    /// Measure run time against error for every shadow method, light-buffer size and
+    /// precision, and what each skipped stage saves.
+    Bench(bench::BenchArgs),
     /// Open the interactive viewer.
     View {
         /// The DEM to open (default: the bundled Pyrenees tile).
@@ -48,6 +53,7 @@ pub fn run(args: Args) -> CliResult {
     match args.command {
         Some(Command::Render(r)) => render::run(r),
         Some(Command::Info { dem }) => info(&dem),
+        Some(Command::Bench(b)) => bench::run(b),
         Some(Command::View { dem }) => view(dem.or(args.dem)),
         None => view(args.dem),
     }
@@ -79,6 +85,9 @@ fn view(dem: Option<PathBuf>) -> CliResult {
     let dem = dem.unwrap_or_else(|| PathBuf::from(BUNDLED_DEM));
     let output = PathBuf::from("demray.png");
     render::run(RenderArgs::for_file(dem, output.clone()))?;
-    eprintln!("demray: built without the viewer; wrote {}", output.display());
+    eprintln!(
+        "demray: built without the viewer; wrote {}",
+        output.display()
+    );
     Ok(())
 }

@@ -15,26 +15,47 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, thiserror::Error)]
 pub enum DemError {
     #[error("{path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("{path}: unsupported file: {reason}")]
     Unsupported { path: PathBuf, reason: String },
     #[error("{path}: malformed file: {reason}")]
     Malformed { path: PathBuf, reason: String },
     #[error("{path}: {width} x {height} cells is too large (limit {limit} cells)")]
-    TooLarge { path: PathBuf, width: u64, height: u64, limit: u64 },
+    TooLarge {
+        path: PathBuf,
+        width: u64,
+        height: u64,
+        limit: u64,
+    },
     #[error("{path}: {width} x {height} cells is too small: a DEM needs at least 2 x 2 cells")]
-    TooSmall { path: PathBuf, width: u64, height: u64 },
+    TooSmall {
+        path: PathBuf,
+        width: u64,
+        height: u64,
+    },
 }
 
 impl DemError {
     pub fn malformed(path: &Path, reason: impl Into<String>) -> Self {
-        DemError::Malformed { path: path.to_owned(), reason: reason.into() }
+        DemError::Malformed {
+            path: path.to_owned(),
+            reason: reason.into(),
+        }
     }
     pub fn unsupported(path: &Path, reason: impl Into<String>) -> Self {
-        DemError::Unsupported { path: path.to_owned(), reason: reason.into() }
+        DemError::Unsupported {
+            path: path.to_owned(),
+            reason: reason.into(),
+        }
     }
     pub fn io(path: &Path, source: std::io::Error) -> Self {
-        DemError::Io { path: path.to_owned(), source }
+        DemError::Io {
+            path: path.to_owned(),
+            source,
+        }
     }
 }
 
@@ -44,11 +65,20 @@ pub const MAX_CELLS: u64 = 32768 * 32768;
 /// Checks a header's size against the limits before memory is allocated for it.
 pub fn check_size(path: &Path, width: u64, height: u64) -> Result<(), DemError> {
     if width < 2 || height < 2 {
-        return Err(DemError::TooSmall { path: path.to_owned(), width, height });
+        return Err(DemError::TooSmall {
+            path: path.to_owned(),
+            width,
+            height,
+        });
     }
     match width.checked_mul(height) {
         Some(cells) if cells <= MAX_CELLS => Ok(()),
-        _ => Err(DemError::TooLarge { path: path.to_owned(), width, height, limit: MAX_CELLS }),
+        _ => Err(DemError::TooLarge {
+            path: path.to_owned(),
+            width,
+            height,
+            limit: MAX_CELLS,
+        }),
     }
 }
 
@@ -58,7 +88,10 @@ pub enum Crs {
     /// Latitude and longitude in degrees (EPSG code where known, 4326 for SRTM).
     Geographic { epsg: Option<u16> },
     /// Projected, with the linear unit's size in metres (1 for metres, 0.3048 for feet).
-    Projected { epsg: Option<u16>, metres_per_unit: f64 },
+    Projected {
+        epsg: Option<u16>,
+        metres_per_unit: f64,
+    },
     /// No georeferencing: the cell size is the user's (or a documented default).
     None,
 }
@@ -109,7 +142,11 @@ impl Dem {
         mut heights: Vec<f32>,
         cell_size: [f64; 2],
     ) -> Dem {
-        assert_eq!(heights.len(), width * height, "heights do not match the grid size");
+        assert_eq!(
+            heights.len(),
+            width * height,
+            "heights do not match the grid size"
+        );
         let valid: Vec<bool> = heights.iter().map(|h| h.is_finite()).collect();
         fill_voids(width, height, &mut heights, &valid);
         Dem {
@@ -188,8 +225,11 @@ pub fn fill_voids(width: usize, height: usize, heights: &mut [f32], valid: &[boo
     }
     // Level 0: weights are 1 on valid cells and 0 on voids.
     let mut levels: Vec<(usize, usize, Vec<f64>, Vec<f64>)> = Vec::new();
-    let sums: Vec<f64> =
-        heights.iter().zip(valid).map(|(h, v)| if *v { *h as f64 } else { 0.0 }).collect();
+    let sums: Vec<f64> = heights
+        .iter()
+        .zip(valid)
+        .map(|(h, v)| if *v { *h as f64 } else { 0.0 })
+        .collect();
     let weights: Vec<f64> = valid.iter().map(|v| if *v { 1.0 } else { 0.0 }).collect();
     levels.push((width, height, sums, weights));
     // Push: halve until one cell is left.
@@ -263,7 +303,11 @@ mod tests {
         assert_eq!(dem.void_count(), 7);
         for (i, v) in dem.valid.iter().enumerate() {
             if !v {
-                assert!((100.0..=108.0).contains(&dem.heights[i]), "filled {}", dem.heights[i]);
+                assert!(
+                    (100.0..=108.0).contains(&dem.heights[i]),
+                    "filled {}",
+                    dem.heights[i]
+                );
             }
         }
     }

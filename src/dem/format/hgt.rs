@@ -22,7 +22,10 @@ pub fn read(path: &Path, bytes: &[u8]) -> Result<Dem, DemError> {
         }
     };
     let (lat, lon) = tile_origin(path).ok_or_else(|| {
-        DemError::malformed(path, "the name does not say where the tile lies (like N42E001.hgt)")
+        DemError::malformed(
+            path,
+            "the name does not say where the tile lies (like N42E001.hgt)",
+        )
     })?;
     let heights: Vec<f32> = bytes
         .chunks_exact(2)
@@ -37,7 +40,14 @@ pub fn read(path: &Path, bytes: &[u8]) -> Result<Dem, DemError> {
     // Samples lie on the tile's edges, so the first cell's corner is half a step outside.
     dem.georef = Some(GeoRef {
         crs: Crs::Geographic { epsg: Some(4326) },
-        transform: [lon as f64 - step / 2.0, step, 0.0, lat as f64 + 1.0 + step / 2.0, 0.0, -step],
+        transform: [
+            lon as f64 - step / 2.0,
+            step,
+            0.0,
+            lat as f64 + 1.0 + step / 2.0,
+            0.0,
+            -step,
+        ],
         geo_keys: None,
     });
     dem.format = format!("SRTM{} hgt", if side == 3601 { 1 } else { 3 });

@@ -18,7 +18,10 @@ pub struct LoadOptions {
 
 impl Default for LoadOptions {
     fn default() -> Self {
-        LoadOptions { png_vertical_scale: 1.0, png_cell_size: 30.0 }
+        LoadOptions {
+            png_vertical_scale: 1.0,
+            png_cell_size: 30.0,
+        }
     }
 }
 

@@ -6,7 +6,8 @@ use super::LoadOptions;
 use crate::dem::{Dem, DemError, check_size};
 
 pub fn read(path: &Path, bytes: &[u8], options: &LoadOptions) -> Result<Dem, DemError> {
-    let decoder = image::ImageReader::with_format(std::io::Cursor::new(bytes), image::ImageFormat::Png);
+    let decoder =
+        image::ImageReader::with_format(std::io::Cursor::new(bytes), image::ImageFormat::Png);
     let (w, h) = decoder
         .into_dimensions()
         .map_err(|e| DemError::malformed(path, format!("not a readable PNG: {e}")))?;
@@ -15,12 +16,19 @@ pub fn read(path: &Path, bytes: &[u8], options: &LoadOptions) -> Result<Dem, Dem
         .map_err(|e| DemError::malformed(path, format!("not a readable PNG: {e}")))?;
     let scale = options.png_vertical_scale as f32;
     let heights: Vec<f32> = match img {
-        image::DynamicImage::ImageLuma16(g) => g.into_raw().iter().map(|v| *v as f32 * scale).collect(),
-        image::DynamicImage::ImageLuma8(g) => g.into_raw().iter().map(|v| *v as f32 * scale).collect(),
+        image::DynamicImage::ImageLuma16(g) => {
+            g.into_raw().iter().map(|v| *v as f32 * scale).collect()
+        }
+        image::DynamicImage::ImageLuma8(g) => {
+            g.into_raw().iter().map(|v| *v as f32 * scale).collect()
+        }
         other => {
             return Err(DemError::unsupported(
                 path,
-                format!("a {:?} PNG is a picture, not a greyscale heightmap", other.color()),
+                format!(
+                    "a {:?} PNG is a picture, not a greyscale heightmap",
+                    other.color()
+                ),
             ));
         }
     };

@@ -1,0 +1,439 @@
+//! `demray bench`: run time against error for every shadow method, light-buffer size and
+//! precision on one scene, the savings of each skipped stage, and the surface fit.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use clap::Args;
+use demray::dem::format::{LoadOptions, load_with};
+use demray::evaluate::{
+    FitError, IntensityError, decision_error, intensity_error, surface_fit_error,
+};
+use demray::renderer::{Frame, Renderer};
+use demray::scene::{Light, Scene};
+use demray::shadow::ShadowMethod;
+use serde::Serialize;
+
+use super::CliResult;
+
+#[derive(Args, Debug, Clone)]
+pub struct BenchArgs {
+    /// The DEM file.
+    pub dem: PathBuf,
+    /// Image size in pixels, WIDTHxHEIGHT.
+    #[arg(long, default_value = "1280x720", value_parser = super::render::parse_size)]
+    pub size: [u32; 2],
+    /// Timed repetitions per case (the median is reported).
+    #[arg(long, default_value_t = 3)]
+    pub repeat: usize,
+    /// Metres per raw unit of a PNG heightmap.
+    #[arg(long, default_value_t = 1.0)]
+    pub png_vertical_scale: f64,
+    /// Metres between PNG heightmap samples.
+    #[arg(long, default_value_t = 30.0)]
+    pub png_cell_size: f64,
+    /// Write the results as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Write the table as CSV here.
+    #[arg(long)]
+    pub csv: Option<PathBuf>,
+    /// Draw time against error (log axes) into this PNG.
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
+}
+
+/// One measured configuration.
+#[derive(Clone, Debug, Serialize)]
+pub struct Row {
+    pub method: &'static str,
+    pub precision: f64,
+    pub light_resolution: u32,
+    /// Median milliseconds per frame with the mesh and hierarchy already built.
+    pub ms: f64,
+    /// Share of terrain pixels decided differently from the reference at the same precision.
+    pub decisions_differ: f64,
+    pub intensity: IntensityError,
+    /// For the precision sweep: against the reference at the highest precision.
+    pub decisions_differ_vs_finest: f64,
+    pub intensity_vs_finest: IntensityError,
+    pub triangles: usize,
+    pub shadow_rays: usize,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct Savings {
+    pub full_frame_ms: f64,
+    pub material_change_ms: f64,
+    pub light_change_ms: f64,
+    pub eye_change_ms: f64,
+    pub shading_with_specular_ms: f64,
+    pub shading_without_specular_ms: f64,
+    pub high_sun_frame_ms: f64,
+    pub high_sun_shadows_skipped: bool,
+    pub eye_pass_triangles_drawn: usize,
+    pub triangles: usize,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct Report {
+    pub dem: String,
+    pub machine: String,
+    pub width: u32,
+    pub height: u32,
+    pub rows: Vec<Row>,
+    pub savings: Savings,
+    pub surface_fit: FitError,
+}
+
+struct Case {
+    method: ShadowMethod,
+    precision: f64,
+    light_resolution: u32,
+}
+
+struct Measured {
+    case: Case,
+    ms: f64,
+    frame: Frame,
+    gbuffer: Arc<demray::eye_pass::GBuffer>,
+    mask: Arc<demray::shadow::ShadowMask>,
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// Renders once to build what is reusable, then times `repeat` full frames.
+fn time_frames(
+    r: &mut Renderer,
+    scene: &Scene,
+    repeat: usize,
+) -> Result<(f64, Frame), demray::RenderError> {
+    let mut frame = r.render(scene, &|| false, &mut |_| {})?;
+    let mut times = Vec::new();
+    for _ in 0..repeat.max(1) {
+        r.forget_frame();
+        frame = r.render(scene, &|| false, &mut |_| {})?;
+        times.push(frame.stats.total_ms);
+    }
+    Ok((median(times), frame))
+}
+
+fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_owned())
+        })
+        .unwrap_or_else(|| "unknown CPU".into());
+    format!("{cpu}, {} threads", rayon::current_num_threads())
+}
+
+pub fn run(args: BenchArgs) -> CliResult {
+    let options = LoadOptions {
+        png_vertical_scale: args.png_vertical_scale,
+        png_cell_size: args.png_cell_size,
+        ..LoadOptions::default()
+    };
+    let dem = Arc::new(load_with(&args.dem, &options)?);
+    let base = Scene {
+        size: args.size,
+        ..Scene::for_dem(&dem)
+    };
+    let mut renderer = Renderer::new(dem.clone());
+    eprintln!(
+        "demray bench: {} ({} x {}) at {} x {} on {}",
+        dem.source,
+        dem.width,
+        dem.height,
+        args.size[0],
+        args.size[1],
+        machine()
+    );
+
+    // The exact reference at each precision first: every other case is compared with it.
+    let precisions = [0.25, 0.5, 1.0];
+    let mut references = Vec::new();
+    for precision in precisions {
+        let scene = Scene {
+            shadows: ShadowMethod::Reference,
+            precision,
+            ..base.clone()
+        };
+        let (ms, frame) = time_frames(&mut renderer, &scene, args.repeat)?;
+        let (gbuffer, mask) = renderer.last_mask().expect("a render leaves its mask");
+        references.push(Measured {
+            case: Case {
+                method: ShadowMethod::Reference,
+                precision,
+                light_resolution: 0,
+            },
+            ms,
+            frame,
+            gbuffer,
+            mask,
+        });
+    }
+    let mut cases = Vec::new();
+    for precision in precisions {
+        cases.push(Case {
+            method: ShadowMethod::Hybrid,
+            precision,
+            light_resolution: 2048,
+        });
+    }
+    for light_resolution in [1024, 2048, 4096, 8192] {
+        cases.push(Case {
+            method: ShadowMethod::Indirect,
+            precision: 1.0,
+            light_resolution,
+        });
+    }
+    for light_resolution in [1024, 2048, 4096] {
+        cases.push(Case {
+            method: ShadowMethod::ShadowMap,
+            precision: 1.0,
+            light_resolution,
+        });
+    }
+    for light_resolution in [512, 1024, 4096] {
+        cases.push(Case {
+            method: ShadowMethod::Hybrid,
+            precision: 1.0,
+            light_resolution,
+        });
+    }
+    cases.push(Case {
+        method: ShadowMethod::None,
+        precision: 1.0,
+        light_resolution: 1,
+    });
+    let mut measured = Vec::new();
+    for case in cases {
+        let scene = Scene {
+            shadows: case.method,
+            precision: case.precision,
+            light_resolution: case.light_resolution,
+            ..base.clone()
+        };
+        let (ms, frame) = time_frames(&mut renderer, &scene, args.repeat)?;
+        let (gbuffer, mask) = renderer.last_mask().expect("a render leaves its mask");
+        measured.push(Measured {
+            case,
+            ms,
+            frame,
+            gbuffer,
+            mask,
+        });
+    }
+    let finest = references.last().expect("at least one precision");
+    let rows: Vec<Row> = references
+        .iter()
+        .chain(&measured)
+        .map(|m| {
+            let same = references
+                .iter()
+                .find(|r| r.case.precision == m.case.precision)
+                .expect("a reference per precision");
+            let row = Row {
+                method: m.case.method.name(),
+                precision: m.case.precision,
+                light_resolution: if m.case.method.needs_light_pass() {
+                    m.case.light_resolution
+                } else {
+                    0
+                },
+                ms: m.ms,
+                decisions_differ: decision_error(
+                    (&m.gbuffer, &m.mask),
+                    (&same.gbuffer, &same.mask),
+                ),
+                intensity: intensity_error(&m.frame.image, &same.frame.image),
+                decisions_differ_vs_finest: decision_error(
+                    (&m.gbuffer, &m.mask),
+                    (&finest.gbuffer, &finest.mask),
+                ),
+                intensity_vs_finest: intensity_error(&m.frame.image, &finest.frame.image),
+                triangles: m.frame.stats.triangles,
+                shadow_rays: m.frame.stats.shadow_rays,
+            };
+            eprintln!(
+                "  {:<10} p={:<5} R={:<5} {:>9.1} ms  differ {:>7.3} %  rmse {:>6.2}  max {:>6.1}",
+                row.method,
+                row.precision,
+                row.light_resolution,
+                row.ms,
+                row.decisions_differ * 100.0,
+                row.intensity.rmse,
+                row.intensity.max
+            );
+            row
+        })
+        .collect();
+
+    let savings = savings(&mut renderer, &base, args.repeat)?;
+    let surface_fit = surface_fit_error(&dem, 4);
+    let report = Report {
+        dem: dem.source.clone(),
+        machine: machine(),
+        width: args.size[0],
+        height: args.size[1],
+        rows,
+        savings,
+        surface_fit,
+    };
+    print_table(&report);
+    if let Some(path) = &args.json {
+        std::fs::write(path, serde_json::to_string_pretty(&report)?)?;
+    }
+    if let Some(path) = &args.csv {
+        std::fs::write(path, to_csv(&report))?;
+    }
+    if let Some(path) = &args.plot {
+        super::plot::time_against_error(&report, path)?;
+    }
+    Ok(())
+}
+
+/// What each skipped stage saves, on the default method.
+fn savings(r: &mut Renderer, base: &Scene, repeat: usize) -> Result<Savings, demray::RenderError> {
+    let (full_frame_ms, frame) = time_frames(r, base, repeat)?;
+    let mut timed = |change: &dyn Fn(&mut Scene, usize)| -> Result<f64, demray::RenderError> {
+        let mut times = Vec::new();
+        for k in 0..repeat.max(1) {
+            let mut scene = base.clone();
+            r.render(&scene, &|| false, &mut |_| {})?;
+            change(&mut scene, k);
+            times.push(r.render(&scene, &|| false, &mut |_| {})?.stats.total_ms);
+        }
+        Ok(median(times))
+    };
+    let material_change_ms = timed(&|s, k| s.material.diffuse[0] *= 0.9 - 0.01 * k as f32)?;
+    let light_change_ms = timed(&|s, k| {
+        if let Light::Sun { azimuth, .. } = &mut s.light {
+            *azimuth += 5.0 + k as f64;
+        }
+    })?;
+    let eye_change_ms = timed(&|s, k| s.eye[0] += 50.0 + k as f64)?;
+    let shading = |r: &mut Renderer, specular: f32| -> Result<f64, demray::RenderError> {
+        let mut scene = base.clone();
+        scene.material.specular = [specular; 3];
+        r.render(&scene, &|| false, &mut |_| {})?;
+        let mut times = Vec::new();
+        for k in 0..repeat.max(1) {
+            scene.material.diffuse[1] = 0.8 + 0.01 * k as f32;
+            let f = r.render(&scene, &|| false, &mut |_| {})?;
+            times.push(
+                f.stats
+                    .stages
+                    .iter()
+                    .find(|s| s.stage == demray::renderer::Stage::Shading)
+                    .map_or(0.0, |s| s.ms),
+            );
+        }
+        Ok(median(times))
+    };
+    let shading_with_specular_ms = shading(r, 0.2)?;
+    let shading_without_specular_ms = shading(r, 0.0)?;
+    let high_sun = Scene {
+        light: Light::Sun {
+            azimuth: 315.0,
+            altitude: 89.0,
+        },
+        ..base.clone()
+    };
+    let (high_sun_frame_ms, high) = time_frames(r, &high_sun, repeat)?;
+    Ok(Savings {
+        full_frame_ms,
+        material_change_ms,
+        light_change_ms,
+        eye_change_ms,
+        shading_with_specular_ms,
+        shading_without_specular_ms,
+        high_sun_frame_ms,
+        high_sun_shadows_skipped: high.stats.shadows_skipped,
+        eye_pass_triangles_drawn: frame.stats.drawn,
+        triangles: frame.stats.triangles,
+    })
+}
+
+fn print_table(report: &Report) {
+    println!(
+        "# {} at {} x {} on {}",
+        report.dem, report.width, report.height, report.machine
+    );
+    println!(
+        "| method | precision | light buffer | ms/frame | decisions differ | RMSE | max | vs finest: differ | shadow rays |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|");
+    for r in &report.rows {
+        println!(
+            "| {} | {} | {} | {:.1} | {:.3} % | {:.2} | {:.0} | {:.3} % | {} |",
+            r.method,
+            r.precision,
+            if r.light_resolution == 0 {
+                "-".to_string()
+            } else {
+                r.light_resolution.to_string()
+            },
+            r.ms,
+            r.decisions_differ * 100.0,
+            r.intensity.rmse,
+            r.intensity.max,
+            r.decisions_differ_vs_finest * 100.0,
+            r.shadow_rays
+        );
+    }
+    let s = &report.savings;
+    println!();
+    println!("| change | ms | share of a full frame |");
+    println!("|---|---|---|");
+    for (what, ms) in [
+        ("full frame (default method)", s.full_frame_ms),
+        ("material only", s.material_change_ms),
+        ("light only", s.light_change_ms),
+        ("eye only", s.eye_change_ms),
+        ("sun at 89 degrees (shadows skipped)", s.high_sun_frame_ms),
+    ] {
+        println!("| {what} | {ms:.1} | {:.2} |", ms / s.full_frame_ms);
+    }
+    println!(
+        "\nshading: {:.1} ms with specular, {:.1} ms without; triangles drawn by the eye pass: {} of {}",
+        s.shading_with_specular_ms,
+        s.shading_without_specular_ms,
+        s.eye_pass_triangles_drawn,
+        s.triangles
+    );
+    let f = &report.surface_fit;
+    println!(
+        "surface fit, every {}th sample, {} held out: B-spline RMSE {:.2} m, bilinear {:.2} m",
+        f.factor, f.held_out, f.bspline_rmse_m, f.bilinear_rmse_m
+    );
+}
+
+fn to_csv(report: &Report) -> String {
+    let mut out = String::from(
+        "method,precision,light_resolution,ms,decisions_differ,rmse,max,decisions_differ_vs_finest,rmse_vs_finest,triangles,shadow_rays\n",
+    );
+    for r in &report.rows {
+        out += &format!(
+            "{},{},{},{:.3},{:.6},{:.4},{:.1},{:.6},{:.4},{},{}\n",
+            r.method,
+            r.precision,
+            r.light_resolution,
+            r.ms,
+            r.decisions_differ,
+            r.intensity.rmse,
+            r.intensity.max,
+            r.decisions_differ_vs_finest,
+            r.intensity_vs_finest.rmse,
+            r.triangles,
+            r.shadow_rays
+        );
+    }
+    out
+}

@@ -1,0 +1,100 @@
+//! The benchmark's plot: run time against error on log axes, one colour per method.
+
+use std::path::Path;
+
+use plotters::prelude::*;
+
+use super::CliResult;
+use super::bench::Report;
+
+/// Errors of exactly zero cannot sit on a log axis: they are drawn on this floor (percent).
+const ERROR_FLOOR_PERCENT: f64 = 1e-3;
+
+pub fn time_against_error(report: &Report, path: &Path) -> CliResult {
+    plotters::style::register_font(
+        "sans-serif",
+        FontStyle::Normal,
+        include_bytes!("../../assets/fonts/DejaVuSans.ttf"),
+    )
+    .map_err(|_| "the bundled plot font could not be read")?;
+    let (w, h) = (1000u32, 640u32);
+    let mut buffer = vec![0u8; (w * h * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buffer, (w, h)).into_drawing_area();
+        root.fill(&WHITE)?;
+        let points: Vec<(&str, f64, f64)> = report
+            .rows
+            .iter()
+            .map(|r| {
+                (
+                    r.method,
+                    r.ms.max(1e-3),
+                    (r.decisions_differ_vs_finest * 100.0).max(ERROR_FLOOR_PERCENT),
+                )
+            })
+            .collect();
+        let (x0, x1) = points.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), p| {
+            (lo.min(p.1), hi.max(p.1))
+        });
+        let y1 = points
+            .iter()
+            .fold(ERROR_FLOOR_PERCENT * 10.0, |hi, p| hi.max(p.2));
+        let name = Path::new(&report.dem)
+            .file_name()
+            .map_or(report.dem.clone(), |n| n.to_string_lossy().into_owned());
+        let mut chart = ChartBuilder::on(&root)
+            .caption(
+                format!(
+                    "{name}, {} x {}: time against error",
+                    report.width, report.height
+                ),
+                ("sans-serif", 22),
+            )
+            .margin(20)
+            .x_label_area_size(50)
+            .y_label_area_size(80)
+            .build_cartesian_2d(
+                (x0 / 1.5..x1 * 1.5).log_scale(),
+                (ERROR_FLOOR_PERCENT / 1.5..y1 * 2.0).log_scale(),
+            )?;
+        chart
+            .configure_mesh()
+            .x_desc("milliseconds per frame (median)")
+            .y_desc("terrain pixels lit/shadowed differently from the exact reference (%)")
+            .label_style(("sans-serif", 14))
+            .draw()?;
+        let methods = ["reference", "hybrid", "indirect", "shadow-map", "none"];
+        let colours = [BLACK, RED, BLUE, RGBColor(0, 150, 0), MAGENTA];
+        for (method, colour) in methods.iter().zip(colours) {
+            let series: Vec<(f64, f64)> = points
+                .iter()
+                .filter(|p| p.0 == *method)
+                .map(|p| (p.1, p.2))
+                .collect();
+            if series.is_empty() {
+                continue;
+            }
+            chart
+                .draw_series(
+                    series
+                        .iter()
+                        .map(|(x, y)| Circle::new((*x, *y), 6, colour.filled())),
+                )?
+                .label(*method)
+                .legend(move |(x, y)| Circle::new((x, y), 6, colour.filled()));
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .label_font(("sans-serif", 15))
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()?;
+        root.present()?;
+    }
+    let image = image::RgbImage::from_raw(w, h, buffer).ok_or("plot buffer size")?;
+    let tmp = path.with_extension("png.tmp");
+    image.save_with_format(&tmp, image::ImageFormat::Png)?;
+    std::fs::rename(&tmp, path)?;
+    Ok(())
+}
