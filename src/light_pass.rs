@@ -53,9 +53,17 @@ pub struct LightPass {
 /// perspective view; beyond it, a cube map.
 const MAX_HALF_ANGLE_TAN: f64 = 2.5;
 
-/// The views that see the whole mesh from `light`, `resolution` samples on their longer side.
+/// The largest side an automatic light buffer gets.
+pub const MAX_AUTO_RESOLUTION: u32 = 8192;
+/// The side of an automatic light buffer for a point light.
+pub const POINT_LIGHT_AUTO_RESOLUTION: u32 = 4096;
+/// An automatic sun buffer spaces its samples this fraction of the mesh's vertex spacing, so
+/// that triangles seen face-on cover about two samples each.
+const AUTO_SAMPLES_PER_SPACING: f64 = 0.6;
+
+/// The views that see the whole mesh from `light`, `resolution` samples on their longer side
+/// (0: chosen from the mesh's density).
 pub fn light_views(mesh: &Mesh, light: &LightSource, resolution: u32) -> Vec<View> {
-    let resolution = resolution.max(1);
     let (centre, radius) = mesh.bounding_sphere();
     let corners: Vec<DVec3> = (0..8)
         .map(|k| {
@@ -77,8 +85,19 @@ pub fn light_views(mesh: &Mesh, light: &LightSource, resolution: u32) -> Vec<Vie
                 hi = [hi[0].max(e.x), hi[1].max(e.y)];
             }
             let span = [(hi[0] - lo[0]).max(1e-6), (hi[1] - lo[1]).max(1e-6)];
-            let mpp = span[0].max(span[1]) / resolution as f64;
-            let size = |s: f64| ((s / mpp).ceil() as u32).clamp(1, resolution);
+            let longest = span[0].max(span[1]);
+            let mpp = if resolution == 0 {
+                let spacing = mesh.spacing[0].min(mesh.spacing[1]).max(1e-6);
+                (AUTO_SAMPLES_PER_SPACING * spacing).max(longest / MAX_AUTO_RESOLUTION as f64)
+            } else {
+                longest / resolution as f64
+            };
+            let cap = if resolution == 0 {
+                MAX_AUTO_RESOLUTION
+            } else {
+                resolution
+            };
+            let size = |s: f64| ((s / mpp).ceil() as u32).clamp(1, cap);
             vec![View {
                 origin,
                 frame,
@@ -92,6 +111,11 @@ pub fn light_views(mesh: &Mesh, light: &LightSource, resolution: u32) -> Vec<Vie
             }]
         }
         LightSource::Point { position } => {
+            let resolution = if resolution == 0 {
+                POINT_LIGHT_AUTO_RESOLUTION
+            } else {
+                resolution
+            };
             let near = (radius * 1e-6).max(1e-3);
             if let Ok(frame) = Frame::looking_along(centre - position) {
                 let mut max_tan: f64 = 0.0;

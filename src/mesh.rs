@@ -37,6 +37,8 @@ pub struct Mesh {
     pub normals: Vec<Vec3>,
     /// DEM samples between neighbouring vertices: [along u, along v].
     pub step: [f64; 2],
+    /// Metres between neighbouring vertices: [along x, along y].
+    pub spacing: [f64; 2],
     pub precision: f64,
     pub exaggeration: f64,
     /// Axis-aligned bounds of the positions.
@@ -125,6 +127,7 @@ impl Mesh {
             positions,
             normals,
             step,
+            spacing: [step[0] * cx, step[1] * cy],
             precision,
             exaggeration: e,
             min,
@@ -149,15 +152,26 @@ impl Mesh {
         2 * self.cols.saturating_sub(1) * self.rows.saturating_sub(1)
     }
 
+    /// The grid cell (column, row) that holds triangle `t`.
+    #[inline]
+    pub fn cell_of(&self, t: usize) -> (usize, usize) {
+        let cell = t / 2;
+        (cell % (self.cols - 1), cell / (self.cols - 1))
+    }
+
     /// Vertex indices of triangle `t`, counter-clockwise seen from above.
     #[inline]
     pub fn triangle(&self, t: usize) -> [u32; 3] {
-        let cell = t / 2;
-        let cells_per_row = self.cols - 1;
-        let (i, j) = (cell % cells_per_row, cell / cells_per_row);
+        let (i, j) = self.cell_of(t);
+        self.cell_triangles(i, j)[t % 2]
+    }
+
+    /// The two triangles of grid cell (i, j): ids 2k and 2k + 1 for k = j * (cols - 1) + i.
+    #[inline]
+    pub fn cell_triangles(&self, i: usize, j: usize) -> [[u32; 3]; 2] {
         let a = (j * self.cols + i) as u32;
         let (b, c, d) = (a + 1, a + 1 + self.cols as u32, a + self.cols as u32);
-        if t % 2 == 0 { [a, d, c] } else { [a, c, b] }
+        [[a, d, c], [a, c, b]]
     }
 
     #[inline]

@@ -184,27 +184,35 @@ pub fn rasterise(
         .collect();
     let set_up = AtomicUsize::new(0);
     let clipped = AtomicUsize::new(0);
-    let n = mesh.triangle_count();
-    (0..n.div_ceil(CHUNK))
+    // Walk the grid a band of cell rows per task: no index arithmetic per triangle beyond
+    // an addition, and neighbouring triangles share their vertices in cache.
+    let (cells_x, cells_y) = (mesh.cols.saturating_sub(1), mesh.rows.saturating_sub(1));
+    let band = (CHUNK / cells_x.max(1)).max(1);
+    (0..cells_y.div_ceil(band))
         .into_par_iter()
         .try_for_each(|chunk| {
             if cancelled() {
                 return Err(Cancelled);
             }
             let (mut local_set_up, mut local_clipped) = (0, 0);
-            for t in chunk * CHUNK..((chunk + 1) * CHUNK).min(n) {
-                let indices = mesh.triangle(t);
-                let [a, b, c] = indices.map(|i| projected[i as usize]);
-                if a.outcode & b.outcode & c.outcode != 0 {
-                    continue; // wholly outside one plane
-                }
-                if a.outcode | b.outcode | c.outcode == 0 {
-                    local_set_up +=
-                        target.fixed_triangle([a.fixed, b.fixed, c.fixed], t as u32) as usize;
-                } else {
-                    local_clipped += 1;
-                    let clip = indices.map(|i| clip_of(mesh.positions[i as usize]));
-                    local_set_up += target.clipped_triangle(clip, t as u32, near) as usize;
+            for j in chunk * band..((chunk + 1) * band).min(cells_y) {
+                for i in 0..cells_x {
+                    let first_id = 2 * (j * cells_x + i);
+                    for (k, indices) in mesh.cell_triangles(i, j).into_iter().enumerate() {
+                        let id = (first_id + k) as u32;
+                        let [a, b, c] = indices.map(|v| projected[v as usize]);
+                        if a.outcode & b.outcode & c.outcode != 0 {
+                            continue; // wholly outside one plane
+                        }
+                        if a.outcode | b.outcode | c.outcode == 0 {
+                            local_set_up +=
+                                target.fixed_triangle([a.fixed, b.fixed, c.fixed], id) as usize;
+                        } else {
+                            local_clipped += 1;
+                            let clip = indices.map(|v| clip_of(mesh.positions[v as usize]));
+                            local_set_up += target.clipped_triangle(clip, id, near) as usize;
+                        }
+                    }
                 }
             }
             set_up.fetch_add(local_set_up, Relaxed);
@@ -319,8 +327,10 @@ impl<'a> Target<'a> {
         let (w, h) = (self.buffer.width as i64, self.buffer.height as i64);
         // Pixel (px, py) is sampled at its centre, (px + 0.5, py + 0.5) * SUBPIXEL.
         let sub = SUBPIXEL as i64;
-        let first = |lo: i64| ceil_div(lo - sub / 2, sub);
-        let last = |hi: i64| floor_div(hi - sub / 2, sub);
+        // First and last pixel centre at or after / before a sub-pixel coordinate; SUBPIXEL
+        // is 2^8, so the rounding divisions are arithmetic shifts.
+        let first = |lo: i64| -((sub / 2 - lo) >> 8);
+        let last = |hi: i64| (hi - sub / 2) >> 8;
         let x0 = first(a.x.min(b.x).min(c.x)).max(0);
         let x1 = last(a.x.max(b.x).max(c.x)).min(w - 1);
         let y0 = first(a.y.min(b.y).min(c.y)).max(0);

@@ -95,6 +95,8 @@ pub struct Stats {
     pub drawn: usize,
     /// Triangles flagged lit by the light pass (0 when it did not run).
     pub lit: usize,
+    /// Size of the (first) light buffer, [0, 0] when no light pass ran.
+    pub light_buffer: [u32; 2],
     /// Pixels that show terrain.
     pub terrain_pixels: usize,
     pub shadows: ShadowMethod,
@@ -128,6 +130,7 @@ impl Stats {
             "total_ms": round3(self.total_ms),
             "ran": self.ran(),
             "triangles": { "total": self.triangles, "drawn": self.drawn, "lit": self.lit },
+            "light_buffer": self.light_buffer,
             "terrain_pixels": self.terrain_pixels,
             "shadows": self.shadows,
             "shadow_rays": self.shadow_rays,
@@ -418,6 +421,10 @@ impl Renderer {
             triangles: mesh.triangle_count(),
             drawn: visibility.drawn_triangles(mesh.triangle_count()),
             lit: light_pass.as_ref().map_or(0, |l| l.lit_count),
+            light_buffer: light_pass
+                .as_ref()
+                .and_then(|l| l.views.first())
+                .map_or([0, 0], |v| [v.width, v.height]),
             terrain_pixels: gbuffer.texels.iter().filter(|t| t.is_some()).count(),
             shadows: scene.shadows,
             shadows_skipped: !shadows_possible,
@@ -457,9 +464,9 @@ fn check_settings(scene: &Scene) -> Result<(), RenderError> {
              ({MAX_IMAGE_PIXELS} pixels at most)"
         )));
     }
-    if scene.light_resolution == 0 || scene.light_resolution > MAX_LIGHT_RESOLUTION {
+    if scene.light_resolution > MAX_LIGHT_RESOLUTION {
         return Err(RenderError::Settings(format!(
-            "the light-buffer resolution {} is outside 1 to {MAX_LIGHT_RESOLUTION}",
+            "the light-buffer resolution {} is outside 0 (automatic) to {MAX_LIGHT_RESOLUTION}",
             scene.light_resolution
         )));
     }

@@ -33,7 +33,8 @@ pub struct Scene {
     pub light_intensity: f32,
     /// Mesh vertices per DEM cell along each axis.
     pub precision: f64,
-    /// Samples along the longer side of the light buffer.
+    /// Samples along the longer side of the light buffer; 0 chooses them from the mesh's
+    /// density (about two per triangle).
     pub light_resolution: u32,
     pub shadows: ShadowMethod,
     pub material: Material,
@@ -61,7 +62,7 @@ impl Default for Scene {
             light_colour: [1.0, 0.97, 0.92],
             light_intensity: 1.0,
             precision: 1.0,
-            light_resolution: 2048,
+            light_resolution: 0,
             shadows: ShadowMethod::Hybrid,
             material: Material::default(),
             normals: Normals::Smooth,

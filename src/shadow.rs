@@ -102,42 +102,72 @@ impl ShadowInputs<'_> {
         !bvh.occluded(self.mesh, &ray, 0.0, self.light.distance(p), texel.triangle)
     }
 
-    /// Compares the point's depth from the light with the light buffer's around it.
-    /// `neighbourhood` is 0 for the single nearest sample, 1 for the 3 x 3 block around it.
-    fn light_buffer(
-        &self,
-        texel: &Texel,
-        p: DVec3,
-        cos: f64,
-        neighbourhood: i64,
-        bias_scale: f64,
-    ) -> Verdict {
+    /// Classic shadow mapping: the nearest light sample against the point's depth, with a
+    /// bias of half a sample plus the depth the surface gains across one sample at its slope.
+    fn shadow_map(&self, p: DVec3, cos: f64) -> bool {
         let pass = self
             .light_pass
-            .expect("the light buffer needs the light pass");
+            .expect("shadow mapping needs the light pass");
+        let Some((view, buffer, sx, sy, depth)) = locate(pass, p) else {
+            return true;
+        };
+        let bias = view.footprint(depth) * (tan_from_cos(cos) + 0.5);
+        match buffer.get(sx as u32, sy as u32) {
+            Some(s) => view.depth_of_nearness(s.nearness as f64) >= depth - bias,
+            None => true,
+        }
+    }
+
+    /// The hybrid's test of the 2 x 2 light samples whose centres surround the point. A sample votes lit
+    /// when it sees the point's own triangle, nothing, or a surface no nearer the light than
+    /// the point; it votes shadowed when it sees, nearer the light, a triangle farther from
+    /// the point than the window spans. A nearer triangle close to the point is either the
+    /// point's own slope or a small bump beside it: lit if within the slope's depth change
+    /// across the window, unsure beyond. Only a unanimous vote decides.
+    fn hybrid(&self, texel: &Texel, p: DVec3, cos: f64) -> Verdict {
+        let pass = self.light_pass.expect("the hybrid needs the light pass");
         let Some((view, buffer, sx, sy, depth)) = locate(pass, p) else {
             return Verdict::Unsure;
         };
-        let tan = (1.0 - cos * cos).max(0.0).sqrt() / cos.max(GRAZING_COS);
-        // The surface's depth changes by footprint * tan across one sample; allow that
-        // across the whole neighbourhood plus one sample of slack.
-        let margin = view.footprint(depth) * (bias_scale * tan + 1.0) * (1 + neighbourhood) as f64;
-        let (cx, cy) = (sx.floor() as i64, sy.floor() as i64);
+        if cos < GRAZING_COS {
+            return Verdict::Unsure;
+        }
+        let footprint = view.footprint(depth);
+        // Depth that fits the f32 nearness of the light buffer, whatever the scene's size.
+        let epsilon = 1e-3 + depth.abs() * 1e-6;
+        let slope_margin = footprint * (1.5 * tan_from_cos(cos) + 0.5);
+        let near_cells = (1.5 * footprint
+            / self.mesh.spacing[0].min(self.mesh.spacing[1]).max(1e-9))
+        .ceil() as i64
+            + 1;
+        let own_cell = self.mesh.cell_of(texel.triangle as usize);
+        let (cx, cy) = ((sx - 0.5).floor() as i64, (sy - 0.5).floor() as i64);
         let (mut lit, mut shadowed) = (0, 0);
-        for dy in -neighbourhood..=neighbourhood {
-            for dx in -neighbourhood..=neighbourhood {
-                let (x, y) = (cx + dx, cy + dy);
+        for y in cy..=cy + 1 {
+            for x in cx..=cx + 1 {
                 if x < 0 || y < 0 || x >= buffer.width() as i64 || y >= buffer.height() as i64 {
                     return Verdict::Unsure;
                 }
-                match buffer.get(x as u32, y as u32) {
-                    Some(s)
-                        if s.id != texel.triangle
-                            && view.depth_of_nearness(s.nearness as f64) < depth - margin =>
-                    {
-                        shadowed += 1
-                    }
-                    _ => lit += 1,
+                let Some(s) = buffer.get(x as u32, y as u32) else {
+                    lit += 1;
+                    continue;
+                };
+                let in_front = depth - view.depth_of_nearness(s.nearness as f64);
+                if s.id == texel.triangle || in_front <= epsilon {
+                    lit += 1;
+                    continue;
+                }
+                let cell = self.mesh.cell_of(s.id as usize);
+                let far = (cell.0 as i64 - own_cell.0 as i64)
+                    .abs()
+                    .max((cell.1 as i64 - own_cell.1 as i64).abs())
+                    > near_cells;
+                if far {
+                    shadowed += 1;
+                } else if in_front <= slope_margin {
+                    lit += 1;
+                } else {
+                    return Verdict::Unsure;
                 }
             }
         }
@@ -147,6 +177,10 @@ impl ShadowInputs<'_> {
             _ => Verdict::Unsure,
         }
     }
+}
+
+fn tan_from_cos(cos: f64) -> f64 {
+    (1.0 - cos * cos).max(0.0).sqrt() / cos.max(GRAZING_COS)
 }
 
 /// The light view whose buffer holds `p`, with p's position and depth in it.
@@ -198,15 +232,12 @@ impl ShadowMask {
                                 .expect("the indirect method needs the light pass")
                                 .lit[texel.triangle as usize]
                         }
-                        ShadowMethod::ShadowMap => !matches!(
-                            inputs.light_buffer(texel, p, cos, 0, 2.0),
-                            Verdict::Shadowed
-                        ),
+                        ShadowMethod::ShadowMap => inputs.shadow_map(p, cos),
                         ShadowMethod::Reference => {
                             rays += 1;
                             inputs.exact(texel, p, n, to_light)
                         }
-                        ShadowMethod::Hybrid => match inputs.light_buffer(texel, p, cos, 1, 1.5) {
+                        ShadowMethod::Hybrid => match inputs.hybrid(texel, p, cos) {
                             Verdict::Lit => true,
                             Verdict::Shadowed => false,
                             Verdict::Unsure => {

@@ -48,7 +48,8 @@ pub struct BenchArgs {
 pub struct Row {
     pub method: &'static str,
     pub precision: f64,
-    pub light_resolution: u32,
+    /// Light-buffer samples on its longer side: "auto" from the mesh's density, "-" unused.
+    pub light_buffer: String,
     /// Median milliseconds per frame with the mesh and hierarchy already built.
     pub ms: f64,
     /// Share of terrain pixels decided differently from the reference at the same precision.
@@ -183,10 +184,10 @@ pub fn run(args: BenchArgs) -> CliResult {
         cases.push(Case {
             method: ShadowMethod::Hybrid,
             precision,
-            light_resolution: 2048,
+            light_resolution: 0,
         });
     }
-    for light_resolution in [1024, 2048, 4096, 8192] {
+    for light_resolution in [0, 1024, 2048, 4096, 8192] {
         cases.push(Case {
             method: ShadowMethod::Indirect,
             precision: 1.0,
@@ -200,7 +201,7 @@ pub fn run(args: BenchArgs) -> CliResult {
             light_resolution,
         });
     }
-    for light_resolution in [512, 1024, 4096] {
+    for light_resolution in [512, 1024, 2048, 4096] {
         cases.push(Case {
             method: ShadowMethod::Hybrid,
             precision: 1.0,
@@ -210,7 +211,7 @@ pub fn run(args: BenchArgs) -> CliResult {
     cases.push(Case {
         method: ShadowMethod::None,
         precision: 1.0,
-        light_resolution: 1,
+        light_resolution: 0,
     });
     let mut measured = Vec::new();
     for case in cases {
@@ -242,10 +243,10 @@ pub fn run(args: BenchArgs) -> CliResult {
             let row = Row {
                 method: m.case.method.name(),
                 precision: m.case.precision,
-                light_resolution: if m.case.method.needs_light_pass() {
-                    m.case.light_resolution
-                } else {
-                    0
+                light_buffer: match (m.case.method.needs_light_pass(), m.case.light_resolution) {
+                    (false, _) => "-".to_string(),
+                    (true, 0) => "auto".to_string(),
+                    (true, r) => r.to_string(),
                 },
                 ms: m.ms,
                 decisions_differ: decision_error(
@@ -265,7 +266,7 @@ pub fn run(args: BenchArgs) -> CliResult {
                 "  {:<10} p={:<5} R={:<5} {:>9.1} ms  differ {:>7.3} %  rmse {:>6.2}  max {:>6.1}",
                 row.method,
                 row.precision,
-                row.light_resolution,
+                row.light_buffer,
                 row.ms,
                 row.decisions_differ * 100.0,
                 row.intensity.rmse,
@@ -375,11 +376,7 @@ fn print_table(report: &Report) {
             "| {} | {} | {} | {:.1} | {:.3} % | {:.2} | {:.0} | {:.3} % | {} |",
             r.method,
             r.precision,
-            if r.light_resolution == 0 {
-                "-".to_string()
-            } else {
-                r.light_resolution.to_string()
-            },
+            r.light_buffer,
             r.ms,
             r.decisions_differ * 100.0,
             r.intensity.rmse,
@@ -417,14 +414,14 @@ fn print_table(report: &Report) {
 
 fn to_csv(report: &Report) -> String {
     let mut out = String::from(
-        "method,precision,light_resolution,ms,decisions_differ,rmse,max,decisions_differ_vs_finest,rmse_vs_finest,triangles,shadow_rays\n",
+        "method,precision,light_buffer,ms,decisions_differ,rmse,max,decisions_differ_vs_finest,rmse_vs_finest,triangles,shadow_rays\n",
     );
     for r in &report.rows {
         out += &format!(
             "{},{},{},{:.3},{:.6},{:.4},{:.1},{:.6},{:.4},{},{}\n",
             r.method,
             r.precision,
-            r.light_resolution,
+            r.light_buffer,
             r.ms,
             r.decisions_differ,
             r.intensity.rmse,

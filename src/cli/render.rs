@@ -39,8 +39,8 @@ pub struct RenderArgs {
     /// Mesh vertices per DEM cell (1: one per sample, 0.25: every fourth, 2: subdivided).
     #[arg(long, default_value_t = 1.0)]
     pub precision: f64,
-    /// Light-buffer samples along its longer side.
-    #[arg(long, default_value_t = 2048)]
+    /// Light-buffer samples along its longer side (0: from the mesh's density).
+    #[arg(long, default_value_t = 0)]
     pub light_res: u32,
     /// How cast shadows are decided.
     #[arg(long, value_enum, default_value_t = ShadowMethod::Hybrid)]
