@@ -6,13 +6,15 @@
 //! [`eye_pass`] (visibility and G-buffer) -> [`shadow`] (the decision) -> [`shade`] -> image,
 //! with [`camera`] (the viewing transform T and f) and [`raster`] (the one z-buffer
 //! scan-line rasteriser) beneath the passes, [`reference`] (an exact ray tracer over the same
-//! triangles) beside them, and [`renderer`] caching each stage by the inputs it used.
+//! triangles) beside them, [`renderer`] caching each stage by the inputs it used, and
+//! [`output`] writing results atomically.
 
 pub mod camera;
 pub mod dem;
 pub mod eye_pass;
 pub mod light_pass;
 pub mod mesh;
+pub mod output;
 pub mod raster;
 pub mod reference;
 pub mod renderer;
@@ -20,6 +22,8 @@ pub mod scene;
 pub mod shade;
 pub mod shadow;
 pub mod surface;
+#[cfg(feature = "viewer")]
+pub mod viewer;
 
 pub use dem::Dem;
 pub use renderer::{Frame, RenderError, Renderer, Stats};

@@ -74,7 +74,15 @@ pub fn info_json(dem: &demray::Dem) -> serde_json::Value {
     })
 }
 
-/// Until the viewer lands, the default action renders the DEM to a PNG.
+/// Opens the viewer on `dem`, or on the DEM of the last run, or on the bundled one.
+#[cfg(feature = "viewer")]
+fn view(dem: Option<PathBuf>) -> CliResult {
+    demray::viewer::run(dem, PathBuf::from(BUNDLED_DEM))?;
+    Ok(())
+}
+
+/// Built without the viewer, the default action renders the DEM to a PNG instead.
+#[cfg(not(feature = "viewer"))]
 fn view(dem: Option<PathBuf>) -> CliResult {
     let dem = dem.unwrap_or_else(|| PathBuf::from(BUNDLED_DEM));
     let output = PathBuf::from("demray.png");

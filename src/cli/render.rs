@@ -126,27 +126,12 @@ pub fn run(args: RenderArgs) -> CliResult {
     let scene = args.scene(&dem);
     let mut renderer = Renderer::new(dem);
     let frame = renderer.render(&scene, &|| false, &mut |_| {})?;
-    save_png(&frame.image, &args.output)?;
+    demray::output::save_png(&frame.image, &args.output)?;
     if args.stats {
         println!("{}", frame.stats.to_json());
     } else {
         eprintln!("demray: wrote {} ({} x {})", args.output.display(), frame.image.width, frame.image.height);
     }
-    Ok(())
-}
-
-/// Writes a PNG atomically: to a temporary file beside it, then renamed over the target.
-pub fn save_png(image: &demray::shade::Image, path: &std::path::Path) -> CliResult {
-    let tmp = path.with_extension("png.tmp");
-    let result = image.to_rgba().save_with_format(&tmp, image::ImageFormat::Png);
-    if let Err(e) = result {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(format!("cannot write {}: {e}", path.display()).into());
-    }
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        format!("cannot write {}: {e}", path.display())
-    })?;
     Ok(())
 }
 

@@ -1,0 +1,344 @@
+//! The side panel: every setting of the scene as a slider with its unit and a typed value,
+//! in groups that each have a reset, with ranges taken from the DEM's extent.
+//!
+//! The controls edit a [`Scene`] in place; the app compares it with what it last asked the
+//! worker for, so a control needs no callback of its own.
+
+use std::ops::RangeInclusive;
+
+use eframe::egui::{self, Slider, SliderClamping};
+use glam::DVec3;
+
+use crate::dem::Dem;
+use crate::scene::{Light, Scene};
+use crate::shade::{Material, Normals, Texture};
+use crate::shadow::ShadowMethod;
+
+/// Slider ranges that follow the DEM: positions reach a span and a half around it.
+struct Ranges {
+    x: RangeInclusive<f64>,
+    y: RangeInclusive<f64>,
+    z: RangeInclusive<f64>,
+    target_x: RangeInclusive<f64>,
+    target_y: RangeInclusive<f64>,
+    target_z: RangeInclusive<f64>,
+}
+
+impl Ranges {
+    fn for_dem(dem: &Dem, exaggeration: f64) -> Ranges {
+        let (ex, ey) = dem.extent();
+        let span = ex.max(ey).max(1.0);
+        let (lo, hi) = dem.height_range();
+        let (lo, hi) = (lo as f64 * exaggeration, hi as f64 * exaggeration);
+        let reach = 1.5 * span;
+        Ranges {
+            x: -reach..=reach,
+            y: -reach..=reach,
+            z: lo.min(0.0)..=hi + 2.0 * span,
+            target_x: -ex / 2.0..=ex / 2.0,
+            target_y: -ey / 2.0..=ey / 2.0,
+            target_z: lo.min(0.0)..=hi.max(lo + 1.0),
+        }
+    }
+}
+
+/// A slider for metres (or another unit); typed values outside the range are kept.
+fn slider(
+    ui: &mut egui::Ui,
+    label: &str,
+    value: &mut f64,
+    range: RangeInclusive<f64>,
+    unit: &str,
+) -> egui::Response {
+    ui.add(
+        Slider::new(value, range)
+            .text(label)
+            .suffix(unit)
+            .clamping(SliderClamping::Never)
+            .max_decimals(1),
+    )
+}
+
+fn position(ui: &mut egui::Ui, name: &str, p: &mut [f64; 3], ranges: [&RangeInclusive<f64>; 3]) {
+    for ((axis, v), range) in ["x", "y", "z"].iter().zip(p.iter_mut()).zip(ranges) {
+        slider(ui, &format!("{name} {axis}"), v, range.clone(), " m");
+    }
+}
+
+fn group(ui: &mut egui::Ui, title: &str, add: impl FnOnce(&mut egui::Ui) -> bool) -> bool {
+    egui::CollapsingHeader::new(title)
+        .default_open(true)
+        .show(ui, add)
+        .body_returned
+        .unwrap_or(false)
+}
+
+fn reset_button(ui: &mut egui::Ui, what: &str) -> bool {
+    ui.button(format!("Reset {what}")).clicked()
+}
+
+/// Shows every control for `scene` of `dem`.
+pub fn show(ui: &mut egui::Ui, scene: &mut Scene, dem: &Dem) {
+    let ranges = Ranges::for_dem(dem, scene.exaggeration);
+    let defaults = Scene::default();
+
+    if group(ui, "Eye", |ui| {
+        position(ui, "Eye", &mut scene.eye, [&ranges.x, &ranges.y, &ranges.z]);
+        position(
+            ui,
+            "Target",
+            &mut scene.target,
+            [&ranges.target_x, &ranges.target_y, &ranges.target_z],
+        );
+        ui.add(
+            Slider::new(&mut scene.f, 0.2..=5.0)
+                .text("View distance f")
+                .suffix(" widths")
+                .logarithmic(true),
+        );
+        reset_button(ui, "eye")
+    }) {
+        scene.f = defaults.f;
+        scene.aim_at(dem);
+    }
+
+    if group(ui, "Light", |ui| {
+        light_controls(ui, scene, &ranges, dem);
+        reset_button(ui, "light")
+    }) {
+        scene.light = defaults.light;
+    }
+
+    if group(ui, "Material", |ui| {
+        material_controls(ui, &mut scene.material, &mut scene.normals);
+        reset_button(ui, "material")
+    }) {
+        scene.material = Material::default();
+        scene.normals = defaults.normals;
+    }
+
+    if group(ui, "Quality", |ui| {
+        ui.add(
+            Slider::new(&mut scene.precision, 0.05..=2.0)
+                .text("Precision")
+                .suffix(" vertices/cell")
+                .logarithmic(true),
+        );
+        ui.add(
+            Slider::new(&mut scene.light_resolution, 128..=8192)
+                .text("Light buffer")
+                .suffix(" samples")
+                .logarithmic(true),
+        );
+        choice(
+            ui,
+            "Shadows",
+            &mut scene.shadows,
+            &[
+                (ShadowMethod::Indirect, "Indirect (light buffer)"),
+                (ShadowMethod::Reference, "Reference (ray traced)"),
+                (ShadowMethod::None, "None"),
+            ],
+        );
+        ui.horizontal(|ui| {
+            ui.label("View image");
+            ui.add(
+                egui::DragValue::new(&mut scene.size[0])
+                    .range(16..=3840)
+                    .suffix(" px"),
+            );
+            ui.label("x");
+            ui.add(
+                egui::DragValue::new(&mut scene.size[1])
+                    .range(16..=2160)
+                    .suffix(" px"),
+            );
+        });
+        reset_button(ui, "quality")
+    }) {
+        scene.precision = defaults.precision;
+        scene.light_resolution = defaults.light_resolution;
+        scene.shadows = defaults.shadows;
+        scene.size = defaults.size;
+    }
+
+    if group(ui, "Terrain", |ui| {
+        ui.add(
+            Slider::new(&mut scene.exaggeration, 0.1..=10.0)
+                .text("Exaggeration")
+                .suffix(" x")
+                .logarithmic(true),
+        );
+        ui.checkbox(&mut scene.show_voids, "Tint voids");
+        reset_button(ui, "terrain")
+    }) {
+        scene.exaggeration = defaults.exaggeration;
+        scene.show_voids = defaults.show_voids;
+    }
+}
+
+fn light_controls(ui: &mut egui::Ui, scene: &mut Scene, ranges: &Ranges, dem: &Dem) {
+    let mut sun = matches!(scene.light, Light::Sun { .. });
+    ui.horizontal(|ui| {
+        ui.radio_value(&mut sun, true, "Sun");
+        ui.radio_value(&mut sun, false, "Point light");
+    });
+    scene.light = match (scene.light, sun) {
+        (Light::Point { position }, true) => sun_toward(DVec3::from(position)),
+        (Light::Sun { azimuth, altitude }, false) => {
+            let (ex, ey) = dem.extent();
+            let distance = ex.max(ey);
+            let dir = crate::camera::sun_direction(azimuth, altitude);
+            let position =
+                DVec3::new(0.0, 0.0, dem.mean_height() * scene.exaggeration) + distance * dir;
+            Light::Point {
+                position: position.to_array(),
+            }
+        }
+        (light, _) => light,
+    };
+    match &mut scene.light {
+        Light::Sun { azimuth, altitude } => {
+            ui.add(
+                Slider::new(azimuth, 0.0..=360.0)
+                    .text("Azimuth")
+                    .suffix("°")
+                    .max_decimals(1),
+            );
+            ui.add(
+                Slider::new(altitude, 0.5..=90.0)
+                    .text("Altitude")
+                    .suffix("°")
+                    .max_decimals(1),
+            );
+        }
+        Light::Point { position: p } => position(ui, "Light", p, [&ranges.x, &ranges.y, &ranges.z]),
+    }
+}
+
+/// The sun in the direction of `position` seen from the DEM's centre.
+fn sun_toward(position: DVec3) -> Light {
+    let azimuth = position.x.atan2(position.y).to_degrees().rem_euclid(360.0);
+    let altitude = position
+        .z
+        .atan2(position.truncate().length())
+        .to_degrees()
+        .clamp(0.5, 90.0);
+    Light::Sun { azimuth, altitude }
+}
+
+fn material_controls(ui: &mut egui::Ui, m: &mut Material, normals: &mut Normals) {
+    for (name, rgb) in [
+        ("Ambient", &mut m.ambient),
+        ("Diffuse", &mut m.diffuse),
+        ("Specular", &mut m.specular),
+    ] {
+        ui.horizontal(|ui| {
+            ui.label(name);
+            ui.color_edit_button_rgb(rgb);
+        });
+        for (channel, v) in ["red", "green", "blue"].iter().zip(rgb.iter_mut()) {
+            ui.add(Slider::new(v, 0.0..=1.0).text(format!("{name} {channel}")));
+        }
+    }
+    ui.add(
+        Slider::new(&mut m.gloss, 1.0..=256.0)
+            .text("Gloss")
+            .suffix(" (exponent)")
+            .logarithmic(true),
+    );
+    choice(
+        ui,
+        "Texture",
+        &mut m.texture,
+        &[
+            (Texture::Elevation, "Elevation tints"),
+            (Texture::None, "None"),
+        ],
+    );
+    choice(
+        ui,
+        "Normals",
+        normals,
+        &[
+            (Normals::Smooth, "Smooth"),
+            (Normals::Flat, "Flat (per triangle)"),
+        ],
+    );
+}
+
+fn choice<T: PartialEq + Copy>(
+    ui: &mut egui::Ui,
+    label: &str,
+    value: &mut T,
+    options: &[(T, &str)],
+) {
+    let current = options
+        .iter()
+        .find(|(v, _)| v == value)
+        .map_or("", |(_, name)| name);
+    egui::ComboBox::from_label(label)
+        .selected_text(current)
+        .show_ui(ui, |ui| {
+            for (v, name) in options {
+                ui.selectable_value(value, *v, *name);
+            }
+        });
+}
+
+/// Moves the eye around the target: `d_azimuth` and `d_elevation` in degrees, the distance
+/// multiplied by `zoom`. The elevation stays between 1 and 89 degrees, the distance above 1 m.
+pub fn orbit(scene: &mut Scene, d_azimuth: f64, d_elevation: f64, zoom: f64) {
+    let target = DVec3::from(scene.target);
+    let offset = DVec3::from(scene.eye) - target;
+    let distance = offset.length().max(1.0);
+    let azimuth = offset.x.atan2(offset.y) + d_azimuth.to_radians();
+    let elevation = ((offset.z / distance).clamp(-1.0, 1.0).asin() + d_elevation.to_radians())
+        .clamp(1f64.to_radians(), 89f64.to_radians());
+    let distance = (distance * zoom).max(1.0);
+    let dir = DVec3::new(
+        azimuth.sin() * elevation.cos(),
+        azimuth.cos() * elevation.cos(),
+        elevation.sin(),
+    );
+    scene.eye = (target + distance * dir).to_array();
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn orbiting_keeps_the_distance_and_zoom_scales_it() {
+        let mut scene = Scene {
+            target: [10.0, 20.0, 30.0],
+            eye: [10.0, -980.0, 30.0 + 1000.0],
+            ..Scene::default()
+        };
+        let before = DVec3::from(scene.eye).distance(DVec3::from(scene.target));
+        orbit(&mut scene, 90.0, 0.0, 1.0);
+        let after = DVec3::from(scene.eye) - DVec3::from(scene.target);
+        assert!((after.length() - before).abs() < 1e-6);
+        // From the south (azimuth 180) a quarter turn clockwise puts the eye in the west.
+        assert!(after.x < -600.0 && after.y.abs() < 1e-6, "{after:?}");
+        orbit(&mut scene, 0.0, 0.0, 0.5);
+        assert!(
+            (DVec3::from(scene.eye).distance(DVec3::from(scene.target)) - before / 2.0).abs()
+                < 1e-6
+        );
+        orbit(&mut scene, 0.0, 120.0, 1.0);
+        let up = DVec3::from(scene.eye) - DVec3::from(scene.target);
+        assert!(
+            (up.z / up.length() - 89f64.to_radians().sin()).abs() < 1e-9,
+            "elevation stops short of overhead"
+        );
+    }
+
+    #[test]
+    fn a_point_light_turns_into_the_sun_in_its_direction() {
+        let Light::Sun { azimuth, altitude } = sun_toward(DVec3::new(-1000.0, 0.0, 1000.0)) else {
+            panic!()
+        };
+        assert!((azimuth - 270.0).abs() < 1e-9 && (altitude - 45.0).abs() < 1e-9);
+    }
+}

@@ -1,0 +1,702 @@
+//! The desktop viewer: an eframe (wgpu) window with the latest render in a central panel,
+//! the scene's controls beside it, a status bar beneath, and File > Open / Export.
+//!
+//! The app never renders: it posts each change of the scene to the [`worker`] and draws
+//! whatever finished image is newest. While a control or the image is being dragged it asks
+//! for quick previews, and for the full render once the drag ends. Dropping a file anywhere
+//! opens it; a file that cannot be opened is reported and the previous terrain stays.
+
+pub mod controls;
+pub mod export;
+pub mod worker;
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+use eframe::egui::{self, Color32, Rect, Sense, TextureHandle, Vec2};
+use serde::{Deserialize, Serialize};
+
+use crate::dem::Dem;
+use crate::renderer::{Stage, Stats};
+use crate::scene::{Light, Scene};
+use crate::shade::Image;
+use export::{ExportEvent, ExportJob, MAX_EXPORT_SIZE};
+use worker::{Quality, Reply, Worker};
+
+/// How many recently opened files the File menu lists.
+const RECENT_FILES: usize = 8;
+
+/// What is kept between runs.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+#[serde(default)]
+struct Settings {
+    /// The DEM open at exit and the scene set for it.
+    dem: Option<PathBuf>,
+    scene: Option<Scene>,
+    recent: Vec<PathBuf>,
+    export_size: Option<[u32; 2]>,
+    export_path: Option<PathBuf>,
+}
+
+/// Zoom and pan of the image in the central panel (a view of the picture, not of the scene).
+#[derive(Clone, Copy, Debug)]
+struct ImageView {
+    zoom: f32,
+    pan: Vec2,
+}
+
+impl Default for ImageView {
+    fn default() -> Self {
+        ImageView {
+            zoom: 1.0,
+            pan: Vec2::ZERO,
+        }
+    }
+}
+
+/// The export dialog's state.
+struct ExportDialog {
+    open: bool,
+    path: String,
+    size: [u32; 2],
+    job: Option<ExportJob>,
+    /// The outcome of the last export, and whether it failed.
+    message: Option<(String, bool)>,
+}
+
+/// The newest render shown in the central panel.
+struct Shown {
+    texture: TextureHandle,
+    image: Image,
+    stats: Stats,
+    quality: Quality,
+}
+
+pub struct ViewerApp {
+    worker: Worker,
+    dem: Option<(Arc<Dem>, PathBuf)>,
+    scene: Scene,
+    /// A scene kept from the last run, used when its DEM finishes loading.
+    restore: Option<(PathBuf, Scene)>,
+    /// The file being loaded.
+    loading: Option<PathBuf>,
+    /// The scene and quality last posted to the worker, and its generation.
+    requested: Option<(Scene, Quality)>,
+    requested_generation: u64,
+    /// The generation of the newest reply (image or failure) received.
+    answered_generation: u64,
+    stage: Option<Stage>,
+    shown: Option<Shown>,
+    error: Option<String>,
+    recent: Vec<PathBuf>,
+    view: ImageView,
+    export: ExportDialog,
+    /// Milliseconds the last frame's interface code took, and the most since the last render began.
+    frame_ms: f64,
+    worst_frame_ms: f64,
+}
+
+impl ViewerApp {
+    /// The app, with `dem` (or the one open at the last exit, or the bundled DEM) loading.
+    pub fn new(
+        cc: &eframe::CreationContext<'_>,
+        dem: Option<PathBuf>,
+        bundled: PathBuf,
+    ) -> ViewerApp {
+        let settings: Settings = cc
+            .storage
+            .and_then(|s| eframe::get_value(s, eframe::APP_KEY))
+            .unwrap_or_default();
+        let path = dem
+            .or_else(|| settings.dem.clone().filter(|p| p.exists()))
+            .unwrap_or(bundled);
+        let mut app = ViewerApp {
+            worker: Worker::spawn(cc.egui_ctx.clone()),
+            dem: None,
+            scene: settings.scene.clone().unwrap_or_default(),
+            restore: settings.dem.clone().zip(settings.scene.clone()),
+            loading: None,
+            requested: None,
+            requested_generation: 0,
+            answered_generation: 0,
+            stage: None,
+            shown: None,
+            error: None,
+            recent: settings.recent.clone(),
+            view: ImageView::default(),
+            export: ExportDialog {
+                open: false,
+                path: settings
+                    .export_path
+                    .map(|p| p.display().to_string())
+                    .unwrap_or_else(|| "demray.png".into()),
+                size: settings.export_size.unwrap_or([3840, 2160]),
+                job: None,
+                message: None,
+            },
+            frame_ms: 0.0,
+            worst_frame_ms: 0.0,
+        };
+        app.open(path);
+        app
+    }
+
+    /// Starts loading `path`; the current terrain stays until it has loaded.
+    pub fn open(&mut self, path: PathBuf) {
+        self.loading = Some(path.clone());
+        self.worker.open(path);
+    }
+
+    /// True while a file loads, a render is outstanding, or an export runs.
+    pub fn is_busy(&self) -> bool {
+        self.loading.is_some()
+            || self.export.job.is_some()
+            || (self.dem.is_some()
+                && (self.requested.is_none()
+                    || self.answered_generation < self.requested_generation))
+    }
+
+    pub fn scene(&self) -> &Scene {
+        &self.scene
+    }
+
+    pub fn scene_mut(&mut self) -> &mut Scene {
+        &mut self.scene
+    }
+
+    /// The DEM shown and the file it came from.
+    pub fn dem(&self) -> Option<(&Arc<Dem>, &Path)> {
+        self.dem.as_ref().map(|(d, p)| (d, p.as_path()))
+    }
+
+    /// The newest image shown, its statistics, and whether it was a preview.
+    pub fn shown(&self) -> Option<(&Image, &Stats, bool)> {
+        self.shown
+            .as_ref()
+            .map(|s| (&s.image, &s.stats, s.quality == Quality::Preview))
+    }
+
+    /// The error the window shows, if any.
+    pub fn error(&self) -> Option<&str> {
+        self.error.as_deref()
+    }
+
+    /// Milliseconds of interface code in the last frame, and the most since the last request.
+    pub fn frame_times(&self) -> (f64, f64) {
+        (self.frame_ms, self.worst_frame_ms)
+    }
+
+    fn handle_replies(&mut self, ctx: &egui::Context) {
+        let replies: Vec<Reply> = self.worker.replies().collect();
+        for reply in replies {
+            match reply {
+                Reply::Progress { generation, stage } => {
+                    if generation == 0 || generation == self.requested_generation {
+                        self.stage = Some(stage);
+                    }
+                }
+                Reply::Opened { dem, path } => self.opened(dem, path),
+                Reply::OpenFailed { path, message } => {
+                    self.loading = None;
+                    self.stage = None;
+                    self.error = Some(format!("Could not open {}: {message}", file_name(&path)));
+                    self.requested = None; // the load cancelled any render in progress: ask again
+                }
+                Reply::Rendered {
+                    generation,
+                    quality,
+                    frame,
+                } => {
+                    if generation < self.answered_generation {
+                        continue;
+                    }
+                    self.answered_generation = generation;
+                    self.stage = None;
+                    let image = &frame.image;
+                    let colour = egui::ColorImage::from_rgba_unmultiplied(
+                        [image.width as usize, image.height as usize],
+                        image.pixels.as_flattened(),
+                    );
+                    let texture = match self.shown.take() {
+                        Some(mut shown) => {
+                            shown.texture.set(colour, egui::TextureOptions::LINEAR);
+                            shown.texture
+                        }
+                        None => ctx.load_texture("render", colour, egui::TextureOptions::LINEAR),
+                    };
+                    self.shown = Some(Shown {
+                        texture,
+                        image: frame.image,
+                        stats: frame.stats,
+                        quality,
+                    });
+                }
+                Reply::RenderFailed {
+                    generation,
+                    message,
+                } => {
+                    self.answered_generation = self.answered_generation.max(generation);
+                    self.stage = None;
+                    self.error = Some(format!("Cannot render: {message}"));
+                }
+            }
+        }
+    }
+
+    fn opened(&mut self, dem: Arc<Dem>, path: PathBuf) {
+        self.loading = None;
+        self.stage = None;
+        self.error = None;
+        self.scene = match self.restore.take() {
+            Some((saved, scene)) if saved == path => scene,
+            _ => scene_for_new_dem(&self.scene, &dem),
+        };
+        self.recent.retain(|p| p != &path);
+        self.recent.insert(0, path.clone());
+        self.recent.truncate(RECENT_FILES);
+        self.dem = Some((dem, path));
+        self.requested = None;
+        self.view = ImageView::default();
+    }
+
+    /// Posts the scene to the worker when it differs from what was last asked for: a preview
+    /// while anything is being dragged, the full render otherwise.
+    fn post_render(&mut self, ctx: &egui::Context) {
+        if self.dem.is_none() {
+            return;
+        }
+        let dragging = ctx.dragged_id().is_some();
+        let up_to_date = matches!(&self.requested,
+            Some((scene, quality)) if *scene == self.scene && (*quality == Quality::Full || dragging));
+        if !up_to_date {
+            let quality = if dragging {
+                Quality::Preview
+            } else {
+                Quality::Full
+            };
+            self.requested_generation = self.worker.render(&self.scene, quality);
+            self.requested = Some((self.scene.clone(), quality));
+            self.worst_frame_ms = 0.0;
+        }
+    }
+
+    fn handle_dropped_files(&mut self, ctx: &egui::Context) {
+        let dropped = ctx.input(|i| i.raw.dropped_files.first().map(|f| f.path().to_owned()));
+        if let Some(path) = dropped {
+            self.open(path);
+        }
+    }
+
+    fn menu_bar(&mut self, ui: &mut egui::Ui) {
+        egui::MenuBar::new().ui(ui, |ui| {
+            ui.menu_button("File", |ui| {
+                if ui.button("Open…").clicked() {
+                    let dialog = rfd::FileDialog::new()
+                        .add_filter("DEM", &["hgt", "png", "tif", "tiff", "asc"])
+                        .add_filter("All files", &["*"]);
+                    if let Some(path) = dialog.pick_file() {
+                        self.open(path);
+                    }
+                }
+                ui.menu_button("Open recent", |ui| {
+                    if self.recent.is_empty() {
+                        ui.label("No recent files");
+                    }
+                    for path in self.recent.clone() {
+                        if ui.button(path.display().to_string()).clicked() {
+                            self.open(path);
+                        }
+                    }
+                });
+                if ui
+                    .add_enabled(self.dem.is_some(), egui::Button::new("Export…"))
+                    .clicked()
+                {
+                    self.export.open = true;
+                }
+                ui.separator();
+                if ui.button("Quit").clicked() {
+                    ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);
+                }
+            });
+        });
+    }
+
+    fn status_bar(&mut self, ui: &mut egui::Ui) {
+        ui.horizontal_wrapped(|ui| {
+            match &self.dem {
+                Some((dem, path)) => {
+                    ui.strong(file_name(path));
+                    ui.label(format!(
+                        "{} x {} cells, cell {:.1} x {:.1} m",
+                        dem.width, dem.height, dem.cell_size[0], dem.cell_size[1]
+                    ));
+                }
+                None => {
+                    ui.label("No terrain");
+                }
+            }
+            if let Some(path) = &self.loading {
+                ui.separator();
+                ui.spinner();
+                ui.label(format!("opening {}", file_name(path)));
+            }
+            ui.separator();
+            ui.label(format!(
+                "UI {:.1} ms (max {:.1} ms)",
+                self.frame_ms, self.worst_frame_ms
+            ));
+        });
+        ui.horizontal_wrapped(|ui| {
+            if let Some(shown) = &self.shown {
+                let s = &shown.stats;
+                let kind = if shown.quality == Quality::Preview {
+                    "preview"
+                } else {
+                    "render"
+                };
+                ui.label(format!(
+                    "{kind} {} x {} in {:.0} ms:",
+                    s.width, s.height, s.total_ms
+                ));
+                for stage in &s.stages {
+                    let text = if stage.ran {
+                        egui::RichText::new(format!("{} {:.0} ms", stage.stage.name(), stage.ms))
+                            .strong()
+                    } else {
+                        egui::RichText::new(format!("{} reused", stage.stage.name())).weak()
+                    };
+                    ui.label(text);
+                }
+                ui.separator();
+                ui.label(format!(
+                    "{} triangles, {} drawn, {} lit",
+                    s.triangles, s.drawn, s.lit
+                ));
+            }
+            if self.is_busy() {
+                ui.separator();
+                let stage = self.stage.unwrap_or(Stage::Surface);
+                let label = if self.loading.is_some() {
+                    "fitting the surface"
+                } else {
+                    stage.name()
+                };
+                ui.add(
+                    egui::ProgressBar::new(stage_fraction(stage))
+                        .desired_width(180.0)
+                        .text(label)
+                        .animate(true),
+                );
+            }
+        });
+    }
+
+    fn image_panel(&mut self, ui: &mut egui::Ui) {
+        if let Some(message) = self.error.clone() {
+            ui.horizontal(|ui| {
+                ui.colored_label(Color32::from_rgb(255, 120, 110), message.as_str());
+                if ui.small_button("Dismiss").clicked() {
+                    self.error = None;
+                }
+            });
+        }
+        let (rect, response) = ui.allocate_exact_size(ui.available_size(), Sense::click_and_drag());
+        let Some(shown) = &self.shown else {
+            ui.painter().text(
+                rect.center(),
+                egui::Align2::CENTER_CENTER,
+                "Rendering…",
+                egui::FontId::proportional(18.0),
+                ui.visuals().weak_text_color(),
+            );
+            return;
+        };
+        let image_size = shown.texture.size_vec2();
+        let fit = (rect.width() / image_size.x).min(rect.height() / image_size.y);
+        let dest = Rect::from_center_size(
+            rect.center() + self.view.pan,
+            image_size * fit * self.view.zoom,
+        );
+        let uv = Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0));
+        ui.painter_at(rect)
+            .image(shown.texture.id(), dest, uv, Color32::WHITE);
+
+        // Dragging orbits the eye, scrolling moves it nearer or farther; the sliders follow.
+        if response.dragged_by(egui::PointerButton::Primary) {
+            let d = response.drag_delta();
+            controls::orbit(&mut self.scene, d.x as f64 * 0.3, d.y as f64 * 0.3, 1.0);
+        }
+        if response.dragged_by(egui::PointerButton::Secondary)
+            || response.dragged_by(egui::PointerButton::Middle)
+        {
+            self.view.pan += response.drag_delta();
+        }
+        if response.hovered() {
+            let (scroll, zoom) = ui.input(|i| (i.smooth_scroll_delta.y, i.zoom_delta()));
+            if scroll != 0.0 {
+                controls::orbit(&mut self.scene, 0.0, 0.0, (-scroll as f64 * 0.002).exp());
+            }
+            if zoom != 1.0 {
+                self.view.zoom = (self.view.zoom * zoom).clamp(0.1, 20.0);
+            }
+        }
+        if response.double_clicked() {
+            self.view = ImageView::default();
+        }
+        response.on_hover_text("Drag: orbit · scroll: nearer/farther · Ctrl+scroll: zoom image · right-drag: pan · double-click: fit");
+    }
+
+    fn export_window(&mut self, ctx: &egui::Context) {
+        if let Some(job) = &mut self.export.job {
+            let events: Vec<ExportEvent> = job.events().collect();
+            for event in events {
+                match event {
+                    ExportEvent::Stage(stage) => job.stage = Some(stage),
+                    ExportEvent::Finished(result) => {
+                        self.export.message = Some(match result {
+                            Ok(done) => (
+                                format!(
+                                    "Wrote {} and {} in {:.1} s",
+                                    done.png.display(),
+                                    done.sidecar.display(),
+                                    done.ms / 1e3
+                                ),
+                                false,
+                            ),
+                            Err(e) => (e, true),
+                        });
+                        self.export.job = None;
+                        break;
+                    }
+                }
+            }
+        }
+        let mut open = self.export.open;
+        egui::Window::new("Export still")
+            .open(&mut open)
+            .resizable(false)
+            .show(ctx, |ui| self.export_contents(ui));
+        self.export.open &= open;
+    }
+
+    fn export_contents(&mut self, ui: &mut egui::Ui) {
+        let Some((dem, dem_path)) = self.dem.clone() else {
+            return;
+        };
+        let dialog = &mut self.export;
+        ui.horizontal(|ui| {
+            let label = ui.label("PNG file");
+            ui.add(egui::TextEdit::singleline(&mut dialog.path).desired_width(260.0))
+                .labelled_by(label.id);
+            if ui.button("Browse…").clicked()
+                && let Some(path) = rfd::FileDialog::new()
+                    .add_filter("PNG", &["png"])
+                    .set_file_name("demray.png")
+                    .save_file()
+            {
+                dialog.path = path.display().to_string();
+            }
+        });
+        ui.horizontal(|ui| {
+            ui.label("Size");
+            ui.add(
+                egui::DragValue::new(&mut dialog.size[0])
+                    .range(16..=MAX_EXPORT_SIZE[0])
+                    .suffix(" px"),
+            );
+            ui.label("x");
+            ui.add(
+                egui::DragValue::new(&mut dialog.size[1])
+                    .range(16..=MAX_EXPORT_SIZE[1])
+                    .suffix(" px"),
+            );
+        });
+        ui.horizontal(|ui| {
+            for size in [[1920, 1080], [3840, 2160], MAX_EXPORT_SIZE, self.scene.size] {
+                if ui
+                    .small_button(format!("{} x {}", size[0], size[1]))
+                    .clicked()
+                {
+                    dialog.size = size;
+                }
+            }
+        });
+        let png = PathBuf::from(dialog.path.trim());
+        let scene = Scene {
+            size: dialog.size,
+            ..self.scene.clone()
+        };
+        let command = export::command_line(&dem_path, &scene, &png);
+        ui.horizontal(|ui| {
+            let running = dialog.job.is_some();
+            if ui
+                .add_enabled(
+                    !running && !dialog.path.trim().is_empty(),
+                    egui::Button::new("Export"),
+                )
+                .clicked()
+            {
+                dialog.message = None;
+                let job = ExportJob::start(
+                    dem.clone(),
+                    dem_path.clone(),
+                    scene.clone(),
+                    png.clone(),
+                    ui.ctx().clone(),
+                );
+                dialog.job = Some(job);
+            }
+            if ui.button("Copy as command line").clicked() {
+                ui.ctx().copy_text(command.clone());
+            }
+            if let Some(job) = &dialog.job
+                && ui.button("Cancel").clicked()
+            {
+                job.cancel();
+            }
+        });
+        if let Some(job) = &dialog.job {
+            let stage = job.stage.unwrap_or(Stage::Surface);
+            ui.add(
+                egui::ProgressBar::new(stage_fraction(stage))
+                    .text(format!("{}: {}", file_name(&job.png), stage.name()))
+                    .animate(true),
+            );
+        }
+        if let Some((message, failed)) = &dialog.message {
+            let colour = if *failed {
+                Color32::from_rgb(255, 120, 110)
+            } else {
+                ui.visuals().text_color()
+            };
+            ui.colored_label(colour, message);
+        }
+        ui.add(egui::Label::new(egui::RichText::new(command).monospace().small()).wrap());
+    }
+
+    fn drop_overlay(&self, ctx: &egui::Context) {
+        let hovered = ctx.input(|i| i.raw.hovered_files.first().map(|f| f.path.clone()));
+        let Some(path) = hovered else { return };
+        let painter = ctx.layer_painter(egui::LayerId::new(
+            egui::Order::Foreground,
+            egui::Id::unique("drop overlay"),
+        ));
+        let screen = ctx.content_rect();
+        painter.rect_filled(screen, 0.0, Color32::from_black_alpha(170));
+        painter.rect_stroke(
+            screen.shrink(12.0),
+            12.0,
+            egui::Stroke::new(3.0, Color32::from_rgb(120, 180, 255)),
+            egui::StrokeKind::Inside,
+        );
+        let what = path
+            .map(|p| file_name(&p))
+            .unwrap_or_else(|| "the file".into());
+        painter.text(
+            screen.center(),
+            egui::Align2::CENTER_CENTER,
+            format!("Drop to open {what}"),
+            egui::FontId::proportional(28.0),
+            Color32::WHITE,
+        );
+    }
+}
+
+impl eframe::App for ViewerApp {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        let start = Instant::now();
+        let ctx = ui.ctx().clone();
+        self.handle_replies(&ctx);
+        self.handle_dropped_files(&ctx);
+        egui::Panel::top("menu").show(ui, |ui| self.menu_bar(ui));
+        egui::Panel::bottom("status").show(ui, |ui| self.status_bar(ui));
+        if let Some((dem, _)) = self.dem.clone() {
+            egui::Panel::left("controls")
+                .resizable(true)
+                .default_size(330.0)
+                .show(ui, |ui| {
+                    egui::ScrollArea::vertical()
+                        .show(ui, |ui| controls::show(ui, &mut self.scene, &dem));
+                });
+        }
+        egui::CentralPanel::default().show(ui, |ui| self.image_panel(ui));
+        self.export_window(&ctx);
+        self.drop_overlay(&ctx);
+        self.post_render(&ctx);
+        self.frame_ms = start.elapsed().as_secs_f64() * 1e3;
+        self.worst_frame_ms = self.worst_frame_ms.max(self.frame_ms);
+    }
+
+    fn save(&mut self, storage: &mut dyn eframe::Storage) {
+        let settings = Settings {
+            dem: self.dem.as_ref().map(|(_, p)| p.clone()),
+            scene: Some(self.scene.clone()),
+            recent: self.recent.clone(),
+            export_size: Some(self.export.size),
+            export_path: Some(PathBuf::from(&self.export.path)),
+        };
+        eframe::set_value(storage, eframe::APP_KEY, &settings);
+    }
+}
+
+/// The scene for a newly opened DEM: its own framing, the previous look (material, quality,
+/// sun) kept. A point light belongs to the old terrain's frame, so it becomes the default sun.
+fn scene_for_new_dem(previous: &Scene, dem: &Dem) -> Scene {
+    let mut scene = Scene {
+        light: match previous.light {
+            Light::Sun { .. } => previous.light,
+            Light::Point { .. } => Scene::default().light,
+        },
+        f: Scene::default().f,
+        exaggeration: Scene::default().exaggeration,
+        eye: Scene::default().eye,
+        target: Scene::default().target,
+        world_offset: [0.0; 3],
+        ..previous.clone()
+    };
+    scene.aim_at(dem);
+    scene
+}
+
+/// A rough share of the work done once `stage` starts, for the progress bar.
+fn stage_fraction(stage: Stage) -> f32 {
+    let order = [
+        Stage::Surface,
+        Stage::Mesh,
+        Stage::Bvh,
+        Stage::LightPass,
+        Stage::EyePass,
+        Stage::GBuffer,
+        Stage::Shadows,
+        Stage::Shading,
+    ];
+    let index = order.iter().position(|s| *s == stage).unwrap_or(0);
+    (index as f32 + 0.5) / order.len() as f32
+}
+
+fn file_name(path: &Path) -> String {
+    path.file_name().map_or_else(
+        || path.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    )
+}
+
+/// Opens the viewer window on `dem` (or the DEM of the last run, or `bundled`).
+pub fn run(dem: Option<PathBuf>, bundled: PathBuf) -> Result<(), eframe::Error> {
+    let options = eframe::NativeOptions {
+        viewport: egui::ViewportBuilder::default()
+            .with_title("demray")
+            .with_app_id("demray")
+            .with_inner_size([1500.0, 950.0])
+            .with_drag_and_drop(true),
+        renderer: eframe::Renderer::Wgpu,
+        ..Default::default()
+    };
+    eframe::run_native(
+        "demray",
+        options,
+        Box::new(|cc| Ok(Box::new(ViewerApp::new(cc, dem, bundled)))),
+    )
+}

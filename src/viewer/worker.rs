@@ -1,0 +1,216 @@
+//! The render worker: one thread that owns the [`Renderer`] and does all DEM loading and
+//! rendering, so the UI thread never waits.
+//!
+//! Rules of use: every request carries a generation number, and posting a request makes every
+//! older one stale. The worker skips stale requests it has not started and polls the current
+//! generation between chunks of work, so an outdated render stops promptly and the newest
+//! request wins. Replies arrive on a channel; the UI drains it each frame and is woken by
+//! `request_repaint` whenever one is sent.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, Sender, channel};
+use std::thread::JoinHandle;
+
+use eframe::egui;
+
+use crate::dem::Dem;
+use crate::dem::format::load;
+use crate::renderer::{Frame, RenderError, Renderer, Stage};
+use crate::scene::Scene;
+
+/// How much detail a render request asks for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Quality {
+    /// A quick look while a control is being dragged: a quarter of the size in each direction.
+    Preview,
+    /// The scene as set.
+    Full,
+}
+
+impl Quality {
+    /// The scene actually rendered for `scene` at this quality.
+    pub fn apply(self, scene: &Scene) -> Scene {
+        match self {
+            Quality::Full => scene.clone(),
+            Quality::Preview => {
+                let [w, h] = scene.size;
+                Scene {
+                    size: [(w / 4).max(16), (h / 4).max(16)],
+                    ..scene.clone()
+                }
+            }
+        }
+    }
+}
+
+enum Request {
+    Open {
+        path: PathBuf,
+    },
+    Render {
+        generation: u64,
+        scene: Scene,
+        quality: Quality,
+    },
+}
+
+/// What the worker reports back.
+pub enum Reply {
+    /// Work began on a stage of the request `generation` (0 for loading a file).
+    Progress {
+        generation: u64,
+        stage: Stage,
+    },
+    /// A DEM was loaded and its surface fitted; the previous one is gone.
+    Opened {
+        dem: Arc<Dem>,
+        path: PathBuf,
+    },
+    /// A DEM could not be loaded; the previous one stays.
+    OpenFailed {
+        path: PathBuf,
+        message: String,
+    },
+    Rendered {
+        generation: u64,
+        quality: Quality,
+        frame: Frame,
+    },
+    RenderFailed {
+        generation: u64,
+        message: String,
+    },
+}
+
+pub struct Worker {
+    requests: Option<Sender<Request>>,
+    replies: Receiver<Reply>,
+    /// The newest generation posted; anything older is stale.
+    latest: Arc<AtomicU64>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl Worker {
+    /// Starts the worker thread; `wake` is asked to repaint whenever a reply is sent.
+    pub fn spawn(wake: egui::Context) -> Worker {
+        let (request_tx, request_rx) = channel();
+        let (reply_tx, reply_rx) = channel();
+        let latest = Arc::new(AtomicU64::new(0));
+        let thread_latest = latest.clone();
+        let thread = std::thread::Builder::new()
+            .name("demray render worker".into())
+            .spawn(move || serve(request_rx, reply_tx, thread_latest, wake))
+            .expect("the operating system refused a thread");
+        Worker {
+            requests: Some(request_tx),
+            replies: reply_rx,
+            latest,
+            thread: Some(thread),
+        }
+    }
+
+    /// Asks for `path` to be loaded; cancels any render in progress.
+    pub fn open(&mut self, path: PathBuf) {
+        self.latest.fetch_add(1, Ordering::SeqCst);
+        self.send(Request::Open { path });
+    }
+
+    /// Asks for a render of `scene`, superseding every earlier request; returns its generation.
+    pub fn render(&mut self, scene: &Scene, quality: Quality) -> u64 {
+        let generation = self.latest.fetch_add(1, Ordering::SeqCst) + 1;
+        self.send(Request::Render {
+            generation,
+            scene: quality.apply(scene),
+            quality,
+        });
+        generation
+    }
+
+    fn send(&self, request: Request) {
+        // The worker only stops when this sender is dropped, so sending cannot fail.
+        if let Some(tx) = &self.requests {
+            let _ = tx.send(request);
+        }
+    }
+
+    /// The replies that arrived since the last call.
+    pub fn replies(&self) -> impl Iterator<Item = Reply> + '_ {
+        self.replies.try_iter()
+    }
+}
+
+impl Drop for Worker {
+    fn drop(&mut self) {
+        self.latest.fetch_add(1, Ordering::SeqCst); // cancel what runs
+        self.requests = None; // ends the worker's loop
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+    }
+}
+
+fn serve(
+    requests: Receiver<Request>,
+    replies: Sender<Reply>,
+    latest: Arc<AtomicU64>,
+    wake: egui::Context,
+) {
+    let reply = |r: Reply| {
+        let _ = replies.send(r);
+        wake.request_repaint();
+    };
+    let mut renderer: Option<Renderer> = None;
+    while let Ok(first) = requests.recv() {
+        let pending: Vec<Request> = std::iter::once(first).chain(requests.try_iter()).collect();
+        for request in pending {
+            match request {
+                Request::Open { path } => {
+                    reply(Reply::Progress {
+                        generation: 0,
+                        stage: Stage::Surface,
+                    });
+                    match load(&path) {
+                        Ok(dem) => {
+                            let dem = Arc::new(dem);
+                            drop(renderer.take()); // free the old terrain's caches first
+                            renderer = Some(Renderer::new(dem.clone()));
+                            reply(Reply::Opened { dem, path });
+                        }
+                        Err(e) => reply(Reply::OpenFailed {
+                            path,
+                            message: e.to_string(),
+                        }),
+                    }
+                }
+                Request::Render {
+                    generation,
+                    scene,
+                    quality,
+                } => {
+                    let Some(renderer) = renderer.as_mut() else {
+                        continue;
+                    };
+                    if latest.load(Ordering::SeqCst) != generation {
+                        continue; // superseded before it started
+                    }
+                    let cancelled = || latest.load(Ordering::SeqCst) != generation;
+                    let mut progress = |stage| reply(Reply::Progress { generation, stage });
+                    match renderer.render(&scene, &cancelled, &mut progress) {
+                        Ok(frame) => reply(Reply::Rendered {
+                            generation,
+                            quality,
+                            frame,
+                        }),
+                        Err(RenderError::Cancelled) => {}
+                        Err(e) => reply(Reply::RenderFailed {
+                            generation,
+                            message: e.to_string(),
+                        }),
+                    }
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,285 @@
+//! The viewer driven as a user drives it, through egui_kittest: the real app, the real worker
+//! thread and renderer, on a crop of the Pyrenees tile (tests/data/pyrenees_crop.png, 200 x 200
+//! SRTM samples read as a 16-bit PNG heightmap).
+#![cfg(feature = "viewer")]
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use demray::viewer::ViewerApp;
+use eframe::egui;
+use egui_kittest::Harness;
+use egui_kittest::kittest::Queryable;
+
+fn data(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data")
+        .join(name)
+}
+
+fn bundled() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/N42E001.hgt")
+}
+
+/// A fresh folder for one test's files.
+fn scratch(test: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("demray-viewer-{test}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// The app in a window, opened on `dem`, with its first render shown.
+fn open(dem: PathBuf) -> Harness<'static, ViewerApp> {
+    let mut harness = Harness::builder()
+        .with_size([1400.0, 900.0])
+        .wgpu()
+        .build_eframe(move |cc| ViewerApp::new(cc, Some(dem), bundled()));
+    settle(&mut harness);
+    assert_eq!(harness.state().error(), None);
+    harness
+}
+
+/// Steps the UI until the worker has answered everything asked of it.
+fn settle(harness: &mut Harness<'static, ViewerApp>) {
+    let start = Instant::now();
+    harness.step();
+    while harness.state().is_busy() {
+        assert!(
+            start.elapsed() < Duration::from_secs(120),
+            "the viewer is still busy after two minutes"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+        harness.step();
+    }
+    harness.step();
+}
+
+fn shown_pixels(harness: &Harness<'static, ViewerApp>) -> Vec<[u8; 4]> {
+    harness
+        .state()
+        .shown()
+        .expect("an image is shown")
+        .0
+        .pixels
+        .clone()
+}
+
+fn ran(harness: &Harness<'static, ViewerApp>) -> Vec<&'static str> {
+    harness.state().shown().expect("an image is shown").1.ran()
+}
+
+/// The share of pixels that differ between two images of the same size.
+fn changed_share(a: &[[u8; 4]], b: &[[u8; 4]]) -> f64 {
+    assert_eq!(a.len(), b.len());
+    a.iter().zip(b).filter(|(p, q)| p != q).count() as f64 / a.len() as f64
+}
+
+#[test]
+fn opens_with_a_full_render_of_the_terrain() {
+    let harness = open(data("pyrenees_crop.png"));
+    let app = harness.state();
+    let (image, stats, preview) = app.shown().expect("the first render is shown");
+    assert!(!preview);
+    assert_eq!([image.width, image.height], app.scene().size);
+    assert!(
+        stats.terrain_pixels > image.pixels.len() / 4,
+        "the terrain fills the view"
+    );
+    assert!(stats.ran().contains(&"mesh") && stats.ran().contains(&"light_pass"));
+    assert!(app.error().is_none());
+    harness.get_by_label("pyrenees_crop.png");
+    harness.get_by_label_contains("200 x 200 cells");
+}
+
+#[test]
+fn moving_the_sun_renders_new_shadows_without_rebuilding_the_mesh() {
+    let mut harness = open(data("pyrenees_crop.png"));
+    let before = shown_pixels(&harness);
+    let lit_before = harness.state().shown().unwrap().1.lit;
+    harness
+        .get_by_role_and_label(egui::accesskit::Role::Slider, "Azimuth")
+        .set_value_accesskit(135.0);
+    settle(&mut harness);
+    assert_eq!(
+        harness.state().scene().light,
+        demray::Light::Sun {
+            azimuth: 135.0,
+            altitude: 25.0
+        }
+    );
+    let ran = ran(&harness);
+    assert!(
+        ran.contains(&"light_pass") && ran.contains(&"shadows"),
+        "{ran:?}"
+    );
+    assert!(
+        !ran.contains(&"mesh") && !ran.contains(&"eye_pass"),
+        "{ran:?}"
+    );
+    let lit_after = harness.state().shown().unwrap().1.lit;
+    assert_ne!(
+        lit_before, lit_after,
+        "a sun from the south-east lights other triangles"
+    );
+    let share = changed_share(&before, &shown_pixels(&harness));
+    assert!(share > 0.3, "only {share:.2} of the pixels changed");
+}
+
+#[test]
+fn a_material_change_only_reshades() {
+    let mut harness = open(data("pyrenees_crop.png"));
+    let before = shown_pixels(&harness);
+    harness
+        .get_by_role_and_label(egui::accesskit::Role::Slider, "Diffuse red")
+        .set_value_accesskit(0.3);
+    settle(&mut harness);
+    assert!((harness.state().scene().material.diffuse[0] - 0.3).abs() < 1e-6);
+    assert_eq!(
+        ran(&harness),
+        ["shading"],
+        "light pass, eye pass and shadows are reused"
+    );
+    let after = shown_pixels(&harness);
+    let share = changed_share(&before, &after);
+    assert!(share > 0.1, "only {share:.2} of the pixels changed");
+    let red = |px: &[[u8; 4]]| px.iter().map(|p| p[0] as u64).sum::<u64>();
+    assert!(
+        red(&after) < red(&before),
+        "less diffuse red makes the terrain less red"
+    );
+}
+
+/// A file dropped on the window, as the windowing layer hands it over.
+#[derive(Debug)]
+struct DroppedPath(PathBuf);
+
+impl egui::DroppedFile for DroppedPath {
+    fn path(&self) -> &Path {
+        &self.0
+    }
+    fn bytes(&self) -> Result<Vec<u8>, String> {
+        std::fs::read(&self.0).map_err(|e| e.to_string())
+    }
+}
+
+#[test]
+fn dropping_a_broken_file_shows_why_and_keeps_the_terrain() {
+    let mut harness = open(data("pyrenees_crop.png"));
+    let before = shown_pixels(&harness);
+    let broken = scratch("broken").join("broken.hgt");
+    std::fs::write(&broken, vec![7u8; 1000]).unwrap(); // no SRTM tile has 1000 bytes
+    harness
+        .input_mut()
+        .dropped_files
+        .push(std::sync::Arc::new(DroppedPath(broken)));
+    settle(&mut harness);
+    let error = harness
+        .state()
+        .error()
+        .expect("the failure is reported")
+        .to_owned();
+    assert!(error.contains("broken.hgt"), "{error}");
+    harness.get_by_label_contains("Could not open broken.hgt");
+    let (_, path) = harness.state().dem().unwrap();
+    assert!(path.ends_with("pyrenees_crop.png"), "the old terrain stays");
+    assert_eq!(shown_pixels(&harness), before);
+
+    // The app carries on: the next change renders as usual.
+    harness
+        .get_by_role_and_label(egui::accesskit::Role::Slider, "Altitude")
+        .set_value_accesskit(40.0);
+    settle(&mut harness);
+    assert!(changed_share(&before, &shown_pixels(&harness)) > 0.1);
+}
+
+#[test]
+fn hovering_a_file_shows_the_drop_overlay() {
+    let mut harness = open(data("pyrenees_crop.png"));
+    let plain = harness.render().unwrap();
+    harness.input_mut().hovered_files.push(egui::HoveredFile {
+        path: Some(bundled()),
+        ..Default::default()
+    });
+    harness.step();
+    let overlaid = harness.render().unwrap();
+    let brightness = |img: &image::RgbaImage| {
+        img.pixels().map(|p| p[1] as u64).sum::<u64>() / img.pixels().len() as u64
+    };
+    assert!(
+        brightness(&overlaid) * 2 < brightness(&plain),
+        "the overlay dims the window"
+    );
+    harness.snapshot("drop_overlay");
+}
+
+/// File > Export…, the path typed over the default, the 1920 x 1080 preset, Export.
+fn export_through_the_dialog(harness: &mut Harness<'static, ViewerApp>, png: &Path) {
+    harness.get_by_label("File").click();
+    harness.run();
+    harness.get_by_label("Export…").click();
+    harness.run();
+    harness.get_by_label("PNG file").focus();
+    harness.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::A);
+    harness
+        .get_by_label("PNG file")
+        .type_text(&png.display().to_string());
+    harness.run();
+    harness.get_by_label("1920 x 1080").click();
+    harness.run();
+    harness.get_by_label("Export").click();
+    settle(harness);
+}
+
+#[test]
+fn export_writes_a_png_of_the_chosen_size_its_sidecar_and_a_command_that_remakes_it() {
+    let mut harness = open(data("pyrenees_crop.png"));
+    let dir = scratch("export");
+    let png = dir.join("still.png");
+    export_through_the_dialog(&mut harness, &png);
+    harness.get_by_label_contains("Wrote");
+
+    let written = image::open(&png).expect("the still is a PNG");
+    assert_eq!((written.width(), written.height()), (1920, 1080));
+    let sidecar: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("still.json")).unwrap()).unwrap();
+    let scene: demray::Scene = serde_json::from_value(sidecar["scene"].clone()).unwrap();
+    assert_eq!(
+        scene,
+        demray::Scene {
+            size: [1920, 1080],
+            ..harness.state().scene().clone()
+        }
+    );
+    let names: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    assert_eq!(names.len(), 2, "no temporary file is left: {names:?}");
+
+    // The command line of the sidecar, run, writes the same pixels.
+    let again = dir.join("again.png");
+    let command = sidecar["command_line"].as_str().unwrap().replace(
+        &format!("-o {}", png.display()),
+        &format!("-o {}", again.display()),
+    );
+    let command = command.replacen("demray", env!("CARGO_BIN_EXE_demray"), 1);
+    let status = std::process::Command::new("sh")
+        .arg("-c")
+        .arg(&command)
+        .status()
+        .unwrap();
+    assert!(status.success(), "{command}");
+    assert_eq!(image::open(&again).unwrap().to_rgba8(), written.to_rgba8());
+}
+
+#[test]
+fn an_export_that_cannot_be_written_says_why_and_leaves_no_file() {
+    let mut harness = open(data("pyrenees_crop.png"));
+    let missing = scratch("unwritable")
+        .join("no such folder")
+        .join("still.png");
+    export_through_the_dialog(&mut harness, &missing);
+    harness.get_by_label_contains("cannot write");
+    assert!(!missing.parent().unwrap().exists());
+}
