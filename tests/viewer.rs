@@ -150,6 +150,18 @@ fn a_material_change_only_reshades() {
     );
 }
 
+/// Compares the window with `tests/snapshots/NAME.png`, leaving out the status bar, whose
+/// timings differ from run to run.
+fn snapshot_without_timings(harness: &mut Harness<'static, ViewerApp>, name: &str) {
+    let status_bar = harness.get_by_label_contains("ms a frame").rect();
+    let size = harness.ctx.content_rect().size();
+    harness.mask(egui::Rect::from_min_max(
+        egui::pos2(0.0, status_bar.top() - 4.0),
+        size.to_pos2(),
+    ));
+    harness.snapshot(name);
+}
+
 /// A file dropped on the window, as the windowing layer hands it over.
 #[derive(Debug)]
 struct DroppedPath(PathBuf);
@@ -167,7 +179,8 @@ impl egui::DroppedFile for DroppedPath {
 fn dropping_a_broken_file_shows_why_and_keeps_the_terrain() {
     let mut harness = open(data("pyrenees_crop.png"));
     let before = shown_pixels(&harness);
-    let broken = scratch("broken").join("broken.hgt");
+    // A fixed path: the message, path included, is part of the snapshot.
+    let broken = std::env::temp_dir().join("demray-viewer-broken.hgt");
     std::fs::write(&broken, vec![7u8; 1000]).unwrap(); // no SRTM tile has 1000 bytes
     harness
         .input_mut()
@@ -179,11 +192,12 @@ fn dropping_a_broken_file_shows_why_and_keeps_the_terrain() {
         .error()
         .expect("the failure is reported")
         .to_owned();
-    assert!(error.contains("broken.hgt"), "{error}");
-    harness.get_by_label_contains("Could not open broken.hgt");
+    assert!(error.contains("demray-viewer-broken.hgt"), "{error}");
+    harness.get_by_label_contains("Could not open demray-viewer-broken.hgt");
     let (_, path) = harness.state().dem().unwrap();
     assert!(path.ends_with("pyrenees_crop.png"), "the old terrain stays");
     assert_eq!(shown_pixels(&harness), before);
+    snapshot_without_timings(&mut harness, "drop_error");
 
     // The app carries on: the next change renders as usual.
     harness
@@ -210,7 +224,7 @@ fn hovering_a_file_shows_the_drop_overlay() {
         brightness(&overlaid) * 2 < brightness(&plain),
         "the overlay dims the window"
     );
-    harness.snapshot("drop_overlay");
+    snapshot_without_timings(&mut harness, "drop_overlay");
 }
 
 /// File > Export…, the path typed over the default, the 1920 x 1080 preset, Export.

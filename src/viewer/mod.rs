@@ -92,9 +92,20 @@ pub struct ViewerApp {
     recent: Vec<PathBuf>,
     view: ImageView,
     export: ExportDialog,
-    /// Milliseconds the last frame's interface code took, and the most since the last render began.
-    frame_ms: f64,
-    worst_frame_ms: f64,
+    frames: FrameTimes,
+}
+
+/// How long the interface takes, to show that rendering never holds it up.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct FrameTimes {
+    /// Milliseconds of interface code in the last frame.
+    pub ui_ms: f64,
+    /// The most interface milliseconds in one frame since the newest request was posted.
+    pub worst_ui_ms: f64,
+    /// The longest wait between two frames while work was outstanding, since that request.
+    pub worst_gap_ms: f64,
+    last_frame: Option<Instant>,
+    was_busy: bool,
 }
 
 impl ViewerApp {
@@ -135,8 +146,7 @@ impl ViewerApp {
                 job: None,
                 message: None,
             },
-            frame_ms: 0.0,
-            worst_frame_ms: 0.0,
+            frames: FrameTimes::default(),
         };
         app.open(path);
         app
@@ -182,9 +192,8 @@ impl ViewerApp {
         self.error.as_deref()
     }
 
-    /// Milliseconds of interface code in the last frame, and the most since the last request.
-    pub fn frame_times(&self) -> (f64, f64) {
-        (self.frame_ms, self.worst_frame_ms)
+    pub fn frame_times(&self) -> FrameTimes {
+        self.frames
     }
 
     fn handle_replies(&mut self, ctx: &egui::Context) {
@@ -277,7 +286,8 @@ impl ViewerApp {
             };
             self.requested_generation = self.worker.render(&self.scene, quality);
             self.requested = Some((self.scene.clone(), quality));
-            self.worst_frame_ms = 0.0;
+            self.frames.worst_ui_ms = 0.0;
+            self.frames.worst_gap_ms = 0.0;
         }
     }
 
@@ -343,9 +353,10 @@ impl ViewerApp {
                 ui.label(format!("opening {}", file_name(path)));
             }
             ui.separator();
+            let f = &self.frames;
             ui.label(format!(
-                "UI {:.1} ms (max {:.1} ms)",
-                self.frame_ms, self.worst_frame_ms
+                "UI {:.1} ms a frame; while rendering at most {:.1} ms, {:.0} ms between frames",
+                f.ui_ms, f.worst_ui_ms, f.worst_gap_ms
             ));
         });
         ui.horizontal_wrapped(|ui| {
@@ -445,7 +456,13 @@ impl ViewerApp {
         if response.double_clicked() {
             self.view = ImageView::default();
         }
-        response.on_hover_text("Drag: orbit · scroll: nearer/farther · Ctrl+scroll: zoom image · right-drag: pan · double-click: fit");
+        ui.painter().text(
+            rect.left_bottom() + Vec2::new(4.0, -4.0),
+            egui::Align2::LEFT_BOTTOM,
+            "drag: orbit · scroll: nearer/farther · Ctrl+scroll: zoom · right-drag: pan · double-click: fit",
+            egui::FontId::proportional(11.0),
+            ui.visuals().weak_text_color(),
+        );
     }
 
     fn export_window(&mut self, ctx: &egui::Context) {
@@ -604,6 +621,21 @@ impl ViewerApp {
     }
 }
 
+impl FrameTimes {
+    /// Records a frame that began at `start`; `busy` says whether work is outstanding.
+    fn record(&mut self, start: Instant, busy: bool) {
+        self.ui_ms = start.elapsed().as_secs_f64() * 1e3;
+        if busy {
+            self.worst_ui_ms = self.worst_ui_ms.max(self.ui_ms);
+            if let (Some(last), true) = (self.last_frame, self.was_busy) {
+                self.worst_gap_ms = self.worst_gap_ms.max((start - last).as_secs_f64() * 1e3);
+            }
+        }
+        self.last_frame = Some(start);
+        self.was_busy = busy;
+    }
+}
+
 impl eframe::App for ViewerApp {
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
         let start = Instant::now();
@@ -625,8 +657,7 @@ impl eframe::App for ViewerApp {
         self.export_window(&ctx);
         self.drop_overlay(&ctx);
         self.post_render(&ctx);
-        self.frame_ms = start.elapsed().as_secs_f64() * 1e3;
-        self.worst_frame_ms = self.worst_frame_ms.max(self.frame_ms);
+        self.frames.record(start, self.is_busy());
     }
 
     fn save(&mut self, storage: &mut dyn eframe::Storage) {
