@@ -12,6 +12,7 @@ pub mod camera;
 pub mod dem;
 pub mod eye_pass;
 pub mod light_pass;
+pub mod map;
 pub mod mesh;
 pub mod raster;
 pub mod reference;

@@ -1,5 +1,6 @@
 //! Command-line parsing and the subcommands. Each is a thin user of the library.
 
+mod hillshade;
 mod render;
 
 use std::path::{Path, PathBuf};
@@ -30,6 +31,8 @@ pub struct Args {
 pub enum Command {
     /// Render a still to a PNG file.
     Render(RenderArgs),
+    /// Shade a map of the DEM seen straight down, with cast shadows, to a GeoTIFF or PNG.
+    Hillshade(hillshade::HillshadeArgs),
     /// Print a DEM's size, cell size in metres, height range and nodata count as JSON.
     Info {
         /// The DEM file (SRTM .hgt, PNG heightmap).
@@ -47,6 +50,7 @@ pub type CliResult = Result<(), Box<dyn std::error::Error>>;
 pub fn run(args: Args) -> CliResult {
     match args.command {
         Some(Command::Render(r)) => render::run(r),
+        Some(Command::Hillshade(h)) => hillshade::run(h),
         Some(Command::Info { dem }) => info(&dem),
         Some(Command::View { dem }) => view(dem.or(args.dem)),
         None => view(args.dem),
@@ -79,6 +83,9 @@ fn view(dem: Option<PathBuf>) -> CliResult {
     let dem = dem.unwrap_or_else(|| PathBuf::from(BUNDLED_DEM));
     let output = PathBuf::from("demray.png");
     render::run(RenderArgs::for_file(dem, output.clone()))?;
-    eprintln!("demray: built without the viewer; wrote {}", output.display());
+    eprintln!(
+        "demray: built without the viewer; wrote {}",
+        output.display()
+    );
     Ok(())
 }

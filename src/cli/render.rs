@@ -91,7 +91,11 @@ impl RenderArgs {
 
     /// The scene these arguments describe for `dem`.
     pub fn scene(&self, dem: &demray::Dem) -> Scene {
-        let mut scene = Scene { exaggeration: self.exaggeration, f: self.f, ..Scene::default() };
+        let mut scene = Scene {
+            exaggeration: self.exaggeration,
+            f: self.f,
+            ..Scene::default()
+        };
         scene.aim_at(dem);
         scene.size = self.size;
         if let Some(eye) = self.eye {
@@ -130,7 +134,12 @@ pub fn run(args: RenderArgs) -> CliResult {
     if args.stats {
         println!("{}", frame.stats.to_json());
     } else {
-        eprintln!("demray: wrote {} ({} x {})", args.output.display(), frame.image.width, frame.image.height);
+        eprintln!(
+            "demray: wrote {} ({} x {})",
+            args.output.display(),
+            frame.image.width,
+            frame.image.height
+        );
     }
     Ok(())
 }
@@ -138,7 +147,9 @@ pub fn run(args: RenderArgs) -> CliResult {
 /// Writes a PNG atomically: to a temporary file beside it, then renamed over the target.
 pub fn save_png(image: &demray::shade::Image, path: &std::path::Path) -> CliResult {
     let tmp = path.with_extension("png.tmp");
-    let result = image.to_rgba().save_with_format(&tmp, image::ImageFormat::Png);
+    let result = image
+        .to_rgba()
+        .save_with_format(&tmp, image::ImageFormat::Png);
     if let Err(e) = result {
         let _ = std::fs::remove_file(&tmp);
         return Err(format!("cannot write {}: {e}", path.display()).into());
@@ -157,7 +168,9 @@ fn parse_numbers<const N: usize>(s: &str, sep: char, what: &str) -> Result<[f64;
     }
     let mut out = [0.0; N];
     for (o, p) in out.iter_mut().zip(parts) {
-        *o = p.parse::<f64>().map_err(|_| format!("{p:?} is not a number (expected {what})"))?;
+        *o = p
+            .parse::<f64>()
+            .map_err(|_| format!("{p:?} is not a number (expected {what})"))?;
         if !o.is_finite() {
             return Err(format!("{p:?} is not a finite number"));
         }
@@ -169,7 +182,7 @@ fn parse_vec3(s: &str) -> Result<[f64; 3], String> {
     parse_numbers::<3>(s, ',', "x,y,z")
 }
 
-fn parse_pair(s: &str) -> Result<[f64; 2], String> {
+pub(super) fn parse_pair(s: &str) -> Result<[f64; 2], String> {
     parse_numbers::<2>(s, ',', "azimuth,altitude")
 }
 
@@ -180,7 +193,9 @@ fn parse_rgb(s: &str) -> Result<[f32; 3], String> {
 fn parse_size(s: &str) -> Result<[u32; 2], String> {
     let [w, h] = parse_numbers::<2>(&s.to_ascii_lowercase(), 'x', "WIDTHxHEIGHT")?;
     if w < 1.0 || h < 1.0 || w.fract() != 0.0 || h.fract() != 0.0 || w > 16384.0 || h > 16384.0 {
-        return Err(format!("{s:?}: width and height must be whole numbers from 1 to 16384"));
+        return Err(format!(
+            "{s:?}: width and height must be whole numbers from 1 to 16384"
+        ));
     }
     Ok([w as u32, h as u32])
 }

@@ -1,0 +1,134 @@
+//! `demray hillshade`: the map view to a georeferenced GeoTIFF (or a PNG), with cast shadows,
+//! and optionally the shadow mask beside it.
+
+use std::path::PathBuf;
+
+use clap::Args;
+use demray::dem::format::load;
+use demray::map::{self, MapSettings, MapShadows, export, sun};
+
+use super::CliResult;
+
+#[derive(Args, Debug, Clone)]
+pub struct HillshadeArgs {
+    /// The DEM file.
+    pub dem: PathBuf,
+    /// The map to write: .tif (GeoTIFF with the DEM's CRS and transform) or .png.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// The sun at AZIMUTH,ALTITUDE in degrees (clockwise from north; above the horizon).
+    #[arg(long, value_parser = parse_sun, allow_hyphen_values = true, conflicts_with = "when")]
+    pub sun: Option<[f64; 2]>,
+    /// The sun for a date and time, like 2026-06-21T09:00Z, seen from the DEM's centre.
+    #[arg(long)]
+    pub when: Option<String>,
+    /// The place for --when as LATITUDE,LONGITUDE in degrees, where the DEM has no location.
+    #[arg(long, value_parser = parse_place, allow_hyphen_values = true, requires = "when")]
+    pub at: Option<[f64; 2]>,
+    /// How cast shadows are decided.
+    #[arg(long, value_enum, default_value_t = MapShadows::Indirect)]
+    pub shadows: MapShadows,
+    /// Vertical exaggeration (gdaldem's -z).
+    #[arg(long, default_value_t = 1.0)]
+    pub exaggeration: f64,
+    /// Also write the shadow mask (1 in shadow, 0 lit) to this .tif or .png.
+    #[arg(long)]
+    pub mask: Option<PathBuf>,
+    /// Output pixels per DEM cell.
+    #[arg(long, default_value_t = 1.0)]
+    pub scale: f64,
+    /// Light-buffer samples per DEM cell for the indirect method.
+    #[arg(long, default_value_t = map::DEFAULT_LIGHT_SAMPLES_PER_CELL)]
+    pub light_samples: f64,
+    /// Share of the hillshade kept in cast shadows (0: black, 1: no darkening).
+    #[arg(long, default_value_t = MapSettings::default().shadow_brightness)]
+    pub shadow_brightness: f64,
+    /// Print one JSON object with the sun, the timings and the share in shadow.
+    #[arg(long)]
+    pub stats: bool,
+}
+
+pub fn run(args: HillshadeArgs) -> CliResult {
+    let start = std::time::Instant::now();
+    let dem = load(&args.dem)?;
+    let loaded_ms = start.elapsed().as_secs_f64() * 1e3;
+    let [azimuth, altitude] = match (&args.when, args.sun) {
+        (Some(when), _) => {
+            let jd = sun::julian_day(when)?;
+            let (lat, lon) = match args.at {
+                Some([lat, lon]) => (lat, lon),
+                None => sun::dem_location(&dem).ok_or(sun::SunError::NoPlace)?,
+            };
+            let position = sun::solar_position(jd, lat, lon);
+            if position.altitude <= 0.0 {
+                return Err(format!(
+                    "the sun is below the horizon at {when} at {lat:.4}, {lon:.4} (altitude {:.2} degrees)",
+                    position.altitude
+                )
+                .into());
+            }
+            [position.azimuth, position.altitude]
+        }
+        (None, Some(sun)) => sun,
+        (None, None) => {
+            let d = MapSettings::default();
+            [d.azimuth, d.altitude]
+        }
+    };
+    let settings = MapSettings {
+        azimuth,
+        altitude,
+        shadows: args.shadows,
+        exaggeration: args.exaggeration,
+        pixels_per_cell: args.scale,
+        light_samples_per_cell: args.light_samples,
+        shadow_brightness: args.shadow_brightness,
+    };
+    let image = map::render_map(&dem, &settings, &|| false)?;
+    let rendered_ms = start.elapsed().as_secs_f64() * 1e3 - loaded_ms;
+    export::write_hillshade(&args.output, &image, dem.georef.as_ref())?;
+    if let Some(mask) = &args.mask {
+        export::write_shadow_mask(mask, &image, dem.georef.as_ref())?;
+    }
+    let total_ms = start.elapsed().as_secs_f64() * 1e3;
+    if args.stats {
+        let stats = serde_json::json!({
+            "sun": { "azimuth": azimuth, "altitude": altitude },
+            "shadows": settings.shadows,
+            "size": [image.width(), image.height()],
+            "shadow_share": image.shadow_share(),
+            "ms": {
+                "load": loaded_ms,
+                "shadows": image.shadow_ms,
+                "render": rendered_ms,
+                "write": total_ms - loaded_ms - rendered_ms,
+                "total": total_ms,
+            },
+        });
+        println!("{stats}");
+    } else {
+        eprintln!(
+            "demray: wrote {} ({} x {}, sun {azimuth:.2}/{altitude:.2}, {:.1} % in shadow)",
+            args.output.display(),
+            image.width(),
+            image.height(),
+            100.0 * image.shadow_share()
+        );
+    }
+    Ok(())
+}
+
+fn parse_sun(s: &str) -> Result<[f64; 2], String> {
+    super::render::parse_pair(s)
+}
+
+fn parse_place(s: &str) -> Result<[f64; 2], String> {
+    let [lat, lon] = super::render::parse_pair(s)
+        .map_err(|_| format!("expected latitude,longitude, got {s:?}"))?;
+    if !(-90.0..=90.0).contains(&lat) || !(-180.0..=360.0).contains(&lon) {
+        return Err(format!(
+            "{s:?}: latitude must be from -90 to 90 and longitude from -180 to 360"
+        ));
+    }
+    Ok([lat, lon])
+}
