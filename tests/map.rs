@@ -128,7 +128,7 @@ fn srtm_exports_carry_the_tiles_crs_and_transform() {
         "-o",
         o,
         "--sun",
-        "315,45",
+        "135,20",
         "--shadows",
         "exact",
         "--mask",
@@ -141,7 +141,8 @@ fn srtm_exports_carry_the_tiles_crs_and_transform() {
     let (_, _, values) = read_u8_tiff(&mask);
     assert!(values.iter().all(|v| [0, 1, 255].contains(v)));
     let shadowed = values.iter().filter(|v| **v == 1).count() as f64 / values.len() as f64;
-    assert!((0.01..0.5).contains(&shadowed), "{shadowed}");
+    // About a fifth of the tile lies in shadow under a low south-eastern sun.
+    assert!((0.1..0.3).contains(&shadowed), "{shadowed}");
 }
 
 #[test]
