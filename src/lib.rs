@@ -14,6 +14,7 @@ pub mod dem;
 pub mod evaluate;
 pub mod eye_pass;
 pub mod light_pass;
+pub mod map;
 pub mod mesh;
 pub mod output;
 pub mod raster;

@@ -1,6 +1,7 @@
 //! Command-line parsing and the subcommands. Each is a thin user of the library.
 
 mod bench;
+mod hillshade;
 mod plot;
 mod render;
 
@@ -32,6 +33,8 @@ pub struct Args {
 pub enum Command {
     /// Render a still to a PNG file.
     Render(RenderArgs),
+    /// Shade a map of the DEM seen straight down, with cast shadows, to a GeoTIFF or PNG.
+    Hillshade(hillshade::HillshadeArgs),
     /// Print a DEM's size, cell size in metres, height range and nodata count as JSON.
     Info {
         /// The DEM file (SRTM .hgt, PNG heightmap).
@@ -52,6 +55,7 @@ pub type CliResult = Result<(), Box<dyn std::error::Error>>;
 pub fn run(args: Args) -> CliResult {
     match args.command {
         Some(Command::Render(r)) => render::run(r),
+        Some(Command::Hillshade(h)) => hillshade::run(h),
         Some(Command::Info { dem }) => info(&dem),
         Some(Command::Bench(b)) => bench::run(b),
         Some(Command::View { dem }) => view(dem.or(args.dem)),

@@ -165,7 +165,7 @@ fn parse_vec3(s: &str) -> Result<[f64; 3], String> {
     parse_numbers::<3>(s, ',', "x,y,z")
 }
 
-fn parse_pair(s: &str) -> Result<[f64; 2], String> {
+pub(super) fn parse_pair(s: &str) -> Result<[f64; 2], String> {
     parse_numbers::<2>(s, ',', "azimuth,altitude")
 }
 
