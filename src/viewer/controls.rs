@@ -124,18 +124,34 @@ pub fn show(ui: &mut egui::Ui, scene: &mut Scene, dem: &Dem) {
                 .suffix(" vertices/cell")
                 .logarithmic(true),
         );
-        ui.add(
-            Slider::new(&mut scene.light_resolution, 128..=8192)
-                .text("Light buffer")
-                .suffix(" samples")
-                .logarithmic(true),
-        );
+        let mut automatic = scene.light_resolution == 0;
+        ui.horizontal(|ui| {
+            if ui
+                .checkbox(&mut automatic, "Automatic light buffer")
+                .changed()
+            {
+                scene.light_resolution = if automatic { 0 } else { 2048 };
+            }
+        });
+        if !automatic {
+            ui.add(
+                Slider::new(&mut scene.light_resolution, 128..=8192)
+                    .text("Light buffer")
+                    .suffix(" samples")
+                    .logarithmic(true),
+            );
+        }
         choice(
             ui,
             "Shadows",
             &mut scene.shadows,
             &[
-                (ShadowMethod::Indirect, "Indirect (light buffer)"),
+                (ShadowMethod::Hybrid, "Hybrid (light buffer + exact rays)"),
+                (
+                    ShadowMethod::Indirect,
+                    "Indirect (the paper's triangle flags)",
+                ),
+                (ShadowMethod::ShadowMap, "Shadow map (per-pixel depth test)"),
                 (ShadowMethod::Reference, "Reference (ray traced)"),
                 (ShadowMethod::None, "None"),
             ],

@@ -222,7 +222,7 @@ mod tests {
         );
         for flag in [
             "--sun=315,25",
-            "--shadows=indirect",
+            "--shadows=hybrid",
             "--texture=elevation",
             "--normals=smooth",
             "--show-voids",
