@@ -1,6 +1,9 @@
 //! The paper's step 4: z-buffer the triangles from the light and flag every triangle that is
 //! nearest to the light at one sample or more as lit.
 //!
+//! Faces turned away from the light are skipped: they are in their own shadow, and on a
+//! height field every ray from the light meets a face turned toward it first.
+//!
 //! A sun is an orthographic view along its direction, fitted to the mesh's bounds. A point
 //! light is a perspective view from its position fitted to the bounds when they all lie well
 //! in front of it; otherwise (a light among the mountains) six 90-degree views, a cube map.
@@ -173,7 +176,7 @@ impl LightPass {
         let mut buffers = Vec::with_capacity(views.len());
         for view in &views {
             let buffer = ZBuffer::new(view.width, view.height);
-            rasterise(view, mesh, Cull::Nothing, &buffer, cancelled)?;
+            rasterise(view, mesh, Cull::BackFaces, &buffer, cancelled)?;
             for i in 0..buffer.len() {
                 if let Some(s) = buffer.at(i) {
                     lit[s.id as usize] = true;

@@ -29,6 +29,8 @@ use crate::mesh::Mesh;
 const GUARD_BAND: f64 = 32768.0;
 const SUBPIXEL: f64 = 256.0;
 const CHUNK: usize = 1 << 14;
+/// Bounding boxes of at most this many pixels are tested pixel by pixel, not by spans.
+const SMALL_BOX_PIXELS: i64 = 6;
 
 /// The operation was cancelled by its caller.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
@@ -354,6 +356,26 @@ impl<'a> Target<'a> {
         let gy = (dn2 * bx - dn1 * cx) * inv;
         let lo = a.nearness.min(b.nearness).min(c.nearness);
         let hi = a.nearness.max(b.nearness).max(c.nearness);
+        // Most triangles of a dense mesh span a pixel or two: test those pixel centres
+        // directly, with the same integer condition the spans solve for.
+        if (x1 - x0 + 1) * (y1 - y0 + 1) <= SMALL_BOX_PIXELS {
+            for py in y0..=y1 {
+                let yc = py * sub + sub / 2;
+                for px in x0..=x1 {
+                    let xc = px * sub + sub / 2;
+                    if edges.iter().all(|e| e.ax * xc + e.ay * yc + e.c >= e.bias) {
+                        let n =
+                            a.nearness + gx * (px as f64 + 0.5 - ax) + gy * (py as f64 + 0.5 - ay);
+                        self.buffer.offer(
+                            py as usize * w as usize + px as usize,
+                            n.clamp(lo, hi) as f32,
+                            id,
+                        );
+                    }
+                }
+            }
+            return true;
+        }
         for py in y0..=y1 {
             let yc = py * sub + sub / 2;
             let (mut from, mut to) = (x0, x1);
