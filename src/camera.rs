@@ -71,10 +71,11 @@ impl Frame {
 pub enum Projection {
     /// f: the view distance in image widths; near: the clipping distance in metres.
     Perspective { f: f64, near: f64 },
-    /// `metres_per_pixel` across the image, centred on eye-space (x, y) = `centre`; depth is
-    /// measured from the eye up to `far`.
+    /// `metres_per_pixel` across and down the image (they may differ, so that a view
+    /// squeezed by a grazing light keeps its samples), centred on eye-space (x, y) =
+    /// `centre`; depth is measured from the eye up to `far`.
     Orthographic {
-        metres_per_pixel: f64,
+        metres_per_pixel: [f64; 2],
         centre: [f64; 2],
         far: f64,
     },
@@ -137,14 +138,15 @@ impl View {
         })
     }
 
-    /// Pixels per unit of x / z (perspective) or per metre (orthographic).
+    /// Pixels per unit of x / z and y / z (perspective) or per metre (orthographic).
     #[inline]
-    fn scale(&self) -> f64 {
+    fn scale(&self) -> [f64; 2] {
         match self.projection {
-            Projection::Perspective { f, .. } => f * self.width as f64,
+            Projection::Perspective { f, .. } => [f * self.width as f64; 2],
             Projection::Orthographic {
-                metres_per_pixel, ..
-            } => 1.0 / metres_per_pixel,
+                metres_per_pixel: [mx, my],
+                ..
+            } => [1.0 / mx, 1.0 / my],
         }
     }
 
@@ -163,17 +165,17 @@ impl View {
 
     #[inline]
     pub fn clip(&self, e: DVec3) -> ClipVertex {
-        let s = self.scale();
+        let [sx, sy] = self.scale();
         match self.projection {
             Projection::Perspective { .. } => ClipVertex {
-                x: s * e.x,
-                y: -s * e.y,
+                x: sx * e.x,
+                y: -sy * e.y,
                 w: e.z,
                 d: 1.0,
             },
             Projection::Orthographic { centre, far, .. } => ClipVertex {
-                x: s * (e.x - centre[0]),
-                y: -s * (e.y - centre[1]),
+                x: sx * (e.x - centre[0]),
+                y: -sy * (e.y - centre[1]),
                 w: 1.0,
                 // Positive for every point in front of `far`, so the packed depth sorts right.
                 d: 1.0 + (far - e.z) / far,
@@ -201,33 +203,51 @@ impl View {
         }
     }
 
-    /// Ground size in metres of one pixel of this view at depth `depth`.
+    /// Size in metres of one pixel of this view at depth `depth` (the larger side).
     pub fn footprint(&self, depth: f64) -> f64 {
         match self.projection {
-            Projection::Perspective { .. } => depth.max(0.0) / self.scale(),
+            Projection::Perspective { .. } => depth.max(0.0) / self.scale()[0],
             Projection::Orthographic {
-                metres_per_pixel, ..
-            } => metres_per_pixel,
+                metres_per_pixel: [mx, my],
+                ..
+            } => mx.max(my),
         }
+    }
+
+    /// How much the depth of the plane through `p` with `normal` changes from one pixel to
+    /// the next (first order, summed over both image axes): what a depth comparison against
+    /// this view's buffer must allow for. Infinite for a plane seen edge-on.
+    pub fn depth_step(&self, p: DVec3, normal: DVec3) -> f64 {
+        let n = self.frame.to_eye(normal);
+        let [sx, sy] = self.scale();
+        let e = self.to_eye(p);
+        // Along the ray through p, depth moves by (n.x dx + n.y dy) / (n . ray) per unit of
+        // image-plane offset, where an image-plane unit at depth Ze is Ze / scale metres.
+        let (along, per_x, per_y) = match self.projection {
+            Projection::Perspective { .. } => (n.dot(e / e.z), e.z / sx, e.z / sy),
+            Projection::Orthographic { .. } => (n.z, 1.0 / sx, 1.0 / sy),
+        };
+        let step = (n.x.abs() * per_x + n.y.abs() * per_y) / along.abs();
+        if step.is_nan() { f64::INFINITY } else { step }
     }
 
     /// The ray through a point of the image (in pixels; pixel centres at k + 0.5).
     pub fn ray(&self, sx: f64, sy: f64) -> Ray {
-        let s = self.scale();
-        let (dx, dy) = (sx - self.width as f64 / 2.0, self.height as f64 / 2.0 - sy);
+        let [scale_x, scale_y] = self.scale();
+        let (dx, dy) = (
+            (sx - self.width as f64 / 2.0) / scale_x,
+            (self.height as f64 / 2.0 - sy) / scale_y,
+        );
         match self.projection {
             Projection::Perspective { .. } => Ray {
                 origin: self.origin,
-                dir: self
-                    .frame
-                    .to_world(DVec3::new(dx / s, dy / s, 1.0))
-                    .normalize(),
+                dir: self.frame.to_world(DVec3::new(dx, dy, 1.0)).normalize(),
             },
             Projection::Orthographic { centre, .. } => Ray {
                 origin: self.origin
                     + self
                         .frame
-                        .to_world(DVec3::new(centre[0] + dx / s, centre[1] + dy / s, 0.0)),
+                        .to_world(DVec3::new(centre[0] + dx, centre[1] + dy, 0.0)),
                 dir: self.frame.forward,
             },
         }

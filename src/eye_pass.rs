@@ -85,8 +85,9 @@ impl Visibility {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Texel {
     pub triangle: u32,
-    /// The point in the local frame, relative to the eye (so f32 keeps millimetres).
-    pub offset_from_eye: Vec3,
+    /// The point in the local frame, on the triangle's plane. In f64: an f32 offset from a
+    /// distant eye would leave it centimetres off its own plane, shadowing itself.
+    pub point: DVec3,
     /// Normal from the surface's derivatives at the point.
     pub smooth_normal: Vec3,
     /// The triangle's own normal (the paper's gradient normal).
@@ -125,7 +126,7 @@ impl GBuffer {
                 let void = dem.valid.get(row * dem.width + col).is_some_and(|v| !v);
                 Some(Texel {
                     triangle: sample.id,
-                    offset_from_eye: (point - view.origin).as_vec3(),
+                    point,
                     smooth_normal: smooth.as_vec3(),
                     flat_normal: mesh.flat_normal(t).as_vec3(),
                     height: h as f32,
@@ -142,7 +143,7 @@ impl GBuffer {
     }
 
     pub fn point(&self, texel: &Texel) -> DVec3 {
-        self.eye + texel.offset_from_eye.as_dvec3()
+        texel.point
     }
 }
 

@@ -53,7 +53,7 @@ pub struct LightPass {
 /// perspective view; beyond it, a cube map.
 const MAX_HALF_ANGLE_TAN: f64 = 2.5;
 
-/// The views that see the whole mesh from `light`, `resolution` samples on their longer side.
+/// The views that see the whole mesh from `light`, `resolution` samples on each side.
 pub fn light_views(mesh: &Mesh, light: &LightSource, resolution: u32) -> Vec<View> {
     let resolution = resolution.max(1);
     let (centre, radius) = mesh.bounding_sphere();
@@ -76,19 +76,29 @@ pub fn light_views(mesh: &Mesh, light: &LightSource, resolution: u32) -> Vec<Vie
                 lo = [lo[0].min(e.x), lo[1].min(e.y)];
                 hi = [hi[0].max(e.x), hi[1].max(e.y)];
             }
-            let span = [(hi[0] - lo[0]).max(1e-6), (hi[1] - lo[1]).max(1e-6)];
-            let mpp = span[0].max(span[1]) / resolution as f64;
-            let size = |s: f64| ((s / mpp).ceil() as u32).clamp(1, resolution);
+            // Each side is fitted on its own: a grazing sun squeezes the terrain into a thin
+            // strip, and fitting that strip with square samples would leave most triangles
+            // without one (the paper's flags would then call them shadowed). Only a side with
+            // no extent at all (a line of samples seen edge-on) gets a single sample.
+            let longer = (hi[0] - lo[0]).max(hi[1] - lo[1]).max(1e-6);
+            let fit = |span: f64| {
+                if span <= longer * 1e-9 {
+                    (longer / resolution as f64, 1)
+                } else {
+                    (span / resolution as f64, resolution)
+                }
+            };
+            let ((mx, width), (my, height)) = (fit(hi[0] - lo[0]), fit(hi[1] - lo[1]));
             vec![View {
                 origin,
                 frame,
                 projection: Projection::Orthographic {
-                    metres_per_pixel: mpp,
+                    metres_per_pixel: [mx, my],
                     centre: [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0],
                     far: 4.0 * radius,
                 },
-                width: size(span[0]),
-                height: size(span[1]),
+                width,
+                height,
             }]
         }
         LightSource::Point { position } => {

@@ -33,7 +33,7 @@ pub struct Scene {
     pub light_intensity: f32,
     /// Mesh vertices per DEM cell along each axis.
     pub precision: f64,
-    /// Samples along the longer side of the light buffer.
+    /// Samples along each side of the light buffer.
     pub light_resolution: u32,
     pub shadows: ShadowMethod,
     pub material: Material,

@@ -181,7 +181,7 @@ pub fn shade(
                         Normals::Smooth => t.smooth_normal,
                         Normals::Flat => t.flat_normal,
                     };
-                    let to_eye = (-t.offset_from_eye).normalize_or(Vec3::Z);
+                    let to_eye = (gbuffer.eye - point).normalize_or(DVec3::Z).as_vec3();
                     shade_point(
                         lighting,
                         point,

@@ -72,8 +72,9 @@ pub struct ShadowMask {
 /// enough to leave the triangle's own plane in f64, far below a DEM cell.
 const SHADOW_RAY_OFFSET: f64 = 1e-7;
 
-/// Below this cosine between normal and light the light buffer cannot resolve a face.
-const GRAZING_COS: f64 = 0.05;
+/// A face whose depth from the light changes by more than this many samples' widths across
+/// one sample is too steep in the light's view for its buffer to resolve.
+const MAX_DEPTH_STEP: f64 = 20.0;
 
 /// What the inputs of a decision are.
 pub struct ShadowInputs<'a> {
@@ -108,7 +109,7 @@ impl ShadowInputs<'_> {
         &self,
         texel: &Texel,
         p: DVec3,
-        cos: f64,
+        normal: DVec3,
         neighbourhood: i64,
         bias_scale: f64,
     ) -> Verdict {
@@ -118,10 +119,13 @@ impl ShadowInputs<'_> {
         let Some((view, buffer, sx, sy, depth)) = locate(pass, p) else {
             return Verdict::Unsure;
         };
-        let tan = (1.0 - cos * cos).max(0.0).sqrt() / cos.max(GRAZING_COS);
-        // The surface's depth changes by footprint * tan across one sample; allow that
-        // across the whole neighbourhood plus one sample of slack.
-        let margin = view.footprint(depth) * (bias_scale * tan + 1.0) * (1 + neighbourhood) as f64;
+        // The surface's depth changes by `step` across one sample; allow that across the
+        // whole neighbourhood plus one sample of slack.
+        let (step, footprint) = (view.depth_step(p, normal), view.footprint(depth));
+        if !(step <= MAX_DEPTH_STEP * footprint) {
+            return Verdict::Unsure;
+        }
+        let margin = (bias_scale * step + footprint) * (1 + neighbourhood) as f64;
         let (cx, cy) = (sx.floor() as i64, sy.floor() as i64);
         let (mut lit, mut shadowed) = (0, 0);
         for dy in -neighbourhood..=neighbourhood {
@@ -198,15 +202,14 @@ impl ShadowMask {
                                 .expect("the indirect method needs the light pass")
                                 .lit[texel.triangle as usize]
                         }
-                        ShadowMethod::ShadowMap => !matches!(
-                            inputs.light_buffer(texel, p, cos, 0, 2.0),
-                            Verdict::Shadowed
-                        ),
+                        ShadowMethod::ShadowMap => {
+                            !matches!(inputs.light_buffer(texel, p, n, 0, 2.0), Verdict::Shadowed)
+                        }
                         ShadowMethod::Reference => {
                             rays += 1;
                             inputs.exact(texel, p, n, to_light)
                         }
-                        ShadowMethod::Hybrid => match inputs.light_buffer(texel, p, cos, 1, 1.5) {
+                        ShadowMethod::Hybrid => match inputs.light_buffer(texel, p, n, 1, 1.5) {
                             Verdict::Lit => true,
                             Verdict::Shadowed => false,
                             Verdict::Unsure => {

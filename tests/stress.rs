@@ -1,0 +1,727 @@
+//! The numerical stress suite: random scenes over every extreme of eye, light, view distance
+//! and terrain, checked against invariants that hold whatever the scene.
+//!
+//! The generator is seeded, so a failure reproduces; `DEMRAY_STRESS_CASES` scales the number
+//! of cases of each property (the default keeps the file to a minute or two), and
+//! `DEMRAY_STRESS_SEED` picks another seed to explore further. Failures found once are kept
+//! below as plain regression tests.
+
+use std::sync::Arc;
+
+use demray::camera::{CameraError, Frame, View};
+use demray::dem::Dem;
+use demray::eye_pass::{GBuffer, Visibility};
+use demray::light_pass::{LightPass, light_views};
+use demray::mesh::Mesh;
+use demray::reference::Bvh;
+use demray::renderer::{RenderError, Renderer};
+use demray::scene::{Light, Scene};
+use demray::shade::Normals;
+use demray::shadow::{ShadowInputs, ShadowMask, ShadowMethod};
+use glam::DVec3;
+use proptest::prelude::*;
+use proptest::test_runner::{Config, FileFailurePersistence, RngSeed};
+
+/// Cases of the main property; the others take a share of it. Release builds run the full
+/// suite (over 10,000 cases in all), the opt-level 1 dev profile a tenth.
+fn cases(share: f64) -> u32 {
+    let base: f64 = std::env::var("DEMRAY_STRESS_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(if cfg!(debug_assertions) {
+            400.0
+        } else {
+            4000.0
+        });
+    ((base * share).round() as u32).max(1)
+}
+
+fn config(share: f64) -> Config {
+    let seed = std::env::var("DEMRAY_STRESS_SEED")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0x_de77_a1_5eed);
+    Config {
+        cases: cases(share),
+        rng_seed: RngSeed::Fixed(seed),
+        failure_persistence: Some(Box::new(FileFailurePersistence::Direct(
+            "tests/stress.proptest-regressions",
+        ))),
+        // Shrinking a render is slow; a failing case is already small.
+        max_shrink_iters: 64,
+        ..Config::default()
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Terrains
+
+/// The DEMs the suite draws from.
+#[derive(Clone, Debug)]
+enum Terrain {
+    Flat {
+        height: f32,
+    },
+    /// A plane z = height + gx * x + gy * y (x, y in metres from the DEM's centre).
+    Tilted {
+        height: f32,
+        gx: f32,
+        gy: f32,
+    },
+    /// Any heights at all.
+    Rough {
+        heights: Vec<f32>,
+    },
+    /// Flat with a few columns shooting up (or down).
+    Spikes {
+        base: f32,
+        spikes: Vec<(usize, f32)>,
+    },
+    /// Terraces with vertical steps between them.
+    Steps {
+        base: f32,
+        rise: f32,
+        every: usize,
+    },
+    AllVoid,
+    /// Only a few valid samples.
+    MostlyVoid {
+        keep: Vec<(usize, f32)>,
+    },
+}
+
+#[derive(Clone, Debug)]
+struct DemSpec {
+    width: usize,
+    height: usize,
+    cell: [f64; 2],
+    terrain: Terrain,
+}
+
+impl DemSpec {
+    fn build(&self) -> Dem {
+        let (w, h) = (self.width, self.height);
+        let [cx, cy] = self.cell;
+        let xy = |i: usize| {
+            let (c, r) = ((i % w) as f64, (i / w) as f64);
+            (
+                (c - (w - 1) as f64 / 2.0) * cx,
+                ((h - 1) as f64 / 2.0 - r) * cy,
+            )
+        };
+        let n = w * h;
+        let heights: Vec<f32> = match &self.terrain {
+            Terrain::Flat { height } => vec![*height; n],
+            Terrain::Tilted { height, gx, gy } => (0..n)
+                .map(|i| {
+                    let (x, y) = xy(i);
+                    (*height as f64 + *gx as f64 * x + *gy as f64 * y) as f32
+                })
+                .collect(),
+            Terrain::Rough { heights } => (0..n).map(|i| heights[i % heights.len()]).collect(),
+            Terrain::Spikes { base, spikes } => {
+                let mut v = vec![*base; n];
+                for (at, rise) in spikes {
+                    v[at % n] = base + rise;
+                }
+                v
+            }
+            Terrain::Steps { base, rise, every } => (0..n)
+                .map(|i| base + rise * ((i % w) / every) as f32)
+                .collect(),
+            Terrain::AllVoid => vec![f32::NAN; n],
+            Terrain::MostlyVoid { keep } => {
+                let mut v = vec![f32::NAN; n];
+                for (at, z) in keep {
+                    v[at % n] = *z;
+                }
+                v
+            }
+        };
+        Dem::from_heights(w, h, heights, self.cell)
+    }
+}
+
+/// Heights up to +-1e4 m, often small.
+fn height() -> impl Strategy<Value = f32> {
+    prop_oneof![
+        Just(0.0f32),
+        -100.0f32..100.0,
+        -1e4f32..1e4,
+        Just(1e4f32),
+        Just(-1e4f32)
+    ]
+}
+
+/// Grid sizes from 1 x 1 to 16 x 16, with 1 x N, N x 1 and 2 x 2 often.
+fn grid() -> impl Strategy<Value = (usize, usize)> {
+    prop_oneof![
+        Just((1, 1)),
+        Just((2, 2)),
+        (1usize..16).prop_map(|n| (1, n)),
+        (1usize..16).prop_map(|n| (n, 1)),
+        (2usize..17, 2usize..17),
+        (2usize..17, 2usize..17),
+        (2usize..17, 2usize..17),
+    ]
+}
+
+/// Cell sizes from 1 cm to 1 km, sometimes different along x and y.
+fn cell() -> impl Strategy<Value = [f64; 2]> {
+    prop_oneof![
+        (-2.0f64..3.0).prop_map(|e| [10f64.powf(e); 2]),
+        ((-2.0f64..3.0), (-2.0f64..3.0)).prop_map(|(a, b)| [10f64.powf(a), 10f64.powf(b)]),
+    ]
+}
+
+fn terrain() -> impl Strategy<Value = Terrain> {
+    prop_oneof![
+        height().prop_map(|height| Terrain::Flat { height }),
+        (height(), -2.0f32..2.0, -2.0f32..2.0).prop_map(|(height, gx, gy)| Terrain::Tilted {
+            height,
+            gx,
+            gy
+        }),
+        prop::collection::vec(height(), 1..64).prop_map(|heights| Terrain::Rough { heights }),
+        (
+            height(),
+            prop::collection::vec((0usize..256, -1e4f32..1e4), 1..4)
+        )
+            .prop_map(|(base, spikes)| Terrain::Spikes { base, spikes }),
+        (height(), -1e4f32..1e4, 1usize..4).prop_map(|(base, rise, every)| Terrain::Steps {
+            base,
+            rise,
+            every
+        }),
+        Just(Terrain::AllVoid),
+        prop::collection::vec((0usize..256, height()), 0..3)
+            .prop_map(|keep| Terrain::MostlyVoid { keep }),
+    ]
+}
+
+fn dem_spec() -> impl Strategy<Value = DemSpec> {
+    (grid(), cell(), terrain()).prop_map(|((width, height), cell, terrain)| DemSpec {
+        width,
+        height,
+        cell,
+        terrain,
+    })
+}
+
+// ---------------------------------------------------------------------------------------
+// Scenes
+
+/// Where the eye is, relative to the DEM (local frame, before exaggeration of the terrain is
+/// known, so heights are taken from the built mesh's bounds).
+#[derive(Clone, Debug)]
+enum EyePlace {
+    /// Exactly above the target.
+    Overhead { height: f64 },
+    /// On the terrain's top or bottom bound, plus a hair.
+    AtSurface { top: bool, hair: f64 },
+    /// Below the lowest point of the terrain.
+    Below { depth: f64 },
+    /// Far away in some direction.
+    Far { distance: f64, dir: [f64; 3] },
+    /// Anywhere within a few extents.
+    Around { at: [f64; 3] },
+}
+
+#[derive(Clone, Debug)]
+enum LightPlace {
+    Sun {
+        azimuth: f64,
+        altitude: f64,
+    },
+    /// A point light at a fraction of the terrain's bounds (inside it when z is low).
+    PointInBounds {
+        at: [f64; 3],
+    },
+    PointAtEye,
+    PointFar {
+        distance: f64,
+        dir: [f64; 3],
+    },
+}
+
+#[derive(Clone, Debug)]
+struct SceneSpec {
+    size: [u32; 2],
+    eye: EyePlace,
+    /// Target as a fraction of the terrain's bounds.
+    target: [f64; 3],
+    f: f64,
+    light: LightPlace,
+    exaggeration: f64,
+    precision: f64,
+    light_resolution: u32,
+    shadows: ShadowMethod,
+    normals: Normals,
+    offset: [f64; 3],
+}
+
+fn unit() -> impl Strategy<Value = [f64; 3]> {
+    (-1.0f64..1.0, -1.0f64..1.0, -1.0f64..1.0)
+        .prop_map(|(x, y, z)| {
+            let v = DVec3::new(x, y, z);
+            if v.length() < 1e-3 {
+                DVec3::Z
+            } else {
+                v.normalize()
+            }
+        })
+        .prop_map(|v| v.to_array())
+}
+
+fn altitude() -> impl Strategy<Value = f64> {
+    prop_oneof![
+        Just(0.01),
+        Just(-0.01),
+        Just(0.0),
+        Just(90.0),
+        Just(-90.0),
+        -90.0f64..90.0,
+        0.01f64..5.0,
+    ]
+}
+
+fn eye_place() -> impl Strategy<Value = EyePlace> {
+    prop_oneof![
+        (-3.0f64..4.0).prop_map(|e| EyePlace::Overhead {
+            height: 10f64.powf(e)
+        }),
+        (any::<bool>(), -6.0f64..0.0).prop_map(|(top, e)| EyePlace::AtSurface {
+            top,
+            hair: 10f64.powf(e)
+        }),
+        (-2.0f64..4.0).prop_map(|e| EyePlace::Below {
+            depth: 10f64.powf(e)
+        }),
+        ((4.0f64..9.0), unit()).prop_map(|(e, dir)| EyePlace::Far {
+            distance: 10f64.powf(e),
+            dir
+        }),
+        (-3.0f64..3.0, -3.0f64..3.0, -1.0f64..4.0)
+            .prop_map(|(x, y, z)| EyePlace::Around { at: [x, y, z] }),
+    ]
+}
+
+fn light_place() -> impl Strategy<Value = LightPlace> {
+    prop_oneof![
+        3 => (0.0f64..360.0, altitude())
+            .prop_map(|(azimuth, altitude)| LightPlace::Sun { azimuth, altitude }),
+        1 => (-1.5f64..1.5, -1.5f64..1.5, -0.5f64..2.0)
+            .prop_map(|(x, y, z)| LightPlace::PointInBounds { at: [x, y, z] }),
+        1 => Just(LightPlace::PointAtEye),
+        1 => ((2.0f64..8.0), unit())
+            .prop_map(|(e, dir)| LightPlace::PointFar { distance: 10f64.powf(e), dir }),
+    ]
+}
+
+fn method() -> impl Strategy<Value = ShadowMethod> {
+    prop::sample::select(ShadowMethod::ALL.to_vec())
+}
+
+fn offset() -> impl Strategy<Value = [f64; 3]> {
+    prop_oneof![
+        Just([0.0; 3]),
+        (-1e7f64..1e7, -1e7f64..1e7, -1e4f64..1e4).prop_map(|(x, y, z)| [x, y, z]),
+        Just([1e7, -1e7, 0.0]),
+    ]
+}
+
+fn scene_spec() -> impl Strategy<Value = SceneSpec> {
+    (
+        (
+            prop_oneof![
+                Just([1u32, 1u32]),
+                (1u32..4, 1u32..64).prop_map(|(a, b)| [a, b]),
+                (16u32..65, 16u32..49).prop_map(|(a, b)| [a, b]),
+            ],
+            eye_place(),
+            (-0.6f64..0.6, -0.6f64..0.6, -0.2f64..1.2).prop_map(|(x, y, z)| [x, y, z]),
+            (-2.0f64..2.0).prop_map(|e| 10f64.powf(e)),
+            light_place(),
+        ),
+        (
+            prop_oneof![Just(0.0), Just(1.0), 0.0f64..100.0, Just(100.0)],
+            prop_oneof![Just(1.0), 0.25f64..2.0],
+            prop_oneof![Just(1u32), 2u32..256],
+            method(),
+            prop_oneof![Just(Normals::Smooth), Just(Normals::Flat)],
+            offset(),
+        ),
+    )
+        .prop_map(
+            |(
+                (size, eye, target, f, light),
+                (exaggeration, precision, light_resolution, shadows, normals, offset),
+            )| SceneSpec {
+                size,
+                eye,
+                target,
+                f,
+                light,
+                exaggeration,
+                precision,
+                light_resolution,
+                shadows,
+                normals,
+                offset,
+            },
+        )
+}
+
+/// The terrain's bounds in the local frame at an exaggeration (from the DEM's samples).
+fn bounds(dem: &Dem, exaggeration: f64) -> (DVec3, DVec3) {
+    let (ex, ey) = dem.extent();
+    let (lo, hi) = dem
+        .heights
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), h| {
+            (lo.min(*h as f64), hi.max(*h as f64))
+        });
+    let (z0, z1) = (lo * exaggeration, hi * exaggeration);
+    (
+        DVec3::new(-ex / 2.0, -ey / 2.0, z0.min(z1)),
+        DVec3::new(ex / 2.0, ey / 2.0, z0.max(z1)),
+    )
+}
+
+impl SceneSpec {
+    fn scene(&self, dem: &Dem) -> Scene {
+        let (lo, hi) = bounds(dem, self.exaggeration);
+        let size = (hi - lo).max(DVec3::splat(1.0));
+        let at = |f: [f64; 3]| (lo + hi) / 2.0 + DVec3::from(f) * size;
+        let target = at(self.target);
+        let eye = match &self.eye {
+            EyePlace::Overhead { height } => target + DVec3::Z * *height,
+            EyePlace::AtSurface { top, hair } => {
+                let z = if *top { hi.z + hair } else { lo.z - hair };
+                DVec3::new(target.x + 0.3 * size.x, target.y - 0.2 * size.y, z)
+            }
+            EyePlace::Below { depth } => DVec3::new(target.x, target.y, lo.z - depth),
+            EyePlace::Far { distance, dir } => target + DVec3::from(*dir) * *distance,
+            EyePlace::Around { at: a } => at(*a),
+        };
+        let light = match &self.light {
+            LightPlace::Sun { azimuth, altitude } => Light::Sun {
+                azimuth: *azimuth,
+                altitude: *altitude,
+            },
+            LightPlace::PointInBounds { at: a } => Light::Point {
+                position: at(*a).to_array(),
+            },
+            LightPlace::PointAtEye => Light::Point {
+                position: eye.to_array(),
+            },
+            LightPlace::PointFar { distance, dir } => Light::Point {
+                position: (target + DVec3::from(*dir) * *distance).to_array(),
+            },
+        };
+        let offset = DVec3::from(self.offset);
+        let light = match light {
+            Light::Point { position } => Light::Point {
+                position: (DVec3::from(position) + offset).to_array(),
+            },
+            sun => sun,
+        };
+        Scene {
+            size: self.size,
+            eye: (eye + offset).to_array(),
+            target: (target + offset).to_array(),
+            f: self.f,
+            light,
+            precision: self.precision,
+            light_resolution: self.light_resolution,
+            shadows: self.shadows,
+            normals: self.normals,
+            exaggeration: self.exaggeration,
+            world_offset: self.offset,
+            ..Scene::default()
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Checks
+
+fn finite(v: glam::Vec3) -> bool {
+    v.is_finite()
+}
+
+/// No NaN or infinity anywhere in the G-buffer, a mask of the right size, lit only on terrain.
+fn check_buffers(renderer: &Renderer, scene: &Scene) -> Result<(), TestCaseError> {
+    let (gbuffer, mask) = renderer.last_mask().expect("a render leaves its buffers");
+    let n = (scene.size[0] * scene.size[1]) as usize;
+    prop_assert_eq!(gbuffer.texels.len(), n);
+    prop_assert_eq!(mask.lit.len(), n);
+    for (i, texel) in gbuffer.texels.iter().enumerate() {
+        match texel {
+            None => prop_assert!(!mask.lit[i], "pixel {} is lit but shows the sky", i),
+            Some(t) => {
+                let p = gbuffer.point(t);
+                prop_assert!(p.is_finite(), "pixel {}: point {:?}", i, p);
+                prop_assert!(
+                    finite(t.smooth_normal) && finite(t.flat_normal) && t.height.is_finite(),
+                    "pixel {}: {:?}",
+                    i,
+                    t
+                );
+                prop_assert!((t.smooth_normal.length() - 1.0).abs() < 1e-3);
+                prop_assert!((t.flat_normal.length() - 1.0).abs() < 1e-3);
+            }
+        }
+    }
+    Ok(())
+}
+
+fn check_orthonormal(frame: &Frame) -> Result<(), TestCaseError> {
+    let Frame { right, up, forward } = *frame;
+    for (a, b) in [(right, up), (up, forward), (forward, right)] {
+        prop_assert!(a.dot(b).abs() < 1e-9, "not orthogonal: {:?}", frame);
+    }
+    for v in [right, up, forward] {
+        prop_assert!((v.length() - 1.0).abs() < 1e-9, "not unit: {:?}", frame);
+    }
+    prop_assert!(
+        (right.cross(up) + forward).length() < 1e-9,
+        "not left-handed: {:?}",
+        frame
+    );
+    Ok(())
+}
+
+fn render(renderer: &mut Renderer, scene: &Scene) -> Result<demray::Frame, RenderError> {
+    renderer.render(scene, &|| false, &mut |_| {})
+}
+
+/// Renders and checks every invariant that holds for any scene.
+fn check_any_scene(dem: Dem, scene: &Scene) -> Result<(), TestCaseError> {
+    let mut renderer = Renderer::new(Arc::new(dem));
+    let view = View::perspective(
+        scene.local_eye(),
+        scene.local_target(),
+        scene.f,
+        0.01,
+        scene.size[0],
+        scene.size[1],
+    );
+    let frame = match render(&mut renderer, scene) {
+        Ok(frame) => frame,
+        Err(RenderError::Camera(CameraError::EyeAtTarget)) => {
+            prop_assert!((scene.local_eye() - scene.local_target()).length() < 1e-6);
+            return Ok(());
+        }
+        Err(e) => return Err(TestCaseError::fail(format!("render failed: {e}"))),
+    };
+    check_orthonormal(&view.expect("the renderer accepted this view").frame)?;
+    let [w, h] = scene.size;
+    prop_assert_eq!((frame.image.width, frame.image.height), (w, h));
+    prop_assert_eq!(frame.image.pixels.len(), (w * h) as usize);
+    prop_assert!(frame.image.pixels.iter().all(|p| p[3] == 255));
+    check_buffers(&renderer, scene)
+}
+
+proptest! {
+    #![proptest_config(config(1.0))]
+
+    /// Any scene renders, with nothing non-finite anywhere, or fails with a clear error.
+    #[test]
+    fn any_scene_renders_with_finite_buffers(dem in dem_spec(), spec in scene_spec()) {
+        let dem = dem.build();
+        let scene = spec.scene(&dem);
+        check_any_scene(dem, &scene)?;
+    }
+}
+
+/// The G-buffer and one method's shadow mask for a scene, the method forced even where the
+/// renderer would skip the shadow work (a sun higher than every slope).
+fn decide(dem: &Dem, scene: &Scene, methods: &[ShadowMethod]) -> (GBuffer, Vec<ShadowMask>) {
+    let never = || false;
+    let surface = demray::surface::Surface::fit(dem);
+    let mesh = Mesh::build(&surface, scene.precision, scene.exaggeration).expect("a mesh");
+    let bvh = Bvh::build(&mesh);
+    let light = scene.local_light();
+    let light_pass = LightPass::run(&mesh, &light, scene.light_resolution, &never).unwrap();
+    let view = View::perspective(
+        scene.local_eye(),
+        scene.local_target(),
+        scene.f,
+        0.01,
+        scene.size[0],
+        scene.size[1],
+    )
+    .expect("a view");
+    let visibility = Visibility::rasterise(&mesh, &view, &never).unwrap();
+    let gbuffer = GBuffer::build(&visibility, &mesh, &surface, dem);
+    let masks = methods
+        .iter()
+        .map(|method| {
+            let inputs = ShadowInputs {
+                gbuffer: &gbuffer,
+                mesh: &mesh,
+                light: &light,
+                light_pass: Some(&light_pass),
+                bvh: Some(&bvh),
+            };
+            ShadowMask::decide(*method, &inputs, &never).unwrap()
+        })
+        .collect();
+    (gbuffer, masks)
+}
+
+/// Whether every triangle is wide enough in the light buffer to hold a sample centre (its
+/// inscribed circle is wider than a sample's diagonal): the paper's flags need that, since a
+/// triangle that wins no sample is taken to be in shadow.
+fn light_buffer_resolves_every_triangle(dem: &Dem, scene: &Scene) -> bool {
+    let surface = demray::surface::Surface::fit(dem);
+    let mesh = Mesh::build(&surface, scene.precision, scene.exaggeration).expect("a mesh");
+    let views = light_views(&mesh, &scene.local_light(), scene.light_resolution);
+    let [view] = views.as_slice() else {
+        return false;
+    };
+    (0..mesh.triangle_count()).all(|t| {
+        let Some(p) = mesh
+            .vertices(t)
+            .map(|v| view.project(v).map(|(x, y, _)| glam::DVec2::new(x, y)))
+            .into_iter()
+            .collect::<Option<Vec<_>>>()
+        else {
+            return false;
+        };
+        let area = (p[1] - p[0]).perp_dot(p[2] - p[0]).abs() / 2.0;
+        let perimeter = p[0].distance(p[1]) + p[1].distance(p[2]) + p[2].distance(p[0]);
+        2.0 * area / perimeter >= 0.75
+    })
+}
+
+/// A plane (horizontal or tilted), a sun above it and an eye above it.
+#[derive(Clone, Debug)]
+struct PlaneCase {
+    dem: DemSpec,
+    /// Degrees above the plane.
+    elevation: f64,
+    azimuth: f64,
+    eye: [f64; 3],
+    size: [u32; 2],
+    f: f64,
+    light_resolution: u32,
+    offset: [f64; 3],
+}
+
+fn plane_case(tilted: bool) -> impl Strategy<Value = PlaneCase> {
+    let slope = if tilted { 1.5f32 } else { 0.0 };
+    (
+        (
+            2usize..17,
+            2usize..17,
+            cell(),
+            height(),
+            -slope..=slope,
+            -slope..=slope,
+        ),
+        prop_oneof![Just(0.01), 0.01f64..1.0, 0.01f64..90.0],
+        0.0f64..360.0,
+        (-1.5f64..1.5, -1.5f64..1.5, 0.05f64..3.0),
+        (16u32..65, 16u32..49),
+        (-1.0f64..1.0).prop_map(|e| 10f64.powf(e)),
+        prop_oneof![Just(1u32), 16u32..256],
+        offset(),
+    )
+        .prop_map(
+            move |((w, h, cell, height, gx, gy), elevation, azimuth, eye, size, f, res, offset)| {
+                PlaneCase {
+                    dem: DemSpec {
+                        width: w,
+                        height: h,
+                        cell,
+                        terrain: Terrain::Tilted { height, gx, gy },
+                    },
+                    elevation,
+                    azimuth,
+                    eye: [eye.0, eye.1, eye.2],
+                    size: [size.0, size.1],
+                    f,
+                    light_resolution: res,
+                    offset,
+                }
+            },
+        )
+}
+
+impl PlaneCase {
+    /// The plane's unit normal.
+    fn normal(&self) -> DVec3 {
+        let Terrain::Tilted { gx, gy, .. } = self.dem.terrain else {
+            unreachable!("plane cases are planes")
+        };
+        DVec3::new(-gx as f64, -gy as f64, 1.0).normalize()
+    }
+
+    /// The sun's angle above the plane. Heights are f32, so a tilted plane is only planar to
+    /// half an ulp of its highest point: a sun must stand clear of those bumps.
+    fn elevation(&self, dem: &Dem) -> f64 {
+        let n = self.normal();
+        if n.z == 1.0 {
+            return self.elevation;
+        }
+        let top = dem.heights.iter().fold(1e-30f32, |m, h| m.max(h.abs()));
+        let ulp = (f32::from_bits(top.to_bits() + 1) - top) as f64;
+        let cell = self.dem.cell[0].min(self.dem.cell[1]);
+        self.elevation.max((4.0 * ulp / cell).atan().to_degrees())
+    }
+
+    fn scene(&self, dem: &Dem) -> Scene {
+        let n = self.normal();
+        // A sun `elevation` degrees above the plane, toward `azimuth` in the plane's frame.
+        let frame = Frame::looking_along(-n).expect("a normal is not zero");
+        let (az, el) = (self.azimuth.to_radians(), self.elevation(dem).to_radians());
+        let toward = n * el.sin() + (frame.right * az.sin() + frame.up * az.cos()) * el.cos();
+        let (azimuth, altitude) = (
+            toward.x.atan2(toward.y).to_degrees(),
+            toward.z.clamp(-1.0, 1.0).asin().to_degrees(),
+        );
+        let (lo, hi) = bounds(dem, 1.0);
+        let span = (hi - lo).truncate().max_element().max(1.0);
+        let centre = (lo + hi) / 2.0;
+        let foot = DVec3::new(self.eye[0] * span, self.eye[1] * span, 0.0);
+        // The plane's height under the eye, then the eye above the plane along its normal.
+        let ground = centre.z + n.x / -n.z * foot.x + n.y / -n.z * foot.y;
+        let eye = DVec3::new(foot.x, foot.y, ground) + n * (self.eye[2] * span);
+        let offset = DVec3::from(self.offset);
+        Scene {
+            size: self.size,
+            eye: (eye + offset).to_array(),
+            target: (centre + offset).to_array(),
+            f: self.f,
+            light: Light::Sun { azimuth, altitude },
+            light_resolution: self.light_resolution,
+            world_offset: self.offset,
+            ..Scene::default()
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(config(0.5))]
+
+    /// Flat ground under any sun above its horizon is lit everywhere, by every method.
+    #[test]
+    fn flat_ground_is_lit_everywhere(case in prop_oneof![plane_case(false), plane_case(true)]) {
+        let dem = case.dem.build();
+        let scene = case.scene(&dem);
+        let (gbuffer, masks) = decide(&dem, &scene, &ShadowMethod::ALL);
+        let resolved = light_buffer_resolves_every_triangle(&dem, &scene);
+        for (method, mask) in ShadowMethod::ALL.iter().zip(&masks) {
+            if *method == ShadowMethod::Indirect && !resolved {
+                continue;
+            }
+            let dark: Vec<usize> = (0..mask.lit.len())
+                .filter(|i| gbuffer.texels[*i].is_some() && !mask.lit[*i])
+                .collect();
+            prop_assert!(dark.is_empty(), "{:?}: {} of {} terrain pixels in shadow: {:?}",
+                method, dark.len(), gbuffer.texels.iter().flatten().count(), &dark[..dark.len().min(8)]);
+        }
+    }
+}
