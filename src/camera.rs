@@ -51,7 +51,16 @@ impl Frame {
             let s = horizontal / ZENITH_BLEND;
             (DVec3::Z * s + DVec3::Y * (1.0 - s)).normalize()
         };
-        let right = forward.cross(hint).normalize();
+        // Inside the blend, one line of sight (0.57 degrees from the vertical, looking down
+        // toward the south or up toward the north) is parallel to the hint, where up must turn
+        // over: there the plain T (hint z, exact since its cross product just swaps
+        // components) takes over instead of dividing by a vanishing length.
+        let right = forward.cross(hint);
+        let right = if right.length() > 1e-6 {
+            right.normalize()
+        } else {
+            DVec3::new(forward.y, -forward.x, 0.0) / horizontal
+        };
         let up = right.cross(forward);
         Ok(Frame { right, up, forward })
     }

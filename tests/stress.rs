@@ -297,7 +297,7 @@ fn eye_place() -> impl Strategy<Value = EyePlace> {
         (-2.0f64..4.0).prop_map(|e| EyePlace::Below {
             depth: 10f64.powf(e)
         }),
-        ((4.0f64..9.0), unit()).prop_map(|(e, dir)| EyePlace::Far {
+        ((4.0f64..16.0), unit()).prop_map(|(e, dir)| EyePlace::Far {
             distance: 10f64.powf(e),
             dir
         }),
@@ -313,7 +313,7 @@ fn light_place() -> impl Strategy<Value = LightPlace> {
         1 => (-1.5f64..1.5, -1.5f64..1.5, -0.5f64..2.0)
             .prop_map(|(x, y, z)| LightPlace::PointInBounds { at: [x, y, z] }),
         1 => Just(LightPlace::PointAtEye),
-        1 => ((2.0f64..8.0), unit())
+        1 => ((2.0f64..16.0), unit())
             .prop_map(|(e, dir)| LightPlace::PointFar { distance: 10f64.powf(e), dir }),
     ]
 }
@@ -724,4 +724,294 @@ proptest! {
                 method, dark.len(), gbuffer.texels.iter().flatten().count(), &dark[..dark.len().min(8)]);
         }
     }
+}
+
+/// Lines of sight of every length, often within a hair of the vertical (where T divides by
+/// the horizontal length) and around the ring where the blend toward north turns over.
+fn line_of_sight() -> impl Strategy<Value = DVec3> {
+    let near_vertical =
+        (-12.0f64..-1.0, 0.0f64..std::f64::consts::TAU, any::<bool>()).prop_map(|(e, az, down)| {
+            let h = 10f64.powf(e);
+            DVec3::new(h * az.sin(), h * az.cos(), if down { -1.0 } else { 1.0 })
+        });
+    let ring = (
+        0.0095f64..0.0105,
+        0.0f64..std::f64::consts::TAU,
+        any::<bool>(),
+    )
+        .prop_map(|(h, az, down)| {
+            let z = (1.0 - h * h).sqrt();
+            DVec3::new(h * az.sin(), h * az.cos(), if down { -z } else { z })
+        });
+    (
+        prop_oneof![
+            unit().prop_map(DVec3::from),
+            near_vertical,
+            ring,
+            Just(DVec3::Z),
+            Just(-DVec3::Z),
+            // The line of sight where the blended up vector turns over, met exactly.
+            (0.0099f64..0.00991, any::<bool>()).prop_map(|(h, down)| {
+                let z = (1.0 - h * h).sqrt();
+                if down {
+                    DVec3::new(0.0, -h, -z)
+                } else {
+                    DVec3::new(0.0, h, z)
+                }
+            }),
+        ],
+        -8.0f64..12.0,
+    )
+        .prop_map(|(d, e)| d * 10f64.powf(e))
+}
+
+proptest! {
+    #![proptest_config(config(0.5))]
+
+    /// The paper's T made robust: orthonormal to 1e-9 for any line of sight.
+    #[test]
+    fn the_viewing_transform_stays_orthonormal(d in line_of_sight()) {
+        check_orthonormal(&Frame::looking_along(d).expect("a line of sight"))?;
+    }
+}
+
+/// A scene with shadows to decide: rough or stepped terrain, a sun or a point light, an eye
+/// anywhere above or around it.
+fn shadowed_scene() -> impl Strategy<Value = (DemSpec, SceneSpec)> {
+    let terrain = prop_oneof![
+        prop::collection::vec(-100.0f32..100.0, 4..64)
+            .prop_map(|heights| Terrain::Rough { heights }),
+        (
+            height(),
+            prop::collection::vec((0usize..256, 10.0f32..300.0), 1..4)
+        )
+            .prop_map(|(base, spikes)| Terrain::Spikes { base, spikes }),
+        (height(), 5.0f32..100.0, 1usize..4).prop_map(|(base, rise, every)| Terrain::Steps {
+            base,
+            rise,
+            every
+        }),
+    ];
+    let dem = ((4usize..17, 4usize..17), terrain).prop_map(|((width, height), terrain)| DemSpec {
+        width,
+        height,
+        cell: [10.0, 10.0],
+        terrain,
+    });
+    let eye = prop_oneof![
+        (10.0f64..1000.0).prop_map(|height| EyePlace::Overhead { height }),
+        (-2.0f64..2.0, -2.0f64..2.0, 0.5f64..3.0)
+            .prop_map(|(x, y, z)| EyePlace::Around { at: [x, y, z] }),
+    ];
+    let light = prop_oneof![
+        (0.0f64..360.0, 2.0f64..60.0)
+            .prop_map(|(azimuth, altitude)| LightPlace::Sun { azimuth, altitude }),
+        (-1.5f64..1.5, -1.5f64..1.5, 1.5f64..4.0)
+            .prop_map(|(x, y, z)| LightPlace::PointInBounds { at: [x, y, z] }),
+    ];
+    // The target off the DEM's centre: an eye exactly above the centre of a symmetric grid
+    // puts whole lines of pixel centres exactly on triangle edges, where a terminator
+    // (one face lit, its neighbour turned away) flips a line of pixels at any move at all.
+    let target = (-0.4f64..0.4, -0.4f64..0.4).prop_map(|(x, y)| [x, y, 0.5]);
+    (dem, eye, target, light, method(), 0.5f64..2.0, offset()).prop_map(
+        |(dem, eye, target, light, shadows, f, offset)| {
+            let spec = SceneSpec {
+                size: [64, 48],
+                eye,
+                target,
+                f,
+                light,
+                exaggeration: 1.0,
+                precision: 1.0,
+                light_resolution: 256,
+                shadows,
+                normals: Normals::Smooth,
+                offset,
+            };
+            (dem, spec)
+        },
+    )
+}
+
+/// Pixels whose decision (terrain or sky, lit or not) differs between two renders.
+fn changed_decisions(a: &Renderer, b: (&GBuffer, &ShadowMask)) -> usize {
+    let (ga, ma) = a.last_mask().expect("a render");
+    let (gb, mb) = b;
+    (0..ma.lit.len())
+        .filter(|i| ga.texels[*i].is_some() != gb.texels[*i].is_some() || ma.lit[*i] != mb.lit[*i])
+        .count()
+}
+
+proptest! {
+    #![proptest_config(config(0.25))]
+
+    /// Moving the eye by a millimetre changes the decision of under 0.1 % of the pixels.
+    #[test]
+    fn a_millimetre_changes_almost_no_decision(
+        (dem, spec) in shadowed_scene(),
+        dir in unit(),
+    ) {
+        let dem = Arc::new(dem.build());
+        let scene = spec.scene(&dem);
+        let mut renderer = Renderer::new(dem.clone());
+        render(&mut renderer, &scene).expect("renders");
+        let (gbuffer, mask) = renderer.last_mask().expect("a render");
+        let moved = Scene {
+            eye: (DVec3::from(scene.eye) + DVec3::from(dir) * 1e-3).to_array(),
+            ..scene.clone()
+        };
+        render(&mut renderer, &moved).expect("renders");
+        let changed = changed_decisions(&renderer, (&gbuffer, &mask));
+        let pixels = mask.lit.len();
+        prop_assert!(changed * 1000 < pixels, "{} of {} pixels changed", changed, pixels);
+    }
+
+    /// Translating the whole scene by up to 1e7 m changes no decision.
+    #[test]
+    fn translating_by_ten_thousand_kilometres_changes_no_decision(
+        (dem, spec) in shadowed_scene(),
+        shift in (-1e7f64..1e7, -1e7f64..1e7, -1e7f64..1e7),
+    ) {
+        let dem = Arc::new(dem.build());
+        let scene = spec.scene(&dem);
+        let mut renderer = Renderer::new(dem.clone());
+        render(&mut renderer, &scene).expect("renders");
+        let (gbuffer, mask) = renderer.last_mask().expect("a render");
+        let shift = DVec3::new(shift.0, shift.1, shift.2);
+        let moved = |p: [f64; 3]| (DVec3::from(p) + shift).to_array();
+        let translated = Scene {
+            eye: moved(scene.eye),
+            target: moved(scene.target),
+            light: match scene.light {
+                Light::Point { position } => Light::Point { position: moved(position) },
+                sun => sun,
+            },
+            world_offset: moved(scene.world_offset),
+            ..scene.clone()
+        };
+        let mut other = Renderer::new(dem);
+        render(&mut other, &translated).expect("renders");
+        prop_assert_eq!(changed_decisions(&other, (&gbuffer, &mask)), 0);
+    }
+}
+
+/// Smooth terrain (a plane or gentle waves) under a sun higher than its steepest slope:
+/// no cast shadow anywhere, so no shadow edge.
+fn unshadowed_scene() -> impl Strategy<Value = (DemSpec, Scene)> {
+    let terrain = prop_oneof![
+        (height(), -0.3f32..0.3, -0.3f32..0.3).prop_map(|(height, gx, gy)| Terrain::Tilted {
+            height,
+            gx,
+            gy
+        }),
+        (0.0f32..3.0).prop_map(|a| Terrain::Rough {
+            heights: (0..16).map(|k| a * (k as f32 * 0.9).sin()).collect()
+        }),
+    ];
+    (
+        (2usize..13, 2usize..13, terrain),
+        0.0f64..360.0,
+        60.0f64..90.0,
+        (-1.0f64..1.0, -1.0f64..1.0, 0.5f64..2.0),
+    )
+        .prop_map(|((w, h, terrain), azimuth, altitude, eye)| {
+            let dem = DemSpec {
+                width: w,
+                height: h,
+                cell: [10.0, 10.0],
+                terrain,
+            };
+            let built = dem.build();
+            let (lo, hi) = bounds(&built, 1.0);
+            let span = (hi - lo).max_element().max(1.0);
+            let centre = (lo + hi) / 2.0;
+            let scene = Scene {
+                size: [48, 32],
+                eye: (centre + DVec3::new(eye.0, eye.1, eye.2) * span).to_array(),
+                target: centre.to_array(),
+                light: Light::Sun { azimuth, altitude },
+                light_resolution: 256,
+                ..Scene::default()
+            };
+            (dem, scene)
+        })
+}
+
+proptest! {
+    #![proptest_config(config(0.25))]
+
+    /// The paper's flags and the exact rays agree wherever no shadow edge falls.
+    #[test]
+    fn indirect_and_reference_agree_without_shadow_edges((dem, scene) in unshadowed_scene()) {
+        let dem = dem.build();
+        let (gbuffer, masks) = decide(&dem, &scene, &[ShadowMethod::Indirect, ShadowMethod::Reference]);
+        let differ: Vec<usize> = (0..masks[0].lit.len())
+            .filter(|i| gbuffer.texels[*i].is_some() && masks[0].lit[*i] != masks[1].lit[*i])
+            .collect();
+        prop_assert!(differ.is_empty(), "{} pixels differ: {:?}", differ.len(), &differ[..differ.len().min(8)]);
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Single extremes and regressions
+
+fn small_dem() -> Arc<Dem> {
+    let heights = (0..64).map(|i| ((i * 37 % 11) as f32) * 3.0).collect();
+    Arc::new(Dem::from_heights(8, 8, heights, [10.0, 10.0]))
+}
+
+#[test]
+fn an_eye_at_the_target_is_a_clear_error() {
+    for offset in [[0.0; 3], [1e7, -1e7, 1e4]] {
+        let at = [offset[0] + 5.0, offset[1] - 3.0, offset[2] + 20.0];
+        let scene = Scene {
+            size: [16, 16],
+            eye: at,
+            target: at,
+            world_offset: offset,
+            ..Scene::default()
+        };
+        let mut renderer = Renderer::new(small_dem());
+        let error = render(&mut renderer, &scene)
+            .err()
+            .expect("no line of sight");
+        assert_eq!(error, RenderError::Camera(CameraError::EyeAtTarget));
+        assert!(
+            error
+                .to_string()
+                .contains("the eye and the target are the same point")
+        );
+    }
+}
+
+#[test]
+fn the_largest_image_renders() {
+    // 8192 x 8192, the most pixels accepted, once: the eye above a small DEM that fills a
+    // good part of the view.
+    let scene = Scene {
+        size: [8192, 8192],
+        eye: [0.0, -150.0, 220.0],
+        target: [0.0; 3],
+        light_resolution: 512,
+        shadows: ShadowMethod::Hybrid,
+        ..Scene::default()
+    };
+    let mut renderer = Renderer::new(small_dem());
+    let frame = render(&mut renderer, &scene).expect("renders");
+    assert_eq!(frame.image.pixels.len(), 8192 * 8192);
+    assert!(
+        frame.stats.terrain_pixels > 8192 * 8192 / 32,
+        "{}",
+        frame.stats.terrain_pixels
+    );
+    let (gbuffer, _) = renderer.last_mask().unwrap();
+    assert!(gbuffer.texels.iter().flatten().all(|t| t.point.is_finite()));
+    let too_big = Scene {
+        size: [8193, 8192],
+        ..scene
+    };
+    assert!(matches!(
+        render(&mut renderer, &too_big),
+        Err(RenderError::Settings(_))
+    ));
 }
