@@ -122,7 +122,7 @@ impl ShadowInputs<'_> {
         // The surface's depth changes by `step` across one sample; allow that across the
         // whole neighbourhood plus one sample of slack.
         let (step, footprint) = (view.depth_step(p, normal), view.footprint(depth));
-        if !(step <= MAX_DEPTH_STEP * footprint) {
+        if step > MAX_DEPTH_STEP * footprint {
             return Verdict::Unsure;
         }
         let margin = (bias_scale * step + footprint) * (1 + neighbourhood) as f64;

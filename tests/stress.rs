@@ -29,7 +29,7 @@ fn cases(share: f64) -> u32 {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(if cfg!(debug_assertions) {
-            400.0
+            1000.0
         } else {
             4000.0
         });
@@ -40,7 +40,7 @@ fn config(share: f64) -> Config {
     let seed = std::env::var("DEMRAY_STRESS_SEED")
         .ok()
         .and_then(|v| v.parse().ok())
-        .unwrap_or(0x_de77_a1_5eed);
+        .unwrap_or(0xde77_a15e_ed00);
     Config {
         cases: cases(share),
         rng_seed: RngSeed::Fixed(seed),
@@ -683,7 +683,7 @@ impl PlaneCase {
             toward.z.clamp(-1.0, 1.0).asin().to_degrees(),
         );
         let (lo, hi) = bounds(dem, 1.0);
-        let span = (hi - lo).truncate().max_element().max(1.0);
+        let span = (hi - lo).truncate().max_element().max(1e-3);
         let centre = (lo + hi) / 2.0;
         let foot = DVec3::new(self.eye[0] * span, self.eye[1] * span, 0.0);
         // The plane's height under the eye, then the eye above the plane along its normal.
@@ -709,21 +709,35 @@ proptest! {
     /// Flat ground under any sun above its horizon is lit everywhere, by every method.
     #[test]
     fn flat_ground_is_lit_everywhere(case in prop_oneof![plane_case(false), plane_case(true)]) {
-        let dem = case.dem.build();
-        let scene = case.scene(&dem);
-        let (gbuffer, masks) = decide(&dem, &scene, &ShadowMethod::ALL);
-        let resolved = light_buffer_resolves_every_triangle(&dem, &scene);
-        for (method, mask) in ShadowMethod::ALL.iter().zip(&masks) {
-            if *method == ShadowMethod::Indirect && !resolved {
-                continue;
-            }
-            let dark: Vec<usize> = (0..mask.lit.len())
-                .filter(|i| gbuffer.texels[*i].is_some() && !mask.lit[*i])
-                .collect();
-            prop_assert!(dark.is_empty(), "{:?}: {} of {} terrain pixels in shadow: {:?}",
-                method, dark.len(), gbuffer.texels.iter().flatten().count(), &dark[..dark.len().min(8)]);
-        }
+        check_plane_is_lit(&case)?;
     }
+}
+
+/// Every terrain pixel of a plane case lit, by every method (the paper's flags only where
+/// the light buffer resolves every triangle). Returns how many pixels show the plane.
+fn check_plane_is_lit(case: &PlaneCase) -> Result<usize, TestCaseError> {
+    let dem = case.dem.build();
+    let scene = case.scene(&dem);
+    let (gbuffer, masks) = decide(&dem, &scene, &ShadowMethod::ALL);
+    let terrain = gbuffer.texels.iter().flatten().count();
+    let resolved = light_buffer_resolves_every_triangle(&dem, &scene);
+    for (method, mask) in ShadowMethod::ALL.iter().zip(&masks) {
+        if *method == ShadowMethod::Indirect && !resolved {
+            continue;
+        }
+        let dark: Vec<usize> = (0..mask.lit.len())
+            .filter(|i| gbuffer.texels[*i].is_some() && !mask.lit[*i])
+            .collect();
+        prop_assert!(
+            dark.is_empty(),
+            "{:?}: {} of {} terrain pixels in shadow: {:?}",
+            method,
+            dark.len(),
+            terrain,
+            &dark[..dark.len().min(8)]
+        );
+    }
+    Ok(terrain)
 }
 
 /// Lines of sight of every length, often within a hair of the vertical (where T divides by
@@ -842,29 +856,54 @@ fn changed_decisions(a: &Renderer, b: (&GBuffer, &ShadowMask)) -> usize {
         .count()
 }
 
+/// Moving the eye by a millimetre changes the decision of under 0.1 % of the pixels, over
+/// the whole run. One case may flip a little more: one line of pixels, where a triangle
+/// edge runs straight along a row or column of pixel centres (the eye overhead, north up,
+/// over the grid) and the move carries it across them all at once.
+#[test]
+fn a_millimetre_changes_almost_no_decision() {
+    let mut runner = proptest::test_runner::TestRunner::new(config(0.25));
+    let (changed_in_all, pixels_in_all) = (
+        std::sync::atomic::AtomicUsize::new(0),
+        std::sync::atomic::AtomicUsize::new(0),
+    );
+    let order = std::sync::atomic::Ordering::Relaxed;
+    runner
+        .run(&(shadowed_scene(), unit()), |((dem, spec), dir)| {
+            let dem = Arc::new(dem.build());
+            let scene = spec.scene(&dem);
+            let mut renderer = Renderer::new(dem.clone());
+            render(&mut renderer, &scene).expect("renders");
+            let (gbuffer, mask) = renderer.last_mask().expect("a render");
+            let moved = Scene {
+                eye: (DVec3::from(scene.eye) + DVec3::from(dir) * 1e-3).to_array(),
+                ..scene.clone()
+            };
+            render(&mut renderer, &moved).expect("renders");
+            let changed = changed_decisions(&renderer, (&gbuffer, &mask));
+            let pixels = mask.lit.len();
+            let line = scene.size[0].max(scene.size[1]) as usize;
+            prop_assert!(
+                changed * 1000 < pixels + 1000 * line,
+                "{} of {} pixels changed",
+                changed,
+                pixels
+            );
+            changed_in_all.fetch_add(changed, order);
+            pixels_in_all.fetch_add(pixels, order);
+            Ok(())
+        })
+        .unwrap();
+    let (changed, pixels) = (changed_in_all.load(order), pixels_in_all.load(order));
+    assert!(
+        changed * 1000 < pixels,
+        "{changed} of {pixels} pixels changed"
+    );
+    eprintln!("a millimetre changed {changed} of {pixels} decisions");
+}
+
 proptest! {
     #![proptest_config(config(0.25))]
-
-    /// Moving the eye by a millimetre changes the decision of under 0.1 % of the pixels.
-    #[test]
-    fn a_millimetre_changes_almost_no_decision(
-        (dem, spec) in shadowed_scene(),
-        dir in unit(),
-    ) {
-        let dem = Arc::new(dem.build());
-        let scene = spec.scene(&dem);
-        let mut renderer = Renderer::new(dem.clone());
-        render(&mut renderer, &scene).expect("renders");
-        let (gbuffer, mask) = renderer.last_mask().expect("a render");
-        let moved = Scene {
-            eye: (DVec3::from(scene.eye) + DVec3::from(dir) * 1e-3).to_array(),
-            ..scene.clone()
-        };
-        render(&mut renderer, &moved).expect("renders");
-        let changed = changed_decisions(&renderer, (&gbuffer, &mask));
-        let pixels = mask.lit.len();
-        prop_assert!(changed * 1000 < pixels, "{} of {} pixels changed", changed, pixels);
-    }
 
     /// Translating the whole scene by up to 1e7 m changes no decision.
     #[test]
@@ -1014,4 +1053,123 @@ fn the_largest_image_renders() {
         render(&mut renderer, &too_big),
         Err(RenderError::Settings(_))
     ));
+}
+
+/// A plane through z = 0 at the DEM's centre with gradient [gx, gy].
+fn plane(width: usize, height: usize, cell: [f64; 2], [gx, gy]: [f32; 2]) -> DemSpec {
+    DemSpec {
+        width,
+        height,
+        cell,
+        terrain: Terrain::Tilted {
+            height: 0.0,
+            gx,
+            gy,
+        },
+    }
+}
+
+/// Found: a sun 0.01 degrees up squeezed the flat ground into one row of the square-sampled
+/// light buffer, so the paper's flags left a third of the triangles "in shadow". Fixed by
+/// fitting each side of the light buffer on its own.
+#[test]
+fn regression_a_grazing_sun_lights_every_triangle_of_flat_ground() {
+    let case = PlaneCase {
+        dem: plane(2, 4, [1.0, 1.0], [0.0, 0.0]),
+        elevation: 0.01,
+        azimuth: 0.0,
+        eye: [0.0, 0.0, 1.307],
+        size: [16, 22],
+        f: 4.06,
+        light_resolution: 106,
+        offset: [1e7, -1e7, 0.0],
+    };
+    assert!(light_buffer_resolves_every_triangle(
+        &case.dem.build(),
+        &case.scene(&case.dem.build())
+    ));
+    assert!(check_plane_is_lit(&case).unwrap() > 0);
+}
+
+/// Found: with the eye 1.9 km above flat ground, G-buffer points kept as f32 offsets from
+/// the eye sank 0.1 mm below their triangle, and an exact shadow ray at 0.01 degrees hit the
+/// neighbouring triangle. Fixed by keeping the points in f64.
+#[test]
+fn regression_a_distant_eye_does_not_sink_points_below_their_plane() {
+    let case = PlaneCase {
+        dem: plane(9, 10, [94.127, 0.2424], [0.0, 0.0]),
+        elevation: 0.01,
+        azimuth: 0.0,
+        eye: [1.3268, -0.6516, 2.5414],
+        size: [22, 16],
+        f: 5.19,
+        light_resolution: 1,
+        offset: [0.0; 3],
+    };
+    assert!(check_plane_is_lit(&case).unwrap() > 0);
+}
+
+/// Found: shadow mapping's bias allowed for the depth slope only down to a cosine of 0.05,
+/// so a plane lit half a degree above its surface fell in its own shadow. Fixed by taking
+/// the bias from the plane's depth step in the light's view (which the per-side fit keeps
+/// bounded).
+#[test]
+fn regression_shadow_mapping_has_no_acne_at_half_a_degree() {
+    let case = PlaneCase {
+        dem: plane(6, 3, [1.0, 1.0], [0.390_108_2, -0.264_775_66]),
+        elevation: 0.489,
+        azimuth: 0.0,
+        eye: [0.356, 0.332, 0.05],
+        size: [16, 16],
+        f: 1.0,
+        light_resolution: 96,
+        offset: [0.0; 3],
+    };
+    assert!(check_plane_is_lit(&case).unwrap() > 0);
+}
+
+/// Found by reading T with the suite in mind: the up vector blended toward north is
+/// parallel to the line of sight 0.57 degrees from the nadir looking south; there the frame
+/// now falls back to the plain T instead of normalising a null vector.
+#[test]
+fn regression_the_frame_where_the_blended_up_turns_over() {
+    let mut h: f64 = 0.0099;
+    while h < 0.00991 {
+        for down in [true, false] {
+            let z = (1.0 - h * h).sqrt();
+            let d = if down {
+                DVec3::new(0.0, -h, -z)
+            } else {
+                DVec3::new(0.0, h, z)
+            };
+            check_orthonormal(&Frame::looking_along(d).unwrap()).unwrap();
+        }
+        h += 1e-9;
+    }
+}
+
+/// The eye below the terrain: triangles seen from below are culled, so it sees the sky
+/// through the terrain's underside (rasterised and traced alike), with nothing lit.
+#[test]
+fn an_eye_below_the_terrain_sees_the_sky_through_it() {
+    let flat = Arc::new(Dem::from_heights(8, 8, vec![20.0; 64], [10.0, 10.0]));
+    for shadows in [ShadowMethod::Hybrid, ShadowMethod::Reference] {
+        let scene = Scene {
+            size: [32, 24],
+            eye: [3.0, -20.0, -50.0],
+            target: [0.0, 0.0, 10.0],
+            shadows,
+            ..Scene::default()
+        };
+        let mut renderer = Renderer::new(flat.clone());
+        let frame = render(&mut renderer, &scene).unwrap();
+        assert_eq!(frame.stats.terrain_pixels, 0, "{shadows:?}");
+        check_buffers(&renderer, &scene).unwrap();
+        // From above, the same terrain fills the view.
+        let above = Scene {
+            eye: [3.0, -20.0, 90.0],
+            ..scene
+        };
+        assert!(render(&mut renderer, &above).unwrap().stats.terrain_pixels > 300);
+    }
 }
