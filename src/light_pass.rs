@@ -60,11 +60,12 @@ const MAX_HALF_ANGLE_TAN: f64 = 2.5;
 pub const MAX_AUTO_RESOLUTION: u32 = 8192;
 /// The side of an automatic light buffer for a point light.
 pub const POINT_LIGHT_AUTO_RESOLUTION: u32 = 4096;
-/// An automatic sun buffer spaces its samples this fraction of the mesh's vertex spacing, so
-/// that triangles seen face-on cover about two samples each.
-const AUTO_SAMPLES_PER_SPACING: f64 = 0.6;
+/// An automatic sun buffer puts this many samples per mesh spacing across the terrain's
+/// diagonal on each side (each side is fitted on its own, so a low sun's foreshortening is
+/// made up for along its axis): about two samples per triangle.
+const AUTO_SAMPLES_PER_SPACING: f64 = 1.25;
 
-/// The views that see the whole mesh from `light`, `resolution` samples on their longer side
+/// The views that see the whole mesh from `light`, `resolution` samples on each side
 /// (0: chosen from the mesh's density).
 pub fn light_views(mesh: &Mesh, light: &LightSource, resolution: u32) -> Vec<View> {
     let (centre, radius) = mesh.bounding_sphere();
@@ -87,30 +88,37 @@ pub fn light_views(mesh: &Mesh, light: &LightSource, resolution: u32) -> Vec<Vie
                 lo = [lo[0].min(e.x), lo[1].min(e.y)];
                 hi = [hi[0].max(e.x), hi[1].max(e.y)];
             }
-            let span = [(hi[0] - lo[0]).max(1e-6), (hi[1] - lo[1]).max(1e-6)];
-            let longest = span[0].max(span[1]);
-            let mpp = if resolution == 0 {
-                let spacing = mesh.spacing[0].min(mesh.spacing[1]).max(1e-6);
-                (AUTO_SAMPLES_PER_SPACING * spacing).max(longest / MAX_AUTO_RESOLUTION as f64)
-            } else {
-                longest / resolution as f64
-            };
-            let cap = if resolution == 0 {
-                MAX_AUTO_RESOLUTION
+            let resolution = if resolution == 0 {
+                let spacing = mesh.spacing[0].min(mesh.spacing[1]).max(1e-9);
+                let diagonal = (mesh.max - mesh.min).truncate().length();
+                ((diagonal / spacing * AUTO_SAMPLES_PER_SPACING).ceil() as u32)
+                    .clamp(256, MAX_AUTO_RESOLUTION)
             } else {
                 resolution
             };
-            let size = |s: f64| ((s / mpp).ceil() as u32).clamp(1, cap);
+            // Each side is fitted on its own: a grazing sun squeezes the terrain into a thin
+            // strip, and fitting that strip with square samples would leave most triangles
+            // without one (the paper's flags would then call them shadowed). Only a side with
+            // no extent at all (a line of samples seen edge-on) gets a single sample.
+            let longer = (hi[0] - lo[0]).max(hi[1] - lo[1]).max(1e-6);
+            let fit = |span: f64| {
+                if span <= longer * 1e-9 {
+                    (longer / resolution as f64, 1)
+                } else {
+                    (span / resolution as f64, resolution)
+                }
+            };
+            let ((mx, width), (my, height)) = (fit(hi[0] - lo[0]), fit(hi[1] - lo[1]));
             vec![View {
                 origin,
                 frame,
                 projection: Projection::Orthographic {
-                    metres_per_pixel: mpp,
+                    metres_per_pixel: [mx, my],
                     centre: [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0],
                     far: 4.0 * radius,
                 },
-                width: size(span[0]),
-                height: size(span[1]),
+                width,
+                height,
             }]
         }
         LightSource::Point { position } => {

@@ -33,8 +33,8 @@ pub struct Scene {
     pub light_intensity: f32,
     /// Mesh vertices per DEM cell along each axis.
     pub precision: f64,
-    /// Samples along the longer side of the light buffer; 0 chooses them from the mesh's
-    /// density (about two per triangle).
+    /// Samples along each side of the light buffer; 0 chooses them from the mesh's density
+    /// (about two per triangle).
     pub light_resolution: u32,
     pub shadows: ShadowMethod,
     pub material: Material,

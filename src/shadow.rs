@@ -72,8 +72,9 @@ pub struct ShadowMask {
 /// enough to leave the triangle's own plane in f64, far below a DEM cell.
 const SHADOW_RAY_OFFSET: f64 = 1e-7;
 
-/// Below this cosine between normal and light the light buffer cannot resolve a face.
-const GRAZING_COS: f64 = 0.05;
+/// A face whose depth from the light changes by more than this many samples' widths across
+/// one sample is too steep in the light's view for its buffer to resolve.
+const MAX_DEPTH_STEP: f64 = 20.0;
 
 /// What the inputs of a decision are.
 pub struct ShadowInputs<'a> {
@@ -103,15 +104,20 @@ impl ShadowInputs<'_> {
     }
 
     /// Classic shadow mapping: the nearest light sample against the point's depth, with a
-    /// bias of half a sample plus the depth the surface gains across one sample at its slope.
-    fn shadow_map(&self, p: DVec3, cos: f64) -> bool {
+    /// bias of half a sample plus the depth the surface's plane gains across one sample.
+    /// A plane seen so edge-on that one sample spans many of its depths is called lit.
+    fn shadow_map(&self, p: DVec3, normal: DVec3) -> bool {
         let pass = self
             .light_pass
             .expect("shadow mapping needs the light pass");
         let Some((view, buffer, sx, sy, depth)) = locate(pass, p) else {
             return true;
         };
-        let bias = view.footprint(depth) * (tan_from_cos(cos) + 0.5);
+        let (step, footprint) = (view.depth_step(p, normal), view.footprint(depth));
+        if step > MAX_DEPTH_STEP * footprint {
+            return true;
+        }
+        let bias = step + 0.5 * footprint;
         match buffer.get(sx as u32, sy as u32) {
             Some(s) => view.depth_of_nearness(s.nearness as f64) >= depth - bias,
             None => true,
@@ -124,21 +130,20 @@ impl ShadowInputs<'_> {
     /// the point than the window spans. A nearer triangle close to the point is either the
     /// point's own slope or a small bump beside it: lit if within the slope's depth change
     /// across the window, unsure beyond. Only a unanimous vote decides.
-    fn hybrid(&self, texel: &Texel, p: DVec3, cos: f64) -> Verdict {
+    fn hybrid(&self, texel: &Texel, p: DVec3, normal: DVec3) -> Verdict {
         let pass = self.light_pass.expect("the hybrid needs the light pass");
         let Some((view, buffer, sx, sy, depth)) = locate(pass, p) else {
             return Verdict::Unsure;
         };
-        if cos < GRAZING_COS {
+        let (step, footprint) = (view.depth_step(p, normal), view.footprint(depth));
+        if step > MAX_DEPTH_STEP * footprint {
             return Verdict::Unsure;
         }
-        let footprint = view.footprint(depth);
         // Depth that fits the f32 nearness of the light buffer, whatever the scene's size.
         let epsilon = 1e-3 + depth.abs() * 1e-6;
-        let slope_margin = footprint * (1.5 * tan_from_cos(cos) + 0.5);
-        let near_cells = (1.5 * footprint
-            / self.mesh.spacing[0].min(self.mesh.spacing[1]).max(1e-9))
-        .ceil() as i64
+        let slope_margin = step + 0.5 * footprint;
+        let near_cells = (footprint / self.mesh.spacing[0].min(self.mesh.spacing[1]).max(1e-9))
+            .ceil() as i64
             + 1;
         let own_cell = self.mesh.cell_of(texel.triangle as usize);
         let (cx, cy) = ((sx - 0.5).floor() as i64, (sy - 0.5).floor() as i64);
@@ -177,10 +182,6 @@ impl ShadowInputs<'_> {
             _ => Verdict::Unsure,
         }
     }
-}
-
-fn tan_from_cos(cos: f64) -> f64 {
-    (1.0 - cos * cos).max(0.0).sqrt() / cos.max(GRAZING_COS)
 }
 
 /// The light view whose buffer holds `p`, with p's position and depth in it.
@@ -232,12 +233,12 @@ impl ShadowMask {
                                 .expect("the indirect method needs the light pass")
                                 .lit[texel.triangle as usize]
                         }
-                        ShadowMethod::ShadowMap => inputs.shadow_map(p, cos),
+                        ShadowMethod::ShadowMap => inputs.shadow_map(p, n),
                         ShadowMethod::Reference => {
                             rays += 1;
                             inputs.exact(texel, p, n, to_light)
                         }
-                        ShadowMethod::Hybrid => match inputs.hybrid(texel, p, cos) {
+                        ShadowMethod::Hybrid => match inputs.hybrid(texel, p, n) {
                             Verdict::Lit => true,
                             Verdict::Shadowed => false,
                             Verdict::Unsure => {

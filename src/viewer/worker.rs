@@ -223,7 +223,9 @@ fn serve(
                     }
                     let cancelled = || latest.load(Ordering::SeqCst) != generation;
                     let mut progress = |stage| reply(Reply::Progress { generation, stage });
-                    match background().install(|| renderer.render(&scene, &cancelled, &mut progress)) {
+                    match background()
+                        .install(|| renderer.render(&scene, &cancelled, &mut progress))
+                    {
                         Ok(frame) => reply(Reply::Rendered {
                             generation,
                             quality,
