@@ -41,6 +41,11 @@ pub struct BenchArgs {
     /// Draw time against error (log axes) into this PNG.
     #[arg(long)]
     pub plot: Option<PathBuf>,
+    /// Draw where the default method and the paper's method (at 8192 samples) decide
+    /// differently from the reference into PNGs named from this path (`-default`, `-paper`):
+    /// green wrongly lit, red wrongly shadowed.
+    #[arg(long)]
+    pub diff: Option<PathBuf>,
 }
 
 /// One measured configuration.
@@ -232,6 +237,17 @@ pub fn run(args: BenchArgs) -> CliResult {
         });
     }
     let finest = references.last().expect("at least one precision");
+    if let Some(path) = &args.diff {
+        for (suffix, method, resolution) in [("default", ShadowMethod::Hybrid, 0), ("paper", ShadowMethod::Indirect, 8192)] {
+            let m = measured
+                .iter()
+                .find(|m| m.case.method == method && m.case.light_resolution == resolution && m.case.precision == 1.0)
+                .expect("the benchmark measures both");
+            let stem = path.file_stem().map_or("diff".into(), |s| s.to_string_lossy().into_owned());
+            let out = path.with_file_name(format!("{stem}-{suffix}.png"));
+            decision_image(m, finest).save(&out)?;
+        }
+    }
     let rows: Vec<Row> = references
         .iter()
         .chain(&measured)
@@ -298,6 +314,25 @@ pub fn run(args: BenchArgs) -> CliResult {
         super::plot::time_against_error(&report, path)?;
     }
     Ok(())
+}
+
+/// Terrain lit (grey) and shadowed (dark) as the reference decides, with the pixels `m`
+/// decides differently marked: green where it wrongly lights, red where it wrongly shadows.
+fn decision_image(m: &Measured, reference: &Measured) -> image::RgbImage {
+    let (w, h) = (reference.gbuffer.width, reference.gbuffer.height);
+    image::RgbImage::from_fn(w, h, |x, y| {
+        let i = (y * w + x) as usize;
+        let colour = match (&reference.gbuffer.texels[i], &m.gbuffer.texels[i]) {
+            (Some(_), Some(_)) => match (reference.mask.lit[i], m.mask.lit[i]) {
+                (false, true) => [40, 220, 40],
+                (true, false) => [230, 40, 40],
+                (true, true) => [150, 150, 150],
+                (false, false) => [60, 60, 60],
+            },
+            _ => [205, 220, 238],
+        };
+        image::Rgb(colour)
+    })
 }
 
 /// What each skipped stage saves, on the default method.
