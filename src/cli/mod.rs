@@ -32,7 +32,7 @@ pub enum Command {
     Render(RenderArgs),
     /// Print a DEM's size, cell size in metres, height range and nodata count as JSON.
     Info {
-        /// The DEM file (SRTM .hgt, PNG heightmap).
+        /// The DEM file (GeoTIFF, SRTM .hgt, ESRI ASCII grid, PNG heightmap or Terrain-RGB).
         dem: PathBuf,
     },
     /// Open the interactive viewer.

@@ -15,26 +15,51 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, thiserror::Error)]
 pub enum DemError {
     #[error("{path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("{path}: unsupported file: {reason}")]
     Unsupported { path: PathBuf, reason: String },
     #[error("{path}: malformed file: {reason}")]
     Malformed { path: PathBuf, reason: String },
     #[error("{path}: {width} x {height} cells is too large (limit {limit} cells)")]
-    TooLarge { path: PathBuf, width: u64, height: u64, limit: u64 },
+    TooLarge {
+        path: PathBuf,
+        width: u64,
+        height: u64,
+        limit: u64,
+    },
     #[error("{path}: {width} x {height} cells is too small: a DEM needs at least 2 x 2 cells")]
-    TooSmall { path: PathBuf, width: u64, height: u64 },
+    TooSmall {
+        path: PathBuf,
+        width: u64,
+        height: u64,
+    },
+    #[error("{path}: no height in the file: every cell is nodata")]
+    AllVoid { path: PathBuf },
+    #[error("{path}: not enough memory for the grid ({bytes} bytes)")]
+    OutOfMemory { path: PathBuf, bytes: u64 },
 }
 
 impl DemError {
     pub fn malformed(path: &Path, reason: impl Into<String>) -> Self {
-        DemError::Malformed { path: path.to_owned(), reason: reason.into() }
+        DemError::Malformed {
+            path: path.to_owned(),
+            reason: reason.into(),
+        }
     }
     pub fn unsupported(path: &Path, reason: impl Into<String>) -> Self {
-        DemError::Unsupported { path: path.to_owned(), reason: reason.into() }
+        DemError::Unsupported {
+            path: path.to_owned(),
+            reason: reason.into(),
+        }
     }
     pub fn io(path: &Path, source: std::io::Error) -> Self {
-        DemError::Io { path: path.to_owned(), source }
+        DemError::Io {
+            path: path.to_owned(),
+            source,
+        }
     }
 }
 
@@ -43,12 +68,26 @@ pub const MAX_CELLS: u64 = 32768 * 32768;
 
 /// Checks a header's size against the limits before memory is allocated for it.
 pub fn check_size(path: &Path, width: u64, height: u64) -> Result<(), DemError> {
+    check_size_within(path, width, height, MAX_CELLS)
+}
+
+/// [`check_size`] with a smaller limit of cells (a viewer short of memory, a fuzzer).
+pub fn check_size_within(path: &Path, width: u64, height: u64, limit: u64) -> Result<(), DemError> {
     if width < 2 || height < 2 {
-        return Err(DemError::TooSmall { path: path.to_owned(), width, height });
+        return Err(DemError::TooSmall {
+            path: path.to_owned(),
+            width,
+            height,
+        });
     }
     match width.checked_mul(height) {
-        Some(cells) if cells <= MAX_CELLS => Ok(()),
-        _ => Err(DemError::TooLarge { path: path.to_owned(), width, height, limit: MAX_CELLS }),
+        Some(cells) if cells <= limit.min(MAX_CELLS) => Ok(()),
+        _ => Err(DemError::TooLarge {
+            path: path.to_owned(),
+            width,
+            height,
+            limit: limit.min(MAX_CELLS),
+        }),
     }
 }
 
@@ -58,7 +97,10 @@ pub enum Crs {
     /// Latitude and longitude in degrees (EPSG code where known, 4326 for SRTM).
     Geographic { epsg: Option<u16> },
     /// Projected, with the linear unit's size in metres (1 for metres, 0.3048 for feet).
-    Projected { epsg: Option<u16>, metres_per_unit: f64 },
+    Projected {
+        epsg: Option<u16>,
+        metres_per_unit: f64,
+    },
     /// No georeferencing: the cell size is the user's (or a documented default).
     None,
 }
@@ -70,8 +112,26 @@ pub enum Crs {
 pub struct GeoRef {
     pub crs: Crs,
     pub transform: [f64; 6],
-    /// The raw GeoKeyDirectory of a GeoTIFF, kept so that exports carry the same CRS.
-    pub geo_keys: Option<Vec<u16>>,
+    /// The GeoTIFF tags this georeferencing was read from, kept so that an export can carry
+    /// the same CRS unchanged (`None` for other formats).
+    pub geotiff: Option<GeoTiffTags>,
+}
+
+/// A GeoTIFF's georeferencing tags as stored in the file.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct GeoTiffTags {
+    /// GeoKeyDirectoryTag (34735): the header and the (key, location, count, value) entries.
+    pub key_directory: Vec<u16>,
+    /// GeoDoubleParamsTag (34736), which double-valued keys point into.
+    pub double_params: Vec<f64>,
+    /// GeoAsciiParamsTag (34737), which text-valued keys point into.
+    pub ascii_params: String,
+    /// ModelPixelScaleTag (33550): (sx, sy, sz).
+    pub pixel_scale: Vec<f64>,
+    /// ModelTiepointTag (33922): (i, j, k, x, y, z) per tie point.
+    pub tiepoints: Vec<f64>,
+    /// ModelTransformationTag (34264): a row-major 4 x 4 matrix.
+    pub transformation: Vec<f64>,
 }
 
 impl GeoRef {
@@ -80,6 +140,23 @@ impl GeoRef {
         let t = &self.transform;
         let (c, r) = (width as f64 / 2.0, height as f64 / 2.0);
         (t[0] + c * t[1] + r * t[2], t[3] + c * t[4] + r * t[5])
+    }
+
+    /// Ground distance in metres between neighbouring cells, [along a row, along a column].
+    /// Degrees become metres at the grid's centre latitude; `None` without a CRS.
+    pub fn cell_size_metres(&self, width: usize, height: usize) -> Option<[f64; 2]> {
+        let t = &self.transform;
+        let (along_row, along_column) = (t[1].hypot(t[4]), t[2].hypot(t[5]));
+        match self.crs {
+            Crs::Geographic { .. } => {
+                let (m_lat, m_lon) = metres_per_degree(self.centre(width, height).1);
+                Some([along_row * m_lon, along_column * m_lat])
+            }
+            Crs::Projected {
+                metres_per_unit, ..
+            } => Some([along_row * metres_per_unit, along_column * metres_per_unit]),
+            Crs::None => None,
+        }
     }
 }
 
@@ -109,7 +186,11 @@ impl Dem {
         mut heights: Vec<f32>,
         cell_size: [f64; 2],
     ) -> Dem {
-        assert_eq!(heights.len(), width * height, "heights do not match the grid size");
+        assert_eq!(
+            heights.len(),
+            width * height,
+            "heights do not match the grid size"
+        );
         let valid: Vec<bool> = heights.iter().map(|h| h.is_finite()).collect();
         fill_voids(width, height, &mut heights, &valid);
         Dem {
@@ -178,6 +259,9 @@ pub fn metres_per_degree(latitude_deg: f64) -> (f64, f64) {
 /// Far from the data this tends to the mean of the nearby valid heights; it never overshoots
 /// the range of the valid heights, so voids can become neither spikes nor pits.
 /// With no valid cell at all, every height becomes 0.
+///
+/// The pyramid costs 8 bytes per coarse cell, a third of the grid's own 4 bytes per cell
+/// summed over the levels, so a large DEM stays within twice its float size while filled.
 pub fn fill_voids(width: usize, height: usize, heights: &mut [f32], valid: &[bool]) {
     if valid.iter().all(|v| *v) {
         return;
@@ -186,65 +270,106 @@ pub fn fill_voids(width: usize, height: usize, heights: &mut [f32], valid: &[boo
         heights.iter_mut().for_each(|h| *h = 0.0);
         return;
     }
-    // Level 0: weights are 1 on valid cells and 0 on voids.
-    let mut levels: Vec<(usize, usize, Vec<f64>, Vec<f64>)> = Vec::new();
-    let sums: Vec<f64> =
-        heights.iter().zip(valid).map(|(h, v)| if *v { *h as f64 } else { 0.0 }).collect();
-    let weights: Vec<f64> = valid.iter().map(|v| if *v { 1.0 } else { 0.0 }).collect();
-    levels.push((width, height, sums, weights));
-    // Push: halve until one cell is left.
+    // Push: level 1 from the grid itself, each further level from the one before.
+    let mut levels = vec![PyramidLevel::coarser(width, height, |i| {
+        (heights[i], u32::from(valid[i]))
+    })];
     loop {
-        let (w, h, s, wt) = levels.last().expect("level 0 exists");
-        if *w == 1 && *h == 1 {
+        let last = levels.last().expect("level 1 exists");
+        if last.width == 1 && last.height == 1 {
             break;
         }
-        let (nw, nh) = (w.div_ceil(2), h.div_ceil(2));
-        let mut ns = vec![0.0; nw * nh];
-        let mut nwt = vec![0.0; nw * nh];
-        for r in 0..*h {
-            for c in 0..*w {
-                let (i, j) = (r * w + c, (r / 2) * nw + c / 2);
-                ns[j] += s[i];
-                nwt[j] += wt[i];
-            }
-        }
-        levels.push((nw, nh, ns, nwt));
+        let next =
+            PyramidLevel::coarser(last.width, last.height, |i| (last.mean[i], last.weight[i]));
+        levels.push(next);
     }
     // Pull: from coarse to fine, give cells without weight the bilinear value of the parent
-    // level (whose cells all have values by then).
-    let top = levels.len() - 1;
-    let mut parent: Vec<f64> = {
-        let (_, _, s, wt) = &levels[top];
-        vec![s[0] / wt[0]]
-    };
-    for level in (0..top).rev() {
-        let (w, h, s, wt) = &levels[level];
-        let (pw, ph) = (levels[level + 1].0, levels[level + 1].1);
-        let mut values = vec![0.0; w * h];
-        for r in 0..*h {
-            for c in 0..*w {
-                let i = r * w + c;
-                values[i] = if wt[i] > 0.0 {
-                    s[i] / wt[i]
-                } else {
-                    // Parent cell centres sit at (2k + 0.5) in this level's coordinates.
-                    let pc = ((c as f64 - 0.5) / 2.0).clamp(0.0, (pw - 1) as f64);
-                    let pr = ((r as f64 - 0.5) / 2.0).clamp(0.0, (ph - 1) as f64);
-                    let (c0, r0) = (pc.floor() as usize, pr.floor() as usize);
-                    let (c1, r1) = ((c0 + 1).min(pw - 1), (r0 + 1).min(ph - 1));
-                    let (fc, fr) = (pc - c0 as f64, pr - r0 as f64);
-                    let p = |cc: usize, rr: usize| parent[rr * pw + cc];
-                    (p(c0, r0) * (1.0 - fc) + p(c1, r0) * fc) * (1.0 - fr)
-                        + (p(c0, r1) * (1.0 - fc) + p(c1, r1) * fc) * fr
-                };
+    // level (whose cells all have values by then). The 1 x 1 top level has weight, as some
+    // cell is valid.
+    for level in (0..levels.len() - 1).rev() {
+        let (fine, coarse) = levels.split_at_mut(level + 1);
+        let fine = &mut fine[level];
+        let parent = &coarse[0];
+        for r in 0..fine.height {
+            for c in 0..fine.width {
+                let i = r * fine.width + c;
+                if fine.weight[i] == 0 {
+                    fine.mean[i] = parent.interpolate(c, r);
+                }
             }
         }
-        parent = values;
     }
-    for (i, h) in heights.iter_mut().enumerate() {
-        if !valid[i] {
-            *h = parent[i] as f32;
+    for r in 0..height {
+        for c in 0..width {
+            if !valid[r * width + c] {
+                heights[r * width + c] = levels[0].interpolate(c, r);
+            }
         }
+    }
+}
+
+/// One level of the void-filling pyramid: the weighted mean of the valid cells below each
+/// cell, and how many valid cells that is.
+struct PyramidLevel {
+    width: usize,
+    height: usize,
+    mean: Vec<f32>,
+    weight: Vec<u32>,
+}
+
+impl PyramidLevel {
+    /// The level of half the size of a `width` x `height` grid whose cell `i` has the
+    /// (mean, weight) `cell(i)`.
+    fn coarser(width: usize, height: usize, cell: impl Fn(usize) -> (f32, u32)) -> PyramidLevel {
+        let (cw, ch) = (width.div_ceil(2), height.div_ceil(2));
+        let mut mean = Vec::with_capacity(cw * ch);
+        let mut weight = Vec::with_capacity(cw * ch);
+        for r in 0..ch {
+            for c in 0..cw {
+                let (mut sum, mut count) = (0.0f64, 0u32);
+                for (cc, rr) in [
+                    (2 * c, 2 * r),
+                    (2 * c + 1, 2 * r),
+                    (2 * c, 2 * r + 1),
+                    (2 * c + 1, 2 * r + 1),
+                ] {
+                    if cc < width && rr < height {
+                        // Voids have no weight and may hold NaN, so they add nothing.
+                        let (m, w) = cell(rr * width + cc);
+                        if w > 0 {
+                            sum += m as f64 * w as f64;
+                            count += w;
+                        }
+                    }
+                }
+                mean.push(if count > 0 {
+                    (sum / count as f64) as f32
+                } else {
+                    0.0
+                });
+                weight.push(count);
+            }
+        }
+        PyramidLevel {
+            width: cw,
+            height: ch,
+            mean,
+            weight,
+        }
+    }
+
+    /// The bilinear value at cell (col, row) of the level twice as fine as this one.
+    fn interpolate(&self, col: usize, row: usize) -> f32 {
+        let (pw, ph) = (self.width, self.height);
+        // This level's cell centres sit at (2k + 0.5) in the finer level's coordinates.
+        let pc = ((col as f64 - 0.5) / 2.0).clamp(0.0, (pw - 1) as f64);
+        let pr = ((row as f64 - 0.5) / 2.0).clamp(0.0, (ph - 1) as f64);
+        let (c0, r0) = (pc.floor() as usize, pr.floor() as usize);
+        let (c1, r1) = ((c0 + 1).min(pw - 1), (r0 + 1).min(ph - 1));
+        let (fc, fr) = (pc - c0 as f64, pr - r0 as f64);
+        let p = |cc: usize, rr: usize| self.mean[rr * pw + cc] as f64;
+        ((p(c0, r0) * (1.0 - fc) + p(c1, r0) * fc) * (1.0 - fr)
+            + (p(c0, r1) * (1.0 - fc) + p(c1, r1) * fc) * fr) as f32
     }
 }
 
@@ -263,7 +388,11 @@ mod tests {
         assert_eq!(dem.void_count(), 7);
         for (i, v) in dem.valid.iter().enumerate() {
             if !v {
-                assert!((100.0..=108.0).contains(&dem.heights[i]), "filled {}", dem.heights[i]);
+                assert!(
+                    (100.0..=108.0).contains(&dem.heights[i]),
+                    "filled {}",
+                    dem.heights[i]
+                );
             }
         }
     }

@@ -1,17 +1,24 @@
 //! SRTM `.hgt` tiles: square grids of big-endian int16 heights, -32768 for voids, placed by
 //! the file name alone (`N42E001` is the tile from 42 to 43 N and 1 to 2 E).
 
+use std::io::Read;
 use std::path::Path;
 
-use crate::dem::{Crs, Dem, DemError, GeoRef, metres_per_degree};
+use super::{Grid, LoadOptions, Nodata, allocate_grid};
+use crate::dem::{Crs, DemError, GeoRef};
 
-const VOID: i16 = -32768;
+const VOID: f64 = -32768.0;
 
-pub fn read(path: &Path, bytes: &[u8]) -> Result<Dem, DemError> {
-    let side = match bytes.len() {
+pub(super) fn read(
+    path: &Path,
+    mut reader: impl Read,
+    file_len: u64,
+    options: &LoadOptions,
+    progress: &dyn Fn(f32),
+) -> Result<Grid, DemError> {
+    let side = match file_len {
         n if n == 3601 * 3601 * 2 => 3601,
         n if n == 1201 * 1201 * 2 => 1201,
-        0 => return Err(DemError::malformed(path, "the file is empty")),
         n => {
             return Err(DemError::malformed(
                 path,
@@ -22,26 +29,47 @@ pub fn read(path: &Path, bytes: &[u8]) -> Result<Dem, DemError> {
         }
     };
     let (lat, lon) = tile_origin(path).ok_or_else(|| {
-        DemError::malformed(path, "the name does not say where the tile lies (like N42E001.hgt)")
+        DemError::malformed(
+            path,
+            "the name does not say where the tile lies (like N42E001.hgt)",
+        )
     })?;
-    let heights: Vec<f32> = bytes
-        .chunks_exact(2)
-        .map(|b| match i16::from_be_bytes([b[0], b[1]]) {
-            VOID => f32::NAN,
-            h => h as f32,
-        })
-        .collect();
+    let mut heights = allocate_grid(path, side as u64, side as u64, 2.0, file_len, 1.0, options)?;
+    let nodata = Nodata(Some(VOID as f32));
+    let mut row = vec![0u8; side * 2];
+    for (r, out) in heights.chunks_exact_mut(side).enumerate() {
+        reader
+            .read_exact(&mut row)
+            .map_err(|e| DemError::io(path, e))?;
+        for (h, b) in out.iter_mut().zip(row.chunks_exact(2)) {
+            *h = nodata.height(i16::from_be_bytes([b[0], b[1]]) as f64);
+        }
+        if r % 64 == 0 {
+            progress(0.9 * r as f32 / side as f32);
+        }
+    }
     let step = 1.0 / (side - 1) as f64;
-    let (m_lat, m_lon) = metres_per_degree(lat as f64 + 0.5);
-    let mut dem = Dem::from_heights(side, side, heights, [step * m_lon, step * m_lat]);
     // Samples lie on the tile's edges, so the first cell's corner is half a step outside.
-    dem.georef = Some(GeoRef {
+    let georef = GeoRef {
         crs: Crs::Geographic { epsg: Some(4326) },
-        transform: [lon as f64 - step / 2.0, step, 0.0, lat as f64 + 1.0 + step / 2.0, 0.0, -step],
-        geo_keys: None,
-    });
-    dem.format = format!("SRTM{} hgt", if side == 3601 { 1 } else { 3 });
-    Ok(dem)
+        transform: [
+            lon as f64 - step / 2.0,
+            step,
+            0.0,
+            lat as f64 + 1.0 + step / 2.0,
+            0.0,
+            -step,
+        ],
+        geotiff: None,
+    };
+    Ok(Grid {
+        width: side,
+        height: side,
+        heights,
+        georef: Some(georef),
+        cell_size: [0.0; 2],
+        format: format!("SRTM{} hgt", if side == 3601 { 1 } else { 3 }),
+    })
 }
 
 /// The south-west corner (latitude, longitude) from a name like `N42E001` or `s05w071`.

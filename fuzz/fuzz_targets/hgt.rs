@@ -1,0 +1,5 @@
+#![no_main]
+
+libfuzzer_sys::fuzz_target!(|bytes: &[u8]| {
+    demray_fuzz::check(Some(demray::dem::format::Format::SrtmHgt), bytes);
+});
