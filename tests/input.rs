@@ -414,3 +414,19 @@ fn demray_info_names_format_crs_and_metres() {
     assert_eq!(info["cell_size_m"], serde_json::json!([30.0, 30.0]));
     assert_eq!(info["crs"]["Projected"]["epsg"], 32611);
 }
+
+#[test]
+fn an_ascii_grid_by_cell_centres_with_dx_and_dy() {
+    let dem = load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/seeds/asc/center_dxdy.asc"))
+        .unwrap();
+    // xllcenter 10, yllcenter 20, dx 0.5, dy 0.25, 3 x 2 cells: the north-west corner is half
+    // a cell west of 10 and 2 - 0.5 cells north of 20.
+    let georef = dem.georef.as_ref().unwrap();
+    assert_eq!(georef.transform, [9.75, 0.5, 0.0, 20.375, 0.0, -0.25]);
+    assert_eq!(dem.cell_size, [0.5, 0.25]);
+    assert_eq!(dem.valid, [true, true, false, true, false, true]);
+    assert_eq!(
+        [dem.at(0, 0), dem.at(1, 0), dem.at(0, 1), dem.at(2, 1)],
+        [1.0, 2.0, 4.0, 6.0]
+    );
+}

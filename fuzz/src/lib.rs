@@ -14,14 +14,24 @@ const NAME: &str = "N42E001.hgt";
 const MAX_CELLS: u64 = 1 << 22;
 
 fn options() -> LoadOptions {
-    LoadOptions { max_cells: MAX_CELLS, ..LoadOptions::default() }
+    LoadOptions {
+        max_cells: MAX_CELLS,
+        ..LoadOptions::default()
+    }
 }
 
 /// Runs one reader (or, with `None`, format detection and then the reader) on `bytes`.
 pub fn check(format: Option<Format>, bytes: &[u8]) {
     let path = Path::new(NAME);
     let result = match format {
-        Some(f) => format::read(f, path, Cursor::new(bytes), bytes.len() as u64, &options(), &|_| {}),
+        Some(f) => format::read(
+            f,
+            path,
+            Cursor::new(bytes),
+            bytes.len() as u64,
+            &options(),
+            &|_| {},
+        ),
         None => format::load_bytes(path, bytes, &options()),
     };
     match result {
