@@ -430,3 +430,33 @@ fn an_ascii_grid_by_cell_centres_with_dx_and_dy() {
         [1.0, 2.0, 4.0, 6.0]
     );
 }
+
+#[test]
+fn an_srtm1_tile_has_one_arc_second_cells() {
+    // Row r holds the height r; one void. Cell sizes: gdaltransform to EPSG:4978 at 45.5 N.
+    let side = 3601usize;
+    let mut bytes = Vec::with_capacity(side * side * 2);
+    for r in 0..side {
+        for c in 0..side {
+            let h: i16 = if (r, c) == (7, 9) { -32768 } else { r as i16 };
+            bytes.extend_from_slice(&h.to_be_bytes());
+        }
+    }
+    let path = Path::new(env!("CARGO_TARGET_TMPDIR")).join("N45E006.hgt");
+    std::fs::write(&path, bytes).unwrap();
+    let dem = load(&path).unwrap();
+    assert_eq!(dem.format, "SRTM1 hgt");
+    check(
+        &dem,
+        &Gdal {
+            width: side,
+            height: side,
+            min: 0.0,
+            max: 3600.0,
+            mean: 1800.0,
+            voids: 1,
+            cell_size_m: [21.7106, 30.8727],
+        },
+    );
+    assert!(!dem.valid[7 * side + 9]);
+}

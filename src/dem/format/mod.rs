@@ -22,8 +22,8 @@ use super::{Crs, Dem, DemError, GeoRef, MAX_CELLS, check_size_within};
 pub struct LoadOptions {
     /// Metres per raw unit of a greyscale PNG. Default: 1.0.
     pub png_vertical_scale: f64,
-    /// Metres between PNG samples (greyscale and Terrain-RGB alike). Default: 30.0 (an SRTM
-    /// 1-arc-second cell).
+    /// Metres between the samples of files without georeferencing: PNGs (greyscale and
+    /// Terrain-RGB alike) and plain TIFFs. Default: 30.0 (an SRTM 1-arc-second cell).
     pub png_cell_size: f64,
     /// How a PNG's pixels encode heights. Default: [`PngEncoding::Auto`].
     pub png_encoding: PngEncoding,
