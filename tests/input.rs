@@ -460,3 +460,29 @@ fn an_srtm1_tile_has_one_arc_second_cells() {
     );
     assert!(!dem.valid[7 * side + 9]);
 }
+
+#[test]
+fn a_rotated_geotiff_reads_its_model_transformation() {
+    // gdal_translate of a VRT with GeoTransform (376000, 30, 5, 3807000, 5, -30) over a
+    // 40 x 30 window of the UTM crop: GDAL stores a rotation as ModelTransformationTag.
+    let dem = load(&data("rotated_utm11.tif")).unwrap();
+    let georef = dem.georef.as_ref().unwrap();
+    assert_eq!(
+        georef.transform,
+        [376000.0, 30.0, 5.0, 3807000.0, 5.0, -30.0]
+    );
+    assert_eq!(georef.geotiff.as_ref().unwrap().transformation.len(), 16);
+    let step = 30f64.hypot(5.0);
+    check(
+        &dem,
+        &Gdal {
+            width: 40,
+            height: 30,
+            min: 882.0,
+            max: 1112.0,
+            mean: 1011.726,
+            voids: 0,
+            cell_size_m: [step, step],
+        },
+    );
+}
