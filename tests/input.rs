@@ -213,10 +213,11 @@ fn a_projected_geotiff_keeps_its_crs_and_tags() {
     // gdalinfo: Origin = (376313.655454263498541,3807917.827628375496715).
     assert!((georef.transform[0] - 376313.655454263).abs() < 1e-6);
     assert!((georef.transform[3] - 3807917.827628375).abs() < 1e-6);
+    let keys = georef.geo_keys.expect("the GeoKeyDirectory is kept");
+    assert!(keys.len() >= 8 && keys[0] == 1);
     let tags = georef.geotiff.expect("the GeoTIFF tags are kept");
     assert_eq!(tags.pixel_scale[..2], [30.0, 30.0]);
     assert_eq!(tags.tiepoints.len(), 6);
-    assert!(tags.key_directory.len() >= 8 && tags.key_directory[0] == 1);
 }
 
 #[test]

@@ -1,5 +1,8 @@
 //! Command-line parsing and the subcommands. Each is a thin user of the library.
 
+mod bench;
+mod hillshade;
+mod plot;
 mod render;
 
 use std::path::{Path, PathBuf};
@@ -30,11 +33,16 @@ pub struct Args {
 pub enum Command {
     /// Render a still to a PNG file.
     Render(RenderArgs),
+    /// Shade a map of the DEM seen straight down, with cast shadows, to a GeoTIFF or PNG.
+    Hillshade(hillshade::HillshadeArgs),
     /// Print a DEM's size, cell size in metres, height range and nodata count as JSON.
     Info {
         /// The DEM file (GeoTIFF, SRTM .hgt, ESRI ASCII grid, PNG heightmap or Terrain-RGB).
         dem: PathBuf,
     },
+    /// Measure run time against error for every shadow method, light-buffer size and
+    /// precision, and what each skipped stage saves.
+    Bench(bench::BenchArgs),
     /// Open the interactive viewer.
     View {
         /// The DEM to open (default: the bundled Pyrenees tile).
@@ -47,7 +55,9 @@ pub type CliResult = Result<(), Box<dyn std::error::Error>>;
 pub fn run(args: Args) -> CliResult {
     match args.command {
         Some(Command::Render(r)) => render::run(r),
+        Some(Command::Hillshade(h)) => hillshade::run(h),
         Some(Command::Info { dem }) => info(&dem),
+        Some(Command::Bench(b)) => bench::run(b),
         Some(Command::View { dem }) => view(dem.or(args.dem)),
         None => view(args.dem),
     }
@@ -74,11 +84,22 @@ pub fn info_json(dem: &demray::Dem) -> serde_json::Value {
     })
 }
 
-/// Until the viewer lands, the default action renders the DEM to a PNG.
+/// Opens the viewer on `dem`, or on the DEM of the last run, or on the bundled one.
+#[cfg(feature = "viewer")]
+fn view(dem: Option<PathBuf>) -> CliResult {
+    demray::viewer::run(dem, PathBuf::from(BUNDLED_DEM))?;
+    Ok(())
+}
+
+/// Built without the viewer, the default action renders the DEM to a PNG instead.
+#[cfg(not(feature = "viewer"))]
 fn view(dem: Option<PathBuf>) -> CliResult {
     let dem = dem.unwrap_or_else(|| PathBuf::from(BUNDLED_DEM));
     let output = PathBuf::from("demray.png");
     render::run(RenderArgs::for_file(dem, output.clone()))?;
-    eprintln!("demray: built without the viewer; wrote {}", output.display());
+    eprintln!(
+        "demray: built without the viewer; wrote {}",
+        output.display()
+    );
     Ok(())
 }

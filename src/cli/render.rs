@@ -39,11 +39,11 @@ pub struct RenderArgs {
     /// Mesh vertices per DEM cell (1: one per sample, 0.25: every fourth, 2: subdivided).
     #[arg(long, default_value_t = 1.0)]
     pub precision: f64,
-    /// Light-buffer samples along its longer side.
-    #[arg(long, default_value_t = 2048)]
+    /// Light-buffer samples along its longer side (0: from the mesh's density).
+    #[arg(long, default_value_t = 0)]
     pub light_res: u32,
     /// How cast shadows are decided.
-    #[arg(long, value_enum, default_value_t = ShadowMethod::Indirect)]
+    #[arg(long, value_enum, default_value_t = ShadowMethod::Hybrid)]
     pub shadows: ShadowMethod,
     /// Ambient coefficients r,g,b (0 to 1).
     #[arg(long, value_parser = parse_rgb)]
@@ -91,7 +91,11 @@ impl RenderArgs {
 
     /// The scene these arguments describe for `dem`.
     pub fn scene(&self, dem: &demray::Dem) -> Scene {
-        let mut scene = Scene { exaggeration: self.exaggeration, f: self.f, ..Scene::default() };
+        let mut scene = Scene {
+            exaggeration: self.exaggeration,
+            f: self.f,
+            ..Scene::default()
+        };
         scene.aim_at(dem);
         scene.size = self.size;
         if let Some(eye) = self.eye {
@@ -126,27 +130,17 @@ pub fn run(args: RenderArgs) -> CliResult {
     let scene = args.scene(&dem);
     let mut renderer = Renderer::new(dem);
     let frame = renderer.render(&scene, &|| false, &mut |_| {})?;
-    save_png(&frame.image, &args.output)?;
+    demray::output::save_png(&frame.image, &args.output)?;
     if args.stats {
         println!("{}", frame.stats.to_json());
     } else {
-        eprintln!("demray: wrote {} ({} x {})", args.output.display(), frame.image.width, frame.image.height);
+        eprintln!(
+            "demray: wrote {} ({} x {})",
+            args.output.display(),
+            frame.image.width,
+            frame.image.height
+        );
     }
-    Ok(())
-}
-
-/// Writes a PNG atomically: to a temporary file beside it, then renamed over the target.
-pub fn save_png(image: &demray::shade::Image, path: &std::path::Path) -> CliResult {
-    let tmp = path.with_extension("png.tmp");
-    let result = image.to_rgba().save_with_format(&tmp, image::ImageFormat::Png);
-    if let Err(e) = result {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(format!("cannot write {}: {e}", path.display()).into());
-    }
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        format!("cannot write {}: {e}", path.display())
-    })?;
     Ok(())
 }
 
@@ -157,7 +151,9 @@ fn parse_numbers<const N: usize>(s: &str, sep: char, what: &str) -> Result<[f64;
     }
     let mut out = [0.0; N];
     for (o, p) in out.iter_mut().zip(parts) {
-        *o = p.parse::<f64>().map_err(|_| format!("{p:?} is not a number (expected {what})"))?;
+        *o = p
+            .parse::<f64>()
+            .map_err(|_| format!("{p:?} is not a number (expected {what})"))?;
         if !o.is_finite() {
             return Err(format!("{p:?} is not a finite number"));
         }
@@ -169,7 +165,7 @@ fn parse_vec3(s: &str) -> Result<[f64; 3], String> {
     parse_numbers::<3>(s, ',', "x,y,z")
 }
 
-fn parse_pair(s: &str) -> Result<[f64; 2], String> {
+pub(super) fn parse_pair(s: &str) -> Result<[f64; 2], String> {
     parse_numbers::<2>(s, ',', "azimuth,altitude")
 }
 
@@ -177,10 +173,12 @@ fn parse_rgb(s: &str) -> Result<[f32; 3], String> {
     Ok(parse_numbers::<3>(s, ',', "r,g,b")?.map(|v| v as f32))
 }
 
-fn parse_size(s: &str) -> Result<[u32; 2], String> {
+pub(crate) fn parse_size(s: &str) -> Result<[u32; 2], String> {
     let [w, h] = parse_numbers::<2>(&s.to_ascii_lowercase(), 'x', "WIDTHxHEIGHT")?;
     if w < 1.0 || h < 1.0 || w.fract() != 0.0 || h.fract() != 0.0 || w > 16384.0 || h > 16384.0 {
-        return Err(format!("{s:?}: width and height must be whole numbers from 1 to 16384"));
+        return Err(format!(
+            "{s:?}: width and height must be whole numbers from 1 to 16384"
+        ));
     }
     Ok([w as u32, h as u32])
 }

@@ -112,16 +112,17 @@ pub enum Crs {
 pub struct GeoRef {
     pub crs: Crs,
     pub transform: [f64; 6],
-    /// The GeoTIFF tags this georeferencing was read from, kept so that an export can carry
-    /// the same CRS unchanged (`None` for other formats).
+    /// The raw GeoKeyDirectory of a GeoTIFF (34735: the header and the (key, location, count,
+    /// value) entries), kept so that exports carry the same CRS.
+    pub geo_keys: Option<Vec<u16>>,
+    /// The GeoTIFF's other georeferencing tags, which its keys and transform came from
+    /// (`None` for other formats).
     pub geotiff: Option<GeoTiffTags>,
 }
 
 /// A GeoTIFF's georeferencing tags as stored in the file.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct GeoTiffTags {
-    /// GeoKeyDirectoryTag (34735): the header and the (key, location, count, value) entries.
-    pub key_directory: Vec<u16>,
     /// GeoDoubleParamsTag (34736), which double-valued keys point into.
     pub double_params: Vec<f64>,
     /// GeoAsciiParamsTag (34737), which text-valued keys point into.

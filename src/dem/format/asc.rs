@@ -132,6 +132,7 @@ pub(super) fn read(
         georef: Some(GeoRef {
             crs,
             transform,
+            geo_keys: None,
             geotiff: None,
         }),
         cell_size: [dx, dy],

@@ -216,7 +216,13 @@ fn sample_kind<R: Read + Seek>(decoder: &mut Decoder<R>) -> &'static str {
     }
 }
 
-fn read_geotiff_tags<R: Read + Seek>(decoder: &mut Decoder<R>) -> Result<GeoTiffTags, TiffError> {
+/// The georeferencing tags of the current image, as stored.
+struct FileTags {
+    key_directory: Vec<u16>,
+    other: GeoTiffTags,
+}
+
+fn read_geotiff_tags<R: Read + Seek>(decoder: &mut Decoder<R>) -> Result<FileTags, TiffError> {
     let mut f64s = |tag| -> Result<Vec<f64>, TiffError> {
         decoder
             .find_tag(tag)?
@@ -232,23 +238,25 @@ fn read_geotiff_tags<R: Read + Seek>(decoder: &mut Decoder<R>) -> Result<GeoTiff
     let ascii_params = decoder
         .find_tag(Tag::GeoAsciiParamsTag)?
         .map_or(Ok(String::new()), |v| v.into_string())?;
-    Ok(GeoTiffTags {
+    Ok(FileTags {
         key_directory,
-        double_params,
-        ascii_params,
-        pixel_scale,
-        tiepoints,
-        transformation,
+        other: GeoTiffTags {
+            double_params,
+            ascii_params,
+            pixel_scale,
+            tiepoints,
+            transformation,
+        },
     })
 }
 
 /// A GeoKey's value: a short stored in the directory, or the first of its doubles.
-fn geo_key(tags: &GeoTiffTags, key: u16) -> Option<f64> {
+fn geo_key(tags: &FileTags, key: u16) -> Option<f64> {
     let entries = tags.key_directory.get(4..)?;
     let entry = entries.chunks_exact(4).find(|e| e[0] == key)?;
     match entry[1] {
         0 => Some(entry[3] as f64),
-        34736 => tags.double_params.get(entry[3] as usize).copied(),
+        34736 => tags.other.double_params.get(entry[3] as usize).copied(),
         _ => None,
     }
 }
@@ -264,12 +272,12 @@ fn unit_in_metres(code: f64) -> Option<f64> {
     }
 }
 
-fn georef_from_tags(tags: &GeoTiffTags, width: usize, height: usize) -> Option<GeoRef> {
-    let m = &tags.transformation;
+fn georef_from_tags(tags: &FileTags, width: usize, height: usize) -> Option<GeoRef> {
+    let m = &tags.other.transformation;
     let mut transform = if m.len() >= 8 {
         [m[3], m[0], m[1], m[7], m[4], m[5]]
-    } else if tags.pixel_scale.len() >= 2 && tags.tiepoints.len() >= 6 {
-        let (s, t) = (&tags.pixel_scale, &tags.tiepoints);
+    } else if tags.other.pixel_scale.len() >= 2 && tags.other.tiepoints.len() >= 6 {
+        let (s, t) = (&tags.other.pixel_scale, &tags.other.tiepoints);
         [
             t[3] - t[0] * s[0],
             s[0],
@@ -314,7 +322,8 @@ fn georef_from_tags(tags: &GeoTiffTags, width: usize, height: usize) -> Option<G
     Some(GeoRef {
         crs,
         transform,
-        geotiff: Some(tags.clone()),
+        geo_keys: Some(tags.key_directory.clone()).filter(|k| !k.is_empty()),
+        geotiff: Some(tags.other.clone()),
     })
 }
 

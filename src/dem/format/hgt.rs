@@ -60,6 +60,7 @@ pub(super) fn read(
             0.0,
             -step,
         ],
+        geo_keys: None,
         geotiff: None,
     };
     Ok(Grid {
