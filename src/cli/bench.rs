@@ -238,12 +238,21 @@ pub fn run(args: BenchArgs) -> CliResult {
     }
     let finest = references.last().expect("at least one precision");
     if let Some(path) = &args.diff {
-        for (suffix, method, resolution) in [("default", ShadowMethod::Hybrid, 0), ("paper", ShadowMethod::Indirect, 8192)] {
+        for (suffix, method, resolution) in [
+            ("default", ShadowMethod::Hybrid, 0),
+            ("paper", ShadowMethod::Indirect, 8192),
+        ] {
             let m = measured
                 .iter()
-                .find(|m| m.case.method == method && m.case.light_resolution == resolution && m.case.precision == 1.0)
+                .find(|m| {
+                    m.case.method == method
+                        && m.case.light_resolution == resolution
+                        && m.case.precision == 1.0
+                })
                 .expect("the benchmark measures both");
-            let stem = path.file_stem().map_or("diff".into(), |s| s.to_string_lossy().into_owned());
+            let stem = path
+                .file_stem()
+                .map_or("diff".into(), |s| s.to_string_lossy().into_owned());
             let out = path.with_file_name(format!("{stem}-{suffix}.png"));
             decision_image(m, finest).save(&out)?;
         }

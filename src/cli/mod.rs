@@ -37,7 +37,7 @@ pub enum Command {
     Hillshade(hillshade::HillshadeArgs),
     /// Print a DEM's size, cell size in metres, height range and nodata count as JSON.
     Info {
-        /// The DEM file (SRTM .hgt, PNG heightmap).
+        /// The DEM file (GeoTIFF, SRTM .hgt, ESRI ASCII grid, PNG heightmap or Terrain-RGB).
         dem: PathBuf,
     },
     /// Measure run time against error for every shadow method, light-buffer size and

@@ -221,6 +221,7 @@ mod tests {
             crs: Crs::Geographic { epsg: Some(4326) },
             transform: [0.0; 6],
             geo_keys: None,
+            geotiff: None,
         };
         assert_eq!(
             geo_keys(&georef).unwrap(),
@@ -242,6 +243,7 @@ mod tests {
             },
             transform: [0.0; 6],
             geo_keys: Some(raw),
+            geotiff: None,
         };
         let keys = geo_keys(&georef).unwrap();
         assert_eq!(
