@@ -62,8 +62,19 @@ pub const MAX_AUTO_RESOLUTION: u32 = 8192;
 pub const POINT_LIGHT_AUTO_RESOLUTION: u32 = 4096;
 /// An automatic sun buffer puts this many samples per mesh spacing across the terrain's
 /// diagonal on each side (each side is fitted on its own, so a low sun's foreshortening is
-/// made up for along its axis): about two samples per triangle.
-const AUTO_SAMPLES_PER_SPACING: f64 = 1.25;
+/// made up for along its axis): about one sample per cell, two triangles.
+const AUTO_SAMPLES_PER_SPACING: f64 = 1.0;
+
+/// Samples per side of a sun's buffer that put `per_spacing` of them in each mesh spacing
+/// across the terrain's diagonal (at most [`MAX_AUTO_RESOLUTION`]).
+pub fn sun_resolution(mesh: &Mesh, per_spacing: f64) -> u32 {
+    let spacing = mesh.spacing[0].min(mesh.spacing[1]).max(1e-9);
+    let diagonal = (mesh.max - mesh.min).truncate().length();
+    ((diagonal / spacing * per_spacing)
+        .ceil()
+        .min(MAX_AUTO_RESOLUTION as f64) as u32)
+        .clamp(256, MAX_AUTO_RESOLUTION)
+}
 
 /// The views that see the whole mesh from `light`, `resolution` samples on each side
 /// (0: chosen from the mesh's density).
@@ -89,10 +100,7 @@ pub fn light_views(mesh: &Mesh, light: &LightSource, resolution: u32) -> Vec<Vie
                 hi = [hi[0].max(e.x), hi[1].max(e.y)];
             }
             let resolution = if resolution == 0 {
-                let spacing = mesh.spacing[0].min(mesh.spacing[1]).max(1e-9);
-                let diagonal = (mesh.max - mesh.min).truncate().length();
-                ((diagonal / spacing * AUTO_SAMPLES_PER_SPACING).ceil() as u32)
-                    .clamp(256, MAX_AUTO_RESOLUTION)
+                sun_resolution(mesh, AUTO_SAMPLES_PER_SPACING)
             } else {
                 resolution
             };

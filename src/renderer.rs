@@ -241,6 +241,9 @@ pub struct Renderer {
 /// floating-point precision does not depend on the near distance, so it can be small.
 const EYE_NEAR: f64 = 0.01;
 
+/// Light samples per mesh spacing that an automatic buffer gets for the indirect method.
+const INDIRECT_SAMPLES_PER_SPACING: f64 = 4.0;
+
 impl Renderer {
     /// Fits the surface to `dem` (the one stage that depends on the DEM alone).
     pub fn new(dem: Arc<Dem>) -> Renderer {
@@ -332,17 +335,25 @@ impl Renderer {
             None
         };
 
+        // The paper's flags need a triangle to win a whole sample, so on its own the
+        // indirect method gets a buffer four times denser than the hybrid needs.
+        let light_resolution = match (scene.light_resolution, method, light) {
+            (0, ShadowMethod::Indirect, LightSource::Sun { .. }) => {
+                crate::light_pass::sun_resolution(&mesh, INDIRECT_SAMPLES_PER_SPACING)
+            }
+            (r, _, _) => r,
+        };
         let light_key = LightKey {
             mesh: mesh_key,
             light,
-            resolution: scene.light_resolution,
+            resolution: light_resolution,
         };
         let light_pass = if method.needs_light_pass() {
             progress(Stage::LightPass);
             Some(
                 self.light_pass
                     .get_or_make(light_key, Stage::LightPass, &mut stages, || {
-                        LightPass::run(&mesh, &light, scene.light_resolution, cancelled)
+                        LightPass::run(&mesh, &light, light_resolution, cancelled)
                     })?,
             )
         } else {
@@ -374,7 +385,7 @@ impl Renderer {
             light,
             method,
             resolution: if method.needs_light_pass() {
-                scene.light_resolution
+                light_resolution
             } else {
                 0
             },
