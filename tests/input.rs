@@ -13,7 +13,7 @@
 //! COMPRESS=DEFLATE|LZW|PACKBITS`, `-co TILED=YES`, `-co ENDIANNESS=BIG`, `-of COG`, `-of
 //! AAIGrid`) and `gdalwarp -dstnodata` for the other nodata values. The Terrain-RGB copy was
 //! encoded from the ASCII grid with `awk` (voids transparent) and written by ImageMagick.
-//! The full originals are only checked where `/work/shared/dem` exists.
+//! The full originals are only checked where `../shared/dem` (beside the project) exists.
 
 use std::path::{Path, PathBuf};
 
@@ -327,7 +327,7 @@ fn progress_rises_to_one() {
 /// The real files, where this machine has them (a user's clone does not).
 #[test]
 fn every_shared_dem_loads_as_gdal_reads_it() {
-    let shared = Path::new("/work/shared/dem");
+    let shared = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/dem");
     if !shared.exists() {
         eprintln!("skipped: {} is not here", shared.display());
         return;
