@@ -45,6 +45,14 @@ fn gdalinfo(path: &Path) -> serde_json::Value {
 }
 
 /// Reads a single-band 8-bit TIFF.
+/// `gdaldem hillshade` with the sun at 315 / 45 degrees, and any further options.
+fn gdaldem_hillshade_315_45(src: &str, dst: &str, extra: &[&str]) {
+    let mut args = vec!["hillshade", "-q", "-az", "315", "-alt", "45"];
+    args.extend_from_slice(extra);
+    args.extend([src, dst]);
+    run("gdaldem", &args);
+}
+
 fn read_u8_tiff(path: &Path) -> (u32, u32, Vec<u8>) {
     let mut decoder = tiff::decoder::Decoder::new(std::fs::File::open(path).unwrap()).unwrap();
     let (w, h) = decoder.dimensions().unwrap();
@@ -165,21 +173,7 @@ fn the_plain_hillshade_correlates_with_gdaldems() {
     let (w, _, a) = read_u8_tiff(&ours);
 
     let scaled = scratch("pyrenees-gdaldem-s.tif");
-    run(
-        "gdaldem",
-        &[
-            "hillshade",
-            "-q",
-            "-az",
-            "315",
-            "-alt",
-            "45",
-            "-s",
-            "111120",
-            PYRENEES,
-            scaled.to_str().unwrap(),
-        ],
-    );
+    gdaldem_hillshade_315_45(PYRENEES, scaled.to_str().unwrap(), &["-s", "111120"]);
     let (_, _, b) = read_u8_tiff(&scaled);
     let r = correlation(w, &a, &b);
     eprintln!("correlation with gdaldem -s 111120: {r:.4}");
@@ -208,19 +202,7 @@ fn the_plain_hillshade_correlates_with_gdaldems() {
         ],
     );
     let exact = scratch("pyrenees-gdaldem-metric.tif");
-    run(
-        "gdaldem",
-        &[
-            "hillshade",
-            "-q",
-            "-az",
-            "315",
-            "-alt",
-            "45",
-            metric.to_str().unwrap(),
-            exact.to_str().unwrap(),
-        ],
-    );
+    gdaldem_hillshade_315_45(metric.to_str().unwrap(), exact.to_str().unwrap(), &[]);
     let (_, _, c) = read_u8_tiff(&exact);
     let r = correlation(w, &a, &c);
     eprintln!("correlation with gdaldem on metre cells: {r:.6}");
@@ -283,19 +265,7 @@ fn san_gabriel_exports_match_gdal() {
     ]);
     assert_same_georeferencing(Path::new(SAN_GABRIEL), &ours);
     let theirs = scratch("san-gabriel-gdaldem.tif");
-    run(
-        "gdaldem",
-        &[
-            "hillshade",
-            "-q",
-            "-az",
-            "315",
-            "-alt",
-            "45",
-            SAN_GABRIEL,
-            theirs.to_str().unwrap(),
-        ],
-    );
+    gdaldem_hillshade_315_45(SAN_GABRIEL, theirs.to_str().unwrap(), &[]);
     let (w, _, a) = read_u8_tiff(&ours);
     let (_, _, b) = read_u8_tiff(&theirs);
     let r = correlation(w, &a, &b);
