@@ -262,6 +262,22 @@ impl Renderer {
         }
     }
 
+    /// A renderer of the same DEM and surface with caches of its own (the viewer keeps one
+    /// for previews, so that a preview's coarser mesh does not evict the full render's).
+    pub fn sharing_surface(&self) -> Renderer {
+        Renderer {
+            dem: self.dem.clone(),
+            surface: self.surface.clone(),
+            surface_ms: None,
+            mesh: Slot::new(),
+            bvh: Slot::new(),
+            light_pass: Slot::new(),
+            visibility: Slot::new(),
+            gbuffer: Slot::new(),
+            mask: Slot::new(),
+        }
+    }
+
     pub fn dem(&self) -> &Arc<Dem> {
         &self.dem
     }

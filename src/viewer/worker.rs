@@ -151,6 +151,17 @@ impl Drop for Worker {
     }
 }
 
+/// A preview's mesh needs no more vertices than about four per preview pixel.
+fn preview_mesh(scene: &Scene, dem: &crate::dem::Dem) -> Scene {
+    let pixels = scene.size[0] as f64 * scene.size[1] as f64;
+    let cells = (dem.width as f64 * dem.height as f64).max(1.0);
+    let precision = scene.precision.min((4.0 * pixels / cells).sqrt().max(0.05));
+    Scene {
+        precision,
+        ..scene.clone()
+    }
+}
+
 /// The threads that renders run on: as many as the machine has, at a lower priority than
 /// the interface, so that the window (painted on the CPU where there is no GPU) keeps its
 /// frame rate while a render uses every core.
@@ -187,7 +198,9 @@ fn serve(
         let _ = replies.send(r);
         wake.request_repaint();
     };
-    let mut renderer: Option<Renderer> = None;
+    // The full render's caches and the preview's, so that dragging a control does not
+    // throw away the mesh and passes the full render will reuse on release.
+    let mut renderers: Option<(Renderer, Renderer)> = None;
     while let Ok(first) = requests.recv() {
         let pending: Vec<Request> = std::iter::once(first).chain(requests.try_iter()).collect();
         for request in pending {
@@ -200,8 +213,10 @@ fn serve(
                     match load(&path) {
                         Ok(dem) => {
                             let dem = Arc::new(dem);
-                            drop(renderer.take()); // free the old terrain's caches first
-                            renderer = Some(Renderer::new(dem.clone()));
+                            drop(renderers.take()); // free the old terrain's caches first
+                            let full = Renderer::new(dem.clone());
+                            let preview = full.sharing_surface();
+                            renderers = Some((full, preview));
                             reply(Reply::Opened { dem, path });
                         }
                         Err(e) => reply(Reply::OpenFailed {
@@ -215,8 +230,15 @@ fn serve(
                     scene,
                     quality,
                 } => {
-                    let Some(renderer) = renderer.as_mut() else {
+                    let Some((full, preview)) = renderers.as_mut() else {
                         continue;
+                    };
+                    let (renderer, scene) = match quality {
+                        Quality::Full => (full, scene),
+                        Quality::Preview => {
+                            let scene = preview_mesh(&scene, preview.dem());
+                            (preview, scene)
+                        }
                     };
                     if latest.load(Ordering::SeqCst) != generation {
                         continue; // superseded before it started
