@@ -81,6 +81,8 @@ pub struct ViewerApp {
     restore: Option<(PathBuf, Scene)>,
     /// The file being loaded.
     loading: Option<PathBuf>,
+    /// How much of the file being loaded has been read (0 to 1).
+    read_fraction: f32,
     /// The scene and quality last posted to the worker, and its generation.
     requested: Option<(Scene, Quality)>,
     requested_generation: u64,
@@ -128,6 +130,7 @@ impl ViewerApp {
             scene: settings.scene.clone().unwrap_or_default(),
             restore: settings.dem.clone().zip(settings.scene.clone()),
             loading: None,
+            read_fraction: 0.0,
             requested: None,
             requested_generation: 0,
             answered_generation: 0,
@@ -155,6 +158,7 @@ impl ViewerApp {
     /// Starts loading `path`; the current terrain stays until it has loaded.
     pub fn open(&mut self, path: PathBuf) {
         self.loading = Some(path.clone());
+        self.read_fraction = 0.0;
         self.worker.open(path);
     }
 
@@ -205,6 +209,7 @@ impl ViewerApp {
                         self.stage = Some(stage);
                     }
                 }
+                Reply::Reading { fraction } => self.read_fraction = fraction,
                 Reply::Opened { dem, path } => self.opened(dem, path),
                 Reply::OpenFailed { path, message } => {
                     self.loading = None;
@@ -389,13 +394,13 @@ impl ViewerApp {
             if self.is_busy() {
                 ui.separator();
                 let stage = self.stage.unwrap_or(Stage::Surface);
-                let label = if self.loading.is_some() {
-                    "fitting the surface"
-                } else {
-                    stage.name()
+                let (label, fraction) = match self.loading {
+                    Some(_) if self.read_fraction < 1.0 => ("reading the file", self.read_fraction),
+                    Some(_) => ("fitting the surface", 1.0),
+                    None => (stage.name(), stage_fraction(stage)),
                 };
                 ui.add(
-                    egui::ProgressBar::new(stage_fraction(stage))
+                    egui::ProgressBar::new(fraction)
                         .desired_width(180.0)
                         .text(label)
                         .animate(true),

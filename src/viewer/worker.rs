@@ -16,7 +16,7 @@ use std::thread::JoinHandle;
 use eframe::egui;
 
 use crate::dem::Dem;
-use crate::dem::format::load;
+use crate::dem::format::{LoadOptions, load_with_progress};
 use crate::renderer::{Frame, RenderError, Renderer, Stage};
 use crate::scene::Scene;
 
@@ -62,6 +62,10 @@ pub enum Reply {
     Progress {
         generation: u64,
         stage: Stage,
+    },
+    /// Reading a file has got this far (0 to 1).
+    Reading {
+        fraction: f32,
     },
     /// A DEM was loaded and its surface fitted; the previous one is gone.
     Opened {
@@ -210,7 +214,15 @@ fn serve(
                         generation: 0,
                         stage: Stage::Surface,
                     });
-                    match load(&path) {
+                    // Every hundredth of the file at most, so a large one does not flood the UI.
+                    let reported = std::cell::Cell::new(0.0f32);
+                    let progress = |fraction: f32| {
+                        if fraction - reported.get() >= 0.01 || fraction >= 1.0 {
+                            reported.set(fraction);
+                            reply(Reply::Reading { fraction });
+                        }
+                    };
+                    match load_with_progress(&path, &LoadOptions::default(), &progress) {
                         Ok(dem) => {
                             let dem = Arc::new(dem);
                             drop(renderers.take()); // free the old terrain's caches first
