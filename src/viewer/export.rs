@@ -132,16 +132,14 @@ impl ExportJob {
                 let _ = tx.send(e);
                 wake.request_repaint();
             };
-            let result = super::worker::background().install(|| {
-                export(
-                    dem,
-                    &dem_path,
-                    &scene,
-                    &thread_png,
-                    &thread_cancel,
-                    &mut |s| send(ExportEvent::Stage(s)),
-                )
-            });
+            let result = export(
+                dem,
+                &dem_path,
+                &scene,
+                &thread_png,
+                &thread_cancel,
+                &mut |s| send(ExportEvent::Stage(s)),
+            );
             send(ExportEvent::Finished(result));
         });
         ExportJob {

@@ -662,7 +662,14 @@ impl eframe::App for ViewerApp {
         self.export_window(&ctx);
         self.drop_overlay(&ctx);
         self.post_render(&ctx);
-        self.frames.record(start, self.is_busy());
+        let busy = self.is_busy();
+        if busy {
+            // Keep drawing while work runs, so the progress bar moves and the gap between
+            // frames measures how responsive the window is; ten times a second, since
+            // without a GPU every frame is painted on the cores the render needs.
+            ctx.request_repaint_after(std::time::Duration::from_millis(100));
+        }
+        self.frames.record(start, busy);
     }
 
     fn save(&mut self, storage: &mut dyn eframe::Storage) {

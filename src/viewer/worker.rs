@@ -166,32 +166,6 @@ fn preview_mesh(scene: &Scene, dem: &crate::dem::Dem) -> Scene {
     }
 }
 
-/// The threads that renders run on: as many as the machine has, at a lower priority than
-/// the interface, so that the window (painted on the CPU where there is no GPU) keeps its
-/// frame rate while a render uses every core.
-pub fn background() -> &'static rayon::ThreadPool {
-    static POOL: std::sync::OnceLock<rayon::ThreadPool> = std::sync::OnceLock::new();
-    POOL.get_or_init(|| {
-        rayon::ThreadPoolBuilder::new()
-            .thread_name(|i| format!("demray render {i}"))
-            .start_handler(|_| lower_this_threads_priority())
-            .build()
-            .expect("the operating system refused the render threads")
-    })
-}
-
-#[cfg(unix)]
-fn lower_this_threads_priority() {
-    // On Linux the nice value belongs to the calling thread. Failure only costs smoothness.
-    // SAFETY: setpriority takes plain integers and touches no memory of ours.
-    unsafe {
-        libc::setpriority(libc::PRIO_PROCESS, 0, 10);
-    }
-}
-
-#[cfg(not(unix))]
-fn lower_this_threads_priority() {}
-
 fn serve(
     requests: Receiver<Request>,
     replies: Sender<Reply>,
@@ -257,9 +231,7 @@ fn serve(
                     }
                     let cancelled = || latest.load(Ordering::SeqCst) != generation;
                     let mut progress = |stage| reply(Reply::Progress { generation, stage });
-                    match background()
-                        .install(|| renderer.render(&scene, &cancelled, &mut progress))
-                    {
+                    match renderer.render(&scene, &cancelled, &mut progress) {
                         Ok(frame) => reply(Reply::Rendered {
                             generation,
                             quality,
