@@ -52,7 +52,7 @@ fn main() {
         return;
     };
     println!("{:<34} {:>9.1} ms", "gdaldem hillshade (no shadows)", gdal);
-    for shadows in ["none", "indirect", "exact"] {
+    for shadows in ["none", "sweep", "indirect", "exact"] {
         let o = out(&format!("demray-{shadows}.tif"));
         let args = [
             "hillshade",

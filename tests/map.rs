@@ -218,8 +218,8 @@ fn the_plain_hillshade_correlates_with_gdaldems() {
     assert!(worst <= 1, "largest difference {worst}");
 }
 
-/// Share of non-void cells where the indirect and the exact decisions agree.
-fn agreement(dem: &demray::Dem, azimuth: f64, altitude: f64) -> f64 {
+/// Share of non-void cells where `method` and the exact decisions agree.
+fn agreement(dem: &demray::Dem, method: MapShadows, azimuth: f64, altitude: f64) -> f64 {
     let settings = |shadows| MapSettings {
         azimuth,
         altitude,
@@ -227,7 +227,7 @@ fn agreement(dem: &demray::Dem, azimuth: f64, altitude: f64) -> f64 {
         ..MapSettings::default()
     };
     let never = || false;
-    let indirect = render_map(dem, &settings(MapShadows::Indirect), &never).unwrap();
+    let indirect = render_map(dem, &settings(method), &never).unwrap();
     let exact = render_map(dem, &settings(MapShadows::Exact), &never).unwrap();
     let (mut n, mut same) = (0usize, 0usize);
     for i in 0..exact.in_shadow.len() {
@@ -243,9 +243,26 @@ fn agreement(dem: &demray::Dem, azimuth: f64, altitude: f64) -> f64 {
 fn indirect_shadows_agree_with_the_exact_rays_on_the_pyrenees() {
     let dem = load(Path::new(PYRENEES)).unwrap();
     for (azimuth, altitude) in [(315.0, 45.0), (135.0, 20.0), (260.0, 10.0)] {
-        let a = agreement(&dem, azimuth, altitude);
+        let a = agreement(&dem, MapShadows::Indirect, azimuth, altitude);
         eprintln!("sun {azimuth}/{altitude}: {:.3} % agree", 100.0 * a);
         assert!(a >= 0.995, "sun {azimuth}/{altitude}: {a}");
+    }
+}
+
+#[test]
+fn the_sweep_agrees_with_the_exact_rays_on_the_pyrenees() {
+    let dem = load(Path::new(PYRENEES)).unwrap();
+    // The sweep interpolates shadow heights between samples, which blurs long shadows: it
+    // holds 99.5 % from a sun 20 degrees up, and 98.5 % at 10 degrees.
+    for (azimuth, altitude, least) in [
+        (315.0, 45.0, 0.995),
+        (135.0, 20.0, 0.995),
+        (10.0, 30.0, 0.995),
+        (260.0, 10.0, 0.985),
+    ] {
+        let a = agreement(&dem, MapShadows::Sweep, azimuth, altitude);
+        eprintln!("sweep, sun {azimuth}/{altitude}: {:.3} % agree", 100.0 * a);
+        assert!(a >= least, "sun {azimuth}/{altitude}: {a}");
     }
 }
 
@@ -271,10 +288,15 @@ fn san_gabriel_exports_match_gdal() {
     let r = correlation(w, &a, &b);
     eprintln!("correlation with gdaldem: {r:.6}");
     assert!(r >= 0.9999, "{r}");
-    for (azimuth, altitude) in [(315.0, 45.0), (135.0, 20.0)] {
-        let a = agreement(&dem, azimuth, altitude);
-        eprintln!("sun {azimuth}/{altitude}: {:.3} % agree", 100.0 * a);
-        assert!(a >= 0.995, "sun {azimuth}/{altitude}: {a}");
+    for method in [MapShadows::Indirect, MapShadows::Sweep] {
+        for (azimuth, altitude) in [(315.0, 45.0), (135.0, 20.0)] {
+            let a = agreement(&dem, method, azimuth, altitude);
+            eprintln!(
+                "{method:?}, sun {azimuth}/{altitude}: {:.3} % agree",
+                100.0 * a
+            );
+            assert!(a >= 0.995, "{method:?}, sun {azimuth}/{altitude}: {a}");
+        }
     }
 }
 

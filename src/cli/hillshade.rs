@@ -26,7 +26,7 @@ pub struct HillshadeArgs {
     #[arg(long, value_parser = parse_place, allow_hyphen_values = true, requires = "when")]
     pub at: Option<[f64; 2]>,
     /// How cast shadows are decided.
-    #[arg(long, value_enum, default_value_t = MapShadows::Indirect)]
+    #[arg(long, value_enum, default_value_t = MapShadows::Sweep)]
     pub shadows: MapShadows,
     /// Vertical exaggeration (gdaldem's -z).
     #[arg(long, default_value_t = 1.0)]

@@ -36,6 +36,8 @@ pub enum MapShadows {
     Indirect,
     /// Exact: a ray toward the sun from every pixel across the same triangle surface.
     Exact,
+    /// One O(cells) sweep across the grid away from the sun, at the DEM's samples.
+    Sweep,
     /// No cast shadows: the plain hillshade.
     None,
 }
@@ -272,6 +274,17 @@ pub fn render_map(
         MapShadows::Exact => {
             let tin = shadows::Tin::new(dem, settings.exaggeration);
             per_pixel(&camera, cancelled, |u, v| tin.in_shadow(u, v, sun))?
+        }
+        MapShadows::Sweep => {
+            let at_samples = shadows::sweep(dem, settings.exaggeration, sun);
+            let (w, h) = (dem.width, dem.height);
+            per_pixel(&camera, cancelled, |u, v| {
+                let (c, r) = (
+                    (u.round() as usize).min(w - 1),
+                    (v.round() as usize).min(h - 1),
+                );
+                at_samples[r * w + c]
+            })?
         }
         MapShadows::Indirect => {
             // Scaling heights by k and the tangent of the sun's altitude by k leaves every
