@@ -249,10 +249,15 @@ impl Renderer {
     pub fn new(dem: Arc<Dem>) -> Renderer {
         let start = Instant::now();
         let surface = Arc::new(Surface::fit(&dem));
+        let ms = start.elapsed().as_secs_f64() * 1e3;
+        Renderer::with_surface(dem, surface, Some(ms))
+    }
+
+    fn with_surface(dem: Arc<Dem>, surface: Arc<Surface>, surface_ms: Option<f64>) -> Renderer {
         Renderer {
             dem,
             surface,
-            surface_ms: Some(start.elapsed().as_secs_f64() * 1e3),
+            surface_ms,
             mesh: Slot::new(),
             bvh: Slot::new(),
             light_pass: Slot::new(),
@@ -265,17 +270,7 @@ impl Renderer {
     /// A renderer of the same DEM and surface with caches of its own (the viewer keeps one
     /// for previews, so that a preview's coarser mesh does not evict the full render's).
     pub fn sharing_surface(&self) -> Renderer {
-        Renderer {
-            dem: self.dem.clone(),
-            surface: self.surface.clone(),
-            surface_ms: None,
-            mesh: Slot::new(),
-            bvh: Slot::new(),
-            light_pass: Slot::new(),
-            visibility: Slot::new(),
-            gbuffer: Slot::new(),
-            mask: Slot::new(),
-        }
+        Renderer::with_surface(self.dem.clone(), self.surface.clone(), None)
     }
 
     pub fn dem(&self) -> &Arc<Dem> {

@@ -45,6 +45,20 @@ fn gdalinfo(path: &Path) -> serde_json::Value {
 }
 
 /// Reads a single-band 8-bit TIFF.
+/// `demray hillshade` without cast shadows, the sun at 315 / 45 degrees.
+fn plain_hillshade_315_45(src: &str, out: &Path) {
+    demray(&[
+        "hillshade",
+        src,
+        "-o",
+        out.to_str().unwrap(),
+        "--shadows",
+        "none",
+        "--sun",
+        "315,45",
+    ]);
+}
+
 /// `gdaldem hillshade` with the sun at 315 / 45 degrees, and any further options.
 fn gdaldem_hillshade_315_45(src: &str, dst: &str, extra: &[&str]) {
     let mut args = vec!["hillshade", "-q", "-az", "315", "-alt", "45"];
@@ -160,16 +174,7 @@ fn the_plain_hillshade_correlates_with_gdaldems() {
     // uses each axis's own cell size. Compared on a copy whose transform is in metres, the
     // formulas must agree to rounding.
     let ours = scratch("pyrenees-plain.tif");
-    demray(&[
-        "hillshade",
-        PYRENEES,
-        "-o",
-        ours.to_str().unwrap(),
-        "--shadows",
-        "none",
-        "--sun",
-        "315,45",
-    ]);
+    plain_hillshade_315_45(PYRENEES, &ours);
     let (w, _, a) = read_u8_tiff(&ours);
 
     let scaled = scratch("pyrenees-gdaldem-s.tif");
@@ -270,16 +275,7 @@ fn the_sweep_agrees_with_the_exact_rays_on_the_pyrenees() {
 fn san_gabriel_exports_match_gdal() {
     let Some(dem) = san_gabriel() else { return };
     let ours = scratch("san-gabriel.tif");
-    demray(&[
-        "hillshade",
-        SAN_GABRIEL,
-        "-o",
-        ours.to_str().unwrap(),
-        "--shadows",
-        "none",
-        "--sun",
-        "315,45",
-    ]);
+    plain_hillshade_315_45(SAN_GABRIEL, &ours);
     assert_same_georeferencing(Path::new(SAN_GABRIEL), &ours);
     let theirs = scratch("san-gabriel-gdaldem.tif");
     gdaldem_hillshade_315_45(SAN_GABRIEL, theirs.to_str().unwrap(), &[]);
