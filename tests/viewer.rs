@@ -76,6 +76,27 @@ fn changed_share(a: &[[u8; 4]], b: &[[u8; 4]]) -> f64 {
 }
 
 #[test]
+fn the_map_switch_shows_the_dem_top_down_and_back_in_3d_reuses_the_render() {
+    let mut harness = open(data("pyrenees_crop.png"));
+    harness.get_by_label("Map").click();
+    settle(&mut harness);
+    assert_eq!(harness.state().mode(), demray::viewer::ViewMode::Map);
+    assert_eq!(
+        harness.state().map_size(),
+        Some([200, 200]),
+        "one pixel per cell"
+    );
+    harness.get_by_label_contains("map 200 x 200");
+    harness.get_by_label("3-D").click();
+    settle(&mut harness);
+    let (_, stats, _) = harness
+        .state()
+        .shown()
+        .expect("the 3-D render is still there");
+    assert!(!stats.ran().contains(&"mesh") && !stats.ran().contains(&"light_pass"));
+}
+
+#[test]
 fn opens_with_a_full_render_of_the_terrain() {
     let harness = open(data("pyrenees_crop.png"));
     let app = harness.state();

@@ -18,6 +18,7 @@ use eframe::egui::{self, Color32, Rect, Sense, TextureHandle, Vec2};
 use serde::{Deserialize, Serialize};
 
 use crate::dem::Dem;
+use crate::map::{MapSettings, MapShadows};
 use crate::renderer::{Stage, Stats};
 use crate::scene::{Light, Scene};
 use crate::shade::Image;
@@ -73,8 +74,28 @@ struct Shown {
     quality: Quality,
 }
 
+/// What the central panel shows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ViewMode {
+    /// The perspective view of the scene.
+    ThreeD,
+    /// The map seen straight down, one pixel per cell, lit by the same sun.
+    Map,
+}
+
+/// The newest map shown: its texture, size and how long it took.
+struct MapShown {
+    texture: TextureHandle,
+    size: [u32; 2],
+    ms: f64,
+}
+
 pub struct ViewerApp {
     worker: Worker,
+    mode: ViewMode,
+    map_shown: Option<MapShown>,
+    /// The map settings last asked for.
+    requested_map: Option<MapSettings>,
     dem: Option<(Arc<Dem>, PathBuf)>,
     scene: Scene,
     /// A scene kept from the last run, used when its DEM finishes loading.
@@ -136,6 +157,9 @@ impl ViewerApp {
             answered_generation: 0,
             stage: None,
             shown: None,
+            mode: ViewMode::ThreeD,
+            map_shown: None,
+            requested_map: None,
             error: None,
             recent: settings.recent.clone(),
             view: ImageView::default(),
@@ -167,8 +191,10 @@ impl ViewerApp {
         self.loading.is_some()
             || self.export.job.is_some()
             || (self.dem.is_some()
-                && (self.requested.is_none()
-                    || self.answered_generation < self.requested_generation))
+                && (match self.mode {
+                    ViewMode::ThreeD => self.requested.is_none(),
+                    ViewMode::Map => self.requested_map.is_none(),
+                } || self.answered_generation < self.requested_generation))
     }
 
     pub fn scene(&self) -> &Scene {
@@ -182,6 +208,16 @@ impl ViewerApp {
     /// The DEM shown and the file it came from.
     pub fn dem(&self) -> Option<(&Arc<Dem>, &Path)> {
         self.dem.as_ref().map(|(d, p)| (d, p.as_path()))
+    }
+
+    /// What the central panel shows.
+    pub fn mode(&self) -> ViewMode {
+        self.mode
+    }
+
+    /// The size of the newest map shown.
+    pub fn map_size(&self) -> Option<[u32; 2]> {
+        self.map_shown.as_ref().map(|m| m.size)
     }
 
     /// The newest image shown, its statistics, and whether it was a preview.
@@ -210,6 +246,33 @@ impl ViewerApp {
                     }
                 }
                 Reply::Reading { fraction } => self.read_fraction = fraction,
+                Reply::Mapped {
+                    generation,
+                    image,
+                    ms,
+                } => {
+                    if generation < self.answered_generation {
+                        continue;
+                    }
+                    self.answered_generation = generation;
+                    self.stage = None;
+                    let colour = egui::ColorImage::from_rgba_unmultiplied(
+                        [image.width as usize, image.height as usize],
+                        image.pixels.as_flattened(),
+                    );
+                    let texture = match self.map_shown.take() {
+                        Some(mut shown) => {
+                            shown.texture.set(colour, egui::TextureOptions::LINEAR);
+                            shown.texture
+                        }
+                        None => ctx.load_texture("map", colour, egui::TextureOptions::LINEAR),
+                    };
+                    self.map_shown = Some(MapShown {
+                        texture,
+                        size: [image.width, image.height],
+                        ms,
+                    });
+                }
                 Reply::Opened { dem, path } => self.opened(dem, path),
                 Reply::OpenFailed { path, message } => {
                     self.loading = None;
@@ -280,6 +343,19 @@ impl ViewerApp {
         if self.dem.is_none() {
             return;
         }
+        if self.mode == ViewMode::Map {
+            let settings = map_settings(&self.scene);
+            if self.requested_map.as_ref() != Some(&settings) {
+                self.requested_generation = self.worker.map(&settings);
+                self.requested_map = Some(settings);
+                // Back in 3-D, the scene must be rendered again: this request superseded it.
+                self.requested = None;
+            }
+            return;
+        }
+        if self.requested_map.take().is_some() {
+            self.requested = None;
+        }
         let dragging = ctx.dragged_id().is_some();
         let up_to_date = matches!(&self.requested,
             Some((scene, quality)) if *scene == self.scene && (*quality == Quality::Full || dragging));
@@ -305,6 +381,9 @@ impl ViewerApp {
 
     fn menu_bar(&mut self, ui: &mut egui::Ui) {
         egui::MenuBar::new().ui(ui, |ui| {
+            ui.selectable_value(&mut self.mode, ViewMode::ThreeD, "3-D");
+            ui.selectable_value(&mut self.mode, ViewMode::Map, "Map");
+            ui.separator();
             ui.menu_button("File", |ui| {
                 if ui.button("Open…").clicked() {
                     let dialog = rfd::FileDialog::new()
@@ -365,7 +444,12 @@ impl ViewerApp {
             ));
         });
         ui.horizontal_wrapped(|ui| {
-            if let Some(shown) = &self.shown {
+            if let (ViewMode::Map, Some(map)) = (self.mode, &self.map_shown) {
+                ui.label(format!(
+                    "map {} x {} (one pixel per cell, cast shadows by the sun sweep) in {:.0} ms",
+                    map.size[0], map.size[1], map.ms
+                ));
+            } else if let Some(shown) = &self.shown {
                 let s = &shown.stats;
                 let kind = if shown.quality == Quality::Preview {
                     "preview"
@@ -419,7 +503,11 @@ impl ViewerApp {
             });
         }
         let (rect, response) = ui.allocate_exact_size(ui.available_size(), Sense::click_and_drag());
-        let Some(shown) = &self.shown else {
+        let texture = match self.mode {
+            ViewMode::ThreeD => self.shown.as_ref().map(|s| &s.texture),
+            ViewMode::Map => self.map_shown.as_ref().map(|m| &m.texture),
+        };
+        let Some(texture) = texture.cloned() else {
             ui.painter().text(
                 rect.center(),
                 egui::Align2::CENTER_CENTER,
@@ -429,7 +517,7 @@ impl ViewerApp {
             );
             return;
         };
-        let image_size = shown.texture.size_vec2();
+        let image_size = texture.size_vec2();
         let fit = (rect.width() / image_size.x).min(rect.height() / image_size.y);
         let dest = Rect::from_center_size(
             rect.center() + self.view.pan,
@@ -437,12 +525,17 @@ impl ViewerApp {
         );
         let uv = Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0));
         ui.painter_at(rect)
-            .image(shown.texture.id(), dest, uv, Color32::WHITE);
+            .image(texture.id(), dest, uv, Color32::WHITE);
 
         // Dragging orbits the eye, scrolling moves it nearer or farther; the sliders follow.
         if response.dragged_by(egui::PointerButton::Primary) {
             let d = response.drag_delta();
-            controls::orbit(&mut self.scene, d.x as f64 * 0.3, d.y as f64 * 0.3, 1.0);
+            match self.mode {
+                ViewMode::ThreeD => {
+                    controls::orbit(&mut self.scene, d.x as f64 * 0.3, d.y as f64 * 0.3, 1.0)
+                }
+                ViewMode::Map => self.view.pan += d, // the map pans; the sun sliders act on it
+            }
         }
         if response.dragged_by(egui::PointerButton::Secondary)
             || response.dragged_by(egui::PointerButton::Middle)
@@ -452,7 +545,14 @@ impl ViewerApp {
         if response.hovered() {
             let (scroll, zoom) = ui.input(|i| (i.smooth_scroll_delta.y, i.zoom_delta()));
             if scroll != 0.0 {
-                controls::orbit(&mut self.scene, 0.0, 0.0, (-scroll as f64 * 0.002).exp());
+                match self.mode {
+                    ViewMode::ThreeD => {
+                        controls::orbit(&mut self.scene, 0.0, 0.0, (-scroll as f64 * 0.002).exp())
+                    }
+                    ViewMode::Map => {
+                        self.view.zoom = (self.view.zoom * (scroll * 0.002).exp()).clamp(0.1, 40.0)
+                    }
+                }
             }
             if zoom != 1.0 {
                 self.view.zoom = (self.view.zoom * zoom).clamp(0.1, 20.0);
@@ -464,7 +564,10 @@ impl ViewerApp {
         ui.painter().text(
             rect.left_bottom() + Vec2::new(4.0, -4.0),
             egui::Align2::LEFT_BOTTOM,
-            "drag: orbit · scroll: nearer/farther · Ctrl+scroll: zoom · right-drag: pan · double-click: fit",
+            match self.mode {
+                ViewMode::ThreeD => "drag: orbit · scroll: nearer/farther · Ctrl+scroll: zoom · right-drag: pan · double-click: fit",
+                ViewMode::Map => "drag: pan · scroll: zoom · double-click: fit · the Light sliders move the sun",
+            },
             egui::FontId::proportional(11.0),
             ui.visuals().weak_text_color(),
         );
@@ -701,6 +804,30 @@ fn scene_for_new_dem(previous: &Scene, dem: &Dem) -> Scene {
     };
     scene.aim_at(dem);
     scene
+}
+
+/// The map view of `scene`: its sun (a point light is seen from the DEM's centre), its
+/// exaggeration, and cast shadows by the sweep, which keeps up with the sliders.
+fn map_settings(scene: &Scene) -> MapSettings {
+    let (azimuth, altitude) = match scene.light {
+        Light::Sun { azimuth, altitude } => (azimuth, altitude),
+        Light::Point { .. } => {
+            let d = scene
+                .local_light()
+                .toward(glam::DVec3::new(0.0, 0.0, scene.local_target().z));
+            (
+                d.x.atan2(d.y).to_degrees().rem_euclid(360.0),
+                d.z.asin().to_degrees(),
+            )
+        }
+    };
+    MapSettings {
+        azimuth,
+        altitude: altitude.clamp(0.0, 90.0),
+        shadows: MapShadows::Sweep,
+        exaggeration: scene.exaggeration,
+        ..MapSettings::default()
+    }
 }
 
 /// A rough share of the work done once `stage` starts, for the progress bar.

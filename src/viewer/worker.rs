@@ -17,8 +17,10 @@ use eframe::egui;
 
 use crate::dem::Dem;
 use crate::dem::format::{LoadOptions, load_with_progress};
+use crate::map::{MapError, MapSettings, render_map};
 use crate::renderer::{Frame, RenderError, Renderer, Stage};
 use crate::scene::Scene;
+use crate::shade::Image;
 
 /// How much detail a render request asks for.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -49,6 +51,10 @@ enum Request {
     Open {
         path: PathBuf,
     },
+    Map {
+        generation: u64,
+        settings: MapSettings,
+    },
     Render {
         generation: u64,
         scene: Scene,
@@ -62,6 +68,12 @@ pub enum Reply {
     Progress {
         generation: u64,
         stage: Stage,
+    },
+    /// The map view of the request `generation`, made in `ms` milliseconds.
+    Mapped {
+        generation: u64,
+        image: Image,
+        ms: f64,
     },
     /// Reading a file has got this far (0 to 1).
     Reading {
@@ -128,6 +140,16 @@ impl Worker {
             generation,
             scene: quality.apply(scene),
             quality,
+        });
+        generation
+    }
+
+    /// Asks for the map view under `settings`, superseding every earlier request.
+    pub fn map(&mut self, settings: &MapSettings) -> u64 {
+        let generation = self.latest.fetch_add(1, Ordering::SeqCst) + 1;
+        self.send(Request::Map {
+            generation,
+            settings: settings.clone(),
         });
         generation
     }
@@ -207,6 +229,40 @@ fn serve(
                         }
                         Err(e) => reply(Reply::OpenFailed {
                             path,
+                            message: e.to_string(),
+                        }),
+                    }
+                }
+                Request::Map {
+                    generation,
+                    settings,
+                } => {
+                    let Some((full, _)) = renderers.as_ref() else {
+                        continue;
+                    };
+                    if latest.load(Ordering::SeqCst) != generation {
+                        continue;
+                    }
+                    let cancelled = || latest.load(Ordering::SeqCst) != generation;
+                    let start = std::time::Instant::now();
+                    match render_map(full.dem(), &settings, &cancelled) {
+                        Ok(map) => {
+                            let rgba = map.to_rgba();
+                            let (width, height) = rgba.dimensions();
+                            let pixels = rgba.pixels().map(|p| p.0).collect();
+                            reply(Reply::Mapped {
+                                generation,
+                                image: Image {
+                                    width,
+                                    height,
+                                    pixels,
+                                },
+                                ms: start.elapsed().as_secs_f64() * 1e3,
+                            });
+                        }
+                        Err(MapError::Cancelled) => {}
+                        Err(e) => reply(Reply::RenderFailed {
+                            generation,
                             message: e.to_string(),
                         }),
                     }
