@@ -503,17 +503,18 @@ fn check_settings(scene: &Scene) -> Result<(), RenderError> {
             "the world offset must be finite".into(),
         ));
     }
-    if let crate::scene::Light::Sun { azimuth, altitude } = scene.light {
-        if !(azimuth.is_finite() && altitude.is_finite()) {
+    match scene.light {
+        crate::scene::Light::Sun { azimuth, altitude }
+            if !(azimuth.is_finite() && altitude.is_finite()) =>
+        {
             return Err(RenderError::Settings(
                 "the sun's azimuth and altitude must be finite".into(),
             ));
         }
-    }
-    if let crate::scene::Light::Point { position } = scene.light {
-        if !finite(&position) {
+        crate::scene::Light::Point { position } if !finite(&position) => {
             return Err(CameraError::NotFinite("light").into());
         }
+        _ => {}
     }
     Ok(())
 }

@@ -123,7 +123,7 @@ fn assert_same_georeferencing(dem: &Path, map: &Path) {
     let code = |wkt: &str| {
         wkt.rsplit("ID[\"EPSG\",")
             .next()
-            .map(|s| s.trim_end_matches(|c| c == ']').to_owned())
+            .map(|s| s.trim_end_matches(']').to_owned())
     };
     assert!(!wb.is_empty(), "{} has no CRS", map.display());
     assert_eq!(code(&wa), code(&wb), "CRS of {}:\n{wb}", map.display());

@@ -266,7 +266,7 @@ impl<'a> Indirect<'a> {
         let (fu, fv) = (u - (cell % cols) as f64, v - (cell / cols) as f64);
         let inside = (-EDGE..=1.0 + EDGE).contains(&fu) && (-EDGE..=1.0 + EDGE).contains(&fv);
         inside
-            && if t % 2 == 0 {
+            && if t.is_multiple_of(2) {
                 fv >= fu - EDGE
             } else {
                 fu >= fv - EDGE
@@ -367,61 +367,6 @@ fn hits([a, b, c]: [DVec3; 3], origin: DVec3, dir: DVec3) -> bool {
     e2.dot(q) * inv > GRAZE
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::camera::sun_direction;
-
-    /// A wall one cell thick across the middle of a flat grid, `high` metres tall.
-    fn wall(w: usize, h: usize, high: f32) -> Dem {
-        let heights = (0..w * h)
-            .map(|i| if i % w == w / 2 { high } else { 0.0 })
-            .collect();
-        Dem::from_heights(w, h, heights, [10.0, 10.0])
-    }
-
-    #[test]
-    fn a_wall_casts_a_shadow_as_long_as_its_height_over_the_tangent() {
-        // A 35 m wall at column 10 and a sun in the east at 45 degrees: the shadow reaches
-        // 35 m (3.5 cells) west of the wall's top, so u = 7, 8, 9 are dark and u = 6 is lit.
-        let dem = wall(21, 5, 35.0);
-        let tin = Tin::new(&dem, 1.0);
-        let sun = sun_direction(90.0, 45.0);
-        let dark: Vec<bool> = (0..21).map(|u| tin.in_shadow(u as f64, 2.0, sun)).collect();
-        assert_eq!(
-            &dark[5..12],
-            &[false, false, true, true, true, false, false]
-        );
-        // East of the wall, facing the sun, everything is lit.
-        assert!(!dark[11..].iter().any(|d| *d));
-        // At 60 degrees it reaches 35 / tan 60 = 20.2 m: from u = 7.98 to the wall.
-        let high_sun = sun_direction(90.0, 60.0);
-        assert!(tin.in_shadow(8.0, 2.0, high_sun) && !tin.in_shadow(7.95, 2.0, high_sun));
-    }
-
-    #[test]
-    fn a_slope_steeper_than_the_sun_shades_itself() {
-        // A plane rising 1 m per 10 m cell toward the north: 5.7 degrees.
-        let heights = (0..100).map(|i| (9 - i / 10) as f32).collect();
-        let dem = Dem::from_heights(10, 10, heights, [10.0, 10.0]);
-        let tin = Tin::new(&dem, 1.0);
-        assert!(tin.in_shadow(4.5, 5.5, sun_direction(0.0, 5.0)));
-        assert!(!tin.in_shadow(4.5, 5.5, sun_direction(0.0, 6.0)));
-        // Facing away from a southern sun the slope is lit at any altitude.
-        assert!(!tin.in_shadow(4.5, 5.5, sun_direction(180.0, 1.0)));
-    }
-
-    #[test]
-    fn the_surface_passes_through_the_samples_and_splits_cells_on_the_diagonal() {
-        let dem = Dem::from_heights(2, 2, vec![0.0, 10.0, 20.0, 40.0], [1.0, 1.0]);
-        let tin = Tin::new(&dem, 1.0);
-        assert_eq!((tin.height(0.0, 0.0), tin.height(1.0, 1.0)), (0.0, 40.0));
-        // On the diagonal: the mean of its ends, not of all four corners.
-        assert_eq!(tin.height(0.5, 0.5), 20.0);
-        assert_eq!(tin.height(0.75, 0.25), 0.75 * 10.0 + 0.25 * 30.0);
-    }
-}
-
 /// Cast shadows at every DEM sample by one sweep across the grid away from the sun, O(cells):
 /// each sample's *shadow height* is the lowest height a sun ray there clears all terrain
 /// toward the sun at, `S(p) = max(z(p), S(q) - drop)`, where q is one grid line nearer the
@@ -491,4 +436,59 @@ pub fn sweep(dem: &Dem, exaggeration: f64, sun: DVec3) -> Vec<bool> {
         std::mem::swap(&mut upstream, &mut current);
     }
     shadow
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::sun_direction;
+
+    /// A wall one cell thick across the middle of a flat grid, `high` metres tall.
+    fn wall(w: usize, h: usize, high: f32) -> Dem {
+        let heights = (0..w * h)
+            .map(|i| if i % w == w / 2 { high } else { 0.0 })
+            .collect();
+        Dem::from_heights(w, h, heights, [10.0, 10.0])
+    }
+
+    #[test]
+    fn a_wall_casts_a_shadow_as_long_as_its_height_over_the_tangent() {
+        // A 35 m wall at column 10 and a sun in the east at 45 degrees: the shadow reaches
+        // 35 m (3.5 cells) west of the wall's top, so u = 7, 8, 9 are dark and u = 6 is lit.
+        let dem = wall(21, 5, 35.0);
+        let tin = Tin::new(&dem, 1.0);
+        let sun = sun_direction(90.0, 45.0);
+        let dark: Vec<bool> = (0..21).map(|u| tin.in_shadow(u as f64, 2.0, sun)).collect();
+        assert_eq!(
+            &dark[5..12],
+            &[false, false, true, true, true, false, false]
+        );
+        // East of the wall, facing the sun, everything is lit.
+        assert!(!dark[11..].iter().any(|d| *d));
+        // At 60 degrees it reaches 35 / tan 60 = 20.2 m: from u = 7.98 to the wall.
+        let high_sun = sun_direction(90.0, 60.0);
+        assert!(tin.in_shadow(8.0, 2.0, high_sun) && !tin.in_shadow(7.95, 2.0, high_sun));
+    }
+
+    #[test]
+    fn a_slope_steeper_than_the_sun_shades_itself() {
+        // A plane rising 1 m per 10 m cell toward the north: 5.7 degrees.
+        let heights = (0..100).map(|i| (9 - i / 10) as f32).collect();
+        let dem = Dem::from_heights(10, 10, heights, [10.0, 10.0]);
+        let tin = Tin::new(&dem, 1.0);
+        assert!(tin.in_shadow(4.5, 5.5, sun_direction(0.0, 5.0)));
+        assert!(!tin.in_shadow(4.5, 5.5, sun_direction(0.0, 6.0)));
+        // Facing away from a southern sun the slope is lit at any altitude.
+        assert!(!tin.in_shadow(4.5, 5.5, sun_direction(180.0, 1.0)));
+    }
+
+    #[test]
+    fn the_surface_passes_through_the_samples_and_splits_cells_on_the_diagonal() {
+        let dem = Dem::from_heights(2, 2, vec![0.0, 10.0, 20.0, 40.0], [1.0, 1.0]);
+        let tin = Tin::new(&dem, 1.0);
+        assert_eq!((tin.height(0.0, 0.0), tin.height(1.0, 1.0)), (0.0, 40.0));
+        // On the diagonal: the mean of its ends, not of all four corners.
+        assert_eq!(tin.height(0.5, 0.5), 20.0);
+        assert_eq!(tin.height(0.75, 0.25), 0.75 * 10.0 + 0.25 * 30.0);
+    }
 }
