@@ -256,17 +256,8 @@ impl ViewerApp {
                     }
                     self.answered_generation = generation;
                     self.stage = None;
-                    let colour = egui::ColorImage::from_rgba_unmultiplied(
-                        [image.width as usize, image.height as usize],
-                        image.pixels.as_flattened(),
-                    );
-                    let texture = match self.map_shown.take() {
-                        Some(mut shown) => {
-                            shown.texture.set(colour, egui::TextureOptions::LINEAR);
-                            shown.texture
-                        }
-                        None => ctx.load_texture("map", colour, egui::TextureOptions::LINEAR),
-                    };
+                    let old = self.map_shown.take().map(|m| m.texture);
+                    let texture = upload(ctx, old, "map", &image);
                     self.map_shown = Some(MapShown {
                         texture,
                         size: [image.width, image.height],
@@ -290,18 +281,8 @@ impl ViewerApp {
                     }
                     self.answered_generation = generation;
                     self.stage = None;
-                    let image = &frame.image;
-                    let colour = egui::ColorImage::from_rgba_unmultiplied(
-                        [image.width as usize, image.height as usize],
-                        image.pixels.as_flattened(),
-                    );
-                    let texture = match self.shown.take() {
-                        Some(mut shown) => {
-                            shown.texture.set(colour, egui::TextureOptions::LINEAR);
-                            shown.texture
-                        }
-                        None => ctx.load_texture("render", colour, egui::TextureOptions::LINEAR),
-                    };
+                    let old = self.shown.take().map(|s| s.texture);
+                    let texture = upload(ctx, old, "render", &frame.image);
                     self.shown = Some(Shown {
                         texture,
                         image: frame.image,
@@ -804,6 +785,26 @@ fn scene_for_new_dem(previous: &Scene, dem: &Dem) -> Scene {
     };
     scene.aim_at(dem);
     scene
+}
+
+/// Puts `image` into `texture` (made anew, named `name`, when there is none yet).
+fn upload(
+    ctx: &egui::Context,
+    texture: Option<TextureHandle>,
+    name: &str,
+    image: &Image,
+) -> TextureHandle {
+    let colour = egui::ColorImage::from_rgba_unmultiplied(
+        [image.width as usize, image.height as usize],
+        image.pixels.as_flattened(),
+    );
+    match texture {
+        Some(mut texture) => {
+            texture.set(colour, egui::TextureOptions::LINEAR);
+            texture
+        }
+        None => ctx.load_texture(name, colour, egui::TextureOptions::LINEAR),
+    }
 }
 
 /// The map view of `scene`: its sun (a point light is seen from the DEM's centre), its
