@@ -20,6 +20,7 @@ fn stages(c: &mut Criterion) {
     });
     let mut renderer = Renderer::new(dem.clone());
     for method in [
+        ShadowMethod::Horizon,
         ShadowMethod::Hybrid,
         ShadowMethod::Indirect,
         ShadowMethod::Reference,

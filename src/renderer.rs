@@ -14,6 +14,7 @@ use serde::Serialize;
 use crate::camera::{CameraError, View};
 use crate::dem::Dem;
 use crate::eye_pass::{GBuffer, Visibility};
+use crate::horizon::Horizon;
 use crate::light_pass::{LightPass, LightSource};
 use crate::mesh::{Mesh, MeshError};
 use crate::raster::Cancelled;
@@ -54,6 +55,7 @@ pub enum Stage {
     Surface,
     Mesh,
     Bvh,
+    Horizon,
     LightPass,
     EyePass,
     GBuffer,
@@ -67,6 +69,7 @@ impl Stage {
             Stage::Surface => "surface",
             Stage::Mesh => "mesh",
             Stage::Bvh => "bvh",
+            Stage::Horizon => "horizon",
             Stage::LightPass => "light_pass",
             Stage::EyePass => "eye_pass",
             Stage::GBuffer => "gbuffer",
@@ -97,8 +100,9 @@ pub struct Stats {
     pub lit: usize,
     /// Size of the (first) light buffer, [0, 0] when no light pass ran.
     pub light_buffer: [u32; 2],
-    /// Pixels that show terrain.
+    /// Pixels that show terrain, and those of them the light reaches.
     pub terrain_pixels: usize,
+    pub lit_pixels: usize,
     pub shadows: ShadowMethod,
     /// Exact shadow rays traced.
     pub shadow_rays: usize,
@@ -132,6 +136,7 @@ impl Stats {
             "triangles": { "total": self.triangles, "drawn": self.drawn, "lit": self.lit },
             "light_buffer": self.light_buffer,
             "terrain_pixels": self.terrain_pixels,
+            "lit_pixels": self.lit_pixels,
             "shadows": self.shadows,
             "shadow_rays": self.shadow_rays,
             "shadows_skipped": self.shadows_skipped,
@@ -231,6 +236,7 @@ pub struct Renderer {
     surface_ms: Option<f64>,
     mesh: Slot<MeshKey, Mesh>,
     bvh: Slot<MeshKey, Bvh>,
+    horizon: Slot<(MeshKey, LightSource), Horizon>,
     light_pass: Slot<LightKey, LightPass>,
     visibility: Slot<EyeKey, Visibility>,
     gbuffer: Slot<EyeKey, GBuffer>,
@@ -260,6 +266,7 @@ impl Renderer {
             surface_ms,
             mesh: Slot::new(),
             bvh: Slot::new(),
+            horizon: Slot::new(),
             light_pass: Slot::new(),
             visibility: Slot::new(),
             gbuffer: Slot::new(),
@@ -327,10 +334,11 @@ impl Renderer {
             }
             LightSource::Point { .. } => true,
         };
-        let method = if shadows_possible {
-            scene.shadows
-        } else {
-            ShadowMethod::None
+        let method = match (shadows_possible, scene.shadows, light) {
+            (false, _, _) => ShadowMethod::None,
+            // The sweep needs parallel rays.
+            (true, ShadowMethod::Horizon, LightSource::Point { .. }) => ShadowMethod::Hybrid,
+            (true, method, _) => method,
         };
         let traced = scene.shadows == ShadowMethod::Reference;
 
@@ -369,6 +377,19 @@ impl Renderer {
             )
         } else {
             None
+        };
+
+        let horizon = match (method, light) {
+            (ShadowMethod::Horizon, LightSource::Sun { direction }) => {
+                progress(Stage::Horizon);
+                Some(self.horizon.get_or_make(
+                    (mesh_key, light),
+                    Stage::Horizon,
+                    &mut stages,
+                    || Ok::<_, RenderError>(Horizon::of_mesh(&mesh, direction)),
+                )?)
+            }
+            _ => None,
         };
 
         let eye_key = EyeKey {
@@ -411,6 +432,7 @@ impl Renderer {
                     light: &light,
                     light_pass: light_pass.as_deref(),
                     bvh: bvh.as_deref(),
+                    horizon: horizon.as_deref(),
                 };
                 ShadowMask::decide(method, &inputs, cancelled)
             })?;
@@ -448,6 +470,7 @@ impl Renderer {
                 .and_then(|l| l.views.first())
                 .map_or([0, 0], |v| [v.width, v.height]),
             terrain_pixels: gbuffer.texels.iter().filter(|t| t.is_some()).count(),
+            lit_pixels: mask.lit.iter().filter(|l| **l).count(),
             shadows: scene.shadows,
             shadows_skipped: !shadows_possible,
             shadow_rays: mask.rays,
@@ -459,6 +482,7 @@ impl Renderer {
     /// mesh and the hierarchy: the state a benchmark times a full frame from.
     pub fn forget_frame(&mut self) {
         self.light_pass = Slot::new();
+        self.horizon = Slot::new();
         self.visibility = Slot::new();
         self.gbuffer = Slot::new();
         self.mask = Slot::new();

@@ -63,7 +63,7 @@ impl Default for Scene {
             light_intensity: 1.0,
             precision: 1.0,
             light_resolution: 0,
-            shadows: ShadowMethod::Hybrid,
+            shadows: ShadowMethod::Horizon,
             material: Material::default(),
             normals: Normals::Smooth,
             exaggeration: 1.0,

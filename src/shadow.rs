@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::camera::{Ray, View};
 use crate::eye_pass::{GBuffer, Texel};
+use crate::horizon::Horizon;
 use crate::light_pass::{LightPass, LightSource};
 use crate::mesh::Mesh;
 use crate::raster::{Cancelled, ZBuffer};
@@ -17,6 +18,10 @@ use crate::reference::Bvh;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum ShadowMethod {
+    /// A sweep away from the sun gives every vertex its clearance above the shadow; the
+    /// corners of a pixel's cell decide where they agree, an exact shadow ray where they do
+    /// not (a point light: as the hybrid).
+    Horizon,
     /// The light buffer decides where it is clear; an exact shadow ray where it is not.
     Hybrid,
     /// The paper: a pixel is lit when its triangle won a light-buffer sample.
@@ -31,7 +36,8 @@ pub enum ShadowMethod {
 }
 
 impl ShadowMethod {
-    pub const ALL: [ShadowMethod; 5] = [
+    pub const ALL: [ShadowMethod; 6] = [
+        ShadowMethod::Horizon,
         ShadowMethod::Hybrid,
         ShadowMethod::Indirect,
         ShadowMethod::ShadowMap,
@@ -47,11 +53,15 @@ impl ShadowMethod {
     }
 
     pub fn needs_bvh(self) -> bool {
-        matches!(self, ShadowMethod::Reference | ShadowMethod::Hybrid)
+        matches!(
+            self,
+            ShadowMethod::Reference | ShadowMethod::Hybrid | ShadowMethod::Horizon
+        )
     }
 
     pub fn name(self) -> &'static str {
         match self {
+            ShadowMethod::Horizon => "horizon",
             ShadowMethod::Hybrid => "hybrid",
             ShadowMethod::Indirect => "indirect",
             ShadowMethod::ShadowMap => "shadow-map",
@@ -76,6 +86,9 @@ const SHADOW_RAY_OFFSET: f64 = 1e-7;
 /// one sample is too steep in the light's view for its buffer to resolve.
 const MAX_DEPTH_STEP: f64 = 20.0;
 
+/// The share of a cell's climb that a clearance must exceed to be trusted.
+const HORIZON_TOLERANCE: f64 = 0.05;
+
 /// What the inputs of a decision are.
 pub struct ShadowInputs<'a> {
     pub gbuffer: &'a GBuffer,
@@ -83,6 +96,7 @@ pub struct ShadowInputs<'a> {
     pub light: &'a LightSource,
     pub light_pass: Option<&'a LightPass>,
     pub bvh: Option<&'a Bvh>,
+    pub horizon: Option<&'a Horizon>,
 }
 
 /// The light buffer's answer for one point.
@@ -184,6 +198,31 @@ impl ShadowInputs<'_> {
     }
 }
 
+impl ShadowInputs<'_> {
+    /// The horizon's test: the clearances at the corners of the point's cell decide when
+    /// they all stand clear of zero on the same side by a fraction of what the sun's ray
+    /// climbs across a cell; a shadow edge through the cell, or a corner too close to call,
+    /// leaves it to an exact ray.
+    fn horizon(&self, texel: &Texel, p: DVec3, normal: DVec3) -> Verdict {
+        // A point light has no sweep: its rays are not parallel.
+        let Some(horizon) = self.horizon else {
+            return self.hybrid(texel, p, normal);
+        };
+        let Some(corners) = horizon.corners(p) else {
+            return Verdict::Unsure;
+        };
+        let tolerance =
+            HORIZON_TOLERANCE * horizon.climb_per_spacing + 1e-3 + p.z.abs() * 1e-6;
+        if corners.iter().all(|c| *c > tolerance) {
+            Verdict::Lit
+        } else if corners.iter().all(|c| *c < -tolerance) {
+            Verdict::Shadowed
+        } else {
+            Verdict::Unsure
+        }
+    }
+}
+
 /// The light view whose buffer holds `p`, with p's position and depth in it.
 fn locate(pass: &LightPass, p: DVec3) -> Option<(&View, &ZBuffer, f64, f64, f64)> {
     pass.views
@@ -238,7 +277,13 @@ impl ShadowMask {
                             rays += 1;
                             inputs.exact(texel, p, n, to_light)
                         }
-                        ShadowMethod::Hybrid => match inputs.hybrid(texel, p, n) {
+                        ShadowMethod::Horizon | ShadowMethod::Hybrid => match if method
+                            == ShadowMethod::Horizon
+                        {
+                            inputs.horizon(texel, p, n)
+                        } else {
+                            inputs.hybrid(texel, p, n)
+                        } {
                             Verdict::Lit => true,
                             Verdict::Shadowed => false,
                             Verdict::Unsure => {

@@ -30,11 +30,7 @@ fn render(dem: Dem, scene: &Scene) -> (demray::Frame, Renderer) {
 
 #[test]
 fn a_flat_plane_shades_to_ambient_plus_diffuse_times_sin_altitude_everywhere() {
-    for method in [
-        ShadowMethod::Indirect,
-        ShadowMethod::Reference,
-        ShadowMethod::None,
-    ] {
+    for method in ShadowMethod::ALL {
         for altitude in [5.0f64, 30.0, 71.0] {
             let scene = Scene {
                 size: [160, 90],
@@ -107,7 +103,12 @@ fn step(h: f32, cell: f64) -> (Dem, usize) {
 fn a_step_casts_a_shadow_of_length_h_over_tan_altitude() {
     let (h, cell) = (100.0f32, 10.0);
     for altitude in [30.0f64, 45.0] {
-        for method in [ShadowMethod::Indirect, ShadowMethod::Reference] {
+        for method in [
+            ShadowMethod::Horizon,
+            ShadowMethod::Hybrid,
+            ShadowMethod::Indirect,
+            ShadowMethod::Reference,
+        ] {
             let (dem, wall) = step(h, cell);
             // The top edge of the wall: the last column at full height.
             let top_x = (wall as f64 - 1.0 - (dem.width as f64 - 1.0) / 2.0) * cell;
@@ -177,7 +178,7 @@ fn stages_are_reused_when_their_inputs_do_not_change() {
     };
     let mut r = Renderer::new(Arc::new(dem));
     let first = r.render(&scene, &|| false, &mut |_| {}).unwrap();
-    assert!(first.stats.ran().contains(&"light_pass"));
+    assert!(first.stats.ran().contains(&"horizon"));
     let mut material = scene.clone();
     material.material.diffuse = [0.5; 3];
     let shaded = r.render(&material, &|| false, &mut |_| {}).unwrap();
@@ -188,7 +189,7 @@ fn stages_are_reused_when_their_inputs_do_not_change() {
         altitude: 20.0,
     };
     let relit = r.render(&light, &|| false, &mut |_| {}).unwrap();
-    assert_eq!(relit.stats.ran(), vec!["light_pass", "shadows", "shading"]);
+    assert_eq!(relit.stats.ran(), vec!["horizon", "shadows", "shading"]);
     let mut moved = light.clone();
     moved.eye[0] += 10.0;
     let seen = r.render(&moved, &|| false, &mut |_| {}).unwrap();
@@ -204,4 +205,51 @@ fn cancelling_stops_a_render() {
     let mut r = Renderer::new(Arc::new(dem));
     let err = r.render(&Scene::default(), &|| true, &mut |_| {}).err();
     assert_eq!(err, Some(demray::RenderError::Cancelled));
+}
+
+#[test]
+fn the_default_decides_like_the_exact_reference_on_the_bundled_tile() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/N42E001.hgt");
+    let dem = Arc::new(demray::dem::format::load(&path).expect("the bundled tile loads"));
+    let mut renderer = Renderer::new(dem.clone());
+    for altitude in [10.0, 25.0, 45.0] {
+        let scene = Scene {
+            size: [480, 270],
+            light: Light::Sun {
+                azimuth: 315.0,
+                altitude,
+            },
+            ..Scene::for_dem(&dem)
+        };
+        assert_eq!(scene.shadows, ShadowMethod::Horizon);
+        let mut decide = |shadows| {
+            let frame = renderer
+                .render(&Scene { shadows, ..scene.clone() }, &|| false, &mut |_| {})
+                .expect("renders");
+            let (gbuffer, mask) = renderer.last_mask().unwrap();
+            (frame.stats, gbuffer, mask)
+        };
+        let (stats, gbuffer, mask) = decide(scene.shadows);
+        let (_, ref_gbuffer, ref_mask) = decide(ShadowMethod::Reference);
+        let differ =
+            demray::evaluate::decision_error((&gbuffer, &mask), (&ref_gbuffer, &ref_mask));
+        eprintln!(
+            "sun at {altitude}: {:.3} % differ, {} rays for {} pixels",
+            differ * 100.0,
+            stats.shadow_rays,
+            stats.terrain_pixels
+        );
+        assert!(
+            differ <= 0.005,
+            "sun at {altitude}: {:.3} % of the terrain decided differently",
+            differ * 100.0
+        );
+        // The sweep decides most pixels itself: exact rays only near shadow edges.
+        assert!(
+            stats.shadow_rays * 4 < stats.terrain_pixels,
+            "sun at {altitude}: {} rays for {} pixels",
+            stats.shadow_rays,
+            stats.terrain_pixels
+        );
+    }
 }

@@ -11,7 +11,8 @@ use std::sync::Arc;
 use demray::camera::{CameraError, Frame, View};
 use demray::dem::Dem;
 use demray::eye_pass::{GBuffer, Visibility};
-use demray::light_pass::{LightPass, light_views};
+use demray::horizon::Horizon;
+use demray::light_pass::{LightPass, LightSource, light_views};
 use demray::mesh::Mesh;
 use demray::reference::Bvh;
 use demray::renderer::{RenderError, Renderer};
@@ -544,6 +545,10 @@ fn decide(dem: &Dem, scene: &Scene, methods: &[ShadowMethod]) -> (GBuffer, Vec<S
     let bvh = Bvh::build(&mesh);
     let light = scene.local_light();
     let light_pass = LightPass::run(&mesh, &light, scene.light_resolution, &never).unwrap();
+    let horizon = match light {
+        LightSource::Sun { direction } => Some(Horizon::of_mesh(&mesh, direction)),
+        LightSource::Point { .. } => None,
+    };
     let view = View::perspective(
         scene.local_eye(),
         scene.local_target(),
@@ -564,6 +569,7 @@ fn decide(dem: &Dem, scene: &Scene, methods: &[ShadowMethod]) -> (GBuffer, Vec<S
                 light: &light,
                 light_pass: Some(&light_pass),
                 bvh: Some(&bvh),
+                horizon: horizon.as_ref(),
             };
             ShadowMask::decide(*method, &inputs, &never).unwrap()
         })

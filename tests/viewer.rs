@@ -93,7 +93,7 @@ fn the_map_switch_shows_the_dem_top_down_and_back_in_3d_reuses_the_render() {
         .state()
         .shown()
         .expect("the 3-D render is still there");
-    assert!(!stats.ran().contains(&"mesh") && !stats.ran().contains(&"light_pass"));
+    assert!(!stats.ran().contains(&"mesh") && !stats.ran().contains(&"horizon"));
 }
 
 #[test]
@@ -107,7 +107,7 @@ fn opens_with_a_full_render_of_the_terrain() {
         stats.terrain_pixels > image.pixels.len() / 4,
         "the terrain fills the view"
     );
-    assert!(stats.ran().contains(&"mesh") && stats.ran().contains(&"light_pass"));
+    assert!(stats.ran().contains(&"mesh") && stats.ran().contains(&"horizon"));
     assert!(app.error().is_none());
     harness.get_by_label("pyrenees_crop.png");
     harness.get_by_label_contains("200 x 200 cells");
@@ -117,7 +117,7 @@ fn opens_with_a_full_render_of_the_terrain() {
 fn moving_the_sun_renders_new_shadows_without_rebuilding_the_mesh() {
     let mut harness = open(data("pyrenees_crop.png"));
     let before = shown_pixels(&harness);
-    let lit_before = harness.state().shown().unwrap().1.lit;
+    let lit_before = harness.state().shown().unwrap().1.lit_pixels;
     harness
         .get_by_role_and_label(egui::accesskit::Role::Slider, "Azimuth")
         .set_value_accesskit(135.0);
@@ -131,17 +131,17 @@ fn moving_the_sun_renders_new_shadows_without_rebuilding_the_mesh() {
     );
     let ran = ran(&harness);
     assert!(
-        ran.contains(&"light_pass") && ran.contains(&"shadows"),
+        ran.contains(&"horizon") && ran.contains(&"shadows"),
         "{ran:?}"
     );
     assert!(
         !ran.contains(&"mesh") && !ran.contains(&"eye_pass"),
         "{ran:?}"
     );
-    let lit_after = harness.state().shown().unwrap().1.lit;
+    let lit_after = harness.state().shown().unwrap().1.lit_pixels;
     assert_ne!(
         lit_before, lit_after,
-        "a sun from the south-east lights other triangles"
+        "a sun from the south-east lights another share of the terrain"
     );
     let share = changed_share(&before, &shown_pixels(&harness));
     assert!(share > 0.3, "only {share:.2} of the pixels changed");
@@ -159,7 +159,7 @@ fn a_material_change_only_reshades() {
     assert_eq!(
         ran(&harness),
         ["shading"],
-        "light pass, eye pass and shadows are reused"
+        "the sweep, eye pass and shadows are reused"
     );
     let after = shown_pixels(&harness);
     let share = changed_share(&before, &after);

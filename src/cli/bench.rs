@@ -185,12 +185,14 @@ pub fn run(args: BenchArgs) -> CliResult {
         });
     }
     let mut cases = Vec::new();
-    for precision in precisions {
-        cases.push(Case {
-            method: ShadowMethod::Hybrid,
-            precision,
-            light_resolution: 0,
-        });
+    for method in [ShadowMethod::Horizon, ShadowMethod::Hybrid] {
+        for precision in precisions {
+            cases.push(Case {
+                method,
+                precision,
+                light_resolution: 0,
+            });
+        }
     }
     for light_resolution in [0, 1024, 2048, 4096, 8192] {
         cases.push(Case {
@@ -239,7 +241,7 @@ pub fn run(args: BenchArgs) -> CliResult {
     let finest = references.last().expect("at least one precision");
     if let Some(path) = &args.diff {
         for (suffix, method, resolution) in [
-            ("default", ShadowMethod::Hybrid, 0),
+            ("default", ShadowMethod::Horizon, 0),
             ("paper", ShadowMethod::Indirect, 8192),
         ] {
             let m = measured

@@ -43,7 +43,7 @@ pub struct RenderArgs {
     #[arg(long, default_value_t = 0)]
     pub light_res: u32,
     /// How cast shadows are decided.
-    #[arg(long, value_enum, default_value_t = ShadowMethod::Hybrid)]
+    #[arg(long, value_enum, default_value_t = ShadowMethod::Horizon)]
     pub shadows: ShadowMethod,
     /// Ambient coefficients r,g,b (0 to 1).
     #[arg(long, value_parser = parse_rgb)]

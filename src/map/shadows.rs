@@ -367,75 +367,21 @@ fn hits([a, b, c]: [DVec3; 3], origin: DVec3, dir: DVec3) -> bool {
     e2.dot(q) * inv > GRAZE
 }
 
-/// Cast shadows at every DEM sample by one sweep across the grid away from the sun, O(cells):
-/// each sample's *shadow height* is the lowest height a sun ray there clears all terrain
-/// toward the sun at, `S(p) = max(z(p), S(q) - drop)`, where q is one grid line nearer the
-/// sun along the ray and `drop` what the ray climbs between them; p is in shadow when
-/// `S(q) - drop` is above it. S at q, which falls between samples, is interpolated linearly
-/// along its grid line, so the sweep follows the triangle surface only approximately; its
-/// agreement with [`Tin`] is measured in the tests.
+/// Cast shadows at every DEM sample by one sweep across the grid away from the sun, O(cells)
+/// (see [`crate::horizon`]): a sample is in shadow when its clearance is below zero. The sweep
+/// follows the triangle surface only approximately; its agreement with [`Tin`] is measured
+/// in the tests.
 pub fn sweep(dem: &Dem, exaggeration: f64, sun: DVec3) -> Vec<bool> {
-    let (w, h) = (dem.width, dem.height);
-    let mut shadow = vec![false; w * h];
-    let ground = sun.x.hypot(sun.y);
-    if ground <= 1e-12 || w == 0 || h == 0 {
-        return shadow; // the sun overhead casts no shadow
-    }
-    // Grid steps per metre of ground toward the sun; rows run south.
-    let (du, dv) = (
-        sun.x / ground / dem.cell_size[0],
-        -sun.y / ground / dem.cell_size[1],
-    );
-    let u_major = du.abs() >= dv.abs();
-    let (major_len, minor_len, d_major, d_minor) = if u_major {
-        (w, h, du, dv)
-    } else {
-        (h, w, dv, du)
-    };
-    let offset = d_minor / d_major.abs(); // minor-axis shift per major step toward the sun
-    let drop = sun.z / ground / d_major.abs(); // how much the ray climbs over that step
-    let index = |major: usize, minor: usize| {
-        if u_major {
-            minor * w + major
-        } else {
-            major * w + minor
-        }
-    };
-    let mut upstream = vec![f64::NEG_INFINITY; minor_len];
-    let mut current = vec![0.0; minor_len];
-    let lines: Vec<usize> = if d_major > 0.0 {
-        (0..major_len).rev().collect()
-    } else {
-        (0..major_len).collect()
-    };
-    for major in lines {
-        for (minor, s) in current.iter_mut().enumerate() {
-            let i = index(major, minor);
-            let z = dem.heights[i] as f64 * exaggeration;
-            let m = minor as f64 + offset;
-            let above = if m < 0.0 || m > (minor_len - 1) as f64 {
-                f64::NEG_INFINITY // the ray leaves the grid: nothing beyond it
-            } else {
-                let m0 = m.floor() as usize;
-                let f = m - m0 as f64;
-                let a = upstream[m0];
-                let b = if m0 + 1 < minor_len {
-                    upstream[m0 + 1]
-                } else {
-                    a
-                };
-                if f == 0.0 || a == b {
-                    a
-                } else {
-                    a + (b - a) * f
-                }
-            } - drop;
-            shadow[i] = above > z + GRAZE;
-            *s = z.max(above);
-        }
-        std::mem::swap(&mut upstream, &mut current);
-    }
-    shadow
+    crate::horizon::clearance(
+        dem.width,
+        dem.height,
+        dem.cell_size,
+        |i| dem.heights[i] as f64 * exaggeration,
+        sun,
+    )
+    .into_iter()
+    .map(|c| (c as f64) < -GRAZE)
+    .collect()
 }
 
 #[cfg(test)]

@@ -146,6 +146,7 @@ pub fn show(ui: &mut egui::Ui, scene: &mut Scene, dem: &Dem) {
             "Shadows",
             &mut scene.shadows,
             &[
+                (ShadowMethod::Horizon, "Horizon (sun sweep + exact rays)"),
                 (ShadowMethod::Hybrid, "Hybrid (light buffer + exact rays)"),
                 (
                     ShadowMethod::Indirect,

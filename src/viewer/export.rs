@@ -222,7 +222,7 @@ mod tests {
         );
         for flag in [
             "--sun=315,25",
-            "--shadows=hybrid",
+            "--shadows=horizon",
             "--texture=elevation",
             "--normals=smooth",
             "--show-voids",

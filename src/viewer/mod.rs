@@ -451,9 +451,16 @@ impl ViewerApp {
                     ui.label(text);
                 }
                 ui.separator();
+                let flagged = if s.lit > 0 {
+                    format!(", {} flagged lit", s.lit)
+                } else {
+                    String::new()
+                };
                 ui.label(format!(
-                    "{} triangles, {} drawn, {} lit",
-                    s.triangles, s.drawn, s.lit
+                    "{} triangles, {} drawn{flagged}; {:.0} % of the terrain in the light",
+                    s.triangles,
+                    s.drawn,
+                    100.0 * s.lit_pixels as f64 / s.terrain_pixels.max(1) as f64
                 ));
             }
             if self.is_busy() {
@@ -837,6 +844,7 @@ fn stage_fraction(stage: Stage) -> f32 {
         Stage::Surface,
         Stage::Mesh,
         Stage::Bvh,
+        Stage::Horizon,
         Stage::LightPass,
         Stage::EyePass,
         Stage::GBuffer,
