@@ -8,7 +8,7 @@ use rayon::prelude::*;
 
 use crate::camera::View;
 use crate::dem::Dem;
-use crate::mesh::Mesh;
+use crate::mesh::{Mesh, plane_normal};
 use crate::raster::{Cancelled, Cull, RasterStats, ZBuffer, rasterise};
 use crate::reference::Bvh;
 use crate::surface::Surface;
@@ -116,19 +116,21 @@ impl GBuffer {
                 let sample = visibility.buffer.at(i)?;
                 let t = sample.id as usize;
                 let ray = view.ray((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
-                let [a, b, c] = mesh.vertices(t);
+                let corners = mesh.vertices(t);
+                let [a, b, c] = corners;
                 let bary = plane_barycentrics(a, b, c, ray.origin, ray.dir);
                 let point = a * bary[0] + b * bary[1] + c * bary[2];
                 let (u, v) = mesh.surface_param(t, bary);
                 let (h, [gx, gy]) = surface.height_and_gradient(u, v);
                 let smooth = DVec3::new(-e * gx, -e * gy, 1.0).normalize_or(DVec3::Z);
-                let (col, row) = (u.round() as usize, v.round() as usize);
+                // u and v are not negative: adding a half and truncating rounds them.
+                let (col, row) = ((u + 0.5) as usize, (v + 0.5) as usize);
                 let void = dem.valid.get(row * dem.width + col).is_some_and(|v| !v);
                 Some(Texel {
                     triangle: sample.id,
                     point,
                     smooth_normal: smooth.as_vec3(),
-                    flat_normal: mesh.flat_normal(t).as_vec3(),
+                    flat_normal: plane_normal(corners).as_vec3(),
                     height: h as f32,
                     void,
                 })

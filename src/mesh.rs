@@ -182,20 +182,24 @@ impl Mesh {
 
     /// The DEM sample coordinates (u, v) of a point given by barycentric weights on triangle t.
     pub fn surface_param(&self, t: usize, bary: [f64; 3]) -> (f64, f64) {
-        let idx = self.triangle(t);
-        let (mut u, mut v) = (0.0, 0.0);
-        for (k, b) in idx.iter().zip(bary) {
-            let k = *k as usize;
-            u += b * (k % self.cols) as f64 * self.step[0];
-            v += b * (k / self.cols) as f64 * self.step[1];
+        // The corners of the cell's triangles as offsets from its north-west vertex, in the
+        // order of `cell_triangles`.
+        const CORNERS: [[[f64; 2]; 3]; 2] = [
+            [[0.0, 0.0], [0.0, 1.0], [1.0, 1.0]],
+            [[0.0, 0.0], [1.0, 1.0], [1.0, 0.0]],
+        ];
+        let (i, j) = self.cell_of(t);
+        let (mut u, mut v) = (i as f64, j as f64);
+        for (corner, b) in CORNERS[t % 2].iter().zip(bary) {
+            u += b * corner[0];
+            v += b * corner[1];
         }
-        (u, v)
+        (u * self.step[0], v * self.step[1])
     }
 
     /// The paper's per-triangle normal: the gradient from the differences of its corners.
     pub fn flat_normal(&self, t: usize) -> DVec3 {
-        let [a, b, c] = self.vertices(t);
-        (b - a).cross(c - a).normalize_or(DVec3::Z)
+        plane_normal(self.vertices(t))
     }
 
     /// Centre and radius of a sphere around every vertex.
@@ -203,6 +207,12 @@ impl Mesh {
         let centre = (self.min + self.max) / 2.0;
         (centre, ((self.max - self.min).length() / 2.0).max(1e-3))
     }
+}
+
+/// The unit normal of a counter-clockwise triangle (up for one seen so from above).
+#[inline]
+pub fn plane_normal([a, b, c]: [DVec3; 3]) -> DVec3 {
+    (b - a).cross(c - a).normalize_or(DVec3::Z)
 }
 
 #[cfg(test)]

@@ -255,8 +255,8 @@ impl<'a> Target<'a> {
     fn snap(&self, c: &ClipVertex) -> Fixed {
         let inv_w = 1.0 / c.w;
         Fixed {
-            x: ((self.half_width + c.x * inv_w) * SUBPIXEL).round() as i64,
-            y: ((self.half_height + c.y * inv_w) * SUBPIXEL).round() as i64,
+            x: round_to_i64((self.half_width + c.x * inv_w) * SUBPIXEL),
+            y: round_to_i64((self.half_height + c.y * inv_w) * SUBPIXEL),
             nearness: c.d * inv_w,
         }
     }
@@ -451,6 +451,15 @@ impl Edge {
             _ => Span::To(floor_div(k, sub * self.ax)),
         }
     }
+}
+
+/// `v` rounded half up, for values inside the guard band: without SSE4.1, `f64::round` is a
+/// library call, and every vertex of both passes is snapped.
+#[inline]
+fn round_to_i64(v: f64) -> i64 {
+    let t = v + 0.5;
+    let i = t as i64; // toward zero
+    i - (t < i as f64) as i64
 }
 
 #[inline]

@@ -129,8 +129,10 @@ pub fn shade_point(
         let ks = Vec3::from(m.specular);
         if ks != Vec3::ZERO && n_dot_l > 0.0 {
             let r = 2.0 * normal.dot(l) * normal - l;
-            let r_dot_v = r.dot(to_eye).max(0.0);
-            c += ks * light * r_dot_v.powf(m.gloss.max(0.0));
+            let r_dot_v = r.dot(to_eye);
+            if r_dot_v > 0.0 {
+                c += ks * light * r_dot_v.powf(m.gloss.max(0.0));
+            }
         }
     }
     c
@@ -139,7 +141,8 @@ pub fn shade_point(
 /// Display value of a colour channel, with anything not finite drawn black.
 fn to_byte(v: f32) -> u8 {
     if v.is_finite() {
-        (v.clamp(0.0, 1.0) * 255.0).round() as u8
+        // Rounds half up: the value is not negative, and truncation is all `as` costs.
+        (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8
     } else {
         0
     }

@@ -211,8 +211,7 @@ impl ShadowInputs<'_> {
         let Some(corners) = horizon.corners(p) else {
             return Verdict::Unsure;
         };
-        let tolerance =
-            HORIZON_TOLERANCE * horizon.climb_per_spacing + 1e-3 + p.z.abs() * 1e-6;
+        let tolerance = HORIZON_TOLERANCE * horizon.climb_per_spacing + 1e-3 + p.z.abs() * 1e-6;
         if corners.iter().all(|c| *c > tolerance) {
             Verdict::Lit
         } else if corners.iter().all(|c| *c < -tolerance) {
@@ -277,20 +276,20 @@ impl ShadowMask {
                             rays += 1;
                             inputs.exact(texel, p, n, to_light)
                         }
-                        ShadowMethod::Horizon | ShadowMethod::Hybrid => match if method
-                            == ShadowMethod::Horizon
-                        {
-                            inputs.horizon(texel, p, n)
-                        } else {
-                            inputs.hybrid(texel, p, n)
-                        } {
-                            Verdict::Lit => true,
-                            Verdict::Shadowed => false,
-                            Verdict::Unsure => {
-                                rays += 1;
-                                inputs.exact(texel, p, n, to_light)
+                        ShadowMethod::Horizon | ShadowMethod::Hybrid => {
+                            match if method == ShadowMethod::Horizon {
+                                inputs.horizon(texel, p, n)
+                            } else {
+                                inputs.hybrid(texel, p, n)
+                            } {
+                                Verdict::Lit => true,
+                                Verdict::Shadowed => false,
+                                Verdict::Unsure => {
+                                    rays += 1;
+                                    inputs.exact(texel, p, n, to_light)
+                                }
                             }
-                        },
+                        }
                     };
                 }
                 Ok(rays)

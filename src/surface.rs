@@ -116,8 +116,9 @@ impl Surface {
         };
         // The net has one coefficient beyond each edge (sample k's is stored at k + 1), and
         // the last interval is evaluated from its left end so that sample k + 2 stays inside.
-        let iu = (u.floor() as usize).min(self.width.saturating_sub(2));
-        let iv = (v.floor() as usize).min(self.height.saturating_sub(2));
+        // Both are clamped to zero or more, where truncation is the floor.
+        let iu = (u as usize).min(self.width.saturating_sub(2));
+        let iv = (v as usize).min(self.height.saturating_sub(2));
         let (bu, du) = basis(u - iu as f64);
         let (bv, dv) = basis(v - iv as f64);
         let stride = self.width + 2;

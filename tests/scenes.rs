@@ -224,15 +224,21 @@ fn the_default_decides_like_the_exact_reference_on_the_bundled_tile() {
         assert_eq!(scene.shadows, ShadowMethod::Horizon);
         let mut decide = |shadows| {
             let frame = renderer
-                .render(&Scene { shadows, ..scene.clone() }, &|| false, &mut |_| {})
+                .render(
+                    &Scene {
+                        shadows,
+                        ..scene.clone()
+                    },
+                    &|| false,
+                    &mut |_| {},
+                )
                 .expect("renders");
             let (gbuffer, mask) = renderer.last_mask().unwrap();
             (frame.stats, gbuffer, mask)
         };
         let (stats, gbuffer, mask) = decide(scene.shadows);
         let (_, ref_gbuffer, ref_mask) = decide(ShadowMethod::Reference);
-        let differ =
-            demray::evaluate::decision_error((&gbuffer, &mask), (&ref_gbuffer, &ref_mask));
+        let differ = demray::evaluate::decision_error((&gbuffer, &mask), (&ref_gbuffer, &ref_mask));
         eprintln!(
             "sun at {altitude}: {:.3} % differ, {} rays for {} pixels",
             differ * 100.0,
