@@ -318,3 +318,70 @@ fn an_export_that_cannot_be_written_says_why_and_leaves_no_file() {
     harness.get_by_label_contains("cannot write");
     assert!(!missing.parent().unwrap().exists());
 }
+
+/// Storage as eframe's own file storage keeps it: strings by key, written to a file on flush
+/// and read back from it at start-up.
+struct FileStorage {
+    path: PathBuf,
+    values: std::collections::BTreeMap<String, String>,
+}
+
+impl FileStorage {
+    fn open(path: PathBuf) -> FileStorage {
+        let values = std::fs::read_to_string(&path)
+            .map(|s| serde_json::from_str(&s).expect("the settings file parses"))
+            .unwrap_or_default();
+        FileStorage { path, values }
+    }
+}
+
+impl eframe::Storage for FileStorage {
+    fn get_string(&self, key: &str) -> Option<String> {
+        self.values.get(key).cloned()
+    }
+
+    fn set_string(&mut self, key: &str, value: String) {
+        self.values.insert(key.to_owned(), value);
+    }
+
+    fn remove_string(&mut self, key: &str) {
+        self.values.remove(key);
+    }
+
+    fn flush(&mut self) {
+        std::fs::write(&self.path, serde_json::to_string(&self.values).unwrap()).unwrap();
+    }
+}
+
+#[test]
+fn settings_persist_between_runs() {
+    let file = scratch("persist").join("app.json");
+    let mut first = open(data("pyrenees_crop.png"));
+    first
+        .get_by_role_and_label(egui::accesskit::Role::Slider, "Azimuth")
+        .set_value_accesskit(135.0);
+    first
+        .get_by_role_and_label(egui::accesskit::Role::Slider, "Diffuse red")
+        .set_value_accesskit(0.3);
+    settle(&mut first);
+    let scene = first.state().scene().clone();
+    let mut storage = FileStorage::open(file.clone());
+    eframe::App::save(first.state_mut(), &mut storage);
+    eframe::Storage::flush(&mut storage);
+    drop(first);
+
+    // A second run, started without a DEM: the last one opens with the last scene.
+    let storage = FileStorage::open(file);
+    let mut second = Harness::builder()
+        .with_size([1400.0, 900.0])
+        .wgpu()
+        .build_eframe(move |cc| ViewerApp::with_storage(cc, Some(&storage), None, bundled()));
+    settle(&mut second);
+    assert_eq!(second.state().error(), None);
+    second.get_by_label("pyrenees_crop.png");
+    assert_eq!(second.state().scene(), &scene);
+    assert!(
+        second.state().shown().is_some(),
+        "it renders the restored scene"
+    );
+}

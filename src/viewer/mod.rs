@@ -138,8 +138,17 @@ impl ViewerApp {
         dem: Option<PathBuf>,
         bundled: PathBuf,
     ) -> ViewerApp {
-        let settings: Settings = cc
-            .storage
+        ViewerApp::with_storage(cc, cc.storage, dem, bundled)
+    }
+
+    /// As [`ViewerApp::new`], with the settings of the last exit read from `storage`.
+    pub fn with_storage(
+        cc: &eframe::CreationContext<'_>,
+        storage: Option<&dyn eframe::Storage>,
+        dem: Option<PathBuf>,
+        bundled: PathBuf,
+    ) -> ViewerApp {
+        let settings: Settings = storage
             .and_then(|s| eframe::get_value(s, eframe::APP_KEY))
             .unwrap_or_default();
         let path = dem
