@@ -9,7 +9,7 @@ use rayon::prelude::*;
 use crate::camera::View;
 use crate::dem::Dem;
 use crate::mesh::{Mesh, plane_normal};
-use crate::raster::{Cancelled, Cull, RasterStats, ZBuffer, rasterise};
+use crate::raster::{Cancelled, Cull, Detail, RasterStats, ZBuffer, rasterise};
 use crate::reference::Bvh;
 use crate::surface::Surface;
 
@@ -21,14 +21,16 @@ pub struct Visibility {
 }
 
 impl Visibility {
-    /// Z-buffers the mesh from the eye, skipping back faces.
+    /// Z-buffers the mesh from the eye, skipping back faces; flat blocks are drawn as fans
+    /// with `Detail::FlatFans`.
     pub fn rasterise(
         mesh: &Mesh,
         view: &View,
+        detail: Detail,
         cancelled: &(dyn Fn() -> bool + Sync),
     ) -> Result<Visibility, Cancelled> {
         let buffer = ZBuffer::new(view.width, view.height);
-        let raster = rasterise(view, mesh, Cull::BackFaces, &buffer, cancelled)?;
+        let raster = rasterise(view, mesh, Cull::BackFaces, detail, &buffer, cancelled)?;
         Ok(Visibility {
             view: *view,
             buffer,
@@ -69,9 +71,10 @@ impl Visibility {
         })
     }
 
-    /// How many distinct triangles own at least one pixel.
-    pub fn drawn_triangles(&self, triangle_count: usize) -> usize {
-        let mut seen = vec![false; triangle_count];
+    /// How many distinct triangles (flat blocks' fan triangles among them) own at least one
+    /// pixel.
+    pub fn drawn_triangles(&self, mesh: &Mesh) -> usize {
+        let mut seen = vec![false; mesh.primitive_count()];
         for i in 0..self.buffer.len() {
             if let Some(s) = self.buffer.at(i) {
                 seen[s.id as usize] = true;
@@ -114,8 +117,21 @@ impl GBuffer {
             .into_par_iter()
             .map(|i| {
                 let sample = visibility.buffer.at(i)?;
-                let t = sample.id as usize;
                 let ray = view.ray((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
+                // A flat block's fan lies on the block's own triangles: find the one under
+                // the pixel, which is then treated as if drawn itself.
+                let t = match mesh.fan_block(sample.id) {
+                    None => sample.id as usize,
+                    Some(block) => {
+                        // The plane of three corners of the block: the fan triangle itself may
+                        // be one of the slivers along the rim, with no plane of its own.
+                        let [a, b, c] = mesh
+                            .flat
+                            .corners(block, mesh.cols)
+                            .map(|v| mesh.positions[v as usize].as_dvec3());
+                        mesh.triangle_under(block, plane_hit(a, b, c, ray.origin, ray.dir))
+                    }
+                };
                 let corners = mesh.vertices(t);
                 let [a, b, c] = corners;
                 let bary = plane_barycentrics(a, b, c, ray.origin, ray.dir);
@@ -127,7 +143,7 @@ impl GBuffer {
                 let (col, row) = ((u + 0.5) as usize, (v + 0.5) as usize);
                 let void = dem.valid.get(row * dem.width + col).is_some_and(|v| !v);
                 Some(Texel {
-                    triangle: sample.id,
+                    triangle: t as u32,
                     point,
                     smooth_normal: smooth.as_vec3(),
                     flat_normal: plane_normal(corners).as_vec3(),
@@ -147,6 +163,14 @@ impl GBuffer {
     pub fn point(&self, texel: &Texel) -> DVec3 {
         texel.point
     }
+}
+
+/// Where the ray meets the plane of (a, b, c); `a` for a ray along the plane.
+fn plane_hit(a: DVec3, b: DVec3, c: DVec3, origin: DVec3, dir: DVec3) -> DVec3 {
+    let n = (b - a).cross(c - a);
+    let along = n.dot(dir);
+    let t = n.dot(a - origin) / along;
+    if t.is_finite() { origin + dir * t } else { a }
 }
 
 /// Barycentric weights of where the ray meets the plane of (a, b, c), clamped into the

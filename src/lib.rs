@@ -13,6 +13,7 @@ pub mod camera;
 pub mod dem;
 pub mod evaluate;
 pub mod eye_pass;
+pub mod flat;
 pub mod horizon;
 pub mod light_pass;
 pub mod map;

@@ -12,7 +12,7 @@ use glam::DVec3;
 
 use crate::camera::{Frame, Projection, View};
 use crate::mesh::Mesh;
-use crate::raster::{Cancelled, Cull, ZBuffer, rasterise};
+use crate::raster::{Cancelled, Cull, Detail, ZBuffer, rasterise};
 
 /// Where the light comes from, in the scene's local frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -192,7 +192,14 @@ impl LightPass {
         let mut buffers = Vec::with_capacity(views.len());
         for view in &views {
             let buffer = ZBuffer::new(view.width, view.height);
-            rasterise(view, mesh, Cull::BackFaces, &buffer, cancelled)?;
+            rasterise(
+                view,
+                mesh,
+                Cull::BackFaces,
+                Detail::Triangles,
+                &buffer,
+                cancelled,
+            )?;
             for i in 0..buffer.len() {
                 if let Some(s) = buffer.at(i) {
                     lit[s.id as usize] = true;

@@ -8,6 +8,7 @@
 use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 
+use crate::flat::{FAN_TRIANGLES, FlatBlocks, grid_position, half_of_cell};
 use crate::surface::Surface;
 
 /// The most vertices a mesh may have; checked before allocating (24 bytes each).
@@ -47,6 +48,8 @@ pub struct Mesh {
     /// The steepest triangle's gradient (tan of its slope): a sun higher than this can cast
     /// no shadow on this mesh.
     pub max_slope: f64,
+    /// Blocks at one height, which the eye pass draws as fans.
+    pub flat: FlatBlocks,
 }
 
 /// Vertices along an axis of `samples` DEM samples at precision p.
@@ -133,7 +136,9 @@ impl Mesh {
             min,
             max,
             max_slope: 0.0,
+            flat: FlatBlocks::default(),
         };
+        mesh.flat = FlatBlocks::find(cols, rows, &mesh.positions, e);
         mesh.max_slope = (0..mesh.triangle_count())
             .into_par_iter()
             .map(|t| {
@@ -195,6 +200,39 @@ impl Mesh {
             v += b * corner[1];
         }
         (u * self.step[0], v * self.step[1])
+    }
+
+    /// Triangle ids and the ids of flat blocks' fan triangles after them: how many in all.
+    pub fn primitive_count(&self) -> usize {
+        self.triangle_count() + self.flat.blocks() * FAN_TRIANGLES
+    }
+
+    /// Id of triangle k of block b's fan.
+    #[inline]
+    pub fn fan_id(&self, block: usize, k: usize) -> u32 {
+        (self.triangle_count() + block * FAN_TRIANGLES + k) as u32
+    }
+
+    /// The block whose fan id `id` belongs to, or None for a triangle of the mesh.
+    #[inline]
+    pub fn fan_block(&self, id: u32) -> Option<usize> {
+        (id as usize)
+            .checked_sub(self.triangle_count())
+            .map(|k| k / FAN_TRIANGLES)
+    }
+
+    /// The mesh's own triangle under a point of flat block `block`.
+    pub fn triangle_under(&self, block: usize, p: DVec3) -> usize {
+        let origin = self.positions.first().map_or(DVec3::ZERO, |v| v.as_dvec3());
+        let (u, v) = grid_position(p, origin, self.spacing);
+        let (i0, j0) = self.flat.origin(block);
+        let last = crate::flat::BLOCK - 1;
+        // NaN (a degenerate ray) clamps to the block's corner cell.
+        let clamp = |x: f64, lo: usize| (x - lo as f64).clamp(0.0, last as f64 + 0.999_999);
+        let (fu, fv) = (clamp(u, i0), clamp(v, j0));
+        let (di, dj) = (fu as usize, fv as usize);
+        let cell = (j0 + dj) * (self.cols - 1) + i0 + di;
+        2 * cell + half_of_cell(fu - di as f64, fv - dj as f64)
     }
 
     /// The paper's per-triangle normal: the gradient from the differences of its corners.

@@ -21,6 +21,7 @@ use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering::Relaxed};
 use rayon::prelude::*;
 
 use crate::camera::{ClipVertex, View};
+use crate::flat::{BLOCK, FAN_TRIANGLES};
 use crate::mesh::Mesh;
 
 /// Half-width in pixels of the region around the image centre where vertices are kept
@@ -151,12 +152,54 @@ fn plane_distance(c: &ClipVertex, k: usize, near: f64) -> f64 {
     }
 }
 
-/// Draws every triangle of `mesh` seen by `view` into `buffer` (which must match the view's
-/// size and be cleared by the caller).
+/// What to draw of a mesh.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Detail {
+    /// Every triangle, with its own id (the light pass: its flags are per triangle).
+    Triangles,
+    /// Flat blocks as fans with fan ids, the rest as triangles (the eye pass).
+    FlatFans,
+}
+
+/// Calls `draw(vertex indices, id)` for what `detail` draws of cell rows `rows` of the grid,
+/// row by row: neighbouring triangles share their vertices in cache.
+fn for_each_primitive(
+    mesh: &Mesh,
+    rows: std::ops::Range<usize>,
+    detail: Detail,
+    mut draw: impl FnMut([u32; 3], u32),
+) {
+    let cells_x = mesh.cols.saturating_sub(1);
+    for j in rows {
+        for i in 0..cells_x {
+            if detail == Detail::FlatFans
+                && let Some(block) = mesh.flat.block_of_cell(i, j)
+            {
+                if mesh.flat.origin(block) == (i, j) {
+                    for k in 0..FAN_TRIANGLES {
+                        draw(
+                            mesh.flat.fan_triangle(block, k, mesh.cols),
+                            mesh.fan_id(block, k),
+                        );
+                    }
+                }
+                continue;
+            }
+            let first_id = 2 * (j * cells_x + i);
+            for (k, indices) in mesh.cell_triangles(i, j).into_iter().enumerate() {
+                draw(indices, (first_id + k) as u32);
+            }
+        }
+    }
+}
+
+/// Draws what `detail` asks of `mesh` seen by `view` into `buffer` (which must match the
+/// view's size and be cleared by the caller).
 pub fn rasterise(
     view: &View,
     mesh: &Mesh,
     cull: Cull,
+    detail: Detail,
     buffer: &ZBuffer,
     cancelled: &(dyn Fn() -> bool + Sync),
 ) -> Result<RasterStats, Cancelled> {
@@ -164,32 +207,29 @@ pub fn rasterise(
     let near = view.near();
     let target = Target::new(view, buffer, cull);
     let clip_of = |p: glam::Vec3| view.clip(view.to_eye(p.as_dvec3()));
-    // Each vertex is shared by up to six triangles: project and snap it once.
-    let projected: Vec<Projected> = mesh
-        .positions
-        .par_iter()
-        .with_min_len(4096)
-        .map(|p| {
-            let clip = clip_of(*p);
-            let outcode = outcode(&clip, near);
-            let fixed = if outcode == 0 {
-                target.snap(&clip)
-            } else {
-                Fixed {
-                    x: 0,
-                    y: 0,
-                    nearness: 0.0,
-                }
-            };
-            Projected { fixed, outcode }
-        })
-        .collect();
+    let project = |p: &glam::Vec3| {
+        let clip = clip_of(*p);
+        let outcode = outcode(&clip, near);
+        let fixed = if outcode == 0 {
+            target.snap(&clip)
+        } else {
+            Fixed {
+                x: 0,
+                y: 0,
+                nearness: 0.0,
+            }
+        };
+        Projected { fixed, outcode }
+    };
     let set_up = AtomicUsize::new(0);
     let clipped = AtomicUsize::new(0);
-    // Walk the grid a band of cell rows per task: no index arithmetic per triangle beyond
-    // an addition, and neighbouring triangles share their vertices in cache.
+    // Walk the grid a band of cell rows per task: no index arithmetic per triangle beyond an
+    // addition, and neighbouring triangles share their vertices in cache. Each vertex is
+    // shared by up to six triangles, so a band projects and snaps its rows of vertices once,
+    // into a buffer small enough to stay in cache. Bands are whole rows of flat blocks, so a
+    // block's fan finds all its vertices in its band.
     let (cells_x, cells_y) = (mesh.cols.saturating_sub(1), mesh.rows.saturating_sub(1));
-    let band = (CHUNK / cells_x.max(1)).max(1);
+    let band = (CHUNK / cells_x.max(1)).max(1).next_multiple_of(BLOCK);
     (0..cells_y.div_ceil(band))
         .into_par_iter()
         .try_for_each(|chunk| {
@@ -197,26 +237,23 @@ pub fn rasterise(
                 return Err(Cancelled);
             }
             let (mut local_set_up, mut local_clipped) = (0, 0);
-            for j in chunk * band..((chunk + 1) * band).min(cells_y) {
-                for i in 0..cells_x {
-                    let first_id = 2 * (j * cells_x + i);
-                    for (k, indices) in mesh.cell_triangles(i, j).into_iter().enumerate() {
-                        let id = (first_id + k) as u32;
-                        let [a, b, c] = indices.map(|v| projected[v as usize]);
-                        if a.outcode & b.outcode & c.outcode != 0 {
-                            continue; // wholly outside one plane
-                        }
-                        if a.outcode | b.outcode | c.outcode == 0 {
-                            local_set_up +=
-                                target.fixed_triangle([a.fixed, b.fixed, c.fixed], id) as usize;
-                        } else {
-                            local_clipped += 1;
-                            let clip = indices.map(|v| clip_of(mesh.positions[v as usize]));
-                            local_set_up += target.clipped_triangle(clip, id, near) as usize;
-                        }
-                    }
+            let rows = chunk * band..((chunk + 1) * band).min(cells_y);
+            let first = rows.start * mesh.cols;
+            let vertices = &mesh.positions[first..((rows.end + 1) * mesh.cols)];
+            let projected: Vec<Projected> = vertices.iter().map(project).collect();
+            for_each_primitive(mesh, rows, detail, |indices, id| {
+                let [a, b, c] = indices.map(|v| projected[v as usize - first]);
+                if a.outcode & b.outcode & c.outcode != 0 {
+                    return; // wholly outside one plane
                 }
-            }
+                if a.outcode | b.outcode | c.outcode == 0 {
+                    local_set_up += target.fixed_triangle([a.fixed, b.fixed, c.fixed], id) as usize;
+                } else {
+                    local_clipped += 1;
+                    let clip = indices.map(|v| clip_of(mesh.positions[v as usize]));
+                    local_set_up += target.clipped_triangle(clip, id, near) as usize;
+                }
+            });
             set_up.fetch_add(local_set_up, Relaxed);
             clipped.fetch_add(local_clipped, Relaxed);
             Ok(())
@@ -511,17 +548,18 @@ mod tests {
         );
     }
 
-    /// Draws each triangle alone (through the clipper) and counts how often each pixel is hit.
-    fn counts(view: &View, mesh: &Mesh) -> Vec<u32> {
+    /// Draws each primitive alone (through the clipper) and counts how often each pixel is hit.
+    fn counts(view: &View, mesh: &Mesh, detail: Detail) -> Vec<u32> {
         let mut hits = vec![0u32; (view.width * view.height) as usize];
-        for t in 0..mesh.triangle_count() {
+        let rows = 0..mesh.rows.saturating_sub(1);
+        for_each_primitive(mesh, rows, detail, |indices, id| {
             let single = ZBuffer::new(view.width, view.height);
-            let v = mesh.vertices(t).map(|p| view.clip(view.to_eye(p)));
-            Target::new(view, &single, Cull::Nothing).clipped_triangle(v, t as u32, view.near());
+            let v = indices.map(|k| view.clip(view.to_eye(mesh.positions[k as usize].as_dvec3())));
+            Target::new(view, &single, Cull::Nothing).clipped_triangle(v, id, view.near());
             for (i, h) in hits.iter_mut().enumerate() {
                 *h += single.at(i).is_some() as u32;
             }
-        }
+        });
         hits
     }
 
@@ -543,8 +581,12 @@ mod tests {
             29,
         )
         .unwrap();
-        let hits = counts(&view, &plane(41, 37));
-        assert!(hits.iter().all(|h| *h == 1), "coverage: {hits:?}");
+        let mesh = plane(41, 37);
+        assert_eq!(mesh.flat.count, 4, "2 x 2 whole blocks are flat");
+        for detail in [Detail::Triangles, Detail::FlatFans] {
+            let hits = counts(&view, &mesh, detail);
+            assert!(hits.iter().all(|h| *h == 1), "{detail:?}: {hits:?}");
+        }
     }
 
     #[test]
@@ -560,15 +602,17 @@ mod tests {
             30,
         )
         .unwrap();
-        let hits = counts(&view, &plane(61, 81));
-        assert!(hits.iter().all(|h| *h <= 1), "double coverage: {hits:?}");
-        for y in 17..30 {
-            for x in 0..40 {
-                assert_eq!(
-                    hits[y * 40 + x],
-                    1,
-                    "pixel ({x}, {y}) of the ground is not covered"
-                );
+        for detail in [Detail::Triangles, Detail::FlatFans] {
+            let hits = counts(&view, &plane(61, 81), detail);
+            assert!(hits.iter().all(|h| *h <= 1), "double coverage: {hits:?}");
+            for y in 17..30 {
+                for x in 0..40 {
+                    assert_eq!(
+                        hits[y * 40 + x],
+                        1,
+                        "{detail:?}: pixel ({x}, {y}) of the ground is not covered"
+                    );
+                }
             }
         }
     }
@@ -583,9 +627,25 @@ mod tests {
             View::perspective(DVec3::new(0.0, 0.0, 50.0), DVec3::ZERO, 1.0, 0.1, 16, 16).unwrap();
         let buffer = ZBuffer::new(16, 16);
         let never = || false;
-        rasterise(&view, &low, Cull::BackFaces, &buffer, &never).unwrap();
+        rasterise(
+            &view,
+            &low,
+            Cull::BackFaces,
+            Detail::Triangles,
+            &buffer,
+            &never,
+        )
+        .unwrap();
         let before = buffer.get(8, 8).unwrap().nearness;
-        rasterise(&view, &high, Cull::BackFaces, &buffer, &never).unwrap();
+        rasterise(
+            &view,
+            &high,
+            Cull::BackFaces,
+            Detail::Triangles,
+            &buffer,
+            &never,
+        )
+        .unwrap();
         let after = buffer.get(8, 8).unwrap().nearness;
         assert!((before - 1.0 / 50.0).abs() < 1e-6 && (after - 1.0 / 45.0).abs() < 1e-6);
     }

@@ -17,7 +17,7 @@ use crate::eye_pass::{GBuffer, Visibility};
 use crate::horizon::Horizon;
 use crate::light_pass::{LightPass, LightSource};
 use crate::mesh::{Mesh, MeshError};
-use crate::raster::Cancelled;
+use crate::raster::{Cancelled, Detail};
 use crate::reference::Bvh;
 use crate::scene::Scene;
 use crate::shade::{Image, Lighting, shade};
@@ -96,6 +96,8 @@ pub struct Stats {
     pub triangles: usize,
     /// Triangles that own at least one pixel of the image.
     pub drawn: usize,
+    /// Mesh cells in flat blocks, which the eye pass draws as fans.
+    pub flat_cells: usize,
     /// Triangles flagged lit by the light pass (0 when it did not run).
     pub lit: usize,
     /// Size of the (first) light buffer, [0, 0] when no light pass ran.
@@ -134,6 +136,7 @@ impl Stats {
             "total_ms": round3(self.total_ms),
             "ran": self.ran(),
             "triangles": { "total": self.triangles, "drawn": self.drawn, "lit": self.lit },
+            "flat_cells": self.flat_cells,
             "light_buffer": self.light_buffer,
             "terrain_pixels": self.terrain_pixels,
             "lit_pixels": self.lit_pixels,
@@ -402,7 +405,7 @@ impl Renderer {
             self.visibility
                 .get_or_make(eye_key, Stage::EyePass, &mut stages, || match &bvh {
                     Some(bvh) if traced => Visibility::trace(&mesh, bvh, &view, cancelled),
-                    _ => Visibility::rasterise(&mesh, &view, cancelled),
+                    _ => Visibility::rasterise(&mesh, &view, Detail::FlatFans, cancelled),
                 })?;
         progress(Stage::GBuffer);
         let dem = self.dem.clone();
@@ -463,7 +466,8 @@ impl Renderer {
             stages,
             total_ms: start.elapsed().as_secs_f64() * 1e3,
             triangles: mesh.triangle_count(),
-            drawn: visibility.drawn_triangles(mesh.triangle_count()),
+            drawn: visibility.drawn_triangles(&mesh),
+            flat_cells: mesh.flat.cells(),
             lit: light_pass.as_ref().map_or(0, |l| l.lit_count),
             light_buffer: light_pass
                 .as_ref()

@@ -14,6 +14,7 @@ use demray::eye_pass::{GBuffer, Visibility};
 use demray::horizon::Horizon;
 use demray::light_pass::{LightPass, LightSource, light_views};
 use demray::mesh::Mesh;
+use demray::raster::Detail;
 use demray::reference::Bvh;
 use demray::renderer::{RenderError, Renderer};
 use demray::scene::{Light, Scene};
@@ -558,7 +559,7 @@ fn decide(dem: &Dem, scene: &Scene, methods: &[ShadowMethod]) -> (GBuffer, Vec<S
         scene.size[1],
     )
     .expect("a view");
-    let visibility = Visibility::rasterise(&mesh, &view, &never).unwrap();
+    let visibility = Visibility::rasterise(&mesh, &view, Detail::FlatFans, &never).unwrap();
     let gbuffer = GBuffer::build(&visibility, &mesh, &surface, dem);
     let masks = methods
         .iter()

@@ -3,12 +3,16 @@
 
 use std::path::PathBuf;
 use std::sync::Arc;
+use std::time::Instant;
 
 use clap::Args;
+use demray::camera::View;
 use demray::dem::format::{LoadOptions, load_with};
 use demray::evaluate::{
     FitError, IntensityError, decision_error, intensity_error, surface_fit_error,
 };
+use demray::eye_pass::Visibility;
+use demray::raster::Detail;
 use demray::renderer::{Frame, Renderer};
 use demray::scene::{Light, Scene};
 use demray::shadow::ShadowMethod;
@@ -79,6 +83,11 @@ pub struct Savings {
     pub high_sun_shadows_skipped: bool,
     pub eye_pass_triangles_drawn: usize,
     pub triangles: usize,
+    /// Cells of the mesh in flat blocks, and the eye pass's median time drawing those blocks
+    /// as fans (as it does) and drawing every triangle.
+    pub flat_cells: usize,
+    pub eye_pass_with_fans_ms: f64,
+    pub eye_pass_every_triangle_ms: f64,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -394,7 +403,22 @@ fn savings(r: &mut Renderer, base: &Scene, repeat: usize) -> Result<Savings, dem
         ..base.clone()
     };
     let (high_sun_frame_ms, high) = time_frames(r, &high_sun, repeat)?;
+    let mesh = r.mesh().expect("a render leaves its mesh");
+    let [w, h] = base.size;
+    let view = View::perspective(base.local_eye(), base.local_target(), base.f, 0.01, w, h)?;
+    let eye_pass = |detail| -> Result<f64, demray::RenderError> {
+        let mut times = Vec::new();
+        for _ in 0..repeat.max(1) {
+            let start = Instant::now();
+            Visibility::rasterise(&mesh, &view, detail, &|| false)?;
+            times.push(start.elapsed().as_secs_f64() * 1e3);
+        }
+        Ok(median(times))
+    };
     Ok(Savings {
+        flat_cells: mesh.flat.cells(),
+        eye_pass_with_fans_ms: eye_pass(Detail::FlatFans)?,
+        eye_pass_every_triangle_ms: eye_pass(Detail::Triangles)?,
         full_frame_ms,
         material_change_ms,
         light_change_ms,
@@ -450,6 +474,13 @@ fn print_table(report: &Report) {
         s.shading_without_specular_ms,
         s.eye_pass_triangles_drawn,
         s.triangles
+    );
+    println!(
+        "flat ground: {} of {} cells in flat blocks; eye pass {:.1} ms with their fans, {:.1} ms with every triangle",
+        s.flat_cells,
+        s.triangles / 2,
+        s.eye_pass_with_fans_ms,
+        s.eye_pass_every_triangle_ms
     );
     let f = &report.surface_fit;
     println!(
