@@ -22,14 +22,15 @@ pub struct Visibility {
 
 impl Visibility {
     /// Z-buffers the mesh from the eye, skipping back faces; flat blocks are drawn as fans
-    /// with `Detail::FlatFans`.
+    /// with `Detail::FlatFans`. `reuse` lends an old buffer's memory.
     pub fn rasterise(
         mesh: &Mesh,
         view: &View,
         detail: Detail,
+        reuse: Option<ZBuffer>,
         cancelled: &(dyn Fn() -> bool + Sync),
     ) -> Result<Visibility, Cancelled> {
-        let buffer = ZBuffer::new(view.width, view.height);
+        let buffer = ZBuffer::reused(reuse, view.width, view.height);
         let raster = rasterise(view, mesh, Cull::BackFaces, detail, &buffer, cancelled)?;
         Ok(Visibility {
             view: *view,
@@ -43,9 +44,10 @@ impl Visibility {
         mesh: &Mesh,
         bvh: &Bvh,
         view: &View,
+        reuse: Option<ZBuffer>,
         cancelled: &(dyn Fn() -> bool + Sync),
     ) -> Result<Visibility, Cancelled> {
-        let buffer = ZBuffer::new(view.width, view.height);
+        let buffer = ZBuffer::reused(reuse, view.width, view.height);
         let w = view.width as usize;
         (0..view.height as usize)
             .into_par_iter()
@@ -109,49 +111,59 @@ pub struct GBuffer {
 }
 
 impl GBuffer {
-    pub fn build(visibility: &Visibility, mesh: &Mesh, surface: &Surface, dem: &Dem) -> GBuffer {
+    /// The G-buffer of `visibility`; `reuse` lends an old G-buffer's memory.
+    pub fn build(
+        visibility: &Visibility,
+        mesh: &Mesh,
+        surface: &Surface,
+        dem: &Dem,
+        reuse: Option<GBuffer>,
+    ) -> GBuffer {
         let view = &visibility.view;
         let w = view.width as usize;
+        let mut texels = reuse.map(|g| g.texels).unwrap_or_default();
+        texels.resize(visibility.buffer.len(), None);
         let e = mesh.exaggeration;
-        let texels = (0..visibility.buffer.len())
-            .into_par_iter()
-            .map(|i| {
-                let sample = visibility.buffer.at(i)?;
-                let ray = view.ray((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
-                // A flat block's fan lies on the block's own triangles: find the one under
-                // the pixel, which is then treated as if drawn itself.
-                let t = match mesh.fan_block(sample.id) {
-                    None => sample.id as usize,
-                    Some(block) => {
-                        // The plane of three corners of the block: the fan triangle itself may
-                        // be one of the slivers along the rim, with no plane of its own.
-                        let [a, b, c] = mesh
-                            .flat
-                            .corners(block, mesh.cols)
-                            .map(|v| mesh.positions[v as usize].as_dvec3());
-                        mesh.triangle_under(block, plane_hit(a, b, c, ray.origin, ray.dir))
-                    }
-                };
-                let corners = mesh.vertices(t);
-                let [a, b, c] = corners;
-                let bary = plane_barycentrics(a, b, c, ray.origin, ray.dir);
-                let point = a * bary[0] + b * bary[1] + c * bary[2];
-                let (u, v) = mesh.surface_param(t, bary);
-                let (h, [gx, gy]) = surface.height_and_gradient(u, v);
-                let smooth = DVec3::new(-e * gx, -e * gy, 1.0).normalize_or(DVec3::Z);
-                // u and v are not negative: adding a half and truncating rounds them.
-                let (col, row) = ((u + 0.5) as usize, (v + 0.5) as usize);
-                let void = dem.valid.get(row * dem.width + col).is_some_and(|v| !v);
-                Some(Texel {
-                    triangle: t as u32,
-                    point,
-                    smooth_normal: smooth.as_vec3(),
-                    flat_normal: plane_normal(corners).as_vec3(),
-                    height: h as f32,
-                    void,
-                })
+        let texel_at = |i: usize| -> Option<Texel> {
+            let sample = visibility.buffer.at(i)?;
+            let ray = view.ray((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
+            // A flat block's fan lies on the block's own triangles: find the one under
+            // the pixel, which is then treated as if drawn itself.
+            let t = match mesh.fan_block(sample.id) {
+                None => sample.id as usize,
+                Some(block) => {
+                    // The plane of three corners of the block: the fan triangle itself may
+                    // be one of the slivers along the rim, with no plane of its own.
+                    let [a, b, c] = mesh
+                        .flat
+                        .corners(block, mesh.cols)
+                        .map(|v| mesh.positions[v as usize].as_dvec3());
+                    mesh.triangle_under(block, plane_hit(a, b, c, ray.origin, ray.dir))
+                }
+            };
+            let corners = mesh.vertices(t);
+            let [a, b, c] = corners;
+            let bary = plane_barycentrics(a, b, c, ray.origin, ray.dir);
+            let point = a * bary[0] + b * bary[1] + c * bary[2];
+            let (u, v) = mesh.surface_param(t, bary);
+            let (h, [gx, gy]) = surface.height_and_gradient(u, v);
+            let smooth = DVec3::new(-e * gx, -e * gy, 1.0).normalize_or(DVec3::Z);
+            // u and v are not negative: adding a half and truncating rounds them.
+            let (col, row) = ((u + 0.5) as usize, (v + 0.5) as usize);
+            let void = dem.valid.get(row * dem.width + col).is_some_and(|v| !v);
+            Some(Texel {
+                triangle: t as u32,
+                point,
+                smooth_normal: smooth.as_vec3(),
+                flat_normal: plane_normal(corners).as_vec3(),
+                height: h as f32,
+                void,
             })
-            .collect();
+        };
+        texels
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(i, out)| *out = texel_at(i));
         GBuffer {
             width: view.width,
             height: view.height,

@@ -181,17 +181,23 @@ pub fn light_views(mesh: &Mesh, light: &LightSource, resolution: u32) -> Vec<Vie
 }
 
 impl LightPass {
+    /// The light's views, buffers and flags; `reuse` lends an old pass's buffers.
     pub fn run(
         mesh: &Mesh,
         light: &LightSource,
         resolution: u32,
+        reuse: Option<LightPass>,
         cancelled: &(dyn Fn() -> bool + Sync),
     ) -> Result<LightPass, Cancelled> {
         let views = light_views(mesh, light, resolution);
         let mut lit = vec![false; mesh.triangle_count()];
+        let mut old = reuse
+            .map(|pass| pass.buffers)
+            .unwrap_or_default()
+            .into_iter();
         let mut buffers = Vec::with_capacity(views.len());
         for view in &views {
-            let buffer = ZBuffer::new(view.width, view.height);
+            let buffer = ZBuffer::reused(old.next(), view.width, view.height);
             rasterise(
                 view,
                 mesh,

@@ -62,6 +62,18 @@ impl ZBuffer {
         }
     }
 
+    /// `old`'s memory cleared for a `width` x `height` buffer, or a new buffer when there is
+    /// none or its size differs.
+    pub fn reused(old: Option<ZBuffer>, width: u32, height: u32) -> ZBuffer {
+        match old {
+            Some(mut old) if (old.width, old.height) == (width, height) => {
+                old.clear();
+                old
+            }
+            _ => ZBuffer::new(width, height),
+        }
+    }
+
     pub fn width(&self) -> u32 {
         self.width
     }

@@ -186,21 +186,29 @@ struct MaskKey {
     resolution: u32,
 }
 
-/// A cached value with the key of the inputs it was made from.
+/// A cached value with the key of the inputs it was made from (None once forgotten: the
+/// value then stays only to lend its memory to the next one).
 struct Slot<K, V> {
-    entry: Option<(K, Arc<V>)>,
+    key: Option<K>,
+    value: Option<Arc<V>>,
 }
 
 impl<K: PartialEq + Copy, V> Slot<K, V> {
     fn new() -> Self {
-        Slot { entry: None }
+        Slot {
+            key: None,
+            value: None,
+        }
     }
 
     fn get(&self, key: &K) -> Option<Arc<V>> {
-        self.entry
-            .as_ref()
-            .filter(|(k, _)| k == key)
-            .map(|(_, v)| v.clone())
+        self.value
+            .clone()
+            .filter(|_| self.key.as_ref() == Some(key))
+    }
+
+    fn forget(&mut self) {
+        self.key = None;
     }
 
     /// The cached value for `key`, or a new one from `make`, timed into `stages`.
@@ -211,6 +219,21 @@ impl<K: PartialEq + Copy, V> Slot<K, V> {
         stages: &mut Vec<StageTime>,
         make: impl FnOnce() -> Result<V, E>,
     ) -> Result<Arc<V>, E> {
+        self.get_or_remake(key, stage, stages, |old| {
+            drop(old); // free the old value before making the new one
+            make()
+        })
+    }
+
+    /// As [`Slot::get_or_make`], but `make` gets the old value to reuse its buffers, when
+    /// nothing else holds it: a fresh buffer of a frame's size costs its page faults again.
+    fn get_or_remake<E>(
+        &mut self,
+        key: K,
+        stage: Stage,
+        stages: &mut Vec<StageTime>,
+        make: impl FnOnce(Option<V>) -> Result<V, E>,
+    ) -> Result<Arc<V>, E> {
         if let Some(v) = self.get(&key) {
             stages.push(StageTime {
                 stage,
@@ -219,15 +242,16 @@ impl<K: PartialEq + Copy, V> Slot<K, V> {
             });
             return Ok(v);
         }
-        self.entry = None; // free the old value before making the new one
+        self.key = None;
+        let old = self.value.take().and_then(|v| Arc::try_unwrap(v).ok());
         let start = Instant::now();
-        let v = Arc::new(make()?);
+        let v = Arc::new(make(old)?);
         stages.push(StageTime {
             stage,
             ms: start.elapsed().as_secs_f64() * 1e3,
             ran: true,
         });
-        self.entry = Some((key, v.clone()));
+        (self.key, self.value) = (Some(key), Some(v.clone()));
         Ok(v)
     }
 }
@@ -293,7 +317,7 @@ impl Renderer {
 
     /// The mesh of the last render, if any.
     pub fn mesh(&self) -> Option<Arc<Mesh>> {
-        self.mesh.entry.as_ref().map(|(_, m)| m.clone())
+        self.mesh.value.clone()
     }
 
     /// Renders `scene`. `cancelled` is polled between chunks of work; `progress` hears of
@@ -372,12 +396,12 @@ impl Renderer {
         };
         let light_pass = if method.needs_light_pass() {
             progress(Stage::LightPass);
-            Some(
-                self.light_pass
-                    .get_or_make(light_key, Stage::LightPass, &mut stages, || {
-                        LightPass::run(&mesh, &light, light_resolution, cancelled)
-                    })?,
-            )
+            Some(self.light_pass.get_or_remake(
+                light_key,
+                Stage::LightPass,
+                &mut stages,
+                |old| LightPass::run(&mesh, &light, light_resolution, old, cancelled),
+            )?)
         } else {
             None
         };
@@ -403,16 +427,23 @@ impl Renderer {
         progress(Stage::EyePass);
         let visibility =
             self.visibility
-                .get_or_make(eye_key, Stage::EyePass, &mut stages, || match &bvh {
-                    Some(bvh) if traced => Visibility::trace(&mesh, bvh, &view, cancelled),
-                    _ => Visibility::rasterise(&mesh, &view, Detail::FlatFans, cancelled),
+                .get_or_remake(eye_key, Stage::EyePass, &mut stages, |old| {
+                    let buffer = old.map(|v| v.buffer);
+                    match &bvh {
+                        Some(bvh) if traced => {
+                            Visibility::trace(&mesh, bvh, &view, buffer, cancelled)
+                        }
+                        _ => {
+                            Visibility::rasterise(&mesh, &view, Detail::FlatFans, buffer, cancelled)
+                        }
+                    }
                 })?;
         progress(Stage::GBuffer);
         let dem = self.dem.clone();
         let gbuffer = self
             .gbuffer
-            .get_or_make(eye_key, Stage::GBuffer, &mut stages, || {
-                Ok::<_, RenderError>(GBuffer::build(&visibility, &mesh, &surface, &dem))
+            .get_or_remake(eye_key, Stage::GBuffer, &mut stages, |old| {
+                Ok::<_, RenderError>(GBuffer::build(&visibility, &mesh, &surface, &dem, old))
             })?;
 
         let mask_key = MaskKey {
@@ -483,21 +514,19 @@ impl Renderer {
     }
 
     /// Forgets every per-frame result (passes, G-buffer, shadows) but keeps the surface, the
-    /// mesh and the hierarchy: the state a benchmark times a full frame from.
+    /// mesh and the hierarchy: the state a benchmark times a full frame from. The buffers stay
+    /// to be reused, as they are when the eye or the light moves.
     pub fn forget_frame(&mut self) {
-        self.light_pass = Slot::new();
-        self.horizon = Slot::new();
-        self.visibility = Slot::new();
-        self.gbuffer = Slot::new();
-        self.mask = Slot::new();
+        self.light_pass.forget();
+        self.horizon.forget();
+        self.visibility.forget();
+        self.gbuffer.forget();
+        self.mask.forget();
     }
 
     /// The shadow mask and G-buffer of the last render (for comparing methods).
     pub fn last_mask(&self) -> Option<(Arc<GBuffer>, Arc<ShadowMask>)> {
-        Some((
-            self.gbuffer.entry.as_ref()?.1.clone(),
-            self.mask.entry.as_ref()?.1.clone(),
-        ))
+        Some((self.gbuffer.value.clone()?, self.mask.value.clone()?))
     }
 }
 

@@ -38,7 +38,7 @@ fn fans_on_flat_ground_draw_fewer_triangles_and_change_no_pixel() {
     )
     .unwrap();
     let never = || false;
-    let pass = |detail| Visibility::rasterise(&mesh, &view, detail, &never).unwrap();
+    let pass = |detail| Visibility::rasterise(&mesh, &view, detail, None, &never).unwrap();
     let (fine, fans) = (pass(Detail::Triangles), pass(Detail::FlatFans));
     // A block's 512 triangles become 62: at least half of the flat triangles are saved.
     assert!(
@@ -50,8 +50,8 @@ fn fans_on_flat_ground_draw_fewer_triangles_and_change_no_pixel() {
     );
 
     let (a, b) = (
-        GBuffer::build(&fine, &mesh, &surface, &dem),
-        GBuffer::build(&fans, &mesh, &surface, &dem),
+        GBuffer::build(&fine, &mesh, &surface, &dem, None),
+        GBuffer::build(&fans, &mesh, &surface, &dem, None),
     );
     let (mut terrain, mut other_triangle) = (0, 0);
     for (i, (x, y)) in a.texels.iter().zip(&b.texels).enumerate() {

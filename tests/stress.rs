@@ -545,7 +545,7 @@ fn decide(dem: &Dem, scene: &Scene, methods: &[ShadowMethod]) -> (GBuffer, Vec<S
     let mesh = Mesh::build(&surface, scene.precision, scene.exaggeration).expect("a mesh");
     let bvh = Bvh::build(&mesh);
     let light = scene.local_light();
-    let light_pass = LightPass::run(&mesh, &light, scene.light_resolution, &never).unwrap();
+    let light_pass = LightPass::run(&mesh, &light, scene.light_resolution, None, &never).unwrap();
     let horizon = match light {
         LightSource::Sun { direction } => Some(Horizon::of_mesh(&mesh, direction)),
         LightSource::Point { .. } => None,
@@ -559,8 +559,8 @@ fn decide(dem: &Dem, scene: &Scene, methods: &[ShadowMethod]) -> (GBuffer, Vec<S
         scene.size[1],
     )
     .expect("a view");
-    let visibility = Visibility::rasterise(&mesh, &view, Detail::FlatFans, &never).unwrap();
-    let gbuffer = GBuffer::build(&visibility, &mesh, &surface, dem);
+    let visibility = Visibility::rasterise(&mesh, &view, Detail::FlatFans, None, &never).unwrap();
+    let gbuffer = GBuffer::build(&visibility, &mesh, &surface, dem, None);
     let masks = methods
         .iter()
         .map(|method| {

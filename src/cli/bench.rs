@@ -74,6 +74,11 @@ pub struct Row {
 #[derive(Clone, Debug, Serialize)]
 pub struct Savings {
     pub full_frame_ms: f64,
+    /// The default method's and the exact reference's frames timed in turn, so that both
+    /// meet the same load on a shared machine: medians, and how many times faster.
+    pub alternating_default_ms: f64,
+    pub alternating_reference_ms: f64,
+    pub default_speed_up: f64,
     pub material_change_ms: f64,
     pub light_change_ms: f64,
     pub eye_change_ms: f64,
@@ -358,6 +363,23 @@ fn decision_image(m: &Measured, reference: &Measured) -> image::RgbImage {
 /// What each skipped stage saves, on the default method.
 fn savings(r: &mut Renderer, base: &Scene, repeat: usize) -> Result<Savings, demray::RenderError> {
     let (full_frame_ms, frame) = time_frames(r, base, repeat)?;
+    let reference = Scene {
+        shadows: ShadowMethod::Reference,
+        ..base.clone()
+    };
+    time_frames(r, &reference, 0)?; // builds the hierarchy
+    let (mut default_times, mut reference_times) = (Vec::new(), Vec::new());
+    for _ in 0..repeat.max(1) {
+        for (scene, times) in [
+            (base, &mut default_times),
+            (&reference, &mut reference_times),
+        ] {
+            r.forget_frame();
+            times.push(r.render(scene, &|| false, &mut |_| {})?.stats.total_ms);
+        }
+    }
+    let (alternating_default_ms, alternating_reference_ms) =
+        (median(default_times), median(reference_times));
     let mut timed = |change: &dyn Fn(&mut Scene, usize)| -> Result<f64, demray::RenderError> {
         let mut times = Vec::new();
         for k in 0..repeat.max(1) {
@@ -410,12 +432,15 @@ fn savings(r: &mut Renderer, base: &Scene, repeat: usize) -> Result<Savings, dem
         let mut times = Vec::new();
         for _ in 0..repeat.max(1) {
             let start = Instant::now();
-            Visibility::rasterise(&mesh, &view, detail, &|| false)?;
+            Visibility::rasterise(&mesh, &view, detail, None, &|| false)?;
             times.push(start.elapsed().as_secs_f64() * 1e3);
         }
         Ok(median(times))
     };
     Ok(Savings {
+        alternating_default_ms,
+        alternating_reference_ms,
+        default_speed_up: alternating_reference_ms / alternating_default_ms,
         flat_cells: mesh.flat.cells(),
         eye_pass_with_fans_ms: eye_pass(Detail::FlatFans)?,
         eye_pass_every_triangle_ms: eye_pass(Detail::Triangles)?,
@@ -481,6 +506,10 @@ fn print_table(report: &Report) {
         s.triangles / 2,
         s.eye_pass_with_fans_ms,
         s.eye_pass_every_triangle_ms
+    );
+    println!(
+        "default against the exact reference, frames in turn: {:.1} ms and {:.1} ms, {:.2} times faster",
+        s.alternating_default_ms, s.alternating_reference_ms, s.default_speed_up
     );
     let f = &report.surface_fit;
     println!(

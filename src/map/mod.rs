@@ -306,6 +306,7 @@ pub fn render_map(
                     direction: lifted_sun,
                 },
                 resolution,
+                None,
                 cancelled,
             )?;
             let indirect = shadows::Indirect::new(&mesh, &pass, lifted_sun);
