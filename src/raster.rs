@@ -174,11 +174,13 @@ pub enum Detail {
 }
 
 /// Calls `draw(vertex indices, id)` for what `detail` draws of cell rows `rows` of the grid,
-/// row by row: neighbouring triangles share their vertices in cache.
+/// row by row: neighbouring triangles share their vertices in cache. A cell for which
+/// `skip_cell(its north-west vertex)` holds is passed over whole.
 fn for_each_primitive(
     mesh: &Mesh,
     rows: std::ops::Range<usize>,
     detail: Detail,
+    skip_cell: impl Fn(usize) -> bool,
     mut draw: impl FnMut([u32; 3], u32),
 ) {
     let cells_x = mesh.cols.saturating_sub(1);
@@ -195,6 +197,9 @@ fn for_each_primitive(
                         );
                     }
                 }
+                continue;
+            }
+            if skip_cell(j * mesh.cols + i) {
                 continue;
             }
             let first_id = 2 * (j * cells_x + i);
@@ -253,7 +258,15 @@ pub fn rasterise(
             let first = rows.start * mesh.cols;
             let vertices = &mesh.positions[first..((rows.end + 1) * mesh.cols)];
             let projected: Vec<Projected> = vertices.iter().map(project).collect();
-            for_each_primitive(mesh, rows, detail, |indices, id| {
+            // Far away most cells are smaller than a pixel: one test of their four corners
+            // spares both triangles' set-up when no pixel centre falls inside.
+            let skip_cell = |a: usize| {
+                let a = a - first;
+                let corners = [a, a + 1, a + mesh.cols, a + mesh.cols + 1].map(|k| projected[k]);
+                corners.iter().all(|c| c.outcode == 0)
+                    && target.centres_within(corners.map(|c| c.fixed)).is_none()
+            };
+            for_each_primitive(mesh, rows, detail, skip_cell, |indices, id| {
                 let [a, b, c] = indices.map(|v| projected[v as usize - first]);
                 if a.outcode & b.outcode & c.outcode != 0 {
                     return; // wholly outside one plane
@@ -308,6 +321,27 @@ impl<'a> Target<'a> {
             y: round_to_i64((self.half_height + c.y * inv_w) * SUBPIXEL),
             nearness: c.d * inv_w,
         }
+    }
+
+    /// The first and last columns and rows of the pixel centres inside the bounding box of
+    /// `points` and on the image, or None when there is none.
+    #[inline]
+    fn centres_within<const N: usize>(&self, points: [Fixed; N]) -> Option<[i64; 4]> {
+        let (w, h) = (self.buffer.width as i64, self.buffer.height as i64);
+        // Pixel (px, py) is sampled at its centre, (px + 0.5, py + 0.5) * SUBPIXEL. First
+        // and last pixel centre at or after / before a sub-pixel coordinate; SUBPIXEL is 2^8,
+        // so the rounding divisions are arithmetic shifts.
+        let sub = SUBPIXEL as i64;
+        let first = |lo: i64| -((sub / 2 - lo) >> 8);
+        let last = |hi: i64| (hi - sub / 2) >> 8;
+        let (mut lo, mut hi) = ([i64::MAX; 2], [i64::MIN; 2]);
+        for p in points {
+            lo = [lo[0].min(p.x), lo[1].min(p.y)];
+            hi = [hi[0].max(p.x), hi[1].max(p.y)];
+        }
+        let (x0, x1) = (first(lo[0]).max(0), last(hi[0]).min(w - 1));
+        let (y0, y1) = (first(lo[1]).max(0), last(hi[1]).min(h - 1));
+        (x0 <= x1 && y0 <= y1).then_some([x0, x1, y0, y1])
     }
 
     /// Clips against the near plane and the guard band, then draws the pieces.
@@ -375,20 +409,11 @@ impl<'a> Target<'a> {
             std::mem::swap(&mut b, &mut c);
         }
         let area = area.abs();
-        let (w, h) = (self.buffer.width as i64, self.buffer.height as i64);
-        // Pixel (px, py) is sampled at its centre, (px + 0.5, py + 0.5) * SUBPIXEL.
+        let w = self.buffer.width as i64;
         let sub = SUBPIXEL as i64;
-        // First and last pixel centre at or after / before a sub-pixel coordinate; SUBPIXEL
-        // is 2^8, so the rounding divisions are arithmetic shifts.
-        let first = |lo: i64| -((sub / 2 - lo) >> 8);
-        let last = |hi: i64| (hi - sub / 2) >> 8;
-        let x0 = first(a.x.min(b.x).min(c.x)).max(0);
-        let x1 = last(a.x.max(b.x).max(c.x)).min(w - 1);
-        let y0 = first(a.y.min(b.y).min(c.y)).max(0);
-        let y1 = last(a.y.max(b.y).max(c.y)).min(h - 1);
-        if x0 > x1 || y0 > y1 {
+        let Some([x0, x1, y0, y1]) = self.centres_within([a, b, c]) else {
             return true;
-        }
+        };
         let edges = [Edge::new(&a, &b), Edge::new(&b, &c), Edge::new(&c, &a)];
         // Nearness as a plane over the screen, in pixel units.
         let s = 1.0 / SUBPIXEL;
@@ -564,14 +589,21 @@ mod tests {
     fn counts(view: &View, mesh: &Mesh, detail: Detail) -> Vec<u32> {
         let mut hits = vec![0u32; (view.width * view.height) as usize];
         let rows = 0..mesh.rows.saturating_sub(1);
-        for_each_primitive(mesh, rows, detail, |indices, id| {
-            let single = ZBuffer::new(view.width, view.height);
-            let v = indices.map(|k| view.clip(view.to_eye(mesh.positions[k as usize].as_dvec3())));
-            Target::new(view, &single, Cull::Nothing).clipped_triangle(v, id, view.near());
-            for (i, h) in hits.iter_mut().enumerate() {
-                *h += single.at(i).is_some() as u32;
-            }
-        });
+        for_each_primitive(
+            mesh,
+            rows,
+            detail,
+            |_| false,
+            |indices, id| {
+                let single = ZBuffer::new(view.width, view.height);
+                let v =
+                    indices.map(|k| view.clip(view.to_eye(mesh.positions[k as usize].as_dvec3())));
+                Target::new(view, &single, Cull::Nothing).clipped_triangle(v, id, view.near());
+                for (i, h) in hits.iter_mut().enumerate() {
+                    *h += single.at(i).is_some() as u32;
+                }
+            },
+        );
         hits
     }
 

@@ -249,7 +249,7 @@ fn hovering_a_file_shows_the_drop_overlay() {
 }
 
 /// File > Export…, the path typed over the default, the 1920 x 1080 preset, Export.
-fn export_through_the_dialog(harness: &mut Harness<'static, ViewerApp>, png: &Path) {
+fn export_through_the_dialog(harness: &mut Harness<'static, ViewerApp>, png: &Path, size: &str) {
     harness.get_by_label("File").click();
     harness.run();
     harness.get_by_label("Export…").click();
@@ -260,7 +260,7 @@ fn export_through_the_dialog(harness: &mut Harness<'static, ViewerApp>, png: &Pa
         .get_by_label("PNG file")
         .type_text(&png.display().to_string());
     harness.run();
-    harness.get_by_label("1920 x 1080").click();
+    harness.get_by_label(size).click();
     harness.run();
     harness.get_by_label("Export").click();
     settle(harness);
@@ -271,7 +271,7 @@ fn export_writes_a_png_of_the_chosen_size_its_sidecar_and_a_command_that_remakes
     let mut harness = open(data("pyrenees_crop.png"));
     let dir = scratch("export");
     let png = dir.join("still.png");
-    export_through_the_dialog(&mut harness, &png);
+    export_through_the_dialog(&mut harness, &png, "1920 x 1080");
     harness.get_by_label_contains("Wrote");
 
     let written = image::open(&png).expect("the still is a PNG");
@@ -308,13 +308,34 @@ fn export_writes_a_png_of_the_chosen_size_its_sidecar_and_a_command_that_remakes
     assert_eq!(image::open(&again).unwrap().to_rgba8(), written.to_rgba8());
 }
 
+/// The largest still, through the dialog, of the whole Pyrenees tile: 33 million pixels and
+/// about 3 GB at the peak, too slow for an unoptimised build, so run by hand with
+/// `cargo test --release --test viewer -- --ignored`.
+#[test]
+#[ignore]
+fn export_of_the_largest_still_through_the_dialog() {
+    let mut harness = open(bundled());
+    let dir = scratch("largest");
+    let png = dir.join("largest.png");
+    let start = Instant::now();
+    export_through_the_dialog(&mut harness, &png, "7680 x 4320");
+    eprintln!(
+        "7680 x 4320 exported in {:.1} s",
+        start.elapsed().as_secs_f64()
+    );
+    harness.get_by_label_contains("Wrote");
+    let written = image::open(&png).expect("the still is a PNG");
+    assert_eq!((written.width(), written.height()), (7680, 4320));
+    assert!(dir.join("largest.json").exists(), "the sidecar is written");
+}
+
 #[test]
 fn an_export_that_cannot_be_written_says_why_and_leaves_no_file() {
     let mut harness = open(data("pyrenees_crop.png"));
     let missing = scratch("unwritable")
         .join("no such folder")
         .join("still.png");
-    export_through_the_dialog(&mut harness, &missing);
+    export_through_the_dialog(&mut harness, &missing, "1920 x 1080");
     harness.get_by_label_contains("cannot write");
     assert!(!missing.parent().unwrap().exists());
 }
