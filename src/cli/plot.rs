@@ -4,6 +4,8 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
+use demray::shadow::ShadowMethod;
+
 use super::CliResult;
 use super::bench::Report;
 
@@ -63,8 +65,15 @@ pub fn time_against_error(report: &Report, path: &Path) -> CliResult {
             .y_desc("terrain pixels lit/shadowed differently from the exact reference (%)")
             .label_style(("sans-serif", 14))
             .draw()?;
-        let methods = ["reference", "hybrid", "indirect", "shadow-map", "none"];
-        let colours = [BLACK, RED, BLUE, RGBColor(0, 150, 0), MAGENTA];
+        let methods = ShadowMethod::ALL.map(|m| m.name());
+        let colours = [
+            RGBColor(230, 140, 0),
+            RED,
+            BLUE,
+            RGBColor(0, 150, 0),
+            BLACK,
+            MAGENTA,
+        ];
         for (method, colour) in methods.iter().zip(colours) {
             let series: Vec<(f64, f64)> = points
                 .iter()
