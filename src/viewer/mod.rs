@@ -116,6 +116,8 @@ pub struct ViewerApp {
     view: ImageView,
     export: ExportDialog,
     frames: FrameTimes,
+    /// Whether the window is painted by a CPU (Mesa's lavapipe, say) rather than a GPU.
+    painted_on_cpu: bool,
 }
 
 /// How long the interface takes, to show that rendering never holds it up.
@@ -183,6 +185,10 @@ impl ViewerApp {
                 message: None,
             },
             frames: FrameTimes::default(),
+            painted_on_cpu: cc
+                .wgpu_render_state
+                .as_ref()
+                .is_none_or(|state| state.adapter.get_info().device_type == wgpu::DeviceType::Cpu),
         };
         app.open(path);
         app
@@ -428,8 +434,14 @@ impl ViewerApp {
             }
             ui.separator();
             let f = &self.frames;
+            let painter = if self.painted_on_cpu {
+                " (painted by the CPU: ten frames a second while rendering)"
+            } else {
+                ""
+            };
             ui.label(format!(
-                "UI {:.1} ms a frame; while rendering at most {:.1} ms, {:.0} ms between frames",
+                "UI {:.1} ms a frame; while rendering at most {:.1} ms, {:.0} ms between \
+                 frames{painter}",
                 f.ui_ms, f.worst_ui_ms, f.worst_gap_ms
             ));
         });
@@ -765,9 +777,13 @@ impl eframe::App for ViewerApp {
         let busy = self.is_busy();
         if busy {
             // Keep drawing while work runs, so the progress bar moves and the gap between
-            // frames measures how responsive the window is; ten times a second, since
-            // without a GPU every frame is painted on the cores the render needs.
-            ctx.request_repaint_after(std::time::Duration::from_millis(100));
+            // frames measures how responsive the window is: every frame on a GPU, ten times
+            // a second where the window is painted on the cores the render needs.
+            if self.painted_on_cpu {
+                ctx.request_repaint_after(std::time::Duration::from_millis(100));
+            } else {
+                ctx.request_repaint();
+            }
         }
         self.frames.record(start, busy);
     }
