@@ -417,6 +417,29 @@ fn demray_info_names_format_crs_and_metres() {
 }
 
 #[test]
+fn the_command_line_takes_a_png_heightmaps_scale() {
+    let info = |extra: &[&str]| -> serde_json::Value {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_demray"))
+            .args(["info", data("puget_16bit.png").to_str().unwrap()])
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let raw = info(&[]);
+    let scaled = info(&["--png-vertical-scale", "0.1", "--png-cell-size", "160"]);
+    assert_eq!(raw["cell_size_m"], serde_json::json!([30.0, 30.0]));
+    assert_eq!(scaled["cell_size_m"], serde_json::json!([160.0, 160.0]));
+    let top = |v: &serde_json::Value| v["height_range_m"][1].as_f64().unwrap();
+    assert!((top(&scaled) - top(&raw) * 0.1).abs() < 1e-2 * top(&raw));
+}
+
+#[test]
 fn an_ascii_grid_by_cell_centres_with_dx_and_dy() {
     let dem = load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/seeds/asc/center_dxdy.asc"))
         .unwrap();

@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use clap::Args;
 use demray::camera::View;
-use demray::dem::format::{LoadOptions, load_with};
+use demray::dem::format::load_with;
 use demray::evaluate::{
     FitError, IntensityError, decision_error, intensity_error, surface_fit_error,
 };
@@ -18,7 +18,7 @@ use demray::scene::{Light, Scene};
 use demray::shadow::ShadowMethod;
 use serde::Serialize;
 
-use super::CliResult;
+use super::{CliResult, HeightmapArgs};
 
 #[derive(Args, Debug, Clone)]
 pub struct BenchArgs {
@@ -30,12 +30,8 @@ pub struct BenchArgs {
     /// Timed repetitions per case (the median is reported).
     #[arg(long, default_value_t = 3)]
     pub repeat: usize,
-    /// Metres per raw unit of a PNG heightmap.
-    #[arg(long, default_value_t = 1.0)]
-    pub png_vertical_scale: f64,
-    /// Metres between PNG heightmap samples.
-    #[arg(long, default_value_t = 30.0)]
-    pub png_cell_size: f64,
+    #[command(flatten)]
+    pub heightmap: HeightmapArgs,
     /// Write the results as JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
@@ -154,12 +150,7 @@ fn machine() -> String {
 }
 
 pub fn run(args: BenchArgs) -> CliResult {
-    let options = LoadOptions {
-        png_vertical_scale: args.png_vertical_scale,
-        png_cell_size: args.png_cell_size,
-        ..LoadOptions::default()
-    };
-    let dem = Arc::new(load_with(&args.dem, &options)?);
+    let dem = Arc::new(load_with(&args.dem, &args.heightmap.load_options())?);
     let base = Scene {
         size: args.size,
         ..Scene::for_dem(&dem)

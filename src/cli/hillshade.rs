@@ -4,15 +4,17 @@
 use std::path::PathBuf;
 
 use clap::Args;
-use demray::dem::format::load;
+use demray::dem::format::load_with;
 use demray::map::{self, MapSettings, MapShadows, export, sun};
 
-use super::CliResult;
+use super::{CliResult, HeightmapArgs};
 
 #[derive(Args, Debug, Clone)]
 pub struct HillshadeArgs {
     /// The DEM file.
     pub dem: PathBuf,
+    #[command(flatten)]
+    pub heightmap: HeightmapArgs,
     /// The map to write: .tif (GeoTIFF with the DEM's CRS and transform) or .png.
     #[arg(short, long)]
     pub output: PathBuf,
@@ -50,7 +52,7 @@ pub struct HillshadeArgs {
 
 pub fn run(args: HillshadeArgs) -> CliResult {
     let start = std::time::Instant::now();
-    let dem = load(&args.dem)?;
+    let dem = load_with(&args.dem, &args.heightmap.load_options())?;
     let loaded_ms = start.elapsed().as_secs_f64() * 1e3;
     let [azimuth, altitude] = match (&args.when, args.sun) {
         (Some(when), _) => {

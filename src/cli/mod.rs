@@ -8,6 +8,7 @@ mod render;
 use std::path::{Path, PathBuf};
 
 use clap::{Parser, Subcommand};
+use demray::dem::format::{LoadOptions, load_with};
 
 pub use render::RenderArgs;
 
@@ -39,6 +40,8 @@ pub enum Command {
     Info {
         /// The DEM file (GeoTIFF, SRTM .hgt, ESRI ASCII grid, PNG heightmap or Terrain-RGB).
         dem: PathBuf,
+        #[command(flatten)]
+        heightmap: HeightmapArgs,
     },
     /// Measure run time against error for every shadow method, light-buffer size and
     /// precision, and what each skipped stage saves.
@@ -52,19 +55,40 @@ pub enum Command {
 
 pub type CliResult = Result<(), Box<dyn std::error::Error>>;
 
+/// How to read files that carry no scale of their own.
+#[derive(clap::Args, Debug, Clone)]
+pub struct HeightmapArgs {
+    /// Metres per raw unit of a greyscale PNG heightmap.
+    #[arg(long, default_value_t = 1.0)]
+    pub png_vertical_scale: f64,
+    /// Metres between the samples of a file without georeferencing (PNG, plain TIFF).
+    #[arg(long, default_value_t = 30.0)]
+    pub png_cell_size: f64,
+}
+
+impl HeightmapArgs {
+    pub fn load_options(&self) -> LoadOptions {
+        LoadOptions {
+            png_vertical_scale: self.png_vertical_scale,
+            png_cell_size: self.png_cell_size,
+            ..LoadOptions::default()
+        }
+    }
+}
+
 pub fn run(args: Args) -> CliResult {
     match args.command {
         Some(Command::Render(r)) => render::run(r),
         Some(Command::Hillshade(h)) => hillshade::run(h),
-        Some(Command::Info { dem }) => info(&dem),
+        Some(Command::Info { dem, heightmap }) => info(&dem, &heightmap),
         Some(Command::Bench(b)) => bench::run(b),
         Some(Command::View { dem }) => view(dem.or(args.dem)),
         None => view(args.dem),
     }
 }
 
-fn info(path: &Path) -> CliResult {
-    let dem = demray::dem::format::load(path)?;
+fn info(path: &Path, heightmap: &HeightmapArgs) -> CliResult {
+    let dem = load_with(path, &heightmap.load_options())?;
     println!("{}", serde_json::to_string_pretty(&info_json(&dem))?);
     Ok(())
 }

@@ -3,18 +3,20 @@
 use std::path::PathBuf;
 
 use clap::Args;
-use demray::dem::format::load;
+use demray::dem::format::load_with;
 use demray::renderer::Renderer;
 use demray::scene::{Light, Scene};
 use demray::shade::{Normals, Texture};
 use demray::shadow::ShadowMethod;
 
-use super::CliResult;
+use super::{CliResult, HeightmapArgs};
 
 #[derive(Args, Debug, Clone)]
 pub struct RenderArgs {
     /// The DEM file.
     pub dem: PathBuf,
+    #[command(flatten)]
+    pub heightmap: HeightmapArgs,
     /// The PNG to write.
     #[arg(short, long)]
     pub output: PathBuf,
@@ -126,7 +128,7 @@ impl RenderArgs {
 }
 
 pub fn run(args: RenderArgs) -> CliResult {
-    let dem = std::sync::Arc::new(load(&args.dem)?);
+    let dem = std::sync::Arc::new(load_with(&args.dem, &args.heightmap.load_options())?);
     let scene = args.scene(&dem);
     let mut renderer = Renderer::new(dem);
     let frame = renderer.render(&scene, &|| false, &mut |_| {})?;
