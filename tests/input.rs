@@ -399,10 +399,11 @@ fn every_shared_dem_loads_as_gdal_reads_it() {
     }
 }
 
-#[test]
-fn demray_info_names_format_crs_and_metres() {
+/// What `demray info FILE ARGS...` prints, as JSON.
+fn demray_info(file: &str, args: &[&str]) -> serde_json::Value {
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_demray"))
-        .args(["info", data("bigtujunga_utm11_int16.tif").to_str().unwrap()])
+        .args(["info", data(file).to_str().unwrap()])
+        .args(args)
         .output()
         .unwrap();
     assert!(
@@ -410,7 +411,12 @@ fn demray_info_names_format_crs_and_metres() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let info: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn demray_info_names_format_crs_and_metres() {
+    let info = demray_info("bigtujunga_utm11_int16.tif", &[]);
     assert_eq!(info["format"], "GeoTIFF (16-bit integer)");
     assert_eq!(info["cell_size_m"], serde_json::json!([30.0, 30.0]));
     assert_eq!(info["crs"]["Projected"]["epsg"], 32611);
@@ -418,21 +424,11 @@ fn demray_info_names_format_crs_and_metres() {
 
 #[test]
 fn the_command_line_takes_a_png_heightmaps_scale() {
-    let info = |extra: &[&str]| -> serde_json::Value {
-        let out = std::process::Command::new(env!("CARGO_BIN_EXE_demray"))
-            .args(["info", data("puget_16bit.png").to_str().unwrap()])
-            .args(extra)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        serde_json::from_slice(&out.stdout).unwrap()
-    };
-    let raw = info(&[]);
-    let scaled = info(&["--png-vertical-scale", "0.1", "--png-cell-size", "160"]);
+    let raw = demray_info("puget_16bit.png", &[]);
+    let scaled = demray_info(
+        "puget_16bit.png",
+        &["--png-vertical-scale", "0.1", "--png-cell-size", "160"],
+    );
     assert_eq!(raw["cell_size_m"], serde_json::json!([30.0, 30.0]));
     assert_eq!(scaled["cell_size_m"], serde_json::json!([160.0, 160.0]));
     let top = |v: &serde_json::Value| v["height_range_m"][1].as_f64().unwrap();
