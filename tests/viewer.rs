@@ -396,7 +396,7 @@ fn settings_persist_between_runs() {
     let mut second = Harness::builder()
         .with_size([1400.0, 900.0])
         .wgpu()
-        .build_eframe(move |cc| ViewerApp::with_storage(cc, Some(&storage), None, bundled()));
+        .build_eframe(move |cc| ViewerApp::with_storage(cc, Some(&storage), None, None, bundled()));
     settle(&mut second);
     assert_eq!(second.state().error(), None);
     second.get_by_label("pyrenees_crop.png");
@@ -404,5 +404,34 @@ fn settings_persist_between_runs() {
     assert!(
         second.state().shown().is_some(),
         "it renders the restored scene"
+    );
+}
+
+#[test]
+fn a_heightmap_is_read_again_at_the_scale_set_for_it() {
+    let mut harness = open(data("puget_16bit.png"));
+    harness.get_by_label_contains("cell 30.0 x 30.0 m");
+    for (name, value) in [("Metres per unit", 0.1), ("Metres between samples", 160.0)] {
+        harness
+            .get_by_role_and_label(egui::accesskit::Role::SpinButton, name)
+            .set_value_accesskit(value);
+        harness.run();
+    }
+    // Below the fold of the side panel: pressed as a screen reader would.
+    harness.get_by_label("Read again").click_accesskit();
+    settle(&mut harness);
+    assert_eq!(harness.state().error(), None);
+    harness.get_by_label_contains("cell 160.0 x 160.0 m");
+
+    // The export's command line reads the file at the same scale.
+    let png = scratch("heightmap").join("still.png");
+    export_through_the_dialog(&mut harness, &png, "1920 x 1080");
+    let sidecar: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(png.with_extension("json")).unwrap())
+            .unwrap();
+    let line = sidecar["command_line"].as_str().unwrap();
+    assert!(
+        line.contains("--png-vertical-scale=0.1") && line.contains("--png-cell-size=160"),
+        "{line}"
     );
 }

@@ -50,6 +50,13 @@ pub enum Command {
     View {
         /// The DEM to open (default: the bundled Pyrenees tile).
         dem: Option<PathBuf>,
+        /// Metres per raw unit of a greyscale PNG heightmap (default: as in the last run).
+        #[arg(long)]
+        png_vertical_scale: Option<f64>,
+        /// Metres between the samples of a file without georeferencing (default: as in the
+        /// last run).
+        #[arg(long)]
+        png_cell_size: Option<f64>,
     },
 }
 
@@ -82,8 +89,15 @@ pub fn run(args: Args) -> CliResult {
         Some(Command::Hillshade(h)) => hillshade::run(h),
         Some(Command::Info { dem, heightmap }) => info(&dem, &heightmap),
         Some(Command::Bench(b)) => bench::run(b),
-        Some(Command::View { dem }) => view(dem.or(args.dem)),
-        None => view(args.dem),
+        Some(Command::View {
+            dem,
+            png_vertical_scale,
+            png_cell_size,
+        }) => view(
+            dem.or(args.dem),
+            heightmap(png_vertical_scale, png_cell_size),
+        ),
+        None => view(args.dem, None),
     }
 }
 
@@ -108,19 +122,39 @@ pub fn info_json(dem: &demray::Dem) -> serde_json::Value {
     })
 }
 
+/// The heightmap scale given on the command line, if any part of it was.
+fn heightmap(
+    metres_per_unit: Option<f64>,
+    metres_per_sample: Option<f64>,
+) -> Option<HeightmapArgs> {
+    let defaults = LoadOptions::default();
+    (metres_per_unit.is_some() || metres_per_sample.is_some()).then(|| HeightmapArgs {
+        png_vertical_scale: metres_per_unit.unwrap_or(defaults.png_vertical_scale),
+        png_cell_size: metres_per_sample.unwrap_or(defaults.png_cell_size),
+    })
+}
+
 /// Opens the viewer on `dem`, or on the DEM of the last run, or on the bundled one.
 #[cfg(feature = "viewer")]
-fn view(dem: Option<PathBuf>) -> CliResult {
-    demray::viewer::run(dem, PathBuf::from(BUNDLED_DEM))?;
+fn view(dem: Option<PathBuf>, heightmap: Option<HeightmapArgs>) -> CliResult {
+    let heightmap = heightmap.map(|h| demray::viewer::Heightmap {
+        metres_per_unit: h.png_vertical_scale,
+        metres_per_sample: h.png_cell_size,
+    });
+    demray::viewer::run(dem, heightmap, PathBuf::from(BUNDLED_DEM))?;
     Ok(())
 }
 
 /// Built without the viewer, the default action renders the DEM to a PNG instead.
 #[cfg(not(feature = "viewer"))]
-fn view(dem: Option<PathBuf>) -> CliResult {
+fn view(dem: Option<PathBuf>, heightmap: Option<HeightmapArgs>) -> CliResult {
     let dem = dem.unwrap_or_else(|| PathBuf::from(BUNDLED_DEM));
     let output = PathBuf::from("demray.png");
-    render::run(RenderArgs::for_file(dem, output.clone()))?;
+    let mut args = RenderArgs::for_file(dem, output.clone());
+    if let Some(heightmap) = heightmap {
+        args.heightmap = heightmap;
+    }
+    render::run(args)?;
     eprintln!(
         "demray: built without the viewer; wrote {}",
         output.display()

@@ -14,6 +14,7 @@ use crate::dem::Dem;
 use crate::output::{WriteError, save_png, save_text};
 use crate::renderer::{RenderError, Renderer, Stage};
 use crate::scene::{Light, Scene};
+use crate::viewer::Heightmap;
 
 /// The largest export offered (8K UHD); the renderer's own limits are larger.
 pub const MAX_EXPORT_SIZE: [u32; 2] = [7680, 4320];
@@ -23,15 +24,22 @@ pub fn sidecar_path(png: &Path) -> PathBuf {
     png.with_extension("json")
 }
 
-/// The `demray render` command that renders `scene` of the DEM at `dem` into `output`.
-pub fn command_line(dem: &Path, scene: &Scene, output: &Path) -> String {
+/// A DEM file, and the scale it was read at where the file has none of its own.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DemFile {
+    pub path: PathBuf,
+    pub heightmap: Option<Heightmap>,
+}
+
+/// The `demray render` command that renders `scene` of the DEM `dem` into `output`.
+pub fn command_line(dem: &DemFile, scene: &Scene, output: &Path) -> String {
     let join = |v: &[f64]| v.iter().map(f64::to_string).collect::<Vec<_>>().join(",");
     let rgb = |v: [f32; 3]| v.map(|c| c.to_string()).join(",");
     let m = &scene.material;
     let mut words = vec![
         "demray".to_owned(),
         "render".to_owned(),
-        shell_quote(&dem.display().to_string()),
+        shell_quote(&dem.path.display().to_string()),
         "-o".to_owned(),
         shell_quote(&output.display().to_string()),
         format!("--size={}x{}", scene.size[0], scene.size[1]),
@@ -55,6 +63,10 @@ pub fn command_line(dem: &Path, scene: &Scene, output: &Path) -> String {
     ];
     if scene.show_voids {
         words.push("--show-voids".to_owned());
+    }
+    if let Some(h) = dem.heightmap {
+        words.push(format!("--png-vertical-scale={}", h.metres_per_unit));
+        words.push(format!("--png-cell-size={}", h.metres_per_sample));
     }
     words.join(" ")
 }
@@ -81,13 +93,14 @@ fn shell_quote(s: &str) -> String {
 
 /// The sidecar's content: everything needed to make the still again.
 pub fn sidecar_json(
-    dem: &Path,
+    dem: &DemFile,
     scene: &Scene,
     png: &Path,
     stats: &crate::Stats,
 ) -> serde_json::Value {
     serde_json::json!({
-        "dem": dem.display().to_string(),
+        "dem": dem.path.display().to_string(),
+        "heightmap": dem.heightmap,
         "image": png.display().to_string(),
         "scene": scene,
         "command_line": command_line(dem, scene, png),
@@ -116,10 +129,10 @@ pub struct ExportJob {
 }
 
 impl ExportJob {
-    /// Renders `scene` of `dem` (read from `dem_path`) and writes the PNG and its sidecar.
+    /// Renders `scene` of `dem` (read from `file`) and writes the PNG and its sidecar.
     pub fn start(
         dem: Arc<Dem>,
-        dem_path: PathBuf,
+        file: DemFile,
         scene: Scene,
         png: PathBuf,
         wake: egui::Context,
@@ -132,14 +145,9 @@ impl ExportJob {
                 let _ = tx.send(e);
                 wake.request_repaint();
             };
-            let result = export(
-                dem,
-                &dem_path,
-                &scene,
-                &thread_png,
-                &thread_cancel,
-                &mut |s| send(ExportEvent::Stage(s)),
-            );
+            let result = export(dem, &file, &scene, &thread_png, &thread_cancel, &mut |s| {
+                send(ExportEvent::Stage(s))
+            });
             send(ExportEvent::Finished(result));
         });
         ExportJob {
@@ -162,7 +170,7 @@ impl ExportJob {
 
 fn export(
     dem: Arc<Dem>,
-    dem_path: &Path,
+    file: &DemFile,
     scene: &Scene,
     png: &Path,
     cancel: &AtomicBool,
@@ -185,7 +193,7 @@ fn export(
             e => format!("cannot render {}: {e}", png.display()),
         })?;
     let sidecar = sidecar_path(png);
-    let text = serde_json::to_string_pretty(&sidecar_json(dem_path, scene, png, &frame.stats))
+    let text = serde_json::to_string_pretty(&sidecar_json(file, scene, png, &frame.stats))
         .map_err(|e| e.to_string())?;
     save_png(&frame.image, png).map_err(|e: WriteError| e.to_string())?;
     if let Err(e) = save_text(&text, &sidecar) {
@@ -216,9 +224,16 @@ mod tests {
             show_voids: true,
             ..Scene::default()
         };
-        let line = command_line(Path::new("a.hgt"), &scene, Path::new("out.png"));
+        let file = DemFile {
+            path: "a.png".into(),
+            heightmap: Some(Heightmap {
+                metres_per_unit: 0.1,
+                metres_per_sample: 160.0,
+            }),
+        };
+        let line = command_line(&file, &scene, Path::new("out.png"));
         assert!(
-            line.starts_with("demray render a.hgt -o out.png --size=1280x720 --eye=0,-10000,8000")
+            line.starts_with("demray render a.png -o out.png --size=1280x720 --eye=0,-10000,8000")
         );
         for flag in [
             "--sun=315,25",
@@ -226,6 +241,8 @@ mod tests {
             "--texture=elevation",
             "--normals=smooth",
             "--show-voids",
+            "--png-vertical-scale=0.1",
+            "--png-cell-size=160",
         ] {
             assert!(line.contains(flag), "{flag} missing from {line}");
         }

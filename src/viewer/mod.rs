@@ -18,11 +18,12 @@ use eframe::egui::{self, Color32, Rect, Sense, TextureHandle, Vec2};
 use serde::{Deserialize, Serialize};
 
 use crate::dem::Dem;
+use crate::dem::format::LoadOptions;
 use crate::map::{MapSettings, MapShadows};
 use crate::renderer::{Stage, Stats};
 use crate::scene::{Light, Scene};
 use crate::shade::Image;
-use export::{ExportEvent, ExportJob, MAX_EXPORT_SIZE};
+use export::{DemFile, ExportEvent, ExportJob, MAX_EXPORT_SIZE};
 use worker::{Quality, Reply, Worker};
 
 /// How many recently opened files the File menu lists.
@@ -34,10 +35,45 @@ const RECENT_FILES: usize = 8;
 struct Settings {
     /// The DEM open at exit and the scene set for it.
     dem: Option<PathBuf>,
+    heightmap: Option<Heightmap>,
     scene: Option<Scene>,
     recent: Vec<PathBuf>,
     export_size: Option<[u32; 2]>,
     export_path: Option<PathBuf>,
+}
+
+/// The scale of a DEM file that has none of its own: a PNG heightmap, a plain TIFF.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Heightmap {
+    /// Metres per raw unit of a greyscale PNG.
+    pub metres_per_unit: f64,
+    /// Metres between neighbouring samples.
+    pub metres_per_sample: f64,
+}
+
+impl Default for Heightmap {
+    fn default() -> Self {
+        let options = LoadOptions::default();
+        Heightmap {
+            metres_per_unit: options.png_vertical_scale,
+            metres_per_sample: options.png_cell_size,
+        }
+    }
+}
+
+impl Heightmap {
+    pub fn load_options(&self) -> LoadOptions {
+        LoadOptions {
+            png_vertical_scale: self.metres_per_unit,
+            png_cell_size: self.metres_per_sample,
+            ..LoadOptions::default()
+        }
+    }
+
+    /// Whether `dem` was read at a heightmap scale: it came without one of its own.
+    pub fn needed_by(dem: &Dem) -> bool {
+        dem.format.starts_with("PNG") || (dem.georef.is_none() && dem.format.contains("TIFF"))
+    }
 }
 
 /// Zoom and pan of the image in the central panel (a view of the picture, not of the scene).
@@ -116,6 +152,9 @@ pub struct ViewerApp {
     view: ImageView,
     export: ExportDialog,
     frames: FrameTimes,
+    /// The scale files without one of their own are read at, and the one being edited.
+    heightmap: Heightmap,
+    heightmap_edit: Heightmap,
     /// Whether the window is painted by a CPU (Mesa's lavapipe, say) rather than a GPU.
     painted_on_cpu: bool,
 }
@@ -140,19 +179,22 @@ impl ViewerApp {
         dem: Option<PathBuf>,
         bundled: PathBuf,
     ) -> ViewerApp {
-        ViewerApp::with_storage(cc, cc.storage, dem, bundled)
+        ViewerApp::with_storage(cc, cc.storage, dem, None, bundled)
     }
 
-    /// As [`ViewerApp::new`], with the settings of the last exit read from `storage`.
+    /// As [`ViewerApp::new`], with the settings of the last exit read from `storage`, and
+    /// files without a scale of their own read at `heightmap` (default: the last one used).
     pub fn with_storage(
         cc: &eframe::CreationContext<'_>,
         storage: Option<&dyn eframe::Storage>,
         dem: Option<PathBuf>,
+        heightmap: Option<Heightmap>,
         bundled: PathBuf,
     ) -> ViewerApp {
         let settings: Settings = storage
             .and_then(|s| eframe::get_value(s, eframe::APP_KEY))
             .unwrap_or_default();
+        let heightmap = heightmap.or(settings.heightmap).unwrap_or_default();
         let path = dem
             .or_else(|| settings.dem.clone().filter(|p| p.exists()))
             .unwrap_or(bundled);
@@ -185,6 +227,8 @@ impl ViewerApp {
                 message: None,
             },
             frames: FrameTimes::default(),
+            heightmap,
+            heightmap_edit: heightmap,
             painted_on_cpu: cc
                 .wgpu_render_state
                 .as_ref()
@@ -198,7 +242,73 @@ impl ViewerApp {
     pub fn open(&mut self, path: PathBuf) {
         self.loading = Some(path.clone());
         self.read_fraction = 0.0;
-        self.worker.open(path);
+        self.worker.open(path, self.heightmap.load_options());
+    }
+
+    /// The open DEM's file, with the scale it was read at if it has none of its own.
+    fn dem_file(&self) -> Option<DemFile> {
+        let (dem, path) = self.dem.as_ref()?;
+        Some(DemFile {
+            path: path.clone(),
+            heightmap: Heightmap::needed_by(dem).then_some(self.heightmap),
+        })
+    }
+
+    /// The heightmap scale in use, and the controls that change it and read the file again.
+    fn heightmap_controls(&mut self, ui: &mut egui::Ui, dem: &Dem) {
+        if !Heightmap::needed_by(dem) {
+            return;
+        }
+        egui::CollapsingHeader::new("Heightmap scale")
+            .default_open(true)
+            .show(ui, |ui| {
+                ui.label("This file has no scale of its own.");
+                let edit = &mut self.heightmap_edit;
+                for (value, name, range, speed) in [
+                    (
+                        &mut edit.metres_per_unit,
+                        "Metres per unit",
+                        1e-6..=1e4,
+                        0.01,
+                    ),
+                    (
+                        &mut edit.metres_per_sample,
+                        "Metres between samples",
+                        1e-3..=1e6,
+                        1.0,
+                    ),
+                ] {
+                    ui.horizontal(|ui| {
+                        let response = ui.add(
+                            egui::DragValue::new(value)
+                                .range(range)
+                                .speed(speed)
+                                .suffix(" m"),
+                        );
+                        // Named as the label beside it says, for screen readers.
+                        let value = *value;
+                        response.widget_info(|| egui::WidgetInfo {
+                            label: Some(name.to_owned()),
+                            ..egui::WidgetInfo::drag_value(true, value)
+                        });
+                        ui.label(name);
+                    });
+                }
+                let changed = *edit != self.heightmap;
+                ui.horizontal(|ui| {
+                    if ui
+                        .add_enabled(changed, egui::Button::new("Read again"))
+                        .clicked()
+                        && let Some((_, path)) = self.dem.clone()
+                    {
+                        self.heightmap = self.heightmap_edit;
+                        self.open(path);
+                    }
+                    if ui.button("Reset").clicked() {
+                        self.heightmap_edit = Heightmap::default();
+                    }
+                });
+            });
     }
 
     /// True while a file loads, a render is outstanding, or an export runs.
@@ -616,7 +726,7 @@ impl ViewerApp {
     }
 
     fn export_contents(&mut self, ui: &mut egui::Ui) {
-        let Some((dem, dem_path)) = self.dem.clone() else {
+        let (Some((dem, _)), Some(file)) = (self.dem.clone(), self.dem_file()) else {
             return;
         };
         let dialog = &mut self.export;
@@ -662,7 +772,7 @@ impl ViewerApp {
             size: dialog.size,
             ..self.scene.clone()
         };
-        let command = export::command_line(&dem_path, &scene, &png);
+        let command = export::command_line(&file, &scene, &png);
         ui.horizontal(|ui| {
             let running = dialog.job.is_some();
             if ui
@@ -675,7 +785,7 @@ impl ViewerApp {
                 dialog.message = None;
                 let job = ExportJob::start(
                     dem.clone(),
-                    dem_path.clone(),
+                    file.clone(),
                     scene.clone(),
                     png.clone(),
                     ui.ctx().clone(),
@@ -766,8 +876,10 @@ impl eframe::App for ViewerApp {
                 .resizable(true)
                 .default_size(330.0)
                 .show(ui, |ui| {
-                    egui::ScrollArea::vertical()
-                        .show(ui, |ui| controls::show(ui, &mut self.scene, &dem));
+                    egui::ScrollArea::vertical().show(ui, |ui| {
+                        controls::show(ui, &mut self.scene, &dem);
+                        self.heightmap_controls(ui, &dem);
+                    });
                 });
         }
         egui::CentralPanel::default().show(ui, |ui| self.image_panel(ui));
@@ -791,6 +903,7 @@ impl eframe::App for ViewerApp {
     fn save(&mut self, storage: &mut dyn eframe::Storage) {
         let settings = Settings {
             dem: self.dem.as_ref().map(|(_, p)| p.clone()),
+            heightmap: Some(self.heightmap),
             scene: Some(self.scene.clone()),
             recent: self.recent.clone(),
             export_size: Some(self.export.size),
@@ -887,8 +1000,13 @@ fn file_name(path: &Path) -> String {
     )
 }
 
-/// Opens the viewer window on `dem` (or the DEM of the last run, or `bundled`).
-pub fn run(dem: Option<PathBuf>, bundled: PathBuf) -> Result<(), eframe::Error> {
+/// Opens the viewer window on `dem` (or the DEM of the last run, or `bundled`), reading files
+/// without a scale of their own at `heightmap` (or the last run's).
+pub fn run(
+    dem: Option<PathBuf>,
+    heightmap: Option<Heightmap>,
+    bundled: PathBuf,
+) -> Result<(), eframe::Error> {
     let options = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default()
             .with_title("demray")
@@ -901,6 +1019,10 @@ pub fn run(dem: Option<PathBuf>, bundled: PathBuf) -> Result<(), eframe::Error> 
     eframe::run_native(
         "demray",
         options,
-        Box::new(|cc| Ok(Box::new(ViewerApp::new(cc, dem, bundled)))),
+        Box::new(|cc| {
+            Ok(Box::new(ViewerApp::with_storage(
+                cc, cc.storage, dem, heightmap, bundled,
+            )))
+        }),
     )
 }

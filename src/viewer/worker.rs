@@ -50,6 +50,7 @@ impl Quality {
 enum Request {
     Open {
         path: PathBuf,
+        options: LoadOptions,
     },
     Map {
         generation: u64,
@@ -128,9 +129,9 @@ impl Worker {
     }
 
     /// Asks for `path` to be loaded; cancels any render in progress.
-    pub fn open(&mut self, path: PathBuf) {
+    pub fn open(&mut self, path: PathBuf, options: LoadOptions) {
         self.latest.fetch_add(1, Ordering::SeqCst);
-        self.send(Request::Open { path });
+        self.send(Request::Open { path, options });
     }
 
     /// Asks for a render of `scene`, superseding every earlier request; returns its generation.
@@ -205,7 +206,7 @@ fn serve(
         let pending: Vec<Request> = std::iter::once(first).chain(requests.try_iter()).collect();
         for request in pending {
             match request {
-                Request::Open { path } => {
+                Request::Open { path, options } => {
                     reply(Reply::Progress {
                         generation: 0,
                         stage: Stage::Surface,
@@ -218,7 +219,7 @@ fn serve(
                             reply(Reply::Reading { fraction });
                         }
                     };
-                    match load_with_progress(&path, &LoadOptions::default(), &progress) {
+                    match load_with_progress(&path, &options, &progress) {
                         Ok(dem) => {
                             let dem = Arc::new(dem);
                             drop(renderers.take()); // free the old terrain's caches first
