@@ -155,7 +155,7 @@ fn height() -> impl Strategy<Value = f32> {
     ]
 }
 
-/// Grid sizes from 1 x 1 to 16 x 16, with 1 x N, N x 1 and 2 x 2 often.
+/// Grid sizes from 1 x 1 to 49 x 49, with 1 x N, N x 1 and 2 x 2 often.
 fn grid() -> impl Strategy<Value = (usize, usize)> {
     prop_oneof![
         Just((1, 1)),
@@ -165,6 +165,8 @@ fn grid() -> impl Strategy<Value = (usize, usize)> {
         (2usize..17, 2usize..17),
         (2usize..17, 2usize..17),
         (2usize..17, 2usize..17),
+        // Whole 16 x 16 blocks of cells, which the eye pass draws as fans where flat.
+        (17usize..50, 17usize..50),
     ]
 }
 
