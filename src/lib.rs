@@ -2,12 +2,13 @@
 //! *indirect ray tracing* of "An indirect ray tracing algorithm for geographic data".
 //!
 //! The pipeline, one module per stage:
-//! [`dem`] -> [`surface`] (bicubic B-spline) -> [`mesh`] -> [`light_pass`] (lit flags) ->
-//! [`eye_pass`] (visibility and G-buffer) -> [`shadow`] (the decision) -> [`shade`] -> image,
-//! with [`camera`] (the viewing transform T and f) and [`raster`] (the one z-buffer
-//! scan-line rasteriser) beneath the passes, [`reference`] (an exact ray tracer over the same
-//! triangles) beside them, [`renderer`] caching each stage by the inputs it used, and
-//! [`output`] writing results atomically.
+//! [`dem`] -> [`surface`] (bicubic B-spline) -> [`mesh`] -> [`light_pass`] (lit flags) or
+//! [`horizon`] (a sun's sweep) -> [`eye_pass`] (visibility and G-buffer) -> [`shadow`] (the
+//! decision) -> [`shade`] -> image, with [`camera`] (the viewing transform T and f) and
+//! [`raster`] (the one z-buffer scan-line rasteriser, drawing [`flat`] ground as fans)
+//! beneath the passes, [`reference`] (an exact ray tracer over the same triangles) beside
+//! them, [`renderer`] caching each stage by the inputs it used, and [`output`] writing
+//! results atomically.
 
 pub mod camera;
 pub mod dem;
