@@ -7,7 +7,7 @@
 //! leaves). The G-buffer then finds the mesh's own triangle under each pixel, so nothing after
 //! the eye pass changes.
 
-use glam::{DVec3, Vec3};
+use glam::Vec3;
 use rayon::prelude::*;
 
 /// Cells per side of a block.
@@ -127,15 +127,6 @@ impl FlatBlocks {
 pub fn half_of_cell(fu: f64, fv: f64) -> usize {
     // Triangle 0 holds the north-west, south-west and south-east corners.
     if fv >= fu { 0 } else { 1 }
-}
-
-/// The point (in cells) of a local position on the grid whose vertex (0, 0) is at `origin`.
-#[inline]
-pub fn grid_position(p: DVec3, origin: DVec3, spacing: [f64; 2]) -> (f64, f64) {
-    (
-        (p.x - origin.x) / spacing[0].max(1e-300),
-        (origin.y - p.y) / spacing[1].max(1e-300),
-    )
 }
 
 #[cfg(test)]

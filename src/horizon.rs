@@ -89,10 +89,6 @@ pub struct Horizon {
     cols: usize,
     rows: usize,
     clearance: Vec<f32>,
-    /// Local x of column 0 and y of row 0, and grid lines per metre, to find a point's cell
-    /// (0 where the grid has no extent).
-    origin: [f64; 2],
-    per_metre: [f64; 2],
     /// How far a sun ray climbs across one mesh spacing (the larger one).
     pub climb_per_spacing: f64,
 }
@@ -107,13 +103,10 @@ impl Horizon {
             sun,
         );
         let ground = sun.x.hypot(sun.y);
-        let first = mesh.positions.first().map_or(DVec3::ZERO, |p| p.as_dvec3());
         Horizon {
             cols: mesh.cols,
             rows: mesh.rows,
             clearance,
-            origin: [first.x, first.y],
-            per_metre: mesh.spacing.map(|s| if s > 0.0 { 1.0 / s } else { 0.0 }),
             climb_per_spacing: if ground > 1e-12 {
                 sun.z / ground * mesh.spacing[0].max(mesh.spacing[1])
             } else {
@@ -122,14 +115,12 @@ impl Horizon {
         }
     }
 
-    /// The clearances at the four corners of the grid cell that holds `p` (a point of the
-    /// local frame), or None off the grid.
-    pub fn corners(&self, p: DVec3) -> Option<[f64; 4]> {
-        if self.cols < 2 || self.rows < 2 || self.per_metre.contains(&0.0) {
+    /// The clearances at the four corners of the grid cell that holds grid position (u, v)
+    /// (from [`Mesh::grid_position`]), or None off the grid.
+    pub fn corners(&self, (u, v): (f64, f64)) -> Option<[f64; 4]> {
+        if self.cols < 2 || self.rows < 2 {
             return None;
         }
-        let u = (p.x - self.origin[0]) * self.per_metre[0];
-        let v = (self.origin[1] - p.y) * self.per_metre[1];
         let (cols, rows) = ((self.cols - 1) as f64, (self.rows - 1) as f64);
         // Points on the last grid line belong to the last cell; NaN fails every comparison.
         if !(u >= 0.0 && v >= 0.0 && u <= cols && v <= rows) {

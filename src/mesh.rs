@@ -8,7 +8,7 @@
 use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 
-use crate::flat::{FAN_TRIANGLES, FlatBlocks, grid_position, half_of_cell};
+use crate::flat::{FAN_TRIANGLES, FlatBlocks, half_of_cell};
 use crate::surface::Surface;
 
 /// The most vertices a mesh may have; checked before allocating (24 bytes each).
@@ -221,10 +221,20 @@ impl Mesh {
             .map(|k| k / FAN_TRIANGLES)
     }
 
+    /// Where a point of the local frame falls on the grid, in cells east and south of vertex
+    /// (0, 0).
+    #[inline]
+    pub fn grid_position(&self, p: DVec3) -> (f64, f64) {
+        let origin = self.positions.first().map_or(DVec3::ZERO, |v| v.as_dvec3());
+        (
+            (p.x - origin.x) / self.spacing[0].max(1e-300),
+            (origin.y - p.y) / self.spacing[1].max(1e-300),
+        )
+    }
+
     /// The mesh's own triangle under a point of flat block `block`.
     pub fn triangle_under(&self, block: usize, p: DVec3) -> usize {
-        let origin = self.positions.first().map_or(DVec3::ZERO, |v| v.as_dvec3());
-        let (u, v) = grid_position(p, origin, self.spacing);
+        let (u, v) = self.grid_position(p);
         let (i0, j0) = self.flat.origin(block);
         let last = crate::flat::BLOCK - 1;
         // NaN (a degenerate ray) clamps to the block's corner cell.

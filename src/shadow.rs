@@ -208,7 +208,7 @@ impl ShadowInputs<'_> {
         let Some(horizon) = self.horizon else {
             return self.hybrid(texel, p, normal);
         };
-        let Some(corners) = horizon.corners(p) else {
+        let Some(corners) = horizon.corners(self.mesh.grid_position(p)) else {
             return Verdict::Unsure;
         };
         let tolerance = HORIZON_TOLERANCE * horizon.climb_per_spacing + 1e-3 + p.z.abs() * 1e-6;
