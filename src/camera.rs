@@ -116,6 +116,9 @@ pub struct View {
     pub projection: Projection,
     pub width: u32,
     pub height: u32,
+    /// Pixels by which the line of sight's point on the image lies right of and below the
+    /// image centre: zero but for a window cut from a larger view (see [`View::window`]).
+    pub offset: [f64; 2],
 }
 
 impl View {
@@ -144,7 +147,33 @@ impl View {
             projection: Projection::Perspective { f, near },
             width,
             height,
+            offset: [0.0; 2],
         })
+    }
+
+    /// The part of this view's image from pixel column `x0` and row `y0`, `width` x `height`
+    /// pixels: the same samples, in a smaller buffer.
+    pub fn window(&self, x0: u32, y0: u32, width: u32, height: u32) -> View {
+        let shift =
+            |full: u32, start: u32, part: u32| full as f64 / 2.0 - start as f64 - part as f64 / 2.0;
+        // f is in image widths: the same pixels per unit of x / z in a narrower image.
+        let projection = match self.projection {
+            Projection::Perspective { f, near } => Projection::Perspective {
+                f: f * self.width as f64 / width.max(1) as f64,
+                near,
+            },
+            orthographic => orthographic,
+        };
+        View {
+            width,
+            height,
+            projection,
+            offset: [
+                self.offset[0] + shift(self.width, x0, width),
+                self.offset[1] + shift(self.height, y0, height),
+            ],
+            ..*self
+        }
     }
 
     /// Pixels per unit of x / z and y / z (perspective) or per metre (orthographic).
@@ -175,16 +204,17 @@ impl View {
     #[inline]
     pub fn clip(&self, e: DVec3) -> ClipVertex {
         let [sx, sy] = self.scale();
+        let [ox, oy] = self.offset;
         match self.projection {
             Projection::Perspective { .. } => ClipVertex {
-                x: sx * e.x,
-                y: -sy * e.y,
+                x: sx * e.x + ox * e.z,
+                y: -sy * e.y + oy * e.z,
                 w: e.z,
                 d: 1.0,
             },
             Projection::Orthographic { centre, far, .. } => ClipVertex {
-                x: sx * (e.x - centre[0]),
-                y: -sy * (e.y - centre[1]),
+                x: sx * (e.x - centre[0]) + ox,
+                y: -sy * (e.y - centre[1]) + oy,
                 w: 1.0,
                 // Positive for every point in front of `far`, so the packed depth sorts right.
                 d: 1.0 + (far - e.z) / far,
@@ -244,8 +274,8 @@ impl View {
     pub fn ray(&self, sx: f64, sy: f64) -> Ray {
         let [scale_x, scale_y] = self.scale();
         let (dx, dy) = (
-            (sx - self.width as f64 / 2.0) / scale_x,
-            (self.height as f64 / 2.0 - sy) / scale_y,
+            (sx - self.width as f64 / 2.0 - self.offset[0]) / scale_x,
+            (self.height as f64 / 2.0 + self.offset[1] - sy) / scale_y,
         );
         match self.projection {
             Projection::Perspective { .. } => Ray {
@@ -320,9 +350,9 @@ mod tests {
         assert_eq!(e, Err(CameraError::EyeAtTarget));
     }
 
-    #[test]
-    fn projection_and_ray_agree() {
-        let v = View::perspective(
+    /// A 640 x 480 view from the south and above.
+    fn oblique() -> View {
+        View::perspective(
             DVec3::new(0.0, -100.0, 50.0),
             DVec3::ZERO,
             0.8,
@@ -330,7 +360,12 @@ mod tests {
             640,
             480,
         )
-        .unwrap();
+        .unwrap()
+    }
+
+    #[test]
+    fn projection_and_ray_agree() {
+        let v = oblique();
         assert!((v.horizontal_fov_degrees() - 2.0 * (0.625f64).atan().to_degrees()).abs() < 1e-9);
         let p = DVec3::new(12.0, 7.0, 3.0);
         let (sx, sy, _) = v.project(p).unwrap();
@@ -340,6 +375,32 @@ mod tests {
         // The target is in the middle of the image.
         let (cx, cy, _) = v.project(DVec3::ZERO).unwrap();
         assert!((cx - 320.0).abs() < 1e-9 && (cy - 240.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_window_keeps_the_views_samples() {
+        let perspective = oblique();
+        let orthographic = View {
+            projection: Projection::Orthographic {
+                metres_per_pixel: [0.5, 0.25],
+                centre: [3.0, -2.0],
+                far: 1000.0,
+            },
+            ..perspective
+        };
+        let p = DVec3::new(12.0, 7.0, 3.0);
+        for full in [perspective, orthographic] {
+            let part = full.window(100, 40, 300, 200);
+            let (fx, fy, fd) = full.project(p).unwrap();
+            let (px, py, pd) = part.project(p).unwrap();
+            assert!((px - (fx - 100.0)).abs() < 1e-9 && (py - (fy - 40.0)).abs() < 1e-9);
+            assert!((pd - fd).abs() < 1e-12);
+            let (a, b) = (full.ray(fx, fy), part.ray(px, py));
+            assert!((a.dir - b.dir).length() < 1e-9 && (a.origin - b.origin).length() < 1e-9);
+            // Windows of windows add up.
+            let nested = part.window(50, 10, 20, 20).project(p).unwrap();
+            assert!((nested.0 - (fx - 150.0)).abs() < 1e-9);
+        }
     }
 
     #[test]

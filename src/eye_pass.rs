@@ -8,6 +8,7 @@ use rayon::prelude::*;
 
 use crate::camera::View;
 use crate::dem::Dem;
+use crate::lod::seen_point;
 use crate::mesh::{Mesh, plane_normal};
 use crate::raster::{Cancelled, Cull, Detail, RasterStats, ZBuffer, rasterise};
 use crate::reference::Bvh;
@@ -21,8 +22,8 @@ pub struct Visibility {
 }
 
 impl Visibility {
-    /// Z-buffers the mesh from the eye, skipping back faces; flat blocks are drawn as fans
-    /// with `Detail::FlatFans`. `reuse` lends an old buffer's memory.
+    /// Z-buffers the mesh from the eye, skipping back faces, with blocks drawn coarser where
+    /// `detail` allows. `reuse` lends an old buffer's memory.
     pub fn rasterise(
         mesh: &Mesh,
         view: &View,
@@ -73,7 +74,7 @@ impl Visibility {
         })
     }
 
-    /// How many distinct triangles (flat blocks' fan triangles among them) own at least one
+    /// How many distinct triangles (blocks' coarser triangles among them) own at least one
     /// pixel.
     pub fn drawn_triangles(&self, mesh: &Mesh) -> usize {
         let mut seen = vec![false; mesh.primitive_count()];
@@ -103,6 +104,9 @@ pub struct Texel {
     pub void: bool,
 }
 
+/// Steps from a coarse block's surface down to the mesh's own triangle under a pixel.
+const REFINEMENTS: usize = 4;
+
 pub struct GBuffer {
     pub width: u32,
     pub height: u32,
@@ -127,18 +131,33 @@ impl GBuffer {
         let texel_at = |i: usize| -> Option<Texel> {
             let sample = visibility.buffer.at(i)?;
             let ray = view.ray((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
-            // A flat block's fan lies on the block's own triangles: find the one under
-            // the pixel, which is then treated as if drawn itself.
-            let t = match mesh.fan_block(sample.id) {
+            // A block drawn coarser: find the mesh's own triangle under the point seen, which
+            // is then treated as if drawn itself.
+            let t = match mesh.block_of_primitive(sample.id) {
                 None => sample.id as usize,
-                Some(block) => {
-                    // The plane of three corners of the block: the fan triangle itself may
-                    // be one of the slivers along the rim, with no plane of its own.
+                Some(block) if mesh.blocks.is_flat(block) => {
+                    // Exactly on the block's plane, through three of its corners: the coarse
+                    // triangle itself may be a sliver along a side, with no plane of its own.
                     let [a, b, c] = mesh
-                        .flat
+                        .blocks
                         .corners(block, mesh.cols)
                         .map(|v| mesh.positions[v as usize].as_dvec3());
                     mesh.triangle_under(block, plane_hit(a, b, c, ray.origin, ray.dir))
+                }
+                Some(_) => {
+                    // From the coarse surface down to the mesh: the triangle under the point
+                    // seen, then the one under where the ray meets that one's plane, until
+                    // it is the same.
+                    let mut t = mesh.triangle_at(seen_point(view, &ray, sample.nearness));
+                    for _ in 0..REFINEMENTS {
+                        let [a, b, c] = mesh.vertices(t);
+                        let next = mesh.triangle_at(plane_hit(a, b, c, ray.origin, ray.dir));
+                        if next == t {
+                            break;
+                        }
+                        t = next;
+                    }
+                    t
                 }
             };
             let corners = mesh.vertices(t);

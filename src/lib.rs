@@ -2,11 +2,11 @@
 //! *indirect ray tracing* of "An indirect ray tracing algorithm for geographic data".
 //!
 //! The pipeline, one module per stage:
-//! [`dem`] -> [`surface`] (bicubic B-spline) -> [`mesh`] -> [`light_pass`] (lit flags) or
-//! [`horizon`] (a sun's sweep) -> [`eye_pass`] (visibility and G-buffer) -> [`shadow`] (the
-//! decision) -> [`shade`] -> image, with [`camera`] (the viewing transform T and f) and
-//! [`raster`] (the one z-buffer scan-line rasteriser, drawing [`flat`] ground as fans)
-//! beneath the passes, [`reference`] (an exact ray tracer over the same triangles) beside
+//! [`dem`] -> [`surface`] (bicubic B-spline) -> [`mesh`] -> [`eye_pass`] (visibility and
+//! G-buffer) -> [`light_pass`] (lit flags, for what the eye sees) or [`horizon`] (a sun's
+//! sweep) -> [`shadow`] (the decision) -> [`shade`] -> image, with [`camera`] (the viewing
+//! transform T and f) and [`raster`] (the one z-buffer scan-line rasteriser, drawing blocks
+//! of the mesh coarser where the image cannot resolve them: [`lod`]) beneath the passes, [`reference`] (an exact ray tracer over the same triangles) beside
 //! them, [`renderer`] caching each stage by the inputs it used, and [`output`] writing
 //! results atomically.
 
@@ -14,9 +14,9 @@ pub mod camera;
 pub mod dem;
 pub mod evaluate;
 pub mod eye_pass;
-pub mod flat;
 pub mod horizon;
 pub mod light_pass;
+pub mod lod;
 pub mod map;
 pub mod mesh;
 pub mod output;

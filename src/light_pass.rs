@@ -7,10 +7,20 @@
 //! A sun is an orthographic view along its direction, fitted to the mesh's bounds. A point
 //! light is a perspective view from its position fitted to the bounds when they all lie well
 //! in front of it; otherwise (a light among the mountains) six 90-degree views, a cube map.
+//!
+//! Only terrain between a point the eye sees and the light can shadow that point, and it lies
+//! where the point falls in the light's view. So once the eye pass has run, each view is cut
+//! down to the window of its samples that the seen points fall on ([`Focus`]): the pass then
+//! draws and clears only that, and a cube face that no seen point falls on is not drawn at all.
+
+use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
 
 use glam::DVec3;
 
+use rayon::prelude::*;
+
 use crate::camera::{Frame, Projection, View};
+use crate::eye_pass::GBuffer;
 use crate::mesh::Mesh;
 use crate::raster::{Cancelled, Cull, Detail, ZBuffer, rasterise};
 
@@ -127,6 +137,7 @@ pub fn light_views(mesh: &Mesh, light: &LightSource, resolution: u32) -> Vec<Vie
                 },
                 width,
                 height,
+                offset: [0.0; 2],
             }]
         }
         LightSource::Point { position } => {
@@ -155,6 +166,7 @@ pub fn light_views(mesh: &Mesh, light: &LightSource, resolution: u32) -> Vec<Vie
                         projection: Projection::Perspective { f, near },
                         width: resolution,
                         height: resolution,
+                        offset: [0.0; 2],
                     }];
                 }
             }
@@ -174,23 +186,120 @@ pub fn light_views(mesh: &Mesh, light: &LightSource, resolution: u32) -> Vec<Vie
                     projection: Projection::Perspective { f: 0.499, near },
                     width: resolution,
                     height: resolution,
+                    offset: [0.0; 2],
                 })
                 .collect()
         }
     }
 }
 
+/// The most views a light has (a cube map).
+pub const MAX_VIEWS: usize = 6;
+/// Samples kept beyond the seen points on each side: the shadow tests read the samples around
+/// a point, and the paper's flags need the samples its triangle wins.
+const FOCUS_MARGIN: f64 = 8.0;
+/// Windows are cut at multiples of this many samples, so that a small eye move leaves them,
+/// and the light pass with them, as they were.
+const FOCUS_ALIGN: u32 = 64;
+
+/// The windows of a light's views that the points the eye sees fall on: [x0, y0, x1, y1) in
+/// samples, None for a view that no seen point falls on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Focus {
+    windows: [Option<[u32; 4]>; MAX_VIEWS],
+}
+
+impl Focus {
+    /// The focus of `views` on the points the G-buffer holds. Each point counts in the first
+    /// view whose image holds it, the view the shadow tests will look it up in.
+    pub fn on(views: &[View], seen: &GBuffer) -> Focus {
+        debug_assert!(views.len() <= MAX_VIEWS);
+        let none = || {
+            [[
+                f64::INFINITY,
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+                f64::NEG_INFINITY,
+            ]; MAX_VIEWS]
+        };
+        let bounds = seen
+            .texels
+            .par_iter()
+            .filter_map(|t| t.map(|t| t.point))
+            .fold(none, |mut bounds, p| {
+                let first = views.iter().enumerate().find_map(|(k, view)| {
+                    let (x, y, _) = view.project(p)?;
+                    let inside =
+                        x >= 0.0 && y >= 0.0 && x < view.width as f64 && y < view.height as f64;
+                    inside.then_some((k, x, y))
+                });
+                if let Some((k, x, y)) = first {
+                    let b = &mut bounds[k];
+                    *b = [b[0].min(x), b[1].min(y), b[2].max(x), b[3].max(y)];
+                }
+                bounds
+            })
+            .reduce(none, |a, b| {
+                std::array::from_fn(|k| {
+                    [
+                        a[k][0].min(b[k][0]),
+                        a[k][1].min(b[k][1]),
+                        a[k][2].max(b[k][2]),
+                        a[k][3].max(b[k][3]),
+                    ]
+                })
+            });
+        let mut windows = [None; MAX_VIEWS];
+        for (k, view) in views.iter().enumerate() {
+            let [x0, y0, x1, y1] = bounds[k];
+            if x0 > x1 {
+                continue;
+            }
+            // Points are inside the image, so these are finite and clamped into it.
+            let down = |v: f64| (((v - FOCUS_MARGIN).max(0.0) as u32) / FOCUS_ALIGN) * FOCUS_ALIGN;
+            let up = |v: f64, side: u32| {
+                (((v + FOCUS_MARGIN).ceil().min(side as f64) as u32).next_multiple_of(FOCUS_ALIGN))
+                    .min(side)
+            };
+            windows[k] = Some([down(x0), down(y0), up(x1, view.width), up(y1, view.height)]);
+        }
+        Focus { windows }
+    }
+
+    /// Every view whole: what the light pass draws when it is not focused.
+    pub fn whole(views: &[View]) -> Focus {
+        let mut windows = [None; MAX_VIEWS];
+        for (window, view) in windows.iter_mut().zip(views) {
+            *window = Some([0, 0, view.width, view.height]);
+        }
+        Focus { windows }
+    }
+
+    /// The views cut down to their windows, without those that see nothing.
+    pub fn apply(&self, views: &[View]) -> Vec<View> {
+        views
+            .iter()
+            .zip(&self.windows)
+            .filter_map(|(view, window)| {
+                let [x0, y0, x1, y1] = (*window)?;
+                Some(view.window(x0, y0, x1 - x0, y1 - y0))
+            })
+            .collect()
+    }
+}
+
 impl LightPass {
-    /// The light's views, buffers and flags; `reuse` lends an old pass's buffers.
+    /// Z-buffers `mesh` in each of `views` (from [`light_views`], perhaps focused) and flags
+    /// the triangles that win a sample; `reuse` lends an old pass's buffers.
     pub fn run(
         mesh: &Mesh,
-        light: &LightSource,
-        resolution: u32,
+        views: Vec<View>,
         reuse: Option<LightPass>,
         cancelled: &(dyn Fn() -> bool + Sync),
     ) -> Result<LightPass, Cancelled> {
-        let views = light_views(mesh, light, resolution);
-        let mut lit = vec![false; mesh.triangle_count()];
+        let lit: Vec<AtomicBool> = (0..mesh.triangle_count())
+            .map(|_| AtomicBool::new(false))
+            .collect();
         let mut old = reuse
             .map(|pass| pass.buffers)
             .unwrap_or_default()
@@ -206,13 +315,14 @@ impl LightPass {
                 &buffer,
                 cancelled,
             )?;
-            for i in 0..buffer.len() {
+            (0..buffer.len()).into_par_iter().for_each(|i| {
                 if let Some(s) = buffer.at(i) {
-                    lit[s.id as usize] = true;
+                    lit[s.id as usize].store(true, Relaxed);
                 }
-            }
+            });
             buffers.push(buffer);
         }
+        let lit: Vec<bool> = lit.into_iter().map(AtomicBool::into_inner).collect();
         let lit_count = lit.iter().filter(|l| **l).count();
         Ok(LightPass {
             views,
@@ -220,5 +330,10 @@ impl LightPass {
             lit,
             lit_count,
         })
+    }
+
+    /// Samples in all the light's buffers.
+    pub fn samples(&self) -> usize {
+        self.buffers.iter().map(ZBuffer::len).sum()
     }
 }

@@ -8,7 +8,7 @@
 use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 
-use crate::flat::{FAN_TRIANGLES, FlatBlocks, half_of_cell};
+use crate::lod::{BLOCK, BLOCK_PRIMITIVES, Blocks, half_of_cell};
 use crate::surface::Surface;
 
 /// The most vertices a mesh may have; checked before allocating (24 bytes each).
@@ -48,8 +48,8 @@ pub struct Mesh {
     /// The steepest triangle's gradient (tan of its slope): a sun higher than this can cast
     /// no shadow on this mesh.
     pub max_slope: f64,
-    /// Blocks at one height, which the eye pass draws as fans.
-    pub flat: FlatBlocks,
+    /// Its blocks, which the eye pass may draw coarser (see `lod`).
+    pub blocks: Blocks,
 }
 
 /// Vertices along an axis of `samples` DEM samples at precision p.
@@ -136,9 +136,9 @@ impl Mesh {
             min,
             max,
             max_slope: 0.0,
-            flat: FlatBlocks::default(),
+            blocks: Blocks::default(),
         };
-        mesh.flat = FlatBlocks::find(cols, rows, &mesh.positions, e);
+        mesh.blocks = Blocks::find(cols, rows, &mesh.positions, e);
         mesh.max_slope = (0..mesh.triangle_count())
             .into_par_iter()
             .map(|t| {
@@ -202,23 +202,23 @@ impl Mesh {
         (u * self.step[0], v * self.step[1])
     }
 
-    /// Triangle ids and the ids of flat blocks' fan triangles after them: how many in all.
+    /// Triangle ids and the ids of blocks' coarser triangles after them: how many in all.
     pub fn primitive_count(&self) -> usize {
-        self.triangle_count() + self.flat.blocks() * FAN_TRIANGLES
+        self.triangle_count() + self.blocks.count() * BLOCK_PRIMITIVES
     }
 
-    /// Id of triangle k of block b's fan.
+    /// Id of triangle k of block b drawn coarser than the mesh.
     #[inline]
-    pub fn fan_id(&self, block: usize, k: usize) -> u32 {
-        (self.triangle_count() + block * FAN_TRIANGLES + k) as u32
+    pub fn block_primitive_id(&self, block: usize, k: usize) -> u32 {
+        (self.triangle_count() + block * BLOCK_PRIMITIVES + k) as u32
     }
 
-    /// The block whose fan id `id` belongs to, or None for a triangle of the mesh.
+    /// The block whose coarser triangle id `id` is, or None for a triangle of the mesh.
     #[inline]
-    pub fn fan_block(&self, id: u32) -> Option<usize> {
+    pub fn block_of_primitive(&self, id: u32) -> Option<usize> {
         (id as usize)
             .checked_sub(self.triangle_count())
-            .map(|k| k / FAN_TRIANGLES)
+            .map(|k| k / BLOCK_PRIMITIVES)
     }
 
     /// Where a point of the local frame falls on the grid, in cells east and south of vertex
@@ -232,16 +232,26 @@ impl Mesh {
         )
     }
 
-    /// The mesh's own triangle under a point of flat block `block`.
+    /// The mesh's own triangle under a point of block `block` (the nearest in the block to
+    /// a point beyond it).
     pub fn triangle_under(&self, block: usize, p: DVec3) -> usize {
+        let (i0, j0) = self.blocks.origin(block);
+        self.triangle_within(p, (i0, j0), (BLOCK, BLOCK))
+    }
+
+    /// The mesh's own triangle under a point (the nearest on the grid to a point beyond it).
+    pub fn triangle_at(&self, p: DVec3) -> usize {
+        self.triangle_within(p, (0, 0), (self.cols - 1, self.rows - 1))
+    }
+
+    /// The triangle under `p` among the `cells` from cell `first`, or the nearest of them.
+    fn triangle_within(&self, p: DVec3, first: (usize, usize), cells: (usize, usize)) -> usize {
         let (u, v) = self.grid_position(p);
-        let (i0, j0) = self.flat.origin(block);
-        let last = crate::flat::BLOCK - 1;
-        // NaN (a degenerate ray) clamps to the block's corner cell.
-        let clamp = |x: f64, lo: usize| (x - lo as f64).clamp(0.0, last as f64 + 0.999_999);
-        let (fu, fv) = (clamp(u, i0), clamp(v, j0));
+        // NaN (a degenerate ray) clamps to the first cell.
+        let clamp = |x: f64, lo: usize, n: usize| (x - lo as f64).clamp(0.0, n as f64 - 1e-6);
+        let (fu, fv) = (clamp(u, first.0, cells.0), clamp(v, first.1, cells.1));
         let (di, dj) = (fu as usize, fv as usize);
-        let cell = (j0 + dj) * (self.cols - 1) + i0 + di;
+        let cell = (first.1 + dj) * (self.cols - 1) + first.0 + di;
         2 * cell + half_of_cell(fu - di as f64, fv - dj as f64)
     }
 

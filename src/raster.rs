@@ -16,12 +16,15 @@
 //! intersection on a shared edge is computed from its inside end in both triangles, so
 //! clipped edges stay watertight too.
 
+use std::ops::Range;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering::Relaxed};
 
 use rayon::prelude::*;
 
+use glam::DVec3;
+
 use crate::camera::{ClipVertex, View};
-use crate::flat::{BLOCK, FAN_TRIANGLES};
+use crate::lod::{BLOCK, Levels};
 use crate::mesh::Mesh;
 
 /// Half-width in pixels of the region around the image centre where vertices are kept
@@ -62,16 +65,18 @@ impl ZBuffer {
         }
     }
 
-    /// `old`'s memory cleared for a `width` x `height` buffer, or a new buffer when there is
-    /// none or its size differs.
+    /// `old`'s memory cleared for a `width` x `height` buffer (grown if it is too small), or
+    /// a new buffer when there is none.
     pub fn reused(old: Option<ZBuffer>, width: u32, height: u32) -> ZBuffer {
-        match old {
-            Some(mut old) if (old.width, old.height) == (width, height) => {
-                old.clear();
-                old
-            }
-            _ => ZBuffer::new(width, height),
-        }
+        let Some(mut old) = old else {
+            return ZBuffer::new(width, height);
+        };
+        let n = width as usize * height as usize;
+        old.texels.truncate(n);
+        old.clear();
+        old.texels.resize_with(n, || AtomicU64::new(0));
+        (old.width, old.height) = (width, height);
+        old
     }
 
     pub fn width(&self) -> u32 {
@@ -134,6 +139,8 @@ pub struct RasterStats {
     pub set_up: usize,
     /// Triangles that had to be clipped.
     pub clipped: usize,
+    /// Blocks drawn coarser than the mesh.
+    pub coarse_blocks: usize,
 }
 
 /// A vertex after projection: snapped to the sub-pixel grid when it needs no clipping.
@@ -142,6 +149,16 @@ struct Projected {
     fixed: Fixed,
     outcode: u8,
 }
+
+/// A placeholder for a vertex not projected (it is never read).
+const UNPROJECTED: Projected = Projected {
+    fixed: Fixed {
+        x: 0,
+        y: 0,
+        nearness: 0.0,
+    },
+    outcode: 0,
+};
 
 fn outcode(c: &ClipVertex, near: f64) -> u8 {
     let g = GUARD_BAND * c.w;
@@ -165,36 +182,54 @@ fn plane_distance(c: &ClipVertex, k: usize, near: f64) -> f64 {
 }
 
 /// What to draw of a mesh.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Detail {
     /// Every triangle, with its own id (the light pass: its flags are per triangle).
     Triangles,
-    /// Flat blocks as fans with fan ids, the rest as triangles (the eye pass).
-    FlatFans,
+    /// Each block at the coarsest stride that moves none of its points by more than
+    /// `max_error_px` pixels, flat blocks at stride 16, with ids after the mesh's (the eye
+    /// pass; 0 coarsens flat blocks alone).
+    Adaptive { max_error_px: f64 },
 }
 
-/// Calls `draw(vertex indices, id)` for what `detail` draws of cell rows `rows` of the grid,
-/// row by row: neighbouring triangles share their vertices in cache. A cell for which
-/// `skip_cell(its north-west vertex)` holds is passed over whole.
+impl Detail {
+    /// The level of each block of `mesh` in `view`, None where every triangle is drawn.
+    fn levels(self, mesh: &Mesh, view: &View) -> Option<Levels> {
+        match self {
+            Detail::Triangles => None,
+            Detail::Adaptive { max_error_px } => {
+                Some(
+                    mesh.blocks
+                        .levels(view, max_error_px, &mesh.positions, mesh.cols),
+                )
+            }
+        }
+    }
+}
+
+/// Calls `draw(vertex indices, id)` for what is drawn of the cells in `rows` and `columns`
+/// of the grid, row by row, so that neighbouring triangles share their vertices in cache:
+/// blocks at their `levels` (every triangle without them), and a cell drawn whole for which
+/// `skip_cell(its north-west vertex)` holds not at all. Column ranges must start on a block's
+/// edge, so that each block is drawn once.
 fn for_each_primitive(
     mesh: &Mesh,
-    rows: std::ops::Range<usize>,
-    detail: Detail,
+    rows: Range<usize>,
+    columns: Range<usize>,
+    levels: Option<&Levels>,
     skip_cell: impl Fn(usize) -> bool,
     mut draw: impl FnMut([u32; 3], u32),
 ) {
     let cells_x = mesh.cols.saturating_sub(1);
     for j in rows {
-        for i in 0..cells_x {
-            if detail == Detail::FlatFans
-                && let Some(block) = mesh.flat.block_of_cell(i, j)
+        for i in columns.clone() {
+            if let Some(levels) = levels
+                && let Some(block) = mesh.blocks.block_of_cell(i, j)
+                && levels.is_coarse(block)
             {
-                if mesh.flat.origin(block) == (i, j) {
-                    for k in 0..FAN_TRIANGLES {
-                        draw(
-                            mesh.flat.fan_triangle(block, k, mesh.cols),
-                            mesh.fan_id(block, k),
-                        );
+                if mesh.blocks.origin(block) == (i, j) {
+                    for (k, t) in mesh.blocks.triangles(levels, block, mesh.cols).enumerate() {
+                        draw(t, mesh.block_primitive_id(block, k));
                     }
                 }
                 continue;
@@ -240,11 +275,12 @@ pub fn rasterise(
     };
     let set_up = AtomicUsize::new(0);
     let clipped = AtomicUsize::new(0);
+    let levels = detail.levels(mesh, view);
     // Walk the grid a band of cell rows per task: no index arithmetic per triangle beyond an
     // addition, and neighbouring triangles share their vertices in cache. Each vertex is
-    // shared by up to six triangles, so a band projects and snaps its rows of vertices once,
-    // into a buffer small enough to stay in cache. Bands are whole rows of flat blocks, so a
-    // block's fan finds all its vertices in its band.
+    // shared by up to six triangles, so a band projects and snaps its vertices once, into a
+    // buffer small enough to stay in cache. Bands are whole rows of flat blocks, so a block's
+    // fan finds all its vertices in its band.
     let (cells_x, cells_y) = (mesh.cols.saturating_sub(1), mesh.rows.saturating_sub(1));
     let band = (CHUNK / cells_x.max(1)).max(1).next_multiple_of(BLOCK);
     (0..cells_y.div_ceil(band))
@@ -256,29 +292,59 @@ pub fn rasterise(
             let (mut local_set_up, mut local_clipped) = (0, 0);
             let rows = chunk * band..((chunk + 1) * band).min(cells_y);
             let first = rows.start * mesh.cols;
-            let vertices = &mesh.positions[first..((rows.end + 1) * mesh.cols)];
-            let projected: Vec<Projected> = vertices.iter().map(project).collect();
-            // Far away most cells are smaller than a pixel: one test of their four corners
-            // spares both triangles' set-up when no pixel centre falls inside.
-            let skip_cell = |a: usize| {
-                let a = a - first;
-                let corners = [a, a + 1, a + mesh.cols, a + mesh.cols + 1].map(|k| projected[k]);
-                corners.iter().all(|c| c.outcode == 0)
-                    && target.centres_within(corners.map(|c| c.fixed)).is_none()
-            };
-            for_each_primitive(mesh, rows, detail, skip_cell, |indices, id| {
-                let [a, b, c] = indices.map(|v| projected[v as usize - first]);
-                if a.outcode & b.outcode & c.outcode != 0 {
-                    return; // wholly outside one plane
+            let mut projected = vec![UNPROJECTED; (rows.len() + 1) * mesh.cols];
+            // A band is cut into blocks' widths of columns, and a piece whose bounding box lies
+            // wholly outside the view is neither projected nor drawn: a close view, or a light
+            // view cut down to what the eye sees, leaves most of the mesh outside.
+            for i0 in (0..cells_x).step_by(BLOCK) {
+                let columns = i0..(i0 + BLOCK).min(cells_x);
+                let vertex_rows = || (rows.start..=rows.end).map(|j| j * mesh.cols);
+                let (mut lo, mut hi) = (glam::Vec3::INFINITY, glam::Vec3::NEG_INFINITY);
+                for row in vertex_rows() {
+                    for p in &mesh.positions[row + columns.start..=row + columns.end] {
+                        (lo, hi) = (lo.min(*p), hi.max(*p));
+                    }
                 }
-                if a.outcode | b.outcode | c.outcode == 0 {
-                    local_set_up += target.fixed_triangle([a.fixed, b.fixed, c.fixed], id) as usize;
-                } else {
-                    local_clipped += 1;
-                    let clip = indices.map(|v| clip_of(mesh.positions[v as usize]));
-                    local_set_up += target.clipped_triangle(clip, id, near) as usize;
+                if target.misses_box(view, lo.as_dvec3(), hi.as_dvec3()) {
+                    continue;
                 }
-            });
+                for row in vertex_rows() {
+                    for k in row + columns.start..=row + columns.end {
+                        projected[k - first] = project(&mesh.positions[k]);
+                    }
+                }
+                let projected = &projected;
+                // Far away most cells are smaller than a pixel: one test of their four corners
+                // spares both triangles' set-up when no pixel centre falls inside.
+                let skip_cell = |a: usize| {
+                    let a = a - first;
+                    let corners =
+                        [a, a + 1, a + mesh.cols, a + mesh.cols + 1].map(|k| projected[k]);
+                    corners.iter().all(|c| c.outcode == 0)
+                        && target.centres_within(corners.map(|c| c.fixed)).is_none()
+                };
+                for_each_primitive(
+                    mesh,
+                    rows.clone(),
+                    columns,
+                    levels.as_ref(),
+                    skip_cell,
+                    |indices, id| {
+                        let [a, b, c] = indices.map(|v| projected[v as usize - first]);
+                        if a.outcode & b.outcode & c.outcode != 0 {
+                            return; // wholly outside one plane
+                        }
+                        if a.outcode | b.outcode | c.outcode == 0 {
+                            local_set_up +=
+                                target.fixed_triangle([a.fixed, b.fixed, c.fixed], id) as usize;
+                        } else {
+                            local_clipped += 1;
+                            let clip = indices.map(|v| clip_of(mesh.positions[v as usize]));
+                            local_set_up += target.clipped_triangle(clip, id, near) as usize;
+                        }
+                    },
+                );
+            }
             set_up.fetch_add(local_set_up, Relaxed);
             clipped.fetch_add(local_clipped, Relaxed);
             Ok(())
@@ -286,6 +352,7 @@ pub fn rasterise(
     Ok(RasterStats {
         set_up: set_up.into_inner(),
         clipped: clipped.into_inner(),
+        coarse_blocks: levels.as_ref().map_or(0, Levels::coarse),
     })
 }
 
@@ -312,6 +379,29 @@ impl<'a> Target<'a> {
             half_height: view.height as f64 / 2.0,
             cull,
         }
+    }
+
+    /// Whether the box from `lo` to `hi` lies wholly outside the image or before the near
+    /// plane. Each side of the view is a half-space in eye space, so the box is outside when
+    /// all eight of its corners are outside one of them.
+    fn misses_box(&self, view: &View, lo: DVec3, hi: DVec3) -> bool {
+        let near = view.near();
+        let corners: [ClipVertex; 8] = std::array::from_fn(|k| {
+            let pick = |bit: usize, a: f64, b: f64| if k & bit == 0 { a } else { b };
+            let p = DVec3::new(
+                pick(1, lo.x, hi.x),
+                pick(2, lo.y, hi.y),
+                pick(4, lo.z, hi.z),
+            );
+            view.clip(view.to_eye(p))
+        });
+        let (hw, hh) = (self.half_width, self.half_height);
+        let outside = |test: &dyn Fn(&ClipVertex) -> bool| corners.iter().all(test);
+        outside(&|c| c.w < near)
+            || outside(&|c| c.x < -hw * c.w)
+            || outside(&|c| c.x > hw * c.w)
+            || outside(&|c| c.y < -hh * c.w)
+            || outside(&|c| c.y > hh * c.w)
     }
 
     fn snap(&self, c: &ClipVertex) -> Fixed {
@@ -589,10 +679,12 @@ mod tests {
     fn counts(view: &View, mesh: &Mesh, detail: Detail) -> Vec<u32> {
         let mut hits = vec![0u32; (view.width * view.height) as usize];
         let rows = 0..mesh.rows.saturating_sub(1);
+        let levels = detail.levels(mesh, view);
         for_each_primitive(
             mesh,
             rows,
-            detail,
+            0..mesh.cols.saturating_sub(1),
+            levels.as_ref(),
             |_| false,
             |indices, id| {
                 let single = ZBuffer::new(view.width, view.height);
@@ -626,8 +718,8 @@ mod tests {
         )
         .unwrap();
         let mesh = plane(41, 37);
-        assert_eq!(mesh.flat.count, 4, "2 x 2 whole blocks are flat");
-        for detail in [Detail::Triangles, Detail::FlatFans] {
+        assert_eq!(mesh.blocks.flat_count, 4, "2 x 2 whole blocks are flat");
+        for detail in [Detail::Triangles, Detail::Adaptive { max_error_px: 0.0 }] {
             let hits = counts(&view, &mesh, detail);
             assert!(hits.iter().all(|h| *h == 1), "{detail:?}: {hits:?}");
         }
@@ -646,7 +738,7 @@ mod tests {
             30,
         )
         .unwrap();
-        for detail in [Detail::Triangles, Detail::FlatFans] {
+        for detail in [Detail::Triangles, Detail::Adaptive { max_error_px: 0.0 }] {
             let hits = counts(&view, &plane(61, 81), detail);
             assert!(hits.iter().all(|h| *h <= 1), "double coverage: {hits:?}");
             for y in 17..30 {

@@ -1,10 +1,11 @@
-//! The pipeline with its caches: Dem -> Surface -> Mesh -> light pass -> visibility ->
-//! G-buffer -> shadow mask -> shading -> Image.
+//! The pipeline with its caches: Dem -> Surface -> Mesh -> visibility -> G-buffer -> light
+//! pass -> shadow mask -> shading -> Image.
 //!
 //! Each stage's result is kept with the key of the inputs it was made from. A new scene
 //! reruns a stage only when its key changed, so a material change only re-shades, a light
 //! move reruns the light pass, the shadow decision and shading, and an eye move the eye pass
-//! onward. The statistics say which stages ran.
+//! onward (the light pass only when the eye now sees points that fall on other parts of the
+//! light's view). The statistics say which stages ran.
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -15,7 +16,7 @@ use crate::camera::{CameraError, View};
 use crate::dem::Dem;
 use crate::eye_pass::{GBuffer, Visibility};
 use crate::horizon::Horizon;
-use crate::light_pass::{LightPass, LightSource};
+use crate::light_pass::{Focus, LightPass, LightSource, light_views};
 use crate::mesh::{Mesh, MeshError};
 use crate::raster::{Cancelled, Detail};
 use crate::reference::Bvh;
@@ -56,9 +57,9 @@ pub enum Stage {
     Mesh,
     Bvh,
     Horizon,
-    LightPass,
     EyePass,
     GBuffer,
+    LightPass,
     Shadows,
     Shading,
 }
@@ -96,12 +97,16 @@ pub struct Stats {
     pub triangles: usize,
     /// Triangles that own at least one pixel of the image.
     pub drawn: usize,
-    /// Mesh cells in flat blocks, which the eye pass draws as fans.
+    /// Mesh cells in flat blocks, and blocks the eye pass drew coarser than the mesh.
     pub flat_cells: usize,
+    pub coarse_blocks: usize,
     /// Triangles flagged lit by the light pass (0 when it did not run).
     pub lit: usize,
     /// Size of the (first) light buffer, [0, 0] when no light pass ran.
     pub light_buffer: [u32; 2],
+    /// Samples in all the light buffers, and in the views they were cut from.
+    pub light_samples: usize,
+    pub light_samples_uncut: usize,
     /// Pixels that show terrain, and those of them the light reaches.
     pub terrain_pixels: usize,
     pub lit_pixels: usize,
@@ -137,7 +142,9 @@ impl Stats {
             "ran": self.ran(),
             "triangles": { "total": self.triangles, "drawn": self.drawn, "lit": self.lit },
             "flat_cells": self.flat_cells,
+            "coarse_blocks": self.coarse_blocks,
             "light_buffer": self.light_buffer,
+            "light_samples": { "drawn": self.light_samples, "uncut": self.light_samples_uncut },
             "terrain_pixels": self.terrain_pixels,
             "lit_pixels": self.lit_pixels,
             "shadows": self.shadows,
@@ -168,6 +175,7 @@ struct LightKey {
     mesh: MeshKey,
     light: LightSource,
     resolution: u32,
+    focus: Focus,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -175,6 +183,7 @@ struct EyeKey {
     mesh: MeshKey,
     view: View,
     traced: bool,
+    lod_error_px: f64,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -268,6 +277,9 @@ pub struct Renderer {
     visibility: Slot<EyeKey, Visibility>,
     gbuffer: Slot<EyeKey, GBuffer>,
     mask: Slot<MaskKey, ShadowMask>,
+    /// Whether the light pass draws only what the seen points need (always, but for
+    /// measuring what that saves).
+    focus_light: bool,
 }
 
 /// The near clipping distance of the eye in metres. Depth is stored as 1 / Ze, whose
@@ -298,6 +310,7 @@ impl Renderer {
             visibility: Slot::new(),
             gbuffer: Slot::new(),
             mask: Slot::new(),
+            focus_light: true,
         }
     }
 
@@ -305,6 +318,12 @@ impl Renderer {
     /// for previews, so that a preview's coarser mesh does not evict the full render's).
     pub fn sharing_surface(&self) -> Renderer {
         Renderer::with_surface(self.dem.clone(), self.surface.clone(), None)
+    }
+
+    /// Lets the light pass draw every light view whole (false) or only what the eye's points
+    /// need (true, the default): the benchmark measures one against the other.
+    pub fn set_light_focus(&mut self, on: bool) {
+        self.focus_light = on;
     }
 
     pub fn dem(&self) -> &Arc<Dem> {
@@ -389,23 +408,6 @@ impl Renderer {
             }
             (r, _, _) => r,
         };
-        let light_key = LightKey {
-            mesh: mesh_key,
-            light,
-            resolution: light_resolution,
-        };
-        let light_pass = if method.needs_light_pass() {
-            progress(Stage::LightPass);
-            Some(self.light_pass.get_or_remake(
-                light_key,
-                Stage::LightPass,
-                &mut stages,
-                |old| LightPass::run(&mesh, &light, light_resolution, old, cancelled),
-            )?)
-        } else {
-            None
-        };
-
         let horizon = match (method, light) {
             (ShadowMethod::Horizon, LightSource::Sun { direction }) => {
                 progress(Stage::Horizon);
@@ -423,6 +425,7 @@ impl Renderer {
             mesh: mesh_key,
             view,
             traced,
+            lod_error_px: scene.lod_error_px,
         };
         progress(Stage::EyePass);
         let visibility =
@@ -434,7 +437,10 @@ impl Renderer {
                             Visibility::trace(&mesh, bvh, &view, buffer, cancelled)
                         }
                         _ => {
-                            Visibility::rasterise(&mesh, &view, Detail::FlatFans, buffer, cancelled)
+                            let detail = Detail::Adaptive {
+                                max_error_px: scene.lod_error_px,
+                            };
+                            Visibility::rasterise(&mesh, &view, detail, buffer, cancelled)
                         }
                     }
                 })?;
@@ -445,6 +451,35 @@ impl Renderer {
             .get_or_remake(eye_key, Stage::GBuffer, &mut stages, |old| {
                 Ok::<_, RenderError>(GBuffer::build(&visibility, &mesh, &surface, &dem, old))
             })?;
+
+        // The light pass comes after the eye's: it draws only what the seen points need.
+        let uncut = if method.needs_light_pass() {
+            light_views(&mesh, &light, light_resolution)
+        } else {
+            Vec::new()
+        };
+        let light_pass = if !uncut.is_empty() {
+            let views = &uncut;
+            let light_key = LightKey {
+                mesh: mesh_key,
+                light,
+                resolution: light_resolution,
+                focus: if self.focus_light {
+                    Focus::on(views, &gbuffer)
+                } else {
+                    Focus::whole(views)
+                },
+            };
+            progress(Stage::LightPass);
+            Some(self.light_pass.get_or_remake(
+                light_key,
+                Stage::LightPass,
+                &mut stages,
+                |old| LightPass::run(&mesh, light_key.focus.apply(views), old, cancelled),
+            )?)
+        } else {
+            None
+        };
 
         let mask_key = MaskKey {
             eye: eye_key,
@@ -498,12 +533,18 @@ impl Renderer {
             total_ms: start.elapsed().as_secs_f64() * 1e3,
             triangles: mesh.triangle_count(),
             drawn: visibility.drawn_triangles(&mesh),
-            flat_cells: mesh.flat.cells(),
+            flat_cells: mesh.blocks.flat_cells(),
+            coarse_blocks: visibility.raster.coarse_blocks,
             lit: light_pass.as_ref().map_or(0, |l| l.lit_count),
             light_buffer: light_pass
                 .as_ref()
                 .and_then(|l| l.views.first())
                 .map_or([0, 0], |v| [v.width, v.height]),
+            light_samples: light_pass.as_ref().map_or(0, |l| l.samples()),
+            light_samples_uncut: uncut
+                .iter()
+                .map(|v| v.width as usize * v.height as usize)
+                .sum(),
             terrain_pixels: gbuffer.texels.iter().filter(|t| t.is_some()).count(),
             lit_pixels: mask.lit.iter().filter(|l| **l).count(),
             shadows: scene.shadows,
@@ -547,6 +588,12 @@ fn check_settings(scene: &Scene) -> Result<(), RenderError> {
         return Err(RenderError::Settings(format!(
             "the light-buffer resolution {} is outside 0 (automatic) to {MAX_LIGHT_RESOLUTION}",
             scene.light_resolution
+        )));
+    }
+    if !(scene.lod_error_px.is_finite() && scene.lod_error_px >= 0.0) {
+        return Err(RenderError::Settings(format!(
+            "the level of detail's error must be 0 pixels or more, got {}",
+            scene.lod_error_px
         )));
     }
     if !scene.exaggeration.is_finite() {

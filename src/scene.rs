@@ -33,6 +33,9 @@ pub struct Scene {
     pub light_intensity: f32,
     /// Mesh vertices per DEM cell along each axis.
     pub precision: f64,
+    /// Level of detail: the most pixels by which drawing a block of the mesh coarser may
+    /// move a point of the terrain in the image (0: every triangle, but flat ground).
+    pub lod_error_px: f64,
     /// Samples along each side of the light buffer; 0 chooses them from the mesh's density
     /// (about two per triangle).
     pub light_resolution: u32,
@@ -62,6 +65,7 @@ impl Default for Scene {
             light_colour: [1.0, 0.97, 0.92],
             light_intensity: 1.0,
             precision: 1.0,
+            lod_error_px: DEFAULT_LOD_ERROR_PX,
             light_resolution: 0,
             shadows: ShadowMethod::Horizon,
             material: Material::default(),
@@ -72,6 +76,10 @@ impl Default for Scene {
         }
     }
 }
+
+/// The level of detail's default error: half a pixel, as much as rounding a vertex to the
+/// nearest pixel would move it.
+pub const DEFAULT_LOD_ERROR_PX: f64 = 0.5;
 
 /// The eye's default height above the target, as an angle of depression.
 pub const DEFAULT_EYE_ELEVATION_DEG: f64 = 38.0;

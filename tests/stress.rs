@@ -12,7 +12,7 @@ use demray::camera::{CameraError, Frame, View};
 use demray::dem::Dem;
 use demray::eye_pass::{GBuffer, Visibility};
 use demray::horizon::Horizon;
-use demray::light_pass::{LightPass, LightSource, light_views};
+use demray::light_pass::{Focus, LightPass, LightSource, light_views};
 use demray::mesh::Mesh;
 use demray::raster::Detail;
 use demray::reference::Bvh;
@@ -547,7 +547,6 @@ fn decide(dem: &Dem, scene: &Scene, methods: &[ShadowMethod]) -> (GBuffer, Vec<S
     let mesh = Mesh::build(&surface, scene.precision, scene.exaggeration).expect("a mesh");
     let bvh = Bvh::build(&mesh);
     let light = scene.local_light();
-    let light_pass = LightPass::run(&mesh, &light, scene.light_resolution, None, &never).unwrap();
     let horizon = match light {
         LightSource::Sun { direction } => Some(Horizon::of_mesh(&mesh, direction)),
         LightSource::Point { .. } => None,
@@ -561,8 +560,21 @@ fn decide(dem: &Dem, scene: &Scene, methods: &[ShadowMethod]) -> (GBuffer, Vec<S
         scene.size[1],
     )
     .expect("a view");
-    let visibility = Visibility::rasterise(&mesh, &view, Detail::FlatFans, None, &never).unwrap();
+    let visibility = Visibility::rasterise(
+        &mesh,
+        &view,
+        Detail::Adaptive {
+            max_error_px: scene.lod_error_px,
+        },
+        None,
+        &never,
+    )
+    .unwrap();
     let gbuffer = GBuffer::build(&visibility, &mesh, &surface, dem, None);
+    // As the renderer does: the light's views cut down to what the eye sees.
+    let views = light_views(&mesh, &light, scene.light_resolution);
+    let focused = Focus::on(&views, &gbuffer).apply(&views);
+    let light_pass = LightPass::run(&mesh, focused, None, &never).unwrap();
     let masks = methods
         .iter()
         .map(|method| {

@@ -16,6 +16,7 @@ use demray::raster::Detail;
 use demray::renderer::{Frame, Renderer};
 use demray::scene::{Light, Scene};
 use demray::shadow::ShadowMethod;
+use glam::DVec3;
 use serde::Serialize;
 
 use super::{CliResult, HeightmapArgs};
@@ -99,7 +100,30 @@ pub struct Report {
     pub height: u32,
     pub rows: Vec<Row>,
     pub savings: Savings,
+    pub light_focus: Vec<FocusSaving>,
     pub surface_fit: FitError,
+}
+
+/// One method on one scene with the light pass drawing every light view whole, and drawing
+/// only what the seen points need (as it does).
+#[derive(Clone, Debug, Serialize)]
+pub struct FocusSaving {
+    pub scene: &'static str,
+    pub method: &'static str,
+    pub whole: FocusCase,
+    pub focused: FocusCase,
+    /// Share of terrain pixels the two decide differently.
+    pub decisions_differ_between: f64,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct FocusCase {
+    /// Median of full frames, and the light pass's part of the last one.
+    pub frame_ms: f64,
+    pub light_pass_ms: f64,
+    pub light_samples: usize,
+    /// Against the exact reference on the same scene.
+    pub decisions_differ: f64,
 }
 
 struct Case {
@@ -309,6 +333,7 @@ pub fn run(args: BenchArgs) -> CliResult {
         .collect();
 
     let savings = savings(&mut renderer, &base, args.repeat)?;
+    let light_focus = light_focus(&mut renderer, &base, args.repeat)?;
     let surface_fit = surface_fit_error(&dem, 4);
     let report = Report {
         dem: dem.source.clone(),
@@ -317,6 +342,7 @@ pub fn run(args: BenchArgs) -> CliResult {
         height: args.size[1],
         rows,
         savings,
+        light_focus,
         surface_fit,
     };
     print_table(&report);
@@ -432,8 +458,8 @@ fn savings(r: &mut Renderer, base: &Scene, repeat: usize) -> Result<Savings, dem
         alternating_default_ms,
         alternating_reference_ms,
         default_speed_up: alternating_reference_ms / alternating_default_ms,
-        flat_cells: mesh.flat.cells(),
-        eye_pass_with_fans_ms: eye_pass(Detail::FlatFans)?,
+        flat_cells: mesh.blocks.flat_cells(),
+        eye_pass_with_fans_ms: eye_pass(Detail::Adaptive { max_error_px: 0.0 })?,
         eye_pass_every_triangle_ms: eye_pass(Detail::Triangles)?,
         full_frame_ms,
         material_change_ms,
@@ -446,6 +472,87 @@ fn savings(r: &mut Renderer, base: &Scene, repeat: usize) -> Result<Savings, dem
         eye_pass_triangles_drawn: frame.stats.drawn,
         triangles: frame.stats.triangles,
     })
+}
+
+/// What focusing the light pass on the seen points saves: on the default view, a close view
+/// (the eye at a quarter of its distance) and a point light above the target, for the
+/// hybrid and the paper's flags.
+fn light_focus(
+    r: &mut Renderer,
+    base: &Scene,
+    repeat: usize,
+) -> Result<Vec<FocusSaving>, demray::RenderError> {
+    let target = DVec3::from(base.target);
+    let close = Scene {
+        eye: (target + (DVec3::from(base.eye) - target) * 0.25).to_array(),
+        ..base.clone()
+    };
+    let (low, high) = r.dem().height_range();
+    let above = (2.0 * (high - low) as f64).max(100.0);
+    let point = Scene {
+        light: Light::Point {
+            position: (target + DVec3::Z * above).to_array(),
+        },
+        ..base.clone()
+    };
+    let mut out = Vec::new();
+    for (name, scene) in [
+        ("default view", base),
+        ("close view", &close),
+        ("point light", &point),
+    ] {
+        let reference = Scene {
+            shadows: ShadowMethod::Reference,
+            ..scene.clone()
+        };
+        time_frames(r, &reference, 0)?;
+        let (ref_gbuffer, ref_mask) = r.last_mask().expect("a render leaves its mask");
+        for method in [ShadowMethod::Hybrid, ShadowMethod::Indirect] {
+            let scene = Scene {
+                shadows: method,
+                ..scene.clone()
+            };
+            let mut case = |focus: bool| -> Result<_, demray::RenderError> {
+                r.set_light_focus(focus);
+                let (frame_ms, frame) = time_frames(r, &scene, repeat)?;
+                let (gbuffer, mask) = r.last_mask().expect("a render leaves its mask");
+                let light_pass_ms = frame
+                    .stats
+                    .stages
+                    .iter()
+                    .find(|s| s.stage == demray::renderer::Stage::LightPass)
+                    .map_or(0.0, |s| s.ms);
+                let measured = FocusCase {
+                    frame_ms,
+                    light_pass_ms,
+                    light_samples: frame.stats.light_samples,
+                    decisions_differ: decision_error((&gbuffer, &mask), (&ref_gbuffer, &ref_mask)),
+                };
+                Ok((measured, gbuffer, mask))
+            };
+            let (whole, whole_gbuffer, whole_mask) = case(false)?;
+            let (focused, gbuffer, mask) = case(true)?;
+            eprintln!(
+                "  light pass on the {name}, {}: whole {:.1} ms ({} samples), focused {:.1} ms ({})",
+                method.name(),
+                whole.light_pass_ms,
+                whole.light_samples,
+                focused.light_pass_ms,
+                focused.light_samples
+            );
+            out.push(FocusSaving {
+                scene: name,
+                method: method.name(),
+                decisions_differ_between: decision_error(
+                    (&gbuffer, &mask),
+                    (&whole_gbuffer, &whole_mask),
+                ),
+                whole,
+                focused,
+            });
+        }
+    }
+    Ok(out)
 }
 
 fn print_table(report: &Report) {
@@ -502,6 +609,26 @@ fn print_table(report: &Report) {
         "default against the exact reference, frames in turn: {:.1} ms and {:.1} ms, {:.2} times faster",
         s.alternating_default_ms, s.alternating_reference_ms, s.default_speed_up
     );
+    println!(
+        "\n| light pass on | method | whole: ms, samples, differ | focused: ms, samples, differ | frame whole / focused | decided differently between |"
+    );
+    println!("|---|---|---|---|---|---|");
+    for f in &report.light_focus {
+        println!(
+            "| {} | {} | {:.1}, {}, {:.3} % | {:.1}, {}, {:.3} % | {:.1} / {:.1} ms | {:.4} % |",
+            f.scene,
+            f.method,
+            f.whole.light_pass_ms,
+            f.whole.light_samples,
+            f.whole.decisions_differ * 100.0,
+            f.focused.light_pass_ms,
+            f.focused.light_samples,
+            f.focused.decisions_differ * 100.0,
+            f.whole.frame_ms,
+            f.focused.frame_ms,
+            f.decisions_differ_between * 100.0
+        );
+    }
     let f = &report.surface_fit;
     println!(
         "surface fit, every {}th sample, {} held out: B-spline RMSE {:.2} m, bilinear {:.2} m",

@@ -41,6 +41,10 @@ pub struct RenderArgs {
     /// Mesh vertices per DEM cell (1: one per sample, 0.25: every fourth, 2: subdivided).
     #[arg(long, default_value_t = 1.0)]
     pub precision: f64,
+    /// Level of detail: the most pixels by which drawing part of the mesh with fewer
+    /// triangles may move a point of the terrain (0: every triangle, but flat ground).
+    #[arg(long, default_value_t = demray::scene::DEFAULT_LOD_ERROR_PX)]
+    pub lod_error: f64,
     /// Light-buffer samples along its longer side (0: from the mesh's density).
     #[arg(long, default_value_t = 0)]
     pub light_res: u32,
@@ -113,6 +117,7 @@ impl RenderArgs {
             scene.light = Light::Sun { azimuth, altitude };
         }
         scene.precision = self.precision;
+        scene.lod_error_px = self.lod_error;
         scene.light_resolution = self.light_res;
         scene.shadows = self.shadows;
         let m = &mut scene.material;

@@ -23,7 +23,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::camera::sun_direction;
 use crate::dem::{Dem, MAX_CELLS};
-use crate::light_pass::{LightPass, LightSource};
+use crate::light_pass::{LightPass, LightSource, light_views};
 use crate::mesh::{Mesh, MeshError};
 use crate::raster::Cancelled;
 use crate::surface::Surface;
@@ -300,15 +300,12 @@ pub fn render_map(
             let surface = Surface::fit(dem);
             let mesh = Mesh::build(&surface, 1.0, settings.exaggeration * lift)?;
             let resolution = light_resolution(dem, settings.light_samples_per_cell);
-            let pass = LightPass::run(
-                &mesh,
-                &LightSource::Sun {
-                    direction: lifted_sun,
-                },
-                resolution,
-                None,
-                cancelled,
-            )?;
+            let sun = LightSource::Sun {
+                direction: lifted_sun,
+            };
+            // A map sees all of the terrain: the light's views stay whole.
+            let pass =
+                LightPass::run(&mesh, light_views(&mesh, &sun, resolution), None, cancelled)?;
             let indirect = shadows::Indirect::new(&mesh, &pass, lifted_sun);
             per_pixel(&camera, cancelled, |u, v| indirect.in_shadow(u, v))?
         }
