@@ -124,6 +124,15 @@ pub fn show(ui: &mut egui::Ui, scene: &mut Scene, dem: &Dem) {
                 .suffix(" vertices/cell")
                 .logarithmic(true),
         );
+        ui.add(
+            Slider::new(&mut scene.lod_error_px, 0.0..=4.0)
+                .text("Level of detail")
+                .suffix(" px error"),
+        )
+        .on_hover_text(
+            "Blocks of the mesh too far off to resolve are drawn with fewer triangles, moving \
+             no point of the terrain by more than this in the image (0: every triangle)",
+        );
         let mut automatic = scene.light_resolution == 0;
         ui.horizontal(|ui| {
             if ui
@@ -174,6 +183,7 @@ pub fn show(ui: &mut egui::Ui, scene: &mut Scene, dem: &Dem) {
         reset_button(ui, "quality")
     }) {
         scene.precision = defaults.precision;
+        scene.lod_error_px = defaults.lod_error_px;
         scene.light_resolution = defaults.light_resolution;
         scene.shadows = defaults.shadows;
         scene.size = defaults.size;
