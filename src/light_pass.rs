@@ -266,6 +266,21 @@ impl Focus {
         Focus { windows }
     }
 
+    /// Whether the windows of `self` hold all of `other`'s: a pass drawn for `self` then has
+    /// every sample that one for `other` would have, and the same.
+    pub fn covers(&self, other: &Focus) -> bool {
+        self.windows
+            .iter()
+            .zip(&other.windows)
+            .all(|(mine, theirs)| match (mine, theirs) {
+                (_, None) => true,
+                (None, Some(_)) => false,
+                (Some([x0, y0, x1, y1]), Some([a0, b0, a1, b1])) => {
+                    x0 <= a0 && y0 <= b0 && x1 >= a1 && y1 >= b1
+                }
+            })
+    }
+
     /// Every view whole: what the light pass draws when it is not focused.
     pub fn whole(views: &[View]) -> Focus {
         let mut windows = [None; MAX_VIEWS];

@@ -262,6 +262,11 @@ impl Levels {
         self.level[b] > 0
     }
 
+    /// Block `b`'s level: it is drawn at a stride of 2^level cells.
+    pub fn level(&self, b: usize) -> u8 {
+        self.level[b]
+    }
+
     /// Blocks drawn at a stride coarser than 1.
     pub fn coarse(&self) -> usize {
         self.level.iter().filter(|l| **l > 0).count()

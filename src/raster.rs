@@ -139,6 +139,9 @@ pub struct RasterStats {
     pub set_up: usize,
     /// Triangles that had to be clipped.
     pub clipped: usize,
+    /// Cells in view tested one by one, and the triangles of blocks drawn coarser: the
+    /// work of walking the mesh.
+    pub walked: usize,
     /// Blocks drawn coarser than the mesh.
     pub coarse_blocks: usize,
 }
@@ -275,6 +278,8 @@ pub fn rasterise(
     };
     let set_up = AtomicUsize::new(0);
     let clipped = AtomicUsize::new(0);
+    let walked = AtomicUsize::new(0);
+    let triangles = mesh.triangle_count();
     let levels = detail.levels(mesh, view);
     // Walk the grid a band of cell rows per task: no index arithmetic per triangle beyond an
     // addition, and neighbouring triangles share their vertices in cache. Each vertex is
@@ -290,6 +295,7 @@ pub fn rasterise(
                 return Err(Cancelled);
             }
             let (mut local_set_up, mut local_clipped) = (0, 0);
+            let local_walked = std::cell::Cell::new(0);
             let rows = chunk * band..((chunk + 1) * band).min(cells_y);
             let first = rows.start * mesh.cols;
             let mut projected = vec![UNPROJECTED; (rows.len() + 1) * mesh.cols];
@@ -317,6 +323,7 @@ pub fn rasterise(
                 // Far away most cells are smaller than a pixel: one test of their four corners
                 // spares both triangles' set-up when no pixel centre falls inside.
                 let skip_cell = |a: usize| {
+                    local_walked.set(local_walked.get() + 1);
                     let a = a - first;
                     let corners =
                         [a, a + 1, a + mesh.cols, a + mesh.cols + 1].map(|k| projected[k]);
@@ -330,6 +337,9 @@ pub fn rasterise(
                     levels.as_ref(),
                     skip_cell,
                     |indices, id| {
+                        if id as usize >= triangles {
+                            local_walked.set(local_walked.get() + 1);
+                        }
                         let [a, b, c] = indices.map(|v| projected[v as usize - first]);
                         if a.outcode & b.outcode & c.outcode != 0 {
                             return; // wholly outside one plane
@@ -347,11 +357,13 @@ pub fn rasterise(
             }
             set_up.fetch_add(local_set_up, Relaxed);
             clipped.fetch_add(local_clipped, Relaxed);
+            walked.fetch_add(local_walked.get(), Relaxed);
             Ok(())
         })?;
     Ok(RasterStats {
         set_up: set_up.into_inner(),
         clipped: clipped.into_inner(),
+        walked: walked.into_inner(),
         coarse_blocks: levels.as_ref().map_or(0, Levels::coarse),
     })
 }
@@ -722,6 +734,68 @@ mod tests {
         for detail in [Detail::Triangles, Detail::Adaptive { max_error_px: 0.0 }] {
             let hits = counts(&view, &mesh, detail);
             assert!(hits.iter().all(|h| *h == 1), "{detail:?}: {hits:?}");
+        }
+    }
+
+    #[test]
+    fn blocks_at_different_strides_leave_no_cracks() {
+        // Ripples that grow from nothing in the west to 1.5 m in the east (never steep enough
+        // to fold over in this view), seen obliquely: where a side had the coarser stride of
+        // the two blocks it joins, the drop between them would show as a crack.
+        let (cols, rows) = (5 * BLOCK + 1, 5 * BLOCK + 1);
+        let heights = (0..cols * rows)
+            .map(|k| {
+                let (i, j) = ((k % cols) as f32, (k / cols) as f32);
+                1.5 * (i / cols as f32).powi(2) * (i * 0.3).sin() * (j * 0.25).cos()
+            })
+            .collect();
+        let dem = Dem::from_heights(cols, rows, heights, [1.0, 1.0]);
+        let mesh = Mesh::build(&Surface::fit(&dem), 1.0, 1.0).unwrap();
+        let view = View::perspective(
+            DVec3::new(0.4, -45.0, 60.0),
+            DVec3::new(0.0, -5.0, 0.0),
+            1.6,
+            0.5,
+            121,
+            105,
+        )
+        .unwrap();
+        // More error than a render allows, so that most blocks are coarse.
+        let max_error_px = 1.0;
+        let levels = mesh
+            .blocks
+            .levels(&view, max_error_px, &mesh.positions, mesh.cols);
+        let strides: std::collections::BTreeSet<u8> =
+            (0..mesh.blocks.count()).map(|b| levels.level(b)).collect();
+        assert!(strides.len() >= 3, "levels {strides:?}");
+        let hits = counts(&view, &mesh, Detail::Adaptive { max_error_px });
+        assert!(hits.iter().all(|h| *h == 1), "{hits:?}");
+        // And exactly, whatever the view: every edge inside the grid is drawn once each way.
+        let mut edges = std::collections::HashMap::new();
+        let (all_rows, all_columns) = (0..rows - 1, 0..cols - 1);
+        for_each_primitive(
+            &mesh,
+            all_rows,
+            all_columns,
+            Some(&levels),
+            |_| false,
+            |t, _| {
+                for k in 0..3 {
+                    *edges.entry((t[k], t[(k + 1) % 3])).or_insert(0) += 1;
+                }
+            },
+        );
+        let on_rim = |v: u32| {
+            let (i, j) = (v as usize % cols, v as usize / cols);
+            [i == 0, j == 0, i == cols - 1, j == rows - 1]
+        };
+        for (&(a, b), &n) in &edges {
+            let along_rim = on_rim(a).iter().zip(on_rim(b)).any(|(x, y)| *x && y);
+            let back = edges.get(&(b, a)).copied().unwrap_or(0);
+            assert!(
+                n == 1 && (back == 1 || along_rim),
+                "edge {a} -> {b}: {n} times, back {back} times"
+            );
         }
     }
 

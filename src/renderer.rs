@@ -323,6 +323,10 @@ impl Renderer {
     /// Lets the light pass draw every light view whole (false) or only what the eye's points
     /// need (true, the default): the benchmark measures one against the other.
     pub fn set_light_focus(&mut self, on: bool) {
+        if on != self.focus_light {
+            // A whole pass covers every focus: it would be kept.
+            self.light_pass.forget();
+        }
         self.focus_light = on;
     }
 
@@ -469,6 +473,20 @@ impl Renderer {
                 } else {
                     Focus::whole(views)
                 },
+            };
+            // A pass drawn for a window that holds this one has all the samples it needs: a
+            // small eye move keeps it.
+            let light_key = match self.light_pass.key {
+                Some(old)
+                    if LightKey {
+                        focus: old.focus,
+                        ..light_key
+                    } == old
+                        && old.focus.covers(&light_key.focus) =>
+                {
+                    old
+                }
+                _ => light_key,
             };
             progress(Stage::LightPass);
             Some(self.light_pass.get_or_remake(

@@ -1,6 +1,6 @@
-//! Level of detail on flat ground: drawing flat blocks as fans must change nothing a user can
-//! see, on a real coast (tests/data/n57_coast.tif, a 320 x 320 crop of the SRTM3 tile N57E011,
-//! sea at 0 m and islands).
+//! Level of detail: drawing flat blocks as fans must change nothing a user can see, on a real
+//! coast (tests/data/n57_coast.tif, a 320 x 320 crop of the SRTM3 tile N57E011, sea at 0 m and
+//! islands), and drawing rough blocks coarser far off must change very little.
 
 use std::path::Path;
 
@@ -9,7 +9,8 @@ use demray::dem::format::load;
 use demray::eye_pass::{GBuffer, Visibility};
 use demray::mesh::Mesh;
 use demray::raster::Detail;
-use demray::scene::Scene;
+use demray::renderer::Renderer;
+use demray::scene::{DEFAULT_LOD_ERROR_PX, Scene};
 use demray::surface::Surface;
 
 #[test]
@@ -83,5 +84,88 @@ fn fans_on_flat_ground_draw_fewer_triangles_and_change_no_pixel() {
     assert!(
         other_triangle * 100 < terrain,
         "{other_triangle} of {terrain} pixels on another triangle"
+    );
+}
+
+/// Level of detail on rough ground: at the default error, the eye pass draws far fewer
+/// triangles on the bundled Pyrenees tile, and the image hardly changes: a silhouette moves by
+/// less than half a pixel, so only a few pixels along one flip, and every other pixel still
+/// sees the same point of the mesh.
+#[test]
+fn coarser_blocks_where_the_image_cannot_resolve_them_change_few_pixels() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/N42E001.hgt");
+    let dem = std::sync::Arc::new(load(&path).expect("the bundled tile loads"));
+    let mut renderer = Renderer::new(dem.clone());
+    let base = Scene {
+        size: [640, 360],
+        ..Scene::for_dem(&dem)
+    };
+    let never = || false;
+    let mut render = |lod_error_px| {
+        let scene = Scene {
+            lod_error_px,
+            ..base.clone()
+        };
+        let frame = renderer.render(&scene, &never, &mut |_| {}).unwrap();
+        let (gbuffer, _) = renderer.last_mask().unwrap();
+        (frame, gbuffer)
+    };
+    let (fine, fine_points) = render(0.0);
+    let (coarse, coarse_points) = render(DEFAULT_LOD_ERROR_PX);
+    // Fewer triangles: far off, most blocks are drawn coarser.
+    let view = View::perspective(
+        base.local_eye(),
+        base.local_target(),
+        base.f,
+        0.01,
+        640,
+        360,
+    )
+    .unwrap();
+    let mesh = renderer.mesh().expect("a render leaves its mesh");
+    let walked = |max_error_px| {
+        let detail = Detail::Adaptive { max_error_px };
+        let pass = Visibility::rasterise(&mesh, &view, detail, None, &never).unwrap();
+        (pass.raster.walked, pass.raster.set_up)
+    };
+    let ((all, all_set_up), (fewer, set_up)) = (walked(0.0), walked(DEFAULT_LOD_ERROR_PX));
+    eprintln!("walked {fewer} of {all}, set up {set_up} of {all_set_up} triangles");
+    assert!(
+        fewer * 2 < all,
+        "{fewer} of {all} cells and coarse triangles walked"
+    );
+
+    let pixels = fine_points.texels.len();
+    let (mut flipped, mut moved, mut both) = (0, 0, 0);
+    for (a, b) in fine_points.texels.iter().zip(&coarse_points.texels) {
+        match (a, b) {
+            (Some(a), Some(b)) => {
+                both += 1;
+                let distance = (a.point - fine_points.eye).length();
+                moved += ((a.point - b.point).length() > 1e-3 * distance) as usize;
+            }
+            (None, None) => {}
+            _ => flipped += 1,
+        }
+    }
+    let changed = fine
+        .image
+        .pixels
+        .iter()
+        .zip(&coarse.image.pixels)
+        .filter(|(a, b)| a.iter().zip(b.iter()).any(|(x, y)| x.abs_diff(*y) > 8))
+        .count();
+    eprintln!("{flipped} pixels flipped, {moved} of {both} moved, {changed} of {pixels} changed");
+    assert!(
+        flipped * 2000 < pixels,
+        "{flipped} pixels between terrain and sky"
+    );
+    assert!(
+        moved * 100 < both,
+        "{moved} of {both} pixels see another point"
+    );
+    assert!(
+        changed * 200 < pixels,
+        "{changed} of {pixels} pixels changed"
     );
 }

@@ -259,3 +259,82 @@ fn the_default_decides_like_the_exact_reference_on_the_bundled_tile() {
         );
     }
 }
+
+/// Only terrain between a seen point and the light can shadow it: the light pass draws just
+/// the part of the light's view that the seen points fall on. On a close view of the bundled
+/// tile that is a fraction of the samples, and every pixel is decided as with the whole view;
+/// zooming in keeps to that part and reuses the pass; a point light's cube faces that no seen
+/// point falls on are not drawn at all.
+#[test]
+fn the_light_pass_draws_only_what_the_eye_sees() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/N42E001.hgt");
+    let dem = Arc::new(demray::dem::format::load(&path).expect("the bundled tile loads"));
+    let mut renderer = Renderer::new(dem.clone());
+    let whole = Scene {
+        size: [320, 180],
+        ..Scene::for_dem(&dem)
+    };
+    let target = glam::DVec3::from(whole.target);
+    let close = Scene {
+        eye: (target + (glam::DVec3::from(whole.eye) - target) * 0.25).to_array(),
+        ..whole.clone()
+    };
+    let above = Scene {
+        light: Light::Point {
+            position: (target + glam::DVec3::Z * 3000.0).to_array(),
+        },
+        ..close.clone()
+    };
+    for (name, scene) in [("close view", &close), ("point light", &above)] {
+        for shadows in [ShadowMethod::Hybrid, ShadowMethod::Indirect] {
+            let scene = Scene {
+                shadows,
+                ..scene.clone()
+            };
+            let mut decide = |focus| {
+                renderer.set_light_focus(focus);
+                let frame = renderer.render(&scene, &|| false, &mut |_| {}).unwrap();
+                let (gbuffer, mask) = renderer.last_mask().unwrap();
+                (frame.stats, gbuffer, mask)
+            };
+            let (all, all_gbuffer, all_mask) = decide(false);
+            let (cut, gbuffer, mask) = decide(true);
+            let differ =
+                demray::evaluate::decision_error((&gbuffer, &mask), (&all_gbuffer, &all_mask));
+            eprintln!(
+                "{name}, {shadows:?}: {} of {} samples, {:.4} % differ",
+                cut.light_samples,
+                all.light_samples,
+                differ * 100.0
+            );
+            assert_eq!(all.light_samples, cut.light_samples_uncut);
+            assert!(
+                cut.light_samples * 3 < all.light_samples * 2,
+                "{name}, {shadows:?}: {} of {} samples drawn",
+                cut.light_samples,
+                all.light_samples
+            );
+            assert!(
+                differ < 1e-4,
+                "{name}, {shadows:?}: {:.4} % differ",
+                differ * 100.0
+            );
+        }
+    }
+    renderer.set_light_focus(true);
+    let hybrid = Scene {
+        shadows: ShadowMethod::Hybrid,
+        ..close.clone()
+    };
+    renderer.render(&hybrid, &|| false, &mut |_| {}).unwrap();
+    // Zooming in from the same eye sees a part of what was seen.
+    let zoomed = Scene {
+        f: hybrid.f * 1.3,
+        ..hybrid.clone()
+    };
+    let frame = renderer.render(&zoomed, &|| false, &mut |_| {}).unwrap();
+    assert_eq!(
+        frame.stats.ran(),
+        vec!["eye_pass", "gbuffer", "shadows", "shading"]
+    );
+}
