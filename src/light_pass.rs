@@ -214,7 +214,9 @@ impl Focus {
     /// view whose image holds it, the view the shadow tests will look it up in.
     pub fn on(views: &[View], seen: &GBuffer) -> Focus {
         debug_assert!(views.len() <= MAX_VIEWS);
-        let none = || {
+        // Per view, the least and greatest x and y of the points in it.
+        type Bounds = [[f64; 4]; MAX_VIEWS];
+        let none = || -> Bounds {
             [[
                 f64::INFINITY,
                 f64::INFINITY,
@@ -222,33 +224,36 @@ impl Focus {
                 f64::NEG_INFINITY,
             ]; MAX_VIEWS]
         };
+        let merge = |a: Bounds, b: Bounds| -> Bounds {
+            std::array::from_fn(|k| {
+                [
+                    a[k][0].min(b[k][0]),
+                    a[k][1].min(b[k][1]),
+                    a[k][2].max(b[k][2]),
+                    a[k][3].max(b[k][3]),
+                ]
+            })
+        };
         let bounds = seen
             .texels
-            .par_iter()
-            .filter_map(|t| t.map(|t| t.point))
-            .fold(none, |mut bounds, p| {
-                let first = views.iter().enumerate().find_map(|(k, view)| {
-                    let (x, y, _) = view.project(p)?;
-                    let inside =
-                        x >= 0.0 && y >= 0.0 && x < view.width as f64 && y < view.height as f64;
-                    inside.then_some((k, x, y))
-                });
-                if let Some((k, x, y)) = first {
-                    let b = &mut bounds[k];
-                    *b = [b[0].min(x), b[1].min(y), b[2].max(x), b[3].max(y)];
+            .par_chunks(1 << 12)
+            .map(|chunk| {
+                let mut bounds = none();
+                for texel in chunk.iter().flatten() {
+                    let first = views.iter().enumerate().find_map(|(k, view)| {
+                        let (x, y, _) = view.project(texel.point)?;
+                        let inside =
+                            x >= 0.0 && y >= 0.0 && x < view.width as f64 && y < view.height as f64;
+                        inside.then_some((k, x, y))
+                    });
+                    if let Some((k, x, y)) = first {
+                        let b = &mut bounds[k];
+                        *b = [b[0].min(x), b[1].min(y), b[2].max(x), b[3].max(y)];
+                    }
                 }
                 bounds
             })
-            .reduce(none, |a, b| {
-                std::array::from_fn(|k| {
-                    [
-                        a[k][0].min(b[k][0]),
-                        a[k][1].min(b[k][1]),
-                        a[k][2].max(b[k][2]),
-                        a[k][3].max(b[k][3]),
-                    ]
-                })
-            });
+            .reduce(none, merge);
         let mut windows = [None; MAX_VIEWS];
         for (k, view) in views.iter().enumerate() {
             let [x0, y0, x1, y1] = bounds[k];

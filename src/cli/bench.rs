@@ -14,7 +14,7 @@ use demray::evaluate::{
 use demray::eye_pass::Visibility;
 use demray::raster::Detail;
 use demray::renderer::{Frame, Renderer};
-use demray::scene::{Light, Scene};
+use demray::scene::{DEFAULT_LOD_ERROR_PX, Light, Scene};
 use demray::shadow::ShadowMethod;
 use glam::DVec3;
 use serde::Serialize;
@@ -56,6 +56,8 @@ pub struct Row {
     pub precision: f64,
     /// Light-buffer samples on its longer side: "auto" from the mesh's density, "-" unused.
     pub light_buffer: String,
+    /// The level of detail's error in pixels (0: every triangle but flat ground).
+    pub lod_error_px: f64,
     /// Median milliseconds per frame with the mesh and hierarchy already built.
     pub ms: f64,
     /// Share of terrain pixels decided differently from the reference at the same precision.
@@ -85,10 +87,11 @@ pub struct Savings {
     pub high_sun_shadows_skipped: bool,
     pub eye_pass_triangles_drawn: usize,
     pub triangles: usize,
-    /// Cells of the mesh in flat blocks, and the eye pass's median time drawing those blocks
-    /// as fans (as it does) and drawing every triangle.
+    /// Cells of the mesh in flat blocks, and the eye pass's median time with the default level
+    /// of detail, with flat blocks alone drawn coarser, and drawing every triangle.
     pub flat_cells: usize,
-    pub eye_pass_with_fans_ms: f64,
+    pub eye_pass_lod_ms: f64,
+    pub eye_pass_flat_only_ms: f64,
     pub eye_pass_every_triangle_ms: f64,
 }
 
@@ -130,6 +133,7 @@ struct Case {
     method: ShadowMethod,
     precision: f64,
     light_resolution: u32,
+    lod_error_px: f64,
 }
 
 struct Measured {
@@ -206,6 +210,7 @@ pub fn run(args: BenchArgs) -> CliResult {
                 method: ShadowMethod::Reference,
                 precision,
                 light_resolution: 0,
+                lod_error_px: DEFAULT_LOD_ERROR_PX,
             },
             ms,
             frame,
@@ -220,6 +225,7 @@ pub fn run(args: BenchArgs) -> CliResult {
                 method,
                 precision,
                 light_resolution: 0,
+                lod_error_px: DEFAULT_LOD_ERROR_PX,
             });
         }
     }
@@ -228,6 +234,7 @@ pub fn run(args: BenchArgs) -> CliResult {
             method: ShadowMethod::Indirect,
             precision: 1.0,
             light_resolution,
+            lod_error_px: DEFAULT_LOD_ERROR_PX,
         });
     }
     for light_resolution in [1024, 2048, 4096] {
@@ -235,6 +242,7 @@ pub fn run(args: BenchArgs) -> CliResult {
             method: ShadowMethod::ShadowMap,
             precision: 1.0,
             light_resolution,
+            lod_error_px: DEFAULT_LOD_ERROR_PX,
         });
     }
     for light_resolution in [512, 1024, 2048, 4096] {
@@ -242,12 +250,23 @@ pub fn run(args: BenchArgs) -> CliResult {
             method: ShadowMethod::Hybrid,
             precision: 1.0,
             light_resolution,
+            lod_error_px: DEFAULT_LOD_ERROR_PX,
+        });
+    }
+    // Level of detail: the default method with more and less error allowed than the default.
+    for lod_error_px in [0.0, 0.25, 1.0, 2.0] {
+        cases.push(Case {
+            method: ShadowMethod::Horizon,
+            precision: 1.0,
+            light_resolution: 0,
+            lod_error_px,
         });
     }
     cases.push(Case {
         method: ShadowMethod::None,
         precision: 1.0,
         light_resolution: 0,
+        lod_error_px: DEFAULT_LOD_ERROR_PX,
     });
     let mut measured = Vec::new();
     for case in cases {
@@ -255,6 +274,7 @@ pub fn run(args: BenchArgs) -> CliResult {
             shadows: case.method,
             precision: case.precision,
             light_resolution: case.light_resolution,
+            lod_error_px: case.lod_error_px,
             ..base.clone()
         };
         let (ms, frame) = time_frames(&mut renderer, &scene, args.repeat)?;
@@ -279,6 +299,7 @@ pub fn run(args: BenchArgs) -> CliResult {
                     m.case.method == method
                         && m.case.light_resolution == resolution
                         && m.case.precision == 1.0
+                        && m.case.lod_error_px == DEFAULT_LOD_ERROR_PX
                 })
                 .expect("the benchmark measures both");
             let stem = path
@@ -304,6 +325,7 @@ pub fn run(args: BenchArgs) -> CliResult {
                     (true, 0) => "auto".to_string(),
                     (true, r) => r.to_string(),
                 },
+                lod_error_px: m.case.lod_error_px,
                 ms: m.ms,
                 decisions_differ: decision_error(
                     (&m.gbuffer, &m.mask),
@@ -319,10 +341,11 @@ pub fn run(args: BenchArgs) -> CliResult {
                 shadow_rays: m.frame.stats.shadow_rays,
             };
             eprintln!(
-                "  {:<10} p={:<5} R={:<5} {:>9.1} ms  differ {:>7.3} %  rmse {:>6.2}  max {:>6.1}",
+                "  {:<10} p={:<5} R={:<5} lod={:<4} {:>9.1} ms  differ {:>7.3} %  rmse {:>6.2}  max {:>6.1}",
                 row.method,
                 row.precision,
                 row.light_buffer,
+                row.lod_error_px,
                 row.ms,
                 row.decisions_differ * 100.0,
                 row.intensity.rmse,
@@ -459,7 +482,10 @@ fn savings(r: &mut Renderer, base: &Scene, repeat: usize) -> Result<Savings, dem
         alternating_reference_ms,
         default_speed_up: alternating_reference_ms / alternating_default_ms,
         flat_cells: mesh.blocks.flat_cells(),
-        eye_pass_with_fans_ms: eye_pass(Detail::Adaptive { max_error_px: 0.0 })?,
+        eye_pass_lod_ms: eye_pass(Detail::Adaptive {
+            max_error_px: DEFAULT_LOD_ERROR_PX,
+        })?,
+        eye_pass_flat_only_ms: eye_pass(Detail::Adaptive { max_error_px: 0.0 })?,
         eye_pass_every_triangle_ms: eye_pass(Detail::Triangles)?,
         full_frame_ms,
         material_change_ms,
@@ -561,15 +587,16 @@ fn print_table(report: &Report) {
         report.dem, report.width, report.height, report.machine
     );
     println!(
-        "| method | precision | light buffer | ms/frame | decisions differ | RMSE | max | vs finest: differ | shadow rays |"
+        "| method | precision | light buffer | LOD error | ms/frame | decisions differ | RMSE | max | vs finest: differ | shadow rays |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
     for r in &report.rows {
         println!(
-            "| {} | {} | {} | {:.1} | {:.3} % | {:.2} | {:.0} | {:.3} % | {} |",
+            "| {} | {} | {} | {} px | {:.1} | {:.3} % | {:.2} | {:.0} | {:.3} % | {} |",
             r.method,
             r.precision,
             r.light_buffer,
+            r.lod_error_px,
             r.ms,
             r.decisions_differ * 100.0,
             r.intensity.rmse,
@@ -599,10 +626,11 @@ fn print_table(report: &Report) {
         s.triangles
     );
     println!(
-        "flat ground: {} of {} cells in flat blocks; eye pass {:.1} ms with their fans, {:.1} ms with every triangle",
+        "level of detail: eye pass {:.1} ms at {DEFAULT_LOD_ERROR_PX} px, {:.1} ms with only the flat blocks ({} of {} cells) drawn coarser, {:.1} ms with every triangle",
+        s.eye_pass_lod_ms,
+        s.eye_pass_flat_only_ms,
         s.flat_cells,
         s.triangles / 2,
-        s.eye_pass_with_fans_ms,
         s.eye_pass_every_triangle_ms
     );
     println!(
@@ -638,14 +666,15 @@ fn print_table(report: &Report) {
 
 fn to_csv(report: &Report) -> String {
     let mut out = String::from(
-        "method,precision,light_buffer,ms,decisions_differ,rmse,max,decisions_differ_vs_finest,rmse_vs_finest,triangles,shadow_rays\n",
+        "method,precision,light_buffer,lod_error_px,ms,decisions_differ,rmse,max,decisions_differ_vs_finest,rmse_vs_finest,triangles,shadow_rays\n",
     );
     for r in &report.rows {
         out += &format!(
-            "{},{},{},{:.3},{:.6},{:.4},{:.1},{:.6},{:.4},{},{}\n",
+            "{},{},{},{},{:.3},{:.6},{:.4},{:.1},{:.6},{:.4},{},{}\n",
             r.method,
             r.precision,
             r.light_buffer,
+            r.lod_error_px,
             r.ms,
             r.decisions_differ,
             r.intensity.rmse,
