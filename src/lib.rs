@@ -6,7 +6,7 @@
 //! G-buffer) -> [`light_pass`] (lit flags, for what the eye sees) or [`horizon`] (a sun's
 //! sweep) -> [`shadow`] (the decision) -> [`shade`] -> image, with [`camera`] (the viewing
 //! transform T and f) and [`raster`] (the one z-buffer scan-line rasteriser, drawing blocks
-//! of the mesh coarser where the image cannot resolve them: [`lod`]) beneath the passes, [`reference`] (an exact ray tracer over the same triangles) beside
+//! of the mesh coarser where the image cannot resolve them: [`lod`]) beneath the passes, [`reference`](mod@reference) (an exact ray tracer over the same triangles) beside
 //! them, [`renderer`] caching each stage by the inputs it used, and [`output`] writing
 //! results atomically.
 

@@ -4,7 +4,7 @@
 //! The control net comes from the standard recursive B-spline prefilter (Unser 1991) with
 //! the pole sqrt(3) - 2, one causal and one anti-causal pass per row and per column. Beyond
 //! the grid the samples are continued point-symmetrically about the edge sample
-//! (s[-k] = 2 s[0] - s[k]), so the surface keeps its slope across the border and reproduces
+//! (`s[-k] = 2 s[0] - s[k]`), so the surface keeps its slope across the border and reproduces
 //! planes exactly; the net keeps one coefficient beyond each edge, all that evaluation inside
 //! the grid needs. Parameters are in samples: u along a row (east), v down the columns
 //! (south); sample (col, row) sits at (u, v) = (col, row).

@@ -1,5 +1,5 @@
 //! Reading DEM files. [`load`] picks the reader from the file's magic bytes, then its
-//! extension, and every reader ends in [`finish`], which applies the rules of [`Dem`]: heights
+//! extension, and every reader ends in `finish`, which applies the rules of [`Dem`]: heights
 //! finite, nodata marked void and filled, cell sizes in metres.
 //!
 //! Readers stream: they allocate the grid once, after its size has passed
