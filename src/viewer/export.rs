@@ -51,6 +51,7 @@ pub fn command_line(dem: &DemFile, scene: &Scene, output: &Path) -> String {
         },
         format!("--f={}", scene.f),
         format!("--precision={}", scene.precision),
+        format!("--lod-error={}", scene.lod_error_px),
         format!("--light-res={}", scene.light_resolution),
         format!("--shadows={}", enum_name(&scene.shadows)),
         format!("--ambient={}", rgb(m.ambient)),
@@ -237,6 +238,7 @@ mod tests {
         );
         for flag in [
             "--sun=315,25",
+            "--lod-error=0.5",
             "--shadows=horizon",
             "--texture=elevation",
             "--normals=smooth",
