@@ -1,12 +1,18 @@
-//! Criterion benchmarks of each pipeline stage on the bundled Pyrenees tile, at 1280 x 720.
-//! `demray bench` measures the same stages against the exact reference with their errors.
+//! Criterion benchmarks of each pipeline stage on the bundled Pyrenees tile, at 1280 x 720:
+//! full frames, a material change, the eye pass at each level of detail and the light pass
+//! whole against cut to what the eye sees. `demray bench` measures the same against the exact
+//! reference with their errors.
 
 use std::sync::Arc;
 
 use criterion::{Criterion, criterion_group, criterion_main};
+use demray::camera::View;
 use demray::dem::format::load;
+use demray::eye_pass::Visibility;
+use demray::light_pass::{Focus, LightPass, light_views};
+use demray::raster::Detail;
 use demray::renderer::Renderer;
-use demray::scene::Scene;
+use demray::scene::{DEFAULT_LOD_ERROR_PX, Scene};
 use demray::shadow::ShadowMethod;
 
 fn stages(c: &mut Criterion) {
@@ -52,6 +58,59 @@ fn stages(c: &mut Criterion) {
                 .expect("renders")
         })
     });
+
+    // The eye pass at each level of detail, into one reused buffer.
+    let mesh = renderer.mesh().expect("a render leaves its mesh");
+    let [w, h] = scene.size;
+    let view = View::perspective(scene.local_eye(), scene.local_target(), scene.f, 0.01, w, h)
+        .expect("the default view");
+    for (name, detail) in [
+        ("every_triangle", Detail::Triangles),
+        (
+            "flat_blocks_coarser",
+            Detail::Adaptive { max_error_px: 0.0 },
+        ),
+        (
+            "default_lod",
+            Detail::Adaptive {
+                max_error_px: DEFAULT_LOD_ERROR_PX,
+            },
+        ),
+    ] {
+        let mut buffer = None;
+        group.bench_function(format!("eye_pass_{name}"), |b| {
+            b.iter(|| {
+                let pass = Visibility::rasterise(&mesh, &view, detail, buffer.take(), &|| false)
+                    .expect("not cancelled");
+                buffer = Some(pass.buffer);
+            })
+        });
+    }
+
+    // The hybrid's light pass on a close view: every light view whole, and cut to the part
+    // that the seen points fall on.
+    let target = glam::DVec3::from(scene.target);
+    let close = Scene {
+        eye: (target + (glam::DVec3::from(scene.eye) - target) * 0.25).to_array(),
+        shadows: ShadowMethod::Hybrid,
+        ..scene.clone()
+    };
+    renderer
+        .render(&close, &|| false, &mut |_| {})
+        .expect("renders");
+    let (gbuffer, _) = renderer.last_mask().expect("a render leaves its G-buffer");
+    let views = light_views(&mesh, &close.local_light(), 0);
+    let focused = Focus::on(&views, &gbuffer).apply(&views);
+    for (name, views) in [("whole", &views), ("focused", &focused)] {
+        let mut old = None;
+        group.bench_function(format!("close_view_light_pass_{name}"), |b| {
+            b.iter(|| {
+                let pass = LightPass::run(&mesh, views.clone(), old.take(), &|| false)
+                    .expect("not cancelled");
+                old = Some(pass);
+            })
+        });
+    }
     group.finish();
 }
 
