@@ -68,11 +68,12 @@ const MAX_HALF_ANGLE_TAN: f64 = 2.5;
 
 /// The largest side an automatic light buffer gets.
 pub const MAX_AUTO_RESOLUTION: u32 = 8192;
-/// The side of an automatic light buffer for a point light.
-pub const POINT_LIGHT_AUTO_RESOLUTION: u32 = 4096;
-/// An automatic sun buffer puts this many samples per mesh spacing across the terrain's
-/// diagonal on each side (each side is fitted on its own, so a low sun's foreshortening is
-/// made up for along its axis): about one sample per cell, two triangles.
+/// The largest side of an automatic light buffer for a point light (each of a cube map's six).
+pub const POINT_LIGHT_MAX_AUTO_RESOLUTION: u32 = 4096;
+/// An automatic buffer puts this many samples in each mesh spacing: a sun's across the
+/// terrain's diagonal on each side (each side is fitted on its own, so a low sun's
+/// foreshortening is made up for along its axis), a point light's at the farthest corner of
+/// the terrain's bounds: about one sample per cell, two triangles.
 const AUTO_SAMPLES_PER_SPACING: f64 = 1.0;
 
 /// Samples per side of a sun's buffer that put `per_spacing` of them in each mesh spacing
@@ -141,10 +142,20 @@ pub fn light_views(mesh: &Mesh, light: &LightSource, resolution: u32) -> Vec<Vie
             }]
         }
         LightSource::Point { position } => {
-            let resolution = if resolution == 0 {
-                POINT_LIGHT_AUTO_RESOLUTION
-            } else {
-                resolution
+            // Samples spread with distance from a point light: an automatic buffer puts as
+            // many in each mesh spacing at the farthest corner of the bounds as a sun's does.
+            let farthest = corners
+                .iter()
+                .map(|c| (*c - position).length())
+                .fold(0.0, f64::max);
+            let spacing = mesh.spacing[0].min(mesh.spacing[1]).max(1e-9);
+            let fitted = |half_width_tan: f64| {
+                if resolution != 0 {
+                    return resolution;
+                }
+                let samples = 2.0 * half_width_tan * farthest / spacing * AUTO_SAMPLES_PER_SPACING;
+                (samples.ceil().min(POINT_LIGHT_MAX_AUTO_RESOLUTION as f64) as u32)
+                    .clamp(256, POINT_LIGHT_MAX_AUTO_RESOLUTION)
             };
             let near = (radius * 1e-6).max(1e-3);
             if let Ok(frame) = Frame::looking_along(centre - position) {
@@ -159,11 +170,15 @@ pub fn light_views(mesh: &Mesh, light: &LightSource, resolution: u32) -> Vec<Vie
                     max_tan = max_tan.max(e.x.abs() / e.z).max(e.y.abs() / e.z);
                 }
                 if in_front && max_tan <= MAX_HALF_ANGLE_TAN {
-                    let f = 0.5 / (max_tan * 1.01).max(1e-9);
+                    let half_width_tan = (max_tan * 1.01).max(1e-9);
+                    let resolution = fitted(half_width_tan);
                     return vec![View {
                         origin: position,
                         frame,
-                        projection: Projection::Perspective { f, near },
+                        projection: Projection::Perspective {
+                            f: 0.5 / half_width_tan,
+                            near,
+                        },
                         width: resolution,
                         height: resolution,
                         offset: [0.0; 2],
@@ -178,11 +193,12 @@ pub fn light_views(mesh: &Mesh, light: &LightSource, resolution: u32) -> Vec<Vie
                 DVec3::Z,
                 -DVec3::Z,
             ];
+            // f = 0.499: a hair wider than 90 degrees, so the faces overlap.
+            let resolution = fitted(0.5 / 0.499);
             axes.iter()
                 .map(|axis| View {
                     origin: position,
                     frame: Frame::looking_along(*axis).expect("axes are unit vectors"),
-                    // f = 0.5 is a 90-degree field; a hair wider so the faces overlap.
                     projection: Projection::Perspective { f: 0.499, near },
                     width: resolution,
                     height: resolution,

@@ -405,10 +405,14 @@ impl Renderer {
         };
 
         // The paper's flags need a triangle to win a whole sample, so on its own the
-        // indirect method gets a buffer four times denser than the hybrid needs.
+        // indirect method gets a buffer four times denser than the hybrid needs (and a point
+        // light's densest).
         let light_resolution = match (scene.light_resolution, method, light) {
             (0, ShadowMethod::Indirect, LightSource::Sun { .. }) => {
                 crate::light_pass::sun_resolution(&mesh, INDIRECT_SAMPLES_PER_SPACING)
+            }
+            (0, ShadowMethod::Indirect, LightSource::Point { .. }) => {
+                crate::light_pass::POINT_LIGHT_MAX_AUTO_RESOLUTION
             }
             (r, _, _) => r,
         };
