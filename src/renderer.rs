@@ -186,6 +186,14 @@ struct EyeKey {
     lod_error_px: f64,
 }
 
+/// What the window of the light's views that the seen points fall on depends on.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct FocusKey {
+    eye: EyeKey,
+    light: LightSource,
+    resolution: u32,
+}
+
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct MaskKey {
     eye: EyeKey,
@@ -234,6 +242,16 @@ impl<K: PartialEq + Copy, V> Slot<K, V> {
         })
     }
 
+    /// The cached value for `key`, or a new one from `make`, untimed: a step within a stage.
+    fn get_or_insert_with(&mut self, key: K, make: impl FnOnce() -> V) -> Arc<V> {
+        if let Some(v) = self.get(&key) {
+            return v;
+        }
+        let v = Arc::new(make());
+        (self.key, self.value) = (Some(key), Some(v.clone()));
+        v
+    }
+
     /// As [`Slot::get_or_make`], but `make` gets the old value to reuse its buffers, when
     /// nothing else holds it: a fresh buffer of a frame's size costs its page faults again.
     fn get_or_remake<E>(
@@ -273,6 +291,7 @@ pub struct Renderer {
     mesh: Slot<MeshKey, Mesh>,
     bvh: Slot<MeshKey, Bvh>,
     horizon: Slot<(MeshKey, LightSource), Horizon>,
+    focus: Slot<FocusKey, Focus>,
     light_pass: Slot<LightKey, LightPass>,
     visibility: Slot<EyeKey, Visibility>,
     gbuffer: Slot<EyeKey, GBuffer>,
@@ -306,6 +325,7 @@ impl Renderer {
             mesh: Slot::new(),
             bvh: Slot::new(),
             horizon: Slot::new(),
+            focus: Slot::new(),
             light_pass: Slot::new(),
             visibility: Slot::new(),
             gbuffer: Slot::new(),
@@ -473,13 +493,20 @@ impl Renderer {
                 light,
                 resolution: light_resolution,
                 focus: if self.focus_light {
-                    Focus::on(views, &gbuffer)
+                    let key = FocusKey {
+                        eye: eye_key,
+                        light,
+                        resolution: light_resolution,
+                    };
+                    *self
+                        .focus
+                        .get_or_insert_with(key, || Focus::on(views, &gbuffer))
                 } else {
                     Focus::whole(views)
                 },
             };
-            // A pass drawn for a window that holds this one has all the samples it needs: a
-            // small eye move keeps it.
+            // A pass drawn for a window that holds this one has all the samples it needs: an
+            // eye move that sees no new part of the light's view (zooming in) keeps it.
             let light_key = match self.light_pass.key {
                 Some(old)
                     if LightKey {
@@ -580,6 +607,7 @@ impl Renderer {
     /// mesh and the hierarchy: the state a benchmark times a full frame from. The buffers stay
     /// to be reused, as they are when the eye or the light moves.
     pub fn forget_frame(&mut self) {
+        self.focus.forget();
         self.light_pass.forget();
         self.horizon.forget();
         self.visibility.forget();
