@@ -177,6 +177,8 @@ pub struct Dem {
     pub source: String,
     /// The format it was read as ("SRTM hgt", "GeoTIFF", ...).
     pub format: String,
+    /// The lowest and highest valid height, found on first use (the viewer asks every frame).
+    height_range: std::sync::OnceLock<(f32, f32)>,
 }
 
 impl Dem {
@@ -203,6 +205,7 @@ impl Dem {
             georef: None,
             source: String::new(),
             format: String::new(),
+            height_range: std::sync::OnceLock::new(),
         }
     }
 
@@ -214,16 +217,19 @@ impl Dem {
         self.valid.iter().filter(|v| !**v).count()
     }
 
-    /// (min, max) over valid cells; (0, 0) when every cell is void.
+    /// The lowest and highest valid height in metres ((0, 0) when all are void). Heights are
+    /// not to change once the DEM is made: this is found once.
     pub fn height_range(&self) -> (f32, f32) {
-        let mut range: Option<(f32, f32)> = None;
-        for (h, _) in self.heights.iter().zip(&self.valid).filter(|(_, v)| **v) {
-            range = Some(match range {
-                None => (*h, *h),
-                Some((lo, hi)) => (lo.min(*h), hi.max(*h)),
-            });
-        }
-        range.unwrap_or((0.0, 0.0))
+        *self.height_range.get_or_init(|| {
+            let mut range: Option<(f32, f32)> = None;
+            for (h, _) in self.heights.iter().zip(&self.valid).filter(|(_, v)| **v) {
+                range = Some(match range {
+                    None => (*h, *h),
+                    Some((lo, hi)) => (lo.min(*h), hi.max(*h)),
+                });
+            }
+            range.unwrap_or((0.0, 0.0))
+        })
     }
 
     /// Mean over valid cells (0 when all are void).
