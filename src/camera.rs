@@ -234,6 +234,13 @@ impl View {
         })
     }
 
+    /// As [`View::project`], for a point that falls on the image.
+    pub fn project_inside(&self, p: DVec3) -> Option<(f64, f64, f64)> {
+        let (x, y, nearness) = self.project(p)?;
+        let inside = x >= 0.0 && y >= 0.0 && x < self.width as f64 && y < self.height as f64;
+        inside.then_some((x, y, nearness))
+    }
+
     /// Eye-space depth Ze in metres of a nearness stored in a z-buffer of this view.
     pub fn depth_of_nearness(&self, nearness: f64) -> f64 {
         match self.projection {
@@ -299,6 +306,19 @@ impl View {
             Projection::Orthographic { .. } => 0.0,
         }
     }
+}
+
+/// The eight corners of the box from `lo` to `hi`: corner k takes `hi`'s x, y or z where its
+/// bit 0, 1 or 2 is set.
+pub fn box_corners(lo: DVec3, hi: DVec3) -> [DVec3; 8] {
+    std::array::from_fn(|k| {
+        let pick = |bit: usize, a: f64, b: f64| if k & bit == 0 { a } else { b };
+        DVec3::new(
+            pick(1, lo.x, hi.x),
+            pick(2, lo.y, hi.y),
+            pick(4, lo.z, hi.z),
+        )
+    })
 }
 
 /// The unit vector toward a sun at `azimuth` degrees clockwise from north and `altitude`

@@ -19,7 +19,7 @@ use glam::DVec3;
 
 use rayon::prelude::*;
 
-use crate::camera::{Frame, Projection, View};
+use crate::camera::{Frame, Projection, View, box_corners};
 use crate::eye_pass::GBuffer;
 use crate::mesh::Mesh;
 use crate::raster::{Cancelled, Cull, Detail, ZBuffer, rasterise};
@@ -91,15 +91,7 @@ pub fn sun_resolution(mesh: &Mesh, per_spacing: f64) -> u32 {
 /// (0: chosen from the mesh's density).
 pub fn light_views(mesh: &Mesh, light: &LightSource, resolution: u32) -> Vec<View> {
     let (centre, radius) = mesh.bounding_sphere();
-    let corners: Vec<DVec3> = (0..8)
-        .map(|k| {
-            DVec3::new(
-                if k & 1 == 0 { mesh.min.x } else { mesh.max.x },
-                if k & 2 == 0 { mesh.min.y } else { mesh.max.y },
-                if k & 4 == 0 { mesh.min.z } else { mesh.max.z },
-            )
-        })
-        .collect();
+    let corners = box_corners(mesh.min, mesh.max);
     match *light {
         LightSource::Sun { direction } => {
             let frame = Frame::looking_along(-direction).expect("a sun direction is a unit vector");
@@ -257,10 +249,8 @@ impl Focus {
                 let mut bounds = none();
                 for texel in chunk.iter().flatten() {
                     let first = views.iter().enumerate().find_map(|(k, view)| {
-                        let (x, y, _) = view.project(texel.point)?;
-                        let inside =
-                            x >= 0.0 && y >= 0.0 && x < view.width as f64 && y < view.height as f64;
-                        inside.then_some((k, x, y))
+                        let (x, y, _) = view.project_inside(texel.point)?;
+                        Some((k, x, y))
                     });
                     if let Some((k, x, y)) = first {
                         let b = &mut bounds[k];

@@ -17,7 +17,7 @@ use std::sync::OnceLock;
 use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 
-use crate::camera::{Ray, View};
+use crate::camera::{Ray, View, box_corners};
 
 /// Cells per side of a block.
 pub const BLOCK: usize = 16;
@@ -184,13 +184,10 @@ impl Blocks {
                     positions[(j0 + BLOCK) * cols + i0 + BLOCK],
                 );
                 let [lo, hi] = self.z_range[b];
-                let nearest = (0..8)
-                    .map(|k| {
-                        let pick = |bit: usize, a: f32, b: f32| if k & bit == 0 { a } else { b };
-                        let corner =
-                            Vec3::new(pick(1, nw.x, se.x), pick(2, nw.y, se.y), pick(4, lo, hi));
-                        view.to_eye(corner.as_dvec3()).z
-                    })
+                let (lo, hi) = (Vec3::new(nw.x, se.y, lo), Vec3::new(se.x, nw.y, hi));
+                let nearest = box_corners(lo.as_dvec3(), hi.as_dvec3())
+                    .iter()
+                    .map(|c| view.to_eye(*c).z)
                     .fold(f64::INFINITY, f64::min);
                 // Reaching the near plane (or a NaN): every triangle.
                 if nearest.is_nan() || nearest <= near {
@@ -288,17 +285,20 @@ fn pattern(level: u8, sides: [u8; 4]) -> &'static [[[u8; 2]; 3]] {
     let patterns = PATTERNS.get_or_init(|| {
         let mut all = vec![Vec::new(); LEVELS.pow(5)];
         for level in 1..LEVELS as u8 {
-            for code in 0..LEVELS.pow(4) {
-                let sides: [u8; 4] =
-                    std::array::from_fn(|k| ((code / LEVELS.pow(3 - k as u32)) % LEVELS) as u8);
-                if sides.iter().all(|s| *s <= level) {
-                    all[index(level as usize, sides)] = make_pattern(level, sides);
-                }
+            for sides in side_levels_up_to(level) {
+                all[index(level as usize, sides)] = make_pattern(level, sides);
             }
         }
         all
     });
     &patterns[index(level as usize, sides)]
+}
+
+/// Every choice of levels for the four sides of a block at `level`, none coarser.
+fn side_levels_up_to(level: u8) -> impl Iterator<Item = [u8; 4]> {
+    (0..LEVELS.pow(4))
+        .map(|code| std::array::from_fn(|k| ((code / LEVELS.pow(3 - k as u32)) % LEVELS) as u8))
+        .filter(move |sides: &[u8; 4]| sides.iter().all(|s| *s <= level))
 }
 
 /// A closed loop of vertices around a square from `lo` to `hi`, counter-clockwise from above
@@ -445,12 +445,7 @@ mod tests {
     #[test]
     fn every_pattern_covers_its_block_once_and_keeps_its_sides() {
         for level in 1..LEVELS as u8 {
-            for code in 0..LEVELS.pow(4) {
-                let sides: [u8; 4] =
-                    std::array::from_fn(|k| ((code / LEVELS.pow(3 - k as u32)) % LEVELS) as u8);
-                if sides.iter().any(|s| *s > level) {
-                    continue;
-                }
+            for sides in side_levels_up_to(level) {
                 let triangles = pattern(level, sides);
                 assert!(triangles.len() <= BLOCK_PRIMITIVES, "{level} {sides:?}");
                 assert!(

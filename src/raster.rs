@@ -23,7 +23,7 @@ use rayon::prelude::*;
 
 use glam::DVec3;
 
-use crate::camera::{ClipVertex, View};
+use crate::camera::{ClipVertex, View, box_corners};
 use crate::lod::{BLOCK, Levels};
 use crate::mesh::Mesh;
 
@@ -398,15 +398,7 @@ impl<'a> Target<'a> {
     /// all eight of its corners are outside one of them.
     fn misses_box(&self, view: &View, lo: DVec3, hi: DVec3) -> bool {
         let near = view.near();
-        let corners: [ClipVertex; 8] = std::array::from_fn(|k| {
-            let pick = |bit: usize, a: f64, b: f64| if k & bit == 0 { a } else { b };
-            let p = DVec3::new(
-                pick(1, lo.x, hi.x),
-                pick(2, lo.y, hi.y),
-                pick(4, lo.z, hi.z),
-            );
-            view.clip(view.to_eye(p))
-        });
+        let corners = box_corners(lo, hi).map(|p| view.clip(view.to_eye(p)));
         let (hw, hh) = (self.half_width, self.half_height);
         let outside = |test: &dyn Fn(&ClipVertex) -> bool| corners.iter().all(test);
         outside(&|c| c.w < near)

@@ -228,10 +228,8 @@ fn locate(pass: &LightPass, p: DVec3) -> Option<(&View, &ZBuffer, f64, f64, f64)
         .iter()
         .zip(&pass.buffers)
         .find_map(|(view, buffer)| {
-            let (sx, sy, nearness) = view.project(p)?;
-            let inside =
-                sx >= 0.0 && sy >= 0.0 && sx < view.width as f64 && sy < view.height as f64;
-            inside.then(|| (view, buffer, sx, sy, view.depth_of_nearness(nearness)))
+            let (sx, sy, nearness) = view.project_inside(p)?;
+            Some((view, buffer, sx, sy, view.depth_of_nearness(nearness)))
         })
 }
 
