@@ -36,13 +36,13 @@ fn stages(c: &mut Criterion) {
             ..scene.clone()
         };
         renderer
-            .render(&scene, &|| false, &mut |_| {})
+            .render(&scene, &demray::Cancel::never(), &mut |_| {})
             .expect("renders");
         group.bench_function(format!("full_frame_{}", method.name()), |b| {
             b.iter(|| {
                 renderer.forget_frame();
                 renderer
-                    .render(&scene, &|| false, &mut |_| {})
+                    .render(&scene, &demray::Cancel::never(), &mut |_| {})
                     .expect("renders")
             })
         });
@@ -54,7 +54,7 @@ fn stages(c: &mut Criterion) {
             let mut s = scene.clone();
             s.material.diffuse = [0.5 + k; 3];
             renderer
-                .render(&s, &|| false, &mut |_| {})
+                .render(&s, &demray::Cancel::never(), &mut |_| {})
                 .expect("renders")
         })
     });
@@ -80,8 +80,14 @@ fn stages(c: &mut Criterion) {
         let mut buffer = None;
         group.bench_function(format!("eye_pass_{name}"), |b| {
             b.iter(|| {
-                let pass = Visibility::rasterise(&mesh, &view, detail, buffer.take(), &|| false)
-                    .expect("not cancelled");
+                let pass = Visibility::rasterise(
+                    &mesh,
+                    &view,
+                    detail,
+                    buffer.take(),
+                    &demray::Cancel::never(),
+                )
+                .expect("not cancelled");
                 buffer = Some(pass.buffer);
             })
         });
@@ -96,7 +102,7 @@ fn stages(c: &mut Criterion) {
         ..scene.clone()
     };
     renderer
-        .render(&close, &|| false, &mut |_| {})
+        .render(&close, &demray::Cancel::never(), &mut |_| {})
         .expect("renders");
     let (gbuffer, _) = renderer.last_mask().expect("a render leaves its G-buffer");
     let views = light_views(&mesh, &close.local_light(), 0);
@@ -105,8 +111,9 @@ fn stages(c: &mut Criterion) {
         let mut old = None;
         group.bench_function(format!("close_view_light_pass_{name}"), |b| {
             b.iter(|| {
-                let pass = LightPass::run(&mesh, views.clone(), old.take(), &|| false)
-                    .expect("not cancelled");
+                let pass =
+                    LightPass::run(&mesh, views.clone(), old.take(), &demray::Cancel::never())
+                        .expect("not cancelled");
                 old = Some(pass);
             })
         });

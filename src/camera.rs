@@ -321,13 +321,6 @@ pub fn box_corners(lo: DVec3, hi: DVec3) -> [DVec3; 8] {
     })
 }
 
-/// The unit vector toward a sun at `azimuth` degrees clockwise from north and `altitude`
-/// degrees above the horizon (gdaldem's -az and -alt).
-pub fn sun_direction(azimuth: f64, altitude: f64) -> DVec3 {
-    let (az, alt) = (azimuth.to_radians(), altitude.to_radians());
-    DVec3::new(az.sin() * alt.cos(), az.cos() * alt.cos(), alt.sin())
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -425,9 +418,9 @@ mod tests {
 
     #[test]
     fn sun_azimuth_is_clockwise_from_north() {
-        let east = sun_direction(90.0, 0.0);
+        let east = crate::scene::angles::direction(90.0, 0.0);
         assert!((east - DVec3::X).length() < 1e-12);
-        let high = sun_direction(0.0, 90.0);
+        let high = crate::scene::angles::direction(0.0, 90.0);
         assert!((high - DVec3::Z).length() < 1e-12);
     }
 }

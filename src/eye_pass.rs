@@ -7,10 +7,11 @@ use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 
 use crate::camera::View;
+use crate::cancel::{Cancel, Cancelled};
 use crate::dem::Dem;
 use crate::lod::seen_point;
 use crate::mesh::{Mesh, plane_normal};
-use crate::raster::{Cancelled, Cull, Detail, RasterStats, ZBuffer, rasterise};
+use crate::raster::{Cull, Detail, RasterStats, ZBuffer, rasterise};
 use crate::reference::Bvh;
 use crate::surface::Surface;
 
@@ -29,10 +30,10 @@ impl Visibility {
         view: &View,
         detail: Detail,
         reuse: Option<ZBuffer>,
-        cancelled: &(dyn Fn() -> bool + Sync),
+        cancel: &Cancel,
     ) -> Result<Visibility, Cancelled> {
         let buffer = ZBuffer::reused(reuse, view.width, view.height);
-        let raster = rasterise(view, mesh, Cull::BackFaces, detail, &buffer, cancelled)?;
+        let raster = rasterise(view, mesh, Cull::BackFaces, detail, &buffer, cancel)?;
         Ok(Visibility {
             view: *view,
             buffer,
@@ -46,16 +47,14 @@ impl Visibility {
         bvh: &Bvh,
         view: &View,
         reuse: Option<ZBuffer>,
-        cancelled: &(dyn Fn() -> bool + Sync),
+        cancel: &Cancel,
     ) -> Result<Visibility, Cancelled> {
         let buffer = ZBuffer::reused(reuse, view.width, view.height);
         let w = view.width as usize;
         (0..view.height as usize)
             .into_par_iter()
             .try_for_each(|y| {
-                if cancelled() {
-                    return Err(Cancelled);
-                }
+                cancel.check()?;
                 for x in 0..w {
                     let ray = view.ray(x as f64 + 0.5, y as f64 + 0.5);
                     if let Some(hit) = bvh.closest(mesh, &ray, 0.0, f64::INFINITY, false) {

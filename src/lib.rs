@@ -11,6 +11,7 @@
 //! results atomically.
 
 pub mod camera;
+pub mod cancel;
 pub mod dem;
 pub mod evaluate;
 pub mod eye_pass;
@@ -26,10 +27,13 @@ pub mod renderer;
 pub mod scene;
 pub mod shade;
 pub mod shadow;
+pub mod stage;
 pub mod surface;
 #[cfg(feature = "viewer")]
 pub mod viewer;
 
+pub use cancel::{Cancel, Cancelled};
 pub use dem::Dem;
 pub use renderer::{Frame, RenderError, Renderer, Stats};
 pub use scene::{Light, Scene};
+pub use stage::Stage;

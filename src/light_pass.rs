@@ -20,9 +20,10 @@ use glam::DVec3;
 use rayon::prelude::*;
 
 use crate::camera::{Frame, Projection, View, box_corners};
+use crate::cancel::{Cancel, Cancelled};
 use crate::eye_pass::GBuffer;
 use crate::mesh::Mesh;
-use crate::raster::{Cancelled, Cull, Detail, ZBuffer, rasterise};
+use crate::raster::{Cull, Detail, ZBuffer, rasterise};
 
 /// Where the light comes from, in the scene's local frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -321,7 +322,7 @@ impl LightPass {
         mesh: &Mesh,
         views: Vec<View>,
         reuse: Option<LightPass>,
-        cancelled: &(dyn Fn() -> bool + Sync),
+        cancel: &Cancel,
     ) -> Result<LightPass, Cancelled> {
         let lit: Vec<AtomicBool> = (0..mesh.triangle_count())
             .map(|_| AtomicBool::new(false))
@@ -339,7 +340,7 @@ impl LightPass {
                 Cull::BackFaces,
                 Detail::Triangles,
                 &buffer,
-                cancelled,
+                cancel,
             )?;
             (0..buffer.len()).into_par_iter().for_each(|i| {
                 if let Some(s) = buffer.at(i) {

@@ -1,28 +1,33 @@
-//! The pipeline with its caches: Dem -> Surface -> Mesh -> visibility -> G-buffer -> light
-//! pass -> shadow mask -> shading -> Image.
+//! The pipeline as a list of stages: Dem -> Surface -> Mesh -> eye pass -> G-buffer ->
+//! light pass (or a sun's sweep) -> shadow mask -> shading -> Image.
 //!
-//! Each stage's result is kept with the key of the inputs it was made from. A new scene
-//! reruns a stage only when its key changed, so a material change only re-shades, a light
-//! move reruns the light pass, the shadow decision and shading, and an eye move the eye pass
-//! onward (the light pass only when the eye now sees points that fall on other parts of the
-//! light's view). The statistics say which stages ran.
+//! Each stage runs through the [`stage`](crate::stage) graph, which caches its result under
+//! a key made from what it consumed. A new scene reruns a stage only when that key changed,
+//! so a material change only re-shades, a light move reruns the light pass (or the sweep),
+//! the shadow decision and shading, and an eye move the eye pass onward (the light pass only
+//! when the eye now sees points that fall on other parts of the light's view). The
+//! statistics say which stages ran.
 
+use std::convert::Infallible;
 use std::sync::Arc;
 use std::time::Instant;
 
+use glam::DVec3;
 use serde::Serialize;
 
 use crate::camera::{CameraError, View};
+use crate::cancel::{Cancel, Cancelled};
 use crate::dem::Dem;
 use crate::eye_pass::{GBuffer, Visibility};
 use crate::horizon::Horizon;
 use crate::light_pass::{Focus, LightPass, LightSource, light_views};
 use crate::mesh::{Mesh, MeshError};
-use crate::raster::{Cancelled, Detail};
+use crate::raster::Detail;
 use crate::reference::Bvh;
 use crate::scene::Scene;
 use crate::shade::{Image, Lighting, shade};
-use crate::shadow::{ShadowInputs, ShadowMask, ShadowMethod};
+use crate::shadow::{Occluders, ShadowMask, ShadowMethod};
+use crate::stage::{Cache, Inputs, Key, Product, Run, Settings, Stage, StageTime};
 use crate::surface::Surface;
 
 /// The largest image side accepted, and the most pixels.
@@ -49,46 +54,7 @@ impl From<Cancelled> for RenderError {
     }
 }
 
-/// The pipeline's stages, in order.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Stage {
-    Surface,
-    Mesh,
-    Bvh,
-    Horizon,
-    EyePass,
-    GBuffer,
-    LightPass,
-    Shadows,
-    Shading,
-}
-
-impl Stage {
-    pub fn name(self) -> &'static str {
-        match self {
-            Stage::Surface => "surface",
-            Stage::Mesh => "mesh",
-            Stage::Bvh => "bvh",
-            Stage::Horizon => "horizon",
-            Stage::LightPass => "light_pass",
-            Stage::EyePass => "eye_pass",
-            Stage::GBuffer => "gbuffer",
-            Stage::Shadows => "shadows",
-            Stage::Shading => "shading",
-        }
-    }
-}
-
-#[derive(Clone, Debug, Serialize)]
-pub struct StageTime {
-    pub stage: Stage,
-    pub ms: f64,
-    /// False when the stage's cached result was reused.
-    pub ran: bool,
-}
-
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Default, Serialize)]
 pub struct Stats {
     pub width: u32,
     pub height: u32,
@@ -164,138 +130,115 @@ pub struct Frame {
     pub stats: Stats,
 }
 
-#[derive(Clone, Copy, Debug, PartialEq)]
-struct MeshKey {
+#[derive(Clone, Debug, PartialEq)]
+struct MeshSettings {
     precision: f64,
     exaggeration: f64,
 }
+impl Settings for MeshSettings {}
 
-#[derive(Clone, Copy, Debug, PartialEq)]
-struct LightKey {
-    mesh: MeshKey,
-    light: LightSource,
-    resolution: u32,
-    focus: Focus,
+#[derive(Clone, Debug, PartialEq)]
+struct SunSettings {
+    direction: DVec3,
 }
+impl Settings for SunSettings {}
 
-#[derive(Clone, Copy, Debug, PartialEq)]
-struct EyeKey {
-    mesh: MeshKey,
+#[derive(Clone, Debug, PartialEq)]
+struct EyeSettings {
     view: View,
-    traced: bool,
     lod_error_px: f64,
 }
+impl Settings for EyeSettings {}
 
-/// What the window of the light's views that the seen points fall on depends on.
-#[derive(Clone, Copy, Debug, PartialEq)]
-struct FocusKey {
-    eye: EyeKey,
+/// The light's views: a light and the samples along a buffer's side.
+#[derive(Clone, Debug, PartialEq)]
+struct LightViews {
     light: LightSource,
     resolution: u32,
 }
+impl Settings for LightViews {}
 
-#[derive(Clone, Copy, Debug, PartialEq)]
-struct MaskKey {
-    eye: EyeKey,
+impl LightViews {
+    fn of(&self, mesh: &Mesh) -> Vec<View> {
+        light_views(mesh, &self.light, self.resolution)
+    }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+struct LightPassSettings {
+    views: LightViews,
+    /// The windows of the views drawn, and whether they were cut to what the eye sees.
+    focus: Focus,
+    cut: bool,
+}
+
+impl Settings for LightPassSettings {
+    /// A pass drawn for a window that holds the one wanted has all the samples it needs: an
+    /// eye move that sees no new part of the light's view (zooming in) keeps it.
+    fn serves(&self, wanted: &Self) -> bool {
+        self.views == wanted.views && self.cut == wanted.cut && self.focus.covers(&wanted.focus)
+    }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+struct ShadowSettings {
     light: LightSource,
     method: ShadowMethod,
-    /// Only for the indirect method.
-    resolution: u32,
+}
+impl Settings for ShadowSettings {}
+
+/// What a shadow method consumes, as products: exactly the inputs of its
+/// [`Occluders`] variant.
+enum ShadowSource {
+    None,
+    Indirect(Product<LightPass>),
+    ShadowMap(Product<LightPass>),
+    Hybrid(Product<LightPass>, Product<Bvh>),
+    Horizon(Product<Horizon>, Product<Bvh>),
+    Reference(Product<Bvh>),
 }
 
-/// A cached value with the key of the inputs it was made from (None once forgotten: the
-/// value then stays only to lend its memory to the next one).
-struct Slot<K, V> {
-    key: Option<K>,
-    value: Option<Arc<V>>,
+impl Inputs for ShadowSource {
+    fn keys(&self, out: &mut Vec<Key>) {
+        match self {
+            ShadowSource::None => {}
+            ShadowSource::Indirect(pass) | ShadowSource::ShadowMap(pass) => pass.keys(out),
+            ShadowSource::Hybrid(pass, bvh) => (pass, bvh).keys(out),
+            ShadowSource::Horizon(horizon, bvh) => (horizon, bvh).keys(out),
+            ShadowSource::Reference(bvh) => bvh.keys(out),
+        }
+    }
 }
 
-impl<K: PartialEq + Copy, V> Slot<K, V> {
-    fn new() -> Self {
-        Slot {
-            key: None,
-            value: None,
+impl ShadowSource {
+    fn occluders(&self) -> Occluders<'_> {
+        match self {
+            ShadowSource::None => Occluders::None,
+            ShadowSource::Indirect(pass) => Occluders::Indirect(pass),
+            ShadowSource::ShadowMap(pass) => Occluders::ShadowMap(pass),
+            ShadowSource::Hybrid(pass, bvh) => Occluders::Hybrid { pass, bvh },
+            ShadowSource::Horizon(horizon, bvh) => Occluders::Horizon { horizon, bvh },
+            ShadowSource::Reference(bvh) => Occluders::Reference(bvh),
         }
     }
 
-    fn get(&self, key: &K) -> Option<Arc<V>> {
-        self.value
-            .clone()
-            .filter(|_| self.key.as_ref() == Some(key))
-    }
-
-    fn forget(&mut self) {
-        self.key = None;
-    }
-
-    /// The cached value for `key`, or a new one from `make`, timed into `stages`.
-    fn get_or_make<E>(
-        &mut self,
-        key: K,
-        stage: Stage,
-        stages: &mut Vec<StageTime>,
-        make: impl FnOnce() -> Result<V, E>,
-    ) -> Result<Arc<V>, E> {
-        self.get_or_remake(key, stage, stages, |old| {
-            drop(old); // free the old value before making the new one
-            make()
-        })
-    }
-
-    /// The cached value for `key`, or a new one from `make`, untimed: a step within a stage.
-    fn get_or_insert_with(&mut self, key: K, make: impl FnOnce() -> V) -> Arc<V> {
-        if let Some(v) = self.get(&key) {
-            return v;
+    fn light_pass(&self) -> Option<&LightPass> {
+        match self {
+            ShadowSource::Indirect(pass)
+            | ShadowSource::ShadowMap(pass)
+            | ShadowSource::Hybrid(pass, _) => Some(pass),
+            _ => None,
         }
-        let v = Arc::new(make());
-        (self.key, self.value) = (Some(key), Some(v.clone()));
-        v
-    }
-
-    /// As [`Slot::get_or_make`], but `make` gets the old value to reuse its buffers, when
-    /// nothing else holds it: a fresh buffer of a frame's size costs its page faults again.
-    fn get_or_remake<E>(
-        &mut self,
-        key: K,
-        stage: Stage,
-        stages: &mut Vec<StageTime>,
-        make: impl FnOnce(Option<V>) -> Result<V, E>,
-    ) -> Result<Arc<V>, E> {
-        if let Some(v) = self.get(&key) {
-            stages.push(StageTime {
-                stage,
-                ms: 0.0,
-                ran: false,
-            });
-            return Ok(v);
-        }
-        self.key = None;
-        let old = self.value.take().and_then(|v| Arc::try_unwrap(v).ok());
-        let start = Instant::now();
-        let v = Arc::new(make(old)?);
-        stages.push(StageTime {
-            stage,
-            ms: start.elapsed().as_secs_f64() * 1e3,
-            ran: true,
-        });
-        (self.key, self.value) = (Some(key), Some(v.clone()));
-        Ok(v)
     }
 }
 
 /// Renders stills of one DEM, reusing whatever the previous still left valid.
 pub struct Renderer {
-    dem: Arc<Dem>,
-    surface: Arc<Surface>,
-    surface_ms: Option<f64>,
-    mesh: Slot<MeshKey, Mesh>,
-    bvh: Slot<MeshKey, Bvh>,
-    horizon: Slot<(MeshKey, LightSource), Horizon>,
-    focus: Slot<FocusKey, Focus>,
-    light_pass: Slot<LightKey, LightPass>,
-    visibility: Slot<EyeKey, Visibility>,
-    gbuffer: Slot<EyeKey, GBuffer>,
-    mask: Slot<MaskKey, ShadowMask>,
+    dem: Product<Dem>,
+    surface: Product<Surface>,
+    /// The surface's fit, reported with the first render.
+    surface_time: Option<StageTime>,
+    cache: Cache,
     /// Whether the light pass draws only what the seen points need (always, but for
     /// measuring what that saves).
     focus_light: bool,
@@ -308,28 +251,32 @@ const EYE_NEAR: f64 = 0.01;
 /// Light samples per mesh spacing that an automatic buffer gets for the indirect method.
 const INDIRECT_SAMPLES_PER_SPACING: f64 = 4.0;
 
+/// The stages that depend on the view or the light: what [`Renderer::forget_frame`] drops.
+const PER_FRAME: [Stage; 6] = [
+    Stage::EyePass,
+    Stage::GBuffer,
+    Stage::Horizon,
+    Stage::LightFocus,
+    Stage::LightPass,
+    Stage::Shadows,
+];
+
 impl Renderer {
     /// Fits the surface to `dem` (the one stage that depends on the DEM alone).
     pub fn new(dem: Arc<Dem>) -> Renderer {
-        let start = Instant::now();
-        let surface = Arc::new(Surface::fit(&dem));
-        let ms = start.elapsed().as_secs_f64() * 1e3;
-        Renderer::with_surface(dem, surface, Some(ms))
-    }
-
-    fn with_surface(dem: Arc<Dem>, surface: Arc<Surface>, surface_ms: Option<f64>) -> Renderer {
+        let dem = Product::source(dem);
+        let mut cache = Cache::default();
+        let (never, mut quiet) = (Cancel::never(), |_| {});
+        let mut run = Run::new(&mut cache, &never, &mut quiet);
+        let Ok(surface) = run.run(Stage::Surface, &dem, (), |dem, _, _, _| {
+            Ok::<_, Infallible>(Surface::fit(dem))
+        });
+        let surface_time = run.times.pop();
         Renderer {
             dem,
             surface,
-            surface_ms,
-            mesh: Slot::new(),
-            bvh: Slot::new(),
-            horizon: Slot::new(),
-            focus: Slot::new(),
-            light_pass: Slot::new(),
-            visibility: Slot::new(),
-            gbuffer: Slot::new(),
-            mask: Slot::new(),
+            surface_time,
+            cache,
             focus_light: true,
         }
     }
@@ -337,65 +284,72 @@ impl Renderer {
     /// A renderer of the same DEM and surface with caches of its own (the viewer keeps one
     /// for previews, so that a preview's coarser mesh does not evict the full render's).
     pub fn sharing_surface(&self) -> Renderer {
-        Renderer::with_surface(self.dem.clone(), self.surface.clone(), None)
+        Renderer {
+            dem: self.dem.clone(),
+            surface: self.surface.clone(),
+            surface_time: None,
+            cache: Cache::default(),
+            focus_light: self.focus_light,
+        }
     }
 
     /// Lets the light pass draw every light view whole (false) or only what the eye's points
     /// need (true, the default): the benchmark measures one against the other.
     pub fn set_light_focus(&mut self, on: bool) {
-        if on != self.focus_light {
-            // A whole pass covers every focus: it would be kept.
-            self.light_pass.forget();
-        }
         self.focus_light = on;
     }
 
     pub fn dem(&self) -> &Arc<Dem> {
-        &self.dem
+        self.dem.arc()
     }
 
     pub fn surface(&self) -> &Arc<Surface> {
-        &self.surface
+        self.surface.arc()
     }
 
     /// The mesh of the last render, if any.
     pub fn mesh(&self) -> Option<Arc<Mesh>> {
-        self.mesh.value.clone()
+        let mesh = self.cache.current::<MeshSettings, Mesh>(Stage::Mesh)?;
+        Some(mesh.arc().clone())
     }
 
-    /// Renders `scene`. `cancelled` is polled between chunks of work; `progress` hears of
-    /// each stage as it starts.
+    /// Renders `scene`. `cancel` is polled between chunks of work; `progress` hears of each
+    /// stage as it starts.
     pub fn render(
         &mut self,
         scene: &Scene,
-        cancelled: &(dyn Fn() -> bool + Sync),
+        cancel: &Cancel,
         progress: &mut dyn FnMut(Stage),
     ) -> Result<Frame, RenderError> {
         let start = Instant::now();
         let [width, height] = scene.size;
         check_settings(scene)?;
-        let mut stages = Vec::new();
-        stages.push(StageTime {
-            stage: Stage::Surface,
-            ms: self.surface_ms.take().unwrap_or(0.0),
-            ran: false,
-        });
-        stages[0].ran = stages[0].ms > 0.0;
+        let mut run = Run::new(&mut self.cache, cancel, progress);
+        match self.surface_time.take() {
+            Some(time) => run.record(time.stage, time.ms, time.ran),
+            None => run.record(Stage::Surface, 0.0, false),
+        }
 
-        let mesh_key = MeshKey {
-            precision: scene.precision,
-            exaggeration: scene.exaggeration,
-        };
-        progress(Stage::Mesh);
-        let surface = self.surface.clone();
-        let mesh = self
-            .mesh
-            .get_or_make(mesh_key, Stage::Mesh, &mut stages, || {
-                Mesh::build(&surface, scene.precision, scene.exaggeration)
-            })?;
+        let mesh = run.run(
+            Stage::Mesh,
+            &self.surface,
+            MeshSettings {
+                precision: scene.precision,
+                exaggeration: scene.exaggeration,
+            },
+            |surface, s, _, _| {
+                Ok::<_, RenderError>(Mesh::build(surface, s.precision, s.exaggeration)?)
+            },
+        )?;
 
-        let eye = scene.local_eye();
-        let view = View::perspective(eye, scene.local_target(), scene.f, EYE_NEAR, width, height)?;
+        let view = View::perspective(
+            scene.local_eye(),
+            scene.local_target(),
+            scene.f,
+            EYE_NEAR,
+            width,
+            height,
+        )?;
         let light = scene.local_light();
         // A sun steeper than every face can cast no shadow: skip the shadow work entirely.
         let shadows_possible = match light {
@@ -404,30 +358,51 @@ impl Renderer {
             }
             LightSource::Point { .. } => true,
         };
-        let method = match (shadows_possible, scene.shadows, light) {
-            (false, _, _) => ShadowMethod::None,
-            // The sweep needs parallel rays.
-            (true, ShadowMethod::Horizon, LightSource::Point { .. }) => ShadowMethod::Hybrid,
-            (true, method, _) => method,
+        let method = if shadows_possible {
+            scene.shadows
+        } else {
+            ShadowMethod::None
         };
         let traced = scene.shadows == ShadowMethod::Reference;
-
-        let bvh = if traced || method.needs_bvh() {
-            progress(Stage::Bvh);
-            Some(
-                self.bvh
-                    .get_or_make(mesh_key, Stage::Bvh, &mut stages, || {
-                        Ok::<_, RenderError>(Bvh::build(&mesh))
-                    })?,
-            )
+        let hierarchy = if traced || method.needs_bvh() {
+            Some(bvh(&mut run, &mesh)?)
         } else {
             None
         };
 
+        let visibility = run.run(
+            Stage::EyePass,
+            (&mesh, hierarchy.as_ref().filter(|_| traced)),
+            EyeSettings {
+                view,
+                lod_error_px: scene.lod_error_px,
+            },
+            |(mesh, traced), s, old, cancel| {
+                let buffer = old.map(|v: Visibility| v.buffer);
+                Ok::<_, RenderError>(match traced {
+                    Some(bvh) => Visibility::trace(mesh, bvh, &s.view, buffer, cancel)?,
+                    None => {
+                        let detail = Detail::Adaptive {
+                            max_error_px: s.lod_error_px,
+                        };
+                        Visibility::rasterise(mesh, &s.view, detail, buffer, cancel)?
+                    }
+                })
+            },
+        )?;
+        let gbuffer = run.run(
+            Stage::GBuffer,
+            (&visibility, &mesh, &self.surface, &self.dem),
+            (),
+            |(visibility, mesh, surface, dem), _, old, _| {
+                Ok::<_, RenderError>(GBuffer::build(visibility, mesh, surface, dem, old))
+            },
+        )?;
+
         // The paper's flags need a triangle to win a whole sample, so on its own the
         // indirect method gets a buffer four times denser than the hybrid needs (and a point
         // light's densest).
-        let light_resolution = match (scene.light_resolution, method, light) {
+        let resolution = match (scene.light_resolution, method, light) {
             (0, ShadowMethod::Indirect, LightSource::Sun { .. }) => {
                 crate::light_pass::sun_resolution(&mesh, INDIRECT_SAMPLES_PER_SPACING)
             }
@@ -436,127 +411,47 @@ impl Renderer {
             }
             (r, _, _) => r,
         };
-        let horizon = match (method, light) {
-            (ShadowMethod::Horizon, LightSource::Sun { direction }) => {
-                progress(Stage::Horizon);
-                Some(self.horizon.get_or_make(
-                    (mesh_key, light),
-                    Stage::Horizon,
-                    &mut stages,
-                    || Ok::<_, RenderError>(Horizon::of_mesh(&mesh, direction)),
-                )?)
+        let views = LightViews { light, resolution };
+        let cut = self.focus_light;
+        let source = match (method, light) {
+            (ShadowMethod::None, _) => ShadowSource::None,
+            (ShadowMethod::Indirect, _) => {
+                ShadowSource::Indirect(light_pass(&mut run, &mesh, &gbuffer, &views, cut)?)
             }
-            _ => None,
+            (ShadowMethod::ShadowMap, _) => {
+                ShadowSource::ShadowMap(light_pass(&mut run, &mesh, &gbuffer, &views, cut)?)
+            }
+            (ShadowMethod::Reference, _) => ShadowSource::Reference(bvh(&mut run, &mesh)?),
+            (ShadowMethod::Horizon, LightSource::Sun { direction }) => {
+                let horizon = run.run(
+                    Stage::Horizon,
+                    &mesh,
+                    SunSettings { direction },
+                    |mesh, s, _, _| Ok::<_, RenderError>(Horizon::of_mesh(mesh, s.direction)),
+                )?;
+                ShadowSource::Horizon(horizon, bvh(&mut run, &mesh)?)
+            }
+            // A point light's rays are not parallel: no sweep, the hybrid instead.
+            (ShadowMethod::Horizon | ShadowMethod::Hybrid, _) => ShadowSource::Hybrid(
+                light_pass(&mut run, &mesh, &gbuffer, &views, cut)?,
+                bvh(&mut run, &mesh)?,
+            ),
         };
-
-        let eye_key = EyeKey {
-            mesh: mesh_key,
-            view,
-            traced,
-            lod_error_px: scene.lod_error_px,
-        };
-        progress(Stage::EyePass);
-        let visibility =
-            self.visibility
-                .get_or_remake(eye_key, Stage::EyePass, &mut stages, |old| {
-                    let buffer = old.map(|v| v.buffer);
-                    match &bvh {
-                        Some(bvh) if traced => {
-                            Visibility::trace(&mesh, bvh, &view, buffer, cancelled)
-                        }
-                        _ => {
-                            let detail = Detail::Adaptive {
-                                max_error_px: scene.lod_error_px,
-                            };
-                            Visibility::rasterise(&mesh, &view, detail, buffer, cancelled)
-                        }
-                    }
-                })?;
-        progress(Stage::GBuffer);
-        let dem = self.dem.clone();
-        let gbuffer = self
-            .gbuffer
-            .get_or_remake(eye_key, Stage::GBuffer, &mut stages, |old| {
-                Ok::<_, RenderError>(GBuffer::build(&visibility, &mesh, &surface, &dem, old))
-            })?;
-
-        // The light pass comes after the eye's: it draws only what the seen points need.
-        let uncut = if method.needs_light_pass() {
-            light_views(&mesh, &light, light_resolution)
-        } else {
-            Vec::new()
-        };
-        let light_pass = if !uncut.is_empty() {
-            let views = &uncut;
-            let light_key = LightKey {
-                mesh: mesh_key,
-                light,
-                resolution: light_resolution,
-                focus: if self.focus_light {
-                    let key = FocusKey {
-                        eye: eye_key,
-                        light,
-                        resolution: light_resolution,
-                    };
-                    *self
-                        .focus
-                        .get_or_insert_with(key, || Focus::on(views, &gbuffer))
-                } else {
-                    Focus::whole(views)
-                },
-            };
-            // A pass drawn for a window that holds this one has all the samples it needs: an
-            // eye move that sees no new part of the light's view (zooming in) keeps it.
-            let light_key = match self.light_pass.key {
-                Some(old)
-                    if LightKey {
-                        focus: old.focus,
-                        ..light_key
-                    } == old
-                        && old.focus.covers(&light_key.focus) =>
-                {
-                    old
-                }
-                _ => light_key,
-            };
-            progress(Stage::LightPass);
-            Some(self.light_pass.get_or_remake(
-                light_key,
-                Stage::LightPass,
-                &mut stages,
-                |old| LightPass::run(&mesh, light_key.focus.apply(views), old, cancelled),
-            )?)
-        } else {
-            None
-        };
-
-        let mask_key = MaskKey {
-            eye: eye_key,
-            light,
-            method,
-            resolution: if method.needs_light_pass() {
-                light_resolution
-            } else {
-                0
+        let mask = run.run(
+            Stage::Shadows,
+            (&gbuffer, &mesh, &source),
+            ShadowSettings { light, method },
+            |(gbuffer, mesh, source), s, _, cancel| {
+                Ok::<_, RenderError>(ShadowMask::decide(
+                    gbuffer,
+                    mesh,
+                    &s.light,
+                    source.occluders(),
+                    cancel,
+                )?)
             },
-        };
-        progress(Stage::Shadows);
-        let mask = self
-            .mask
-            .get_or_make(mask_key, Stage::Shadows, &mut stages, || {
-                let inputs = ShadowInputs {
-                    gbuffer: &gbuffer,
-                    mesh: &mesh,
-                    light: &light,
-                    light_pass: light_pass.as_deref(),
-                    bvh: bvh.as_deref(),
-                    horizon: horizon.as_deref(),
-                };
-                ShadowMask::decide(method, &inputs, cancelled)
-            })?;
+        )?;
 
-        progress(Stage::Shading);
-        let shading_start = Instant::now();
         let lighting = Lighting {
             light,
             colour: scene.light_colour,
@@ -568,32 +463,32 @@ impl Renderer {
         };
         let w = width as usize;
         let rays = |i: usize| view.ray((i % w) as f64 + 0.5, (i / w) as f64 + 0.5).dir;
-        let image = shade(&gbuffer, &mask, &lighting, &rays);
-        stages.push(StageTime {
-            stage: Stage::Shading,
-            ms: shading_start.elapsed().as_secs_f64() * 1e3,
-            ran: true,
-        });
+        let image = run.always(Stage::Shading, || shade(&gbuffer, &mask, &lighting, &rays));
 
+        let pass = source.light_pass();
         let stats = Stats {
             width,
             height,
-            stages,
+            stages: std::mem::take(&mut run.times),
             total_ms: start.elapsed().as_secs_f64() * 1e3,
             triangles: mesh.triangle_count(),
             drawn: visibility.drawn_triangles(&mesh),
             flat_cells: mesh.blocks.flat_cells(),
             coarse_blocks: visibility.raster.coarse_blocks,
-            lit: light_pass.as_ref().map_or(0, |l| l.lit_count),
-            light_buffer: light_pass
-                .as_ref()
+            lit: pass.map_or(0, |l| l.lit_count),
+            light_buffer: pass
                 .and_then(|l| l.views.first())
                 .map_or([0, 0], |v| [v.width, v.height]),
-            light_samples: light_pass.as_ref().map_or(0, |l| l.samples()),
-            light_samples_uncut: uncut
-                .iter()
-                .map(|v| v.width as usize * v.height as usize)
-                .sum(),
+            light_samples: pass.map_or(0, |l| l.samples()),
+            light_samples_uncut: if pass.is_some() {
+                views
+                    .of(&mesh)
+                    .iter()
+                    .map(|v| v.width as usize * v.height as usize)
+                    .sum()
+            } else {
+                0
+            },
             terrain_pixels: gbuffer.texels.iter().filter(|t| t.is_some()).count(),
             lit_pixels: mask.lit.iter().filter(|l| **l).count(),
             shadows: scene.shadows,
@@ -607,18 +502,59 @@ impl Renderer {
     /// mesh and the hierarchy: the state a benchmark times a full frame from. The buffers stay
     /// to be reused, as they are when the eye or the light moves.
     pub fn forget_frame(&mut self) {
-        self.focus.forget();
-        self.light_pass.forget();
-        self.horizon.forget();
-        self.visibility.forget();
-        self.gbuffer.forget();
-        self.mask.forget();
+        self.cache.forget(&PER_FRAME);
     }
 
     /// The shadow mask and G-buffer of the last render (for comparing methods).
     pub fn last_mask(&self) -> Option<(Arc<GBuffer>, Arc<ShadowMask>)> {
-        Some((self.gbuffer.value.clone()?, self.mask.value.clone()?))
+        let gbuffer = self.cache.current::<(), GBuffer>(Stage::GBuffer)?;
+        let mask = self
+            .cache
+            .current::<ShadowSettings, ShadowMask>(Stage::Shadows)?;
+        Some((gbuffer.arc().clone(), mask.arc().clone()))
     }
+}
+
+fn bvh(run: &mut Run, mesh: &Product<Mesh>) -> Result<Product<Bvh>, RenderError> {
+    run.run(Stage::Bvh, mesh, (), |mesh, _, _, _| {
+        Ok::<_, RenderError>(Bvh::build(mesh))
+    })
+}
+
+/// The light pass over the windows of the light's views that the G-buffer's points fall on
+/// (or the whole views when `cut` is false).
+fn light_pass(
+    run: &mut Run,
+    mesh: &Product<Mesh>,
+    gbuffer: &Product<GBuffer>,
+    views: &LightViews,
+    cut: bool,
+) -> Result<Product<LightPass>, RenderError> {
+    let focus = if cut {
+        *run.run(
+            Stage::LightFocus,
+            (gbuffer, mesh),
+            views.clone(),
+            |(gbuffer, mesh), views, _, _| {
+                Ok::<_, RenderError>(Focus::on(&views.of(mesh), gbuffer))
+            },
+        )?
+    } else {
+        Focus::whole(&views.of(mesh))
+    };
+    run.run(
+        Stage::LightPass,
+        mesh,
+        LightPassSettings {
+            views: views.clone(),
+            focus,
+            cut,
+        },
+        |mesh, s, old, cancel| {
+            let views = s.focus.apply(&s.views.of(mesh));
+            Ok::<_, RenderError>(LightPass::run(mesh, views, old, cancel)?)
+        },
+    )
 }
 
 fn check_settings(scene: &Scene) -> Result<(), RenderError> {

@@ -12,7 +12,7 @@ use crate::eye_pass::GBuffer;
 use crate::light_pass::LightSource;
 use crate::shadow::ShadowMask;
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Texture {
     /// Plain: the coefficients alone give the colour.
@@ -21,7 +21,7 @@ pub enum Texture {
     Elevation,
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Normals {
     /// Per-pixel normals from the surface's derivatives.

@@ -8,19 +8,21 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::camera::{Ray, View};
+use crate::cancel::{Cancel, Cancelled};
 use crate::eye_pass::{GBuffer, Texel};
 use crate::horizon::Horizon;
 use crate::light_pass::{LightPass, LightSource};
 use crate::mesh::Mesh;
-use crate::raster::{Cancelled, ZBuffer};
+use crate::raster::ZBuffer;
 use crate::reference::Bvh;
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum ShadowMethod {
     /// A sweep away from the sun gives every vertex its clearance above the shadow; the
     /// corners of a pixel's cell decide where they agree, an exact shadow ray where they do
     /// not (a point light: as the hybrid).
+    #[default]
     Horizon,
     /// The light buffer decides where it is clear; an exact shadow ray where it is not.
     Hybrid,
@@ -89,14 +91,28 @@ const MAX_DEPTH_STEP: f64 = 20.0;
 /// The share of a cell's climb that a clearance must exceed to be trusted.
 const HORIZON_TOLERANCE: f64 = 0.05;
 
-/// What the inputs of a decision are.
-pub struct ShadowInputs<'a> {
-    pub gbuffer: &'a GBuffer,
-    pub mesh: &'a Mesh,
-    pub light: &'a LightSource,
-    pub light_pass: Option<&'a LightPass>,
-    pub bvh: Option<&'a Bvh>,
-    pub horizon: Option<&'a Horizon>,
+/// What a method decides occlusion with: each variant holds exactly the inputs its method
+/// needs, so a decision cannot start without them.
+#[derive(Clone, Copy)]
+pub enum Occluders<'a> {
+    /// No cast shadows.
+    None,
+    /// The paper's lit flags.
+    Indirect(&'a LightPass),
+    /// Shadow mapping against the light buffer's depths.
+    ShadowMap(&'a LightPass),
+    /// The light buffer where it is clear, exact rays elsewhere.
+    Hybrid { pass: &'a LightPass, bvh: &'a Bvh },
+    /// A sun's sweep where the corners agree, exact rays elsewhere.
+    Horizon { horizon: &'a Horizon, bvh: &'a Bvh },
+    /// An exact shadow ray per pixel.
+    Reference(&'a Bvh),
+}
+
+/// What a decision reads besides its occluders.
+struct Decision<'a> {
+    mesh: &'a Mesh,
+    light: &'a LightSource,
 }
 
 /// The light buffer's answer for one point.
@@ -106,9 +122,8 @@ enum Verdict {
     Unsure,
 }
 
-impl ShadowInputs<'_> {
-    fn exact(&self, texel: &Texel, p: DVec3, n: DVec3, to_light: DVec3) -> bool {
-        let bvh = self.bvh.expect("exact shadow rays need the hierarchy");
+impl Decision<'_> {
+    fn exact(&self, bvh: &Bvh, texel: &Texel, p: DVec3, n: DVec3, to_light: DVec3) -> bool {
         let (_, radius) = self.mesh.bounding_sphere();
         let ray = Ray {
             origin: p + n * (SHADOW_RAY_OFFSET * radius.max(1.0)),
@@ -120,10 +135,7 @@ impl ShadowInputs<'_> {
     /// Classic shadow mapping: the nearest light sample against the point's depth, with a
     /// bias of half a sample plus the depth the surface's plane gains across one sample.
     /// A plane seen so edge-on that one sample spans many of its depths is called lit.
-    fn shadow_map(&self, p: DVec3, normal: DVec3) -> bool {
-        let pass = self
-            .light_pass
-            .expect("shadow mapping needs the light pass");
+    fn shadow_map(&self, pass: &LightPass, p: DVec3, normal: DVec3) -> bool {
         let Some((view, buffer, sx, sy, depth)) = locate(pass, p) else {
             return true;
         };
@@ -144,8 +156,7 @@ impl ShadowInputs<'_> {
     /// the point than the window spans. A nearer triangle close to the point is either the
     /// point's own slope or a small bump beside it: lit if within the slope's depth change
     /// across the window, unsure beyond. Only a unanimous vote decides.
-    fn hybrid(&self, texel: &Texel, p: DVec3, normal: DVec3) -> Verdict {
-        let pass = self.light_pass.expect("the hybrid needs the light pass");
+    fn hybrid(&self, pass: &LightPass, texel: &Texel, p: DVec3, normal: DVec3) -> Verdict {
         let Some((view, buffer, sx, sy, depth)) = locate(pass, p) else {
             return Verdict::Unsure;
         };
@@ -198,16 +209,12 @@ impl ShadowInputs<'_> {
     }
 }
 
-impl ShadowInputs<'_> {
+impl Decision<'_> {
     /// The horizon's test: the clearances at the corners of the point's cell decide when
     /// they all stand clear of zero on the same side by a fraction of what the sun's ray
     /// climbs across a cell; a shadow edge through the cell, or a corner too close to call,
     /// leaves it to an exact ray.
-    fn horizon(&self, texel: &Texel, p: DVec3, normal: DVec3) -> Verdict {
-        // A point light has no sweep: its rays are not parallel.
-        let Some(horizon) = self.horizon else {
-            return self.hybrid(texel, p, normal);
-        };
+    fn horizon(&self, horizon: &Horizon, p: DVec3) -> Verdict {
         let Some(corners) = horizon.corners(self.mesh.grid_position(p)) else {
             return Verdict::Unsure;
         };
@@ -234,66 +241,70 @@ fn locate(pass: &LightPass, p: DVec3) -> Option<(&View, &ZBuffer, f64, f64, f64)
 }
 
 impl ShadowMask {
+    /// Decides, for every pixel of `gbuffer` that shows terrain, whether `light` reaches it.
     pub fn decide(
-        method: ShadowMethod,
-        inputs: &ShadowInputs,
-        cancelled: &(dyn Fn() -> bool + Sync),
+        gbuffer: &GBuffer,
+        mesh: &Mesh,
+        light: &LightSource,
+        occluders: Occluders,
+        cancel: &Cancel,
     ) -> Result<ShadowMask, Cancelled> {
-        let gbuffer = inputs.gbuffer;
+        let decision = Decision { mesh, light };
         let w = gbuffer.width as usize;
         let mut lit = vec![false; gbuffer.texels.len()];
         let rays: usize = lit
             .par_chunks_mut(w.max(1))
             .enumerate()
             .map(|(y, row)| {
-                if cancelled() {
-                    return Err(Cancelled);
-                }
+                cancel.check()?;
                 let mut rays = 0;
                 for (x, out) in row.iter_mut().enumerate() {
                     let Some(texel) = &gbuffer.texels[y * w + x] else {
                         continue;
                     };
                     let p = gbuffer.point(texel);
-                    let to_light = inputs.light.toward(p);
+                    let to_light = light.toward(p);
                     let n = texel.flat_normal.as_dvec3();
-                    let cos = n.dot(to_light);
-                    if cos <= 0.0 {
+                    if n.dot(to_light) <= 0.0 {
                         continue;
                     }
-                    *out = match method {
-                        ShadowMethod::None => true,
-                        ShadowMethod::Indirect => {
-                            inputs
-                                .light_pass
-                                .expect("the indirect method needs the light pass")
-                                .lit[texel.triangle as usize]
+                    let (verdict, bvh) = match occluders {
+                        Occluders::None => (Verdict::Lit, None),
+                        Occluders::Indirect(pass) => {
+                            (Verdict::from(pass.lit[texel.triangle as usize]), None)
                         }
-                        ShadowMethod::ShadowMap => inputs.shadow_map(p, n),
-                        ShadowMethod::Reference => {
+                        Occluders::ShadowMap(pass) => {
+                            (Verdict::from(decision.shadow_map(pass, p, n)), None)
+                        }
+                        Occluders::Reference(bvh) => (Verdict::Unsure, Some(bvh)),
+                        Occluders::Hybrid { pass, bvh } => {
+                            (decision.hybrid(pass, texel, p, n), Some(bvh))
+                        }
+                        Occluders::Horizon { horizon, bvh } => {
+                            (decision.horizon(horizon, p), Some(bvh))
+                        }
+                    };
+                    *out = match (verdict, bvh) {
+                        (Verdict::Lit, _) => true,
+                        (Verdict::Shadowed, _) => false,
+                        (Verdict::Unsure, Some(bvh)) => {
                             rays += 1;
-                            inputs.exact(texel, p, n, to_light)
+                            decision.exact(bvh, texel, p, n, to_light)
                         }
-                        ShadowMethod::Horizon | ShadowMethod::Hybrid => {
-                            match if method == ShadowMethod::Horizon {
-                                inputs.horizon(texel, p, n)
-                            } else {
-                                inputs.hybrid(texel, p, n)
-                            } {
-                                Verdict::Lit => true,
-                                Verdict::Shadowed => false,
-                                Verdict::Unsure => {
-                                    rays += 1;
-                                    inputs.exact(texel, p, n, to_light)
-                                }
-                            }
-                        }
+                        // Only the methods without rays are never unsure.
+                        (Verdict::Unsure, None) => true,
                     };
                 }
                 Ok(rays)
             })
             .try_reduce(|| 0, |a, b| Ok(a + b))?;
         Ok(ShadowMask { lit, rays })
+    }
+}
+
+impl From<bool> for Verdict {
+    fn from(lit: bool) -> Verdict {
+        if lit { Verdict::Lit } else { Verdict::Shadowed }
     }
 }
 

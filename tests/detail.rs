@@ -38,7 +38,7 @@ fn fans_on_flat_ground_draw_fewer_triangles_and_change_no_pixel() {
         360,
     )
     .unwrap();
-    let never = || false;
+    let never = demray::Cancel::never();
     let pass = |detail| Visibility::rasterise(&mesh, &view, detail, None, &never).unwrap();
     let (fine, fans) = (
         pass(Detail::Triangles),
@@ -100,7 +100,7 @@ fn coarser_blocks_where_the_image_cannot_resolve_them_change_few_pixels() {
         size: [640, 360],
         ..Scene::for_dem(&dem)
     };
-    let never = || false;
+    let never = demray::Cancel::never();
     let mut render = |lod_error_px| {
         let scene = Scene {
             lod_error_px,

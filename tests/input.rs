@@ -19,7 +19,9 @@ use std::path::{Path, PathBuf};
 
 use demray::Dem;
 use demray::dem::Crs;
-use demray::dem::format::{LoadOptions, PngEncoding, load, load_with, load_with_progress};
+use demray::dem::format::{
+    HeightmapScale, LoadOptions, PngEncoding, load, load_with, load_with_progress,
+};
 
 fn data(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -160,7 +162,10 @@ fn the_ascii_grid_and_terrain_rgb_copies_load_to_the_same_heights() {
 
     // Terrain-RGB carries no ground scale: the user's cell size applies.
     let options = LoadOptions {
-        png_cell_size: 90.0,
+        heightmap: HeightmapScale {
+            metres_per_sample: 90.0,
+            ..HeightmapScale::default()
+        },
         ..LoadOptions::default()
     };
     let rgb = load_with(&data("n42_terrain_rgb.png"), &options).unwrap();
@@ -241,8 +246,10 @@ fn an_ascii_grid_without_prj_in_degrees_is_geographic() {
 #[test]
 fn png_heightmaps_take_the_users_scale() {
     let options = LoadOptions {
-        png_vertical_scale: 0.1,
-        png_cell_size: 160.0,
+        heightmap: HeightmapScale {
+            metres_per_unit: 0.1,
+            metres_per_sample: 160.0,
+        },
         ..LoadOptions::default()
     };
     let dem = load_with(&data("puget_16bit.png"), &options).unwrap();
@@ -333,8 +340,10 @@ fn every_shared_dem_loads_as_gdal_reads_it() {
         return;
     }
     let png = LoadOptions {
-        png_vertical_scale: 0.1,
-        png_cell_size: 160.0,
+        heightmap: HeightmapScale {
+            metres_per_unit: 0.1,
+            metres_per_sample: 160.0,
+        },
         ..LoadOptions::default()
     };
     let cases = [

@@ -130,14 +130,9 @@ fn assert_same_georeferencing(dem: &Path, map: &Path) {
 }
 
 /// Whether the DEM loader reads the San Gabriel GeoTIFF yet; says so when it does not.
-fn san_gabriel() -> Option<demray::Dem> {
-    match load(Path::new(SAN_GABRIEL)) {
-        Ok(dem) => Some(dem),
-        Err(e) => {
-            eprintln!("skipped: the DEM loader cannot read GeoTIFF yet ({e})");
-            None
-        }
-    }
+/// The UTM GeoTIFF (bundled in tests/data, so it is always there: a load error fails).
+fn san_gabriel() -> demray::Dem {
+    load(Path::new(SAN_GABRIEL)).unwrap_or_else(|e| panic!("{SAN_GABRIEL} must load: {e}"))
 }
 
 #[test]
@@ -231,7 +226,7 @@ fn agreement(dem: &demray::Dem, method: MapShadows, azimuth: f64, altitude: f64)
         shadows,
         ..MapSettings::default()
     };
-    let never = || false;
+    let never = demray::Cancel::never();
     let indirect = render_map(dem, &settings(method), &never).unwrap();
     let exact = render_map(dem, &settings(MapShadows::Exact), &never).unwrap();
     let (mut n, mut same) = (0usize, 0usize);
@@ -273,7 +268,7 @@ fn the_sweep_agrees_with_the_exact_rays_on_the_pyrenees() {
 
 #[test]
 fn san_gabriel_exports_match_gdal() {
-    let Some(dem) = san_gabriel() else { return };
+    let dem = san_gabriel();
     let ours = scratch("san-gabriel.tif");
     plain_hillshade_315_45(SAN_GABRIEL, &ours);
     assert_same_georeferencing(Path::new(SAN_GABRIEL), &ours);

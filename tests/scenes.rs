@@ -24,7 +24,9 @@ fn plain(ambient: f32, diffuse: f32, specular: f32) -> Material {
 
 fn render(dem: Dem, scene: &Scene) -> (demray::Frame, Renderer) {
     let mut r = Renderer::new(Arc::new(dem));
-    let frame = r.render(scene, &|| false, &mut |_| {}).expect("renders");
+    let frame = r
+        .render(scene, &demray::Cancel::never(), &mut |_| {})
+        .expect("renders");
     (frame, r)
 }
 
@@ -177,22 +179,30 @@ fn stages_are_reused_when_their_inputs_do_not_change() {
         ..Scene::default()
     };
     let mut r = Renderer::new(Arc::new(dem));
-    let first = r.render(&scene, &|| false, &mut |_| {}).unwrap();
+    let first = r
+        .render(&scene, &demray::Cancel::never(), &mut |_| {})
+        .unwrap();
     assert!(first.stats.ran().contains(&"horizon"));
     let mut material = scene.clone();
     material.material.diffuse = [0.5; 3];
-    let shaded = r.render(&material, &|| false, &mut |_| {}).unwrap();
+    let shaded = r
+        .render(&material, &demray::Cancel::never(), &mut |_| {})
+        .unwrap();
     assert_eq!(shaded.stats.ran(), vec!["shading"]);
     let mut light = material.clone();
     light.light = Light::Sun {
         azimuth: 100.0,
         altitude: 20.0,
     };
-    let relit = r.render(&light, &|| false, &mut |_| {}).unwrap();
+    let relit = r
+        .render(&light, &demray::Cancel::never(), &mut |_| {})
+        .unwrap();
     assert_eq!(relit.stats.ran(), vec!["horizon", "shadows", "shading"]);
     let mut moved = light.clone();
     moved.eye[0] += 10.0;
-    let seen = r.render(&moved, &|| false, &mut |_| {}).unwrap();
+    let seen = r
+        .render(&moved, &demray::Cancel::never(), &mut |_| {})
+        .unwrap();
     assert_eq!(
         seen.stats.ran(),
         vec!["eye_pass", "gbuffer", "shadows", "shading"]
@@ -203,7 +213,9 @@ fn stages_are_reused_when_their_inputs_do_not_change() {
 fn cancelling_stops_a_render() {
     let (dem, _) = step(50.0, 10.0);
     let mut r = Renderer::new(Arc::new(dem));
-    let err = r.render(&Scene::default(), &|| true, &mut |_| {}).err();
+    let cancel = demray::Cancel::new();
+    cancel.cancel();
+    let err = r.render(&Scene::default(), &cancel, &mut |_| {}).err();
     assert_eq!(err, Some(demray::RenderError::Cancelled));
 }
 
@@ -229,7 +241,7 @@ fn the_default_decides_like_the_exact_reference_on_the_bundled_tile() {
                         shadows,
                         ..scene.clone()
                     },
-                    &|| false,
+                    &demray::Cancel::never(),
                     &mut |_| {},
                 )
                 .expect("renders");
@@ -293,7 +305,9 @@ fn the_light_pass_draws_only_what_the_eye_sees() {
             };
             let mut decide = |focus| {
                 renderer.set_light_focus(focus);
-                let frame = renderer.render(&scene, &|| false, &mut |_| {}).unwrap();
+                let frame = renderer
+                    .render(&scene, &demray::Cancel::never(), &mut |_| {})
+                    .unwrap();
                 let (gbuffer, mask) = renderer.last_mask().unwrap();
                 (frame.stats, gbuffer, mask)
             };
@@ -326,15 +340,20 @@ fn the_light_pass_draws_only_what_the_eye_sees() {
         shadows: ShadowMethod::Hybrid,
         ..close.clone()
     };
-    renderer.render(&hybrid, &|| false, &mut |_| {}).unwrap();
+    renderer
+        .render(&hybrid, &demray::Cancel::never(), &mut |_| {})
+        .unwrap();
     // Zooming in from the same eye sees a part of what was seen.
     let zoomed = Scene {
         f: hybrid.f * 1.3,
         ..hybrid.clone()
     };
-    let frame = renderer.render(&zoomed, &|| false, &mut |_| {}).unwrap();
+    let frame = renderer
+        .render(&zoomed, &demray::Cancel::never(), &mut |_| {})
+        .unwrap();
+    // The windows are found again; the pass drawn for the wider view holds them and is kept.
     assert_eq!(
         frame.stats.ran(),
-        vec!["eye_pass", "gbuffer", "shadows", "shading"]
+        vec!["eye_pass", "gbuffer", "light_focus", "shadows", "shading"]
     );
 }

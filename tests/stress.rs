@@ -19,7 +19,7 @@ use demray::reference::Bvh;
 use demray::renderer::{RenderError, Renderer};
 use demray::scene::{Light, Scene};
 use demray::shade::Normals;
-use demray::shadow::{ShadowInputs, ShadowMask, ShadowMethod};
+use demray::shadow::{Occluders, ShadowMask, ShadowMethod};
 use glam::DVec3;
 use proptest::prelude::*;
 use proptest::test_runner::{Config, FileFailurePersistence, RngSeed};
@@ -497,7 +497,7 @@ fn check_orthonormal(frame: &Frame) -> Result<(), TestCaseError> {
 }
 
 fn render(renderer: &mut Renderer, scene: &Scene) -> Result<demray::Frame, RenderError> {
-    renderer.render(scene, &|| false, &mut |_| {})
+    renderer.render(scene, &demray::Cancel::never(), &mut |_| {})
 }
 
 /// Renders and checks every invariant that holds for any scene.
@@ -542,7 +542,7 @@ proptest! {
 /// The G-buffer and one method's shadow mask for a scene, the method forced even where the
 /// renderer would skip the shadow work (a sun higher than every slope).
 fn decide(dem: &Dem, scene: &Scene, methods: &[ShadowMethod]) -> (GBuffer, Vec<ShadowMask>) {
-    let never = || false;
+    let never = demray::Cancel::never();
     let surface = demray::surface::Surface::fit(dem);
     let mesh = Mesh::build(&surface, scene.precision, scene.exaggeration).expect("a mesh");
     let bvh = Bvh::build(&mesh);
@@ -578,15 +578,18 @@ fn decide(dem: &Dem, scene: &Scene, methods: &[ShadowMethod]) -> (GBuffer, Vec<S
     let masks = methods
         .iter()
         .map(|method| {
-            let inputs = ShadowInputs {
-                gbuffer: &gbuffer,
-                mesh: &mesh,
-                light: &light,
-                light_pass: Some(&light_pass),
-                bvh: Some(&bvh),
-                horizon: horizon.as_ref(),
+            let occluders = match (method, &horizon) {
+                (ShadowMethod::None, _) => Occluders::None,
+                (ShadowMethod::Indirect, _) => Occluders::Indirect(&light_pass),
+                (ShadowMethod::ShadowMap, _) => Occluders::ShadowMap(&light_pass),
+                (ShadowMethod::Reference, _) => Occluders::Reference(&bvh),
+                (ShadowMethod::Horizon, Some(horizon)) => Occluders::Horizon { horizon, bvh: &bvh },
+                (ShadowMethod::Horizon | ShadowMethod::Hybrid, _) => Occluders::Hybrid {
+                    pass: &light_pass,
+                    bvh: &bvh,
+                },
             };
-            ShadowMask::decide(*method, &inputs, &never).unwrap()
+            ShadowMask::decide(&gbuffer, &mesh, &light, occluders, &never).unwrap()
         })
         .collect();
     (gbuffer, masks)

@@ -332,12 +332,36 @@ fn export_of_the_largest_still_through_the_dialog() {
 #[test]
 fn an_export_that_cannot_be_written_says_why_and_leaves_no_file() {
     let mut harness = open(data("pyrenees_crop.png"));
-    let missing = scratch("unwritable")
-        .join("no such folder")
-        .join("still.png");
-    export_through_the_dialog(&mut harness, &missing, "1920 x 1080");
+    // Where the still should go there is a folder of the user's: the rename onto it fails
+    // after the image was written to a temporary file, which must not be left behind.
+    let dir = scratch("unwritable");
+    let png = dir.join("still.png");
+    std::fs::create_dir(&png).unwrap();
+    std::fs::write(png.join("keep.txt"), "the user's").unwrap();
+    export_through_the_dialog(&mut harness, &png, "1920 x 1080");
     harness.get_by_label_contains("cannot write");
-    assert!(!missing.parent().unwrap().exists());
+    let names = |dir: &Path| -> Vec<String> {
+        let mut names: Vec<String> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .collect();
+        names.sort();
+        names
+    };
+    assert_eq!(names(&dir), ["still.png"], "no temporary file, no sidecar");
+    assert_eq!(
+        names(&png),
+        ["keep.txt"],
+        "the folder in the way is untouched"
+    );
+
+    // The still is written but its sidecar cannot be: the still goes too.
+    let dir = scratch("unwritable-sidecar");
+    let png = dir.join("still.png");
+    std::fs::create_dir(dir.join("still.json")).unwrap();
+    export_through_the_dialog(&mut harness, &png, "1920 x 1080");
+    harness.get_by_label_contains("cannot write");
+    assert_eq!(names(&dir), ["still.json"], "no still without its scene");
 }
 
 /// Storage as eframe's own file storage keeps it: strings by key, written to a file on flush
@@ -434,4 +458,62 @@ fn a_heightmap_is_read_again_at_the_scale_set_for_it() {
         line.contains("--png-vertical-scale=0.1") && line.contains("--png-cell-size=160"),
         "{line}"
     );
+}
+
+/// The process's resident memory in bytes (Linux).
+fn resident_bytes() -> u64 {
+    let status = std::fs::read_to_string("/proc/self/status").unwrap();
+    let line = status
+        .lines()
+        .find(|l| l.starts_with("VmRSS:"))
+        .expect("VmRSS in /proc/self/status");
+    let kb: u64 = line.split_whitespace().nth(1).unwrap().parse().unwrap();
+    kb * 1024
+}
+
+#[test]
+fn a_thousand_slider_moves_show_the_newest_scene_and_give_the_memory_back() {
+    let mut harness = open(data("pyrenees_crop.png"));
+    // One move first, so that every cache the moves use exists before measuring.
+    harness
+        .get_by_role_and_label(egui::accesskit::Role::Slider, "Azimuth")
+        .set_value_accesskit(200.0);
+    settle(&mut harness);
+    let before = resident_bytes();
+    for i in 0..1000 {
+        let azimuth = 100.0 + (i as f64 * 7.3) % 200.0;
+        harness
+            .get_by_role_and_label(egui::accesskit::Role::Slider, "Azimuth")
+            .set_value_accesskit(azimuth);
+        harness.step();
+    }
+    settle(&mut harness);
+    let after = resident_bytes();
+    let app = harness.state();
+    let newest = 100.0 + (999.0 * 7.3) % 200.0;
+    assert!(
+        matches!(app.scene().light, demray::scene::Light::Sun { azimuth, .. } if (azimuth - newest).abs() < 1e-9),
+        "{:?}",
+        app.scene().light
+    );
+    // What is shown is the full render of that newest scene.
+    let (image, _, preview) = app.shown().expect("an image is shown");
+    assert!(!preview);
+    let (dem, _) = app.dem().unwrap();
+    let mut renderer = demray::Renderer::new(dem.clone());
+    let fresh = renderer
+        .render(app.scene(), &demray::Cancel::never(), &mut |_| {})
+        .unwrap();
+    assert!(
+        fresh.image.pixels == image.pixels,
+        "the newest scene is the one shown"
+    );
+    let growth = after as f64 / before as f64 - 1.0;
+    eprintln!(
+        "resident memory {:.1} MB before, {:.1} MB after: {:+.1} %",
+        before as f64 / 1e6,
+        after as f64 / 1e6,
+        100.0 * growth
+    );
+    assert!(growth.abs() <= 0.10, "{:+.1} %", 100.0 * growth);
 }

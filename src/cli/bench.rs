@@ -7,7 +7,6 @@ use std::time::Instant;
 
 use clap::Args;
 use demray::camera::View;
-use demray::dem::format::load_with;
 use demray::evaluate::{
     FitError, IntensityError, decision_error, intensity_error, surface_fit_error,
 };
@@ -26,7 +25,7 @@ pub struct BenchArgs {
     /// The DEM file.
     pub dem: PathBuf,
     /// Image size in pixels, WIDTHxHEIGHT.
-    #[arg(long, default_value = "1280x720", value_parser = super::render::parse_size)]
+    #[arg(long, default_value = "1280x720", value_parser = super::parse_size)]
     pub size: [u32; 2],
     /// Timed repetitions per case (the median is reported).
     #[arg(long, default_value_t = 3)]
@@ -155,11 +154,11 @@ fn time_frames(
     scene: &Scene,
     repeat: usize,
 ) -> Result<(f64, Frame), demray::RenderError> {
-    let mut frame = r.render(scene, &|| false, &mut |_| {})?;
+    let mut frame = r.render(scene, &demray::Cancel::never(), &mut |_| {})?;
     let mut times = Vec::new();
     for _ in 0..repeat.max(1) {
         r.forget_frame();
-        frame = r.render(scene, &|| false, &mut |_| {})?;
+        frame = r.render(scene, &demray::Cancel::never(), &mut |_| {})?;
         times.push(frame.stats.total_ms);
     }
     Ok((median(times), frame))
@@ -178,7 +177,7 @@ fn machine() -> String {
 }
 
 pub fn run(args: BenchArgs) -> CliResult {
-    let dem = Arc::new(load_with(&args.dem, &args.heightmap.load_options())?);
+    let dem = Arc::new(super::progress::loading(&args.heightmap.source(&args.dem))?);
     let base = Scene {
         size: args.size,
         ..Scene::for_dem(&dem)
@@ -415,7 +414,11 @@ fn savings(r: &mut Renderer, base: &Scene, repeat: usize) -> Result<Savings, dem
             (&reference, &mut reference_times),
         ] {
             r.forget_frame();
-            times.push(r.render(scene, &|| false, &mut |_| {})?.stats.total_ms);
+            times.push(
+                r.render(scene, &demray::Cancel::never(), &mut |_| {})?
+                    .stats
+                    .total_ms,
+            );
         }
     }
     let (alternating_default_ms, alternating_reference_ms) =
@@ -424,9 +427,13 @@ fn savings(r: &mut Renderer, base: &Scene, repeat: usize) -> Result<Savings, dem
         let mut times = Vec::new();
         for k in 0..repeat.max(1) {
             let mut scene = base.clone();
-            r.render(&scene, &|| false, &mut |_| {})?;
+            r.render(&scene, &demray::Cancel::never(), &mut |_| {})?;
             change(&mut scene, k);
-            times.push(r.render(&scene, &|| false, &mut |_| {})?.stats.total_ms);
+            times.push(
+                r.render(&scene, &demray::Cancel::never(), &mut |_| {})?
+                    .stats
+                    .total_ms,
+            );
         }
         Ok(median(times))
     };
@@ -440,16 +447,16 @@ fn savings(r: &mut Renderer, base: &Scene, repeat: usize) -> Result<Savings, dem
     let shading = |r: &mut Renderer, specular: f32| -> Result<f64, demray::RenderError> {
         let mut scene = base.clone();
         scene.material.specular = [specular; 3];
-        r.render(&scene, &|| false, &mut |_| {})?;
+        r.render(&scene, &demray::Cancel::never(), &mut |_| {})?;
         let mut times = Vec::new();
         for k in 0..repeat.max(1) {
             scene.material.diffuse[1] = 0.8 + 0.01 * k as f32;
-            let f = r.render(&scene, &|| false, &mut |_| {})?;
+            let f = r.render(&scene, &demray::Cancel::never(), &mut |_| {})?;
             times.push(
                 f.stats
                     .stages
                     .iter()
-                    .find(|s| s.stage == demray::renderer::Stage::Shading)
+                    .find(|s| s.stage == demray::Stage::Shading)
                     .map_or(0.0, |s| s.ms),
             );
         }
@@ -472,7 +479,7 @@ fn savings(r: &mut Renderer, base: &Scene, repeat: usize) -> Result<Savings, dem
         let mut times = Vec::new();
         for _ in 0..repeat.max(1) {
             let start = Instant::now();
-            Visibility::rasterise(&mesh, &view, detail, None, &|| false)?;
+            Visibility::rasterise(&mesh, &view, detail, None, &demray::Cancel::never())?;
             times.push(start.elapsed().as_secs_f64() * 1e3);
         }
         Ok(median(times))
@@ -546,7 +553,7 @@ fn light_focus(
                     .stats
                     .stages
                     .iter()
-                    .find(|s| s.stage == demray::renderer::Stage::LightPass)
+                    .find(|s| s.stage == demray::Stage::LightPass)
                     .map_or(0.0, |s| s.ms);
                 let measured = FocusCase {
                     frame_ms,

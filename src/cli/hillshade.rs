@@ -4,7 +4,6 @@
 use std::path::PathBuf;
 
 use clap::Args;
-use demray::dem::format::load_with;
 use demray::map::{self, MapSettings, MapShadows, export, sun};
 
 use super::{CliResult, HeightmapArgs};
@@ -28,7 +27,7 @@ pub struct HillshadeArgs {
     #[arg(long, value_parser = parse_place, allow_hyphen_values = true, requires = "when")]
     pub at: Option<[f64; 2]>,
     /// How cast shadows are decided.
-    #[arg(long, value_enum, default_value_t = MapShadows::Sweep)]
+    #[arg(long, default_value = "sweep", value_parser = super::choice::<MapShadows>(&MapShadows::ALL))]
     pub shadows: MapShadows,
     /// Vertical exaggeration (gdaldem's -z).
     #[arg(long, default_value_t = 1.0)]
@@ -52,7 +51,7 @@ pub struct HillshadeArgs {
 
 pub fn run(args: HillshadeArgs) -> CliResult {
     let start = std::time::Instant::now();
-    let dem = load_with(&args.dem, &args.heightmap.load_options())?;
+    let dem = super::progress::loading(&args.heightmap.source(&args.dem))?;
     let loaded_ms = start.elapsed().as_secs_f64() * 1e3;
     let [azimuth, altitude] = match (&args.when, args.sun) {
         (Some(when), _) => {
@@ -86,7 +85,7 @@ pub fn run(args: HillshadeArgs) -> CliResult {
         light_samples_per_cell: args.light_samples,
         shadow_brightness: args.shadow_brightness,
     };
-    let image = map::render_map(&dem, &settings, &|| false)?;
+    let image = map::render_map(&dem, &settings, &demray::Cancel::never())?;
     let rendered_ms = start.elapsed().as_secs_f64() * 1e3 - loaded_ms;
     export::write_hillshade(&args.output, &image, dem.georef.as_ref())?;
     if let Some(mask) = &args.mask {
@@ -121,11 +120,11 @@ pub fn run(args: HillshadeArgs) -> CliResult {
 }
 
 fn parse_sun(s: &str) -> Result<[f64; 2], String> {
-    super::render::parse_pair(s)
+    super::parse_pair(s, "azimuth,altitude")
 }
 
 fn parse_place(s: &str) -> Result<[f64; 2], String> {
-    let [lat, lon] = super::render::parse_pair(s)
+    let [lat, lon] = super::parse_pair(s, "latitude,longitude")
         .map_err(|_| format!("expected latitude,longitude, got {s:?}"))?;
     if !(-90.0..=90.0).contains(&lat) || !(-180.0..=360.0).contains(&lon) {
         return Err(format!(

@@ -3,12 +3,15 @@
 mod bench;
 mod hillshade;
 mod plot;
+mod progress;
 mod render;
+mod scene_args;
 
 use std::path::{Path, PathBuf};
 
 use clap::{Parser, Subcommand};
-use demray::dem::format::{LoadOptions, load_with};
+use demray::dem::format::HeightmapScale;
+use demray::scene::file::DemSource;
 
 pub use render::RenderArgs;
 
@@ -50,37 +53,73 @@ pub enum Command {
     View {
         /// The DEM to open (default: the bundled Pyrenees tile).
         dem: Option<PathBuf>,
-        /// Metres per raw unit of a greyscale PNG heightmap (default: as in the last run).
-        #[arg(long)]
-        png_vertical_scale: Option<f64>,
-        /// Metres between the samples of a file without georeferencing (default: as in the
-        /// last run).
-        #[arg(long)]
-        png_cell_size: Option<f64>,
+        /// The scale of a file without one (default: as in the last run).
+        #[command(flatten)]
+        heightmap: HeightmapArgs,
     },
 }
 
 pub type CliResult = Result<(), Box<dyn std::error::Error>>;
 
 /// How to read files that carry no scale of their own.
-#[derive(clap::Args, Debug, Clone)]
+#[derive(clap::Args, Debug, Clone, Default)]
 pub struct HeightmapArgs {
-    /// Metres per raw unit of a greyscale PNG heightmap.
-    #[arg(long, default_value_t = 1.0)]
-    pub png_vertical_scale: f64,
-    /// Metres between the samples of a file without georeferencing (PNG, plain TIFF).
-    #[arg(long, default_value_t = 30.0)]
-    pub png_cell_size: f64,
+    /// Metres per raw unit of a greyscale PNG heightmap (default: 1).
+    #[arg(long)]
+    pub png_vertical_scale: Option<f64>,
+    /// Metres between the samples of a file without georeferencing, PNG or plain TIFF
+    /// (default: 30).
+    #[arg(long)]
+    pub png_cell_size: Option<f64>,
 }
 
 impl HeightmapArgs {
-    pub fn load_options(&self) -> LoadOptions {
-        LoadOptions {
-            png_vertical_scale: self.png_vertical_scale,
-            png_cell_size: self.png_cell_size,
-            ..LoadOptions::default()
+    /// The scale given, each part not given taken from `base`.
+    pub fn over(&self, base: HeightmapScale) -> HeightmapScale {
+        HeightmapScale {
+            metres_per_unit: self.png_vertical_scale.unwrap_or(base.metres_per_unit),
+            metres_per_sample: self.png_cell_size.unwrap_or(base.metres_per_sample),
         }
     }
+
+    /// The scale given, if any part of it was.
+    pub fn given(&self) -> Option<HeightmapScale> {
+        (self.png_vertical_scale.is_some() || self.png_cell_size.is_some())
+            .then(|| self.over(HeightmapScale::default()))
+    }
+
+    /// `path` read at the scale given.
+    pub fn source(&self, path: &Path) -> DemSource {
+        DemSource::file(path, Some(self.over(HeightmapScale::default())))
+    }
+}
+
+/// An image size, WIDTHxHEIGHT, checked as the scene's `--size` is.
+pub fn parse_size(s: &str) -> Result<[u32; 2], String> {
+    let mut scene = demray::scene::Scene::default();
+    let size = demray::scene::flags::flag("size").ok_or("no size flag")?;
+    size.apply(&mut scene, s)?;
+    Ok(scene.size)
+}
+
+/// A parser for one of the core's enums by the names its files give its values, so that the
+/// core needs no command-line library.
+pub fn choice<T>(all: &'static [T]) -> impl clap::builder::TypedValueParser<Value = T>
+where
+    T: serde::Serialize + serde::de::DeserializeOwned + Clone + Send + Sync + 'static,
+{
+    let names: Vec<String> = all
+        .iter()
+        .filter_map(|v| serde_json::to_value(v).ok()?.as_str().map(str::to_owned))
+        .collect();
+    use clap::builder::TypedValueParser;
+    clap::builder::PossibleValuesParser::new(names)
+        .try_map(|name| serde_json::from_value(serde_json::Value::String(name)))
+}
+
+/// Two numbers, `a,b`.
+pub fn parse_pair(s: &str, what: &str) -> Result<[f64; 2], String> {
+    demray::scene::flags::numbers::<2>(s, ',', what)
 }
 
 pub fn run(args: Args) -> CliResult {
@@ -89,20 +128,13 @@ pub fn run(args: Args) -> CliResult {
         Some(Command::Hillshade(h)) => hillshade::run(h),
         Some(Command::Info { dem, heightmap }) => info(&dem, &heightmap),
         Some(Command::Bench(b)) => bench::run(b),
-        Some(Command::View {
-            dem,
-            png_vertical_scale,
-            png_cell_size,
-        }) => view(
-            dem.or(args.dem),
-            heightmap(png_vertical_scale, png_cell_size),
-        ),
+        Some(Command::View { dem, heightmap }) => view(dem.or(args.dem), heightmap.given()),
         None => view(args.dem, None),
     }
 }
 
 fn info(path: &Path, heightmap: &HeightmapArgs) -> CliResult {
-    let dem = load_with(path, &heightmap.load_options())?;
+    let dem = progress::loading(&heightmap.source(path))?;
     println!("{}", serde_json::to_string_pretty(&info_json(&dem))?);
     Ok(())
 }
@@ -122,37 +154,24 @@ pub fn info_json(dem: &demray::Dem) -> serde_json::Value {
     })
 }
 
-/// The heightmap scale given on the command line, if any part of it was.
-fn heightmap(
-    metres_per_unit: Option<f64>,
-    metres_per_sample: Option<f64>,
-) -> Option<HeightmapArgs> {
-    let defaults = LoadOptions::default();
-    (metres_per_unit.is_some() || metres_per_sample.is_some()).then(|| HeightmapArgs {
-        png_vertical_scale: metres_per_unit.unwrap_or(defaults.png_vertical_scale),
-        png_cell_size: metres_per_sample.unwrap_or(defaults.png_cell_size),
-    })
-}
-
 /// Opens the viewer on `dem`, or on the DEM of the last run, or on the bundled one.
 #[cfg(feature = "viewer")]
-fn view(dem: Option<PathBuf>, heightmap: Option<HeightmapArgs>) -> CliResult {
-    let heightmap = heightmap.map(|h| demray::viewer::Heightmap {
-        metres_per_unit: h.png_vertical_scale,
-        metres_per_sample: h.png_cell_size,
-    });
+fn view(dem: Option<PathBuf>, heightmap: Option<HeightmapScale>) -> CliResult {
     demray::viewer::run(dem, heightmap, PathBuf::from(BUNDLED_DEM))?;
     Ok(())
 }
 
 /// Built without the viewer, the default action renders the DEM to a PNG instead.
 #[cfg(not(feature = "viewer"))]
-fn view(dem: Option<PathBuf>, heightmap: Option<HeightmapArgs>) -> CliResult {
+fn view(dem: Option<PathBuf>, heightmap: Option<HeightmapScale>) -> CliResult {
     let dem = dem.unwrap_or_else(|| PathBuf::from(BUNDLED_DEM));
     let output = PathBuf::from("demray.png");
     let mut args = RenderArgs::for_file(dem, output.clone());
-    if let Some(heightmap) = heightmap {
-        args.heightmap = heightmap;
+    if let Some(scale) = heightmap {
+        args.heightmap = HeightmapArgs {
+            png_vertical_scale: Some(scale.metres_per_unit),
+            png_cell_size: Some(scale.metres_per_sample),
+        };
     }
     render::run(args)?;
     eprintln!(

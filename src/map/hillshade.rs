@@ -87,7 +87,7 @@ pub fn to_bytes(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::camera::sun_direction;
+    use crate::scene::angles::direction as sun_direction;
 
     #[test]
     fn a_flat_grid_shades_to_the_sine_of_the_altitude() {

@@ -21,15 +21,15 @@ use glam::DVec3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::camera::sun_direction;
+use crate::cancel::{Cancel, Cancelled};
 use crate::dem::{Dem, MAX_CELLS};
 use crate::light_pass::{LightPass, LightSource, light_views};
 use crate::mesh::{Mesh, MeshError};
-use crate::raster::Cancelled;
+use crate::scene::angles::direction as sun_direction;
 use crate::surface::Surface;
 
 /// How cast shadows are decided on the map.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum MapShadows {
     /// The paper's indirect method: a z-buffer from the sun over the mesh's triangles.
@@ -40,6 +40,15 @@ pub enum MapShadows {
     Sweep,
     /// No cast shadows: the plain hillshade.
     None,
+}
+
+impl MapShadows {
+    pub const ALL: [MapShadows; 4] = [
+        MapShadows::Indirect,
+        MapShadows::Exact,
+        MapShadows::Sweep,
+        MapShadows::None,
+    ];
 }
 
 /// Everything a map depends on besides the DEM.
@@ -262,7 +271,7 @@ impl MapImage {
 pub fn render_map(
     dem: &Dem,
     settings: &MapSettings,
-    cancelled: &(dyn Fn() -> bool + Sync),
+    cancel: &Cancel,
 ) -> Result<MapImage, MapError> {
     settings.check()?;
     let camera = MapCamera::covering(dem, settings.pixels_per_cell)?;
@@ -273,12 +282,12 @@ pub fn render_map(
         MapShadows::None => vec![false; camera.width as usize * camera.height as usize],
         MapShadows::Exact => {
             let tin = shadows::Tin::new(dem, settings.exaggeration);
-            per_pixel(&camera, cancelled, |u, v| tin.in_shadow(u, v, sun))?
+            per_pixel(&camera, cancel, |u, v| tin.in_shadow(u, v, sun))?
         }
         MapShadows::Sweep => {
             let at_samples = shadows::sweep(dem, settings.exaggeration, sun);
             let (w, h) = (dem.width, dem.height);
-            per_pixel(&camera, cancelled, |u, v| {
+            per_pixel(&camera, cancel, |u, v| {
                 let (c, r) = (
                     (u.round() as usize).min(w - 1),
                     (v.round() as usize).min(h - 1),
@@ -304,10 +313,9 @@ pub fn render_map(
                 direction: lifted_sun,
             };
             // A map sees all of the terrain: the light's views stay whole.
-            let pass =
-                LightPass::run(&mesh, light_views(&mesh, &sun, resolution), None, cancelled)?;
+            let pass = LightPass::run(&mesh, light_views(&mesh, &sun, resolution), None, cancel)?;
             let indirect = shadows::Indirect::new(&mesh, &pass, lifted_sun);
-            per_pixel(&camera, cancelled, |u, v| indirect.in_shadow(u, v))?
+            per_pixel(&camera, cancel, |u, v| indirect.in_shadow(u, v))?
         }
     };
     let shadow_ms = start.elapsed().as_secs_f64() * 1e3;
@@ -345,7 +353,7 @@ pub fn light_resolution(dem: &Dem, per_cell: f64) -> u32 {
 /// Evaluates `decide` at every pixel's sample coordinates, rows in parallel.
 fn per_pixel(
     camera: &MapCamera,
-    cancelled: &(dyn Fn() -> bool + Sync),
+    cancel: &Cancel,
     decide: impl Fn(f64, f64) -> bool + Sync,
 ) -> Result<Vec<bool>, Cancelled> {
     let w = camera.width as usize;
@@ -353,7 +361,7 @@ fn per_pixel(
     out.par_chunks_mut(w)
         .enumerate()
         .try_for_each(|(py, row)| {
-            if cancelled() {
+            if cancel.is_cancelled() {
                 return Err(Cancelled);
             }
             for (px, o) in row.iter_mut().enumerate() {
@@ -395,7 +403,7 @@ mod tests {
     #[test]
     fn bad_settings_are_refused_with_their_value() {
         let dem = Dem::from_heights(3, 3, vec![0.0; 9], [30.0, 30.0]);
-        let never = || false;
+        let never = crate::cancel::Cancel::never();
         let bad = MapSettings {
             altitude: -5.0,
             ..MapSettings::default()

@@ -387,7 +387,7 @@ pub fn sweep(dem: &Dem, exaggeration: f64, sun: DVec3) -> Vec<bool> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::camera::sun_direction;
+    use crate::scene::angles::direction as sun_direction;
 
     /// A wall one cell thick across the middle of a flat grid, `high` metres tall.
     fn wall(w: usize, h: usize, high: f32) -> Dem {

@@ -211,11 +211,11 @@ fn light_controls(ui: &mut egui::Ui, scene: &mut Scene, ranges: &Ranges, dem: &D
         ui.radio_value(&mut sun, false, "Point light");
     });
     scene.light = match (scene.light, sun) {
-        (Light::Point { position }, true) => sun_toward(DVec3::from(position)),
+        (Light::Point { position }, true) => Light::sun_toward(DVec3::from(position), DVec3::ZERO),
         (Light::Sun { azimuth, altitude }, false) => {
             let (ex, ey) = dem.extent();
             let distance = ex.max(ey);
-            let dir = crate::camera::sun_direction(azimuth, altitude);
+            let dir = crate::scene::angles::direction(azimuth, altitude);
             let position =
                 DVec3::new(0.0, 0.0, dem.mean_height() * scene.exaggeration) + distance * dir;
             Light::Point {
@@ -241,17 +241,6 @@ fn light_controls(ui: &mut egui::Ui, scene: &mut Scene, ranges: &Ranges, dem: &D
         }
         Light::Point { position: p } => position(ui, "Light", p, [&ranges.x, &ranges.y, &ranges.z]),
     }
-}
-
-/// The sun in the direction of `position` seen from the DEM's centre.
-fn sun_toward(position: DVec3) -> Light {
-    let azimuth = position.x.atan2(position.y).to_degrees().rem_euclid(360.0);
-    let altitude = position
-        .z
-        .atan2(position.truncate().length())
-        .to_degrees()
-        .clamp(0.5, 90.0);
-    Light::Sun { azimuth, altitude }
 }
 
 fn material_controls(ui: &mut egui::Ui, m: &mut Material, normals: &mut Normals) {
@@ -311,61 +300,4 @@ fn choice<T: PartialEq + Copy>(
                 ui.selectable_value(value, *v, *name);
             }
         });
-}
-
-/// Moves the eye around the target: `d_azimuth` and `d_elevation` in degrees, the distance
-/// multiplied by `zoom`. The elevation stays between 1 and 89 degrees, the distance above 1 m.
-pub fn orbit(scene: &mut Scene, d_azimuth: f64, d_elevation: f64, zoom: f64) {
-    let target = DVec3::from(scene.target);
-    let offset = DVec3::from(scene.eye) - target;
-    let distance = offset.length().max(1.0);
-    let azimuth = offset.x.atan2(offset.y) + d_azimuth.to_radians();
-    let elevation = ((offset.z / distance).clamp(-1.0, 1.0).asin() + d_elevation.to_radians())
-        .clamp(1f64.to_radians(), 89f64.to_radians());
-    let distance = (distance * zoom).max(1.0);
-    let dir = DVec3::new(
-        azimuth.sin() * elevation.cos(),
-        azimuth.cos() * elevation.cos(),
-        elevation.sin(),
-    );
-    scene.eye = (target + distance * dir).to_array();
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn orbiting_keeps_the_distance_and_zoom_scales_it() {
-        let mut scene = Scene {
-            target: [10.0, 20.0, 30.0],
-            eye: [10.0, -980.0, 30.0 + 1000.0],
-            ..Scene::default()
-        };
-        let before = DVec3::from(scene.eye).distance(DVec3::from(scene.target));
-        orbit(&mut scene, 90.0, 0.0, 1.0);
-        let after = DVec3::from(scene.eye) - DVec3::from(scene.target);
-        assert!((after.length() - before).abs() < 1e-6);
-        // From the south (azimuth 180) a quarter turn clockwise puts the eye in the west.
-        assert!(after.x < -600.0 && after.y.abs() < 1e-6, "{after:?}");
-        orbit(&mut scene, 0.0, 0.0, 0.5);
-        assert!(
-            (DVec3::from(scene.eye).distance(DVec3::from(scene.target)) - before / 2.0).abs()
-                < 1e-6
-        );
-        orbit(&mut scene, 0.0, 120.0, 1.0);
-        let up = DVec3::from(scene.eye) - DVec3::from(scene.target);
-        assert!(
-            (up.z / up.length() - 89f64.to_radians().sin()).abs() < 1e-9,
-            "elevation stops short of overhead"
-        );
-    }
-
-    #[test]
-    fn a_point_light_turns_into_the_sun_in_its_direction() {
-        let Light::Sun { azimuth, altitude } = sun_toward(DVec3::new(-1000.0, 0.0, 1000.0)) else {
-            panic!()
-        };
-        assert!((azimuth - 270.0).abs() < 1e-9 && (altitude - 45.0).abs() < 1e-9);
-    }
 }

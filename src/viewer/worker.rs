@@ -1,26 +1,28 @@
 //! The render worker: one thread that owns the [`Renderer`] and does all DEM loading and
 //! rendering, so the UI thread never waits.
 //!
-//! Rules of use: every request carries a generation number, and posting a request makes every
-//! older one stale. The worker skips stale requests it has not started and polls the current
-//! generation between chunks of work, so an outdated render stops promptly and the newest
-//! request wins. Replies arrive on a channel; the UI drains it each frame and is woken by
-//! `request_repaint` whenever one is sent.
+//! Rules of use: every request carries a generation number and a [`Cancel`]; posting a render
+//! (or a map) cancels the render before it, and opening a file cancels the load and the render
+//! before it. The worker skips cancelled requests it has not started, and running work polls
+//! its flag between chunks, so an outdated render stops promptly and the newest request wins.
+//! Replies arrive on a channel; the UI drains it each frame and is woken by `request_repaint`
+//! whenever one is sent. Dropping the worker cancels everything and does not wait for the
+//! thread, so quitting returns at once.
 
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, Sender, channel};
-use std::thread::JoinHandle;
 
 use eframe::egui;
 
+use crate::cancel::Cancel;
 use crate::dem::Dem;
 use crate::dem::format::{LoadOptions, load_with_progress};
 use crate::map::{MapError, MapSettings, render_map};
-use crate::renderer::{Frame, RenderError, Renderer, Stage};
+use crate::renderer::{Frame, RenderError, Renderer};
 use crate::scene::Scene;
 use crate::shade::Image;
+use crate::stage::Stage;
 
 /// How much detail a render request asks for.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -51,16 +53,29 @@ enum Request {
     Open {
         path: PathBuf,
         options: LoadOptions,
+        cancel: Cancel,
     },
     Map {
         generation: u64,
         settings: MapSettings,
+        cancel: Cancel,
     },
     Render {
         generation: u64,
         scene: Scene,
         quality: Quality,
+        cancel: Cancel,
     },
+}
+
+impl Request {
+    fn cancel(&self) -> &Cancel {
+        match self {
+            Request::Open { cancel, .. }
+            | Request::Map { cancel, .. }
+            | Request::Render { cancel, .. } => cancel,
+        }
+    }
 }
 
 /// What the worker reports back.
@@ -102,11 +117,13 @@ pub enum Reply {
 }
 
 pub struct Worker {
-    requests: Option<Sender<Request>>,
+    requests: Sender<Request>,
     replies: Receiver<Reply>,
-    /// The newest generation posted; anything older is stale.
-    latest: Arc<AtomicU64>,
-    thread: Option<JoinHandle<()>>,
+    /// The newest generation posted.
+    generation: u64,
+    /// The flags of the load and of the render (or map) in flight.
+    load: Cancel,
+    render: Cancel,
 }
 
 impl Worker {
@@ -114,52 +131,65 @@ impl Worker {
     pub fn spawn(wake: egui::Context) -> Worker {
         let (request_tx, request_rx) = channel();
         let (reply_tx, reply_rx) = channel();
-        let latest = Arc::new(AtomicU64::new(0));
-        let thread_latest = latest.clone();
-        let thread = std::thread::Builder::new()
+        std::thread::Builder::new()
             .name("demray render worker".into())
-            .spawn(move || serve(request_rx, reply_tx, thread_latest, wake))
+            .spawn(move || serve(request_rx, reply_tx, wake))
             .expect("the operating system refused a thread");
         Worker {
-            requests: Some(request_tx),
+            requests: request_tx,
             replies: reply_rx,
-            latest,
-            thread: Some(thread),
+            generation: 0,
+            load: Cancel::new(),
+            render: Cancel::new(),
         }
     }
 
-    /// Asks for `path` to be loaded; cancels any render in progress.
+    /// Asks for `path` to be loaded, cancelling the load and the render in progress.
     pub fn open(&mut self, path: PathBuf, options: LoadOptions) {
-        self.latest.fetch_add(1, Ordering::SeqCst);
-        self.send(Request::Open { path, options });
+        self.load.cancel();
+        self.load = Cancel::new();
+        self.next_render();
+        self.send(Request::Open {
+            path,
+            options,
+            cancel: self.load.clone(),
+        });
     }
 
-    /// Asks for a render of `scene`, superseding every earlier request; returns its generation.
+    /// Asks for a render of `scene`, superseding every earlier render; returns its generation.
     pub fn render(&mut self, scene: &Scene, quality: Quality) -> u64 {
-        let generation = self.latest.fetch_add(1, Ordering::SeqCst) + 1;
+        let generation = self.next_render();
         self.send(Request::Render {
             generation,
             scene: quality.apply(scene),
             quality,
+            cancel: self.render.clone(),
         });
         generation
     }
 
-    /// Asks for the map view under `settings`, superseding every earlier request.
+    /// Asks for the map view under `settings`, superseding every earlier render.
     pub fn map(&mut self, settings: &MapSettings) -> u64 {
-        let generation = self.latest.fetch_add(1, Ordering::SeqCst) + 1;
+        let generation = self.next_render();
         self.send(Request::Map {
             generation,
             settings: settings.clone(),
+            cancel: self.render.clone(),
         });
         generation
     }
 
+    /// Cancels the render in flight and numbers the next one.
+    fn next_render(&mut self) -> u64 {
+        self.render.cancel();
+        self.render = Cancel::new();
+        self.generation += 1;
+        self.generation
+    }
+
     fn send(&self, request: Request) {
-        // The worker only stops when this sender is dropped, so sending cannot fail.
-        if let Some(tx) = &self.requests {
-            let _ = tx.send(request);
-        }
+        // The worker stops only when this sender is dropped, so sending cannot fail.
+        let _ = self.requests.send(request);
     }
 
     /// The replies that arrived since the last call.
@@ -169,12 +199,10 @@ impl Worker {
 }
 
 impl Drop for Worker {
+    /// Cancels what runs; the thread ends by itself once it sees its channel closed.
     fn drop(&mut self) {
-        self.latest.fetch_add(1, Ordering::SeqCst); // cancel what runs
-        self.requests = None; // ends the worker's loop
-        if let Some(thread) = self.thread.take() {
-            let _ = thread.join();
-        }
+        self.load.cancel();
+        self.render.cancel();
     }
 }
 
@@ -189,12 +217,7 @@ fn preview_mesh(scene: &Scene, dem: &crate::dem::Dem) -> Scene {
     }
 }
 
-fn serve(
-    requests: Receiver<Request>,
-    replies: Sender<Reply>,
-    latest: Arc<AtomicU64>,
-    wake: egui::Context,
-) {
+fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Context) {
     let reply = |r: Reply| {
         let _ = replies.send(r);
         wake.request_repaint();
@@ -205,8 +228,15 @@ fn serve(
     while let Ok(first) = requests.recv() {
         let pending: Vec<Request> = std::iter::once(first).chain(requests.try_iter()).collect();
         for request in pending {
+            if request.cancel().is_cancelled() {
+                continue; // superseded before it started
+            }
             match request {
-                Request::Open { path, options } => {
+                Request::Open {
+                    path,
+                    options,
+                    cancel,
+                } => {
                     reply(Reply::Progress {
                         generation: 0,
                         stage: Stage::Surface,
@@ -220,6 +250,8 @@ fn serve(
                         }
                     };
                     match load_with_progress(&path, &options, &progress) {
+                        // Another file was asked for meanwhile: drop this one unseen.
+                        Ok(_) if cancel.is_cancelled() => {}
                         Ok(dem) => {
                             let dem = Arc::new(dem);
                             drop(renderers.take()); // free the old terrain's caches first
@@ -237,16 +269,13 @@ fn serve(
                 Request::Map {
                     generation,
                     settings,
+                    cancel,
                 } => {
                     let Some((full, _)) = renderers.as_ref() else {
                         continue;
                     };
-                    if latest.load(Ordering::SeqCst) != generation {
-                        continue;
-                    }
-                    let cancelled = || latest.load(Ordering::SeqCst) != generation;
                     let start = std::time::Instant::now();
-                    match render_map(full.dem(), &settings, &cancelled) {
+                    match render_map(full.dem(), &settings, &cancel) {
                         Ok(map) => {
                             let rgba = map.to_rgba();
                             let (width, height) = rgba.dimensions();
@@ -272,6 +301,7 @@ fn serve(
                     generation,
                     scene,
                     quality,
+                    cancel,
                 } => {
                     let Some((full, preview)) = renderers.as_mut() else {
                         continue;
@@ -283,12 +313,8 @@ fn serve(
                             (preview, scene)
                         }
                     };
-                    if latest.load(Ordering::SeqCst) != generation {
-                        continue; // superseded before it started
-                    }
-                    let cancelled = || latest.load(Ordering::SeqCst) != generation;
                     let mut progress = |stage| reply(Reply::Progress { generation, stage });
-                    match renderer.render(&scene, &cancelled, &mut progress) {
+                    match renderer.render(&scene, &cancel, &mut progress) {
                         Ok(frame) => reply(Reply::Rendered {
                             generation,
                             quality,

@@ -158,7 +158,7 @@ pub(super) fn read(
         heights,
         georef,
         // Without georeferencing a TIFF has no ground scale: the user's, as for PNGs.
-        cell_size: [options.png_cell_size; 2],
+        cell_size: [options.heightmap.metres_per_sample; 2],
         format: format!("GeoTIFF ({bits}-bit {})", sample_kind(&mut decoder)),
     })
 }

@@ -17,14 +17,37 @@ use std::path::Path;
 
 use super::{Crs, Dem, DemError, GeoRef, MAX_CELLS, check_size_within};
 
+/// The scale of a file that carries none of its own: a PNG heightmap, a plain TIFF.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct HeightmapScale {
+    /// Metres per raw unit of a greyscale PNG. Default: 1.0.
+    pub metres_per_unit: f64,
+    /// Metres between the samples of files without georeferencing: PNGs (greyscale and
+    /// Terrain-RGB alike) and plain TIFFs. Default: 30.0 (an SRTM 1-arc-second cell).
+    pub metres_per_sample: f64,
+}
+
+impl Default for HeightmapScale {
+    fn default() -> Self {
+        HeightmapScale {
+            metres_per_unit: 1.0,
+            metres_per_sample: 30.0,
+        }
+    }
+}
+
+impl HeightmapScale {
+    /// Whether `dem` was read at a heightmap scale: it came without one of its own.
+    pub fn needed_by(dem: &Dem) -> bool {
+        dem.format.starts_with("PNG") || (dem.georef.is_none() && dem.format.contains("TIFF"))
+    }
+}
+
 /// Settings for formats that carry no scale of their own (PNG heightmaps), and limits.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct LoadOptions {
-    /// Metres per raw unit of a greyscale PNG. Default: 1.0.
-    pub png_vertical_scale: f64,
-    /// Metres between the samples of files without georeferencing: PNGs (greyscale and
-    /// Terrain-RGB alike) and plain TIFFs. Default: 30.0 (an SRTM 1-arc-second cell).
-    pub png_cell_size: f64,
+    /// The scale of files without one of their own.
+    pub heightmap: HeightmapScale,
     /// How a PNG's pixels encode heights. Default: [`PngEncoding::Auto`].
     pub png_encoding: PngEncoding,
     /// The most cells a DEM may have; larger files are refused before anything is allocated.
@@ -35,8 +58,7 @@ pub struct LoadOptions {
 impl Default for LoadOptions {
     fn default() -> Self {
         LoadOptions {
-            png_vertical_scale: 1.0,
-            png_cell_size: 30.0,
+            heightmap: HeightmapScale::default(),
             png_encoding: PngEncoding::Auto,
             max_cells: MAX_CELLS,
         }
@@ -51,7 +73,7 @@ pub enum PngEncoding {
     /// (-11 000 to 9 000 m), and refused as a picture otherwise.
     #[default]
     Auto,
-    /// 8- or 16-bit grey values times [`LoadOptions::png_vertical_scale`].
+    /// 8- or 16-bit grey values times [`HeightmapScale::metres_per_unit`].
     Greyscale,
     /// Mapbox Terrain-RGB: `h = -10000 + (R * 65536 + G * 256 + B) * 0.1` metres.
     TerrainRgb,

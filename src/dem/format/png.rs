@@ -1,6 +1,6 @@
 //! PNG heightmaps: 8- or 16-bit greyscale scaled by the user's vertical scale, or Mapbox
 //! Terrain-RGB tiles (`h = -10000 + (R * 65536 + G * 256 + B) * 0.1`). Neither carries a
-//! ground scale, so the cell size is the user's ([`LoadOptions::png_cell_size`]). A pixel with
+//! ground scale, so the cell size is the user's ([`HeightmapScale::metres_per_sample`](super::HeightmapScale)). A pixel with
 //! zero alpha (or the `tRNS` transparent grey) is a void.
 //!
 //! Rows are decoded one at a time straight into the height grid.
@@ -81,7 +81,7 @@ pub(super) fn read<R: BufRead + Seek>(
     let samples = out_colour.samples();
     let bytes_per_sample = if out_depth == BitDepth::Sixteen { 2 } else { 1 };
     let has_alpha = matches!(out_colour, ColorType::GrayscaleAlpha | ColorType::Rgba);
-    let scale = options.png_vertical_scale;
+    let scale = options.heightmap.metres_per_unit;
     let width = width as usize;
     let sample = |px: &[u8], k: usize| -> u32 {
         match bytes_per_sample {
@@ -150,7 +150,7 @@ pub(super) fn read<R: BufRead + Seek>(
         height: height as usize,
         heights,
         georef: None,
-        cell_size: [options.png_cell_size; 2],
+        cell_size: [options.heightmap.metres_per_sample; 2],
         format,
     })
 }

@@ -1,0 +1,384 @@
+//! The stage graph: which stages there are, in what order a render runs them, and how each
+//! stage's result is cached under a key made from what it consumed.
+//!
+//! Rules of use:
+//! - A stage is a plain `fn` (it cannot capture anything) that gets exactly the
+//!   [`Product`]s it consumes and its own settings. The graph derives the result's [`Key`]
+//!   from the keys of those products and the settings' whole value, so no key can leave out
+//!   an input: whatever the stage could read is in its key.
+//! - A product is reused while its key holds. A stage whose settings say so
+//!   ([`Settings::serves`]) may also reuse a result made for other settings that serve the
+//!   new ones (the light pass drawn for a window that holds the one now needed); downstream
+//!   keys then follow the result actually used.
+//! - Stage names and their order live in [`Stage::ALL`] alone: the progress bar, `--stats`
+//!   and the status bar read them from there.
+//!
+//! Adding a stage: its module with the function, one line in `stages!` below, and one
+//! `run` call in [`crate::renderer::Renderer::render`].
+
+use std::any::Any;
+use std::collections::HashMap;
+use std::fmt::Debug;
+use std::hash::{DefaultHasher, Hash, Hasher};
+use std::ops::Deref;
+use std::sync::Arc;
+use std::time::Instant;
+
+use serde::Serialize;
+
+use crate::cancel::Cancel;
+
+macro_rules! stages {
+    ($($(#[doc = $doc:literal])* $variant:ident => $name:literal,)*) => {
+        /// The pipeline's stages.
+        #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize)]
+        #[serde(rename_all = "snake_case")]
+        pub enum Stage {
+            $($(#[doc = $doc])* $variant,)*
+        }
+
+        impl Stage {
+            /// Every stage, in the order a render runs them.
+            pub const ALL: &[Stage] = &[$(Stage::$variant,)*];
+
+            /// The stage's name in `--stats`, the status bar and the progress bar.
+            pub fn name(self) -> &'static str {
+                match self {
+                    $(Stage::$variant => $name,)*
+                }
+            }
+        }
+    };
+}
+
+stages! {
+    /// The bicubic B-spline through every sample: depends on the DEM alone.
+    Surface => "surface",
+    /// Triangles at the scene's precision and exaggeration.
+    Mesh => "mesh",
+    /// The exact ray tracer's hierarchy over the mesh.
+    Bvh => "bvh",
+    /// A sun's sweep: each vertex's clearance above the shadow cast on it.
+    Horizon => "horizon",
+    /// The z-buffer of triangle ids from the eye.
+    EyePass => "eye_pass",
+    /// The exact hit point and normal per pixel.
+    GBuffer => "gbuffer",
+    /// The windows of the light's views that the seen points fall on.
+    LightFocus => "light_focus",
+    /// The z-buffer from the light and the paper's lit flags.
+    LightPass => "light_pass",
+    /// The shadow decision per pixel.
+    Shadows => "shadows",
+    /// Ambient + diffuse + specular, and the sky.
+    Shading => "shading",
+}
+
+impl Stage {
+    /// A rough share of a render done once this stage starts, for progress bars.
+    pub fn fraction(self) -> f32 {
+        let index = Stage::ALL.iter().position(|s| *s == self).unwrap_or(0);
+        (index as f32 + 0.5) / Stage::ALL.len() as f32
+    }
+}
+
+/// What a product was made from: its stage, its inputs' keys and its settings, hashed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct Key(u64);
+
+impl Key {
+    /// The key of a value that comes from outside the graph (a loaded DEM): unique within
+    /// the process.
+    pub fn unique() -> Key {
+        static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+        Key(NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed))
+    }
+
+    fn derive(stage: Stage, inputs: &[Key], settings: &impl Debug) -> Key {
+        let mut h = DefaultHasher::new();
+        stage.hash(&mut h);
+        inputs.hash(&mut h);
+        // The derived Debug form names every field and prints every float exactly (the
+        // shortest text that parses back to the same bits), so equal text is equal settings.
+        format!("{settings:?}").hash(&mut h);
+        Key(h.finish())
+    }
+}
+
+/// A stage's result with the key of what it was made from.
+pub struct Product<T> {
+    key: Key,
+    value: Arc<T>,
+}
+
+impl<T> Clone for Product<T> {
+    fn clone(&self) -> Self {
+        Product {
+            key: self.key,
+            value: self.value.clone(),
+        }
+    }
+}
+
+impl<T> Deref for Product<T> {
+    type Target = T;
+    fn deref(&self) -> &T {
+        &self.value
+    }
+}
+
+impl<T> Product<T> {
+    /// A value from outside the graph, under a key of its own.
+    pub fn source(value: Arc<T>) -> Product<T> {
+        Product {
+            key: Key::unique(),
+            value,
+        }
+    }
+
+    pub fn key(&self) -> Key {
+        self.key
+    }
+
+    pub fn arc(&self) -> &Arc<T> {
+        &self.value
+    }
+}
+
+/// What a stage consumes: products, or products that only some scenes need.
+pub trait Inputs {
+    fn keys(&self, out: &mut Vec<Key>);
+}
+
+impl Inputs for () {
+    fn keys(&self, _: &mut Vec<Key>) {}
+}
+
+impl<T> Inputs for Product<T> {
+    fn keys(&self, out: &mut Vec<Key>) {
+        out.push(self.key);
+    }
+}
+
+impl<T: Inputs + ?Sized> Inputs for &T {
+    fn keys(&self, out: &mut Vec<Key>) {
+        (**self).keys(out);
+    }
+}
+
+impl<T: Inputs> Inputs for Option<T> {
+    fn keys(&self, out: &mut Vec<Key>) {
+        // The marker keeps (None, Some(x)) apart from (Some(x), None).
+        match self {
+            Some(inputs) => {
+                out.push(Key(1));
+                inputs.keys(out);
+            }
+            None => out.push(Key(0)),
+        }
+    }
+}
+
+macro_rules! tuple_inputs {
+    ($($name:ident)+) => {
+        impl<$($name: Inputs),+> Inputs for ($($name,)+) {
+            #[allow(non_snake_case)]
+            fn keys(&self, out: &mut Vec<Key>) {
+                let ($($name,)+) = self;
+                $($name.keys(out);)+
+            }
+        }
+    };
+}
+tuple_inputs!(A);
+tuple_inputs!(A B);
+tuple_inputs!(A B C);
+tuple_inputs!(A B C D);
+
+/// A stage's own settings: part of its key.
+pub trait Settings: Debug + Clone + PartialEq + Send + 'static {
+    /// Whether a result made with `self` is also the result for `wanted`. Default: only for
+    /// equal settings.
+    fn serves(&self, wanted: &Self) -> bool {
+        self == wanted
+    }
+}
+
+/// A stage with no settings of its own.
+impl Settings for () {}
+
+/// How long a stage took in one render, or that it was reused.
+#[derive(Clone, Debug, Serialize)]
+pub struct StageTime {
+    pub stage: Stage,
+    pub ms: f64,
+    /// False when the stage's cached result was reused.
+    pub ran: bool,
+}
+
+/// A stage function: its inputs, its settings, an old result whose buffers it may reuse
+/// (when nothing else holds it), and the flag to poll.
+pub type StageFn<I, S, T, E> = fn(&I, &S, Option<T>, &Cancel) -> Result<T, E>;
+
+/// One stage's cached result, with what it was made from.
+struct Slot<S, T> {
+    made: Option<(Vec<Key>, S, Product<T>)>,
+    /// A result no longer valid, kept to lend its buffers to the next one.
+    spare: Option<Arc<T>>,
+}
+
+/// A slot whatever its types, so that the cache can hold every stage's in one map.
+trait AnySlot: Send {
+    fn as_any(&self) -> &dyn Any;
+    fn as_any_mut(&mut self) -> &mut dyn Any;
+    /// Invalidates the result, keeping its buffers as the spare.
+    fn forget(&mut self);
+}
+
+impl<S: Settings, T: Send + Sync + 'static> AnySlot for Slot<S, T> {
+    fn as_any(&self) -> &dyn Any {
+        self
+    }
+
+    fn as_any_mut(&mut self) -> &mut dyn Any {
+        self
+    }
+
+    fn forget(&mut self) {
+        if let Some((_, _, product)) = self.made.take() {
+            self.spare = Some(product.value);
+        }
+    }
+}
+
+/// The cached results of every stage, one slot per stage.
+#[derive(Default)]
+pub struct Cache {
+    slots: HashMap<Stage, Box<dyn AnySlot>>,
+}
+
+impl Cache {
+    /// The slot of `stage`, made empty the first time (or if a stage's types changed).
+    fn slot<S: Settings, T: Send + Sync + 'static>(&mut self, stage: Stage) -> &mut Slot<S, T> {
+        let fits = self
+            .slots
+            .get_mut(&stage)
+            .is_some_and(|b| b.as_any_mut().is::<Slot<S, T>>());
+        if !fits {
+            let empty: Slot<S, T> = Slot {
+                made: None,
+                spare: None,
+            };
+            self.slots.insert(stage, Box::new(empty));
+        }
+        match self
+            .slots
+            .get_mut(&stage)
+            .and_then(|b| b.as_any_mut().downcast_mut())
+        {
+            Some(slot) => slot,
+            None => unreachable!("the slot was just made with these types"),
+        }
+    }
+
+    /// The current result of `stage`, if it has one.
+    pub fn current<S: Settings, T: Send + Sync + 'static>(
+        &self,
+        stage: Stage,
+    ) -> Option<Product<T>> {
+        let slot = self
+            .slots
+            .get(&stage)?
+            .as_any()
+            .downcast_ref::<Slot<S, T>>()?;
+        slot.made.as_ref().map(|(_, _, p)| p.clone())
+    }
+
+    /// Marks the results of `stages` invalid; their buffers stay to be reused.
+    pub fn forget(&mut self, stages: &[Stage]) {
+        for stage in stages {
+            if let Some(slot) = self.slots.get_mut(stage) {
+                slot.forget();
+            }
+        }
+    }
+}
+
+/// One render's pass through the graph: the cache, the flag to poll, who hears of progress,
+/// and the time each stage took.
+pub struct Run<'a> {
+    pub cache: &'a mut Cache,
+    pub cancel: &'a Cancel,
+    progress: &'a mut dyn FnMut(Stage),
+    pub times: Vec<StageTime>,
+}
+
+impl<'a> Run<'a> {
+    pub fn new(
+        cache: &'a mut Cache,
+        cancel: &'a Cancel,
+        progress: &'a mut dyn FnMut(Stage),
+    ) -> Self {
+        Run {
+            cache,
+            cancel,
+            progress,
+            times: Vec::new(),
+        }
+    }
+
+    /// The product of `stage` for `inputs` and `settings`: cached, or made by `make`.
+    pub fn run<I: Inputs, S: Settings, T: Send + Sync + 'static, E>(
+        &mut self,
+        stage: Stage,
+        inputs: I,
+        settings: S,
+        make: StageFn<I, S, T, E>,
+    ) -> Result<Product<T>, E> {
+        let mut keys = Vec::new();
+        inputs.keys(&mut keys);
+        let slot = self.cache.slot::<S, T>(stage);
+        if let Some((made_keys, made_settings, product)) = &slot.made
+            && *made_keys == keys
+            && made_settings.serves(&settings)
+        {
+            let product = product.clone();
+            self.record(stage, 0.0, false);
+            return Ok(product);
+        }
+        (self.progress)(stage);
+        let old = slot
+            .made
+            .take()
+            .map(|(_, _, p)| p.value)
+            .or(slot.spare.take());
+        let old = old.and_then(|v| Arc::try_unwrap(v).ok());
+        let start = Instant::now();
+        let value = make(&inputs, &settings, old, self.cancel)?;
+        let ms = start.elapsed().as_secs_f64() * 1e3;
+        let product = Product {
+            key: Key::derive(stage, &keys, &settings),
+            value: Arc::new(value),
+        };
+        self.cache.slot::<S, T>(stage).made = Some((keys, settings, product.clone()));
+        self.record(stage, ms, true);
+        Ok(product)
+    }
+
+    /// Runs work that is not cached (it is cheap, and its result is handed out), timed.
+    pub fn always<T>(&mut self, stage: Stage, make: impl FnOnce() -> T) -> T {
+        (self.progress)(stage);
+        let start = Instant::now();
+        let value = make();
+        self.record(stage, start.elapsed().as_secs_f64() * 1e3, true);
+        value
+    }
+
+    /// Records a stage's time once per render: asking again for a product already made in
+    /// this render (a second consumer) adds nothing.
+    pub fn record(&mut self, stage: Stage, ms: f64, ran: bool) {
+        if !self.times.iter().any(|t| t.stage == stage) {
+            self.times.push(StageTime { stage, ms, ran });
+        }
+    }
+}

@@ -1,0 +1,545 @@
+//! The app: its state, the menu bar, and what happens each frame. It never renders: it
+//! posts each change of the scene to the [`worker`](super::worker) and draws whatever
+//! finished image is newest. The panels live in modules of their own.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+use eframe::egui::{self, TextureHandle};
+use serde::{Deserialize, Serialize};
+
+use super::canvas::{ImageView, upload};
+use super::controls;
+use super::dialogs::PendingDialog;
+use super::export_dialog::ExportDialog;
+use super::status_bar::FrameTimes;
+use super::worker::{Quality, Reply, Worker};
+use crate::dem::Dem;
+use crate::dem::format::{HeightmapScale, LoadOptions};
+use crate::map::{MapSettings, MapShadows};
+use crate::renderer::Stats;
+use crate::scene::file::DemSource;
+use crate::scene::{Light, Scene, angles};
+use crate::shade::Image;
+use crate::stage::Stage;
+
+/// How many recently opened files the File menu lists.
+const RECENT_FILES: usize = 8;
+
+/// What is kept between runs.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+#[serde(default)]
+struct Settings {
+    /// The DEM open at exit and the scene set for it.
+    dem: Option<PathBuf>,
+    heightmap: Option<HeightmapScale>,
+    scene: Option<Scene>,
+    recent: Vec<PathBuf>,
+    export_size: Option<[u32; 2]>,
+    export_path: Option<PathBuf>,
+}
+
+/// The newest render shown in the central panel.
+pub(super) struct Shown {
+    pub texture: TextureHandle,
+    pub image: Image,
+    pub stats: Stats,
+    pub quality: Quality,
+}
+
+/// What the central panel shows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ViewMode {
+    /// The perspective view of the scene.
+    ThreeD,
+    /// The map seen straight down, one pixel per cell, lit by the same sun.
+    Map,
+}
+
+/// The newest map shown: its texture, size and how long it took.
+pub(super) struct MapShown {
+    pub texture: TextureHandle,
+    pub size: [u32; 2],
+    pub ms: f64,
+}
+
+pub struct ViewerApp {
+    pub(super) worker: Worker,
+    pub(super) mode: ViewMode,
+    pub(super) map_shown: Option<MapShown>,
+    /// The map settings last asked for.
+    pub(super) requested_map: Option<MapSettings>,
+    pub(super) dem: Option<(Arc<Dem>, PathBuf)>,
+    pub(super) scene: Scene,
+    /// A scene kept from the last run, used when its DEM finishes loading.
+    pub(super) restore: Option<(PathBuf, Scene)>,
+    /// The file being loaded.
+    pub(super) loading: Option<PathBuf>,
+    /// How much of the file being loaded has been read (0 to 1).
+    pub(super) read_fraction: f32,
+    /// The scene and quality last posted to the worker, and its generation.
+    pub(super) requested: Option<(Scene, Quality)>,
+    pub(super) requested_generation: u64,
+    /// The generation of the newest reply (image or failure) received.
+    pub(super) answered_generation: u64,
+    pub(super) stage: Option<Stage>,
+    pub(super) shown: Option<Shown>,
+    pub(super) error: Option<String>,
+    pub(super) recent: Vec<PathBuf>,
+    pub(super) view: ImageView,
+    pub(super) export: ExportDialog,
+    pub(super) frames: FrameTimes,
+    /// The scale files without one of their own are read at, and the one being edited.
+    pub(super) heightmap: HeightmapScale,
+    pub(super) heightmap_edit: HeightmapScale,
+    /// File > Open's dialog, while it is open.
+    pub(super) open_dialog: Option<PendingDialog<Vec<PathBuf>>>,
+    /// Whether the window is painted by a CPU (Mesa's lavapipe, say) rather than a GPU.
+    pub(super) painted_on_cpu: bool,
+}
+
+impl ViewerApp {
+    /// The app, with `dem` (or the one open at the last exit, or the bundled DEM) loading.
+    pub fn new(
+        cc: &eframe::CreationContext<'_>,
+        dem: Option<PathBuf>,
+        bundled: PathBuf,
+    ) -> ViewerApp {
+        ViewerApp::with_storage(cc, cc.storage, dem, None, bundled)
+    }
+
+    /// As [`ViewerApp::new`], with the settings of the last exit read from `storage`, and
+    /// files without a scale of their own read at `heightmap` (default: the last one used).
+    pub fn with_storage(
+        cc: &eframe::CreationContext<'_>,
+        storage: Option<&dyn eframe::Storage>,
+        dem: Option<PathBuf>,
+        heightmap: Option<HeightmapScale>,
+        bundled: PathBuf,
+    ) -> ViewerApp {
+        let settings: Settings = storage
+            .and_then(|s| eframe::get_value(s, eframe::APP_KEY))
+            .unwrap_or_default();
+        let heightmap = heightmap.or(settings.heightmap).unwrap_or_default();
+        let path = dem
+            .or_else(|| settings.dem.clone().filter(|p| p.exists()))
+            .unwrap_or(bundled);
+        let mut app = ViewerApp {
+            worker: Worker::spawn(cc.egui_ctx.clone()),
+            dem: None,
+            scene: settings.scene.clone().unwrap_or_default(),
+            restore: settings.dem.clone().zip(settings.scene.clone()),
+            loading: None,
+            read_fraction: 0.0,
+            requested: None,
+            requested_generation: 0,
+            answered_generation: 0,
+            stage: None,
+            shown: None,
+            mode: ViewMode::ThreeD,
+            map_shown: None,
+            requested_map: None,
+            error: None,
+            recent: settings.recent.clone(),
+            view: ImageView::default(),
+            export: ExportDialog::new(
+                settings
+                    .export_path
+                    .map(|p| p.display().to_string())
+                    .unwrap_or_else(|| "demray.png".into()),
+                settings.export_size.unwrap_or([3840, 2160]),
+            ),
+            frames: FrameTimes::default(),
+            heightmap,
+            heightmap_edit: heightmap,
+            open_dialog: None,
+            painted_on_cpu: cc
+                .wgpu_render_state
+                .as_ref()
+                .is_none_or(|state| state.adapter.get_info().device_type == wgpu::DeviceType::Cpu),
+        };
+        app.open(path);
+        app
+    }
+
+    /// Starts loading `path`; the current terrain stays until it has loaded.
+    pub fn open(&mut self, path: PathBuf) {
+        self.loading = Some(path.clone());
+        self.read_fraction = 0.0;
+        let options = LoadOptions {
+            heightmap: self.heightmap,
+            ..LoadOptions::default()
+        };
+        self.worker.open(path, options);
+    }
+
+    /// The open DEM's file, with the scale it was read at if it has none of its own.
+    pub(super) fn dem_source(&self) -> Option<DemSource> {
+        let (dem, path) = self.dem.as_ref()?;
+        let heightmap = HeightmapScale::needed_by(dem).then_some(self.heightmap);
+        Some(DemSource::file(path, heightmap))
+    }
+
+    /// The heightmap scale in use, and the controls that change it and read the file again.
+    fn heightmap_controls(&mut self, ui: &mut egui::Ui, dem: &Dem) {
+        if !HeightmapScale::needed_by(dem) {
+            return;
+        }
+        egui::CollapsingHeader::new("Heightmap scale")
+            .default_open(true)
+            .show(ui, |ui| {
+                ui.label("This file has no scale of its own.");
+                let edit = &mut self.heightmap_edit;
+                for (value, name, range, speed) in [
+                    (
+                        &mut edit.metres_per_unit,
+                        "Metres per unit",
+                        1e-6..=1e4,
+                        0.01,
+                    ),
+                    (
+                        &mut edit.metres_per_sample,
+                        "Metres between samples",
+                        1e-3..=1e6,
+                        1.0,
+                    ),
+                ] {
+                    ui.horizontal(|ui| {
+                        let response = ui.add(
+                            egui::DragValue::new(value)
+                                .range(range)
+                                .speed(speed)
+                                .suffix(" m"),
+                        );
+                        // Named as the label beside it says, for screen readers.
+                        let value = *value;
+                        response.widget_info(|| egui::WidgetInfo {
+                            label: Some(name.to_owned()),
+                            ..egui::WidgetInfo::drag_value(true, value)
+                        });
+                        ui.label(name);
+                    });
+                }
+                let changed = *edit != self.heightmap;
+                ui.horizontal(|ui| {
+                    if ui
+                        .add_enabled(changed, egui::Button::new("Read again"))
+                        .clicked()
+                        && let Some((_, path)) = self.dem.clone()
+                    {
+                        self.heightmap = self.heightmap_edit;
+                        self.open(path);
+                    }
+                    if ui.button("Reset").clicked() {
+                        self.heightmap_edit = HeightmapScale::default();
+                    }
+                });
+            });
+    }
+
+    /// True while a file loads, a render is outstanding, or an export runs.
+    pub fn is_busy(&self) -> bool {
+        self.loading.is_some()
+            || self.export.job.is_some()
+            || (self.dem.is_some()
+                && (match self.mode {
+                    ViewMode::ThreeD => self.requested.is_none(),
+                    ViewMode::Map => self.requested_map.is_none(),
+                } || self.answered_generation < self.requested_generation))
+    }
+
+    pub fn scene(&self) -> &Scene {
+        &self.scene
+    }
+
+    pub fn scene_mut(&mut self) -> &mut Scene {
+        &mut self.scene
+    }
+
+    /// The DEM shown and the file it came from.
+    pub fn dem(&self) -> Option<(&Arc<Dem>, &Path)> {
+        self.dem.as_ref().map(|(d, p)| (d, p.as_path()))
+    }
+
+    /// What the central panel shows.
+    pub fn mode(&self) -> ViewMode {
+        self.mode
+    }
+
+    /// The size of the newest map shown.
+    pub fn map_size(&self) -> Option<[u32; 2]> {
+        self.map_shown.as_ref().map(|m| m.size)
+    }
+
+    /// The newest image shown, its statistics, and whether it was a preview.
+    pub fn shown(&self) -> Option<(&Image, &Stats, bool)> {
+        self.shown
+            .as_ref()
+            .map(|s| (&s.image, &s.stats, s.quality == Quality::Preview))
+    }
+
+    /// The error the window shows, if any.
+    pub fn error(&self) -> Option<&str> {
+        self.error.as_deref()
+    }
+
+    pub fn frame_times(&self) -> FrameTimes {
+        self.frames
+    }
+
+    fn handle_replies(&mut self, ctx: &egui::Context) {
+        let replies: Vec<Reply> = self.worker.replies().collect();
+        for reply in replies {
+            match reply {
+                Reply::Progress { generation, stage } => {
+                    if generation == 0 || generation == self.requested_generation {
+                        self.stage = Some(stage);
+                    }
+                }
+                Reply::Reading { fraction } => self.read_fraction = fraction,
+                Reply::Mapped {
+                    generation,
+                    image,
+                    ms,
+                } => {
+                    if generation < self.answered_generation {
+                        continue;
+                    }
+                    self.answered_generation = generation;
+                    self.stage = None;
+                    let old = self.map_shown.take().map(|m| m.texture);
+                    let texture = upload(ctx, old, "map", &image);
+                    self.map_shown = Some(MapShown {
+                        texture,
+                        size: [image.width, image.height],
+                        ms,
+                    });
+                }
+                Reply::Opened { dem, path } => self.opened(dem, path),
+                Reply::OpenFailed { path, message } => {
+                    self.loading = None;
+                    self.stage = None;
+                    self.error = Some(format!("Could not open {}: {message}", file_name(&path)));
+                    self.requested = None; // the load cancelled any render in progress: ask again
+                }
+                Reply::Rendered {
+                    generation,
+                    quality,
+                    frame,
+                } => {
+                    if generation < self.answered_generation {
+                        continue;
+                    }
+                    self.answered_generation = generation;
+                    self.stage = None;
+                    let old = self.shown.take().map(|s| s.texture);
+                    let texture = upload(ctx, old, "render", &frame.image);
+                    self.shown = Some(Shown {
+                        texture,
+                        image: frame.image,
+                        stats: frame.stats,
+                        quality,
+                    });
+                }
+                Reply::RenderFailed {
+                    generation,
+                    message,
+                } => {
+                    self.answered_generation = self.answered_generation.max(generation);
+                    self.stage = None;
+                    self.error = Some(format!("Cannot render: {message}"));
+                }
+            }
+        }
+    }
+
+    fn opened(&mut self, dem: Arc<Dem>, path: PathBuf) {
+        self.loading = None;
+        self.stage = None;
+        self.error = None;
+        self.scene = match self.restore.take() {
+            Some((saved, scene)) if saved == path => scene,
+            _ => scene_for_new_dem(&self.scene, &dem),
+        };
+        self.recent.retain(|p| p != &path);
+        self.recent.insert(0, path.clone());
+        self.recent.truncate(RECENT_FILES);
+        self.dem = Some((dem, path));
+        self.requested = None;
+        self.view = ImageView::default();
+    }
+
+    /// Posts the scene to the worker when it differs from what was last asked for: a preview
+    /// while anything is being dragged, the full render otherwise.
+    fn post_render(&mut self, ctx: &egui::Context) {
+        if self.dem.is_none() {
+            return;
+        }
+        if self.mode == ViewMode::Map {
+            let settings = map_settings(&self.scene);
+            if self.requested_map.as_ref() != Some(&settings) {
+                self.requested_generation = self.worker.map(&settings);
+                self.requested_map = Some(settings);
+                // Back in 3-D, the scene must be rendered again: this request superseded it.
+                self.requested = None;
+            }
+            return;
+        }
+        if self.requested_map.take().is_some() {
+            self.requested = None;
+        }
+        let dragging = ctx.dragged_id().is_some();
+        let up_to_date = matches!(&self.requested,
+            Some((scene, quality)) if *scene == self.scene && (*quality == Quality::Full || dragging));
+        if !up_to_date {
+            let quality = if dragging {
+                Quality::Preview
+            } else {
+                Quality::Full
+            };
+            self.requested_generation = self.worker.render(&self.scene, quality);
+            self.requested = Some((self.scene.clone(), quality));
+            self.frames.worst_ui_ms = 0.0;
+            self.frames.worst_gap_ms = 0.0;
+        }
+    }
+
+    fn menu_bar(&mut self, ui: &mut egui::Ui) {
+        egui::MenuBar::new().ui(ui, |ui| {
+            ui.selectable_value(&mut self.mode, ViewMode::ThreeD, "3-D");
+            ui.selectable_value(&mut self.mode, ViewMode::Map, "Map");
+            ui.separator();
+            ui.menu_button("File", |ui| {
+                if ui
+                    .add_enabled(self.open_dialog.is_none(), egui::Button::new("Open…"))
+                    .clicked()
+                {
+                    self.open_dialog = Some(PendingDialog::open_dems(ui.ctx()));
+                }
+                ui.menu_button("Open recent", |ui| {
+                    if self.recent.is_empty() {
+                        ui.label("No recent files");
+                    }
+                    for path in self.recent.clone() {
+                        if ui.button(path.display().to_string()).clicked() {
+                            self.open(path);
+                        }
+                    }
+                });
+                if ui
+                    .add_enabled(self.dem.is_some(), egui::Button::new("Export…"))
+                    .clicked()
+                {
+                    self.export.open = true;
+                }
+                ui.separator();
+                if ui.button("Quit").clicked() {
+                    ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);
+                }
+            });
+        });
+    }
+}
+
+impl eframe::App for ViewerApp {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        let start = Instant::now();
+        let ctx = ui.ctx().clone();
+        self.handle_replies(&ctx);
+        self.handle_dropped_files(&ctx);
+        if let Some(answer) = self.open_dialog.as_ref().and_then(PendingDialog::answer) {
+            self.open_dialog = None;
+            if let Some(path) = answer.and_then(|paths| paths.into_iter().next()) {
+                self.open(path);
+            }
+        }
+        egui::Panel::top("menu").show(ui, |ui| self.menu_bar(ui));
+        egui::Panel::bottom("status").show(ui, |ui| self.status_bar(ui));
+        if let Some((dem, _)) = self.dem.clone() {
+            egui::Panel::left("controls")
+                .resizable(true)
+                .default_size(330.0)
+                .show(ui, |ui| {
+                    egui::ScrollArea::vertical().show(ui, |ui| {
+                        controls::show(ui, &mut self.scene, &dem);
+                        self.heightmap_controls(ui, &dem);
+                    });
+                });
+        }
+        egui::CentralPanel::default().show(ui, |ui| self.image_panel(ui));
+        self.export_window(&ctx);
+        self.drop_overlay(&ctx);
+        self.post_render(&ctx);
+        let busy = self.is_busy();
+        if busy {
+            // Keep drawing while work runs, so the progress bar moves and the gap between
+            // frames measures how responsive the window is: every frame on a GPU, ten times
+            // a second where the window is painted on the cores the render needs.
+            if self.painted_on_cpu {
+                ctx.request_repaint_after(std::time::Duration::from_millis(100));
+            } else {
+                ctx.request_repaint();
+            }
+        }
+        self.frames.record(start, busy);
+    }
+
+    fn save(&mut self, storage: &mut dyn eframe::Storage) {
+        let settings = Settings {
+            dem: self.dem.as_ref().map(|(_, p)| p.clone()),
+            heightmap: Some(self.heightmap),
+            scene: Some(self.scene.clone()),
+            recent: self.recent.clone(),
+            export_size: Some(self.export.size),
+            export_path: Some(PathBuf::from(&self.export.path)),
+        };
+        eframe::set_value(storage, eframe::APP_KEY, &settings);
+    }
+}
+
+/// The scene for a newly opened DEM: its own framing, the previous look (material, quality,
+/// sun) kept. A point light belongs to the old terrain's frame, so it becomes the default sun.
+fn scene_for_new_dem(previous: &Scene, dem: &Dem) -> Scene {
+    let mut scene = Scene {
+        light: match previous.light {
+            Light::Sun { .. } => previous.light,
+            Light::Point { .. } => Scene::default().light,
+        },
+        f: Scene::default().f,
+        exaggeration: Scene::default().exaggeration,
+        eye: Scene::default().eye,
+        target: Scene::default().target,
+        world_offset: [0.0; 3],
+        ..previous.clone()
+    };
+    scene.aim_at(dem);
+    scene
+}
+
+/// The map view of `scene`: its sun (a point light is seen from the DEM's centre), its
+/// exaggeration, and cast shadows by the sweep, which keeps up with the sliders.
+fn map_settings(scene: &Scene) -> MapSettings {
+    let (azimuth, altitude) = match scene.light {
+        Light::Sun { azimuth, altitude } => (azimuth, altitude),
+        Light::Point { .. } => angles::angles(scene.local_light().toward(glam::DVec3::new(
+            0.0,
+            0.0,
+            scene.local_target().z,
+        ))),
+    };
+    MapSettings {
+        azimuth,
+        altitude: altitude.clamp(0.0, 90.0),
+        shadows: MapShadows::Sweep,
+        exaggeration: scene.exaggeration,
+        ..MapSettings::default()
+    }
+}
+
+pub(super) fn file_name(path: &Path) -> String {
+    path.file_name().map_or_else(
+        || path.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    )
+}

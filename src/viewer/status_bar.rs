@@ -1,0 +1,130 @@
+//! The status bar: the open DEM, the newest render's stage times (or "reused"), its counts,
+//! the interface's own frame time, and a progress bar while work runs.
+
+use std::time::Instant;
+
+use eframe::egui;
+
+use super::ViewMode;
+use super::app::{ViewerApp, file_name};
+use super::worker::Quality;
+use crate::stage::Stage;
+
+/// How long the interface takes, to show that rendering never holds it up.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct FrameTimes {
+    /// Milliseconds of interface code in the last frame.
+    pub ui_ms: f64,
+    /// The most interface milliseconds in one frame since the newest request was posted.
+    pub worst_ui_ms: f64,
+    /// The longest wait between two frames while work was outstanding, since that request.
+    pub worst_gap_ms: f64,
+    last_frame: Option<Instant>,
+    was_busy: bool,
+}
+
+impl FrameTimes {
+    /// Records a frame that began at `start`; `busy` says whether work is outstanding.
+    pub(super) fn record(&mut self, start: Instant, busy: bool) {
+        self.ui_ms = start.elapsed().as_secs_f64() * 1e3;
+        if busy {
+            self.worst_ui_ms = self.worst_ui_ms.max(self.ui_ms);
+            if let (Some(last), true) = (self.last_frame, self.was_busy) {
+                self.worst_gap_ms = self.worst_gap_ms.max((start - last).as_secs_f64() * 1e3);
+            }
+        }
+        self.last_frame = Some(start);
+        self.was_busy = busy;
+    }
+}
+
+impl ViewerApp {
+    pub(super) fn status_bar(&mut self, ui: &mut egui::Ui) {
+        ui.horizontal_wrapped(|ui| {
+            match &self.dem {
+                Some((dem, path)) => {
+                    ui.strong(file_name(path));
+                    ui.label(format!(
+                        "{} x {} cells, cell {:.1} x {:.1} m",
+                        dem.width, dem.height, dem.cell_size[0], dem.cell_size[1]
+                    ));
+                }
+                None => {
+                    ui.label("No terrain");
+                }
+            }
+            if let Some(path) = &self.loading {
+                ui.separator();
+                ui.spinner();
+                ui.label(format!("opening {}", file_name(path)));
+            }
+            ui.separator();
+            let f = &self.frames;
+            let painter = if self.painted_on_cpu {
+                " (painted by the CPU: ten frames a second while rendering)"
+            } else {
+                ""
+            };
+            ui.label(format!(
+                "UI {:.1} ms a frame; while rendering at most {:.1} ms, {:.0} ms between \
+                 frames{painter}",
+                f.ui_ms, f.worst_ui_ms, f.worst_gap_ms
+            ));
+        });
+        ui.horizontal_wrapped(|ui| {
+            if let (ViewMode::Map, Some(map)) = (self.mode, &self.map_shown) {
+                ui.label(format!(
+                    "map {} x {} (one pixel per cell, cast shadows by the sun sweep) in {:.0} ms",
+                    map.size[0], map.size[1], map.ms
+                ));
+            } else if let Some(shown) = &self.shown {
+                let s = &shown.stats;
+                let kind = if shown.quality == Quality::Preview {
+                    "preview"
+                } else {
+                    "render"
+                };
+                ui.label(format!(
+                    "{kind} {} x {} in {:.0} ms:",
+                    s.width, s.height, s.total_ms
+                ));
+                for stage in &s.stages {
+                    let text = if stage.ran {
+                        egui::RichText::new(format!("{} {:.0} ms", stage.stage.name(), stage.ms))
+                            .strong()
+                    } else {
+                        egui::RichText::new(format!("{} reused", stage.stage.name())).weak()
+                    };
+                    ui.label(text);
+                }
+                ui.separator();
+                let flagged = if s.lit > 0 {
+                    format!(", {} flagged lit", s.lit)
+                } else {
+                    String::new()
+                };
+                ui.label(format!(
+                    "{} triangles, {} drawn{flagged}; {:.0} % of the terrain in the light",
+                    s.triangles,
+                    s.drawn,
+                    100.0 * s.lit_pixels as f64 / s.terrain_pixels.max(1) as f64
+                ));
+            }
+            if self.is_busy() {
+                ui.separator();
+                let stage = self.stage.unwrap_or(Stage::Surface);
+                let (label, fraction) = match self.loading {
+                    Some(_) if self.read_fraction < 1.0 => ("reading the file", self.read_fraction),
+                    Some(_) => ("fitting the surface", 1.0),
+                    None => (stage.name(), stage.fraction()),
+                };
+                ui.add(
+                    egui::ProgressBar::new(fraction)
+                        .desired_width(180.0)
+                        .text(label)
+                        .animate(true),
+                );
+            }
+        });
+    }
+}
