@@ -291,6 +291,9 @@ fn export_writes_a_png_of_the_chosen_size_its_sidecar_and_a_command_that_remakes
         .map(|e| e.unwrap().file_name().into_string().unwrap())
         .collect();
     assert_eq!(names.len(), 2, "no temporary file is left: {names:?}");
+    let file = demray::scene::file::SceneFile::read(&dir.join("still.json")).unwrap();
+    assert_eq!(file.scene, scene);
+    assert_eq!(file.dem.paths, [data("pyrenees_crop.png")]);
 
     // The command line of the sidecar, run, writes the same pixels.
     let again = dir.join("again.png");
@@ -306,6 +309,21 @@ fn export_writes_a_png_of_the_chosen_size_its_sidecar_and_a_command_that_remakes
         .unwrap();
     assert!(status.success(), "{command}");
     assert_eq!(image::open(&again).unwrap().to_rgba8(), written.to_rgba8());
+
+    // The sidecar is a scene file: rendered from it, the same pixels again.
+    let from_scene = dir.join("from-scene.png");
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_demray"))
+        .args(["render", "--scene"])
+        .arg(dir.join("still.json"))
+        .arg("-o")
+        .arg(&from_scene)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    assert_eq!(
+        image::open(&from_scene).unwrap().to_rgba8(),
+        written.to_rgba8()
+    );
 }
 
 /// The largest still, through the dialog, of the whole Pyrenees tile: 33 million pixels and

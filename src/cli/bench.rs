@@ -196,7 +196,10 @@ pub fn run(args: BenchArgs) -> CliResult {
     // The exact reference at each precision first: every other case is compared with it.
     let precisions = [0.25, 0.5, 1.0];
     let mut references = Vec::new();
-    for precision in precisions {
+    let bar = super::progress::Progress::new("bench");
+    for (k, precision) in precisions.into_iter().enumerate() {
+        // The references are about a tenth of the measuring.
+        bar.set(0.1 * k as f32 / precisions.len() as f32, "the reference");
         let scene = Scene {
             shadows: ShadowMethod::Reference,
             precision,
@@ -268,7 +271,10 @@ pub fn run(args: BenchArgs) -> CliResult {
         lod_error_px: DEFAULT_LOD_ERROR_PX,
     });
     let mut measured = Vec::new();
-    for case in cases {
+    let count = cases.len();
+    for (k, case) in cases.into_iter().enumerate() {
+        let done = 0.1 + 0.9 * k as f32 / count as f32;
+        bar.set(done, case.method.name());
         let scene = Scene {
             shadows: case.method,
             precision: case.precision,
@@ -286,6 +292,7 @@ pub fn run(args: BenchArgs) -> CliResult {
             mask,
         });
     }
+    drop(bar);
     let finest = references.last().expect("at least one precision");
     if let Some(path) = &args.diff {
         for (suffix, method, resolution) in [

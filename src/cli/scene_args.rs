@@ -62,10 +62,18 @@ impl FromArgMatches for SceneArgs {
 impl clap::Args for SceneArgs {
     fn augment_args(command: Command) -> Command {
         FLAGS.iter().fold(command, |command, flag| {
+            // Defaults are the scene's, shown from it rather than written twice.
+            let default = flag.value_in(&Scene::default());
+            let help = match default {
+                Some(value) if !flag.help.contains("default") => {
+                    format!("{} (default: {value})", flag.help)
+                }
+                _ => flag.help.to_owned(),
+            };
             let mut arg = Arg::new(flag.name)
                 .long(flag.name)
                 .value_name(flag.value_name)
-                .help(flag.help)
+                .help(help)
                 .help_heading("Scene (each overrides the scene file's or the DEM's default)")
                 .allow_hyphen_values(true);
             arg = if flag.choices.is_empty() {

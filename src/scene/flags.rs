@@ -90,6 +90,11 @@ impl Flag {
         (self.set)(scene, value)
     }
 
+    /// The flag's value in `scene`, if it applies.
+    pub fn value_in(&self, scene: &Scene) -> Option<String> {
+        (self.get)(scene)
+    }
+
     /// `--name=value` for `scene`, if the flag applies.
     pub fn word(&self, scene: &Scene) -> Option<String> {
         let value = (self.get)(scene)?;
