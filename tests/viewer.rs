@@ -535,3 +535,55 @@ fn a_thousand_slider_moves_show_the_newest_scene_and_give_the_memory_back() {
     );
     assert!(growth.abs() <= 0.10, "{:+.1} %", 100.0 * growth);
 }
+
+#[test]
+fn the_animation_panel_adds_jumps_to_deletes_and_exports_keyframes() {
+    use egui::accesskit::Role;
+    let mut harness = open(data("pyrenees_crop.png"));
+    harness.get_by_label("Animation").click();
+    harness.run();
+    harness.get_by_label("Add keyframe").click();
+    harness.run();
+    let first = harness.state().scene().clone();
+    harness
+        .get_by_role_and_label(Role::Slider, "Azimuth")
+        .set_value_accesskit(90.0);
+    settle(&mut harness);
+    for _ in 0..2 {
+        harness.get_by_label("Add keyframe").click_accesskit();
+        harness.run();
+    }
+    harness.get_by_label_contains("3. 4.0 s, sun 90°");
+    harness.get_by_label("Delete 3").click_accesskit();
+    harness.run();
+    assert!(harness.query_by_label_contains("3. 4.0 s").is_none());
+    harness.get_by_label("Go to 1").click_accesskit();
+    settle(&mut harness);
+    assert_eq!(harness.state().scene(), &first);
+
+    // A small animated PNG: 4 frames a second over the 2 s between the keyframes.
+    let video = scratch("animation").join("sun.png");
+    harness.get_by_label("Video file").focus();
+    harness.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::A);
+    harness
+        .get_by_label("Video file")
+        .type_text(&video.display().to_string());
+    for (name, value) in [("Video width", 160.0), ("height", 90.0), ("Frames a second", 4.0)] {
+        harness
+            .get_by_role_and_label(Role::SpinButton, name)
+            .set_value_accesskit(value);
+        harness.run();
+    }
+    harness.get_by_label("Export animation").click_accesskit();
+    settle(&mut harness);
+    harness.get_by_label_contains("Wrote 8 frames");
+    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&video).unwrap()));
+    let reader = decoder.read_info().unwrap();
+    let info = reader.info();
+    assert_eq!((info.width, info.height), (160, 90));
+    assert_eq!(info.animation_control().map(|a| a.num_frames), Some(8));
+    // The keyframe file beside it is the one `demray animate --keyframes` reads.
+    let keyframes = demray::animation::keyframes::KeyframeFile::read(&video.with_extension("keyframes.json")).unwrap();
+    assert_eq!(keyframes.keyframes.len(), 2);
+    assert_eq!(keyframes.keyframes[0].scene, first);
+}

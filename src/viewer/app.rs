@@ -9,12 +9,14 @@ use std::time::Instant;
 use eframe::egui::{self, TextureHandle};
 use serde::{Deserialize, Serialize};
 
+use super::animation_panel::AnimationPanel;
 use super::canvas::{ImageView, upload};
 use super::controls;
 use super::dialogs::PendingDialog;
 use super::export_dialog::ExportDialog;
 use super::status_bar::FrameTimes;
 use super::worker::{Quality, Reply, Worker};
+use crate::animation::Keyframe;
 use crate::dem::Dem;
 use crate::dem::format::{HeightmapScale, LoadOptions};
 use crate::map::{MapSettings, MapShadows};
@@ -38,6 +40,8 @@ struct Settings {
     recent: Vec<PathBuf>,
     export_size: Option<[u32; 2]>,
     export_path: Option<PathBuf>,
+    keyframes: Vec<Keyframe>,
+    animation_path: Option<PathBuf>,
 }
 
 /// The newest render shown in the central panel.
@@ -89,6 +93,7 @@ pub struct ViewerApp {
     pub(super) recent: Vec<PathBuf>,
     pub(super) view: ImageView,
     pub(super) export: ExportDialog,
+    pub(super) animation: AnimationPanel,
     pub(super) frames: FrameTimes,
     /// The scale files without one of their own are read at, and the one being edited.
     pub(super) heightmap: HeightmapScale,
@@ -149,6 +154,13 @@ impl ViewerApp {
                     .map(|p| p.display().to_string())
                     .unwrap_or_else(|| "demray.png".into()),
                 settings.export_size.unwrap_or([3840, 2160]),
+            ),
+            animation: AnimationPanel::new(
+                settings.keyframes.clone(),
+                settings
+                    .animation_path
+                    .map(|p| p.display().to_string())
+                    .unwrap_or_else(|| "demray.mp4".into()),
             ),
             frames: FrameTimes::default(),
             heightmap,
@@ -242,6 +254,7 @@ impl ViewerApp {
     pub fn is_busy(&self) -> bool {
         self.loading.is_some()
             || self.export.job.is_some()
+            || self.animation.is_busy()
             || (self.dem.is_some()
                 && (match self.mode {
                     ViewMode::ThreeD => self.requested.is_none(),
@@ -389,7 +402,7 @@ impl ViewerApp {
         if self.requested_map.take().is_some() {
             self.requested = None;
         }
-        let dragging = ctx.dragged_id().is_some();
+        let dragging = ctx.dragged_id().is_some() || self.animation.is_playing();
         let up_to_date = matches!(&self.requested,
             Some((scene, quality)) if *scene == self.scene && (*quality == Quality::Full || dragging));
         if !up_to_date {
@@ -448,6 +461,7 @@ impl eframe::App for ViewerApp {
         let ctx = ui.ctx().clone();
         self.handle_replies(&ctx);
         self.handle_dropped_files(&ctx);
+        self.play_animation();
         if let Some(answer) = self.open_dialog.as_ref().and_then(PendingDialog::answer) {
             self.open_dialog = None;
             if let Some(path) = answer.and_then(|paths| paths.into_iter().next()) {
@@ -464,6 +478,7 @@ impl eframe::App for ViewerApp {
                     egui::ScrollArea::vertical().show(ui, |ui| {
                         controls::show(ui, &mut self.scene, &dem);
                         self.heightmap_controls(ui, &dem);
+                        self.animation_controls(ui, &dem);
                     });
                 });
         }
@@ -493,6 +508,8 @@ impl eframe::App for ViewerApp {
             recent: self.recent.clone(),
             export_size: Some(self.export.size),
             export_path: Some(PathBuf::from(&self.export.path)),
+            keyframes: self.animation.keyframes.clone(),
+            animation_path: Some(PathBuf::from(&self.animation.path)),
         };
         eframe::set_value(storage, eframe::APP_KEY, &settings);
     }

@@ -7,6 +7,7 @@
 //! anywhere opens it; a file that cannot be opened is reported and the previous terrain
 //! stays. Dialogs run off the UI thread ([`dialogs`]), so the window never waits.
 
+mod animation_panel;
 mod app;
 mod canvas;
 pub mod controls;
