@@ -8,7 +8,9 @@
 //! transform T and f) and [`raster`] (the one z-buffer scan-line rasteriser, drawing blocks
 //! of the mesh coarser where the image cannot resolve them: [`lod`]) beneath the passes, [`reference`](mod@reference) (an exact ray tracer over the same triangles) beside
 //! them, [`renderer`] caching each stage by the inputs it used, and [`output`] writing
-//! results atomically.
+//! results atomically. Beside them: [`map`] (the DEM seen straight down, as GIS hillshades
+//! are), [`skyview`] (the sky-view factor, how much of the sky each sample sees) and
+//! [`ramp`] (colour ramps by height, and `gdaldem color-relief` files).
 
 pub mod camera;
 pub mod dem;
@@ -20,12 +22,14 @@ pub mod lod;
 pub mod map;
 pub mod mesh;
 pub mod output;
+pub mod ramp;
 pub mod raster;
 pub mod reference;
 pub mod renderer;
 pub mod scene;
 pub mod shade;
 pub mod shadow;
+pub mod skyview;
 pub mod surface;
 #[cfg(feature = "viewer")]
 pub mod viewer;

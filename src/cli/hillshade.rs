@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use clap::Args;
 use demray::dem::format::load_with;
 use demray::map::{self, MapSettings, MapShadows, export, sun};
+use demray::ramp::Ramp;
 
 use super::{CliResult, HeightmapArgs};
 
@@ -45,6 +46,17 @@ pub struct HillshadeArgs {
     /// Share of the hillshade kept in cast shadows (0: black, 1: no darkening).
     #[arg(long, default_value_t = MapSettings::default().shadow_brightness)]
     pub shadow_brightness: f64,
+    /// Shade as `gdaldem hillshade -multidirectional`: suns at 225, 270, 315 and 360 degrees
+    /// at the --sun's altitude, weighted by each slope's aspect, each casting shadows.
+    #[arg(long, conflicts_with = "when")]
+    pub multidirectional: bool,
+    /// Share of the shading from the sky-view factor (0: the sun alone, 1: the sky alone).
+    #[arg(long, default_value_t = 0.0)]
+    pub sky_light: f64,
+    /// Colour the map by a ramp (elevation, atlas, greys, viridis) or a gdaldem color-relief
+    /// file, times the shading: the output becomes RGB.
+    #[arg(long)]
+    pub ramp: Option<String>,
     /// Print one JSON object with the sun, the timings and the share in shadow.
     #[arg(long)]
     pub stats: bool,
@@ -52,6 +64,8 @@ pub struct HillshadeArgs {
 
 pub fn run(args: HillshadeArgs) -> CliResult {
     let start = std::time::Instant::now();
+    // A bad ramp is reported before any work.
+    let ramp = args.ramp.as_deref().map(Ramp::preset_or_file).transpose()?;
     let dem = load_with(&args.dem, &args.heightmap.load_options())?;
     let loaded_ms = start.elapsed().as_secs_f64() * 1e3;
     let [azimuth, altitude] = match (&args.when, args.sun) {
@@ -85,10 +99,18 @@ pub fn run(args: HillshadeArgs) -> CliResult {
         pixels_per_cell: args.scale,
         light_samples_per_cell: args.light_samples,
         shadow_brightness: args.shadow_brightness,
+        multidirectional: args.multidirectional,
+        sky_light: args.sky_light,
     };
     let image = map::render_map(&dem, &settings, &|| false)?;
     let rendered_ms = start.elapsed().as_secs_f64() * 1e3 - loaded_ms;
-    export::write_hillshade(&args.output, &image, dem.georef.as_ref())?;
+    match &ramp {
+        Some(ramp) => {
+            let rgb = map::colour_map(&dem, &image, ramp);
+            export::write_colour(&args.output, &image, &rgb, dem.georef.as_ref())?;
+        }
+        None => export::write_hillshade(&args.output, &image, dem.georef.as_ref())?,
+    }
     if let Some(mask) = &args.mask {
         export::write_shadow_mask(mask, &image, dem.georef.as_ref())?;
     }

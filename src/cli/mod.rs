@@ -4,6 +4,7 @@ mod bench;
 mod hillshade;
 mod plot;
 mod render;
+mod skyview;
 
 use std::path::{Path, PathBuf};
 
@@ -36,6 +37,8 @@ pub enum Command {
     Render(RenderArgs),
     /// Shade a map of the DEM seen straight down, with cast shadows, to a GeoTIFF or PNG.
     Hillshade(hillshade::HillshadeArgs),
+    /// Write the sky-view factor (the share of the sky each sample sees) to a GeoTIFF or PNG.
+    Skyview(skyview::SkyViewArgs),
     /// Print a DEM's size, cell size in metres, height range and nodata count as JSON.
     Info {
         /// The DEM file (GeoTIFF, SRTM .hgt, ESRI ASCII grid, PNG heightmap or Terrain-RGB).
@@ -87,6 +90,7 @@ pub fn run(args: Args) -> CliResult {
     match args.command {
         Some(Command::Render(r)) => render::run(r),
         Some(Command::Hillshade(h)) => hillshade::run(h),
+        Some(Command::Skyview(s)) => skyview::run(s),
         Some(Command::Info { dem, heightmap }) => info(&dem, &heightmap),
         Some(Command::Bench(b)) => bench::run(b),
         Some(Command::View {

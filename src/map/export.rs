@@ -1,5 +1,7 @@
-//! Writing maps: single-band 8-bit GeoTIFFs that carry the DEM's CRS and geotransform (so the
-//! map lies exactly on the DEM in a GIS), or PNGs, chosen by the file's extension.
+//! Writing maps: GeoTIFFs that carry the DEM's CRS and geotransform (so the map lies exactly
+//! on the DEM in a GIS), or PNGs, chosen by the file's extension. Hillshades and shadow
+//! masks are one 8-bit band, colour maps three, the sky-view factor one float32 band (0 to
+//! 1, nodata -1 on voids; a PNG maps it to 1..255 with 0 on voids, as a hillshade).
 //!
 //! The GeoTIFF's georeferencing is written pixel-is-area from the GDAL geotransform (whose
 //! origin is a cell's corner): ModelPixelScale and ModelTiepoint for a north-up grid,
@@ -10,11 +12,13 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
-use tiff::encoder::{Compression, DeflateLevel, TiffEncoder, colortype::Gray8};
+use tiff::encoder::colortype::{ColorType, Gray8, Gray32Float, RGB8};
+use tiff::encoder::{Compression, DeflateLevel, TiffEncoder, TiffValue};
 use tiff::tags::Tag;
 
 use super::{MASK_NODATA, MapImage, SHADE_NODATA};
-use crate::dem::{Crs, GeoRef};
+use crate::dem::{Crs, Dem, GeoRef};
+use crate::skyview::SkyViewFactor;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ExportError {
@@ -37,12 +41,31 @@ pub enum ExportError {
     UnknownExtension { path: PathBuf },
 }
 
-/// What a band holds, which decides its nodata value and how a PNG shows it.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Band {
-    Hillshade,
-    /// 1 in shadow, 0 lit; a PNG shows shadow white (255) so the mask can be seen.
-    ShadowMask,
+/// The sky-view factor's GeoTIFF nodata value, on voids.
+pub const SKY_VIEW_NODATA: f32 = -1.0;
+
+/// A raster to write: its pixels as the GeoTIFF holds them and as a PNG shows them.
+enum Raster<'a> {
+    /// One byte a pixel; the PNG shows `png` instead where it differs (a mask drawn visible).
+    Gray8 {
+        tiff: &'a [u8],
+        png: Option<Vec<u8>>,
+        nodata: u8,
+    },
+    Float32 {
+        tiff: &'a [f32],
+        png: Vec<u8>,
+        nodata: f32,
+    },
+    Rgb8(&'a [u8]),
+}
+
+/// Where a raster lies: its size and geotransform, and the CRS of the DEM it came from.
+struct Placement<'a> {
+    width: u32,
+    height: u32,
+    geotransform: Option<[f64; 6]>,
+    georef: Option<&'a GeoRef>,
 }
 
 /// Writes the map's hillshade to `path` (.tif / .tiff: GeoTIFF; .png: greyscale PNG).
@@ -51,25 +74,86 @@ pub fn write_hillshade(
     map: &MapImage,
     georef: Option<&GeoRef>,
 ) -> Result<(), ExportError> {
-    write_band(path, map, &map.shade, Band::Hillshade, georef)
+    let raster = Raster::Gray8 {
+        tiff: &map.shade,
+        png: None,
+        nodata: SHADE_NODATA,
+    };
+    write_raster(path, &placement(map, georef), raster)
 }
 
-/// Writes the map's shadow mask to `path`: 1 in shadow, 0 lit, 255 on voids.
+/// Writes the map's shadow mask to `path`: 1 in shadow, 0 lit, 255 on voids (a PNG shows
+/// shadow white so the mask can be seen).
 pub fn write_shadow_mask(
     path: &Path,
     map: &MapImage,
     georef: Option<&GeoRef>,
 ) -> Result<(), ExportError> {
-    write_band(path, map, &map.mask(), Band::ShadowMask, georef)
+    let mask = map.mask();
+    let png = mask.iter().map(|v| if *v == 1 { 255 } else { 0 }).collect();
+    let raster = Raster::Gray8 {
+        tiff: &mask,
+        png: Some(png),
+        nodata: MASK_NODATA,
+    };
+    write_raster(path, &placement(map, georef), raster)
 }
 
-fn write_band(
+/// Writes a colour map (RGB, three bytes a pixel, as [`super::colour_map`] makes it) of the
+/// map's size and place.
+pub fn write_colour(
     path: &Path,
     map: &MapImage,
-    data: &[u8],
-    band: Band,
+    rgb: &[u8],
     georef: Option<&GeoRef>,
 ) -> Result<(), ExportError> {
+    write_raster(path, &placement(map, georef), Raster::Rgb8(rgb))
+}
+
+/// Writes the sky-view factor of `dem`: one value per sample, on the DEM's own grid.
+pub fn write_sky_view(path: &Path, dem: &Dem, svf: &SkyViewFactor) -> Result<(), ExportError> {
+    let values: Vec<f32> = svf
+        .values
+        .iter()
+        .zip(&dem.valid)
+        .map(|(v, valid)| if *valid { *v } else { SKY_VIEW_NODATA })
+        .collect();
+    let png = svf
+        .values
+        .iter()
+        .zip(&dem.valid)
+        .map(|(v, valid)| {
+            if *valid {
+                super::hillshade::shade_byte(*v as f64)
+            } else {
+                SHADE_NODATA
+            }
+        })
+        .collect();
+    let placement = Placement {
+        width: svf.width as u32,
+        height: svf.height as u32,
+        geotransform: dem.georef.as_ref().map(|g| g.transform),
+        georef: dem.georef.as_ref(),
+    };
+    let raster = Raster::Float32 {
+        tiff: &values,
+        png,
+        nodata: SKY_VIEW_NODATA,
+    };
+    write_raster(path, &placement, raster)
+}
+
+fn placement<'a>(map: &MapImage, georef: Option<&'a GeoRef>) -> Placement<'a> {
+    Placement {
+        width: map.width(),
+        height: map.height(),
+        geotransform: map.geotransform,
+        georef,
+    }
+}
+
+fn write_raster(path: &Path, placement: &Placement, raster: Raster) -> Result<(), ExportError> {
     let ext = path
         .extension()
         .and_then(|e| e.to_str())
@@ -88,9 +172,9 @@ fn write_band(
     tmp.push(".partial");
     let tmp = PathBuf::from(tmp);
     let result = if is_png {
-        write_png(&tmp, path, map, data, band)
+        write_png(&tmp, path, placement, raster)
     } else {
-        write_geotiff(&tmp, path, map, data, band, georef)
+        write_geotiff(&tmp, path, placement, raster)
     };
     let result = result.and_then(|()| {
         std::fs::rename(&tmp, path).map_err(|source| ExportError::Io {
@@ -107,32 +191,57 @@ fn write_band(
 fn write_png(
     tmp: &Path,
     path: &Path,
-    map: &MapImage,
-    data: &[u8],
-    band: Band,
+    placement: &Placement,
+    raster: Raster,
 ) -> Result<(), ExportError> {
-    let pixels: Vec<u8> = match band {
-        Band::Hillshade => data.to_vec(),
-        Band::ShadowMask => data.iter().map(|v| if *v == 1 { 255 } else { 0 }).collect(),
+    let (w, h) = (placement.width, placement.height);
+    let saved = match raster {
+        Raster::Gray8 { tiff, png, .. } => {
+            let pixels = png.unwrap_or_else(|| tiff.to_vec());
+            image::GrayImage::from_raw(w, h, pixels)
+                .expect("one byte per pixel")
+                .save_with_format(tmp, image::ImageFormat::Png)
+        }
+        Raster::Float32 { png, .. } => image::GrayImage::from_raw(w, h, png)
+            .expect("one byte per pixel")
+            .save_with_format(tmp, image::ImageFormat::Png),
+        Raster::Rgb8(rgb) => image::RgbImage::from_raw(w, h, rgb.to_vec())
+            .expect("three bytes per pixel")
+            .save_with_format(tmp, image::ImageFormat::Png),
     };
-    let picture =
-        image::GrayImage::from_raw(map.width(), map.height(), pixels).expect("one byte per pixel");
-    picture
-        .save_with_format(tmp, image::ImageFormat::Png)
-        .map_err(|source| ExportError::Png {
-            path: path.to_owned(),
-            source,
-        })
+    saved.map_err(|source| ExportError::Png {
+        path: path.to_owned(),
+        source,
+    })
 }
 
 fn write_geotiff(
     tmp: &Path,
     path: &Path,
-    map: &MapImage,
-    data: &[u8],
-    band: Band,
-    georef: Option<&GeoRef>,
+    placement: &Placement,
+    raster: Raster,
 ) -> Result<(), ExportError> {
+    match raster {
+        Raster::Gray8 { tiff, nodata, .. } => {
+            write_geotiff_of::<Gray8>(tmp, path, placement, tiff, Some(nodata.to_string()))
+        }
+        Raster::Float32 { tiff, nodata, .. } => {
+            write_geotiff_of::<Gray32Float>(tmp, path, placement, tiff, Some(nodata.to_string()))
+        }
+        Raster::Rgb8(rgb) => write_geotiff_of::<RGB8>(tmp, path, placement, rgb, None),
+    }
+}
+
+fn write_geotiff_of<C: ColorType>(
+    tmp: &Path,
+    path: &Path,
+    placement: &Placement,
+    data: &[C::Inner],
+    nodata: Option<String>,
+) -> Result<(), ExportError>
+where
+    [C::Inner]: TiffValue,
+{
     let tiff_error = |source| ExportError::Tiff {
         path: path.to_owned(),
         source,
@@ -145,10 +254,10 @@ fn write_geotiff(
         .map_err(tiff_error)?
         .with_compression(Compression::Deflate(DeflateLevel::Fast));
     let mut image = encoder
-        .new_image::<Gray8>(map.width(), map.height())
+        .new_image::<C>(placement.width, placement.height)
         .map_err(tiff_error)?;
     let tags = image.encoder();
-    if let (Some(georef), Some(t)) = (georef, map.geotransform) {
+    if let (Some(georef), Some(t)) = (placement.georef, placement.geotransform) {
         if t[2] == 0.0 && t[4] == 0.0 {
             tags.write_tag(Tag::ModelPixelScaleTag, &[t[1], -t[5], 0.0][..])
                 .map_err(tiff_error)?;
@@ -167,12 +276,10 @@ fn write_geotiff(
                 .map_err(tiff_error)?;
         }
     }
-    let nodata = match band {
-        Band::Hillshade => SHADE_NODATA,
-        Band::ShadowMask => MASK_NODATA,
-    };
-    tags.write_tag(Tag::GdalNodata, nodata.to_string().as_str())
-        .map_err(tiff_error)?;
+    if let Some(nodata) = nodata {
+        tags.write_tag(Tag::GdalNodata, nodata.as_str())
+            .map_err(tiff_error)?;
+    }
     image.write_data(data).map_err(tiff_error)
 }
 

@@ -1,5 +1,7 @@
 //! Hillshading as `gdaldem hillshade` does it: Horn's 3 x 3 gradient, Lambert's cosine with
-//! the sun, mapped to 1..255 (1 where the face turns from the sun).
+//! the sun, mapped to 1..255 (1 where the face turns from the sun); or as
+//! `gdaldem hillshade -multidirectional` does it: four suns, each weighted by how squarely
+//! the slope's aspect faces it ([`multidirectional_shares`]).
 //!
 //! The gradient uses the DEM's cell size in metres along each axis, which for a lat/lon DEM
 //! is what gdaldem's `-s` scale approximates with one number; at the grid's border the
@@ -8,11 +10,62 @@
 use glam::DVec3;
 use rayon::prelude::*;
 
-use super::{MapCamera, SHADE_NODATA};
+use super::{Bilinear, MapCamera, SHADE_NODATA};
 use crate::dem::Dem;
 
 /// Per DEM cell: the cosine between the surface normal and the sun, clamped at 0.
 pub fn horn_intensity(dem: &Dem, exaggeration: f64, sun: DVec3) -> Vec<f32> {
+    per_cell(dem, exaggeration, |dz_east, dz_north| {
+        let cosine = (sun.z - sun.x * dz_east - sun.y * dz_north)
+            / (1.0 + dz_east * dz_east + dz_north * dz_north).sqrt();
+        if cosine.is_finite() {
+            cosine.max(0.0) as f32
+        } else {
+            0.0
+        }
+    })
+}
+
+/// The suns of gdaldem's multidirectional shading, degrees clockwise from north.
+pub const MULTIDIRECTIONAL_AZIMUTHS: [f64; 4] = [225.0, 270.0, 315.0, 360.0];
+
+/// Per DEM cell, each of the [`MULTIDIRECTIONAL_AZIMUTHS`] suns' share of gdaldem's
+/// multidirectional shading at `altitude` degrees; the four add up to it (0..1).
+///
+/// GDAL's formula (after Mark 1992, USGS Open-File Report 92-422): with the gradient (x, y)
+/// = (rise toward the west, rise toward the north), the sun at azimuth a is weighted by
+/// sin^2(aspect - a) times the slope squared, which is 0.5 (x^2 + y^2) - xy for 225,
+/// x^2 for 270, 0.5 (x^2 + y^2) + xy for 315 and y^2 for 360; each weight multiplies that
+/// sun's unnormalised Lambert term (clamped at 0), and the sum is divided by the weights'
+/// total, 2 (x^2 + y^2), and by the normal's length. Level ground takes sin(altitude), split
+/// evenly so that cast shadows can still darken each sun's part.
+pub fn multidirectional_shares(dem: &Dem, exaggeration: f64, altitude: f64) -> [Vec<f32>; 4] {
+    let (sin_alt, cos_alt) = altitude.to_radians().sin_cos();
+    let shares = |k: usize| {
+        let (sin_az, cos_az) = MULTIDIRECTIONAL_AZIMUTHS[k].to_radians().sin_cos();
+        per_cell(dem, exaggeration, move |dz_east, dz_north| {
+            let (x, y) = (-dz_east, dz_north);
+            let slope2 = x * x + y * y;
+            if slope2 == 0.0 {
+                return (sin_alt / 4.0) as f32;
+            }
+            let weight = match k {
+                0 => 0.5 * slope2 - x * y,
+                1 => x * x,
+                2 => 0.5 * slope2 + x * y,
+                _ => y * y,
+            };
+            let lambert = (sin_alt - cos_alt * (sin_az * dz_east + cos_az * dz_north)).max(0.0);
+            let share = weight * lambert / (2.0 * slope2) / (1.0 + slope2).sqrt();
+            if share.is_finite() { share as f32 } else { 0.0 }
+        })
+    };
+    [shares(0), shares(1), shares(2), shares(3)]
+}
+
+/// `shading(dz_east, dz_north)` at every DEM cell, the gradient by Horn's 3 x 3 weights in
+/// exaggerated metres per metre.
+fn per_cell(dem: &Dem, exaggeration: f64, shading: impl Fn(f64, f64) -> f32 + Sync) -> Vec<f32> {
     let (w, h) = (dem.width, dem.height);
     let [cx, cy] = dem.cell_size;
     // Eight times the cell size: Horn's weights (1, 2, 1) on both sides sum to 8.
@@ -27,13 +80,7 @@ pub fn horn_intensity(dem: &Dem, exaggeration: f64, sun: DVec3) -> Vec<f32> {
             let line = |rr: usize| z(west, rr) + 2.0 * z(c, rr) + z(east, rr);
             let dz_east = (column(east) - column(west)) * kx;
             let dz_north = (line(north) - line(south)) * ky;
-            let cosine = (sun.z - sun.x * dz_east - sun.y * dz_north)
-                / (1.0 + dz_east * dz_east + dz_north * dz_north).sqrt();
-            *o = if cosine.is_finite() {
-                cosine.max(0.0) as f32
-            } else {
-                0.0
-            };
+            *o = shading(dz_east, dz_north);
         }
     });
     out
@@ -45,15 +92,30 @@ pub fn shade_byte(cosine: f64) -> u8 {
     (1.0 + 254.0 * cosine.clamp(0.0, 1.0)).round() as u8
 }
 
-/// The hillshade of every pixel of the camera: the cosine interpolated bilinearly between
-/// cells, scaled by `shadow_brightness` where the pixel is in shadow, and [`SHADE_NODATA`]
-/// where the nearest cell is a void.
+/// One sun's part of the shading: its cosine term per DEM cell and whether each pixel of
+/// the camera is in its cast shadow.
+pub struct SunShading {
+    pub intensity: Vec<f32>,
+    pub in_shadow: Vec<bool>,
+}
+
+/// Light from the sky: the sky-view factor per DEM cell and its share of the shading.
+#[derive(Clone, Copy)]
+pub struct SkyLight<'a> {
+    pub sky_view: &'a [f32],
+    pub weight: f64,
+}
+
+/// The hillshade of every pixel of the camera: each sun's cosine interpolated bilinearly
+/// between cells and scaled by `shadow_brightness` where the pixel is in its shadow, summed;
+/// then, with sky light of weight W, `(1 - W)` of that plus W times the sky-view factor
+/// (interpolated likewise); [`SHADE_NODATA`] where the nearest cell is a void.
 pub fn to_bytes(
     dem: &Dem,
     camera: &MapCamera,
-    intensity: &[f32],
-    in_shadow: &[bool],
+    suns: &[SunShading],
     shadow_brightness: f64,
+    sky: Option<SkyLight>,
 ) -> Vec<u8> {
     let (w, h) = (dem.width, dem.height);
     let cw = camera.width as usize;
@@ -61,24 +123,24 @@ pub fn to_bytes(
     out.par_chunks_mut(cw).enumerate().for_each(|(py, row)| {
         for (px, o) in row.iter_mut().enumerate() {
             let (u, v) = camera.sample_at(px as u32, py as u32);
-            let (u, v) = (u.clamp(0.0, (w - 1) as f64), v.clamp(0.0, (h - 1) as f64));
-            let nearest = v.round() as usize * w + u.round() as usize;
-            if !dem.valid[nearest] {
+            let bilinear = Bilinear::at(w, h, u, v);
+            if !dem.valid[bilinear.nearest] {
                 *o = SHADE_NODATA;
                 continue;
             }
-            let (c0, r0) = (u.floor() as usize, v.floor() as usize);
-            let (c1, r1) = ((c0 + 1).min(w - 1), (r0 + 1).min(h - 1));
-            let (fu, fv) = (u - c0 as f64, v - r0 as f64);
-            let at = |c: usize, r: usize| intensity[r * w + c] as f64;
-            let cosine = (at(c0, r0) * (1.0 - fu) + at(c1, r0) * fu) * (1.0 - fv)
-                + (at(c0, r1) * (1.0 - fu) + at(c1, r1) * fu) * fv;
-            let shadowed = in_shadow[py * cw + px];
-            *o = shade_byte(if shadowed {
-                cosine * shadow_brightness
-            } else {
-                cosine
-            });
+            let mut light = 0.0;
+            for sun in suns {
+                let cosine = bilinear.of(&sun.intensity);
+                light += if sun.in_shadow[py * cw + px] {
+                    cosine * shadow_brightness
+                } else {
+                    cosine
+                };
+            }
+            if let Some(sky) = sky {
+                light = (1.0 - sky.weight) * light + sky.weight * bilinear.of(sky.sky_view);
+            }
+            *o = shade_byte(light);
         }
     });
     out

@@ -11,6 +11,12 @@
 //! z-buffer, [`shadows::Indirect`]) or exactly, by a ray per pixel across that same
 //! triangle surface ([`shadows::Tin`]). [`render_map`] is the entry point for the viewer and
 //! the command line alike.
+//!
+//! Two further lights, both off by default: gdaldem's multidirectional shading (four suns at
+//! [`hillshade::MULTIDIRECTIONAL_AZIMUTHS`], the altitude of the settings, each casting its
+//! own shadows over its own share of the shading), and sky light, a share of the shading
+//! given by the sky-view factor ([`crate::skyview`]), which darkens valleys and pits that no
+//! sun reaches. [`colour_map`] tints a map by a colour ramp.
 
 pub mod export;
 pub mod hillshade;
@@ -25,7 +31,9 @@ use crate::camera::sun_direction;
 use crate::dem::{Dem, MAX_CELLS};
 use crate::light_pass::{LightPass, LightSource, light_views};
 use crate::mesh::{Mesh, MeshError};
+use crate::ramp::Ramp;
 use crate::raster::Cancelled;
+use crate::skyview::{SkyViewError, SkyViewFactor, SkyViewSettings, sky_view_factor};
 use crate::surface::Surface;
 
 /// How cast shadows are decided on the map.
@@ -61,6 +69,12 @@ pub struct MapSettings {
     pub light_samples_per_cell: f64,
     /// Share of the hillshade kept where a cast shadow falls (0: black). Default: 0.45.
     pub shadow_brightness: f64,
+    /// Shade as `gdaldem hillshade -multidirectional`: suns at 225, 270, 315 and 360 degrees
+    /// at `altitude`, weighted by the slope's aspect; `azimuth` is not used. Default: false.
+    pub multidirectional: bool,
+    /// Share of the shading from the sky: the map's value is `(1 - w)` times the sun's
+    /// shading plus `w` times the sky-view factor (16 azimuths, no radius). Default: 0.
+    pub sky_light: f64,
 }
 
 /// Light-buffer samples per DEM cell, chosen by measuring the indirect decision against the
@@ -77,6 +91,8 @@ impl Default for MapSettings {
             pixels_per_cell: 1.0,
             light_samples_per_cell: DEFAULT_LIGHT_SAMPLES_PER_CELL,
             shadow_brightness: 0.45,
+            multidirectional: false,
+            sky_light: 0.0,
         }
     }
 }
@@ -95,12 +111,30 @@ pub enum MapError {
     BadLightSamples(f64),
     #[error("the shadow brightness must be from 0 to 1, got {0}")]
     BadShadowBrightness(f64),
+    #[error("the sky light's share must be from 0 to 1, got {0}")]
+    BadSkyLight(f64),
+    #[error("the sky-view factor is {}x{} samples but the DEM {}x{}", .sky.0, .sky.1, .dem.0, .dem.1)]
+    SkyViewSize {
+        sky: (usize, usize),
+        dem: (usize, usize),
+    },
     #[error("{width} x {height} pixels is too large a map (limit {limit} pixels)")]
     TooLarge { width: u64, height: u64, limit: u64 },
     #[error(transparent)]
     Mesh(#[from] MeshError),
+    #[error(transparent)]
+    SkyView(SkyViewError),
     #[error("cancelled")]
     Cancelled,
+}
+
+impl From<SkyViewError> for MapError {
+    fn from(e: SkyViewError) -> Self {
+        match e {
+            SkyViewError::Cancelled => MapError::Cancelled,
+            other => MapError::SkyView(other),
+        }
+    }
 }
 
 impl From<Cancelled> for MapError {
@@ -119,6 +153,8 @@ impl MapSettings {
             pixels_per_cell,
             light_samples_per_cell,
             shadow_brightness,
+            multidirectional: _,
+            sky_light,
         } = *self;
         if !(0.0..=90.0).contains(&altitude) {
             return Err(MapError::BadAltitude(altitude));
@@ -137,6 +173,9 @@ impl MapSettings {
         }
         if !(0.0..=1.0).contains(&shadow_brightness) {
             return Err(MapError::BadShadowBrightness(shadow_brightness));
+        }
+        if !(0.0..=1.0).contains(&sky_light) {
+            return Err(MapError::BadSkyLight(sky_light));
         }
         Ok(())
     }
@@ -259,26 +298,122 @@ impl MapImage {
 }
 
 /// Renders the map of `dem` under `settings`: the viewer's map view and `demray hillshade`.
+/// With sky light, the sky-view factor is computed here; a caller that keeps one passes it
+/// to [`render_map_with_sky_view`].
 pub fn render_map(
     dem: &Dem,
     settings: &MapSettings,
     cancelled: &(dyn Fn() -> bool + Sync),
 ) -> Result<MapImage, MapError> {
+    render_map_with_sky_view(dem, settings, None, cancelled)
+}
+
+/// [`render_map`] with the DEM's sky-view factor given (used only with sky light; computed
+/// when `None` and needed).
+pub fn render_map_with_sky_view(
+    dem: &Dem,
+    settings: &MapSettings,
+    sky_view: Option<&SkyViewFactor>,
+    cancelled: &(dyn Fn() -> bool + Sync),
+) -> Result<MapImage, MapError> {
     settings.check()?;
     let camera = MapCamera::covering(dem, settings.pixels_per_cell)?;
-    let sun = settings.sun_direction();
-    let intensity = hillshade::horn_intensity(dem, settings.exaggeration, sun);
+    let suns: Vec<(f64, Vec<f32>)> = if settings.multidirectional {
+        let shares =
+            hillshade::multidirectional_shares(dem, settings.exaggeration, settings.altitude);
+        hillshade::MULTIDIRECTIONAL_AZIMUTHS
+            .into_iter()
+            .zip(shares)
+            .collect()
+    } else {
+        let sun = settings.sun_direction();
+        vec![(
+            settings.azimuth,
+            hillshade::horn_intensity(dem, settings.exaggeration, sun),
+        )]
+    };
     let start = std::time::Instant::now();
-    let in_shadow = match settings.shadows {
+    let mut lit = Vec::with_capacity(suns.len());
+    for (azimuth, intensity) in suns {
+        let in_shadow = cast_shadows(dem, &camera, settings, azimuth, cancelled)?;
+        lit.push(hillshade::SunShading {
+            intensity,
+            in_shadow,
+        });
+    }
+    let shadow_ms = start.elapsed().as_secs_f64() * 1e3;
+    let computed;
+    let sky_view = match sky_view {
+        _ if settings.sky_light == 0.0 => None,
+        Some(given) => {
+            if (given.width, given.height) != (dem.width, dem.height) {
+                return Err(MapError::SkyViewSize {
+                    sky: (given.width, given.height),
+                    dem: (dem.width, dem.height),
+                });
+            }
+            Some(given)
+        }
+        None => {
+            let sky_settings = SkyViewSettings {
+                exaggeration: settings.exaggeration,
+                ..SkyViewSettings::default()
+            };
+            computed = sky_view_factor(dem, &sky_settings, cancelled)?;
+            Some(&computed)
+        }
+    };
+    let shade = hillshade::to_bytes(
+        dem,
+        &camera,
+        &lit,
+        settings.shadow_brightness,
+        sky_view.map(|s| hillshade::SkyLight {
+            sky_view: &s.values,
+            weight: settings.sky_light,
+        }),
+    );
+    // With several suns, a pixel is in shadow where none of them reaches it.
+    let mut suns = lit.into_iter();
+    let mut in_shadow = suns.next().expect("at least one sun").in_shadow;
+    for sun in suns {
+        in_shadow
+            .iter_mut()
+            .zip(sun.in_shadow)
+            .for_each(|(all, this)| *all &= this);
+    }
+    let geotransform = dem
+        .georef
+        .as_ref()
+        .map(|g| camera.geotransform(&g.transform));
+    Ok(MapImage {
+        camera,
+        shade,
+        in_shadow,
+        geotransform,
+        shadow_ms,
+    })
+}
+
+/// The cast-shadow decision per pixel for a sun at `azimuth` and the settings' altitude.
+fn cast_shadows(
+    dem: &Dem,
+    camera: &MapCamera,
+    settings: &MapSettings,
+    azimuth: f64,
+    cancelled: &(dyn Fn() -> bool + Sync),
+) -> Result<Vec<bool>, MapError> {
+    let sun = sun_direction(azimuth, settings.altitude);
+    Ok(match settings.shadows {
         MapShadows::None => vec![false; camera.width as usize * camera.height as usize],
         MapShadows::Exact => {
             let tin = shadows::Tin::new(dem, settings.exaggeration);
-            per_pixel(&camera, cancelled, |u, v| tin.in_shadow(u, v, sun))?
+            per_pixel(camera, cancelled, |u, v| tin.in_shadow(u, v, sun))?
         }
         MapShadows::Sweep => {
             let at_samples = shadows::sweep(dem, settings.exaggeration, sun);
             let (w, h) = (dem.width, dem.height);
-            per_pixel(&camera, cancelled, |u, v| {
+            per_pixel(camera, cancelled, |u, v| {
                 let (c, r) = (
                     (u.round() as usize).min(w - 1),
                     (v.round() as usize).min(h - 1),
@@ -296,7 +431,7 @@ pub fn render_map(
             let lifted_altitude = (lift * settings.altitude.to_radians().tan())
                 .atan()
                 .to_degrees();
-            let lifted_sun = sun_direction(settings.azimuth, lifted_altitude);
+            let lifted_sun = sun_direction(azimuth, lifted_altitude);
             let surface = Surface::fit(dem);
             let mesh = Mesh::build(&surface, 1.0, settings.exaggeration * lift)?;
             let resolution = light_resolution(dem, settings.light_samples_per_cell);
@@ -307,28 +442,72 @@ pub fn render_map(
             let pass =
                 LightPass::run(&mesh, light_views(&mesh, &sun, resolution), None, cancelled)?;
             let indirect = shadows::Indirect::new(&mesh, &pass, lifted_sun);
-            per_pixel(&camera, cancelled, |u, v| indirect.in_shadow(u, v))?
+            per_pixel(camera, cancelled, |u, v| indirect.in_shadow(u, v))?
         }
-    };
-    let shadow_ms = start.elapsed().as_secs_f64() * 1e3;
-    let shade = hillshade::to_bytes(
-        dem,
-        &camera,
-        &intensity,
-        &in_shadow,
-        settings.shadow_brightness,
-    );
-    let geotransform = dem
-        .georef
-        .as_ref()
-        .map(|g| camera.geotransform(&g.transform));
-    Ok(MapImage {
-        camera,
-        shade,
-        in_shadow,
-        geotransform,
-        shadow_ms,
     })
+}
+
+/// The map's pixels tinted by `ramp`: the ramp's colour at the height under each pixel
+/// (interpolated bilinearly between samples, the ramp's shares taken over the DEM's height
+/// range) times the hillshade (255: the colour itself), RGB; voids take the ramp's nodata
+/// colour, or black.
+pub fn colour_map(dem: &Dem, map: &MapImage, ramp: &Ramp) -> Vec<u8> {
+    let (w, h) = (dem.width, dem.height);
+    let (lo, hi) = dem.height_range();
+    let range = (lo as f64, hi as f64);
+    let void = ramp.nodata.unwrap_or([0, 0, 0, 255]);
+    let cw = map.width() as usize;
+    let mut out = vec![0u8; 3 * map.shade.len()];
+    out.par_chunks_mut(3 * cw)
+        .enumerate()
+        .for_each(|(py, row)| {
+            for (px, rgb) in row.chunks_exact_mut(3).enumerate() {
+                let shade = map.shade[py * cw + px];
+                if shade == SHADE_NODATA {
+                    rgb.copy_from_slice(&void[..3]);
+                    continue;
+                }
+                let (u, v) = map.camera.sample_at(px as u32, py as u32);
+                let height = Bilinear::at(w, h, u, v).of(&dem.heights);
+                let colour = ramp.colour(height, range);
+                for (out, c) in rgb.iter_mut().zip(colour) {
+                    *out = (c as f64 * shade as f64 / 255.0).round() as u8;
+                }
+            }
+        });
+    out
+}
+
+/// Bilinear interpolation between the four samples around sample coordinates (u, v), which
+/// are clamped to the grid.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Bilinear {
+    /// Row-major indices of the samples at (c0, r0), (c1, r0), (c0, r1), (c1, r1).
+    corners: [usize; 4],
+    fu: f64,
+    fv: f64,
+    /// The index of the sample nearest to (u, v).
+    pub nearest: usize,
+}
+
+impl Bilinear {
+    pub fn at(w: usize, h: usize, u: f64, v: f64) -> Bilinear {
+        let (u, v) = (u.clamp(0.0, (w - 1) as f64), v.clamp(0.0, (h - 1) as f64));
+        let (c0, r0) = (u.floor() as usize, v.floor() as usize);
+        let (c1, r1) = ((c0 + 1).min(w - 1), (r0 + 1).min(h - 1));
+        Bilinear {
+            corners: [r0 * w + c0, r0 * w + c1, r1 * w + c0, r1 * w + c1],
+            fu: u - c0 as f64,
+            fv: v - r0 as f64,
+            nearest: v.round() as usize * w + u.round() as usize,
+        }
+    }
+
+    pub fn of(&self, values: &[f32]) -> f64 {
+        let [a, b, c, d] = self.corners.map(|i| values[i] as f64);
+        let (fu, fv) = (self.fu, self.fv);
+        (a * (1.0 - fu) + b * fu) * (1.0 - fv) + (c * (1.0 - fu) + d * fu) * fv
+    }
 }
 
 /// The lowest sun the light pass is run for: lower suns are raised to it with heights
