@@ -274,7 +274,9 @@ fn gdal_comparisons(manifest: &Path, dir: &Path) -> String {
          70% 200 200 200\n100% 255 255 255\n",
     )
     .expect("write the ramp");
-    let source = dir.join("pyrenees.hgt");
+    // A copy, as gdaldem writes its statistics beside the source; an SRTM tile is placed by
+    // its name.
+    let source = dir.join("N42E001.hgt");
     std::fs::copy(&dem_path, &source).expect("copy the tile");
     let relief = out("relief.tif");
     let relief_ms = timed(

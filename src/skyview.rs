@@ -136,13 +136,8 @@ pub fn sky_view_factor(
     // on exactly one line, so each is read and written by one thread only; azimuths run one
     // after the other. Relaxed atomics make that sharing safe at the cost of plain loads.
     let blocked: Vec<AtomicU32> = (0..w * h).map(|_| AtomicU32::new(0)).collect();
-    let z: Vec<f64> = dem
-        .heights
-        .iter()
-        .map(|h| *h as f64 * settings.exaggeration)
-        .collect();
-    for k in 0..settings.directions {
-        let azimuth = 360.0 * k as f64 / settings.directions as f64;
+    let z = |i: usize| dem.heights[i] as f64 * settings.exaggeration;
+    for (azimuth, both_ways) in line_families(settings.directions) {
         let lines = DigitalLines::new(w, h, dem.cell_size, azimuth);
         (0..lines.count()).into_par_iter().try_for_each_init(
             LineBuffers::default,
@@ -155,20 +150,29 @@ pub fn sky_view_factor(
                     profile,
                     tangents,
                     hull,
+                    sines,
                 } = buffers;
                 lines.samples(line, samples);
                 profile.clear();
                 profile.extend(
                     samples
                         .iter()
-                        .map(|(step, i)| (lines.distance[*step], z[*i])),
+                        .map(|(step, i)| (lines.distance[*step], z(*i))),
                 );
                 horizon_tangents(profile, settings.radius_m, hull, tangents);
-                for ((_, i), t) in samples.iter().zip(tangents.iter()) {
-                    if *t > 0.0 {
-                        let sine = t / (1.0 + t * t).sqrt();
+                sines.clear();
+                sines.extend(tangents.iter().map(|t| sine_of(*t)));
+                if both_ways {
+                    reverse_walk(profile);
+                    horizon_tangents(profile, settings.radius_m, hull, tangents);
+                    for (sine, t) in sines.iter_mut().zip(tangents.iter().rev()) {
+                        *sine += sine_of(*t);
+                    }
+                }
+                for ((_, i), sine) in samples.iter().zip(sines.iter()) {
+                    if *sine > 0.0 {
                         let cell = &blocked[*i];
-                        let sum = f32::from_bits(cell.load(Ordering::Relaxed)) + sine as f32;
+                        let sum = f32::from_bits(cell.load(Ordering::Relaxed)) + *sine as f32;
                         cell.store(sum.to_bits(), Ordering::Relaxed);
                     }
                 }
@@ -188,6 +192,38 @@ pub fn sky_view_factor(
     })
 }
 
+/// The azimuths whose digital lines are walked, and whether each is walked both ways (the
+/// opposite azimuth's horizons lie on the same lines, walked backwards): all `directions`
+/// azimuths `k * 360 / directions`, half of them from the other half when their number is
+/// even.
+fn line_families(directions: u32) -> Vec<(f64, bool)> {
+    let both_ways = directions % 2 == 0;
+    let families = if both_ways {
+        directions / 2
+    } else {
+        directions
+    };
+    (0..families)
+        .map(|k| (360.0 * k as f64 / directions as f64, both_ways))
+        .collect()
+}
+
+/// The profile walked from its other end: the same points, reversed, with distances from
+/// the new start.
+fn reverse_walk(profile: &mut [(f64, f64)]) {
+    profile.reverse();
+    let far = profile.first().map_or(0.0, |p| p.0);
+    for p in profile.iter_mut() {
+        p.0 = far - p.0;
+    }
+}
+
+/// sin(atan(t)) for a horizon tangent t >= 0.
+#[inline]
+fn sine_of(t: f64) -> f64 {
+    t / (1.0 + t * t).sqrt()
+}
+
 /// Scratch space reused from line to line by one thread.
 #[derive(Default)]
 struct LineBuffers {
@@ -197,6 +233,8 @@ struct LineBuffers {
     profile: Vec<(f64, f64)>,
     tangents: Vec<f64>,
     hull: Vec<(f64, f64)>,
+    /// The sum of sin(horizon) over the walks of the line, per point.
+    sines: Vec<f64>,
 }
 
 /// The digital lines of one azimuth over a `width` x `height` grid.
@@ -290,7 +328,6 @@ impl DigitalLines {
         // The offsets are monotone, so the steps inside the grid are one run, found by
         // bisection at both ends.
         let rising = self.offset[self.major_len - 1] >= self.offset[0];
-        let inside = |o: i64| (0..minor_len).contains(&(base + o));
         let (start, end) = if rising {
             (
                 self.offset.partition_point(|o| base + o < 0),
@@ -303,9 +340,7 @@ impl DigitalLines {
             )
         };
         for step in start..end {
-            let o = self.offset[step];
-            debug_assert!(inside(o));
-            let minor = (base + o) as usize;
+            let minor = (base + self.offset[step]) as usize;
             let major = if self.forward {
                 step
             } else {
@@ -322,8 +357,9 @@ impl DigitalLines {
 }
 
 /// For each point of a profile (distance along the walk, increasing; height), the tangent of
-/// the highest elevation angle to a point before it, within `radius` metres if given;
-/// `-inf` where no point is.
+/// the highest elevation angle to a point before it, within `radius` metres if given, and 0
+/// where that is below the level or no point is (the sky-view factor counts a horizon below
+/// the level as level).
 fn horizon_tangents(
     profile: &[(f64, f64)],
     radius: Option<f64>,
@@ -331,11 +367,11 @@ fn horizon_tangents(
     tangents: &mut Vec<f64>,
 ) {
     tangents.clear();
-    tangents.resize(profile.len(), f64::NEG_INFINITY);
+    tangents.resize(profile.len(), 0.0);
     let Some(radius) = radius else {
         hull.clear();
         for (p, t) in profile.iter().zip(tangents.iter_mut()) {
-            *t = push_and_see(hull, *p);
+            *t = push_and_see(hull, *p).max(0.0);
         }
         return;
     };
@@ -348,20 +384,25 @@ fn horizon_tangents(
         let end = start + profile[start..].partition_point(|q| q.0 - profile[start].0 <= radius);
         hull.clear();
         for k in start..end {
-            tangents[k] = push_and_see(hull, profile[k]);
+            tangents[k] = push_and_see(hull, profile[k]).max(0.0);
         }
         if let Some(before) = previous {
             // Walking this piece backwards, the window reaches ever further into the piece
-            // before: grow a hull over it from its end toward its start.
+            // before: grow a hull over it from its end toward its start. No point in the
+            // window is higher than the highest added or nearer than the piece's last, which
+            // bounds what the search could find: most searches are skipped.
+            let nearest = profile[start - 1].0;
+            let mut highest = f64::NEG_INFINITY;
             hull.clear();
             let mut next = start;
             for k in (start..end).rev() {
                 let p = profile[k];
                 while next > before && p.0 - profile[next - 1].0 <= radius {
                     next -= 1;
+                    highest = highest.max(profile[next].1);
                     push_front(hull, profile[next]);
                 }
-                if !hull.is_empty() {
+                if !hull.is_empty() && highest - p.1 > tangents[k] * (p.0 - nearest) {
                     tangents[k] = tangents[k].max(highest_from(hull, p));
                 }
             }
@@ -412,11 +453,14 @@ fn push_front(hull: &mut Vec<(f64, f64)>, a: (f64, f64)) {
 /// rises to the tangent point and then falls (a convex chain seen from outside), so the
 /// first vertex whose farther neighbour is no higher is found by bisection.
 fn highest_from(hull: &[(f64, f64)], p: (f64, f64)) -> f64 {
+    // Every vertex lies before p, so angles compare by cross-multiplying, without division.
+    let higher =
+        |a: (f64, f64), b: (f64, f64)| (a.1 - p.1) * (p.0 - b.0) > (b.1 - p.1) * (p.0 - a.0);
     let tangent = |q: (f64, f64)| (q.1 - p.1) / (p.0 - q.0);
     let (mut lo, mut hi) = (0, hull.len() - 1);
     while lo < hi {
         let mid = (lo + hi) / 2;
-        if tangent(hull[mid + 1]) > tangent(hull[mid]) {
+        if higher(hull[mid + 1], hull[mid]) {
             lo = mid + 1;
         } else {
             hi = mid;
@@ -432,7 +476,7 @@ mod tests {
 
     const NEVER: fn() -> bool = || false;
 
-    /// The horizon tangents by trying every earlier point.
+    /// The horizon tangents (at least 0) by trying every earlier point.
     fn brute_tangents(profile: &[(f64, f64)], radius: Option<f64>) -> Vec<f64> {
         (0..profile.len())
             .map(|k| {
@@ -441,35 +485,38 @@ mod tests {
                     .iter()
                     .filter(|q| radius.is_none_or(|r| p.0 - q.0 <= r))
                     .map(|q| (q.1 - p.1) / (p.0 - q.0))
-                    .fold(f64::NEG_INFINITY, f64::max)
+                    .fold(0.0, f64::max)
             })
             .collect()
     }
 
-    /// The sky-view factor by a search of every sample on each sample's line.
+    /// The sky-view factor by a search of every sample on each sample's line, both ways.
     fn brute_sky_view(dem: &Dem, settings: &SkyViewSettings) -> Vec<f32> {
         let (w, h) = (dem.width, dem.height);
         let mut blocked = vec![0.0f64; w * h];
-        for k in 0..settings.directions {
-            let azimuth = 360.0 * k as f64 / settings.directions as f64;
+        for (azimuth, both_ways) in line_families(settings.directions) {
             let lines = DigitalLines::new(w, h, dem.cell_size, azimuth);
             let mut samples = Vec::new();
             for line in 0..lines.count() {
                 lines.samples(line, &mut samples);
+                let z = |i: usize| dem.heights[i] as f64 * settings.exaggeration;
                 let profile: Vec<(f64, f64)> = samples
                     .iter()
-                    .map(|(s, i)| {
-                        (
-                            lines.distance[*s],
-                            dem.heights[*i] as f64 * settings.exaggeration,
-                        )
-                    })
+                    .map(|(s, i)| (lines.distance[*s], z(*i)))
                     .collect();
                 for ((_, i), t) in samples
                     .iter()
                     .zip(brute_tangents(&profile, settings.radius_m))
                 {
-                    blocked[*i] += t.max(0.0).atan().sin();
+                    blocked[*i] += t.atan().sin();
+                }
+                if both_ways {
+                    let mut backwards = profile.clone();
+                    reverse_walk(&mut backwards);
+                    let tangents = brute_tangents(&backwards, settings.radius_m);
+                    for ((_, i), t) in samples.iter().zip(tangents.iter().rev()) {
+                        blocked[*i] += t.atan().sin();
+                    }
                 }
             }
         }
