@@ -28,12 +28,23 @@ fn main() {
     let manifest = Path::new(env!("CARGO_MANIFEST_DIR"));
     let dir = std::env::temp_dir().join(format!("demray-skyview-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temporary directory");
-    let mut report = String::from(
+    // The machine's load when the run started: these peers share it with everything else.
+    let load = std::fs::read_to_string("/proc/loadavg")
+        .ok()
+        .and_then(|l| l.split_whitespace().next().map(str::to_owned))
+        .unwrap_or_else(|| "unknown".into());
+    let build = if cfg!(debug_assertions) {
+        "a build with debug assertions (the test profile)"
+    } else {
+        "a release build"
+    };
+    let mut report = format!(
         "# Sky-view factor, multidirectional hillshade and colour ramps against their peers\n\n\
-         `cargo bench --bench skyview_vs_rvt`, one run, on a virtual machine with 2 threads \
-         of an AMD EPYC shared with other work (times vary by 10 to 20 % between runs). \
-         16 directions; demray's time is the best of 3 runs of the library call, RVT's the \
-         `sky_view_factor` call alone (rvt-py 2.2, numpy), gdaldem's the whole command.\n\n",
+         One run of `benches/skyview_vs_rvt.rs` from {build}, on {} threads, load average \
+         {load} at the start. 16 directions; demray's time is the best of 3 runs of the \
+         library call, RVT's the `sky_view_factor` call alone (rvt-py 2.2, numpy, one \
+         thread), gdaldem's the whole command.\n\n",
+        std::thread::available_parallelism().map_or(1, |n| n.get()),
     );
     let mut dems = vec![(
         "Pyrenees (N42E001, 1201 x 1201)",
@@ -57,6 +68,7 @@ fn main() {
          correlation with RVT (same radius) | correlation, demray unbounded |\n\
          |---|---|---|---|---|---|---|---|\n",
     );
+    let mut own_cells = String::new();
     for (name, path, options) in &dems {
         let dem = load_with(path, options).expect("DEM");
         let cell = (dem.cell_size[0] * dem.cell_size[1]).sqrt();
@@ -98,11 +110,13 @@ fn main() {
         }
         let (own_ms, _) = demray_svf(&dem, None);
         let _ = writeln!(
-            report,
-            "\n{name}: demray on the DEM's own cells ({:.1} x {:.1} m), no radius: {own_ms:.0} ms.\n",
+            own_cells,
+            "- {name}: demray on the DEM's own cells ({:.1} x {:.1} m), no radius: {own_ms:.0} ms.",
             dem.cell_size[0], dem.cell_size[1]
         );
     }
+    report.push('\n');
+    report.push_str(&own_cells);
     report.push_str(&gdal_comparisons(manifest, &dir));
     let out = manifest.join("benches/results/skyview.md");
     std::fs::write(&out, &report).expect("write the results");
@@ -265,7 +279,7 @@ fn gdal_comparisons(manifest: &Path, dir: &Path) -> String {
          | `gdaldem hillshade -multidirectional -s 111120` | {gdal_ms:.0} ms | |\n\
          | `demray hillshade --multidirectional --shadows none` | {demray_ms:.0} ms | \
          correlation {r:.4} (gdaldem's one scale flattens east-west slopes by cos 42.5; \
-         on a copy in metres `tests/relief.rs` finds 0.9999 or more, at most 1 apart) |"
+         on a copy in metres `tests/map.rs` finds 0.9999 or more, at most 1 apart) |"
     );
     let ramp_file = dir.join("ramp.txt");
     std::fs::write(

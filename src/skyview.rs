@@ -197,7 +197,7 @@ pub fn sky_view_factor(
 /// azimuths `k * 360 / directions`, half of them from the other half when their number is
 /// even.
 fn line_families(directions: u32) -> Vec<(f64, bool)> {
-    let both_ways = directions % 2 == 0;
+    let both_ways = directions.is_multiple_of(2);
     let families = if both_ways {
         directions / 2
     } else {
@@ -221,7 +221,11 @@ fn reverse_walk(profile: &mut [(f64, f64)]) {
 /// sin(atan(t)) for a horizon tangent t >= 0.
 #[inline]
 fn sine_of(t: f64) -> f64 {
-    t / (1.0 + t * t).sqrt()
+    if t > 0.0 {
+        t / (1.0 + t * t).sqrt()
+    } else {
+        0.0
+    }
 }
 
 /// Scratch space reused from line to line by one thread.
@@ -232,7 +236,7 @@ struct LineBuffers {
     /// (distance along the walk in metres, exaggerated height) of each point.
     profile: Vec<(f64, f64)>,
     tangents: Vec<f64>,
-    hull: Vec<(f64, f64)>,
+    hull: Hull,
     /// The sum of sin(horizon) over the walks of the line, per point.
     sines: Vec<f64>,
 }
@@ -363,15 +367,15 @@ impl DigitalLines {
 fn horizon_tangents(
     profile: &[(f64, f64)],
     radius: Option<f64>,
-    hull: &mut Vec<(f64, f64)>,
+    hull: &mut Hull,
     tangents: &mut Vec<f64>,
 ) {
     tangents.clear();
     tangents.resize(profile.len(), 0.0);
     let Some(radius) = radius else {
-        hull.clear();
+        hull.clear(profile.len());
         for (p, t) in profile.iter().zip(tangents.iter_mut()) {
-            *t = push_and_see(hull, *p).max(0.0);
+            *t = hull.push_and_see(*p).max(0.0);
         }
         return;
     };
@@ -382,9 +386,9 @@ fn horizon_tangents(
     let mut start = 0;
     while start < profile.len() {
         let end = start + profile[start..].partition_point(|q| q.0 - profile[start].0 <= radius);
-        hull.clear();
+        hull.clear(profile.len());
         for k in start..end {
-            tangents[k] = push_and_see(hull, profile[k]).max(0.0);
+            tangents[k] = hull.push_and_see(profile[k]).max(0.0);
         }
         if let Some(before) = previous {
             // Walking this piece backwards, the window reaches ever further into the piece
@@ -393,17 +397,17 @@ fn horizon_tangents(
             // bounds what the search could find: most searches are skipped.
             let nearest = profile[start - 1].0;
             let mut highest = f64::NEG_INFINITY;
-            hull.clear();
+            hull.clear(profile.len());
             let mut next = start;
             for k in (start..end).rev() {
                 let p = profile[k];
                 while next > before && p.0 - profile[next - 1].0 <= radius {
                     next -= 1;
                     highest = highest.max(profile[next].1);
-                    push_front(hull, profile[next]);
+                    hull.push_front(profile[next]);
                 }
                 if !hull.is_empty() && highest - p.1 > tangents[k] * (p.0 - nearest) {
-                    tangents[k] = tangents[k].max(highest_from(hull, p));
+                    tangents[k] = tangents[k].max(hull.highest_from(p));
                 }
             }
         }
@@ -412,61 +416,90 @@ fn horizon_tangents(
     }
 }
 
-/// Adds `p`, beyond every point of the upper hull `hull` (points in increasing distance),
-/// and returns the tangent of the highest elevation angle from `p` to the hull.
-#[inline]
-fn push_and_see(hull: &mut Vec<(f64, f64)>, p: (f64, f64)) -> f64 {
-    while let [.., a, b] = hull[..] {
-        // b on or under the chord from a to p: a is seen from p at least as high as b, and
-        // b stays inside the hull for every later point too.
-        if (b.1 - a.1) * (p.0 - a.0) <= (p.1 - a.1) * (b.0 - a.0) {
-            hull.pop();
-        } else {
-            break;
-        }
-    }
-    let tangent = match hull.last() {
-        Some(q) => (q.1 - p.1) / (p.0 - q.0),
-        None => f64::NEG_INFINITY,
-    };
-    hull.push(p);
-    tangent
+/// An upper convex hull of profile points, kept as a stack in a buffer as long as the
+/// profile, so that pushing and popping never allocate.
+#[derive(Default)]
+struct Hull {
+    points: Vec<(f64, f64)>,
+    len: usize,
 }
 
-/// Adds `a`, farther from the walker than every point of the upper hull `hull` (points in
-/// decreasing distance along the walk, so the farthest vertex is last).
-#[inline]
-fn push_front(hull: &mut Vec<(f64, f64)>, a: (f64, f64)) {
-    while let [.., c, b] = hull[..] {
-        // b on or under the chord from a to c (c lies between b and the walker).
-        if (b.1 - a.1) * (c.0 - a.0) <= (c.1 - a.1) * (b.0 - a.0) {
-            hull.pop();
-        } else {
-            break;
+impl Hull {
+    /// Empties the hull, ready for a profile of `capacity` points.
+    fn clear(&mut self, capacity: usize) {
+        if self.points.len() < capacity {
+            self.points.resize(capacity, (0.0, 0.0));
         }
+        self.len = 0;
     }
-    hull.push(a);
-}
 
-/// The tangent of the highest elevation angle from `p`, beyond every vertex, to the upper
-/// hull `hull` stored from its vertex nearest to `p`. Along the hull from there the angle
-/// rises to the tangent point and then falls (a convex chain seen from outside), so the
-/// first vertex whose farther neighbour is no higher is found by bisection.
-fn highest_from(hull: &[(f64, f64)], p: (f64, f64)) -> f64 {
-    // Every vertex lies before p, so angles compare by cross-multiplying, without division.
-    let higher =
-        |a: (f64, f64), b: (f64, f64)| (a.1 - p.1) * (p.0 - b.0) > (b.1 - p.1) * (p.0 - a.0);
-    let tangent = |q: (f64, f64)| (q.1 - p.1) / (p.0 - q.0);
-    let (mut lo, mut hi) = (0, hull.len() - 1);
-    while lo < hi {
-        let mid = (lo + hi) / 2;
-        if higher(hull[mid + 1], hull[mid]) {
-            lo = mid + 1;
-        } else {
-            hi = mid;
+    fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Adds `p`, beyond every vertex (vertices in increasing distance), and returns the
+    /// tangent of the highest elevation angle from `p` to the hull (-inf when empty).
+    #[inline]
+    fn push_and_see(&mut self, p: (f64, f64)) -> f64 {
+        match self.push(p, true) {
+            Some(q) => (q.1 - p.1) / (p.0 - q.0),
+            None => f64::NEG_INFINITY,
         }
     }
-    tangent(hull[lo])
+
+    /// Adds `a`, farther from the walker than every vertex (vertices in decreasing distance
+    /// along the walk, so the farthest is last).
+    #[inline]
+    fn push_front(&mut self, a: (f64, f64)) {
+        self.push(a, false);
+    }
+
+    /// Adds `x` at the end of the stack, beyond the last vertex in the stack's order
+    /// (`increasing` distance or not), after dropping the vertices it hides, and returns its
+    /// neighbour on the hull.
+    #[inline]
+    fn push(&mut self, x: (f64, f64), increasing: bool) -> Option<(f64, f64)> {
+        let points = &mut self.points;
+        let mut len = self.len;
+        while len >= 2 {
+            let (a, b) = (points[len - 2], points[len - 1]);
+            let (before, after) = if increasing { (a, x) } else { (x, a) };
+            // b on or under the chord between its neighbours: the one of them before b is
+            // seen from the one after at least as high as b is, and so from anything
+            // farther on: b is never a horizon again.
+            if (b.1 - before.1) * (after.0 - before.0) <= (after.1 - before.1) * (b.0 - before.0) {
+                len -= 1;
+            } else {
+                break;
+            }
+        }
+        let neighbour = len.checked_sub(1).map(|k| points[k]);
+        points[len] = x;
+        self.len = len + 1;
+        neighbour
+    }
+
+    /// The tangent of the highest elevation angle from `p`, beyond every vertex, to a hull
+    /// grown by [`Hull::push_front`] (nearest vertex first). Along the hull from there the
+    /// angle rises to the tangent point and then falls (a convex chain seen from outside),
+    /// so the first vertex whose farther neighbour is no higher is found by bisection.
+    fn highest_from(&self, p: (f64, f64)) -> f64 {
+        let hull = &self.points[..self.len];
+        // Every vertex lies before p, so angles compare by cross-multiplying, without division.
+        let higher =
+            |a: (f64, f64), b: (f64, f64)| (a.1 - p.1) * (p.0 - b.0) > (b.1 - p.1) * (p.0 - a.0);
+        let (mut lo, mut hi) = (0, hull.len() - 1);
+        while lo < hi {
+            let mid = (lo + hi) / 2;
+            if higher(hull[mid + 1], hull[mid]) {
+                lo = mid + 1;
+            } else {
+                hi = mid;
+            }
+        }
+        let q = hull[lo];
+        (q.1 - p.1) / (p.0 - q.0)
+    }
 }
 
 #[cfg(test)]
@@ -741,7 +774,7 @@ mod tests {
         ) {
             let mut s = 0.0;
             let profile: Vec<(f64, f64)> = steps.iter().map(|(ds, z)| { s += ds; (s, *z) }).collect();
-            let (mut hull, mut tangents) = (Vec::new(), Vec::new());
+            let (mut hull, mut tangents) = (Hull::default(), Vec::new());
             horizon_tangents(&profile, radius, &mut hull, &mut tangents);
             for (k, (a, b)) in tangents.iter().zip(brute_tangents(&profile, radius)).enumerate() {
                 prop_assert!(

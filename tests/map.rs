@@ -1,5 +1,6 @@
 //! The map view against GDAL on real DEMs: exports open in `gdalinfo` with the DEM's CRS and
-//! transform, the plain hillshade correlates with `gdaldem hillshade`, and the indirect
+//! transform, the plain and the multidirectional hillshade correlate with `gdaldem
+//! hillshade`, and the indirect
 //! shadow decision agrees with the exact one. Needs GDAL's command-line tools (gdal-bin).
 
 use std::path::{Path, PathBuf};
@@ -167,26 +168,12 @@ fn srtm_exports_carry_the_tiles_crs_and_transform() {
     assert!((0.1..0.3).contains(&shadowed), "{shadowed}");
 }
 
-#[test]
-fn the_plain_hillshade_correlates_with_gdaldems() {
-    // gdaldem takes one scale for both axes of a lat/lon grid (-s 111120: metres per degree
-    // of latitude), so east-west slopes at 42.5 N come out 1 / cos(42.5) too gentle; demray
-    // uses each axis's own cell size. Compared on a copy whose transform is in metres, the
-    // formulas must agree to rounding.
-    let ours = scratch("pyrenees-plain.tif");
-    plain_hillshade_315_45(PYRENEES, &ours);
-    let (w, _, a) = read_u8_tiff(&ours);
-
-    let scaled = scratch("pyrenees-gdaldem-s.tif");
-    gdaldem_hillshade_315_45(PYRENEES, scaled.to_str().unwrap(), &["-s", "111120"]);
-    let (_, _, b) = read_u8_tiff(&scaled);
-    let r = correlation(w, &a, &b);
-    eprintln!("correlation with gdaldem -s 111120: {r:.4}");
-    assert!(r >= 0.98, "{r}");
-
+/// The Pyrenees tile, and a copy of it whose transform is in metres (each axis's own cell
+/// size), on which gdaldem's formulas need no `-s` scale, written to `name`.
+fn pyrenees_in_metres(name: &str) -> (demray::Dem, PathBuf) {
     let dem = load(Path::new(PYRENEES)).unwrap();
     let [cx, cy] = dem.cell_size;
-    let metric = scratch("pyrenees-metric.tif");
+    let metric = scratch(name);
     let (ex, ny) = (
         (dem.width as f64 * cx).to_string(),
         (dem.height as f64 * cy).to_string(),
@@ -206,6 +193,38 @@ fn the_plain_hillshade_correlates_with_gdaldems() {
             metric.to_str().unwrap(),
         ],
     );
+    (dem, metric)
+}
+
+/// The largest difference between two hillshades away from the border where both have data.
+fn largest_difference(dem: &demray::Dem, a: &[u8], b: &[u8]) -> i32 {
+    let w = dem.width;
+    (1..dem.height - 1)
+        .flat_map(|r| (1..w - 1).map(move |col| r * w + col))
+        .filter(|i| a[*i] != 0 && b[*i] != 0)
+        .map(|i| (a[i] as i32 - b[i] as i32).abs())
+        .max()
+        .unwrap()
+}
+
+#[test]
+fn the_plain_hillshade_correlates_with_gdaldems() {
+    // gdaldem takes one scale for both axes of a lat/lon grid (-s 111120: metres per degree
+    // of latitude), so east-west slopes at 42.5 N come out 1 / cos(42.5) too gentle; demray
+    // uses each axis's own cell size. Compared on a copy whose transform is in metres, the
+    // formulas must agree to rounding.
+    let ours = scratch("pyrenees-plain.tif");
+    plain_hillshade_315_45(PYRENEES, &ours);
+    let (w, _, a) = read_u8_tiff(&ours);
+
+    let scaled = scratch("pyrenees-gdaldem-s.tif");
+    gdaldem_hillshade_315_45(PYRENEES, scaled.to_str().unwrap(), &["-s", "111120"]);
+    let (_, _, b) = read_u8_tiff(&scaled);
+    let r = correlation(w, &a, &b);
+    eprintln!("correlation with gdaldem -s 111120: {r:.4}");
+    assert!(r >= 0.98, "{r}");
+
+    let (dem, metric) = pyrenees_in_metres("pyrenees-metric.tif");
     let exact = scratch("pyrenees-gdaldem-metric.tif");
     gdaldem_hillshade_315_45(metric.to_str().unwrap(), exact.to_str().unwrap(), &[]);
     let (_, _, c) = read_u8_tiff(&exact);
@@ -213,13 +232,46 @@ fn the_plain_hillshade_correlates_with_gdaldems() {
     eprintln!("correlation with gdaldem on metre cells: {r:.6}");
     assert!(r >= 0.9999, "{r}");
     // And pixel by pixel, off by at most rounding (gdaldem approximates 1 / sqrt).
-    let w = w as usize;
-    let worst = (1..dem.height - 1)
-        .flat_map(|r| (1..w - 1).map(move |col| r * w + col))
-        .filter(|i| a[*i] != 0 && c[*i] != 0)
-        .map(|i| (a[i] as i32 - c[i] as i32).abs())
-        .max()
-        .unwrap();
+    let worst = largest_difference(&dem, &a, &c);
+    assert!(worst <= 1, "largest difference {worst}");
+}
+
+#[test]
+fn the_multidirectional_hillshade_correlates_with_gdaldems() {
+    let ours = scratch("pyrenees-multi.tif");
+    demray(&[
+        "hillshade",
+        PYRENEES,
+        "-o",
+        ours.to_str().unwrap(),
+        "--multidirectional",
+        "--shadows",
+        "none",
+    ]);
+    let (w, _, a) = read_u8_tiff(&ours);
+    let gdaldem = |src: &str, dst: &Path, extra: &[&str]| {
+        let mut args = vec!["hillshade", "-q", "-multidirectional"];
+        args.extend_from_slice(extra);
+        args.extend([src, dst.to_str().unwrap()]);
+        run("gdaldem", &args);
+        read_u8_tiff(dst).2
+    };
+    // gdaldem's one scale for both axes flattens east-west slopes, which moves the weights
+    // of its four suns too.
+    let b = gdaldem(PYRENEES, &scratch("gdal-multi.tif"), &["-s", "111120"]);
+    let r = correlation(w, &a, &b);
+    eprintln!("multidirectional, correlation with gdaldem -s 111120: {r:.4}");
+    assert!(r >= 0.98, "{r}");
+    let (dem, metric) = pyrenees_in_metres("pyrenees-metric-multi.tif");
+    let c = gdaldem(
+        metric.to_str().unwrap(),
+        &scratch("gdal-multi-metric.tif"),
+        &[],
+    );
+    let r = correlation(w, &a, &c);
+    eprintln!("multidirectional, correlation with gdaldem on metre cells: {r:.6}");
+    assert!(r >= 0.9999, "{r}");
+    let worst = largest_difference(&dem, &a, &c);
     assert!(worst <= 1, "largest difference {worst}");
 }
 

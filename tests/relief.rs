@@ -1,6 +1,6 @@
 //! The map's looks against GDAL: the sky-view factor's GeoTIFF reads back in GDAL on the
-//! DEM's grid, a colour file gives the colours `gdaldem color-relief` gives, and the
-//! multidirectional hillshade correlates with `gdaldem hillshade -multidirectional`. Needs
+//! DEM's grid, and a colour file gives the colours `gdaldem color-relief` gives (the
+//! multidirectional hillshade is checked with the other hillshades in `tests/map.rs`). Needs
 //! GDAL's command-line tools (gdal-bin).
 
 use std::path::{Path, PathBuf};
@@ -10,7 +10,6 @@ use demray::dem::format::load;
 use demray::map::{MapSettings, MapShadows, render_map};
 use demray::ramp::Ramp;
 
-const PYRENEES: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/N42E001.hgt");
 /// A 200 x 200 crop of the Pyrenees tile with 1507 voids (see `tests/input.rs`).
 const CROP: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/n42_int16_lzw.tif");
 
@@ -82,7 +81,7 @@ fn the_sky_view_geotiff_lies_on_the_dems_grid_with_values_from_0_to_1() {
     );
     // Steep mountains: open summits near 1, deep valleys well below.
     assert!(
-        0.0 <= min && min < 0.8 && 0.95 < max && max <= 1.0,
+        (0.0..0.8).contains(&min) && max > 0.95 && max <= 1.0,
         "{min} .. {max}"
     );
     let code = |v: &serde_json::Value| v["coordinateSystem"]["wkt"].as_str().map(str::to_owned);
@@ -164,97 +163,6 @@ fn a_colour_file_gives_the_colours_of_gdaldem_color_relief() {
         }
     }
     assert_eq!(differ, 0);
-}
-
-/// Pearson correlation over the pixels away from the border where both have data.
-fn correlation(w: u32, a: &[u8], b: &[u8]) -> f64 {
-    let w = w as usize;
-    let h = a.len() / w;
-    let (mut n, mut sa, mut sb, mut saa, mut sbb, mut sab) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-    for r in 1..h - 1 {
-        for c in 1..w - 1 {
-            let (x, y) = (a[r * w + c] as f64, b[r * w + c] as f64);
-            if x == 0.0 || y == 0.0 {
-                continue;
-            }
-            n += 1.0;
-            sa += x;
-            sb += y;
-            saa += x * x;
-            sbb += y * y;
-            sab += x * y;
-        }
-    }
-    let cov = sab / n - sa / n * (sb / n);
-    cov / ((saa / n - (sa / n).powi(2)).sqrt() * (sbb / n - (sb / n).powi(2)).sqrt())
-}
-
-#[test]
-fn the_multidirectional_hillshade_correlates_with_gdaldems() {
-    let ours = scratch("pyrenees-multi.tif");
-    demray(&[
-        "hillshade",
-        PYRENEES,
-        "-o",
-        ours.to_str().unwrap(),
-        "--multidirectional",
-        "--shadows",
-        "none",
-    ]);
-    let (w, _, a) = read_u8_tiff(&ours);
-    let gdaldem = |src: &str, dst: &Path, extra: &[&str]| {
-        let mut args = vec!["hillshade", "-q", "-multidirectional"];
-        args.extend_from_slice(extra);
-        args.extend([src, dst.to_str().unwrap()]);
-        run("gdaldem", &args);
-        read_u8_tiff(dst).2
-    };
-    // gdaldem's one scale for both axes of a lat/lon grid makes east-west slopes too gentle
-    // (see tests/map.rs), which moves the weights too.
-    let b = gdaldem(PYRENEES, &scratch("gdal-multi.tif"), &["-s", "111120"]);
-    let r = correlation(w, &a, &b);
-    eprintln!("correlation with gdaldem -multidirectional -s 111120: {r:.4}");
-    assert!(r >= 0.98, "{r}");
-
-    // On a copy in metres, the formulas must agree to rounding.
-    let dem = load(Path::new(PYRENEES)).unwrap();
-    let [cx, cy] = dem.cell_size;
-    let metric = scratch("pyrenees-metric.tif");
-    let (ex, ny) = (
-        (dem.width as f64 * cx).to_string(),
-        (dem.height as f64 * cy).to_string(),
-    );
-    run(
-        "gdal_translate",
-        &[
-            "-q",
-            "-a_ullr",
-            "0",
-            &ny,
-            &ex,
-            "0",
-            "-a_srs",
-            "EPSG:32631",
-            PYRENEES,
-            metric.to_str().unwrap(),
-        ],
-    );
-    let c = gdaldem(
-        metric.to_str().unwrap(),
-        &scratch("gdal-multi-metric.tif"),
-        &[],
-    );
-    let r = correlation(w, &a, &c);
-    eprintln!("correlation with gdaldem -multidirectional on metre cells: {r:.6}");
-    assert!(r >= 0.9999, "{r}");
-    let w = w as usize;
-    let worst = (1..dem.height - 1)
-        .flat_map(|r| (1..w - 1).map(move |col| r * w + col))
-        .filter(|i| a[*i] != 0 && c[*i] != 0)
-        .map(|i| (a[i] as i32 - c[i] as i32).abs())
-        .max()
-        .unwrap();
-    assert!(worst <= 1, "largest difference {worst}");
 }
 
 #[test]
