@@ -29,6 +29,9 @@
 //!   cell along it (up to 8 % steeper at 22.5 degrees from an axis, 20 % at 11.25), and the
 //!   effect fades as 1 / distance^2 beyond.
 //! - The azimuths are `k * 360 / directions` degrees clockwise from north, k = 0, 1, ...
+//!   An azimuth and its opposite share their lines: with an even number of azimuths each
+//!   line is read once and walked both ways. The lines of one azimuth run in parallel, and
+//!   `cancelled` is asked between lines.
 //! - With a radius, only samples at most that many metres away along the azimuth count,
 //!   exactly as a search within the radius would find: the line is cut into pieces at most
 //!   the radius long, the part of the window in the sample's own piece comes from a hull
