@@ -21,7 +21,7 @@ impl Cancel {
     }
 
     /// Work that nobody will cancel (the command line, tests).
-    pub fn never() -> Cancel {
+    pub const fn never() -> Cancel {
         Cancel(None)
     }
 

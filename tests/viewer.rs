@@ -568,7 +568,11 @@ fn the_animation_panel_adds_jumps_to_deletes_and_exports_keyframes() {
     harness
         .get_by_label("Video file")
         .type_text(&video.display().to_string());
-    for (name, value) in [("Video width", 160.0), ("height", 90.0), ("Frames a second", 4.0)] {
+    for (name, value) in [
+        ("Video width", 160.0),
+        ("height", 90.0),
+        ("Frames a second", 4.0),
+    ] {
         harness
             .get_by_role_and_label(Role::SpinButton, name)
             .set_value_accesskit(value);
@@ -577,13 +581,17 @@ fn the_animation_panel_adds_jumps_to_deletes_and_exports_keyframes() {
     harness.get_by_label("Export animation").click_accesskit();
     settle(&mut harness);
     harness.get_by_label_contains("Wrote 8 frames");
-    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&video).unwrap()));
+    let decoder = png::Decoder::new(std::io::BufReader::new(
+        std::fs::File::open(&video).unwrap(),
+    ));
     let reader = decoder.read_info().unwrap();
     let info = reader.info();
     assert_eq!((info.width, info.height), (160, 90));
     assert_eq!(info.animation_control().map(|a| a.num_frames), Some(8));
     // The keyframe file beside it is the one `demray animate --keyframes` reads.
-    let keyframes = demray::animation::keyframes::KeyframeFile::read(&video.with_extension("keyframes.json")).unwrap();
+    let keyframes =
+        demray::animation::keyframes::KeyframeFile::read(&video.with_extension("keyframes.json"))
+            .unwrap();
     assert_eq!(keyframes.keyframes.len(), 2);
     assert_eq!(keyframes.keyframes[0].scene, first);
 }

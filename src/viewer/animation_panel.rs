@@ -119,9 +119,13 @@ impl AnimationJob {
                 wake.request_repaint();
             };
             let mut renderer = Renderer::new(dem);
-            let result = export(&mut renderer, &animation, &target, &thread_cancel, &mut |p| {
-                send(JobEvent::Progress(*p))
-            })
+            let result = export(
+                &mut renderer,
+                &animation,
+                &target,
+                &thread_cancel,
+                &mut |p| send(JobEvent::Progress(*p)),
+            )
             .map_err(|e| e.to_string())
             .and_then(|report| {
                 let path = keyframe_path(target.video.as_deref().unwrap_or(Path::new("")));
@@ -175,7 +179,10 @@ impl ViewerApp {
                 let panel = &mut self.animation;
                 ui.horizontal(|ui| {
                     if ui.button("Add keyframe").clicked() {
-                        let time = panel.keyframes.last().map_or(0.0, |k| k.time + panel.spacing_s);
+                        let time = panel
+                            .keyframes
+                            .last()
+                            .map_or(0.0, |k| k.time + panel.spacing_s);
                         panel.keyframes.push(Keyframe {
                             time,
                             scene: self.scene.clone(),
@@ -192,7 +199,12 @@ impl ViewerApp {
                 let mut delete = None;
                 for (k, key) in panel.keyframes.iter().enumerate() {
                     ui.horizontal(|ui| {
-                        ui.label(format!("{}. {:.1} s, {}", k + 1, key.time, light_text(&key.scene.light)));
+                        ui.label(format!(
+                            "{}. {:.1} s, {}",
+                            k + 1,
+                            key.time,
+                            light_text(&key.scene.light)
+                        ));
                         if ui.small_button(format!("Go to {}", k + 1)).clicked() {
                             jump = Some(k);
                         }
@@ -234,11 +246,19 @@ impl ViewerApp {
                 });
                 ui.horizontal(|ui| {
                     let label = ui.label("Video width");
-                    ui.add(egui::DragValue::new(&mut panel.size[0]).range(16..=3840).suffix(" px"))
-                        .labelled_by(label.id);
+                    ui.add(
+                        egui::DragValue::new(&mut panel.size[0])
+                            .range(16..=3840)
+                            .suffix(" px"),
+                    )
+                    .labelled_by(label.id);
                     let label = ui.label("height");
-                    ui.add(egui::DragValue::new(&mut panel.size[1]).range(16..=2160).suffix(" px"))
-                        .labelled_by(label.id);
+                    ui.add(
+                        egui::DragValue::new(&mut panel.size[1])
+                            .range(16..=2160)
+                            .suffix(" px"),
+                    )
+                    .labelled_by(label.id);
                 });
                 ui.horizontal(|ui| {
                     let label = ui.label("Frames a second");
