@@ -8,8 +8,10 @@
 //! transform T and f) and [`raster`] (the one z-buffer scan-line rasteriser, drawing blocks
 //! of the mesh coarser where the image cannot resolve them: [`lod`]) beneath the passes, [`reference`](mod@reference) (an exact ray tracer over the same triangles) beside
 //! them, [`renderer`] caching each stage by the inputs it used, and [`output`] writing
-//! results atomically.
+//! results atomically. [`animation`] renders a scene for each frame of an animation and writes
+//! them to a video.
 
+pub mod animation;
 pub mod camera;
 pub mod dem;
 pub mod evaluate;

@@ -124,7 +124,7 @@ fn parse_sun(s: &str) -> Result<[f64; 2], String> {
     super::render::parse_pair(s)
 }
 
-fn parse_place(s: &str) -> Result<[f64; 2], String> {
+pub(super) fn parse_place(s: &str) -> Result<[f64; 2], String> {
     let [lat, lon] = super::render::parse_pair(s)
         .map_err(|_| format!("expected latitude,longitude, got {s:?}"))?;
     if !(-90.0..=90.0).contains(&lat) || !(-180.0..=360.0).contains(&lon) {

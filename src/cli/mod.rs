@@ -1,5 +1,6 @@
 //! Command-line parsing and the subcommands. Each is a thin user of the library.
 
+mod animate;
 mod bench;
 mod hillshade;
 mod plot;
@@ -34,6 +35,9 @@ pub struct Args {
 pub enum Command {
     /// Render a still to a PNG file.
     Render(RenderArgs),
+    /// Render an animation (keyframes, an orbit, a moving sun) to an MP4, an animated PNG or
+    /// PNG frames.
+    Animate(animate::AnimateArgs),
     /// Shade a map of the DEM seen straight down, with cast shadows, to a GeoTIFF or PNG.
     Hillshade(hillshade::HillshadeArgs),
     /// Print a DEM's size, cell size in metres, height range and nodata count as JSON.
@@ -86,6 +90,7 @@ impl HeightmapArgs {
 pub fn run(args: Args) -> CliResult {
     match args.command {
         Some(Command::Render(r)) => render::run(r),
+        Some(Command::Animate(a)) => animate::run(a),
         Some(Command::Hillshade(h)) => hillshade::run(h),
         Some(Command::Info { dem, heightmap }) => info(&dem, &heightmap),
         Some(Command::Bench(b)) => bench::run(b),

@@ -1,0 +1,421 @@
+//! Exporting an animation: its frames rendered in order by one [`Renderer`], written by a
+//! thread of their own to a video, a folder of PNGs, or both.
+//!
+//! - One renderer renders every frame, so each frame reuses every stage whose inputs did not
+//!   change since the frame before (a sun-only animation keeps the mesh, the eye pass and the
+//!   G-buffer; an orbit redraws them each frame).
+//! - While the renderer works on frame k + 1, the writer thread encodes frame k; a queue of
+//!   [`FRAMES_IN_FLIGHT`] frames between them bounds the memory held.
+//! - The video is written to `NAME.partial` beside its name and renamed once whole, and each
+//!   frame's PNG likewise; a cancelled or failed export (a full disk, a render error)
+//!   removes what it wrote, so it leaves no partial file behind.
+//! - A frames folder holds `frame_00000.png`, ... and beside each its scene as JSON
+//!   (`frame_00000.json`), which renders that frame again as a still.
+//! - `cancelled` is polled between frames and within each render; `progress` hears after
+//!   every frame how far the export has come.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::mpsc::{Receiver, sync_channel};
+use std::time::{Duration, Instant};
+
+use super::timeline::Animation;
+use super::video::{FrameWriter, VideoFormat, open_writer};
+use crate::output::{WriteError, save_png, save_text, write_atomically};
+use crate::renderer::{RenderError, Renderer, Stage};
+use crate::scene::Scene;
+use crate::shade::Image;
+
+/// Frames rendered but not yet written that the export holds at most.
+pub const FRAMES_IN_FLIGHT: usize = 2;
+
+/// The fastest and slowest frame rates accepted.
+pub const FPS_RANGE: (f64, f64) = (0.01, 1000.0);
+
+/// Where an animation goes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ExportTarget {
+    /// The video to write: `.mp4` (H.264) or `.png` / `.apng` (an animated PNG).
+    pub video: Option<PathBuf>,
+    /// A folder to write each frame to as a PNG, with its scene beside it.
+    pub frames_dir: Option<PathBuf>,
+    /// Frames a second of the video.
+    pub fps: f64,
+}
+
+/// How far an export has come.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ExportProgress {
+    pub rendered: usize,
+    pub written: usize,
+    pub frames: usize,
+    pub elapsed: Duration,
+}
+
+impl ExportProgress {
+    /// The share of the frames written, 0 to 1.
+    pub fn fraction(&self) -> f64 {
+        self.written as f64 / self.frames.max(1) as f64
+    }
+
+    /// The time left at the pace so far, once a frame has been written.
+    pub fn eta(&self) -> Option<Duration> {
+        (self.written > 0).then(|| {
+            self.elapsed
+                .mul_f64((self.frames - self.written) as f64 / self.written as f64)
+        })
+    }
+}
+
+/// How often a stage ran over an export, and its time in all.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StageRuns {
+    pub stage: Stage,
+    pub ran: usize,
+    pub ms: f64,
+}
+
+/// What an export did.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ExportReport {
+    pub frames: usize,
+    pub size: [u32; 2],
+    pub fps: f64,
+    pub elapsed: Duration,
+    /// Time spent rendering, and the writer thread's time spent encoding and writing.
+    pub render: Duration,
+    pub write: Duration,
+    pub stages: Vec<StageRuns>,
+}
+
+impl ExportReport {
+    /// Frames exported per second of the export's time.
+    pub fn frames_per_second(&self) -> f64 {
+        self.frames as f64 / self.elapsed.as_secs_f64().max(1e-9)
+    }
+
+    /// One JSON object: frames, size, the seconds spent, the frames per second, and each
+    /// stage's runs and milliseconds.
+    pub fn to_json(&self) -> serde_json::Value {
+        let stages: serde_json::Map<String, serde_json::Value> = self
+            .stages
+            .iter()
+            .map(|s| {
+                let ms = (s.ms * 1000.0).round() / 1000.0;
+                (
+                    s.stage.name().to_owned(),
+                    serde_json::json!({ "ran": s.ran, "ms": ms }),
+                )
+            })
+            .collect();
+        serde_json::json!({
+            "frames": self.frames,
+            "size": self.size,
+            "fps": self.fps,
+            "seconds": self.elapsed.as_secs_f64(),
+            "frames_per_second": self.frames_per_second(),
+            "render_seconds": self.render.as_secs_f64(),
+            "write_seconds": self.write.as_secs_f64(),
+            "stages": stages,
+        })
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ExportError {
+    #[error("nothing to write: give a video file, a frames folder or both")]
+    NothingToWrite,
+    #[error("{0}: not a video this program writes (.mp4, or .png / .apng for an animated PNG)")]
+    UnknownFormat(PathBuf),
+    #[error("{path}: {problem}")]
+    Unsupported { path: PathBuf, problem: String },
+    #[error("the frame rate must be from {} to {} frames a second, got {fps}", FPS_RANGE.0, FPS_RANGE.1)]
+    FrameRate { fps: f64 },
+    #[error("frame {frame}: {source}")]
+    Render { frame: usize, source: RenderError },
+    #[error(transparent)]
+    Write(#[from] WriteError),
+    #[error("the export was cancelled")]
+    Cancelled,
+}
+
+/// The file name of frame `k` in a frames folder.
+pub fn frame_file_name(k: usize) -> String {
+    format!("frame_{k:05}.png")
+}
+
+/// Renders every frame of `animation` with `renderer` and writes them to `target`.
+pub fn export(
+    renderer: &mut Renderer,
+    animation: &Animation,
+    target: &ExportTarget,
+    cancelled: &(dyn Fn() -> bool + Sync),
+    progress: &mut dyn FnMut(&ExportProgress),
+) -> Result<ExportReport, ExportError> {
+    let start = Instant::now();
+    let plan = Plan::check(animation, target)?;
+    if let Some(dir) = &plan.frames_dir {
+        std::fs::create_dir_all(dir).map_err(|e| WriteError {
+            path: dir.clone(),
+            reason: e.to_string(),
+        })?;
+    }
+    let written = AtomicUsize::new(0);
+    let (send, receive) = sync_channel::<RenderedFrame>(FRAMES_IN_FLIGHT);
+    let mut render_time = Duration::ZERO;
+    let mut stages: Vec<StageRuns> = Vec::new();
+    let (rendered, write_result) = std::thread::scope(|scope| {
+        let writer = scope.spawn(|| write_frames(receive, &plan, &written));
+        let rendered = (|| {
+            for index in 0..plan.frames {
+                if cancelled() {
+                    return Err(ExportError::Cancelled);
+                }
+                let scene = animation.scene_at_frame(index);
+                let render_start = Instant::now();
+                let frame =
+                    renderer
+                        .render(&scene, cancelled, &mut |_| {})
+                        .map_err(|e| match e {
+                            RenderError::Cancelled => ExportError::Cancelled,
+                            source => ExportError::Render {
+                                frame: index,
+                                source,
+                            },
+                        })?;
+                render_time += render_start.elapsed();
+                count_stages(&mut stages, &frame.stats.stages);
+                let image = frame.image;
+                if send
+                    .send(RenderedFrame {
+                        index,
+                        scene,
+                        image,
+                    })
+                    .is_err()
+                {
+                    // The writer stopped: its error says why.
+                    return Ok(());
+                }
+                progress(&ExportProgress {
+                    rendered: index + 1,
+                    written: written.load(Ordering::Relaxed),
+                    frames: plan.frames,
+                    elapsed: start.elapsed(),
+                });
+            }
+            Ok(())
+        })();
+        drop(send);
+        let write_result = writer
+            .join()
+            .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+        (rendered, write_result)
+    });
+    rendered?;
+    let write_time = write_result?;
+    progress(&ExportProgress {
+        rendered: plan.frames,
+        written: plan.frames,
+        frames: plan.frames,
+        elapsed: start.elapsed(),
+    });
+    Ok(ExportReport {
+        frames: plan.frames,
+        size: animation.size(),
+        fps: target.fps,
+        elapsed: start.elapsed(),
+        render: render_time,
+        write: write_time,
+        stages,
+    })
+}
+
+fn count_stages(runs: &mut Vec<StageRuns>, frame: &[crate::renderer::StageTime]) {
+    for time in frame {
+        let entry = match runs.iter_mut().position(|r| r.stage == time.stage) {
+            Some(i) => &mut runs[i],
+            None => {
+                runs.push(StageRuns {
+                    stage: time.stage,
+                    ran: 0,
+                    ms: 0.0,
+                });
+                runs.last_mut().expect("just pushed")
+            }
+        };
+        entry.ran += time.ran as usize;
+        entry.ms += time.ms;
+    }
+}
+
+/// An export's outputs, checked before any frame is rendered.
+struct Plan {
+    video: Option<(PathBuf, VideoFormat)>,
+    frames_dir: Option<PathBuf>,
+    fps: f64,
+    size: [u32; 2],
+    frames: usize,
+}
+
+impl Plan {
+    fn check(animation: &Animation, target: &ExportTarget) -> Result<Plan, ExportError> {
+        if target.video.is_none() && target.frames_dir.is_none() {
+            return Err(ExportError::NothingToWrite);
+        }
+        if !(FPS_RANGE.0..=FPS_RANGE.1).contains(&target.fps) {
+            return Err(ExportError::FrameRate { fps: target.fps });
+        }
+        let size = animation.size();
+        let video = match &target.video {
+            None => None,
+            Some(path) => {
+                let format = VideoFormat::of_path(path)
+                    .ok_or_else(|| ExportError::UnknownFormat(path.clone()))?;
+                if let Some(problem) = format.size_problem(size) {
+                    return Err(ExportError::Unsupported {
+                        path: path.clone(),
+                        problem,
+                    });
+                }
+                Some((path.clone(), format))
+            }
+        };
+        Ok(Plan {
+            video,
+            frames_dir: target.frames_dir.clone(),
+            fps: target.fps,
+            size,
+            frames: animation.frame_count(),
+        })
+    }
+}
+
+struct RenderedFrame {
+    index: usize,
+    scene: Scene,
+    image: Image,
+}
+
+/// The writer thread: every frame to the video and the frames folder. Returns its busy time.
+fn write_frames(
+    frames: Receiver<RenderedFrame>,
+    plan: &Plan,
+    written: &AtomicUsize,
+) -> Result<Duration, ExportError> {
+    let mut sink = Sink {
+        frames,
+        plan,
+        written,
+        sequence: plan.frames_dir.as_deref().map(FrameSequence::new),
+        frame_error: None,
+        busy: Duration::ZERO,
+    };
+    let result = match &plan.video {
+        Some((path, format)) => write_atomically(path, |out| {
+            let video = open_writer(*format, out, plan.size, plan.frames, plan.fps)?;
+            sink.pump(Some(video))
+        })
+        .map_err(ExportError::Write),
+        None => sink.pump(None).map_err(|reason| {
+            ExportError::Write(WriteError {
+                path: plan.frames_dir.clone().unwrap_or_default(),
+                reason,
+            })
+        }),
+    };
+    // A frame file's own error names that file, not the video.
+    match sink.frame_error.take().map_or(result, Err) {
+        Ok(()) => {
+            if let Some(sequence) = &mut sink.sequence {
+                sequence.keep();
+            }
+            Ok(sink.busy)
+        }
+        Err(e) => Err(e),
+    }
+}
+
+struct Sink<'a> {
+    frames: Receiver<RenderedFrame>,
+    plan: &'a Plan,
+    written: &'a AtomicUsize,
+    sequence: Option<FrameSequence>,
+    frame_error: Option<ExportError>,
+    busy: Duration,
+}
+
+impl Sink<'_> {
+    /// Writes every frame that arrives; an error if any write failed or the frames stopped
+    /// before the last (a cancelled or failed render), so that nothing is kept.
+    fn pump(&mut self, mut video: Option<Box<dyn FrameWriter + '_>>) -> Result<(), String> {
+        let mut received = 0;
+        for frame in self.frames.iter() {
+            let start = Instant::now();
+            if let Some(video) = &mut video {
+                video.write_frame(&frame.image)?;
+            }
+            if let Some(sequence) = &mut self.sequence
+                && let Err(e) = sequence.write(&frame)
+            {
+                let reason = e.to_string();
+                self.frame_error = Some(e.into());
+                return Err(reason);
+            }
+            self.busy += start.elapsed();
+            received += 1;
+            self.written.fetch_add(1, Ordering::Relaxed);
+        }
+        if received < self.plan.frames {
+            return Err("the export stopped before its last frame".into());
+        }
+        let start = Instant::now();
+        if let Some(video) = video {
+            video.finish()?;
+        }
+        self.busy += start.elapsed();
+        Ok(())
+    }
+}
+
+/// The files of a frames folder written so far; removed when dropped unless kept.
+struct FrameSequence {
+    dir: PathBuf,
+    files: Vec<PathBuf>,
+    kept: bool,
+}
+
+impl FrameSequence {
+    fn new(dir: &Path) -> FrameSequence {
+        FrameSequence {
+            dir: dir.to_owned(),
+            files: Vec::new(),
+            kept: false,
+        }
+    }
+
+    fn write(&mut self, frame: &RenderedFrame) -> Result<(), WriteError> {
+        let png = self.dir.join(frame_file_name(frame.index));
+        save_png(&frame.image, &png)?;
+        self.files.push(png.clone());
+        let scene = png.with_extension("json");
+        let text = serde_json::to_string_pretty(&frame.scene).expect("a scene is plain data");
+        save_text(&text, &scene)?;
+        self.files.push(scene);
+        Ok(())
+    }
+
+    fn keep(&mut self) {
+        self.kept = true;
+    }
+}
+
+impl Drop for FrameSequence {
+    fn drop(&mut self) {
+        if !self.kept {
+            for file in &self.files {
+                let _ = std::fs::remove_file(file);
+            }
+        }
+    }
+}
