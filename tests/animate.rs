@@ -1,0 +1,293 @@
+//! `demray animate` and the animation library end to end on the bundled tile: the videos
+//! that players read, the frames that remake the same stills, the stages reused between
+//! frames, and bad input, a full disk and a cancelled export leaving no file behind.
+//!
+//! The MP4 checks read the video with `ffprobe` (Debian's `ffmpeg` package), the program
+//! players are built on; demray itself does not need it.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use demray::animation::{Animation, ExportError, ExportTarget, export};
+use demray::dem::format::{LoadOptions, load_with};
+use demray::renderer::{Renderer, Stage};
+use demray::scene::Scene;
+
+const DEM: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/N42E001.hgt");
+
+fn demray(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_demray"))
+        .args(args)
+        .output()
+        .expect("the demray binary runs")
+}
+
+/// A fresh, empty folder for one test.
+fn folder(test: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("demray-animate-{}-{test}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn files_in(dir: &Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .map(|d| {
+            d.map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+                .collect()
+        })
+        .unwrap_or_default();
+    names.sort();
+    names
+}
+
+fn stderr(output: &Output) -> String {
+    String::from_utf8_lossy(&output.stderr).into_owned()
+}
+
+fn path(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// `demray animate` of the bundled tile to `video` with `flags` (split at spaces).
+fn animate(video: &Path, flags: &str) -> Output {
+    let mut args = vec!["animate", DEM, "-o", path(video)];
+    args.extend(flags.split_whitespace());
+    demray(&args)
+}
+
+#[test]
+fn an_orbit_of_48_frames_is_an_mp4_that_ffprobe_reads_as_2_s_of_640_x_360_h264() {
+    let dir = folder("orbit");
+    let video = dir.join("orbit.mp4");
+    let run = animate(&video, "--orbit 360 --frames 48 --fps 24 --size 640x360");
+    assert!(run.status.success(), "{}", stderr(&run));
+    let probe = Command::new("ffprobe")
+        .args([
+            "-v",
+            "error",
+            "-select_streams",
+            "v:0",
+            "-count_frames",
+            "-show_entries",
+            "stream=codec_name,width,height,nb_read_frames,pix_fmt",
+            "-show_entries",
+            "format=duration",
+            "-of",
+            "default=nw=1",
+        ])
+        .arg(&video)
+        .output()
+        .expect("ffprobe (Debian's ffmpeg package) checks the video");
+    let report = String::from_utf8_lossy(&probe.stdout);
+    for line in [
+        "codec_name=h264",
+        "width=640",
+        "height=360",
+        "pix_fmt=yuv420p",
+        "nb_read_frames=48",
+        "duration=2.000000",
+    ] {
+        assert!(report.lines().any(|l| l == line), "{line} in:\n{report}");
+    }
+    assert_eq!(files_in(&dir), ["orbit.mp4"], "no temporary file is left");
+}
+
+#[test]
+fn a_short_loop_as_an_animated_png_holds_every_frame() {
+    let dir = folder("apng");
+    let video = dir.join("loop.png");
+    let run = animate(&video, "--orbit 90 --frames 4 --fps 8 --size 161x91");
+    assert!(run.status.success(), "{}", stderr(&run));
+    let file = std::fs::File::open(&video).unwrap();
+    let mut reader = png::Decoder::new(std::io::BufReader::new(file))
+        .read_info()
+        .unwrap();
+    let control = reader.info().animation_control.unwrap();
+    assert_eq!((control.num_frames, control.num_plays), (4, 0));
+    assert_eq!((reader.info().width, reader.info().height), (161, 91));
+    let mut buffer = vec![0; reader.output_buffer_size().unwrap()];
+    let mut frames = 0;
+    while reader.next_frame(&mut buffer).is_ok() {
+        frames += 1;
+    }
+    assert_eq!(frames, 4);
+}
+
+#[test]
+fn bad_input_is_refused_naming_the_file_or_the_flag() {
+    let dir = folder("bad");
+    let video = dir.join("out.mp4");
+    let keyframes = |name: &str, text: &str| {
+        let file = dir.join(name);
+        std::fs::write(&file, text).unwrap();
+        file
+    };
+    let scene = r#"{ "size": [160, 90] }"#;
+    let garbage = keyframes("garbage.json", "{ \"version\": 1, \"keyframes\": [");
+    let one = keyframes(
+        "one.json",
+        &format!(r#"{{ "version": 1, "keyframes": [ {{ "time": 0, "scene": {scene} }} ] }}"#),
+    );
+    let backwards = keyframes(
+        "backwards.json",
+        &format!(
+            r#"{{ "version": 1, "keyframes": [ {{ "time": 2, "scene": {scene} }},
+                {{ "time": 1, "scene": {scene} }} ] }}"#
+        ),
+    );
+    let cases: [(Vec<&str>, &[&str]); 6] = [
+        (
+            vec!["--keyframes", path(&garbage)],
+            &["garbage.json", "not a keyframe file"],
+        ),
+        (
+            vec!["--keyframes", path(&one)],
+            &["one.json", "at least two keyframes"],
+        ),
+        (
+            vec!["--keyframes", path(&backwards)],
+            &["backwards.json", "does not come after"],
+        ),
+        (
+            vec![
+                "--when-from",
+                "2026-06-21T20:00+02:00",
+                "--when-to",
+                "2026-06-21T06:00+02:00",
+            ],
+            &["--when-to", "--when-from", "runs backwards"],
+        ),
+        (
+            vec!["--when-from", "noon", "--when-to", "2026-06-21T06:00+02:00"],
+            &["--when-from", "noon"],
+        ),
+        (
+            vec!["--size", "161x90"],
+            &["out.mp4", "even width and height"],
+        ),
+    ];
+    for (flags, wanted) in cases {
+        let run = animate(&video, &format!("--frames 2 {}", flags.join(" ")));
+        let message = stderr(&run);
+        assert!(!run.status.success(), "{flags:?} was accepted");
+        for want in wanted {
+            assert!(
+                message.contains(want),
+                "{flags:?}: {want:?} not in {message}"
+            );
+        }
+    }
+    let names = files_in(&dir);
+    assert!(names.iter().all(|n| n.ends_with(".json")), "{names:?}");
+}
+
+#[test]
+fn a_full_disk_leaves_no_partial_file() {
+    // A file size limit makes writes fail as a full disk does (with SIGXFSZ ignored, which
+    // an exec keeps): the video and the frames stop part-way.
+    let dir = folder("full");
+    let video = dir.join("day.mp4");
+    let frames = dir.join("frames");
+    let command = format!(
+        "trap '' XFSZ; ulimit -f 24; exec {} animate {DEM} -o {} --frames-dir {} \
+         --frames 12 --size 320x180 --sun-from 90,20 --sun-to 270,20",
+        env!("CARGO_BIN_EXE_demray"),
+        path(&video),
+        path(&frames)
+    );
+    let run = Command::new("bash")
+        .args(["-c", &command])
+        .output()
+        .unwrap();
+    let message = stderr(&run);
+    assert!(
+        !run.status.success(),
+        "the export cannot have fitted: {message}"
+    );
+    assert!(
+        message.contains("cannot write") && message.contains(path(&dir)),
+        "{message}"
+    );
+    assert_eq!(files_in(&dir), ["frames"], "{message}");
+    assert_eq!(files_in(&frames), Vec::<String>::new());
+}
+
+fn bundled_tile() -> Arc<demray::Dem> {
+    Arc::new(load_with(Path::new(DEM), &LoadOptions::default()).unwrap())
+}
+
+fn small_scene(dem: &demray::Dem) -> Scene {
+    Scene {
+        size: [160, 90],
+        ..Scene::for_dem(dem)
+    }
+}
+
+#[test]
+fn a_cancelled_export_leaves_no_partial_file() {
+    let dir = folder("cancel");
+    let dem = bundled_tile();
+    let animation = Animation::of_scene(small_scene(&dem), 6)
+        .unwrap()
+        .with_orbit(60.0)
+        .unwrap();
+    let target = ExportTarget {
+        video: Some(dir.join("orbit.mp4")),
+        frames_dir: Some(dir.join("frames")),
+        fps: 24.0,
+    };
+    let stop = AtomicBool::new(false);
+    let result = export(
+        &mut Renderer::new(dem),
+        &animation,
+        &target,
+        &|| stop.load(Ordering::Relaxed),
+        &mut |progress| stop.store(progress.rendered >= 3, Ordering::Relaxed),
+    );
+    assert!(matches!(result, Err(ExportError::Cancelled)), "{result:?}");
+    assert_eq!(files_in(&dir), ["frames"]);
+    assert_eq!(files_in(&dir.join("frames")), Vec::<String>::new());
+}
+
+#[test]
+fn a_moving_sun_reuses_the_eye_pass_and_an_orbit_redraws_it_each_frame() {
+    let dir = folder("reuse");
+    let dem = bundled_tile();
+    let mut renderer = Renderer::new(dem.clone());
+    let frames = 4;
+    let runs = |animation: &Animation, renderer: &mut Renderer, name: &str| {
+        let target = ExportTarget {
+            video: Some(dir.join(name)),
+            frames_dir: None,
+            fps: 24.0,
+        };
+        let report = export(renderer, animation, &target, &|| false, &mut |_| {}).unwrap();
+        let ran = |stage| {
+            report
+                .stages
+                .iter()
+                .find(|s| s.stage == stage)
+                .map_or(0, |s| s.ran)
+        };
+        (
+            ran(Stage::EyePass),
+            ran(Stage::Horizon),
+            ran(Stage::Shading),
+        )
+    };
+    let still = Animation::of_scene(small_scene(&dem), frames).unwrap();
+    let sun = still
+        .clone()
+        .with_sun(demray::animation::SunMotion::Angles {
+            from: [90.0, 20.0],
+            to: [270.0, 20.0],
+        })
+        .unwrap();
+    assert_eq!(runs(&sun, &mut renderer, "sun.mp4"), (1, 4, 4));
+    let orbit = still.with_orbit(90.0).unwrap();
+    // The first orbit frame is the sun animation's first view, lit as it was.
+    assert_eq!(runs(&orbit, &mut renderer, "orbit.mp4").0, 3);
+}
