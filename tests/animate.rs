@@ -4,16 +4,19 @@
 //!
 //! The MP4 checks read the video with `ffprobe` (Debian's `ffmpeg` package), the program
 //! players are built on; demray itself does not need it.
+#![cfg(feature = "cli")]
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 
-use demray::animation::{Animation, ExportError, ExportTarget, export};
+use demray::animation::keyframes::{KEYFRAME_FILE_VERSION, KeyframeFile};
+use demray::animation::{Animation, ExportError, ExportTarget, Keyframe, export};
 use demray::dem::format::{LoadOptions, load_with};
-use demray::renderer::{Renderer, Stage};
+use demray::renderer::Renderer;
 use demray::scene::Scene;
+use demray::scene::file::DemSource;
+use demray::{Cancel, Stage};
 
 const DEM: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/N42E001.hgt");
 
@@ -117,6 +120,57 @@ fn a_short_loop_as_an_animated_png_holds_every_frame() {
 }
 
 #[test]
+fn the_first_a_middle_and_the_last_frame_are_the_stills_render_makes_of_their_scenes() {
+    let dir = folder("frames");
+    let dem = bundled_tile();
+    let first = small_scene(&dem);
+    let mut second = first.clone();
+    second.eye = [
+        first.eye[0] + 8000.0,
+        first.eye[1] + 3000.0,
+        first.eye[2] - 2000.0,
+    ];
+    second.f = 1.4;
+    let mut third = second.clone();
+    third.target = [2000.0, 1000.0, first.target[2]];
+    third.light = demray::Light::Sun {
+        azimuth: 200.0,
+        altitude: 35.0,
+    };
+    let keyframes = KeyframeFile {
+        version: KEYFRAME_FILE_VERSION,
+        dem: DemSource::file(DEM, None),
+        keyframes: [(0.0, first), (1.0, second), (2.5, third)]
+            .map(|(time, scene)| Keyframe { time, scene })
+            .to_vec(),
+    };
+    let file = dir.join("path.json");
+    keyframes.write(&file).unwrap();
+    let frames = dir.join("frames");
+    let run = demray(&[
+        "animate",
+        "--keyframes",
+        path(&file),
+        "--frames",
+        "7",
+        "--frames-dir",
+        path(&frames),
+    ]);
+    assert!(run.status.success(), "{}", stderr(&run));
+    for k in [0, 3, 6] {
+        let frame = frames.join(format!("frame_{k:05}.png"));
+        let still = dir.join(format!("still_{k}.png"));
+        let scene = frame.with_extension("json");
+        let render = demray(&["render", "--scene", path(&scene), "-o", path(&still)]);
+        assert!(render.status.success(), "{}", stderr(&render));
+        assert!(
+            std::fs::read(&frame).unwrap() == std::fs::read(&still).unwrap(),
+            "frame {k} differs from its still"
+        );
+    }
+}
+
+#[test]
 fn bad_input_is_refused_naming_the_file_or_the_flag() {
     let dir = folder("bad");
     let video = dir.join("out.mp4");
@@ -126,15 +180,18 @@ fn bad_input_is_refused_naming_the_file_or_the_flag() {
         file
     };
     let scene = r#"{ "size": [160, 90] }"#;
+    let dem = r#""dem": { "paths": [] }"#;
     let garbage = keyframes("garbage.json", "{ \"version\": 1, \"keyframes\": [");
     let one = keyframes(
         "one.json",
-        &format!(r#"{{ "version": 1, "keyframes": [ {{ "time": 0, "scene": {scene} }} ] }}"#),
+        &format!(
+            r#"{{ "version": 1, {dem}, "keyframes": [ {{ "time": 0, "scene": {scene} }} ] }}"#
+        ),
     );
     let backwards = keyframes(
         "backwards.json",
         &format!(
-            r#"{{ "version": 1, "keyframes": [ {{ "time": 2, "scene": {scene} }},
+            r#"{{ "version": 1, {dem}, "keyframes": [ {{ "time": 2, "scene": {scene} }},
                 {{ "time": 1, "scene": {scene} }} ] }}"#
         ),
     );
@@ -237,15 +294,20 @@ fn a_cancelled_export_leaves_no_partial_file() {
     let target = ExportTarget {
         video: Some(dir.join("orbit.mp4")),
         frames_dir: Some(dir.join("frames")),
+        dem: DemSource::file(DEM, None),
         fps: 24.0,
     };
-    let stop = AtomicBool::new(false);
+    let cancel = Cancel::new();
     let result = export(
         &mut Renderer::new(dem),
         &animation,
         &target,
-        &|| stop.load(Ordering::Relaxed),
-        &mut |progress| stop.store(progress.rendered >= 3, Ordering::Relaxed),
+        &cancel,
+        &mut |progress| {
+            if progress.rendered >= 3 {
+                cancel.cancel();
+            }
+        },
     );
     assert!(matches!(result, Err(ExportError::Cancelled)), "{result:?}");
     assert_eq!(files_in(&dir), ["frames"]);
@@ -262,9 +324,10 @@ fn a_moving_sun_reuses_the_eye_pass_and_an_orbit_redraws_it_each_frame() {
         let target = ExportTarget {
             video: Some(dir.join(name)),
             frames_dir: None,
+            dem: DemSource::file(DEM, None),
             fps: 24.0,
         };
-        let report = export(renderer, animation, &target, &|| false, &mut |_| {}).unwrap();
+        let report = export(renderer, animation, &target, &Cancel::never(), &mut |_| {}).unwrap();
         let ran = |stage| {
             report
                 .stages

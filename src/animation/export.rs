@@ -9,10 +9,10 @@
 //! - The video is written to `NAME.partial` beside its name and renamed once whole, and each
 //!   frame's PNG likewise; a cancelled or failed export (a full disk, a render error)
 //!   removes what it wrote, so it leaves no partial file behind.
-//! - A frames folder holds `frame_00000.png`, ... and beside each its scene as JSON
-//!   (`frame_00000.json`), which renders that frame again as a still.
-//! - `cancelled` is polled between frames and within each render; `progress` hears after
-//!   every frame how far the export has come.
+//! - A frames folder holds `frame_00000.png`, ... and beside each its scene file
+//!   (`frame_00000.json`), from which `demray render --scene` makes the same still.
+//! - `cancel` is polled between frames and within each render; `progress` hears after every
+//!   frame how far the export has come.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -21,10 +21,13 @@ use std::time::{Duration, Instant};
 
 use super::timeline::Animation;
 use super::video::{FrameWriter, VideoFormat, open_writer};
-use crate::output::{WriteError, save_png, save_text, write_atomically};
-use crate::renderer::{RenderError, Renderer, Stage};
+use crate::cancel::Cancel;
+use crate::output::{WriteError, save_png, write_atomically};
+use crate::renderer::{RenderError, Renderer};
 use crate::scene::Scene;
+use crate::scene::file::{DemSource, SceneFile, SceneFileError};
 use crate::shade::Image;
+use crate::stage::{Stage, StageTime};
 
 /// Frames rendered but not yet written that the export holds at most.
 pub const FRAMES_IN_FLIGHT: usize = 2;
@@ -37,8 +40,10 @@ pub const FPS_RANGE: (f64, f64) = (0.01, 1000.0);
 pub struct ExportTarget {
     /// The video to write: `.mp4` (H.264) or `.png` / `.apng` (an animated PNG).
     pub video: Option<PathBuf>,
-    /// A folder to write each frame to as a PNG, with its scene beside it.
+    /// A folder to write each frame to as a PNG, with its scene file beside it.
     pub frames_dir: Option<PathBuf>,
+    /// The DEM that the frames' scene files name.
+    pub dem: DemSource,
     /// Frames a second of the video.
     pub fps: f64,
 }
@@ -149,7 +154,7 @@ pub fn export(
     renderer: &mut Renderer,
     animation: &Animation,
     target: &ExportTarget,
-    cancelled: &(dyn Fn() -> bool + Sync),
+    cancel: &Cancel,
     progress: &mut dyn FnMut(&ExportProgress),
 ) -> Result<ExportReport, ExportError> {
     let start = Instant::now();
@@ -168,21 +173,20 @@ pub fn export(
         let writer = scope.spawn(|| write_frames(receive, &plan, &written));
         let rendered = (|| {
             for index in 0..plan.frames {
-                if cancelled() {
+                if cancel.is_cancelled() {
                     return Err(ExportError::Cancelled);
                 }
                 let scene = animation.scene_at_frame(index);
                 let render_start = Instant::now();
-                let frame =
-                    renderer
-                        .render(&scene, cancelled, &mut |_| {})
-                        .map_err(|e| match e {
-                            RenderError::Cancelled => ExportError::Cancelled,
-                            source => ExportError::Render {
-                                frame: index,
-                                source,
-                            },
-                        })?;
+                let frame = renderer
+                    .render(&scene, cancel, &mut |_| {})
+                    .map_err(|e| match e {
+                        RenderError::Cancelled => ExportError::Cancelled,
+                        source => ExportError::Render {
+                            frame: index,
+                            source,
+                        },
+                    })?;
                 render_time += render_start.elapsed();
                 count_stages(&mut stages, &frame.stats.stages);
                 let image = frame.image;
@@ -231,7 +235,7 @@ pub fn export(
     })
 }
 
-fn count_stages(runs: &mut Vec<StageRuns>, frame: &[crate::renderer::StageTime]) {
+fn count_stages(runs: &mut Vec<StageRuns>, frame: &[StageTime]) {
     for time in frame {
         let entry = match runs.iter_mut().position(|r| r.stage == time.stage) {
             Some(i) => &mut runs[i],
@@ -253,6 +257,7 @@ fn count_stages(runs: &mut Vec<StageRuns>, frame: &[crate::renderer::StageTime])
 struct Plan {
     video: Option<(PathBuf, VideoFormat)>,
     frames_dir: Option<PathBuf>,
+    dem: DemSource,
     fps: f64,
     size: [u32; 2],
     frames: usize,
@@ -284,6 +289,7 @@ impl Plan {
         Ok(Plan {
             video,
             frames_dir: target.frames_dir.clone(),
+            dem: target.dem.absolute(),
             fps: target.fps,
             size,
             frames: animation.frame_count(),
@@ -307,7 +313,10 @@ fn write_frames(
         frames,
         plan,
         written,
-        sequence: plan.frames_dir.as_deref().map(FrameSequence::new),
+        sequence: plan
+            .frames_dir
+            .as_deref()
+            .map(|dir| FrameSequence::new(dir, &plan.dem)),
         frame_error: None,
         busy: Duration::ZERO,
     };
@@ -359,7 +368,7 @@ impl Sink<'_> {
                 && let Err(e) = sequence.write(&frame)
             {
                 let reason = e.to_string();
-                self.frame_error = Some(e.into());
+                self.frame_error = Some(e);
                 return Err(reason);
             }
             self.busy += start.elapsed();
@@ -381,26 +390,37 @@ impl Sink<'_> {
 /// The files of a frames folder written so far; removed when dropped unless kept.
 struct FrameSequence {
     dir: PathBuf,
+    dem: DemSource,
     files: Vec<PathBuf>,
     kept: bool,
 }
 
 impl FrameSequence {
-    fn new(dir: &Path) -> FrameSequence {
+    fn new(dir: &Path, dem: &DemSource) -> FrameSequence {
         FrameSequence {
             dir: dir.to_owned(),
+            dem: dem.clone(),
             files: Vec::new(),
             kept: false,
         }
     }
 
-    fn write(&mut self, frame: &RenderedFrame) -> Result<(), WriteError> {
-        let png = self.dir.join(frame_file_name(frame.index));
+    fn write(&mut self, frame: &RenderedFrame) -> Result<(), ExportError> {
+        let name = frame_file_name(frame.index);
+        let png = self.dir.join(&name);
         save_png(&frame.image, &png)?;
         self.files.push(png.clone());
         let scene = png.with_extension("json");
-        let text = serde_json::to_string_pretty(&frame.scene).expect("a scene is plain data");
-        save_text(&text, &scene)?;
+        let file = SceneFile::new(self.dem.clone(), frame.scene.clone());
+        let extra = [("image".to_owned(), serde_json::Value::from(name))];
+        file.write(&scene, extra.into_iter().collect())
+            .map_err(|e| match e {
+                SceneFileError::Write(e) => ExportError::Write(e),
+                other => ExportError::Write(WriteError {
+                    path: scene.clone(),
+                    reason: other.to_string(),
+                }),
+            })?;
         self.files.push(scene);
         Ok(())
     }

@@ -4,10 +4,11 @@
 //! { "version": 1, "dem": { ... }, "keyframes": [ { "time": 0, "scene": { ... } }, ... ] }
 //! ```
 //!
-//! `dem` is the sidecar's DEM source and `scene` the sidecar's scene, so that any exported
-//! still's sidecar gives a keyframe by adding a time. A scene's missing settings take their
-//! defaults, as in the sidecar. Reading checks the JSON, the version and that there are two
-//! keyframes or more; [`super::Animation::through`] checks the times and sizes.
+//! `dem` is the scene file's DEM source and `scene` its scene ([`crate::scene::file`]), so
+//! that any exported still's sidecar gives a keyframe by adding a time. A scene's missing
+//! settings take their defaults, and a relative DEM path is taken from the file's folder, as
+//! in a scene file. Reading checks the JSON, the version and that there are two keyframes or
+//! more; [`super::Animation::through`] checks the times and sizes.
 
 use std::path::{Path, PathBuf};
 
@@ -15,6 +16,7 @@ use serde::{Deserialize, Serialize};
 
 use super::timeline::Keyframe;
 use crate::output::{WriteError, save_text};
+use crate::scene::file::DemSource;
 
 /// The version this program writes and the newest it reads.
 pub const KEYFRAME_FILE_VERSION: u32 = 1;
@@ -22,9 +24,8 @@ pub const KEYFRAME_FILE_VERSION: u32 = 1;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct KeyframeFile {
     pub version: u32,
-    /// The DEM the keyframes were made on, as the sidecar gives it.
-    #[serde(default)]
-    pub dem: Option<serde_json::Value>,
+    /// The DEM the keyframes were made on.
+    pub dem: DemSource,
     pub keyframes: Vec<Keyframe>,
 }
 
@@ -43,19 +44,28 @@ impl KeyframeFile {
             reason,
         };
         let text = std::fs::read_to_string(path).map_err(|e| fail(e.to_string()))?;
-        let file: KeyframeFile =
-            serde_json::from_str(&text).map_err(|e| fail(format!("not a keyframe file: {e}")))?;
-        if file.version > KEYFRAME_FILE_VERSION {
+        let malformed = |e: serde_json::Error| fail(format!("not a keyframe file: {e}"));
+        let json: serde_json::Value = serde_json::from_str(&text).map_err(malformed)?;
+        // The version first, so that a newer file is named as such rather than as malformed.
+        if let Some(version) = json["version"].as_u64()
+            && version > KEYFRAME_FILE_VERSION as u64
+        {
             return Err(fail(format!(
-                "version {} is newer than this program reads ({KEYFRAME_FILE_VERSION})",
-                file.version
+                "version {version} is newer than this program reads ({KEYFRAME_FILE_VERSION})"
             )));
         }
+        let mut file: KeyframeFile = serde_json::from_value(json).map_err(malformed)?;
         if file.keyframes.len() < 2 {
             return Err(fail(format!(
                 "an animation needs at least two keyframes, the file has {}",
                 file.keyframes.len()
             )));
+        }
+        let folder = path.parent().unwrap_or(Path::new(""));
+        for dem in &mut file.dem.paths {
+            if dem.is_relative() {
+                *dem = folder.join(&*dem);
+            }
         }
         Ok(file)
     }
@@ -82,7 +92,7 @@ mod tests {
     fn a_written_file_reads_back_the_same() {
         let file = KeyframeFile {
             version: KEYFRAME_FILE_VERSION,
-            dem: None,
+            dem: DemSource::file(temp("a.hgt"), None),
             keyframes: vec![
                 Keyframe {
                     time: 0.0,
@@ -108,7 +118,8 @@ mod tests {
             ("garbage.json", "{ not json", "not a keyframe file"),
             (
                 "one.json",
-                r#"{ "version": 1, "keyframes": [ { "time": 0, "scene": {} } ] }"#,
+                r#"{ "version": 1, "dem": { "paths": ["a.hgt"] },
+                     "keyframes": [ { "time": 0, "scene": {} } ] }"#,
                 "at least two keyframes",
             ),
             (

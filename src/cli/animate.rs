@@ -1,39 +1,43 @@
 //! `demray animate`: an animation of a DEM to an MP4 (H.264), an animated PNG, a folder of
 //! PNG frames, or a video and its frames together.
 
-use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 
 use clap::Args;
+use demray::Cancel;
+use demray::animation::export::FPS_RANGE;
 use demray::animation::keyframes::KeyframeFile;
 use demray::animation::{Animation, ExportProgress, ExportTarget, Keyframe, SunMotion, export};
-use demray::dem::format::load_with;
+use demray::dem::format::HeightmapScale;
 use demray::map::sun;
 use demray::renderer::Renderer;
 use demray::scene::Scene;
+use demray::scene::file::{DemSource, SceneFile};
 
-use super::render::{parse_pair, parse_size};
-use super::{CliResult, HeightmapArgs};
+use super::progress::{self, Progress};
+use super::scene_args::SceneArgs;
+use super::{CliResult, HeightmapArgs, parse_pair};
 
 /// The video's length when neither keyframes, --frames nor --seconds give one.
 const DEFAULT_SECONDS: f64 = 4.0;
 
 #[derive(Args, Debug, Clone)]
 pub struct AnimateArgs {
-    /// The DEM file.
-    pub dem: PathBuf,
+    /// The DEM file (default: the one the scene or keyframe file names).
+    pub dem: Option<PathBuf>,
     #[command(flatten)]
     pub heightmap: HeightmapArgs,
     /// The video to write: .mp4 (H.264) or .png (an animated PNG, for short loops).
     #[arg(short, long, required_unless_present = "frames_dir")]
     pub output: Option<PathBuf>,
-    /// The scene to start from, a sidecar file (default: the DEM's first picture).
+    /// The scene to start from: an export's sidecar, or one written by `render --save-scene`
+    /// (default: the DEM's first picture).
     #[arg(long, conflicts_with = "keyframes")]
     pub scene: Option<PathBuf>,
-    /// A keyframe file: scenes in the sidecar's schema, each with a time in seconds. The eye
-    /// and the target follow a smooth path through them; other settings interpolate linearly.
+    /// A keyframe file: scenes in the scene file's schema, each with a time in seconds. The
+    /// eye and the target follow a smooth path through them; other settings interpolate
+    /// linearly.
     #[arg(long)]
     pub keyframes: Option<PathBuf>,
     /// Turn the eye round the target by DEG degrees over the animation, clockwise seen from
@@ -42,11 +46,11 @@ pub struct AnimateArgs {
     pub orbit: Option<f64>,
     /// The sun on the first frame, AZIMUTH,ALTITUDE in degrees (with --sun-to); each moves
     /// linearly, so 90 to 270 passes south and 90 to -90 north.
-    #[arg(long, value_name = "AZ,ALT", value_parser = parse_pair, allow_hyphen_values = true,
+    #[arg(long, value_name = "AZ,ALT", value_parser = parse_sun, allow_hyphen_values = true,
           requires = "sun_to", conflicts_with_all = ["when_from", "when_to"])]
     pub sun_from: Option<[f64; 2]>,
     /// The sun on the last frame, AZIMUTH,ALTITUDE in degrees.
-    #[arg(long, value_name = "AZ,ALT", value_parser = parse_pair, allow_hyphen_values = true,
+    #[arg(long, value_name = "AZ,ALT", value_parser = parse_sun, allow_hyphen_values = true,
           requires = "sun_from")]
     pub sun_to: Option<[f64; 2]>,
     /// The time on the first frame, like 2026-06-21T06:00+02:00 (with --when-to): the sun
@@ -70,59 +74,76 @@ pub struct AnimateArgs {
     /// Frames a second.
     #[arg(long, default_value_t = 24.0)]
     pub fps: f64,
-    /// Image size in pixels, WIDTHxHEIGHT (default: the scene's or the keyframes').
-    #[arg(long, value_parser = parse_size)]
-    pub size: Option<[u32; 2]>,
-    /// Also write each frame to this folder as frame_00000.png ..., each with its scene
-    /// beside it (frame_00000.json), which `demray render --scene` renders again.
+    /// Also write each frame to this folder as frame_00000.png ..., each with its scene file
+    /// beside it (frame_00000.json), from which `demray render --scene` makes the same still.
     #[arg(long, value_name = "DIR")]
     pub frames_dir: Option<PathBuf>,
+    /// Each scene flag overrides its setting in every keyframe (or the starting scene).
+    #[command(flatten)]
+    pub settings: SceneArgs,
     /// Print one JSON object with the frames per second, the seconds spent rendering and
     /// encoding, and how often each stage ran.
     #[arg(long)]
     pub stats: bool,
 }
 
+fn parse_sun(s: &str) -> Result<[f64; 2], String> {
+    parse_pair(s, "azimuth,altitude")
+}
+
 pub fn run(args: AnimateArgs) -> CliResult {
-    if !(demray::animation::export::FPS_RANGE.0..=demray::animation::export::FPS_RANGE.1)
-        .contains(&args.fps)
-    {
-        let (lo, hi) = demray::animation::export::FPS_RANGE;
+    if !(FPS_RANGE.0..=FPS_RANGE.1).contains(&args.fps) {
+        let (lo, hi) = FPS_RANGE;
         return Err(format!("--fps {}: must be from {lo} to {hi}", args.fps).into());
     }
-    let dem = Arc::new(load_with(&args.dem, &args.heightmap.load_options())?);
-    let animation = animation(&args, &dem)?;
+    let start = Start::read(&args)?;
+    let source = match (&args.dem, start.dem()) {
+        (Some(path), from_file) => DemSource::file(path, from_file.and_then(|d| d.heightmap)),
+        (None, Some(dem)) => dem.clone(),
+        (None, None) => {
+            return Err("name a DEM file, or a scene or keyframe file that names one".into());
+        }
+    };
+    let scale = args.heightmap.over(source.heightmap.unwrap_or_default());
+    let dem = Arc::new(progress::loading(&DemSource {
+        heightmap: Some(scale),
+        ..source.clone()
+    })?);
+    let animation = animation(&args, start, &dem)?;
     let target = ExportTarget {
         video: args.output.clone(),
         frames_dir: args.frames_dir.clone(),
+        dem: DemSource {
+            heightmap: HeightmapScale::needed_by(&dem).then_some(scale),
+            ..source
+        },
         fps: args.fps,
     };
 
     // Ctrl-C stops the export between two pieces of work, so that it removes what it wrote.
-    let stop = Arc::new(AtomicBool::new(false));
-    let on_interrupt = stop.clone();
+    let cancel = Cancel::new();
+    let on_interrupt = cancel.clone();
     // Should a handler be set already, Ctrl-C ends the program as usual.
-    let _ = ctrlc::set_handler(move || on_interrupt.store(true, Ordering::Relaxed));
-    let show_progress = std::io::stderr().is_terminal() && !args.stats;
+    let _ = ctrlc::set_handler(move || on_interrupt.cancel());
+    let bar = Progress::new("animating");
     let mut report_progress = |p: &ExportProgress| {
-        if show_progress {
-            let left = p.eta().map_or(String::new(), |eta| {
-                format!(", {:.0} s left", eta.as_secs_f64())
-            });
-            eprint!("\rdemray: frame {} of {}{left}   ", p.rendered, p.frames);
-        }
+        let left = p.eta().map_or(String::new(), |eta| {
+            format!(", {:.0} s left", eta.as_secs_f64())
+        });
+        bar.set(
+            p.fraction() as f32,
+            &format!("frame {} of {}{left}", p.rendered, p.frames),
+        );
     };
     let mut renderer = Renderer::new(dem);
     let result = export(
         &mut renderer,
         &animation,
         &target,
-        &|| stop.load(Ordering::Relaxed),
+        &cancel,
         &mut report_progress,
     );
-    if show_progress {
-        eprintln!();
-    }
+    drop(bar);
     let report = result?;
     if args.stats {
         println!("{}", report.to_json());
@@ -150,18 +171,42 @@ pub fn run(args: AnimateArgs) -> CliResult {
     Ok(())
 }
 
-/// The animation the arguments describe on `dem`; errors name the file or the flag.
-fn animation(args: &AnimateArgs, dem: &demray::Dem) -> Result<Animation, String> {
-    let keyframes = match &args.keyframes {
-        Some(path) => {
-            let file = KeyframeFile::read(path).map_err(|e| e.to_string())?;
-            Some((path, file.keyframes))
+/// What the animation starts from: a keyframe file, a scene file, or the DEM's default.
+enum Start {
+    Keyframes(PathBuf, KeyframeFile),
+    Scene(SceneFile),
+    Default,
+}
+
+impl Start {
+    fn read(args: &AnimateArgs) -> Result<Start, Box<dyn std::error::Error>> {
+        Ok(match (&args.keyframes, &args.scene) {
+            (Some(path), _) => Start::Keyframes(path.clone(), KeyframeFile::read(path)?),
+            (None, Some(path)) => Start::Scene(SceneFile::read(path)?),
+            (None, None) => Start::Default,
+        })
+    }
+
+    /// The DEM the file names, if any.
+    fn dem(&self) -> Option<&DemSource> {
+        match self {
+            Start::Keyframes(_, file) => Some(&file.dem),
+            Start::Scene(file) => Some(&file.dem),
+            Start::Default => None,
         }
-        None => None,
+        .filter(|dem| !dem.paths.is_empty())
+    }
+}
+
+/// The animation the arguments describe on `dem`; errors name the file or the flag.
+fn animation(args: &AnimateArgs, start: Start, dem: &demray::Dem) -> Result<Animation, String> {
+    let span = match &start {
+        Start::Keyframes(_, file) => {
+            let k = &file.keyframes;
+            Some(k[k.len() - 1].time - k[0].time)
+        }
+        _ => None,
     };
-    let span = keyframes
-        .as_ref()
-        .map(|(_, k)| k[k.len() - 1].time - k[0].time);
     let frames = match (args.frames, args.seconds) {
         (Some(0), _) => return Err("--frames: an animation needs at least one frame".into()),
         (Some(n), _) => n,
@@ -173,29 +218,29 @@ fn animation(args: &AnimateArgs, dem: &demray::Dem) -> Result<Animation, String>
             (seconds * args.fps).round().max(1.0) as usize
         }
     };
-    let sized = |mut scene: Scene| {
-        if let Some(size) = args.size {
-            scene.size = size;
-        }
-        scene
+    let overridden = |mut scene: Scene| {
+        args.settings.apply(&mut scene)?;
+        Ok::<_, String>(scene)
     };
-    let mut animation = match keyframes {
-        Some((path, keyframes)) => {
-            let keyframes = keyframes
+    let mut animation = match start {
+        Start::Keyframes(path, file) => {
+            let keyframes = file
+                .keyframes
                 .into_iter()
-                .map(|k| Keyframe {
-                    time: k.time,
-                    scene: sized(k.scene),
+                .map(|k| {
+                    Ok(Keyframe {
+                        time: k.time,
+                        scene: overridden(k.scene)?,
+                    })
                 })
-                .collect();
+                .collect::<Result<_, String>>()?;
             Animation::through(keyframes, frames).map_err(|e| format!("{}: {e}", path.display()))?
         }
-        None => {
-            let scene = match &args.scene {
-                Some(path) => read_scene(path)?,
-                None => Scene::for_dem(dem),
-            };
-            Animation::of_scene(sized(scene), frames).map_err(|e| e.to_string())?
+        Start::Scene(file) => {
+            Animation::of_scene(overridden(file.scene)?, frames).map_err(|e| e.to_string())?
+        }
+        Start::Default => {
+            Animation::of_scene(args.settings.scene_for(dem)?, frames).map_err(|e| e.to_string())?
         }
     };
     if let Some(degrees) = args.orbit {
@@ -234,9 +279,4 @@ fn animation(args: &AnimateArgs, dem: &demray::Dem) -> Result<Animation, String>
             .map_err(|e| format!("--when-from, --when-to: {e}"))?;
     }
     Ok(animation)
-}
-
-fn read_scene(path: &std::path::Path) -> Result<Scene, String> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    serde_json::from_str(&text).map_err(|e| format!("{}: not a scene: {e}", path.display()))
 }
