@@ -57,8 +57,10 @@ fn main() {
             "Puget Sound (1025 x 1025, 160 m)",
             puget,
             LoadOptions {
-                png_vertical_scale: 0.1,
-                png_cell_size: 160.0,
+                heightmap: demray::dem::format::HeightmapScale {
+                    metres_per_unit: 0.1,
+                    metres_per_sample: 160.0,
+                },
                 ..LoadOptions::default()
             },
         ));

@@ -11,7 +11,9 @@
 //! results atomically. Beside them: [`map`] (the DEM seen straight down, as GIS hillshades
 //! are), [`skyview`] (the sky-view factor, how much of the sky each sample sees) and
 //! [`ramp`] (colour ramps by height, and `gdaldem color-relief` files).
+//! [`animation`] renders a scene for each frame of an animation and writes them to a video.
 
+pub mod animation;
 pub mod camera;
 pub mod cancel;
 pub mod dem;

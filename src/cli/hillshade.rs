@@ -145,7 +145,7 @@ fn parse_sun(s: &str) -> Result<[f64; 2], String> {
     super::parse_pair(s, "azimuth,altitude")
 }
 
-fn parse_place(s: &str) -> Result<[f64; 2], String> {
+pub(super) fn parse_place(s: &str) -> Result<[f64; 2], String> {
     let [lat, lon] = super::parse_pair(s, "latitude,longitude")
         .map_err(|_| format!("expected latitude,longitude, got {s:?}"))?;
     if !(-90.0..=90.0).contains(&lat) || !(-180.0..=360.0).contains(&lon) {

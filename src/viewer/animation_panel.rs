@@ -173,6 +173,7 @@ impl ViewerApp {
 
     pub(super) fn animation_controls(&mut self, ui: &mut egui::Ui, dem: &Arc<Dem>) {
         self.animation_events();
+        let source = self.dem_source();
         egui::CollapsingHeader::new("Animation")
             .default_open(false)
             .show(ui, |ui| {
@@ -278,7 +279,7 @@ impl ViewerApp {
                     {
                         panel.message = None;
                         let video = PathBuf::from(panel.path.trim());
-                        match (panel.animation(panel.size, frames), self.dem_source()) {
+                        match (panel.animation(panel.size, frames), source.clone()) {
                             (Ok(animation), Some(source)) => {
                                 let keyframes = KeyframeFile {
                                     version: KEYFRAME_FILE_VERSION,
