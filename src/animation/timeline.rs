@@ -87,6 +87,8 @@ pub enum AnimationError {
 #[derive(Clone, Debug)]
 pub struct Animation {
     keyframes: Vec<Keyframe>,
+    /// The keyframes' times.
+    times: Vec<f64>,
     /// Each keyframe's scene as JSON, for [`blend`].
     settings: Vec<Value>,
     /// The eye's and the target's paths (None for a single scene).
@@ -141,8 +143,8 @@ impl Animation {
             .iter()
             .map(|k| serde_json::to_value(&k.scene).expect("a scene is plain data"))
             .collect();
+        let times: Vec<f64> = keyframes.iter().map(|k| k.time).collect();
         let paths = (keyframes.len() >= 2).then(|| {
-            let times: Vec<f64> = keyframes.iter().map(|k| k.time).collect();
             let path = |point: fn(&Scene) -> [f64; 3]| {
                 let points: Vec<DVec3> = keyframes
                     .iter()
@@ -154,6 +156,7 @@ impl Animation {
         });
         Ok(Animation {
             keyframes,
+            times,
             settings,
             paths,
             orbit_degrees: 0.0,
@@ -268,10 +271,10 @@ impl Animation {
         let Some((eye, target)) = &self.paths else {
             return self.keyframes[0].scene.clone();
         };
-        let times: Vec<f64> = self.keyframes.iter().map(|k| k.time).collect();
+        let times = &self.times;
         let (first, last) = (times[0], times[times.len() - 1]);
         let time = lerp(first, last, fraction);
-        let i = piece_index(&times, time);
+        let i = piece_index(times, time);
         let s = ((time - times[i]) / (times[i + 1] - times[i])).clamp(0.0, 1.0);
         let (a, b) = (&self.keyframes[i].scene, &self.keyframes[i + 1].scene);
         // Every setting's blend deserialises as a scene, since it keeps each value's type and

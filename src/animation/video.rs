@@ -17,7 +17,8 @@ use std::path::Path;
 
 use openh264::OpenH264API;
 use openh264::encoder::{
-    Encoder, EncoderConfig, FrameRate, FrameType, IntraFramePeriod, RateControlMode, VuiConfig,
+    Complexity, Encoder, EncoderConfig, FrameRate, FrameType, IntraFramePeriod, RateControlMode,
+    VuiConfig,
 };
 use openh264::formats::{RgbaSliceU8, YUVBuffer};
 
@@ -118,6 +119,10 @@ impl<W: Write + Seek> Mp4Writer<W> {
             // quality throughout, whatever the frame holds.
             .skip_frames(false)
             .rate_control_mode(RateControlMode::Off)
+            // One thread at the lowest complexity: the encoder runs beside the renderer,
+            // whose threads want every core, and costs it least so.
+            .num_threads(1)
+            .complexity(Complexity::Low)
             .max_frame_rate(FrameRate::from_hz(fps as f32))
             .intra_frame_period(IntraFramePeriod::from_num_frames(
                 (KEY_FRAME_SECONDS * fps).round().max(1.0) as u32,
