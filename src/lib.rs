@@ -20,6 +20,7 @@ pub mod lod;
 pub mod map;
 pub mod mesh;
 pub mod output;
+pub mod pyramid;
 pub mod raster;
 pub mod reference;
 pub mod renderer;

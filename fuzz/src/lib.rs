@@ -5,7 +5,8 @@
 use std::io::Cursor;
 use std::path::Path;
 
-use demray::dem::format::{self, Format, LoadOptions};
+use demray::dem::LOAD_BYTES_PER_CELL;
+use demray::dem::format::{self, Cancel, Format, LoadOptions, Monitor};
 
 /// The name the inputs go by: a valid SRTM tile name, so that the hgt reader gets past it.
 const NAME: &str = "N42E001.hgt";
@@ -15,7 +16,7 @@ const MAX_CELLS: u64 = 1 << 22;
 
 fn options() -> LoadOptions {
     LoadOptions {
-        max_cells: MAX_CELLS,
+        memory_budget: Some(MAX_CELLS * LOAD_BYTES_PER_CELL),
         ..LoadOptions::default()
     }
 }
@@ -30,7 +31,7 @@ pub fn check(format: Option<Format>, bytes: &[u8]) {
             Cursor::new(bytes),
             bytes.len() as u64,
             &options(),
-            &|_| {},
+            &Monitor::new(path, &|_| {}, &Cancel::new()),
         ),
         None => format::load_bytes(path, bytes, &options()),
     };

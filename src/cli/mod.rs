@@ -5,10 +5,10 @@ mod hillshade;
 mod plot;
 mod render;
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use clap::{Parser, Subcommand};
-use demray::dem::format::{LoadOptions, load_with};
+use demray::dem::format::{LoadOptions, load_mosaic};
 
 pub use render::RenderArgs;
 
@@ -38,8 +38,10 @@ pub enum Command {
     Hillshade(hillshade::HillshadeArgs),
     /// Print a DEM's size, cell size in metres, height range and nodata count as JSON.
     Info {
-        /// The DEM file (GeoTIFF, SRTM .hgt, ESRI ASCII grid, PNG heightmap or Terrain-RGB).
-        dem: PathBuf,
+        /// The DEM file (GeoTIFF, SRTM .hgt, ESRI ASCII grid, PNG heightmap or Terrain-RGB);
+        /// several adjacent tiles open as one mosaic.
+        #[arg(required = true, num_args = 1..)]
+        dem: Vec<PathBuf>,
         #[command(flatten)]
         heightmap: HeightmapArgs,
     },
@@ -101,8 +103,8 @@ pub fn run(args: Args) -> CliResult {
     }
 }
 
-fn info(path: &Path, heightmap: &HeightmapArgs) -> CliResult {
-    let dem = load_with(path, &heightmap.load_options())?;
+fn info(paths: &[PathBuf], heightmap: &HeightmapArgs) -> CliResult {
+    let dem = load_mosaic(paths, &heightmap.load_options())?;
     println!("{}", serde_json::to_string_pretty(&info_json(&dem))?);
     Ok(())
 }

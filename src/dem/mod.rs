@@ -9,6 +9,7 @@ pub mod format;
 
 use std::path::{Path, PathBuf};
 
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// Why a DEM could not be loaded. Every variant names the file.
@@ -23,12 +24,20 @@ pub enum DemError {
     Unsupported { path: PathBuf, reason: String },
     #[error("{path}: malformed file: {reason}")]
     Malformed { path: PathBuf, reason: String },
-    #[error("{path}: {width} x {height} cells is too large (limit {limit} cells)")]
+    #[error(
+        "{path}: {width} x {height} cells is too large: loading it takes {bytes} bytes \
+         ({:.1} GiB at {LOAD_BYTES_PER_CELL} bytes a cell), over the memory budget of \
+         {budget} bytes ({:.1} GiB)",
+        *bytes as f64 / GIB,
+        *budget as f64 / GIB
+    )]
     TooLarge {
         path: PathBuf,
         width: u64,
         height: u64,
-        limit: u64,
+        /// What the load would take, [`LOAD_BYTES_PER_CELL`] per cell.
+        bytes: u64,
+        budget: u64,
     },
     #[error("{path}: {width} x {height} cells is too small: a DEM needs at least 2 x 2 cells")]
     TooSmall {
@@ -40,6 +49,8 @@ pub enum DemError {
     AllVoid { path: PathBuf },
     #[error("{path}: not enough memory for the grid ({bytes} bytes)")]
     OutOfMemory { path: PathBuf, bytes: u64 },
+    #[error("{path}: loading was cancelled")]
+    Cancelled { path: PathBuf },
 }
 
 impl DemError {
@@ -63,16 +74,54 @@ impl DemError {
     }
 }
 
-/// The most cells a DEM may have (32k x 32k): checked before any grid is allocated.
+/// The most pixels a map image may have (32k x 32k), checked before it is allocated.
 pub const MAX_CELLS: u64 = 32768 * 32768;
 
-/// Checks a header's size against the limits before memory is allocated for it.
-pub fn check_size(path: &Path, width: u64, height: u64) -> Result<(), DemError> {
-    check_size_within(path, width, height, MAX_CELLS)
+/// Cells per task in whole-grid passes: large enough that a task's overhead vanishes, small
+/// enough for a grid of a few million cells to spread over every thread.
+pub(crate) const PAR_CHUNK: usize = 1 << 16;
+
+const GIB: f64 = (1u64 << 30) as f64;
+
+/// Bytes a DEM holds per cell at the peak of its load: 4 for the height, 1 for the valid
+/// flag, and up to 8/3 for the void-filling pyramid (8 bytes per coarse cell, a third of the
+/// cells over all levels), rounded up. Chunk buffers are per thread and small.
+pub const LOAD_BYTES_PER_CELL: u64 = 8;
+
+/// The share of the machine's physical memory a DEM may take by default: half, leaving the
+/// rest for the stages that follow a load and for everything else running.
+const DEFAULT_BUDGET_SHARE: u64 = 2;
+
+/// Where the machine's memory cannot be found: 4 GiB, a DEM of 23k x 23k cells.
+const FALLBACK_BUDGET: u64 = 4 << 30;
+
+/// The default memory budget in bytes: half the machine's physical memory (read once), or
+/// 4 GiB where it cannot be found.
+pub fn default_memory_budget() -> u64 {
+    static BUDGET: std::sync::OnceLock<u64> = std::sync::OnceLock::new();
+    *BUDGET.get_or_init(|| physical_memory().map_or(FALLBACK_BUDGET, |m| m / DEFAULT_BUDGET_SHARE))
 }
 
-/// [`check_size`] with a smaller limit of cells (a viewer short of memory, a fuzzer).
-pub fn check_size_within(path: &Path, width: u64, height: u64, limit: u64) -> Result<(), DemError> {
+#[cfg(unix)]
+fn physical_memory() -> Option<u64> {
+    // SAFETY: sysconf only reads system constants.
+    let (pages, page_size) = unsafe {
+        (
+            libc::sysconf(libc::_SC_PHYS_PAGES),
+            libc::sysconf(libc::_SC_PAGESIZE),
+        )
+    };
+    (pages > 0 && page_size > 0).then(|| pages as u64 * page_size as u64)
+}
+
+#[cfg(not(unix))]
+fn physical_memory() -> Option<u64> {
+    None
+}
+
+/// Checks a header's size against the memory budget (bytes) before anything is allocated
+/// for it: a DEM takes [`LOAD_BYTES_PER_CELL`] bytes a cell while it loads.
+pub fn check_size(path: &Path, width: u64, height: u64, budget: u64) -> Result<(), DemError> {
     if width < 2 || height < 2 {
         return Err(DemError::TooSmall {
             path: path.to_owned(),
@@ -80,15 +129,20 @@ pub fn check_size_within(path: &Path, width: u64, height: u64, limit: u64) -> Re
             height,
         });
     }
-    match width.checked_mul(height) {
-        Some(cells) if cells <= limit.min(MAX_CELLS) => Ok(()),
-        _ => Err(DemError::TooLarge {
+    let bytes = width
+        .checked_mul(height)
+        .and_then(|cells| cells.checked_mul(LOAD_BYTES_PER_CELL))
+        .unwrap_or(u64::MAX);
+    if bytes > budget {
+        return Err(DemError::TooLarge {
             path: path.to_owned(),
             width,
             height,
-            limit: limit.min(MAX_CELLS),
-        }),
+            bytes,
+            budget,
+        });
     }
+    Ok(())
 }
 
 /// What kind of coordinates the file's georeferencing uses.
@@ -194,7 +248,11 @@ impl Dem {
             width * height,
             "heights do not match the grid size"
         );
-        let valid: Vec<bool> = heights.iter().map(|h| h.is_finite()).collect();
+        let mut valid = vec![false; heights.len()];
+        valid
+            .par_chunks_mut(PAR_CHUNK)
+            .zip(heights.par_chunks(PAR_CHUNK))
+            .for_each(|(v, h)| v.iter_mut().zip(h).for_each(|(v, h)| *v = h.is_finite()));
         fill_voids(width, height, &mut heights, &valid);
         Dem {
             width,
@@ -214,21 +272,37 @@ impl Dem {
     }
 
     pub fn void_count(&self) -> usize {
-        self.valid.iter().filter(|v| !**v).count()
+        self.valid
+            .par_chunks(PAR_CHUNK)
+            .map(|c| c.iter().filter(|v| !**v).count())
+            .sum()
     }
 
     /// The lowest and highest valid height in metres ((0, 0) when all are void). Heights are
     /// not to change once the DEM is made: this is found once.
     pub fn height_range(&self) -> (f32, f32) {
         *self.height_range.get_or_init(|| {
-            let mut range: Option<(f32, f32)> = None;
-            for (h, _) in self.heights.iter().zip(&self.valid).filter(|(_, v)| **v) {
-                range = Some(match range {
-                    None => (*h, *h),
-                    Some((lo, hi)) => (lo.min(*h), hi.max(*h)),
-                });
+            let range = self
+                .heights
+                .par_chunks(PAR_CHUNK)
+                .zip(self.valid.par_chunks(PAR_CHUNK))
+                .map(|(h, v)| {
+                    h.iter()
+                        .zip(v)
+                        .filter(|(_, v)| **v)
+                        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), (h, _)| {
+                            (lo.min(*h), hi.max(*h))
+                        })
+                })
+                .reduce(
+                    || (f32::INFINITY, f32::NEG_INFINITY),
+                    |a, b| (a.0.min(b.0), a.1.max(b.1)),
+                );
+            if range.0 <= range.1 {
+                range
+            } else {
+                (0.0, 0.0)
             }
-            range.unwrap_or((0.0, 0.0))
         })
     }
 
@@ -236,10 +310,15 @@ impl Dem {
     pub fn mean_height(&self) -> f64 {
         let (sum, n) = self
             .heights
-            .iter()
-            .zip(&self.valid)
-            .filter(|(_, v)| **v)
-            .fold((0.0f64, 0usize), |(s, n), (h, _)| (s + *h as f64, n + 1));
+            .par_chunks(PAR_CHUNK)
+            .zip(self.valid.par_chunks(PAR_CHUNK))
+            .map(|(h, v)| {
+                h.iter()
+                    .zip(v)
+                    .filter(|(_, v)| **v)
+                    .fold((0.0f64, 0usize), |(s, n), (h, _)| (s + *h as f64, n + 1))
+            })
+            .reduce(|| (0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
         if n == 0 { 0.0 } else { sum / n as f64 }
     }
 
@@ -270,11 +349,11 @@ pub fn metres_per_degree(latitude_deg: f64) -> (f64, f64) {
 /// The pyramid costs 8 bytes per coarse cell, a third of the grid's own 4 bytes per cell
 /// summed over the levels, so a large DEM stays within twice its float size while filled.
 pub fn fill_voids(width: usize, height: usize, heights: &mut [f32], valid: &[bool]) {
-    if valid.iter().all(|v| *v) {
+    if valid.par_chunks(PAR_CHUNK).all(|c| c.iter().all(|v| *v)) {
         return;
     }
-    if !valid.iter().any(|v| *v) {
-        heights.iter_mut().for_each(|h| *h = 0.0);
+    if !valid.par_chunks(PAR_CHUNK).any(|c| c.iter().any(|v| *v)) {
+        heights.par_iter_mut().for_each(|h| *h = 0.0);
         return;
     }
     // Push: level 1 from the grid itself, each further level from the one before.
@@ -297,22 +376,30 @@ pub fn fill_voids(width: usize, height: usize, heights: &mut [f32], valid: &[boo
         let (fine, coarse) = levels.split_at_mut(level + 1);
         let fine = &mut fine[level];
         let parent = &coarse[0];
-        for r in 0..fine.height {
-            for c in 0..fine.width {
-                let i = r * fine.width + c;
-                if fine.weight[i] == 0 {
-                    fine.mean[i] = parent.interpolate(c, r);
+        let fine_width = fine.width;
+        fine.mean
+            .par_chunks_mut(fine_width)
+            .zip(fine.weight.par_chunks(fine_width))
+            .enumerate()
+            .for_each(|(r, (means, weights))| {
+                for (c, (m, w)) in means.iter_mut().zip(weights).enumerate() {
+                    if *w == 0 {
+                        *m = parent.interpolate(c, r);
+                    }
+                }
+            });
+    }
+    heights
+        .par_chunks_mut(width)
+        .zip(valid.par_chunks(width))
+        .enumerate()
+        .for_each(|(r, (row, valid))| {
+            for (c, (h, v)) in row.iter_mut().zip(valid).enumerate() {
+                if !v {
+                    *h = levels[0].interpolate(c, r);
                 }
             }
-        }
-    }
-    for r in 0..height {
-        for c in 0..width {
-            if !valid[r * width + c] {
-                heights[r * width + c] = levels[0].interpolate(c, r);
-            }
-        }
-    }
+        });
 }
 
 /// One level of the void-filling pyramid: the weighted mean of the valid cells below each
@@ -327,36 +414,43 @@ struct PyramidLevel {
 impl PyramidLevel {
     /// The level of half the size of a `width` x `height` grid whose cell `i` has the
     /// (mean, weight) `cell(i)`.
-    fn coarser(width: usize, height: usize, cell: impl Fn(usize) -> (f32, u32)) -> PyramidLevel {
+    fn coarser(
+        width: usize,
+        height: usize,
+        cell: impl Fn(usize) -> (f32, u32) + Sync,
+    ) -> PyramidLevel {
         let (cw, ch) = (width.div_ceil(2), height.div_ceil(2));
-        let mut mean = Vec::with_capacity(cw * ch);
-        let mut weight = Vec::with_capacity(cw * ch);
-        for r in 0..ch {
-            for c in 0..cw {
-                let (mut sum, mut count) = (0.0f64, 0u32);
-                for (cc, rr) in [
-                    (2 * c, 2 * r),
-                    (2 * c + 1, 2 * r),
-                    (2 * c, 2 * r + 1),
-                    (2 * c + 1, 2 * r + 1),
-                ] {
-                    if cc < width && rr < height {
-                        // Voids have no weight and may hold NaN, so they add nothing.
-                        let (m, w) = cell(rr * width + cc);
-                        if w > 0 {
-                            sum += m as f64 * w as f64;
-                            count += w;
+        let mut mean = vec![0.0f32; cw * ch];
+        let mut weight = vec![0u32; cw * ch];
+        mean.par_chunks_mut(cw)
+            .zip(weight.par_chunks_mut(cw))
+            .enumerate()
+            .for_each(|(r, (means, weights))| {
+                for (c, (mean, weight)) in means.iter_mut().zip(weights).enumerate() {
+                    let (mut sum, mut count) = (0.0f64, 0u32);
+                    for (cc, rr) in [
+                        (2 * c, 2 * r),
+                        (2 * c + 1, 2 * r),
+                        (2 * c, 2 * r + 1),
+                        (2 * c + 1, 2 * r + 1),
+                    ] {
+                        if cc < width && rr < height {
+                            // Voids have no weight and may hold NaN, so they add nothing.
+                            let (m, w) = cell(rr * width + cc);
+                            if w > 0 {
+                                sum += m as f64 * w as f64;
+                                count += w;
+                            }
                         }
                     }
+                    *mean = if count > 0 {
+                        (sum / count as f64) as f32
+                    } else {
+                        0.0
+                    };
+                    *weight = count;
                 }
-                mean.push(if count > 0 {
-                    (sum / count as f64) as f32
-                } else {
-                    0.0
-                });
-                weight.push(count);
-            }
-        }
+            });
         PyramidLevel {
             width: cw,
             height: ch,

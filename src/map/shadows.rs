@@ -4,8 +4,11 @@
 //! [`Tin`] is exact for that surface: along the ground track of the ray toward the sun the
 //! surface's height is linear between the places where the track crosses a column line, a row
 //! line or a cell diagonal, so the ray clears the terrain if and only if it clears it at every
-//! such crossing. The ray is walked crossing by crossing and stops when it is blocked, leaves
-//! the grid, or climbs above the highest sample; its cost is the shadow's reach in cells.
+//! such crossing, up to where it leaves the grid or climbs above the highest sample. The ray
+//! walks the DEM's maximum mipmap ([`crate::pyramid`]), skipping every node whose highest
+//! sample it clears, and tests the crossings only inside the 2 x 2-cell blocks it cannot
+//! skip: O(log cells) a ray over open terrain. [`Tin::in_shadow_cell_by_cell`] tests every
+//! crossing in turn, the same crossings at the same ray parameters, and gives the same answer.
 //!
 //! [`Indirect`] is the paper's method made per pixel: the light pass z-buffers the same
 //! triangles from the sun, and a pixel is lit when the light-buffer sample at its own position
@@ -14,10 +17,12 @@
 //! win a sample; testing at the pixel's own position in the light buffer removes both.
 
 use glam::DVec3;
+use rayon::prelude::*;
 
 use crate::dem::Dem;
 use crate::light_pass::LightPass;
 use crate::mesh::Mesh;
+use crate::pyramid::{Block, MaxPyramid, Track};
 
 /// A ray grazing the terrain within this many metres counts as passing (heights are stored in
 /// f32, whose rounding at a few thousand metres is far smaller).
@@ -57,63 +62,71 @@ impl SunTrack {
     }
 }
 
-/// The triangle surface through the DEM's samples, heights exaggerated.
-pub struct Tin {
+/// The triangle surface through the DEM's samples, heights exaggerated, with the maximum
+/// mipmap its shadow rays walk.
+pub struct Tin<'a> {
     width: usize,
     height: usize,
-    z: Vec<f64>,
-    highest: f64,
+    heights: &'a [f32],
+    exaggeration: f64,
+    pyramid: MaxPyramid,
     cell_size: [f64; 2],
 }
 
-/// One family of lines the ray crosses at evenly spaced ground distances.
+/// One family of lines the ray crosses, `coordinate = k` for whole k, met by `start + s *
+/// rate` at s = (k - start) / rate: computed afresh for each line, never accumulated, so that
+/// the walk cell by cell and the pyramid's walk meet every line at the same s.
 struct Crossings {
-    /// Ground distance of the next crossing, and between crossings.
-    next: f64,
+    line: f64,
+    start: f64,
+    rate: f64,
     step: f64,
 }
 
 impl Crossings {
-    /// The crossings of lines `coordinate = k` (k whole) by `start + s * rate`, s > 0.
     fn new(start: f64, rate: f64) -> Crossings {
-        if rate.abs() < 1e-15 {
-            return Crossings {
-                next: f64::INFINITY,
-                step: f64::INFINITY,
-            };
-        }
-        let first = if rate > 0.0 {
-            start.floor() + 1.0
+        let (line, step) = if rate > 0.0 {
+            (start.floor() + 1.0, 1.0)
         } else {
-            start.ceil() - 1.0
+            (start.ceil() - 1.0, -1.0)
         };
         Crossings {
-            next: (first - start) / rate,
-            step: 1.0 / rate.abs(),
+            line,
+            start,
+            rate,
+            step,
         }
+    }
+
+    /// The ray's parameter at the next line (infinite when it runs along the lines).
+    fn next(&self) -> f64 {
+        if self.rate == 0.0 {
+            f64::INFINITY
+        } else {
+            (self.line - self.start) / self.rate
+        }
+    }
+
+    fn advance(&mut self) {
+        self.line += self.step;
     }
 }
 
-impl Tin {
-    pub fn new(dem: &Dem, exaggeration: f64) -> Tin {
-        let z: Vec<f64> = dem
-            .heights
-            .iter()
-            .map(|h| *h as f64 * exaggeration)
-            .collect();
-        let highest = z.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+impl<'a> Tin<'a> {
+    pub fn new(dem: &'a Dem, exaggeration: f64) -> Tin<'a> {
         Tin {
             width: dem.width,
             height: dem.height,
-            z,
-            highest,
+            heights: &dem.heights,
+            exaggeration,
+            pyramid: MaxPyramid::build(dem.width, dem.height, &dem.heights, exaggeration),
             cell_size: dem.cell_size,
         }
     }
 
     #[inline]
     fn at(&self, c: usize, r: usize) -> f64 {
-        self.z[r * self.width + c]
+        self.heights[r * self.width + c] as f64 * self.exaggeration
     }
 
     /// The surface's height at sample coordinates (u, v), clamped into the grid.
@@ -138,18 +151,51 @@ impl Tin {
     }
 
     /// Whether the ray from the surface point at (u, v) toward a sun in direction `sun` meets
-    /// the surface again.
+    /// the surface again, by a walk through the maximum mipmap: O(log cells) where the
+    /// terrain stays below the ray.
     pub fn in_shadow(&self, u: f64, v: f64, sun: DVec3) -> bool {
-        let track = SunTrack::new(sun, self.cell_size);
-        self.blocked(u, v, &track)
+        let track = self.track(u, v, &SunTrack::new(sun, self.cell_size));
+        self.pyramid
+            .walk(&track, GRAZE, |block| self.blocked_in(&track, block))
     }
 
-    fn blocked(&self, u0: f64, v0: f64, t: &SunTrack) -> bool {
-        let (w, h) = (self.width, self.height);
-        let (umax, vmax) = ((w - 1) as f64, (h - 1) as f64);
-        let (u0, v0) = (u0.clamp(0.0, umax), v0.clamp(0.0, vmax));
+    /// [`Self::in_shadow`] by a walk across every cell the ray crosses until it leaves the
+    /// grid or rises above the highest sample: the definition the pyramid's walk is checked
+    /// against, its cost the shadow's reach in cells.
+    pub fn in_shadow_cell_by_cell(&self, u: f64, v: f64, sun: DVec3) -> bool {
+        let t = self.track(u, v, &SunTrack::new(sun, self.cell_size));
+        let mut columns = Crossings::new(t.u0, t.du);
+        let mut rows = Crossings::new(t.v0, t.dv);
+        let mut diagonals = Crossings::new(t.u0 - t.v0, t.du - t.dv);
+        loop {
+            let (sc, sr, sd) = (columns.next(), rows.next(), diagonals.next());
+            let s = sc.min(sr).min(sd);
+            if s > t.reach {
+                return false;
+            }
+            let (u, v) = (t.u0 + s * t.du, t.v0 + s * t.dv);
+            let terrain = if s == sc {
+                columns.advance();
+                Some(self.on_column(u, v))
+            } else if s == sr {
+                rows.advance();
+                Some(self.on_row(u, v))
+            } else {
+                diagonals.advance();
+                self.on_diagonal(u, v)
+            };
+            if terrain.is_some_and(|z| z > t.z0 + s * t.rise + GRAZE) {
+                return true;
+            }
+        }
+    }
+
+    /// The ray from the surface at (u, v) (clamped into the grid) along `sun`, to where it
+    /// leaves the grid or rises above every sample.
+    fn track(&self, u: f64, v: f64, t: &SunTrack) -> Track {
+        let (umax, vmax) = ((self.width - 1) as f64, (self.height - 1) as f64);
+        let (u0, v0) = (u.clamp(0.0, umax), v.clamp(0.0, vmax));
         let z0 = self.height(u0, v0);
-        // The ray stops mattering where it leaves the grid or rises above every sample.
         let exit = |p: f64, rate: f64, hi: f64| {
             if rate > 0.0 {
                 (hi - p) / rate
@@ -160,54 +206,97 @@ impl Tin {
             }
         };
         let above_all = if t.rise > 0.0 {
-            (self.highest - z0) / t.rise
+            (self.pyramid.highest() - z0) / t.rise
         } else {
             f64::INFINITY
         };
-        let reach = exit(u0, t.du, umax)
-            .min(exit(v0, t.dv, vmax))
-            .min(above_all);
-        let mut columns = Crossings::new(u0, t.du);
-        let mut rows = Crossings::new(v0, t.dv);
-        let mut diagonals = Crossings::new(u0 - v0, t.du - t.dv);
-        loop {
-            let s = columns.next.min(rows.next).min(diagonals.next);
-            if s > reach {
-                return false;
-            }
-            let (u, v) = (u0 + s * t.du, v0 + s * t.dv);
-            let terrain = if s == columns.next {
-                columns.next += columns.step;
-                let k = u.round() as usize;
-                let j = (v.floor() as usize).min(h - 2);
-                let f = (v - j as f64).clamp(0.0, 1.0);
-                self.at(k, j) + f * (self.at(k, j + 1) - self.at(k, j))
-            } else if s == rows.next {
-                rows.next += rows.step;
-                let k = v.round() as usize;
-                let i = (u.floor() as usize).min(w - 2);
-                let f = (u - i as f64).clamp(0.0, 1.0);
-                self.at(i, k) + f * (self.at(i + 1, k) - self.at(i, k))
-            } else {
-                diagonals.next += diagonals.step;
-                // On the diagonal u - v = k of cell (i, i - k).
-                let k = (u - v).round() as isize;
-                let (lo, hi) = (k.max(0), (w as isize - 2).min(h as isize - 2 + k));
-                if lo > hi {
-                    // The line only touches the grid at a corner sample, which the column
-                    // and row crossings see.
-                    continue;
+        Track {
+            u0,
+            v0,
+            z0,
+            du: t.du,
+            dv: t.dv,
+            rise: t.rise,
+            reach: exit(u0, t.du, umax)
+                .min(exit(v0, t.dv, vmax))
+                .min(above_all),
+        }
+    }
+
+    /// Whether the ray meets the surface at a line crossing inside `block`.
+    fn blocked_in(&self, t: &Track, block: Block) -> bool {
+        let counts = |s: f64| s > 0.0 && s <= t.reach && s >= block.s_in && s <= block.s_out;
+        let above = |s: f64, z: f64| z > t.z0 + s * t.rise + GRAZE;
+        if t.du != 0.0 {
+            for k in block.cols.0..=block.cols.1 {
+                let s = (k as f64 - t.u0) / t.du;
+                if counts(s) && above(s, self.on_column(t.u0 + s * t.du, t.v0 + s * t.dv)) {
+                    return true;
                 }
-                let i = (u.floor() as isize).clamp(lo, hi);
-                let j = (i - k) as usize;
-                let i = i as usize;
-                let f = (u - i as f64).clamp(0.0, 1.0);
-                self.at(i, j) + f * (self.at(i + 1, j + 1) - self.at(i, j))
-            };
-            if terrain > z0 + s * t.rise + GRAZE {
-                return true;
             }
         }
+        if t.dv != 0.0 {
+            for k in block.rows.0..=block.rows.1 {
+                let s = (k as f64 - t.v0) / t.dv;
+                if counts(s) && above(s, self.on_row(t.u0 + s * t.du, t.v0 + s * t.dv)) {
+                    return true;
+                }
+            }
+        }
+        let rate = t.du - t.dv;
+        if rate != 0.0 {
+            let (lo, hi) = (
+                block.cols.0 as isize - block.rows.1 as isize,
+                block.cols.1 as isize - block.rows.0 as isize,
+            );
+            for k in lo..=hi {
+                let s = (k as f64 - (t.u0 - t.v0)) / rate;
+                if counts(s)
+                    && self
+                        .on_diagonal(t.u0 + s * t.du, t.v0 + s * t.dv)
+                        .is_some_and(|z| above(s, z))
+                {
+                    return true;
+                }
+            }
+        }
+        false
+    }
+
+    /// The surface's height where the ray crosses a column line at (u, v).
+    #[inline]
+    fn on_column(&self, u: f64, v: f64) -> f64 {
+        let k = (u.round() as usize).min(self.width - 1);
+        let j = (v.floor() as usize).min(self.height - 2);
+        let f = (v - j as f64).clamp(0.0, 1.0);
+        self.at(k, j) + f * (self.at(k, j + 1) - self.at(k, j))
+    }
+
+    /// The surface's height where the ray crosses a row line at (u, v).
+    #[inline]
+    fn on_row(&self, u: f64, v: f64) -> f64 {
+        let k = (v.round() as usize).min(self.height - 1);
+        let i = (u.floor() as usize).min(self.width - 2);
+        let f = (u - i as f64).clamp(0.0, 1.0);
+        self.at(i, k) + f * (self.at(i + 1, k) - self.at(i, k))
+    }
+
+    /// The surface's height where the ray crosses a cell diagonal at (u, v), on the diagonal
+    /// u - v = k of cell (i, i - k); None where that line only touches the grid at a corner
+    /// sample, which the column and row crossings see.
+    #[inline]
+    fn on_diagonal(&self, u: f64, v: f64) -> Option<f64> {
+        let (w, h) = (self.width as isize, self.height as isize);
+        let k = (u - v).round() as isize;
+        let (lo, hi) = (k.max(0), (w - 2).min(h - 2 + k));
+        if lo > hi {
+            return None;
+        }
+        let i = (u.floor() as isize).clamp(lo, hi);
+        let j = (i - k) as usize;
+        let i = i as usize;
+        let f = (u - i as f64).clamp(0.0, 1.0);
+        Some(self.at(i, j) + f * (self.at(i + 1, j + 1) - self.at(i, j)))
     }
 }
 
@@ -379,7 +468,7 @@ pub fn sweep(dem: &Dem, exaggeration: f64, sun: DVec3) -> Vec<bool> {
         |i| dem.heights[i] as f64 * exaggeration,
         sun,
     )
-    .into_iter()
+    .into_par_iter()
     .map(|c| (c as f64) < -GRAZE)
     .collect()
 }

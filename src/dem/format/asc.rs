@@ -9,7 +9,7 @@
 use std::io::BufRead;
 use std::path::Path;
 
-use super::{Grid, LoadOptions, Nodata, allocate_grid, guess_crs};
+use super::{Grid, LoadOptions, Monitor, Nodata, allocate_grid, guess_crs};
 use crate::dem::{Crs, DemError, GeoRef};
 
 const HEADER_KEYS: [&str; 10] = [
@@ -37,7 +37,7 @@ pub(super) fn read(
     reader: impl BufRead,
     file_len: u64,
     options: &LoadOptions,
-    progress: &dyn Fn(f32),
+    monitor: &Monitor,
 ) -> Result<Grid, DemError> {
     let mut tokens = Tokens {
         reader,
@@ -114,7 +114,8 @@ pub(super) fn read(
         };
         *h = parse(i, token)?;
         if i % 4096 == 0 {
-            progress(0.9 * tokens.consumed as f32 / file_len as f32);
+            monitor.check()?;
+            monitor.report(0.9 * tokens.consumed as f32 / file_len as f32);
         }
     }
     if tokens.next(path)?.is_some() {

@@ -15,7 +15,7 @@ use tiff::decoder::{ChunkType, Decoder, DecodingResult, Limits};
 use tiff::tags::{CompressionMethod, Tag};
 use tiff::{ColorType, TiffError};
 
-use super::{Grid, LoadOptions, Nodata, allocate_grid, guess_crs};
+use super::{Grid, LoadOptions, Monitor, Nodata, allocate_grid, chunks, guess_crs};
 use crate::dem::{Crs, DemError, GeoRef, GeoTiffTags};
 
 /// GeoKey ids (GeoTIFF 1.1, section 7).
@@ -37,13 +37,13 @@ pub(super) fn read(
     reader: impl Read + Seek,
     file_len: u64,
     options: &LoadOptions,
-    progress: &dyn Fn(f32),
+    monitor: &Monitor,
 ) -> Result<Grid, DemError> {
     let tiff = |e: TiffError| tiff_error(path, e);
     let mut limits = Limits::default();
     // A chunk may be as large as the whole grid (a one-strip file); the grid's own size has
-    // been checked by then, so allow that much.
-    limits.decoding_buffer_size = (options.max_cells.min(crate::dem::MAX_CELLS) * 8) as usize;
+    // been checked against the budget by then, so allow as much as the budget.
+    limits.decoding_buffer_size = usize::try_from(options.budget()).unwrap_or(usize::MAX);
     let mut decoder = Decoder::new(reader).map_err(tiff)?.with_limits(limits);
     skip_to_full_resolution(&mut decoder).map_err(tiff)?;
     let (width, height) = decoder.dimensions().map_err(tiff)?;
@@ -98,6 +98,51 @@ pub(super) fn read(
         .and_then(unit_in_metres)
         .unwrap_or(1.0);
 
+    match chunks::Layout::of(&mut decoder, bits).map_err(tiff)? {
+        Some(layout) => layout.decode_into(
+            path,
+            decoder.inner(),
+            file_len,
+            &mut heights,
+            nodata,
+            monitor,
+        )?,
+        None => read_chunk_by_chunk(
+            path,
+            &mut decoder,
+            width,
+            height,
+            &mut heights,
+            nodata,
+            monitor,
+        )?,
+    }
+    if vertical_scale != 1.0 {
+        heights.iter_mut().for_each(|h| *h *= vertical_scale as f32);
+    }
+    Ok(Grid {
+        width: width as usize,
+        height: height as usize,
+        heights,
+        georef,
+        // Without georeferencing a TIFF has no ground scale: the user's, as for PNGs.
+        cell_size: [options.png_cell_size; 2],
+        format: format!("GeoTIFF ({bits}-bit {})", sample_kind(&mut decoder)),
+    })
+}
+
+/// Decodes the image one chunk at a time through the `tiff` crate: the formats the parallel
+/// path leaves to it (PackBits, 16-bit floats, other codecs).
+fn read_chunk_by_chunk<R: Read + Seek>(
+    path: &Path,
+    decoder: &mut Decoder<R>,
+    width: u32,
+    height: u32,
+    heights: &mut [f32],
+    nodata: Nodata,
+    monitor: &Monitor,
+) -> Result<(), DemError> {
+    let tiff = |e: TiffError| tiff_error(path, e);
     let (chunk_w, chunk_h) = decoder.chunk_dimensions();
     let chunks_across = width.div_ceil(chunk_w.max(1));
     let chunk_count = match decoder.get_chunk_type() {
@@ -135,32 +180,22 @@ pub(super) fn read(
             data_h,
         };
         match chunk {
-            DecodingResult::U8(v) => place.copy(&v, &mut heights, nodata, |s| s as f64),
-            DecodingResult::I8(v) => place.copy(&v, &mut heights, nodata, |s| s as f64),
-            DecodingResult::U16(v) => place.copy(&v, &mut heights, nodata, |s| s as f64),
-            DecodingResult::I16(v) => place.copy(&v, &mut heights, nodata, |s| s as f64),
-            DecodingResult::U32(v) => place.copy(&v, &mut heights, nodata, |s| s as f64),
-            DecodingResult::I32(v) => place.copy(&v, &mut heights, nodata, |s| s as f64),
-            DecodingResult::U64(v) => place.copy(&v, &mut heights, nodata, |s| s as f64),
-            DecodingResult::I64(v) => place.copy(&v, &mut heights, nodata, |s| s as f64),
-            DecodingResult::F16(v) => place.copy(&v, &mut heights, nodata, f64::from),
-            DecodingResult::F32(v) => place.copy(&v, &mut heights, nodata, |s| s as f64),
-            DecodingResult::F64(v) => place.copy(&v, &mut heights, nodata, |s| s),
+            DecodingResult::U8(v) => place.copy(&v, heights, nodata, |s| s as f64),
+            DecodingResult::I8(v) => place.copy(&v, heights, nodata, |s| s as f64),
+            DecodingResult::U16(v) => place.copy(&v, heights, nodata, |s| s as f64),
+            DecodingResult::I16(v) => place.copy(&v, heights, nodata, |s| s as f64),
+            DecodingResult::U32(v) => place.copy(&v, heights, nodata, |s| s as f64),
+            DecodingResult::I32(v) => place.copy(&v, heights, nodata, |s| s as f64),
+            DecodingResult::U64(v) => place.copy(&v, heights, nodata, |s| s as f64),
+            DecodingResult::I64(v) => place.copy(&v, heights, nodata, |s| s as f64),
+            DecodingResult::F16(v) => place.copy(&v, heights, nodata, f64::from),
+            DecodingResult::F32(v) => place.copy(&v, heights, nodata, |s| s as f64),
+            DecodingResult::F64(v) => place.copy(&v, heights, nodata, |s| s),
         }
-        progress(0.9 * (index + 1) as f32 / expected_chunks as f32);
+        monitor.check()?;
+        monitor.report(0.9 * (index + 1) as f32 / expected_chunks as f32);
     }
-    if vertical_scale != 1.0 {
-        heights.iter_mut().for_each(|h| *h *= vertical_scale as f32);
-    }
-    Ok(Grid {
-        width: width as usize,
-        height: height as usize,
-        heights,
-        georef,
-        // Without georeferencing a TIFF has no ground scale: the user's, as for PNGs.
-        cell_size: [options.png_cell_size; 2],
-        format: format!("GeoTIFF ({bits}-bit {})", sample_kind(&mut decoder)),
-    })
+    Ok(())
 }
 
 /// Where a decoded chunk's `data_w` x `data_h` samples go in the grid.

@@ -4,7 +4,7 @@
 use std::io::Read;
 use std::path::Path;
 
-use super::{Grid, LoadOptions, Nodata, allocate_grid};
+use super::{Grid, LoadOptions, Monitor, Nodata, allocate_grid};
 use crate::dem::{Crs, DemError, GeoRef};
 
 const VOID: f64 = -32768.0;
@@ -14,7 +14,7 @@ pub(super) fn read(
     mut reader: impl Read,
     file_len: u64,
     options: &LoadOptions,
-    progress: &dyn Fn(f32),
+    monitor: &Monitor,
 ) -> Result<Grid, DemError> {
     let side = match file_len {
         n if n == 3601 * 3601 * 2 => 3601,
@@ -45,7 +45,8 @@ pub(super) fn read(
             *h = nodata.height(i16::from_be_bytes([b[0], b[1]]) as f64);
         }
         if r % 64 == 0 {
-            progress(0.9 * r as f32 / side as f32);
+            monitor.check()?;
+            monitor.report(0.9 * r as f32 / side as f32);
         }
     }
     let step = 1.0 / (side - 1) as f64;

@@ -2,20 +2,32 @@
 //! extension, and every reader ends in `finish`, which applies the rules of [`Dem`]: heights
 //! finite, nodata marked void and filled, cell sizes in metres.
 //!
-//! Readers stream: they allocate the grid once, after its size has passed
-//! [`check_size_within`], and convert the file's samples into it piece by piece (strips,
-//! tiles, rows), so a DEM never needs its decoded file and its float grid in memory at once.
+//! Readers stream: they allocate the grid once, after its size has passed [`check_size`]
+//! against the memory budget ([`LoadOptions::memory_budget`]), and convert the file's samples
+//! into it piece by piece (strips, tiles, rows), so a DEM never needs its decoded file and
+//! its float grid in memory at once. GeoTIFF strips and tiles are decoded on every thread.
+//!
+//! A load can be cancelled through a [`Cancel`] flag, which readers poll between pieces; a
+//! cancelled load returns [`DemError::Cancelled`] and frees what it had allocated.
 
 mod asc;
+mod chunks;
 mod geotiff;
 mod hgt;
+mod mosaic;
 mod png;
+
+pub use mosaic::load_mosaic;
 
 use std::fs::File;
 use std::io::{BufRead, BufReader, Cursor, Read, Seek, SeekFrom};
 use std::path::Path;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
-use super::{Crs, Dem, DemError, GeoRef, MAX_CELLS, check_size_within};
+use rayon::prelude::*;
+
+use super::{Crs, Dem, DemError, GeoRef, PAR_CHUNK, check_size, default_memory_budget};
 
 /// Settings for formats that carry no scale of their own (PNG heightmaps), and limits.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -27,9 +39,17 @@ pub struct LoadOptions {
     pub png_cell_size: f64,
     /// How a PNG's pixels encode heights. Default: [`PngEncoding::Auto`].
     pub png_encoding: PngEncoding,
-    /// The most cells a DEM may have; larger files are refused before anything is allocated.
-    /// Default: [`MAX_CELLS`] (32k x 32k).
-    pub max_cells: u64,
+    /// The most bytes a DEM may take while it loads ([`LOAD_BYTES_PER_CELL`](crate::dem::LOAD_BYTES_PER_CELL) a cell); larger
+    /// files are refused before anything is allocated. Default: `None`, meaning
+    /// [`default_memory_budget`] (half the machine's physical memory).
+    pub memory_budget: Option<u64>,
+}
+
+impl LoadOptions {
+    /// The memory budget in bytes that applies.
+    pub fn budget(&self) -> u64 {
+        self.memory_budget.unwrap_or_else(default_memory_budget)
+    }
 }
 
 impl Default for LoadOptions {
@@ -38,7 +58,7 @@ impl Default for LoadOptions {
             png_vertical_scale: 1.0,
             png_cell_size: 30.0,
             png_encoding: PngEncoding::Auto,
-            max_cells: MAX_CELLS,
+            memory_budget: None,
         }
     }
 }
@@ -76,12 +96,89 @@ pub fn load_with(path: &Path, options: &LoadOptions) -> Result<Dem, DemError> {
     load_with_progress(path, options, &|_| {})
 }
 
+/// A flag that asks a load to stop: cheap to clone, and every clone sees the same flag.
+#[derive(Clone, Debug, Default)]
+pub struct Cancel(Arc<AtomicBool>);
+
+impl Cancel {
+    pub fn new() -> Cancel {
+        Cancel::default()
+    }
+
+    /// Asks whatever polls this flag to stop.
+    pub fn cancel(&self) {
+        self.0.store(true, Ordering::Relaxed);
+    }
+
+    pub fn is_cancelled(&self) -> bool {
+        self.0.load(Ordering::Relaxed)
+    }
+
+    /// `Err(Cancelled)` naming `path` once the flag is set.
+    pub fn check(&self, path: &Path) -> Result<(), DemError> {
+        if self.is_cancelled() {
+            return Err(DemError::Cancelled {
+                path: path.to_owned(),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// What a reader reports to and hears from its caller: the fraction done and the cancel flag.
+pub struct Monitor<'a> {
+    path: &'a Path,
+    progress: &'a dyn Fn(f32),
+    cancel: &'a Cancel,
+}
+
+impl<'a> Monitor<'a> {
+    pub fn new(path: &'a Path, progress: &'a dyn Fn(f32), cancel: &'a Cancel) -> Monitor<'a> {
+        Monitor {
+            path,
+            progress,
+            cancel,
+        }
+    }
+
+    /// Reports the fraction done (0 to 1).
+    pub fn report(&self, fraction: f32) {
+        (self.progress)(fraction);
+    }
+
+    /// `Err(Cancelled)` once the load has been cancelled.
+    pub fn check(&self) -> Result<(), DemError> {
+        self.cancel.check(self.path)
+    }
+}
+
 /// Loads a DEM, calling `progress` with the fraction done (0 to 1) as it reads.
 pub fn load_with_progress(
     path: &Path,
     options: &LoadOptions,
     progress: &dyn Fn(f32),
 ) -> Result<Dem, DemError> {
+    load_cancellable(path, options, progress, &Cancel::new())
+}
+
+/// Loads a DEM, calling `progress` with the fraction done as it reads, and stopping with
+/// [`DemError::Cancelled`] soon after `cancel` is set (between strips, tiles or rows).
+pub fn load_cancellable(
+    path: &Path,
+    options: &LoadOptions,
+    progress: &dyn Fn(f32),
+    cancel: &Cancel,
+) -> Result<Dem, DemError> {
+    let (format, reader, file_len) = open(path)?;
+    let monitor = Monitor::new(path, progress, cancel);
+    let mut dem = read(format, path, reader, file_len, options, &monitor)?;
+    dem.source = path.display().to_string();
+    Ok(dem)
+}
+
+/// Opens a DEM file: its format (from its first bytes, then its name), a reader at its
+/// start, and its length.
+fn open(path: &Path) -> Result<(Format, BufReader<File>, u64), DemError> {
     let io = |e| DemError::io(path, e);
     let file = File::open(path).map_err(io)?;
     let file_len = file.metadata().map_err(io)?.len();
@@ -89,22 +186,20 @@ pub fn load_with_progress(
     let mut head = Vec::with_capacity(64);
     (&mut reader).take(64).read_to_end(&mut head).map_err(io)?;
     reader.seek(SeekFrom::Start(0)).map_err(io)?;
-    let format = detect(path, &head, file_len)?;
-    let mut dem = read(format, path, reader, file_len, options, progress)?;
-    dem.source = path.display().to_string();
-    Ok(dem)
+    Ok((detect(path, &head, file_len)?, reader, file_len))
 }
 
 /// Reads a DEM from bytes in memory; `path` names it in messages and places SRTM tiles.
 pub fn load_bytes(path: &Path, bytes: &[u8], options: &LoadOptions) -> Result<Dem, DemError> {
     let format = detect(path, bytes, bytes.len() as u64)?;
+    let cancel = Cancel::new();
     read(
         format,
         path,
         Cursor::new(bytes),
         bytes.len() as u64,
         options,
-        &|_| {},
+        &Monitor::new(path, &|_| {}, &cancel),
     )
 }
 
@@ -115,20 +210,33 @@ pub fn read<R: BufRead + Seek>(
     reader: R,
     file_len: u64,
     options: &LoadOptions,
-    progress: &dyn Fn(f32),
+    monitor: &Monitor,
 ) -> Result<Dem, DemError> {
+    let grid = read_grid(format, path, reader, file_len, options, monitor)?;
+    monitor.check()?;
+    let dem = finish(path, grid)?;
+    monitor.report(1.0);
+    Ok(dem)
+}
+
+/// Reads the grid as the file stores it, voids NaN, before [`finish`].
+fn read_grid<R: BufRead + Seek>(
+    format: Format,
+    path: &Path,
+    reader: R,
+    file_len: u64,
+    options: &LoadOptions,
+    monitor: &Monitor,
+) -> Result<Grid, DemError> {
     if file_len == 0 {
         return Err(DemError::malformed(path, "the file is empty"));
     }
-    let grid = match format {
-        Format::GeoTiff => geotiff::read(path, reader, file_len, options, progress)?,
-        Format::SrtmHgt => hgt::read(path, reader, file_len, options, progress)?,
-        Format::EsriAscii => asc::read(path, reader, file_len, options, progress)?,
-        Format::Png => png::read(path, reader, file_len, options, progress)?,
-    };
-    let dem = finish(path, grid)?;
-    progress(1.0);
-    Ok(dem)
+    match format {
+        Format::GeoTiff => geotiff::read(path, reader, file_len, options, monitor),
+        Format::SrtmHgt => hgt::read(path, reader, file_len, options, monitor),
+        Format::EsriAscii => asc::read(path, reader, file_len, options, monitor),
+        Format::Png => png::read(path, reader, file_len, options, monitor),
+    }
 }
 
 const TIFF_MAGICS: [&[u8]; 4] = [b"II*\0", b"MM\0*", b"II+\0", b"MM\0+"];
@@ -220,7 +328,13 @@ fn finish(path: &Path, grid: Grid) -> Result<Dem, DemError> {
         cell_size,
         format,
     } = grid;
-    if let Some(i) = heights.iter().position(|h| h.is_infinite()) {
+    let infinite = heights
+        .par_chunks(PAR_CHUNK)
+        .any(|c| c.iter().any(|h| h.is_infinite()));
+    if let Some(i) = infinite
+        .then(|| heights.iter().position(|h| h.is_infinite()))
+        .flatten()
+    {
         return Err(DemError::malformed(
             path,
             format!(
@@ -230,7 +344,10 @@ fn finish(path: &Path, grid: Grid) -> Result<Dem, DemError> {
             ),
         ));
     }
-    if heights.iter().all(|h| h.is_nan()) {
+    if heights
+        .par_chunks(PAR_CHUNK)
+        .all(|c| c.iter().all(|h| h.is_nan()))
+    {
         return Err(DemError::AllVoid {
             path: path.to_owned(),
         });
@@ -292,7 +409,7 @@ fn allocate_grid(
     max_compression: f64,
     options: &LoadOptions,
 ) -> Result<Vec<f32>, DemError> {
-    check_size_within(path, width, height, options.max_cells)?;
+    check_size(path, width, height, options.budget())?;
     let cells = width * height;
     let least_bytes = cells as f64 * bytes_per_cell / max_compression;
     if (file_len as f64) < least_bytes {
@@ -312,7 +429,8 @@ fn allocate_grid(
             path: path.to_owned(),
             bytes: cells * 4,
         })?;
-    heights.resize(cells as usize, f32::NAN);
+    // Filled on every thread: the first touch of each page is a fault, and those are many.
+    heights.par_extend(rayon::iter::repeat_n(f32::NAN, cells as usize));
     Ok(heights)
 }
 

@@ -10,7 +10,7 @@ use std::path::Path;
 
 use ::png::{BitDepth, ColorType, Transformations};
 
-use super::{Grid, LoadOptions, PngEncoding, allocate_grid};
+use super::{Grid, LoadOptions, Monitor, PngEncoding, allocate_grid};
 use crate::dem::DemError;
 
 /// Terrain-RGB heights of real terrain lie in this range (the Mariana Trench to above
@@ -26,7 +26,7 @@ pub(super) fn read<R: BufRead + Seek>(
     reader: R,
     file_len: u64,
     options: &LoadOptions,
-    progress: &dyn Fn(f32),
+    monitor: &Monitor,
 ) -> Result<Grid, DemError> {
     let not_png =
         |e: ::png::DecodingError| DemError::malformed(path, format!("not a readable PNG: {e}"));
@@ -122,7 +122,8 @@ pub(super) fn read<R: BufRead + Seek>(
             })?;
             decode_row(row.data(), out);
             if r % 64 == 0 {
-                progress(0.9 * r as f32 / height as f32);
+                monitor.check()?;
+                monitor.report(0.9 * r as f32 / height as f32);
             }
         }
     }

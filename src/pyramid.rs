@@ -1,0 +1,308 @@
+//! A maximum mipmap over a DEM's heights (Tevs, Ihrke and Seidel 2008, "Maximum mipmaps for
+//! fast, accurate, and scalable dynamic height field rendering"): a quadtree whose node at
+//! level k >= 1 holds the highest exaggerated height of the (2^k + 1)^2 samples of its
+//! 2^k x 2^k cells, and a ray walk that visits only the nodes a ray could meet.
+//!
+//! Rules of use:
+//! - Building it is O(cells) (each level a quarter of the one below) and it takes 4 bytes per
+//!   node from level 1 up, 4/3 of a byte per cell: a third of the grid's f32 heights.
+//! - A node's value is never below the true maximum of its samples in f64: heights are
+//!   exaggerated in f64 and rounded up to f32, so skipping a node whose maximum the ray
+//!   clears is exact.
+//! - [`MaxPyramid::walk`] hands the caller blocks of at most 2 x 2 cells, nearest to the
+//!   ray's origin first, with the stretch of the ray inside each; the caller tests its own
+//!   surface there (the triangulated grid of [`crate::map::shadows::Tin`], for one) and says
+//!   when to stop. A ray visits O(log cells) nodes where the terrain is below it.
+
+use rayon::prelude::*;
+
+/// Padding of a node's box, in cells, so that a crossing on a node's edge is handed to both
+/// nodes that share it whatever the rounding of the ray's parameter there.
+const BOX_PAD: f64 = 1e-9;
+
+/// One level of the pyramid: `width` x `height` nodes, row-major.
+struct Level {
+    width: usize,
+    height: usize,
+    max: Vec<f32>,
+}
+
+/// The maximum mipmap of a `width` x `height` grid of samples.
+pub struct MaxPyramid {
+    width: usize,
+    height: usize,
+    /// Level 1 first: `levels[k - 1]` has nodes of 2^k x 2^k cells.
+    levels: Vec<Level>,
+}
+
+/// A ray's ground track over the grid and its height along it: at parameter s >= 0 the ray is
+/// above sample position (u0 + s du, v0 + s dv) at height z0 + s rise (u east along a row, v
+/// south down a column, in samples).
+#[derive(Clone, Copy, Debug)]
+pub struct Track {
+    pub u0: f64,
+    pub v0: f64,
+    pub z0: f64,
+    pub du: f64,
+    pub dv: f64,
+    pub rise: f64,
+    /// The largest parameter that matters.
+    pub reach: f64,
+}
+
+/// A block of cells handed to [`MaxPyramid::walk`]'s visitor: samples `cols` x `rows`
+/// (inclusive), and the ray's parameter on entering and leaving it (padded by a hair).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Block {
+    pub cols: (usize, usize),
+    pub rows: (usize, usize),
+    pub s_in: f64,
+    pub s_out: f64,
+}
+
+/// The rounded-up f32 of an f64 height: never below it.
+fn up(z: f64) -> f32 {
+    let f = z as f32;
+    if (f as f64) < z { f.next_up() } else { f }
+}
+
+impl MaxPyramid {
+    /// The pyramid of `heights` (`width` x `height`, row-major) times `exaggeration`.
+    pub fn build(width: usize, height: usize, heights: &[f32], exaggeration: f64) -> MaxPyramid {
+        assert_eq!(
+            heights.len(),
+            width * height,
+            "heights do not match the grid"
+        );
+        let (cells_w, cells_h) = (width.saturating_sub(1), height.saturating_sub(1));
+        let mut levels: Vec<Level> = Vec::new();
+        if cells_w == 0 || cells_h == 0 {
+            return MaxPyramid {
+                width,
+                height,
+                levels,
+            };
+        }
+        // Level 1 from the samples: node (i, j) spans samples 2i..=2i + 2 (clamped).
+        let (w1, h1) = (cells_w.div_ceil(2), cells_h.div_ceil(2));
+        let mut base = vec![0.0f32; w1 * h1];
+        base.par_chunks_mut(w1).enumerate().for_each(|(j, row)| {
+            let rows = 2 * j..=(2 * j + 2).min(height - 1);
+            for (i, out) in row.iter_mut().enumerate() {
+                let cols = 2 * i..=(2 * i + 2).min(width - 1);
+                let mut m = f64::NEG_INFINITY;
+                for r in rows.clone() {
+                    for c in cols.clone() {
+                        m = m.max(heights[r * width + c] as f64 * exaggeration);
+                    }
+                }
+                *out = up(m);
+            }
+        });
+        levels.push(Level {
+            width: w1,
+            height: h1,
+            max: base,
+        });
+        loop {
+            let last = levels.last().expect("level 1 exists");
+            if last.width == 1 && last.height == 1 {
+                break;
+            }
+            let (w, h) = (last.width.div_ceil(2), last.height.div_ceil(2));
+            let mut max = vec![0.0f32; w * h];
+            max.par_chunks_mut(w).enumerate().for_each(|(j, row)| {
+                for (i, out) in row.iter_mut().enumerate() {
+                    let mut m = f32::NEG_INFINITY;
+                    for (ci, cj) in [
+                        (2 * i, 2 * j),
+                        (2 * i + 1, 2 * j),
+                        (2 * i, 2 * j + 1),
+                        (2 * i + 1, 2 * j + 1),
+                    ] {
+                        if ci < last.width && cj < last.height {
+                            m = m.max(last.max[cj * last.width + ci]);
+                        }
+                    }
+                    *out = m;
+                }
+            });
+            levels.push(Level {
+                width: w,
+                height: h,
+                max,
+            });
+        }
+        MaxPyramid {
+            width,
+            height,
+            levels,
+        }
+    }
+
+    /// The highest exaggerated height of the grid (rounded up to f32), or -infinity for a
+    /// grid without cells.
+    pub fn highest(&self) -> f64 {
+        self.levels
+            .last()
+            .map_or(f64::NEG_INFINITY, |top| top.max[0] as f64)
+    }
+
+    /// Bytes the pyramid holds.
+    pub fn bytes(&self) -> usize {
+        self.levels.iter().map(|l| l.max.len() * 4).sum()
+    }
+
+    /// Walks the nodes the ray `track` might meet within `clearance` metres (a node whose
+    /// maximum is below the ray's lowest point in it by more than `clearance` is skipped),
+    /// nearest first, and hands each level-1 block reached to `visit`; stops and returns true
+    /// as soon as `visit` does.
+    pub fn walk(
+        &self,
+        track: &Track,
+        clearance: f64,
+        mut visit: impl FnMut(Block) -> bool,
+    ) -> bool {
+        let Some(top) = self.levels.len().checked_sub(1) else {
+            return false;
+        };
+        let (last_col, last_row) = (self.width - 1, self.height - 1);
+        // Children nearest the ray's origin first: the ray's track is monotone in u and v,
+        // so it cannot visit both off-diagonal children of a node, and this order is the
+        // order along the ray.
+        let (flip_i, flip_j) = (track.du < 0.0, track.dv < 0.0);
+        let inverse = (1.0 / track.du, 1.0 / track.dv);
+        let mut stack: Vec<(usize, usize, usize)> = Vec::with_capacity(4 * self.levels.len());
+        let top_level = &self.levels[top];
+        for j in (0..top_level.height).rev() {
+            for i in (0..top_level.width).rev() {
+                stack.push((top, i, j));
+            }
+        }
+        while let Some((level, i, j)) = stack.pop() {
+            let span = 2usize << level; // cells per node side at level + 1
+            let cols = (i * span, ((i + 1) * span).min(last_col));
+            let rows = (j * span, ((j + 1) * span).min(last_row));
+            let Some((s_in, s_out)) = interval(track, inverse, cols, rows) else {
+                continue;
+            };
+            let nodes = &self.levels[level];
+            let max = nodes.max[j * nodes.width + i] as f64;
+            let lowest = track.z0 + (s_in * track.rise).min(s_out * track.rise);
+            if max <= lowest + clearance {
+                continue;
+            }
+            if level == 0 {
+                if visit(Block {
+                    cols,
+                    rows,
+                    s_in,
+                    s_out,
+                }) {
+                    return true;
+                }
+                continue;
+            }
+            let below = &self.levels[level - 1];
+            for k in (0..4).rev() {
+                let (di, dj) = (k & 1, k >> 1);
+                let ci = 2 * i + if flip_i { 1 - di } else { di };
+                let cj = 2 * j + if flip_j { 1 - dj } else { dj };
+                if ci < below.width && cj < below.height {
+                    stack.push((level - 1, ci, cj));
+                }
+            }
+        }
+        false
+    }
+}
+
+/// The ray's parameter range inside the (padded) box of samples `cols` x `rows`, within
+/// [0, reach], or None if it misses the box; `inverse` is (1 / du, 1 / dv).
+#[inline]
+fn interval(
+    t: &Track,
+    inverse: (f64, f64),
+    cols: (usize, usize),
+    rows: (usize, usize),
+) -> Option<(f64, f64)> {
+    let slab = |p: f64, d: f64, inv: f64, lo: usize, hi: usize| {
+        let (lo, hi) = (lo as f64 - BOX_PAD, hi as f64 + BOX_PAD);
+        if d == 0.0 {
+            if (lo..=hi).contains(&p) {
+                Some((f64::NEG_INFINITY, f64::INFINITY))
+            } else {
+                None
+            }
+        } else {
+            let (a, b) = ((lo - p) * inv, (hi - p) * inv);
+            Some((a.min(b), a.max(b)))
+        }
+    };
+    let (a0, a1) = slab(t.u0, t.du, inverse.0, cols.0, cols.1)?;
+    let (b0, b1) = slab(t.v0, t.dv, inverse.1, rows.0, rows.1)?;
+    let (s0, s1) = (a0.max(b0).max(0.0), a1.min(b1).min(t.reach));
+    (s0 <= s1).then_some((s0, s1))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn each_node_holds_the_highest_of_its_samples() {
+        let (w, h) = (7, 5);
+        let heights: Vec<f32> = (0..w * h).map(|i| ((i * 37) % 23) as f32 * 1.1).collect();
+        let p = MaxPyramid::build(w, h, &heights, 0.3);
+        let expect = |level: usize, i: usize, j: usize| {
+            let span = 1usize << level;
+            let mut m = f64::NEG_INFINITY;
+            for r in j * span..=((j + 1) * span).min(h - 1) {
+                for c in i * span..=((i + 1) * span).min(w - 1) {
+                    m = m.max(heights[r * w + c] as f64 * 0.3);
+                }
+            }
+            m
+        };
+        for (k, level) in p.levels.iter().enumerate() {
+            for j in 0..level.height {
+                for i in 0..level.width {
+                    let stored = level.max[j * level.width + i] as f64;
+                    let exact = expect(k + 1, i, j);
+                    assert!(stored >= exact && stored - exact < 1e-5, "{k} {i} {j}");
+                }
+            }
+        }
+        assert_eq!(p.levels.last().map(|l| (l.width, l.height)), Some((1, 1)));
+        // 6 x 4 cells: 3 x 2 nodes, then 2 x 1, then 1.
+        assert_eq!(p.bytes(), 4 * (6 + 2 + 1));
+    }
+
+    #[test]
+    fn a_ray_above_everything_visits_nothing() {
+        let heights = vec![10.0f32; 64 * 64];
+        let p = MaxPyramid::build(64, 64, &heights, 1.0);
+        let track = Track {
+            u0: 3.0,
+            v0: 3.0,
+            z0: 11.0,
+            du: 1.0,
+            dv: 0.5,
+            rise: 0.0,
+            reach: 100.0,
+        };
+        assert!(!p.walk(&track, 0.0, |_| panic!("visited")));
+        let low = Track { z0: 9.0, ..track };
+        let mut blocks = Vec::new();
+        p.walk(&low, 0.0, |b| {
+            blocks.push(b);
+            false
+        });
+        // Front to back along the ray.
+        assert!(
+            blocks.windows(2).all(|w| w[0].s_in <= w[1].s_in),
+            "{blocks:?}"
+        );
+        assert_eq!(blocks.first().map(|b| (b.cols.0, b.rows.0)), Some((2, 2)));
+    }
+}
