@@ -25,6 +25,7 @@ pub mod lod;
 pub mod map;
 pub mod mesh;
 pub mod output;
+pub mod pyramid;
 pub mod ramp;
 pub mod raster;
 pub mod reference;

@@ -48,8 +48,10 @@ pub enum Command {
     Skyview(skyview::SkyViewArgs),
     /// Print a DEM's size, cell size in metres, height range and nodata count as JSON.
     Info {
-        /// The DEM file (GeoTIFF, SRTM .hgt, ESRI ASCII grid, PNG heightmap or Terrain-RGB).
-        dem: PathBuf,
+        /// The DEM file (GeoTIFF, SRTM .hgt, ESRI ASCII grid, PNG heightmap or Terrain-RGB);
+        /// several adjacent tiles open as one mosaic.
+        #[arg(required = true, num_args = 1..)]
+        dem: Vec<PathBuf>,
         #[command(flatten)]
         heightmap: HeightmapArgs,
     },
@@ -142,8 +144,12 @@ pub fn run(args: Args) -> CliResult {
     }
 }
 
-fn info(path: &Path, heightmap: &HeightmapArgs) -> CliResult {
-    let dem = progress::loading(&heightmap.source(path))?;
+fn info(paths: &[PathBuf], heightmap: &HeightmapArgs) -> CliResult {
+    let source = DemSource {
+        paths: paths.to_vec(),
+        ..heightmap.source(Path::new(""))
+    };
+    let dem = progress::loading(&source)?;
     println!("{}", serde_json::to_string_pretty(&info_json(&dem))?);
     Ok(())
 }

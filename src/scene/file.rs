@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::Scene;
-use crate::dem::format::{HeightmapScale, LoadOptions, load_with};
+use crate::dem::format::{HeightmapScale, LoadOptions, load_mosaic, load_with};
 use crate::dem::{Dem, DemError};
 use crate::output::{WriteError, save_text};
 
@@ -47,13 +47,11 @@ impl DemSource {
     }
 
     /// Reads the DEM.
+    /// Reads the DEM: one file, or the tiles of a mosaic as one grid.
     pub fn load(&self) -> Result<Dem, DemError> {
         match self.paths.as_slice() {
             [path] => load_with(path, &self.load_options()),
-            _ => Err(DemError::unsupported(
-                self.paths.first().map_or(Path::new(""), |p| p.as_path()),
-                format!("a scene names {} files; it needs one DEM", self.paths.len()),
-            )),
+            paths => load_mosaic(paths, &self.load_options()),
         }
     }
 

@@ -17,7 +17,8 @@ use eframe::egui;
 
 use crate::cancel::Cancel;
 use crate::dem::Dem;
-use crate::dem::format::{LoadOptions, load_with_progress};
+use crate::dem::DemError;
+use crate::dem::format::{LoadOptions, load_cancellable};
 use crate::map::{MapError, MapSettings, render_map};
 use crate::renderer::{Frame, RenderError, Renderer};
 use crate::scene::Scene;
@@ -249,9 +250,9 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
                             reply(Reply::Reading { fraction });
                         }
                     };
-                    match load_with_progress(&path, &options, &progress) {
+                    match load_cancellable(&path, &options, &progress, &cancel) {
                         // Another file was asked for meanwhile: drop this one unseen.
-                        Ok(_) if cancel.is_cancelled() => {}
+                        Ok(_) | Err(DemError::Cancelled { .. }) if cancel.is_cancelled() => {}
                         Ok(dem) => {
                             let dem = Arc::new(dem);
                             drop(renderers.take()); // free the old terrain's caches first
