@@ -489,8 +489,21 @@ fn resident_bytes() -> u64 {
     kb * 1024
 }
 
+/// Resident memory is the whole process's: this test runs itself again alone, in a child
+/// process, so that other tests' memory does not count.
 #[test]
 fn a_thousand_slider_moves_show_the_newest_scene_and_give_the_memory_back() {
+    const ALONE: &str = "DEMRAY_TEST_ALONE";
+    if std::env::var_os(ALONE).is_none() {
+        let name = "a_thousand_slider_moves_show_the_newest_scene_and_give_the_memory_back";
+        let status = std::process::Command::new(std::env::current_exe().unwrap())
+            .args(["--exact", name, "--nocapture"])
+            .env(ALONE, "1")
+            .status()
+            .unwrap();
+        assert!(status.success(), "the test failed when run alone");
+        return;
+    }
     let mut harness = open(data("pyrenees_crop.png"));
     // One move first, so that every cache the moves use exists before measuring.
     harness
@@ -540,9 +553,10 @@ fn a_thousand_slider_moves_show_the_newest_scene_and_give_the_memory_back() {
 fn the_animation_panel_adds_jumps_to_deletes_and_exports_keyframes() {
     use egui::accesskit::Role;
     let mut harness = open(data("pyrenees_crop.png"));
-    harness.get_by_label("Animation").click();
+    // Below the fold of the side panel: pressed as a screen reader would.
+    harness.get_by_label("Animation").click_accesskit();
     harness.run();
-    harness.get_by_label("Add keyframe").click();
+    harness.get_by_label("Add keyframe").click_accesskit();
     harness.run();
     let first = harness.state().scene().clone();
     harness
