@@ -40,7 +40,7 @@ pub fn decision_error(a: (&GBuffer, &ShadowMask), b: (&GBuffer, &ShadowMask)) ->
     for (i, (ta, tb)) in a.0.texels.iter().zip(&b.0.texels).enumerate() {
         if ta.is_some() && tb.is_some() {
             both += 1;
-            differ += (a.1.lit[i] != b.1.lit[i]) as usize;
+            differ += (a.1.is_lit(i) != b.1.is_lit(i)) as usize;
         }
     }
     if both == 0 {

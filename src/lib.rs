@@ -7,9 +7,11 @@
 //! sweep) -> [`shadow`] (the decision) -> [`shade`] -> image, with [`camera`] (the viewing
 //! transform T and f) and [`raster`] (the one z-buffer scan-line rasteriser, drawing blocks
 //! of the mesh coarser where the image cannot resolve them: [`lod`]) beneath the passes, [`reference`](mod@reference) (an exact ray tracer over the same triangles) beside
-//! them, [`renderer`] caching each stage by the inputs it used, and [`output`] writing
+//! them, [`atmosphere`] (the sky, the sunlight through the air and aerial perspective) after
+//! shading, [`renderer`] caching each stage by the inputs it used, and [`output`] writing
 //! results atomically.
 
+pub mod atmosphere;
 pub mod camera;
 pub mod cancel;
 pub mod dem;

@@ -15,6 +15,7 @@ use std::time::Instant;
 use glam::DVec3;
 use serde::Serialize;
 
+use crate::atmosphere::Atmosphere;
 use crate::camera::{CameraError, View};
 use crate::cancel::{Cancel, Cancelled};
 use crate::dem::Dem;
@@ -25,8 +26,9 @@ use crate::mesh::{Mesh, MeshError};
 use crate::raster::Detail;
 use crate::reference::Bvh;
 use crate::scene::Scene;
-use crate::shade::{Image, Lighting, shade};
-use crate::shadow::{Occluders, ShadowMask, ShadowMethod};
+use crate::scene::{MAX_SAMPLES, MAX_SUN_RADIUS_DEG};
+use crate::shade::{Image, Lighting, resolve, shade, through_air};
+use crate::shadow::{Occluders, ShadowMask, ShadowMethod, SunDisc};
 use crate::stage::{Cache, Inputs, Key, Product, Run, Settings, Stage, StageTime};
 use crate::surface::Surface;
 
@@ -77,10 +79,21 @@ pub struct Stats {
     pub terrain_pixels: usize,
     pub lit_pixels: usize,
     pub shadows: ShadowMethod,
-    /// Exact shadow rays traced.
+    /// Exact shadow rays traced (for a sun's disc outside the reference, which finds the
+    /// horizon across the disc in 2 to 7 rays a pixel: the pixels so decided), and the pixels
+    /// they decided.
     pub shadow_rays: usize,
+    pub ray_pixels: usize,
     /// True when the light was too high for any shadow and the shadow work was skipped.
     pub shadows_skipped: bool,
+    /// The sun's angular radius in degrees, and the rays an exact decision traces (1, or the
+    /// samples of the sun's disc).
+    pub sun_radius_deg: f64,
+    pub rays_per_pixel: usize,
+    /// Samples per pixel along each side (the passes ran at this many times the size).
+    pub samples: u32,
+    /// The visibility through the haze in km (0: none).
+    pub haze_km: f64,
 }
 
 impl Stats {
@@ -115,7 +128,12 @@ impl Stats {
             "lit_pixels": self.lit_pixels,
             "shadows": self.shadows,
             "shadow_rays": self.shadow_rays,
+            "ray_pixels": self.ray_pixels,
             "shadows_skipped": self.shadows_skipped,
+            "sun_radius_deg": self.sun_radius_deg,
+            "rays_per_pixel": self.rays_per_pixel,
+            "samples": self.samples,
+            "haze_km": self.haze_km,
         })
     }
 }
@@ -140,6 +158,8 @@ impl Settings for MeshSettings {}
 #[derive(Clone, Debug, PartialEq)]
 struct SunSettings {
     direction: DVec3,
+    /// Whether the sweep keeps each vertex's reach (a sun of finite size needs it).
+    reach: bool,
 }
 impl Settings for SunSettings {}
 
@@ -183,6 +203,7 @@ impl Settings for LightPassSettings {
 #[derive(Clone, Debug, PartialEq)]
 struct ShadowSettings {
     light: LightSource,
+    disc: SunDisc,
     method: ShadowMethod,
 }
 impl Settings for ShadowSettings {}
@@ -322,8 +343,10 @@ impl Renderer {
         progress: &mut dyn FnMut(Stage),
     ) -> Result<Frame, RenderError> {
         let start = Instant::now();
-        let [width, height] = scene.size;
         check_settings(scene)?;
+        // Several samples per pixel: every pass runs at that many times the size, and the
+        // resolve averages each block (see `shade::resolve`).
+        let [width, height] = scene.size.map(|side| side * scene.samples);
         let mut run = Run::new(&mut self.cache, cancel, progress);
         match self.surface_time.take() {
             Some(time) => run.record(time.stage, time.ms, time.ran),
@@ -426,8 +449,17 @@ impl Renderer {
                 let horizon = run.run(
                     Stage::Horizon,
                     &mesh,
-                    SunSettings { direction },
-                    |mesh, s, _, _| Ok::<_, RenderError>(Horizon::of_mesh(mesh, s.direction)),
+                    SunSettings {
+                        direction,
+                        reach: scene.sun_radius > 0.0,
+                    },
+                    |mesh, s, _, _| {
+                        Ok::<_, RenderError>(if s.reach {
+                            Horizon::of_mesh_with_reach(mesh, s.direction)
+                        } else {
+                            Horizon::of_mesh(mesh, s.direction)
+                        })
+                    },
                 )?;
                 ShadowSource::Horizon(horizon, bvh(&mut run, &mesh)?)
             }
@@ -440,30 +472,33 @@ impl Renderer {
         let mask = run.run(
             Stage::Shadows,
             (&gbuffer, &mesh, &source),
-            ShadowSettings { light, method },
+            ShadowSettings {
+                light,
+                disc: SunDisc::degrees(scene.sun_radius),
+                method,
+            },
             |(gbuffer, mesh, source), s, _, cancel| {
                 Ok::<_, RenderError>(ShadowMask::decide(
                     gbuffer,
                     mesh,
                     &s.light,
+                    s.disc,
                     source.occluders(),
                     cancel,
                 )?)
             },
         )?;
 
-        let lighting = Lighting {
-            light,
-            colour: scene.light_colour,
-            intensity: scene.light_intensity,
-            material: scene.material,
-            normals: scene.normals,
-            height_range: self.dem.height_range(),
-            show_voids: scene.show_voids,
-        };
+        let lighting = lighting(scene, light, self.dem.height_range());
         let w = width as usize;
         let rays = |i: usize| view.ray((i % w) as f64 + 0.5, (i / w) as f64 + 0.5).dir;
-        let image = run.always(Stage::Shading, || shade(&gbuffer, &mask, &lighting, &rays));
+        let mut radiance = run.always(Stage::Shading, || shade(&gbuffer, &mask, &lighting, &rays));
+        if let Some(air) = &lighting.atmosphere {
+            run.always(Stage::Haze, || through_air(&mut radiance, &gbuffer, air));
+        }
+        let image = run.always(Stage::Resolve, || {
+            resolve(&radiance, scene.samples, scene.exposure, scene.light_space)
+        });
 
         let pass = source.light_pass();
         let stats = Stats {
@@ -490,10 +525,17 @@ impl Renderer {
                 0
             },
             terrain_pixels: gbuffer.texels.iter().filter(|t| t.is_some()).count(),
-            lit_pixels: mask.lit.iter().filter(|l| **l).count(),
+            lit_pixels: (0..mask.sunlit.len())
+                .filter(|i| gbuffer.texels[*i].is_some() && mask.is_lit(*i))
+                .count(),
             shadows: scene.shadows,
             shadows_skipped: !shadows_possible,
-            shadow_rays: mask.rays,
+            shadow_rays: mask.rays * mask.rays_per_pixel,
+            ray_pixels: mask.rays,
+            sun_radius_deg: scene.sun_radius,
+            rays_per_pixel: mask.rays_per_pixel,
+            samples: scene.samples,
+            haze_km: scene.haze,
         };
         Ok(Frame { image, stats })
     }
@@ -557,8 +599,85 @@ fn light_pass(
     )
 }
 
+/// What shading needs of `scene`: the material and light, and the air when there is haze.
+fn lighting(scene: &Scene, light: LightSource, height_range: (f32, f32)) -> Lighting {
+    let colour = glam::Vec3::from(scene.light_colour);
+    let atmosphere = (scene.haze > 0.0).then(|| {
+        let toward_light = light.toward(scene.local_target());
+        Atmosphere::new(
+            scene.haze,
+            toward_light,
+            colour * scene.light_intensity,
+            scene.local_eye(),
+            scene.local_target().z,
+            scene.light_space,
+        )
+    });
+    // The sun shines through the air to the ground; a point light is in it already.
+    let colour = match (&atmosphere, light) {
+        (Some(air), LightSource::Sun { .. }) => air.tint_light(colour, scene.local_target().z),
+        _ => colour,
+    };
+    Lighting {
+        light,
+        colour: colour.to_array(),
+        intensity: scene.light_intensity,
+        material: scene.material,
+        normals: scene.normals,
+        height_range,
+        show_voids: scene.show_voids,
+        space: scene.light_space,
+        exposure: scene.exposure,
+        water_level: scene.water_level.map(|h| h as f32),
+        atmosphere,
+    }
+}
+
 fn check_settings(scene: &Scene) -> Result<(), RenderError> {
+    if !(1..=MAX_SAMPLES).contains(&scene.samples) {
+        return Err(RenderError::Settings(format!(
+            "samples per pixel must be 1 to {MAX_SAMPLES} along each side, got {}",
+            scene.samples
+        )));
+    }
+    if !(scene.sun_radius.is_finite() && (0.0..=MAX_SUN_RADIUS_DEG).contains(&scene.sun_radius)) {
+        return Err(RenderError::Settings(format!(
+            "the sun's radius must be 0 to {MAX_SUN_RADIUS_DEG} degrees, got {}",
+            scene.sun_radius
+        )));
+    }
+    if !(scene.haze.is_finite() && scene.haze >= 0.0) {
+        return Err(RenderError::Settings(format!(
+            "the haze's visibility must be 0 (none) or more kilometres, got {}",
+            scene.haze
+        )));
+    }
+    if !(scene.exposure.is_finite() && scene.exposure.abs() <= 32.0) {
+        return Err(RenderError::Settings(format!(
+            "the exposure must be -32 to 32 stops, got {}",
+            scene.exposure
+        )));
+    }
+    if scene.water_level.is_some_and(|h| !h.is_finite()) {
+        return Err(RenderError::Settings(
+            "the water level must be a finite height".into(),
+        ));
+    }
     let [w, h] = scene.size;
+    if scene.samples > 1 {
+        let [sw, sh] = [
+            w as u64 * scene.samples as u64,
+            h as u64 * scene.samples as u64,
+        ];
+        if sw > MAX_IMAGE_SIDE as u64 || sh > MAX_IMAGE_SIDE as u64 || sw * sh > MAX_IMAGE_PIXELS {
+            return Err(RenderError::Settings(format!(
+                "{w} x {h} pixels at {n} x {n} samples each renders {sw} x {sh}, outside \
+                 {MAX_IMAGE_SIDE} x {MAX_IMAGE_SIDE} ({MAX_IMAGE_PIXELS} pixels at most): \
+                 take fewer samples or a smaller image",
+                n = scene.samples
+            )));
+        }
+    }
     if w == 0
         || h == 0
         || w > MAX_IMAGE_SIDE

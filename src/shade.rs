@@ -1,16 +1,67 @@
 //! The lighting model (the paper's Attribute): ambient + diffuse + specular (Phong, with the
-//! gloss exponent) where the light reaches, ambient alone in shadow, a sky behind.
+//! gloss exponent) where the light reaches, ambient alone in shadow, a sky behind; then the
+//! air (when there is haze) and the encoding of the result into 8-bit pixels.
 //!
-//! Colours are display values in 0..1 (no gamma curve), as in the paper, so a flat plane under
-//! a light at altitude a shades to exactly ambient + diffuse * sin(a) (+ the specular term).
+//! Two working spaces ([`LightSpace`]):
+//! - `display` (the default, the paper's): colours are display values in 0..1 with no gamma
+//!   curve, so a flat plane under a light at altitude a shades to exactly ambient + diffuse *
+//!   sin(a) (+ the specular term), and a pixel is that value times 255;
+//! - `linear`: colours (tints, the light's colour, the sky) are read as sRGB and decoded to
+//!   linear light, the coefficients scale light as they are, and the result is encoded to
+//!   sRGB. Light adds up as it does in the world, so shadows are not crushed nor highlights
+//!   burnt.
+//!
+//! In both the exposure (in stops) multiplies the working values before encoding; 0 changes
+//! nothing. A sun's partial light (its share of the disc in view, from the shadow mask) scales
+//! the diffuse and specular terms. Below the water level the surface is shaded as flat water:
+//! the sky reflected by Fresnel's law (Schlick's form, 2 % head-on), a dark body lit as the
+//! terrain is, and the sun's glint, all dimmed in shadow as the land is.
 
 use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::atmosphere::Atmosphere;
 use crate::eye_pass::GBuffer;
 use crate::light_pass::LightSource;
 use crate::shadow::ShadowMask;
+
+/// The values that shading adds and multiplies.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LightSpace {
+    /// Display values, as in the paper (no gamma curve).
+    #[default]
+    Display,
+    /// Linear light, encoded to sRGB on output.
+    Linear,
+}
+
+/// sRGB's transfer function, from encoded values to linear light.
+pub fn decode_srgb(c: Vec3) -> Vec3 {
+    let f = |v: f32| {
+        let v = v.max(0.0);
+        if v <= 0.04045 {
+            v / 12.92
+        } else {
+            ((v + 0.055) / 1.055).powf(2.4)
+        }
+    };
+    Vec3::new(f(c.x), f(c.y), f(c.z))
+}
+
+/// sRGB's transfer function, from linear light to encoded values.
+pub fn encode_srgb(c: Vec3) -> Vec3 {
+    let f = |v: f32| {
+        let v = v.max(0.0);
+        if v <= 0.003_130_8 {
+            v * 12.92
+        } else {
+            1.055 * v.powf(1.0 / 2.4) - 0.055
+        }
+    };
+    Vec3::new(f(c.x), f(c.y), f(c.z))
+}
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -64,6 +115,13 @@ pub struct Lighting {
     pub height_range: (f32, f32),
     /// Tint voids (filled cells) so they can be told from data.
     pub show_voids: bool,
+    pub space: LightSpace,
+    /// Stops of exposure: working values are multiplied by 2^exposure before encoding.
+    pub exposure: f32,
+    /// Below this DEM height (metres) the surface is water.
+    pub water_level: Option<f32>,
+    /// The air, when there is haze: it colours the sky and the light and veils the terrain.
+    pub atmosphere: Option<Atmosphere>,
 }
 
 const VOID_TINT: Vec3 = Vec3::new(0.85, 0.35, 0.75);
@@ -94,48 +152,119 @@ fn elevation_tint(height: f32, (lo, hi): (f32, f32)) -> Vec3 {
     RAMP[RAMP.len() - 1].1
 }
 
-/// The sky seen along a ray: from a pale horizon to a deeper zenith.
-pub fn sky(dir: DVec3) -> Vec3 {
+/// The sky seen along a ray without an atmosphere: from a pale horizon to a deeper zenith.
+fn plain_sky(dir: DVec3) -> Vec3 {
     let up = dir.z.clamp(0.0, 1.0) as f32;
     Vec3::new(0.80, 0.86, 0.93).lerp(Vec3::new(0.36, 0.55, 0.84), up.sqrt())
 }
 
-/// The colour of one terrain point. `lit` is the shadow decision; `to_eye` points at the eye.
-pub fn shade_point(
-    lighting: &Lighting,
-    point: DVec3,
-    normal: Vec3,
-    to_eye: Vec3,
-    height: f32,
-    lit: bool,
-    void: bool,
-) -> Vec3 {
-    let m = &lighting.material;
-    let albedo = match m.texture {
-        Texture::None => Vec3::ONE,
-        Texture::Elevation => elevation_tint(height, lighting.height_range),
-    };
-    let albedo = if void && lighting.show_voids {
-        albedo.lerp(VOID_TINT, 0.7)
-    } else {
-        albedo
-    };
-    let mut c = Vec3::from(m.ambient) * albedo;
-    if lit {
-        let l = lighting.light.toward(point).as_vec3();
-        let light = Vec3::from(lighting.colour) * lighting.intensity;
-        let n_dot_l = normal.dot(l).max(0.0);
-        c += Vec3::from(m.diffuse) * albedo * light * n_dot_l;
-        let ks = Vec3::from(m.specular);
-        if ks != Vec3::ZERO && n_dot_l > 0.0 {
-            let r = 2.0 * normal.dot(l) * normal - l;
-            let r_dot_v = r.dot(to_eye);
-            if r_dot_v > 0.0 {
-                c += ks * light * r_dot_v.powf(m.gloss.max(0.0));
-            }
+/// Water's colour beneath its surface, as a display colour: a dark blue-green.
+const WATER_BODY: Vec3 = Vec3::new(0.06, 0.14, 0.18);
+/// Reflectance of water seen head-on (refractive index 1.33).
+const WATER_F0: f32 = 0.02;
+/// The sun's glint on water: the specular exponent of a calm surface.
+const WATER_GLOSS: f32 = 400.0;
+
+/// Lighting with its colours in the working space, made once per image.
+struct Working<'a> {
+    lighting: &'a Lighting,
+    /// The light's colour times its intensity.
+    light: Vec3,
+    void_tint: Vec3,
+    water_body: Vec3,
+}
+
+impl<'a> Working<'a> {
+    fn new(lighting: &'a Lighting) -> Working<'a> {
+        Working {
+            lighting,
+            light: lighting.working_colour(Vec3::from(lighting.colour)) * lighting.intensity,
+            void_tint: lighting.working_colour(VOID_TINT),
+            water_body: lighting.working_colour(WATER_BODY),
         }
     }
-    c
+
+    fn sky(&self, dir: DVec3) -> Vec3 {
+        match &self.lighting.atmosphere {
+            Some(air) => air.sky(dir),
+            None => self.lighting.working_colour(plain_sky(dir)),
+        }
+    }
+
+    /// The colour of one terrain point. `sunlit` is the share of the light that reaches it;
+    /// `to_eye` points at the eye.
+    fn point(
+        &self,
+        point: DVec3,
+        normal: Vec3,
+        to_eye: Vec3,
+        height: f32,
+        sunlit: f32,
+        void: bool,
+    ) -> Vec3 {
+        let lighting = self.lighting;
+        if lighting.water_level.is_some_and(|level| height < level) {
+            return self.water(point, to_eye, sunlit);
+        }
+        let m = &lighting.material;
+        let albedo = match m.texture {
+            Texture::None => Vec3::ONE,
+            Texture::Elevation => {
+                lighting.working_colour(elevation_tint(height, lighting.height_range))
+            }
+        };
+        let albedo = if void && lighting.show_voids {
+            albedo.lerp(self.void_tint, 0.7)
+        } else {
+            albedo
+        };
+        let mut c = Vec3::from(m.ambient) * albedo;
+        if sunlit > 0.0 {
+            let l = lighting.light.toward(point).as_vec3();
+            let light = self.light * sunlit;
+            let n_dot_l = normal.dot(l).max(0.0);
+            c += Vec3::from(m.diffuse) * albedo * light * n_dot_l;
+            let ks = Vec3::from(m.specular);
+            if ks != Vec3::ZERO && n_dot_l > 0.0 {
+                let r = 2.0 * normal.dot(l) * normal - l;
+                let r_dot_v = r.dot(to_eye);
+                if r_dot_v > 0.0 {
+                    c += ks * light * r_dot_v.powf(m.gloss.max(0.0));
+                }
+            }
+        }
+        c
+    }
+
+    /// Flat water at `point`: its body lit as the terrain is, the sky it reflects, the glint.
+    fn water(&self, point: DVec3, to_eye: Vec3, sunlit: f32) -> Vec3 {
+        let m = &self.lighting.material;
+        let cos_view = to_eye.z.clamp(0.0, 1.0);
+        let fresnel = WATER_F0 + (1.0 - WATER_F0) * (1.0 - cos_view).powi(5);
+        let reflected = Vec3::new(-to_eye.x, -to_eye.y, to_eye.z).as_dvec3();
+        let mut body = Vec3::from(m.ambient) * self.water_body;
+        let mut glint = Vec3::ZERO;
+        if sunlit > 0.0 {
+            let l = self.lighting.light.toward(point).as_vec3();
+            let light = self.light * sunlit;
+            body += Vec3::from(m.diffuse) * self.water_body * light * l.z.max(0.0);
+            let r_dot_l = reflected.as_vec3().dot(l);
+            if r_dot_l > 0.0 && l.z > 0.0 {
+                glint = light * fresnel * r_dot_l.powf(WATER_GLOSS);
+            }
+        }
+        body * (1.0 - fresnel) + self.sky(reflected) * fresnel + glint
+    }
+}
+
+impl Lighting {
+    /// A colour given as a display (sRGB) value in the working space.
+    fn working_colour(&self, c: Vec3) -> Vec3 {
+        match self.space {
+            LightSpace::Display => c,
+            LightSpace::Linear => decode_srgb(c),
+        }
+    }
 }
 
 /// Display value of a colour channel, with anything not finite drawn black.
@@ -164,44 +293,95 @@ impl Image {
     }
 }
 
-/// Shades every pixel of the G-buffer.
+/// Working-space colours per pixel, rows from the top: what shading and the air make and
+/// [`resolve`] encodes.
+pub struct Radiance {
+    pub width: u32,
+    pub height: u32,
+    pub pixels: Vec<Vec3>,
+}
+
+/// Shades every pixel of the G-buffer: terrain by the lighting model, the rest as sky.
 pub fn shade(
     gbuffer: &GBuffer,
     mask: &ShadowMask,
     lighting: &Lighting,
     rays: &(dyn Fn(usize) -> DVec3 + Sync),
-) -> Image {
+) -> Radiance {
+    let working = Working::new(lighting);
     let pixels = gbuffer
         .texels
         .par_iter()
         .enumerate()
-        .map(|(i, texel)| {
-            let c = match texel {
-                None => sky(rays(i)),
-                Some(t) => {
-                    let point = gbuffer.point(t);
-                    let normal = match lighting.normals {
-                        Normals::Smooth => t.smooth_normal,
-                        Normals::Flat => t.flat_normal,
-                    };
-                    let to_eye = (gbuffer.eye - point).normalize_or(DVec3::Z).as_vec3();
-                    shade_point(
-                        lighting,
-                        point,
-                        normal,
-                        to_eye,
-                        t.height,
-                        mask.lit[i],
-                        t.void,
-                    )
+        .map(|(i, texel)| match texel {
+            None => working.sky(rays(i)),
+            Some(t) => {
+                let point = gbuffer.point(t);
+                let normal = match lighting.normals {
+                    Normals::Smooth => t.smooth_normal,
+                    Normals::Flat => t.flat_normal,
+                };
+                let to_eye = (gbuffer.eye - point).normalize_or(DVec3::Z).as_vec3();
+                working.point(point, normal, to_eye, t.height, mask.sunlit[i], t.void)
+            }
+        })
+        .collect();
+    Radiance {
+        width: gbuffer.width,
+        height: gbuffer.height,
+        pixels,
+    }
+}
+
+/// Veils every terrain pixel by the air between it and the eye (the sky is already the air's).
+pub fn through_air(radiance: &mut Radiance, gbuffer: &GBuffer, air: &Atmosphere) {
+    radiance
+        .pixels
+        .par_iter_mut()
+        .zip(&gbuffer.texels)
+        .for_each(|(c, texel)| {
+            if let Some(t) = texel {
+                *c = air.through_air(*c, gbuffer.point(t));
+            }
+        });
+}
+
+/// Encodes working values into an image `samples` times smaller on each side, each pixel the
+/// mean of its `samples` x `samples` block (taken in the working space, so in linear light
+/// when shading is), times 2^exposure.
+pub fn resolve(radiance: &Radiance, samples: u32, exposure: f32, space: LightSpace) -> Image {
+    let n = samples.max(1) as usize;
+    let (width, height) = (radiance.width / n as u32, radiance.height / n as u32);
+    let (w, src_w) = (width as usize, radiance.width as usize);
+    let gain = exposure.exp2();
+    let weight = 1.0 / (n * n) as f32;
+    let pixels = (0..w * height as usize)
+        .into_par_iter()
+        .map(|i| {
+            let (x, y) = (i % w, i / w);
+            let c = if n == 1 {
+                radiance.pixels[y * src_w + x]
+            } else {
+                let mut sum = Vec3::ZERO;
+                for row in radiance.pixels[y * n * src_w..].chunks(src_w).take(n) {
+                    for c in &row[x * n..x * n + n] {
+                        // A sample that is not finite counts as black, not as a NaN pixel.
+                        sum += if c.is_finite() { *c } else { Vec3::ZERO };
+                    }
                 }
+                sum * weight
+            };
+            let c = c * gain;
+            let c = match space {
+                LightSpace::Display => c,
+                LightSpace::Linear => encode_srgb(c),
             };
             [to_byte(c.x), to_byte(c.y), to_byte(c.z), 255]
         })
         .collect();
     Image {
-        width: gbuffer.width,
-        height: gbuffer.height,
+        width,
+        height,
         pixels,
     }
 }
@@ -217,6 +397,40 @@ mod tests {
         assert!(lo.y > lo.x && hi.min_element() > 0.95);
         assert_eq!(elevation_tint(0.0, (0.0, 100.0)), WATER);
         assert!(elevation_tint(f32::NAN, (0.0, 100.0)).is_finite());
+    }
+
+    #[test]
+    fn srgb_decoding_undoes_encoding() {
+        for v in [0.0f32, 0.002, 0.04, 0.2, 0.5, 0.9, 1.0] {
+            let back = decode_srgb(encode_srgb(Vec3::splat(v)));
+            assert!((back.x - v).abs() < 1e-5, "{v}: {back}");
+        }
+        assert!((encode_srgb(Vec3::splat(0.18)).x - 0.4614).abs() < 1e-3);
+    }
+
+    #[test]
+    fn resolving_averages_each_block_and_exposure_scales() {
+        let radiance = Radiance {
+            width: 4,
+            height: 2,
+            pixels: vec![
+                Vec3::splat(0.0),
+                Vec3::splat(1.0),
+                Vec3::splat(0.2),
+                Vec3::splat(0.2),
+                Vec3::splat(1.0),
+                Vec3::splat(f32::NAN),
+                Vec3::splat(0.2),
+                Vec3::splat(0.2),
+            ],
+        };
+        let image = resolve(&radiance, 2, 0.0, LightSpace::Display);
+        assert_eq!((image.width, image.height), (2, 1));
+        assert_eq!(image.pixels, vec![[128, 128, 128, 255], [51, 51, 51, 255]]);
+        let brighter = resolve(&radiance, 2, 1.0, LightSpace::Display);
+        assert_eq!(brighter.pixels[1], [102, 102, 102, 255]);
+        let linear = resolve(&radiance, 1, 0.0, LightSpace::Linear);
+        assert_eq!(linear.pixels[2], [124, 124, 124, 255]);
     }
 
     #[test]

@@ -2,6 +2,16 @@
 //!
 //! Every method first asks whether the triangle faces the light at all (a face turned away
 //! is in its own shadow); they differ only in how they decide occlusion by other terrain.
+//!
+//! A sun is a disc ([`SunDisc`]), and the mask holds per pixel the share of it in view: 0 in
+//! shadow, 1 lit, between in a penumbra. A disc of no size gives only 0 and 1, decided as for
+//! a point. For a disc, the sweep (`horizon`) turns each vertex's clearance into the sun's
+//! angular margin above the horizon and reads the share of the disc from it where the cell's
+//! corners agree closely enough; exact rays decide the rest, finding by bisection where the
+//! horizon crosses the disc (taken as straight over its fraction of a degree). The reference
+//! samples the disc at [`SUN_DISC_SAMPLES`] fixed directions for every pixel, assuming
+//! nothing. The light-buffer methods (hybrid, indirect, shadow map) give hard shadows where
+//! the buffer decides. A point light has no size: its shadows stay hard.
 
 use glam::DVec3;
 use rayon::prelude::*;
@@ -10,7 +20,7 @@ use serde::{Deserialize, Serialize};
 use crate::camera::{Ray, View};
 use crate::cancel::{Cancel, Cancelled};
 use crate::eye_pass::{GBuffer, Texel};
-use crate::horizon::Horizon;
+use crate::horizon::{Horizon, disc_share};
 use crate::light_pass::{LightPass, LightSource};
 use crate::mesh::Mesh;
 use crate::raster::ZBuffer;
@@ -73,11 +83,84 @@ impl ShadowMethod {
     }
 }
 
-/// Per pixel: true where the light reaches the visible point.
+/// Per pixel: the share of the light that reaches the visible point.
 pub struct ShadowMask {
-    pub lit: Vec<bool>,
-    /// Pixels that needed an exact shadow ray (hybrid and reference).
+    /// 0 in shadow, 1 in full light, between in a penumbra; 0 where the pixel shows sky.
+    pub sunlit: Vec<f32>,
+    /// Pixels that needed exact shadow rays (hybrid, horizon and reference).
     pub rays: usize,
+    /// Rays traced per such pixel by the reference: 1, or the disc's samples for a sun of
+    /// finite size (the other methods find the horizon across the disc in 2 to 7).
+    pub rays_per_pixel: usize,
+}
+
+/// The sun's apparent size.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SunDisc {
+    /// Angular radius in radians (0: a point).
+    pub radius: f64,
+}
+
+impl SunDisc {
+    pub const POINT: SunDisc = SunDisc { radius: 0.0 };
+
+    /// The disc of angular radius `degrees`.
+    pub fn degrees(degrees: f64) -> SunDisc {
+        SunDisc {
+            radius: degrees.to_radians(),
+        }
+    }
+}
+
+/// Directions at which exact rays sample a sun's disc: enough that a penumbra shows sixteen
+/// steps, few enough that the reference stays within seconds on a large image.
+pub const SUN_DISC_SAMPLES: usize = 16;
+
+/// The golden angle, which spreads the samples of a Vogel spiral evenly round the disc.
+const GOLDEN_ANGLE: f64 = 2.399_963_229_728_653;
+
+/// Bisection steps that find the horizon across a sun's disc: its position to 1/32 of the
+/// diameter.
+const HORIZON_BISECTIONS: usize = 5;
+
+/// Two unit vectors across the sun's direction `centre`: horizontal, and toward the zenith.
+fn disc_axes(centre: DVec3) -> (DVec3, DVec3) {
+    let across = centre.cross(DVec3::Z);
+    let across = if across.length_squared() > 1e-18 {
+        across.normalize()
+    } else {
+        DVec3::X // the sun overhead: any horizontal axis
+    };
+    (across, across.cross(centre).normalize())
+}
+
+/// The direction `angle` radians above `centre`, toward the zenith through `up`.
+fn raised(centre: DVec3, up: DVec3, angle: f64) -> DVec3 {
+    let (sin, cos) = angle.sin_cos();
+    (centre * cos + up * sin).normalize()
+}
+
+/// [`SUN_DISC_SAMPLES`] unit directions spread evenly over the disc of angular radius
+/// `radius` round `centre`: a Vogel spiral, each sample centred in an equal share of the
+/// disc's area, so the pattern is fixed and its mean is the disc's centre.
+pub fn disc_directions(centre: DVec3, radius: f64) -> Vec<DVec3> {
+    let (across, up) = disc_axes(centre);
+    (0..SUN_DISC_SAMPLES)
+        .map(|k| {
+            let rho = ((k as f64 + 0.5) / SUN_DISC_SAMPLES as f64).sqrt();
+            let (sin_phi, cos_phi) = (k as f64 * GOLDEN_ANGLE).sin_cos();
+            let (sin_t, cos_t) = (radius * rho).sin_cos();
+            (centre * cos_t + (across * cos_phi + up * sin_phi) * sin_t).normalize()
+        })
+        .collect()
+}
+
+impl ShadowMask {
+    /// Whether at least half of the light reaches pixel `i`: the lit-or-shadow decision that
+    /// methods are compared by.
+    pub fn is_lit(&self, i: usize) -> bool {
+        self.sunlit[i] >= 0.5
+    }
 }
 
 /// Offset of a shadow ray's origin along the face normal, relative to the scene's size:
@@ -113,23 +196,85 @@ pub enum Occluders<'a> {
 struct Decision<'a> {
     mesh: &'a Mesh,
     light: &'a LightSource,
+    /// The sun's disc, and the directions that sample it (empty for a point or a point light).
+    disc: SunDisc,
+    disc_samples: Vec<DVec3>,
+    /// The sun's direction and the axis toward the zenith across its disc.
+    sun: DVec3,
+    up: DVec3,
 }
 
-/// The light buffer's answer for one point.
+/// A method's answer for one point.
 enum Verdict {
     Lit,
     Shadowed,
+    /// This share of a sun's disc is in view.
+    Partly(f64),
     Unsure,
 }
 
 impl Decision<'_> {
-    fn exact(&self, bvh: &Bvh, texel: &Texel, p: DVec3, n: DVec3, to_light: DVec3) -> bool {
+    /// The share of the light that reaches `p` by exact rays: one toward a point (or a sun of
+    /// no size), one per sample of a sun's disc. A sample below the face's own plane is hidden
+    /// by the face itself.
+    fn exact(&self, bvh: &Bvh, texel: &Texel, p: DVec3, n: DVec3, to_light: DVec3) -> f64 {
         let (_, radius) = self.mesh.bounding_sphere();
-        let ray = Ray {
-            origin: p + n * (SHADOW_RAY_OFFSET * radius.max(1.0)),
-            dir: to_light,
+        let origin = p + n * (SHADOW_RAY_OFFSET * radius.max(1.0));
+        let distance = self.light.distance(p);
+        let clear = |dir: DVec3| {
+            n.dot(dir) > 0.0
+                && !bvh.occluded(
+                    self.mesh,
+                    &Ray { origin, dir },
+                    0.0,
+                    distance,
+                    texel.triangle,
+                )
         };
-        !bvh.occluded(self.mesh, &ray, 0.0, self.light.distance(p), texel.triangle)
+        if self.disc_samples.is_empty() {
+            return if clear(to_light) { 1.0 } else { 0.0 };
+        }
+        let seen = self.disc_samples.iter().filter(|d| clear(**d)).count();
+        seen as f64 / self.disc_samples.len() as f64
+    }
+
+    /// The share of a sun's disc that reaches `p`, taking the horizon across the disc as
+    /// straight, as it is over a fraction of a degree: rays at the disc's top and bottom edge
+    /// decide full light or full shadow, and where they differ a bisection up the disc's
+    /// vertical diameter finds where the horizon crosses it. Two rays in most places, seven in
+    /// a penumbra, against [`SUN_DISC_SAMPLES`] for the pattern.
+    fn exact_across(&self, bvh: &Bvh, texel: &Texel, p: DVec3, n: DVec3) -> f64 {
+        let (_, radius) = self.mesh.bounding_sphere();
+        let origin = p + n * (SHADOW_RAY_OFFSET * radius.max(1.0));
+        let clear = |angle: f64| {
+            let dir = raised(self.sun, self.up, angle);
+            n.dot(dir) > 0.0
+                && !bvh.occluded(
+                    self.mesh,
+                    &Ray { origin, dir },
+                    0.0,
+                    f64::INFINITY,
+                    texel.triangle,
+                )
+        };
+        let r = self.disc.radius;
+        if clear(-r) {
+            return 1.0;
+        }
+        if !clear(r) {
+            return 0.0;
+        }
+        // The horizon lies between the blocked angle `low` and the clear angle `high`.
+        let (mut low, mut high) = (-r, r);
+        for _ in 0..HORIZON_BISECTIONS {
+            let mid = 0.5 * (low + high);
+            if clear(mid) {
+                high = mid;
+            } else {
+                low = mid;
+            }
+        }
+        disc_share(-0.5 * (low + high), r)
     }
 
     /// Classic shadow mapping: the nearest light sample against the point's depth, with a
@@ -227,6 +372,43 @@ impl Decision<'_> {
             Verdict::Unsure
         }
     }
+
+    /// The horizon's test for a sun's disc: the corners' margins, each taken with its
+    /// clearance lowered and raised by the tolerance, decide full light when all clear the
+    /// disc's top and full shadow when all fall below its bottom. Between, the share of the
+    /// disc is read from the margin interpolated across the cell when the cell resolves the
+    /// penumbra (its corners differ by less than the disc's radius, and each is known to a
+    /// quarter of it); an exact ray decides otherwise.
+    fn horizon_disc(&self, horizon: &Horizon, p: DVec3) -> Verdict {
+        let radius = self.disc.radius;
+        let Some(cell) = horizon.cell(self.mesh.grid_position(p)) else {
+            return Verdict::Unsure;
+        };
+        let tolerance = HORIZON_TOLERANCE * horizon.climb_per_spacing + 1e-3 + p.z.abs() * 1e-6;
+        let (Some(low), Some(high), Some(mid)) = (
+            horizon.corner_margins(cell, -tolerance),
+            horizon.corner_margins(cell, tolerance),
+            horizon.corner_margins(cell, 0.0),
+        ) else {
+            return Verdict::Unsure;
+        };
+        if low.iter().all(|m| *m > radius) {
+            return Verdict::Lit;
+        }
+        if high.iter().all(|m| *m < -radius) {
+            return Verdict::Shadowed;
+        }
+        let spread = mid.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+            - mid.iter().copied().fold(f64::INFINITY, f64::min);
+        let known = low.iter().zip(&high).all(|(l, h)| h - l <= 0.25 * radius);
+        if !(spread <= radius && known) {
+            return Verdict::Unsure;
+        }
+        let (fu, fv) = (cell.fu, cell.fv);
+        let margin = (mid[0] * (1.0 - fu) + mid[1] * fu) * (1.0 - fv)
+            + (mid[2] * (1.0 - fu) + mid[3] * fu) * fv;
+        Verdict::Partly(disc_share(margin, radius))
+    }
 }
 
 /// The light view whose buffer holds `p`, with p's position and depth in it.
@@ -242,17 +424,44 @@ fn locate(pass: &LightPass, p: DVec3) -> Option<(&View, &ZBuffer, f64, f64, f64)
 
 impl ShadowMask {
     /// Decides, for every pixel of `gbuffer` that shows terrain, whether `light` reaches it.
+    /// A sun's `disc` softens its shadows; a point light ignores it.
     pub fn decide(
         gbuffer: &GBuffer,
         mesh: &Mesh,
         light: &LightSource,
+        disc: SunDisc,
         occluders: Occluders,
         cancel: &Cancel,
     ) -> Result<ShadowMask, Cancelled> {
-        let decision = Decision { mesh, light };
+        let (disc, disc_samples) = match light {
+            LightSource::Sun { direction } if disc.radius > 0.0 => {
+                (disc, disc_directions(*direction, disc.radius))
+            }
+            _ => (SunDisc::POINT, Vec::new()),
+        };
+        // The reference samples the disc's pattern; the other methods' rays find the horizon
+        // across it.
+        let patterned = matches!(occluders, Occluders::Reference(_));
+        let rays_per_pixel = if patterned {
+            disc_samples.len().max(1)
+        } else {
+            1
+        };
+        let sun = match light {
+            LightSource::Sun { direction } => *direction,
+            LightSource::Point { .. } => DVec3::Z,
+        };
+        let decision = Decision {
+            mesh,
+            light,
+            disc,
+            disc_samples,
+            sun,
+            up: disc_axes(sun).1,
+        };
         let w = gbuffer.width as usize;
-        let mut lit = vec![false; gbuffer.texels.len()];
-        let rays: usize = lit
+        let mut sunlit = vec![0.0f32; gbuffer.texels.len()];
+        let rays: usize = sunlit
             .par_chunks_mut(w.max(1))
             .enumerate()
             .map(|(y, row)| {
@@ -280,25 +489,38 @@ impl ShadowMask {
                         Occluders::Hybrid { pass, bvh } => {
                             (decision.hybrid(pass, texel, p, n), Some(bvh))
                         }
+                        Occluders::Horizon { horizon, bvh } if decision.disc.radius > 0.0 => {
+                            (decision.horizon_disc(horizon, p), Some(bvh))
+                        }
                         Occluders::Horizon { horizon, bvh } => {
                             (decision.horizon(horizon, p), Some(bvh))
                         }
                     };
-                    *out = match (verdict, bvh) {
-                        (Verdict::Lit, _) => true,
-                        (Verdict::Shadowed, _) => false,
-                        (Verdict::Unsure, Some(bvh)) => {
+                    let share = match (verdict, bvh) {
+                        (Verdict::Lit, _) => 1.0,
+                        (Verdict::Shadowed, _) => 0.0,
+                        (Verdict::Partly(share), _) => share,
+                        (Verdict::Unsure, Some(bvh)) if patterned || disc.radius == 0.0 => {
                             rays += 1;
                             decision.exact(bvh, texel, p, n, to_light)
                         }
+                        (Verdict::Unsure, Some(bvh)) => {
+                            rays += 1;
+                            decision.exact_across(bvh, texel, p, n)
+                        }
                         // Only the methods without rays are never unsure.
-                        (Verdict::Unsure, None) => true,
+                        (Verdict::Unsure, None) => 1.0,
                     };
+                    *out = share as f32;
                 }
                 Ok(rays)
             })
             .try_reduce(|| 0, |a, b| Ok(a + b))?;
-        Ok(ShadowMask { lit, rays })
+        Ok(ShadowMask {
+            sunlit,
+            rays,
+            rays_per_pixel,
+        })
     }
 }
 
@@ -314,7 +536,7 @@ pub fn disagreement(gbuffer: &GBuffer, a: &ShadowMask, b: &ShadowMask) -> f64 {
     for (i, t) in gbuffer.texels.iter().enumerate() {
         if t.is_some() {
             terrain += 1;
-            differ += (a.lit[i] != b.lit[i]) as usize;
+            differ += (a.is_lit(i) != b.is_lit(i)) as usize;
         }
     }
     if terrain == 0 {

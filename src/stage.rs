@@ -70,8 +70,12 @@ stages! {
     LightPass => "light_pass",
     /// The shadow decision per pixel.
     Shadows => "shadows",
-    /// Ambient + diffuse + specular, and the sky.
+    /// Ambient + diffuse + specular, water, and the sky.
     Shading => "shading",
+    /// Aerial perspective: the air between the eye and the terrain (only with haze).
+    Haze => "haze",
+    /// Exposure, the encoding into 8-bit pixels and the filter of several samples per pixel.
+    Resolve => "resolve",
 }
 
 impl Stage {

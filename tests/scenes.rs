@@ -5,7 +5,7 @@ use std::sync::Arc;
 use demray::dem::Dem;
 use demray::renderer::Renderer;
 use demray::scene::{Light, Scene};
-use demray::shade::{Material, Texture};
+use demray::shade::{LightSpace, Material, Texture};
 use demray::shadow::ShadowMethod;
 
 fn flat(w: usize, h: usize, cell: f64) -> Dem {
@@ -45,6 +45,7 @@ fn a_flat_plane_shades_to_ambient_plus_diffuse_times_sin_altitude_everywhere() {
                 light_colour: [1.0; 3],
                 material: plain(0.1, 0.6, 0.0),
                 shadows: method,
+                light_space: LightSpace::Display,
                 ..Scene::default()
             };
             let (frame, _) = render(flat(64, 64, 10.0), &scene);
@@ -80,6 +81,7 @@ fn specular_peaks_at_the_mirror_direction() {
         },
         light_colour: [1.0; 3],
         material: plain(0.1, 0.6, 0.2),
+        light_space: LightSpace::Display,
         ..Scene::default()
     };
     let (frame, _) = render(flat(64, 64, 10.0), &scene);
@@ -133,10 +135,10 @@ fn a_step_casts_a_shadow_of_length_h_over_tan_altitude() {
             let tip = gbuffer
                 .texels
                 .iter()
-                .zip(&mask.lit)
-                .filter_map(|(t, lit)| {
+                .zip(&mask.sunlit)
+                .filter_map(|(t, sunlit)| {
                     t.as_ref()
-                        .filter(|t| !lit && t.height.abs() < 5.0)
+                        .filter(|t| *sunlit < 0.5 && t.height.abs() < 5.0)
                         .map(|t| gbuffer.point(t).x)
                 })
                 .fold(f64::NEG_INFINITY, f64::max);
@@ -188,7 +190,7 @@ fn stages_are_reused_when_their_inputs_do_not_change() {
     let shaded = r
         .render(&material, &demray::Cancel::never(), &mut |_| {})
         .unwrap();
-    assert_eq!(shaded.stats.ran(), vec!["shading"]);
+    assert_eq!(shaded.stats.ran(), vec!["shading", "resolve"]);
     let mut light = material.clone();
     light.light = Light::Sun {
         azimuth: 100.0,
@@ -197,7 +199,10 @@ fn stages_are_reused_when_their_inputs_do_not_change() {
     let relit = r
         .render(&light, &demray::Cancel::never(), &mut |_| {})
         .unwrap();
-    assert_eq!(relit.stats.ran(), vec!["horizon", "shadows", "shading"]);
+    assert_eq!(
+        relit.stats.ran(),
+        vec!["horizon", "shadows", "shading", "resolve"]
+    );
     let mut moved = light.clone();
     moved.eye[0] += 10.0;
     let seen = r
@@ -205,7 +210,7 @@ fn stages_are_reused_when_their_inputs_do_not_change() {
         .unwrap();
     assert_eq!(
         seen.stats.ran(),
-        vec!["eye_pass", "gbuffer", "shadows", "shading"]
+        vec!["eye_pass", "gbuffer", "shadows", "shading", "resolve"]
     );
 }
 
@@ -252,9 +257,9 @@ fn the_default_decides_like_the_exact_reference_on_the_bundled_tile() {
         let (_, ref_gbuffer, ref_mask) = decide(ShadowMethod::Reference);
         let differ = demray::evaluate::decision_error((&gbuffer, &mask), (&ref_gbuffer, &ref_mask));
         eprintln!(
-            "sun at {altitude}: {:.3} % differ, {} rays for {} pixels",
+            "sun at {altitude}: {:.3} % differ, {} pixels decided by rays of {}",
             differ * 100.0,
-            stats.shadow_rays,
+            stats.ray_pixels,
             stats.terrain_pixels
         );
         assert!(
@@ -264,9 +269,9 @@ fn the_default_decides_like_the_exact_reference_on_the_bundled_tile() {
         );
         // The sweep decides most pixels itself: exact rays only near shadow edges.
         assert!(
-            stats.shadow_rays * 4 < stats.terrain_pixels,
-            "sun at {altitude}: {} rays for {} pixels",
-            stats.shadow_rays,
+            stats.ray_pixels * 4 < stats.terrain_pixels,
+            "sun at {altitude}: {} pixels decided by rays of {}",
+            stats.ray_pixels,
             stats.terrain_pixels
         );
     }
@@ -354,6 +359,258 @@ fn the_light_pass_draws_only_what_the_eye_sees() {
     // The windows are found again; the pass drawn for the wider view holds them and is kept.
     assert_eq!(
         frame.stats.ran(),
-        vec!["eye_pass", "gbuffer", "light_focus", "shadows", "shading"]
+        vec![
+            "eye_pass",
+            "gbuffer",
+            "light_focus",
+            "shadows",
+            "shading",
+            "resolve"
+        ]
+    );
+}
+
+#[test]
+fn in_linear_light_a_flat_plane_encodes_ambient_plus_diffuse_times_sin_altitude_as_srgb() {
+    let altitude = 30.0f64;
+    for (exposure, samples) in [(0.0f32, 1), (-1.0, 2)] {
+        let scene = Scene {
+            size: [160, 90],
+            eye: [-150.0, -400.0, 300.0],
+            target: [0.0; 3],
+            light: Light::Sun {
+                azimuth: 135.0,
+                altitude,
+            },
+            light_colour: [1.0; 3],
+            material: plain(0.1, 0.6, 0.0),
+            light_space: LightSpace::Linear,
+            exposure,
+            samples,
+            ..Scene::default()
+        };
+        let (frame, _) = render(flat(64, 64, 10.0), &scene);
+        assert_eq!((frame.image.width, frame.image.height), (160, 90));
+        let linear = (0.1 + 0.6 * altitude.to_radians().sin()) * 2f64.powf(exposure as f64);
+        let expected = (255.0 * (1.055 * linear.powf(1.0 / 2.4) - 0.055)).round() as u8;
+        let terrain: Vec<_> = frame.image.pixels.iter().filter(|p| p[0] == p[2]).collect();
+        assert!(terrain.len() > 5000);
+        for p in terrain {
+            assert!(
+                p[0].abs_diff(expected) <= 1,
+                "exposure {exposure}, {samples} samples: {p:?}, expected {expected}"
+            );
+        }
+    }
+}
+
+/// The share of the sun in view along the low ground east of the step, by ground position.
+fn penumbra(method: ShadowMethod, altitude: f64, radius: f64) -> (f64, Vec<(f64, f32)>) {
+    let (h, cell) = (100.0f32, 10.0);
+    let (dem, wall) = step(h, cell);
+    let top_x = (wall as f64 - 1.0 - (dem.width as f64 - 1.0) / 2.0) * cell;
+    let scene = Scene {
+        size: [400, 200],
+        eye: [0.0, 0.0, 2500.0],
+        target: [0.0; 3],
+        light: Light::Sun {
+            azimuth: 270.0,
+            altitude,
+        },
+        sun_radius: radius,
+        material: plain(0.1, 0.8, 0.0),
+        shadows: method,
+        ..Scene::default()
+    };
+    let (_, renderer) = render(dem, &scene);
+    let (gbuffer, mask) = renderer.last_mask().unwrap();
+    let ground = gbuffer
+        .texels
+        .iter()
+        .zip(&mask.sunlit)
+        .filter_map(|(t, share)| {
+            let t = t.as_ref().filter(|t| t.height.abs() < 1.0)?;
+            let x = gbuffer.point(t).x;
+            (x > top_x + cell).then_some((x - top_x, *share))
+        })
+        .collect();
+    (h as f64, ground)
+}
+
+#[test]
+fn a_soft_sun_s_penumbra_on_a_step_is_h_times_its_diameter_over_sin_squared_altitude() {
+    let radius = 3.0f64;
+    for altitude in [30.0f64, 45.0] {
+        for method in [ShadowMethod::Horizon, ShadowMethod::Reference] {
+            let (h, ground) = penumbra(method, altitude, radius);
+            let inside = |lo: f32, hi: f32| {
+                let xs = ground
+                    .iter()
+                    .filter(|(_, s)| *s > lo && *s < hi)
+                    .map(|g| g.0);
+                let (min, max) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+                    (a.min(x), b.max(x))
+                });
+                (min, max)
+            };
+            let (start, end) = inside(0.01, 0.99);
+            let width = end - start;
+            let expected = h * (2.0 * radius.to_radians()) / altitude.to_radians().sin().powi(2);
+            eprintln!(
+                "{method:?} at {altitude}: penumbra {start:.1} to {end:.1} m, {width:.1} m, \
+                 expected {expected:.1} m"
+            );
+            assert!(
+                (width - expected).abs() <= 10.0,
+                "{method:?} at {altitude}: penumbra {width:.1} m, expected {expected:.1} m"
+            );
+            // Half the disc shows where a point sun's shadow would end.
+            let (half_lo, half_hi) = inside(0.4, 0.6);
+            let tip = h / altitude.to_radians().tan();
+            assert!(
+                (0.5 * (half_lo + half_hi) - tip).abs() <= 10.0,
+                "{method:?} at {altitude}: half the disc at {half_lo:.1} to {half_hi:.1} m, \
+                 the hard tip at {tip:.1} m"
+            );
+            assert!(ground.iter().all(|(_, s)| (0.0..=1.0).contains(s)));
+        }
+    }
+}
+
+#[test]
+fn a_point_sun_casts_only_full_light_and_full_shadow() {
+    for method in [ShadowMethod::Horizon, ShadowMethod::Reference] {
+        let (_, ground) = penumbra(method, 30.0, 0.0);
+        assert!(
+            ground.iter().all(|(_, s)| *s == 0.0 || *s == 1.0),
+            "{method:?}"
+        );
+        assert!(ground.iter().any(|(_, s)| *s == 0.0) && ground.iter().any(|(_, s)| *s == 1.0));
+    }
+}
+
+#[test]
+fn no_haze_runs_no_air_and_haze_taken_away_gives_the_same_pixels_back() {
+    let (dem, _) = step(50.0, 10.0);
+    let scene = Scene {
+        size: [120, 80],
+        eye: [0.0, -900.0, 700.0],
+        target: [0.0; 3],
+        ..Scene::default()
+    };
+    let mut r = Renderer::new(Arc::new(dem));
+    let mut draw = |scene: &Scene| {
+        r.render(scene, &demray::Cancel::never(), &mut |_| {})
+            .unwrap()
+    };
+    let clear = draw(&scene);
+    assert!(!clear.stats.ran().contains(&"haze"));
+    let hazy = draw(&Scene {
+        haze: 5.0,
+        ..scene.clone()
+    });
+    assert_eq!(hazy.stats.ran(), vec!["shading", "haze", "resolve"]);
+    assert_ne!(hazy.image, clear.image);
+    assert!(hazy.image.pixels.iter().all(|p| p[3] == 255));
+    assert_eq!(draw(&scene).image, clear.image);
+}
+
+#[test]
+fn haze_veils_far_terrain_toward_the_sky_and_a_low_sun_warms_the_light() {
+    let dem = flat(400, 400, 100.0);
+    let scene = Scene {
+        size: [200, 120],
+        eye: [0.0, -20_000.0, 300.0],
+        target: [0.0, 0.0, 0.0],
+        material: plain(0.1, 0.6, 0.0),
+        light_colour: [1.0; 3],
+        shadows: ShadowMethod::None,
+        haze: 10.0,
+        ..Scene::default()
+    };
+    let (frame, renderer) = render(dem, &scene);
+    let (gbuffer, _) = renderer.last_mask().unwrap();
+    let w = 200;
+    // Near the bottom of the image the ground is close; up toward the horizon it is far.
+    let column: Vec<(usize, [u8; 4])> = (0..120)
+        .filter(|y| gbuffer.texels[y * w + 100].is_some())
+        .map(|y| (y, frame.image.pixels[y * w + 100]))
+        .collect();
+    let (near, far) = (column.last().unwrap().1, column.first().unwrap().1);
+    let sky = frame.image.pixels[100];
+    let distance = |a: [u8; 4], b: [u8; 4]| (0..3).map(|k| a[k].abs_diff(b[k]) as u32).sum::<u32>();
+    assert!(
+        distance(far, sky) < distance(near, sky),
+        "far {far:?}, near {near:?}, sky {sky:?}"
+    );
+    let low = Scene {
+        light: Light::Sun {
+            azimuth: 0.0,
+            altitude: 3.0,
+        },
+        eye: [0.0, -2_000.0, 300.0],
+        ..scene.clone()
+    };
+    let (frame, _) = render(flat(400, 400, 100.0), &low);
+    let ground = frame.image.pixels[119 * w + 100];
+    assert!(
+        ground[0] > ground[2],
+        "a low sun lights the ground warm: {ground:?}"
+    );
+}
+
+#[test]
+fn water_reflects_more_of_the_sky_at_grazing_angles() {
+    let scene = Scene {
+        size: [160, 120],
+        eye: [0.0, -500.0, 200.0],
+        target: [0.0; 3],
+        water_level: Some(1.0),
+        shadows: ShadowMethod::None,
+        ..Scene::default()
+    };
+    let (frame, renderer) = render(flat(100, 100, 10.0), &scene);
+    let (gbuffer, _) = renderer.last_mask().unwrap();
+    let brightness = |y: usize| {
+        let p = frame.image.pixels[y * 160 + 80];
+        p[0] as u32 + p[1] as u32 + p[2] as u32
+    };
+    let rows: Vec<usize> = (0..120)
+        .filter(|y| gbuffer.texels[y * 160 + 80].is_some())
+        .collect();
+    let (far, near) = (rows[0], rows[rows.len() - 1]);
+    assert!(
+        brightness(far) > brightness(near) + 30,
+        "far {} near {}",
+        brightness(far),
+        brightness(near)
+    );
+    let dry = render(
+        flat(100, 100, 10.0),
+        &Scene {
+            water_level: Some(-1.0),
+            ..scene.clone()
+        },
+    )
+    .0;
+    assert_ne!(dry.image, frame.image, "ground above the level is land");
+}
+
+#[test]
+fn more_samples_than_the_largest_image_are_refused_with_the_reason() {
+    let mut r = Renderer::new(Arc::new(flat(8, 8, 10.0)));
+    let scene = Scene {
+        size: [8192, 4320],
+        samples: 2,
+        ..Scene::default()
+    };
+    let err = r
+        .render(&scene, &demray::Cancel::never(), &mut |_| {})
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        err.contains("16384 x 8640") && err.contains("fewer samples"),
+        "{err}"
     );
 }

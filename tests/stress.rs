@@ -19,7 +19,7 @@ use demray::reference::Bvh;
 use demray::renderer::{RenderError, Renderer};
 use demray::scene::{Light, Scene};
 use demray::shade::Normals;
-use demray::shadow::{Occluders, ShadowMask, ShadowMethod};
+use demray::shadow::{Occluders, ShadowMask, ShadowMethod, SunDisc};
 use glam::DVec3;
 use proptest::prelude::*;
 use proptest::test_runner::{Config, FileFailurePersistence, RngSeed};
@@ -459,10 +459,14 @@ fn check_buffers(renderer: &Renderer, scene: &Scene) -> Result<(), TestCaseError
     let (gbuffer, mask) = renderer.last_mask().expect("a render leaves its buffers");
     let n = (scene.size[0] * scene.size[1]) as usize;
     prop_assert_eq!(gbuffer.texels.len(), n);
-    prop_assert_eq!(mask.lit.len(), n);
+    prop_assert_eq!(mask.sunlit.len(), n);
     for (i, texel) in gbuffer.texels.iter().enumerate() {
         match texel {
-            None => prop_assert!(!mask.lit[i], "pixel {} is lit but shows the sky", i),
+            None => prop_assert!(
+                mask.sunlit[i] == 0.0,
+                "pixel {} is lit but shows the sky",
+                i
+            ),
             Some(t) => {
                 let p = gbuffer.point(t);
                 prop_assert!(p.is_finite(), "pixel {}: point {:?}", i, p);
@@ -589,7 +593,7 @@ fn decide(dem: &Dem, scene: &Scene, methods: &[ShadowMethod]) -> (GBuffer, Vec<S
                     bvh: &bvh,
                 },
             };
-            ShadowMask::decide(&gbuffer, &mesh, &light, occluders, &never).unwrap()
+            ShadowMask::decide(&gbuffer, &mesh, &light, SunDisc::POINT, occluders, &never).unwrap()
         })
         .collect();
     (gbuffer, masks)
@@ -749,8 +753,8 @@ fn check_plane_is_lit(case: &PlaneCase) -> Result<usize, TestCaseError> {
         if *method == ShadowMethod::Indirect && !resolved {
             continue;
         }
-        let dark: Vec<usize> = (0..mask.lit.len())
-            .filter(|i| gbuffer.texels[*i].is_some() && !mask.lit[*i])
+        let dark: Vec<usize> = (0..mask.sunlit.len())
+            .filter(|i| gbuffer.texels[*i].is_some() && !mask.is_lit(*i))
             .collect();
         prop_assert!(
             dark.is_empty(),
@@ -875,8 +879,10 @@ fn shadowed_scene() -> impl Strategy<Value = (DemSpec, SceneSpec)> {
 fn changed_decisions(a: &Renderer, b: (&GBuffer, &ShadowMask)) -> usize {
     let (ga, ma) = a.last_mask().expect("a render");
     let (gb, mb) = b;
-    (0..ma.lit.len())
-        .filter(|i| ga.texels[*i].is_some() != gb.texels[*i].is_some() || ma.lit[*i] != mb.lit[*i])
+    (0..ma.sunlit.len())
+        .filter(|i| {
+            ga.texels[*i].is_some() != gb.texels[*i].is_some() || ma.is_lit(*i) != mb.is_lit(*i)
+        })
         .count()
 }
 
@@ -905,7 +911,7 @@ fn a_millimetre_changes_almost_no_decision() {
             };
             render(&mut renderer, &moved).expect("renders");
             let changed = changed_decisions(&renderer, (&gbuffer, &mask));
-            let pixels = mask.lit.len();
+            let pixels = mask.sunlit.len();
             let line = scene.size[0].max(scene.size[1]) as usize;
             prop_assert!(
                 changed * 1000 < pixels + 1000 * line,
@@ -1008,8 +1014,8 @@ proptest! {
     fn indirect_and_reference_agree_without_shadow_edges((dem, scene) in unshadowed_scene()) {
         let dem = dem.build();
         let (gbuffer, masks) = decide(&dem, &scene, &[ShadowMethod::Indirect, ShadowMethod::Reference]);
-        let differ: Vec<usize> = (0..masks[0].lit.len())
-            .filter(|i| gbuffer.texels[*i].is_some() && masks[0].lit[*i] != masks[1].lit[*i])
+        let differ: Vec<usize> = (0..masks[0].sunlit.len())
+            .filter(|i| gbuffer.texels[*i].is_some() && masks[0].is_lit(*i) != masks[1].is_lit(*i))
             .collect();
         prop_assert!(differ.is_empty(), "{} pixels differ: {:?}", differ.len(), &differ[..differ.len().min(8)]);
     }

@@ -158,7 +158,7 @@ fn a_material_change_only_reshades() {
     assert!((harness.state().scene().material.diffuse[0] - 0.3).abs() < 1e-6);
     assert_eq!(
         ran(&harness),
-        ["shading"],
+        ["shading", "resolve"],
         "the sweep, eye pass and shadows are reused"
     );
     let after = shown_pixels(&harness);

@@ -103,7 +103,29 @@ pub struct Report {
     pub rows: Vec<Row>,
     pub savings: Savings,
     pub light_focus: Vec<FocusSaving>,
+    pub soft_shadows: Vec<SoftShadows>,
     pub surface_fit: FitError,
+}
+
+/// The default method against the exact reference with a sun of finite size (every other
+/// row has a point sun, so that it compares decisions alone).
+#[derive(Clone, Debug, Serialize)]
+pub struct SoftShadows {
+    pub sun_radius_deg: f64,
+    pub default_ms: f64,
+    pub reference_ms: f64,
+    /// Rays per exact decision: the samples of the disc.
+    pub rays_per_pixel: usize,
+    pub default_rays: usize,
+    /// The share of the sun in view: mean and largest difference over the terrain pixels.
+    pub share_mean_error: f64,
+    pub share_max_error: f64,
+    /// Shaded intensity against the reference's, and the share of terrain pixels decided
+    /// differently (at least half the disc in view or not).
+    pub intensity: IntensityError,
+    pub decisions_differ: f64,
+    /// The default method's frame against the same method's with a point sun.
+    pub point_sun_ms: f64,
 }
 
 /// One method on one scene with the light pass drawing every light view whole, and drawing
@@ -178,8 +200,11 @@ fn machine() -> String {
 
 pub fn run(args: BenchArgs) -> CliResult {
     let dem = Arc::new(super::progress::loading(&args.heightmap.source(&args.dem))?);
+    // A point sun: the tables compare the methods' decisions, which a penumbra would blur;
+    // soft shadows are measured on their own below.
     let base = Scene {
         size: args.size,
+        sun_radius: 0.0,
         ..Scene::for_dem(&dem)
     };
     let mut renderer = Renderer::new(dem.clone());
@@ -363,6 +388,10 @@ pub fn run(args: BenchArgs) -> CliResult {
 
     let savings = savings(&mut renderer, &base, args.repeat)?;
     let light_focus = light_focus(&mut renderer, &base, args.repeat)?;
+    let soft_shadows = [demray::scene::SUN_RADIUS_DEG, 2.0]
+        .into_iter()
+        .map(|radius| soft_shadows(&mut renderer, &base, radius, args.repeat))
+        .collect::<Result<Vec<_>, _>>()?;
     let surface_fit = surface_fit_error(&dem, 4);
     let report = Report {
         dem: dem.source.clone(),
@@ -372,6 +401,7 @@ pub fn run(args: BenchArgs) -> CliResult {
         rows,
         savings,
         light_focus,
+        soft_shadows,
         surface_fit,
     };
     print_table(&report);
@@ -394,7 +424,7 @@ fn decision_image(m: &Measured, reference: &Measured) -> image::RgbImage {
     image::RgbImage::from_fn(w, h, |x, y| {
         let i = (y * w + x) as usize;
         let colour = match (&reference.gbuffer.texels[i], &m.gbuffer.texels[i]) {
-            (Some(_), Some(_)) => match (reference.mask.lit[i], m.mask.lit[i]) {
+            (Some(_), Some(_)) => match (reference.mask.is_lit(i), m.mask.is_lit(i)) {
                 (false, true) => [40, 220, 40],
                 (true, false) => [230, 40, 40],
                 (true, true) => [150, 150, 150],
@@ -463,8 +493,12 @@ fn savings(r: &mut Renderer, base: &Scene, repeat: usize) -> Result<Savings, dem
                 f.stats
                     .stages
                     .iter()
-                    .find(|s| s.stage == demray::Stage::Shading)
-                    .map_or(0.0, |s| s.ms),
+                    .filter(|s| {
+                        use demray::Stage::{Haze, Resolve, Shading};
+                        matches!(s.stage, Shading | Haze | Resolve)
+                    })
+                    .map(|s| s.ms)
+                    .sum(),
             );
         }
         Ok(median(times))
@@ -595,6 +629,50 @@ fn light_focus(
     Ok(out)
 }
 
+/// Times the default method and the reference with a sun of angular radius `radius` (degrees)
+/// and compares the share of the sun each sees.
+fn soft_shadows(
+    r: &mut Renderer,
+    base: &Scene,
+    radius: f64,
+    repeat: usize,
+) -> Result<SoftShadows, demray::RenderError> {
+    let (point_sun_ms, _) = time_frames(r, base, repeat)?;
+    let soft = Scene {
+        sun_radius: radius,
+        ..base.clone()
+    };
+    let (default_ms, default_frame) = time_frames(r, &soft, repeat)?;
+    let (gbuffer, mask) = r.last_mask().expect("a render leaves its mask");
+    let reference = Scene {
+        shadows: ShadowMethod::Reference,
+        ..soft.clone()
+    };
+    let (reference_ms, reference_frame) = time_frames(r, &reference, repeat)?;
+    let (ref_gbuffer, ref_mask) = r.last_mask().expect("a render leaves its mask");
+    let (mut sum, mut max, mut both) = (0.0f64, 0.0f64, 0usize);
+    for (i, (a, b)) in gbuffer.texels.iter().zip(&ref_gbuffer.texels).enumerate() {
+        if a.is_some() && b.is_some() {
+            let d = (mask.sunlit[i] - ref_mask.sunlit[i]).abs() as f64;
+            sum += d;
+            max = max.max(d);
+            both += 1;
+        }
+    }
+    Ok(SoftShadows {
+        sun_radius_deg: radius,
+        default_ms,
+        reference_ms,
+        rays_per_pixel: reference_frame.stats.rays_per_pixel,
+        default_rays: default_frame.stats.shadow_rays,
+        share_mean_error: sum / both.max(1) as f64,
+        share_max_error: max,
+        intensity: intensity_error(&default_frame.image, &reference_frame.image),
+        decisions_differ: decision_error((&gbuffer, &mask), (&ref_gbuffer, &ref_mask)),
+        point_sun_ms,
+    })
+}
+
 fn print_table(report: &Report) {
     println!(
         "# {} at {} x {} on {}",
@@ -617,6 +695,26 @@ fn print_table(report: &Report) {
             r.intensity.max,
             r.decisions_differ_vs_finest * 100.0,
             r.shadow_rays
+        );
+    }
+    println!();
+    println!(
+        "| sun radius | default ms | point sun ms | reference ms (rays per pixel) | share of the sun: mean / max error | RMSE | max | decisions differ |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    for soft in &report.soft_shadows {
+        println!(
+            "| {} deg | {:.1} | {:.1} | {:.1} ({}) | {:.4} / {:.2} | {:.2} | {:.0} | {:.3} % |",
+            soft.sun_radius_deg,
+            soft.default_ms,
+            soft.point_sun_ms,
+            soft.reference_ms,
+            soft.rays_per_pixel,
+            soft.share_mean_error,
+            soft.share_max_error,
+            soft.intensity.rmse,
+            soft.intensity.max,
+            soft.decisions_differ * 100.0
         );
     }
     let s = &report.savings;

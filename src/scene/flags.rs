@@ -14,7 +14,7 @@ use serde::de::DeserializeOwned;
 
 use super::file::DemSource;
 use super::{Light, Scene};
-use crate::shade::{Normals, Texture};
+use crate::shade::{LightSpace, Normals, Texture};
 use crate::shadow::ShadowMethod;
 
 /// The largest image side a flag accepts (the renderer checks the same).
@@ -116,6 +116,7 @@ const SHADOW_CHOICES: &[&str] = &[
 ];
 const NORMAL_CHOICES: &[&str] = &["smooth", "flat"];
 const TEXTURE_CHOICES: &[&str] = &["elevation", "none"];
+const LIGHT_SPACE_CHOICES: &[&str] = &["display", "linear"];
 
 /// Every scene setting, in the order a command line lists them.
 pub const FLAGS: &[Flag] = &[
@@ -354,6 +355,77 @@ pub const FLAGS: &[Flag] = &[
         },
     ),
     Flag::value(
+        "light-space",
+        "SPACE",
+        "What shading adds: display (display values, the paper's) or linear (linear light, \
+               encoded to sRGB)",
+        |s| Some(name_of(&s.light_space)),
+        |s, v| {
+            s.light_space = parse_name::<LightSpace>(v, LIGHT_SPACE_CHOICES)?;
+            Ok(())
+        },
+    )
+    .choosing(LIGHT_SPACE_CHOICES),
+    Flag::value(
+        "exposure",
+        "EV",
+        "Exposure in stops: the shaded values times 2^EV before encoding",
+        |s| Some(s.exposure.to_string()),
+        |s, v| {
+            s.exposure = number(v)? as f32;
+            Ok(())
+        },
+    ),
+    Flag::value(
+        "sun-radius",
+        "DEG",
+        "The sun's angular radius in degrees, 0 (a point: hard shadows) to 10 (an overcast \
+               look); its penumbrae are the share of the disc in view",
+        |s| Some(s.sun_radius.to_string()),
+        |s, v| {
+            s.sun_radius = number(v)?;
+            Ok(())
+        },
+    ),
+    Flag::value(
+        "haze",
+        "KM",
+        "Visibility through the haze in kilometres: aerial perspective, a graded sky and a \
+               sun warmer when low (0: none)",
+        |s| Some(s.haze.to_string()),
+        |s, v| {
+            s.haze = number(v)?;
+            Ok(())
+        },
+    ),
+    Flag::value(
+        "water-level",
+        "H",
+        "Below H metres the surface is shaded as flat water reflecting the sky (none: no water)",
+        |s| s.water_level.map(|h| h.to_string()),
+        |s, v| {
+            s.water_level = if v.trim() == "none" {
+                None
+            } else {
+                Some(number(v)?)
+            };
+            Ok(())
+        },
+    ),
+    Flag::value(
+        "samples",
+        "N",
+        "N x N samples per pixel (1 to 8), for smooth edges in stills",
+        |s| Some(s.samples.to_string()),
+        |s, v| {
+            s.samples = v
+                .trim()
+                .parse()
+                .map_err(|_| format!("{v:?} is not a whole number of samples"))?;
+            Ok(())
+        },
+    ),
+    Flag::value(
         "world-offset",
         "X,Y,Z",
         "World position of the DEM's centre, the frame eye, target and light are given in",
@@ -501,6 +573,7 @@ mod tests {
             (SHADOW_CHOICES, "shadows"),
             (NORMAL_CHOICES, "normals"),
             (TEXTURE_CHOICES, "texture"),
+            (LIGHT_SPACE_CHOICES, "light-space"),
         ] {
             for choice in choices {
                 let mut scene = Scene::default();

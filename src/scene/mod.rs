@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::dem::Dem;
 use crate::light_pass::LightSource;
-use crate::shade::{Material, Normals};
+use crate::shade::{LightSpace, Material, Normals};
 use crate::shadow::ShadowMethod;
 
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -52,7 +52,28 @@ pub struct Scene {
     /// World position of the DEM's centre (0 by default); eye, target and light are given
     /// in this frame and recentred on the DEM before any other work.
     pub world_offset: [f64; 3],
+    /// What shading adds and multiplies: display values (the paper's) or linear light.
+    pub light_space: LightSpace,
+    /// Stops of exposure (0: none).
+    pub exposure: f32,
+    /// The sun's angular radius in degrees, 0 to [`MAX_SUN_RADIUS_DEG`] (0: a point, hard
+    /// shadows).
+    pub sun_radius: f64,
+    /// Visibility through the haze in kilometres (0: no air at all, the plain sky).
+    pub haze: f64,
+    /// Below this DEM height in metres the surface is water (None: no water).
+    pub water_level: Option<f64>,
+    /// Samples per pixel along each side, 1 to [`MAX_SAMPLES`]: the image is rendered this
+    /// many times larger and each pixel is the mean of its block.
+    pub samples: u32,
 }
+
+/// The largest sun radius accepted, in degrees: an overcast look.
+pub const MAX_SUN_RADIUS_DEG: f64 = 10.0;
+/// The most samples per pixel along a side.
+pub const MAX_SAMPLES: u32 = 8;
+/// The sun's angular radius seen from the Earth, in degrees.
+pub const SUN_RADIUS_DEG: f64 = 0.27;
 
 impl Default for Scene {
     fn default() -> Self {
@@ -76,6 +97,12 @@ impl Default for Scene {
             exaggeration: 1.0,
             show_voids: false,
             world_offset: [0.0; 3],
+            light_space: LightSpace::Display,
+            exposure: 0.0,
+            sun_radius: SUN_RADIUS_DEG,
+            haze: 0.0,
+            water_level: None,
+            samples: 1,
         }
     }
 }
@@ -204,7 +231,15 @@ pub(crate) fn arbitrary_scene() -> impl proptest::strategy::Strategy<Value = Sce
         any::<bool>(),
         point(),
     );
-    (look, quality).prop_map(
+    let atmosphere = (
+        any::<bool>(),
+        -8.0..8.0f32,
+        0.0..10.0f64,
+        prop_oneof![Just(0.0), 0.1..500.0f64],
+        proptest::option::of(-500.0..9000.0f64),
+        1u32..=8,
+    );
+    (look, quality, atmosphere).prop_map(
         |(
             (size, eye, target, f, light, light_colour, light_intensity),
             (
@@ -218,6 +253,7 @@ pub(crate) fn arbitrary_scene() -> impl proptest::strategy::Strategy<Value = Sce
                 show_voids,
                 world_offset,
             ),
+            (linear, exposure, sun_radius, haze, water_level, samples),
         )| Scene {
             size,
             eye,
@@ -235,6 +271,16 @@ pub(crate) fn arbitrary_scene() -> impl proptest::strategy::Strategy<Value = Sce
             exaggeration,
             show_voids,
             world_offset,
+            light_space: if linear {
+                LightSpace::Linear
+            } else {
+                LightSpace::Display
+            },
+            exposure,
+            sun_radius,
+            haze,
+            water_level,
+            samples,
         },
     )
 }

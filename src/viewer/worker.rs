@@ -34,14 +34,19 @@ pub enum Quality {
 }
 
 impl Quality {
-    /// The scene actually rendered for `scene` at this quality.
+    /// The scene actually rendered for `scene` at this quality: the interactive view takes
+    /// one sample per pixel (several are for exported stills).
     pub fn apply(self, scene: &Scene) -> Scene {
         match self {
-            Quality::Full => scene.clone(),
+            Quality::Full => Scene {
+                samples: 1,
+                ..scene.clone()
+            },
             Quality::Preview => {
                 let [w, h] = scene.size;
                 Scene {
                     size: [(w / 4).max(16), (h / 4).max(16)],
+                    samples: 1,
                     ..scene.clone()
                 }
             }
