@@ -174,7 +174,7 @@ pub fn run(args: AnimateArgs) -> CliResult {
 /// What the animation starts from: a keyframe file, a scene file, or the DEM's default.
 enum Start {
     Keyframes(PathBuf, KeyframeFile),
-    Scene(SceneFile),
+    Scene(Box<SceneFile>),
     Default,
 }
 
@@ -182,7 +182,7 @@ impl Start {
     fn read(args: &AnimateArgs) -> Result<Start, Box<dyn std::error::Error>> {
         Ok(match (&args.keyframes, &args.scene) {
             (Some(path), _) => Start::Keyframes(path.clone(), KeyframeFile::read(path)?),
-            (None, Some(path)) => Start::Scene(SceneFile::read(path)?),
+            (None, Some(path)) => Start::Scene(Box::new(SceneFile::read(path)?)),
             (None, None) => Start::Default,
         })
     }
