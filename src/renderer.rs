@@ -27,8 +27,9 @@ use crate::raster::Detail;
 use crate::reference::Bvh;
 use crate::scene::Scene;
 use crate::scene::{MAX_SAMPLES, MAX_SUN_RADIUS_DEG};
-use crate::shade::{Image, Lighting, resolve, shade, through_air};
+use crate::shade::{AmbientShare, Image, Lighting, resolve, shade, through_air};
 use crate::shadow::{Occluders, ShadowMask, ShadowMethod, SunDisc};
+use crate::skyview::{SkyViewError, SkyViewSettings, sky_view_factor};
 use crate::stage::{Cache, Inputs, Key, Product, Run, Settings, Stage, StageTime};
 use crate::surface::Surface;
 
@@ -147,6 +148,8 @@ pub struct Frame {
     pub image: Image,
     pub stats: Stats,
 }
+
+impl Settings for SkyViewSettings {}
 
 #[derive(Clone, Debug, PartialEq)]
 struct MeshSettings {
@@ -489,10 +492,40 @@ impl Renderer {
             },
         )?;
 
+        // Sky light: depends on the DEM and the exaggeration alone, so neither a sun nor an
+        // eye move reruns it.
+        let sky_view = if scene.sky_light > 0.0 {
+            let settings = SkyViewSettings {
+                exaggeration: scene.exaggeration,
+                ..SkyViewSettings::default()
+            };
+            Some(
+                run.run(Stage::SkyLight, &self.dem, settings, |dem, s, _, cancel| {
+                    sky_view_factor(dem, s, cancel).map_err(|e| match e {
+                        SkyViewError::Cancelled => RenderError::Cancelled,
+                        e => RenderError::Settings(e.to_string()),
+                    })
+                })?,
+            )
+        } else {
+            None
+        };
+        let corner = mesh.positions.first().map_or(DVec3::ZERO, |v| v.as_dvec3());
+        let cell = self.dem.cell_size;
+        let weight = scene.sky_light as f32;
+        let ambient_share = |p: DVec3| {
+            let svf = sky_view.as_deref().map_or(1.0, |svf| {
+                svf.bilinear((p.x - corner.x) / cell[0], (corner.y - p.y) / cell[1])
+            });
+            1.0 - weight + weight * svf
+        };
+        let ambient_share = sky_view.as_ref().map(|_| &ambient_share as &AmbientShare);
         let lighting = lighting(scene, light, self.dem.height_range());
         let w = width as usize;
         let rays = |i: usize| view.ray((i % w) as f64 + 0.5, (i / w) as f64 + 0.5).dir;
-        let mut radiance = run.always(Stage::Shading, || shade(&gbuffer, &mask, &lighting, &rays));
+        let mut radiance = run.always(Stage::Shading, || {
+            shade(&gbuffer, &mask, &lighting, &rays, ambient_share)
+        });
         if let Some(air) = &lighting.atmosphere {
             run.always(Stage::Haze, || through_air(&mut radiance, &gbuffer, air));
         }

@@ -168,6 +168,8 @@ const WATER_GLOSS: f32 = 400.0;
 /// Lighting with its colours in the working space, made once per image.
 struct Working<'a> {
     lighting: &'a Lighting,
+    /// The share of the ambient light that reaches a point (its sky light), if not all.
+    ambient_share: Option<&'a AmbientShare<'a>>,
     /// The light's colour times its intensity.
     light: Vec3,
     void_tint: Vec3,
@@ -175,9 +177,10 @@ struct Working<'a> {
 }
 
 impl<'a> Working<'a> {
-    fn new(lighting: &'a Lighting) -> Working<'a> {
+    fn new(lighting: &'a Lighting, ambient_share: Option<&'a AmbientShare<'a>>) -> Working<'a> {
         Working {
             lighting,
+            ambient_share,
             light: lighting.working_colour(Vec3::from(lighting.colour)) * lighting.intensity,
             void_tint: lighting.working_colour(VOID_TINT),
             water_body: lighting.working_colour(WATER_BODY),
@@ -219,6 +222,9 @@ impl<'a> Working<'a> {
             albedo
         };
         let mut c = Vec3::from(m.ambient) * albedo;
+        if let Some(share) = self.ambient_share {
+            c *= share(point);
+        }
         if sunlit > 0.0 {
             let l = lighting.light.toward(point).as_vec3();
             let light = self.light * sunlit;
@@ -301,14 +307,19 @@ pub struct Radiance {
     pub pixels: Vec<Vec3>,
 }
 
-/// Shades every pixel of the G-buffer: terrain by the lighting model, the rest as sky.
+/// The share of the ambient light reaching a terrain point (in the local frame), 0 to 1.
+pub type AmbientShare<'a> = dyn Fn(DVec3) -> f32 + Sync + 'a;
+
+/// Shades every pixel of the G-buffer: terrain by the lighting model (its ambient term
+/// scaled by `ambient_share` where given), the rest as sky.
 pub fn shade(
     gbuffer: &GBuffer,
     mask: &ShadowMask,
     lighting: &Lighting,
     rays: &(dyn Fn(usize) -> DVec3 + Sync),
+    ambient_share: Option<&AmbientShare>,
 ) -> Radiance {
-    let working = Working::new(lighting);
+    let working = Working::new(lighting, ambient_share);
     let pixels = gbuffer
         .texels
         .par_iter()

@@ -126,6 +126,22 @@ impl SkyViewFactor {
     pub fn at(&self, col: usize, row: usize) -> f32 {
         self.values[row * self.width + col]
     }
+
+    /// The factor between samples, at fractional grid coordinates (column `u`, row `v`),
+    /// interpolated bilinearly; outside the grid, its edge's.
+    pub fn bilinear(&self, u: f64, v: f64) -> f32 {
+        if self.values.is_empty() {
+            return 1.0;
+        }
+        let clamp = |x: f64, n: usize| x.clamp(0.0, (n - 1) as f64);
+        let (u, v) = (clamp(u, self.width), clamp(v, self.height));
+        let (c, r) = (u as usize, v as usize);
+        let (c1, r1) = ((c + 1).min(self.width - 1), (r + 1).min(self.height - 1));
+        let (fu, fv) = ((u - c as f64) as f32, (v - r as f64) as f32);
+        let top = self.at(c, r) * (1.0 - fu) + self.at(c1, r) * fu;
+        let bottom = self.at(c, r1) * (1.0 - fu) + self.at(c1, r1) * fu;
+        top * (1.0 - fv) + bottom * fv
+    }
 }
 
 /// The sky-view factor of every sample of `dem`. `cancel` is polled between lines.

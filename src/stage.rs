@@ -58,18 +58,21 @@ stages! {
     Mesh => "mesh",
     /// The exact ray tracer's hierarchy over the mesh.
     Bvh => "bvh",
-    /// A sun's sweep: each vertex's clearance above the shadow cast on it.
-    Horizon => "horizon",
     /// The z-buffer of triangle ids from the eye.
     EyePass => "eye_pass",
     /// The exact hit point and normal per pixel.
     GBuffer => "gbuffer",
+    /// A sun's sweep: each vertex's clearance above the shadow cast on it.
+    Horizon => "horizon",
     /// The windows of the light's views that the seen points fall on.
     LightFocus => "light_focus",
     /// The z-buffer from the light and the paper's lit flags.
     LightPass => "light_pass",
     /// The shadow decision per pixel.
     Shadows => "shadows",
+    /// The sky-view factor of every DEM sample: the ambient light's share (only with sky
+    /// light).
+    SkyLight => "sky_light",
     /// Ambient + diffuse + specular, water, and the sky.
     Shading => "shading",
     /// Aerial perspective: the air between the eye and the terrain (only with haze).

@@ -185,6 +185,19 @@ fn stages_are_reused_when_their_inputs_do_not_change() {
         .render(&scene, &demray::Cancel::never(), &mut |_| {})
         .unwrap();
     assert!(first.stats.ran().contains(&"horizon"));
+    // The stages run in the order the progress bars take them in.
+    let order: Vec<usize> = first
+        .stats
+        .stages
+        .iter()
+        .map(|t| {
+            demray::Stage::ALL
+                .iter()
+                .position(|s| *s == t.stage)
+                .unwrap()
+        })
+        .collect();
+    assert!(order.is_sorted(), "{:?}", first.stats.stages);
     let mut material = scene.clone();
     material.material.diffuse = [0.5; 3];
     let shaded = r
@@ -613,4 +626,66 @@ fn more_samples_than_the_largest_image_are_refused_with_the_reason() {
         err.contains("16384 x 8640") && err.contains("fewer samples"),
         "{err}"
     );
+}
+
+#[test]
+fn sky_light_leaves_an_open_plane_as_it_was_and_darkens_the_foot_of_a_wall() {
+    // A plane sees the whole sky (a sky-view factor of 1), so sky light changes nothing.
+    let plane = Scene {
+        size: [160, 90],
+        eye: [-150.0, -400.0, 300.0],
+        target: [0.0; 3],
+        material: plain(0.3, 0.5, 0.0),
+        ..Scene::default()
+    };
+    let (open, _) = render(flat(64, 64, 10.0), &plane);
+    let (lit_by_sky, _) = render(
+        flat(64, 64, 10.0),
+        &Scene {
+            sky_light: 1.0,
+            ..plane.clone()
+        },
+    );
+    assert!(open.image.pixels == lit_by_sky.image.pixels);
+
+    // Beside a 100 m wall, the ground sees less of the sky: its ambient light drops, never
+    // rises, and the sun's part is unchanged where the wall casts no shadow.
+    let (dem, _) = step(100.0, 10.0);
+    let scene = Scene {
+        size: [240, 120],
+        eye: [300.0, -900.0, 600.0],
+        target: [0.0; 3],
+        light: Light::Sun {
+            azimuth: 90.0,
+            altitude: 30.0,
+        },
+        material: plain(0.4, 0.4, 0.0),
+        ..Scene::default()
+    };
+    let mut renderer = Renderer::new(Arc::new(dem));
+    let never = demray::Cancel::never();
+    let without = renderer.render(&scene, &never, &mut |_| {}).unwrap();
+    let with_sky = Scene {
+        sky_light: 1.0,
+        ..scene.clone()
+    };
+    let with = renderer.render(&with_sky, &never, &mut |_| {}).unwrap();
+    assert!(with.stats.ran().contains(&"sky_light"));
+    let (mut darker, mut brighter) = (0, 0);
+    for (a, b) in without.image.pixels.iter().zip(&with.image.pixels) {
+        darker += (b[0] < a[0]) as usize;
+        brighter += (b[0] > a[0]) as usize;
+    }
+    assert!(darker > 1000, "{darker} pixels darker");
+    assert_eq!(brighter, 0);
+    // The sky-view factor depends on the DEM alone: a sun move reuses it.
+    let moved = Scene {
+        light: Light::Sun {
+            azimuth: 100.0,
+            altitude: 30.0,
+        },
+        ..with_sky
+    };
+    let frame = renderer.render(&moved, &never, &mut |_| {}).unwrap();
+    assert!(!frame.stats.ran().contains(&"sky_light"));
 }

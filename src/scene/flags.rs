@@ -399,6 +399,21 @@ pub const FLAGS: &[Flag] = &[
         },
     ),
     Flag::value(
+        "sky-light",
+        "W",
+        "The share of the ambient light that is the sky each point sees, by its sky-view \
+               factor (0: the constant ambient, 1: all of it)",
+        |s| Some(s.sky_light.to_string()),
+        |s, v| {
+            let w = number(v)?;
+            if !(0.0..=1.0).contains(&w) {
+                return Err(format!("{v:?} is not from 0 to 1"));
+            }
+            s.sky_light = w;
+            Ok(())
+        },
+    ),
+    Flag::value(
         "water-level",
         "H",
         "Below H metres the surface is shaded as flat water reflecting the sky (none: no water)",

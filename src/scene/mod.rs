@@ -61,6 +61,9 @@ pub struct Scene {
     pub sun_radius: f64,
     /// Visibility through the haze in kilometres (0: no air at all, the plain sky).
     pub haze: f64,
+    /// How much of the ambient light is the sky a point sees (its sky-view factor): 0 none,
+    /// as the paper's constant ambient, 1 all of it.
+    pub sky_light: f64,
     /// Below this DEM height in metres the surface is water (None: no water).
     pub water_level: Option<f64>,
     /// Samples per pixel along each side, 1 to [`MAX_SAMPLES`]: the image is rendered this
@@ -102,6 +105,7 @@ impl Default for Scene {
             // A point sun until the penumbra's width matches its closed form (see the README).
             sun_radius: 0.0,
             haze: 0.0,
+            sky_light: 0.0,
             water_level: None,
             samples: 1,
         }
@@ -237,7 +241,7 @@ pub(crate) fn arbitrary_scene() -> impl proptest::strategy::Strategy<Value = Sce
         -8.0..8.0f32,
         0.0..10.0f64,
         prop_oneof![Just(0.0), 0.1..500.0f64],
-        proptest::option::of(-500.0..9000.0f64),
+        (proptest::option::of(-500.0..9000.0f64), 0.0..=1.0f64),
         1u32..=8,
     );
     (look, quality, atmosphere).prop_map(
@@ -254,7 +258,7 @@ pub(crate) fn arbitrary_scene() -> impl proptest::strategy::Strategy<Value = Sce
                 show_voids,
                 world_offset,
             ),
-            (linear, exposure, sun_radius, haze, water_level, samples),
+            (linear, exposure, sun_radius, haze, (water_level, sky_light), samples),
         )| Scene {
             size,
             eye,
@@ -280,6 +284,7 @@ pub(crate) fn arbitrary_scene() -> impl proptest::strategy::Strategy<Value = Sce
             exposure,
             sun_radius,
             haze,
+            sky_light,
             water_level,
             samples,
         },

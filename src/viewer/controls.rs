@@ -109,6 +109,25 @@ pub fn show(ui: &mut egui::Ui, scene: &mut Scene, dem: &Dem) {
         scene.light = defaults.light;
     }
 
+    if group(ui, "Sky and atmosphere", |ui| {
+        ui.add(Slider::new(&mut scene.sky_light, 0.0..=1.0).text("Sky light"));
+        ui.add(
+            Slider::new(&mut scene.sun_radius, 0.0..=10.0)
+                .text("Sun radius")
+                .suffix("°"),
+        );
+        ui.add(
+            Slider::new(&mut scene.haze, 0.0..=300.0)
+                .text("Haze visibility")
+                .suffix(" km"),
+        );
+        reset_button(ui, "sky")
+    }) {
+        scene.sky_light = defaults.sky_light;
+        scene.sun_radius = defaults.sun_radius;
+        scene.haze = defaults.haze;
+    }
+
     if group(ui, "Material", |ui| {
         material_controls(ui, &mut scene.material, &mut scene.normals);
         reset_button(ui, "material")
