@@ -68,7 +68,8 @@ enum Request {
     },
     Render {
         generation: u64,
-        scene: Scene,
+        // Boxed: a scene is large beside the other requests.
+        scene: Box<Scene>,
         quality: Quality,
         cancel: Cancel,
     },
@@ -167,7 +168,7 @@ impl Worker {
         let generation = self.next_render();
         self.send(Request::Render {
             generation,
-            scene: quality.apply(scene),
+            scene: Box::new(quality.apply(scene)),
             quality,
             cancel: self.render.clone(),
         });
@@ -315,7 +316,7 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
                     let (renderer, scene) = match quality {
                         Quality::Full => (full, scene),
                         Quality::Preview => {
-                            let scene = preview_mesh(&scene, preview.dem());
+                            let scene = Box::new(preview_mesh(&scene, preview.dem()));
                             (preview, scene)
                         }
                     };
