@@ -513,13 +513,14 @@ impl Renderer {
         let corner = mesh.positions.first().map_or(DVec3::ZERO, |v| v.as_dvec3());
         let cell = self.dem.cell_size;
         let weight = scene.sky_light as f32;
-        let ambient_share = |p: DVec3| {
-            let svf = sky_view.as_deref().map_or(1.0, |svf| {
-                svf.bilinear((p.x - corner.x) / cell[0], (corner.y - p.y) / cell[1])
-            });
-            1.0 - weight + weight * svf
-        };
-        let ambient_share = sky_view.as_ref().map(|_| &ambient_share as &AmbientShare);
+        let ambient_share = sky_view.as_deref().map(|svf| {
+            move |p: DVec3| {
+                let u = (p.x - corner.x) / cell[0];
+                let v = (corner.y - p.y) / cell[1];
+                1.0 - weight + weight * svf.bilinear(u, v)
+            }
+        });
+        let ambient_share = ambient_share.as_ref().map(|share| share as &AmbientShare);
         let lighting = lighting(scene, light, self.dem.height_range());
         let w = width as usize;
         let rays = |i: usize| view.ray((i % w) as f64 + 0.5, (i / w) as f64 + 0.5).dir;

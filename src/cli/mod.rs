@@ -99,7 +99,15 @@ impl HeightmapArgs {
 
     /// `path` read at the scale given.
     pub fn source(&self, path: &Path) -> DemSource {
-        DemSource::file(path, Some(self.over(HeightmapScale::default())))
+        self.tiles(&[path.to_owned()])
+    }
+
+    /// `paths`, one DEM or the tiles of a mosaic, read at the scale given.
+    pub fn tiles(&self, paths: &[PathBuf]) -> DemSource {
+        DemSource {
+            paths: paths.to_vec(),
+            heightmap: Some(self.over(HeightmapScale::default())),
+        }
     }
 }
 
@@ -145,11 +153,7 @@ pub fn run(args: Args) -> CliResult {
 }
 
 fn info(paths: &[PathBuf], heightmap: &HeightmapArgs) -> CliResult {
-    let source = DemSource {
-        paths: paths.to_vec(),
-        ..heightmap.source(Path::new(""))
-    };
-    let dem = progress::loading(&source)?;
+    let dem = progress::loading(&heightmap.tiles(paths))?;
     println!("{}", serde_json::to_string_pretty(&info_json(&dem))?);
     Ok(())
 }

@@ -282,22 +282,11 @@ impl Dem {
     /// not to change once the DEM is made: this is found once.
     pub fn height_range(&self) -> (f32, f32) {
         *self.height_range.get_or_init(|| {
-            let range = self
-                .heights
-                .par_chunks(PAR_CHUNK)
-                .zip(self.valid.par_chunks(PAR_CHUNK))
-                .map(|(h, v)| {
-                    h.iter()
-                        .zip(v)
-                        .filter(|(_, v)| **v)
-                        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), (h, _)| {
-                            (lo.min(*h), hi.max(*h))
-                        })
-                })
-                .reduce(
-                    || (f32::INFINITY, f32::NEG_INFINITY),
-                    |a, b| (a.0.min(b.0), a.1.max(b.1)),
-                );
+            let range = self.fold_valid(
+                (f32::INFINITY, f32::NEG_INFINITY),
+                |(lo, hi), h| (lo.min(h), hi.max(h)),
+                |a, b| (a.0.min(b.0), a.1.max(b.1)),
+            );
             if range.0 <= range.1 {
                 range
             } else {
@@ -308,18 +297,32 @@ impl Dem {
 
     /// Mean over valid cells (0 when all are void).
     pub fn mean_height(&self) -> f64 {
-        let (sum, n) = self
-            .heights
+        let (sum, n) = self.fold_valid(
+            (0.0f64, 0usize),
+            |(s, n), h| (s + h as f64, n + 1),
+            |a, b| (a.0 + b.0, a.1 + b.1),
+        );
+        if n == 0 { 0.0 } else { sum / n as f64 }
+    }
+
+    /// Folds the valid heights on every thread: `fold` within a chunk from `identity`,
+    /// `merge` across chunks.
+    fn fold_valid<T: Copy + Send + Sync>(
+        &self,
+        identity: T,
+        fold: impl Fn(T, f32) -> T + Sync,
+        merge: impl Fn(T, T) -> T + Send + Sync,
+    ) -> T {
+        self.heights
             .par_chunks(PAR_CHUNK)
             .zip(self.valid.par_chunks(PAR_CHUNK))
             .map(|(h, v)| {
                 h.iter()
                     .zip(v)
                     .filter(|(_, v)| **v)
-                    .fold((0.0f64, 0usize), |(s, n), (h, _)| (s + *h as f64, n + 1))
+                    .fold(identity, |acc, (h, _)| fold(acc, *h))
             })
-            .reduce(|| (0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
-        if n == 0 { 0.0 } else { sum / n as f64 }
+            .reduce(|| identity, merge)
     }
 
     /// Ground size of the grid in metres, sample centre to sample centre: (east-west, north-south).
