@@ -4,6 +4,8 @@
 //! The model is single scattering in an exponential atmosphere of two constituents:
 //! - air molecules (Rayleigh): extinction at sea level 5.8, 13.5 and 33.1 per 1000 km in red,
 //!   green and blue (the lambda^-4 law at 680, 550 and 440 nm), scale height 8 km;
+//! - ozone, which absorbs without scattering (vertical depths 0.008, 0.024 and 0.001), in a
+//!   thin shell at 25 km that a low sun's light crosses obliquely;
 //! - aerosols (Mie): extinction at 550 nm from the visibility V by Koschmieder's law,
 //!   3.912 / V less the air's own share, with an Angstrom exponent of 1.3 across the
 //!   channels, scale height 1.2 km, and a Henyey-Greenstein phase function (g = 0.7) that
@@ -39,6 +41,11 @@ const MIE_HEIGHT: f64 = 1200.0;
 /// 550 and 440 nm.
 const MIE_COLOUR: DVec3 = DVec3::new(0.759, 1.0, 1.336);
 const MIE_ASYMMETRY: f64 = 0.7;
+/// The ozone layer's vertical absorption depth in red, green and blue (its Chappuis band,
+/// strongest in the green: what keeps a low sun's sky blue rather than yellow-green), a thin
+/// shell at 25 km.
+const OZONE: DVec3 = DVec3::new(0.0081, 0.0235, 0.0011);
+const OZONE_HEIGHT: f64 = 25_000.0;
 /// Koschmieder's constant: the visibility is where contrast falls to 2 %, ln(50) = 3.912.
 const KOSCHMIEDER: f64 = 3.912;
 const EARTH_RADIUS: f64 = 6.371e6;
@@ -124,18 +131,24 @@ impl Atmosphere {
         )
     }
 
+    /// The share of light from above the atmosphere that reaches height `z` at elevation
+    /// sine `s`: scattered out by the air, and absorbed by the ozone layer high above.
+    fn transmittance_from_space(&self, z: f64, s: f64) -> DVec3 {
+        let (r, m) = self.depth_to_space(z, s);
+        let ozone_mass = 1.0 / (s.max(0.0).powi(2) + 2.0 * OZONE_HEIGHT / EARTH_RADIUS).sqrt();
+        exp(-(r + m + OZONE * ozone_mass))
+    }
+
     /// The share of the sunlight above the atmosphere that reaches height `z`.
     fn sun_transmittance(&self, z: f64) -> DVec3 {
-        let (r, m) = self.depth_to_space(z, self.sun.z);
-        exp(-(r + m))
+        self.transmittance_from_space(z, self.sun.z)
     }
 
     /// The light's colour `colour` (working-space values) as it reaches height `z`: the
     /// sunlight there relative to an overhead sun's, so a high sun keeps the colour and a
     /// sinking one turns it warmer and weaker.
     pub fn tint_light(&self, colour: Vec3, z: f64) -> Vec3 {
-        let (r, m) = self.depth_to_space(z, 1.0);
-        let tint = (self.sun_transmittance(z) / exp(-(r + m))).as_vec3();
+        let tint = (self.sun_transmittance(z) / self.transmittance_from_space(z, 1.0)).as_vec3();
         match self.space {
             LightSpace::Linear => colour * tint,
             LightSpace::Display => {
@@ -145,22 +158,33 @@ impl Atmosphere {
     }
 
     /// Sunlight scattered toward the eye over a path of depths (Rayleigh `r`, Mie `m`) seen
-    /// along `view` (unit, from the eye), in linear light.
-    fn in_scattered(&self, view: DVec3, r: DVec3, m: DVec3) -> DVec3 {
+    /// along `view` (unit, from the eye), in linear light. Each constituent scatters the
+    /// sunlight that reaches it at `heights` (Rayleigh, Mie): standing a scale height up,
+    /// above most of the air a low sun crosses, they keep the sky blue while the light on
+    /// the ground turns warm.
+    fn in_scattered(&self, view: DVec3, (r, m): (DVec3, DVec3), heights: (f64, f64)) -> DVec3 {
         let cos_theta = view.dot(self.sun).clamp(-1.0, 1.0);
         let rayleigh_phase = 0.75 * (1.0 + cos_theta * cos_theta);
         let g = MIE_ASYMMETRY;
         let mie_phase = (1.0 - g * g) / (1.0 + g * g - 2.0 * g * cos_theta).powf(1.5);
         let total = r + m;
-        let weighted = (r * rayleigh_phase + m * mie_phase) / total.max(DVec3::splat(1e-12));
-        let sunlight = self.sunlight * self.sun_transmittance(self.ground);
-        SKY_BRIGHTNESS * sunlight * weighted * (DVec3::ONE - exp(-total))
+        let scattered = r * rayleigh_phase * self.sun_transmittance(heights.0)
+            + m * mie_phase * self.sun_transmittance(heights.1);
+        let weighted = scattered / total.max(DVec3::splat(1e-12));
+        SKY_BRIGHTNESS * self.sunlight * weighted * (DVec3::ONE - exp(-total))
     }
 
     /// The sky seen along `view` (unit, from the eye), in the working space's values.
     pub fn sky(&self, view: DVec3) -> Vec3 {
-        let (r, m) = self.depth_to_space(self.ground, view.z);
-        self.hand_out(self.in_scattered(view, r, m))
+        let depths = self.depth_to_space(self.ground, view.z);
+        self.hand_out(self.in_scattered(view, depths, self.scattering_heights()))
+    }
+
+    /// Where the air's scatterers see the sun, Rayleigh and Mie: a scale height above the
+    /// ground looked at, the mean height of a layer's air above it. The sky and the haze
+    /// in front of the terrain take the same, so far terrain fades into the sky behind it.
+    fn scattering_heights(&self) -> (f64, f64) {
+        (self.ground + RAYLEIGH_HEIGHT, self.ground + MIE_HEIGHT)
     }
 
     /// Terrain of colour `surface` (working-space values) at `point`, seen through the air
@@ -169,7 +193,7 @@ impl Atmosphere {
         let (r, m) = self.depth_between(self.eye, point);
         let view = (point - self.eye).normalize_or(DVec3::Z);
         let kept = exp(-(r + m));
-        let added = self.in_scattered(view, r, m);
+        let added = self.in_scattered(view, (r, m), self.scattering_heights());
         let linear = match self.space {
             LightSpace::Linear => surface.as_dvec3(),
             LightSpace::Display => crate::shade::decode_srgb(surface).as_dvec3(),
