@@ -8,16 +8,133 @@
 //! follows the triangle surface only approximately: the map uses it as it is, the 3-D view
 //! sends an exact ray wherever the clearance is too close to zero to trust.
 //!
-//! For a sun of finite size the sweep can also carry each point's *reach*: the ground
-//! distance to the terrain that sets its shadow height. A clearance c at reach D turns into
-//! the sun's angular *margin* above the horizon, `altitude - atan(tan(altitude) - c / D)`,
-//! which against the disc's radius gives the share of the disc in view. The terrain that sets
-//! the shadow height is the horizon for rays at the sun's own altitude, so the margin is exact
-//! where it is zero and first-order accurate across a penumbra.
+//! The grid is walked line by line across the axis nearer the sun's azimuth, and each line's
+//! heights and answers are kept contiguous (a column-wise walk transposes the heights first),
+//! so the inner loop reads memory in order.
+//!
+//! A sun of finite size is swept twice, along the lowest and the highest ray of its disc (its
+//! vertical diameter): a point whose lowest ray is clear sees the whole disc, one whose highest
+//! ray is blocked none of it. Between, the sun's angular *margin* above the horizon gives the
+//! share of the disc in view. Seen from a point, `F(t) = max over q (z(q) - z(p) - d(q) t)`,
+//! for rays of slope t toward the sun at ground distance d, is convex and decreasing, and the
+//! horizon's slope is its zero. Each sweep gives F at its ray's slope (minus the clearance)
+//! and, as the *reach*, the distance d to the terrain that sets it: F's slope there. A tangent
+//! of a convex function lies below it, so a Newton step from either ray bounds the horizon's
+//! slope from below; the chord between the two rays lies above it and bounds it from above.
+//! One ridge makes F straight and both bounds exact; where they part, the terrain's several
+//! ridges compete and an exact ray decides.
 
 use glam::DVec3;
 
 use crate::mesh::Mesh;
+
+/// The order the sweep keeps a grid in: lines across the walk, each contiguous.
+#[derive(Clone, Copy, Debug)]
+struct Lines {
+    cols: usize,
+    rows: usize,
+    /// Lines are columns (the walk runs east or west), else rows.
+    columns: bool,
+}
+
+impl Lines {
+    /// Lines, and points along a line.
+    fn shape(&self) -> (usize, usize) {
+        if self.columns {
+            (self.cols, self.rows)
+        } else {
+            (self.rows, self.cols)
+        }
+    }
+
+    /// Where grid point (column i, row j) is kept.
+    #[inline]
+    fn index(&self, i: usize, j: usize) -> usize {
+        if self.columns {
+            i * self.rows + j
+        } else {
+            j * self.cols + i
+        }
+    }
+
+    /// Grid values (row-major) in line order, or back when `back`: a transpose by tiles that
+    /// stay in the cache, for lines that are columns.
+    fn reorder<T: Copy + Default>(
+        &self,
+        n: usize,
+        value: impl Fn(usize) -> T,
+        back: bool,
+    ) -> Vec<T> {
+        if !self.columns {
+            return (0..n).map(value).collect();
+        }
+        const TILE: usize = 64;
+        let (cols, rows) = (self.cols, self.rows);
+        let mut out = vec![T::default(); n];
+        for j0 in (0..rows).step_by(TILE) {
+            for i0 in (0..cols).step_by(TILE) {
+                for j in j0..(j0 + TILE).min(rows) {
+                    for i in i0..(i0 + TILE).min(cols) {
+                        let (grid, line) = (j * cols + i, i * rows + j);
+                        if back {
+                            out[grid] = value(line);
+                        } else {
+                            out[line] = value(grid);
+                        }
+                    }
+                }
+            }
+        }
+        out
+    }
+}
+
+/// How the sweep walks toward the sun, in grid steps.
+#[derive(Clone, Copy, Debug)]
+struct Walk {
+    lines: Lines,
+    /// Lines are visited from the last to the first (the sun lies toward higher indices).
+    backward: bool,
+    /// The shift along a line per line toward the sun, in points (at most one).
+    offset: f64,
+    /// The ground one line's step covers, in metres.
+    step: f64,
+}
+
+impl Walk {
+    /// The walk away from a sun in `sun` over a `cols` x `rows` grid, or None when the sun
+    /// is overhead or the grid is empty.
+    fn away_from(cols: usize, rows: usize, cell_size: [f64; 2], sun: DVec3) -> Option<Walk> {
+        let ground = sun.x.hypot(sun.y);
+        if ground <= 1e-12 || cols == 0 || rows == 0 || cell_size.iter().any(|c| *c <= 0.0) {
+            return None; // the sun overhead casts no shadow
+        }
+        // Grid steps per metre of ground toward the sun; rows run south.
+        let (du, dv) = (
+            sun.x / ground / cell_size[0],
+            -sun.y / ground / cell_size[1],
+        );
+        let columns = du.abs() >= dv.abs();
+        let (d_major, d_minor) = if columns { (du, dv) } else { (dv, du) };
+        Some(Walk {
+            lines: Lines {
+                cols,
+                rows,
+                columns,
+            },
+            backward: d_major > 0.0,
+            offset: d_minor / d_major.abs(),
+            step: 1.0 / d_major.abs(),
+        })
+    }
+}
+
+/// One sweep's answers, in the lines' order.
+struct Swept {
+    clearance: Vec<f32>,
+    /// Each point's reach (see the module's docs); empty unless asked for.
+    reach: Vec<f32>,
+}
 
 /// The clearance of every point of a `cols` x `rows` grid (row 0 north, `cell_size` metres
 /// east and south between points) under a sun in `sun` (unit, x east, y north, z up).
@@ -29,103 +146,75 @@ pub fn clearance(
     height: impl Fn(usize) -> f64,
     sun: DVec3,
 ) -> Vec<f32> {
-    sweep(cols, rows, cell_size, height, sun, false).0
+    let Some(walk) = Walk::away_from(cols, rows, cell_size, sun) else {
+        return vec![f32::INFINITY; cols * rows];
+    };
+    let heights = walk.lines.reorder(cols * rows, height, false);
+    let swept = sweep(&walk, &heights, sun.z / sun.x.hypot(sun.y), false);
+    walk.lines
+        .reorder(cols * rows, |i| swept.clearance[i], true)
 }
 
-/// The clearances as [`clearance`] gives them and, when `with_reach`, each point's reach: the
-/// ground distance in metres to the terrain that sets its shadow height (interpolated along
-/// the grid line as the shadow height is), infinite where nothing does.
-fn sweep(
-    cols: usize,
-    rows: usize,
-    cell_size: [f64; 2],
-    height: impl Fn(usize) -> f64,
-    sun: DVec3,
-    with_reach: bool,
-) -> (Vec<f32>, Vec<f32>) {
-    let mut clear = vec![f32::INFINITY; cols * rows];
-    let mut reach = if with_reach {
-        vec![f32::INFINITY; cols * rows]
-    } else {
-        Vec::new()
-    };
-    let ground = sun.x.hypot(sun.y);
-    if ground <= 1e-12 || cols == 0 || rows == 0 || cell_size.iter().any(|c| *c <= 0.0) {
-        return (clear, reach); // the sun overhead casts no shadow
-    }
-    // Grid steps per metre of ground toward the sun; rows run south.
-    let (du, dv) = (
-        sun.x / ground / cell_size[0],
-        -sun.y / ground / cell_size[1],
-    );
-    let u_major = du.abs() >= dv.abs();
-    let (major_len, minor_len, d_major, d_minor) = if u_major {
-        (cols, rows, du, dv)
-    } else {
-        (rows, cols, dv, du)
-    };
-    let offset = d_minor / d_major.abs(); // minor-axis shift per major step toward the sun
-    let drop = sun.z / ground / d_major.abs(); // how much the ray climbs over that step
-    let step = 1.0 / d_major.abs(); // the ground that step covers, in metres
-    let index = |major: usize, minor: usize| {
-        if u_major {
-            minor * cols + major
-        } else {
-            major * cols + minor
-        }
-    };
-    let mut upstream = vec![f64::NEG_INFINITY; minor_len];
-    let mut current = vec![0.0; minor_len];
-    // The reach of each shadow height on the line upstream, and on the line being swept.
-    let mut upstream_reach = vec![f64::INFINITY; if with_reach { minor_len } else { 0 }];
+/// The clearances along rays of slope `tan_altitude` (rise over ground), and when
+/// `with_reach` each point's reach: the ground distance in metres to the terrain that sets
+/// its shadow height (interpolated along the grid line as the shadow height is), infinite
+/// where nothing does. `heights` are in the walk's line order, and so are the answers.
+fn sweep(walk: &Walk, heights: &[f64], tan_altitude: f64, with_reach: bool) -> Swept {
+    let (line_count, n) = walk.lines.shape();
+    let mut clearance = vec![f32::INFINITY; heights.len()];
+    let mut reach = vec![f32::INFINITY; if with_reach { heights.len() } else { 0 }];
+    let drop = tan_altitude * walk.step; // how much the ray climbs over one line's step
+    let step = walk.step;
+    let offset = walk.offset;
+    let last = (n - 1) as f64;
+    // The shadow heights (and their reaches) on the line upstream and on the line swept.
+    let mut upstream = vec![0.0f64; n];
+    let mut current = vec![0.0f64; n];
+    let mut upstream_reach = vec![0.0f64; if with_reach { n } else { 0 }];
     let mut current_reach = upstream_reach.clone();
-    let lines: Vec<usize> = if d_major > 0.0 {
-        (0..major_len).rev().collect()
-    } else {
-        (0..major_len).collect()
-    };
-    for major in lines {
-        for (minor, s) in current.iter_mut().enumerate() {
-            let i = index(major, minor);
-            let z = height(i);
-            let m = minor as f64 + offset;
-            let inside = m >= 0.0 && m <= (minor_len - 1) as f64;
-            let (m0, f) = if inside {
-                let m0 = m.floor() as usize;
-                (m0, m - m0 as f64)
-            } else {
-                (0, 0.0)
-            };
-            let interpolate = |line: &[f64]| {
-                let a = line[m0];
-                let b = if m0 + 1 < minor_len { line[m0 + 1] } else { a };
-                if f == 0.0 || a == b {
-                    a
-                } else {
-                    a + (b - a) * f
+    for k in 0..line_count {
+        let line = if walk.backward { line_count - 1 - k } else { k };
+        let span = line * n..(line + 1) * n;
+        let z_line = &heights[span.clone()];
+        if k == 0 {
+            // Nothing lies beyond the first line toward the sun: each point is its own shadow
+            // height, with nothing to reach.
+            current.copy_from_slice(z_line);
+            current_reach.fill(0.0);
+        } else {
+            let clear_line = &mut clearance[span.clone()];
+            for minor in 0..n {
+                let z = z_line[minor];
+                let m = minor as f64 + offset;
+                if !(m >= 0.0 && m <= last) {
+                    // The ray leaves the grid: nothing beyond it.
+                    current[minor] = z;
+                    if with_reach {
+                        current_reach[minor] = 0.0;
+                    }
+                    continue;
                 }
-            };
-            let above = if inside {
-                interpolate(&upstream)
-            } else {
-                f64::NEG_INFINITY // the ray leaves the grid: nothing beyond it
-            } - drop;
-            clear[i] = (z - above) as f32;
-            *s = z.max(above);
-            if with_reach {
-                let upstream_distance = if inside {
-                    interpolate(&upstream_reach) + step
-                } else {
-                    f64::INFINITY
-                };
-                reach[i] = upstream_distance as f32;
-                current_reach[minor] = if z >= above { 0.0 } else { upstream_distance };
+                // Truncation is the floor here, m being positive.
+                let m0 = m as usize;
+                let f = m - m0 as f64;
+                let m1 = (m0 + 1).min(n - 1);
+                // Every shadow height past the first line is finite, so this is exact where
+                // f is 0 or the two agree.
+                let interpolate = |line: &[f64]| line[m0] + (line[m1] - line[m0]) * f;
+                let above = interpolate(&upstream) - drop;
+                clear_line[minor] = (z - above) as f32;
+                current[minor] = z.max(above);
+                if with_reach {
+                    let distance = interpolate(&upstream_reach) + step;
+                    reach[line * n + minor] = distance as f32;
+                    current_reach[minor] = if z >= above { 0.0 } else { distance };
+                }
             }
         }
         std::mem::swap(&mut upstream, &mut current);
         std::mem::swap(&mut upstream_reach, &mut current_reach);
     }
-    (clear, reach)
+    Swept { clearance, reach }
 }
 
 /// The share of a disc of angular radius `radius` that stands above a straight horizon
@@ -138,16 +227,23 @@ pub fn disc_share(margin: f64, radius: f64) -> f64 {
     0.5 + (x * (1.0 - x * x).sqrt() + x.asin()) / std::f64::consts::PI
 }
 
+/// The highest altitude a disc's top ray is swept at: short of the zenith, where the walk
+/// would have no direction.
+const HIGHEST_SWEPT_ALTITUDE: f64 = 89.9 * std::f64::consts::PI / 180.0;
+
 /// The clearance of a mesh's vertices under a sun, and what it takes to read it anywhere.
 pub struct Horizon {
     cols: usize,
     rows: usize,
-    clearance: Vec<f32>,
-    /// Each vertex's reach (see the module's docs); empty unless asked for.
-    reach: Vec<f32>,
-    /// The sun's altitude in radians and its tangent.
+    /// Where each vertex's answers are kept (None: the sun overhead, nothing swept).
+    lines: Option<Lines>,
+    /// The clearance under a point sun; under a disc, along its lowest ray, with the reaches.
+    low: Swept,
+    /// Under a disc, the clearances and reaches along its highest ray.
+    high: Option<Swept>,
+    /// The sun's altitude and the slopes of the rays swept (lowest, highest), for a disc.
     altitude: f64,
-    tan_altitude: f64,
+    slopes: (f64, f64),
     /// How far a sun ray climbs across one mesh spacing (the larger one).
     pub climb_per_spacing: f64,
 }
@@ -161,35 +257,74 @@ pub struct CellPosition {
     pub fv: f64,
 }
 
+/// One vertex under a sun's disc: the clearance and reach along its lowest and highest ray.
+#[derive(Clone, Copy, Debug)]
+pub struct DiscCorner {
+    pub low: f64,
+    pub low_reach: f64,
+    pub high: f64,
+    pub high_reach: f64,
+}
+
+/// What the sweeps tell of a vertex's margin (radians, the sun's centre above the horizon):
+/// its best estimate and the bounds it surely lies within.
+#[derive(Clone, Copy, Debug)]
+pub struct Margin {
+    pub estimate: f64,
+    pub least: f64,
+    pub most: f64,
+}
+
 impl Horizon {
-    /// The clearances alone: what a sun of no size needs.
+    /// The clearances under a sun of no size.
     pub fn of_mesh(mesh: &Mesh, sun: DVec3) -> Horizon {
-        Horizon::sweep_mesh(mesh, sun, false)
+        Horizon::sweep_mesh(mesh, sun, 0.0)
     }
 
-    /// The clearances and the reaches: what a sun's disc needs for its penumbrae.
-    pub fn of_mesh_with_reach(mesh: &Mesh, sun: DVec3) -> Horizon {
-        Horizon::sweep_mesh(mesh, sun, true)
+    /// The clearances and reaches along the lowest and highest rays of a disc of angular
+    /// radius `radius` (radians) round `sun`: what its penumbrae need.
+    pub fn of_mesh_with_disc(mesh: &Mesh, sun: DVec3, radius: f64) -> Horizon {
+        Horizon::sweep_mesh(mesh, sun, radius)
     }
 
-    fn sweep_mesh(mesh: &Mesh, sun: DVec3, with_reach: bool) -> Horizon {
-        let (clearance, reach) = sweep(
-            mesh.cols,
-            mesh.rows,
-            mesh.spacing,
-            |i| mesh.positions[i].z as f64,
-            sun,
-            with_reach,
-        );
+    fn sweep_mesh(mesh: &Mesh, sun: DVec3, radius: f64) -> Horizon {
+        let (cols, rows) = (mesh.cols, mesh.rows);
         let ground = sun.x.hypot(sun.y);
         let altitude = sun.z.atan2(ground);
+        let slopes = (
+            (altitude - radius).tan(),
+            (altitude + radius).min(HIGHEST_SWEPT_ALTITUDE).tan(),
+        );
+        let walk = Walk::away_from(cols, rows, mesh.spacing, sun);
+        let everywhere_clear = || Swept {
+            clearance: vec![f32::INFINITY; cols * rows],
+            reach: vec![f32::INFINITY; if radius > 0.0 { cols * rows } else { 0 }],
+        };
+        let (low, high) = match walk {
+            None => (everywhere_clear(), (radius > 0.0).then(everywhere_clear)),
+            Some(walk) => {
+                let heights =
+                    walk.lines
+                        .reorder(cols * rows, |i| mesh.positions[i].z as f64, false);
+                if radius > 0.0 {
+                    let (low, high) = rayon::join(
+                        || sweep(&walk, &heights, slopes.0, true),
+                        || sweep(&walk, &heights, slopes.1, true),
+                    );
+                    (low, Some(high))
+                } else {
+                    (sweep(&walk, &heights, sun.z / ground, false), None)
+                }
+            }
+        };
         Horizon {
-            cols: mesh.cols,
-            rows: mesh.rows,
-            clearance,
-            reach,
+            cols,
+            rows,
+            lines: walk.map(|w| w.lines),
+            low,
+            high,
             altitude,
-            tan_altitude: altitude.tan(),
+            slopes,
             climb_per_spacing: if ground > 1e-12 {
                 sun.z / ground * mesh.spacing[0].max(mesh.spacing[1])
             } else {
@@ -199,10 +334,14 @@ impl Horizon {
     }
 
     /// The clearances at the four corners of the grid cell that holds grid position (u, v)
-    /// (from [`Mesh::grid_position`]), or None off the grid.
+    /// (from [`Mesh::grid_position`]), or None off the grid. Under a disc, along its lowest
+    /// ray.
     pub fn corners(&self, position: (f64, f64)) -> Option<[f64; 4]> {
         let cell = self.cell(position)?;
-        Some(self.corner_indices(cell).map(|k| self.clearance[k] as f64))
+        Some(
+            self.corner_indices(cell)
+                .map(|k| self.low.clearance[k] as f64),
+        )
     }
 
     /// The cell that holds grid position (u, v), or None off the grid.
@@ -227,26 +366,64 @@ impl Horizon {
         })
     }
 
-    /// The vertex indices of a cell's corners: (i, j), (i + 1, j), (i, j + 1), (i + 1, j + 1).
+    /// Where the answers of a cell's corners are kept: (i, j), (i + 1, j), (i, j + 1),
+    /// (i + 1, j + 1).
     fn corner_indices(&self, c: CellPosition) -> [usize; 4] {
-        let a = c.j * self.cols + c.i;
-        [a, a + 1, a + self.cols, a + self.cols + 1]
+        let at = |i, j| self.lines.map_or(j * self.cols + i, |l| l.index(i, j));
+        [
+            at(c.i, c.j),
+            at(c.i + 1, c.j),
+            at(c.i, c.j + 1),
+            at(c.i + 1, c.j + 1),
+        ]
     }
 
-    /// The sun's margin above the horizon (radians) at the corners of `cell`, each for its
-    /// clearance moved by `shift` metres: infinite where nothing stands toward the sun. None
-    /// unless the sweep kept the reaches.
-    pub fn corner_margins(&self, cell: CellPosition, shift: f64) -> Option<[f64; 4]> {
-        if self.reach.is_empty() {
-            return None;
-        }
-        Some(self.corner_indices(cell).map(|k| {
-            let (c, d) = (self.clearance[k] as f64 + shift, self.reach[k] as f64);
-            if !c.is_finite() || !d.is_finite() || d <= 0.0 {
-                return f64::INFINITY;
-            }
-            self.altitude - (self.tan_altitude - c / d).atan()
+    /// The corners of `cell` under a disc, or None for a point sun.
+    pub fn disc_corners(&self, cell: CellPosition) -> Option<[DiscCorner; 4]> {
+        let high = self.high.as_ref()?;
+        Some(self.corner_indices(cell).map(|k| DiscCorner {
+            low: self.low.clearance[k] as f64,
+            low_reach: self.low.reach[k] as f64,
+            high: high.clearance[k] as f64,
+            high_reach: high.reach[k] as f64,
         }))
+    }
+
+    /// The sun's margin above the horizon at a vertex, each clearance known to within
+    /// `tolerance` metres: the Newton steps from both rays bound the horizon's slope from
+    /// below (the larger is the estimate), the chord between them from above (see the
+    /// module's docs).
+    pub fn margin(&self, c: DiscCorner, tolerance: f64) -> Margin {
+        let (t_low, t_high) = self.slopes;
+        let newton = |t: f64, clearance: f64, reach: f64| {
+            if clearance.is_finite() && reach.is_finite() && reach > 0.0 {
+                t - clearance / reach
+            } else {
+                f64::NEG_INFINITY // nothing toward the sun along this ray
+            }
+        };
+        let estimate = newton(t_low, c.low, c.low_reach).max(newton(t_high, c.high, c.high_reach));
+        let lowest = newton(t_low, c.low + tolerance, c.low_reach).max(newton(
+            t_high,
+            c.high + tolerance,
+            c.high_reach,
+        ));
+        // F's largest values at the two rays: the chord through them crosses zero past the
+        // horizon's slope, if it crosses at all.
+        let (f_low, f_high) = (tolerance - c.low, tolerance - c.high);
+        let highest = if f_low <= 0.0 {
+            t_low
+        } else if f_high < 0.0 {
+            t_low + (t_high - t_low) * f_low / (f_low - f_high)
+        } else {
+            f64::INFINITY
+        };
+        let margin = |slope: f64| self.altitude - slope.atan();
+        Margin {
+            estimate: margin(estimate),
+            least: margin(highest),
+            most: margin(lowest),
+        }
     }
 }
 
@@ -271,35 +448,120 @@ mod tests {
         assert!(at(13) > 0.0);
     }
 
+    /// The sweep's own order and answers for a grid under `sun`, with the reaches.
+    fn swept(
+        cols: usize,
+        rows: usize,
+        height: impl Fn(usize) -> f64,
+        sun: DVec3,
+    ) -> (Lines, Swept) {
+        let walk = Walk::away_from(cols, rows, [10.0, 10.0], sun).unwrap();
+        let heights = walk.lines.reorder(cols * rows, height, false);
+        (
+            walk.lines,
+            sweep(&walk, &heights, sun.z / sun.x.hypot(sun.y), true),
+        )
+    }
+
     #[test]
-    fn the_reach_is_the_distance_to_the_wall_and_the_margin_its_angle() {
-        // The same wall: east of it the horizon is the wall's top, 100 m up at 10 m per column.
+    fn the_reach_is_the_distance_to_the_wall() {
+        // The same wall: east of it the horizon is the wall's top, 10 m a column away.
         let (cols, rows) = (20, 3);
         let height = |i: usize| if i % cols == 2 { 100.0 } else { 0.0 };
         let sun = DVec3::new(-1.0, 0.0, 1.0).normalize();
-        let (c, reach) = sweep(cols, rows, [10.0, 10.0], height, sun, true);
-        assert_eq!(c, clearance(cols, rows, [10.0, 10.0], height, sun));
+        let (lines, swept) = swept(cols, rows, height, sun);
+        let grid_order = lines.reorder(cols * rows, |i| swept.clearance[i], true);
+        assert_eq!(grid_order, clearance(cols, rows, [10.0, 10.0], height, sun));
         for col in 3..=11 {
             let d = 10.0 * (col - 2) as f32;
+            let reach = swept.reach[lines.index(col, 1)];
+            assert!((reach - d).abs() < 1e-3, "{col}: {reach}");
+        }
+    }
+
+    #[test]
+    fn a_wall_across_the_rows_shadows_the_rows_away_from_the_sun() {
+        // A 30 m wall along row 1, the sun due north 45 degrees up: rows 2 to 4 lie in shadow.
+        let (cols, rows) = (4, 8);
+        let height = |i: usize| if i / cols == 1 { 30.0 } else { 0.0 };
+        let sun = DVec3::new(0.0, 1.0, 1.0).normalize();
+        let c = clearance(cols, rows, [10.0, 10.0], height, sun);
+        for row in 2..=4 {
+            let expected = -30.0 + 10.0 * (row - 1) as f32;
             assert!(
-                (reach[cols + col] - d).abs() < 1e-3,
-                "{col}: {}",
-                reach[cols + col]
+                (c[row * cols + 2] - expected).abs() < 1e-3,
+                "{row}: {}",
+                c[row * cols + 2]
             );
         }
-        let mesh_like = Horizon {
-            cols,
-            rows,
-            clearance: c,
-            reach,
-            altitude: std::f64::consts::FRAC_PI_4,
-            tan_altitude: 1.0,
-            climb_per_spacing: 10.0,
+        assert!(c[5 * cols + 2] > 0.0);
+    }
+
+    /// A horizon that holds only what [`Horizon::margin`] reads: a sun at `altitude` degrees
+    /// with a disc of `radius` degrees.
+    fn disc(altitude: f64, radius: f64) -> Horizon {
+        let (a, r) = (altitude.to_radians(), radius.to_radians());
+        let none = || Swept {
+            clearance: Vec::new(),
+            reach: Vec::new(),
         };
-        let cell = mesh_like.cell((6.0, 1.0)).unwrap();
-        let margin = mesh_like.corner_margins(cell, 0.0).unwrap()[0];
-        let horizon = (100.0f64 / 40.0).atan();
-        assert!((margin - (std::f64::consts::FRAC_PI_4 - horizon)).abs() < 1e-6);
+        Horizon {
+            cols: 0,
+            rows: 0,
+            lines: None,
+            low: none(),
+            high: None,
+            altitude: a,
+            slopes: ((a - r).tan(), (a + r).tan()),
+            climb_per_spacing: 10.0,
+        }
+    }
+
+    /// A vertex whose horizon is the highest of ridges `(height above it, distance)`, as the
+    /// sweeps see it: at each ray, the ridge that stands highest above the ray.
+    fn corner(h: &Horizon, ridges: &[(f64, f64)]) -> DiscCorner {
+        let along = |t: f64| {
+            let (f, d) = ridges.iter().map(|(z, d)| (z - d * t, *d)).fold(
+                (f64::NEG_INFINITY, 0.0),
+                |a, b| if b.0 > a.0 { b } else { a },
+            );
+            (-f, d)
+        };
+        let ((low, low_reach), (high, high_reach)) = (along(h.slopes.0), along(h.slopes.1));
+        DiscCorner {
+            low,
+            low_reach,
+            high,
+            high_reach,
+        }
+    }
+
+    #[test]
+    fn one_ridge_gives_the_margin_exactly_and_two_ridges_bound_it() {
+        let h = disc(30.0, 3.0);
+        // A wall 100 m up at 170 m: its top stands at atan(100 / 170) = 30.47 degrees.
+        let m = h.margin(corner(&h, &[(100.0, 170.0)]), 0.0);
+        let exact = h.altitude - (100.0f64 / 170.0).atan();
+        for v in [m.estimate, m.least, m.most] {
+            assert!((v - exact).abs() < 1e-9, "{m:?} against {exact}");
+        }
+        // A far ridge sets the shadow height along the lowest ray, a near one, higher in the
+        // sky (31 degrees), along the highest: the bounds hold the true margin between them.
+        let ridges = [(6.0, 10.0), (1000.0, 1732.0)];
+        let m = h.margin(corner(&h, &ridges), 0.0);
+        let horizon = ridges
+            .iter()
+            .map(|(z, d)| (z / d).atan())
+            .fold(f64::MIN, f64::max);
+        let exact = h.altitude - horizon;
+        assert!(
+            m.least <= exact + 1e-12 && exact <= m.most + 1e-12,
+            "{m:?} against {exact}"
+        );
+        assert!((m.estimate - exact).abs() < 1e-9, "{m:?} against {exact}");
+        // A tolerance widens the bounds.
+        let loose = h.margin(corner(&h, &[(100.0, 170.0)]), 1.0);
+        assert!(loose.least < loose.estimate && loose.estimate < loose.most);
     }
 
     #[test]

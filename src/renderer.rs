@@ -161,8 +161,8 @@ impl Settings for MeshSettings {}
 #[derive(Clone, Debug, PartialEq)]
 struct SunSettings {
     direction: DVec3,
-    /// Whether the sweep keeps each vertex's reach (a sun of finite size needs it).
-    reach: bool,
+    /// The sun's angular radius in radians: a disc is swept along its lowest and highest rays.
+    radius: f64,
 }
 impl Settings for SunSettings {}
 
@@ -380,7 +380,12 @@ impl Renderer {
         // A sun steeper than every face can cast no shadow: skip the shadow work entirely.
         let shadows_possible = match light {
             LightSource::Sun { direction } => {
-                direction.z <= direction.truncate().length() * mesh.max_slope
+                let ground = direction.truncate().length();
+                match SunDisc::degrees(scene.sun_radius).radius {
+                    0.0 => direction.z <= ground * mesh.max_slope,
+                    // A disc's lowest ray is the one that can still be shadowed.
+                    radius => (direction.z.atan2(ground) - radius).tan() <= mesh.max_slope,
+                }
             }
             LightSource::Point { .. } => true,
         };
@@ -454,11 +459,11 @@ impl Renderer {
                     &mesh,
                     SunSettings {
                         direction,
-                        reach: scene.sun_radius > 0.0,
+                        radius: SunDisc::degrees(scene.sun_radius).radius,
                     },
                     |mesh, s, _, _| {
-                        Ok::<_, RenderError>(if s.reach {
-                            Horizon::of_mesh_with_reach(mesh, s.direction)
+                        Ok::<_, RenderError>(if s.radius > 0.0 {
+                            Horizon::of_mesh_with_disc(mesh, s.direction, s.radius)
                         } else {
                             Horizon::of_mesh(mesh, s.direction)
                         })

@@ -5,10 +5,12 @@
 //!
 //! A sun is a disc ([`SunDisc`]), and the mask holds per pixel the share of it in view: 0 in
 //! shadow, 1 lit, between in a penumbra. A disc of no size gives only 0 and 1, decided as for
-//! a point. For a disc, the sweep (`horizon`) turns each vertex's clearance into the sun's
-//! angular margin above the horizon and reads the share of the disc from it where the cell's
-//! corners agree closely enough; exact rays decide the rest, finding by bisection where the
-//! horizon crosses the disc (taken as straight over its fraction of a degree). The reference
+//! a point. For a disc, the sweep (`horizon`) runs along the disc's lowest and highest rays:
+//! a cell whose corners all clear the lowest is lit, one whose corners all lie under the
+//! highest is dark, and in between the sun's angular margin above the horizon gives the share
+//! of the disc where the cell's corners agree closely enough; exact rays decide the rest,
+//! finding by bisection where the horizon crosses the disc (taken as straight over its
+//! fraction of a degree). The reference
 //! samples the disc at [`SUN_DISC_SAMPLES`] fixed directions for every pixel, assuming
 //! nothing. The light-buffer methods (hybrid, indirect, shadow map) give hard shadows where
 //! the buffer decides. A point light has no size: its shadows stay hard.
@@ -241,9 +243,11 @@ impl Decision<'_> {
     /// The share of a sun's disc that reaches `p`, taking the horizon across the disc as
     /// straight, as it is over a fraction of a degree: rays at the disc's top and bottom edge
     /// decide full light or full shadow, and where they differ a bisection up the disc's
-    /// vertical diameter finds where the horizon crosses it. Two rays in most places, seven in
-    /// a penumbra, against [`SUN_DISC_SAMPLES`] for the pattern.
-    fn exact_across(&self, bvh: &Bvh, texel: &Texel, p: DVec3, n: DVec3) -> f64 {
+    /// vertical diameter finds where the horizon crosses it. The edge that decides where the
+    /// point is `likely_lit` (the bottom) or not (the top) is tried first: one ray in most
+    /// places, two where the guess was wrong, seven in a penumbra, against
+    /// [`SUN_DISC_SAMPLES`] for the pattern.
+    fn exact_across(&self, bvh: &Bvh, texel: &Texel, p: DVec3, n: DVec3, likely_lit: bool) -> f64 {
         let (_, radius) = self.mesh.bounding_sphere();
         let origin = p + n * (SHADOW_RAY_OFFSET * radius.max(1.0));
         let clear = |angle: f64| {
@@ -258,11 +262,23 @@ impl Decision<'_> {
                 )
         };
         let r = self.disc.radius;
-        if clear(-r) {
-            return 1.0;
-        }
-        if !clear(r) {
-            return 0.0;
+        let decided = if likely_lit {
+            if clear(-r) {
+                Some(1.0)
+            } else if !clear(r) {
+                Some(0.0)
+            } else {
+                None
+            }
+        } else if !clear(r) {
+            Some(0.0)
+        } else if clear(-r) {
+            Some(1.0)
+        } else {
+            None
+        };
+        if let Some(share) = decided {
+            return share;
         }
         // The horizon lies between the blocked angle `low` and the clear angle `high`.
         let (mut low, mut high) = (-r, r);
@@ -373,41 +389,43 @@ impl Decision<'_> {
         }
     }
 
-    /// The horizon's test for a sun's disc: the corners' margins, each taken with its
-    /// clearance lowered and raised by the tolerance, decide full light when all clear the
-    /// disc's top and full shadow when all fall below its bottom. Between, the share of the
-    /// disc is read from the margin interpolated across the cell when the cell resolves the
-    /// penumbra (its corners differ by less than the disc's radius, and each is known to a
-    /// quarter of it); an exact ray decides otherwise.
-    fn horizon_disc(&self, horizon: &Horizon, p: DVec3) -> Verdict {
+    /// The horizon's test for a sun's disc: full light where the lowest ray of the disc
+    /// clears every corner of the cell by the tolerance, full shadow where its highest ray is
+    /// blocked at every corner. Between, the share of the disc is read from the margin
+    /// interpolated across the cell when the cell resolves the penumbra: its corners' margins
+    /// differ by less than the disc's radius, and each is known to a quarter of it, within
+    /// the disc. An exact ray decides otherwise, told which edge of the disc to try first.
+    fn horizon_disc(&self, horizon: &Horizon, p: DVec3) -> (Verdict, bool) {
         let radius = self.disc.radius;
         let Some(cell) = horizon.cell(self.mesh.grid_position(p)) else {
-            return Verdict::Unsure;
+            return (Verdict::Unsure, true);
+        };
+        let Some(corners) = horizon.disc_corners(cell) else {
+            return (Verdict::Unsure, true);
         };
         let tolerance = HORIZON_TOLERANCE * horizon.climb_per_spacing + 1e-3 + p.z.abs() * 1e-6;
-        let (Some(low), Some(high), Some(mid)) = (
-            horizon.corner_margins(cell, -tolerance),
-            horizon.corner_margins(cell, tolerance),
-            horizon.corner_margins(cell, 0.0),
-        ) else {
-            return Verdict::Unsure;
-        };
-        if low.iter().all(|m| *m > radius) {
-            return Verdict::Lit;
+        if corners.iter().all(|c| c.low > tolerance) {
+            return (Verdict::Lit, true);
         }
-        if high.iter().all(|m| *m < -radius) {
-            return Verdict::Shadowed;
+        if corners.iter().all(|c| c.high < -tolerance) {
+            return (Verdict::Shadowed, false);
         }
-        let spread = mid.iter().copied().fold(f64::NEG_INFINITY, f64::max)
-            - mid.iter().copied().fold(f64::INFINITY, f64::min);
-        let known = low.iter().zip(&high).all(|(l, h)| h - l <= 0.25 * radius);
-        if !(spread <= radius && known) {
-            return Verdict::Unsure;
-        }
+        let margins = corners.map(|c| horizon.margin(c, tolerance));
         let (fu, fv) = (cell.fu, cell.fv);
-        let margin = (mid[0] * (1.0 - fu) + mid[1] * fu) * (1.0 - fv)
-            + (mid[2] * (1.0 - fu) + mid[3] * fu) * fv;
-        Verdict::Partly(disc_share(margin, radius))
+        let margin = (margins[0].estimate * (1.0 - fu) + margins[1].estimate * fu) * (1.0 - fv)
+            + (margins[2].estimate * (1.0 - fu) + margins[3].estimate * fu) * fv;
+        let likely_lit = margin > 0.0;
+        let within = |m: f64| m.clamp(-radius, radius);
+        let known = margins
+            .iter()
+            .all(|m| within(m.most) - within(m.least) <= 0.25 * radius);
+        let estimates = margins.map(|m| m.estimate);
+        let spread = estimates.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+            - estimates.iter().copied().fold(f64::INFINITY, f64::min);
+        if !(spread <= radius && known) {
+            return (Verdict::Unsure, likely_lit);
+        }
+        (Verdict::Partly(disc_share(margin, radius)), likely_lit)
     }
 }
 
@@ -477,6 +495,8 @@ impl ShadowMask {
                     if n.dot(to_light) <= 0.0 {
                         continue;
                     }
+                    // Which edge of a sun's disc an exact decision tries first.
+                    let mut likely_lit = true;
                     let (verdict, bvh) = match occluders {
                         Occluders::None => (Verdict::Lit, None),
                         Occluders::Indirect(pass) => {
@@ -490,7 +510,9 @@ impl ShadowMask {
                             (decision.hybrid(pass, texel, p, n), Some(bvh))
                         }
                         Occluders::Horizon { horizon, bvh } if decision.disc.radius > 0.0 => {
-                            (decision.horizon_disc(horizon, p), Some(bvh))
+                            let (verdict, lit) = decision.horizon_disc(horizon, p);
+                            likely_lit = lit;
+                            (verdict, Some(bvh))
                         }
                         Occluders::Horizon { horizon, bvh } => {
                             (decision.horizon(horizon, p), Some(bvh))
@@ -506,7 +528,7 @@ impl ShadowMask {
                         }
                         (Verdict::Unsure, Some(bvh)) => {
                             rays += 1;
-                            decision.exact_across(bvh, texel, p, n)
+                            decision.exact_across(bvh, texel, p, n, likely_lit)
                         }
                         // Only the methods without rays are never unsure.
                         (Verdict::Unsure, None) => 1.0,

@@ -417,15 +417,18 @@ fn in_linear_light_a_flat_plane_encodes_ambient_plus_diffuse_times_sin_altitude_
     }
 }
 
-/// The share of the sun in view along the low ground east of the step, by ground position.
-fn penumbra(method: ShadowMethod, altitude: f64, radius: f64) -> (f64, Vec<(f64, f32)>) {
-    let (h, cell) = (100.0f32, 10.0);
+/// The share of the sun in view along the low ground east of a 100 m step on a 5 m grid,
+/// by ground distance from the step's top edge, seen from straight above the penumbra at
+/// under a metre a pixel, away from the grid's north and south edges (where a ray across the
+/// disc can leave the grid sideways and see nothing).
+fn penumbra(method: ShadowMethod, altitude: f64, radius: f64) -> (f64, f64, Vec<(f64, f32)>) {
+    let (h, cell) = (100.0f32, 5.0);
     let (dem, wall) = step(h, cell);
     let top_x = (wall as f64 - 1.0 - (dem.width as f64 - 1.0) / 2.0) * cell;
     let scene = Scene {
         size: [400, 200],
-        eye: [0.0, 0.0, 2500.0],
-        target: [0.0; 3],
+        eye: [top_x + 150.0, 0.0, 300.0],
+        target: [top_x + 150.0, 0.0, 0.0],
         light: Light::Sun {
             azimuth: 270.0,
             altitude,
@@ -443,49 +446,88 @@ fn penumbra(method: ShadowMethod, altitude: f64, radius: f64) -> (f64, Vec<(f64,
         .zip(&mask.sunlit)
         .filter_map(|(t, share)| {
             let t = t.as_ref().filter(|t| t.height.abs() < 1.0)?;
-            let x = gbuffer.point(t).x;
-            (x > top_x + cell).then_some((x - top_x, *share))
+            let p = gbuffer.point(t);
+            (p.x > top_x + 2.0 * cell && p.y.abs() < 60.0).then_some((p.x - top_x, *share))
         })
         .collect();
-    (h as f64, ground)
+    (h as f64, cell, ground)
 }
 
-/// Half the disc shows where a point sun's shadow ends, and the share runs from 0 to 1 across
-/// the penumbra. Its width is printed against h x (sun diameter) / sin^2(altitude).
+/// Where a penumbra's light arrives across the ground: the mean and standard deviation of the
+/// distribution whose cumulative share is the mean share of the sun in view, by metre.
+fn arrival(ground: &[(f64, f32)]) -> (f64, f64) {
+    let end = ground.iter().map(|g| g.0).fold(0.0, f64::max).ceil() as usize;
+    let mut bins = vec![(0.0f64, 0usize); end + 1];
+    for (x, share) in ground {
+        let bin = &mut bins[*x as usize];
+        *bin = (bin.0 + *share as f64, bin.1 + 1);
+    }
+    let cumulative: Vec<(f64, f64)> = bins
+        .iter()
+        .enumerate()
+        .filter(|(_, b)| b.1 > 0)
+        .map(|(x, b)| (x as f64 + 0.5, b.0 / b.1 as f64))
+        .collect();
+    let density: Vec<(f64, f64)> = cumulative
+        .windows(2)
+        .map(|w| (0.5 * (w[0].0 + w[1].0), w[1].1 - w[0].1))
+        .collect();
+    let total: f64 = density.iter().map(|d| d.1).sum();
+    let mean = density.iter().map(|(x, p)| x * p).sum::<f64>() / total;
+    let variance = density
+        .iter()
+        .map(|(x, p)| (x - mean).powi(2) * p)
+        .sum::<f64>()
+        / total;
+    (mean, variance.sqrt())
+}
+
+/// A sun of angular radius r at altitude a over a step of height h: the disc's horizon (the
+/// step's top edge) sweeps across it from h / tan(a + r) to h / tan(a - r) from the top, a
+/// penumbra about h x 2r / sin^2(a) wide, centred where a point sun's shadow ends, h / tan(a).
+/// A straight horizon crossing a disc at a steady pace lets its light arrive as a semicircle
+/// is spread, whose standard deviation is a quarter of its width. Both methods must give
+/// these within a cell; the sweep, whose share is the disc's exact segment, must also start
+/// and end the penumbra within a cell of where the disc's edges meet the step's top.
 #[test]
-fn a_soft_sun_shows_half_its_disc_where_a_point_sun_s_shadow_ends() {
+fn a_soft_sun_s_penumbra_is_h_times_its_diameter_over_sin_squared_altitude_wide() {
     let radius = 3.0f64;
     for altitude in [30.0f64, 45.0] {
         for method in [ShadowMethod::Horizon, ShadowMethod::Reference] {
-            let (h, ground) = penumbra(method, altitude, radius);
-            let inside = |lo: f32, hi: f32| {
-                let xs = ground
-                    .iter()
-                    .filter(|(_, s)| *s > lo && *s < hi)
-                    .map(|g| g.0);
-                xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
-                    (a.min(x), b.max(x))
-                })
-            };
-            let (start, end) = inside(0.01, 0.99);
-            let expected = h * (2.0 * radius.to_radians()) / altitude.to_radians().sin().powi(2);
+            let (h, cell, ground) = penumbra(method, altitude, radius);
+            let (a, r) = (altitude.to_radians(), radius.to_radians());
+            let width = h * 2.0 * r / a.sin().powi(2);
+            let (mean, sd) = arrival(&ground);
+            let partly = ground.iter().filter(|(_, s)| *s > 0.0 && *s < 1.0);
+            let (start, end) = partly.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), g| {
+                (lo.min(g.0), hi.max(g.0))
+            });
             eprintln!(
-                "{method:?} at {altitude}: penumbra {start:.1} to {end:.1} m, {:.1} m wide, \
-                 h x diameter / sin^2(altitude) {expected:.1} m",
-                end - start
+                "{method:?} at {altitude}: penumbra {start:.1} to {end:.1} m; light arriving \
+                 {mean:.1} m +- {sd:.1} m, 4 sd = {:.1} m wide; h x diameter / sin^2(altitude) \
+                 {width:.1} m centred at {:.1} m",
+                4.0 * sd,
+                h / a.tan()
             );
-            let (half_lo, half_hi) = inside(0.4, 0.6);
-            let tip = h / altitude.to_radians().tan();
             assert!(
-                (0.5 * (half_lo + half_hi) - tip).abs() <= 10.0,
-                "{method:?} at {altitude}: half the disc at {half_lo:.1} to {half_hi:.1} m, \
-                 the hard tip at {tip:.1} m"
+                (4.0 * sd - width).abs() <= cell,
+                "{method:?} at {altitude}: {:.1} m wide, expected {width:.1}",
+                4.0 * sd
             );
+            assert!(
+                (mean - h / a.tan()).abs() <= cell,
+                "{method:?} at {altitude}: centred at {mean:.1} m, expected {:.1}",
+                h / a.tan()
+            );
+            if method == ShadowMethod::Horizon {
+                let (first, last) = (h / (a + r).tan(), h / (a - r).tan());
+                assert!(
+                    (start - first).abs() <= cell && (end - last).abs() <= cell,
+                    "{method:?} at {altitude}: {start:.1} to {end:.1} m, expected {first:.1} to \
+                     {last:.1}"
+                );
+            }
             assert!(ground.iter().all(|(_, s)| (0.0..=1.0).contains(s)));
-            assert!(
-                ground.iter().any(|(_, s)| *s > 0.0 && *s < 1.0),
-                "{method:?}: no penumbra"
-            );
         }
     }
 }
@@ -493,7 +535,7 @@ fn a_soft_sun_shows_half_its_disc_where_a_point_sun_s_shadow_ends() {
 #[test]
 fn a_point_sun_casts_only_full_light_and_full_shadow() {
     for method in [ShadowMethod::Horizon, ShadowMethod::Reference] {
-        let (_, ground) = penumbra(method, 30.0, 0.0);
+        let (_, _, ground) = penumbra(method, 30.0, 0.0);
         assert!(
             ground.iter().all(|(_, s)| *s == 0.0 || *s == 1.0),
             "{method:?}"
