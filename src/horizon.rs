@@ -150,7 +150,7 @@ pub fn clearance(
         return vec![f32::INFINITY; cols * rows];
     };
     let heights = walk.lines.reorder(cols * rows, height, false);
-    let swept = sweep(&walk, &heights, sun.z / sun.x.hypot(sun.y), false);
+    let swept = sweep(&walk, &heights, sun.z / sun.x.hypot(sun.y), false, None);
     walk.lines
         .reorder(cols * rows, |i| swept.clearance[i], true)
 }
@@ -158,11 +158,24 @@ pub fn clearance(
 /// The clearances along rays of slope `tan_altitude` (rise over ground), and when
 /// `with_reach` each point's reach: the ground distance in metres to the terrain that sets
 /// its shadow height (interpolated along the grid line as the shadow height is), infinite
-/// where nothing does. `heights` are in the walk's line order, and so are the answers.
-fn sweep(walk: &Walk, heights: &[f64], tan_altitude: f64, with_reach: bool) -> Swept {
+/// where nothing does. `heights` are in the walk's line order, and so are the answers,
+/// written into `old`'s buffers when given.
+fn sweep(
+    walk: &Walk,
+    heights: &[f64],
+    tan_altitude: f64,
+    with_reach: bool,
+    old: Option<Swept>,
+) -> Swept {
     let (line_count, n) = walk.lines.shape();
-    let mut clearance = vec![f32::INFINITY; heights.len()];
-    let mut reach = vec![f32::INFINITY; if with_reach { heights.len() } else { 0 }];
+    let (mut clearance, mut reach) =
+        old.map_or((Vec::new(), Vec::new()), |o| (o.clearance, o.reach));
+    let filled = |v: &mut Vec<f32>, len: usize| {
+        v.clear();
+        v.resize(len, f32::INFINITY);
+    };
+    filled(&mut clearance, heights.len());
+    filled(&mut reach, if with_reach { heights.len() } else { 0 });
     let drop = tan_altitude * walk.step; // how much the ray climbs over one line's step
     let step = walk.step;
     let offset = walk.offset;
@@ -278,16 +291,14 @@ pub struct Margin {
 impl Horizon {
     /// The clearances under a sun of no size.
     pub fn of_mesh(mesh: &Mesh, sun: DVec3) -> Horizon {
-        Horizon::sweep_mesh(mesh, sun, 0.0)
+        Horizon::sweep_mesh(mesh, sun, 0.0, None)
     }
 
-    /// The clearances and reaches along the lowest and highest rays of a disc of angular
-    /// radius `radius` (radians) round `sun`: what its penumbrae need.
-    pub fn of_mesh_with_disc(mesh: &Mesh, sun: DVec3, radius: f64) -> Horizon {
-        Horizon::sweep_mesh(mesh, sun, radius)
-    }
-
-    fn sweep_mesh(mesh: &Mesh, sun: DVec3, radius: f64) -> Horizon {
+    /// The clearances under a sun in `sun` of angular radius `radius` (radians): for a disc,
+    /// the clearances and reaches along its lowest and highest rays, which its penumbrae need.
+    /// `old`'s buffers are written into when given, as a sun moves.
+    pub fn sweep_mesh(mesh: &Mesh, sun: DVec3, radius: f64, old: Option<Horizon>) -> Horizon {
+        let (old_low, old_high) = old.map_or((None, None), |o| (Some(o.low), o.high));
         let (cols, rows) = (mesh.cols, mesh.rows);
         let ground = sun.x.hypot(sun.y);
         let altitude = sun.z.atan2(ground);
@@ -308,12 +319,12 @@ impl Horizon {
                         .reorder(cols * rows, |i| mesh.positions[i].z as f64, false);
                 if radius > 0.0 {
                     let (low, high) = rayon::join(
-                        || sweep(&walk, &heights, slopes.0, true),
-                        || sweep(&walk, &heights, slopes.1, true),
+                        || sweep(&walk, &heights, slopes.0, true, old_low),
+                        || sweep(&walk, &heights, slopes.1, true, old_high),
                     );
                     (low, Some(high))
                 } else {
-                    (sweep(&walk, &heights, sun.z / ground, false), None)
+                    (sweep(&walk, &heights, sun.z / ground, false, old_low), None)
                 }
             }
         };
@@ -459,7 +470,7 @@ mod tests {
         let heights = walk.lines.reorder(cols * rows, height, false);
         (
             walk.lines,
-            sweep(&walk, &heights, sun.z / sun.x.hypot(sun.y), true),
+            sweep(&walk, &heights, sun.z / sun.x.hypot(sun.y), true, None),
         )
     }
 

@@ -80,11 +80,12 @@ pub struct Stats {
     pub terrain_pixels: usize,
     pub lit_pixels: usize,
     pub shadows: ShadowMethod,
-    /// Exact shadow rays traced (for a sun's disc outside the reference, which finds the
-    /// horizon across the disc in 2 to 7 rays a pixel: the pixels so decided), and the pixels
-    /// they decided.
+    /// Exact shadow rays traced, and the pixels they decided (a sun's disc takes 1 to 7 rays
+    /// a pixel outside the reference, which traces the disc's samples).
     pub shadow_rays: usize,
     pub ray_pixels: usize,
+    /// Terrain pixels that see part of the sun's disc: its penumbrae.
+    pub penumbra_pixels: usize,
     /// True when the light was too high for any shadow and the shadow work was skipped.
     pub shadows_skipped: bool,
     /// The sun's angular radius in degrees, and the rays an exact decision traces (1, or the
@@ -130,6 +131,7 @@ impl Stats {
             "shadows": self.shadows,
             "shadow_rays": self.shadow_rays,
             "ray_pixels": self.ray_pixels,
+            "penumbra_pixels": self.penumbra_pixels,
             "shadows_skipped": self.shadows_skipped,
             "sun_radius_deg": self.sun_radius_deg,
             "rays_per_pixel": self.rays_per_pixel,
@@ -461,12 +463,8 @@ impl Renderer {
                         direction,
                         radius: SunDisc::degrees(scene.sun_radius).radius,
                     },
-                    |mesh, s, _, _| {
-                        Ok::<_, RenderError>(if s.radius > 0.0 {
-                            Horizon::of_mesh_with_disc(mesh, s.direction, s.radius)
-                        } else {
-                            Horizon::of_mesh(mesh, s.direction)
-                        })
+                    |mesh, s, old, _| {
+                        Ok::<_, RenderError>(Horizon::sweep_mesh(mesh, s.direction, s.radius, old))
                     },
                 )?;
                 ShadowSource::Horizon(horizon, bvh(&mut run, &mesh)?)
@@ -569,8 +567,13 @@ impl Renderer {
                 .count(),
             shadows: scene.shadows,
             shadows_skipped: !shadows_possible,
-            shadow_rays: mask.rays * mask.rays_per_pixel,
+            shadow_rays: mask.traced,
             ray_pixels: mask.rays,
+            penumbra_pixels: mask
+                .sunlit
+                .iter()
+                .filter(|s| **s > 0.0 && **s < 1.0)
+                .count(),
             sun_radius_deg: scene.sun_radius,
             rays_per_pixel: mask.rays_per_pixel,
             samples: scene.samples,

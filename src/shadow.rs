@@ -91,6 +91,8 @@ pub struct ShadowMask {
     pub sunlit: Vec<f32>,
     /// Pixels that needed exact shadow rays (hybrid, horizon and reference).
     pub rays: usize,
+    /// The exact shadow rays traced for them.
+    pub traced: usize,
     /// Rays traced per such pixel by the reference: 1, or the disc's samples for a sun of
     /// finite size (the other methods find the horizon across the disc in 2 to 7).
     pub rays_per_pixel: usize,
@@ -246,11 +248,20 @@ impl Decision<'_> {
     /// vertical diameter finds where the horizon crosses it. The edge that decides where the
     /// point is `likely_lit` (the bottom) or not (the top) is tried first: one ray in most
     /// places, two where the guess was wrong, seven in a penumbra, against
-    /// [`SUN_DISC_SAMPLES`] for the pattern.
-    fn exact_across(&self, bvh: &Bvh, texel: &Texel, p: DVec3, n: DVec3, likely_lit: bool) -> f64 {
+    /// [`SUN_DISC_SAMPLES`] for the pattern. Returns the share and the rays traced.
+    fn exact_across(
+        &self,
+        bvh: &Bvh,
+        texel: &Texel,
+        p: DVec3,
+        n: DVec3,
+        likely_lit: bool,
+    ) -> (f64, usize) {
         let (_, radius) = self.mesh.bounding_sphere();
         let origin = p + n * (SHADOW_RAY_OFFSET * radius.max(1.0));
+        let traced = std::cell::Cell::new(0);
         let clear = |angle: f64| {
+            traced.set(traced.get() + 1);
             let dir = raised(self.sun, self.up, angle);
             n.dot(dir) > 0.0
                 && !bvh.occluded(
@@ -278,7 +289,7 @@ impl Decision<'_> {
             None
         };
         if let Some(share) = decided {
-            return share;
+            return (share, traced.get());
         }
         // The horizon lies between the blocked angle `low` and the clear angle `high`.
         let (mut low, mut high) = (-r, r);
@@ -290,7 +301,7 @@ impl Decision<'_> {
                 low = mid;
             }
         }
-        disc_share(-0.5 * (low + high), r)
+        (disc_share(-0.5 * (low + high), r), traced.get())
     }
 
     /// Classic shadow mapping: the nearest light sample against the point's depth, with a
@@ -410,11 +421,15 @@ impl Decision<'_> {
         if corners.iter().all(|c| c.high < -tolerance) {
             return (Verdict::Shadowed, false);
         }
-        let margins = corners.map(|c| horizon.margin(c, tolerance));
         let (fu, fv) = (cell.fu, cell.fv);
-        let margin = (margins[0].estimate * (1.0 - fu) + margins[1].estimate * fu) * (1.0 - fv)
-            + (margins[2].estimate * (1.0 - fu) + margins[3].estimate * fu) * fv;
-        let likely_lit = margin > 0.0;
+        let across = |v: [f64; 4]| {
+            (v[0] * (1.0 - fu) + v[1] * fu) * (1.0 - fv) + (v[2] * (1.0 - fu) + v[3] * fu) * fv
+        };
+        // The mean of the two rays' clearances: about the sun's centre's, as a point sun's
+        // decision would read it.
+        let likely_lit = across(corners.map(|c| c.low + c.high)) > 0.0;
+        let margins = corners.map(|c| horizon.margin(c, tolerance));
+        let margin = across(margins.map(|m| m.estimate));
         let within = |m: f64| m.clamp(-radius, radius);
         let known = margins
             .iter()
@@ -479,12 +494,12 @@ impl ShadowMask {
         };
         let w = gbuffer.width as usize;
         let mut sunlit = vec![0.0f32; gbuffer.texels.len()];
-        let rays: usize = sunlit
+        let (rays, traced) = sunlit
             .par_chunks_mut(w.max(1))
             .enumerate()
             .map(|(y, row)| {
                 cancel.check()?;
-                let mut rays = 0;
+                let (mut rays, mut traced) = (0, 0);
                 for (x, out) in row.iter_mut().enumerate() {
                     let Some(texel) = &gbuffer.texels[y * w + x] else {
                         continue;
@@ -524,23 +539,28 @@ impl ShadowMask {
                         (Verdict::Partly(share), _) => share,
                         (Verdict::Unsure, Some(bvh)) if patterned || disc.radius == 0.0 => {
                             rays += 1;
+                            traced += rays_per_pixel;
                             decision.exact(bvh, texel, p, n, to_light)
                         }
                         (Verdict::Unsure, Some(bvh)) => {
                             rays += 1;
-                            decision.exact_across(bvh, texel, p, n, likely_lit)
+                            let (share, across) =
+                                decision.exact_across(bvh, texel, p, n, likely_lit);
+                            traced += across;
+                            share
                         }
                         // Only the methods without rays are never unsure.
                         (Verdict::Unsure, None) => 1.0,
                     };
                     *out = share as f32;
                 }
-                Ok(rays)
+                Ok((rays, traced))
             })
-            .try_reduce(|| 0, |a, b| Ok(a + b))?;
+            .try_reduce(|| (0, 0), |a, b| Ok((a.0 + b.0, a.1 + b.1)))?;
         Ok(ShadowMask {
             sunlit,
             rays,
+            traced,
             rays_per_pixel,
         })
     }

@@ -35,6 +35,7 @@ fn a_flat_plane_shades_to_ambient_plus_diffuse_times_sin_altitude_everywhere() {
     for method in ShadowMethod::ALL {
         for altitude in [5.0f64, 30.0, 71.0] {
             let scene = Scene {
+                sun_radius: 0.0,
                 size: [160, 90],
                 eye: [-150.0, -400.0, 300.0],
                 target: [0.0; 3],
@@ -72,6 +73,7 @@ fn specular_peaks_at_the_mirror_direction() {
     let l = glam::DVec3::new(0.0, 30f64.to_radians().cos(), 30f64.to_radians().sin());
     let eye = glam::DVec3::new(0.0, -l.y, l.z) * 300.0;
     let scene = Scene {
+        sun_radius: 0.0,
         size: [101, 101],
         eye: eye.to_array(),
         target: [0.0; 3],
@@ -117,6 +119,7 @@ fn a_step_casts_a_shadow_of_length_h_over_tan_altitude() {
             // The top edge of the wall: the last column at full height.
             let top_x = (wall as f64 - 1.0 - (dem.width as f64 - 1.0) / 2.0) * cell;
             let scene = Scene {
+                sun_radius: 0.0,
                 size: [400, 200],
                 eye: [0.0, 0.0, 2500.0],
                 target: [0.0; 3],
@@ -244,6 +247,7 @@ fn the_default_decides_like_the_exact_reference_on_the_bundled_tile() {
     let mut renderer = Renderer::new(dem.clone());
     for altitude in [10.0, 25.0, 45.0] {
         let scene = Scene {
+            sun_radius: 0.0,
             size: [480, 270],
             light: Light::Sun {
                 azimuth: 315.0,
@@ -388,6 +392,7 @@ fn in_linear_light_a_flat_plane_encodes_ambient_plus_diffuse_times_sin_altitude_
     let altitude = 30.0f64;
     for (exposure, samples) in [(0.0f32, 1), (-1.0, 2)] {
         let scene = Scene {
+            sun_radius: 0.0,
             size: [160, 90],
             eye: [-150.0, -400.0, 300.0],
             target: [0.0; 3],

@@ -379,8 +379,9 @@ pub const FLAGS: &[Flag] = &[
     Flag::value(
         "sun-radius",
         "DEG",
-        "The sun's angular radius in degrees, 0 (a point: hard shadows) to 10 (an overcast \
-               look); its penumbrae are the share of the disc in view",
+        "The sun's angular radius in degrees: 0.27 the sun seen from the Earth, 0 a point (hard \
+               shadows), up to 10 for an overcast look; its penumbrae are the share of the disc \
+               in view",
         |s| Some(s.sun_radius.to_string()),
         |s, v| {
             s.sun_radius = number(v)?;

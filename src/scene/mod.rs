@@ -102,8 +102,7 @@ impl Default for Scene {
             world_offset: [0.0; 3],
             light_space: LightSpace::Display,
             exposure: 0.0,
-            // A point sun until the penumbra's width matches its closed form (see the README).
-            sun_radius: 0.0,
+            sun_radius: SUN_RADIUS_DEG,
             haze: 0.0,
             sky_light: 0.0,
             water_level: None,
