@@ -428,6 +428,12 @@ impl Decision<'_> {
         // The mean of the two rays' clearances: about the sun's centre's, as a point sun's
         // decision would read it.
         let likely_lit = across(corners.map(|c| c.low + c.high)) > 0.0;
+        // A corner in full light beside one in full shadow: the penumbra is narrower than the
+        // cell, and only rays can place it.
+        if corners.iter().any(|c| c.low > tolerance) && corners.iter().any(|c| c.high < -tolerance)
+        {
+            return (Verdict::Unsure, likely_lit);
+        }
         let margins = corners.map(|c| horizon.margin(c, tolerance));
         let margin = across(margins.map(|m| m.estimate));
         let within = |m: f64| m.clamp(-radius, radius);
