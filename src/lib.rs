@@ -11,7 +11,8 @@
 //! shading, [`renderer`] caching each stage by the inputs it used, and [`output`] writing
 //! results atomically. Beside them: [`map`] (the DEM seen straight down, as GIS hillshades
 //! are), [`skyview`] (the sky-view factor, how much of the sky each sample sees) and
-//! [`ramp`] (colour ramps by height, and `gdaldem color-relief` files).
+//! [`ramp`] (colour ramps by height, and `gdaldem color-relief` files) and [`drape`] (a
+//! georeferenced image whose colours the terrain takes), both the shading's colour sources.
 //! [`animation`] renders a scene for each frame of an animation and writes them to a video.
 
 pub mod animation;
@@ -19,6 +20,7 @@ pub mod atmosphere;
 pub mod camera;
 pub mod cancel;
 pub mod dem;
+pub mod drape;
 pub mod evaluate;
 pub mod eye_pass;
 pub mod horizon;

@@ -77,6 +77,55 @@ pub struct Ramp {
     pub water: Option<[f32; 3]>,
 }
 
+/// A ramp resolved for shading against one height range: 0..1 colours by height.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Tints {
+    range: (f32, f32),
+    /// Whether the stops stand at shares of the range (else at heights).
+    by_share: bool,
+    /// Positions (shares or heights) in order, with their colours.
+    stops: Vec<(f32, [f32; 4])>,
+    water: Option<[f32; 3]>,
+    /// The colour of voids, if the ramp has one.
+    pub nodata: Option<[f32; 4]>,
+}
+
+impl Tints {
+    /// The colour of `height`, interpolated in f32 between the stops around it, the end
+    /// colours held beyond them. A ramp with no stops gives its nodata colour.
+    pub fn colour(&self, height: f32) -> [f32; 4] {
+        let (lo, hi) = self.range;
+        if let Some([r, g, b]) = self.water
+            && height <= 0.0
+            && lo <= 0.0
+        {
+            return [r, g, b, 1.0];
+        }
+        let position = if !self.by_share {
+            height
+        } else if hi > lo {
+            ((height - lo) / (hi - lo)).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let stops = &self.stops;
+        let Some(first) = stops.first() else {
+            return self.nodata.unwrap_or([0.0; 4]);
+        };
+        if position <= first.0 {
+            return first.1;
+        }
+        for pair in stops.windows(2) {
+            let ((s0, c0), (s1, c1)) = (pair[0], pair[1]);
+            if position <= s1 {
+                let t = (position - s0) / (s1 - s0);
+                return std::array::from_fn(|k| c0[k] * (1.0 - t) + c1[k] * t);
+            }
+        }
+        stops[stops.len() - 1].1
+    }
+}
+
 /// The presets' names, for `--help` and error messages.
 pub const PRESETS: [&str; 4] = ["elevation", "atlas", "greys", "viridis"];
 
@@ -330,13 +379,12 @@ impl Ramp {
 
     /// The colour of `height` in 0..1 floats, for shading (see the module's rules).
     pub fn colour_f32(&self, height: f32, range: (f32, f32)) -> [f32; 4] {
-        let (lo, hi) = range;
-        if let Some([r, g, b]) = self.water
-            && height <= 0.0
-            && lo <= 0.0
-        {
-            return [r, g, b, 1.0];
-        }
+        self.tints(range).colour(height)
+    }
+
+    /// The ramp resolved against the DEM's height range (lowest, highest), made once per
+    /// image so that each pixel's colour is a search over ready stops.
+    pub fn tints(&self, (lo, hi): (f32, f32)) -> Tints {
         let shares: Option<Vec<(f32, [f32; 4])>> = self
             .stops
             .iter()
@@ -345,40 +393,23 @@ impl Ramp {
                 At::Height(_) => None,
             })
             .collect();
-        let (position, stops) = match shares {
-            Some(stops) => {
-                let s = if hi > lo {
-                    ((height - lo) / (hi - lo)).clamp(0.0, 1.0)
-                } else {
-                    0.0
-                };
-                (s, stops)
-            }
-            None => {
-                let stops = self
-                    .sorted((lo as f64, hi as f64))
+        let (by_share, stops) = match shares {
+            Some(stops) => (true, stops),
+            None => (
+                false,
+                self.sorted((lo as f64, hi as f64))
                     .into_iter()
                     .map(|(h, stop)| (h as f32, stop.rgba))
-                    .collect();
-                (height, stops)
-            }
+                    .collect(),
+            ),
         };
-        let Some(first) = stops.first() else {
-            return self
-                .nodata
-                .map_or([0.0; 4], |c| c.map(|v| v as f32 / 255.0));
-        };
-        if position <= first.0 {
-            return first.1;
+        Tints {
+            range: (lo, hi),
+            by_share,
+            stops,
+            water: self.water,
+            nodata: self.nodata.map(|c| c.map(|v| v as f32 / 255.0)),
         }
-        for pair in stops.windows(2) {
-            let ((s0, c0), (s1, c1)) = (pair[0], pair[1]);
-            if position <= s1 {
-                let t = (position - s0) / (s1 - s0);
-                return std::array::from_fn(|k| c0[k] * (1.0 - t) + c1[k] * t);
-            }
-        }
-        stops[stops.len() - 1].1
     }
 
     /// The stops with their heights, shares resolved against the range (lowest, highest),

@@ -9,8 +9,9 @@
 //! statistics say which stages ran.
 
 use std::convert::Infallible;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::time::Instant;
+use std::time::{Instant, SystemTime};
 
 use glam::DVec3;
 use serde::Serialize;
@@ -19,15 +20,17 @@ use crate::atmosphere::Atmosphere;
 use crate::camera::{CameraError, View};
 use crate::cancel::{Cancel, Cancelled};
 use crate::dem::Dem;
+use crate::drape::{Drape, DrapeError};
 use crate::eye_pass::{GBuffer, Visibility};
 use crate::horizon::Horizon;
 use crate::light_pass::{Focus, LightPass, LightSource, light_views};
 use crate::mesh::{Mesh, MeshError};
+use crate::ramp::Ramp;
 use crate::raster::Detail;
 use crate::reference::Bvh;
 use crate::scene::Scene;
 use crate::scene::{MAX_SAMPLES, MAX_SUN_RADIUS_DEG};
-use crate::shade::{AmbientShare, Image, Lighting, resolve, shade, through_air};
+use crate::shade::{Albedo, AmbientShare, Image, Lighting, Texture, resolve, shade, through_air};
 use crate::shadow::{Occluders, ShadowMask, ShadowMethod, SunDisc};
 use crate::skyview::{SkyViewError, SkyViewSettings, sky_view_factor};
 use crate::stage::{Cache, Inputs, Key, Product, Run, Settings, Stage, StageTime};
@@ -49,6 +52,8 @@ pub enum RenderError {
     Cancelled,
     #[error("{0}")]
     Settings(String),
+    #[error(transparent)]
+    Drape(#[from] DrapeError),
 }
 
 impl From<Cancelled> for RenderError {
@@ -150,6 +155,27 @@ pub struct Frame {
 }
 
 impl Settings for SkyViewSettings {}
+
+/// A drape's file, with its modification time and length: an edited file is read again, an
+/// unchanged one never (a sun or eye move reuses it).
+#[derive(Clone, Debug, PartialEq)]
+struct DrapeFile {
+    path: PathBuf,
+    stamp: Option<(SystemTime, u64)>,
+}
+impl Settings for DrapeFile {}
+
+impl DrapeFile {
+    fn of(path: &Path) -> DrapeFile {
+        let stamp = std::fs::metadata(path)
+            .ok()
+            .and_then(|m| Some((m.modified().ok()?, m.len())));
+        DrapeFile {
+            path: path.to_owned(),
+            stamp,
+        }
+    }
+}
 
 #[derive(Clone, Debug, PartialEq)]
 struct MeshSettings {
@@ -355,6 +381,28 @@ impl Renderer {
             Some(time) => run.record(time.stage, time.ms, time.ran),
             None => run.record(Stage::Surface, 0.0, false),
         }
+        // The colour sources first, so that a bad ramp or drape is reported before any work.
+        let tints = match scene.material.texture {
+            Texture::Elevation => Some(
+                Ramp::preset_or_file(&scene.ramp)
+                    .map_err(|e| RenderError::Settings(e.to_string()))?
+                    .tints(self.dem.height_range()),
+            ),
+            Texture::None => None,
+        };
+        let drape = match &scene.drape {
+            Some(path) => Some(run.run(
+                Stage::Drape,
+                &self.dem,
+                DrapeFile::of(path),
+                |dem, file, _, _| Ok::<_, RenderError>(Drape::read(&file.path, dem)?),
+            )?),
+            None => None,
+        };
+        let albedo = Albedo {
+            tints,
+            drape: drape.as_deref(),
+        };
 
         let mesh = run.run(
             Stage::Mesh,
@@ -521,11 +569,11 @@ impl Renderer {
             }
         });
         let ambient_share = ambient_share.as_ref().map(|share| share as &AmbientShare);
-        let lighting = lighting(scene, light, self.dem.height_range());
+        let lighting = lighting(scene, light);
         let w = width as usize;
         let rays = |i: usize| view.ray((i % w) as f64 + 0.5, (i / w) as f64 + 0.5).dir;
         let mut radiance = run.always(Stage::Shading, || {
-            shade(&gbuffer, &mask, &lighting, &rays, ambient_share)
+            shade(&gbuffer, &mask, &lighting, &albedo, &rays, ambient_share)
         });
         if let Some(air) = &lighting.atmosphere {
             run.always(Stage::Haze, || through_air(&mut radiance, &gbuffer, air));
@@ -634,7 +682,7 @@ fn light_pass(
 }
 
 /// What shading needs of `scene`: the material and light, and the air when there is haze.
-fn lighting(scene: &Scene, light: LightSource, height_range: (f32, f32)) -> Lighting {
+fn lighting(scene: &Scene, light: LightSource) -> Lighting {
     let colour = glam::Vec3::from(scene.light_colour);
     let atmosphere = (scene.haze > 0.0).then(|| {
         let toward_light = light.toward(scene.local_target());
@@ -658,7 +706,6 @@ fn lighting(scene: &Scene, light: LightSource, height_range: (f32, f32)) -> Ligh
         intensity: scene.light_intensity,
         material: scene.material,
         normals: scene.normals,
-        height_range,
         show_voids: scene.show_voids,
         space: scene.light_space,
         exposure: scene.exposure,

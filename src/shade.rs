@@ -22,8 +22,10 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::atmosphere::Atmosphere;
+use crate::drape::Drape;
 use crate::eye_pass::GBuffer;
 use crate::light_pass::LightSource;
+use crate::ramp::Tints;
 use crate::shadow::ShadowMask;
 
 /// The values that shading adds and multiplies.
@@ -68,7 +70,8 @@ pub fn encode_srgb(c: Vec3) -> Vec3 {
 pub enum Texture {
     /// Plain: the coefficients alone give the colour.
     None,
-    /// Hypsometric tints from the DEM's lowest to its highest point, water at or below 0 m.
+    /// Coloured by height by the scene's ramp (by default hypsometric tints from the DEM's
+    /// lowest to its highest point, water at or below 0 m).
     Elevation,
 }
 
@@ -111,8 +114,6 @@ pub struct Lighting {
     pub intensity: f32,
     pub material: Material,
     pub normals: Normals,
-    /// Lowest and highest DEM height, for the elevation tints.
-    pub height_range: (f32, f32),
     /// Tint voids (filled cells) so they can be told from data.
     pub show_voids: bool,
     pub space: LightSpace,
@@ -125,31 +126,39 @@ pub struct Lighting {
 }
 
 const VOID_TINT: Vec3 = Vec3::new(0.85, 0.35, 0.75);
-const WATER: Vec3 = Vec3::new(0.30, 0.45, 0.62);
-const RAMP: [(f32, Vec3); 5] = [
-    (0.0, Vec3::new(0.36, 0.55, 0.33)),
-    (0.25, Vec3::new(0.70, 0.70, 0.46)),
-    (0.55, Vec3::new(0.62, 0.48, 0.34)),
-    (0.8, Vec3::new(0.72, 0.69, 0.66)),
-    (1.0, Vec3::new(0.98, 0.98, 0.98)),
-];
 
-fn elevation_tint(height: f32, (lo, hi): (f32, f32)) -> Vec3 {
-    if height <= 0.0 && lo <= 0.0 {
-        return WATER;
-    }
-    let s = if hi > lo {
-        ((height - lo) / (hi - lo)).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    for pair in RAMP.windows(2) {
-        let ((s0, c0), (s1, c1)) = (pair[0], pair[1]);
-        if s <= s1 {
-            return c0.lerp(c1, (s - s0) / (s1 - s0));
+/// Where a terrain point's colour comes from, beside the material: a ramp's tints by height
+/// (none: the coefficients alone), under a draped image where it covers the terrain.
+#[derive(Default)]
+pub struct Albedo<'a> {
+    pub tints: Option<Tints>,
+    pub drape: Option<&'a Drape>,
+}
+
+impl Albedo<'_> {
+    /// The display colour at `point` (local frame) of `height`; `void` where the DEM had none.
+    fn at(&self, point: DVec3, height: f32, void: bool) -> Vec3 {
+        let over = |base: Vec3, [r, g, b, a]: [f32; 4]| base.lerp(Vec3::new(r, g, b), a);
+        let mut c = match &self.tints {
+            None => Vec3::ONE,
+            Some(tints) => {
+                let tint = match tints.nodata {
+                    Some(nodata) if void => nodata,
+                    _ => tints.colour(height),
+                };
+                // A stop's alpha lets the plain surface show through.
+                if tint[3] >= 1.0 {
+                    Vec3::new(tint[0], tint[1], tint[2])
+                } else {
+                    over(Vec3::ONE, tint)
+                }
+            }
+        };
+        if let Some(colour) = self.drape.and_then(|d| d.colour_at(point)) {
+            c = over(c, colour);
         }
+        c
     }
-    RAMP[RAMP.len() - 1].1
 }
 
 /// The sky seen along a ray without an atmosphere: from a pale horizon to a deeper zenith.
@@ -170,6 +179,7 @@ struct Working<'a> {
     lighting: &'a Lighting,
     /// The share of the ambient light that reaches a point (its sky light), if not all.
     ambient_share: Option<&'a AmbientShare<'a>>,
+    albedo: &'a Albedo<'a>,
     /// The light's colour times its intensity.
     light: Vec3,
     void_tint: Vec3,
@@ -177,10 +187,15 @@ struct Working<'a> {
 }
 
 impl<'a> Working<'a> {
-    fn new(lighting: &'a Lighting, ambient_share: Option<&'a AmbientShare<'a>>) -> Working<'a> {
+    fn new(
+        lighting: &'a Lighting,
+        ambient_share: Option<&'a AmbientShare<'a>>,
+        albedo: &'a Albedo<'a>,
+    ) -> Working<'a> {
         Working {
             lighting,
             ambient_share,
+            albedo,
             light: lighting.working_colour(Vec3::from(lighting.colour)) * lighting.intensity,
             void_tint: lighting.working_colour(VOID_TINT),
             water_body: lighting.working_colour(WATER_BODY),
@@ -210,11 +225,12 @@ impl<'a> Working<'a> {
             return self.water(point, to_eye, sunlit);
         }
         let m = &lighting.material;
-        let albedo = match m.texture {
-            Texture::None => Vec3::ONE,
-            Texture::Elevation => {
-                lighting.working_colour(elevation_tint(height, lighting.height_range))
-            }
+        let albedo = match self.albedo {
+            Albedo {
+                tints: None,
+                drape: None,
+            } => Vec3::ONE,
+            albedo => lighting.working_colour(albedo.at(point, height, void)),
         };
         let albedo = if void && lighting.show_voids {
             albedo.lerp(self.void_tint, 0.7)
@@ -310,16 +326,17 @@ pub struct Radiance {
 /// The share of the ambient light reaching a terrain point (in the local frame), 0 to 1.
 pub type AmbientShare<'a> = dyn Fn(DVec3) -> f32 + Sync + 'a;
 
-/// Shades every pixel of the G-buffer: terrain by the lighting model (its ambient term
-/// scaled by `ambient_share` where given), the rest as sky.
+/// Shades every pixel of the G-buffer: terrain by the lighting model in the colours of
+/// `albedo` (its ambient term scaled by `ambient_share` where given), the rest as sky.
 pub fn shade(
     gbuffer: &GBuffer,
     mask: &ShadowMask,
     lighting: &Lighting,
+    albedo: &Albedo,
     rays: &(dyn Fn(usize) -> DVec3 + Sync),
     ambient_share: Option<&AmbientShare>,
 ) -> Radiance {
-    let working = Working::new(lighting, ambient_share);
+    let working = Working::new(lighting, ambient_share, albedo);
     let pixels = gbuffer
         .texels
         .par_iter()
@@ -402,12 +419,23 @@ mod tests {
     use super::*;
 
     #[test]
-    fn tints_run_from_low_green_to_white_peaks() {
-        let lo = elevation_tint(100.0, (100.0, 3000.0));
-        let hi = elevation_tint(3000.0, (100.0, 3000.0));
-        assert!(lo.y > lo.x && hi.min_element() > 0.95);
-        assert_eq!(elevation_tint(0.0, (0.0, 100.0)), WATER);
-        assert!(elevation_tint(f32::NAN, (0.0, 100.0)).is_finite());
+    fn a_ramp_stop_s_alpha_shows_the_plain_surface_and_a_ramp_s_nodata_paints_voids() {
+        let ramp = crate::ramp::Ramp::parse(
+            "0 255 0 0 0\n100 255 0 0 255\nnv 0 0 255\n",
+            std::path::Path::new("r.txt"),
+        )
+        .unwrap();
+        let albedo = Albedo {
+            tints: Some(ramp.tints((0.0, 100.0))),
+            drape: None,
+        };
+        // Halfway: red at alpha 0.5 over white.
+        assert_eq!(
+            albedo.at(DVec3::ZERO, 50.0, false),
+            Vec3::new(1.0, 0.5, 0.5)
+        );
+        assert_eq!(albedo.at(DVec3::ZERO, 50.0, true), Vec3::new(0.0, 0.0, 1.0));
+        assert_eq!(Albedo::default().at(DVec3::ZERO, 50.0, true), Vec3::ONE);
     }
 
     #[test]

@@ -54,6 +54,8 @@ macro_rules! stages {
 stages! {
     /// The bicubic B-spline through every sample: depends on the DEM alone.
     Surface => "surface",
+    /// A draped image, read and placed on the DEM: depends on the DEM and the file alone.
+    Drape => "drape",
     /// Triangles at the scene's precision and exaggeration.
     Mesh => "mesh",
     /// The exact ray tracer's hierarchy over the mesh.

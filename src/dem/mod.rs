@@ -159,6 +159,29 @@ pub enum Crs {
     None,
 }
 
+impl Crs {
+    /// The same kind of CRS, with the same EPSG code where both name one (and the same
+    /// linear unit): what two files must share to lie on one another unresampled.
+    pub fn same_as(&self, other: &Crs) -> bool {
+        let same_code = |x: &Option<u16>, y: &Option<u16>| x.is_none() || y.is_none() || x == y;
+        match (self, other) {
+            (Crs::Geographic { epsg: x }, Crs::Geographic { epsg: y }) => same_code(x, y),
+            (
+                Crs::Projected {
+                    epsg: x,
+                    metres_per_unit: ux,
+                },
+                Crs::Projected {
+                    epsg: y,
+                    metres_per_unit: uy,
+                },
+            ) => same_code(x, y) && ux == uy,
+            (Crs::None, Crs::None) => true,
+            _ => false,
+        }
+    }
+}
+
 /// Where the grid lies in its CRS, as GDAL's affine geotransform: the CRS position of the
 /// top-left *corner* of cell (col, row) is
 /// `(t[0] + col * t[1] + row * t[2], t[3] + col * t[4] + row * t[5])`.

@@ -105,8 +105,8 @@ impl SceneFile {
         }
     }
 
-    /// Reads a scene file or an export's sidecar. A relative DEM path is taken from the
-    /// scene file's folder.
+    /// Reads a scene file or an export's sidecar. A relative path (the DEM's, a ramp
+    /// file's, a drape's) is taken from the scene file's folder.
     pub fn read(path: &Path) -> Result<SceneFile, SceneFileError> {
         let text = std::fs::read_to_string(path).map_err(|source| SceneFileError::Io {
             path: path.to_owned(),
@@ -118,6 +118,15 @@ impl SceneFile {
             if dem.is_relative() {
                 *dem = folder.join(&*dem);
             }
+        }
+        let scene = &mut file.scene;
+        if let Some(drape) = scene.drape.as_mut().filter(|p| p.is_relative()) {
+            *drape = folder.join(&*drape);
+        }
+        if !crate::ramp::PRESETS.contains(&scene.ramp.as_str())
+            && Path::new(&scene.ramp).is_relative()
+        {
+            scene.ramp = folder.join(&scene.ramp).display().to_string();
         }
         Ok(file)
     }

@@ -7,7 +7,7 @@
 //! Values are written with Rust's shortest round-trip formatting, so a scene written as flags
 //! and read back is the same scene, bit for bit.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 use serde::de::DeserializeOwned;
@@ -321,6 +321,37 @@ pub const FLAGS: &[Flag] = &[
     )
     .choosing(TEXTURE_CHOICES),
     Flag::value(
+        "ramp",
+        "NAME|FILE",
+        "The colours by height of the elevation texture: elevation (the renderer's tints), \
+               atlas (hypsometric tints by height), greys, viridis, or a gdaldem color-relief \
+               colour file",
+        |s| Some(s.ramp.clone()),
+        |s, v| {
+            s.ramp = if crate::ramp::PRESETS.contains(&v.trim()) {
+                v.trim().to_owned()
+            } else {
+                file_path(v)?.display().to_string()
+            };
+            Ok(())
+        },
+    ),
+    Flag::value(
+        "drape",
+        "IMAGE",
+        "A georeferenced RGB(A) image in the DEM's CRS (a GeoTIFF, or a PNG or JPEG with a \
+               world file) whose colours the terrain takes where it covers it (none: no drape)",
+        |s| s.drape.as_ref().map(|p| p.display().to_string()),
+        |s, v| {
+            s.drape = if v.trim() == "none" {
+                None
+            } else {
+                Some(file_path(v)?)
+            };
+            Ok(())
+        },
+    ),
+    Flag::value(
         "normals",
         "NORMALS",
         "smooth (per-pixel surface normals) or flat (the paper's one per triangle)",
@@ -486,7 +517,7 @@ pub fn command_line(dem: &DemSource, scene: &Scene, output: &Path) -> String {
     );
     line.push("-o".to_owned());
     line.push(shell_quote(&output.display().to_string()));
-    line.extend(words(scene));
+    line.extend(words(scene).iter().map(|w| shell_quote(w)));
     if let Some(h) = dem.heightmap {
         line.push(format!("--png-vertical-scale={}", h.metres_per_unit));
         line.push(format!("--png-cell-size={}", h.metres_per_sample));
@@ -545,6 +576,15 @@ fn number(s: &str) -> Result<f64, String> {
     } else {
         Err(format!("{s:?} is not a finite number"))
     }
+}
+
+/// A file named on the command line, made absolute so that a scene written with it renders
+/// the same from any folder.
+fn file_path(s: &str) -> Result<PathBuf, String> {
+    if s.is_empty() {
+        return Err("no file given".into());
+    }
+    std::path::absolute(s).map_err(|e| format!("{s:?}: {e}"))
 }
 
 fn rgb(s: &str) -> Result<[f32; 3], String> {

@@ -5,6 +5,8 @@ pub mod angles;
 pub mod file;
 pub mod flags;
 
+use std::path::PathBuf;
+
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
@@ -69,8 +71,16 @@ pub struct Scene {
     /// Samples per pixel along each side, 1 to [`MAX_SAMPLES`]: the image is rendered this
     /// many times larger and each pixel is the mean of its block.
     pub samples: u32,
+    /// The colours by height (with the elevation texture): a preset's name
+    /// ([`crate::ramp::PRESETS`]) or a `gdaldem color-relief` colour file's path.
+    pub ramp: String,
+    /// A georeferenced image in the DEM's CRS whose colours the terrain takes where it
+    /// covers it, over the ramp's by its alpha (see [`crate::drape`]).
+    pub drape: Option<PathBuf>,
 }
 
+/// The default ramp: the renderer's elevation tints.
+pub const DEFAULT_RAMP: &str = "elevation";
 /// The largest sun radius accepted, in degrees: an overcast look.
 pub const MAX_SUN_RADIUS_DEG: f64 = 10.0;
 /// The most samples per pixel along a side.
@@ -108,6 +118,8 @@ impl Default for Scene {
             sky_light: 0.0,
             water_level: None,
             samples: 1,
+            ramp: DEFAULT_RAMP.to_owned(),
+            drape: None,
         }
     }
 }
@@ -244,7 +256,14 @@ pub(crate) fn arbitrary_scene() -> impl proptest::strategy::Strategy<Value = Sce
         (proptest::option::of(-500.0..9000.0f64), 0.0..=1.0f64),
         1u32..=8,
     );
-    (look, quality, atmosphere).prop_map(
+    let colour_source = (
+        prop_oneof![
+            proptest::sample::select(crate::ramp::PRESETS.to_vec()).prop_map(str::to_owned),
+            "/[a-z]{1,8}/[a-z ]{1,8}\\.txt",
+        ],
+        proptest::option::of("/[a-z]{1,8}/[a-z ]{1,8}\\.tif".prop_map(PathBuf::from)),
+    );
+    (look, quality, atmosphere, colour_source).prop_map(
         |(
             (size, eye, target, f, light, light_colour, light_intensity),
             (
@@ -259,6 +278,7 @@ pub(crate) fn arbitrary_scene() -> impl proptest::strategy::Strategy<Value = Sce
                 world_offset,
             ),
             (linear, exposure, sun_radius, haze, (water_level, sky_light), samples),
+            (ramp, drape),
         )| Scene {
             size,
             eye,
@@ -287,6 +307,8 @@ pub(crate) fn arbitrary_scene() -> impl proptest::strategy::Strategy<Value = Sce
             sky_light,
             water_level,
             samples,
+            ramp,
+            drape,
         },
     )
 }

@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 
 use super::animation_panel::AnimationPanel;
 use super::canvas::{ImageView, upload};
-use super::controls;
+use super::controls::{self, FileWanted};
 use super::dialogs::PendingDialog;
 use super::export_dialog::ExportDialog;
 use super::status_bar::FrameTimes;
@@ -100,6 +100,8 @@ pub struct ViewerApp {
     pub(super) heightmap_edit: HeightmapScale,
     /// File > Open's dialog, while it is open.
     pub(super) open_dialog: Option<PendingDialog<Vec<PathBuf>>>,
+    /// The ramp's or the drape's file dialog, while it is open.
+    pub(super) colour_dialog: Option<(FileWanted, PendingDialog<PathBuf>)>,
     /// Whether the window is painted by a CPU (Mesa's lavapipe, say) rather than a GPU.
     pub(super) painted_on_cpu: bool,
 }
@@ -166,6 +168,7 @@ impl ViewerApp {
             heightmap,
             heightmap_edit: heightmap,
             open_dialog: None,
+            colour_dialog: None,
             painted_on_cpu: cc
                 .wgpu_render_state
                 .as_ref()
@@ -248,6 +251,36 @@ impl ViewerApp {
                     }
                 });
             });
+    }
+
+    /// Opens the file dialog a control asked for, unless one is open already.
+    fn open_colour_dialog(&mut self, ctx: &egui::Context, wanted: Option<FileWanted>) {
+        if let Some(wanted) = wanted
+            && self.colour_dialog.is_none()
+        {
+            let dialog = match wanted {
+                FileWanted::Ramp => PendingDialog::open_ramp(ctx),
+                FileWanted::Drape => PendingDialog::open_drape(ctx),
+            };
+            self.colour_dialog = Some((wanted, dialog));
+        }
+    }
+
+    /// Takes the file chosen in the ramp's or the drape's dialog, once it has closed.
+    fn take_colour_file(&mut self) {
+        let Some((wanted, answer)) = self
+            .colour_dialog
+            .as_ref()
+            .and_then(|(wanted, dialog)| Some((*wanted, dialog.answer()?)))
+        else {
+            return;
+        };
+        self.colour_dialog = None;
+        match (wanted, answer) {
+            (FileWanted::Ramp, Some(path)) => self.scene.ramp = path.display().to_string(),
+            (FileWanted::Drape, Some(path)) => self.scene.drape = Some(path),
+            (_, None) => {}
+        }
     }
 
     /// True while a file loads, a render is outstanding, or an export runs.
@@ -462,6 +495,7 @@ impl eframe::App for ViewerApp {
         self.handle_replies(&ctx);
         self.handle_dropped_files(&ctx);
         self.play_animation();
+        self.take_colour_file();
         if let Some(answer) = self.open_dialog.as_ref().and_then(PendingDialog::answer) {
             self.open_dialog = None;
             if let Some(path) = answer.and_then(|paths| paths.into_iter().next()) {
@@ -476,7 +510,8 @@ impl eframe::App for ViewerApp {
                 .default_size(330.0)
                 .show(ui, |ui| {
                     egui::ScrollArea::vertical().show(ui, |ui| {
-                        controls::show(ui, &mut self.scene, &dem);
+                        let wanted = controls::show(ui, &mut self.scene, &dem);
+                        self.open_colour_dialog(ui.ctx(), wanted);
                         self.heightmap_controls(ui, &dem);
                         self.animation_controls(ui, &dem);
                     });
@@ -528,6 +563,8 @@ fn scene_for_new_dem(previous: &Scene, dem: &Dem) -> Scene {
         eye: Scene::default().eye,
         target: Scene::default().target,
         world_offset: [0.0; 3],
+        // An image lies on the terrain it was placed on.
+        drape: None,
         ..previous.clone()
     };
     scene.aim_at(dem);

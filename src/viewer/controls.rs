@@ -10,6 +10,7 @@ use eframe::egui::{self, Slider, SliderClamping};
 use glam::DVec3;
 
 use crate::dem::Dem;
+use crate::ramp::PRESETS;
 use crate::scene::{Light, Scene};
 use crate::shade::{Material, Normals, Texture};
 use crate::shadow::ShadowMethod;
@@ -77,8 +78,18 @@ fn reset_button(ui: &mut egui::Ui, what: &str) -> bool {
     ui.button(format!("Reset {what}")).clicked()
 }
 
-/// Shows every control for `scene` of `dem`.
-pub fn show(ui: &mut egui::Ui, scene: &mut Scene, dem: &Dem) {
+/// A file a control asks the app to choose with a dialog.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FileWanted {
+    /// A colour file for the ramp.
+    Ramp,
+    /// An image to drape.
+    Drape,
+}
+
+/// Shows every control for `scene` of `dem`; says which file dialog, if any, was asked for.
+pub fn show(ui: &mut egui::Ui, scene: &mut Scene, dem: &Dem) -> Option<FileWanted> {
+    let mut wanted = None;
     let ranges = Ranges::for_dem(dem, scene.exaggeration);
     let defaults = Scene::default();
 
@@ -134,6 +145,14 @@ pub fn show(ui: &mut egui::Ui, scene: &mut Scene, dem: &Dem) {
     }) {
         scene.material = Material::default();
         scene.normals = defaults.normals;
+    }
+
+    if group(ui, "Colour", |ui| {
+        wanted = colour_controls(ui, scene);
+        reset_button(ui, "colour")
+    }) {
+        scene.ramp = defaults.ramp.clone();
+        scene.drape = None;
     }
 
     if group(ui, "Quality", |ui| {
@@ -221,6 +240,61 @@ pub fn show(ui: &mut egui::Ui, scene: &mut Scene, dem: &Dem) {
         scene.exaggeration = defaults.exaggeration;
         scene.show_voids = defaults.show_voids;
     }
+    wanted
+}
+
+/// The file's name alone, for a control's text.
+fn file_name(path: &str) -> String {
+    std::path::Path::new(path)
+        .file_name()
+        .map_or_else(|| path.to_owned(), |n| n.to_string_lossy().into_owned())
+}
+
+/// The ramp picker (presets, the colour file in use, "File…") and the drape's file.
+fn colour_controls(ui: &mut egui::Ui, scene: &mut Scene) -> Option<FileWanted> {
+    let mut wanted = None;
+    let is_preset = PRESETS.contains(&scene.ramp.as_str());
+    egui::ComboBox::from_label("Ramp")
+        .selected_text(file_name(&scene.ramp))
+        .show_ui(ui, |ui| {
+            for preset in PRESETS {
+                ui.selectable_value(&mut scene.ramp, preset.to_owned(), preset);
+            }
+            if !is_preset {
+                let file = file_name(&scene.ramp);
+                ui.selectable_label(true, file);
+            }
+            if ui.selectable_label(false, "File…").clicked() {
+                wanted = Some(FileWanted::Ramp);
+            }
+        })
+        .response
+        .on_hover_text(
+            "Colours by height of the elevation texture: a preset or a gdaldem color-relief \
+             colour file",
+        );
+    ui.horizontal(|ui| {
+        ui.label("Drape");
+        let name = scene.drape.as_ref().map_or_else(
+            || "none".to_owned(),
+            |p| file_name(&p.display().to_string()),
+        );
+        ui.label(name);
+        if ui.button("Choose…").clicked() {
+            wanted = Some(FileWanted::Drape);
+        }
+        if ui
+            .add_enabled(scene.drape.is_some(), egui::Button::new("Remove"))
+            .clicked()
+        {
+            scene.drape = None;
+        }
+    })
+    .response
+    .on_hover_text(
+        "A georeferenced image in the DEM's CRS (a GeoTIFF, or a PNG or JPEG with a world file)",
+    );
+    wanted
 }
 
 fn light_controls(ui: &mut egui::Ui, scene: &mut Scene, ranges: &Ranges, dem: &Dem) {

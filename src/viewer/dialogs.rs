@@ -55,6 +55,25 @@ impl PendingDialog<Vec<PathBuf>> {
 }
 
 impl PendingDialog<PathBuf> {
+    /// One file to open, of the kind `what` names, with its extensions.
+    fn open_file(wake: &egui::Context, what: &str, extensions: &[&str]) -> Self {
+        let dialog = rfd::AsyncFileDialog::new()
+            .add_filter(what, extensions)
+            .add_filter("All files", &["*"])
+            .pick_file();
+        PendingDialog::spawn(async move { Some(dialog.await?.path().to_owned()) }, wake)
+    }
+
+    /// The ramp picker's "File…": a `gdaldem color-relief` colour file.
+    pub fn open_ramp(wake: &egui::Context) -> Self {
+        PendingDialog::open_file(wake, "Colour file", &["txt", "clr", "csv"])
+    }
+
+    /// The drape's Choose button: a georeferenced image.
+    pub fn open_drape(wake: &egui::Context) -> Self {
+        PendingDialog::open_file(wake, "Image", &["tif", "tiff", "png", "jpg", "jpeg"])
+    }
+
     /// The export's Browse button.
     pub fn save_png(wake: &egui::Context) -> Self {
         let dialog = rfd::AsyncFileDialog::new()

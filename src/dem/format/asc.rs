@@ -143,7 +143,7 @@ pub(super) fn read(
 
 /// The CRS kind from a `.prj` beside the grid (WKT, ESRI or OGC flavour): projected with
 /// its last `UNIT` as the linear unit, or geographic.
-fn crs_from_prj(path: &Path) -> Option<Crs> {
+pub(crate) fn crs_from_prj(path: &Path) -> Option<Crs> {
     let wkt = std::fs::read_to_string(path.with_extension("prj")).ok()?;
     let upper = wkt.to_ascii_uppercase();
     let epsg = upper

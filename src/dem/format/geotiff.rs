@@ -362,6 +362,16 @@ fn georef_from_tags(tags: &FileTags, width: usize, height: usize) -> Option<GeoR
     })
 }
 
+/// The georeferencing of the image `decoder` stands on, if it has any (for images other than
+/// DEMs: a drape).
+pub(crate) fn georef_of<R: Read + Seek>(
+    decoder: &mut Decoder<R>,
+) -> Result<Option<GeoRef>, TiffError> {
+    let (width, height) = decoder.dimensions()?;
+    let tags = read_geotiff_tags(decoder)?;
+    Ok(georef_from_tags(&tags, width as usize, height as usize))
+}
+
 /// GDAL writes the nodata value as text: "-32768", "nan", "-3.4028234663852886e+38".
 fn parse_nodata(text: &str) -> Option<f32> {
     let text = text.trim_matches(|c: char| c == '\0' || c.is_whitespace());

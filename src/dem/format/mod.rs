@@ -10,9 +10,9 @@
 //! A load can be cancelled through a [`Cancel`] flag, which readers poll between pieces; a
 //! cancelled load returns [`DemError::Cancelled`] and frees what it had allocated.
 
-mod asc;
+pub(crate) mod asc;
 mod chunks;
-mod geotiff;
+pub(crate) mod geotiff;
 mod hgt;
 mod mosaic;
 mod png;

@@ -27,7 +27,7 @@ use rayon::prelude::*;
 use super::{
     Cancel, Grid, LoadOptions, Monitor, check_size, finish, open, read_grid, turn_north_up,
 };
-use crate::dem::{Crs, Dem, DemError, GeoTiffTags, LOAD_BYTES_PER_CELL};
+use crate::dem::{Dem, DemError, GeoTiffTags, LOAD_BYTES_PER_CELL};
 
 /// Cell sizes that differ by less than this share of a cell are the same (f64 rounding of
 /// decimal degrees is 10^-13 of a cell; different products differ by far more).
@@ -207,7 +207,7 @@ impl Layout {
                     ),
                 )
             };
-            if !same_crs(&g.crs, &reference.crs) {
+            if !g.crs.same_as(&reference.crs) {
                 return Err(differ(format!(
                     "its CRS is {:?}, the other's {:?}",
                     g.crs, reference.crs
@@ -255,25 +255,5 @@ impl Layout {
             west: west_edge,
             north: north_edge,
         })
-    }
-}
-
-/// The same kind of CRS, with the same EPSG code where both files name one.
-fn same_crs(a: &Crs, b: &Crs) -> bool {
-    let same_code = |x: &Option<u16>, y: &Option<u16>| x.is_none() || y.is_none() || x == y;
-    match (a, b) {
-        (Crs::Geographic { epsg: x }, Crs::Geographic { epsg: y }) => same_code(x, y),
-        (
-            Crs::Projected {
-                epsg: x,
-                metres_per_unit: ux,
-            },
-            Crs::Projected {
-                epsg: y,
-                metres_per_unit: uy,
-            },
-        ) => same_code(x, y) && ux == uy,
-        (Crs::None, Crs::None) => true,
-        _ => false,
     }
 }
