@@ -132,7 +132,7 @@ fn a_constant_red_drape_turns_every_terrain_pixel_red() {
         ..overhead(Texture::None)
     };
     let frame = render(&mut renderer, &scene).unwrap();
-    let white_share = 1.0 - 128.0 / 255.0;
+    let white_share = 1.0 - 128.0 / 255.0f64;
     let gb = (255.0 * 0.8 * white_share).round() as u8;
     assert_all_near(
         &terrain_pixels(&renderer, &frame),
