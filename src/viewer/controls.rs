@@ -5,10 +5,12 @@
 //! worker for, so a control needs no callback of its own.
 
 use std::ops::RangeInclusive;
+use std::path::Path;
 
 use eframe::egui::{self, Slider, SliderClamping};
 use glam::DVec3;
 
+use super::app::file_name;
 use crate::dem::Dem;
 use crate::ramp::PRESETS;
 use crate::scene::{Light, Scene};
@@ -243,25 +245,18 @@ pub fn show(ui: &mut egui::Ui, scene: &mut Scene, dem: &Dem) -> Option<FileWante
     wanted
 }
 
-/// The file's name alone, for a control's text.
-fn file_name(path: &str) -> String {
-    std::path::Path::new(path)
-        .file_name()
-        .map_or_else(|| path.to_owned(), |n| n.to_string_lossy().into_owned())
-}
-
 /// The ramp picker (presets, the colour file in use, "File…") and the drape's file.
 fn colour_controls(ui: &mut egui::Ui, scene: &mut Scene) -> Option<FileWanted> {
     let mut wanted = None;
     let is_preset = PRESETS.contains(&scene.ramp.as_str());
     egui::ComboBox::from_label("Ramp")
-        .selected_text(file_name(&scene.ramp))
+        .selected_text(file_name(Path::new(&scene.ramp)))
         .show_ui(ui, |ui| {
             for preset in PRESETS {
                 ui.selectable_value(&mut scene.ramp, preset.to_owned(), preset);
             }
             if !is_preset {
-                let file = file_name(&scene.ramp);
+                let file = file_name(Path::new(&scene.ramp));
                 ui.selectable_label(true, file);
             }
             if ui.selectable_label(false, "File…").clicked() {
@@ -277,7 +272,7 @@ fn colour_controls(ui: &mut egui::Ui, scene: &mut Scene) -> Option<FileWanted> {
         ui.label("Drape");
         let name = scene.drape.as_ref().map_or_else(
             || "none".to_owned(),
-            |p| file_name(&p.display().to_string()),
+            |p| file_name(p),
         );
         ui.label(name);
         if ui.button("Choose…").clicked() {
