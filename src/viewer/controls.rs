@@ -5,11 +5,14 @@
 //! worker for, so a control needs no callback of its own.
 
 use std::ops::RangeInclusive;
+use std::path::Path;
 
 use eframe::egui::{self, Slider, SliderClamping};
 use glam::DVec3;
 
+use super::app::file_name;
 use crate::dem::Dem;
+use crate::ramp::PRESETS;
 use crate::scene::{Light, Scene};
 use crate::shade::{Material, Normals, Texture};
 use crate::shadow::ShadowMethod;
@@ -77,8 +80,18 @@ fn reset_button(ui: &mut egui::Ui, what: &str) -> bool {
     ui.button(format!("Reset {what}")).clicked()
 }
 
-/// Shows every control for `scene` of `dem`.
-pub fn show(ui: &mut egui::Ui, scene: &mut Scene, dem: &Dem) {
+/// A file a control asks the app to choose with a dialog.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FileWanted {
+    /// A colour file for the ramp.
+    Ramp,
+    /// An image to drape.
+    Drape,
+}
+
+/// Shows every control for `scene` of `dem`; says which file dialog, if any, was asked for.
+pub fn show(ui: &mut egui::Ui, scene: &mut Scene, dem: &Dem) -> Option<FileWanted> {
+    let mut wanted = None;
     let ranges = Ranges::for_dem(dem, scene.exaggeration);
     let defaults = Scene::default();
 
@@ -134,6 +147,14 @@ pub fn show(ui: &mut egui::Ui, scene: &mut Scene, dem: &Dem) {
     }) {
         scene.material = Material::default();
         scene.normals = defaults.normals;
+    }
+
+    if group(ui, "Colour", |ui| {
+        wanted = colour_controls(ui, scene);
+        reset_button(ui, "colour")
+    }) {
+        scene.ramp = defaults.ramp.clone();
+        scene.drape = None;
     }
 
     if group(ui, "Quality", |ui| {
@@ -221,6 +242,54 @@ pub fn show(ui: &mut egui::Ui, scene: &mut Scene, dem: &Dem) {
         scene.exaggeration = defaults.exaggeration;
         scene.show_voids = defaults.show_voids;
     }
+    wanted
+}
+
+/// The ramp picker (presets, the colour file in use, "File…") and the drape's file.
+fn colour_controls(ui: &mut egui::Ui, scene: &mut Scene) -> Option<FileWanted> {
+    let mut wanted = None;
+    let is_preset = PRESETS.contains(&scene.ramp.as_str());
+    egui::ComboBox::from_label("Ramp")
+        .selected_text(file_name(Path::new(&scene.ramp)))
+        .show_ui(ui, |ui| {
+            for preset in PRESETS {
+                ui.selectable_value(&mut scene.ramp, preset.to_owned(), preset);
+            }
+            if !is_preset {
+                let file = file_name(Path::new(&scene.ramp));
+                ui.selectable_label(true, file);
+            }
+            if ui.selectable_label(false, "File…").clicked() {
+                wanted = Some(FileWanted::Ramp);
+            }
+        })
+        .response
+        .on_hover_text(
+            "Colours by height of the elevation texture: a preset or a gdaldem color-relief \
+             colour file",
+        );
+    ui.horizontal(|ui| {
+        ui.label("Drape");
+        let name = scene.drape.as_ref().map_or_else(
+            || "none".to_owned(),
+            |p| file_name(p),
+        );
+        ui.label(name);
+        if ui.button("Choose…").clicked() {
+            wanted = Some(FileWanted::Drape);
+        }
+        if ui
+            .add_enabled(scene.drape.is_some(), egui::Button::new("Remove"))
+            .clicked()
+        {
+            scene.drape = None;
+        }
+    })
+    .response
+    .on_hover_text(
+        "A georeferenced image in the DEM's CRS (a GeoTIFF, or a PNG or JPEG with a world file)",
+    );
+    wanted
 }
 
 fn light_controls(ui: &mut egui::Ui, scene: &mut Scene, ranges: &Ranges, dem: &Dem) {
