@@ -44,9 +44,11 @@ fn main() {
             &gdal_out,
         ];
         let mut best = [f64::INFINITY; 4];
-        for _ in 0..RUNS {
+        for round in 0..RUNS {
             best[0] = best[0].min(best_s(1, "gdaldem", &gdal_args).unwrap_or(f64::NAN));
-            for (k, shadows) in ["none", "sweep", "exact"].iter().enumerate() {
+            // Exact shadows take long enough that the load's noise matters little: one run.
+            let methods = if round == 0 { 3 } else { 2 };
+            for (k, shadows) in ["none", "sweep", "exact"].iter().take(methods).enumerate() {
                 let o = out(&format!("demray-{shadows}.tif"));
                 let args = [
                     "hillshade",
@@ -82,8 +84,8 @@ fn main() {
     let results = concat!(env!("CARGO_MANIFEST_DIR"), "/benches/results/hillshade.md");
     let text = format!(
         "# Hillshading large DEMs: demray against gdaldem\n\n`cargo bench --bench hillshade_sizes`, \
-         sun at 315 / 45 degrees, best of {RUNS} runs of each whole command (read, shade, write), \
-         taken in turn, on {} threads.\n\n{table}",
+         sun at 315 / 45 degrees, best of {RUNS} runs of each whole command (read, shade, write; exact shadows \
+         once), taken in turn, on {} threads.\n\n{table}",
         std::thread::available_parallelism().map_or(1, |n| n.get())
     );
     std::fs::write(results, text).expect("benches/results/hillshade.md");

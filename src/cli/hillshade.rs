@@ -101,7 +101,16 @@ pub fn run(args: HillshadeArgs) -> CliResult {
         multidirectional: args.multidirectional,
         sky_light: args.sky_light,
     };
-    let image = map::render_map(&dem, &settings, &demray::Cancel::never())?;
+    // One bar from here to the written file, after the reading's own.
+    let bar = super::progress::Progress::new("hillshade");
+    let image = map::render_map_reporting(
+        &dem,
+        &settings,
+        None,
+        &demray::Cancel::never(),
+        &|fraction, step| bar.set(0.8 * fraction, step),
+    )?;
+    bar.set(0.8, "writing");
     let rendered_ms = start.elapsed().as_secs_f64() * 1e3 - loaded_ms;
     match &ramp {
         Some(ramp) => {
@@ -113,6 +122,7 @@ pub fn run(args: HillshadeArgs) -> CliResult {
     if let Some(mask) = &args.mask {
         export::write_shadow_mask(mask, &image, dem.georef.as_ref())?;
     }
+    drop(bar);
     let total_ms = start.elapsed().as_secs_f64() * 1e3;
     if args.stats {
         let stats = serde_json::json!({

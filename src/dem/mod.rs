@@ -284,7 +284,9 @@ impl Dem {
         *self.height_range.get_or_init(|| {
             let range = self.fold_valid(
                 (f32::INFINITY, f32::NEG_INFINITY),
-                |(lo, hi), h| (lo.min(h), hi.max(h)),
+                // Valid heights are finite, so plain comparisons do what `min` and `max` do,
+                // without their NaN handling, which took longer than reading the file.
+                |(lo, hi), h| (if h < lo { h } else { lo }, if h > hi { h } else { hi }),
                 |a, b| (a.0.min(b.0), a.1.max(b.1)),
             );
             if range.0 <= range.1 {

@@ -9,12 +9,14 @@
 //! is known (SRTM tiles are EPSG:4326) and otherwise keep the source's own inline keys.
 
 use std::fs::File;
-use std::io::BufWriter;
+use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
+use flate2::write::ZlibEncoder;
+use rayon::prelude::*;
 use tiff::encoder::colortype::{ColorType, Gray8, Gray32Float, RGB8};
-use tiff::encoder::{Compression, DeflateLevel, TiffEncoder, TiffValue};
-use tiff::tags::Tag;
+use tiff::encoder::{DirectoryEncoder, TiffEncoder};
+use tiff::tags::{CompressionMethod, Tag};
 
 use super::{MASK_NODATA, MapImage, SHADE_NODATA};
 use crate::dem::{Crs, Dem, GeoRef};
@@ -232,6 +234,10 @@ fn write_geotiff(
     }
 }
 
+/// Rows per strip: strips of about a megabyte, as the `tiff` crate cuts them, so that every
+/// thread has strips to compress.
+const STRIP_BYTES: usize = 1 << 20;
+
 fn write_geotiff_of<C: ColorType>(
     tmp: &Path,
     path: &Path,
@@ -240,7 +246,7 @@ fn write_geotiff_of<C: ColorType>(
     nodata: Option<String>,
 ) -> Result<(), ExportError>
 where
-    [C::Inner]: TiffValue,
+    C::Inner: Sample,
 {
     let tiff_error = |source| ExportError::Tiff {
         path: path.to_owned(),
@@ -250,37 +256,84 @@ where
         path: path.to_owned(),
         source,
     })?;
-    let mut encoder = TiffEncoder::new(BufWriter::new(file))
-        .map_err(tiff_error)?
-        .with_compression(Compression::Deflate(DeflateLevel::Fast));
-    let mut image = encoder
-        .new_image::<C>(placement.width, placement.height)
-        .map_err(tiff_error)?;
-    let tags = image.encoder();
-    if let (Some(georef), Some(t)) = (placement.georef, placement.geotransform) {
-        if t[2] == 0.0 && t[4] == 0.0 {
-            tags.write_tag(Tag::ModelPixelScaleTag, &[t[1], -t[5], 0.0][..])
-                .map_err(tiff_error)?;
-            tags.write_tag(Tag::ModelTiepointTag, &[0.0, 0.0, 0.0, t[0], t[3], 0.0][..])
-                .map_err(tiff_error)?;
-        } else {
-            let matrix = [
-                t[1], t[2], 0.0, t[0], t[4], t[5], 0.0, t[3], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-                1.0,
-            ];
-            tags.write_tag(Tag::ModelTransformationTag, &matrix[..])
-                .map_err(tiff_error)?;
+    let samples_per_pixel = C::BITS_PER_SAMPLE.len();
+    let row_samples = placement.width as usize * samples_per_pixel;
+    let row_bytes = row_samples * size_of::<C::Inner>();
+    let rows_per_strip = STRIP_BYTES.div_ceil(row_bytes).max(1);
+    // The strips are compressed on every thread (one thread took longer than the whole map
+    // on a grid of 10^8 cells), then written in order.
+    let strips: Vec<Vec<u8>> = data[..row_samples * placement.height as usize]
+        .par_chunks(rows_per_strip * row_samples)
+        .map(|strip| {
+            let bytes: Vec<u8> = strip.iter().flat_map(|v| v.native_bytes()).collect();
+            let mut zlib = ZlibEncoder::new(Vec::new(), flate2::Compression::fast());
+            zlib.write_all(&bytes)?;
+            zlib.finish()
+        })
+        .collect::<std::io::Result<_>>()
+        .map_err(|source| ExportError::Io {
+            path: path.to_owned(),
+            source,
+        })?;
+    let mut encoder = TiffEncoder::new(BufWriter::new(file)).map_err(tiff_error)?;
+    let mut tags = encoder.image_directory().map_err(tiff_error)?;
+    let write = |tags: &mut DirectoryEncoder<_, _>| -> tiff::TiffResult<()> {
+        tags.write_tag(Tag::ImageWidth, placement.width)?;
+        tags.write_tag(Tag::ImageLength, placement.height)?;
+        tags.write_tag(Tag::Compression, CompressionMethod::Deflate.to_u16())?;
+        tags.write_tag(Tag::PhotometricInterpretation, C::TIFF_VALUE.to_u16())?;
+        tags.write_tag(Tag::SamplesPerPixel, samples_per_pixel as u16)?;
+        tags.write_tag(Tag::BitsPerSample, C::BITS_PER_SAMPLE)?;
+        let formats: Vec<u16> = C::SAMPLE_FORMAT.iter().map(|f| f.to_u16()).collect();
+        tags.write_tag(Tag::SampleFormat, &formats[..])?;
+        tags.write_tag(Tag::RowsPerStrip, rows_per_strip as u32)?;
+        let (mut offsets, mut counts) = (Vec::new(), Vec::new());
+        for strip in &strips {
+            offsets.push(u32::try_from(tags.write_data(&strip[..])?)?);
+            counts.push(u32::try_from(strip.len())?);
         }
-        if let Some(keys) = geo_keys(georef) {
-            tags.write_tag(Tag::GeoKeyDirectoryTag, &keys[..])
-                .map_err(tiff_error)?;
+        tags.write_tag(Tag::StripOffsets, &offsets[..])?;
+        tags.write_tag(Tag::StripByteCounts, &counts[..])?;
+        if let (Some(georef), Some(t)) = (placement.georef, placement.geotransform) {
+            if t[2] == 0.0 && t[4] == 0.0 {
+                tags.write_tag(Tag::ModelPixelScaleTag, &[t[1], -t[5], 0.0][..])?;
+                tags.write_tag(Tag::ModelTiepointTag, &[0.0, 0.0, 0.0, t[0], t[3], 0.0][..])?;
+            } else {
+                let matrix = [
+                    t[1], t[2], 0.0, t[0], t[4], t[5], 0.0, t[3], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+                    0.0, 1.0,
+                ];
+                tags.write_tag(Tag::ModelTransformationTag, &matrix[..])?;
+            }
+            if let Some(keys) = geo_keys(georef) {
+                tags.write_tag(Tag::GeoKeyDirectoryTag, &keys[..])?;
+            }
         }
+        if let Some(nodata) = &nodata {
+            tags.write_tag(Tag::GdalNodata, nodata.as_str())?;
+        }
+        Ok(())
+    };
+    write(&mut tags).map_err(tiff_error)?;
+    tags.finish().map_err(tiff_error)
+}
+
+/// A sample type of the rasters written, as the file stores it: in this machine's byte order,
+/// which the TIFF header declares.
+trait Sample: Copy + Sync {
+    fn native_bytes(self) -> impl Iterator<Item = u8>;
+}
+
+impl Sample for u8 {
+    fn native_bytes(self) -> impl Iterator<Item = u8> {
+        std::iter::once(self)
     }
-    if let Some(nodata) = nodata {
-        tags.write_tag(Tag::GdalNodata, nodata.as_str())
-            .map_err(tiff_error)?;
+}
+
+impl Sample for f32 {
+    fn native_bytes(self) -> impl Iterator<Item = u8> {
+        self.to_ne_bytes().into_iter()
     }
-    image.write_data(data).map_err(tiff_error)
 }
 
 const GT_MODEL_TYPE: u16 = 1024;

@@ -89,7 +89,10 @@ fn per_cell(dem: &Dem, exaggeration: f64, shading: impl Fn(f64, f64) -> f32 + Sy
 /// gdaldem's byte for a cosine: 1 + 254 cos, rounded.
 #[inline]
 pub fn shade_byte(cosine: f64) -> u8 {
-    (1.0 + 254.0 * cosine.clamp(0.0, 1.0)).round() as u8
+    // Adding a half and truncating rounds exactly as `round` does on 1..255 (a half is a
+    // whole number of the value's last places there), without `round`'s library call, which
+    // cost more than the shading itself on a grid of 10^8 cells.
+    (1.0 + 254.0 * cosine.clamp(0.0, 1.0) + 0.5) as u8
 }
 
 /// One sun's part of the shading: its cosine term per DEM cell and whether each pixel of
@@ -120,25 +123,38 @@ pub fn to_bytes(
     let (w, h) = (dem.width, dem.height);
     let cw = camera.width as usize;
     let mut out = vec![0u8; cw * camera.height as usize];
+    // Where pixels are samples, bilinear interpolation returns the sample's own value: it is
+    // read directly, the same numbers for a fifth of the work.
+    let direct = camera.is_one_pixel_per_sample(dem);
     out.par_chunks_mut(cw).enumerate().for_each(|(py, row)| {
         for (px, o) in row.iter_mut().enumerate() {
-            let (u, v) = camera.sample_at(px as u32, py as u32);
-            let bilinear = Bilinear::at(w, h, u, v);
-            if !dem.valid[bilinear.nearest] {
+            let pixel = py * cw + px;
+            let sample = |values: &[f32], bilinear: &Option<Bilinear>| match bilinear {
+                Some(b) => b.of(values),
+                None => values[pixel] as f64,
+            };
+            let (nearest, bilinear) = if direct {
+                (pixel, None)
+            } else {
+                let (u, v) = camera.sample_at(px as u32, py as u32);
+                let b = Bilinear::at(w, h, u, v);
+                (b.nearest, Some(b))
+            };
+            if !dem.valid[nearest] {
                 *o = SHADE_NODATA;
                 continue;
             }
             let mut light = 0.0;
             for sun in suns {
-                let cosine = bilinear.of(&sun.intensity);
-                light += if sun.in_shadow[py * cw + px] {
+                let cosine = sample(&sun.intensity, &bilinear);
+                light += if sun.in_shadow[pixel] {
                     cosine * shadow_brightness
                 } else {
                     cosine
                 };
             }
             if let Some(sky) = sky {
-                light = (1.0 - sky.weight) * light + sky.weight * bilinear.of(sky.sky_view);
+                light = (1.0 - sky.weight) * light + sky.weight * sample(sky.sky_view, &bilinear);
             }
             *o = shade_byte(light);
         }
@@ -156,8 +172,18 @@ mod tests {
         let dem = Dem::from_heights(5, 4, vec![100.0; 20], [30.0, 30.0]);
         let i = horn_intensity(&dem, 1.0, sun_direction(315.0, 30.0));
         assert!(i.iter().all(|c| (*c as f64 - 0.5).abs() < 1e-6));
-        // 1 + 254 * 0.5 = 128.
+        // 1 + 254 * 0.5 = 128; halves round up, as gdaldem's do.
         assert_eq!(shade_byte(0.5), 128);
+        assert_eq!((shade_byte(-1.0), shade_byte(2.0)), (1, 255));
+        // The same bytes as rounding, halves and their neighbours included.
+        for k in 0..=254 * 64 {
+            for c in [k as f64 / (254.0 * 64.0), (k as f64 + 0.5) / (254.0 * 64.0)] {
+                for c in [c.next_down(), c, c.next_up()] {
+                    let rounded = (1.0 + 254.0 * c.clamp(0.0, 1.0)).round() as u8;
+                    assert_eq!(shade_byte(c), rounded, "{c}");
+                }
+            }
+        }
     }
 
     #[test]

@@ -235,6 +235,13 @@ impl MapCamera {
         ((px as f64 + 0.5) / s - 0.5, (py as f64 + 0.5) / s - 0.5)
     }
 
+    /// Whether pixel (px, py) sees exactly sample (px, py) of `dem`, so that per-sample
+    /// values need no interpolation.
+    pub fn is_one_pixel_per_sample(&self, dem: &Dem) -> bool {
+        self.pixels_per_cell == 1.0
+            && (self.width as usize, self.height as usize) == (dem.width, dem.height)
+    }
+
     /// The image's GDAL geotransform from the DEM's: the same corner, pixels 1/s cells wide.
     pub fn geotransform(&self, dem_transform: &[f64; 6]) -> [f64; 6] {
         let t = dem_transform;
@@ -325,7 +332,20 @@ pub fn render_map_with_sky_view(
     sky_view: Option<&SkyViewFactor>,
     cancel: &Cancel,
 ) -> Result<MapImage, MapError> {
+    render_map_reporting(dem, settings, sky_view, cancel, &|_, _| {})
+}
+
+/// [`render_map_with_sky_view`] telling `progress` the share of the work done (0 to 1) and
+/// the step it is at ("shading", "shadows", "sky light", "bytes").
+pub fn render_map_reporting(
+    dem: &Dem,
+    settings: &MapSettings,
+    sky_view: Option<&SkyViewFactor>,
+    cancel: &Cancel,
+    progress: &dyn Fn(f32, &str),
+) -> Result<MapImage, MapError> {
     settings.check()?;
+    progress(0.0, "shading");
     let camera = MapCamera::covering(dem, settings.pixels_per_cell)?;
     let suns: Vec<(f64, Vec<f32>)> = if settings.multidirectional {
         let shares =
@@ -343,7 +363,9 @@ pub fn render_map_with_sky_view(
     };
     let start = std::time::Instant::now();
     let mut lit = Vec::with_capacity(suns.len());
-    for (azimuth, intensity) in suns {
+    let sun_count = suns.len();
+    for (k, (azimuth, intensity)) in suns.into_iter().enumerate() {
+        progress(0.2 + 0.6 * k as f32 / sun_count as f32, "shadows");
         let in_shadow = cast_shadows(dem, &camera, settings, azimuth, cancel)?;
         lit.push(hillshade::SunShading {
             intensity,
@@ -364,6 +386,7 @@ pub fn render_map_with_sky_view(
             Some(given)
         }
         None => {
+            progress(0.8, "sky light");
             let sky_settings = SkyViewSettings {
                 exaggeration: settings.exaggeration,
                 ..SkyViewSettings::default()
@@ -372,6 +395,7 @@ pub fn render_map_with_sky_view(
             Some(&computed)
         }
     };
+    progress(0.9, "bytes");
     let shade = hillshade::to_bytes(
         dem,
         &camera,
@@ -421,6 +445,9 @@ fn cast_shadows(
         }
         MapShadows::Sweep => {
             let at_samples = shadows::sweep(dem, settings.exaggeration, sun);
+            if camera.is_one_pixel_per_sample(dem) {
+                return Ok(at_samples);
+            }
             let (w, h) = (dem.width, dem.height);
             per_pixel(camera, cancel, |u, v| {
                 let (c, r) = (

@@ -65,6 +65,16 @@ enum SampleType {
     F64,
 }
 
+/// The compressed chunks of consecutive bands, read ahead of their decoding.
+#[derive(Default)]
+struct Batch {
+    /// Buffers for the chunks, the first `used` of them holding this batch's.
+    chunks: Vec<Vec<u8>>,
+    used: usize,
+    /// The band after the batch's last.
+    end_band: usize,
+}
+
 /// Where a TIFF image's chunks lie and how they are coded.
 pub(super) struct Layout {
     width: usize,
@@ -205,47 +215,86 @@ impl Layout {
             ));
         }
         let band_cells = self.chunk_height * self.width;
-        let rayon_threads = rayon::current_num_threads();
-        let most_bands = rayon_threads.max(bands.div_ceil(PROGRESS_STEPS));
+        let most_bands = rayon::current_num_threads().max(bands.div_ceil(PROGRESS_STEPS));
         let cancel = monitor.cancel;
+        // Two batches' buffers, kept from batch to batch: while one batch is decoded on every
+        // thread, the next is read into the other, so the disk and the threads both work,
+        // and no chunk's buffer is allocated (and its pages faulted in) afresh.
+        let mut current = Batch::default();
+        let mut next = Batch::default();
+        self.read_batch(path, reader, file_len, 0, bands, most_bands, &mut current)?;
         let mut first_band = 0;
         let mut rest = heights;
         while first_band < bands {
             monitor.check()?;
-            // The batch: bands until the threads have enough or its bytes reach the bound.
-            let mut compressed: Vec<Vec<u8>> = Vec::new();
-            let mut batch_bytes = 0u64;
-            let mut band = first_band;
-            while band < bands
-                && band - first_band < most_bands
-                && (band == first_band || batch_bytes < BATCH_BYTES)
-            {
-                for chunk in band * self.across..(band + 1) * self.across {
-                    let bytes = self.read_chunk(path, reader, file_len, chunk)?;
-                    batch_bytes += bytes.len() as u64;
-                    compressed.push(bytes);
-                }
-                band += 1;
-            }
-            let cells = ((band - first_band) * band_cells).min(rest.len());
+            let end = current.end_band;
+            let cells = ((end - first_band) * band_cells).min(rest.len());
             let (batch, after) = rest.split_at_mut(cells);
             rest = after;
-            batch
-                .par_chunks_mut(band_cells)
-                .zip(compressed.par_chunks(self.across))
-                .enumerate()
-                .try_for_each_init(Vec::new, |scratch, (k, (rows, chunks))| {
-                    if cancel.is_cancelled() {
-                        return Err(DemError::Cancelled {
-                            path: path.to_owned(),
-                        });
-                    }
-                    self.decode_band(first_band + k, chunks, rows, scratch, nodata)
-                        .map_err(|reason| DemError::malformed(path, reason))
-                })?;
-            first_band = band;
+            let chunks = &current.chunks[..current.used];
+            let (decoded, read) = std::thread::scope(|scope| {
+                let decoding = scope.spawn(|| {
+                    batch
+                        .par_chunks_mut(band_cells)
+                        .zip(chunks.par_chunks(self.across))
+                        .enumerate()
+                        .try_for_each_init(Vec::new, |scratch, (k, (rows, chunks))| {
+                            if cancel.is_cancelled() {
+                                return Err(DemError::Cancelled {
+                                    path: path.to_owned(),
+                                });
+                            }
+                            self.decode_band(first_band + k, chunks, rows, scratch, nodata)
+                                .map_err(|reason| DemError::malformed(path, reason))
+                        })
+                });
+                let read =
+                    self.read_batch(path, reader, file_len, end, bands, most_bands, &mut next);
+                let decoded = decoding
+                    .join()
+                    .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+                (decoded, read)
+            });
+            decoded?;
+            read?;
+            std::mem::swap(&mut current, &mut next);
+            first_band = end;
             monitor.report(0.9 * first_band as f32 / bands as f32);
         }
+        Ok(())
+    }
+
+    /// Reads the compressed bytes of the bands from `first_band` into `batch`: bands until the
+    /// threads have enough (`most_bands`) or its bytes reach [`BATCH_BYTES`], at least one.
+    #[allow(clippy::too_many_arguments)]
+    fn read_batch<R: Read + Seek>(
+        &self,
+        path: &Path,
+        reader: &mut R,
+        file_len: u64,
+        first_band: usize,
+        bands: usize,
+        most_bands: usize,
+        batch: &mut Batch,
+    ) -> Result<(), DemError> {
+        let (mut band, mut bytes) = (first_band, 0u64);
+        batch.used = 0;
+        while band < bands
+            && band - first_band < most_bands
+            && (band == first_band || bytes < BATCH_BYTES)
+        {
+            for chunk in band * self.across..(band + 1) * self.across {
+                if batch.used == batch.chunks.len() {
+                    batch.chunks.push(Vec::new());
+                }
+                let buffer = &mut batch.chunks[batch.used];
+                self.read_chunk(path, reader, file_len, chunk, buffer)?;
+                bytes += buffer.len() as u64;
+                batch.used += 1;
+            }
+            band += 1;
+        }
+        batch.end_band = band;
         Ok(())
     }
 
@@ -256,7 +305,8 @@ impl Layout {
         reader: &mut R,
         file_len: u64,
         index: usize,
-    ) -> Result<Vec<u8>, DemError> {
+        bytes: &mut Vec<u8>,
+    ) -> Result<(), DemError> {
         let (offset, count) = (self.offsets[index], self.byte_counts[index]);
         if offset.checked_add(count).is_none_or(|end| end > file_len) {
             return Err(DemError::malformed(
@@ -269,9 +319,9 @@ impl Layout {
         }
         let io = |e| DemError::io(path, e);
         reader.seek(SeekFrom::Start(offset)).map_err(io)?;
-        let mut bytes = vec![0u8; count as usize];
-        reader.read_exact(&mut bytes).map_err(io)?;
-        Ok(bytes)
+        bytes.resize(count as usize, 0);
+        reader.read_exact(bytes).map_err(io)?;
+        Ok(())
     }
 
     /// Decodes band `band`'s chunks into its `rows` of the grid.
