@@ -1,6 +1,7 @@
 //! Several tiles open as one DEM: the bundled tile cut into four quarters that share their
-//! edge row and column, as SRTM tiles do, gives back the whole tile exactly; tiles that do
-//! not fit together are refused with a message naming them.
+//! edge row and column, as SRTM tiles do, gives back the whole tile exactly, in the library
+//! and on the command line (`demray render`, `demray hillshade`); tiles that do not fit
+//! together are refused with a message naming them.
 
 use std::path::{Path, PathBuf};
 
@@ -129,9 +130,9 @@ fn four_quarters_sharing_their_edges_are_the_whole_tile() {
     assert!(a.shade == b.shade && a.in_shadow == b.in_shadow && a.geotransform == b.geotransform);
 }
 
-#[test]
-fn quarters_cut_by_gdal_are_the_whole_tile() {
-    let dir = scratch_dir("gdal");
+/// The bundled tile cut into its four quarters by `gdal_translate -srcwin` (Deflate, tiled),
+/// or `None` where GDAL is not installed.
+fn quarters_cut_by_gdal(dir: &Path) -> Option<Vec<PathBuf>> {
     let half = SIDE / 2;
     let mut parts = Vec::new();
     for (name, col0, row0) in [
@@ -158,12 +159,99 @@ fn quarters_cut_by_gdal_are_the_whole_tile() {
             Ok(status) if status.success() => parts.push(path),
             _ => {
                 eprintln!("gdal_translate is not installed: skipped");
-                return;
+                return None;
             }
         }
     }
+    Some(parts)
+}
+
+#[test]
+fn quarters_cut_by_gdal_are_the_whole_tile() {
+    let Some(parts) = quarters_cut_by_gdal(&scratch_dir("gdal")) else {
+        return;
+    };
     let mosaic = load_mosaic(&parts, &LoadOptions::default()).unwrap();
     assert_same_grid(&mosaic, &load(Path::new(BUNDLED)).unwrap());
+}
+
+/// Runs the `demray` command; its stderr on failure.
+fn demray(args: &[&std::ffi::OsStr]) -> Result<(), String> {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_demray"))
+        .args(args)
+        .output()
+        .unwrap();
+    if out.status.success() {
+        Ok(())
+    } else {
+        Err(String::from_utf8_lossy(&out.stderr).into_owned())
+    }
+}
+
+/// `demray SUBCOMMAND DEM... -o OUT EXTRA...`, the output's bytes.
+fn command_output(subcommand: &str, dems: &[PathBuf], out: &Path, extra: &[&str]) -> Vec<u8> {
+    let mut args: Vec<&std::ffi::OsStr> = vec![subcommand.as_ref()];
+    args.extend(dems.iter().map(|p| p.as_os_str()));
+    args.extend(["-o".as_ref(), out.as_os_str()]);
+    args.extend(extra.iter().map(std::ffi::OsStr::new));
+    demray(&args).unwrap_or_else(|e| panic!("demray {subcommand} failed: {e}"));
+    std::fs::read(out).unwrap()
+}
+
+/// The quarters named on the command line render and hillshade to the same PNGs, byte for
+/// byte, as the whole tile: a seam would change the pixels along the shared edges.
+#[test]
+fn the_quarters_named_on_the_command_line_render_and_shade_as_the_whole_tile() {
+    let dir = scratch_dir("command_line");
+    let parts = quarters_cut_by_gdal(&dir).unwrap_or_else(|| quarters(&dir));
+    let whole = [PathBuf::from(BUNDLED)];
+    for (subcommand, extra) in [
+        ("render", &["--size", "480x270"][..]),
+        ("hillshade", &["--sun", "315,30"][..]),
+    ] {
+        let a = command_output(
+            subcommand,
+            &whole,
+            &dir.join(format!("{subcommand}_whole.png")),
+            extra,
+        );
+        let b = command_output(
+            subcommand,
+            &parts,
+            &dir.join(format!("{subcommand}_mosaic.png")),
+            extra,
+        );
+        assert!(a.len() > 1000, "{subcommand} wrote an image");
+        assert!(
+            a == b,
+            "{subcommand}: the mosaic's PNG differs from the whole tile's"
+        );
+    }
+}
+
+#[test]
+fn the_command_line_names_the_tiles_that_do_not_fit() {
+    let dir = scratch_dir("command_line_misfit");
+    let nw = dir.join("nw.tif");
+    write_quarter(&nw, 0, 0, STEP, 0.0);
+    let coarse = dir.join("coarse.tif");
+    write_quarter(&coarse, 600, 0, 2.0 * STEP, 0.0);
+    let out = dir.join("out.png");
+    let message = demray(&[
+        "render".as_ref(),
+        nw.as_os_str(),
+        coarse.as_os_str(),
+        "-o".as_ref(),
+        out.as_os_str(),
+    ])
+    .expect_err("tiles of different cell sizes are refused");
+    assert!(
+        message.contains(&*coarse.to_string_lossy())
+            && message.contains(&*nw.to_string_lossy())
+            && message.contains("tiles are not resampled"),
+        "{message}"
+    );
+    assert!(!out.exists(), "nothing is written");
 }
 
 #[test]

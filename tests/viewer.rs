@@ -34,7 +34,7 @@ fn open(dem: PathBuf) -> Harness<'static, ViewerApp> {
     let mut harness = Harness::builder()
         .with_size([1400.0, 900.0])
         .wgpu()
-        .build_eframe(move |cc| ViewerApp::new(cc, Some(dem), bundled()));
+        .build_eframe(move |cc| ViewerApp::new(cc, vec![dem], bundled()));
     settle(&mut harness);
     assert_eq!(harness.state().error(), None);
     harness
@@ -215,8 +215,11 @@ fn dropping_a_broken_file_shows_why_and_keeps_the_terrain() {
         .to_owned();
     assert!(error.contains("demray-viewer-broken.hgt"), "{error}");
     harness.get_by_label_contains("Could not open demray-viewer-broken.hgt");
-    let (_, path) = harness.state().dem().unwrap();
-    assert!(path.ends_with("pyrenees_crop.png"), "the old terrain stays");
+    let (_, paths) = harness.state().dem().unwrap();
+    assert!(
+        paths[0].ends_with("pyrenees_crop.png"),
+        "the old terrain stays"
+    );
     assert_eq!(shown_pixels(&harness), before);
     snapshot_without_timings(&mut harness, "drop_error");
 
@@ -226,6 +229,145 @@ fn dropping_a_broken_file_shows_why_and_keeps_the_terrain() {
         .set_value_accesskit(40.0);
     settle(&mut harness);
     assert!(changed_share(&before, &shown_pixels(&harness)) > 0.1);
+}
+
+/// Cuts `cols` x `rows` samples from (`col0`, `row0`) of the bundled tile into `path` with
+/// `gdal_translate -srcwin`; false where GDAL is not installed.
+fn cut_bundled(path: &Path, col0: usize, row0: usize, side: usize) -> bool {
+    std::process::Command::new("gdal_translate")
+        .args(["-q", "-srcwin"])
+        .args([col0, row0, side, side].map(|v| v.to_string()))
+        .arg(bundled())
+        .arg(path)
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
+#[test]
+fn dropping_four_tiles_together_opens_them_as_one_dem() {
+    // A 201 x 201 piece of the Pyrenees, and its four quarters sharing their edge row and
+    // column as SRTM tiles do.
+    let dir = scratch("mosaic");
+    let whole = dir.join("whole.tif");
+    if !cut_bundled(&whole, 500, 500, 201) {
+        eprintln!("gdal_translate is not installed: skipped");
+        return;
+    }
+    let quarters: Vec<PathBuf> = [(0, 0), (100, 0), (0, 100), (100, 100)]
+        .iter()
+        .map(|(c, r)| {
+            let path = dir.join(format!("q{c}_{r}.tif"));
+            assert!(cut_bundled(&path, 500 + c, 500 + r, 101));
+            path
+        })
+        .collect();
+    let mut harness = open(whole);
+    let before = shown_pixels(&harness);
+    let heights = harness.state().dem().unwrap().0.heights.clone();
+    for path in &quarters {
+        harness
+            .input_mut()
+            .dropped_files
+            .push(std::sync::Arc::new(DroppedPath(path.clone())));
+    }
+    settle(&mut harness);
+    assert_eq!(harness.state().error(), None);
+    let (dem, paths) = harness.state().dem().unwrap();
+    assert_eq!(paths, &quarters[..], "the four files are the open DEM");
+    assert_eq!((dem.width, dem.height), (201, 201));
+    assert!(
+        dem.heights == heights,
+        "the mosaic holds the whole piece's heights"
+    );
+    harness.get_by_label("q0_0.tif + q100_0.tif + q0_100.tif + q100_100.tif");
+    assert_eq!(
+        shown_pixels(&harness),
+        before,
+        "the same terrain renders the same, with no seam"
+    );
+}
+
+#[test]
+fn a_load_cancelled_from_the_status_bar_keeps_the_terrain() {
+    let mut harness = open(data("pyrenees_crop.png"));
+    let before = shown_pixels(&harness);
+    // 4096 x 4096 float32 cells, 64 MB: far more than a frame's worth of reading.
+    let large = scratch("cancel").join("large.tif");
+    let side = 4096u32;
+    let heights: Vec<f32> = (0..side * side).map(|i| (i % 977) as f32).collect();
+    let mut tiff = tiff::encoder::TiffEncoder::new(std::fs::File::create(&large).unwrap()).unwrap();
+    tiff.write_image::<tiff::encoder::colortype::Gray32Float>(side, side, &heights)
+        .unwrap();
+    harness
+        .input_mut()
+        .dropped_files
+        .push(std::sync::Arc::new(DroppedPath(large)));
+    harness.step();
+    harness.get_by_label("Cancel").click();
+    settle(&mut harness);
+    assert_eq!(harness.state().error(), None);
+    let (_, paths) = harness.state().dem().unwrap();
+    assert!(
+        paths[0].ends_with("pyrenees_crop.png"),
+        "the old terrain stays"
+    );
+    assert_eq!(shown_pixels(&harness), before, "and is rendered again");
+}
+
+#[test]
+fn a_large_file_shows_a_coarse_picture_before_its_full_grid_has_loaded() {
+    // The Pyrenees upsampled to 4804 x 4804 float32 cells (92 MB, striped), made here.
+    let large = scratch("coarse").join("large.tif");
+    let made = std::process::Command::new("gdal_translate")
+        .args([
+            "-q", "-ot", "Float32", "-outsize", "400%", "400%", "-r", "bilinear",
+        ])
+        .arg(bundled())
+        .arg(&large)
+        .status()
+        .is_ok_and(|s| s.success());
+    if !made {
+        eprintln!("gdal_translate is not installed: skipped");
+        return;
+    }
+    let mut harness = open(data("pyrenees_crop.png"));
+    let old_triangles = harness.state().shown().unwrap().1.triangles;
+    harness
+        .input_mut()
+        .dropped_files
+        .push(std::sync::Arc::new(DroppedPath(large.clone())));
+    let start = Instant::now();
+    let mut coarse_shown = None;
+    let mut coarse_scene = None;
+    while harness.state().is_loading() {
+        assert!(start.elapsed() < Duration::from_secs(300), "still loading");
+        harness.step();
+        let app = harness.state();
+        let on_coarse = app.is_coarse() && app.dem().is_some_and(|(_, p)| p[0] == large);
+        // The coarse DEM's own render, not the old terrain's last one.
+        let rendered = app
+            .shown()
+            .is_some_and(|(_, stats, preview)| !preview && stats.triangles != old_triangles);
+        if coarse_shown.is_none() && on_coarse && rendered {
+            coarse_shown = Some(start.elapsed());
+            coarse_scene = Some(app.scene().clone());
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let loaded = start.elapsed();
+    let coarse_shown = coarse_shown.expect("a coarse picture was shown while the file loaded");
+    eprintln!("coarse picture after {coarse_shown:?}, full grid after {loaded:?}");
+    assert!(coarse_shown < loaded);
+    let app = harness.state();
+    assert!(!app.is_coarse());
+    let (dem, _) = app.dem().unwrap();
+    assert_eq!((dem.width, dem.height), (4804, 4804));
+    let scene = coarse_scene.unwrap();
+    assert_eq!(
+        (app.scene().eye, app.scene().target),
+        (scene.eye, scene.target),
+        "the full grid keeps the view set on the coarse copy"
+    );
 }
 
 #[test]
@@ -438,7 +580,9 @@ fn settings_persist_between_runs() {
     let mut second = Harness::builder()
         .with_size([1400.0, 900.0])
         .wgpu()
-        .build_eframe(move |cc| ViewerApp::with_storage(cc, Some(&storage), None, None, bundled()));
+        .build_eframe(move |cc| {
+            ViewerApp::with_storage(cc, Some(&storage), Vec::new(), None, bundled())
+        });
     settle(&mut second);
     assert_eq!(second.state().error(), None);
     second.get_by_label("pyrenees_crop.png");

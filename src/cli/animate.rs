@@ -24,8 +24,9 @@ const DEFAULT_SECONDS: f64 = 4.0;
 
 #[derive(Args, Debug, Clone)]
 pub struct AnimateArgs {
-    /// The DEM file (default: the one the scene or keyframe file names).
-    pub dem: Option<PathBuf>,
+    /// The DEM file, or the adjacent tiles of a mosaic (default: the one the scene or
+    /// keyframe file names).
+    pub dem: Vec<PathBuf>,
     #[command(flatten)]
     pub heightmap: HeightmapArgs,
     /// The video to write: .mp4 (H.264) or .png (an animated PNG, for short loops).
@@ -97,10 +98,13 @@ pub fn run(args: AnimateArgs) -> CliResult {
         return Err(format!("--fps {}: must be from {lo} to {hi}", args.fps).into());
     }
     let start = Start::read(&args)?;
-    let source = match (&args.dem, start.dem()) {
-        (Some(path), from_file) => DemSource::file(path, from_file.and_then(|d| d.heightmap)),
-        (None, Some(dem)) => dem.clone(),
-        (None, None) => {
+    let source = match (args.dem.is_empty(), start.dem()) {
+        (false, from_file) => DemSource {
+            paths: args.dem.clone(),
+            heightmap: from_file.and_then(|d| d.heightmap),
+        },
+        (true, Some(dem)) => dem.clone(),
+        (true, None) => {
             return Err("name a DEM file, or a scene or keyframe file that names one".into());
         }
     };

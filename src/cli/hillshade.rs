@@ -11,8 +11,9 @@ use super::{CliResult, HeightmapArgs};
 
 #[derive(Args, Debug, Clone)]
 pub struct HillshadeArgs {
-    /// The DEM file.
-    pub dem: PathBuf,
+    /// The DEM file, or the adjacent tiles of a mosaic.
+    #[arg(required = true, num_args = 1..)]
+    pub dem: Vec<PathBuf>,
     #[command(flatten)]
     pub heightmap: HeightmapArgs,
     /// The map to write: .tif (GeoTIFF with the DEM's CRS and transform) or .png.
@@ -65,7 +66,7 @@ pub fn run(args: HillshadeArgs) -> CliResult {
     let start = std::time::Instant::now();
     // A bad ramp is reported before any work.
     let ramp = args.ramp.as_deref().map(Ramp::preset_or_file).transpose()?;
-    let dem = super::progress::loading(&args.heightmap.source(&args.dem))?;
+    let dem = super::progress::loading(&args.heightmap.tiles(&args.dem))?;
     let loaded_ms = start.elapsed().as_secs_f64() * 1e3;
     let [azimuth, altitude] = match (&args.when, args.sun) {
         (Some(when), _) => {

@@ -31,8 +31,8 @@ pub const BUNDLED_DEM: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/N42E0
 pub struct Args {
     #[command(subcommand)]
     pub command: Option<Command>,
-    /// A DEM to open in the viewer.
-    pub dem: Option<PathBuf>,
+    /// A DEM to open in the viewer, or the adjacent tiles of a mosaic.
+    pub dem: Vec<PathBuf>,
 }
 
 #[derive(Subcommand, Debug)]
@@ -60,8 +60,9 @@ pub enum Command {
     Bench(bench::BenchArgs),
     /// Open the interactive viewer.
     View {
-        /// The DEM to open (default: the bundled Pyrenees tile).
-        dem: Option<PathBuf>,
+        /// The DEM to open, or the adjacent tiles of a mosaic (default: the DEM of the last
+        /// run, or the bundled Pyrenees tile).
+        dem: Vec<PathBuf>,
         /// The scale of a file without one (default: as in the last run).
         #[command(flatten)]
         heightmap: HeightmapArgs,
@@ -147,7 +148,10 @@ pub fn run(args: Args) -> CliResult {
         Some(Command::Skyview(s)) => skyview::run(s),
         Some(Command::Info { dem, heightmap }) => info(&dem, &heightmap),
         Some(Command::Bench(b)) => bench::run(b),
-        Some(Command::View { dem, heightmap }) => view(dem.or(args.dem), heightmap.given()),
+        Some(Command::View { dem, heightmap }) => {
+            let dem = if dem.is_empty() { args.dem } else { dem };
+            view(dem, heightmap.given())
+        }
         None => view(args.dem, None),
     }
 }
@@ -173,19 +177,22 @@ pub fn info_json(dem: &demray::Dem) -> serde_json::Value {
     })
 }
 
-/// Opens the viewer on `dem`, or on the DEM of the last run, or on the bundled one.
+/// Opens the viewer on `dem` (one file or a mosaic's tiles), or on the DEM of the last run,
+/// or on the bundled one.
 #[cfg(feature = "viewer")]
-fn view(dem: Option<PathBuf>, heightmap: Option<HeightmapScale>) -> CliResult {
+fn view(dem: Vec<PathBuf>, heightmap: Option<HeightmapScale>) -> CliResult {
     demray::viewer::run(dem, heightmap, PathBuf::from(BUNDLED_DEM))?;
     Ok(())
 }
 
 /// Built without the viewer, the default action renders the DEM to a PNG instead.
 #[cfg(not(feature = "viewer"))]
-fn view(dem: Option<PathBuf>, heightmap: Option<HeightmapScale>) -> CliResult {
-    let dem = dem.unwrap_or_else(|| PathBuf::from(BUNDLED_DEM));
+fn view(dem: Vec<PathBuf>, heightmap: Option<HeightmapScale>) -> CliResult {
     let output = PathBuf::from("demray.png");
     let mut args = RenderArgs::for_file(dem, output.clone());
+    if args.dem.is_empty() {
+        args.dem.push(PathBuf::from(BUNDLED_DEM));
+    }
     if let Some(scale) = heightmap {
         args.heightmap = HeightmapArgs {
             png_vertical_scale: Some(scale.metres_per_unit),

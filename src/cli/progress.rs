@@ -6,9 +6,10 @@ use std::io::IsTerminal;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
+use demray::Cancel;
 use demray::Dem;
 use demray::dem::DemError;
-use demray::dem::format::load_with_progress;
+use demray::dem::format::load_mosaic_cancellable;
 use demray::scene::file::DemSource;
 use demray::stage::Stage;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -63,13 +64,20 @@ impl Drop for Progress {
     }
 }
 
-/// Reads `source`'s DEM with a bar.
+/// Reads `source`'s DEM (one file or a mosaic's tiles) with a bar.
 pub fn loading(source: &DemSource) -> Result<Dem, DemError> {
-    let Some(path) = source.paths.first().filter(|_| source.paths.len() == 1) else {
-        return source.load();
-    };
     let bar = Progress::new("reading");
-    load_with_progress(path, &source.load_options(), &|f| bar.set(f, "the file"))
+    let step = if source.paths.len() == 1 {
+        "the file"
+    } else {
+        "the tiles"
+    };
+    load_mosaic_cancellable(
+        &source.paths,
+        &source.load_options(),
+        &|f| bar.set(f, step),
+        &Cancel::never(),
+    )
 }
 
 /// Runs a render that reports its stages, with a bar.

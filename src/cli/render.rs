@@ -14,8 +14,9 @@ use super::{CliResult, HeightmapArgs, progress};
 
 #[derive(Args, Debug, Clone)]
 pub struct RenderArgs {
-    /// The DEM file (default: the one the scene file names).
-    pub dem: Option<PathBuf>,
+    /// The DEM file, or the adjacent tiles of a mosaic (default: the one the scene file
+    /// names).
+    pub dem: Vec<PathBuf>,
     #[command(flatten)]
     pub heightmap: HeightmapArgs,
     /// The PNG to write.
@@ -35,11 +36,11 @@ pub struct RenderArgs {
 }
 
 impl RenderArgs {
-    /// A render of `dem` to `output` with every default.
+    /// A render of `dem` (one file or a mosaic's tiles) to `output` with every default.
     #[cfg_attr(feature = "viewer", allow(dead_code))]
-    pub fn for_file(dem: PathBuf, output: PathBuf) -> RenderArgs {
+    pub fn for_file(dem: Vec<PathBuf>, output: PathBuf) -> RenderArgs {
         RenderArgs {
-            dem: Some(dem),
+            dem,
             heightmap: HeightmapArgs::default(),
             output,
             scene: None,
@@ -53,10 +54,13 @@ impl RenderArgs {
 pub fn run(args: RenderArgs) -> CliResult {
     let file = args.scene.as_deref().map(SceneFile::read).transpose()?;
     let from_file = file.as_ref().map(|f| &f.dem);
-    let source = match (&args.dem, from_file) {
-        (Some(path), _) => DemSource::file(path, from_file.and_then(|d| d.heightmap)),
-        (None, Some(dem)) => dem.clone(),
-        (None, None) => return Err("name a DEM file, or a scene file with --scene".into()),
+    let source = match (args.dem.is_empty(), from_file) {
+        (false, _) => DemSource {
+            paths: args.dem.clone(),
+            heightmap: from_file.and_then(|d| d.heightmap),
+        },
+        (true, Some(dem)) => dem.clone(),
+        (true, None) => return Err("name a DEM file, or a scene file with --scene".into()),
     };
     let scale = args.heightmap.over(source.heightmap.unwrap_or_default());
     let source = DemSource {

@@ -11,8 +11,9 @@ use super::{CliResult, HeightmapArgs};
 
 #[derive(Args, Debug, Clone)]
 pub struct SkyViewArgs {
-    /// The DEM file.
-    pub dem: PathBuf,
+    /// The DEM file, or the adjacent tiles of a mosaic.
+    #[arg(required = true, num_args = 1..)]
+    pub dem: Vec<PathBuf>,
     #[command(flatten)]
     pub heightmap: HeightmapArgs,
     /// The factor to write: .tif (float32 GeoTIFF with the DEM's CRS and transform) or .png.
@@ -31,7 +32,7 @@ pub struct SkyViewArgs {
 
 pub fn run(args: SkyViewArgs) -> CliResult {
     let start = std::time::Instant::now();
-    let dem = super::progress::loading(&args.heightmap.source(&args.dem))?;
+    let dem = super::progress::loading(&args.heightmap.tiles(&args.dem))?;
     let settings = SkyViewSettings {
         directions: args.directions,
         radius_m: args.radius,

@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::Scene;
-use crate::dem::format::{HeightmapScale, LoadOptions, load_mosaic, load_with};
+use crate::dem::format::{HeightmapScale, LoadOptions, load_mosaic};
 use crate::dem::{Dem, DemError};
 use crate::output::{WriteError, save_text};
 
@@ -46,13 +46,9 @@ impl DemSource {
         }
     }
 
-    /// Reads the DEM.
     /// Reads the DEM: one file, or the tiles of a mosaic as one grid.
     pub fn load(&self) -> Result<Dem, DemError> {
-        match self.paths.as_slice() {
-            [path] => load_with(path, &self.load_options()),
-            paths => load_mosaic(paths, &self.load_options()),
-        }
+        load_mosaic(&self.paths, &self.load_options())
     }
 
     /// The source as a scene file stores it: absolute paths, so that the file renders the

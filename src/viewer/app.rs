@@ -14,6 +14,7 @@ use super::canvas::{ImageView, upload};
 use super::controls;
 use super::dialogs::PendingDialog;
 use super::export_dialog::ExportDialog;
+use super::files::DemFiles;
 use super::status_bar::FrameTimes;
 use super::worker::{Quality, Reply, Worker};
 use crate::animation::Keyframe;
@@ -33,11 +34,11 @@ const RECENT_FILES: usize = 8;
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
 #[serde(default)]
 struct Settings {
-    /// The DEM open at exit and the scene set for it.
-    dem: Option<PathBuf>,
+    /// The DEM open at exit (its file, or a mosaic's tiles) and the scene set for it.
+    dem: Option<DemFiles>,
     heightmap: Option<HeightmapScale>,
     scene: Option<Scene>,
-    recent: Vec<PathBuf>,
+    recent: Vec<DemFiles>,
     export_size: Option<[u32; 2]>,
     export_path: Option<PathBuf>,
     keyframes: Vec<Keyframe>,
@@ -74,12 +75,14 @@ pub struct ViewerApp {
     pub(super) map_shown: Option<MapShown>,
     /// The map settings last asked for.
     pub(super) requested_map: Option<MapSettings>,
-    pub(super) dem: Option<(Arc<Dem>, PathBuf)>,
+    pub(super) dem: Option<(Arc<Dem>, DemFiles)>,
     pub(super) scene: Scene,
     /// A scene kept from the last run, used when its DEM finishes loading.
-    pub(super) restore: Option<(PathBuf, Scene)>,
-    /// The file being loaded.
-    pub(super) loading: Option<PathBuf>,
+    pub(super) restore: Option<(DemFiles, Scene)>,
+    /// The files being loaded.
+    pub(super) loading: Option<DemFiles>,
+    /// Whether the DEM shown is a coarse copy, shown while its full grid loads.
+    pub(super) coarse: bool,
     /// How much of the file being loaded has been read (0 to 1).
     pub(super) read_fraction: f32,
     /// The scene and quality last posted to the worker, and its generation.
@@ -90,7 +93,7 @@ pub struct ViewerApp {
     pub(super) stage: Option<Stage>,
     pub(super) shown: Option<Shown>,
     pub(super) error: Option<String>,
-    pub(super) recent: Vec<PathBuf>,
+    pub(super) recent: Vec<DemFiles>,
     pub(super) view: ImageView,
     pub(super) export: ExportDialog,
     pub(super) animation: AnimationPanel,
@@ -105,12 +108,9 @@ pub struct ViewerApp {
 }
 
 impl ViewerApp {
-    /// The app, with `dem` (or the one open at the last exit, or the bundled DEM) loading.
-    pub fn new(
-        cc: &eframe::CreationContext<'_>,
-        dem: Option<PathBuf>,
-        bundled: PathBuf,
-    ) -> ViewerApp {
+    /// The app, with `dem` (a file or a mosaic's tiles; none: the DEM open at the last exit,
+    /// or the bundled one) loading.
+    pub fn new(cc: &eframe::CreationContext<'_>, dem: Vec<PathBuf>, bundled: PathBuf) -> ViewerApp {
         ViewerApp::with_storage(cc, cc.storage, dem, None, bundled)
     }
 
@@ -119,7 +119,7 @@ impl ViewerApp {
     pub fn with_storage(
         cc: &eframe::CreationContext<'_>,
         storage: Option<&dyn eframe::Storage>,
-        dem: Option<PathBuf>,
+        dem: Vec<PathBuf>,
         heightmap: Option<HeightmapScale>,
         bundled: PathBuf,
     ) -> ViewerApp {
@@ -127,15 +127,16 @@ impl ViewerApp {
             .and_then(|s| eframe::get_value(s, eframe::APP_KEY))
             .unwrap_or_default();
         let heightmap = heightmap.or(settings.heightmap).unwrap_or_default();
-        let path = dem
-            .or_else(|| settings.dem.clone().filter(|p| p.exists()))
-            .unwrap_or(bundled);
+        let files = DemFiles::new(dem)
+            .or_else(|| settings.dem.clone().filter(DemFiles::exist))
+            .unwrap_or_else(|| DemFiles::one(bundled));
         let mut app = ViewerApp {
             worker: Worker::spawn(cc.egui_ctx.clone()),
             dem: None,
             scene: settings.scene.clone().unwrap_or_default(),
             restore: settings.dem.clone().zip(settings.scene.clone()),
             loading: None,
+            coarse: false,
             read_fraction: 0.0,
             requested: None,
             requested_generation: 0,
@@ -171,26 +172,37 @@ impl ViewerApp {
                 .as_ref()
                 .is_none_or(|state| state.adapter.get_info().device_type == wgpu::DeviceType::Cpu),
         };
-        app.open(path);
+        app.open(files);
         app
     }
 
-    /// Starts loading `path`; the current terrain stays until it has loaded.
-    pub fn open(&mut self, path: PathBuf) {
-        self.loading = Some(path.clone());
+    /// Starts loading `files` (one DEM, or adjacent tiles opened as one); the current
+    /// terrain stays until they have loaded.
+    pub fn open(&mut self, files: DemFiles) {
+        self.loading = Some(files.clone());
         self.read_fraction = 0.0;
         let options = LoadOptions {
             heightmap: self.heightmap,
             ..LoadOptions::default()
         };
-        self.worker.open(path, options);
+        self.worker.open(files, options);
     }
 
-    /// The open DEM's file, with the scale it was read at if it has none of its own.
+    /// Stops the load in progress: the terrain shown stays, and is rendered again (the load
+    /// had superseded its render).
+    pub(super) fn cancel_load(&mut self) {
+        if self.loading.take().is_some() {
+            self.worker.cancel_load();
+            self.stage = None;
+            self.requested = None;
+            self.requested_map = None;
+        }
+    }
+
+    /// The open DEM's files, with the scale they were read at if they have none of their own.
     pub(super) fn dem_source(&self) -> Option<DemSource> {
-        let (dem, path) = self.dem.as_ref()?;
-        let heightmap = HeightmapScale::needed_by(dem).then_some(self.heightmap);
-        Some(DemSource::file(path, heightmap))
+        let (dem, files) = self.dem.as_ref()?;
+        Some(files.source(HeightmapScale::needed_by(dem).then_some(self.heightmap)))
     }
 
     /// The heightmap scale in use, and the controls that change it and read the file again.
@@ -238,10 +250,10 @@ impl ViewerApp {
                     if ui
                         .add_enabled(changed, egui::Button::new("Read again"))
                         .clicked()
-                        && let Some((_, path)) = self.dem.clone()
+                        && let Some((_, files)) = self.dem.clone()
                     {
                         self.heightmap = self.heightmap_edit;
-                        self.open(path);
+                        self.open(files);
                     }
                     if ui.button("Reset").clicked() {
                         self.heightmap_edit = HeightmapScale::default();
@@ -270,9 +282,19 @@ impl ViewerApp {
         &mut self.scene
     }
 
-    /// The DEM shown and the file it came from.
-    pub fn dem(&self) -> Option<(&Arc<Dem>, &Path)> {
-        self.dem.as_ref().map(|(d, p)| (d, p.as_path()))
+    /// Whether the DEM shown is a coarse copy of a large file, shown while its full grid loads.
+    pub fn is_coarse(&self) -> bool {
+        self.coarse
+    }
+
+    /// Whether a file is being read.
+    pub fn is_loading(&self) -> bool {
+        self.loading.is_some()
+    }
+
+    /// The DEM shown and the files it came from (one, or a mosaic's tiles).
+    pub fn dem(&self) -> Option<(&Arc<Dem>, &[PathBuf])> {
+        self.dem.as_ref().map(|(d, f)| (d, f.paths()))
     }
 
     /// What the central panel shows.
@@ -329,11 +351,11 @@ impl ViewerApp {
                         ms,
                     });
                 }
-                Reply::Opened { dem, path } => self.opened(dem, path),
-                Reply::OpenFailed { path, message } => {
+                Reply::Opened { dem, files, coarse } => self.opened(dem, files, coarse),
+                Reply::OpenFailed { files, message } => {
                     self.loading = None;
                     self.stage = None;
-                    self.error = Some(format!("Could not open {}: {message}", file_name(&path)));
+                    self.error = Some(format!("Could not open {}: {message}", files.name()));
                     self.requested = None; // the load cancelled any render in progress: ask again
                 }
                 Reply::Rendered {
@@ -367,20 +389,34 @@ impl ViewerApp {
         }
     }
 
-    fn opened(&mut self, dem: Arc<Dem>, path: PathBuf) {
-        self.loading = None;
+    /// Shows a DEM the worker has made its terrain: a coarse copy, or a full grid.
+    fn opened(&mut self, dem: Arc<Dem>, files: DemFiles, coarse: bool) {
+        // A reply for files since superseded: the worker turns to the newer ones next.
+        if self.loading.as_ref().is_some_and(|l| *l != files) {
+            return;
+        }
+        // The full grid after its coarse copy keeps the view as it was set on the copy: both
+        // have one extent, so the eye and the target stand where they did.
+        let refines = self.coarse && self.dem.as_ref().is_some_and(|(_, f)| *f == files);
+        if !coarse {
+            self.loading = None;
+        }
         self.stage = None;
         self.error = None;
-        self.scene = match self.restore.take() {
-            Some((saved, scene)) if saved == path => scene,
-            _ => scene_for_new_dem(&self.scene, &dem),
-        };
-        self.recent.retain(|p| p != &path);
-        self.recent.insert(0, path.clone());
-        self.recent.truncate(RECENT_FILES);
-        self.dem = Some((dem, path));
+        if !refines {
+            self.scene = match self.restore.take() {
+                Some((saved, scene)) if saved == files => scene,
+                _ => scene_for_new_dem(&self.scene, &dem),
+            };
+            self.recent.retain(|f| f != &files);
+            self.recent.insert(0, files.clone());
+            self.recent.truncate(RECENT_FILES);
+            self.view = ImageView::default();
+        }
+        self.coarse = coarse;
+        self.dem = Some((dem, files));
         self.requested = None;
-        self.view = ImageView::default();
+        self.requested_map = None;
     }
 
     /// Posts the scene to the worker when it differs from what was last asked for: a preview
@@ -434,14 +470,18 @@ impl ViewerApp {
                     if self.recent.is_empty() {
                         ui.label("No recent files");
                     }
-                    for path in self.recent.clone() {
-                        if ui.button(path.display().to_string()).clicked() {
-                            self.open(path);
+                    for files in self.recent.clone() {
+                        if ui.button(files.full_name()).clicked() {
+                            self.open(files);
                         }
                     }
                 });
                 if ui
-                    .add_enabled(self.dem.is_some(), egui::Button::new("Export…"))
+                    // Not from a coarse copy: an export shows the file's full detail.
+                    .add_enabled(
+                        self.dem.is_some() && !self.coarse,
+                        egui::Button::new("Export…"),
+                    )
                     .clicked()
                 {
                     self.export.open = true;
@@ -464,8 +504,9 @@ impl eframe::App for ViewerApp {
         self.play_animation();
         if let Some(answer) = self.open_dialog.as_ref().and_then(PendingDialog::answer) {
             self.open_dialog = None;
-            if let Some(path) = answer.and_then(|paths| paths.into_iter().next()) {
-                self.open(path);
+            // Several files chosen together are the tiles of one mosaic.
+            if let Some(files) = answer.and_then(DemFiles::new) {
+                self.open(files);
             }
         }
         egui::Panel::top("menu").show(ui, |ui| self.menu_bar(ui));
@@ -502,7 +543,7 @@ impl eframe::App for ViewerApp {
 
     fn save(&mut self, storage: &mut dyn eframe::Storage) {
         let settings = Settings {
-            dem: self.dem.as_ref().map(|(_, p)| p.clone()),
+            dem: self.dem.as_ref().map(|(_, f)| f.clone()),
             heightmap: Some(self.heightmap),
             scene: Some(self.scene.clone()),
             recent: self.recent.clone(),

@@ -4,8 +4,8 @@
 //! The app ([`app`]) never renders: it posts each change of the scene to the [`worker`] and
 //! draws whatever finished image is newest. While a control or the image is being dragged it
 //! asks for quick previews, and for the full render once the drag ends. Dropping a file
-//! anywhere opens it; a file that cannot be opened is reported and the previous terrain
-//! stays. Dialogs run off the UI thread ([`dialogs`]), so the window never waits.
+//! anywhere opens it (several dropped together open as one mosaic, [`files`]); a file that
+//! cannot be opened is reported and the previous terrain stays. Dialogs run off the UI thread ([`dialogs`]), so the window never waits.
 
 mod animation_panel;
 mod app;
@@ -14,6 +14,7 @@ pub mod controls;
 mod dialogs;
 pub mod export;
 mod export_dialog;
+mod files;
 mod overlay;
 mod status_bar;
 pub mod worker;
@@ -24,12 +25,14 @@ use eframe::egui;
 
 use crate::dem::format::HeightmapScale;
 pub use app::{ViewMode, ViewerApp};
+pub use files::DemFiles;
 pub use status_bar::FrameTimes;
 
-/// Opens the viewer window on `dem` (or the DEM of the last run, or `bundled`), reading files
-/// without a scale of their own at `heightmap` (or the last run's).
+/// Opens the viewer window on `dem` (a file, or the adjacent tiles of a mosaic; none: the DEM
+/// of the last run, or `bundled`), reading files without a scale of their own at `heightmap`
+/// (or the last run's).
 pub fn run(
-    dem: Option<PathBuf>,
+    dem: Vec<PathBuf>,
     heightmap: Option<HeightmapScale>,
     bundled: PathBuf,
 ) -> Result<(), eframe::Error> {

@@ -1,20 +1,33 @@
-//! Files dropped on the window: the overlay while one hovers, and opening it once dropped.
+//! Files dropped on the window: the overlay while they hover, and opening them once dropped.
+//! Several files dropped together are the tiles of one mosaic.
 
 use eframe::egui::{self, Color32};
 
 use super::app::{ViewerApp, file_name};
+use super::files::DemFiles;
 
 impl ViewerApp {
     pub(super) fn handle_dropped_files(&mut self, ctx: &egui::Context) {
-        let dropped = ctx.input(|i| i.raw.dropped_files.first().map(|f| f.path().to_owned()));
-        if let Some(path) = dropped {
-            self.open(path);
+        let dropped = ctx.input(|i| {
+            i.raw
+                .dropped_files
+                .iter()
+                .map(|f| f.path().to_owned())
+                .collect()
+        });
+        if let Some(files) = DemFiles::new(dropped) {
+            self.open(files);
         }
     }
 
     pub(super) fn drop_overlay(&self, ctx: &egui::Context) {
-        let hovered = ctx.input(|i| i.raw.hovered_files.first().map(|f| f.path.clone()));
-        let Some(path) = hovered else { return };
+        let (count, first) = ctx.input(|i| {
+            let files = &i.raw.hovered_files;
+            (files.len(), files.first().and_then(|f| f.path.clone()))
+        });
+        if count == 0 {
+            return;
+        }
         let painter = ctx.layer_painter(egui::LayerId::new(
             egui::Order::Foreground,
             egui::Id::unique("drop overlay"),
@@ -27,9 +40,11 @@ impl ViewerApp {
             egui::Stroke::new(3.0, Color32::from_rgb(120, 180, 255)),
             egui::StrokeKind::Inside,
         );
-        let what = path
-            .map(|p| file_name(&p))
-            .unwrap_or_else(|| "the file".into());
+        let what = match (count, first) {
+            (1, Some(path)) => file_name(&path),
+            (1, None) => "the file".into(),
+            (n, _) => format!("{n} tiles as one DEM"),
+        };
         painter.text(
             screen.center(),
             egui::Align2::CENTER_CENTER,

@@ -6,7 +6,7 @@ use std::time::Instant;
 use eframe::egui;
 
 use super::ViewMode;
-use super::app::{ViewerApp, file_name};
+use super::app::ViewerApp;
 use super::worker::Quality;
 use crate::stage::Stage;
 
@@ -42,21 +42,24 @@ impl ViewerApp {
     pub(super) fn status_bar(&mut self, ui: &mut egui::Ui) {
         ui.horizontal_wrapped(|ui| {
             match &self.dem {
-                Some((dem, path)) => {
-                    ui.strong(file_name(path));
+                Some((dem, files)) => {
+                    ui.strong(files.name());
                     ui.label(format!(
                         "{} x {} cells, cell {:.1} x {:.1} m",
                         dem.width, dem.height, dem.cell_size[0], dem.cell_size[1]
                     ));
+                    if self.coarse {
+                        ui.label("(a coarse copy: the full grid is not loaded)");
+                    }
                 }
                 None => {
                     ui.label("No terrain");
                 }
             }
-            if let Some(path) = &self.loading {
+            if let Some(files) = &self.loading {
                 ui.separator();
                 ui.spinner();
-                ui.label(format!("opening {}", file_name(path)));
+                ui.label(format!("opening {}", files.name()));
             }
             ui.separator();
             let f = &self.frames;
@@ -124,6 +127,9 @@ impl ViewerApp {
                         .text(label)
                         .animate(true),
                 );
+                if self.loading.is_some() && ui.button("Cancel").clicked() {
+                    self.cancel_load();
+                }
             }
         });
     }

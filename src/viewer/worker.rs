@@ -3,13 +3,14 @@
 //!
 //! Rules of use: every request carries a generation number and a [`Cancel`]; posting a render
 //! (or a map) cancels the render before it, and opening a file cancels the load and the render
-//! before it. The worker skips cancelled requests it has not started, and running work polls
+//! before it. A file is read on a thread of its own, which hands the worker first a coarse
+//! copy (when the file offers one quickly, [`load_coarse`]) and then the full grid, so the
+//! worker renders the coarse copy while the rest is read. The worker skips cancelled requests it has not started, and running work polls
 //! its flag between chunks, so an outdated render stops promptly and the newest request wins.
 //! Replies arrive on a channel; the UI drains it each frame and is woken by `request_repaint`
 //! whenever one is sent. Dropping the worker cancels everything and does not wait for the
 //! thread, so quitting returns at once.
 
-use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::mpsc::{Receiver, Sender, channel};
 
@@ -18,12 +19,14 @@ use eframe::egui;
 use crate::cancel::Cancel;
 use crate::dem::Dem;
 use crate::dem::DemError;
-use crate::dem::format::{LoadOptions, load_cancellable};
+use crate::dem::format::{LoadOptions, load_coarse, load_mosaic_cancellable};
 use crate::map::{MapError, MapSettings, render_map};
 use crate::renderer::{Frame, RenderError, Renderer};
 use crate::scene::Scene;
 use crate::shade::Image;
 use crate::stage::Stage;
+
+use super::files::DemFiles;
 
 /// How much detail a render request asks for.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -55,10 +58,23 @@ impl Quality {
     }
 }
 
+/// The longer side of the coarse copy shown while a large file loads: its first render takes
+/// a fraction of a second.
+const COARSE_SIDE: usize = 512;
+
 enum Request {
     Open {
-        path: PathBuf,
+        files: DemFiles,
         options: LoadOptions,
+        cancel: Cancel,
+        /// Where the loading thread hands its DEMs back.
+        back: Sender<Request>,
+    },
+    /// A DEM read by a loading thread: a coarse copy (the full grid follows) or the full one.
+    Loaded {
+        files: DemFiles,
+        dem: Result<Dem, DemError>,
+        coarse: bool,
         cancel: Cancel,
     },
     Map {
@@ -79,6 +95,7 @@ impl Request {
     fn cancel(&self) -> &Cancel {
         match self {
             Request::Open { cancel, .. }
+            | Request::Loaded { cancel, .. }
             | Request::Map { cancel, .. }
             | Request::Render { cancel, .. } => cancel,
         }
@@ -102,14 +119,16 @@ pub enum Reply {
     Reading {
         fraction: f32,
     },
-    /// A DEM was loaded and its surface fitted; the previous one is gone.
+    /// A DEM was loaded and its surface fitted; the previous one is gone. A coarse copy
+    /// (`coarse`) is followed by the full grid, over the same extent.
     Opened {
         dem: Arc<Dem>,
-        path: PathBuf,
+        files: DemFiles,
+        coarse: bool,
     },
     /// A DEM could not be loaded; the previous one stays.
     OpenFailed {
-        path: PathBuf,
+        files: DemFiles,
         message: String,
     },
     Rendered {
@@ -151,16 +170,23 @@ impl Worker {
         }
     }
 
-    /// Asks for `path` to be loaded, cancelling the load and the render in progress.
-    pub fn open(&mut self, path: PathBuf, options: LoadOptions) {
+    /// Asks for `files` (one DEM or a mosaic's tiles) to be loaded, cancelling the load and
+    /// the render in progress.
+    pub fn open(&mut self, files: DemFiles, options: LoadOptions) {
         self.load.cancel();
         self.load = Cancel::new();
         self.next_render();
         self.send(Request::Open {
-            path,
+            files,
             options,
             cancel: self.load.clone(),
+            back: self.requests.clone(),
         });
+    }
+
+    /// Stops the load in progress; it frees what it had read and sends no reply.
+    pub fn cancel_load(&self) {
+        self.load.cancel();
     }
 
     /// Asks for a render of `scene`, superseding every earlier render; returns its generation.
@@ -240,39 +266,33 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
             }
             match request {
                 Request::Open {
-                    path,
+                    files,
                     options,
                     cancel,
+                    back,
                 } => {
-                    reply(Reply::Progress {
-                        generation: 0,
-                        stage: Stage::Surface,
-                    });
-                    // Every hundredth of the file at most, so a large one does not flood the UI.
-                    let reported = std::cell::Cell::new(0.0f32);
-                    let progress = |fraction: f32| {
-                        if fraction - reported.get() >= 0.01 || fraction >= 1.0 {
-                            reported.set(fraction);
-                            reply(Reply::Reading { fraction });
-                        }
-                    };
-                    match load_cancellable(&path, &options, &progress, &cancel) {
-                        // Another file was asked for meanwhile: drop this one unseen.
-                        Ok(_) | Err(DemError::Cancelled { .. }) if cancel.is_cancelled() => {}
-                        Ok(dem) => {
-                            let dem = Arc::new(dem);
-                            drop(renderers.take()); // free the old terrain's caches first
-                            let full = Renderer::new(dem.clone());
-                            let preview = full.sharing_surface();
-                            renderers = Some((full, preview));
-                            reply(Reply::Opened { dem, path });
-                        }
-                        Err(e) => reply(Reply::OpenFailed {
-                            path,
-                            message: e.to_string(),
-                        }),
-                    }
+                    let (replies, wake) = (replies.clone(), wake.clone());
+                    std::thread::Builder::new()
+                        .name("demray loader".into())
+                        .spawn(move || load(files, &options, &cancel, &back, &replies, &wake))
+                        .expect("the operating system refused a thread");
                 }
+                Request::Loaded {
+                    files, dem, coarse, ..
+                } => match dem {
+                    Ok(dem) => {
+                        let dem = Arc::new(dem);
+                        drop(renderers.take()); // free the old terrain's caches first
+                        let full = Renderer::new(dem.clone());
+                        let preview = full.sharing_surface();
+                        renderers = Some((full, preview));
+                        reply(Reply::Opened { dem, files, coarse });
+                    }
+                    Err(e) => reply(Reply::OpenFailed {
+                        files,
+                        message: e.to_string(),
+                    }),
+                },
                 Request::Map {
                     generation,
                     settings,
@@ -337,4 +357,51 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
             }
         }
     }
+}
+
+/// Reads `files` on the calling thread: a coarse copy first where one is quick to read, then
+/// the full grid, each handed `back` to the worker; the reading's progress goes to the UI.
+fn load(
+    files: DemFiles,
+    options: &LoadOptions,
+    cancel: &Cancel,
+    back: &Sender<Request>,
+    replies: &Sender<Reply>,
+    wake: &egui::Context,
+) {
+    let reply = |r: Reply| {
+        let _ = replies.send(r);
+        wake.request_repaint();
+    };
+    reply(Reply::Progress {
+        generation: 0,
+        stage: Stage::Surface,
+    });
+    let loaded = |dem, coarse| {
+        // The worker is gone only when the app has quit: nothing is waiting then.
+        let _ = back.send(Request::Loaded {
+            files: files.clone(),
+            dem,
+            coarse,
+            cancel: cancel.clone(),
+        });
+    };
+    // A failed coarse read is no news: the full read reports what is wrong with the file.
+    if let [path] = files.paths()
+        && let Ok(Some(coarse)) = load_coarse(path, options, COARSE_SIDE, cancel)
+    {
+        loaded(Ok(coarse), true);
+    }
+    // Every hundredth of the file at most, so a large one does not flood the UI.
+    let reported = std::cell::Cell::new(0.0f32);
+    let progress = |fraction: f32| {
+        if fraction - reported.get() >= 0.01 || fraction >= 1.0 {
+            reported.set(fraction);
+            reply(Reply::Reading { fraction });
+        }
+    };
+    loaded(
+        load_mosaic_cancellable(files.paths(), options, &progress, cancel),
+        false,
+    );
 }

@@ -191,19 +191,7 @@ impl Layout {
         nodata: Nodata,
         monitor: &Monitor,
     ) -> Result<(), DemError> {
-        let bands = self.height.div_ceil(self.chunk_height);
-        let needed = bands * self.across;
-        if self.offsets.len() < needed || self.byte_counts.len() < needed {
-            return Err(DemError::malformed(
-                path,
-                format!(
-                    "{} data chunks where {} x {} cells need {needed}",
-                    self.offsets.len().min(self.byte_counts.len()),
-                    self.width,
-                    self.height
-                ),
-            ));
-        }
+        let bands = self.bands(path)?;
         let band_cells = self.chunk_height * self.width;
         let rayon_threads = rayon::current_num_threads();
         let most_bands = rayon_threads.max(bands.div_ceil(PROGRESS_STEPS));
@@ -247,6 +235,82 @@ impl Layout {
             monitor.report(0.9 * first_band as f32 / bands as f32);
         }
         Ok(())
+    }
+
+    /// How many bands the image has, once its chunk tables are found to cover them.
+    fn bands(&self, path: &Path) -> Result<usize, DemError> {
+        let bands = self.height.div_ceil(self.chunk_height);
+        let needed = bands * self.across;
+        if self.offsets.len() < needed || self.byte_counts.len() < needed {
+            return Err(DemError::malformed(
+                path,
+                format!(
+                    "{} data chunks where {} x {} cells need {needed}",
+                    self.offsets.len().min(self.byte_counts.len()),
+                    self.width,
+                    self.height
+                ),
+            ));
+        }
+        Ok(bands)
+    }
+
+    /// Decodes only the samples at `rows` x `cols` (both ascending), row by row, for a
+    /// coarse copy of the image: bands that hold none of `rows` are not read at all, so a
+    /// striped file costs the strips of those rows only (a row of tiles is decoded whole).
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn decode_sampled<R: Read + Seek>(
+        &self,
+        path: &Path,
+        reader: &mut R,
+        file_len: u64,
+        rows: &[usize],
+        cols: &[usize],
+        nodata: Nodata,
+        monitor: &Monitor,
+    ) -> Result<Vec<f32>, DemError> {
+        self.bands(path)?;
+        let mut wanted: Vec<usize> = rows.iter().map(|r| r / self.chunk_height).collect();
+        wanted.dedup();
+        let batch_size = rayon::current_num_threads().max(wanted.len().div_ceil(PROGRESS_STEPS));
+        let mut samples = Vec::with_capacity(rows.len() * cols.len());
+        for (k, batch) in wanted.chunks(batch_size).enumerate() {
+            monitor.check()?;
+            let compressed = batch
+                .iter()
+                .map(|band| {
+                    (band * self.across..(band + 1) * self.across)
+                        .map(|chunk| self.read_chunk(path, reader, file_len, chunk))
+                        .collect::<Result<Vec<_>, _>>()
+                })
+                .collect::<Result<Vec<_>, _>>()?;
+            let decoded = batch
+                .par_iter()
+                .zip(&compressed)
+                .map_init(Vec::new, |scratch, (&band, chunks)| {
+                    let first = band * self.chunk_height;
+                    let band_rows = self.chunk_height.min(self.height - first);
+                    let mut cells = vec![f32::NAN; band_rows * self.width];
+                    self.decode_band(band, chunks, &mut cells, scratch, nodata)
+                        .map_err(|reason| DemError::malformed(path, reason))?;
+                    Ok((first, cells))
+                })
+                .collect::<Result<Vec<_>, DemError>>()?;
+            for (first, cells) in decoded {
+                let band_rows = cells.len() / self.width;
+                for row in rows
+                    .iter()
+                    .filter(|r| (first..first + band_rows).contains(*r))
+                {
+                    let src = &cells[(row - first) * self.width..][..self.width];
+                    samples.extend(cols.iter().map(|&c| src[c]));
+                }
+            }
+            monitor.report(
+                0.9 * ((k + 1) * batch_size).min(wanted.len()) as f32 / wanted.len() as f32,
+            );
+        }
+        Ok(samples)
     }
 
     /// The stored bytes of chunk `index`, checked against the file's length first.

@@ -40,95 +40,279 @@ pub(super) fn read(
     monitor: &Monitor,
 ) -> Result<Grid, DemError> {
     let tiff = |e: TiffError| tiff_error(path, e);
-    let mut limits = Limits::default();
-    // A chunk may be as large as the whole grid (a one-strip file); the grid's own size has
-    // been checked against the budget by then, so allow as much as the budget.
-    limits.decoding_buffer_size = usize::try_from(options.budget()).unwrap_or(usize::MAX);
-    let mut decoder = Decoder::new(reader).map_err(tiff)?.with_limits(limits);
+    let mut decoder = open_decoder(path, reader, options)?;
     skip_to_full_resolution(&mut decoder).map_err(tiff)?;
-    let (width, height) = decoder.dimensions().map_err(tiff)?;
-    let bits = match decoder.colortype().map_err(tiff)? {
-        ColorType::Gray(bits) => bits,
-        ColorType::Multiband { num_samples, .. } => {
-            return Err(DemError::unsupported(
-                path,
-                format!("{num_samples} bands: demray reads single-band DEMs"),
+    let image = Image::of(path, &mut decoder)?;
+    let heights = decode_current(path, &mut decoder, file_len, &image, options, monitor)?;
+    let (width, height) = (image.width as usize, image.height as usize);
+    Ok(image.grid(width, height, heights, options))
+}
+
+/// A coarse copy of the image, about `side` samples along its longer side, for a first
+/// picture while the whole grid loads: the smallest overview at least that large (a COG's,
+/// or any file's), or else every k-th sample of every k-th row, reading only the strips (or
+/// rows of tiles) that hold those rows. Its samples span the full image's first to last
+/// sample centres, so that it lies where the full grid will. `None` where the image is no
+/// larger than `side`, or is coded in a way only the `tiff` crate decodes.
+pub(super) fn read_coarse(
+    path: &Path,
+    reader: impl Read + Seek,
+    file_len: u64,
+    options: &LoadOptions,
+    side: usize,
+    monitor: &Monitor,
+) -> Result<Option<Grid>, DemError> {
+    let tiff = |e: TiffError| tiff_error(path, e);
+    let mut decoder = open_decoder(path, reader, options)?;
+    // Every image in the file but masks: (index, width, height, is an overview).
+    let mut images = Vec::new();
+    for index in 0.. {
+        let subfile = decoder
+            .find_tag_unsigned::<u32>(Tag::NewSubfileType)
+            .map_err(tiff)?
+            .unwrap_or(0);
+        if subfile & TRANSPARENCY_MASK == 0 {
+            let (w, h) = decoder.dimensions().map_err(tiff)?;
+            images.push((
+                index,
+                w as usize,
+                h as usize,
+                subfile & REDUCED_RESOLUTION != 0,
             ));
         }
-        other => {
-            return Err(DemError::unsupported(
+        if !decoder.more_images() {
+            break;
+        }
+        decoder.next_image().map_err(tiff)?;
+    }
+    let Some(&(full, width, height, _)) = images.iter().find(|i| !i.3) else {
+        return Ok(None);
+    };
+    if width.max(height) <= side || width < 2 || height < 2 {
+        return Ok(None);
+    }
+    decoder.seek_to_image(full).map_err(tiff)?;
+    let image = Image::of(path, &mut decoder)?;
+    let mut overviews: Vec<_> = images
+        .iter()
+        .filter(|i| i.3 && i.1 >= 2 && i.2 >= 2)
+        .collect();
+    overviews.sort_by_key(|i| i.1.max(i.2));
+    let overview = overviews
+        .iter()
+        .find(|i| i.1.max(i.2) >= side)
+        .or(overviews.last());
+    let (cols, rows, heights) = match overview {
+        Some(&&(index, w, h, _)) => {
+            decoder.seek_to_image(index).map_err(tiff)?;
+            let overview = Image::of(path, &mut decoder)?;
+            if overview.bits != image.bits {
+                return Ok(None);
+            }
+            // The full image's nodata (an overview need not repeat the tag).
+            let overview = Image {
+                nodata: image.nodata,
+                ..overview
+            };
+            let heights =
+                decode_current(path, &mut decoder, file_len, &overview, options, monitor)?;
+            (w, h, heights)
+        }
+        None => {
+            let Some(layout) = chunks::Layout::of(&mut decoder, image.bits).map_err(tiff)? else {
+                return Ok(None);
+            };
+            let step = width.max(height).div_ceil(side);
+            let (cols, rows) = (spread(width, step), spread(height, step));
+            let heights = layout.decode_sampled(
                 path,
-                format!("a {other:?} image is a picture, not a single band of heights"),
-            ));
+                decoder.inner(),
+                file_len,
+                &rows,
+                &cols,
+                image.nodata,
+                monitor,
+            )?;
+            (cols.len(), rows.len(), heights)
         }
     };
-    let compression = decoder
-        .find_tag_unsigned::<u16>(Tag::Compression)
-        .map_err(tiff)?
-        .map_or(
-            CompressionMethod::None,
-            CompressionMethod::from_u16_exhaustive,
-        );
-    let max_ratio = match compression {
-        CompressionMethod::None => 1.0,
-        CompressionMethod::PackBits => 64.0,
-        // A 12-bit LZW code stands for at most 4096 bytes; zlib tops out near 1032 to 1.
-        CompressionMethod::LZW => 2731.0,
-        _ => 1032.0,
-    };
+    let mut grid = image.grid(cols, rows, heights, options);
+    // The coarse samples span the full grid's first to last sample centres.
+    let stretch = [
+        (width - 1) as f64 / (cols - 1) as f64,
+        (height - 1) as f64 / (rows - 1) as f64,
+    ];
+    grid.cell_size = [
+        grid.cell_size[0] * stretch[0],
+        grid.cell_size[1] * stretch[1],
+    ];
+    if let Some(georef) = grid.georef.as_mut() {
+        // Each axis's step grows by its stretch; the corner moves so that the first sample's
+        // centre stays where it was.
+        let t = &mut georef.transform;
+        let [sc, sr] = stretch;
+        t[0] += 0.5 * (t[1] * (1.0 - sc) + t[2] * (1.0 - sr));
+        t[3] += 0.5 * (t[4] * (1.0 - sc) + t[5] * (1.0 - sr));
+        (t[1], t[4]) = (t[1] * sc, t[4] * sc);
+        (t[2], t[5]) = (t[2] * sr, t[5] * sr);
+    }
+    Ok(Some(grid))
+}
+
+/// Allocates the grid of the decoder's current image (described by `image`) and decodes the
+/// image into it.
+fn decode_current<R: Read + Seek>(
+    path: &Path,
+    decoder: &mut Decoder<R>,
+    file_len: u64,
+    image: &Image,
+    options: &LoadOptions,
+    monitor: &Monitor,
+) -> Result<Vec<f32>, DemError> {
+    let tiff = |e: TiffError| tiff_error(path, e);
+    let (width, height) = (image.width, image.height);
     let mut heights = allocate_grid(
         path,
         width as u64,
         height as u64,
-        bits as f64 / 8.0,
+        image.bits as f64 / 8.0,
         file_len,
-        max_ratio,
+        largest_compression(decoder).map_err(tiff)?,
         options,
     )?;
-    let tags = read_geotiff_tags(&mut decoder).map_err(tiff)?;
-    let nodata = Nodata(
-        decoder
-            .find_tag(Tag::GdalNodata)
-            .map_err(tiff)?
-            .and_then(|v| v.into_string().ok())
-            .and_then(|s| parse_nodata(&s)),
-    );
-    let georef = georef_from_tags(&tags, width as usize, height as usize);
-    let vertical_scale = geo_key(&tags, VERTICAL_UNITS)
-        .and_then(unit_in_metres)
-        .unwrap_or(1.0);
-
-    match chunks::Layout::of(&mut decoder, bits).map_err(tiff)? {
+    match chunks::Layout::of(decoder, image.bits).map_err(tiff)? {
         Some(layout) => layout.decode_into(
             path,
             decoder.inner(),
             file_len,
             &mut heights,
-            nodata,
+            image.nodata,
             monitor,
         )?,
         None => read_chunk_by_chunk(
             path,
-            &mut decoder,
+            decoder,
             width,
             height,
             &mut heights,
-            nodata,
+            image.nodata,
             monitor,
         )?,
     }
-    if vertical_scale != 1.0 {
-        heights.iter_mut().for_each(|h| *h *= vertical_scale as f32);
-    }
-    Ok(Grid {
-        width: width as usize,
-        height: height as usize,
-        heights,
-        georef,
-        // Without georeferencing a TIFF has no ground scale: the user's, as for PNGs.
-        cell_size: [options.heightmap.metres_per_sample; 2],
-        format: format!("GeoTIFF ({bits}-bit {})", sample_kind(&mut decoder)),
+    Ok(heights)
+}
+
+/// `count` positions from 0 to `n - 1`, about `step` apart, the first and last included.
+fn spread(n: usize, step: usize) -> Vec<usize> {
+    let count = (n - 1).div_ceil(step.max(1)) + 1;
+    (0..count)
+        .map(|i| (i as f64 * (n - 1) as f64 / (count - 1) as f64).round() as usize)
+        .collect()
+}
+
+fn open_decoder<R: Read + Seek>(
+    path: &Path,
+    reader: R,
+    options: &LoadOptions,
+) -> Result<Decoder<R>, DemError> {
+    let mut limits = Limits::default();
+    // A chunk may be as large as the whole grid (a one-strip file); the grid's own size has
+    // been checked against the budget by then, so allow as much as the budget.
+    limits.decoding_buffer_size = usize::try_from(options.budget()).unwrap_or(usize::MAX);
+    Ok(Decoder::new(reader)
+        .map_err(|e| tiff_error(path, e))?
+        .with_limits(limits))
+}
+
+/// The most the current image's compression can shrink its data.
+fn largest_compression<R: Read + Seek>(decoder: &mut Decoder<R>) -> Result<f64, TiffError> {
+    let compression = decoder.find_tag_unsigned::<u16>(Tag::Compression)?.map_or(
+        CompressionMethod::None,
+        CompressionMethod::from_u16_exhaustive,
+    );
+    Ok(match compression {
+        CompressionMethod::None => 1.0,
+        CompressionMethod::PackBits => 64.0,
+        // A 12-bit LZW code stands for at most 4096 bytes; zlib tops out near 1032 to 1.
+        CompressionMethod::LZW => 2731.0,
+        _ => 1032.0,
     })
+}
+
+/// What the decoder's current image is: its size, sample bits, georeferencing and nodata.
+struct Image {
+    width: u32,
+    height: u32,
+    bits: u8,
+    georef: Option<GeoRef>,
+    nodata: Nodata,
+    vertical_scale: f64,
+    format: String,
+}
+
+impl Image {
+    fn of<R: Read + Seek>(path: &Path, decoder: &mut Decoder<R>) -> Result<Image, DemError> {
+        let tiff = |e: TiffError| tiff_error(path, e);
+        let (width, height) = decoder.dimensions().map_err(tiff)?;
+        let bits = match decoder.colortype().map_err(tiff)? {
+            ColorType::Gray(bits) => bits,
+            ColorType::Multiband { num_samples, .. } => {
+                return Err(DemError::unsupported(
+                    path,
+                    format!("{num_samples} bands: demray reads single-band DEMs"),
+                ));
+            }
+            other => {
+                return Err(DemError::unsupported(
+                    path,
+                    format!("a {other:?} image is a picture, not a single band of heights"),
+                ));
+            }
+        };
+        let tags = read_geotiff_tags(decoder).map_err(tiff)?;
+        let nodata = Nodata(
+            decoder
+                .find_tag(Tag::GdalNodata)
+                .map_err(tiff)?
+                .and_then(|v| v.into_string().ok())
+                .and_then(|s| parse_nodata(&s)),
+        );
+        Ok(Image {
+            width,
+            height,
+            bits,
+            georef: georef_from_tags(&tags, width as usize, height as usize),
+            nodata,
+            vertical_scale: geo_key(&tags, VERTICAL_UNITS)
+                .and_then(unit_in_metres)
+                .unwrap_or(1.0),
+            format: format!("GeoTIFF ({bits}-bit {})", sample_kind(decoder)),
+        })
+    }
+
+    /// The grid of `heights`, `width` x `height` samples read from this image.
+    fn grid(
+        self,
+        width: usize,
+        height: usize,
+        mut heights: Vec<f32>,
+        options: &LoadOptions,
+    ) -> Grid {
+        if self.vertical_scale != 1.0 {
+            heights
+                .iter_mut()
+                .for_each(|h| *h *= self.vertical_scale as f32);
+        }
+        Grid {
+            width,
+            height,
+            heights,
+            georef: self.georef,
+            // Without georeferencing a TIFF has no ground scale: the user's, as for PNGs.
+            cell_size: [options.heightmap.metres_per_sample; 2],
+            format: self.format,
+        }
+    }
 }
 
 /// Decodes the image one chunk at a time through the `tiff` crate: the formats the parallel

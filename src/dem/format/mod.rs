@@ -17,7 +17,7 @@ mod hgt;
 mod mosaic;
 mod png;
 
-pub use mosaic::load_mosaic;
+pub use mosaic::{load_mosaic, load_mosaic_cancellable};
 
 use std::fs::File;
 use std::io::{BufRead, BufReader, Cursor, Read, Seek, SeekFrom};
@@ -171,6 +171,34 @@ pub fn load_cancellable(
     let mut dem = read(format, path, reader, file_len, options, &monitor)?;
     dem.source = path.display().to_string();
     Ok(dem)
+}
+
+/// A coarse copy of a large DEM, about `side` samples along its longer side, for a picture in
+/// a moment while [`load_cancellable`] reads the whole grid: from a GeoTIFF's overviews where
+/// it has them, or from every k-th sample of every k-th row, reading only what holds them
+/// (the strips of those rows; a tiled file without overviews is decoded whole, so there the
+/// copy saves the grid, the void filling and the surface, not the inflating). Its extent is
+/// the full grid's to the metre, so a view set on it fits the full grid unchanged. `None`
+/// where the file is no larger than `side` or is not a GeoTIFF: it loads quickly anyway, or
+/// has no cheap way to a coarse copy.
+pub fn load_coarse(
+    path: &Path,
+    options: &LoadOptions,
+    side: usize,
+    cancel: &Cancel,
+) -> Result<Option<Dem>, DemError> {
+    let (format, reader, file_len) = open(path)?;
+    if format != Format::GeoTiff {
+        return Ok(None);
+    }
+    let monitor = Monitor::new(path, &|_| {}, cancel);
+    let Some(grid) = geotiff::read_coarse(path, reader, file_len, options, side, &monitor)? else {
+        return Ok(None);
+    };
+    let mut dem = finish(path, grid)?;
+    dem.source = path.display().to_string();
+    dem.format = format!("{}, a coarse copy", dem.format);
+    Ok(Some(dem))
 }
 
 /// Opens a DEM file: its format (from its first bytes, then its name), a reader at its
