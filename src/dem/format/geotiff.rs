@@ -122,7 +122,8 @@ pub(super) fn read_coarse(
             let Some(layout) = chunks::Layout::of(&mut decoder, image.bits).map_err(tiff)? else {
                 return Ok(None);
             };
-            let step = width.max(height).div_ceil(side);
+            // At most `side` samples along the longer side, its first and last included.
+            let step = (width.max(height) - 1).div_ceil(side.max(2) - 1);
             let (cols, rows) = (spread(width, step), spread(height, step));
             let heights = layout.decode_sampled(
                 path,
