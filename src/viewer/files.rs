@@ -38,7 +38,7 @@ impl DemFiles {
 
     /// The files' names for the window: "a.hgt", "a.hgt + b.hgt", "a.hgt + b.hgt + 5 more".
     pub fn name(&self) -> String {
-        self.listed(|p| file_name(p))
+        self.listed(file_name)
     }
 
     /// As [`DemFiles::name`], with whole paths (the recent files' menu).

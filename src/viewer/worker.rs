@@ -73,7 +73,8 @@ enum Request {
     /// A DEM read by a loading thread: a coarse copy (the full grid follows) or the full one.
     Loaded {
         files: DemFiles,
-        dem: Result<Dem, DemError>,
+        // Boxed: a DEM is large beside the other requests.
+        dem: Result<Box<Dem>, DemError>,
         coarse: bool,
         cancel: Cancel,
     },
@@ -281,7 +282,7 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
                     files, dem, coarse, ..
                 } => match dem {
                     Ok(dem) => {
-                        let dem = Arc::new(dem);
+                        let dem = Arc::new(*dem);
                         drop(renderers.take()); // free the old terrain's caches first
                         let full = Renderer::new(dem.clone());
                         let preview = full.sharing_surface();
@@ -390,7 +391,7 @@ fn load(
     if let [path] = files.paths()
         && let Ok(Some(coarse)) = load_coarse(path, options, COARSE_SIDE, cancel)
     {
-        loaded(Ok(coarse), true);
+        loaded(Ok(Box::new(coarse)), true);
     }
     // Every hundredth of the file at most, so a large one does not flood the UI.
     let reported = std::cell::Cell::new(0.0f32);
@@ -401,7 +402,7 @@ fn load(
         }
     };
     loaded(
-        load_mosaic_cancellable(files.paths(), options, &progress, cancel),
+        load_mosaic_cancellable(files.paths(), options, &progress, cancel).map(Box::new),
         false,
     );
 }
