@@ -257,7 +257,7 @@ fn colour_controls(ui: &mut egui::Ui, scene: &mut Scene) -> Option<FileWanted> {
             }
             if !is_preset {
                 let file = file_name(Path::new(&scene.ramp));
-                ui.selectable_label(true, file);
+                ui.label(file);
             }
             if ui.selectable_label(false, "File…").clicked() {
                 wanted = Some(FileWanted::Ramp);
@@ -270,10 +270,10 @@ fn colour_controls(ui: &mut egui::Ui, scene: &mut Scene) -> Option<FileWanted> {
         );
     ui.horizontal(|ui| {
         ui.label("Drape");
-        let name = scene.drape.as_ref().map_or_else(
-            || "none".to_owned(),
-            |p| file_name(p),
-        );
+        let name = scene
+            .drape
+            .as_ref()
+            .map_or_else(|| "none".to_owned(), |p| file_name(p));
         ui.label(name);
         if ui.button("Choose…").clicked() {
             wanted = Some(FileWanted::Drape);
