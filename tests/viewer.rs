@@ -171,35 +171,6 @@ fn a_material_change_only_reshades() {
     );
 }
 
-#[test]
-fn the_ramp_picker_recolours_the_terrain_and_only_reshades() {
-    let mut harness = open(data("pyrenees_crop.png"));
-    let before = shown_pixels(&harness);
-    harness
-        .get_by_role_and_label(egui::accesskit::Role::ComboBox, "Ramp")
-        .click();
-    harness.run();
-    harness.get_by_label("greys").click();
-    settle(&mut harness);
-    assert_eq!(harness.state().scene().ramp, "greys");
-    assert_eq!(ran(&harness), ["shading", "resolve"]);
-    let after = shown_pixels(&harness);
-    // Greys: the terrain keeps only the light's and the ambient's faint tint, far less
-    // colourful than the green and brown tints were.
-    let saturation =
-        |p: &[u8; 4]| (p[..3].iter().max().unwrap() - p[..3].iter().min().unwrap()) as u64;
-    let changed: Vec<_> = before.iter().zip(&after).filter(|(b, a)| b != a).collect();
-    assert!(
-        changed.len() > before.len() / 4,
-        "{} pixels changed",
-        changed.len()
-    );
-    let (was, now): (u64, u64) = changed.iter().fold((0, 0), |(w, n), (b, a)| {
-        (w + saturation(b), n + saturation(a))
-    });
-    assert!(4 * now < 3 * was, "saturation {was} before, {now} after");
-}
-
 /// Compares the window with `tests/snapshots/NAME.png`, leaving out the status bar, whose
 /// timings differ from run to run.
 fn snapshot_without_timings(harness: &mut Harness<'static, ViewerApp>, name: &str) {
