@@ -257,7 +257,7 @@ fn colour_controls(ui: &mut egui::Ui, scene: &mut Scene) -> Option<FileWanted> {
             }
             if !is_preset {
                 let file = file_name(Path::new(&scene.ramp));
-                ui.selectable_label(true, file);
+                ui.label(file);
             }
             if ui.selectable_label(false, "File…").clicked() {
                 wanted = Some(FileWanted::Ramp);
