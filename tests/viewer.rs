@@ -292,7 +292,14 @@ fn dropping_four_tiles_together_opens_them_as_one_dem() {
 fn large_geotiff() -> Option<PathBuf> {
     static MADE: std::sync::OnceLock<Option<PathBuf>> = std::sync::OnceLock::new();
     MADE.get_or_init(|| {
-        let path =
+        // One fixed name, made once and kept, so repeated runs neither wait for it nor leave
+        // copies behind; written under a process's own name first, so a run stopped half way
+        // never leaves a broken file to reuse.
+        let path = std::env::temp_dir().join("demray-viewer-large-9608.tif");
+        if path.exists() {
+            return Some(path);
+        }
+        let partial =
             std::env::temp_dir().join(format!("demray-viewer-large-{}.tif", std::process::id()));
         let made = std::process::Command::new("gdal_translate")
             .args([
@@ -300,9 +307,10 @@ fn large_geotiff() -> Option<PathBuf> {
             ])
             .args(["-co", "COMPRESS=DEFLATE"])
             .arg(bundled())
-            .arg(&path)
+            .arg(&partial)
             .status()
-            .is_ok_and(|s| s.success());
+            .is_ok_and(|s| s.success())
+            && std::fs::rename(&partial, &path).is_ok();
         if !made {
             eprintln!("gdal_translate is not installed: skipped");
         }
@@ -312,7 +320,6 @@ fn large_geotiff() -> Option<PathBuf> {
 }
 
 #[test]
-#[ignore = "fails: after the click the full 9608^2 grid still opens and its render is refused"]
 fn a_load_cancelled_from_the_status_bar_keeps_the_terrain() {
     let mut harness = open(data("pyrenees_crop.png"));
     let before = shown_pixels(&harness);
@@ -325,7 +332,12 @@ fn a_load_cancelled_from_the_status_bar_keeps_the_terrain() {
         .dropped_files
         .push(std::sync::Arc::new(DroppedPath(large.clone())));
     harness.step();
+    // The status bar grows a row for the loading bar: let it take its new height, so the
+    // click lands where the button is drawn.
+    harness.step();
     harness.get_by_label("Cancel").click();
+    harness.step();
+    assert!(!harness.state().is_loading(), "the click stopped the load");
     settle(&mut harness);
     let app = harness.state();
     assert_eq!(app.error(), None);
