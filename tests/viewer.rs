@@ -97,6 +97,60 @@ fn the_map_switch_shows_the_dem_top_down_and_back_in_3d_reuses_the_render() {
 }
 
 #[test]
+fn the_map_view_takes_the_scenes_ramp_and_sky_light_and_four_suns() {
+    use demray::map::{MapSettings, MapShadows, colour_map, render_map};
+    let mut harness = open(data("pyrenees_crop.png"));
+    harness.get_by_label("Map").click();
+    settle(&mut harness);
+    let dem = harness.state().dem().unwrap().0.clone();
+    // What `demray hillshade --ramp elevation --shadows sweep` makes of the same DEM and sun.
+    let expected = |sky_light: f64, multidirectional: bool| -> Vec<[u8; 4]> {
+        let settings = MapSettings {
+            azimuth: 315.0,
+            altitude: 25.0,
+            shadows: MapShadows::Sweep,
+            sky_light,
+            multidirectional,
+            ..MapSettings::default()
+        };
+        let map = render_map(&dem, &settings, &demray::cancel::Cancel::never()).unwrap();
+        let ramp = demray::ramp::Ramp::preset("elevation").unwrap();
+        colour_map(&dem, &map, &ramp)
+            .chunks_exact(3)
+            .map(|c| [c[0], c[1], c[2], 255])
+            .collect()
+    };
+    let shown = |harness: &Harness<'static, ViewerApp>| {
+        harness
+            .state()
+            .shown_map()
+            .expect("a map is shown")
+            .pixels
+            .clone()
+    };
+    assert_eq!(
+        harness.state().scene().light,
+        demray::scene::Light::Sun {
+            azimuth: 315.0,
+            altitude: 25.0
+        }
+    );
+    assert!(
+        shown(&harness) == expected(0.0, false),
+        "the scene's ramp colours the map"
+    );
+    harness.state_mut().scene_mut().sky_light = 0.6;
+    settle(&mut harness);
+    assert!(
+        shown(&harness) == expected(0.6, false),
+        "with the scene's sky light"
+    );
+    harness.get_by_label("Multidirectional").click();
+    settle(&mut harness);
+    assert!(shown(&harness) == expected(0.6, true), "and four suns");
+}
+
+#[test]
 fn opens_with_a_full_render_of_the_terrain() {
     let harness = open(data("pyrenees_crop.png"));
     let app = harness.state();

@@ -16,7 +16,7 @@ use super::dialogs::PendingDialog;
 use super::export_dialog::ExportDialog;
 use super::files::DemFiles;
 use super::status_bar::FrameTimes;
-use super::worker::{Quality, Reply, Worker};
+use super::worker::{MapView, Quality, Reply, Worker};
 use crate::animation::Keyframe;
 use crate::dem::Dem;
 use crate::dem::format::{HeightmapScale, LoadOptions};
@@ -24,7 +24,7 @@ use crate::map::{MapSettings, MapShadows};
 use crate::renderer::Stats;
 use crate::scene::file::DemSource;
 use crate::scene::{Light, Scene, angles};
-use crate::shade::Image;
+use crate::shade::{Image, Texture};
 use crate::stage::Stage;
 
 /// How many recently opened files the File menu lists.
@@ -65,7 +65,7 @@ pub enum ViewMode {
 /// The newest map shown: its texture, size and how long it took.
 pub(super) struct MapShown {
     pub texture: TextureHandle,
-    pub size: [u32; 2],
+    pub image: Image,
     pub ms: f64,
 }
 
@@ -74,7 +74,9 @@ pub struct ViewerApp {
     pub(super) mode: ViewMode,
     pub(super) map_shown: Option<MapShown>,
     /// The map settings last asked for.
-    pub(super) requested_map: Option<MapSettings>,
+    pub(super) requested_map: Option<MapView>,
+    /// Whether the map view is shaded by four suns, as gdaldem's -multidirectional.
+    map_multidirectional: bool,
     pub(super) dem: Option<(Arc<Dem>, DemFiles)>,
     pub(super) scene: Scene,
     /// A scene kept from the last run, used when its DEM finishes loading.
@@ -148,6 +150,7 @@ impl ViewerApp {
             mode: ViewMode::ThreeD,
             map_shown: None,
             requested_map: None,
+            map_multidirectional: false,
             error: None,
             recent: settings.recent.clone(),
             view: ImageView::default(),
@@ -335,9 +338,14 @@ impl ViewerApp {
         self.mode
     }
 
+    /// The newest map shown.
+    pub fn shown_map(&self) -> Option<&Image> {
+        self.map_shown.as_ref().map(|m| &m.image)
+    }
+
     /// The size of the newest map shown.
     pub fn map_size(&self) -> Option<[u32; 2]> {
-        self.map_shown.as_ref().map(|m| m.size)
+        self.shown_map().map(|image| [image.width, image.height])
     }
 
     /// The newest image shown, its statistics, and whether it was a preview.
@@ -378,11 +386,7 @@ impl ViewerApp {
                     self.stage = None;
                     let old = self.map_shown.take().map(|m| m.texture);
                     let texture = upload(ctx, old, "map", &image);
-                    self.map_shown = Some(MapShown {
-                        texture,
-                        size: [image.width, image.height],
-                        ms,
-                    });
+                    self.map_shown = Some(MapShown { texture, image, ms });
                 }
                 Reply::Opened { dem, files, coarse } => self.opened(dem, files, coarse),
                 Reply::OpenFailed { files, message } => {
@@ -459,10 +463,10 @@ impl ViewerApp {
             return;
         }
         if self.mode == ViewMode::Map {
-            let settings = map_settings(&self.scene);
-            if self.requested_map.as_ref() != Some(&settings) {
-                self.requested_generation = self.worker.map(&settings);
-                self.requested_map = Some(settings);
+            let view = map_view(&self.scene, self.map_multidirectional);
+            if self.requested_map.as_ref() != Some(&view) {
+                self.requested_generation = self.worker.map(&view);
+                self.requested_map = Some(view);
                 // Back in 3-D, the scene must be rendered again: this request superseded it.
                 self.requested = None;
             }
@@ -491,6 +495,10 @@ impl ViewerApp {
         egui::MenuBar::new().ui(ui, |ui| {
             ui.selectable_value(&mut self.mode, ViewMode::ThreeD, "3-D");
             ui.selectable_value(&mut self.mode, ViewMode::Map, "Map");
+            if self.mode == ViewMode::Map {
+                ui.checkbox(&mut self.map_multidirectional, "Multidirectional")
+                    .on_hover_text("Four suns at 225, 270, 315 and 360 degrees, as gdaldem's");
+            }
             ui.separator();
             ui.menu_button("File", |ui| {
                 if ui
@@ -612,9 +620,9 @@ fn scene_for_new_dem(previous: &Scene, dem: &Dem) -> Scene {
     scene
 }
 
-/// The map view of `scene`: its sun (a point light is seen from the DEM's centre), its
-/// exaggeration, and cast shadows by the sweep, which keeps up with the sliders.
-fn map_settings(scene: &Scene) -> MapSettings {
+/// The map view of `scene`: its sun, sky light and exaggeration, in its ramp's colours when
+/// it is coloured by height; `multidirectional` as `gdaldem hillshade -multidirectional`.
+fn map_view(scene: &Scene, multidirectional: bool) -> MapView {
     let (azimuth, altitude) = match scene.light {
         Light::Sun { azimuth, altitude } => (azimuth, altitude),
         Light::Point { .. } => angles::angles(scene.local_light().toward(glam::DVec3::new(
@@ -623,12 +631,17 @@ fn map_settings(scene: &Scene) -> MapSettings {
             scene.local_target().z,
         ))),
     };
-    MapSettings {
-        azimuth,
-        altitude: altitude.clamp(0.0, 90.0),
-        shadows: MapShadows::Sweep,
-        exaggeration: scene.exaggeration,
-        ..MapSettings::default()
+    MapView {
+        settings: MapSettings {
+            azimuth,
+            altitude: altitude.clamp(0.0, 90.0),
+            shadows: MapShadows::Sweep,
+            exaggeration: scene.exaggeration,
+            multidirectional,
+            sky_light: scene.sky_light.clamp(0.0, 1.0),
+            ..MapSettings::default()
+        },
+        ramp: (scene.material.texture == Texture::Elevation).then(|| scene.ramp.clone()),
     }
 }
 

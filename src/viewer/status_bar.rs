@@ -78,7 +78,7 @@ impl ViewerApp {
             if let (ViewMode::Map, Some(map)) = (self.mode, &self.map_shown) {
                 ui.label(format!(
                     "map {} x {} (one pixel per cell, cast shadows by the sun sweep) in {:.0} ms",
-                    map.size[0], map.size[1], map.ms
+                    map.image.width, map.image.height, map.ms
                 ));
             } else if let Some(shown) = &self.shown {
                 let s = &shown.stats;

@@ -20,7 +20,8 @@ use crate::cancel::Cancel;
 use crate::dem::Dem;
 use crate::dem::DemError;
 use crate::dem::format::{LoadOptions, load_coarse, load_mosaic_cancellable};
-use crate::map::{MapError, MapSettings, render_map};
+use crate::map::{MapError, MapImage, MapSettings, colour_map, render_map};
+use crate::ramp::Ramp;
 use crate::renderer::{Frame, RenderError, Renderer};
 use crate::scene::Scene;
 use crate::shade::Image;
@@ -62,6 +63,32 @@ impl Quality {
 /// a fraction of a second.
 const COARSE_SIDE: usize = 512;
 
+/// What the map view shows: the shaded relief, coloured by a ramp (a preset's name or a
+/// colour file's path) or grey.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MapView {
+    pub settings: MapSettings,
+    pub ramp: Option<String>,
+}
+
+/// The pixels of `map`, made of `dem`: coloured by `ramp` where one is given, else grey.
+fn map_pixels(dem: &Dem, map: &MapImage, ramp: Option<&Ramp>) -> Image {
+    let grey = map.to_rgba();
+    let (width, height) = grey.dimensions();
+    let pixels = match ramp {
+        Some(ramp) => colour_map(dem, map, ramp)
+            .chunks_exact(3)
+            .map(|c| [c[0], c[1], c[2], 255])
+            .collect(),
+        None => grey.pixels().map(|p| p.0).collect(),
+    };
+    Image {
+        width,
+        height,
+        pixels,
+    }
+}
+
 enum Request {
     Open {
         files: DemFiles,
@@ -80,7 +107,7 @@ enum Request {
     },
     Map {
         generation: u64,
-        settings: MapSettings,
+        view: MapView,
         cancel: Cancel,
     },
     Render {
@@ -202,12 +229,12 @@ impl Worker {
         generation
     }
 
-    /// Asks for the map view under `settings`, superseding every earlier render.
-    pub fn map(&mut self, settings: &MapSettings) -> u64 {
+    /// Asks for the map view `view`, superseding every earlier render.
+    pub fn map(&mut self, view: &MapView) -> u64 {
         let generation = self.next_render();
         self.send(Request::Map {
             generation,
-            settings: settings.clone(),
+            view: view.clone(),
             cancel: self.render.clone(),
         });
         generation
@@ -296,28 +323,30 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
                 },
                 Request::Map {
                     generation,
-                    settings,
+                    view,
                     cancel,
                 } => {
                     let Some((full, _)) = renderers.as_ref() else {
                         continue;
                     };
                     let start = std::time::Instant::now();
-                    match render_map(full.dem(), &settings, &cancel) {
-                        Ok(map) => {
-                            let rgba = map.to_rgba();
-                            let (width, height) = rgba.dimensions();
-                            let pixels = rgba.pixels().map(|p| p.0).collect();
-                            reply(Reply::Mapped {
+                    // A bad ramp file is named before any shading is done.
+                    let ramp = match view.ramp.as_deref().map(Ramp::preset_or_file).transpose() {
+                        Ok(ramp) => ramp,
+                        Err(e) => {
+                            reply(Reply::RenderFailed {
                                 generation,
-                                image: Image {
-                                    width,
-                                    height,
-                                    pixels,
-                                },
-                                ms: start.elapsed().as_secs_f64() * 1e3,
+                                message: e.to_string(),
                             });
+                            continue;
                         }
+                    };
+                    match render_map(full.dem(), &view.settings, &cancel) {
+                        Ok(map) => reply(Reply::Mapped {
+                            generation,
+                            image: map_pixels(full.dem(), &map, ramp.as_ref()),
+                            ms: start.elapsed().as_secs_f64() * 1e3,
+                        }),
                         Err(MapError::Cancelled) => {}
                         Err(e) => reply(Reply::RenderFailed {
                             generation,
