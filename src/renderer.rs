@@ -30,7 +30,10 @@ use crate::raster::Detail;
 use crate::reference::Bvh;
 use crate::scene::Scene;
 use crate::scene::{MAX_SAMPLES, MAX_SUN_RADIUS_DEG};
-use crate::shade::{Albedo, AmbientShare, Image, Lighting, Texture, resolve, shade, through_air};
+use crate::shade::{
+    AmbientShare, ColourSettings, Image, Lighting, Texture, resolve, shade, surface_colours,
+    through_air,
+};
 use crate::shadow::{Occluders, ShadowMask, ShadowMethod, SunDisc};
 use crate::skyview::{SkyViewError, SkyViewSettings, sky_view_factor};
 use crate::stage::{Cache, Inputs, Key, Product, Run, Settings, Stage, StageTime};
@@ -166,6 +169,7 @@ struct DrapeFile {
     stamp: Option<(SystemTime, u64)>,
 }
 impl Settings for DrapeFile {}
+impl Settings for ColourSettings {}
 
 impl DrapeFile {
     fn of(path: &Path) -> DrapeFile {
@@ -304,9 +308,10 @@ const EYE_NEAR: f64 = 0.01;
 const INDIRECT_SAMPLES_PER_SPACING: f64 = 4.0;
 
 /// The stages that depend on the view or the light: what [`Renderer::forget_frame`] drops.
-const PER_FRAME: [Stage; 6] = [
+const PER_FRAME: [Stage; 7] = [
     Stage::EyePass,
     Stage::GBuffer,
+    Stage::Colours,
     Stage::Horizon,
     Stage::LightFocus,
     Stage::LightPass,
@@ -401,9 +406,10 @@ impl Renderer {
             )?),
             None => None,
         };
-        let albedo = Albedo {
+        let colour_settings = ColourSettings {
             tints,
-            drape: drape.as_deref(),
+            space: scene.light_space,
+            show_voids: scene.show_voids,
         };
 
         let mesh = run.run(
@@ -477,6 +483,14 @@ impl Renderer {
             (),
             |(visibility, mesh, surface, dem), _, old, _| {
                 Ok::<_, RenderError>(GBuffer::build(visibility, mesh, surface, dem, old))
+            },
+        )?;
+        let colours = run.run(
+            Stage::Colours,
+            (&gbuffer, drape.as_ref()),
+            colour_settings,
+            |(gbuffer, drape), s, old, _| {
+                Ok::<_, RenderError>(surface_colours(gbuffer, drape.map(|d| &**d), s, old))
             },
         )?;
 
@@ -576,7 +590,7 @@ impl Renderer {
         let w = width as usize;
         let rays = |i: usize| view.ray((i % w) as f64 + 0.5, (i / w) as f64 + 0.5).dir;
         let mut radiance = run.always(Stage::Shading, || {
-            shade(&gbuffer, &mask, &lighting, &albedo, &rays, ambient_share)
+            shade(&gbuffer, &mask, &lighting, &colours, &rays, ambient_share)
         });
         if let Some(air) = &lighting.atmosphere {
             run.always(Stage::Haze, || through_air(&mut radiance, &gbuffer, air));
@@ -714,7 +728,6 @@ fn lighting(scene: &Scene, light: LightSource) -> Lighting {
         intensity: scene.light_intensity,
         material: scene.material,
         normals: scene.normals,
-        show_voids: scene.show_voids,
         space: scene.light_space,
         exposure: scene.exposure,
         water_level: scene.water_level.map(|h| h as f32),

@@ -114,8 +114,6 @@ pub struct Lighting {
     pub intensity: f32,
     pub material: Material,
     pub normals: Normals,
-    /// Tint voids (filled cells) so they can be told from data.
-    pub show_voids: bool,
     pub space: LightSpace,
     /// Stops of exposure: working values are multiplied by 2^exposure before encoding.
     pub exposure: f32,
@@ -179,25 +177,17 @@ struct Working<'a> {
     lighting: &'a Lighting,
     /// The share of the ambient light that reaches a point (its sky light), if not all.
     ambient_share: Option<&'a AmbientShare<'a>>,
-    albedo: &'a Albedo<'a>,
     /// The light's colour times its intensity.
     light: Vec3,
-    void_tint: Vec3,
     water_body: Vec3,
 }
 
 impl<'a> Working<'a> {
-    fn new(
-        lighting: &'a Lighting,
-        ambient_share: Option<&'a AmbientShare<'a>>,
-        albedo: &'a Albedo<'a>,
-    ) -> Working<'a> {
+    fn new(lighting: &'a Lighting, ambient_share: Option<&'a AmbientShare<'a>>) -> Working<'a> {
         Working {
             lighting,
             ambient_share,
-            albedo,
             light: lighting.working_colour(Vec3::from(lighting.colour)) * lighting.intensity,
-            void_tint: lighting.working_colour(VOID_TINT),
             water_body: lighting.working_colour(WATER_BODY),
         }
     }
@@ -209,8 +199,8 @@ impl<'a> Working<'a> {
         }
     }
 
-    /// The colour of one terrain point. `sunlit` is the share of the light that reaches it;
-    /// `to_eye` points at the eye.
+    /// The colour of one terrain point of colour `albedo` (working values). `sunlit` is the
+    /// share of the light that reaches it; `to_eye` points at the eye.
     fn point(
         &self,
         point: DVec3,
@@ -218,25 +208,13 @@ impl<'a> Working<'a> {
         to_eye: Vec3,
         height: f32,
         sunlit: f32,
-        void: bool,
+        albedo: Vec3,
     ) -> Vec3 {
         let lighting = self.lighting;
         if lighting.water_level.is_some_and(|level| height < level) {
             return self.water(point, to_eye, sunlit);
         }
         let m = &lighting.material;
-        let albedo = match self.albedo {
-            Albedo {
-                tints: None,
-                drape: None,
-            } => Vec3::ONE,
-            albedo => lighting.working_colour(albedo.at(point, height, void)),
-        };
-        let albedo = if void && lighting.show_voids {
-            albedo.lerp(self.void_tint, 0.7)
-        } else {
-            albedo
-        };
         let mut c = Vec3::from(m.ambient) * albedo;
         if let Some(share) = self.ambient_share {
             c *= share(point);
@@ -279,14 +257,71 @@ impl<'a> Working<'a> {
     }
 }
 
-impl Lighting {
-    /// A colour given as a display (sRGB) value in the working space.
-    fn working_colour(&self, c: Vec3) -> Vec3 {
-        match self.space {
+impl LightSpace {
+    /// A colour given as a display (sRGB) value in this space.
+    fn working_colour(self, c: Vec3) -> Vec3 {
+        match self {
             LightSpace::Display => c,
             LightSpace::Linear => decode_srgb(c),
         }
     }
+}
+
+impl Lighting {
+    /// A colour given as a display (sRGB) value in the working space.
+    fn working_colour(&self, c: Vec3) -> Vec3 {
+        self.space.working_colour(c)
+    }
+}
+
+/// How the surface's colours are made, beside their sources: the ramp's tints (none: the
+/// coefficients alone), the working space, and whether voids are tinted.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ColourSettings {
+    pub tints: Option<Tints>,
+    pub space: LightSpace,
+    /// Tint voids (filled cells) so they can be told from data.
+    pub show_voids: bool,
+}
+
+/// The surface's colour under every pixel of `gbuffer` in the working space (sky pixels
+/// black), from the ramp's tints in `settings` under `drape`: what shading multiplies, which
+/// neither a light nor a material change alters, so it is made once per G-buffer. `reuse`
+/// lends an old result's memory.
+pub fn surface_colours(
+    gbuffer: &GBuffer,
+    drape: Option<&Drape>,
+    settings: &ColourSettings,
+    reuse: Option<Vec<Vec3>>,
+) -> Vec<Vec3> {
+    let albedo = Albedo {
+        tints: settings.tints.clone(),
+        drape,
+    };
+    let plain = albedo.tints.is_none() && drape.is_none();
+    let void_tint = settings.space.working_colour(VOID_TINT);
+    let mut colours = reuse.unwrap_or_default();
+    gbuffer
+        .texels
+        .par_iter()
+        .map(|texel| match texel {
+            None => Vec3::ZERO,
+            Some(t) => {
+                let colour = if plain {
+                    Vec3::ONE
+                } else {
+                    let at = albedo.at(gbuffer.point(t), t.height, t.void);
+                    settings.space.working_colour(at)
+                };
+                if t.void && settings.show_voids {
+                    colour.lerp(void_tint, 0.7)
+                } else {
+                    colour
+                }
+            }
+        })
+        .collect_into_vec(&mut colours);
+    colours
 }
 
 /// Display value of a colour channel, with anything not finite drawn black.
@@ -326,17 +361,17 @@ pub struct Radiance {
 /// The share of the ambient light reaching a terrain point (in the local frame), 0 to 1.
 pub type AmbientShare<'a> = dyn Fn(DVec3) -> f32 + Sync + 'a;
 
-/// Shades every pixel of the G-buffer: terrain by the lighting model in the colours of
-/// `albedo` (its ambient term scaled by `ambient_share` where given), the rest as sky.
+/// Shades every pixel of the G-buffer: terrain by the lighting model in the pixel's colour
+/// of `colours` (its ambient term scaled by `ambient_share` where given), the rest as sky.
 pub fn shade(
     gbuffer: &GBuffer,
     mask: &ShadowMask,
     lighting: &Lighting,
-    albedo: &Albedo,
+    colours: &[Vec3],
     rays: &(dyn Fn(usize) -> DVec3 + Sync),
     ambient_share: Option<&AmbientShare>,
 ) -> Radiance {
-    let working = Working::new(lighting, ambient_share, albedo);
+    let working = Working::new(lighting, ambient_share);
     let pixels = gbuffer
         .texels
         .par_iter()
@@ -350,7 +385,7 @@ pub fn shade(
                     Normals::Flat => t.flat_normal,
                 };
                 let to_eye = (gbuffer.eye - point).normalize_or(DVec3::Z).as_vec3();
-                working.point(point, normal, to_eye, t.height, mask.sunlit[i], t.void)
+                working.point(point, normal, to_eye, t.height, mask.sunlit[i], colours[i])
             }
         })
         .collect();

@@ -64,6 +64,9 @@ stages! {
     EyePass => "eye_pass",
     /// The exact hit point and normal per pixel.
     GBuffer => "gbuffer",
+    /// The surface's colour under every pixel (ramp, drape, voids): neither a light nor a
+    /// material change reruns it.
+    Colours => "colours",
     /// A sun's sweep: each vertex's clearance above the shadow cast on it.
     Horizon => "horizon",
     /// The windows of the light's views that the seen points fall on.

@@ -226,7 +226,9 @@ fn stages_are_reused_when_their_inputs_do_not_change() {
         .unwrap();
     assert_eq!(
         seen.stats.ran(),
-        vec!["eye_pass", "gbuffer", "shadows", "shading", "resolve"]
+        vec![
+            "eye_pass", "gbuffer", "colours", "shadows", "shading", "resolve"
+        ]
     );
 }
 
@@ -379,6 +381,7 @@ fn the_light_pass_draws_only_what_the_eye_sees() {
         vec![
             "eye_pass",
             "gbuffer",
+            "colours",
             "light_focus",
             "shadows",
             "shading",
