@@ -31,8 +31,13 @@ fn scratch(test: &str) -> PathBuf {
 
 /// The app in a window, opened on `dem`, with its first render shown.
 fn open(dem: PathBuf) -> Harness<'static, ViewerApp> {
+    open_in(dem, [1400.0, 900.0])
+}
+
+/// The app in a window of `size` points, opened on `dem`, with its first render shown.
+fn open_in(dem: PathBuf, size: [f32; 2]) -> Harness<'static, ViewerApp> {
     let mut harness = Harness::builder()
-        .with_size([1400.0, 900.0])
+        .with_size(size)
         .wgpu()
         .build_eframe(move |cc| ViewerApp::new(cc, vec![dem], bundled()));
     settle(&mut harness);
@@ -148,6 +153,24 @@ fn the_map_view_takes_the_scenes_ramp_and_sky_light_and_four_suns() {
     harness.get_by_label("Multidirectional").click();
     settle(&mut harness);
     assert!(shown(&harness) == expected(0.6, true), "and four suns");
+}
+
+#[test]
+fn the_ramp_picker_recolours_the_terrain_and_keeps_the_mesh() {
+    // Tall enough for the side panel's Colour group to be in view.
+    let mut harness = open_in(data("pyrenees_crop.png"), [1400.0, 1400.0]);
+    let before = shown_pixels(&harness);
+    harness.get_by_label("Ramp").click();
+    settle(&mut harness);
+    harness.get_by_label("greys").click();
+    settle(&mut harness);
+    assert_eq!(harness.state().scene().ramp, "greys");
+    let grey = shown_pixels(&harness);
+    assert!(
+        changed_share(&before, &grey) > 0.5,
+        "the terrain takes the new colours"
+    );
+    assert!(!ran(&harness).contains(&"mesh") && !ran(&harness).contains(&"shadows"));
 }
 
 #[test]
