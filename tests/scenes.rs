@@ -30,24 +30,32 @@ fn render(dem: Dem, scene: &Scene) -> (demray::Frame, Renderer) {
     (frame, r)
 }
 
+/// A view of a level plane under a white point sun at `altitude` degrees, with ambient 0.1
+/// and diffuse 0.6: its pixels are 0.1 + 0.6 sin(altitude), by hand.
+fn lit_plane_view(altitude: f64) -> Scene {
+    Scene {
+        sun_radius: 0.0,
+        size: [160, 90],
+        eye: [-150.0, -400.0, 300.0],
+        target: [0.0; 3],
+        light: Light::Sun {
+            azimuth: 135.0,
+            altitude,
+        },
+        light_colour: [1.0; 3],
+        material: plain(0.1, 0.6, 0.0),
+        ..Scene::default()
+    }
+}
+
 #[test]
 fn a_flat_plane_shades_to_ambient_plus_diffuse_times_sin_altitude_everywhere() {
     for method in ShadowMethod::ALL {
         for altitude in [5.0f64, 30.0, 71.0] {
             let scene = Scene {
-                sun_radius: 0.0,
-                size: [160, 90],
-                eye: [-150.0, -400.0, 300.0],
-                target: [0.0; 3],
-                light: Light::Sun {
-                    azimuth: 135.0,
-                    altitude,
-                },
-                light_colour: [1.0; 3],
-                material: plain(0.1, 0.6, 0.0),
                 shadows: method,
                 light_space: LightSpace::Display,
-                ..Scene::default()
+                ..lit_plane_view(altitude)
             };
             let (frame, _) = render(flat(64, 64, 10.0), &scene);
             let expected = (255.0 * (0.1 + 0.6 * altitude.to_radians().sin())).round() as u8;
@@ -395,20 +403,10 @@ fn in_linear_light_a_flat_plane_encodes_ambient_plus_diffuse_times_sin_altitude_
     let altitude = 30.0f64;
     for (exposure, samples) in [(0.0f32, 1), (-1.0, 2)] {
         let scene = Scene {
-            sun_radius: 0.0,
-            size: [160, 90],
-            eye: [-150.0, -400.0, 300.0],
-            target: [0.0; 3],
-            light: Light::Sun {
-                azimuth: 135.0,
-                altitude,
-            },
-            light_colour: [1.0; 3],
-            material: plain(0.1, 0.6, 0.0),
             light_space: LightSpace::Linear,
             exposure,
             samples,
-            ..Scene::default()
+            ..lit_plane_view(altitude)
         };
         let (frame, _) = render(flat(64, 64, 10.0), &scene);
         assert_eq!((frame.image.width, frame.image.height), (160, 90));

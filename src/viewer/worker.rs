@@ -73,18 +73,16 @@ pub struct MapView {
 
 /// The pixels of `map`, made of `dem`: coloured by `ramp` where one is given, else grey.
 fn map_pixels(dem: &Dem, map: &MapImage, ramp: Option<&Ramp>) -> Image {
-    let grey = map.to_rgba();
-    let (width, height) = grey.dimensions();
     let pixels = match ramp {
         Some(ramp) => colour_map(dem, map, ramp)
             .chunks_exact(3)
             .map(|c| [c[0], c[1], c[2], 255])
             .collect(),
-        None => grey.pixels().map(|p| p.0).collect(),
+        None => map.shade.iter().map(|&s| [s, s, s, 255]).collect(),
     };
     Image {
-        width,
-        height,
+        width: map.width(),
+        height: map.height(),
         pixels,
     }
 }
