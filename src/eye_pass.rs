@@ -3,6 +3,8 @@
 //! pixel, the exact point where the pixel's ray meets that triangle and the surface normal
 //! there, so every shadow method and every material change reuses the same geometry.
 
+use std::sync::OnceLock;
+
 use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 
@@ -20,6 +22,8 @@ pub struct Visibility {
     pub view: View,
     pub buffer: ZBuffer,
     pub raster: RasterStats,
+    /// [`Visibility::drawn_triangles`], counted once: a sun move's statistics reuse it.
+    drawn: OnceLock<usize>,
 }
 
 impl Visibility {
@@ -38,6 +42,7 @@ impl Visibility {
             view: *view,
             buffer,
             raster,
+            drawn: OnceLock::new(),
         })
     }
 
@@ -70,19 +75,22 @@ impl Visibility {
             view: *view,
             buffer,
             raster: RasterStats::default(),
+            drawn: OnceLock::new(),
         })
     }
 
     /// How many distinct triangles (blocks' coarser triangles among them) own at least one
     /// pixel.
     pub fn drawn_triangles(&self, mesh: &Mesh) -> usize {
-        let mut seen = vec![false; mesh.primitive_count()];
-        for i in 0..self.buffer.len() {
-            if let Some(s) = self.buffer.at(i) {
-                seen[s.id as usize] = true;
+        *self.drawn.get_or_init(|| {
+            let mut seen = vec![false; mesh.primitive_count()];
+            for i in 0..self.buffer.len() {
+                if let Some(s) = self.buffer.at(i) {
+                    seen[s.id as usize] = true;
+                }
             }
-        }
-        seen.iter().filter(|s| **s).count()
+            seen.iter().filter(|s| **s).count()
+        })
     }
 }
 
@@ -111,6 +119,8 @@ pub struct GBuffer {
     pub height: u32,
     pub eye: DVec3,
     pub texels: Vec<Option<Texel>>,
+    /// Texels that show terrain.
+    pub terrain_pixels: usize,
 }
 
 impl GBuffer {
@@ -178,15 +188,20 @@ impl GBuffer {
                 void,
             })
         };
-        texels
+        let terrain_pixels = texels
             .par_iter_mut()
             .enumerate()
-            .for_each(|(i, out)| *out = texel_at(i));
+            .map(|(i, out)| {
+                *out = texel_at(i);
+                usize::from(out.is_some())
+            })
+            .sum();
         GBuffer {
             width: view.width,
             height: view.height,
             eye: view.origin,
             texels,
+            terrain_pixels,
         }
     }
 

@@ -178,8 +178,7 @@ fn sweep(
     filled(&mut reach, if with_reach { heights.len() } else { 0 });
     let drop = tan_altitude * walk.step; // how much the ray climbs over one line's step
     let step = walk.step;
-    let offset = walk.offset;
-    let last = (n - 1) as f64;
+    let upstream_of = UpstreamOf::new(walk.offset, n);
     // The shadow heights (and their reaches) on the line upstream and on the line swept.
     let mut upstream = vec![0.0f64; n];
     let mut current = vec![0.0f64; n];
@@ -189,38 +188,52 @@ fn sweep(
         let line = if walk.backward { line_count - 1 - k } else { k };
         let span = line * n..(line + 1) * n;
         let z_line = &heights[span.clone()];
-        if k == 0 {
-            // Nothing lies beyond the first line toward the sun: each point is its own shadow
-            // height, with nothing to reach.
-            current.copy_from_slice(z_line);
-            current_reach.fill(0.0);
+        // Points whose ray leaves the grid before the upstream line (all of the first line)
+        // have nothing beyond them toward the sun: each is its own shadow height.
+        let inside = if k == 0 {
+            0..0
         } else {
-            let clear_line = &mut clearance[span.clone()];
-            for minor in 0..n {
-                let z = z_line[minor];
-                let m = minor as f64 + offset;
-                if !(m >= 0.0 && m <= last) {
-                    // The ray leaves the grid: nothing beyond it.
-                    current[minor] = z;
-                    if with_reach {
-                        current_reach[minor] = 0.0;
-                    }
-                    continue;
-                }
-                // Truncation is the floor here, m being positive.
-                let m0 = m as usize;
-                let f = m - m0 as f64;
-                let m1 = (m0 + 1).min(n - 1);
-                // Every shadow height past the first line is finite, so this is exact where
-                // f is 0 or the two agree.
-                let interpolate = |line: &[f64]| line[m0] + (line[m1] - line[m0]) * f;
-                let above = interpolate(&upstream) - drop;
-                clear_line[minor] = (z - above) as f32;
-                current[minor] = z.max(above);
-                if with_reach {
-                    let distance = interpolate(&upstream_reach) + step;
-                    reach[line * n + minor] = distance as f32;
-                    current_reach[minor] = if z >= above { 0.0 } else { distance };
+            upstream_of.inside.clone()
+        };
+        for minor in (0..inside.start).chain(inside.end..n) {
+            current[minor] = z_line[minor];
+        }
+        if with_reach {
+            current_reach[..inside.start].fill(0.0);
+            current_reach[inside.end..].fill(0.0);
+        }
+        if !inside.is_empty() {
+            // The ray crosses the upstream line between its points `minor + shift` and the
+            // next (weight f): the same two neighbours for every point, so the loops run over
+            // slices and vectorise.
+            let f = upstream_of.fraction;
+            let first = (inside.start as isize + upstream_of.shift) as usize;
+            let interpolate = |a: f64, b: f64| a + (b - a) * f;
+            let (near, far) = (first, first + upstream_of.next);
+            let z_inside = &z_line[inside.clone()];
+            let out = line * n + inside.start..line * n + inside.end;
+            for (((z, (a, b)), clear), shadow) in z_inside
+                .iter()
+                .zip(upstream[near..].iter().zip(&upstream[far..]))
+                .zip(&mut clearance[out.clone()])
+                .zip(&mut current[inside.clone()])
+            {
+                let above = interpolate(*a, *b) - drop;
+                *clear = (z - above) as f32;
+                *shadow = z.max(above);
+            }
+            if with_reach {
+                for ((((z, (a, b)), (ra, rb)), out), next) in z_inside
+                    .iter()
+                    .zip(upstream[near..].iter().zip(&upstream[far..]))
+                    .zip(upstream_reach[near..].iter().zip(&upstream_reach[far..]))
+                    .zip(&mut reach[out])
+                    .zip(&mut current_reach[inside.clone()])
+                {
+                    let above = interpolate(*a, *b) - drop;
+                    let distance = interpolate(*ra, *rb) + step;
+                    *out = distance as f32;
+                    *next = if *z >= above { 0.0 } else { distance };
                 }
             }
         }
@@ -228,6 +241,36 @@ fn sweep(
         std::mem::swap(&mut upstream_reach, &mut current_reach);
     }
     Swept { clearance, reach }
+}
+
+/// Where a sun ray through a point of a line crosses the line one step toward the sun:
+/// `offset` points along it (at most one either way), so between its points `minor + shift`
+/// and `minor + shift + next`, weighted by `fraction`, the same for every point.
+struct UpstreamOf {
+    shift: isize,
+    fraction: f64,
+    /// 1, or 0 where the crossing falls on a point (no neighbour needed).
+    next: usize,
+    /// The points whose crossing lies on the upstream line.
+    inside: std::ops::Range<usize>,
+}
+
+impl UpstreamOf {
+    fn new(offset: f64, n: usize) -> UpstreamOf {
+        let shift = offset.floor();
+        let fraction = offset - shift;
+        let shift = shift as isize;
+        let next = usize::from(fraction > 0.0);
+        // minor + shift >= 0 and minor + shift + next <= n - 1.
+        let start = (-shift).max(0) as usize;
+        let end = (n as isize - shift - next as isize).clamp(0, n as isize) as usize;
+        UpstreamOf {
+            shift,
+            fraction,
+            next,
+            inside: start.min(end)..end,
+        }
+    }
 }
 
 /// The share of a disc of angular radius `radius` that stands above a straight horizon
@@ -441,6 +484,7 @@ impl Horizon {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
 
     #[test]
     fn a_wall_casts_its_shadow_and_the_clearance_grows_with_the_climb() {
@@ -589,5 +633,72 @@ mod tests {
     fn an_overhead_sun_clears_everything() {
         let c = clearance(4, 4, [1.0, 1.0], |i| i as f64, DVec3::Z);
         assert!(c.iter().all(|c| *c == f32::INFINITY));
+    }
+
+    /// The sweep's recurrence point by point, each crossing placed from the point's own
+    /// position: the definition the sliced loops are checked against.
+    fn sweep_point_by_point(walk: &Walk, heights: &[f64], tan_altitude: f64) -> Swept {
+        let (line_count, n) = walk.lines.shape();
+        let mut clearance = vec![f32::INFINITY; heights.len()];
+        let mut reach = vec![f32::INFINITY; heights.len()];
+        let mut shadow = vec![0.0f64; heights.len()];
+        let mut distance = vec![0.0f64; heights.len()];
+        for k in 0..line_count {
+            let line = if walk.backward { line_count - 1 - k } else { k };
+            let upstream = if walk.backward {
+                line + 1
+            } else {
+                line.wrapping_sub(1)
+            };
+            for minor in 0..n {
+                let here = line * n + minor;
+                let (z, m) = (heights[here], minor as f64 + walk.offset);
+                shadow[here] = z;
+                distance[here] = 0.0;
+                if k == 0 || !(m >= 0.0 && m <= (n - 1) as f64) {
+                    continue;
+                }
+                let (m0, f) = (m.floor() as usize, m - m.floor());
+                let m1 = (m0 + 1).min(n - 1);
+                let at = |v: &[f64]| {
+                    v[upstream * n + m0] + (v[upstream * n + m1] - v[upstream * n + m0]) * f
+                };
+                let above = at(&shadow) - tan_altitude * walk.step;
+                let d = at(&distance) + walk.step;
+                clearance[here] = (z - above) as f32;
+                reach[here] = d as f32;
+                shadow[here] = z.max(above);
+                distance[here] = if z >= above { 0.0 } else { d };
+            }
+        }
+        Swept { clearance, reach }
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn the_sweep_follows_its_recurrence_point_by_point(
+            (cols, rows, heights) in (2usize..12, 2usize..12).prop_flat_map(|(c, r)| {
+                (Just(c), Just(r), prop::collection::vec(0.0f64..50.0, c * r))
+            }),
+            azimuth in 0.0f64..360.0,
+            altitude in 1.0f64..80.0,
+            cell in (0.5f64..3.0, 0.5f64..3.0),
+        ) {
+            let (sin_alt, cos_alt) = altitude.to_radians().sin_cos();
+            let (sin_az, cos_az) = azimuth.to_radians().sin_cos();
+            let sun = DVec3::new(sin_az * cos_alt, cos_az * cos_alt, sin_alt);
+            let walk = Walk::away_from(cols, rows, [cell.0, cell.1], sun).unwrap();
+            let ordered = walk.lines.reorder(cols * rows, |i| heights[i], false);
+            let slope = sin_alt / cos_alt;
+            let fast = sweep(&walk, &ordered, slope, true, None);
+            let exact = sweep_point_by_point(&walk, &ordered, slope);
+            let close = |a: f32, b: f32| a == b || (a - b).abs() <= 1e-4 * (1.0 + a.abs());
+            for k in 0..ordered.len() {
+                prop_assert!(close(fast.clearance[k], exact.clearance[k]),
+                    "clearance {k}: {} against {}", fast.clearance[k], exact.clearance[k]);
+                prop_assert!(close(fast.reach[k], exact.reach[k]),
+                    "reach {k}: {} against {}", fast.reach[k], exact.reach[k]);
+            }
+        }
     }
 }

@@ -623,19 +623,13 @@ impl Renderer {
             } else {
                 0
             },
-            terrain_pixels: gbuffer.texels.iter().filter(|t| t.is_some()).count(),
-            lit_pixels: (0..mask.sunlit.len())
-                .filter(|i| gbuffer.texels[*i].is_some() && mask.is_lit(*i))
-                .count(),
+            terrain_pixels: gbuffer.terrain_pixels,
+            lit_pixels: mask.lit_pixels,
             shadows: scene.shadows,
             shadows_skipped: !shadows_possible,
             shadow_rays: mask.traced,
             ray_pixels: mask.rays,
-            penumbra_pixels: mask
-                .sunlit
-                .iter()
-                .filter(|s| **s > 0.0 && **s < 1.0)
-                .count(),
+            penumbra_pixels: mask.penumbra_pixels,
             sun_radius_deg: scene.sun_radius,
             rays_per_pixel: mask.rays_per_pixel,
             samples: scene.samples,

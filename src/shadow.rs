@@ -96,6 +96,9 @@ pub struct ShadowMask {
     /// Rays traced per such pixel by the reference: 1, or the disc's samples for a sun of
     /// finite size (the other methods find the horizon across the disc in 2 to 7).
     pub rays_per_pixel: usize,
+    /// Pixels [`ShadowMask::is_lit`] calls lit, and pixels in a penumbra (neither 0 nor 1).
+    pub lit_pixels: usize,
+    pub penumbra_pixels: usize,
 }
 
 /// The sun's apparent size.
@@ -163,8 +166,20 @@ impl ShadowMask {
     /// Whether at least half of the light reaches pixel `i`: the lit-or-shadow decision that
     /// methods are compared by.
     pub fn is_lit(&self, i: usize) -> bool {
-        self.sunlit[i] >= 0.5
+        self.sunlit[i] >= LIT_SHARE
     }
+}
+
+/// The share of the light from which a pixel counts as lit, in statistics and comparisons.
+const LIT_SHARE: f32 = 0.5;
+
+/// What a decision counts as it goes, for [`ShadowMask`]'s statistics.
+#[derive(Default)]
+struct Counts {
+    rays: usize,
+    traced: usize,
+    lit_pixels: usize,
+    penumbra_pixels: usize,
 }
 
 /// Offset of a shadow ray's origin along the face normal, relative to the scene's size:
@@ -500,12 +515,12 @@ impl ShadowMask {
         };
         let w = gbuffer.width as usize;
         let mut sunlit = vec![0.0f32; gbuffer.texels.len()];
-        let (rays, traced) = sunlit
+        let counts = sunlit
             .par_chunks_mut(w.max(1))
             .enumerate()
             .map(|(y, row)| {
                 cancel.check()?;
-                let (mut rays, mut traced) = (0, 0);
+                let mut counts = Counts::default();
                 for (x, out) in row.iter_mut().enumerate() {
                     let Some(texel) = &gbuffer.texels[y * w + x] else {
                         continue;
@@ -544,30 +559,41 @@ impl ShadowMask {
                         (Verdict::Shadowed, _) => 0.0,
                         (Verdict::Partly(share), _) => share,
                         (Verdict::Unsure, Some(bvh)) if patterned || disc.radius == 0.0 => {
-                            rays += 1;
-                            traced += rays_per_pixel;
+                            counts.rays += 1;
+                            counts.traced += rays_per_pixel;
                             decision.exact(bvh, texel, p, n, to_light)
                         }
                         (Verdict::Unsure, Some(bvh)) => {
-                            rays += 1;
+                            counts.rays += 1;
                             let (share, across) =
                                 decision.exact_across(bvh, texel, p, n, likely_lit);
-                            traced += across;
+                            counts.traced += across;
                             share
                         }
                         // Only the methods without rays are never unsure.
                         (Verdict::Unsure, None) => 1.0,
                     };
                     *out = share as f32;
+                    counts.lit_pixels += usize::from(*out >= LIT_SHARE);
+                    counts.penumbra_pixels += usize::from(*out > 0.0 && *out < 1.0);
                 }
-                Ok((rays, traced))
+                Ok(counts)
             })
-            .try_reduce(|| (0, 0), |a, b| Ok((a.0 + b.0, a.1 + b.1)))?;
+            .try_reduce(Counts::default, |a, b| {
+                Ok(Counts {
+                    rays: a.rays + b.rays,
+                    traced: a.traced + b.traced,
+                    lit_pixels: a.lit_pixels + b.lit_pixels,
+                    penumbra_pixels: a.penumbra_pixels + b.penumbra_pixels,
+                })
+            })?;
         Ok(ShadowMask {
             sunlit,
-            rays,
-            traced,
+            rays: counts.rays,
+            traced: counts.traced,
             rays_per_pixel,
+            lit_pixels: counts.lit_pixels,
+            penumbra_pixels: counts.penumbra_pixels,
         })
     }
 }
