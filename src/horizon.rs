@@ -129,11 +129,34 @@ impl Walk {
     }
 }
 
-/// One sweep's answers, in the lines' order.
+/// One sweep's answer at a point.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Cleared {
+    clearance: f32,
+    /// The point's reach (see the module's docs); infinite unless asked for.
+    reach: f32,
+}
+
+impl Cleared {
+    /// Nothing lies between the point and the sun.
+    const OPEN: Cleared = Cleared {
+        clearance: f32::INFINITY,
+        reach: f32::INFINITY,
+    };
+}
+
+/// One sweep's answers, in the lines' order: each point's pair kept together, so that a
+/// lookup touches one cache line where two arrays would touch two.
 struct Swept {
-    clearance: Vec<f32>,
-    /// Each point's reach (see the module's docs); empty unless asked for.
-    reach: Vec<f32>,
+    points: Vec<Cleared>,
+}
+
+impl Swept {
+    fn open(len: usize) -> Swept {
+        Swept {
+            points: vec![Cleared::OPEN; len],
+        }
+    }
 }
 
 /// The clearance of every point of a `cols` x `rows` grid (row 0 north, `cell_size` metres
@@ -152,7 +175,7 @@ pub fn clearance(
     let heights = walk.lines.reorder(cols * rows, height, false);
     let swept = sweep(&walk, &heights, sun.z / sun.x.hypot(sun.y), false, None);
     walk.lines
-        .reorder(cols * rows, |i| swept.clearance[i], true)
+        .reorder(cols * rows, |i| swept.points[i].clearance, true)
 }
 
 /// The clearances along rays of slope `tan_altitude` (rise over ground), and when
@@ -168,14 +191,9 @@ fn sweep(
     old: Option<Swept>,
 ) -> Swept {
     let (line_count, n) = walk.lines.shape();
-    let (mut clearance, mut reach) =
-        old.map_or((Vec::new(), Vec::new()), |o| (o.clearance, o.reach));
-    let filled = |v: &mut Vec<f32>, len: usize| {
-        v.clear();
-        v.resize(len, f32::INFINITY);
-    };
-    filled(&mut clearance, heights.len());
-    filled(&mut reach, if with_reach { heights.len() } else { 0 });
+    let mut points = old.map_or_else(Vec::new, |o| o.points);
+    points.clear();
+    points.resize(heights.len(), Cleared::OPEN);
     let drop = tan_altitude * walk.step; // how much the ray climbs over one line's step
     let step = walk.step;
     let upstream_of = UpstreamOf::new(walk.offset, n);
@@ -211,36 +229,38 @@ fn sweep(
             let interpolate = |a: f64, b: f64| a + (b - a) * f;
             let (near, far) = (first, first + upstream_of.next);
             let z_inside = &z_line[inside.clone()];
-            let out = line * n + inside.start..line * n + inside.end;
-            for (((z, (a, b)), clear), shadow) in z_inside
+            let out = &mut points[line * n + inside.start..line * n + inside.end];
+            let lines = z_inside
                 .iter()
                 .zip(upstream[near..].iter().zip(&upstream[far..]))
-                .zip(&mut clearance[out.clone()])
-                .zip(&mut current[inside.clone()])
-            {
-                let above = interpolate(*a, *b) - drop;
-                *clear = (z - above) as f32;
-                *shadow = z.max(above);
-            }
+                .zip(out.iter_mut().zip(&mut current[inside.clone()]));
             if with_reach {
-                for ((((z, (a, b)), (ra, rb)), out), next) in z_inside
+                let reaches = upstream_reach[near..]
                     .iter()
-                    .zip(upstream[near..].iter().zip(&upstream[far..]))
-                    .zip(upstream_reach[near..].iter().zip(&upstream_reach[far..]))
-                    .zip(&mut reach[out])
-                    .zip(&mut current_reach[inside.clone()])
-                {
+                    .zip(&upstream_reach[far..])
+                    .zip(&mut current_reach[inside.clone()]);
+                for (((z, (a, b)), (out, shadow)), ((ra, rb), next)) in lines.zip(reaches) {
                     let above = interpolate(*a, *b) - drop;
                     let distance = interpolate(*ra, *rb) + step;
-                    *out = distance as f32;
+                    *out = Cleared {
+                        clearance: (z - above) as f32,
+                        reach: distance as f32,
+                    };
+                    *shadow = z.max(above);
                     *next = if *z >= above { 0.0 } else { distance };
+                }
+            } else {
+                for ((z, (a, b)), (out, shadow)) in lines {
+                    let above = interpolate(*a, *b) - drop;
+                    out.clearance = (z - above) as f32;
+                    *shadow = z.max(above);
                 }
             }
         }
         std::mem::swap(&mut upstream, &mut current);
         std::mem::swap(&mut upstream_reach, &mut current_reach);
     }
-    Swept { clearance, reach }
+    Swept { points }
 }
 
 /// Where a sun ray through a point of a line crosses the line one step toward the sun:
@@ -331,16 +351,67 @@ pub struct Margin {
     pub most: f64,
 }
 
+/// Whether a sweep's lines are the grid's columns (a sun more east or west than north or
+/// south, in cells) or its rows: what a [`SweepGrid`] is made for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct LineOrder {
+    pub columns: bool,
+}
+
+impl LineOrder {
+    /// The order a sweep under `sun` walks `mesh` in (rows for a sun overhead, which is not
+    /// swept).
+    pub fn of(mesh: &Mesh, sun: DVec3) -> LineOrder {
+        LineOrder {
+            columns: Walk::away_from(mesh.cols, mesh.rows, mesh.spacing, sun)
+                .is_some_and(|w| w.lines.columns),
+        }
+    }
+}
+
+/// A mesh's heights in the order a sweep walks them, each line contiguous: they depend on
+/// the mesh and the [`LineOrder`] alone, so a sun that moves without changing the order
+/// reuses them rather than transposing the grid again.
+pub struct SweepGrid {
+    lines: Lines,
+    heights: Vec<f64>,
+}
+
+impl SweepGrid {
+    pub fn of_mesh(mesh: &Mesh, order: LineOrder) -> SweepGrid {
+        let lines = Lines {
+            cols: mesh.cols,
+            rows: mesh.rows,
+            columns: order.columns,
+        };
+        let heights = lines.reorder(mesh.cols * mesh.rows, |i| mesh.positions[i].z as f64, false);
+        SweepGrid { lines, heights }
+    }
+
+    fn fits(&self, lines: Lines) -> bool {
+        (self.lines.cols, self.lines.rows, self.lines.columns)
+            == (lines.cols, lines.rows, lines.columns)
+    }
+}
+
 impl Horizon {
     /// The clearances under a sun of no size.
     pub fn of_mesh(mesh: &Mesh, sun: DVec3) -> Horizon {
-        Horizon::sweep_mesh(mesh, sun, 0.0, None)
+        let grid = SweepGrid::of_mesh(mesh, LineOrder::of(mesh, sun));
+        Horizon::sweep_mesh(mesh, &grid, sun, 0.0, None)
     }
 
     /// The clearances under a sun in `sun` of angular radius `radius` (radians): for a disc,
     /// the clearances and reaches along its lowest and highest rays, which its penumbrae need.
-    /// `old`'s buffers are written into when given, as a sun moves.
-    pub fn sweep_mesh(mesh: &Mesh, sun: DVec3, radius: f64, old: Option<Horizon>) -> Horizon {
+    /// `grid` holds the mesh's heights in the sweep's order (made afresh if it is another
+    /// order's); `old`'s buffers are written into when given, as a sun moves.
+    pub fn sweep_mesh(
+        mesh: &Mesh,
+        grid: &SweepGrid,
+        sun: DVec3,
+        radius: f64,
+        old: Option<Horizon>,
+    ) -> Horizon {
         let (old_low, old_high) = old.map_or((None, None), |o| (Some(o.low), o.high));
         let (cols, rows) = (mesh.cols, mesh.rows);
         let ground = sun.x.hypot(sun.y);
@@ -350,16 +421,20 @@ impl Horizon {
             (altitude + radius).min(HIGHEST_SWEPT_ALTITUDE).tan(),
         );
         let walk = Walk::away_from(cols, rows, mesh.spacing, sun);
-        let everywhere_clear = || Swept {
-            clearance: vec![f32::INFINITY; cols * rows],
-            reach: vec![f32::INFINITY; if radius > 0.0 { cols * rows } else { 0 }],
-        };
+        let everywhere_clear = || Swept::open(cols * rows);
         let (low, high) = match walk {
             None => (everywhere_clear(), (radius > 0.0).then(everywhere_clear)),
             Some(walk) => {
-                let heights =
-                    walk.lines
-                        .reorder(cols * rows, |i| mesh.positions[i].z as f64, false);
+                let made;
+                let heights = if grid.fits(walk.lines) {
+                    &grid.heights
+                } else {
+                    let order = LineOrder {
+                        columns: walk.lines.columns,
+                    };
+                    made = SweepGrid::of_mesh(mesh, order);
+                    &made.heights
+                };
                 if radius > 0.0 {
                     let (low, high) = rayon::join(
                         || sweep(&walk, &heights, slopes.0, true, old_low),
@@ -394,7 +469,7 @@ impl Horizon {
         let cell = self.cell(position)?;
         Some(
             self.corner_indices(cell)
-                .map(|k| self.low.clearance[k] as f64),
+                .map(|k| self.low.points[k].clearance as f64),
         )
     }
 
@@ -435,11 +510,14 @@ impl Horizon {
     /// The corners of `cell` under a disc, or None for a point sun.
     pub fn disc_corners(&self, cell: CellPosition) -> Option<[DiscCorner; 4]> {
         let high = self.high.as_ref()?;
-        Some(self.corner_indices(cell).map(|k| DiscCorner {
-            low: self.low.clearance[k] as f64,
-            low_reach: self.low.reach[k] as f64,
-            high: high.clearance[k] as f64,
-            high_reach: high.reach[k] as f64,
+        Some(self.corner_indices(cell).map(|k| {
+            let (low, high) = (self.low.points[k], high.points[k]);
+            DiscCorner {
+                low: low.clearance as f64,
+                low_reach: low.reach as f64,
+                high: high.clearance as f64,
+                high_reach: high.reach as f64,
+            }
         }))
     }
 
@@ -525,11 +603,11 @@ mod tests {
         let height = |i: usize| if i % cols == 2 { 100.0 } else { 0.0 };
         let sun = DVec3::new(-1.0, 0.0, 1.0).normalize();
         let (lines, swept) = swept(cols, rows, height, sun);
-        let grid_order = lines.reorder(cols * rows, |i| swept.clearance[i], true);
+        let grid_order = lines.reorder(cols * rows, |i| swept.points[i].clearance, true);
         assert_eq!(grid_order, clearance(cols, rows, [10.0, 10.0], height, sun));
         for col in 3..=11 {
             let d = 10.0 * (col - 2) as f32;
-            let reach = swept.reach[lines.index(col, 1)];
+            let reach = swept.points[lines.index(col, 1)].reach;
             assert!((reach - d).abs() < 1e-3, "{col}: {reach}");
         }
     }
@@ -556,10 +634,7 @@ mod tests {
     /// with a disc of `radius` degrees.
     fn disc(altitude: f64, radius: f64) -> Horizon {
         let (a, r) = (altitude.to_radians(), radius.to_radians());
-        let none = || Swept {
-            clearance: Vec::new(),
-            reach: Vec::new(),
-        };
+        let none = || Swept::open(0);
         Horizon {
             cols: 0,
             rows: 0,
@@ -639,8 +714,7 @@ mod tests {
     /// position: the definition the sliced loops are checked against.
     fn sweep_point_by_point(walk: &Walk, heights: &[f64], tan_altitude: f64) -> Swept {
         let (line_count, n) = walk.lines.shape();
-        let mut clearance = vec![f32::INFINITY; heights.len()];
-        let mut reach = vec![f32::INFINITY; heights.len()];
+        let mut points = vec![Cleared::OPEN; heights.len()];
         let mut shadow = vec![0.0f64; heights.len()];
         let mut distance = vec![0.0f64; heights.len()];
         for k in 0..line_count {
@@ -665,13 +739,15 @@ mod tests {
                 };
                 let above = at(&shadow) - tan_altitude * walk.step;
                 let d = at(&distance) + walk.step;
-                clearance[here] = (z - above) as f32;
-                reach[here] = d as f32;
+                points[here] = Cleared {
+                    clearance: (z - above) as f32,
+                    reach: d as f32,
+                };
                 shadow[here] = z.max(above);
                 distance[here] = if z >= above { 0.0 } else { d };
             }
         }
-        Swept { clearance, reach }
+        Swept { points }
     }
 
     proptest::proptest! {
@@ -693,11 +769,9 @@ mod tests {
             let fast = sweep(&walk, &ordered, slope, true, None);
             let exact = sweep_point_by_point(&walk, &ordered, slope);
             let close = |a: f32, b: f32| a == b || (a - b).abs() <= 1e-4 * (1.0 + a.abs());
-            for k in 0..ordered.len() {
-                prop_assert!(close(fast.clearance[k], exact.clearance[k]),
-                    "clearance {k}: {} against {}", fast.clearance[k], exact.clearance[k]);
-                prop_assert!(close(fast.reach[k], exact.reach[k]),
-                    "reach {k}: {} against {}", fast.reach[k], exact.reach[k]);
+            for (k, (a, b)) in fast.points.iter().zip(&exact.points).enumerate() {
+                prop_assert!(close(a.clearance, b.clearance) && close(a.reach, b.reach),
+                    "point {k}: {a:?} against {b:?}");
             }
         }
     }

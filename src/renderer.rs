@@ -22,7 +22,7 @@ use crate::cancel::{Cancel, Cancelled};
 use crate::dem::Dem;
 use crate::drape::{Drape, DrapeError};
 use crate::eye_pass::{GBuffer, Visibility};
-use crate::horizon::Horizon;
+use crate::horizon::{Horizon, LineOrder, SweepGrid};
 use crate::light_pass::{Focus, LightPass, LightSource, light_views};
 use crate::mesh::{Mesh, MeshError};
 use crate::ramp::Ramp;
@@ -197,6 +197,7 @@ struct SunSettings {
     radius: f64,
 }
 impl Settings for SunSettings {}
+impl Settings for LineOrder {}
 
 #[derive(Clone, Debug, PartialEq)]
 struct EyeSettings {
@@ -308,10 +309,11 @@ const EYE_NEAR: f64 = 0.01;
 const INDIRECT_SAMPLES_PER_SPACING: f64 = 4.0;
 
 /// The stages that depend on the view or the light: what [`Renderer::forget_frame`] drops.
-const PER_FRAME: [Stage; 7] = [
+const PER_FRAME: [Stage; 8] = [
     Stage::EyePass,
     Stage::GBuffer,
     Stage::Colours,
+    Stage::SweepGrid,
     Stage::Horizon,
     Stage::LightFocus,
     Stage::LightPass,
@@ -518,15 +520,27 @@ impl Renderer {
             }
             (ShadowMethod::Reference, _) => ShadowSource::Reference(bvh(&mut run, &mesh)?),
             (ShadowMethod::Horizon, LightSource::Sun { direction }) => {
+                let grid = run.run(
+                    Stage::SweepGrid,
+                    &mesh,
+                    LineOrder::of(&mesh, direction),
+                    |mesh, order, _, _| Ok::<_, RenderError>(SweepGrid::of_mesh(mesh, *order)),
+                )?;
                 let horizon = run.run(
                     Stage::Horizon,
-                    &mesh,
+                    (&mesh, &grid),
                     SunSettings {
                         direction,
                         radius: SunDisc::degrees(scene.sun_radius).radius,
                     },
-                    |mesh, s, old, _| {
-                        Ok::<_, RenderError>(Horizon::sweep_mesh(mesh, s.direction, s.radius, old))
+                    |(mesh, grid), s, old, _| {
+                        Ok::<_, RenderError>(Horizon::sweep_mesh(
+                            mesh,
+                            grid,
+                            s.direction,
+                            s.radius,
+                            old,
+                        ))
                     },
                 )?;
                 ShadowSource::Horizon(horizon, bvh(&mut run, &mesh)?)

@@ -67,6 +67,9 @@ stages! {
     /// The surface's colour under every pixel (ramp, drape, voids): neither a light nor a
     /// material change reruns it.
     Colours => "colours",
+    /// The mesh's heights in a sun sweep's line order: depends on the mesh, and on the sun
+    /// only through whether the lines are columns or rows.
+    SweepGrid => "sweep_grid",
     /// A sun's sweep: each vertex's clearance above the shadow cast on it.
     Horizon => "horizon",
     /// The windows of the light's views that the seen points fall on.
