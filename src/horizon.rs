@@ -149,14 +149,39 @@ impl Cleared {
 /// lookup touches one cache line where two arrays would touch two.
 struct Swept {
     points: Vec<Cleared>,
+    /// Per cell, in the lines' order (cell k between lines o and o + 1 is o * (n - 1) + k):
+    /// whether all four corners clear the shadow by more than the marks' tolerance, and
+    /// whether all four lie deeper under it. Empty where not asked for.
+    clear: Vec<bool>,
+    dark: Vec<bool>,
 }
 
 impl Swept {
-    fn open(len: usize) -> Swept {
+    /// Nothing in the way anywhere: every point and every cell clear.
+    fn open(len: usize, cells: usize) -> Swept {
         Swept {
             points: vec![Cleared::OPEN; len],
+            clear: vec![true; cells],
+            dark: vec![false; cells],
         }
     }
+}
+
+/// Which cells a sweep marks as it goes, while their corners are in the cache, and the
+/// tolerance it marks them at.
+#[derive(Clone, Copy)]
+struct Marks {
+    tolerance: f64,
+    clear: bool,
+    dark: bool,
+}
+
+impl Marks {
+    const NONE: Marks = Marks {
+        tolerance: 0.0,
+        clear: false,
+        dark: false,
+    };
 }
 
 /// The clearance of every point of a `cols` x `rows` grid (row 0 north, `cell_size` metres
@@ -173,7 +198,14 @@ pub fn clearance(
         return vec![f32::INFINITY; cols * rows];
     };
     let heights = walk.lines.reorder(cols * rows, height, false);
-    let swept = sweep(&walk, &heights, sun.z / sun.x.hypot(sun.y), false, None);
+    let swept = sweep(
+        &walk,
+        &heights,
+        sun.z / sun.x.hypot(sun.y),
+        false,
+        Marks::NONE,
+        None,
+    );
     walk.lines
         .reorder(cols * rows, |i| swept.points[i].clearance, true)
 }
@@ -188,12 +220,19 @@ fn sweep(
     heights: &[f64],
     tan_altitude: f64,
     with_reach: bool,
+    marks: Marks,
     old: Option<Swept>,
 ) -> Swept {
     let (line_count, n) = walk.lines.shape();
-    let mut points = old.map_or_else(Vec::new, |o| o.points);
+    let (mut points, mut clear, mut dark) =
+        old.map_or_else(Default::default, |o| (o.points, o.clear, o.dark));
     points.clear();
     points.resize(heights.len(), Cleared::OPEN);
+    let cells = line_count.saturating_sub(1) * n.saturating_sub(1);
+    for (flags, wanted) in [(&mut clear, marks.clear), (&mut dark, marks.dark)] {
+        flags.clear();
+        flags.resize(if wanted { cells } else { 0 }, false);
+    }
     let drop = tan_altitude * walk.step; // how much the ray climbs over one line's step
     let step = walk.step;
     let upstream_of = UpstreamOf::new(walk.offset, n);
@@ -257,10 +296,44 @@ fn sweep(
                 }
             }
         }
+        if k > 0 && n > 1 && (marks.clear || marks.dark) {
+            let o = if walk.backward { line } else { line - 1 };
+            let (a, b) = (
+                &points[o * n..(o + 1) * n],
+                &points[(o + 1) * n..(o + 2) * n],
+            );
+            let span = o * (n - 1)..(o + 1) * (n - 1);
+            let corners = a.windows(2).zip(b.windows(2));
+            let tolerance = marks.tolerance;
+            if marks.clear {
+                for (flag, (a, b)) in clear[span.clone()].iter_mut().zip(corners.clone()) {
+                    let lowest = a[0]
+                        .clearance
+                        .min(a[1].clearance)
+                        .min(b[0].clearance)
+                        .min(b[1].clearance);
+                    *flag = lowest as f64 > tolerance;
+                }
+            }
+            if marks.dark {
+                for (flag, (a, b)) in dark[span].iter_mut().zip(corners) {
+                    let highest = a[0]
+                        .clearance
+                        .max(a[1].clearance)
+                        .max(b[0].clearance)
+                        .max(b[1].clearance);
+                    *flag = (highest as f64) < -tolerance;
+                }
+            }
+        }
         std::mem::swap(&mut upstream, &mut current);
         std::mem::swap(&mut upstream_reach, &mut current_reach);
     }
-    Swept { points }
+    Swept {
+        points,
+        clear,
+        dark,
+    }
 }
 
 /// Where a sun ray through a point of a line crosses the line one step toward the sun:
@@ -321,7 +394,24 @@ pub struct Horizon {
     altitude: f64,
     slopes: (f64, f64),
     /// How far a sun ray climbs across one mesh spacing (the larger one).
-    pub climb_per_spacing: f64,
+    climb_per_spacing: f64,
+}
+
+/// The share of a cell's climb that a clearance must exceed to be trusted.
+const TOLERANCE_SHARE: f64 = 0.05;
+
+/// See [`Horizon::tolerance`].
+fn tolerance(climb_per_spacing: f64, z: f64) -> f64 {
+    TOLERANCE_SHARE * climb_per_spacing + 1e-3 + z.abs() * 1e-6
+}
+
+/// What a cell's corners say of every point in it: all of them clear of the shadow (under a
+/// disc, along its lowest ray), all of them under it (along the highest ray), or neither.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CellVerdict {
+    Lit,
+    Shadowed,
+    Unsure,
 }
 
 /// Where a point falls in the grid: its cell's corner (i, j) and the fractions across it.
@@ -421,7 +511,21 @@ impl Horizon {
             (altitude + radius).min(HIGHEST_SWEPT_ALTITUDE).tan(),
         );
         let walk = Walk::away_from(cols, rows, mesh.spacing, sun);
-        let everywhere_clear = || Swept::open(cols * rows);
+        let climb_per_spacing = if ground > 1e-12 {
+            sun.z / ground * mesh.spacing[0].max(mesh.spacing[1])
+        } else {
+            f64::INFINITY
+        };
+        // Cells are marked at the largest tolerance of any point of the mesh, so a mark holds
+        // for every point in its cell.
+        let highest = mesh.min.z.abs().max(mesh.max.z.abs());
+        let marks = |clear, dark| Marks {
+            tolerance: tolerance(climb_per_spacing, highest),
+            clear,
+            dark,
+        };
+        let cells = cols.saturating_sub(1) * rows.saturating_sub(1);
+        let everywhere_clear = || Swept::open(cols * rows, cells);
         let (low, high) = match walk {
             None => (everywhere_clear(), (radius > 0.0).then(everywhere_clear)),
             Some(walk) => {
@@ -437,12 +541,14 @@ impl Horizon {
                 };
                 if radius > 0.0 {
                     let (low, high) = rayon::join(
-                        || sweep(&walk, &heights, slopes.0, true, old_low),
-                        || sweep(&walk, &heights, slopes.1, true, old_high),
+                        || sweep(&walk, heights, slopes.0, true, marks(true, false), old_low),
+                        || sweep(&walk, heights, slopes.1, true, marks(false, true), old_high),
                     );
                     (low, Some(high))
                 } else {
-                    (sweep(&walk, &heights, sun.z / ground, false, old_low), None)
+                    let slope = sun.z / ground;
+                    let marks = marks(true, true);
+                    (sweep(&walk, heights, slope, false, marks, old_low), None)
                 }
             }
         };
@@ -454,23 +560,39 @@ impl Horizon {
             high,
             altitude,
             slopes,
-            climb_per_spacing: if ground > 1e-12 {
-                sun.z / ground * mesh.spacing[0].max(mesh.spacing[1])
-            } else {
-                f64::INFINITY
-            },
+            climb_per_spacing,
         }
     }
 
-    /// The clearances at the four corners of the grid cell that holds grid position (u, v)
-    /// (from [`Mesh::grid_position`]), or None off the grid. Under a disc, along its lowest
-    /// ray.
-    pub fn corners(&self, position: (f64, f64)) -> Option<[f64; 4]> {
-        let cell = self.cell(position)?;
-        Some(
-            self.corner_indices(cell)
-                .map(|k| self.low.points[k].clearance as f64),
-        )
+    /// How far a clearance at height `z` must stand from zero to be trusted: a share of what
+    /// the sun's ray climbs across a cell, plus what the heights' rounding can hide.
+    pub fn tolerance(&self, z: f64) -> f64 {
+        tolerance(self.climb_per_spacing, z)
+    }
+
+    /// What `cell`'s corners say of every point in it at any point's tolerance: where this
+    /// is [`CellVerdict::Unsure`], the point's own tolerance may still decide.
+    pub fn verdict(&self, cell: CellPosition) -> CellVerdict {
+        let (i, j) = (cell.i, cell.j);
+        let index = if self.lines.is_some_and(|l| l.columns) {
+            i * (self.rows - 1) + j
+        } else {
+            j * (self.cols - 1) + i
+        };
+        let high = self.high.as_ref().unwrap_or(&self.low);
+        if self.low.clear.get(index) == Some(&true) {
+            CellVerdict::Lit
+        } else if high.dark.get(index) == Some(&true) {
+            CellVerdict::Shadowed
+        } else {
+            CellVerdict::Unsure
+        }
+    }
+
+    /// The clearances at the four corners of `cell`; under a disc, along its lowest ray.
+    pub fn corners(&self, cell: CellPosition) -> [f64; 4] {
+        self.corner_indices(cell)
+            .map(|k| self.low.points[k].clearance as f64)
     }
 
     /// The cell that holds grid position (u, v), or None off the grid.
@@ -592,7 +714,14 @@ mod tests {
         let heights = walk.lines.reorder(cols * rows, height, false);
         (
             walk.lines,
-            sweep(&walk, &heights, sun.z / sun.x.hypot(sun.y), true, None),
+            sweep(
+                &walk,
+                &heights,
+                sun.z / sun.x.hypot(sun.y),
+                true,
+                Marks::NONE,
+                None,
+            ),
         )
     }
 
@@ -634,7 +763,7 @@ mod tests {
     /// with a disc of `radius` degrees.
     fn disc(altitude: f64, radius: f64) -> Horizon {
         let (a, r) = (altitude.to_radians(), radius.to_radians());
-        let none = || Swept::open(0);
+        let none = || Swept::open(0, 0);
         Horizon {
             cols: 0,
             rows: 0,
@@ -747,7 +876,11 @@ mod tests {
                 distance[here] = if z >= above { 0.0 } else { d };
             }
         }
-        Swept { points }
+        Swept {
+            points,
+            clear: Vec::new(),
+            dark: Vec::new(),
+        }
     }
 
     proptest::proptest! {
@@ -766,12 +899,24 @@ mod tests {
             let walk = Walk::away_from(cols, rows, [cell.0, cell.1], sun).unwrap();
             let ordered = walk.lines.reorder(cols * rows, |i| heights[i], false);
             let slope = sin_alt / cos_alt;
-            let fast = sweep(&walk, &ordered, slope, true, None);
+            let marks = Marks { tolerance: 2.0, clear: true, dark: true };
+            let fast = sweep(&walk, &ordered, slope, true, marks, None);
             let exact = sweep_point_by_point(&walk, &ordered, slope);
             let close = |a: f32, b: f32| a == b || (a - b).abs() <= 1e-4 * (1.0 + a.abs());
             for (k, (a, b)) in fast.points.iter().zip(&exact.points).enumerate() {
                 prop_assert!(close(a.clearance, b.clearance) && close(a.reach, b.reach),
                     "point {k}: {a:?} against {b:?}");
+            }
+            // A cell's marks say what its four corners say, found here by grid position.
+            let (lines, n) = walk.lines.shape();
+            for o in 0..lines - 1 {
+                for k in 0..n - 1 {
+                    let corners = [(o, k), (o, k + 1), (o + 1, k), (o + 1, k + 1)]
+                        .map(|(line, at)| fast.points[line * n + at].clearance as f64);
+                    let cell = o * (n - 1) + k;
+                    prop_assert_eq!(fast.clear[cell], corners.iter().all(|c| *c > 2.0));
+                    prop_assert_eq!(fast.dark[cell], corners.iter().all(|c| *c < -2.0));
+                }
             }
         }
     }

@@ -22,7 +22,7 @@ use serde::{Deserialize, Serialize};
 use crate::camera::{Ray, View};
 use crate::cancel::{Cancel, Cancelled};
 use crate::eye_pass::{GBuffer, Texel};
-use crate::horizon::{Horizon, disc_share};
+use crate::horizon::{CellVerdict, Horizon, disc_share};
 use crate::light_pass::{LightPass, LightSource};
 use crate::mesh::Mesh;
 use crate::raster::ZBuffer;
@@ -189,9 +189,6 @@ const SHADOW_RAY_OFFSET: f64 = 1e-7;
 /// A face whose depth from the light changes by more than this many samples' widths across
 /// one sample is too steep in the light's view for its buffer to resolve.
 const MAX_DEPTH_STEP: f64 = 20.0;
-
-/// The share of a cell's climb that a clearance must exceed to be trusted.
-const HORIZON_TOLERANCE: f64 = 0.05;
 
 /// What a method decides occlusion with: each variant holds exactly the inputs its method
 /// needs, so a decision cannot start without them.
@@ -402,10 +399,16 @@ impl Decision<'_> {
     /// climbs across a cell; a shadow edge through the cell, or a corner too close to call,
     /// leaves it to an exact ray.
     fn horizon(&self, horizon: &Horizon, p: DVec3) -> Verdict {
-        let Some(corners) = horizon.corners(self.mesh.grid_position(p)) else {
+        let Some(cell) = horizon.cell(self.mesh.grid_position(p)) else {
             return Verdict::Unsure;
         };
-        let tolerance = HORIZON_TOLERANCE * horizon.climb_per_spacing + 1e-3 + p.z.abs() * 1e-6;
+        match horizon.verdict(cell) {
+            CellVerdict::Lit => return Verdict::Lit,
+            CellVerdict::Shadowed => return Verdict::Shadowed,
+            CellVerdict::Unsure => {}
+        }
+        let corners = horizon.corners(cell);
+        let tolerance = horizon.tolerance(p.z);
         if corners.iter().all(|c| *c > tolerance) {
             Verdict::Lit
         } else if corners.iter().all(|c| *c < -tolerance) {
@@ -426,10 +429,15 @@ impl Decision<'_> {
         let Some(cell) = horizon.cell(self.mesh.grid_position(p)) else {
             return (Verdict::Unsure, true);
         };
+        match horizon.verdict(cell) {
+            CellVerdict::Lit => return (Verdict::Lit, true),
+            CellVerdict::Shadowed => return (Verdict::Shadowed, false),
+            CellVerdict::Unsure => {}
+        }
         let Some(corners) = horizon.disc_corners(cell) else {
             return (Verdict::Unsure, true);
         };
-        let tolerance = HORIZON_TOLERANCE * horizon.climb_per_spacing + 1e-3 + p.z.abs() * 1e-6;
+        let tolerance = horizon.tolerance(p.z);
         if corners.iter().all(|c| c.low > tolerance) {
             return (Verdict::Lit, true);
         }
