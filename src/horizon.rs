@@ -215,9 +215,9 @@ pub fn clearance(
 /// its shadow height (interpolated along the grid line as the shadow height is), infinite
 /// where nothing does. `heights` are in the walk's line order, and so are the answers,
 /// written into `old`'s buffers when given.
-fn sweep(
+fn sweep<H: Copy + Into<f64>>(
     walk: &Walk,
-    heights: &[f64],
+    heights: &[H],
     tan_altitude: f64,
     with_reach: bool,
     marks: Marks,
@@ -226,8 +226,11 @@ fn sweep(
     let (line_count, n) = walk.lines.shape();
     let (mut points, mut clear, mut dark) =
         old.map_or_else(Default::default, |o| (o.points, o.clear, o.dark));
-    points.clear();
-    points.resize(heights.len(), Cleared::OPEN);
+    // Every point is written below; only a buffer of another size is filled first.
+    if points.len() != heights.len() {
+        points.clear();
+        points.resize(heights.len(), Cleared::OPEN);
+    }
     let cells = line_count.saturating_sub(1) * n.saturating_sub(1);
     for (flags, wanted) in [(&mut clear, marks.clear), (&mut dark, marks.dark)] {
         flags.clear();
@@ -253,7 +256,8 @@ fn sweep(
             upstream_of.inside.clone()
         };
         for minor in (0..inside.start).chain(inside.end..n) {
-            current[minor] = z_line[minor];
+            current[minor] = z_line[minor].into();
+            points[line * n + minor] = Cleared::OPEN;
         }
         if with_reach {
             current_reach[..inside.start].fill(0.0);
@@ -279,6 +283,7 @@ fn sweep(
                     .zip(&upstream_reach[far..])
                     .zip(&mut current_reach[inside.clone()]);
                 for (((z, (a, b)), (out, shadow)), ((ra, rb), next)) in lines.zip(reaches) {
+                    let z: f64 = (*z).into();
                     let above = interpolate(*a, *b) - drop;
                     let distance = interpolate(*ra, *rb) + step;
                     *out = Cleared {
@@ -286,12 +291,16 @@ fn sweep(
                         reach: distance as f32,
                     };
                     *shadow = z.max(above);
-                    *next = if *z >= above { 0.0 } else { distance };
+                    *next = if z >= above { 0.0 } else { distance };
                 }
             } else {
                 for ((z, (a, b)), (out, shadow)) in lines {
+                    let z: f64 = (*z).into();
                     let above = interpolate(*a, *b) - drop;
-                    out.clearance = (z - above) as f32;
+                    *out = Cleared {
+                        clearance: (z - above) as f32,
+                        reach: f32::INFINITY,
+                    };
                     *shadow = z.max(above);
                 }
             }
@@ -464,7 +473,8 @@ impl LineOrder {
 /// reuses them rather than transposing the grid again.
 pub struct SweepGrid {
     lines: Lines,
-    heights: Vec<f64>,
+    /// As the mesh holds them: f32, read as f64.
+    heights: Vec<f32>,
 }
 
 impl SweepGrid {
@@ -474,7 +484,7 @@ impl SweepGrid {
             rows: mesh.rows,
             columns: order.columns,
         };
-        let heights = lines.reorder(mesh.cols * mesh.rows, |i| mesh.positions[i].z as f64, false);
+        let heights = lines.reorder(mesh.cols * mesh.rows, |i| mesh.positions[i].z, false);
         SweepGrid { lines, heights }
     }
 
