@@ -150,19 +150,21 @@ impl Cleared {
 struct Swept {
     points: Vec<Cleared>,
     /// Per cell, in the lines' order (cell k between lines o and o + 1 is o * (n - 1) + k):
-    /// whether all four corners clear the shadow by more than the marks' tolerance, and
-    /// whether all four lie deeper under it. Empty where not asked for.
-    clear: Vec<bool>,
-    dark: Vec<bool>,
+    /// [`CLEAR`] where all four corners clear the shadow by more than the marks' tolerance,
+    /// [`DARK`] where all four lie deeper under it. Empty where not asked for.
+    cells: Vec<u8>,
 }
+
+/// A cell's marks: see [`Swept::cells`].
+const CLEAR: u8 = 1;
+const DARK: u8 = 2;
 
 impl Swept {
     /// Nothing in the way anywhere: every point and every cell clear.
     fn open(len: usize, cells: usize) -> Swept {
         Swept {
             points: vec![Cleared::OPEN; len],
-            clear: vec![true; cells],
-            dark: vec![false; cells],
+            cells: vec![CLEAR; cells],
         }
     }
 }
@@ -224,18 +226,15 @@ fn sweep<H: Copy + Into<f64>>(
     old: Option<Swept>,
 ) -> Swept {
     let (line_count, n) = walk.lines.shape();
-    let (mut points, mut clear, mut dark) =
-        old.map_or_else(Default::default, |o| (o.points, o.clear, o.dark));
+    let (mut points, mut cell_marks) = old.map_or_else(Default::default, |o| (o.points, o.cells));
     // Every point is written below; only a buffer of another size is filled first.
     if points.len() != heights.len() {
         points.clear();
         points.resize(heights.len(), Cleared::OPEN);
     }
     let cells = line_count.saturating_sub(1) * n.saturating_sub(1);
-    for (flags, wanted) in [(&mut clear, marks.clear), (&mut dark, marks.dark)] {
-        flags.clear();
-        flags.resize(if wanted { cells } else { 0 }, false);
-    }
+    cell_marks.clear();
+    cell_marks.resize(if marks.clear || marks.dark { cells } else { 0 }, 0);
     let drop = tan_altitude * walk.step; // how much the ray climbs over one line's step
     let step = walk.step;
     let upstream_of = UpstreamOf::new(walk.offset, n);
@@ -314,25 +313,19 @@ fn sweep<H: Copy + Into<f64>>(
             let span = o * (n - 1)..(o + 1) * (n - 1);
             let corners = a.windows(2).zip(b.windows(2));
             let tolerance = marks.tolerance;
-            if marks.clear {
-                for (flag, (a, b)) in clear[span.clone()].iter_mut().zip(corners.clone()) {
-                    let lowest = a[0]
-                        .clearance
-                        .min(a[1].clearance)
-                        .min(b[0].clearance)
-                        .min(b[1].clearance);
-                    *flag = lowest as f64 > tolerance;
-                }
-            }
-            if marks.dark {
-                for (flag, (a, b)) in dark[span].iter_mut().zip(corners) {
-                    let highest = a[0]
-                        .clearance
-                        .max(a[1].clearance)
-                        .max(b[0].clearance)
-                        .max(b[1].clearance);
-                    *flag = (highest as f64) < -tolerance;
-                }
+            for (mark, (a, b)) in cell_marks[span].iter_mut().zip(corners) {
+                let c = [a[0], a[1], b[0], b[1]].map(|p| p.clearance);
+                let lowest = c[0].min(c[1]).min(c[2]).min(c[3]) as f64;
+                let highest = c[0].max(c[1]).max(c[2]).max(c[3]) as f64;
+                *mark = if marks.clear && lowest > tolerance {
+                    CLEAR
+                } else {
+                    0
+                } | if marks.dark && highest < -tolerance {
+                    DARK
+                } else {
+                    0
+                };
             }
         }
         std::mem::swap(&mut upstream, &mut current);
@@ -340,8 +333,7 @@ fn sweep<H: Copy + Into<f64>>(
     }
     Swept {
         points,
-        clear,
-        dark,
+        cells: cell_marks,
     }
 }
 
@@ -590,9 +582,11 @@ impl Horizon {
             j * (self.cols - 1) + i
         };
         let high = self.high.as_ref().unwrap_or(&self.low);
-        if self.low.clear.get(index) == Some(&true) {
+        let marked =
+            |swept: &Swept, mark: u8| swept.cells.get(index).is_some_and(|m| m & mark != 0);
+        if marked(&self.low, CLEAR) {
             CellVerdict::Lit
-        } else if high.dark.get(index) == Some(&true) {
+        } else if marked(high, DARK) {
             CellVerdict::Shadowed
         } else {
             CellVerdict::Unsure
@@ -888,8 +882,7 @@ mod tests {
         }
         Swept {
             points,
-            clear: Vec::new(),
-            dark: Vec::new(),
+            cells: Vec::new(),
         }
     }
 
@@ -924,8 +917,8 @@ mod tests {
                     let corners = [(o, k), (o, k + 1), (o + 1, k), (o + 1, k + 1)]
                         .map(|(line, at)| fast.points[line * n + at].clearance as f64);
                     let cell = o * (n - 1) + k;
-                    prop_assert_eq!(fast.clear[cell], corners.iter().all(|c| *c > 2.0));
-                    prop_assert_eq!(fast.dark[cell], corners.iter().all(|c| *c < -2.0));
+                    prop_assert_eq!(fast.cells[cell] & CLEAR != 0, corners.iter().all(|c| *c > 2.0));
+                    prop_assert_eq!(fast.cells[cell] & DARK != 0, corners.iter().all(|c| *c < -2.0));
                 }
             }
         }
