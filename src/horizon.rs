@@ -25,6 +25,7 @@
 //! ridges compete and an exact ray decides.
 
 use glam::DVec3;
+use rayon::prelude::*;
 
 use crate::mesh::Mesh;
 
@@ -57,34 +58,37 @@ impl Lines {
         }
     }
 
-    /// Grid values (row-major) in line order, or back when `back`: a transpose by tiles that
-    /// stay in the cache, for lines that are columns.
-    fn reorder<T: Copy + Default>(
+    /// Grid values (row-major) in line order, or back when `back`: for lines that are
+    /// columns, a transpose by tiles that stay in the cache, blocks of lines in parallel.
+    fn reorder<T: Copy + Default + Send>(
         &self,
         n: usize,
-        value: impl Fn(usize) -> T,
+        value: impl Fn(usize) -> T + Sync,
         back: bool,
     ) -> Vec<T> {
         if !self.columns {
-            return (0..n).map(value).collect();
+            return (0..n).into_par_iter().map(&value).collect();
         }
         const TILE: usize = 64;
-        let (cols, rows) = (self.cols, self.rows);
+        // The answer's lines (outer) of `inner` values each, read across from the other order.
+        let (outer, inner) = if back {
+            (self.rows, self.cols)
+        } else {
+            (self.cols, self.rows)
+        };
         let mut out = vec![T::default(); n];
-        for j0 in (0..rows).step_by(TILE) {
-            for i0 in (0..cols).step_by(TILE) {
-                for j in j0..(j0 + TILE).min(rows) {
-                    for i in i0..(i0 + TILE).min(cols) {
-                        let (grid, line) = (j * cols + i, i * rows + j);
-                        if back {
-                            out[grid] = value(line);
-                        } else {
-                            out[line] = value(grid);
+        out.par_chunks_mut(TILE * inner)
+            .enumerate()
+            .for_each(|(block, lines)| {
+                let o0 = block * TILE;
+                for k0 in (0..inner).step_by(TILE) {
+                    for o in o0..(o0 + TILE).min(outer) {
+                        for k in k0..(k0 + TILE).min(inner) {
+                            lines[(o - o0) * inner + k] = value(k * outer + o);
                         }
                     }
                 }
-            }
-        }
+            });
         out
     }
 }
@@ -193,7 +197,7 @@ pub fn clearance(
     cols: usize,
     rows: usize,
     cell_size: [f64; 2],
-    height: impl Fn(usize) -> f64,
+    height: impl Fn(usize) -> f64 + Sync,
     sun: DVec3,
 ) -> Vec<f32> {
     let Some(walk) = Walk::away_from(cols, rows, cell_size, sun) else {
@@ -711,7 +715,7 @@ mod tests {
     fn swept(
         cols: usize,
         rows: usize,
-        height: impl Fn(usize) -> f64,
+        height: impl Fn(usize) -> f64 + Sync,
         sun: DVec3,
     ) -> (Lines, Swept) {
         let walk = Walk::away_from(cols, rows, [10.0, 10.0], sun).unwrap();
