@@ -30,7 +30,7 @@ use rayon::prelude::*;
 use crate::mesh::Mesh;
 
 /// The order the sweep keeps a grid in: lines across the walk, each contiguous.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 struct Lines {
     cols: usize,
     rows: usize,
@@ -55,6 +55,17 @@ impl Lines {
             i * self.rows + j
         } else {
             j * self.cols + i
+        }
+    }
+
+    /// Where the answer of grid cell (i, j) is kept: cells between two lines in a line of
+    /// their own, as the points are.
+    #[inline]
+    fn cell_index(&self, i: usize, j: usize) -> usize {
+        if self.columns {
+            i * (self.rows - 1) + j
+        } else {
+            j * (self.cols - 1) + i
         }
     }
 
@@ -321,15 +332,8 @@ fn sweep<H: Copy + Into<f64>>(
                 let c = [a[0], a[1], b[0], b[1]].map(|p| p.clearance);
                 let lowest = c[0].min(c[1]).min(c[2]).min(c[3]) as f64;
                 let highest = c[0].max(c[1]).max(c[2]).max(c[3]) as f64;
-                *mark = if marks.clear && lowest > tolerance {
-                    CLEAR
-                } else {
-                    0
-                } | if marks.dark && highest < -tolerance {
-                    DARK
-                } else {
-                    0
-                };
+                *mark = (u8::from(marks.clear && lowest > tolerance) * CLEAR)
+                    | (u8::from(marks.dark && highest < -tolerance) * DARK);
             }
         }
         std::mem::swap(&mut upstream, &mut current);
@@ -483,11 +487,6 @@ impl SweepGrid {
         let heights = lines.reorder(mesh.cols * mesh.rows, |i| mesh.positions[i].z, false);
         SweepGrid { lines, heights }
     }
-
-    fn fits(&self, lines: Lines) -> bool {
-        (self.lines.cols, self.lines.rows, self.lines.columns)
-            == (lines.cols, lines.rows, lines.columns)
-    }
 }
 
 impl Horizon {
@@ -536,7 +535,7 @@ impl Horizon {
             None => (everywhere_clear(), (radius > 0.0).then(everywhere_clear)),
             Some(walk) => {
                 let made;
-                let heights = if grid.fits(walk.lines) {
+                let heights = if grid.lines == walk.lines {
                     &grid.heights
                 } else {
                     let order = LineOrder {
@@ -580,11 +579,9 @@ impl Horizon {
     /// is [`CellVerdict::Unsure`], the point's own tolerance may still decide.
     pub fn verdict(&self, cell: CellPosition) -> CellVerdict {
         let (i, j) = (cell.i, cell.j);
-        let index = if self.lines.is_some_and(|l| l.columns) {
-            i * (self.rows - 1) + j
-        } else {
-            j * (self.cols - 1) + i
-        };
+        let index = self
+            .lines
+            .map_or(j * (self.cols - 1) + i, |l| l.cell_index(i, j));
         let high = self.high.as_ref().unwrap_or(&self.low);
         let marked =
             |swept: &Swept, mark: u8| swept.cells.get(index).is_some_and(|m| m & mark != 0);

@@ -182,6 +182,18 @@ struct Counts {
     penumbra_pixels: usize,
 }
 
+impl std::ops::Add for Counts {
+    type Output = Counts;
+    fn add(self, other: Counts) -> Counts {
+        Counts {
+            rays: self.rays + other.rays,
+            traced: self.traced + other.traced,
+            lit_pixels: self.lit_pixels + other.lit_pixels,
+            penumbra_pixels: self.penumbra_pixels + other.penumbra_pixels,
+        }
+    }
+}
+
 /// Offset of a shadow ray's origin along the face normal, relative to the scene's size:
 /// enough to leave the triangle's own plane in f64, far below a DEM cell.
 const SHADOW_RAY_OFFSET: f64 = 1e-7;
@@ -587,14 +599,7 @@ impl ShadowMask {
                 }
                 Ok(counts)
             })
-            .try_reduce(Counts::default, |a, b| {
-                Ok(Counts {
-                    rays: a.rays + b.rays,
-                    traced: a.traced + b.traced,
-                    lit_pixels: a.lit_pixels + b.lit_pixels,
-                    penumbra_pixels: a.penumbra_pixels + b.penumbra_pixels,
-                })
-            })?;
+            .try_reduce(Counts::default, |a, b| Ok(a + b))?;
         Ok(ShadowMask {
             sunlit,
             rays: counts.rays,
