@@ -139,17 +139,23 @@ impl Mesh {
             blocks: Blocks::default(),
         };
         mesh.blocks = Blocks::find(cols, rows, &mesh.positions, e);
-        mesh.max_slope = (0..mesh.triangle_count())
+        // Compared squared, and from the faces' unnormalised normals: one root for the mesh.
+        let steepest_squared = (0..mesh.triangle_count())
             .into_par_iter()
             .map(|t| {
-                let n = mesh.flat_normal(t);
-                if n.z.abs() < 1e-12 {
+                let [a, b, c] = mesh.vertices(t);
+                let n = (b - a).cross(c - a);
+                let (level, size) = (n.z * n.z, n.length_squared());
+                if size == 0.0 {
+                    0.0 // no face, as a level one
+                } else if level < 1e-24 * size {
                     f64::INFINITY
                 } else {
-                    n.x.hypot(n.y) / n.z.abs()
+                    (n.x * n.x + n.y * n.y) / level
                 }
             })
             .reduce(|| 0.0, f64::max);
+        mesh.max_slope = steepest_squared.sqrt();
         Ok(mesh)
     }
 

@@ -8,9 +8,9 @@
 //! a point. For a disc, the sweep (`horizon`) runs along the disc's lowest and highest rays:
 //! a cell whose corners all clear the lowest is lit, one whose corners all lie under the
 //! highest is dark, and in between the sun's angular margin above the horizon gives the share
-//! of the disc where the cell's corners agree closely enough; exact rays decide the rest,
-//! finding by bisection where the horizon crosses the disc (taken as straight over its
-//! fraction of a degree). The reference
+//! of the disc where the cell's corners agree closely enough; the hierarchy decides the
+//! rest, finding in one walk where the horizon in the sun's vertical plane crosses the disc
+//! (taken as straight over its fraction of a degree). The reference
 //! samples the disc at [`SUN_DISC_SAMPLES`] fixed directions for every pixel, assuming
 //! nothing. The light-buffer methods (hybrid, indirect, shadow map) give hard shadows where
 //! the buffer decides. A point light has no size: its shadows stay hard.
@@ -26,7 +26,7 @@ use crate::horizon::{CellVerdict, Horizon, disc_share};
 use crate::light_pass::{LightPass, LightSource};
 use crate::mesh::Mesh;
 use crate::raster::ZBuffer;
-use crate::reference::Bvh;
+use crate::reference::{Bvh, Sightline};
 
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -94,7 +94,7 @@ pub struct ShadowMask {
     /// The exact shadow rays traced for them.
     pub traced: usize,
     /// Rays traced per such pixel by the reference: 1, or the disc's samples for a sun of
-    /// finite size (the other methods find the horizon across the disc in 2 to 7).
+    /// finite size (the other methods find the horizon across the disc in one walk).
     pub rays_per_pixel: usize,
     /// Pixels [`ShadowMask::is_lit`] calls lit, and pixels in a penumbra (neither 0 nor 1).
     pub lit_pixels: usize,
@@ -126,9 +126,9 @@ pub const SUN_DISC_SAMPLES: usize = 16;
 /// The golden angle, which spreads the samples of a Vogel spiral evenly round the disc.
 const GOLDEN_ANGLE: f64 = 2.399_963_229_728_653;
 
-/// Bisection steps that find the horizon across a sun's disc: its position to 1/32 of the
-/// diameter.
-const HORIZON_BISECTIONS: usize = 5;
+/// The highest altitude of a sun's disc that exact decisions look at: short of the zenith,
+/// where the slope of a ray grows without bound.
+const HIGHEST_DISC_ALTITUDE: f64 = 89.9 * std::f64::consts::PI / 180.0;
 
 /// Two unit vectors across the sun's direction `centre`: horizontal, and toward the zenith.
 fn disc_axes(centre: DVec3) -> (DVec3, DVec3) {
@@ -139,12 +139,6 @@ fn disc_axes(centre: DVec3) -> (DVec3, DVec3) {
         DVec3::X // the sun overhead: any horizontal axis
     };
     (across, across.cross(centre).normalize())
-}
-
-/// The direction `angle` radians above `centre`, toward the zenith through `up`.
-fn raised(centre: DVec3, up: DVec3, angle: f64) -> DVec3 {
-    let (sin, cos) = angle.sin_cos();
-    (centre * cos + up * sin).normalize()
 }
 
 /// [`SUN_DISC_SAMPLES`] unit directions spread evenly over the disc of angular radius
@@ -227,9 +221,8 @@ struct Decision<'a> {
     /// The sun's disc, and the directions that sample it (empty for a point or a point light).
     disc: SunDisc,
     disc_samples: Vec<DVec3>,
-    /// The sun's direction and the axis toward the zenith across its disc.
+    /// The sun's direction.
     sun: DVec3,
-    up: DVec3,
 }
 
 /// A method's answer for one point.
@@ -267,65 +260,42 @@ impl Decision<'_> {
     }
 
     /// The share of a sun's disc that reaches `p`, taking the horizon across the disc as
-    /// straight, as it is over a fraction of a degree: rays at the disc's top and bottom edge
-    /// decide full light or full shadow, and where they differ a bisection up the disc's
-    /// vertical diameter finds where the horizon crosses it. The edge that decides where the
-    /// point is `likely_lit` (the bottom) or not (the top) is tried first: one ray in most
-    /// places, two where the guess was wrong, seven in a penumbra, against
-    /// [`SUN_DISC_SAMPLES`] for the pattern. Returns the share and the rays traced.
-    fn exact_across(
-        &self,
-        bvh: &Bvh,
-        texel: &Texel,
-        p: DVec3,
-        n: DVec3,
-        likely_lit: bool,
-    ) -> (f64, usize) {
+    /// straight, as it is over a fraction of a degree: one walk down the hierarchy finds the
+    /// horizon in the vertical plane through the sun, between the disc's lowest and highest
+    /// rays (the face's own plane is a horizon too). Above [`HIGHEST_DISC_ALTITUDE`] the disc
+    /// is taken as clear.
+    fn exact_across(&self, bvh: &Bvh, texel: &Texel, p: DVec3, n: DVec3) -> f64 {
         let (_, radius) = self.mesh.bounding_sphere();
         let origin = p + n * (SHADOW_RAY_OFFSET * radius.max(1.0));
-        let traced = std::cell::Cell::new(0);
-        let clear = |angle: f64| {
-            traced.set(traced.get() + 1);
-            let dir = raised(self.sun, self.up, angle);
-            n.dot(dir) > 0.0
-                && !bvh.occluded(
-                    self.mesh,
-                    &Ray { origin, dir },
-                    0.0,
-                    f64::INFINITY,
-                    texel.triangle,
-                )
-        };
+        let (across, _) = disc_axes(self.sun);
+        // The sun's azimuth as a horizontal unit vector, any direction for a sun overhead.
+        let toward = (-across.y, across.x);
         let r = self.disc.radius;
-        let decided = if likely_lit {
-            if clear(-r) {
-                Some(1.0)
-            } else if !clear(r) {
-                Some(0.0)
-            } else {
-                None
-            }
-        } else if !clear(r) {
-            Some(0.0)
-        } else if clear(-r) {
-            Some(1.0)
+        let altitude = self.sun.z.clamp(-1.0, 1.0).asin();
+        let (bottom, top) = (
+            (altitude - r).tan(),
+            (altitude + r).min(HIGHEST_DISC_ALTITUDE).tan(),
+        );
+        // Rays at slopes up to the face's own plane go into the face.
+        let face = if n.z > 0.0 {
+            -(n.x * toward.0 + n.y * toward.1) / n.z
         } else {
-            None
+            f64::INFINITY
         };
-        if let Some(share) = decided {
-            return (share, traced.get());
+        let sight = Sightline {
+            origin,
+            toward,
+            floor: bottom.max(face),
+            ceiling: top,
+        };
+        let horizon = bvh.horizon_slope(self.mesh, &sight, texel.triangle);
+        if horizon <= bottom {
+            1.0
+        } else if horizon >= top {
+            0.0
+        } else {
+            disc_share(altitude - horizon.atan(), r)
         }
-        // The horizon lies between the blocked angle `low` and the clear angle `high`.
-        let (mut low, mut high) = (-r, r);
-        for _ in 0..HORIZON_BISECTIONS {
-            let mid = 0.5 * (low + high);
-            if clear(mid) {
-                high = mid;
-            } else {
-                low = mid;
-            }
-        }
-        (disc_share(-0.5 * (low + high), r), traced.get())
     }
 
     /// Classic shadow mapping: the nearest light sample against the point's depth, with a
@@ -435,39 +405,36 @@ impl Decision<'_> {
     /// blocked at every corner. Between, the share of the disc is read from the margin
     /// interpolated across the cell when the cell resolves the penumbra: its corners' margins
     /// differ by less than the disc's radius, and each is known to a quarter of it, within
-    /// the disc. An exact ray decides otherwise, told which edge of the disc to try first.
-    fn horizon_disc(&self, horizon: &Horizon, p: DVec3) -> (Verdict, bool) {
+    /// the disc. The hierarchy decides otherwise.
+    fn horizon_disc(&self, horizon: &Horizon, p: DVec3) -> Verdict {
         let radius = self.disc.radius;
         let Some(cell) = horizon.cell(self.mesh.grid_position(p)) else {
-            return (Verdict::Unsure, true);
+            return Verdict::Unsure;
         };
         match horizon.verdict(cell) {
-            CellVerdict::Lit => return (Verdict::Lit, true),
-            CellVerdict::Shadowed => return (Verdict::Shadowed, false),
+            CellVerdict::Lit => return Verdict::Lit,
+            CellVerdict::Shadowed => return Verdict::Shadowed,
             CellVerdict::Unsure => {}
         }
         let Some(corners) = horizon.disc_corners(cell) else {
-            return (Verdict::Unsure, true);
+            return Verdict::Unsure;
         };
         let tolerance = horizon.tolerance(p.z);
         if corners.iter().all(|c| c.low > tolerance) {
-            return (Verdict::Lit, true);
+            return Verdict::Lit;
         }
         if corners.iter().all(|c| c.high < -tolerance) {
-            return (Verdict::Shadowed, false);
+            return Verdict::Shadowed;
         }
         let (fu, fv) = (cell.fu, cell.fv);
         let across = |v: [f64; 4]| {
             (v[0] * (1.0 - fu) + v[1] * fu) * (1.0 - fv) + (v[2] * (1.0 - fu) + v[3] * fu) * fv
         };
-        // The mean of the two rays' clearances: about the sun's centre's, as a point sun's
-        // decision would read it.
-        let likely_lit = across(corners.map(|c| c.low + c.high)) > 0.0;
         // A corner in full light beside one in full shadow: the penumbra is narrower than the
         // cell, and only rays can place it.
         if corners.iter().any(|c| c.low > tolerance) && corners.iter().any(|c| c.high < -tolerance)
         {
-            return (Verdict::Unsure, likely_lit);
+            return Verdict::Unsure;
         }
         let margins = corners.map(|c| horizon.margin(c, tolerance));
         let margin = across(margins.map(|m| m.estimate));
@@ -479,9 +446,9 @@ impl Decision<'_> {
         let spread = estimates.iter().copied().fold(f64::NEG_INFINITY, f64::max)
             - estimates.iter().copied().fold(f64::INFINITY, f64::min);
         if !(spread <= radius && known) {
-            return (Verdict::Unsure, likely_lit);
+            return Verdict::Unsure;
         }
-        (Verdict::Partly(disc_share(margin, radius)), likely_lit)
+        Verdict::Partly(disc_share(margin, radius))
     }
 }
 
@@ -531,7 +498,6 @@ impl ShadowMask {
             disc,
             disc_samples,
             sun,
-            up: disc_axes(sun).1,
         };
         let w = gbuffer.width as usize;
         let mut sunlit = vec![0.0f32; gbuffer.texels.len()];
@@ -551,8 +517,6 @@ impl ShadowMask {
                     if n.dot(to_light) <= 0.0 {
                         continue;
                     }
-                    // Which edge of a sun's disc an exact decision tries first.
-                    let mut likely_lit = true;
                     let (verdict, bvh) = match occluders {
                         Occluders::None => (Verdict::Lit, None),
                         Occluders::Indirect(pass) => {
@@ -566,9 +530,7 @@ impl ShadowMask {
                             (decision.hybrid(pass, texel, p, n), Some(bvh))
                         }
                         Occluders::Horizon { horizon, bvh } if decision.disc.radius > 0.0 => {
-                            let (verdict, lit) = decision.horizon_disc(horizon, p);
-                            likely_lit = lit;
-                            (verdict, Some(bvh))
+                            (decision.horizon_disc(horizon, p), Some(bvh))
                         }
                         Occluders::Horizon { horizon, bvh } => {
                             (decision.horizon(horizon, p), Some(bvh))
@@ -585,10 +547,8 @@ impl ShadowMask {
                         }
                         (Verdict::Unsure, Some(bvh)) => {
                             counts.rays += 1;
-                            let (share, across) =
-                                decision.exact_across(bvh, texel, p, n, likely_lit);
-                            counts.traced += across;
-                            share
+                            counts.traced += 1;
+                            decision.exact_across(bvh, texel, p, n)
                         }
                         // Only the methods without rays are never unsure.
                         (Verdict::Unsure, None) => 1.0,

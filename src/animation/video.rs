@@ -123,6 +123,10 @@ impl<W: Write + Seek> Mp4Writer<W> {
             // whose threads want every core, and costs it least so.
             .num_threads(1)
             .complexity(Complexity::Low)
+            // Analyses that rendered frames do not need: a frame's scene changes only where
+            // keyframes say so, and they hold no static background to find.
+            .scene_change_detect(false)
+            .background_detection(false)
             .max_frame_rate(FrameRate::from_hz(fps as f32))
             .intra_frame_period(IntraFramePeriod::from_num_frames(
                 (KEY_FRAME_SECONDS * fps).round().max(1.0) as u32,
