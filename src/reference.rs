@@ -209,10 +209,11 @@ impl Bvh {
             for k in (0..4).rev() {
                 let (di, dj) = ((k & 1) ^ flip_i, (k >> 1) ^ flip_j);
                 let (ci, cj) = (2 * i + di, 2 * j + dj);
-                if ci < below.width && cj < below.height {
-                    if let Some(key) = enters(query, level - 1, ci, cj, siblings[2 * dj + di]) {
-                        stack.push((level - 1, ci, cj, key));
-                    }
+                if ci < below.width
+                    && cj < below.height
+                    && let Some(key) = enters(query, level - 1, ci, cj, siblings[2 * dj + di])
+                {
+                    stack.push((level - 1, ci, cj, key));
                 }
             }
         }
@@ -339,13 +340,13 @@ impl Query for Rising<'_> {
         let (ax, bx) = run(self.inv.0, lo.x, hi.x, o.x);
         let (ay, by) = run(self.inv.1, lo.y, hi.y, o.y);
         let (near, far) = (ax.max(ay).max(0.0), bx.min(by));
-        if !(near <= far) {
+        if near.is_nan() || far.is_nan() || near > far {
             return None;
         }
         // The top over the run, compared before it is divided: most nodes fail here.
         let top = hi.z - o.z;
         let run = if top < 0.0 { far } else { near };
-        if !(run > 0.0) {
+        if run <= 0.0 {
             // The origin's own vertical: any slope, where the top stands over it.
             return (top >= 0.0).then_some(f64::INFINITY);
         }
@@ -355,12 +356,12 @@ impl Query for Rising<'_> {
         steepest > self.best
     }
     fn leaf(&mut self, t: usize) -> bool {
-        if t as u32 != self.skip {
-            if let Some((lowest, highest)) = slopes_across(self.mesh.vertices(t), self.sight) {
-                if lowest <= self.sight.ceiling && highest > self.best {
-                    self.best = highest.min(self.sight.ceiling);
-                }
-            }
+        if t as u32 != self.skip
+            && let Some((lowest, highest)) = slopes_across(self.mesh.vertices(t), self.sight)
+            && lowest <= self.sight.ceiling
+            && highest > self.best
+        {
+            self.best = highest.min(self.sight.ceiling);
         }
         self.best >= self.sight.ceiling
     }
