@@ -98,7 +98,8 @@ impl Mesh {
         } else {
             1.0
         };
-        let vertices: Vec<(Vec3, Vec3)> = (0..cols * rows)
+        // Unzipped as they are made: no third array of pairs to copy from.
+        let (positions, normals): (Vec<Vec3>, Vec<Vec3>) = (0..cols * rows)
             .into_par_iter()
             .map(|k| {
                 let (u, v) = ((k % cols) as f64 * step[0], (k / cols) as f64 * step[1]);
@@ -107,8 +108,7 @@ impl Mesh {
                 let n = DVec3::new(-e * gx, -e * gy, 1.0).normalize_or(DVec3::Z);
                 (p.as_vec3(), n.as_vec3())
             })
-            .collect();
-        let (positions, normals): (Vec<Vec3>, Vec<Vec3>) = vertices.into_iter().unzip();
+            .unzip();
         let (min, max) = positions
             .par_iter()
             .fold(

@@ -213,6 +213,10 @@ impl Bvh {
                     && cj < below.height
                     && let Some(key) = enters(query, level - 1, ci, cj, siblings[2 * dj + di])
                 {
+                    if level > 1 {
+                        let grandchildren = 4 * (cj * below.width + ci);
+                        prefetch(&self.levels[level - 2].bounds[grandchildren]);
+                    }
                     stack.push((level - 1, ci, cj, key));
                 }
             }
@@ -420,6 +424,20 @@ fn slopes_across(v: [DVec3; 3], sight: &Sightline) -> Option<(f64, f64)> {
         }
     }
     Some((lowest, highest))
+}
+
+/// Starts loading the cache line of `value`: a stacked node's children are read only when it
+/// pops, after the walks of its nearer siblings, and would otherwise wait for memory then.
+#[inline(always)]
+fn prefetch<T>(value: &T) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: SSE is part of every x86_64 processor, and a prefetch only hints the cache: it
+    // reads nothing into the program and cannot fault, whatever the address.
+    unsafe {
+        std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
+            (value as *const T).cast(),
+        );
+    }
 }
 
 fn safe_inv(d: f64) -> f64 {

@@ -489,10 +489,11 @@ impl Renderer {
         )?;
         let colours = run.run(
             Stage::Colours,
-            (&gbuffer, drape.as_ref()),
+            (&visibility, &gbuffer, drape.as_ref()),
             colour_settings,
-            |(gbuffer, drape), s, old, _| {
-                Ok::<_, RenderError>(surface_colours(gbuffer, drape.map(|d| &**d), s, old))
+            |(visibility, gbuffer, drape), s, old, _| {
+                let rays = sky_rays(&visibility.view, gbuffer.width);
+                Ok::<_, RenderError>(surface_colours(gbuffer, drape.map(|d| &**d), s, &rays, old))
             },
         )?;
 
@@ -601,8 +602,7 @@ impl Renderer {
         });
         let ambient_share = ambient_share.as_ref().map(|share| share as &AmbientShare);
         let lighting = lighting(scene, light);
-        let w = width as usize;
-        let rays = |i: usize| view.ray((i % w) as f64 + 0.5, (i / w) as f64 + 0.5).dir;
+        let rays = sky_rays(&view, width);
         let mut radiance = run.always(Stage::Shading, || {
             shade(&gbuffer, &mask, &lighting, &colours, &rays, ambient_share)
         });
@@ -667,6 +667,13 @@ impl Renderer {
             .current::<ShadowSettings, ShadowMask>(Stage::Shadows)?;
         Some((gbuffer.arc().clone(), mask.arc().clone()))
     }
+}
+
+/// The direction of the ray through the centre of each pixel of `view`, an image `width`
+/// pixels wide, by index.
+fn sky_rays(view: &View, width: u32) -> impl Fn(usize) -> DVec3 + Sync + '_ {
+    let w = width.max(1) as usize;
+    move |i| view.ray((i % w) as f64 + 0.5, (i / w) as f64 + 0.5).dir
 }
 
 fn bvh(run: &mut Run, mesh: &Product<Mesh>) -> Result<Product<Bvh>, RenderError> {

@@ -284,14 +284,16 @@ pub struct ColourSettings {
     pub show_voids: bool,
 }
 
-/// The surface's colour under every pixel of `gbuffer` in the working space (sky pixels
-/// black), from the ramp's tints in `settings` under `drape`: what shading multiplies, which
-/// neither a light nor a material change alters, so it is made once per G-buffer. `reuse`
-/// lends an old result's memory.
+/// The surface's colour under every pixel of `gbuffer` in the working space, from the ramp's
+/// tints in `settings` under `drape`, and at sky pixels the plain sky's colour along
+/// `rays(pixel)`: what shading multiplies or shows without the air, which neither a light
+/// nor a material change alters, so it is made once per G-buffer. `reuse` lends an old
+/// result's memory.
 pub fn surface_colours(
     gbuffer: &GBuffer,
     drape: Option<&Drape>,
     settings: &ColourSettings,
+    rays: &(dyn Fn(usize) -> DVec3 + Sync),
     reuse: Option<Vec<Vec3>>,
 ) -> Vec<Vec3> {
     let albedo = Albedo {
@@ -304,8 +306,9 @@ pub fn surface_colours(
     gbuffer
         .texels
         .par_iter()
-        .map(|texel| match texel {
-            None => Vec3::ZERO,
+        .enumerate()
+        .map(|(i, texel)| match texel {
+            None => settings.space.working_colour(plain_sky(rays(i))),
             Some(t) => {
                 let colour = if plain {
                     Vec3::ONE
@@ -362,7 +365,8 @@ pub struct Radiance {
 pub type AmbientShare<'a> = dyn Fn(DVec3) -> f32 + Sync + 'a;
 
 /// Shades every pixel of the G-buffer: terrain by the lighting model in the pixel's colour
-/// of `colours` (its ambient term scaled by `ambient_share` where given), the rest as sky.
+/// of `colours` (its ambient term scaled by `ambient_share` where given), the rest as sky:
+/// the air's along `rays(pixel)` under haze, else the plain sky `colours` holds.
 pub fn shade(
     gbuffer: &GBuffer,
     mask: &ShadowMask,
@@ -377,7 +381,10 @@ pub fn shade(
         .par_iter()
         .enumerate()
         .map(|(i, texel)| match texel {
-            None => working.sky(rays(i)),
+            None => match &lighting.atmosphere {
+                Some(air) => air.sky(rays(i)),
+                None => colours[i],
+            },
             Some(t) => {
                 let point = gbuffer.point(t);
                 let normal = match lighting.normals {
