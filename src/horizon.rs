@@ -385,9 +385,9 @@ pub fn disc_share(margin: f64, radius: f64) -> f64 {
     0.5 + (x * (1.0 - x * x).sqrt() + x.asin()) / std::f64::consts::PI
 }
 
-/// The highest altitude a disc's top ray is swept at: short of the zenith, where the walk
-/// would have no direction.
-const HIGHEST_SWEPT_ALTITUDE: f64 = 89.9 * std::f64::consts::PI / 180.0;
+/// The highest altitude a disc's top ray is swept at, and looked at by exact decisions:
+/// short of the zenith, where the walk would have no direction and a ray's slope no bound.
+pub(crate) const HIGHEST_SWEPT_ALTITUDE: f64 = 89.9 * std::f64::consts::PI / 180.0;
 
 /// The clearance of a mesh's vertices under a sun, and what it takes to read it anywhere.
 pub struct Horizon {

@@ -394,27 +394,18 @@ fn slopes_across(v: [DVec3; 3], sight: &Sightline) -> Option<(f64, f64)> {
             n += 1;
         }
     }
-    if n == 0 {
-        return None;
-    }
     let cut = &cut[..n];
+    let ahead = |c: &&(f64, f64)| c.0 > 0.0;
+    let &(r0, z0) = cut.iter().find(ahead)?;
     // The cut is a segment; its slope is monotone along it, so its extremes are at its ends,
     // or unbounded where it passes the origin's vertical.
     let (mut lowest, mut highest) = (f64::INFINITY, f64::NEG_INFINITY);
-    for &(run, rise) in cut.iter().filter(|c| c.0 > 0.0) {
+    for &(run, rise) in cut.iter().filter(ahead) {
         lowest = lowest.min(rise / run);
         highest = highest.max(rise / run);
     }
-    let ahead = cut.iter().filter(|c| c.0 > 0.0).count();
-    if ahead == 0 {
-        return None;
-    }
-    if ahead < cut.len() {
+    if let Some(&(r1, z1)) = cut.iter().find(|c| c.0 <= 0.0) {
         // The segment reaches the origin's vertical: the rise where it does.
-        let (&(r0, z0), &(r1, z1)) = (
-            cut.iter().find(|c| c.0 > 0.0)?,
-            cut.iter().find(|c| c.0 <= 0.0)?,
-        );
         let rise = z0 + (z1 - z0) * (r0 / (r0 - r1));
         if rise >= 0.0 {
             highest = f64::INFINITY;

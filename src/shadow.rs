@@ -22,7 +22,7 @@ use serde::{Deserialize, Serialize};
 use crate::camera::{Ray, View};
 use crate::cancel::{Cancel, Cancelled};
 use crate::eye_pass::{GBuffer, Texel};
-use crate::horizon::{CellVerdict, Horizon, disc_share};
+use crate::horizon::{CellVerdict, HIGHEST_SWEPT_ALTITUDE, Horizon, disc_share};
 use crate::light_pass::{LightPass, LightSource};
 use crate::mesh::Mesh;
 use crate::raster::ZBuffer;
@@ -126,10 +126,6 @@ pub const SUN_DISC_SAMPLES: usize = 16;
 /// The golden angle, which spreads the samples of a Vogel spiral evenly round the disc.
 const GOLDEN_ANGLE: f64 = 2.399_963_229_728_653;
 
-/// The highest altitude of a sun's disc that exact decisions look at: short of the zenith,
-/// where the slope of a ray grows without bound.
-const HIGHEST_DISC_ALTITUDE: f64 = 89.9 * std::f64::consts::PI / 180.0;
-
 /// Two unit vectors across the sun's direction `centre`: horizontal, and toward the zenith.
 fn disc_axes(centre: DVec3) -> (DVec3, DVec3) {
     let across = centre.cross(DVec3::Z);
@@ -221,8 +217,34 @@ struct Decision<'a> {
     /// The sun's disc, and the directions that sample it (empty for a point or a point light).
     disc: SunDisc,
     disc_samples: Vec<DVec3>,
-    /// The sun's direction.
-    sun: DVec3,
+    /// The disc as its horizon walks see it.
+    disc_plane: DiscPlane,
+    /// How far above a point its exact rays start, along the face's normal.
+    ray_offset: f64,
+}
+
+/// A sun's disc in its vertical plane: the plane's horizontal direction, the sun's altitude,
+/// and the slopes of the disc's lowest and highest rays (the highest taken no higher than
+/// [`HIGHEST_SWEPT_ALTITUDE`], above which the disc counts as clear).
+struct DiscPlane {
+    toward: (f64, f64),
+    altitude: f64,
+    bottom: f64,
+    top: f64,
+}
+
+impl DiscPlane {
+    fn of(sun: DVec3, disc: SunDisc) -> DiscPlane {
+        let (across, _) = disc_axes(sun);
+        let altitude = sun.z.clamp(-1.0, 1.0).asin();
+        DiscPlane {
+            // The sun's azimuth as a horizontal unit vector, any direction for a sun overhead.
+            toward: (-across.y, across.x),
+            altitude,
+            bottom: (altitude - disc.radius).tan(),
+            top: (altitude + disc.radius).min(HIGHEST_SWEPT_ALTITUDE).tan(),
+        }
+    }
 }
 
 /// A method's answer for one point.
@@ -239,8 +261,7 @@ impl Decision<'_> {
     /// no size), one per sample of a sun's disc. A sample below the face's own plane is hidden
     /// by the face itself.
     fn exact(&self, bvh: &Bvh, texel: &Texel, p: DVec3, n: DVec3, to_light: DVec3) -> f64 {
-        let (_, radius) = self.mesh.bounding_sphere();
-        let origin = p + n * (SHADOW_RAY_OFFSET * radius.max(1.0));
+        let origin = p + n * self.ray_offset;
         let distance = self.light.distance(p);
         let clear = |dir: DVec3| {
             n.dot(dir) > 0.0
@@ -262,20 +283,14 @@ impl Decision<'_> {
     /// The share of a sun's disc that reaches `p`, taking the horizon across the disc as
     /// straight, as it is over a fraction of a degree: one walk down the hierarchy finds the
     /// horizon in the vertical plane through the sun, between the disc's lowest and highest
-    /// rays (the face's own plane is a horizon too). Above [`HIGHEST_DISC_ALTITUDE`] the disc
-    /// is taken as clear.
+    /// rays (the face's own plane is a horizon too).
     fn exact_across(&self, bvh: &Bvh, texel: &Texel, p: DVec3, n: DVec3) -> f64 {
-        let (_, radius) = self.mesh.bounding_sphere();
-        let origin = p + n * (SHADOW_RAY_OFFSET * radius.max(1.0));
-        let (across, _) = disc_axes(self.sun);
-        // The sun's azimuth as a horizontal unit vector, any direction for a sun overhead.
-        let toward = (-across.y, across.x);
-        let r = self.disc.radius;
-        let altitude = self.sun.z.clamp(-1.0, 1.0).asin();
-        let (bottom, top) = (
-            (altitude - r).tan(),
-            (altitude + r).min(HIGHEST_DISC_ALTITUDE).tan(),
-        );
+        let DiscPlane {
+            toward,
+            altitude,
+            bottom,
+            top,
+        } = self.disc_plane;
         // Rays at slopes up to the face's own plane go into the face.
         let face = if n.z > 0.0 {
             -(n.x * toward.0 + n.y * toward.1) / n.z
@@ -283,7 +298,7 @@ impl Decision<'_> {
             f64::INFINITY
         };
         let sight = Sightline {
-            origin,
+            origin: p + n * self.ray_offset,
             toward,
             floor: bottom.max(face),
             ceiling: top,
@@ -294,7 +309,7 @@ impl Decision<'_> {
         } else if horizon >= top {
             0.0
         } else {
-            disc_share(altitude - horizon.atan(), r)
+            disc_share(altitude - horizon.atan(), self.disc.radius)
         }
     }
 
@@ -492,12 +507,14 @@ impl ShadowMask {
             LightSource::Sun { direction } => *direction,
             LightSource::Point { .. } => DVec3::Z,
         };
+        let (_, radius) = mesh.bounding_sphere();
         let decision = Decision {
             mesh,
             light,
             disc,
             disc_samples,
-            sun,
+            disc_plane: DiscPlane::of(sun, disc),
+            ray_offset: SHADOW_RAY_OFFSET * radius.max(1.0),
         };
         let w = gbuffer.width as usize;
         let mut sunlit = vec![0.0f32; gbuffer.texels.len()];
