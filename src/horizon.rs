@@ -194,6 +194,7 @@ struct Marks {
 }
 
 impl Marks {
+    #[cfg(test)]
     const NONE: Marks = Marks {
         tolerance: 0.0,
         clear: false,
@@ -204,6 +205,7 @@ impl Marks {
 /// The clearance of every point of a `cols` x `rows` grid (row 0 north, `cell_size` metres
 /// east and south between points) under a sun in `sun` (unit, x east, y north, z up).
 /// Points with nothing between them and the sun get `f32::INFINITY`.
+#[cfg(test)]
 pub fn clearance(
     cols: usize,
     rows: usize,
@@ -225,6 +227,109 @@ pub fn clearance(
     );
     walk.lines
         .reorder(cols * rows, |i| swept.points[i].clearance, true)
+}
+
+/// Whether each point of a `cols` x `rows` row-major grid of `heights` (times `scale`) lies
+/// more than `graze` metres under the shadow a sun in `sun` casts on it: the module's sweep,
+/// holding only a block of lines at a time, so that besides the answer (a byte
+/// a point) it needs a few megabytes whatever the grid's size. Lines that are columns are
+/// gathered a block at a time, so that every read and write runs along rows.
+pub fn shadowed(
+    cols: usize,
+    rows: usize,
+    cell_size: [f64; 2],
+    heights: &[f32],
+    scale: f64,
+    sun: DVec3,
+    graze: f64,
+) -> Vec<bool> {
+    let mut dark = vec![false; cols * rows];
+    let Some(walk) = Walk::away_from(cols, rows, cell_size, sun) else {
+        return dark; // the sun overhead
+    };
+    const BLOCK: usize = 64;
+    let (line_count, n) = walk.lines.shape();
+    let blocks = line_count.div_ceil(BLOCK);
+    // The lines of the block visited `visited`-th: the first and how many.
+    let lines_of = |visited: usize| {
+        let b = if walk.backward {
+            blocks - 1 - visited
+        } else {
+            visited
+        };
+        (b * BLOCK, BLOCK.min(line_count - b * BLOCK))
+    };
+    let gather = |visited: usize, z_block: &mut [f64]| {
+        let (first, count) = lines_of(visited);
+        if walk.lines.columns {
+            // Eight rows at a time, so that each write fills a cache line of a block's line.
+            for r0 in (0..rows).step_by(8) {
+                let r1 = (r0 + 8).min(rows);
+                for l in 0..count {
+                    for r in r0..r1 {
+                        z_block[l * n + r] = heights[r * cols + first + l] as f64 * scale;
+                    }
+                }
+            }
+        } else {
+            let block = &heights[first * cols..(first + count) * cols];
+            for (to, z) in z_block.iter_mut().zip(block) {
+                *to = *z as f64 * scale;
+            }
+        }
+    };
+    let scatter = |visited: usize, dark_block: &[bool], dark: &mut [bool]| {
+        let (first, count) = lines_of(visited);
+        if walk.lines.columns {
+            for (r, row) in dark.chunks_exact_mut(cols).enumerate() {
+                for (l, d) in row[first..first + count].iter_mut().enumerate() {
+                    *d = dark_block[l * n + r];
+                }
+            }
+        } else {
+            dark[first * cols..(first + count) * cols].copy_from_slice(&dark_block[..count * n]);
+        }
+    };
+    let mut stepper = LineSweep::new(&walk, sun.z / sun.x.hypot(sun.y), false);
+    let mut answers = vec![Cleared::OPEN; n];
+    let mut sweep_block = |visited: usize, z_block: &[f64], dark_block: &mut [bool]| {
+        let (_, count) = lines_of(visited);
+        for k in 0..count {
+            let l = if walk.backward { count - 1 - k } else { k };
+            let span = l * n..(l + 1) * n;
+            stepper.line(visited == 0 && k == 0, &z_block[span.clone()], &mut answers);
+            for (d, a) in dark_block[span].iter_mut().zip(&answers) {
+                *d = (a.clearance as f64) < -graze;
+            }
+        }
+    };
+    // The sweep along its lines is sequential; the blocks' gathering and scattering run
+    // beside it, the next block gathered and the last one scattered while this one is swept.
+    let mut z_blocks = [vec![0.0f64; BLOCK * n], vec![0.0f64; BLOCK * n]];
+    let mut dark_blocks = [vec![false; BLOCK * n], vec![false; BLOCK * n]];
+    gather(0, &mut z_blocks[0]);
+    for visited in 0..blocks {
+        let [z_even, z_odd] = &mut z_blocks;
+        let [d_even, d_odd] = &mut dark_blocks;
+        let (z_now, z_next, d_now, d_last) = if visited % 2 == 0 {
+            (z_even, z_odd, d_even, d_odd)
+        } else {
+            (z_odd, z_even, d_odd, d_even)
+        };
+        rayon::join(
+            || sweep_block(visited, z_now, d_now),
+            || {
+                if visited > 0 {
+                    scatter(visited - 1, d_last, &mut dark);
+                }
+                if visited + 1 < blocks {
+                    gather(visited + 1, z_next);
+                }
+            },
+        );
+    }
+    scatter(blocks - 1, &dark_blocks[(blocks - 1) % 2], &mut dark);
+    dark
 }
 
 /// The clearances along rays of slope `tan_altitude` (rise over ground), and when
@@ -250,30 +355,84 @@ fn sweep<H: Copy + Into<f64>>(
     let cells = line_count.saturating_sub(1) * n.saturating_sub(1);
     cell_marks.clear();
     cell_marks.resize(if marks.clear || marks.dark { cells } else { 0 }, 0);
-    let drop = tan_altitude * walk.step; // how much the ray climbs over one line's step
-    let step = walk.step;
-    let upstream_of = UpstreamOf::new(walk.offset, n);
-    // The shadow heights (and their reaches) on the line upstream and on the line swept.
-    let mut upstream = vec![0.0f64; n];
-    let mut current = vec![0.0f64; n];
-    let mut upstream_reach = vec![0.0f64; if with_reach { n } else { 0 }];
-    let mut current_reach = upstream_reach.clone();
+    let mut stepper = LineSweep::new(walk, tan_altitude, with_reach);
     for k in 0..line_count {
         let line = if walk.backward { line_count - 1 - k } else { k };
         let span = line * n..(line + 1) * n;
-        let z_line = &heights[span.clone()];
+        stepper.line(k == 0, &heights[span.clone()], &mut points[span]);
+        if k > 0 && n > 1 && (marks.clear || marks.dark) {
+            let o = if walk.backward { line } else { line - 1 };
+            let (a, b) = (
+                &points[o * n..(o + 1) * n],
+                &points[(o + 1) * n..(o + 2) * n],
+            );
+            let span = o * (n - 1)..(o + 1) * (n - 1);
+            let corners = a.windows(2).zip(b.windows(2));
+            let tolerance = marks.tolerance;
+            for (mark, (a, b)) in cell_marks[span].iter_mut().zip(corners) {
+                let c = [a[0], a[1], b[0], b[1]].map(|p| p.clearance);
+                let lowest = c[0].min(c[1]).min(c[2]).min(c[3]) as f64;
+                let highest = c[0].max(c[1]).max(c[2]).max(c[3]) as f64;
+                *mark = (u8::from(marks.clear && lowest > tolerance) * CLEAR)
+                    | (u8::from(marks.dark && highest < -tolerance) * DARK);
+            }
+        }
+    }
+    Swept {
+        points,
+        cells: cell_marks,
+    }
+}
+
+/// The sweep from one line to the next: the shadow heights (and reaches) of the line swept
+/// last, which are all the next line needs.
+struct LineSweep {
+    /// How much the ray climbs over one line's step, and the ground that step covers.
+    drop: f64,
+    step: f64,
+    upstream_of: UpstreamOf,
+    with_reach: bool,
+    upstream: Vec<f64>,
+    current: Vec<f64>,
+    upstream_reach: Vec<f64>,
+    current_reach: Vec<f64>,
+}
+
+impl LineSweep {
+    fn new(walk: &Walk, tan_altitude: f64, with_reach: bool) -> LineSweep {
+        let (_, n) = walk.lines.shape();
+        LineSweep {
+            drop: tan_altitude * walk.step,
+            step: walk.step,
+            upstream_of: UpstreamOf::new(walk.offset, n),
+            with_reach,
+            upstream: vec![0.0; n],
+            current: vec![0.0; n],
+            upstream_reach: vec![0.0; if with_reach { n } else { 0 }],
+            current_reach: vec![0.0; if with_reach { n } else { 0 }],
+        }
+    }
+
+    /// Sweeps the next line, whose heights are `z_line` (`first`: the first line visited, the
+    /// nearest the sun), writing its points' answers into `out`.
+    #[inline]
+    fn line<H: Copy + Into<f64>>(&mut self, first: bool, z_line: &[H], out: &mut [Cleared]) {
+        let n = z_line.len();
+        let (drop, step) = (self.drop, self.step);
+        let (upstream, current) = (&self.upstream, &mut self.current);
+        let (upstream_reach, current_reach) = (&self.upstream_reach, &mut self.current_reach);
         // Points whose ray leaves the grid before the upstream line (all of the first line)
         // have nothing beyond them toward the sun: each is its own shadow height.
-        let inside = if k == 0 {
+        let inside = if first {
             0..0
         } else {
-            upstream_of.inside.clone()
+            self.upstream_of.inside.clone()
         };
         for minor in (0..inside.start).chain(inside.end..n) {
             current[minor] = z_line[minor].into();
-            points[line * n + minor] = Cleared::OPEN;
+            out[minor] = Cleared::OPEN;
         }
-        if with_reach {
+        if self.with_reach {
             current_reach[..inside.start].fill(0.0);
             current_reach[inside.end..].fill(0.0);
         }
@@ -281,17 +440,17 @@ fn sweep<H: Copy + Into<f64>>(
             // The ray crosses the upstream line between its points `minor + shift` and the
             // next (weight f): the same two neighbours for every point, so the loops run over
             // slices and vectorise.
-            let f = upstream_of.fraction;
-            let first = (inside.start as isize + upstream_of.shift) as usize;
+            let f = self.upstream_of.fraction;
+            let first = (inside.start as isize + self.upstream_of.shift) as usize;
             let interpolate = |a: f64, b: f64| a + (b - a) * f;
-            let (near, far) = (first, first + upstream_of.next);
+            let (near, far) = (first, first + self.upstream_of.next);
             let z_inside = &z_line[inside.clone()];
-            let out = &mut points[line * n + inside.start..line * n + inside.end];
+            let out = &mut out[inside.clone()];
             let lines = z_inside
                 .iter()
                 .zip(upstream[near..].iter().zip(&upstream[far..]))
                 .zip(out.iter_mut().zip(&mut current[inside.clone()]));
-            if with_reach {
+            if self.with_reach {
                 let reaches = upstream_reach[near..]
                     .iter()
                     .zip(&upstream_reach[far..])
@@ -319,29 +478,8 @@ fn sweep<H: Copy + Into<f64>>(
                 }
             }
         }
-        if k > 0 && n > 1 && (marks.clear || marks.dark) {
-            let o = if walk.backward { line } else { line - 1 };
-            let (a, b) = (
-                &points[o * n..(o + 1) * n],
-                &points[(o + 1) * n..(o + 2) * n],
-            );
-            let span = o * (n - 1)..(o + 1) * (n - 1);
-            let corners = a.windows(2).zip(b.windows(2));
-            let tolerance = marks.tolerance;
-            for (mark, (a, b)) in cell_marks[span].iter_mut().zip(corners) {
-                let c = [a[0], a[1], b[0], b[1]].map(|p| p.clearance);
-                let lowest = c[0].min(c[1]).min(c[2]).min(c[3]) as f64;
-                let highest = c[0].max(c[1]).max(c[2]).max(c[3]) as f64;
-                *mark = (u8::from(marks.clear && lowest > tolerance) * CLEAR)
-                    | (u8::from(marks.dark && highest < -tolerance) * DARK);
-            }
-        }
-        std::mem::swap(&mut upstream, &mut current);
-        std::mem::swap(&mut upstream_reach, &mut current_reach);
-    }
-    Swept {
-        points,
-        cells: cell_marks,
+        std::mem::swap(&mut self.upstream, &mut self.current);
+        std::mem::swap(&mut self.upstream_reach, &mut self.current_reach);
     }
 }
 
@@ -728,6 +866,38 @@ mod tests {
                 None,
             ),
         )
+    }
+
+    #[test]
+    fn the_blockwise_sweep_decides_as_the_whole_grid_sweep() {
+        // Several blocks of lines each way, a last block part full, on unequal cells; suns
+        // walking rows and columns forward and backward, and on the diagonal where the two
+        // axes tie (37.57 degrees); heights scaled up, mirrored and flattened.
+        let (cols, rows) = (150, 139);
+        let mut state = 0x9e3779b9u32;
+        let heights: Vec<f32> = (0..cols * rows)
+            .map(|_| {
+                state ^= state << 13;
+                state ^= state >> 17;
+                state ^= state << 5;
+                (state % 5000) as f32 / 10.0
+            })
+            .collect();
+        let cell = [10.0, 13.0];
+        for azimuth in [0.0, 37.57, 80.0, 135.0, 190.0, 260.0, 315.0] {
+            for (altitude, scale) in [(5.0, 1.5), (30.0, 1.5), (20.0, -1.0), (20.0, 0.0)] {
+                let sun = crate::scene::angles::direction(azimuth, altitude);
+                let whole: Vec<bool> =
+                    clearance(cols, rows, cell, |i| heights[i] as f64 * scale, sun)
+                        .iter()
+                        .map(|c| (*c as f64) < -1e-3)
+                        .collect();
+                let blockwise = shadowed(cols, rows, cell, &heights, scale, sun, 1e-3);
+                assert_eq!(blockwise, whole, "sun {azimuth}/{altitude}, scale {scale}");
+                assert_eq!(blockwise.iter().any(|d| *d), scale != 0.0);
+                assert!(!blockwise.iter().all(|d| *d));
+            }
+        }
     }
 
     #[test]

@@ -264,12 +264,7 @@ where
     // on a grid of 10^8 cells), then written in order.
     let strips: Vec<Vec<u8>> = data[..row_samples * placement.height as usize]
         .par_chunks(rows_per_strip * row_samples)
-        .map(|strip| {
-            let bytes: Vec<u8> = strip.iter().flat_map(|v| v.native_bytes()).collect();
-            let mut zlib = ZlibEncoder::new(Vec::new(), flate2::Compression::fast());
-            zlib.write_all(&bytes)?;
-            zlib.finish()
-        })
+        .map(|strip| C::Inner::compress(strip, row_samples, samples_per_pixel))
         .collect::<std::io::Result<_>>()
         .map_err(|source| ExportError::Io {
             path: path.to_owned(),
@@ -281,6 +276,7 @@ where
         tags.write_tag(Tag::ImageWidth, placement.width)?;
         tags.write_tag(Tag::ImageLength, placement.height)?;
         tags.write_tag(Tag::Compression, CompressionMethod::Deflate.to_u16())?;
+        tags.write_tag(Tag::Predictor, C::Inner::PREDICTOR)?;
         tags.write_tag(Tag::PhotometricInterpretation, C::TIFF_VALUE.to_u16())?;
         tags.write_tag(Tag::SamplesPerPixel, samples_per_pixel as u16)?;
         tags.write_tag(Tag::BitsPerSample, C::BITS_PER_SAMPLE)?;
@@ -320,19 +316,43 @@ where
 
 /// A sample type of the rasters written, as the file stores it: in this machine's byte order,
 /// which the TIFF header declares.
+/// A sample type's Deflate coding of a strip, and the TIFF predictor it is coded with.
 trait Sample: Copy + Sync {
-    fn native_bytes(self) -> impl Iterator<Item = u8>;
+    const PREDICTOR: u16;
+    fn compress(
+        strip: &[Self],
+        row_samples: usize,
+        samples_per_pixel: usize,
+    ) -> std::io::Result<Vec<u8>>;
 }
 
+/// Bytes are coded as differences from the same channel of the pixel before (TIFF's
+/// horizontal predictor), which shaded relief keeps near zero, by `fdeflate`: a fixed code
+/// made for such differences, several times faster than zlib's fastest level.
 impl Sample for u8 {
-    fn native_bytes(self) -> impl Iterator<Item = u8> {
-        std::iter::once(self)
+    const PREDICTOR: u16 = 2;
+    fn compress(
+        strip: &[u8],
+        row_samples: usize,
+        samples_per_pixel: usize,
+    ) -> std::io::Result<Vec<u8>> {
+        let mut differences = strip.to_vec();
+        for row in differences.chunks_exact_mut(row_samples) {
+            for i in (samples_per_pixel..row.len()).rev() {
+                row[i] = row[i].wrapping_sub(row[i - samples_per_pixel]);
+            }
+        }
+        Ok(fdeflate::compress_to_vec(&differences))
     }
 }
 
 impl Sample for f32 {
-    fn native_bytes(self) -> impl Iterator<Item = u8> {
-        self.to_ne_bytes().into_iter()
+    const PREDICTOR: u16 = 1;
+    fn compress(strip: &[f32], _: usize, _: usize) -> std::io::Result<Vec<u8>> {
+        let bytes: Vec<u8> = strip.iter().flat_map(|v| v.to_ne_bytes()).collect();
+        let mut zlib = ZlibEncoder::new(Vec::new(), flate2::Compression::fast());
+        zlib.write_all(&bytes)?;
+        zlib.finish()
     }
 }
 

@@ -72,14 +72,27 @@ fn per_cell(dem: &Dem, exaggeration: f64, shading: impl Fn(f64, f64) -> f32 + Sy
     let (kx, ky) = (exaggeration / (8.0 * cx), exaggeration / (8.0 * cy));
     let mut out = vec![0.0f32; w * h];
     out.par_chunks_mut(w).enumerate().for_each(|(r, row)| {
-        let (north, south) = (r.saturating_sub(1), (r + 1).min(h - 1));
-        let z = |c: usize, rr: usize| dem.heights[rr * w + c] as f64;
-        for (c, o) in row.iter_mut().enumerate() {
-            let (west, east) = (c.saturating_sub(1), (c + 1).min(w - 1));
-            let column = |cc: usize| z(cc, north) + 2.0 * z(cc, r) + z(cc, south);
-            let line = |rr: usize| z(west, rr) + 2.0 * z(c, rr) + z(east, rr);
-            let dz_east = (column(east) - column(west)) * kx;
-            let dz_north = (line(north) - line(south)) * ky;
+        let line_of = |rr: usize| &dem.heights[rr * w..(rr + 1) * w];
+        let (n, m, s) = (
+            line_of(r.saturating_sub(1)),
+            line_of(r),
+            line_of((r + 1).min(h - 1)),
+        );
+        // Horn's sums in one order everywhere; the border repeats its nearest row or column,
+        // and inside the row no index is clamped.
+        let gradient = |west: usize, c: usize, east: usize| {
+            let z = |line: &[f32], cc: usize| line[cc] as f64;
+            let column = |cc: usize| z(n, cc) + 2.0 * z(m, cc) + z(s, cc);
+            let line = |l: &[f32]| z(l, west) + 2.0 * z(l, c) + z(l, east);
+            ((column(east) - column(west)) * kx, (line(n) - line(s)) * ky)
+        };
+        for c in [0, w - 1] {
+            let (dz_east, dz_north) = gradient(c.saturating_sub(1), c, (c + 1).min(w - 1));
+            row[c] = shading(dz_east, dz_north);
+        }
+        let inside = 1..w.saturating_sub(1);
+        for (c, o) in inside.clone().zip(&mut row[inside]) {
+            let (dz_east, dz_north) = gradient(c - 1, c, c + 1);
             *o = shading(dz_east, dz_north);
         }
     });

@@ -17,7 +17,6 @@
 //! win a sample; testing at the pixel's own position in the light buffer removes both.
 
 use glam::DVec3;
-use rayon::prelude::*;
 
 use crate::dem::Dem;
 use crate::light_pass::LightPass;
@@ -461,67 +460,19 @@ fn hits([a, b, c]: [DVec3; 3], origin: DVec3, dir: DVec3) -> bool {
 /// follows the triangle surface only approximately; its agreement with [`Tin`] is measured
 /// in the tests.
 ///
-/// The sweep walks lines across its major axis, the one the sun's track crosses fastest.
-/// When that is east-west its lines are columns, one sample per cache line, which on a grid
-/// of 10^8 samples takes ten times the arithmetic; the grid is then swept transposed (rows
-/// for columns, the sun mirrored across the diagonal), which reads and writes in memory
-/// order and gives the same clearances, and the answer is transposed back.
+/// Only a block of lines is held at a time ([`crate::horizon::shadowed`]): on a grid of
+/// 10^8 samples, whole-grid copies of the heights and clearances took gigabytes of fresh
+/// pages and most of the time.
 pub fn sweep(dem: &Dem, exaggeration: f64, sun: DVec3) -> Vec<bool> {
-    let (w, h) = (dem.width, dem.height);
-    let in_shadow = |c: f32| (c as f64) < -GRAZE;
-    let ground = sun.x.hypot(sun.y);
-    let east_west_major = ground > 1e-12
-        && (sun.x / ground / dem.cell_size[0]).abs() >= (sun.y / ground / dem.cell_size[1]).abs();
-    if !east_west_major {
-        return crate::horizon::clearance(
-            w,
-            h,
-            dem.cell_size,
-            |i| dem.heights[i] as f64 * exaggeration,
-            sun,
-        )
-        .into_par_iter()
-        .map(in_shadow)
-        .collect();
-    }
-    // Transposed, u and v trade places: the sun's east becomes its south and its north its
-    // west, so that its steps along the new rows and columns are the old ones swapped.
-    let heights = transposed(w, h, &dem.heights, |z| z);
-    let clearance = crate::horizon::clearance(
-        h,
-        w,
-        [dem.cell_size[1], dem.cell_size[0]],
-        |i| heights[i] as f64 * exaggeration,
-        DVec3::new(-sun.y, -sun.x, sun.z),
-    );
-    transposed(h, w, &clearance, in_shadow)
-}
-
-/// The `height` x `width` transpose of a `width` x `height` row-major grid, each value
-/// mapped by `f`: in square blocks small enough for the cache, rows of blocks in parallel.
-fn transposed<S: Copy + Sync, T: Copy + Default + Send>(
-    width: usize,
-    height: usize,
-    grid: &[S],
-    f: impl Fn(S) -> T + Sync,
-) -> Vec<T> {
-    const BLOCK: usize = 64;
-    let mut out = vec![T::default(); grid.len()];
-    // Output rows are input columns: each task fills BLOCK output rows.
-    out.par_chunks_mut(BLOCK * height)
-        .enumerate()
-        .for_each(|(b, rows)| {
-            let c0 = b * BLOCK;
-            let cols = rows.len() / height;
-            for r0 in (0..height).step_by(BLOCK) {
-                for c in 0..cols {
-                    for r in r0..(r0 + BLOCK).min(height) {
-                        rows[c * height + r] = f(grid[r * width + c0 + c]);
-                    }
-                }
-            }
-        });
-    out
+    crate::horizon::shadowed(
+        dem.width,
+        dem.height,
+        dem.cell_size,
+        &dem.heights,
+        exaggeration,
+        sun,
+        GRAZE,
+    )
 }
 
 #[cfg(test)]
@@ -576,49 +527,5 @@ mod tests {
         // On the diagonal: the mean of its ends, not of all four corners.
         assert_eq!(tin.height(0.5, 0.5), 20.0);
         assert_eq!(tin.height(0.75, 0.25), 0.75 * 10.0 + 0.25 * 30.0);
-    }
-
-    #[test]
-    fn the_transposed_sweep_gives_the_direct_sweeps_answers() {
-        // A seeded rough field on unequal cells; suns on both sides of the diagonals, and on
-        // them, where the two sweeps' major axes tie.
-        let (w, h) = (37, 23);
-        let mut state = 0x2545f491u32;
-        let heights = (0..w * h)
-            .map(|_| {
-                state ^= state << 13;
-                state ^= state >> 17;
-                state ^= state << 5;
-                (state % 4000) as f32 / 10.0
-            })
-            .collect();
-        let dem = Dem::from_heights(w, h, heights, [10.0, 13.0]);
-        for azimuth in [10.0, 37.57, 80.0, 135.0, 200.0, 260.0, 300.0, 315.0] {
-            for altitude in [5.0, 30.0] {
-                let sun = sun_direction(azimuth, altitude);
-                let direct: Vec<bool> = crate::horizon::clearance(
-                    w,
-                    h,
-                    dem.cell_size,
-                    |i| dem.heights[i] as f64 * 1.5,
-                    sun,
-                )
-                .iter()
-                .map(|c| (*c as f64) < -GRAZE)
-                .collect();
-                let swept = sweep(&dem, 1.5, sun);
-                assert_eq!(swept, direct, "sun {azimuth}/{altitude}");
-                assert!(swept.iter().any(|s| *s) && !swept.iter().all(|s| *s));
-            }
-        }
-    }
-
-    #[test]
-    fn a_transpose_swaps_rows_and_columns() {
-        let grid: Vec<u32> = (0..6).collect(); // 3 wide, 2 high
-        assert_eq!(
-            transposed(3, 2, &grid, |v| v * 10),
-            vec![0, 30, 10, 40, 20, 50]
-        );
     }
 }
