@@ -52,6 +52,27 @@ pub struct Mesh {
     pub blocks: Blocks,
 }
 
+/// The most vertices a renderer's mesh takes by default (4096^2): a larger DEM is meshed at
+/// the highest precision that fits, so that memory and the passes over every vertex stay
+/// bounded whatever the DEM's size.
+pub const DEFAULT_VERTEX_BUDGET: usize = 1 << 24;
+
+/// The highest precision no higher than `precision` at which a `width` x `height` surface
+/// gives at most `budget` vertices (at least 2 x 2).
+pub fn precision_within(width: usize, height: usize, precision: f64, budget: usize) -> f64 {
+    let fits = |p: f64| vertex_count(width, p).saturating_mul(vertex_count(height, p)) <= budget;
+    if !(precision.is_finite() && precision > 0.0) || fits(precision) {
+        return precision;
+    }
+    // The vertex counts round, so start from the area's share and step down until they fit.
+    let cells = (width.max(2) - 1) as f64 * (height.max(2) - 1) as f64;
+    let mut p = (budget as f64 / cells).sqrt().min(precision);
+    while !fits(p) && p > 1e-9 {
+        p *= 0.999;
+    }
+    p
+}
+
 /// Vertices along an axis of `samples` DEM samples at precision p.
 fn vertex_count(samples: usize, precision: f64) -> usize {
     if samples < 2 {
@@ -314,6 +335,23 @@ mod tests {
             })
             .sum();
         assert!((area - 30.0 * 40.0).abs() < 1e-3);
+    }
+
+    #[test]
+    fn a_precision_within_a_budget_is_the_highest_that_fits() {
+        // 1201 x 1201 at precision 1 is 1,442,401 vertices.
+        assert_eq!(precision_within(1201, 1201, 1.0, 1_442_401), 1.0);
+        assert_eq!(
+            precision_within(1201, 1201, 0.5, 1000),
+            precision_within(1201, 1201, 1.0, 1000)
+        );
+        for budget in [4, 1000, 250_000, 1_000_000] {
+            let p = precision_within(1201, 1201, 1.0, budget);
+            let count = |p: f64| vertex_count(1201, p) * vertex_count(1201, p);
+            assert!(count(p) <= budget, "{budget}: {}", count(p));
+            // A step finer no longer fits: the largest that does, to a hundredth of a cell.
+            assert!(count(p * 1.01 + 0.01 / 1200.0) > budget, "{budget}: {p}");
+        }
     }
 
     #[test]

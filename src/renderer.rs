@@ -71,6 +71,8 @@ pub struct Stats {
     pub height: u32,
     pub stages: Vec<StageTime>,
     pub total_ms: f64,
+    /// The mesh's precision: the scene's, or lower where the DEM is too large for it.
+    pub precision: f64,
     pub triangles: usize,
     /// Triangles that own at least one pixel of the image.
     pub drawn: usize,
@@ -299,6 +301,8 @@ pub struct Renderer {
     /// Whether the light pass draws only what the seen points need (always, but for
     /// measuring what that saves).
     focus_light: bool,
+    /// The most vertices a mesh takes: a finer precision is lowered to fit.
+    vertex_budget: usize,
 }
 
 /// The near clipping distance of the eye in metres. Depth is stored as 1 / Ze, whose
@@ -337,6 +341,7 @@ impl Renderer {
             surface_time,
             cache,
             focus_light: true,
+            vertex_budget: crate::mesh::DEFAULT_VERTEX_BUDGET,
         }
     }
 
@@ -349,7 +354,15 @@ impl Renderer {
             surface_time: None,
             cache: Cache::default(),
             focus_light: self.focus_light,
+            vertex_budget: self.vertex_budget,
         }
+    }
+
+    /// The most vertices a mesh may take ([`crate::mesh::DEFAULT_VERTEX_BUDGET`] unless set):
+    /// a scene's precision is the most vertices per cell, lowered where the DEM is too large
+    /// for it to fit ([`Stats::precision`] tells the precision used).
+    pub fn set_vertex_budget(&mut self, vertices: usize) {
+        self.vertex_budget = vertices.max(4);
     }
 
     /// Lets the light pass draw every light view whole (false) or only what the eye's points
@@ -418,7 +431,12 @@ impl Renderer {
             Stage::Mesh,
             &self.surface,
             MeshSettings {
-                precision: scene.precision,
+                precision: crate::mesh::precision_within(
+                    self.dem.width,
+                    self.dem.height,
+                    scene.precision,
+                    self.vertex_budget,
+                ),
                 exaggeration: scene.exaggeration,
             },
             |surface, s, _, _| {
@@ -619,6 +637,7 @@ impl Renderer {
             height,
             stages: std::mem::take(&mut run.times),
             total_ms: start.elapsed().as_secs_f64() * 1e3,
+            precision: mesh.precision,
             triangles: mesh.triangle_count(),
             drawn: visibility.drawn_triangles(&mesh),
             flat_cells: mesh.blocks.flat_cells(),

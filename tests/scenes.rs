@@ -75,6 +75,53 @@ fn a_flat_plane_shades_to_ambient_plus_diffuse_times_sin_altitude_everywhere() {
 }
 
 #[test]
+fn a_dem_too_large_for_the_vertex_budget_is_meshed_coarser_and_shades_the_same() {
+    // A plane tilted 1 in 10 toward the east, 257 x 257 samples: 66,049 vertices at precision
+    // 1 (or at 1e5, which alone would be refused) against a budget of 10,000.
+    let (w, h) = (257, 257);
+    let heights = (0..w * h).map(|i| -((i % w) as f32)).collect();
+    let dem = Dem::from_heights(w, h, heights, [10.0, 10.0]);
+    let scene = Scene {
+        light_space: LightSpace::Display,
+        ..lit_plane_view(30.0)
+    };
+    let mut r = Renderer::new(Arc::new(dem));
+    r.set_vertex_budget(10_000);
+    for precision in [1.0, 1e5] {
+        let frame = r
+            .render(
+                &Scene {
+                    precision,
+                    ..scene.clone()
+                },
+                &demray::Cancel::never(),
+                &mut |_| {},
+            )
+            .expect("renders within the budget");
+        // At most 100 vertices a side: 99 x 99 cells of two triangles.
+        let p = frame.stats.precision;
+        assert!(p > 0.38 && p < 99.5 / 256.0, "precision {p}");
+        assert_eq!(frame.stats.triangles, 2 * 99 * 99);
+        // The plane's normal (0.1, 0, 1) / |.|; the sun at 135 / 30 degrees.
+        let sun = glam::DVec3::new(
+            135f64.to_radians().sin() * 30f64.to_radians().cos(),
+            135f64.to_radians().cos() * 30f64.to_radians().cos(),
+            30f64.to_radians().sin(),
+        );
+        let cosine = glam::DVec3::new(0.1, 0.0, 1.0).normalize().dot(sun);
+        let expected = (255.0 * (0.1 + 0.6 * cosine)).round() as u8;
+        let terrain: Vec<_> = frame.image.pixels.iter().filter(|p| p[0] == p[2]).collect();
+        assert!(
+            terrain.len() > 5000,
+            "the plane fills too little of the image"
+        );
+        for px in terrain {
+            assert!(px[0].abs_diff(expected) <= 1, "{px:?}, expected {expected}");
+        }
+    }
+}
+
+#[test]
 fn specular_peaks_at_the_mirror_direction() {
     // Sun due north at 30 degrees; the eye sits on the reflected ray through the target, so
     // the centre pixel sees R . V = 1: ambient 0.1 + diffuse 0.6 * sin 30 + specular 0.2.

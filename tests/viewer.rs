@@ -102,6 +102,41 @@ fn the_map_switch_shows_the_dem_top_down_and_back_in_3d_reuses_the_render() {
 }
 
 #[test]
+fn a_dem_wider_than_a_texture_is_mapped_from_every_kth_sample() {
+    // 4201 x 40 samples: more than this device's 2048-pixel textures, so every third sample
+    // (4200 / 2047 rounded up) of every third row is shaded, the first and last kept, and
+    // no texture over the limit is asked for.
+    let dir = scratch("wide-map");
+    let path = dir.join("wide.png");
+    let heights = image::ImageBuffer::from_fn(4201, 40, |x, y| {
+        image::Luma([(1000.0 + 300.0 * (x as f64 / 150.0).sin() + y as f64) as u16])
+    });
+    image::DynamicImage::ImageLuma16(heights)
+        .save(&path)
+        .unwrap();
+    let mut harness = open(path);
+    harness.get_by_label("Map").click();
+    settle(&mut harness);
+    let side = harness.ctx.input(|i| i.max_texture_side);
+    let [w, h] = harness.state().map_size().unwrap();
+    assert!(
+        w <= side as u32 && w > side as u32 / 2,
+        "{w} x {h} for textures of {side}"
+    );
+    // Columns 0, k, 2k, ... 4200 and rows spread alike over the 40.
+    let k = 4200usize.div_ceil(side - 1);
+    assert_eq!(
+        (w as usize, h as usize),
+        (4200usize.div_ceil(k) + 1, 39usize.div_ceil(k) + 1)
+    );
+    harness.get_by_label_contains(&format!(
+        "a pixel every {:.1} cells",
+        4200.0 / (w - 1) as f64
+    ));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
 fn the_map_view_takes_the_scenes_ramp_and_sky_light_and_four_suns() {
     use demray::map::{MapSettings, MapShadows, colour_map, render_map};
     let mut harness = open(data("pyrenees_crop.png"));

@@ -46,6 +46,27 @@ pub struct BenchArgs {
     /// green wrongly lit, red wrongly shadowed.
     #[arg(long)]
     pub diff: Option<PathBuf>,
+    /// Time only these shadow methods, comma-separated (default or horizon, hybrid,
+    /// indirect, shadow-map, reference, none), at precision 1 and their default settings,
+    /// each against the exact reference (rendered once for its errors where not chosen):
+    /// the precision sweep, light-buffer sizes and the sections after the table are left out,
+    /// so that the bench finishes on large DEMs.
+    #[arg(long, value_delimiter = ',', value_parser = parse_method)]
+    pub methods: Option<Vec<ShadowMethod>>,
+}
+
+fn parse_method(s: &str) -> Result<ShadowMethod, String> {
+    let s = s.trim();
+    if s == "default" {
+        return Ok(ShadowMethod::default());
+    }
+    ShadowMethod::ALL
+        .into_iter()
+        .find(|m| m.name() == s)
+        .ok_or_else(|| {
+            let names: Vec<&str> = ShadowMethod::ALL.iter().map(|m| m.name()).collect();
+            format!("{s:?} is not default or one of {}", names.join(", "))
+        })
 }
 
 /// One measured configuration.
@@ -101,10 +122,11 @@ pub struct Report {
     pub width: u32,
     pub height: u32,
     pub rows: Vec<Row>,
-    pub savings: Savings,
+    /// The sections after the table: absent when only some methods were asked for.
+    pub savings: Option<Savings>,
     pub light_focus: Vec<FocusSaving>,
     pub soft_shadows: Vec<SoftShadows>,
-    pub surface_fit: FitError,
+    pub surface_fit: Option<FitError>,
 }
 
 /// The default method against the exact reference with a sun of finite size (every other
@@ -219,10 +241,16 @@ pub fn run(args: BenchArgs) -> CliResult {
     );
 
     // The exact reference at each precision first: every other case is compared with it.
-    let precisions = [0.25, 0.5, 1.0];
+    let chosen = args.methods.as_deref();
+    let precisions: &[f64] = if chosen.is_some() {
+        &[1.0]
+    } else {
+        &[0.25, 0.5, 1.0]
+    };
+    let timed_reference = chosen.is_none_or(|m| m.contains(&ShadowMethod::Reference));
     let mut references = Vec::new();
     let bar = super::progress::Progress::new("bench");
-    for (k, precision) in precisions.into_iter().enumerate() {
+    for (k, &precision) in precisions.iter().enumerate() {
         // The references are about a tenth of the measuring.
         bar.set(0.1 * k as f32 / precisions.len() as f32, "the reference");
         let scene = Scene {
@@ -230,7 +258,12 @@ pub fn run(args: BenchArgs) -> CliResult {
             precision,
             ..base.clone()
         };
-        let (ms, frame) = time_frames(&mut renderer, &scene, args.repeat)?;
+        let (ms, frame) = if timed_reference {
+            time_frames(&mut renderer, &scene, args.repeat)?
+        } else {
+            let frame = renderer.render(&scene, &demray::Cancel::never(), &mut |_| {})?;
+            (f64::NAN, frame)
+        };
         let (gbuffer, mask) = renderer.last_mask().expect("a render leaves its mask");
         references.push(Measured {
             case: Case {
@@ -245,9 +278,154 @@ pub fn run(args: BenchArgs) -> CliResult {
             mask,
         });
     }
+    let cases = match chosen {
+        Some(methods) => methods
+            .iter()
+            .filter(|m| **m != ShadowMethod::Reference)
+            .map(|&method| Case {
+                method,
+                precision: 1.0,
+                light_resolution: 0,
+                lod_error_px: DEFAULT_LOD_ERROR_PX,
+            })
+            .collect(),
+        None => every_case(precisions),
+    };
+    let mut measured = Vec::new();
+    let count = cases.len();
+    for (k, case) in cases.into_iter().enumerate() {
+        let done = 0.1 + 0.9 * k as f32 / count as f32;
+        bar.set(done, case.method.name());
+        let scene = Scene {
+            shadows: case.method,
+            precision: case.precision,
+            light_resolution: case.light_resolution,
+            lod_error_px: case.lod_error_px,
+            ..base.clone()
+        };
+        let (ms, frame) = time_frames(&mut renderer, &scene, args.repeat)?;
+        let (gbuffer, mask) = renderer.last_mask().expect("a render leaves its mask");
+        measured.push(Measured {
+            case,
+            ms,
+            frame,
+            gbuffer,
+            mask,
+        });
+    }
+    drop(bar);
+    let finest = references.last().expect("at least one precision");
+    if let Some(path) = &args.diff {
+        for (suffix, method, resolution) in [
+            ("default", ShadowMethod::Horizon, 0),
+            ("paper", ShadowMethod::Indirect, 8192),
+        ] {
+            // With `--methods` each is drawn at the light buffer measured, the automatic one.
+            let Some(m) = measured.iter().find(|m| {
+                m.case.method == method
+                    && (m.case.light_resolution == resolution || chosen.is_some())
+                    && m.case.precision == 1.0
+                    && m.case.lod_error_px == DEFAULT_LOD_ERROR_PX
+            }) else {
+                continue;
+            };
+            let stem = path
+                .file_stem()
+                .map_or("diff".into(), |s| s.to_string_lossy().into_owned());
+            let out = path.with_file_name(format!("{stem}-{suffix}.png"));
+            decision_image(m, finest).save(&out)?;
+        }
+    }
+    let timed_references = references.iter().filter(|_| timed_reference);
+    let rows: Vec<Row> = timed_references
+        .chain(&measured)
+        .map(|m| {
+            let same = references
+                .iter()
+                .find(|r| r.case.precision == m.case.precision)
+                .expect("a reference per precision");
+            let row = Row {
+                method: m.case.method.name(),
+                precision: m.case.precision,
+                light_buffer: match (m.case.method.needs_light_pass(), m.case.light_resolution) {
+                    (false, _) => "-".to_string(),
+                    (true, 0) => "auto".to_string(),
+                    (true, r) => r.to_string(),
+                },
+                lod_error_px: m.case.lod_error_px,
+                ms: m.ms,
+                decisions_differ: decision_error(
+                    (&m.gbuffer, &m.mask),
+                    (&same.gbuffer, &same.mask),
+                ),
+                intensity: intensity_error(&m.frame.image, &same.frame.image),
+                decisions_differ_vs_finest: decision_error(
+                    (&m.gbuffer, &m.mask),
+                    (&finest.gbuffer, &finest.mask),
+                ),
+                intensity_vs_finest: intensity_error(&m.frame.image, &finest.frame.image),
+                triangles: m.frame.stats.triangles,
+                shadow_rays: m.frame.stats.shadow_rays,
+            };
+            eprintln!(
+                "  {:<10} p={:<5} R={:<5} lod={:<4} {:>9.1} ms  differ {:>7.3} %  rmse {:>6.2}  max {:>6.1}",
+                row.method,
+                row.precision,
+                row.light_buffer,
+                row.lod_error_px,
+                row.ms,
+                row.decisions_differ * 100.0,
+                row.intensity.rmse,
+                row.intensity.max
+            );
+            row
+        })
+        .collect();
+
+    let (savings, light_focus, soft_shadows, surface_fit) = if chosen.is_some() {
+        (None, Vec::new(), Vec::new(), None)
+    } else {
+        (
+            Some(savings(&mut renderer, &base, args.repeat)?),
+            light_focus(&mut renderer, &base, args.repeat)?,
+            [demray::scene::SUN_RADIUS_DEG, 2.0]
+                .into_iter()
+                .map(|radius| soft_shadows(&mut renderer, &base, radius, args.repeat))
+                .collect::<Result<Vec<_>, _>>()?,
+            Some(surface_fit_error(&dem, 4)),
+        )
+    };
+    let report = Report {
+        dem: dem.source.clone(),
+        machine: machine(),
+        width: args.size[0],
+        height: args.size[1],
+        rows,
+        savings,
+        light_focus,
+        soft_shadows,
+        surface_fit,
+    };
+    print_table(&report);
+    if let Some(path) = &args.json {
+        std::fs::write(path, serde_json::to_string_pretty(&report)?)?;
+    }
+    if let Some(path) = &args.csv {
+        std::fs::write(path, to_csv(&report))?;
+    }
+    if let Some(path) = &args.plot {
+        super::plot::time_against_error(&report, path)?;
+    }
+    Ok(())
+}
+
+/// Every case of the full bench: both ray-assisted methods at each precision, the paper's
+/// flags and shadow maps at several light-buffer sizes, the level of detail's error, and no
+/// shadows.
+fn every_case(precisions: &[f64]) -> Vec<Case> {
     let mut cases = Vec::new();
     for method in [ShadowMethod::Horizon, ShadowMethod::Hybrid] {
-        for precision in precisions {
+        for &precision in precisions {
             cases.push(Case {
                 method,
                 precision,
@@ -295,126 +473,7 @@ pub fn run(args: BenchArgs) -> CliResult {
         light_resolution: 0,
         lod_error_px: DEFAULT_LOD_ERROR_PX,
     });
-    let mut measured = Vec::new();
-    let count = cases.len();
-    for (k, case) in cases.into_iter().enumerate() {
-        let done = 0.1 + 0.9 * k as f32 / count as f32;
-        bar.set(done, case.method.name());
-        let scene = Scene {
-            shadows: case.method,
-            precision: case.precision,
-            light_resolution: case.light_resolution,
-            lod_error_px: case.lod_error_px,
-            ..base.clone()
-        };
-        let (ms, frame) = time_frames(&mut renderer, &scene, args.repeat)?;
-        let (gbuffer, mask) = renderer.last_mask().expect("a render leaves its mask");
-        measured.push(Measured {
-            case,
-            ms,
-            frame,
-            gbuffer,
-            mask,
-        });
-    }
-    drop(bar);
-    let finest = references.last().expect("at least one precision");
-    if let Some(path) = &args.diff {
-        for (suffix, method, resolution) in [
-            ("default", ShadowMethod::Horizon, 0),
-            ("paper", ShadowMethod::Indirect, 8192),
-        ] {
-            let m = measured
-                .iter()
-                .find(|m| {
-                    m.case.method == method
-                        && m.case.light_resolution == resolution
-                        && m.case.precision == 1.0
-                        && m.case.lod_error_px == DEFAULT_LOD_ERROR_PX
-                })
-                .expect("the benchmark measures both");
-            let stem = path
-                .file_stem()
-                .map_or("diff".into(), |s| s.to_string_lossy().into_owned());
-            let out = path.with_file_name(format!("{stem}-{suffix}.png"));
-            decision_image(m, finest).save(&out)?;
-        }
-    }
-    let rows: Vec<Row> = references
-        .iter()
-        .chain(&measured)
-        .map(|m| {
-            let same = references
-                .iter()
-                .find(|r| r.case.precision == m.case.precision)
-                .expect("a reference per precision");
-            let row = Row {
-                method: m.case.method.name(),
-                precision: m.case.precision,
-                light_buffer: match (m.case.method.needs_light_pass(), m.case.light_resolution) {
-                    (false, _) => "-".to_string(),
-                    (true, 0) => "auto".to_string(),
-                    (true, r) => r.to_string(),
-                },
-                lod_error_px: m.case.lod_error_px,
-                ms: m.ms,
-                decisions_differ: decision_error(
-                    (&m.gbuffer, &m.mask),
-                    (&same.gbuffer, &same.mask),
-                ),
-                intensity: intensity_error(&m.frame.image, &same.frame.image),
-                decisions_differ_vs_finest: decision_error(
-                    (&m.gbuffer, &m.mask),
-                    (&finest.gbuffer, &finest.mask),
-                ),
-                intensity_vs_finest: intensity_error(&m.frame.image, &finest.frame.image),
-                triangles: m.frame.stats.triangles,
-                shadow_rays: m.frame.stats.shadow_rays,
-            };
-            eprintln!(
-                "  {:<10} p={:<5} R={:<5} lod={:<4} {:>9.1} ms  differ {:>7.3} %  rmse {:>6.2}  max {:>6.1}",
-                row.method,
-                row.precision,
-                row.light_buffer,
-                row.lod_error_px,
-                row.ms,
-                row.decisions_differ * 100.0,
-                row.intensity.rmse,
-                row.intensity.max
-            );
-            row
-        })
-        .collect();
-
-    let savings = savings(&mut renderer, &base, args.repeat)?;
-    let light_focus = light_focus(&mut renderer, &base, args.repeat)?;
-    let soft_shadows = [demray::scene::SUN_RADIUS_DEG, 2.0]
-        .into_iter()
-        .map(|radius| soft_shadows(&mut renderer, &base, radius, args.repeat))
-        .collect::<Result<Vec<_>, _>>()?;
-    let surface_fit = surface_fit_error(&dem, 4);
-    let report = Report {
-        dem: dem.source.clone(),
-        machine: machine(),
-        width: args.size[0],
-        height: args.size[1],
-        rows,
-        savings,
-        light_focus,
-        soft_shadows,
-        surface_fit,
-    };
-    print_table(&report);
-    if let Some(path) = &args.json {
-        std::fs::write(path, serde_json::to_string_pretty(&report)?)?;
-    }
-    if let Some(path) = &args.csv {
-        std::fs::write(path, to_csv(&report))?;
-    }
-    if let Some(path) = &args.plot {
-        super::plot::time_against_error(&report, path)?;
-    }
-    Ok(())
+    cases
 }
 
 /// Terrain lit (grey) and shadowed (dark) as the reference decides, with the pixels `m`
@@ -697,6 +756,9 @@ fn print_table(report: &Report) {
             r.shadow_rays
         );
     }
+    let Some(s) = &report.savings else {
+        return; // only the methods asked for were measured
+    };
     println!();
     println!(
         "| sun radius | default ms | point sun ms | reference ms (rays per pixel) | share of the sun: mean / max error | RMSE | max | decisions differ |"
@@ -717,7 +779,6 @@ fn print_table(report: &Report) {
             soft.decisions_differ * 100.0
         );
     }
-    let s = &report.savings;
     println!();
     println!("| change | ms | share of a full frame |");
     println!("|---|---|---|");
@@ -769,11 +830,12 @@ fn print_table(report: &Report) {
             f.decisions_differ_between * 100.0
         );
     }
-    let f = &report.surface_fit;
-    println!(
-        "surface fit, every {}th sample, {} held out: B-spline RMSE {:.2} m, bilinear {:.2} m",
-        f.factor, f.held_out, f.bspline_rmse_m, f.bilinear_rmse_m
-    );
+    if let Some(f) = &report.surface_fit {
+        println!(
+            "surface fit, every {}th sample, {} held out: B-spline RMSE {:.2} m, bilinear {:.2} m",
+            f.factor, f.held_out, f.bspline_rmse_m, f.bilinear_rmse_m
+        );
+    }
 }
 
 fn to_csv(report: &Report) -> String {

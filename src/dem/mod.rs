@@ -238,6 +238,42 @@ impl GeoRef {
     }
 }
 
+/// The rows or columns a coarse copy keeps of `n`: about every `step`-th, the first and the
+/// last included, so that the copy spans the grid's first to last sample centres.
+pub(crate) fn spread(n: usize, step: usize) -> Vec<usize> {
+    let count = (n - 1).div_ceil(step.max(1)) + 1;
+    (0..count)
+        .map(|i| (i as f64 * (n - 1) as f64 / (count - 1) as f64).round() as usize)
+        .collect()
+}
+
+/// The step between the samples a coarse copy of a `width` x `height` grid keeps for at most
+/// `side` samples along its longer side.
+pub(crate) fn coarse_step(width: usize, height: usize, side: usize) -> usize {
+    (width.max(height) - 1).div_ceil(side.max(2) - 1)
+}
+
+/// The cell size and georeferencing of a coarse copy, `coarse` samples across where the full
+/// grid has `full`, spanning the same first to last sample centres: each axis's step grows by
+/// its stretch, and the corner moves so that the first sample's centre stays where it was.
+pub(crate) fn stretch_to_coarse(
+    cell_size: &mut [f64; 2],
+    georef: Option<&mut GeoRef>,
+    full: [usize; 2],
+    coarse: [usize; 2],
+) {
+    let stretch = [0, 1].map(|a| (full[a] - 1) as f64 / (coarse[a].max(2) - 1) as f64);
+    *cell_size = [cell_size[0] * stretch[0], cell_size[1] * stretch[1]];
+    if let Some(georef) = georef {
+        let t = &mut georef.transform;
+        let [sc, sr] = stretch;
+        t[0] += 0.5 * (t[1] * (1.0 - sc) + t[2] * (1.0 - sr));
+        t[3] += 0.5 * (t[4] * (1.0 - sc) + t[5] * (1.0 - sr));
+        (t[1], t[4]) = (t[1] * sc, t[4] * sc);
+        (t[2], t[5]) = (t[2] * sr, t[5] * sr);
+    }
+}
+
 /// A height grid. Row 0 is the northern edge, column 0 the western edge.
 #[derive(Clone, Debug)]
 pub struct Dem {
@@ -288,6 +324,43 @@ impl Dem {
             format: String::new(),
             height_range: std::sync::OnceLock::new(),
         }
+    }
+
+    /// A coarse copy at most `side` samples along the longer side, made of every k-th sample
+    /// of every k-th row as [`format::load_coarse`] makes one from a file (the same extent to
+    /// the metre); `None` where the DEM is no larger.
+    pub fn decimated(&self, side: usize) -> Option<Dem> {
+        if self.width.max(self.height) <= side {
+            return None;
+        }
+        let step = coarse_step(self.width, self.height, side);
+        let (cols, rows) = (spread(self.width, step), spread(self.height, step));
+        fn pick<T: Copy>(values: &[T], width: usize, rows: &[usize], cols: &[usize]) -> Vec<T> {
+            rows.iter()
+                .flat_map(|r| cols.iter().map(move |c| values[r * width + c]))
+                .collect()
+        }
+        let heights = pick(&self.heights, self.width, &rows, &cols);
+        let valid = pick(&self.valid, self.width, &rows, &cols);
+        let mut cell_size = self.cell_size;
+        let mut georef = self.georef.clone();
+        stretch_to_coarse(
+            &mut cell_size,
+            georef.as_mut(),
+            [self.width, self.height],
+            [cols.len(), rows.len()],
+        );
+        Some(Dem {
+            width: cols.len(),
+            height: rows.len(),
+            heights,
+            valid,
+            cell_size,
+            georef,
+            source: self.source.clone(),
+            format: format!("{}, a coarse copy", self.format),
+            height_range: std::sync::OnceLock::new(),
+        })
     }
 
     pub fn at(&self, col: usize, row: usize) -> f32 {
@@ -505,6 +578,43 @@ impl PyramidLevel {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_decimated_copy_keeps_every_kth_sample_and_the_extent() {
+        // 1001 x 601 samples at most 100 along the longer side: every 11th (1000 / 99 rounded
+        // up), so 92 columns and 56 rows, spread from the first sample to the last.
+        let (w, h) = (1001, 601);
+        let heights = (0..w * h).map(|i| (i % w + 7 * (i / w)) as f32).collect();
+        let mut dem = Dem::from_heights(w, h, heights, [30.0, 20.0]);
+        dem.valid[3 * w + 1000] = false;
+        dem.georef = Some(GeoRef {
+            crs: Crs::None,
+            transform: [500.0, 30.0, 0.0, 9000.0, 0.0, -20.0],
+            geo_keys: None,
+            geotiff: None,
+        });
+        assert!(dem.decimated(1001).is_none(), "no larger than asked");
+        let coarse = dem.decimated(100).unwrap();
+        assert_eq!((coarse.width, coarse.height), (92, 56));
+        let (cols, rows) = (spread(w, 11), spread(h, 11));
+        assert_eq!((cols[91], rows[55]), (1000, 600));
+        for (j, r) in rows.iter().enumerate() {
+            for (i, c) in cols.iter().enumerate() {
+                assert_eq!(coarse.at(i, j), dem.at(*c, *r));
+                assert_eq!(coarse.valid[j * 92 + i], dem.valid[r * w + c]);
+            }
+        }
+        // The same ground from the first to the last sample centre, so the same extent.
+        let (ew, eh) = dem.extent();
+        let (cw, ch) = coarse.extent();
+        assert!((ew - cw).abs() < 1e-6 && (eh - ch).abs() < 1e-6);
+        let [t, c] = [&dem, &coarse].map(|d| d.georef.as_ref().unwrap().transform);
+        let centre =
+            |t: [f64; 6], i: f64, j: f64| (t[0] + (i + 0.5) * t[1], t[3] + (j + 0.5) * t[5]);
+        let (a, b) = (centre(t, 1000.0, 600.0), centre(c, 91.0, 55.0));
+        assert!((a.0 - b.0).abs() < 1e-6 && (a.1 - b.1).abs() < 1e-6);
+        assert_eq!(centre(t, 0.0, 0.0), centre(c, 0.0, 0.0));
+    }
 
     #[test]
     fn voids_are_filled_within_the_range_of_their_neighbours() {

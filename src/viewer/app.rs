@@ -16,7 +16,7 @@ use super::dialogs::PendingDialog;
 use super::export_dialog::ExportDialog;
 use super::files::DemFiles;
 use super::status_bar::FrameTimes;
-use super::worker::{MapView, Quality, Reply, Worker};
+use super::worker::{MAP_SIDE, MapView, Quality, Reply, Worker};
 use crate::animation::Keyframe;
 use crate::dem::Dem;
 use crate::dem::format::{HeightmapScale, LoadOptions};
@@ -62,11 +62,14 @@ pub enum ViewMode {
     Map,
 }
 
-/// The newest map shown: its texture, size and how long it took.
+/// The newest map shown: its texture, size and how long it took, and its pixels' ground size.
 pub(super) struct MapShown {
     pub texture: TextureHandle,
     pub image: Image,
     pub ms: f64,
+    /// Metres on the ground per pixel (east, north): a lat/lon grid's cells are not square.
+    pub pixel_size: [f64; 2],
+    pub cells_per_pixel: f64,
 }
 
 pub struct ViewerApp {
@@ -378,6 +381,8 @@ impl ViewerApp {
                     generation,
                     image,
                     ms,
+                    pixel_size,
+                    cells_per_pixel,
                 } => {
                     if generation < self.answered_generation {
                         continue;
@@ -386,7 +391,13 @@ impl ViewerApp {
                     self.stage = None;
                     let old = self.map_shown.take().map(|m| m.texture);
                     let texture = upload(ctx, old, "map", &image);
-                    self.map_shown = Some(MapShown { texture, image, ms });
+                    self.map_shown = Some(MapShown {
+                        texture,
+                        image,
+                        ms,
+                        pixel_size,
+                        cells_per_pixel,
+                    });
                 }
                 Reply::Opened { dem, files, coarse } => self.opened(dem, files, coarse),
                 Reply::OpenFailed { files, message } => {
@@ -463,7 +474,8 @@ impl ViewerApp {
             return;
         }
         if self.mode == ViewMode::Map {
-            let view = map_view(&self.scene, self.map_multidirectional);
+            let max_side = ctx.input(|i| i.max_texture_side).min(MAP_SIDE);
+            let view = map_view(&self.scene, self.map_multidirectional, max_side);
             if self.requested_map.as_ref() != Some(&view) {
                 self.requested_generation = self.worker.map(&view);
                 self.requested_map = Some(view);
@@ -622,7 +634,7 @@ fn scene_for_new_dem(previous: &Scene, dem: &Dem) -> Scene {
 
 /// The map view of `scene`: its sun, sky light and exaggeration, in its ramp's colours when
 /// it is coloured by height; `multidirectional` as `gdaldem hillshade -multidirectional`.
-fn map_view(scene: &Scene, multidirectional: bool) -> MapView {
+fn map_view(scene: &Scene, multidirectional: bool, max_side: usize) -> MapView {
     let (azimuth, altitude) = match scene.light {
         Light::Sun { azimuth, altitude } => (azimuth, altitude),
         Light::Point { .. } => angles::angles(scene.local_light().toward(glam::DVec3::new(
@@ -642,6 +654,7 @@ fn map_view(scene: &Scene, multidirectional: bool) -> MapView {
             ..MapSettings::default()
         },
         ramp: (scene.material.texture == Texture::Elevation).then(|| scene.ramp.clone()),
+        max_side,
     }
 }
 

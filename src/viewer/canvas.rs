@@ -34,9 +34,22 @@ impl ViewerApp {
             });
         }
         let (rect, response) = ui.allocate_exact_size(ui.available_size(), Sense::click_and_drag());
-        let texture = match self.mode {
-            ViewMode::ThreeD => self.shown.as_ref().map(|s| &s.texture),
-            ViewMode::Map => self.map_shown.as_ref().map(|m| &m.texture),
+        // The map is drawn at its true aspect: its pixels as wide and tall as their ground.
+        let (texture, stretch) = match self.mode {
+            ViewMode::ThreeD => (self.shown.as_ref().map(|s| &s.texture), 1.0),
+            ViewMode::Map => {
+                let map = self.map_shown.as_ref();
+                let stretch = map.map_or(1.0, |m| {
+                    let [east, north] = m.pixel_size;
+                    let aspect = north / east;
+                    if aspect.is_finite() && aspect > 0.0 {
+                        aspect as f32
+                    } else {
+                        1.0
+                    }
+                });
+                (map.map(|m| &m.texture), stretch)
+            }
         };
         let Some(texture) = texture.cloned() else {
             ui.painter().text(
@@ -48,7 +61,7 @@ impl ViewerApp {
             );
             return;
         };
-        let image_size = texture.size_vec2();
+        let image_size = texture.size_vec2() * Vec2::new(1.0, stretch);
         let fit = (rect.width() / image_size.x).min(rect.height() / image_size.y);
         let dest = Rect::from_center_size(
             rect.center() + self.view.pan,
@@ -101,17 +114,27 @@ impl ViewerApp {
     }
 }
 
-/// Puts `image` into `texture` (made anew, named `name`, when there is none yet).
+/// Puts `image` into `texture` (made anew, named `name`, when there is none yet). An image
+/// larger than the device's textures (a render sized for an export, say) is shown from every
+/// k-th pixel: egui refuses a texture over its limit.
 pub(super) fn upload(
     ctx: &egui::Context,
     texture: Option<TextureHandle>,
     name: &str,
     image: &Image,
 ) -> TextureHandle {
-    let colour = egui::ColorImage::from_rgba_unmultiplied(
-        [image.width as usize, image.height as usize],
-        image.pixels.as_flattened(),
-    );
+    let (w, h) = (image.width as usize, image.height as usize);
+    let max_side = ctx.input(|i| i.max_texture_side).max(1);
+    let step = w.max(h).div_ceil(max_side);
+    let colour = if step <= 1 {
+        egui::ColorImage::from_rgba_unmultiplied([w, h], image.pixels.as_flattened())
+    } else {
+        let (sw, sh) = (w.div_ceil(step), h.div_ceil(step));
+        let pixels: Vec<[u8; 4]> = (0..sh)
+            .flat_map(|y| (0..sw).map(move |x| image.pixels[y * step * w + x * step]))
+            .collect();
+        egui::ColorImage::from_rgba_unmultiplied([sw, sh], pixels.as_flattened())
+    };
     match texture {
         Some(mut texture) => {
             texture.set(colour, egui::TextureOptions::LINEAR);

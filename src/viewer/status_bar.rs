@@ -76,8 +76,13 @@ impl ViewerApp {
         });
         ui.horizontal_wrapped(|ui| {
             if let (ViewMode::Map, Some(map)) = (self.mode, &self.map_shown) {
+                let scale = if map.cells_per_pixel == 1.0 {
+                    "one pixel per cell".to_string()
+                } else {
+                    format!("a pixel every {:.1} cells", map.cells_per_pixel)
+                };
                 ui.label(format!(
-                    "map {} x {} (one pixel per cell, cast shadows by the sun sweep) in {:.0} ms",
+                    "map {} x {} ({scale}, cast shadows by the sun sweep) in {:.0} ms",
                     map.image.width, map.image.height, map.ms
                 ));
             } else if let Some(shown) = &self.shown {
@@ -106,8 +111,18 @@ impl ViewerApp {
                 } else {
                     String::new()
                 };
+                // A preview's precision is lowered on purpose; a full render's only to fit.
+                let lowered =
+                    if shown.quality == Quality::Full && s.precision < self.scene.precision {
+                        format!(
+                            " at precision {:.2} (the most the vertex budget allows)",
+                            s.precision
+                        )
+                    } else {
+                        String::new()
+                    };
                 ui.label(format!(
-                    "{} triangles, {} drawn{flagged}; {:.0} % of the terrain in the light",
+                    "{} triangles{lowered}, {} drawn{flagged}; {:.0} % of the terrain in the light",
                     s.triangles,
                     s.drawn,
                     100.0 * s.lit_pixels as f64 / s.terrain_pixels.max(1) as f64

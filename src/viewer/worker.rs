@@ -63,12 +63,18 @@ impl Quality {
 /// a fraction of a second.
 const COARSE_SIDE: usize = 512;
 
+/// The longest side of the map view's image where the device allows more: a larger DEM is
+/// mapped from a coarse copy of every k-th sample, shaded in a moment.
+pub const MAP_SIDE: usize = 4096;
+
 /// What the map view shows: the shaded relief, coloured by a ramp (a preset's name or a
 /// colour file's path) or grey.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MapView {
     pub settings: MapSettings,
     pub ramp: Option<String>,
+    /// The longest side the image may have: the device's texture limit, at most [`MAP_SIDE`].
+    pub max_side: usize,
 }
 
 /// The pixels of `map`, made of `dem`: coloured by `ramp` where one is given, else grey.
@@ -135,11 +141,14 @@ pub enum Reply {
         generation: u64,
         stage: Stage,
     },
-    /// The map view of the request `generation`, made in `ms` milliseconds.
+    /// The map view of the request `generation`, made in `ms` milliseconds, each pixel
+    /// `pixel_size` metres on the ground (east, north) and `cells_per_pixel` DEM cells wide.
     Mapped {
         generation: u64,
         image: Image,
         ms: f64,
+        pixel_size: [f64; 2],
+        cells_per_pixel: f64,
     },
     /// Reading a file has got this far (0 to 1).
     Reading {
@@ -284,6 +293,9 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
     // The full render's caches and the preview's, so that dragging a control does not
     // throw away the mesh and passes the full render will reuse on release.
     let mut renderers: Option<(Renderer, Renderer)> = None;
+    // A DEM too large for one texture is mapped from a copy, made when first mapped at a
+    // side (None: the DEM fits).
+    let mut map_copy: Option<(usize, Option<Dem>)> = None;
     while let Ok(first) = requests.recv() {
         let pending: Vec<Request> = std::iter::once(first).chain(requests.try_iter()).collect();
         for request in pending {
@@ -309,6 +321,7 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
                     Ok(dem) => {
                         let dem = Arc::new(*dem);
                         drop(renderers.take()); // free the old terrain's caches first
+                        map_copy = None;
                         let full = Renderer::new(dem.clone());
                         let preview = full.sharing_surface();
                         renderers = Some((full, preview));
@@ -339,11 +352,22 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
                             continue;
                         }
                     };
-                    match render_map(full.dem(), &view.settings, &cancel) {
+                    let dem = full.dem();
+                    if map_copy
+                        .as_ref()
+                        .is_none_or(|(side, _)| *side != view.max_side)
+                    {
+                        map_copy = Some((view.max_side, dem.decimated(view.max_side)));
+                    }
+                    let copy = map_copy.as_ref().and_then(|(_, copy)| copy.as_ref());
+                    let mapped = copy.unwrap_or(dem);
+                    match render_map(mapped, &view.settings, &cancel) {
                         Ok(map) => reply(Reply::Mapped {
                             generation,
-                            image: map_pixels(full.dem(), &map, ramp.as_ref()),
+                            image: map_pixels(mapped, &map, ramp.as_ref()),
                             ms: start.elapsed().as_secs_f64() * 1e3,
+                            pixel_size: mapped.cell_size,
+                            cells_per_pixel: (dem.width - 1) as f64 / (mapped.width - 1) as f64,
                         }),
                         Err(MapError::Cancelled) => {}
                         Err(e) => reply(Reply::RenderFailed {

@@ -16,7 +16,7 @@ use tiff::tags::{CompressionMethod, Tag};
 use tiff::{ColorType, TiffError};
 
 use super::{Grid, LoadOptions, Monitor, Nodata, allocate_grid, chunks, guess_crs};
-use crate::dem::{Crs, DemError, GeoRef, GeoTiffTags};
+use crate::dem::{Crs, DemError, GeoRef, GeoTiffTags, coarse_step, spread, stretch_to_coarse};
 
 /// GeoKey ids (GeoTIFF 1.1, section 7).
 const GT_MODEL_TYPE: u16 = 1024;
@@ -123,7 +123,7 @@ pub(super) fn read_coarse(
                 return Ok(None);
             };
             // At most `side` samples along the longer side, its first and last included.
-            let step = (width.max(height) - 1).div_ceil(side.max(2) - 1);
+            let step = coarse_step(width, height, side);
             let (cols, rows) = (spread(width, step), spread(height, step));
             let heights = layout.decode_sampled(
                 path,
@@ -138,25 +138,12 @@ pub(super) fn read_coarse(
         }
     };
     let mut grid = image.grid(cols, rows, heights, options);
-    // The coarse samples span the full grid's first to last sample centres.
-    let stretch = [
-        (width - 1) as f64 / (cols - 1) as f64,
-        (height - 1) as f64 / (rows - 1) as f64,
-    ];
-    grid.cell_size = [
-        grid.cell_size[0] * stretch[0],
-        grid.cell_size[1] * stretch[1],
-    ];
-    if let Some(georef) = grid.georef.as_mut() {
-        // Each axis's step grows by its stretch; the corner moves so that the first sample's
-        // centre stays where it was.
-        let t = &mut georef.transform;
-        let [sc, sr] = stretch;
-        t[0] += 0.5 * (t[1] * (1.0 - sc) + t[2] * (1.0 - sr));
-        t[3] += 0.5 * (t[4] * (1.0 - sc) + t[5] * (1.0 - sr));
-        (t[1], t[4]) = (t[1] * sc, t[4] * sc);
-        (t[2], t[5]) = (t[2] * sr, t[5] * sr);
-    }
+    stretch_to_coarse(
+        &mut grid.cell_size,
+        grid.georef.as_mut(),
+        [width, height],
+        [cols, rows],
+    );
     Ok(Some(grid))
 }
 
@@ -201,14 +188,6 @@ fn decode_current<R: Read + Seek>(
         )?,
     }
     Ok(heights)
-}
-
-/// `count` positions from 0 to `n - 1`, about `step` apart, the first and last included.
-fn spread(n: usize, step: usize) -> Vec<usize> {
-    let count = (n - 1).div_ceil(step.max(1)) + 1;
-    (0..count)
-        .map(|i| (i as f64 * (n - 1) as f64 / (count - 1) as f64).round() as usize)
-        .collect()
 }
 
 fn open_decoder<R: Read + Seek>(

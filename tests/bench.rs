@@ -1,0 +1,70 @@
+//! `demray bench --methods`: only the methods asked for are timed, each against the exact
+//! reference, so that the bench finishes on DEMs too large for the whole sweep.
+
+use std::path::PathBuf;
+
+#[test]
+fn the_bench_times_only_the_methods_asked_for() {
+    let dir = std::env::temp_dir().join(format!("demray-bench-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let json = dir.join("bench.json");
+    let dem = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data/pyrenees_crop.png");
+    let run = |methods: &str| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_demray"))
+            .args([
+                "bench",
+                dem.to_str().unwrap(),
+                "--size",
+                "160x90",
+                "--repeat",
+                "1",
+            ])
+            .args(["--methods", methods, "--json", json.to_str().unwrap()])
+            .output()
+            .unwrap()
+    };
+    // The JSON report of a run that must succeed.
+    let report = |methods: &str| -> serde_json::Value {
+        let out = run(methods);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap()
+    };
+    let report_of_two = report("default,none");
+    let rows = report_of_two["rows"].as_array().unwrap();
+    let methods: Vec<&str> = rows.iter().map(|r| r["method"].as_str().unwrap()).collect();
+    // The reference was rendered for the errors but, not asked for, is not timed.
+    assert_eq!(methods, ["horizon", "none"]);
+    for row in rows {
+        assert_eq!(row["precision"], 1.0);
+        assert!(row["ms"].as_f64().unwrap() > 0.0);
+        let differ = row["decisions_differ"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&differ), "{differ}");
+    }
+    // No cast shadows decide some shaded pixels differently from the reference; the default
+    // nearly none.
+    assert!(
+        rows[1]["decisions_differ"].as_f64().unwrap()
+            > rows[0]["decisions_differ"].as_f64().unwrap()
+    );
+    assert!(report_of_two["savings"].is_null());
+    assert!(report_of_two["soft_shadows"].as_array().unwrap().is_empty());
+
+    let report_of_one = report("reference");
+    let rows = report_of_one["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 1);
+    assert_eq!(rows[0]["method"], "reference");
+    assert_eq!(rows[0]["decisions_differ"], 0.0);
+
+    let out = run("default,sideways");
+    assert!(!out.status.success());
+    let message = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        message.contains("\"sideways\" is not default or one of horizon"),
+        "{message}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
