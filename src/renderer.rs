@@ -131,6 +131,7 @@ impl Stats {
             "ms": ms,
             "total_ms": round3(self.total_ms),
             "ran": self.ran(),
+            "precision": self.precision,
             "triangles": { "total": self.triangles, "drawn": self.drawn, "lit": self.lit },
             "flat_cells": self.flat_cells,
             "coarse_blocks": self.coarse_blocks,

@@ -478,15 +478,21 @@ fn a_large_file_shows_a_coarse_picture_before_its_full_grid_has_loaded() {
     let start = Instant::now();
     harness.step();
     let (mut coarse_open, mut coarse_shown, mut coarse_scene) = (None, None, None);
+    let mut first_picture = None;
     while harness.state().is_loading() {
         assert!(start.elapsed() < Duration::from_secs(300), "still loading");
         harness.step();
         let app = harness.state();
         let on_coarse = app.is_coarse() && app.dem().is_some_and(|(_, p)| p[0] == large);
-        // The coarse DEM's own render, not the old terrain's last one.
-        let rendered = app
+        // The coarse DEM's own render, not the old terrain's last one: first its preview,
+        // then the full render.
+        let pictured = app
             .shown()
-            .is_some_and(|(_, stats, preview)| !preview && stats.triangles != old_triangles);
+            .is_some_and(|(_, stats, _)| stats.triangles != old_triangles);
+        let rendered = pictured && app.shown().is_some_and(|(_, _, preview)| !preview);
+        if first_picture.is_none() && on_coarse && pictured {
+            first_picture = Some(start.elapsed());
+        }
         if coarse_open.is_none() && on_coarse {
             coarse_open = Some(start.elapsed());
             coarse_scene = Some(app.scene().clone());
@@ -499,8 +505,8 @@ fn a_large_file_shows_a_coarse_picture_before_its_full_grid_has_loaded() {
     let loaded = start.elapsed();
     let coarse_open = coarse_open.expect("the coarse copy was open while the file loaded");
     eprintln!(
-        "coarse copy open after {coarse_open:?}, its picture shown after {coarse_shown:?}, \
-         full grid after {loaded:?}"
+        "coarse copy open after {coarse_open:?}, its preview shown after {first_picture:?} \
+         and its full render after {coarse_shown:?}, full grid after {loaded:?}"
     );
     assert!(coarse_open < loaded);
     let app = harness.state();

@@ -93,6 +93,10 @@ pub struct ViewerApp {
     /// The scene and quality last posted to the worker, and its generation.
     pub(super) requested: Option<(Scene, Quality)>,
     pub(super) requested_generation: u64,
+    /// A newly opened terrain is first rendered as a preview, which comes in a fraction of
+    /// the full render's time: `Some(0)` until it is asked for, then its generation until it
+    /// is answered.
+    pub(super) first_preview: Option<u64>,
     /// The generation of the newest reply (image or failure) received.
     pub(super) answered_generation: u64,
     pub(super) stage: Option<Stage>,
@@ -147,6 +151,7 @@ impl ViewerApp {
             read_fraction: 0.0,
             requested: None,
             requested_generation: 0,
+            first_preview: None,
             answered_generation: 0,
             stage: None,
             shown: None,
@@ -465,6 +470,7 @@ impl ViewerApp {
         self.dem = Some((dem, files));
         self.requested = None;
         self.requested_map = None;
+        self.first_preview = Some(0);
     }
 
     /// Posts the scene to the worker when it differs from what was last asked for: a preview
@@ -488,15 +494,26 @@ impl ViewerApp {
             self.requested = None;
         }
         let dragging = ctx.dragged_id().is_some() || self.animation.is_playing();
+        // The first preview stands until it is shown; the full render follows it.
+        if self
+            .first_preview
+            .is_some_and(|g| g > 0 && self.answered_generation >= g)
+        {
+            self.first_preview = None;
+        }
+        let previewing = dragging || self.first_preview.is_some();
         let up_to_date = matches!(&self.requested,
-            Some((scene, quality)) if *scene == self.scene && (*quality == Quality::Full || dragging));
+            Some((scene, quality)) if *scene == self.scene && (*quality == Quality::Full || previewing));
         if !up_to_date {
-            let quality = if dragging {
+            let quality = if previewing {
                 Quality::Preview
             } else {
                 Quality::Full
             };
             self.requested_generation = self.worker.render(&self.scene, quality);
+            if self.first_preview.is_some() {
+                self.first_preview = Some(self.requested_generation);
+            }
             self.requested = Some((self.scene.clone(), quality));
             self.frames.worst_ui_ms = 0.0;
             self.frames.worst_gap_ms = 0.0;
