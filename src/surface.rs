@@ -55,30 +55,46 @@ impl Surface {
                 .zip(coefficients(&line))
                 .for_each(|(o, c)| *o = c as f32);
         });
-        // Then columns, a block of them per task so that rows are read contiguously.
+        // Then columns, a block of them per task. A block's rows are read contiguously into a
+        // buffer of its own, and its coefficients kept row by row, in f32 as they are stored:
+        // strided reads of the whole grid, and all its columns held in f64 at once, took most
+        // of the fit's time and twice the grid's memory on a DEM of 4 x 10^8 cells.
         const BLOCK: usize = 16;
-        let blocks: Vec<Vec<Vec<f64>>> = (0..(w + 2).div_ceil(BLOCK))
+        let blocks: Vec<Vec<f32>> = (0..(w + 2).div_ceil(BLOCK))
             .into_par_iter()
             .map(|b| {
-                (b * BLOCK..((b + 1) * BLOCK).min(w + 2))
-                    .map(|c| {
-                        coefficients(
-                            &(0..h)
-                                .map(|r| rows[r * (w + 2) + c] as f64)
-                                .collect::<Vec<_>>(),
-                        )
-                    })
-                    .collect()
+                let columns = b * BLOCK..((b + 1) * BLOCK).min(w + 2);
+                let k_count = columns.len();
+                let mut gathered = vec![0f64; h * k_count];
+                for (r, to) in gathered.chunks_exact_mut(k_count).enumerate() {
+                    let from = &rows[r * (w + 2) + columns.start..r * (w + 2) + columns.end];
+                    to.iter_mut().zip(from).for_each(|(t, f)| *t = *f as f64);
+                }
+                let mut block = vec![0f32; (h + 2) * k_count];
+                let mut line = vec![0f64; h];
+                for k in 0..k_count {
+                    line.iter_mut()
+                        .zip(gathered.iter().skip(k).step_by(k_count))
+                        .for_each(|(l, g)| *l = *g);
+                    for (r, c) in coefficients(&line).into_iter().enumerate() {
+                        block[r * k_count + k] = c as f32;
+                    }
+                }
+                block
             })
             .collect();
+        drop(rows);
         let mut control = vec![0f32; (w + 2) * (h + 2)];
-        for (b, columns) in blocks.iter().enumerate() {
-            for (k, column) in columns.iter().enumerate() {
-                for (r, v) in column.iter().enumerate() {
-                    control[r * (w + 2) + b * BLOCK + k] = *v as f32;
+        control
+            .par_chunks_mut(w + 2)
+            .enumerate()
+            .for_each(|(r, row)| {
+                for (b, block) in blocks.iter().enumerate() {
+                    let k_count = ((b + 1) * BLOCK).min(w + 2) - b * BLOCK;
+                    row[b * BLOCK..b * BLOCK + k_count]
+                        .copy_from_slice(&block[r * k_count..(r + 1) * k_count]);
                 }
-            }
-        }
+            });
         Surface {
             width: w,
             height: h,
