@@ -137,6 +137,29 @@ fn a_dem_wider_than_a_texture_is_mapped_from_every_kth_sample() {
 }
 
 #[test]
+fn the_map_and_the_3d_picture_keep_their_own_zoom() {
+    let mut harness = open(data("pyrenees_crop.png"));
+    harness.get_by_label("Map").click();
+    settle(&mut harness);
+    // A pinch over the map zooms it; the 3-D picture stays fitted, and the map's zoom waits.
+    let centre = harness.ctx.content_rect().center();
+    harness
+        .input_mut()
+        .events
+        .push(egui::Event::PointerMoved(centre));
+    harness.step();
+    harness.input_mut().events.push(egui::Event::Zoom(2.0));
+    harness.step();
+    assert_eq!(harness.state().zoom(), 2.0);
+    harness.get_by_label("3-D").click();
+    settle(&mut harness);
+    assert_eq!(harness.state().zoom(), 1.0);
+    harness.get_by_label("Map").click();
+    settle(&mut harness);
+    assert_eq!(harness.state().zoom(), 2.0);
+}
+
+#[test]
 fn the_map_view_takes_the_scenes_ramp_and_sky_light_and_four_suns() {
     use demray::map::{MapSettings, MapShadows, colour_map, render_map};
     let mut harness = open(data("pyrenees_crop.png"));

@@ -103,7 +103,8 @@ pub struct ViewerApp {
     pub(super) shown: Option<Shown>,
     pub(super) error: Option<String>,
     pub(super) recent: Vec<DemFiles>,
-    pub(super) view: ImageView,
+    /// The zoom and pan of the 3-D picture and of the map: each view keeps its own.
+    pub(super) views: [ImageView; 2],
     pub(super) export: ExportDialog,
     pub(super) animation: AnimationPanel,
     pub(super) frames: FrameTimes,
@@ -161,7 +162,7 @@ impl ViewerApp {
             map_multidirectional: false,
             error: None,
             recent: settings.recent.clone(),
-            view: ImageView::default(),
+            views: [ImageView::default(); 2],
             export: ExportDialog::new(
                 settings
                     .export_path
@@ -356,6 +357,11 @@ impl ViewerApp {
         self.shown_map().map(|image| [image.width, image.height])
     }
 
+    /// How far the picture of the current view (3-D or map) is zoomed in the panel (1: fitted).
+    pub fn zoom(&self) -> f32 {
+        self.views[self.mode as usize].zoom
+    }
+
     /// The newest image shown, its statistics, and whether it was a preview.
     pub fn shown(&self) -> Option<(&Image, &Stats, bool)> {
         self.shown
@@ -464,7 +470,7 @@ impl ViewerApp {
             self.recent.retain(|f| f != &files);
             self.recent.insert(0, files.clone());
             self.recent.truncate(RECENT_FILES);
-            self.view = ImageView::default();
+            self.views = [ImageView::default(); 2];
         }
         self.coarse = coarse;
         self.dem = Some((dem, files));

@@ -62,11 +62,9 @@ impl ViewerApp {
             return;
         };
         let image_size = texture.size_vec2() * Vec2::new(1.0, stretch);
+        let mut view = self.views[self.mode as usize];
         let fit = (rect.width() / image_size.x).min(rect.height() / image_size.y);
-        let dest = Rect::from_center_size(
-            rect.center() + self.view.pan,
-            image_size * fit * self.view.zoom,
-        );
+        let dest = Rect::from_center_size(rect.center() + view.pan, image_size * fit * view.zoom);
         let uv = Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0));
         ui.painter_at(rect)
             .image(texture.id(), dest, uv, Color32::WHITE);
@@ -76,13 +74,13 @@ impl ViewerApp {
             let d = response.drag_delta();
             match self.mode {
                 ViewMode::ThreeD => self.scene.orbit(d.x as f64 * 0.3, d.y as f64 * 0.3, 1.0),
-                ViewMode::Map => self.view.pan += d, // the map pans; the sun sliders act on it
+                ViewMode::Map => view.pan += d, // the map pans; the sun sliders act on it
             }
         }
         if response.dragged_by(egui::PointerButton::Secondary)
             || response.dragged_by(egui::PointerButton::Middle)
         {
-            self.view.pan += response.drag_delta();
+            view.pan += response.drag_delta();
         }
         if response.hovered() {
             let (scroll, zoom) = ui.input(|i| (i.smooth_scroll_delta.y, i.zoom_delta()));
@@ -90,17 +88,18 @@ impl ViewerApp {
                 match self.mode {
                     ViewMode::ThreeD => self.scene.orbit(0.0, 0.0, (-scroll as f64 * 0.002).exp()),
                     ViewMode::Map => {
-                        self.view.zoom = (self.view.zoom * (scroll * 0.002).exp()).clamp(0.1, 40.0)
+                        view.zoom = (view.zoom * (scroll * 0.002).exp()).clamp(0.1, 40.0)
                     }
                 }
             }
             if zoom != 1.0 {
-                self.view.zoom = (self.view.zoom * zoom).clamp(0.1, 20.0);
+                view.zoom = (view.zoom * zoom).clamp(0.1, 20.0);
             }
         }
         if response.double_clicked() {
-            self.view = ImageView::default();
+            view = ImageView::default();
         }
+        self.views[self.mode as usize] = view;
         ui.painter().text(
             rect.left_bottom() + Vec2::new(4.0, -4.0),
             egui::Align2::LEFT_BOTTOM,
