@@ -73,6 +73,7 @@ fn parse_method(s: &str) -> Result<ShadowMethod, String> {
 #[derive(Clone, Debug, Serialize)]
 pub struct Row {
     pub method: &'static str,
+    /// The mesh's precision: the case's, or lower where the vertex budget required.
     pub precision: f64,
     /// Light-buffer samples on its longer side: "auto" from the mesh's density, "-" unused.
     pub light_buffer: String,
@@ -185,6 +186,11 @@ struct Measured {
     frame: Frame,
     gbuffer: Arc<demray::eye_pass::GBuffer>,
     mask: Arc<demray::shadow::ShadowMask>,
+}
+
+/// A precision as the tables print it: to a thousandth (a lowered one has many digits).
+fn rounded(precision: f64) -> f64 {
+    (precision * 1000.0).round() / 1000.0
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -346,7 +352,8 @@ pub fn run(args: BenchArgs) -> CliResult {
                 .expect("a reference per precision");
             let row = Row {
                 method: m.case.method.name(),
-                precision: m.case.precision,
+                // The mesh's: lower than the case's where the DEM is too large for it.
+                precision: m.frame.stats.precision,
                 light_buffer: match (m.case.method.needs_light_pass(), m.case.light_resolution) {
                     (false, _) => "-".to_string(),
                     (true, 0) => "auto".to_string(),
@@ -370,7 +377,7 @@ pub fn run(args: BenchArgs) -> CliResult {
             eprintln!(
                 "  {:<10} p={:<5} R={:<5} lod={:<4} {:>9.1} ms  differ {:>7.3} %  rmse {:>6.2}  max {:>6.1}",
                 row.method,
-                row.precision,
+                rounded(row.precision),
                 row.light_buffer,
                 row.lod_error_px,
                 row.ms,
@@ -745,7 +752,7 @@ fn print_table(report: &Report) {
         println!(
             "| {} | {} | {} | {} px | {:.1} | {:.3} % | {:.2} | {:.0} | {:.3} % | {} |",
             r.method,
-            r.precision,
+            rounded(r.precision),
             r.light_buffer,
             r.lod_error_px,
             r.ms,
