@@ -231,9 +231,9 @@ pub fn clearance(
 
 /// Whether each point of a `cols` x `rows` row-major grid of `heights` (times `scale`) lies
 /// more than `graze` metres under the shadow a sun in `sun` casts on it: the module's sweep,
-/// holding only a block of lines at a time, so that besides the answer (a byte
-/// a point) it needs a few megabytes whatever the grid's size. Lines that are columns are
-/// gathered a block at a time, so that every read and write runs along rows.
+/// holding only a block of lines at a time, so that besides the answer (a byte a point) it
+/// needs a few megabytes whatever the grid's size. Lines that are columns are gathered a
+/// block at a time, so that every read and write runs along rows.
 pub fn shadowed(
     cols: usize,
     rows: usize,

@@ -314,9 +314,8 @@ where
     tags.finish().map_err(tiff_error)
 }
 
-/// A sample type of the rasters written, as the file stores it: in this machine's byte order,
-/// which the TIFF header declares.
-/// A sample type's Deflate coding of a strip, and the TIFF predictor it is coded with.
+/// A sample type of the rasters written: its Deflate coding of a strip (in this machine's byte
+/// order, which the TIFF header declares), and the TIFF predictor it is coded with.
 trait Sample: Copy + Sync {
     const PREDICTOR: u16;
     fn compress(
