@@ -22,7 +22,7 @@ use serde::{Deserialize, Serialize};
 use crate::camera::{Ray, View};
 use crate::cancel::{Cancel, Cancelled};
 use crate::eye_pass::{GBuffer, Texel};
-use crate::horizon::{CellVerdict, HIGHEST_SWEPT_ALTITUDE, Horizon, disc_share};
+use crate::horizon::{Certainty, HIGHEST_SWEPT_ALTITUDE, Horizon, disc_share};
 use crate::light_pass::{LightPass, LightSource};
 use crate::mesh::Mesh;
 use crate::raster::ZBuffer;
@@ -400,9 +400,9 @@ impl Decision<'_> {
             return Verdict::Unsure;
         };
         match horizon.verdict(cell) {
-            CellVerdict::Lit => return Verdict::Lit,
-            CellVerdict::Shadowed => return Verdict::Shadowed,
-            CellVerdict::Unsure => {}
+            Certainty::Lit => return Verdict::Lit,
+            Certainty::Shadowed => return Verdict::Shadowed,
+            Certainty::Unsure => {}
         }
         let corners = horizon.corners(cell);
         let tolerance = horizon.tolerance(p.z);
@@ -427,9 +427,9 @@ impl Decision<'_> {
             return Verdict::Unsure;
         };
         match horizon.verdict(cell) {
-            CellVerdict::Lit => return Verdict::Lit,
-            CellVerdict::Shadowed => return Verdict::Shadowed,
-            CellVerdict::Unsure => {}
+            Certainty::Lit => return Verdict::Lit,
+            Certainty::Shadowed => return Verdict::Shadowed,
+            Certainty::Unsure => {}
         }
         let Some(corners) = horizon.disc_corners(cell) else {
             return Verdict::Unsure;

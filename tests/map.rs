@@ -1,6 +1,8 @@
 //! The map view against GDAL on real DEMs: exports open in `gdalinfo` with the DEM's CRS and
 //! transform, the plain and the multidirectional hillshade correlate with `gdaldem
-//! hillshade`, the indirect shadow decision agrees with the exact one, the sky-view factor's
+//! hillshade`, the indirect shadow decision agrees with the exact one, the exact one is a ray
+//! at every sample although only the samples its bounding sweeps leave unsure cast one, the
+//! sky-view factor's
 //! GeoTIFF lies on the DEM's grid, and a colour file gives the colours of `gdaldem
 //! color-relief`. Needs GDAL's command-line tools (gdal-bin).
 
@@ -522,5 +524,59 @@ fn sky_light_and_a_ramp_leave_the_plain_hillshade_alone_when_off() {
             (grey * a.shade[i] as f64 / 255.0).round() as u8
         };
         assert_eq!(rgb[3 * i], expected, "pixel {i}");
+    }
+}
+
+#[test]
+fn exact_map_shadows_are_the_rays_of_every_sample_and_need_few_of_them() {
+    use demray::horizon::Certainty;
+    use demray::map::shadows::{Tin, certain};
+    use demray::scene::angles::direction;
+    // Suns walking rows and columns, both ways, along an axis and a diagonal, high and low:
+    // where the bounding sweeps decide, the ray must agree, and where they do not, the
+    // map casts it.
+    for (dem, name) in [
+        (load(Path::new(PYRENEES)).unwrap(), "Pyrenees"),
+        (san_gabriel(), "San Gabriel"),
+    ] {
+        for (azimuth, altitude) in [
+            (315.0, 45.0),
+            (135.0, 20.0),
+            (0.0, 30.0),
+            (270.0, 8.0),
+            (45.0, 60.0),
+        ] {
+            let settings = MapSettings {
+                azimuth,
+                altitude,
+                shadows: MapShadows::Exact,
+                ..MapSettings::default()
+            };
+            let map = render_map(&dem, &settings, &demray::Cancel::never()).unwrap();
+            let sun = direction(azimuth, altitude);
+            let tin = Tin::new(&dem, settings.exaggeration);
+            let known = certain(&dem, settings.exaggeration, sun);
+            let w = dem.width;
+            let (mut unsure, mut dark_unsure) = (0, 0);
+            for (i, k) in known.iter().enumerate() {
+                let ray = tin.in_shadow((i % w) as f64, (i / w) as f64, sun);
+                assert_eq!(map.in_shadow[i], ray, "{name} {azimuth}/{altitude} at {i}");
+                match k {
+                    Certainty::Lit => assert!(!ray, "{name} {azimuth}/{altitude}: lit at {i}"),
+                    Certainty::Shadowed => assert!(ray, "{name} {azimuth}/{altitude}: dark at {i}"),
+                    Certainty::Unsure => {
+                        unsure += 1;
+                        dark_unsure += ray as usize;
+                    }
+                }
+            }
+            let share = unsure as f64 / known.len() as f64;
+            eprintln!(
+                "{name}, sun {azimuth}/{altitude}: {:.3} % of samples need a ray, {dark_unsure} of \
+                 them dark",
+                100.0 * share
+            );
+            assert!(share < 0.10, "{name} {azimuth}/{altitude}: {share}");
+        }
     }
 }

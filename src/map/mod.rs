@@ -29,6 +29,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::cancel::{Cancel, Cancelled};
 use crate::dem::{Dem, MAX_CELLS};
+use crate::horizon::Certainty;
 use crate::light_pass::{LightPass, LightSource, light_views};
 use crate::mesh::{Mesh, MeshError};
 use crate::ramp::Ramp;
@@ -441,7 +442,20 @@ fn cast_shadows(
         MapShadows::None => vec![false; camera.width as usize * camera.height as usize],
         MapShadows::Exact => {
             let tin = shadows::Tin::new(dem, settings.exaggeration);
-            per_pixel(camera, cancel, |u, v| tin.in_shadow(u, v, sun))?
+            if camera.is_one_pixel_per_sample(dem) {
+                // Pixels on samples: a ray only where the bounding sweeps leave doubt.
+                let known = shadows::certain(dem, settings.exaggeration, sun);
+                let w = dem.width;
+                per_pixel(camera, cancel, |u, v| {
+                    match known[v as usize * w + u as usize] {
+                        Certainty::Lit => false,
+                        Certainty::Shadowed => true,
+                        Certainty::Unsure => tin.in_shadow(u, v, sun),
+                    }
+                })?
+            } else {
+                per_pixel(camera, cancel, |u, v| tin.in_shadow(u, v, sun))?
+            }
         }
         MapShadows::Sweep => {
             let at_samples = shadows::sweep(dem, settings.exaggeration, sun);

@@ -19,6 +19,7 @@
 use glam::DVec3;
 
 use crate::dem::Dem;
+use crate::horizon::Certainty;
 use crate::light_pass::LightPass;
 use crate::mesh::Mesh;
 use crate::pyramid::{Block, MaxPyramid, Track};
@@ -453,6 +454,21 @@ fn hits([a, b, c]: [DVec3; 3], origin: DVec3, dir: DVec3) -> bool {
     }
     // Beyond a millimetre, so the pixel's own neighbourhood does not shadow itself.
     e2.dot(q) * inv > GRAZE
+}
+
+/// What two sweeps bounding the shadow height of [`Tin`]'s surface decide for certain at
+/// every DEM sample (see [`crate::horizon::certain`]): [`Tin::in_shadow`] gives the same answer
+/// wherever they are sure, and only the samples left unsure need its ray.
+pub fn certain(dem: &Dem, exaggeration: f64, sun: DVec3) -> Vec<Certainty> {
+    crate::horizon::certain(
+        dem.width,
+        dem.height,
+        dem.cell_size,
+        &dem.heights,
+        exaggeration,
+        sun,
+        GRAZE,
+    )
 }
 
 /// Cast shadows at every DEM sample by one sweep across the grid away from the sun, O(cells)

@@ -29,6 +29,10 @@ use rayon::prelude::*;
 
 use crate::mesh::Mesh;
 
+mod bounds;
+
+pub use bounds::certain;
+
 /// The order the sweep keeps a grid in: lines across the walk, each contiguous.
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct Lines {
@@ -231,9 +235,8 @@ pub fn clearance(
 
 /// Whether each point of a `cols` x `rows` row-major grid of `heights` (times `scale`) lies
 /// more than `graze` metres under the shadow a sun in `sun` casts on it: the module's sweep,
-/// holding only a block of lines at a time, so that besides the answer (a byte a point) it
-/// needs a few megabytes whatever the grid's size. Lines that are columns are gathered a
-/// block at a time, so that every read and write runs along rows.
+/// run by [`blockwise`], so that besides the answer (a byte a point) it needs a few megabytes
+/// whatever the grid's size.
 pub fn shadowed(
     cols: usize,
     rows: usize,
@@ -243,10 +246,57 @@ pub fn shadowed(
     sun: DVec3,
     graze: f64,
 ) -> Vec<bool> {
-    let mut dark = vec![false; cols * rows];
     let Some(walk) = Walk::away_from(cols, rows, cell_size, sun) else {
-        return dark; // the sun overhead
+        return vec![false; cols * rows]; // the sun overhead
     };
+    let darkness = Darkness {
+        sweep: LineSweep::new(&walk, sun.z / sun.x.hypot(sun.y), false),
+        answers: vec![Cleared::OPEN; walk.lines.shape().1],
+        graze,
+    };
+    blockwise(&walk, heights, scale, darkness)
+}
+
+/// A sweep from one line to the next that answers for every point of a line.
+trait LineStepper {
+    type Answer: Copy + Default + Send + Sync;
+
+    /// Sweeps the next line, whose heights are `z_line` (`first`: the first line visited, the
+    /// nearest the sun), writing its points' answers into `out`.
+    fn line(&mut self, first: bool, z_line: &[f64], out: &mut [Self::Answer]);
+}
+
+/// [`LineSweep`] answering whether a point lies more than `graze` under its shadow.
+struct Darkness {
+    sweep: LineSweep,
+    answers: Vec<Cleared>,
+    graze: f64,
+}
+
+impl LineStepper for Darkness {
+    type Answer = bool;
+
+    fn line(&mut self, first: bool, z_line: &[f64], out: &mut [bool]) {
+        self.sweep.line(first, z_line, &mut self.answers);
+        for (dark, a) in out.iter_mut().zip(&self.answers) {
+            *dark = (a.clearance as f64) < -self.graze;
+        }
+    }
+}
+
+/// Runs `stepper` along `walk` over a row-major grid of `heights` (times `scale`), holding
+/// only a block of lines at a time: on a grid of 10^8 points, whole-grid copies in the
+/// walk's order took gigabytes of fresh pages and most of the time. Lines that are columns
+/// are gathered a block at a time, so that every read and write runs along rows. The answers
+/// come back row-major.
+fn blockwise<S: LineStepper + Send>(
+    walk: &Walk,
+    heights: &[f32],
+    scale: f64,
+    mut stepper: S,
+) -> Vec<S::Answer> {
+    let (cols, rows) = (walk.lines.cols, walk.lines.rows);
+    let mut answers = vec![S::Answer::default(); cols * rows];
     const BLOCK: usize = 64;
     let (line_count, n) = walk.lines.shape();
     let blocks = line_count.div_ceil(BLOCK);
@@ -278,49 +328,51 @@ pub fn shadowed(
             }
         }
     };
-    let scatter = |visited: usize, dark_block: &[bool], dark: &mut [bool]| {
+    let scatter = |visited: usize, block: &[S::Answer], answers: &mut [S::Answer]| {
         let (first, count) = lines_of(visited);
         if walk.lines.columns {
-            for (r, row) in dark.chunks_exact_mut(cols).enumerate() {
-                for (l, d) in row[first..first + count].iter_mut().enumerate() {
-                    *d = dark_block[l * n + r];
+            for (r, row) in answers.chunks_exact_mut(cols).enumerate() {
+                for (l, a) in row[first..first + count].iter_mut().enumerate() {
+                    *a = block[l * n + r];
                 }
             }
         } else {
-            dark[first * cols..(first + count) * cols].copy_from_slice(&dark_block[..count * n]);
+            answers[first * cols..(first + count) * cols].copy_from_slice(&block[..count * n]);
         }
     };
-    let mut stepper = LineSweep::new(&walk, sun.z / sun.x.hypot(sun.y), false);
-    let mut answers = vec![Cleared::OPEN; n];
-    let mut sweep_block = |visited: usize, z_block: &[f64], dark_block: &mut [bool]| {
+    let mut sweep_block = |visited: usize, z_block: &[f64], out: &mut [S::Answer]| {
         let (_, count) = lines_of(visited);
         for k in 0..count {
             let l = if walk.backward { count - 1 - k } else { k };
             let span = l * n..(l + 1) * n;
-            stepper.line(visited == 0 && k == 0, &z_block[span.clone()], &mut answers);
-            for (d, a) in dark_block[span].iter_mut().zip(&answers) {
-                *d = (a.clearance as f64) < -graze;
-            }
+            stepper.line(
+                visited == 0 && k == 0,
+                &z_block[span.clone()],
+                &mut out[span],
+            );
         }
     };
     // The sweep along its lines is sequential; the blocks' gathering and scattering run
     // beside it, the next block gathered and the last one scattered while this one is swept.
     let mut z_blocks = [vec![0.0f64; BLOCK * n], vec![0.0f64; BLOCK * n]];
-    let mut dark_blocks = [vec![false; BLOCK * n], vec![false; BLOCK * n]];
+    let mut out_blocks = [
+        vec![S::Answer::default(); BLOCK * n],
+        vec![S::Answer::default(); BLOCK * n],
+    ];
     gather(0, &mut z_blocks[0]);
     for visited in 0..blocks {
         let [z_even, z_odd] = &mut z_blocks;
-        let [d_even, d_odd] = &mut dark_blocks;
-        let (z_now, z_next, d_now, d_last) = if visited % 2 == 0 {
-            (z_even, z_odd, d_even, d_odd)
+        let [o_even, o_odd] = &mut out_blocks;
+        let (z_now, z_next, o_now, o_last) = if visited % 2 == 0 {
+            (z_even, z_odd, o_even, o_odd)
         } else {
-            (z_odd, z_even, d_odd, d_even)
+            (z_odd, z_even, o_odd, o_even)
         };
         rayon::join(
-            || sweep_block(visited, z_now, d_now),
+            || sweep_block(visited, z_now, o_now),
             || {
                 if visited > 0 {
-                    scatter(visited - 1, d_last, &mut dark);
+                    scatter(visited - 1, o_last, &mut answers);
                 }
                 if visited + 1 < blocks {
                     gather(visited + 1, z_next);
@@ -328,8 +380,8 @@ pub fn shadowed(
             },
         );
     }
-    scatter(blocks - 1, &dark_blocks[(blocks - 1) % 2], &mut dark);
-    dark
+    scatter(blocks - 1, &out_blocks[(blocks - 1) % 2], &mut answers);
+    answers
 }
 
 /// The clearances along rays of slope `tan_altitude` (rise over ground), and when
@@ -552,12 +604,13 @@ fn tolerance(climb_per_spacing: f64, z: f64) -> f64 {
     TOLERANCE_SHARE * climb_per_spacing + 1e-3 + z.abs() * 1e-6
 }
 
-/// What a cell's corners say of every point in it: all of them clear of the shadow (under a
-/// disc, along its lowest ray), all of them under it (along the highest ray), or neither.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum CellVerdict {
+/// What a sweep can say of a point, or of every point in a cell: clear of the shadow (under
+/// a disc, along its lowest ray), under it (along the highest ray), or neither.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Certainty {
     Lit,
     Shadowed,
+    #[default]
     Unsure,
 }
 
@@ -714,8 +767,8 @@ impl Horizon {
     }
 
     /// What `cell`'s corners say of every point in it at any point's tolerance: where this
-    /// is [`CellVerdict::Unsure`], the point's own tolerance may still decide.
-    pub fn verdict(&self, cell: CellPosition) -> CellVerdict {
+    /// is [`Certainty::Unsure`], the point's own tolerance may still decide.
+    pub fn verdict(&self, cell: CellPosition) -> Certainty {
         let (i, j) = (cell.i, cell.j);
         let index = self
             .lines
@@ -724,11 +777,11 @@ impl Horizon {
         let marked =
             |swept: &Swept, mark: u8| swept.cells.get(index).is_some_and(|m| m & mark != 0);
         if marked(&self.low, CLEAR) {
-            CellVerdict::Lit
+            Certainty::Lit
         } else if marked(high, DARK) {
-            CellVerdict::Shadowed
+            Certainty::Shadowed
         } else {
-            CellVerdict::Unsure
+            Certainty::Unsure
         }
     }
 
