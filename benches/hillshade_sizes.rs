@@ -26,8 +26,17 @@ fn main() {
     let dir = folder();
     let out = |n: &str| dir.join(n).to_string_lossy().into_owned();
     let mut table = String::from(
-        "| DEM | `gdaldem hillshade` (no cast shadows) | demray, none | demray, sweep (default) | demray, exact | sweep / gdaldem | exact / sweep |\n|---|---|---|---|---|---|---|\n",
+        "| DEM | `gdaldem hillshade` (no cast shadows) | demray, none | demray, sweep (default) | demray, exact | sweep / gdaldem | exact / sweep | sun 8 degrees up: sweep | exact | exact / sweep |\n|---|---|---|---|---|---|---|---|---|---|\n",
     );
+    // Shadows under the table's sun (45 degrees up), then under a low sun, whose long
+    // shadows leave the exact method's bounding sweeps more samples to send rays from.
+    let runs = [
+        ("none", "315,45"),
+        ("sweep", "315,45"),
+        ("exact", "315,45"),
+        ("sweep", "270,8"),
+        ("exact", "270,8"),
+    ];
     for (name, dem) in &dems {
         // Lat/lon DEMs: gdaldem takes one horizontal scale, metres per degree.
         let gdal_out = out("gdaldem.tif");
@@ -43,12 +52,10 @@ fn main() {
             dem,
             &gdal_out,
         ];
-        let mut best = [f64::INFINITY; 4];
-        for round in 0..RUNS {
+        let mut best = [f64::INFINITY; 6];
+        for _ in 0..RUNS {
             best[0] = best[0].min(best_s(1, "gdaldem", &gdal_args).unwrap_or(f64::NAN));
-            // Exact shadows take long enough that the load's noise matters little: one run.
-            let methods = if round == 0 { 3 } else { 2 };
-            for (k, shadows) in ["none", "sweep", "exact"].iter().take(methods).enumerate() {
+            for (k, (shadows, sun)) in runs.iter().enumerate() {
                 let o = out(&format!("demray-{shadows}.tif"));
                 let args = [
                     "hillshade",
@@ -56,7 +63,7 @@ fn main() {
                     "-o",
                     &o,
                     "--sun",
-                    "315,45",
+                    sun,
                     "--shadows",
                     shadows,
                 ];
@@ -64,11 +71,12 @@ fn main() {
                     .min(best_s(1, env!("CARGO_BIN_EXE_demray"), &args).unwrap_or(f64::NAN));
             }
         }
-        let [gdal, none, sweep, exact] = best;
+        let [gdal, none, sweep, exact, low_sweep, low_exact] = best;
         let row = format!(
-            "| {name} | {gdal:.2} s | {none:.2} s | {sweep:.2} s | {exact:.2} s | {:.2} | {:.2} |\n",
+            "| {name} | {gdal:.2} s | {none:.2} s | {sweep:.2} s | {exact:.2} s | {:.2} | {:.2} | {low_sweep:.2} s | {low_exact:.2} s | {:.2} |\n",
             sweep / gdal,
-            exact / sweep
+            exact / sweep,
+            low_exact / low_sweep,
         );
         print!("{row}");
         table.push_str(&row);
@@ -84,8 +92,8 @@ fn main() {
     let results = concat!(env!("CARGO_MANIFEST_DIR"), "/benches/results/hillshade.md");
     let text = format!(
         "# Hillshading large DEMs: demray against gdaldem\n\n`cargo bench --bench hillshade_sizes`, \
-         sun at 315 / 45 degrees, best of {RUNS} runs of each whole command (read, shade, write; exact shadows \
-         once), taken in turn, on {} threads.\n\n{table}",
+         sun at 315 / 45 degrees (and at 270 / 8 where said), best of {RUNS} runs of each whole command \
+         (read, shade, write), taken in turn, on {} threads.\n\n{table}",
         std::thread::available_parallelism().map_or(1, |n| n.get())
     );
     std::fs::write(results, text).expect("benches/results/hillshade.md");

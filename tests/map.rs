@@ -576,7 +576,7 @@ fn exact_map_shadows_are_the_rays_of_every_sample_and_need_few_of_them() {
                  them dark",
                 100.0 * share
             );
-            assert!(share < 0.10, "{name} {azimuth}/{altitude}: {share}");
+            assert!(share < 0.05, "{name} {azimuth}/{altitude}: {share}");
         }
     }
 }
