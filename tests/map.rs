@@ -580,3 +580,63 @@ fn exact_map_shadows_are_the_rays_of_every_sample_and_need_few_of_them() {
         }
     }
 }
+
+#[test]
+fn a_window_of_the_map_shades_and_shadows_as_the_whole_map_does() {
+    use demray::map::MapWindow;
+    let dem = load(Path::new(PYRENEES)).unwrap();
+    let never = demray::Cancel::never();
+    // A low sun from the west and one from the north-east: the window must take in the
+    // terrain whose shadows fall into it from beyond its edges.
+    for (azimuth, altitude) in [(270.0, 8.0), (45.0, 30.0)] {
+        let settings = MapSettings {
+            azimuth,
+            altitude,
+            shadows: MapShadows::Exact,
+            ..MapSettings::default()
+        };
+        for step in [1, 3] {
+            let whole = dem.window([0, dem.width - 1], [0, dem.height - 1], step);
+            let whole_map = render_map(&whole, &settings, &never).unwrap();
+            let window = MapWindow {
+                cols: [402, 702],
+                rows: [300, 651],
+                step,
+            };
+            let (terrain, placed) = window.terrain(&dem, &settings);
+            // Past the window toward the sun: west, or east and north.
+            let toward_sun = if azimuth == 270.0 {
+                402.0 - placed[0]
+            } else {
+                (placed[2] - 702.0).min(300.0 - placed[1])
+            };
+            assert!(toward_sun > 30.0, "{azimuth}/{altitude}: {placed:?}");
+            let map = render_map(&terrain, &settings, &never).unwrap();
+            let (mut compared, mut shadowed) = (0, 0);
+            for r in (window.rows[0]..=window.rows[1]).step_by(step) {
+                for c in (window.cols[0]..=window.cols[1]).step_by(step) {
+                    let (i, j) = (
+                        (c - placed[0] as usize) / step,
+                        (r - placed[1] as usize) / step,
+                    );
+                    let at = j * terrain.width + i;
+                    let whole_at = (r / step) * whole.width + c / step;
+                    assert_eq!(
+                        map.shade[at], whole_map.shade[whole_at],
+                        "{azimuth}/{altitude}, step {step}, ({c}, {r})"
+                    );
+                    assert_eq!(
+                        map.in_shadow[at], whole_map.in_shadow[whole_at],
+                        "{azimuth}/{altitude}, step {step}, ({c}, {r})"
+                    );
+                    compared += 1;
+                    shadowed += map.in_shadow[at] as usize;
+                }
+            }
+            eprintln!(
+                "sun {azimuth}/{altitude}, step {step}: {compared} samples alike, {shadowed} in shadow"
+            );
+            assert!(shadowed > 0);
+        }
+    }
+}

@@ -247,6 +247,13 @@ pub(crate) fn spread(n: usize, step: usize) -> Vec<usize> {
         .collect()
 }
 
+/// The values of a row-major grid `width` wide at the given rows and columns.
+fn pick<T: Copy>(values: &[T], width: usize, rows: &[usize], cols: &[usize]) -> Vec<T> {
+    rows.iter()
+        .flat_map(|r| cols.iter().map(move |c| values[r * width + c]))
+        .collect()
+}
+
 /// The step between the samples a coarse copy of a `width` x `height` grid keeps for at most
 /// `side` samples along its longer side.
 pub(crate) fn coarse_step(width: usize, height: usize, side: usize) -> usize {
@@ -335,11 +342,6 @@ impl Dem {
         }
         let step = coarse_step(self.width, self.height, side);
         let (cols, rows) = (spread(self.width, step), spread(self.height, step));
-        fn pick<T: Copy>(values: &[T], width: usize, rows: &[usize], cols: &[usize]) -> Vec<T> {
-            rows.iter()
-                .flat_map(|r| cols.iter().map(move |c| values[r * width + c]))
-                .collect()
-        }
         let heights = pick(&self.heights, self.width, &rows, &cols);
         let valid = pick(&self.valid, self.width, &rows, &cols);
         let mut cell_size = self.cell_size;
@@ -361,6 +363,42 @@ impl Dem {
             format: format!("{}, a coarse copy", self.format),
             height_range: std::sync::OnceLock::new(),
         })
+    }
+
+    /// The samples of columns `cols` and rows `rows` (inclusive, clamped into the grid), every
+    /// `step`-th from the first: a window on the terrain at its own scale. It keeps this DEM's
+    /// height range, so that colours by height match across windows and the whole.
+    pub fn window(&self, cols: [usize; 2], rows: [usize; 2], step: usize) -> Dem {
+        let step = step.max(1);
+        let last = [self.width - 1, self.height - 1];
+        let picks = |[from, to]: [usize; 2], last: usize| -> Vec<usize> {
+            let from = from.min(last);
+            (from..=to.clamp(from, last)).step_by(step).collect()
+        };
+        let (c, r) = (picks(cols, last[0]), picks(rows, last[1]));
+        let heights = pick(&self.heights, self.width, &r, &c);
+        let valid = pick(&self.valid, self.width, &r, &c);
+        let georef = self.georef.clone().map(|mut g| {
+            let t = &mut g.transform;
+            let (x, y) = (c[0] as f64, r[0] as f64);
+            (t[0], t[3]) = (t[0] + x * t[1] + y * t[2], t[3] + x * t[4] + y * t[5]);
+            let k = step as f64;
+            (t[1], t[2], t[4], t[5]) = (t[1] * k, t[2] * k, t[4] * k, t[5] * k);
+            g
+        });
+        let range = std::sync::OnceLock::new();
+        let _ = range.set(self.height_range());
+        Dem {
+            width: c.len(),
+            height: r.len(),
+            heights,
+            valid,
+            cell_size: self.cell_size.map(|s| s * step as f64),
+            georef,
+            source: self.source.clone(),
+            format: format!("{}, a window", self.format),
+            height_range: range,
+        }
     }
 
     pub fn at(&self, col: usize, row: usize) -> f32 {
@@ -614,6 +652,39 @@ mod tests {
         let (a, b) = (centre(t, 1000.0, 600.0), centre(c, 91.0, 55.0));
         assert!((a.0 - b.0).abs() < 1e-6 && (a.1 - b.1).abs() < 1e-6);
         assert_eq!(centre(t, 0.0, 0.0), centre(c, 0.0, 0.0));
+    }
+
+    #[test]
+    fn a_window_keeps_every_kth_sample_its_place_and_the_whole_height_range() {
+        let (w, h) = (50, 40);
+        let heights = (0..w * h).map(|i| (i % w + 100 * (i / w)) as f32).collect();
+        let mut dem = Dem::from_heights(w, h, heights, [30.0, 20.0]);
+        dem.georef = Some(GeoRef {
+            crs: Crs::None,
+            transform: [500.0, 30.0, 0.0, 9000.0, 0.0, -20.0],
+            geo_keys: None,
+            geotiff: None,
+        });
+        // Columns 10, 13, ..., 22 and rows 5, 8, ..., 38 (the range's last row 39 is not on
+        // the step); the far end clamped into the grid.
+        let win = dem.window([10, 22], [5, 99], 3);
+        assert_eq!((win.width, win.height), (5, 12));
+        assert_eq!(win.at(0, 0), dem.at(10, 5));
+        assert_eq!(win.at(4, 11), dem.at(22, 38));
+        assert_eq!(win.cell_size, [90.0, 60.0]);
+        let t = win.georef.as_ref().unwrap().transform;
+        assert_eq!(
+            t,
+            [
+                500.0 + 10.0 * 30.0,
+                90.0,
+                0.0,
+                9000.0 - 5.0 * 20.0,
+                0.0,
+                -60.0
+            ]
+        );
+        assert_eq!(win.height_range(), dem.height_range());
     }
 
     #[test]

@@ -429,6 +429,84 @@ pub fn render_map_reporting(
     })
 }
 
+/// A window on a DEM's map: samples `cols` x `rows` (inclusive) of the whole grid, every
+/// `step`-th, shaded at that scale: the detail of a map too large to shade whole at once.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct MapWindow {
+    pub cols: [usize; 2],
+    pub rows: [usize; 2],
+    pub step: usize,
+}
+
+/// Window samples added around a window on every side, so that its gradients see their
+/// neighbours.
+const WINDOW_BORDER: usize = 2;
+
+impl MapWindow {
+    /// The terrain the window's map is shaded from: its samples, two more on every side, and
+    /// toward the sun as far as a shadow cast into the window can come from (the relief over
+    /// the sun's tangent, within the grid), so that the window's shading and shadows are
+    /// those of the whole map at its scale. Returned with the whole grid's sample
+    /// coordinates of its first and last samples, [x0, y0, x1, y1].
+    pub fn terrain(&self, dem: &Dem, settings: &MapSettings) -> (Dem, [f64; 4]) {
+        let step = self.step.max(1);
+        let (lo, hi) = dem.height_range();
+        let relief = (hi - lo) as f64 * settings.exaggeration.abs();
+        let tan = settings.altitude.to_radians().tan();
+        let reach = if tan > 0.0 {
+            relief / tan
+        } else {
+            f64::INFINITY
+        };
+        // Samples of reach along each axis, toward the sun (east: +columns, north: -rows).
+        let az = settings.azimuth.to_radians();
+        let along = |share: f64, cell: f64, cap: usize| -> usize {
+            let n = (reach * share.abs() / cell).ceil();
+            if n.is_finite() {
+                (n as usize).min(cap)
+            } else {
+                cap
+            }
+        };
+        let (w, h) = (dem.width, dem.height);
+        let [mut west, mut east, mut north, mut south] = [WINDOW_BORDER * step; 4];
+        if settings.multidirectional {
+            // Four suns from the south-west round to the north: every side, conservatively.
+            let x = along(1.0, dem.cell_size[0], w);
+            let y = along(1.0, dem.cell_size[1], h);
+            (west, east, north, south) = (west + x, east + x, north + y, south + y);
+        } else {
+            let x = along(az.sin(), dem.cell_size[0], w);
+            let y = along(az.cos(), dem.cell_size[1], h);
+            if az.sin() > 0.0 {
+                east += x
+            } else {
+                west += x
+            }
+            if az.cos() > 0.0 {
+                north += y
+            } else {
+                south += y
+            }
+        }
+        // Whole steps, so that the window's own samples stay on the step.
+        let out = |n: usize, from: usize| n.div_ceil(step).saturating_mul(step).min(from);
+        let c0 = self.cols[0] - out(west, self.cols[0]);
+        let r0 = self.rows[0] - out(north, self.rows[0]);
+        let c1 = self.cols[1].saturating_add(east).min(w - 1);
+        let r1 = self.rows[1].saturating_add(south).min(h - 1);
+        let terrain = dem.window([c0, c1], [r0, r1], step);
+        let last = |first: usize, count: usize| (first + (count - 1) * step) as f64;
+        let placed = [
+            c0 as f64,
+            r0 as f64,
+            last(c0, terrain.width),
+            last(r0, terrain.height),
+        ];
+        (terrain, placed)
+    }
+}
+
 /// The cast-shadow decision per pixel for a sun at `azimuth` and the settings' altitude.
 fn cast_shadows(
     dem: &Dem,
