@@ -346,6 +346,23 @@ pub struct Image {
 }
 
 impl Image {
+    /// The `width` x `height` pixels from (x, y) on, clamped into the image.
+    pub fn crop(&self, x: u32, y: u32, width: u32, height: u32) -> Image {
+        let (x, y) = (x.min(self.width), y.min(self.height));
+        let (w, h) = (width.min(self.width - x), height.min(self.height - y));
+        let pixels = (y..y + h)
+            .flat_map(|row| {
+                let start = (row * self.width + x) as usize;
+                self.pixels[start..start + w as usize].iter().copied()
+            })
+            .collect();
+        Image {
+            width: w,
+            height: h,
+            pixels,
+        }
+    }
+
     pub fn to_rgba(&self) -> image::RgbaImage {
         let raw = self.pixels.iter().flatten().copied().collect();
         image::RgbaImage::from_raw(self.width, self.height, raw)

@@ -137,6 +137,73 @@ fn a_dem_wider_than_a_texture_is_mapped_from_every_kth_sample() {
 }
 
 #[test]
+fn zooming_into_a_map_shaded_from_every_kth_sample_shades_the_part_in_view_in_full() {
+    // 4201 x 900 samples: mapped whole from every third sample (textures of 2048 here).
+    let dir = scratch("zoomed-map");
+    let path = dir.join("wide.png");
+    let heights = image::ImageBuffer::from_fn(4201, 900, |x, y| {
+        let (x, y) = (x as f64, y as f64);
+        image::Luma([(1000.0 + 300.0 * (x / 37.0).sin() * (y / 23.0).cos() + y) as u16])
+    });
+    image::DynamicImage::ImageLuma16(heights)
+        .save(&path)
+        .unwrap();
+    let mut harness = open(path);
+    harness.get_by_label("Map").click();
+    settle(&mut harness);
+    let k = 4200usize.div_ceil(harness.ctx.input(|i| i.max_texture_side) - 1) as f64;
+    assert!(k > 1.0);
+    assert!(
+        harness.state().shown_map_window().is_none(),
+        "fitted: the whole map suffices"
+    );
+    let centre = harness.ctx.content_rect().center();
+    harness
+        .input_mut()
+        .events
+        .push(egui::Event::PointerMoved(centre));
+    harness.step();
+    harness.input_mut().events.push(egui::Event::Zoom(12.0));
+    harness.step();
+    settle(&mut harness);
+    let (image, [x0, y0, x1, y1], spacing) = harness
+        .state()
+        .shown_map_window()
+        .expect("zoomed in, the part in view is shaded at its own scale");
+    assert!(
+        spacing < k,
+        "{spacing} cells a pixel against the whole map's {k}"
+    );
+    // The part in view: around the grid's middle, and a pixel a sample at that spacing.
+    assert!(
+        x0 < 2100.0 && x1 > 2100.0 && y0 < 450.0 && y1 > 450.0,
+        "{x0} {y0} {x1} {y1}"
+    );
+    assert_eq!(image.width as f64, (x1 - x0) / spacing + 1.0);
+    assert_eq!(image.height as f64, (y1 - y0) / spacing + 1.0);
+    harness.get_by_label_contains("the part in view");
+    // A sun move shades the whole map and the window again, both for the new sun.
+    let whole_before = harness.state().shown_map().unwrap().pixels.clone();
+    let window_before = image.pixels.clone();
+    harness.state_mut().scene_mut().light = demray::scene::Light::Sun {
+        azimuth: 100.0,
+        altitude: 20.0,
+    };
+    harness.step();
+    settle(&mut harness);
+    assert!(
+        harness.state().shown_map().unwrap().pixels != whole_before,
+        "the whole map for the new sun"
+    );
+    let (image, ..) = harness
+        .state()
+        .shown_map_window()
+        .expect("a window for the new sun");
+    assert!(image.pixels != window_before, "the window for the new sun");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
 fn the_map_and_the_3d_picture_keep_their_own_zoom() {
     let mut harness = open(data("pyrenees_crop.png"));
     harness.get_by_label("Map").click();

@@ -333,9 +333,17 @@ impl Dem {
         }
     }
 
+    /// This DEM's height range, for a copy or a window of it to report: colours by height
+    /// then match across them and the whole.
+    fn same_height_range(&self) -> std::sync::OnceLock<(f32, f32)> {
+        let range = std::sync::OnceLock::new();
+        let _ = range.set(self.height_range());
+        range
+    }
+
     /// A coarse copy at most `side` samples along the longer side, made of every k-th sample
     /// of every k-th row as [`format::load_coarse`] makes one from a file (the same extent to
-    /// the metre); `None` where the DEM is no larger.
+    /// the metre; its height range is this DEM's); `None` where the DEM is no larger.
     pub fn decimated(&self, side: usize) -> Option<Dem> {
         if self.width.max(self.height) <= side {
             return None;
@@ -361,13 +369,13 @@ impl Dem {
             georef,
             source: self.source.clone(),
             format: format!("{}, a coarse copy", self.format),
-            height_range: std::sync::OnceLock::new(),
+            height_range: self.same_height_range(),
         })
     }
 
     /// The samples of columns `cols` and rows `rows` (inclusive, clamped into the grid), every
-    /// `step`-th from the first: a window on the terrain at its own scale. It keeps this DEM's
-    /// height range, so that colours by height match across windows and the whole.
+    /// `step`-th from the first: a window on the terrain at its own scale, with this DEM's
+    /// height range.
     pub fn window(&self, cols: [usize; 2], rows: [usize; 2], step: usize) -> Dem {
         let step = step.max(1);
         let last = [self.width - 1, self.height - 1];
@@ -386,8 +394,6 @@ impl Dem {
             (t[1], t[2], t[4], t[5]) = (t[1] * k, t[2] * k, t[4] * k, t[5] * k);
             g
         });
-        let range = std::sync::OnceLock::new();
-        let _ = range.set(self.height_range());
         Dem {
             width: c.len(),
             height: r.len(),
@@ -397,7 +403,7 @@ impl Dem {
             georef,
             source: self.source.clone(),
             format: format!("{}, a window", self.format),
-            height_range: range,
+            height_range: self.same_height_range(),
         }
     }
 

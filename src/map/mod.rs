@@ -443,6 +443,19 @@ pub struct MapWindow {
 const WINDOW_BORDER: usize = 2;
 
 impl MapWindow {
+    /// The whole grid's sample coordinates of the window's first and last samples, [x0, y0,
+    /// x1, y1] (its ranges' far ends lowered to the step).
+    pub fn placed(&self) -> [f64; 4] {
+        let step = self.step.max(1);
+        let last = |[from, to]: [usize; 2]| from + (to.max(from) - from) / step * step;
+        [
+            self.cols[0] as f64,
+            self.rows[0] as f64,
+            last(self.cols) as f64,
+            last(self.rows) as f64,
+        ]
+    }
+
     /// The terrain the window's map is shaded from: its samples, two more on every side, and
     /// toward the sun as far as a shadow cast into the window can come from (the relief over
     /// the sun's tangent, within the grid), so that the window's shading and shadows are
@@ -490,7 +503,11 @@ impl MapWindow {
             }
         }
         // Whole steps, so that the window's own samples stay on the step.
-        let out = |n: usize, from: usize| n.div_ceil(step).saturating_mul(step).min(from);
+        let out = |n: usize, from: usize| {
+            n.div_ceil(step)
+                .saturating_mul(step)
+                .min(from / step * step)
+        };
         let c0 = self.cols[0] - out(west, self.cols[0]);
         let r0 = self.rows[0] - out(north, self.rows[0]);
         let c1 = self.cols[1].saturating_add(east).min(w - 1);

@@ -20,7 +20,7 @@ use super::worker::{MAP_SIDE, MapView, Quality, Reply, Worker};
 use crate::animation::Keyframe;
 use crate::dem::Dem;
 use crate::dem::format::{HeightmapScale, LoadOptions};
-use crate::map::{MapSettings, MapShadows};
+use crate::map::{MapSettings, MapShadows, MapWindow};
 use crate::renderer::Stats;
 use crate::scene::file::DemSource;
 use crate::scene::{Light, Scene, angles};
@@ -62,7 +62,8 @@ pub enum ViewMode {
     Map,
 }
 
-/// The newest map shown: its texture, size and how long it took, and its pixels' ground size.
+/// A map shown: its texture, size and how long it took, and its pixels' ground size; the
+/// view it was made for, and for a window on it, where it lies (see [`Reply::Mapped`]).
 pub(super) struct MapShown {
     pub texture: TextureHandle,
     pub image: Image,
@@ -70,12 +71,20 @@ pub(super) struct MapShown {
     /// Metres on the ground per pixel (east, north): a lat/lon grid's cells are not square.
     pub pixel_size: [f64; 2],
     pub cells_per_pixel: f64,
+    pub view: MapView,
+    pub placed: Option<[f64; 4]>,
+    /// The size of the DEM it was made of, whose samples `placed` counts.
+    pub grid: [usize; 2],
 }
 
 pub struct ViewerApp {
     pub(super) worker: Worker,
     pub(super) mode: ViewMode,
     pub(super) map_shown: Option<MapShown>,
+    /// The newest window on it, at the screen's resolution where the map is magnified.
+    pub(super) map_detail: Option<MapShown>,
+    /// The window the map view wants, where it shows a large DEM magnified.
+    pub(super) map_window: Option<MapWindow>,
     /// The map settings last asked for.
     pub(super) requested_map: Option<MapView>,
     /// Whether the map view is shaded by four suns, as gdaldem's -multidirectional.
@@ -158,6 +167,8 @@ impl ViewerApp {
             shown: None,
             mode: ViewMode::ThreeD,
             map_shown: None,
+            map_detail: None,
+            map_window: None,
             requested_map: None,
             map_multidirectional: false,
             error: None,
@@ -352,6 +363,15 @@ impl ViewerApp {
         self.map_shown.as_ref().map(|m| &m.image)
     }
 
+    /// The newest window on the map shown over it, where its whole grid's samples from
+    /// (x0, y0) to (x1, y1) lie, and its pixels' spacing in cells; None where there is none
+    /// or it belongs to another map.
+    pub fn shown_map_window(&self) -> Option<(&Image, [f64; 4], f64)> {
+        let whole = self.map_shown.as_ref()?;
+        let d = self.map_detail.as_ref().filter(|d| d.view == whole.view)?;
+        Some((&d.image, d.placed?, d.cells_per_pixel))
+    }
+
     /// The size of the newest map shown.
     pub fn map_size(&self) -> Option<[u32; 2]> {
         self.shown_map().map(|image| [image.width, image.height])
@@ -390,6 +410,10 @@ impl ViewerApp {
                 Reply::Reading { fraction } => self.read_fraction = fraction,
                 Reply::Mapped {
                     generation,
+                    view,
+                    placed,
+                    grid,
+                    last,
                     image,
                     ms,
                     pixel_size,
@@ -398,16 +422,35 @@ impl ViewerApp {
                     if generation < self.answered_generation {
                         continue;
                     }
-                    self.answered_generation = generation;
-                    self.stage = None;
-                    let old = self.map_shown.take().map(|m| m.texture);
-                    let texture = upload(ctx, old, "map", &image);
-                    self.map_shown = Some(MapShown {
+                    if last {
+                        self.answered_generation = generation;
+                        self.stage = None;
+                    }
+                    let slot = if placed.is_some() {
+                        &mut self.map_detail
+                    } else {
+                        // A window on another map no longer fits this one.
+                        if self.map_detail.as_ref().is_some_and(|d| d.view != view) {
+                            self.map_detail = None;
+                        }
+                        &mut self.map_shown
+                    };
+                    let old = slot.take().map(|m| m.texture);
+                    let name = if placed.is_some() {
+                        "map window"
+                    } else {
+                        "map"
+                    };
+                    let texture = upload(ctx, old, name, &image);
+                    *slot = Some(MapShown {
                         texture,
                         image,
                         ms,
                         pixel_size,
                         cells_per_pixel,
+                        view,
+                        placed,
+                        grid,
                     });
                 }
                 Reply::Opened { dem, files, coarse } => self.opened(dem, files, coarse),
@@ -476,6 +519,9 @@ impl ViewerApp {
         self.dem = Some((dem, files));
         self.requested = None;
         self.requested_map = None;
+        // A window counts the samples of the grid it was cut from.
+        self.map_detail = None;
+        self.map_window = None;
         self.first_preview = Some(0);
     }
 
@@ -487,8 +533,16 @@ impl ViewerApp {
         }
         if self.mode == ViewMode::Map {
             let max_side = ctx.input(|i| i.max_texture_side).min(MAP_SIDE);
-            let view = map_view(&self.scene, self.map_multidirectional, max_side);
-            if self.requested_map.as_ref() != Some(&view) {
+            let view = MapView {
+                window: self.map_window,
+                ..map_view(&self.scene, self.map_multidirectional, max_side)
+            };
+            // Zoomed out, a window already made stays in place: only the whole map is needed.
+            let wanted = match &self.requested_map {
+                Some(asked) if view.window.is_none() => asked.whole() != view,
+                asked => asked.as_ref() != Some(&view),
+            };
+            if wanted {
                 self.requested_generation = self.worker.map(&view);
                 self.requested_map = Some(view);
                 // Back in 3-D, the scene must be rendered again: this request superseded it.
@@ -678,6 +732,7 @@ fn map_view(scene: &Scene, multidirectional: bool, max_side: usize) -> MapView {
         },
         ramp: (scene.material.texture == Texture::Elevation).then(|| scene.ramp.clone()),
         max_side,
+        window: None,
     }
 }
 

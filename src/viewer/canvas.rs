@@ -5,6 +5,8 @@ use eframe::egui::{self, Color32, Rect, Sense, TextureHandle, Vec2};
 
 use super::ViewMode;
 use super::app::ViewerApp;
+use super::worker::MAP_SIDE;
+use crate::map::MapWindow;
 use crate::shade::Image;
 
 /// Zoom and pan of the image in the central panel (a view of the picture, not of the scene).
@@ -68,6 +70,9 @@ impl ViewerApp {
         let uv = Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0));
         ui.painter_at(rect)
             .image(texture.id(), dest, uv, Color32::WHITE);
+        if self.mode == ViewMode::Map {
+            self.map_window(ui, rect, dest);
+        }
 
         // Dragging orbits the eye, scrolling moves it nearer or farther; the sliders follow.
         if response.dragged_by(egui::PointerButton::Primary) {
@@ -110,6 +115,82 @@ impl ViewerApp {
             egui::FontId::proportional(11.0),
             ui.visuals().weak_text_color(),
         );
+    }
+}
+
+impl ViewerApp {
+    /// Over the whole map drawn at `dest`, the window made on it where there is one; and the
+    /// window the panel `rect` wants: where a map shaded from a coarse copy is magnified past
+    /// its pixels, the part in view (and half as much again on every side, to pan into) at
+    /// about a sample a screen pixel.
+    fn map_window(&mut self, ui: &egui::Ui, rect: Rect, dest: Rect) {
+        let Some(whole) = self.map_shown.as_ref() else {
+            return;
+        };
+        let [w, h] = whole.grid;
+        let s = whole.cells_per_pixel as f32;
+        // The whole map's texture spans the grid's samples from -s/2 to the last plus s/2.
+        let span = Vec2::new((w - 1) as f32 + s, (h - 1) as f32 + s);
+        let to_screen = |x: f32, y: f32| {
+            dest.min + Vec2::new((x + s / 2.0) / span.x, (y + s / 2.0) / span.y) * dest.size()
+        };
+        let to_sample = |p: egui::Pos2| {
+            let d = (p - dest.min) / dest.size() * span;
+            (d.x - s / 2.0, d.y - s / 2.0)
+        };
+        let made = self
+            .map_detail
+            .as_ref()
+            .filter(|d| d.view == whole.view && d.grid == whole.grid);
+        if let Some((detail, [x0, y0, x1, y1])) = made.and_then(|d| Some((d, d.placed?))) {
+            let k = detail.cells_per_pixel as f32 / 2.0;
+            let [x0, y0, x1, y1] = [x0, y0, x1, y1].map(|v| v as f32);
+            let area = Rect::from_min_max(to_screen(x0 - k, y0 - k), to_screen(x1 + k, y1 + k));
+            let uv = Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0));
+            ui.painter_at(rect)
+                .image(detail.texture.id(), area, uv, Color32::WHITE);
+        }
+        let pixels = ui.ctx().pixels_per_point();
+        let current = self
+            .dem
+            .as_ref()
+            .is_some_and(|(d, _)| [d.width, d.height] == whole.grid);
+        let magnified = dest.width() * pixels > whole.texture.size()[0] as f32 * 1.25;
+        let seen = rect.intersect(dest);
+        if !(current && s > 1.0 && magnified && seen.width() >= 1.0 && seen.height() >= 1.0) {
+            self.map_window = None;
+            return;
+        }
+        let ((x0, y0), (x1, y1)) = (to_sample(seen.min), to_sample(seen.max));
+        let [x0, x1] = [x0, x1].map(|x| x.clamp(0.0, (w - 1) as f32));
+        let [y0, y1] = [y0, y1].map(|y| y.clamp(0.0, (h - 1) as f32));
+        let per_pixel =
+            ((x1 - x0) / (seen.width() * pixels)).max((y1 - y0) / (seen.height() * pixels));
+        let mut step = (per_pixel.floor() as usize).max(1);
+        if let Some(now) = self.map_window {
+            let covers = now.cols[0] as f32 <= x0
+                && now.cols[1] as f32 >= x1
+                && now.rows[0] as f32 <= y0
+                && now.rows[1] as f32 >= y1;
+            if covers && now.step == step {
+                return;
+            }
+        }
+        let (mx, my) = ((x1 - x0) / 2.0, (y1 - y0) / 2.0);
+        let cols = [
+            (x0 - mx).max(0.0) as usize,
+            ((x1 + mx).ceil() as usize).min(w - 1),
+        ];
+        let rows = [
+            (y0 - my).max(0.0) as usize,
+            ((y1 + my).ceil() as usize).min(h - 1),
+        ];
+        let max_side = ui.ctx().input(|i| i.max_texture_side).min(MAP_SIDE);
+        let longest = (cols[1] - cols[0]).max(rows[1] - rows[0]);
+        while longest / step + 1 > max_side {
+            step += 1;
+        }
+        self.map_window = Some(MapWindow { cols, rows, step });
     }
 }
 

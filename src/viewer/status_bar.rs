@@ -85,6 +85,18 @@ impl ViewerApp {
                     "map {} x {} ({scale}, cast shadows by the sun sweep) in {:.0} ms",
                     map.image.width, map.image.height, map.ms
                 ));
+                let window = self.map_detail.as_ref().filter(|d| d.view == map.view);
+                if let Some(d) = window {
+                    let scale = if d.cells_per_pixel == 1.0 {
+                        "one pixel per cell".to_string()
+                    } else {
+                        format!("a pixel every {} cells", d.cells_per_pixel)
+                    };
+                    ui.label(format!(
+                        "· the part in view {} x {} ({scale}) in {:.0} ms",
+                        d.image.width, d.image.height, d.ms
+                    ));
+                }
             } else if let Some(shown) = &self.shown {
                 let s = &shown.stats;
                 let kind = if shown.quality == Quality::Preview {

@@ -20,7 +20,7 @@ use crate::cancel::Cancel;
 use crate::dem::Dem;
 use crate::dem::DemError;
 use crate::dem::format::{LoadOptions, load_coarse, load_mosaic_cancellable};
-use crate::map::{MapError, MapImage, MapSettings, colour_map, render_map};
+use crate::map::{MapError, MapImage, MapSettings, MapWindow, colour_map, render_map};
 use crate::ramp::Ramp;
 use crate::renderer::{Frame, RenderError, Renderer};
 use crate::scene::Scene;
@@ -68,13 +68,25 @@ const COARSE_SIDE: usize = 512;
 pub const MAP_SIDE: usize = 4096;
 
 /// What the map view shows: the shaded relief, coloured by a ramp (a preset's name or a
-/// colour file's path) or grey.
+/// colour file's path) or grey; and, where the window shows a part of a large DEM magnified,
+/// that part at the screen's resolution.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MapView {
     pub settings: MapSettings,
     pub ramp: Option<String>,
     /// The longest side the image may have: the device's texture limit, at most [`MAP_SIDE`].
     pub max_side: usize,
+    pub window: Option<MapWindow>,
+}
+
+impl MapView {
+    /// The view of the whole map, without its window.
+    pub fn whole(&self) -> MapView {
+        MapView {
+            window: None,
+            ..self.clone()
+        }
+    }
 }
 
 /// The pixels of `map`, made of `dem`: coloured by `ramp` where one is given, else grey.
@@ -141,10 +153,18 @@ pub enum Reply {
         generation: u64,
         stage: Stage,
     },
-    /// The map view of the request `generation`, made in `ms` milliseconds, each pixel
-    /// `pixel_size` metres on the ground (east, north) and `cells_per_pixel` DEM cells wide.
+    /// The map view of the request `generation` (the whole map of `view`, or its window
+    /// `placed` with its first and last pixels' centres on these samples of the DEM, [x0, y0,
+    /// x1, y1]), made in `ms` milliseconds, each pixel `pixel_size` metres on the ground
+    /// (east, north) and `cells_per_pixel` DEM cells wide.
     Mapped {
         generation: u64,
+        view: MapView,
+        placed: Option<[f64; 4]>,
+        /// The size of the DEM whose samples `placed` counts.
+        grid: [usize; 2],
+        /// Whether this is the request's last reply (a window follows the whole map).
+        last: bool,
         image: Image,
         ms: f64,
         pixel_size: [f64; 2],
@@ -296,6 +316,8 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
     // A DEM too large for one texture is mapped from a copy, made when first mapped at a
     // side (None: the DEM fits).
     let mut map_copy: Option<(usize, Option<Dem>)> = None;
+    // The whole map last made, which a request for a window on it does not make again.
+    let mut mapped: Option<MapView> = None;
     while let Ok(first) = requests.recv() {
         let pending: Vec<Request> = std::iter::once(first).chain(requests.try_iter()).collect();
         for request in pending {
@@ -322,6 +344,7 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
                         let dem = Arc::new(*dem);
                         drop(renderers.take()); // free the old terrain's caches first
                         map_copy = None;
+                        mapped = None;
                         let full = Renderer::new(dem.clone());
                         let preview = full.sharing_surface();
                         renderers = Some((full, preview));
@@ -340,7 +363,6 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
                     let Some((full, _)) = renderers.as_ref() else {
                         continue;
                     };
-                    let start = std::time::Instant::now();
                     // A bad ramp file is named before any shading is done.
                     let ramp = match view.ramp.as_deref().map(Ramp::preset_or_file).transpose() {
                         Ok(ramp) => ramp,
@@ -360,20 +382,61 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
                         map_copy = Some((view.max_side, dem.decimated(view.max_side)));
                     }
                     let copy = map_copy.as_ref().and_then(|(_, copy)| copy.as_ref());
-                    let mapped = copy.unwrap_or(dem);
-                    match render_map(mapped, &view.settings, &cancel) {
-                        Ok(map) => reply(Reply::Mapped {
-                            generation,
-                            image: map_pixels(mapped, &map, ramp.as_ref()),
-                            ms: start.elapsed().as_secs_f64() * 1e3,
-                            pixel_size: mapped.cell_size,
-                            cells_per_pixel: (dem.width - 1) as f64 / (mapped.width - 1) as f64,
-                        }),
-                        Err(MapError::Cancelled) => {}
-                        Err(e) => reply(Reply::RenderFailed {
-                            generation,
-                            message: e.to_string(),
-                        }),
+                    let whole = view.whole();
+                    // `shown`: for a window, where it lies (see `Reply::Mapped`) and the part of
+                    // the terrain's map to show, its first pixel and size.
+                    type Shown = Option<([f64; 4], [u32; 2], [u32; 2])>;
+                    let shade = |terrain: &Dem, shown: Shown, cells: f64, last: bool| {
+                        let start = std::time::Instant::now();
+                        match render_map(terrain, &view.settings, &cancel) {
+                            Ok(map) => {
+                                let image = map_pixels(terrain, &map, ramp.as_ref());
+                                let image = match shown {
+                                    Some((_, [x, y], [w, h])) => image.crop(x, y, w, h),
+                                    None => image,
+                                };
+                                reply(Reply::Mapped {
+                                    generation,
+                                    view: whole.clone(),
+                                    placed: shown.map(|(placed, ..)| placed),
+                                    grid: [dem.width, dem.height],
+                                    last,
+                                    image,
+                                    ms: start.elapsed().as_secs_f64() * 1e3,
+                                    pixel_size: terrain.cell_size,
+                                    cells_per_pixel: cells,
+                                });
+                                true
+                            }
+                            Err(MapError::Cancelled) => false,
+                            Err(e) => {
+                                reply(Reply::RenderFailed {
+                                    generation,
+                                    message: e.to_string(),
+                                });
+                                false
+                            }
+                        }
+                    };
+                    // The whole map first (for a window, unless the one shown already is it),
+                    // then the window.
+                    if view.window.is_none() || mapped.as_ref() != Some(&whole) {
+                        let terrain = copy.unwrap_or(dem);
+                        let cells = (dem.width - 1) as f64 / (terrain.width - 1).max(1) as f64;
+                        let last = view.window.is_none();
+                        mapped = shade(terrain, None, cells, last).then_some(whole.clone());
+                        if mapped.is_none() {
+                            continue;
+                        }
+                    }
+                    if let Some(window) = view.window {
+                        // Shaded with the terrain beyond it, shown without.
+                        let (terrain, around) = window.terrain(dem, &view.settings);
+                        let inside = window.placed();
+                        let step = window.step as f64;
+                        let first = [0, 1].map(|a| ((inside[a] - around[a]) / step) as u32);
+                        let size = [0, 1].map(|a| ((inside[a + 2] - inside[a]) / step) as u32 + 1);
+                        shade(&terrain, Some((inside, first, size)), step, true);
                     }
                 }
                 Request::Render {
