@@ -63,6 +63,9 @@ impl Quality {
 /// a fraction of a second.
 const COARSE_SIDE: usize = 512;
 
+/// The longest a large file's full read waits for its coarse copy's first picture.
+const FIRST_PICTURE_WAIT: std::time::Duration = std::time::Duration::from_secs(1);
+
 /// The longest side of the map view's image where the device allows more: a larger DEM is
 /// mapped from a coarse copy of every k-th sample, shaded in a moment.
 pub const MAP_SIDE: usize = 4096;
@@ -119,6 +122,9 @@ enum Request {
         // Boxed: a DEM is large beside the other requests.
         dem: Result<Box<Dem>, DemError>,
         coarse: bool,
+        /// For a coarse copy, told once its first picture is made: the loading thread waits
+        /// for it (a moment at most) before reading the full grid on every core.
+        pictured: Option<Sender<()>>,
         cancel: Cancel,
     },
     Map {
@@ -318,6 +324,8 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
     let mut map_copy: Option<(usize, Option<Dem>)> = None;
     // The whole map last made, which a request for a window on it does not make again.
     let mut mapped: Option<MapView> = None;
+    // Where to say that a coarse copy's first picture is made.
+    let mut coarse_pictured: Option<Sender<()>> = None;
     while let Ok(first) = requests.recv() {
         let pending: Vec<Request> = std::iter::once(first).chain(requests.try_iter()).collect();
         for request in pending {
@@ -338,9 +346,14 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
                         .expect("the operating system refused a thread");
                 }
                 Request::Loaded {
-                    files, dem, coarse, ..
+                    files,
+                    dem,
+                    coarse,
+                    pictured,
+                    ..
                 } => match dem {
                     Ok(dem) => {
+                        coarse_pictured = pictured;
                         let dem = Arc::new(*dem);
                         drop(renderers.take()); // free the old terrain's caches first
                         map_copy = None;
@@ -428,6 +441,9 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
                         if mapped.is_none() {
                             continue;
                         }
+                        if let Some(pictured) = coarse_pictured.take() {
+                            let _ = pictured.send(());
+                        }
                     }
                     if let Some(window) = view.window {
                         // Shaded with the terrain beyond it, shown without.
@@ -457,11 +473,16 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
                     };
                     let mut progress = |stage| reply(Reply::Progress { generation, stage });
                     match renderer.render(&scene, &cancel, &mut progress) {
-                        Ok(frame) => reply(Reply::Rendered {
-                            generation,
-                            quality,
-                            frame,
-                        }),
+                        Ok(frame) => {
+                            reply(Reply::Rendered {
+                                generation,
+                                quality,
+                                frame,
+                            });
+                            if let Some(pictured) = coarse_pictured.take() {
+                                let _ = pictured.send(());
+                            }
+                        }
                         Err(RenderError::Cancelled) => {}
                         Err(e) => reply(Reply::RenderFailed {
                             generation,
@@ -492,12 +513,13 @@ fn load(
         generation: 0,
         stage: Stage::Surface,
     });
-    let loaded = |dem, coarse| {
+    let loaded = |dem, pictured: Option<Sender<()>>| {
         // The worker is gone only when the app has quit: nothing is waiting then.
         let _ = back.send(Request::Loaded {
             files: files.clone(),
             dem,
-            coarse,
+            coarse: pictured.is_some(),
+            pictured,
             cancel: cancel.clone(),
         });
     };
@@ -505,7 +527,10 @@ fn load(
     if let [path] = files.paths()
         && let Ok(Some(coarse)) = load_coarse(path, options, COARSE_SIDE, cancel)
     {
-        loaded(Ok(Box::new(coarse)), true);
+        // The full grid's read takes both cores: its first picture is made before it starts.
+        let (pictured, made) = channel();
+        loaded(Ok(Box::new(coarse)), Some(pictured));
+        let _ = made.recv_timeout(FIRST_PICTURE_WAIT);
     }
     // Every hundredth of the file at most, so a large one does not flood the UI.
     let reported = std::cell::Cell::new(0.0f32);
@@ -517,6 +542,6 @@ fn load(
     };
     loaded(
         load_mosaic_cancellable(files.paths(), options, &progress, cancel).map(Box::new),
-        false,
+        None,
     );
 }
