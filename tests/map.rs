@@ -583,7 +583,7 @@ fn exact_map_shadows_are_the_rays_of_every_sample_and_need_few_of_them() {
 
 #[test]
 fn a_window_of_the_map_shades_and_shadows_as_the_whole_map_does() {
-    use demray::map::MapWindow;
+    use demray::map::{Highs, MapWindow};
     let dem = load(Path::new(PYRENEES)).unwrap();
     let never = demray::Cancel::never();
     // A low sun from the west and one from the north-east: the window must take in the
@@ -603,7 +603,16 @@ fn a_window_of_the_map_shades_and_shadows_as_the_whole_map_does() {
                 rows: [300, 651],
                 step,
             };
-            let (terrain, placed) = window.terrain(&dem, &settings);
+            let highs = Highs::of(&dem);
+            let (wide, _) = window.terrain(&dem, &settings, None);
+            let (terrain, placed) = window.terrain(&dem, &settings, Some(&highs));
+            // The block highs can only bring the shadows' reach nearer.
+            assert!(terrain.width * terrain.height <= wide.width * wide.height);
+            eprintln!(
+                "sun {azimuth}/{altitude}, step {step}: {} x {} samples shaded, {} x {} without \
+                 the block highs",
+                terrain.width, terrain.height, wide.width, wide.height
+            );
             // Past the window toward the sun: west, or east and north.
             let toward_sun = if azimuth == 270.0 {
                 402.0 - placed[0]

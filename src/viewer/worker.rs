@@ -20,7 +20,7 @@ use crate::cancel::Cancel;
 use crate::dem::Dem;
 use crate::dem::DemError;
 use crate::dem::format::{LoadOptions, load_coarse, load_mosaic_cancellable};
-use crate::map::{MapError, MapImage, MapSettings, MapWindow, colour_map, render_map};
+use crate::map::{Highs, MapError, MapImage, MapSettings, MapWindow, colour_map, render_map};
 use crate::ramp::Ramp;
 use crate::renderer::{Frame, RenderError, Renderer};
 use crate::scene::Scene;
@@ -324,6 +324,8 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
     let mut map_copy: Option<(usize, Option<Dem>)> = None;
     // The whole map last made, which a request for a window on it does not make again.
     let mut mapped: Option<MapView> = None;
+    // The DEM's block highs, made for its first window.
+    let mut highs: Option<Highs> = None;
     // Where to say that a coarse copy's first picture is made.
     let mut coarse_pictured: Option<Sender<()>> = None;
     while let Ok(first) = requests.recv() {
@@ -358,6 +360,7 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
                         drop(renderers.take()); // free the old terrain's caches first
                         map_copy = None;
                         mapped = None;
+                        highs = None;
                         let full = Renderer::new(dem.clone());
                         let preview = full.sharing_surface();
                         renderers = Some((full, preview));
@@ -447,7 +450,8 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
                     }
                     if let Some(window) = view.window {
                         // Shaded with the terrain beyond it, shown without.
-                        let (terrain, around) = window.terrain(dem, &view.settings);
+                        let highs = highs.get_or_insert_with(|| Highs::of(dem));
+                        let (terrain, around) = window.terrain(dem, &view.settings, Some(highs));
                         let inside = window.placed();
                         let step = window.step as f64;
                         let first = [0, 1].map(|a| ((inside[a] - around[a]) / step) as u32);
