@@ -817,9 +817,15 @@ mod tests {
         let whole = render_map(&dem, &settings, &never).unwrap();
         let (wide, wide_at) = window.terrain(&dem, &settings, None);
         let (near, near_at) = window.terrain(&dem, &settings, Some(&Highs::of(&dem)));
-        assert_eq!(wide_at[0], 0.0, "the peak's relief reaches past the grid's west edge");
+        assert_eq!(
+            wide_at[0], 0.0,
+            "the peak's relief reaches past the grid's west edge"
+        );
         // 200 m of hills over tan 20 degrees: 550 m, 19 cells, and the two of the border.
-        assert!(near_at[0] >= 200.0 - 21.0 && near.width < wide.width / 2, "{near_at:?}");
+        assert!(
+            near_at[0] >= 200.0 - 21.0 && near.width < wide.width / 2,
+            "{near_at:?}"
+        );
         for (terrain, at) in [(&wide, wide_at), (&near, near_at)] {
             let map = render_map(terrain, &settings, &never).unwrap();
             for r in window.rows[0]..=window.rows[1] {
