@@ -25,7 +25,7 @@
 use glam::DVec3;
 use rayon::prelude::*;
 
-use super::{Certainty, LineStepper, UpstreamOf, Walk, blockwise};
+use super::{Certainty, HeightGrid, LineStepper, UpstreamOf, Walk, blockwise};
 
 /// What a sweep's bounds must clear the graze by, in metres, before they decide: far more
 /// than the rounding a bound gathers over tens of thousands of lines, far less than a
@@ -34,27 +34,14 @@ fn margin(z: f64) -> f64 {
     1e-6 + 1e-9 * z.abs()
 }
 
-/// For every point of a `cols` x `rows` row-major grid of `heights` (times `scale`), whether a
-/// sun in `sun` surely lights it, surely leaves it more than `graze` under the triangulated
-/// surface, or neither (see the module's docs).
-pub fn certain(
-    cols: usize,
-    rows: usize,
-    cell_size: [f64; 2],
-    heights: &[f32],
-    scale: f64,
-    sun: DVec3,
-    graze: f64,
-) -> Vec<Certainty> {
-    let Some(walk) = Walk::away_from(cols, rows, cell_size, sun) else {
-        return vec![Certainty::Lit; cols * rows]; // the sun overhead
+/// For every point of `grid`, whether a sun in `sun` surely lights it, surely leaves it more
+/// than `graze` under the triangulated surface, or neither (see the module's docs).
+pub fn certain(grid: &HeightGrid, sun: DVec3, graze: f64) -> Vec<Certainty> {
+    let Some(walk) = grid.walk(sun) else {
+        return vec![Certainty::Lit; grid.cols * grid.rows]; // the sun overhead
     };
-    blockwise(
-        &walk,
-        heights,
-        scale,
-        Bounds::new(&walk, sun.z / sun.x.hypot(sun.y), graze),
-    )
+    let bounds = Bounds::new(&walk, sun.z / sun.x.hypot(sun.y), graze);
+    blockwise(&walk, grid.heights, grid.scale, bounds)
 }
 
 /// One line's bounds of the shadow height: per point from above and below; per segment to
@@ -446,7 +433,8 @@ mod tests {
             let dem = Dem::from_heights(cols, rows, heights.clone(), cell);
             let tin = Tin::new(&dem, scale);
             let sun = direction(azimuth, altitude);
-            let known = certain(cols, rows, cell, &heights, scale, sun, 1e-3);
+            let grid = HeightGrid { cols, rows, cell_size: cell, heights: &heights, scale };
+            let known = certain(&grid, sun, 1e-3);
             for (i, k) in known.iter().enumerate() {
                 let (u, v) = ((i % cols) as f64, (i / cols) as f64);
                 let dark = tin.in_shadow_cell_by_cell(u, v, sun);
@@ -468,15 +456,14 @@ mod tests {
         let heights: Vec<f32> = (0..cols * rows)
             .map(|i| if i % cols == 10 { 35.0 } else { 0.0 })
             .collect();
-        let known = certain(
+        let grid = HeightGrid {
             cols,
             rows,
-            [10.0, 10.0],
-            &heights,
-            1.0,
-            direction(90.0, 45.0),
-            1e-3,
-        );
+            cell_size: [10.0, 10.0],
+            heights: &heights,
+            scale: 1.0,
+        };
+        let known = certain(&grid, direction(90.0, 45.0), 1e-3);
         let row: Vec<Certainty> = known[2 * cols..3 * cols].to_vec();
         use Certainty::{Lit, Shadowed};
         assert_eq!(

@@ -233,28 +233,37 @@ pub fn clearance(
         .reorder(cols * rows, |i| swept.points[i].clearance, true)
 }
 
-/// Whether each point of a `cols` x `rows` row-major grid of `heights` (times `scale`) lies
-/// more than `graze` metres under the shadow a sun in `sun` casts on it: the module's sweep,
-/// run by [`blockwise`], so that besides the answer (a byte a point) it needs a few megabytes
-/// whatever the grid's size.
-pub fn shadowed(
-    cols: usize,
-    rows: usize,
-    cell_size: [f64; 2],
-    heights: &[f32],
-    scale: f64,
-    sun: DVec3,
-    graze: f64,
-) -> Vec<bool> {
-    let Some(walk) = Walk::away_from(cols, rows, cell_size, sun) else {
-        return vec![false; cols * rows]; // the sun overhead
+/// A row-major grid of heights as the sweeps read it: `cols` x `rows` points (row 0 north),
+/// `cell_size` metres east and south between them, each height times `scale`.
+#[derive(Clone, Copy)]
+pub struct HeightGrid<'a> {
+    pub cols: usize,
+    pub rows: usize,
+    pub cell_size: [f64; 2],
+    pub heights: &'a [f32],
+    pub scale: f64,
+}
+
+impl HeightGrid<'_> {
+    /// How a sweep walks the grid away from a sun in `sun`; None for a sun overhead.
+    fn walk(&self, sun: DVec3) -> Option<Walk> {
+        Walk::away_from(self.cols, self.rows, self.cell_size, sun)
+    }
+}
+
+/// Whether each point of `grid` lies more than `graze` metres under the shadow a sun in `sun`
+/// casts on it: the module's sweep, run by [`blockwise`], so that besides the answer (a byte
+/// a point) it needs a few megabytes whatever the grid's size.
+pub fn shadowed(grid: &HeightGrid, sun: DVec3, graze: f64) -> Vec<bool> {
+    let Some(walk) = grid.walk(sun) else {
+        return vec![false; grid.cols * grid.rows]; // the sun overhead
     };
     let darkness = Darkness {
         sweep: LineSweep::new(&walk, sun.z / sun.x.hypot(sun.y), false),
         answers: vec![Cleared::OPEN; walk.lines.shape().1],
         graze,
     };
-    blockwise(&walk, heights, scale, darkness)
+    blockwise(&walk, grid.heights, grid.scale, darkness)
 }
 
 /// A sweep from one line to the next that answers for every point of a line.
@@ -945,7 +954,14 @@ mod tests {
                         .iter()
                         .map(|c| (*c as f64) < -1e-3)
                         .collect();
-                let blockwise = shadowed(cols, rows, cell, &heights, scale, sun, 1e-3);
+                let grid = HeightGrid {
+                    cols,
+                    rows,
+                    cell_size: cell,
+                    heights: &heights,
+                    scale,
+                };
+                let blockwise = shadowed(&grid, sun, 1e-3);
                 assert_eq!(blockwise, whole, "sun {azimuth}/{altitude}, scale {scale}");
                 assert_eq!(blockwise.iter().any(|d| *d), scale != 0.0);
                 assert!(!blockwise.iter().all(|d| *d));

@@ -19,7 +19,7 @@
 use glam::DVec3;
 
 use crate::dem::Dem;
-use crate::horizon::Certainty;
+use crate::horizon::{Certainty, HeightGrid};
 use crate::light_pass::LightPass;
 use crate::mesh::Mesh;
 use crate::pyramid::{Block, MaxPyramid, Track};
@@ -460,15 +460,18 @@ fn hits([a, b, c]: [DVec3; 3], origin: DVec3, dir: DVec3) -> bool {
 /// every DEM sample (see [`crate::horizon::certain`]): [`Tin::in_shadow`] gives the same answer
 /// wherever they are sure, and only the samples left unsure need its ray.
 pub fn certain(dem: &Dem, exaggeration: f64, sun: DVec3) -> Vec<Certainty> {
-    crate::horizon::certain(
-        dem.width,
-        dem.height,
-        dem.cell_size,
-        &dem.heights,
-        exaggeration,
-        sun,
-        GRAZE,
-    )
+    crate::horizon::certain(&height_grid(dem, exaggeration), sun, GRAZE)
+}
+
+/// The DEM's heights as the sweeps read them.
+fn height_grid(dem: &Dem, exaggeration: f64) -> HeightGrid<'_> {
+    HeightGrid {
+        cols: dem.width,
+        rows: dem.height,
+        cell_size: dem.cell_size,
+        heights: &dem.heights,
+        scale: exaggeration,
+    }
 }
 
 /// Cast shadows at every DEM sample by one sweep across the grid away from the sun, O(cells)
@@ -480,15 +483,7 @@ pub fn certain(dem: &Dem, exaggeration: f64, sun: DVec3) -> Vec<Certainty> {
 /// 10^8 samples, whole-grid copies of the heights and clearances took gigabytes of fresh
 /// pages and most of the time.
 pub fn sweep(dem: &Dem, exaggeration: f64, sun: DVec3) -> Vec<bool> {
-    crate::horizon::shadowed(
-        dem.width,
-        dem.height,
-        dem.cell_size,
-        &dem.heights,
-        exaggeration,
-        sun,
-        GRAZE,
-    )
+    crate::horizon::shadowed(&height_grid(dem, exaggeration), sun, GRAZE)
 }
 
 #[cfg(test)]

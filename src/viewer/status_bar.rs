@@ -76,25 +76,28 @@ impl ViewerApp {
         });
         ui.horizontal_wrapped(|ui| {
             if let (ViewMode::Map, Some(map)) = (self.mode, &self.map_shown) {
-                let scale = if map.cells_per_pixel == 1.0 {
-                    "one pixel per cell".to_string()
-                } else {
-                    format!("a pixel every {:.1} cells", map.cells_per_pixel)
+                let spacing = |cells: f64| {
+                    if cells == 1.0 {
+                        "one pixel per cell".to_string()
+                    } else {
+                        format!("a pixel every {cells:.1} cells")
+                    }
                 };
                 ui.label(format!(
-                    "map {} x {} ({scale}, cast shadows by the sun sweep) in {:.0} ms",
-                    map.image.width, map.image.height, map.ms
+                    "map {} x {} ({}, cast shadows by the sun sweep) in {:.0} ms",
+                    map.image.width,
+                    map.image.height,
+                    spacing(map.cells_per_pixel),
+                    map.ms
                 ));
                 let window = self.map_detail.as_ref().filter(|d| d.view == map.view);
                 if let Some(d) = window {
-                    let scale = if d.cells_per_pixel == 1.0 {
-                        "one pixel per cell".to_string()
-                    } else {
-                        format!("a pixel every {} cells", d.cells_per_pixel)
-                    };
                     ui.label(format!(
-                        "· the part in view {} x {} ({scale}) in {:.0} ms",
-                        d.image.width, d.image.height, d.ms
+                        "· the part in view {} x {} ({}) in {:.0} ms",
+                        d.image.width,
+                        d.image.height,
+                        spacing(d.cells_per_pixel),
+                        d.ms
                     ));
                 }
             } else if let Some(shown) = &self.shown {
