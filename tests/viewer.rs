@@ -60,6 +60,38 @@ fn settle(harness: &mut Harness<'static, ViewerApp>) {
     harness.step();
 }
 
+/// The app in map view on a `w` x `h` 16-bit PNG heightmap of `height(x, y)`, written in `dir`.
+fn map_of_heightmap(
+    dir: &std::path::Path,
+    w: u32,
+    h: u32,
+    height: impl Fn(f64, f64) -> f64,
+) -> Harness<'static, ViewerApp> {
+    let path = dir.join("heights.png");
+    let heights = image::ImageBuffer::from_fn(w, h, |x, y| {
+        image::Luma([height(x as f64, y as f64) as u16])
+    });
+    image::DynamicImage::ImageLuma16(heights)
+        .save(&path)
+        .unwrap();
+    let mut harness = open(path);
+    harness.get_by_label("Map").click();
+    settle(&mut harness);
+    harness
+}
+
+/// A pinch by `factor` over the middle of the window.
+fn pinch(harness: &mut Harness<'static, ViewerApp>, factor: f32) {
+    let centre = harness.ctx.content_rect().center();
+    harness
+        .input_mut()
+        .events
+        .push(egui::Event::PointerMoved(centre));
+    harness.step();
+    harness.input_mut().events.push(egui::Event::Zoom(factor));
+    harness.step();
+}
+
 fn shown_pixels(harness: &Harness<'static, ViewerApp>) -> Vec<[u8; 4]> {
     harness
         .state()
@@ -107,16 +139,9 @@ fn a_dem_wider_than_a_texture_is_mapped_from_every_kth_sample() {
     // (4200 / 2047 rounded up) of every third row is shaded, the first and last kept, and
     // no texture over the limit is asked for.
     let dir = scratch("wide-map");
-    let path = dir.join("wide.png");
-    let heights = image::ImageBuffer::from_fn(4201, 40, |x, y| {
-        image::Luma([(1000.0 + 300.0 * (x as f64 / 150.0).sin() + y as f64) as u16])
+    let mut harness = map_of_heightmap(&dir, 4201, 40, |x, y| {
+        1000.0 + 300.0 * (x / 150.0).sin() + y
     });
-    image::DynamicImage::ImageLuma16(heights)
-        .save(&path)
-        .unwrap();
-    let mut harness = open(path);
-    harness.get_by_label("Map").click();
-    settle(&mut harness);
     let side = harness.ctx.input(|i| i.max_texture_side);
     let [w, h] = harness.state().map_size().unwrap();
     assert!(
@@ -140,31 +165,16 @@ fn a_dem_wider_than_a_texture_is_mapped_from_every_kth_sample() {
 fn zooming_into_a_map_shaded_from_every_kth_sample_shades_the_part_in_view_in_full() {
     // 4201 x 900 samples: mapped whole from every third sample (textures of 2048 here).
     let dir = scratch("zoomed-map");
-    let path = dir.join("wide.png");
-    let heights = image::ImageBuffer::from_fn(4201, 900, |x, y| {
-        let (x, y) = (x as f64, y as f64);
-        image::Luma([(1000.0 + 300.0 * (x / 37.0).sin() * (y / 23.0).cos() + y) as u16])
+    let mut harness = map_of_heightmap(&dir, 4201, 900, |x, y| {
+        1000.0 + 300.0 * (x / 37.0).sin() * (y / 23.0).cos() + y
     });
-    image::DynamicImage::ImageLuma16(heights)
-        .save(&path)
-        .unwrap();
-    let mut harness = open(path);
-    harness.get_by_label("Map").click();
-    settle(&mut harness);
     let k = 4200usize.div_ceil(harness.ctx.input(|i| i.max_texture_side) - 1) as f64;
     assert!(k > 1.0);
     assert!(
         harness.state().shown_map_window().is_none(),
         "fitted: the whole map suffices"
     );
-    let centre = harness.ctx.content_rect().center();
-    harness
-        .input_mut()
-        .events
-        .push(egui::Event::PointerMoved(centre));
-    harness.step();
-    harness.input_mut().events.push(egui::Event::Zoom(12.0));
-    harness.step();
+    pinch(&mut harness, 12.0);
     settle(&mut harness);
     let (image, [x0, y0, x1, y1], spacing) = harness
         .state()
@@ -209,14 +219,7 @@ fn the_map_and_the_3d_picture_keep_their_own_zoom() {
     harness.get_by_label("Map").click();
     settle(&mut harness);
     // A pinch over the map zooms it; the 3-D picture stays fitted, and the map's zoom waits.
-    let centre = harness.ctx.content_rect().center();
-    harness
-        .input_mut()
-        .events
-        .push(egui::Event::PointerMoved(centre));
-    harness.step();
-    harness.input_mut().events.push(egui::Event::Zoom(2.0));
-    harness.step();
+    pinch(&mut harness, 2.0);
     assert_eq!(harness.state().zoom(), 2.0);
     harness.get_by_label("3-D").click();
     settle(&mut harness);
