@@ -139,7 +139,7 @@ fn a_dem_wider_than_a_texture_is_mapped_from_every_kth_sample() {
     // (4200 / 2047 rounded up) of every third row is shaded, the first and last kept, and
     // no texture over the limit is asked for.
     let dir = scratch("wide-map");
-    let mut harness = map_of_heightmap(&dir, 4201, 40, |x, y| {
+    let harness = map_of_heightmap(&dir, 4201, 40, |x, y| {
         1000.0 + 300.0 * (x / 150.0).sin() + y
     });
     let side = harness.ctx.input(|i| i.max_texture_side);
