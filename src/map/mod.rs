@@ -7,10 +7,13 @@
 //! the DEM's own geotransform, so an export lies exactly on the DEM in a GIS.
 //!
 //! Shadows are decided on the triangulated sample grid (the mesh at precision 1, whose
-//! vertices are the samples), either by the paper's indirect method (the light pass's
-//! z-buffer, [`shadows::Indirect`]) or exactly, by a ray per pixel across that same
-//! triangle surface ([`shadows::Tin`]). [`render_map`] is the entry point for the viewer and
-//! the command line alike.
+//! vertices are the samples): by one sweep away from the sun ([`shadows::sweep`], the
+//! default), by the paper's indirect method (the light pass's z-buffer,
+//! [`shadows::Indirect`]), or exactly, across that same triangle surface: two sweeps bounding
+//! its shadow height decide every sample they can ([`shadows::certain`]) and a ray
+//! ([`shadows::Tin`]) the rest, and every pixel off the samples. [`render_map`] is the entry
+//! point for the viewer and the command line alike; a [`MapWindow`] shades a part of a large
+//! DEM as the whole map would.
 //!
 //! Two further lights, both off by default: gdaldem's multidirectional shading (four suns at
 //! [`hillshade::MULTIDIRECTIONAL_AZIMUTHS`], the altitude of the settings, each casting its
@@ -43,7 +46,8 @@ use crate::surface::Surface;
 pub enum MapShadows {
     /// The paper's indirect method: a z-buffer from the sun over the mesh's triangles.
     Indirect,
-    /// Exact: a ray toward the sun from every pixel across the same triangle surface.
+    /// Exact for the same triangle surface: bounding sweeps where they are sure, a ray toward
+    /// the sun from each pixel elsewhere.
     Exact,
     /// One O(cells) sweep across the grid away from the sun, at the DEM's samples.
     Sweep,
