@@ -146,10 +146,14 @@ impl ViewerApp {
             if self.is_busy() {
                 ui.separator();
                 let stage = self.stage.unwrap_or(Stage::Surface);
-                let (label, fraction) = match self.loading {
-                    Some(_) if self.read_fraction < 1.0 => ("reading the file", self.read_fraction),
-                    Some(_) => ("fitting the surface", 1.0),
-                    None => (stage.name(), stage.fraction()),
+                let (label, fraction) = match (self.loading.as_ref(), self.stage, self.mode) {
+                    (Some(_), ..) if self.read_fraction < 1.0 => {
+                        ("reading the file", self.read_fraction)
+                    }
+                    (Some(_), ..) => ("fitting the surface", 1.0),
+                    // The map reports no stages: it is shading until it is shown.
+                    (None, None, ViewMode::Map) => ("shading the map", 0.5),
+                    (None, ..) => (stage.name(), stage.fraction()),
                 };
                 ui.add(
                     egui::ProgressBar::new(fraction)
