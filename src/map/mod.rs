@@ -460,6 +460,15 @@ impl MapWindow {
         ]
     }
 
+    /// Where the window's own pixels lie in the map of its terrain, whose first and last
+    /// samples are `around` ([`Self::terrain`]): the first pixel and the size, (x, y) each.
+    pub fn pixels_within(&self, around: [f64; 4]) -> ([u32; 2], [u32; 2]) {
+        let (inside, step) = (self.placed(), self.step.max(1) as f64);
+        let first = [0, 1].map(|a| ((inside[a] - around[a]) / step) as u32);
+        let size = [0, 1].map(|a| ((inside[a + 2] - inside[a]) / step) as u32 + 1);
+        (first, size)
+    }
+
     /// The terrain the window's map is shaded from: its samples, two more on every side, and
     /// toward the sun as far as a shadow cast into the window can come from, so that the
     /// window's shading and shadows are those of the whole map at its scale. Returned with the
@@ -486,16 +495,15 @@ impl MapWindow {
         };
         let mut highest = hi;
         let mut around = self.around(dem, settings, (highest - lowest) as f64);
-        for _ in 0..3 {
-            let Some(highs) = highs.filter(|_| exaggeration >= 0.0) else {
-                break;
-            };
-            let nearer = highs.highest(around).min(highest);
-            if nearer >= highest {
-                break;
+        if let Some(highs) = highs.filter(|_| exaggeration >= 0.0) {
+            for _ in 0..3 {
+                let nearer = highs.highest(around).min(highest);
+                if nearer >= highest {
+                    break;
+                }
+                highest = nearer;
+                around = self.around(dem, settings, (highest - lowest) as f64);
             }
-            highest = nearer;
-            around = self.around(dem, settings, (highest - lowest) as f64);
         }
         let [[c0, c1], [r0, r1]] = around;
         let terrain = dem.window([c0, c1], [r0, r1], step);

@@ -426,21 +426,16 @@ impl ViewerApp {
                         self.answered_generation = generation;
                         self.stage = None;
                     }
-                    let slot = if placed.is_some() {
-                        &mut self.map_detail
+                    let (slot, name) = if placed.is_some() {
+                        (&mut self.map_detail, "map window")
                     } else {
                         // A window on another map no longer fits this one.
                         if self.map_detail.as_ref().is_some_and(|d| d.view != view) {
                             self.map_detail = None;
                         }
-                        &mut self.map_shown
+                        (&mut self.map_shown, "map")
                     };
                     let old = slot.take().map(|m| m.texture);
-                    let name = if placed.is_some() {
-                        "map window"
-                    } else {
-                        "map"
-                    };
                     let texture = upload(ctx, old, name, &image);
                     *slot = Some(MapShown {
                         texture,

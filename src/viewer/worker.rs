@@ -121,9 +121,9 @@ enum Request {
         files: DemFiles,
         // Boxed: a DEM is large beside the other requests.
         dem: Result<Box<Dem>, DemError>,
-        coarse: bool,
-        /// For a coarse copy, told once its first picture is made: the loading thread waits
-        /// for it (a moment at most) before reading the full grid on every core.
+        /// For a coarse copy (None: the full grid), told once its first picture is made: the
+        /// loading thread waits for it (a moment at most) before reading the full grid on
+        /// every core.
         pictured: Option<Sender<()>>,
         cancel: Cancel,
     },
@@ -350,11 +350,11 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
                 Request::Loaded {
                     files,
                     dem,
-                    coarse,
                     pictured,
                     ..
                 } => match dem {
                     Ok(dem) => {
+                        let coarse = pictured.is_some();
                         coarse_pictured = pictured;
                         let dem = Arc::new(*dem);
                         drop(renderers.take()); // free the old terrain's caches first
@@ -452,11 +452,9 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
                         // Shaded with the terrain beyond it, shown without.
                         let highs = highs.get_or_insert_with(|| Highs::of(dem));
                         let (terrain, around) = window.terrain(dem, &view.settings, Some(highs));
-                        let inside = window.placed();
-                        let step = window.step as f64;
-                        let first = [0, 1].map(|a| ((inside[a] - around[a]) / step) as u32);
-                        let size = [0, 1].map(|a| ((inside[a + 2] - inside[a]) / step) as u32 + 1);
-                        shade(&terrain, Some((inside, first, size)), step, true);
+                        let (first, size) = window.pixels_within(around);
+                        let shown = Some((window.placed(), first, size));
+                        shade(&terrain, shown, window.step as f64, true);
                     }
                 }
                 Request::Render {
@@ -522,7 +520,6 @@ fn load(
         let _ = back.send(Request::Loaded {
             files: files.clone(),
             dem,
-            coarse: pictured.is_some(),
             pictured,
             cancel: cancel.clone(),
         });
