@@ -98,3 +98,64 @@ fn tiles_without_overviews_give_the_full_grids_samples() {
         }
     }
 }
+
+#[test]
+fn deep_tiles_without_overviews_give_a_copy_from_their_top_rows() {
+    // 1001 x 1210 samples in 16 x 16 tiles: a copy 13 cells apart would inflate every tile
+    // through, so it takes the 76 tiles' top rows and the last row alone. Only those rows
+    // hold h = column + 1000 x row; every other row holds 0, which no copy row may show.
+    let (w, h) = (1001u32, 1210u32);
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR"));
+    let (plain, tiled) = (
+        dir.join("coarse_tops_plain.tif"),
+        dir.join("coarse_tops.tif"),
+    );
+    let height = |col: u32, row: u32| {
+        if row.is_multiple_of(16) || row == h - 1 {
+            (col + 1000 * row) as f32
+        } else {
+            0.0
+        }
+    };
+    let heights: Vec<f32> = (0..w * h).map(|i| height(i % w, i / w)).collect();
+    {
+        let mut tiff = TiffEncoder::new(std::fs::File::create(&plain).unwrap()).unwrap();
+        tiff.write_image::<Gray32Float>(w, h, &heights).unwrap();
+    }
+    let made = std::process::Command::new("gdal_translate")
+        .args([
+            "-q",
+            "-co",
+            "TILED=YES",
+            "-co",
+            "BLOCKXSIZE=16",
+            "-co",
+            "BLOCKYSIZE=16",
+        ])
+        .args(["-co", "COMPRESS=DEFLATE", "-co", "PREDICTOR=3"])
+        .args([&plain, &tiled])
+        .status();
+    if !made.is_ok_and(|s| s.success()) {
+        eprintln!("gdal_translate is not installed: skipped");
+        return;
+    }
+    let full = load(&tiled).unwrap();
+    assert_eq!(full.at(0, 1), 0.0, "the rows between the tops hold 0");
+    let copy = coarse(&tiled, 100).unwrap();
+    // 1209 / 16 rounded down plus one rows, 1209 / 75 cells apart: between two tops each,
+    // where the heights are linear in the row. Columns about as far apart: 16.
+    assert_eq!((copy.width, copy.height), (64, 76));
+    let spacing = 1209.0 / 75.0;
+    for i in 0..copy.height {
+        for j in 0..copy.width {
+            let col = (j as f64 * 1000.0 / 63.0).round();
+            let expected = col + 1000.0 * i as f64 * spacing;
+            let got = copy.at(j, i) as f64;
+            assert!(
+                (got - expected).abs() < 0.5,
+                "sample ({j}, {i}): {got} against {expected}"
+            );
+        }
+    }
+    assert_same_extent(&copy, &full);
+}

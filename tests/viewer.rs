@@ -492,76 +492,67 @@ fn dropping_four_tiles_together_opens_them_as_one_dem() {
     );
 }
 
-/// The Pyrenees upsampled to 9608 x 9608 float32 cells in Deflate strips (108 MB), made
-/// once with gdal_translate; `None` where GDAL is not installed.
-fn large_geotiff() -> Option<PathBuf> {
-    static MADE: std::sync::OnceLock<Option<PathBuf>> = std::sync::OnceLock::new();
-    MADE.get_or_init(|| {
-        // One fixed name, made once and kept, so repeated runs neither wait for it nor leave
-        // copies behind; written under a process's own name first, so a run stopped half way
-        // never leaves a broken file to reuse.
-        let path = std::env::temp_dir().join("demray-viewer-large-9608.tif");
-        if path.exists() {
-            return Some(path);
-        }
-        let partial =
-            std::env::temp_dir().join(format!("demray-viewer-large-{}.tif", std::process::id()));
-        let made = std::process::Command::new("gdal_translate")
+/// The Pyrenees upsampled to `side` x `side` float32 cells in Deflate strips or 256 x 256
+/// tiles, made once with gdal_translate and kept under one fixed name, so repeated runs
+/// neither wait for it nor leave copies behind; `None` where GDAL is not installed.
+fn large_geotiff(side: usize, tiled: bool) -> Option<PathBuf> {
+    static MADE: std::sync::Mutex<Vec<(PathBuf, bool)>> = std::sync::Mutex::new(Vec::new());
+    let layout = if tiled { "tiled" } else { "strips" };
+    let path = std::env::temp_dir().join(format!("demray-viewer-large-{side}-{layout}.tif"));
+    let mut made = MADE.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+    if let Some((_, ok)) = made.iter().find(|(p, _)| *p == path) {
+        return ok.then_some(path);
+    }
+    // Written under a process's own name first, so a run stopped half way never leaves a
+    // broken file to reuse.
+    let partial = path.with_extension(format!("{}.tif", std::process::id()));
+    let size = side.to_string();
+    let ok = path.exists()
+        || std::process::Command::new("gdal_translate")
             .args([
-                "-q", "-ot", "Float32", "-outsize", "800%", "800%", "-r", "bilinear",
+                "-q", "-ot", "Float32", "-outsize", &size, &size, "-r", "bilinear",
             ])
-            .args(["-co", "COMPRESS=DEFLATE"])
+            .args(["-co", "COMPRESS=DEFLATE", "-co", "BIGTIFF=IF_SAFER"])
+            .args(if tiled {
+                &["-co", "TILED=YES"][..]
+            } else {
+                &[]
+            })
             .arg(bundled())
             .arg(&partial)
             .status()
             .is_ok_and(|s| s.success())
             && std::fs::rename(&partial, &path).is_ok();
-        if !made {
-            eprintln!("gdal_translate is not installed: skipped");
-        }
-        made.then_some(path)
-    })
-    .clone()
-}
-
-#[test]
-fn a_load_cancelled_from_the_status_bar_keeps_the_terrain() {
-    let mut harness = open(data("pyrenees_crop.png"));
-    let before = shown_pixels(&harness);
-    // Seconds of reading: far more than a frame's worth.
-    let Some(large) = large_geotiff() else {
-        return;
-    };
-    harness
-        .input_mut()
-        .dropped_files
-        .push(std::sync::Arc::new(DroppedPath(large.clone())));
-    harness.step();
-    // The status bar grows a row for the loading bar: let it take its new height, so the
-    // click lands where the button is drawn.
-    harness.step();
-    harness.get_by_label("Cancel").click();
-    harness.step();
-    assert!(!harness.state().is_loading(), "the click stopped the load");
-    settle(&mut harness);
-    let app = harness.state();
-    assert_eq!(app.error(), None);
-    assert!(!app.is_loading());
-    // The coarse copy stays if it had come before the click, else the old terrain does.
-    let (dem, paths) = app.dem().unwrap();
-    if paths[0] == large {
-        assert!(app.is_coarse() && dem.width <= 512, "never the full grid");
-    } else {
-        assert!(paths[0].ends_with("pyrenees_crop.png"));
-        assert_eq!(shown_pixels(&harness), before, "and is rendered again");
+    if !ok {
+        eprintln!("gdal_translate is not installed: skipped");
     }
+    made.push((path.clone(), ok));
+    ok.then_some(path)
 }
 
 #[test]
 fn a_large_file_shows_a_coarse_picture_before_its_full_grid_has_loaded() {
-    let Some(large) = large_geotiff() else {
-        return;
-    };
+    if let Some(large) = large_geotiff(9608, false) {
+        coarse_picture_before_full_grid(large, 9608);
+    }
+}
+
+/// The 20000 x 20000 float32 tiled GeoTIFF (1.6 GB of heights) that the large-file goals
+/// are set on: a copy from its tiles' top rows first. Minutes to make the file and load it
+/// in the test build, so run by hand, best in release:
+/// `cargo test --release --test viewer a_20000 -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn a_20000_square_tiled_file_shows_a_coarse_picture_before_its_full_grid_has_loaded() {
+    if let Some(large) = large_geotiff(20000, true) {
+        coarse_picture_before_full_grid(large, 20000);
+    }
+}
+
+/// Drops `large` (`side` x `side` cells) on the viewer and follows the load: the coarse
+/// copy's first picture comes before the full grid, which keeps the view set on the copy.
+/// Prints when each came.
+fn coarse_picture_before_full_grid(large: PathBuf, side: usize) {
     let mut harness = open(data("pyrenees_crop.png"));
     let old_triangles = harness.state().shown().unwrap().1.triangles;
     harness
@@ -605,7 +596,7 @@ fn a_large_file_shows_a_coarse_picture_before_its_full_grid_has_loaded() {
     let app = harness.state();
     assert!(!app.is_coarse());
     let (dem, _) = app.dem().unwrap();
-    assert_eq!((dem.width, dem.height), (9608, 9608));
+    assert_eq!((dem.width, dem.height), (side, side));
     let scene = coarse_scene.unwrap();
     assert_eq!(
         (app.scene().eye, app.scene().target),

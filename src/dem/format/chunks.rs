@@ -81,7 +81,6 @@ pub(super) struct Layout {
     height: usize,
     chunk_width: usize,
     chunk_height: usize,
-    tiled: bool,
     /// Chunks per band: tiles across, or 1 for strips.
     across: usize,
     offsets: Vec<u64>,
@@ -166,7 +165,6 @@ impl Layout {
             height,
             chunk_width,
             chunk_height,
-            tiled,
             across: if tiled {
                 width.div_ceil(chunk_width)
             } else {
@@ -271,8 +269,11 @@ impl Layout {
     }
 
     /// Decodes only the samples at `rows` x `cols` (both ascending), row by row, for a
-    /// coarse copy of the image: bands that hold none of `rows` are not read at all, so a
-    /// striped file costs the strips of those rows only (a row of tiles is decoded whole).
+    /// coarse copy of the image: bands that hold none of `rows` are not read at all, and a
+    /// band is inflated only down to the last of `rows` in it, from as much of its stored
+    /// bytes as that likely takes (all of them where it was not enough). So a striped file
+    /// costs the strips of those rows, and band tops ([`Layout::band_tops`]) a sliver of
+    /// each band.
     #[allow(clippy::too_many_arguments)]
     pub(super) fn decode_sampled<R: Read + Seek>(
         &self,
@@ -285,42 +286,58 @@ impl Layout {
         monitor: &Monitor,
     ) -> Result<Vec<f32>, DemError> {
         self.bands(path)?;
-        let mut wanted: Vec<usize> = rows.iter().map(|r| r / self.chunk_height).collect();
-        wanted.dedup();
+        // (band, how many of its rows are decoded: down to its last wanted row).
+        let mut wanted: Vec<(usize, usize)> = Vec::new();
+        for &row in rows {
+            let (band, depth) = (row / self.chunk_height, row % self.chunk_height + 1);
+            match wanted.last_mut() {
+                Some((last, deepest)) if *last == band => *deepest = depth,
+                _ => wanted.push((band, depth)),
+            }
+        }
         let batch_size = rayon::current_num_threads().max(wanted.len().div_ceil(PROGRESS_STEPS));
         let mut samples = Vec::with_capacity(rows.len() * cols.len());
         for (k, batch) in wanted.chunks(batch_size).enumerate() {
             monitor.check()?;
+            let read = |(band, depth): (usize, usize), whole: bool, reader: &mut R| {
+                (band * self.across..(band + 1) * self.across)
+                    .map(|chunk| {
+                        let mut bytes = Vec::new();
+                        let most = (!whole).then(|| self.likely_prefix(chunk, depth));
+                        self.read_chunk(path, reader, file_len, chunk, most, &mut bytes)?;
+                        Ok(bytes)
+                    })
+                    .collect::<Result<Vec<_>, DemError>>()
+            };
             let compressed = batch
                 .iter()
-                .map(|band| {
-                    (band * self.across..(band + 1) * self.across)
-                        .map(|chunk| {
-                            let mut bytes = Vec::new();
-                            self.read_chunk(path, reader, file_len, chunk, &mut bytes)?;
-                            Ok(bytes)
-                        })
-                        .collect::<Result<Vec<_>, DemError>>()
-                })
+                .map(|&band| read(band, false, reader))
                 .collect::<Result<Vec<_>, _>>()?;
-            let decoded = batch
+            let decode = |(band, depth): (usize, usize), chunks: &[Vec<u8>], scratch: &mut _| {
+                let mut cells = vec![f32::NAN; depth * self.width];
+                self.decode_band(band, chunks, &mut cells, scratch, nodata)
+                    .map(|()| cells)
+            };
+            let decoded: Vec<_> = batch
                 .par_iter()
                 .zip(&compressed)
                 .map_init(Vec::new, |scratch, (&band, chunks)| {
-                    let first = band * self.chunk_height;
-                    let band_rows = self.chunk_height.min(self.height - first);
-                    let mut cells = vec![f32::NAN; band_rows * self.width];
-                    self.decode_band(band, chunks, &mut cells, scratch, nodata)
-                        .map_err(|reason| DemError::malformed(path, reason))?;
-                    Ok((first, cells))
+                    decode(band, chunks, scratch)
                 })
-                .collect::<Result<Vec<_>, DemError>>()?;
-            for (first, cells) in decoded {
-                let band_rows = cells.len() / self.width;
-                for row in rows
-                    .iter()
-                    .filter(|r| (first..first + band_rows).contains(*r))
-                {
+                .collect();
+            for (&(band, depth), cells) in batch.iter().zip(decoded) {
+                // A prefix too short for the rows: the whole chunks, once.
+                let cells = match cells {
+                    Ok(cells) => cells,
+                    Err(_) => decode(
+                        (band, depth),
+                        &read((band, depth), true, reader)?,
+                        &mut Vec::new(),
+                    )
+                    .map_err(|reason| DemError::malformed(path, reason))?,
+                };
+                let first = band * self.chunk_height;
+                for row in rows.iter().filter(|r| (first..first + depth).contains(*r)) {
                     let src = &cells[(row - first) * self.width..][..self.width];
                     samples.extend(cols.iter().map(|&c| src[c]));
                 }
@@ -330,6 +347,34 @@ impl Layout {
             );
         }
         Ok(samples)
+    }
+
+    /// The rows a coarse copy `step` cells apart can take from band tops alone: the first
+    /// row of every band and the image's last row. `None` unless a band is deeper than
+    /// `step` (such a copy would inflate every band through) and the tops are at least
+    /// `fewest` rows, enough for a picture.
+    pub(super) fn band_tops(&self, step: usize, fewest: usize) -> Option<Vec<usize>> {
+        let mut tops: Vec<usize> = (0..self.height).step_by(self.chunk_height).collect();
+        if tops.len() < fewest || self.chunk_height <= step {
+            return None;
+        }
+        if tops.last() != Some(&(self.height - 1)) {
+            tops.push(self.height - 1);
+        }
+        Some(tops)
+    }
+
+    /// How many of chunk `index`'s stored bytes likely hold its first `depth` rows: their
+    /// share of the chunk, doubled for the unevenness of compression, and 16 KiB more.
+    fn likely_prefix(&self, index: usize, depth: usize) -> u64 {
+        let count = self.byte_counts[index];
+        let stored_rows = self.chunk_height.min(self.height) as u64;
+        match self.codec {
+            Codec::None => count.min((depth * self.chunk_width * self.bytes_per_sample()) as u64),
+            Codec::Deflate | Codec::Lzw => {
+                count.min(count * 2 * depth as u64 / stored_rows.max(1) + (16 << 10))
+            }
+        }
     }
 
     /// Reads the compressed bytes of the bands from `first_band` into `batch`: bands until the
@@ -356,7 +401,7 @@ impl Layout {
                     batch.chunks.push(Vec::new());
                 }
                 let buffer = &mut batch.chunks[batch.used];
-                self.read_chunk(path, reader, file_len, chunk, buffer)?;
+                self.read_chunk(path, reader, file_len, chunk, None, buffer)?;
                 bytes += buffer.len() as u64;
                 batch.used += 1;
             }
@@ -366,13 +411,15 @@ impl Layout {
         Ok(())
     }
 
-    /// The stored bytes of chunk `index`, checked against the file's length first.
+    /// The stored bytes of chunk `index`, or its first `most` of them, checked against the
+    /// file's length first.
     fn read_chunk<R: Read + Seek>(
         &self,
         path: &Path,
         reader: &mut R,
         file_len: u64,
         index: usize,
+        most: Option<u64>,
         bytes: &mut Vec<u8>,
     ) -> Result<(), DemError> {
         let (offset, count) = (self.offsets[index], self.byte_counts[index]);
@@ -387,12 +434,13 @@ impl Layout {
         }
         let io = |e| DemError::io(path, e);
         reader.seek(SeekFrom::Start(offset)).map_err(io)?;
-        bytes.resize(count as usize, 0);
+        bytes.resize(most.map_or(count, |most| most.min(count)) as usize, 0);
         reader.read_exact(bytes).map_err(io)?;
         Ok(())
     }
 
-    /// Decodes band `band`'s chunks into its `rows` of the grid.
+    /// Decodes band `band`'s chunks into `rows`, its first rows in the grid: all of them,
+    /// or as many as a coarse copy needs.
     fn decode_band(
         &self,
         band: usize,
@@ -402,14 +450,8 @@ impl Layout {
         nodata: Nodata,
     ) -> Result<(), String> {
         let band_rows = rows.len() / self.width;
-        // A strip stores only the rows left in the image; a tile is always whole.
-        let stored_rows = if self.tiled {
-            self.chunk_height
-        } else {
-            band_rows
-        };
         let row_bytes = self.chunk_width * self.bytes_per_sample();
-        let expected = row_bytes * stored_rows;
+        let expected = row_bytes * band_rows;
         for (k, stored) in chunks.iter().enumerate() {
             let index = band * self.across + k;
             let decoded = match self.codec {
@@ -441,7 +483,7 @@ impl Layout {
             let data: &[u8] = if decoded { scratch } else { stored };
             let col0 = k * self.chunk_width;
             let cols = self.chunk_width.min(self.width - col0);
-            for r in 0..band_rows.min(stored_rows) {
+            for r in 0..band_rows {
                 let src = &data[r * row_bytes..(r + 1) * row_bytes];
                 let dst = &mut rows[r * self.width + col0..][..cols];
                 self.convert_row(src, dst, nodata);

@@ -28,6 +28,8 @@ const PROJ_LINEAR_UNIT_SIZE: u16 = 3077;
 const VERTICAL_UNITS: u16 = 4099;
 /// The GeoKey value for "user-defined", which is no EPSG code.
 const USER_DEFINED: u16 = 32767;
+/// Band tops a coarse copy takes alone at fewest: a picture's worth of rows.
+const FEWEST_BAND_TOPS: usize = 64;
 /// NewSubfileType bits: a reduced-resolution copy (an overview), a transparency mask.
 const REDUCED_RESOLUTION: u32 = 1;
 const TRANSPARENCY_MASK: u32 = 4;
@@ -51,7 +53,8 @@ pub(super) fn read(
 /// A coarse copy of the image, about `side` samples along its longer side, for a first
 /// picture while the whole grid loads: the smallest overview at least that large (a COG's,
 /// or any file's), or else every k-th sample of every k-th row, reading only the strips (or
-/// rows of tiles) that hold those rows. Its samples span the full image's first to last
+/// rows of tiles) that hold those rows, or else, where those rows would have every tile
+/// inflated through, rows interpolated between the tiles' top rows. Its samples span the full image's first to last
 /// sample centres, so that it lies where the full grid will. `None` where the image is no
 /// larger than `side`, or is coded in a way only the `tiff` crate decodes.
 pub(super) fn read_coarse(
@@ -124,17 +127,30 @@ pub(super) fn read_coarse(
             };
             // At most `side` samples along the longer side, its first and last included.
             let step = coarse_step(width, height, side);
-            let (cols, rows) = (spread(width, step), spread(height, step));
-            let heights = layout.decode_sampled(
-                path,
-                decoder.inner(),
-                file_len,
-                &rows,
-                &cols,
-                image.nodata,
-                monitor,
-            )?;
-            (cols.len(), rows.len(), heights)
+            let mut decode = |rows: &[usize], cols: &[usize]| {
+                let reader = decoder.inner();
+                layout.decode_sampled(path, reader, file_len, rows, cols, image.nodata, monitor)
+            };
+            match layout.band_tops(step, FEWEST_BAND_TOPS) {
+                // Every band would be inflated through for rows `step` apart: the rows are
+                // spread as evenly from the tops, the tops' heights interpolated between.
+                Some(tops) => {
+                    let rows = (height - 1) / tops[1] + 1;
+                    let spacing = (height - 1) as f64 / (rows - 1) as f64;
+                    let cols = spread(width, spacing.round() as usize);
+                    let heights = decode(&tops, &cols)?;
+                    let at: Vec<f64> = (0..rows).map(|i| i as f64 * spacing).collect();
+                    (
+                        cols.len(),
+                        rows,
+                        rows_between(&tops, &heights, cols.len(), &at),
+                    )
+                }
+                None => {
+                    let (cols, rows) = (spread(width, step), spread(height, step));
+                    (cols.len(), rows.len(), decode(&rows, &cols)?)
+                }
+            }
         }
     };
     let mut grid = image.grid(cols, rows, heights, options);
@@ -145,6 +161,26 @@ pub(super) fn read_coarse(
         [cols, rows],
     );
     Ok(Some(grid))
+}
+
+/// Rows at the fractional positions `at`, each interpolated linearly between the two of the
+/// `read` rows (ascending, spanning `at`) around it, whose `width` samples are in `heights`.
+/// A void on either side is a void (NaN stays NaN).
+fn rows_between(read: &[usize], heights: &[f32], width: usize, at: &[f64]) -> Vec<f32> {
+    let mut rows = Vec::with_capacity(at.len() * width);
+    for &y in at {
+        let upper = read
+            .partition_point(|&r| (r as f64) <= y)
+            .clamp(1, read.len() - 1);
+        let (r0, r1) = (read[upper - 1], read[upper]);
+        let t = ((y - r0 as f64) / (r1 - r0) as f64) as f32;
+        let (a, b) = (
+            &heights[(upper - 1) * width..][..width],
+            &heights[upper * width..][..width],
+        );
+        rows.extend(a.iter().zip(b).map(|(a, b)| a + t * (b - a)));
+    }
+    rows
 }
 
 /// Allocates the grid of the decoder's current image (described by `image`) and decodes the

@@ -176,8 +176,8 @@ pub fn load_cancellable(
 /// A coarse copy of a large DEM, about `side` samples along its longer side, for a picture in
 /// a moment while [`load_cancellable`] reads the whole grid: from a GeoTIFF's overviews where
 /// it has them, or from every k-th sample of every k-th row, reading only what holds them
-/// (the strips of those rows; a tiled file without overviews is decoded whole, so there the
-/// copy saves the grid, the void filling and the surface, not the inflating). Its extent is
+/// (the strips of those rows; where every tile would be inflated through, its top rows
+/// alone, rows between them interpolated). Its extent is
 /// the full grid's to the metre, so a view set on it fits the full grid unchanged. `None`
 /// where the file is no larger than `side` or is not a GeoTIFF: it loads quickly anyway, or
 /// has no cheap way to a coarse copy.
