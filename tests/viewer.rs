@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use demray::viewer::ViewerApp;
+use demray::viewer::worker::MAP_SIDE;
 use eframe::egui;
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
@@ -60,11 +61,12 @@ fn settle(harness: &mut Harness<'static, ViewerApp>) {
     harness.step();
 }
 
-/// The app in map view on a `w` x `h` 16-bit PNG heightmap of `height(x, y)`, written in `dir`.
+/// The app in map view on a `w` x `h` 16-bit PNG heightmap of `height(x, y)`, written in `dir`,
+/// with the device's textures at most `texture_side` on a side where that is given.
 fn map_of_heightmap(
     dir: &std::path::Path,
-    w: u32,
-    h: u32,
+    [w, h]: [u32; 2],
+    texture_side: Option<usize>,
     height: impl Fn(f64, f64) -> f64,
 ) -> Harness<'static, ViewerApp> {
     let path = dir.join("heights.png");
@@ -75,6 +77,7 @@ fn map_of_heightmap(
         .save(&path)
         .unwrap();
     let mut harness = open(path);
+    harness.input_mut().max_texture_side = texture_side;
     harness.get_by_label("Map").click();
     settle(&mut harness);
     harness
@@ -134,22 +137,16 @@ fn the_map_switch_shows_the_dem_top_down_and_back_in_3d_reuses_the_render() {
 }
 
 #[test]
-fn a_dem_wider_than_a_texture_is_mapped_from_every_kth_sample() {
-    // 4201 x 40 samples: more than this device's 2048-pixel textures, so every third sample
-    // (4200 / 2047 rounded up) of every third row is shaded, the first and last kept, and
-    // no texture over the limit is asked for.
+fn a_dem_wider_than_the_map_is_mapped_from_every_kth_sample() {
+    // 4201 x 40 samples: more than the map's 4096 pixels, so every second sample (4200 /
+    // 4095 rounded up) of every second row is shaded, the first and last kept.
     let dir = scratch("wide-map");
-    let harness = map_of_heightmap(&dir, 4201, 40, |x, y| {
+    let harness = map_of_heightmap(&dir, [4201, 40], None, |x, y| {
         1000.0 + 300.0 * (x / 150.0).sin() + y
     });
-    let side = harness.ctx.input(|i| i.max_texture_side);
+    let k = 4200usize.div_ceil(MAP_SIDE - 1);
+    assert_eq!(k, 2);
     let [w, h] = harness.state().map_size().unwrap();
-    assert!(
-        w <= side as u32 && w > side as u32 / 2,
-        "{w} x {h} for textures of {side}"
-    );
-    // Columns 0, k, 2k, ... 4200 and rows spread alike over the 40.
-    let k = 4200usize.div_ceil(side - 1);
     assert_eq!(
         (w as usize, h as usize),
         (4200usize.div_ceil(k) + 1, 39usize.div_ceil(k) + 1)
@@ -162,13 +159,53 @@ fn a_dem_wider_than_a_texture_is_mapped_from_every_kth_sample() {
 }
 
 #[test]
+fn a_map_larger_than_the_devices_textures_is_drawn_in_tiles_without_seams() {
+    // A 2101 x 1201 map: in textures of at most 1024 on a side, 3 x 2 tiles. It looks as in
+    // one texture of 4096 above the status bar (whose timings differ), fitted and magnified
+    // four times over the seam at column 1022: no pixel more than a level apart (the two
+    // textures' coordinates round differently), and few that far.
+    let dir = scratch("tiled-map");
+    let height = |x: f64, y: f64| 1000.0 + 300.0 * (x / 37.0).sin() * (y / 23.0).cos() + y;
+    let mut tiled = map_of_heightmap(&dir, [2101, 1201], Some(1024), height);
+    let mut whole = map_of_heightmap(&dir, [2101, 1201], Some(4096), height);
+    assert_eq!(tiled.state().map_size(), Some([2101, 1201]));
+    let textures = |h: &Harness<'static, ViewerApp>| h.ctx.tex_manager().read().num_allocated();
+    assert_eq!(textures(&tiled), textures(&whole) + 5);
+    let picture = |h: &mut Harness<'static, ViewerApp>| {
+        let above = h.get_by_label_contains("ms a frame").rect().top() - 4.0;
+        let image = h.render().unwrap();
+        let rows = (above * h.ctx.pixels_per_point()) as u32;
+        image::imageops::crop_imm(&image, 0, 0, image.width(), rows).to_image()
+    };
+    for zoom in [1.0, 4.0] {
+        if zoom != 1.0 {
+            pinch(&mut tiled, zoom);
+            pinch(&mut whole, zoom);
+        }
+        let (a, b) = (picture(&mut tiled), picture(&mut whole));
+        assert_eq!(a.dimensions(), b.dimensions());
+        let apart = |p: &image::Rgba<u8>, q: &image::Rgba<u8>| {
+            (0..3).map(|c| p[c].abs_diff(q[c])).max().unwrap()
+        };
+        let most = a.pixels().zip(b.pixels()).map(|(p, q)| apart(p, q)).max();
+        let differ = a.pixels().zip(b.pixels()).filter(|(p, q)| p != q).count();
+        let share = differ as f64 / (a.len() / 4) as f64;
+        assert!(
+            most <= Some(1) && share < 1e-3,
+            "zoom {zoom}: {differ} pixels differ ({share:.5}), by {most:?} levels at most"
+        );
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
 fn zooming_into_a_map_shaded_from_every_kth_sample_shades_the_part_in_view_in_full() {
-    // 4201 x 900 samples: mapped whole from every third sample (textures of 2048 here).
+    // 4201 x 900 samples: mapped whole from every second sample (the map's 4096 pixels).
     let dir = scratch("zoomed-map");
-    let mut harness = map_of_heightmap(&dir, 4201, 900, |x, y| {
+    let mut harness = map_of_heightmap(&dir, [4201, 900], None, |x, y| {
         1000.0 + 300.0 * (x / 37.0).sin() * (y / 23.0).cos() + y
     });
-    let k = 4200usize.div_ceil(harness.ctx.input(|i| i.max_texture_side) - 1) as f64;
+    let k = 4200usize.div_ceil(MAP_SIDE - 1) as f64;
     assert!(k > 1.0);
     assert!(
         harness.state().shown_map_window().is_none(),

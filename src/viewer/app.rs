@@ -6,17 +6,18 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
-use eframe::egui::{self, TextureHandle};
+use eframe::egui;
 use serde::{Deserialize, Serialize};
 
 use super::animation_panel::AnimationPanel;
-use super::canvas::{ImageView, upload};
+use super::canvas::ImageView;
 use super::controls::{self, FileWanted};
 use super::dialogs::PendingDialog;
 use super::export_dialog::ExportDialog;
 use super::files::DemFiles;
 use super::status_bar::FrameTimes;
-use super::worker::{MAP_SIDE, MapView, Quality, Reply, Worker};
+use super::tiles::TiledTexture;
+use super::worker::{MapView, Quality, Reply, Worker};
 use crate::animation::Keyframe;
 use crate::dem::Dem;
 use crate::dem::format::{HeightmapScale, LoadOptions};
@@ -47,7 +48,7 @@ struct Settings {
 
 /// The newest render shown in the central panel.
 pub(super) struct Shown {
-    pub texture: TextureHandle,
+    pub texture: TiledTexture,
     pub image: Image,
     pub stats: Stats,
     pub quality: Quality,
@@ -65,7 +66,7 @@ pub enum ViewMode {
 /// A map shown: its texture, size and how long it took, and its pixels' ground size; the
 /// view it was made for, and for a window on it, where it lies (see [`Reply::Mapped`]).
 pub(super) struct MapShown {
-    pub texture: TextureHandle,
+    pub texture: TiledTexture,
     pub image: Image,
     pub ms: f64,
     /// Metres on the ground per pixel (east, north): a lat/lon grid's cells are not square.
@@ -436,7 +437,7 @@ impl ViewerApp {
                         (&mut self.map_shown, "map")
                     };
                     let old = slot.take().map(|m| m.texture);
-                    let texture = upload(ctx, old, name, &image);
+                    let texture = TiledTexture::upload(ctx, old, name, &image);
                     *slot = Some(MapShown {
                         texture,
                         image,
@@ -466,7 +467,7 @@ impl ViewerApp {
                     self.answered_generation = generation;
                     self.stage = None;
                     let old = self.shown.take().map(|s| s.texture);
-                    let texture = upload(ctx, old, "render", &frame.image);
+                    let texture = TiledTexture::upload(ctx, old, "render", &frame.image);
                     self.shown = Some(Shown {
                         texture,
                         image: frame.image,
@@ -527,10 +528,9 @@ impl ViewerApp {
             return;
         }
         if self.mode == ViewMode::Map {
-            let max_side = ctx.input(|i| i.max_texture_side).min(MAP_SIDE);
             let view = MapView {
                 window: self.map_window,
-                ..map_view(&self.scene, self.map_multidirectional, max_side)
+                ..map_view(&self.scene, self.map_multidirectional)
             };
             // Zoomed out, a window already made stays in place: only the whole map is needed.
             let wanted = match &self.requested_map {
@@ -706,7 +706,7 @@ fn scene_for_new_dem(previous: &Scene, dem: &Dem) -> Scene {
 
 /// The map view of `scene`: its sun, sky light and exaggeration, in its ramp's colours when
 /// it is coloured by height; `multidirectional` as `gdaldem hillshade -multidirectional`.
-fn map_view(scene: &Scene, multidirectional: bool, max_side: usize) -> MapView {
+fn map_view(scene: &Scene, multidirectional: bool) -> MapView {
     let (azimuth, altitude) = match scene.light {
         Light::Sun { azimuth, altitude } => (azimuth, altitude),
         Light::Point { .. } => angles::angles(scene.local_light().toward(glam::DVec3::new(
@@ -726,7 +726,6 @@ fn map_view(scene: &Scene, multidirectional: bool, max_side: usize) -> MapView {
             ..MapSettings::default()
         },
         ramp: (scene.material.texture == Texture::Elevation).then(|| scene.ramp.clone()),
-        max_side,
         window: None,
     }
 }

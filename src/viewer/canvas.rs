@@ -1,13 +1,12 @@
 //! The central panel: the newest image fitted to the panel, with the pointer driving the eye
 //! (drag orbits, scroll moves nearer or farther) or the picture (zoom and pan).
 
-use eframe::egui::{self, Color32, Rect, Sense, TextureHandle, Vec2};
+use eframe::egui::{self, Color32, Rect, Sense, Vec2};
 
 use super::ViewMode;
 use super::app::ViewerApp;
 use super::worker::MAP_SIDE;
 use crate::map::MapWindow;
-use crate::shade::Image;
 
 /// Zoom and pan of the image in the central panel (a view of the picture, not of the scene).
 #[derive(Clone, Copy, Debug)]
@@ -53,7 +52,7 @@ impl ViewerApp {
                 (map.map(|m| &m.texture), stretch)
             }
         };
-        let Some(texture) = texture.cloned() else {
+        let Some(texture) = texture else {
             ui.painter().text(
                 rect.center(),
                 egui::Align2::CENTER_CENTER,
@@ -67,9 +66,7 @@ impl ViewerApp {
         let mut view = self.views[self.mode as usize];
         let fit = (rect.width() / image_size.x).min(rect.height() / image_size.y);
         let dest = Rect::from_center_size(rect.center() + view.pan, image_size * fit * view.zoom);
-        let uv = Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0));
-        ui.painter_at(rect)
-            .image(texture.id(), dest, uv, Color32::WHITE);
+        texture.paint(&ui.painter_at(rect), dest);
         if self.mode == ViewMode::Map {
             self.map_window(ui, rect, dest);
         }
@@ -146,9 +143,7 @@ impl ViewerApp {
             let k = detail.cells_per_pixel as f32 / 2.0;
             let [x0, y0, x1, y1] = [x0, y0, x1, y1].map(|v| v as f32);
             let area = Rect::from_min_max(to_screen(x0 - k, y0 - k), to_screen(x1 + k, y1 + k));
-            let uv = Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0));
-            ui.painter_at(rect)
-                .image(detail.texture.id(), area, uv, Color32::WHITE);
+            detail.texture.paint(&ui.painter_at(rect), area);
         }
         let pixels = ui.ctx().pixels_per_point();
         let current = self
@@ -185,41 +180,10 @@ impl ViewerApp {
             (y0 - my).max(0.0) as usize,
             ((y1 + my).ceil() as usize).min(h - 1),
         ];
-        let max_side = ui.ctx().input(|i| i.max_texture_side).min(MAP_SIDE);
         let longest = (cols[1] - cols[0]).max(rows[1] - rows[0]);
-        while longest / step + 1 > max_side {
+        while longest / step + 1 > MAP_SIDE {
             step += 1;
         }
         self.map_window = Some(MapWindow { cols, rows, step });
-    }
-}
-
-/// Puts `image` into `texture` (made anew, named `name`, when there is none yet). An image
-/// larger than the device's textures (a render sized for an export, say) is shown from every
-/// k-th pixel: egui refuses a texture over its limit.
-pub(super) fn upload(
-    ctx: &egui::Context,
-    texture: Option<TextureHandle>,
-    name: &str,
-    image: &Image,
-) -> TextureHandle {
-    let (w, h) = (image.width as usize, image.height as usize);
-    let max_side = ctx.input(|i| i.max_texture_side).max(1);
-    let step = w.max(h).div_ceil(max_side);
-    let colour = if step <= 1 {
-        egui::ColorImage::from_rgba_unmultiplied([w, h], image.pixels.as_flattened())
-    } else {
-        let (sw, sh) = (w.div_ceil(step), h.div_ceil(step));
-        let pixels: Vec<[u8; 4]> = (0..sh)
-            .flat_map(|y| (0..sw).map(move |x| image.pixels[y * step * w + x * step]))
-            .collect();
-        egui::ColorImage::from_rgba_unmultiplied([sw, sh], pixels.as_flattened())
-    };
-    match texture {
-        Some(mut texture) => {
-            texture.set(colour, egui::TextureOptions::LINEAR);
-            texture
-        }
-        None => ctx.load_texture(name, colour, egui::TextureOptions::LINEAR),
     }
 }

@@ -17,6 +17,7 @@ mod export_dialog;
 mod files;
 mod overlay;
 mod status_bar;
+mod tiles;
 pub mod worker;
 
 use std::path::PathBuf;

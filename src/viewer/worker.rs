@@ -66,8 +66,9 @@ const COARSE_SIDE: usize = 512;
 /// The longest a large file's full read waits for its coarse copy's first picture.
 const FIRST_PICTURE_WAIT: std::time::Duration = std::time::Duration::from_secs(1);
 
-/// The longest side of the map view's image where the device allows more: a larger DEM is
-/// mapped from a coarse copy of every k-th sample, shaded in a moment.
+/// The longest side of the map view's image (shown in tiles where the device's textures are
+/// smaller): a larger DEM is mapped from a coarse copy of every k-th sample, shaded in a
+/// moment.
 pub const MAP_SIDE: usize = 4096;
 
 /// What the map view shows: the shaded relief, coloured by a ramp (a preset's name or a
@@ -77,8 +78,6 @@ pub const MAP_SIDE: usize = 4096;
 pub struct MapView {
     pub settings: MapSettings,
     pub ramp: Option<String>,
-    /// The longest side the image may have: the device's texture limit, at most [`MAP_SIDE`].
-    pub max_side: usize,
     pub window: Option<MapWindow>,
 }
 
@@ -321,7 +320,8 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
     let mut renderers: Option<(Renderer, Renderer)> = None;
     // A DEM too large for one texture is mapped from a copy, made when first mapped at a
     // side (None: the DEM fits).
-    let mut map_copy: Option<(usize, Option<Dem>)> = None;
+    // The whole map's coarse copy of the open terrain (`Some(None)`: it needs none).
+    let mut map_copy: Option<Option<Dem>> = None;
     // The whole map last made, which a request for a window on it does not make again.
     let mut mapped: Option<MapView> = None;
     // The DEM's block highs, made for its first window.
@@ -391,13 +391,9 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
                         }
                     };
                     let dem = full.dem();
-                    if map_copy
-                        .as_ref()
-                        .is_none_or(|(side, _)| *side != view.max_side)
-                    {
-                        map_copy = Some((view.max_side, dem.decimated(view.max_side)));
-                    }
-                    let copy = map_copy.as_ref().and_then(|(_, copy)| copy.as_ref());
+                    let copy = map_copy
+                        .get_or_insert_with(|| dem.decimated(MAP_SIDE))
+                        .as_ref();
                     let whole = view.whole();
                     // `shown`: for a window, where it lies (see `Reply::Mapped`) and the part of
                     // the terrain's map to show, its first pixel and size.
