@@ -44,57 +44,70 @@ impl Surface {
                 cell_size: dem.cell_size,
             };
         }
-        // Rows first: h lines of w samples become h lines of w + 2 coefficients.
-        let mut rows = vec![0f32; (w + 2) * h];
-        rows.par_chunks_mut(w + 2).enumerate().for_each(|(r, out)| {
-            let line: Vec<f64> = dem.heights[r * w..(r + 1) * w]
-                .iter()
-                .map(|v| *v as f64)
+        // Each pass runs LANES lines side by side (see `coefficients`), read into a buffer of
+        // its own, and writes the net in place: a second grid beside it took a third of a
+        // large DEM's peak memory. Columns first: w columns of h samples become h + 2
+        // coefficients each, a block of columns per task, a batch of blocks at a time,
+        // each batch copied into the net's first w columns.
+        const LANES: usize = 16;
+        const BATCH: usize = 64;
+        let mut control = vec![0f32; (w + 2) * (h + 2)];
+        let blocks: Vec<_> = (0..w)
+            .step_by(LANES)
+            .map(|c| c..(c + LANES).min(w))
+            .collect();
+        for batch in blocks.chunks(BATCH) {
+            let made: Vec<Vec<f32>> = batch
+                .par_iter()
+                .map(|columns| {
+                    let lanes = columns.len();
+                    let mut line = vec![0f64; (h + 2 * PADDING) * lanes];
+                    let samples =
+                        line[PADDING * lanes..(PADDING + h) * lanes].chunks_exact_mut(lanes);
+                    for (r, to) in samples.enumerate() {
+                        let from = &dem.heights[r * w + columns.start..r * w + columns.end];
+                        to.iter_mut().zip(from).for_each(|(t, f)| *t = *f as f64);
+                    }
+                    let mut block = vec![0f32; (h + 2) * lanes];
+                    coefficients(&mut line, lanes, &mut block);
+                    block
+                })
                 .collect();
-            out.iter_mut()
-                .zip(coefficients(&line))
-                .for_each(|(o, c)| *o = c as f32);
-        });
-        // Then columns, a block of them per task. A block's rows are read contiguously into a
-        // buffer of its own, and its coefficients kept row by row, in f32 as they are stored:
-        // strided reads of the whole grid, and all its columns held in f64 at once, took most
-        // of the fit's time and twice the grid's memory on a DEM of 4 x 10^8 cells.
-        const BLOCK: usize = 16;
-        let blocks: Vec<Vec<f32>> = (0..(w + 2).div_ceil(BLOCK))
-            .into_par_iter()
-            .map(|b| {
-                let columns = b * BLOCK..((b + 1) * BLOCK).min(w + 2);
-                let k_count = columns.len();
-                let mut gathered = vec![0f64; h * k_count];
-                for (r, to) in gathered.chunks_exact_mut(k_count).enumerate() {
-                    let from = &rows[r * (w + 2) + columns.start..r * (w + 2) + columns.end];
-                    to.iter_mut().zip(from).for_each(|(t, f)| *t = *f as f64);
-                }
-                let mut block = vec![0f32; (h + 2) * k_count];
-                let mut line = vec![0f64; h];
-                for k in 0..k_count {
-                    line.iter_mut()
-                        .zip(gathered.iter().skip(k).step_by(k_count))
-                        .for_each(|(l, g)| *l = *g);
-                    for (r, c) in coefficients(&line).into_iter().enumerate() {
-                        block[r * k_count + k] = c as f32;
+            control
+                .par_chunks_mut(w + 2)
+                .enumerate()
+                .for_each(|(r, row)| {
+                    for (columns, block) in batch.iter().zip(&made) {
+                        let lanes = columns.len();
+                        row[columns.clone()].copy_from_slice(&block[r * lanes..(r + 1) * lanes]);
+                    }
+                });
+        }
+        // Then the h + 2 rows of w values become the net's rows of w + 2 coefficients.
+        control.par_chunks_mut((w + 2) * LANES).for_each_init(
+            || {
+                (
+                    vec![0f64; (w + 2 * PADDING) * LANES],
+                    vec![0f32; (w + 2) * LANES],
+                )
+            },
+            |(line, out), rows| {
+                let lanes = rows.len() / (w + 2);
+                let line = &mut line[..(w + 2 * PADDING) * lanes];
+                let out = &mut out[..(w + 2) * lanes];
+                for (i, row) in rows.chunks_exact(w + 2).enumerate() {
+                    for (k, v) in row[..w].iter().enumerate() {
+                        line[(PADDING + k) * lanes + i] = *v as f64;
                     }
                 }
-                block
-            })
-            .collect();
-        drop(rows);
-        let mut control = vec![0f32; (w + 2) * (h + 2)];
-        control
-            .par_chunks_mut(w + 2)
-            .enumerate()
-            .for_each(|(r, row)| {
-                for (b, block) in blocks.iter().enumerate() {
-                    let k_count = ((b + 1) * BLOCK).min(w + 2) - b * BLOCK;
-                    row[b * BLOCK..b * BLOCK + k_count]
-                        .copy_from_slice(&block[r * k_count..(r + 1) * k_count]);
+                coefficients(line, lanes, out);
+                for (i, row) in rows.chunks_exact_mut(w + 2).enumerate() {
+                    row.iter_mut()
+                        .zip(out[i..].iter().step_by(lanes))
+                        .for_each(|(r, o)| *r = *o);
                 }
-            });
+            },
+        );
         Surface {
             width: w,
             height: h,
@@ -200,65 +213,79 @@ fn basis(t: f64) -> ([f64; 4], [f64; 4]) {
 /// boundary conditions do not reach the kept coefficients.
 const PADDING: usize = 16;
 
-/// The coefficients of one line of n samples, with one more beyond each end (n + 2 values).
-fn coefficients(samples: &[f64]) -> Vec<f64> {
-    let n = samples.len();
-    let outside = |k: isize| -> f64 {
+/// The coefficients of `lanes` lines of n samples each into `out`, with one more beyond each
+/// end: (n + 2) x lanes values. The lines are interleaved (sample k of line l at `k * lanes +
+/// l`, in `out` alike) and held in `line` at rows `PADDING..PADDING + n`, whose padding this
+/// fills. Running the lines side by side lets each step of the recursions work on a row of
+/// lanes at once, where one line alone waits on its previous value at every step.
+fn coefficients(line: &mut [f64], lanes: usize, out: &mut [f32]) {
+    let n = line.len() / lanes - 2 * PADDING;
+    for l in 0..lanes {
+        let at = |k: usize| PADDING * lanes + k * lanes + l;
         // Point-symmetric about the edge sample; lines too short for that continue linearly.
-        let (edge, inward, k) = if k < 0 {
-            (0, 1, (-k) as usize)
-        } else {
-            (n - 1, -1, k as usize - (n - 1))
-        };
-        let s0 = samples[edge];
-        if n > PADDING {
-            2.0 * s0 - samples[(edge as isize + inward * k as isize) as usize]
-        } else if n >= 2 {
-            s0 - (samples[(edge as isize + inward) as usize] - s0) * k as f64
-        } else {
-            s0
-        }
-    };
-    let mut line: Vec<f64> = (-(PADDING as isize)..(n + PADDING) as isize)
-        .map(|k| {
-            if k >= 0 && (k as usize) < n {
-                samples[k as usize]
+        for (edge, inward) in [(0, 1isize), (n - 1, -1)] {
+            let s0 = line[at(edge)];
+            let step = if n >= 2 {
+                line[at((edge as isize + inward) as usize)] - s0
             } else {
-                outside(k)
+                0.0
+            };
+            for k in 1..=PADDING {
+                let outward = (at(edge) as isize - inward * (k * lanes) as isize) as usize;
+                line[outward] = if n > PADDING {
+                    2.0 * s0 - line[at((edge as isize + inward * k as isize) as usize)]
+                } else {
+                    s0 - step * k as f64
+                };
             }
-        })
-        .collect();
-    prefilter(&mut line);
-    line[PADDING - 1..PADDING + n + 1].to_vec()
+        }
+    }
+    prefilter(line, lanes);
+    let kept = &line[(PADDING - 1) * lanes..(PADDING + n + 1) * lanes];
+    out.iter_mut().zip(kept).for_each(|(o, c)| *o = *c as f32);
 }
 
-/// Turns samples into cubic B-spline coefficients in place, with mirror boundaries.
-fn prefilter(c: &mut [f64]) {
-    let n = c.len();
+/// Turns samples into cubic B-spline coefficients in place, with mirror boundaries: `lanes`
+/// lines interleaved as in [`coefficients`].
+fn prefilter(c: &mut [f64], lanes: usize) {
+    let n = c.len() / lanes;
     if n < 2 {
         return;
     }
     let z = POLE;
     let lambda = (1.0 - z) * (1.0 - 1.0 / z);
     c.iter_mut().for_each(|v| *v *= lambda);
-    c[0] = initial_causal(c, z);
-    for k in 1..n {
-        c[k] += z * c[k - 1];
+    for l in 0..lanes {
+        c[l] = initial_causal(c, lanes, l, z);
     }
-    c[n - 1] = (z / (z * z - 1.0)) * (z * c[n - 2] + c[n - 1]);
+    for k in 1..n {
+        let (before, here) = c[(k - 1) * lanes..(k + 1) * lanes].split_at_mut(lanes);
+        here.iter_mut()
+            .zip(before.iter())
+            .for_each(|(h, b)| *h += z * b);
+    }
+    let (before, last) = c[(n - 2) * lanes..n * lanes].split_at_mut(lanes);
+    last.iter_mut()
+        .zip(before.iter())
+        .for_each(|(v, b)| *v = (z / (z * z - 1.0)) * (z * b + *v));
     for k in (0..n - 1).rev() {
-        c[k] = z * (c[k + 1] - c[k]);
+        let (here, after) = c[k * lanes..(k + 2) * lanes].split_at_mut(lanes);
+        here.iter_mut()
+            .zip(after.iter())
+            .for_each(|(h, a)| *h = z * (a - *h));
     }
 }
 
-fn initial_causal(c: &[f64], z: f64) -> f64 {
-    let n = c.len();
+/// The causal recursion's first value for line `lane` of `lanes` interleaved in `c`.
+fn initial_causal(c: &[f64], lanes: usize, lane: usize, z: f64) -> f64 {
+    let n = c.len() / lanes;
+    let v = |k: usize| c[k * lanes + lane];
     // z^horizon < 1e-16: the rest of the sum cannot change an f64.
     let horizon = (f64::EPSILON.ln() / z.abs().ln()).ceil() as usize;
     if horizon < n {
-        let (mut zn, mut sum) = (z, c[0]);
-        for v in &c[1..horizon] {
-            sum += zn * v;
+        let (mut zn, mut sum) = (z, v(0));
+        for k in 1..horizon {
+            sum += zn * v(k);
             zn *= z;
         }
         sum
@@ -266,10 +293,10 @@ fn initial_causal(c: &[f64], z: f64) -> f64 {
         let iz = 1.0 / z;
         let mut zn = z;
         let mut z2n = z.powi(n as i32 - 1);
-        let mut sum = c[0] + z2n * c[n - 1];
+        let mut sum = v(0) + z2n * v(n - 1);
         z2n = z2n * z2n * iz;
-        for v in &c[1..n - 1] {
-            sum += (zn + z2n) * v;
+        for k in 1..n - 1 {
+            sum += (zn + z2n) * v(k);
             zn *= z;
             z2n *= iz;
         }
