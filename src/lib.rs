@@ -13,7 +13,8 @@
 //! are), [`skyview`] (the sky-view factor, how much of the sky each sample sees) and
 //! [`ramp`] (colour ramps by height, and `gdaldem color-relief` files) and [`drape`] (a
 //! georeferenced image whose colours the terrain takes), both the shading's colour sources.
-//! [`animation`] renders a scene for each frame of an animation and writes them to a video.
+//! [`animation`] renders a scene for each frame of an animation and writes them to a video;
+//! [`synthetic`] makes terrain of any size, with fine detail, for measuring.
 
 pub mod animation;
 pub mod atmosphere;
@@ -40,6 +41,7 @@ pub mod shadow;
 pub mod skyview;
 pub mod stage;
 pub mod surface;
+pub mod synthetic;
 #[cfg(feature = "viewer")]
 pub mod viewer;
 

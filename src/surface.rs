@@ -171,6 +171,43 @@ impl Surface {
         p
     }
 
+    /// The surface's heights on a `cols` x `rows` grid (both at least 2) spanning the same
+    /// first to last sample, row-major: a resampling of the DEM through its spline. Separable:
+    /// each output row first combines four rows of the net, then each output column four of
+    /// those values, so a sample costs eight products rather than sixteen.
+    pub fn heights_on(&self, cols: usize, rows: usize) -> Vec<f32> {
+        let (w, h) = (self.width, self.height);
+        // An axis's output positions: the interval each falls in and its four weights.
+        let weights = |n: usize, samples: usize| -> Vec<(usize, [f64; 4])> {
+            (0..n)
+                .map(|k| {
+                    let x = k as f64 * (samples - 1) as f64 / (n - 1).max(1) as f64;
+                    let i = (x as usize).min(samples.saturating_sub(2));
+                    (i, basis(x - i as f64).0)
+                })
+                .collect()
+        };
+        let (across, down) = (weights(cols, w), weights(rows, h));
+        let stride = w + 2;
+        let mut out = vec![0f32; cols * rows];
+        out.par_chunks_mut(cols).zip(&down).for_each_init(
+            || vec![0f64; stride],
+            |line, (row, &(iv, bv))| {
+                for (k, l) in line.iter_mut().enumerate() {
+                    *l = (0..4)
+                        .map(|j| bv[j] * self.control[(iv + j).min(h + 1) * stride + k] as f64)
+                        .sum();
+                }
+                for (o, &(iu, bu)) in row.iter_mut().zip(&across) {
+                    *o = (0..4)
+                        .map(|i| bu[i] * line[(iu + i).min(w + 1)])
+                        .sum::<f64>() as f32;
+                }
+            },
+        );
+        out
+    }
+
     /// Height and ground gradient (dh/dx east, dh/dy north, in metres per metre) at (u, v).
     pub fn height_and_gradient(&self, u: f64, v: f64) -> (f64, [f64; 2]) {
         let p = self.eval(u, v);
@@ -327,6 +364,27 @@ mod tests {
                     );
                 }
             }
+        }
+    }
+
+    #[test]
+    fn resampled_on_a_grid_it_passes_through_the_samples_and_keeps_a_plane() {
+        let wavy = dem(9, 7, |c, r| ((c * 7 + r * 3) % 5) as f32 * 10.0);
+        let s = Surface::fit(&wavy);
+        let same = s.heights_on(9, 7);
+        for (a, b) in same.iter().zip(&wavy.heights) {
+            assert!((a - b).abs() < 1e-3, "{a} against the sample {b}");
+        }
+        // Three times as fine, everywhere as eval has it.
+        let fine = s.heights_on(25, 19);
+        for (k, h) in fine.iter().enumerate() {
+            let (u, v) = ((k % 25) as f64 / 3.0, (k / 25) as f64 / 3.0);
+            assert!((*h as f64 - s.eval(u, v).height).abs() < 1e-3, "({u}, {v})");
+        }
+        let plane = Surface::fit(&dem(6, 5, |c, r| 2.0 * c as f32 - 3.0 * r as f32 + 100.0));
+        for (k, h) in plane.heights_on(11, 9).iter().enumerate() {
+            let (u, v) = ((k % 11) as f32 / 2.0, (k / 11) as f32 / 2.0);
+            assert!((h - (2.0 * u - 3.0 * v + 100.0)).abs() < 1e-3);
         }
     }
 

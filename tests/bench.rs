@@ -68,3 +68,40 @@ fn the_bench_times_only_the_methods_asked_for() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn the_bench_upsamples_with_fine_detail_and_reports_the_making_and_the_memory() {
+    let dir = std::env::temp_dir().join(format!("demray-bench-up-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let json = dir.join("bench.json");
+    let dem = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data/pyrenees_crop.png");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_demray"))
+        .args([
+            "bench",
+            dem.to_str().unwrap(),
+            "--size",
+            "160x90",
+            "--repeat",
+            "1",
+        ])
+        .args(["--methods", "default", "--upsample", "399", "--json"])
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    // 200 samples, 199 cells, become 398 cells: 399 samples a side.
+    assert_eq!(report["dem_size"], serde_json::json!([399, 399]));
+    assert!(report["made_ms"].as_f64().unwrap() > 0.0);
+    if cfg!(target_os = "linux") {
+        // More than the new heights alone, which the process held.
+        assert!(report["peak_memory_bytes"].as_u64().unwrap() > 399 * 399 * 4);
+    }
+    assert!(String::from_utf8_lossy(&out.stdout).contains("with fine detail at 399 x 399"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

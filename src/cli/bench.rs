@@ -53,6 +53,15 @@ pub struct BenchArgs {
     /// so that the bench finishes on large DEMs.
     #[arg(long, value_delimiter = ',', value_parser = parse_method)]
     pub methods: Option<Vec<ShadowMethod>>,
+    /// Bench on the DEM resampled through its surface to this many samples along its longer
+    /// side, with deterministic fractal detail finer than its own cells: a size sweep made
+    /// in memory from one tile (the time to make it is reported apart, as the load).
+    #[arg(long)]
+    pub upsample: Option<usize>,
+    /// The fine detail's amplitude in metres at the source's cell size, halving in wavelength
+    /// and shrinking by 2^-0.8 an octave down to two new cells (with --upsample).
+    #[arg(long, default_value_t = 3.0)]
+    pub fine_detail: f64,
 }
 
 fn parse_method(s: &str) -> Result<ShadowMethod, String> {
@@ -119,6 +128,11 @@ pub struct Savings {
 #[derive(Clone, Debug, Serialize)]
 pub struct Report {
     pub dem: String,
+    pub dem_size: [usize; 2],
+    /// With `--upsample`: milliseconds to make the DEM (the load of a file is not timed).
+    pub made_ms: Option<f64>,
+    /// The process's peak resident memory so far, where the system tells (Linux).
+    pub peak_memory_bytes: Option<u64>,
     pub machine: String,
     pub width: u32,
     pub height: u32,
@@ -188,6 +202,14 @@ struct Measured {
     mask: Arc<demray::shadow::ShadowMask>,
 }
 
+/// The process's peak resident set (VmHWM in /proc/self/status), in bytes.
+fn peak_memory_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
+}
+
 /// A precision as the tables print it: to a thousandth (a lowered one has many digits).
 fn rounded(precision: f64) -> f64 {
     (precision * 1000.0).round() / 1000.0
@@ -227,7 +249,16 @@ fn machine() -> String {
 }
 
 pub fn run(args: BenchArgs) -> CliResult {
-    let dem = Arc::new(super::progress::loading(&args.heightmap.source(&args.dem))?);
+    let loaded = super::progress::loading(&args.heightmap.source(&args.dem))?;
+    let (dem, made_ms) = match args.upsample {
+        Some(side) => {
+            let start = Instant::now();
+            let made = demray::synthetic::with_fine_detail(&loaded, side, args.fine_detail)?;
+            (made, Some(start.elapsed().as_secs_f64() * 1e3))
+        }
+        None => (loaded, None),
+    };
+    let dem = Arc::new(dem);
     // A point sun: the tables compare the methods' decisions, which a penumbra would blur;
     // soft shadows are measured on their own below.
     let base = Scene {
@@ -404,6 +435,9 @@ pub fn run(args: BenchArgs) -> CliResult {
     };
     let report = Report {
         dem: dem.source.clone(),
+        dem_size: [dem.width, dem.height],
+        made_ms,
+        peak_memory_bytes: peak_memory_bytes(),
         machine: machine(),
         width: args.size[0],
         height: args.size[1],
@@ -744,6 +778,12 @@ fn print_table(report: &Report) {
         "# {} at {} x {} on {}",
         report.dem, report.width, report.height, report.machine
     );
+    if let Some(ms) = report.made_ms {
+        println!("made in {ms:.0} ms");
+    }
+    if let Some(bytes) = report.peak_memory_bytes {
+        println!("peak memory {:.2} GB", bytes as f64 / 1e9);
+    }
     println!(
         "| method | precision | light buffer | LOD error | ms/frame | decisions differ | RMSE | max | vs finest: differ | shadow rays |"
     );

@@ -1,0 +1,173 @@
+//! A 3-D frame's cost as the DEM grows: the bundled tile resampled through its surface to
+//! 1201^2 (itself), 2402^2, 4804^2, 9608^2 and 20000^2, with fractal detail finer than its own
+//! cells (`demray bench --upsample N`, made in memory, deterministically, nothing written),
+//! each size a process of its own so that its peak memory is its own. The default view and
+//! method at 1280 x 720, the median of three frames with the mesh built, against the exact
+//! reference on the same mesh.
+//!
+//! `cargo bench --bench size_sweep` writes `benches/results/size_sweep.md` and a log-log plot
+//! of frame time and peak memory against cells, `benches/results/size_sweep.png`.
+
+use std::path::Path;
+use std::process::Command;
+
+use plotters::prelude::*;
+
+const BUNDLED: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/N42E001.hgt");
+const SIDES: [usize; 5] = [1201, 2402, 4804, 9608, 20000];
+
+/// One size's figures, from `demray bench --json`.
+struct Measured {
+    side: usize,
+    made_s: f64,
+    frame_ms: f64,
+    precision: f64,
+    triangles: u64,
+    decisions_differ: f64,
+    rmse: f64,
+    peak_gb: f64,
+}
+
+fn main() {
+    let results = Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/results");
+    let json = std::env::temp_dir().join(format!("demray-size-sweep-{}.json", std::process::id()));
+    let mut measured = Vec::new();
+    for side in SIDES {
+        let size = side.to_string();
+        let args = [
+            "bench",
+            BUNDLED,
+            "--upsample",
+            &size,
+            "--methods",
+            "default",
+            "--repeat",
+            "3",
+            "--json",
+        ];
+        let status = Command::new(env!("CARGO_BIN_EXE_demray"))
+            .args(args)
+            .arg(&json)
+            .status();
+        if !status.is_ok_and(|s| s.success()) {
+            eprintln!("demray bench failed at {side}^2: the sweep stops there");
+            break;
+        }
+        let report: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).expect("the bench's JSON"))
+                .expect("the bench's JSON parses");
+        let row = &report["rows"][0];
+        let number = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
+        measured.push(Measured {
+            side,
+            made_s: number(&report["made_ms"]) / 1e3,
+            frame_ms: number(&row["ms"]),
+            precision: number(&row["precision"]),
+            triangles: row["triangles"].as_u64().unwrap_or(0),
+            decisions_differ: number(&row["decisions_differ"]) * 100.0,
+            rmse: number(&row["intensity"]["rmse"]),
+            peak_gb: number(&report["peak_memory_bytes"]) / 1e9,
+        });
+    }
+    let _ = std::fs::remove_file(&json);
+    let mut table = String::from(
+        "| DEM | made | mesh precision | triangles | frame | decisions differ | intensity RMSE | peak memory | peak / heights |\n|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for m in &measured {
+        let heights_gb = (m.side * m.side * 4) as f64 / 1e9;
+        table.push_str(&format!(
+            "| {0}^2 | {1:.1} s | {2:.2} | {3:.1} M | {4:.0} ms | {5:.3} % | {6:.2} | {7:.2} GB | {8:.1} |\n",
+            m.side,
+            m.made_s,
+            m.precision,
+            m.triangles as f64 / 1e6,
+            m.frame_ms,
+            m.decisions_differ,
+            m.rmse,
+            m.peak_gb,
+            m.peak_gb / heights_gb,
+        ));
+    }
+    print!("{table}");
+    std::fs::write(
+        results.join("size_sweep.md"),
+        format!(
+            "# A frame's cost against the DEM's size\n\n`cargo bench --bench size_sweep`: the bundled tile resampled through its surface with fractal detail finer than its cells (`demray bench --upsample N --methods default --repeat 3`), the median frame at 1280 x 720 with the mesh built, against the exact reference on the same mesh, and the whole process's peak memory (made in memory, the 1201^2 tile itself first).\n\n{table}\n![Frame time and peak memory against cells, log-log](size_sweep.png)\n"
+        ),
+    )
+    .expect("the results file");
+    plot(&measured, &results.join("size_sweep.png"));
+}
+
+/// What a line of the plot shows of each size.
+type Figure = fn(&Measured) -> f64;
+
+/// Frame time (ms) and peak memory (MB) against cells, both on log axes, in one chart.
+fn plot(measured: &[Measured], path: &Path) {
+    plotters::style::register_font(
+        "sans-serif",
+        FontStyle::Normal,
+        include_bytes!("../assets/fonts/DejaVuSans.ttf"),
+    )
+    .map_err(|_| "font")
+    .expect("the bundled plot font");
+    let (w, h) = (900u32, 560u32);
+    let mut buffer = vec![0u8; (w * h * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buffer, (w, h)).into_drawing_area();
+        root.fill(&WHITE).expect("a white plot");
+        let cells = |m: &Measured| (m.side * m.side) as f64;
+        let series: [(&str, RGBColor, Figure); 2] = [
+            ("frame (ms)", BLUE, |m| m.frame_ms),
+            ("peak memory (MB)", RED, |m| m.peak_gb * 1e3),
+        ];
+        let mut chart = ChartBuilder::on(&root)
+            .caption(
+                "demray: a frame at 1280 x 720 against the DEM's cells",
+                ("sans-serif", 22),
+            )
+            .margin(16)
+            .x_label_area_size(48)
+            .y_label_area_size(64)
+            .build_cartesian_2d((1e6..1e9).log_scale(), (50.0..2e4).log_scale())
+            .expect("the chart");
+        chart
+            .configure_mesh()
+            .x_desc("cells")
+            .y_desc("ms, MB")
+            .x_label_formatter(&|x| format!("{x:.0e}"))
+            .y_label_formatter(&|y| format!("{y:.0}"))
+            .label_style(("sans-serif", 15))
+            .draw()
+            .expect("the axes");
+        for (name, colour, value) in series {
+            let points: Vec<(f64, f64)> = measured.iter().map(|m| (cells(m), value(m))).collect();
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    points.clone(),
+                    colour.stroke_width(2),
+                )))
+                .expect("a line")
+                .label(name)
+                .legend(move |(x, y)| {
+                    PathElement::new([(x, y), (x + 20, y)], colour.stroke_width(2))
+                });
+            chart
+                .draw_series(points.iter().map(|p| Circle::new(*p, 4, colour.filled())))
+                .expect("the points");
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperLeft)
+            .border_style(BLACK)
+            .background_style(WHITE)
+            .label_font(("sans-serif", 15))
+            .draw()
+            .expect("the legend");
+        root.present().expect("the plot drawn");
+    }
+    image::RgbImage::from_raw(w, h, buffer)
+        .expect("the plot's pixels")
+        .save(path)
+        .expect("the plot written");
+}
