@@ -33,16 +33,6 @@ impl TiledTexture {
         image: &Image,
     ) -> TiledTexture {
         let max_side = ctx.input(|i| i.max_texture_side);
-        Self::upload_in(ctx, old, name, image, max_side)
-    }
-
-    fn upload_in(
-        ctx: &egui::Context,
-        old: Option<TiledTexture>,
-        name: &str,
-        image: &Image,
-        max_side: usize,
-    ) -> TiledTexture {
         let size = [image.width as usize, image.height as usize];
         // A tile draws two pixels fewer than it holds where it has neighbours on both sides.
         let drawn_side = max_side.saturating_sub(2).max(1);
