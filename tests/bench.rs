@@ -1,7 +1,36 @@
 //! `demray bench --methods`: only the methods asked for are timed, each against the exact
 //! reference, so that the bench finishes on DEMs too large for the whole sweep.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::process::Output;
+
+/// `demray bench DEM` at 160 x 90, one frame a case, with `args`, writing its JSON to `json`.
+fn bench(dem: &Path, args: &[&str], json: &Path) -> Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_demray"))
+        .args([
+            "bench",
+            dem.to_str().unwrap(),
+            "--size",
+            "160x90",
+            "--repeat",
+            "1",
+        ])
+        .args(args)
+        .arg("--json")
+        .arg(json)
+        .output()
+        .unwrap()
+}
+
+/// The JSON report of a run that must have succeeded.
+fn json_report(out: &Output, json: &Path) -> serde_json::Value {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_str(&std::fs::read_to_string(json).unwrap()).unwrap()
+}
 
 #[test]
 fn the_bench_times_only_the_methods_asked_for() {
@@ -9,30 +38,8 @@ fn the_bench_times_only_the_methods_asked_for() {
     std::fs::create_dir_all(&dir).unwrap();
     let json = dir.join("bench.json");
     let dem = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data/pyrenees_crop.png");
-    let run = |methods: &str| {
-        std::process::Command::new(env!("CARGO_BIN_EXE_demray"))
-            .args([
-                "bench",
-                dem.to_str().unwrap(),
-                "--size",
-                "160x90",
-                "--repeat",
-                "1",
-            ])
-            .args(["--methods", methods, "--json", json.to_str().unwrap()])
-            .output()
-            .unwrap()
-    };
-    // The JSON report of a run that must succeed.
-    let report = |methods: &str| -> serde_json::Value {
-        let out = run(methods);
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap()
-    };
+    let run = |methods: &str| bench(&dem, &["--methods", methods], &json);
+    let report = |methods: &str| json_report(&run(methods), &json);
     let report_of_two = report("default,none");
     let rows = report_of_two["rows"].as_array().unwrap();
     let methods: Vec<&str> = rows.iter().map(|r| r["method"].as_str().unwrap()).collect();
@@ -75,26 +82,8 @@ fn the_bench_upsamples_with_fine_detail_and_reports_the_making_and_the_memory() 
     std::fs::create_dir_all(&dir).unwrap();
     let json = dir.join("bench.json");
     let dem = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data/pyrenees_crop.png");
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_demray"))
-        .args([
-            "bench",
-            dem.to_str().unwrap(),
-            "--size",
-            "160x90",
-            "--repeat",
-            "1",
-        ])
-        .args(["--methods", "default", "--upsample", "399", "--json"])
-        .arg(&json)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let out = bench(&dem, &["--methods", "default", "--upsample", "399"], &json);
+    let report = json_report(&out, &json);
     // 200 samples, 199 cells, become 398 cells: 399 samples a side.
     assert_eq!(report["dem_size"], serde_json::json!([399, 399]));
     assert!(report["made_ms"].as_f64().unwrap() > 0.0);

@@ -318,9 +318,8 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
     // The full render's caches and the preview's, so that dragging a control does not
     // throw away the mesh and passes the full render will reuse on release.
     let mut renderers: Option<(Renderer, Renderer)> = None;
-    // A DEM too large for one texture is mapped from a copy, made when first mapped at a
-    // side (None: the DEM fits).
-    // The whole map's coarse copy of the open terrain (`Some(None)`: it needs none).
+    // A DEM over the map's side is mapped whole from a copy of every k-th sample, made when
+    // first mapped (`Some(None)`: the DEM fits).
     let mut map_copy: Option<Option<Dem>> = None;
     // The whole map last made, which a request for a window on it does not make again.
     let mut mapped: Option<MapView> = None;
