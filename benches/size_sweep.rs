@@ -2,8 +2,9 @@
 //! 1201^2 (itself), 2402^2, 4804^2, 9608^2 and 20000^2, with fractal detail finer than its own
 //! cells (`demray bench --upsample N`, made in memory, deterministically, nothing written),
 //! each size a process of its own so that its peak memory is its own. The default view and
-//! method at 1280 x 720, the median of three frames with the mesh built, against the exact
-//! reference on the same mesh.
+//! method at 1280 x 720, the median of three frames with the mesh built, and of frames after
+//! a change of the sun, the eye or the material alone; against the exact method at the DEM's
+//! own resolution (`--methods default,exact`), timed too.
 //!
 //! `cargo bench --bench size_sweep` writes `benches/results/size_sweep.md` and a log-log plot
 //! of frame time and peak memory against cells, `benches/results/size_sweep.png`.
@@ -21,10 +22,15 @@ struct Measured {
     side: usize,
     made_s: f64,
     frame_ms: f64,
+    light_ms: f64,
+    eye_ms: f64,
+    material_ms: f64,
     precision: f64,
-    triangles: u64,
+    /// Against the exact method: the share of terrain pixels decided differently (%) and
+    /// the intensity's RMSE; and the exact method's own frame.
     decisions_differ: f64,
     rmse: f64,
+    exact_ms: f64,
     peak_gb: f64,
 }
 
@@ -40,7 +46,7 @@ fn main() {
             "--upsample",
             &size,
             "--methods",
-            "default",
+            "default,exact",
             "--repeat",
             "3",
             "--json",
@@ -56,34 +62,41 @@ fn main() {
         let report: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(&json).expect("the bench's JSON"))
                 .expect("the bench's JSON parses");
-        let row = &report["rows"][0];
+        let (row, exact) = (&report["rows"][0], &report["rows"][1]);
         let number = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
+        let moves = &report["moves"];
         measured.push(Measured {
             side,
             made_s: number(&report["made_ms"]) / 1e3,
             frame_ms: number(&row["ms"]),
+            light_ms: number(&moves["light_change_ms"]),
+            eye_ms: number(&moves["eye_change_ms"]),
+            material_ms: number(&moves["material_change_ms"]),
             precision: number(&row["precision"]),
-            triangles: row["triangles"].as_u64().unwrap_or(0),
-            decisions_differ: number(&row["decisions_differ"]) * 100.0,
-            rmse: number(&row["intensity"]["rmse"]),
+            decisions_differ: number(&row["decisions_differ_vs_exact"]) * 100.0,
+            rmse: number(&row["intensity_vs_exact"]["rmse"]),
+            exact_ms: number(&exact["ms"]),
             peak_gb: number(&report["peak_memory_bytes"]) / 1e9,
         });
     }
     let _ = std::fs::remove_file(&json);
     let mut table = String::from(
-        "| DEM | made | mesh precision | triangles | frame | decisions differ | intensity RMSE | peak memory | peak / heights |\n|---|---|---|---|---|---|---|---|---|\n",
+        "| DEM | made | mesh precision | frame | light move | eye move | material | vs exact: decisions differ | vs exact: intensity RMSE | exact frame | peak memory | peak / heights |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for m in &measured {
         let heights_gb = (m.side * m.side * 4) as f64 / 1e9;
         table.push_str(&format!(
-            "| {0}^2 | {1:.1} s | {2:.2} | {3:.1} M | {4:.0} ms | {5:.3} % | {6:.2} | {7:.2} GB | {8:.1} |\n",
+            "| {0}^2 | {1:.1} s | {2:.2} | {3:.0} ms | {4:.0} ms | {5:.0} ms | {6:.0} ms | {7:.3} % | {8:.2} | {9:.0} ms | {10:.2} GB | {11:.1} |\n",
             m.side,
             m.made_s,
             m.precision,
-            m.triangles as f64 / 1e6,
             m.frame_ms,
+            m.light_ms,
+            m.eye_ms,
+            m.material_ms,
             m.decisions_differ,
             m.rmse,
+            m.exact_ms,
             m.peak_gb,
             m.peak_gb / heights_gb,
         ));
@@ -92,7 +105,7 @@ fn main() {
     std::fs::write(
         results.join("size_sweep.md"),
         format!(
-            "# A frame's cost against the DEM's size\n\n`cargo bench --bench size_sweep`: the bundled tile resampled through its surface with fractal detail finer than its cells (`demray bench --upsample N --methods default --repeat 3`), the median frame at 1280 x 720 with the mesh built, against the exact reference on the same mesh, and the whole process's peak memory (made in memory, the 1201^2 tile itself first).\n\n{table}\n![Frame time and peak memory against cells, log-log](size_sweep.png)\n"
+            "# A frame's cost against the DEM's size\n\n`cargo bench --bench size_sweep`: the bundled tile resampled through its surface with fractal detail finer than its cells (`demray bench --upsample N --methods default,exact --repeat 3`), the default method's median frame at 1280 x 720 with the mesh built and its frames after one change, against the exact method at the DEM's own resolution (every sample, by rays through the maximum mipmap), and the whole process's peak memory (made in memory, the 1201^2 tile itself first). Where the DEM has more samples than the mesh's vertex budget, the default's rays from the eye and its rays where the sweep is unsure meet the samples themselves.\n\n{table}\n![Frame time and peak memory against cells, log-log](size_sweep.png)\n"
         ),
     )
     .expect("the results file");
@@ -117,8 +130,10 @@ fn plot(measured: &[Measured], path: &Path) {
         let root = BitMapBackend::with_buffer(&mut buffer, (w, h)).into_drawing_area();
         root.fill(&WHITE).expect("a white plot");
         let cells = |m: &Measured| (m.side * m.side) as f64;
-        let series: [(&str, RGBColor, Figure); 2] = [
+        let series: [(&str, RGBColor, Figure); 4] = [
             ("frame (ms)", BLUE, |m| m.frame_ms),
+            ("light move (ms)", GREEN, |m| m.light_ms),
+            ("exact frame (ms)", MAGENTA, |m| m.exact_ms),
             ("peak memory (MB)", RED, |m| m.peak_gb * 1e3),
         ];
         let mut chart = ChartBuilder::on(&root)
@@ -129,7 +144,7 @@ fn plot(measured: &[Measured], path: &Path) {
             .margin(16)
             .x_label_area_size(48)
             .y_label_area_size(64)
-            .build_cartesian_2d((1e6..1e9).log_scale(), (50.0..2e4).log_scale())
+            .build_cartesian_2d((1e6..1e9).log_scale(), (10.0..2e4).log_scale())
             .expect("the chart");
         chart
             .configure_mesh()

@@ -16,6 +16,7 @@ use crate::mesh::{Mesh, plane_normal};
 use crate::raster::{Cull, Detail, RasterStats, ZBuffer, rasterise};
 use crate::reference::Bvh;
 use crate::surface::Surface;
+use crate::tin::Tin;
 
 /// The nearest triangle at each pixel of a view.
 pub struct Visibility {
@@ -115,6 +116,8 @@ pub struct Texel {
 const REFINEMENTS: usize = 4;
 
 pub struct GBuffer {
+    /// The view it was made for.
+    pub view: View,
     pub width: u32,
     pub height: u32,
     pub eye: DVec3,
@@ -173,40 +176,113 @@ impl GBuffer {
             let [a, b, c] = corners;
             let bary = plane_barycentrics(a, b, c, ray.origin, ray.dir);
             let point = a * bary[0] + b * bary[1] + c * bary[2];
-            let (u, v) = mesh.surface_param(t, bary);
-            let (h, [gx, gy]) = surface.height_and_gradient(u, v);
-            let smooth = DVec3::new(-e * gx, -e * gy, 1.0).normalize_or(DVec3::Z);
-            // u and v are not negative: adding a half and truncating rounds them.
-            let (col, row) = ((u + 0.5) as usize, (v + 0.5) as usize);
-            let void = dem.valid.get(row * dem.width + col).is_some_and(|v| !v);
-            Some(Texel {
-                triangle: t as u32,
-                point,
-                smooth_normal: smooth.as_vec3(),
-                flat_normal: plane_normal(corners).as_vec3(),
-                height: h as f32,
-                void,
-            })
+            let at = mesh.surface_param(t, bary);
+            Some(texel(t as u32, corners, point, at, surface, dem, e))
         };
+        match GBuffer::of(view, texels, &Cancel::never(), texel_at) {
+            Ok(gbuffer) => gbuffer,
+            Err(Cancelled) => unreachable!("nothing cancels a G-buffer from the eye pass"),
+        }
+    }
+
+    /// The G-buffer of one primary ray per pixel centre against the DEM's own triangulated
+    /// samples (`tin`, walked through its maximum mipmap): the exact reference at full
+    /// resolution, with no mesh. Triangle ids number the cells of the sample grid as a mesh at
+    /// precision 1 would.
+    pub fn trace_samples(
+        tin: &Tin,
+        view: &View,
+        surface: &Surface,
+        dem: &Dem,
+        exaggeration: f64,
+        reuse: Option<GBuffer>,
+        cancel: &Cancel,
+    ) -> Result<GBuffer, Cancelled> {
+        let w = view.width as usize;
+        let mut texels = reuse.map(|g| g.texels).unwrap_or_default();
+        texels.resize(w * view.height as usize, None);
+        let texel_at = |i: usize| -> Option<Texel> {
+            let ray = view.ray((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
+            let hit = tin.first_hit(&ray)?;
+            let point = ray.origin + ray.dir * hit.t;
+            let cells = dem.width.saturating_sub(1);
+            let id = 2 * (hit.cell.1 * cells + hit.cell.0) + hit.half;
+            let id = u32::try_from(id).unwrap_or(u32::MAX);
+            let at = tin.sample_position(point);
+            Some(texel(
+                id,
+                hit.corners,
+                point,
+                at,
+                surface,
+                dem,
+                exaggeration,
+            ))
+        };
+        GBuffer::of(view, texels, cancel, texel_at)
+    }
+
+    /// Fills `texels` from `texel_at`, rows in parallel, and counts the terrain; `cancel` is
+    /// heard between rows.
+    fn of(
+        view: &View,
+        mut texels: Vec<Option<Texel>>,
+        cancel: &Cancel,
+        texel_at: impl Fn(usize) -> Option<Texel> + Sync,
+    ) -> Result<GBuffer, Cancelled> {
+        let w = (view.width as usize).max(1);
         let terrain_pixels = texels
-            .par_iter_mut()
+            .par_chunks_mut(w)
             .enumerate()
-            .map(|(i, out)| {
-                *out = texel_at(i);
-                usize::from(out.is_some())
+            .map(|(y, row)| {
+                cancel.check()?;
+                let mut terrain = 0;
+                for (x, out) in row.iter_mut().enumerate() {
+                    *out = texel_at(y * w + x);
+                    terrain += usize::from(out.is_some());
+                }
+                Ok(terrain)
             })
-            .sum();
-        GBuffer {
+            .try_reduce(|| 0, |a, b| Ok(a + b))?;
+        Ok(GBuffer {
+            view: *view,
             width: view.width,
             height: view.height,
             eye: view.origin,
             texels,
             terrain_pixels,
-        }
+        })
     }
 
     pub fn point(&self, texel: &Texel) -> DVec3 {
         texel.point
+    }
+}
+
+/// The texel of triangle `id` with corners `corners` at `point`, which lies over DEM sample
+/// coordinates `at`: the height and normal from the surface there.
+fn texel(
+    id: u32,
+    corners: [DVec3; 3],
+    point: DVec3,
+    (u, v): (f64, f64),
+    surface: &Surface,
+    dem: &Dem,
+    exaggeration: f64,
+) -> Texel {
+    let (h, [gx, gy]) = surface.height_and_gradient(u, v);
+    let smooth = DVec3::new(-exaggeration * gx, -exaggeration * gy, 1.0).normalize_or(DVec3::Z);
+    // Rounded to the nearest sample, clamped into the grid (a point may lie a hair outside).
+    let nearest = |x: f64, n: usize| (x.max(0.0) + 0.5).min(n.saturating_sub(1) as f64) as usize;
+    let (col, row) = (nearest(u, dem.width), nearest(v, dem.height));
+    let void = dem.valid.get(row * dem.width + col).is_some_and(|v| !v);
+    Texel {
+        triangle: id,
+        point,
+        smooth_normal: smooth.as_vec3(),
+        flat_normal: plane_normal(corners).as_vec3(),
+        height: h as f32,
+        void,
     }
 }
 

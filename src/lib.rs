@@ -42,6 +42,7 @@ pub mod skyview;
 pub mod stage;
 pub mod surface;
 pub mod synthetic;
+pub mod tin;
 #[cfg(feature = "viewer")]
 pub mod viewer;
 

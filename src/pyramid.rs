@@ -21,6 +21,7 @@ use rayon::prelude::*;
 const BOX_PAD: f64 = 1e-9;
 
 /// One level of the pyramid: `width` x `height` nodes, row-major.
+#[derive(Clone)]
 struct Level {
     width: usize,
     height: usize,
@@ -28,6 +29,7 @@ struct Level {
 }
 
 /// The maximum mipmap of a `width` x `height` grid of samples.
+#[derive(Clone)]
 pub struct MaxPyramid {
     width: usize,
     height: usize,
@@ -146,6 +148,11 @@ impl MaxPyramid {
         self.levels
             .last()
             .map_or(f64::NEG_INFINITY, |top| top.max[0] as f64)
+    }
+
+    /// The grid's samples, [width, height].
+    pub fn size(&self) -> [usize; 2] {
+        [self.width, self.height]
     }
 
     /// Bytes the pyramid holds.

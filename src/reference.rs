@@ -463,7 +463,19 @@ pub fn intersect(
     t_hi: f64,
     two_sided: bool,
 ) -> Option<f64> {
-    let [a, b, c] = mesh.vertices(t);
+    ray_triangle(mesh.vertices(t), ray, (t_lo, t_hi), two_sided)
+}
+
+/// Möller-Trumbore in f64: the distance to the triangle (a, b, c) if the ray meets it within
+/// the open interval `within`; one-sided (from the counter-clockwise side) unless
+/// `two_sided`.
+#[inline]
+pub fn ray_triangle(
+    [a, b, c]: [DVec3; 3],
+    ray: &Ray,
+    within: (f64, f64),
+    two_sided: bool,
+) -> Option<f64> {
     let (e1, e2) = (b - a, c - a);
     let p = ray.dir.cross(e2);
     let det = e1.dot(p);
@@ -483,7 +495,7 @@ pub fn intersect(
         return None;
     }
     let dist = e2.dot(q) * inv;
-    (dist > t_lo && dist < t_hi).then_some(dist)
+    (dist > within.0 && dist < within.1).then_some(dist)
 }
 
 #[cfg(test)]

@@ -25,6 +25,7 @@ use crate::eye_pass::{GBuffer, Visibility};
 use crate::horizon::{Horizon, LineOrder, SweepGrid};
 use crate::light_pass::{Focus, LightPass, LightSource, light_views};
 use crate::mesh::{Mesh, MeshError};
+use crate::pyramid::MaxPyramid;
 use crate::ramp::Ramp;
 use crate::raster::Detail;
 use crate::reference::Bvh;
@@ -34,10 +35,11 @@ use crate::shade::{
     AmbientShare, ColourSettings, Image, Lighting, Texture, resolve, shade, surface_colours,
     through_air,
 };
-use crate::shadow::{Occluders, ShadowMask, ShadowMethod, SunDisc};
+use crate::shadow::{Occluders, Samples, ShadowMask, ShadowMethod, SunDisc};
 use crate::skyview::{SkyViewError, SkyViewSettings, sky_view_factor};
 use crate::stage::{Cache, Inputs, Key, Product, Run, Settings, Stage, StageTime};
 use crate::surface::Surface;
+use crate::tin::Tin;
 
 /// The largest image side accepted, and the most pixels.
 pub const MAX_IMAGE_SIDE: u32 = 16384;
@@ -73,6 +75,10 @@ pub struct Stats {
     pub total_ms: f64,
     /// The mesh's precision: the scene's, or lower where the DEM is too large for it.
     pub precision: f64,
+    /// Whether the rays from the eye met the DEM's own samples rather than the mesh (the
+    /// exact method, and the default beyond the vertex budget, whose mesh then serves the
+    /// sun's sweep alone).
+    pub rays_meet_samples: bool,
     pub triangles: usize,
     /// Triangles that own at least one pixel of the image.
     pub drawn: usize,
@@ -132,6 +138,7 @@ impl Stats {
             "total_ms": round3(self.total_ms),
             "ran": self.ran(),
             "precision": self.precision,
+            "rays_meet_samples": self.rays_meet_samples,
             "triangles": { "total": self.triangles, "drawn": self.drawn, "lit": self.lit },
             "flat_cells": self.flat_cells,
             "coarse_blocks": self.coarse_blocks,
@@ -203,6 +210,20 @@ impl Settings for SunSettings {}
 impl Settings for LineOrder {}
 
 #[derive(Clone, Debug, PartialEq)]
+struct PyramidSettings {
+    exaggeration: f64,
+}
+impl Settings for PyramidSettings {}
+
+/// Rays from the eye against the DEM's own samples.
+#[derive(Clone, Debug, PartialEq)]
+struct EyeRays {
+    view: View,
+    exaggeration: f64,
+}
+impl Settings for EyeRays {}
+
+#[derive(Clone, Debug, PartialEq)]
 struct EyeSettings {
     view: View,
     lod_error_px: f64,
@@ -256,6 +277,25 @@ enum ShadowSource {
     Hybrid(Product<LightPass>, Product<Bvh>),
     Horizon(Product<Horizon>, Product<Bvh>),
     Reference(Product<Bvh>),
+    Exact(SampleRays),
+    HorizonOverSamples(Product<Horizon>, SampleRays),
+}
+
+/// What exact rays against the DEM's own samples read.
+struct SampleRays {
+    dem: Product<Dem>,
+    pyramid: Product<MaxPyramid>,
+    exaggeration: f64,
+}
+
+impl SampleRays {
+    fn samples(&self) -> Samples<'_> {
+        Samples {
+            dem: &self.dem,
+            pyramid: &self.pyramid,
+            exaggeration: self.exaggeration,
+        }
+    }
 }
 
 impl Inputs for ShadowSource {
@@ -266,6 +306,9 @@ impl Inputs for ShadowSource {
             ShadowSource::Hybrid(pass, bvh) => (pass, bvh).keys(out),
             ShadowSource::Horizon(horizon, bvh) => (horizon, bvh).keys(out),
             ShadowSource::Reference(bvh) => bvh.keys(out),
+            // The pyramid's key holds the DEM's and the exaggeration.
+            ShadowSource::Exact(rays) => rays.pyramid.keys(out),
+            ShadowSource::HorizonOverSamples(horizon, rays) => (horizon, &rays.pyramid).keys(out),
         }
     }
 }
@@ -279,6 +322,11 @@ impl ShadowSource {
             ShadowSource::Hybrid(pass, bvh) => Occluders::Hybrid { pass, bvh },
             ShadowSource::Horizon(horizon, bvh) => Occluders::Horizon { horizon, bvh },
             ShadowSource::Reference(bvh) => Occluders::Reference(bvh),
+            ShadowSource::Exact(rays) => Occluders::Exact(rays.samples()),
+            ShadowSource::HorizonOverSamples(horizon, rays) => Occluders::HorizonOverSamples {
+                horizon,
+                samples: rays.samples(),
+            },
         }
     }
 
@@ -428,16 +476,25 @@ impl Renderer {
             show_voids: scene.show_voids,
         };
 
+        // The default method on a DEM over the vertex budget: its rays from the eye meet the
+        // samples themselves, so every face seen (and turned from the sun) is the samples'
+        // own; a sun's sweep over a coarser mesh decides where its cell's corners agree, and
+        // rays against the samples where they do not.
+        let light = scene.local_light();
+        let meshed = crate::mesh::precision_within(
+            self.dem.width,
+            self.dem.height,
+            scene.precision,
+            self.vertex_budget,
+        );
+        let over_samples = scene.shadows == ShadowMethod::Horizon
+            && matches!(light, LightSource::Sun { .. })
+            && meshed < scene.precision.min(1.0);
         let mesh = run.run(
             Stage::Mesh,
             &self.surface,
             MeshSettings {
-                precision: crate::mesh::precision_within(
-                    self.dem.width,
-                    self.dem.height,
-                    scene.precision,
-                    self.vertex_budget,
-                ),
+                precision: meshed,
                 exaggeration: scene.exaggeration,
             },
             |surface, s, _, _| {
@@ -453,9 +510,12 @@ impl Renderer {
             width,
             height,
         )?;
-        let light = scene.local_light();
-        // A sun steeper than every face can cast no shadow: skip the shadow work entirely.
+        let exact = scene.shadows == ShadowMethod::Exact;
+        let rays_meet_samples = exact || over_samples;
+        // A sun steeper than every face can cast no shadow: skip the shadow work entirely
+        // (not where rays meet the samples, which may be steeper than a coarser mesh).
         let shadows_possible = match light {
+            LightSource::Sun { .. } if rays_meet_samples => true,
             LightSource::Sun { direction } => {
                 let ground = direction.truncate().length();
                 match SunDisc::degrees(scene.sun_radius).radius {
@@ -472,46 +532,93 @@ impl Renderer {
             ShadowMethod::None
         };
         let traced = scene.shadows == ShadowMethod::Reference;
-        let hierarchy = if traced || method.needs_bvh() {
+        let hierarchy = if traced || (method.needs_bvh() && !over_samples) {
             Some(bvh(&mut run, &mesh)?)
         } else {
             None
         };
 
-        let visibility = run.run(
-            Stage::EyePass,
-            (&mesh, hierarchy.as_ref().filter(|_| traced)),
-            EyeSettings {
-                view,
-                lod_error_px: scene.lod_error_px,
-            },
-            |(mesh, traced), s, old, cancel| {
-                let buffer = old.map(|v: Visibility| v.buffer);
-                Ok::<_, RenderError>(match traced {
-                    Some(bvh) => Visibility::trace(mesh, bvh, &s.view, buffer, cancel)?,
-                    None => {
-                        let detail = Detail::Adaptive {
-                            max_error_px: s.lod_error_px,
-                        };
-                        Visibility::rasterise(mesh, &s.view, detail, buffer, cancel)?
-                    }
-                })
-            },
-        )?;
-        let gbuffer = run.run(
-            Stage::GBuffer,
-            (&visibility, &mesh, &self.surface, &self.dem),
-            (),
-            |(visibility, mesh, surface, dem), _, old, _| {
-                Ok::<_, RenderError>(GBuffer::build(visibility, mesh, surface, dem, old))
-            },
-        )?;
+        let pyramid = if rays_meet_samples {
+            Some(run.run(
+                Stage::Pyramid,
+                &self.dem,
+                PyramidSettings {
+                    exaggeration: scene.exaggeration,
+                },
+                |dem, s, _, _| {
+                    Ok::<_, RenderError>(MaxPyramid::build(
+                        dem.width,
+                        dem.height,
+                        &dem.heights,
+                        s.exaggeration,
+                    ))
+                },
+            )?)
+        } else {
+            None
+        };
+        let (visibility, gbuffer) = match &pyramid {
+            Some(pyramid) => {
+                let gbuffer = run.run(
+                    Stage::GBuffer,
+                    (pyramid, &self.surface, &self.dem),
+                    EyeRays {
+                        view,
+                        exaggeration: scene.exaggeration,
+                    },
+                    |(pyramid, surface, dem), s, old, cancel| {
+                        let tin = Tin::with_pyramid(dem, s.exaggeration, pyramid);
+                        Ok::<_, RenderError>(GBuffer::trace_samples(
+                            &tin,
+                            &s.view,
+                            surface,
+                            dem,
+                            s.exaggeration,
+                            old,
+                            cancel,
+                        )?)
+                    },
+                )?;
+                (None, gbuffer)
+            }
+            None => {
+                let visibility = run.run(
+                    Stage::EyePass,
+                    (&mesh, hierarchy.as_ref().filter(|_| traced)),
+                    EyeSettings {
+                        view,
+                        lod_error_px: scene.lod_error_px,
+                    },
+                    |(mesh, traced), s, old, cancel| {
+                        let buffer = old.map(|v: Visibility| v.buffer);
+                        Ok::<_, RenderError>(match traced {
+                            Some(bvh) => Visibility::trace(mesh, bvh, &s.view, buffer, cancel)?,
+                            None => {
+                                let detail = Detail::Adaptive {
+                                    max_error_px: s.lod_error_px,
+                                };
+                                Visibility::rasterise(mesh, &s.view, detail, buffer, cancel)?
+                            }
+                        })
+                    },
+                )?;
+                let gbuffer = run.run(
+                    Stage::GBuffer,
+                    (&visibility, &mesh, &self.surface, &self.dem),
+                    (),
+                    |(visibility, mesh, surface, dem), _, old, _| {
+                        Ok::<_, RenderError>(GBuffer::build(visibility, mesh, surface, dem, old))
+                    },
+                )?;
+                (Some(visibility), gbuffer)
+            }
+        };
         let colours = run.run(
             Stage::Colours,
-            (&visibility, &gbuffer, drape.as_ref()),
+            (&gbuffer, drape.as_ref()),
             colour_settings,
-            |(visibility, gbuffer, drape), s, old, _| {
-                let rays = sky_rays(&visibility.view, gbuffer.width);
+            |(gbuffer, drape), s, old, _| {
+                let rays = sky_rays(&gbuffer.view, gbuffer.width);
                 Ok::<_, RenderError>(surface_colours(gbuffer, drape.map(|d| &**d), s, &rays, old))
             },
         )?;
@@ -530,6 +637,14 @@ impl Renderer {
         };
         let views = LightViews { light, resolution };
         let cut = self.focus_light;
+        let sample_rays = || SampleRays {
+            dem: self.dem.clone(),
+            pyramid: match &pyramid {
+                Some(pyramid) => pyramid.clone(),
+                None => unreachable!("the pyramid is made wherever rays meet the samples"),
+            },
+            exaggeration: scene.exaggeration,
+        };
         let source = match (method, light) {
             (ShadowMethod::None, _) => ShadowSource::None,
             (ShadowMethod::Indirect, _) => {
@@ -539,6 +654,7 @@ impl Renderer {
                 ShadowSource::ShadowMap(light_pass(&mut run, &mesh, &gbuffer, &views, cut)?)
             }
             (ShadowMethod::Reference, _) => ShadowSource::Reference(bvh(&mut run, &mesh)?),
+            (ShadowMethod::Exact, _) => ShadowSource::Exact(sample_rays()),
             (ShadowMethod::Horizon, LightSource::Sun { direction }) => {
                 let grid = run.run(
                     Stage::SweepGrid,
@@ -563,7 +679,11 @@ impl Renderer {
                         ))
                     },
                 )?;
-                ShadowSource::Horizon(horizon, bvh(&mut run, &mesh)?)
+                if over_samples {
+                    ShadowSource::HorizonOverSamples(horizon, sample_rays())
+                } else {
+                    ShadowSource::Horizon(horizon, bvh(&mut run, &mesh)?)
+                }
             }
             // A point light's rays are not parallel: no sweep, the hybrid instead.
             (ShadowMethod::Horizon | ShadowMethod::Hybrid, _) => ShadowSource::Hybrid(
@@ -639,10 +759,11 @@ impl Renderer {
             stages: std::mem::take(&mut run.times),
             total_ms: start.elapsed().as_secs_f64() * 1e3,
             precision: mesh.precision,
+            rays_meet_samples,
             triangles: mesh.triangle_count(),
-            drawn: visibility.drawn_triangles(&mesh),
+            drawn: visibility.as_ref().map_or(0, |v| v.drawn_triangles(&mesh)),
             flat_cells: mesh.blocks.flat_cells(),
-            coarse_blocks: visibility.raster.coarse_blocks,
+            coarse_blocks: visibility.as_ref().map_or(0, |v| v.raster.coarse_blocks),
             lit: pass.map_or(0, |l| l.lit_count),
             light_buffer: pass
                 .and_then(|l| l.views.first())
@@ -681,7 +802,11 @@ impl Renderer {
 
     /// The shadow mask and G-buffer of the last render (for comparing methods).
     pub fn last_mask(&self) -> Option<(Arc<GBuffer>, Arc<ShadowMask>)> {
-        let gbuffer = self.cache.current::<(), GBuffer>(Stage::GBuffer)?;
+        // Made from the eye pass, or by the exact method's rays.
+        let gbuffer = self
+            .cache
+            .current::<(), GBuffer>(Stage::GBuffer)
+            .or_else(|| self.cache.current::<EyeRays, GBuffer>(Stage::GBuffer))?;
         let mask = self
             .cache
             .current::<ShadowSettings, ShadowMask>(Stage::Shadows)?;

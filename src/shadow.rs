@@ -21,12 +21,15 @@ use serde::{Deserialize, Serialize};
 
 use crate::camera::{Ray, View};
 use crate::cancel::{Cancel, Cancelled};
+use crate::dem::Dem;
 use crate::eye_pass::{GBuffer, Texel};
 use crate::horizon::{Certainty, HIGHEST_SWEPT_ALTITUDE, Horizon, disc_share};
 use crate::light_pass::{LightPass, LightSource};
 use crate::mesh::Mesh;
+use crate::pyramid::MaxPyramid;
 use crate::raster::ZBuffer;
 use crate::reference::{Bvh, Sightline};
+use crate::tin::Tin;
 
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -45,17 +48,22 @@ pub enum ShadowMethod {
     ShadowMap,
     /// Exact: primary rays and a shadow ray per pixel through the reference's hierarchy.
     Reference,
+    /// Exact at the DEM's own resolution whatever the precision: primary and shadow rays
+    /// against the triangulated samples, through their maximum mipmap. The measure of the
+    /// others on a DEM too large to mesh whole.
+    Exact,
     /// No cast shadows (faces turned from the light are still dark).
     None,
 }
 
 impl ShadowMethod {
-    pub const ALL: [ShadowMethod; 6] = [
+    pub const ALL: [ShadowMethod; 7] = [
         ShadowMethod::Horizon,
         ShadowMethod::Hybrid,
         ShadowMethod::Indirect,
         ShadowMethod::ShadowMap,
         ShadowMethod::Reference,
+        ShadowMethod::Exact,
         ShadowMethod::None,
     ];
 
@@ -80,6 +88,7 @@ impl ShadowMethod {
             ShadowMethod::Indirect => "indirect",
             ShadowMethod::ShadowMap => "shadow-map",
             ShadowMethod::Reference => "reference",
+            ShadowMethod::Exact => "exact",
             ShadowMethod::None => "none",
         }
     }
@@ -188,6 +197,10 @@ impl std::ops::Add for Counts {
 /// enough to leave the triangle's own plane in f64, far below a DEM cell.
 const SHADOW_RAY_OFFSET: f64 = 1e-7;
 
+/// Halvings of the disc's span of slopes that place the horizon against the samples: a
+/// 64th of the disc's diameter, well inside a 16-sample pattern's resolution.
+const HORIZON_BISECTIONS: usize = 6;
+
 /// A face whose depth from the light changes by more than this many samples' widths across
 /// one sample is too steep in the light's view for its buffer to resolve.
 const MAX_DEPTH_STEP: f64 = 20.0;
@@ -208,6 +221,32 @@ pub enum Occluders<'a> {
     Horizon { horizon: &'a Horizon, bvh: &'a Bvh },
     /// An exact shadow ray per pixel.
     Reference(&'a Bvh),
+    /// An exact shadow ray per pixel against the DEM's own samples.
+    Exact(Samples<'a>),
+    /// A sun's sweep over a mesh coarser than the samples where its corners agree, exact rays
+    /// against the samples elsewhere (the points seen lie on the samples' surface).
+    HorizonOverSamples {
+        horizon: &'a Horizon,
+        samples: Samples<'a>,
+    },
+}
+
+/// The DEM's own samples as exact rays meet them: through `pyramid`, built from `dem`'s
+/// heights at `exaggeration`.
+#[derive(Clone, Copy)]
+pub struct Samples<'a> {
+    pub dem: &'a Dem,
+    pub pyramid: &'a MaxPyramid,
+    pub exaggeration: f64,
+}
+
+/// What exact shadow rays are traced through.
+#[derive(Clone, Copy)]
+enum Rays<'a> {
+    /// The mesh's triangles.
+    Mesh(&'a Bvh),
+    /// The DEM's own samples.
+    Samples(&'a Tin<'a>),
 }
 
 /// What a decision reads besides its occluders.
@@ -247,6 +286,28 @@ impl DiscPlane {
     }
 }
 
+impl DiscPlane {
+    /// The share of `disc` above a horizon at slope `horizon` in this plane.
+    fn share_under(&self, horizon: f64, disc: SunDisc) -> f64 {
+        if horizon <= self.bottom {
+            1.0
+        } else if horizon >= self.top {
+            0.0
+        } else {
+            disc_share(self.altitude - horizon.atan(), disc.radius)
+        }
+    }
+
+    /// The slope along the plane of a face with normal `n`: rays up to it go into the face.
+    fn face_slope(&self, n: DVec3) -> f64 {
+        if n.z > 0.0 {
+            -(n.x * self.toward.0 + n.y * self.toward.1) / n.z
+        } else {
+            f64::INFINITY
+        }
+    }
+}
+
 /// A method's answer for one point.
 enum Verdict {
     Lit,
@@ -260,18 +321,25 @@ impl Decision<'_> {
     /// The share of the light that reaches `p` by exact rays: one toward a point (or a sun of
     /// no size), one per sample of a sun's disc. A sample below the face's own plane is hidden
     /// by the face itself.
-    fn exact(&self, bvh: &Bvh, texel: &Texel, p: DVec3, n: DVec3, to_light: DVec3) -> f64 {
+    fn exact(&self, rays: Rays, texel: &Texel, p: DVec3, n: DVec3, to_light: DVec3) -> f64 {
         let origin = p + n * self.ray_offset;
         let distance = self.light.distance(p);
         let clear = |dir: DVec3| {
             n.dot(dir) > 0.0
-                && !bvh.occluded(
-                    self.mesh,
-                    &Ray { origin, dir },
-                    0.0,
-                    distance,
-                    texel.triangle,
-                )
+                && match rays {
+                    Rays::Mesh(bvh) => !bvh.occluded(
+                        self.mesh,
+                        &Ray { origin, dir },
+                        0.0,
+                        distance,
+                        texel.triangle,
+                    ),
+                    // Its rays start on the surface and pass within a millimetre of it.
+                    Rays::Samples(tin) => {
+                        let (u, v) = tin.sample_position(p);
+                        !tin.blocked_toward(u, v, dir, distance)
+                    }
+                }
         };
         if self.disc_samples.is_empty() {
             return if clear(to_light) { 1.0 } else { 0.0 };
@@ -285,32 +353,55 @@ impl Decision<'_> {
     /// horizon in the vertical plane through the sun, between the disc's lowest and highest
     /// rays (the face's own plane is a horizon too).
     fn exact_across(&self, bvh: &Bvh, texel: &Texel, p: DVec3, n: DVec3) -> f64 {
-        let DiscPlane {
-            toward,
-            altitude,
-            bottom,
-            top,
-        } = self.disc_plane;
-        // Rays at slopes up to the face's own plane go into the face.
-        let face = if n.z > 0.0 {
-            -(n.x * toward.0 + n.y * toward.1) / n.z
-        } else {
-            f64::INFINITY
-        };
+        let plane = &self.disc_plane;
         let sight = Sightline {
             origin: p + n * self.ray_offset,
-            toward,
-            floor: bottom.max(face),
-            ceiling: top,
+            toward: plane.toward,
+            floor: plane.bottom.max(plane.face_slope(n)),
+            ceiling: plane.top,
         };
-        let horizon = bvh.horizon_slope(self.mesh, &sight, texel.triangle);
-        if horizon <= bottom {
-            1.0
-        } else if horizon >= top {
-            0.0
-        } else {
-            disc_share(altitude - horizon.atan(), self.disc.radius)
+        plane.share_under(
+            bvh.horizon_slope(self.mesh, &sight, texel.triangle),
+            self.disc,
+        )
+    }
+
+    /// [`Self::exact_across`] against the DEM's own samples: the horizon in the sun's
+    /// vertical plane by bisection between the disc's lowest and highest rays, each step an
+    /// exact ray; a point clear below the disc or blocked above it takes one or two rays.
+    /// Gives the share of the disc in view and the rays traced.
+    fn across_samples(&self, tin: &Tin, p: DVec3, n: DVec3) -> (f64, usize) {
+        let plane = &self.disc_plane;
+        let (toward, top) = (plane.toward, plane.top);
+        let floor = plane.bottom.max(plane.face_slope(n));
+        if floor >= top {
+            return (0.0, 0);
         }
+        let (u, v) = tin.sample_position(p);
+        let blocked = |slope: f64| {
+            let dir = DVec3::new(toward.0, toward.1, slope).normalize();
+            tin.blocked_toward(u, v, dir, f64::INFINITY)
+        };
+        if !blocked(floor) {
+            return (plane.share_under(floor, self.disc), 1);
+        }
+        if blocked(top) {
+            return (0.0, 2);
+        }
+        let (mut lo, mut hi) = (floor, top);
+        for _ in 0..HORIZON_BISECTIONS {
+            let mid = 0.5 * (lo + hi);
+            if blocked(mid) {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        let horizon = 0.5 * (lo + hi);
+        (
+            plane.share_under(horizon, self.disc),
+            2 + HORIZON_BISECTIONS,
+        )
     }
 
     /// Classic shadow mapping: the nearest light sample against the point's depth, with a
@@ -495,9 +586,16 @@ impl ShadowMask {
             }
             _ => (SunDisc::POINT, Vec::new()),
         };
-        // The reference samples the disc's pattern; the other methods' rays find the horizon
+        // The references sample the disc's pattern; the other methods find the horizon
         // across it.
-        let patterned = matches!(occluders, Occluders::Reference(_));
+        let samples = match occluders {
+            Occluders::Exact(samples) | Occluders::HorizonOverSamples { samples, .. } => {
+                Some(samples)
+            }
+            _ => None,
+        };
+        let patterned = matches!(occluders, Occluders::Reference(_) | Occluders::Exact(_));
+        let tin = samples.map(|s| Tin::with_pyramid(s.dem, s.exaggeration, s.pyramid));
         let rays_per_pixel = if patterned {
             disc_samples.len().max(1)
         } else {
@@ -534,7 +632,7 @@ impl ShadowMask {
                     if n.dot(to_light) <= 0.0 {
                         continue;
                     }
-                    let (verdict, bvh) = match occluders {
+                    let (verdict, rays) = match occluders {
                         Occluders::None => (Verdict::Lit, None),
                         Occluders::Indirect(pass) => {
                             (Verdict::from(pass.lit[texel.triangle as usize]), None)
@@ -542,30 +640,51 @@ impl ShadowMask {
                         Occluders::ShadowMap(pass) => {
                             (Verdict::from(decision.shadow_map(pass, p, n)), None)
                         }
-                        Occluders::Reference(bvh) => (Verdict::Unsure, Some(bvh)),
+                        Occluders::Reference(bvh) => (Verdict::Unsure, Some(Rays::Mesh(bvh))),
+                        Occluders::Exact(_) => (Verdict::Unsure, tin.as_ref().map(Rays::Samples)),
+                        Occluders::HorizonOverSamples { horizon, .. } => {
+                            let verdict = if decision.disc.radius > 0.0 {
+                                decision.horizon_disc(horizon, p)
+                            } else {
+                                decision.horizon(horizon, p)
+                            };
+                            (verdict, tin.as_ref().map(Rays::Samples))
+                        }
                         Occluders::Hybrid { pass, bvh } => {
-                            (decision.hybrid(pass, texel, p, n), Some(bvh))
+                            (decision.hybrid(pass, texel, p, n), Some(Rays::Mesh(bvh)))
                         }
                         Occluders::Horizon { horizon, bvh } if decision.disc.radius > 0.0 => {
-                            (decision.horizon_disc(horizon, p), Some(bvh))
+                            (decision.horizon_disc(horizon, p), Some(Rays::Mesh(bvh)))
                         }
                         Occluders::Horizon { horizon, bvh } => {
-                            (decision.horizon(horizon, p), Some(bvh))
+                            (decision.horizon(horizon, p), Some(Rays::Mesh(bvh)))
                         }
                     };
-                    let share = match (verdict, bvh) {
+                    let share = match (verdict, rays) {
                         (Verdict::Lit, _) => 1.0,
                         (Verdict::Shadowed, _) => 0.0,
                         (Verdict::Partly(share), _) => share,
-                        (Verdict::Unsure, Some(bvh)) if patterned || disc.radius == 0.0 => {
-                            counts.rays += 1;
-                            counts.traced += rays_per_pixel;
-                            decision.exact(bvh, texel, p, n, to_light)
-                        }
-                        (Verdict::Unsure, Some(bvh)) => {
+                        // The other methods find the horizon across a disc: in one walk over the
+                        // mesh, by bisection over the samples.
+                        (Verdict::Unsure, Some(Rays::Mesh(bvh)))
+                            if !patterned && disc.radius > 0.0 =>
+                        {
                             counts.rays += 1;
                             counts.traced += 1;
                             decision.exact_across(bvh, texel, p, n)
+                        }
+                        (Verdict::Unsure, Some(Rays::Samples(tin)))
+                            if !patterned && disc.radius > 0.0 =>
+                        {
+                            let (share, traced) = decision.across_samples(tin, p, n);
+                            counts.rays += 1;
+                            counts.traced += traced;
+                            share
+                        }
+                        (Verdict::Unsure, Some(rays)) => {
+                            counts.rays += 1;
+                            counts.traced += rays_per_pixel;
+                            decision.exact(rays, texel, p, n, to_light)
                         }
                         // Only the methods without rays are never unsure.
                         (Verdict::Unsure, None) => 1.0,

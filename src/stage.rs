@@ -60,6 +60,9 @@ stages! {
     Mesh => "mesh",
     /// The exact ray tracer's hierarchy over the mesh.
     Bvh => "bvh",
+    /// The maximum mipmap over the DEM's heights that the exact method's rays walk: depends
+    /// on the DEM and the exaggeration alone.
+    Pyramid => "pyramid",
     /// The z-buffer of triangle ids from the eye.
     EyePass => "eye_pass",
     /// The exact hit point and normal per pixel.

@@ -351,6 +351,161 @@ fn the_default_decides_like_the_exact_reference_on_the_bundled_tile() {
     }
 }
 
+/// The exact method casts its rays against the DEM's own samples: where the mesh holds every
+/// sample it sees and decides as the reference over that mesh, for a sun, a sun's disc and
+/// a point light; where the mesh is coarser its picture does not change.
+#[test]
+fn the_exact_method_is_the_reference_at_the_dems_own_resolution() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/N42E001.hgt");
+    let dem = Arc::new(demray::dem::format::load(&path).expect("the bundled tile loads"));
+    let base = Scene {
+        size: [320, 180],
+        ..Scene::for_dem(&dem)
+    };
+    let lights = [
+        (0.0, base.light),
+        (0.27, base.light),
+        (
+            0.0,
+            Light::Point {
+                position: [base.target[0], base.target[1], 6000.0],
+            },
+        ),
+    ];
+    let render_with = |renderer: &mut Renderer, scene: &Scene| {
+        let frame = renderer
+            .render(scene, &demray::Cancel::never(), &mut |_| {})
+            .expect("renders");
+        let (gbuffer, mask) = renderer.last_mask().unwrap();
+        (frame, gbuffer, mask)
+    };
+    let mut renderer = Renderer::new(dem.clone());
+    for (sun_radius, light) in lights {
+        let scene = Scene {
+            sun_radius,
+            light,
+            ..base.clone()
+        };
+        let exact = Scene {
+            shadows: ShadowMethod::Exact,
+            ..scene.clone()
+        };
+        let reference = Scene {
+            shadows: ShadowMethod::Reference,
+            ..scene.clone()
+        };
+        let (exact_frame, exact_g, exact_mask) = render_with(&mut renderer, &exact);
+        let (ref_frame, ref_g, ref_mask) = render_with(&mut renderer, &reference);
+        assert_eq!(exact_frame.stats.precision, 1.0);
+        let seen_by_one = exact_g
+            .texels
+            .iter()
+            .zip(&ref_g.texels)
+            .filter(|(a, b)| a.is_some() != b.is_some())
+            .count();
+        let differ = demray::evaluate::decision_error((&exact_g, &exact_mask), (&ref_g, &ref_mask));
+        let pixels = exact_g.texels.len();
+        eprintln!(
+            "{:?}, sun radius {sun_radius}: {seen_by_one} pixels seen by one, {:.4} % decided differently",
+            scene.light,
+            differ * 100.0
+        );
+        assert!(exact_g.terrain_pixels > pixels / 2);
+        assert!(seen_by_one * 10_000 <= pixels, "{seen_by_one} of {pixels}");
+        assert!(differ <= 1e-3, "{:.4} %", differ * 100.0);
+        let changed = exact_frame
+            .image
+            .pixels
+            .iter()
+            .zip(&ref_frame.image.pixels)
+            .filter(|(a, b)| a.iter().zip(*b).any(|(x, y)| x.abs_diff(*y) > 2))
+            .count();
+        assert!(
+            changed * 1000 <= pixels,
+            "{changed} of {pixels} pixels changed"
+        );
+    }
+
+    // A mesh of a tenth of the samples on a side moves the reference, not the exact method.
+    let mut coarse = Renderer::new(dem.clone());
+    coarse.set_vertex_budget(120 * 120);
+    let exact = Scene {
+        shadows: ShadowMethod::Exact,
+        ..base.clone()
+    };
+    let reference = Scene {
+        shadows: ShadowMethod::Reference,
+        ..base.clone()
+    };
+    let (fine_frame, ..) = render_with(&mut renderer, &exact);
+    let (coarse_frame, ..) = render_with(&mut coarse, &exact);
+    let (coarse_ref, ..) = render_with(&mut coarse, &reference);
+    assert!(coarse_ref.stats.precision < 0.11);
+    assert!(fine_frame.image.pixels == coarse_frame.image.pixels);
+    assert!(coarse_ref.image.pixels != coarse_frame.image.pixels);
+}
+
+/// The default method on a DEM over the vertex budget: its rays from the eye meet the
+/// samples, a sweep over the coarser mesh decides where a cell's corners agree, and rays
+/// against the samples where they do not (a sun's disc by bisection of its horizon). Under a
+/// point sun and the real one it sees what the exact method sees and decides within 0.5 %
+/// as it does, with a sweep over half the samples on a side: the shadows of the detail the
+/// mesh leaves out are what it misses.
+#[test]
+fn beyond_the_vertex_budget_the_default_decides_as_the_exact_method() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/N42E001.hgt");
+    let dem = Arc::new(demray::dem::format::load(&path).expect("the bundled tile loads"));
+    let mut renderer = Renderer::new(dem.clone());
+    // Half the samples on a side: the sweep's mesh at precision 0.5.
+    renderer.set_vertex_budget(600 * 600);
+    for sun_radius in [0.0, 0.27] {
+        let scene = Scene {
+            size: [640, 360],
+            sun_radius,
+            ..Scene::for_dem(&dem)
+        };
+        let mut render = |shadows| {
+            let frame = renderer
+                .render(
+                    &Scene {
+                        shadows,
+                        ..scene.clone()
+                    },
+                    &demray::Cancel::never(),
+                    &mut |_| {},
+                )
+                .expect("renders");
+            let (gbuffer, mask) = renderer.last_mask().unwrap();
+            (frame.stats, gbuffer, mask)
+        };
+        let (stats, gbuffer, mask) = render(ShadowMethod::Horizon);
+        let (_, exact_g, exact_mask) = render(ShadowMethod::Exact);
+        assert!(
+            stats.rays_meet_samples && stats.precision <= 0.5,
+            "{stats:?}"
+        );
+        // The same points seen: the rays from the eye are the exact method's own.
+        assert!(gbuffer.texels == exact_g.texels);
+        let differ = demray::evaluate::decision_error((&gbuffer, &mask), (&exact_g, &exact_mask));
+        let share_error = mask
+            .sunlit
+            .iter()
+            .zip(&exact_mask.sunlit)
+            .map(|(a, b)| (a - b).abs() as f64)
+            .sum::<f64>()
+            / gbuffer.terrain_pixels as f64;
+        eprintln!(
+            "sun radius {sun_radius}: {:.4} % decided differently, mean share error {share_error:.5}, {} of {} pixels by rays",
+            differ * 100.0,
+            stats.ray_pixels,
+            stats.terrain_pixels
+        );
+        assert!(differ <= 5e-3, "{:.4} %", differ * 100.0);
+        assert!(share_error <= 5e-3, "{share_error}");
+        assert!(stats.ray_pixels * 5 < stats.terrain_pixels);
+    }
+}
+
 /// Only terrain between a seen point and the light can shadow it: the light pass draws just
 /// the part of the light's view that the seen points fall on. On a close view of the bundled
 /// tile that is a fraction of the samples, and every pixel is decided as with the whole view;

@@ -14,12 +14,13 @@ use demray::eye_pass::{GBuffer, Visibility};
 use demray::horizon::Horizon;
 use demray::light_pass::{Focus, LightPass, LightSource, light_views};
 use demray::mesh::Mesh;
+use demray::pyramid::MaxPyramid;
 use demray::raster::Detail;
 use demray::reference::Bvh;
 use demray::renderer::{RenderError, Renderer};
 use demray::scene::{Light, Scene};
 use demray::shade::Normals;
-use demray::shadow::{Occluders, ShadowMask, ShadowMethod, SunDisc};
+use demray::shadow::{Occluders, Samples, ShadowMask, ShadowMethod, SunDisc};
 use glam::DVec3;
 use proptest::prelude::*;
 use proptest::test_runner::{Config, FileFailurePersistence, RngSeed};
@@ -550,6 +551,12 @@ fn decide(dem: &Dem, scene: &Scene, methods: &[ShadowMethod]) -> (GBuffer, Vec<S
     let surface = demray::surface::Surface::fit(dem);
     let mesh = Mesh::build(&surface, scene.precision, scene.exaggeration).expect("a mesh");
     let bvh = Bvh::build(&mesh);
+    let pyramid = MaxPyramid::build(dem.width, dem.height, &dem.heights, scene.exaggeration);
+    let samples = Samples {
+        dem,
+        pyramid: &pyramid,
+        exaggeration: scene.exaggeration,
+    };
     let light = scene.local_light();
     let horizon = match light {
         LightSource::Sun { direction } => Some(Horizon::of_mesh(&mesh, direction)),
@@ -587,6 +594,8 @@ fn decide(dem: &Dem, scene: &Scene, methods: &[ShadowMethod]) -> (GBuffer, Vec<S
                 (ShadowMethod::Indirect, _) => Occluders::Indirect(&light_pass),
                 (ShadowMethod::ShadowMap, _) => Occluders::ShadowMap(&light_pass),
                 (ShadowMethod::Reference, _) => Occluders::Reference(&bvh),
+                // Its rays start on the samples' own surface, under the mesh's point.
+                (ShadowMethod::Exact, _) => Occluders::Exact(samples),
                 (ShadowMethod::Horizon, Some(horizon)) => Occluders::Horizon { horizon, bvh: &bvh },
                 (ShadowMethod::Horizon | ShadowMethod::Hybrid, _) => Occluders::Hybrid {
                     pass: &light_pass,

@@ -96,8 +96,19 @@ pub struct Row {
     /// For the precision sweep: against the reference at the highest precision.
     pub decisions_differ_vs_finest: f64,
     pub intensity_vs_finest: IntensityError,
+    /// With `exact` among `--methods`: against the exact method at the DEM's own resolution.
+    pub decisions_differ_vs_exact: Option<f64>,
+    pub intensity_vs_exact: Option<IntensityError>,
     pub triangles: usize,
     pub shadow_rays: usize,
+}
+
+/// What a frame costs when only part of the scene changed: medians, the default method.
+#[derive(Clone, Debug, Serialize)]
+pub struct Moves {
+    pub material_change_ms: f64,
+    pub light_change_ms: f64,
+    pub eye_change_ms: f64,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -108,9 +119,6 @@ pub struct Savings {
     pub alternating_default_ms: f64,
     pub alternating_reference_ms: f64,
     pub default_speed_up: f64,
-    pub material_change_ms: f64,
-    pub light_change_ms: f64,
-    pub eye_change_ms: f64,
     pub shading_with_specular_ms: f64,
     pub shading_without_specular_ms: f64,
     pub high_sun_frame_ms: f64,
@@ -137,6 +145,7 @@ pub struct Report {
     pub width: u32,
     pub height: u32,
     pub rows: Vec<Row>,
+    pub moves: Moves,
     /// The sections after the table: absent when only some methods were asked for.
     pub savings: Option<Savings>,
     pub light_focus: Vec<FocusSaving>,
@@ -373,6 +382,9 @@ pub fn run(args: BenchArgs) -> CliResult {
             decision_image(m, finest).save(&out)?;
         }
     }
+    let exact = measured
+        .iter()
+        .find(|m| m.case.method == ShadowMethod::Exact);
     let timed_references = references.iter().filter(|_| timed_reference);
     let rows: Vec<Row> = timed_references
         .chain(&measured)
@@ -383,8 +395,12 @@ pub fn run(args: BenchArgs) -> CliResult {
                 .expect("a reference per precision");
             let row = Row {
                 method: m.case.method.name(),
-                // The mesh's: lower than the case's where the DEM is too large for it.
-                precision: m.frame.stats.precision,
+                // The mesh's: lower than the case's where the DEM is too large for it; the
+                // exact method's rays meet every sample.
+                precision: match m.case.method {
+                    ShadowMethod::Exact => 1.0,
+                    _ => m.frame.stats.precision,
+                },
                 light_buffer: match (m.case.method.needs_light_pass(), m.case.light_resolution) {
                     (false, _) => "-".to_string(),
                     (true, 0) => "auto".to_string(),
@@ -402,6 +418,9 @@ pub fn run(args: BenchArgs) -> CliResult {
                     (&finest.gbuffer, &finest.mask),
                 ),
                 intensity_vs_finest: intensity_error(&m.frame.image, &finest.frame.image),
+                decisions_differ_vs_exact: exact
+                    .map(|e| decision_error((&m.gbuffer, &m.mask), (&e.gbuffer, &e.mask))),
+                intensity_vs_exact: exact.map(|e| intensity_error(&m.frame.image, &e.frame.image)),
                 triangles: m.frame.stats.triangles,
                 shadow_rays: m.frame.stats.shadow_rays,
             };
@@ -420,6 +439,7 @@ pub fn run(args: BenchArgs) -> CliResult {
         })
         .collect();
 
+    let moves = moves(&mut renderer, &base, args.repeat)?;
     let (savings, light_focus, soft_shadows, surface_fit) = if chosen.is_some() {
         (None, Vec::new(), Vec::new(), None)
     } else {
@@ -442,6 +462,7 @@ pub fn run(args: BenchArgs) -> CliResult {
         width: args.size[0],
         height: args.size[1],
         rows,
+        moves,
         savings,
         light_focus,
         soft_shadows,
@@ -560,27 +581,6 @@ fn savings(r: &mut Renderer, base: &Scene, repeat: usize) -> Result<Savings, dem
     }
     let (alternating_default_ms, alternating_reference_ms) =
         (median(default_times), median(reference_times));
-    let mut timed = |change: &dyn Fn(&mut Scene, usize)| -> Result<f64, demray::RenderError> {
-        let mut times = Vec::new();
-        for k in 0..repeat.max(1) {
-            let mut scene = base.clone();
-            r.render(&scene, &demray::Cancel::never(), &mut |_| {})?;
-            change(&mut scene, k);
-            times.push(
-                r.render(&scene, &demray::Cancel::never(), &mut |_| {})?
-                    .stats
-                    .total_ms,
-            );
-        }
-        Ok(median(times))
-    };
-    let material_change_ms = timed(&|s, k| s.material.diffuse[0] *= 0.9 - 0.01 * k as f32)?;
-    let light_change_ms = timed(&|s, k| {
-        if let Light::Sun { azimuth, .. } = &mut s.light {
-            *azimuth += 5.0 + k as f64;
-        }
-    })?;
-    let eye_change_ms = timed(&|s, k| s.eye[0] += 50.0 + k as f64)?;
     let shading = |r: &mut Renderer, specular: f32| -> Result<f64, demray::RenderError> {
         let mut scene = base.clone();
         scene.material.specular = [specular; 3];
@@ -636,15 +636,43 @@ fn savings(r: &mut Renderer, base: &Scene, repeat: usize) -> Result<Savings, dem
         eye_pass_flat_only_ms: eye_pass(Detail::Adaptive { max_error_px: 0.0 })?,
         eye_pass_every_triangle_ms: eye_pass(Detail::Triangles)?,
         full_frame_ms,
-        material_change_ms,
-        light_change_ms,
-        eye_change_ms,
         shading_with_specular_ms,
         shading_without_specular_ms,
         high_sun_frame_ms,
         high_sun_shadows_skipped: high.stats.shadows_skipped,
         eye_pass_triangles_drawn: frame.stats.drawn,
         triangles: frame.stats.triangles,
+    })
+}
+
+/// The default method's frame after a change of the material, the sun, or the eye alone,
+/// each timed from a frame of the unchanged scene.
+fn moves(r: &mut Renderer, base: &Scene, repeat: usize) -> Result<Moves, demray::RenderError> {
+    let mut timed = |change: &dyn Fn(&mut Scene, usize)| -> Result<f64, demray::RenderError> {
+        let mut times = Vec::new();
+        for k in 0..repeat.max(1) {
+            let mut scene = base.clone();
+            r.render(&scene, &demray::Cancel::never(), &mut |_| {})?;
+            change(&mut scene, k);
+            times.push(
+                r.render(&scene, &demray::Cancel::never(), &mut |_| {})?
+                    .stats
+                    .total_ms,
+            );
+        }
+        Ok(median(times))
+    };
+    let material_change_ms = timed(&|s, k| s.material.diffuse[0] *= 0.9 - 0.01 * k as f32)?;
+    let light_change_ms = timed(&|s, k| {
+        if let Light::Sun { azimuth, .. } = &mut s.light {
+            *azimuth += 5.0 + k as f64;
+        }
+    })?;
+    let eye_change_ms = timed(&|s, k| s.eye[0] += 50.0 + k as f64)?;
+    Ok(Moves {
+        material_change_ms,
+        light_change_ms,
+        eye_change_ms,
     })
 }
 
@@ -785,12 +813,18 @@ fn print_table(report: &Report) {
         println!("peak memory {:.2} GB", bytes as f64 / 1e9);
     }
     println!(
-        "| method | precision | light buffer | LOD error | ms/frame | decisions differ | RMSE | max | vs finest: differ | shadow rays |"
+        "| method | precision | light buffer | LOD error | ms/frame | decisions differ | RMSE | max | vs finest: differ | vs exact: differ, RMSE | shadow rays |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
     for r in &report.rows {
+        let vs_exact = match (r.decisions_differ_vs_exact, &r.intensity_vs_exact) {
+            (Some(differ), Some(intensity)) => {
+                format!("{:.3} %, {:.2}", differ * 100.0, intensity.rmse)
+            }
+            _ => "-".to_string(),
+        };
         println!(
-            "| {} | {} | {} | {} px | {:.1} | {:.3} % | {:.2} | {:.0} | {:.3} % | {} |",
+            "| {} | {} | {} | {} px | {:.1} | {:.3} % | {:.2} | {:.0} | {:.3} % | {vs_exact} | {} |",
             r.method,
             rounded(r.precision),
             r.light_buffer,
@@ -803,6 +837,11 @@ fn print_table(report: &Report) {
             r.shadow_rays
         );
     }
+    let m = &report.moves;
+    println!(
+        "\ndefault method, one change: material {:.1} ms, light {:.1} ms, eye {:.1} ms",
+        m.material_change_ms, m.light_change_ms, m.eye_change_ms
+    );
     let Some(s) = &report.savings else {
         return; // only the methods asked for were measured
     };
@@ -831,9 +870,9 @@ fn print_table(report: &Report) {
     println!("|---|---|---|");
     for (what, ms) in [
         ("full frame (default method)", s.full_frame_ms),
-        ("material only", s.material_change_ms),
-        ("light only", s.light_change_ms),
-        ("eye only", s.eye_change_ms),
+        ("material only", m.material_change_ms),
+        ("light only", m.light_change_ms),
+        ("eye only", m.eye_change_ms),
         ("sun at 89 degrees (shadows skipped)", s.high_sun_frame_ms),
     ] {
         println!("| {what} | {ms:.1} | {:.2} |", ms / s.full_frame_ms);

@@ -112,6 +112,7 @@ const SHADOW_CHOICES: &[&str] = &[
     "indirect",
     "shadow-map",
     "reference",
+    "exact",
     "none",
 ];
 const NORMAL_CHOICES: &[&str] = &["smooth", "flat"];

@@ -203,6 +203,7 @@ pub fn show(ui: &mut egui::Ui, scene: &mut Scene, dem: &Dem) -> Option<FileWante
                 ),
                 (ShadowMethod::ShadowMap, "Shadow map (per-pixel depth test)"),
                 (ShadowMethod::Reference, "Reference (ray traced)"),
+                (ShadowMethod::Exact, "Exact (every sample, ray traced)"),
                 (ShadowMethod::None, "None"),
             ],
         );

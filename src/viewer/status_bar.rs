@@ -127,8 +127,12 @@ impl ViewerApp {
                     String::new()
                 };
                 // A preview's precision is lowered on purpose; a full render's only to fit.
-                let lowered =
-                    if shown.quality == Quality::Full && s.precision < self.scene.precision {
+                let lowered = if s.rays_meet_samples {
+                    format!(
+                        " (the sun's sweep at precision {:.2}; rays from the eye meet every sample)",
+                        s.precision
+                    )
+                } else if shown.quality == Quality::Full && s.precision < self.scene.precision {
                         format!(
                             " at precision {:.2} (the most the vertex budget allows)",
                             s.precision

@@ -1,0 +1,571 @@
+//! The triangle surface through a DEM's samples: the mesh at precision 1, each cell split
+//! along the same diagonal as [`crate::mesh::Mesh`] (from sample (i, j) to (i + 1, j + 1)),
+//! with the maximum mipmap ([`crate::pyramid`]) its rays walk.
+//!
+//! [`Tin`] is exact for that surface: along the ground track of a ray the surface's height is
+//! linear between the places where the track crosses a column line, a row line or a cell
+//! diagonal, so a shadow ray clears the terrain if and only if it clears it at every such
+//! crossing, up to where it leaves the grid or climbs above the highest sample. The ray
+//! walks the maximum mipmap, skipping every node whose highest sample it clears, and tests
+//! the crossings only inside the 2 x 2-cell blocks it cannot skip: O(log cells) a ray over
+//! open terrain. [`Tin::in_shadow_cell_by_cell`] tests every crossing in turn, the same
+//! crossings at the same ray parameters, and gives the same answer. A ray from the eye
+//! ([`Tin::first_hit`]) walks the same way and meets the triangles of the first block that
+//! holds any.
+
+use std::borrow::Cow;
+
+use glam::DVec3;
+
+use crate::camera::Ray;
+use crate::dem::Dem;
+use crate::pyramid::{Block, MaxPyramid, Track};
+use crate::reference::ray_triangle;
+
+/// A ray grazing the terrain within this many metres counts as passing (heights are stored in
+/// f32, whose rounding at a few thousand metres is far smaller).
+pub(crate) const GRAZE: f64 = 1e-3;
+
+/// The sun's ray across the grid: per metre of ground, the change of (u, v) and of height.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct SunTrack {
+    pub(crate) du: f64,
+    pub(crate) dv: f64,
+    rise: f64,
+}
+
+impl SunTrack {
+    pub(crate) fn new(sun: DVec3, cell_size: [f64; 2]) -> SunTrack {
+        let ground = sun.x.hypot(sun.y);
+        // Straight overhead nothing casts a shadow; any ground direction will do.
+        let (east, north) = if ground > 1e-12 {
+            (sun.x / ground, sun.y / ground)
+        } else {
+            (0.0, 1.0)
+        };
+        let rise = if ground > 1e-12 {
+            sun.z / ground
+        } else {
+            f64::INFINITY
+        };
+        SunTrack {
+            du: east / cell_size[0],
+            dv: -north / cell_size[1],
+            rise,
+        }
+    }
+}
+
+/// The triangle surface through the DEM's samples, heights exaggerated, with the maximum
+/// mipmap its rays walk (its own, or one kept by the caller).
+pub struct Tin<'a> {
+    width: usize,
+    height: usize,
+    heights: &'a [f32],
+    exaggeration: f64,
+    pyramid: Cow<'a, MaxPyramid>,
+    cell_size: [f64; 2],
+}
+
+/// The parameter past which a track at `p`, moving `rate` a unit of it, has left [0, hi]
+/// for good (infinite where it does not move).
+fn beyond(p: f64, rate: f64, hi: f64) -> f64 {
+    if rate > 0.0 {
+        (hi - p) / rate
+    } else if rate < 0.0 {
+        -p / rate
+    } else {
+        f64::INFINITY
+    }
+}
+
+/// Where a ray from the eye first meets a [`Tin`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TinHit {
+    /// Distance along the (unit) ray.
+    pub t: f64,
+    /// The cell's column and row, and which of its triangles: 0 for (i, j), (i, j + 1),
+    /// (i + 1, j + 1), 1 for (i, j), (i + 1, j + 1), (i + 1, j), as [`crate::mesh::Mesh`]
+    /// numbers them.
+    pub cell: (usize, usize),
+    pub half: usize,
+    /// The triangle's corners in the scene's local frame, counter-clockwise from above.
+    pub corners: [DVec3; 3],
+}
+
+/// One family of lines the ray crosses, `coordinate = k` for whole k, met by `start + s *
+/// rate` at s = (k - start) / rate: computed afresh for each line, never accumulated, so that
+/// the walk cell by cell and the pyramid's walk meet every line at the same s.
+struct Crossings {
+    line: f64,
+    start: f64,
+    rate: f64,
+    step: f64,
+}
+
+impl Crossings {
+    fn new(start: f64, rate: f64) -> Crossings {
+        let (line, step) = if rate > 0.0 {
+            (start.floor() + 1.0, 1.0)
+        } else {
+            (start.ceil() - 1.0, -1.0)
+        };
+        Crossings {
+            line,
+            start,
+            rate,
+            step,
+        }
+    }
+
+    /// The ray's parameter at the next line (infinite when it runs along the lines).
+    fn next(&self) -> f64 {
+        if self.rate == 0.0 {
+            f64::INFINITY
+        } else {
+            (self.line - self.start) / self.rate
+        }
+    }
+
+    fn advance(&mut self) {
+        self.line += self.step;
+    }
+}
+
+impl<'a> Tin<'a> {
+    pub fn new(dem: &'a Dem, exaggeration: f64) -> Tin<'a> {
+        let pyramid = MaxPyramid::build(dem.width, dem.height, &dem.heights, exaggeration);
+        Tin::over(dem, exaggeration, Cow::Owned(pyramid))
+    }
+
+    /// The surface of `dem` walked through `pyramid`, which must have been built from `dem`'s
+    /// heights at `exaggeration` (a pyramid kept between frames).
+    pub fn with_pyramid(dem: &'a Dem, exaggeration: f64, pyramid: &'a MaxPyramid) -> Tin<'a> {
+        assert_eq!(
+            pyramid.size(),
+            [dem.width, dem.height],
+            "the pyramid is not this DEM's"
+        );
+        Tin::over(dem, exaggeration, Cow::Borrowed(pyramid))
+    }
+
+    fn over(dem: &'a Dem, exaggeration: f64, pyramid: Cow<'a, MaxPyramid>) -> Tin<'a> {
+        Tin {
+            width: dem.width,
+            height: dem.height,
+            heights: &dem.heights,
+            exaggeration,
+            pyramid,
+            cell_size: dem.cell_size,
+        }
+    }
+
+    /// Sample coordinates (u east, v south) of a point of the scene's local frame, whose
+    /// origin is the grid's centre (as the mesh's).
+    pub fn sample_position(&self, p: DVec3) -> (f64, f64) {
+        let (half_u, half_v) = self.half();
+        (
+            p.x / self.cell_size[0] + half_u,
+            half_v - p.y / self.cell_size[1],
+        )
+    }
+
+    /// The local-frame point of sample (c, r) on the surface.
+    fn corner(&self, c: usize, r: usize) -> DVec3 {
+        let (half_u, half_v) = self.half();
+        DVec3::new(
+            (c as f64 - half_u) * self.cell_size[0],
+            (half_v - r as f64) * self.cell_size[1],
+            self.at(c, r),
+        )
+    }
+
+    fn half(&self) -> (f64, f64) {
+        (
+            (self.width.max(1) - 1) as f64 / 2.0,
+            (self.height.max(1) - 1) as f64 / 2.0,
+        )
+    }
+
+    /// The nearest front face the ray from the eye meets, walking the maximum mipmap: the
+    /// blocks come nearest first, so the first block with a hit holds the nearest.
+    pub fn first_hit(&self, ray: &Ray) -> Option<TinHit> {
+        if self.width < 2 || self.height < 2 {
+            return None;
+        }
+        let (u0, v0) = self.sample_position(ray.origin);
+        let (du, dv, rise) = (
+            ray.dir.x / self.cell_size[0],
+            -ray.dir.y / self.cell_size[1],
+            ray.dir.z,
+        );
+        let (umax, vmax) = ((self.width - 1) as f64, (self.height - 1) as f64);
+        // Past the far side of the grid, or above every sample, nothing more can be met;
+        // where the ray runs along a grid line the box's slabs decide.
+        let above_all = if rise > 0.0 {
+            (self.pyramid.highest() - ray.origin.z) / rise
+        } else {
+            f64::INFINITY
+        };
+        let track = Track {
+            u0,
+            v0,
+            z0: ray.origin.z,
+            du,
+            dv,
+            rise,
+            reach: beyond(u0, du, umax)
+                .min(beyond(v0, dv, vmax))
+                .min(above_all),
+        };
+        // Behind the eye, or NaN from a degenerate ray.
+        if track.reach.is_nan() || track.reach < 0.0 {
+            return None;
+        }
+        let mut nearest: Option<TinHit> = None;
+        self.pyramid.walk(&track, 0.0, |block| {
+            for j in block.rows.0..block.rows.1 {
+                for i in block.cols.0..block.cols.1 {
+                    let [a, b, c, d] = [(i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1)]
+                        .map(|(c, r)| self.corner(c, r));
+                    for (half, corners) in [[a, d, c], [a, c, b]].into_iter().enumerate() {
+                        let Some(t) = ray_triangle(corners, ray, (0.0, f64::INFINITY), false)
+                        else {
+                            continue;
+                        };
+                        if nearest.is_none_or(|n| t < n.t) {
+                            nearest = Some(TinHit {
+                                t,
+                                cell: (i, j),
+                                half,
+                                corners,
+                            });
+                        }
+                    }
+                }
+            }
+            nearest.is_some()
+        });
+        nearest
+    }
+
+    #[inline]
+    fn at(&self, c: usize, r: usize) -> f64 {
+        self.heights[r * self.width + c] as f64 * self.exaggeration
+    }
+
+    /// The surface's height at sample coordinates (u, v), clamped into the grid.
+    pub fn height(&self, u: f64, v: f64) -> f64 {
+        let u = u.clamp(0.0, (self.width - 1) as f64);
+        let v = v.clamp(0.0, (self.height - 1) as f64);
+        let (i, j) = (
+            (u.floor() as usize).min(self.width - 2),
+            (v.floor() as usize).min(self.height - 2),
+        );
+        let (fu, fv) = (u - i as f64, v - j as f64);
+        let a = self.at(i, j);
+        let c = self.at(i + 1, j + 1);
+        if fv >= fu {
+            // Triangle (a, d, c): below the diagonal in v-down coordinates.
+            let d = self.at(i, j + 1);
+            a + fv * (d - a) + fu * (c - d)
+        } else {
+            let b = self.at(i + 1, j);
+            a + fu * (b - a) + fv * (c - b)
+        }
+    }
+
+    /// Whether the ray from the surface point at (u, v) toward a sun in direction `sun` meets
+    /// the surface again, by a walk through the maximum mipmap: O(log cells) where the
+    /// terrain stays below the ray.
+    pub fn in_shadow(&self, u: f64, v: f64, sun: DVec3) -> bool {
+        self.blocked_toward(u, v, sun, f64::INFINITY)
+    }
+
+    /// Whether the surface stands between the surface point at (u, v) and a light `distance`
+    /// metres away in direction `dir` (a unit vector): [`Self::in_shadow`] for a point light.
+    pub fn blocked_toward(&self, u: f64, v: f64, dir: DVec3, distance: f64) -> bool {
+        let mut track = self.track(u, v, &SunTrack::new(dir, self.cell_size));
+        // The track's parameter is metres of ground.
+        track.reach = track.reach.min(distance * dir.x.hypot(dir.y));
+        self.pyramid
+            .walk(&track, GRAZE, |block| self.blocked_in(&track, block))
+    }
+
+    /// [`Self::in_shadow`] by a walk across every cell the ray crosses until it leaves the
+    /// grid or rises above the highest sample: the definition the pyramid's walk is checked
+    /// against, its cost the shadow's reach in cells.
+    pub fn in_shadow_cell_by_cell(&self, u: f64, v: f64, sun: DVec3) -> bool {
+        let t = self.track(u, v, &SunTrack::new(sun, self.cell_size));
+        let mut columns = Crossings::new(t.u0, t.du);
+        let mut rows = Crossings::new(t.v0, t.dv);
+        let mut diagonals = Crossings::new(t.u0 - t.v0, t.du - t.dv);
+        loop {
+            let (sc, sr, sd) = (columns.next(), rows.next(), diagonals.next());
+            let s = sc.min(sr).min(sd);
+            if s > t.reach {
+                return false;
+            }
+            let (u, v) = (t.u0 + s * t.du, t.v0 + s * t.dv);
+            let terrain = if s == sc {
+                columns.advance();
+                Some(self.on_column(u, v))
+            } else if s == sr {
+                rows.advance();
+                Some(self.on_row(u, v))
+            } else {
+                diagonals.advance();
+                self.on_diagonal(u, v)
+            };
+            if terrain.is_some_and(|z| z > t.z0 + s * t.rise + GRAZE) {
+                return true;
+            }
+        }
+    }
+
+    /// The ray from the surface at (u, v) (clamped into the grid) along `sun`, to where it
+    /// leaves the grid or rises above every sample.
+    fn track(&self, u: f64, v: f64, t: &SunTrack) -> Track {
+        let (umax, vmax) = ((self.width - 1) as f64, (self.height - 1) as f64);
+        let (u0, v0) = (u.clamp(0.0, umax), v.clamp(0.0, vmax));
+        let z0 = self.height(u0, v0);
+        let above_all = if t.rise > 0.0 {
+            (self.pyramid.highest() - z0) / t.rise
+        } else {
+            f64::INFINITY
+        };
+        Track {
+            u0,
+            v0,
+            z0,
+            du: t.du,
+            dv: t.dv,
+            rise: t.rise,
+            reach: beyond(u0, t.du, umax)
+                .min(beyond(v0, t.dv, vmax))
+                .min(above_all),
+        }
+    }
+
+    /// Whether the ray meets the surface at a line crossing inside `block`.
+    fn blocked_in(&self, t: &Track, block: Block) -> bool {
+        let counts = |s: f64| s > 0.0 && s <= t.reach && s >= block.s_in && s <= block.s_out;
+        let above = |s: f64, z: f64| z > t.z0 + s * t.rise + GRAZE;
+        if t.du != 0.0 {
+            for k in block.cols.0..=block.cols.1 {
+                let s = (k as f64 - t.u0) / t.du;
+                if counts(s) && above(s, self.on_column(t.u0 + s * t.du, t.v0 + s * t.dv)) {
+                    return true;
+                }
+            }
+        }
+        if t.dv != 0.0 {
+            for k in block.rows.0..=block.rows.1 {
+                let s = (k as f64 - t.v0) / t.dv;
+                if counts(s) && above(s, self.on_row(t.u0 + s * t.du, t.v0 + s * t.dv)) {
+                    return true;
+                }
+            }
+        }
+        let rate = t.du - t.dv;
+        if rate != 0.0 {
+            let (lo, hi) = (
+                block.cols.0 as isize - block.rows.1 as isize,
+                block.cols.1 as isize - block.rows.0 as isize,
+            );
+            for k in lo..=hi {
+                let s = (k as f64 - (t.u0 - t.v0)) / rate;
+                if counts(s)
+                    && self
+                        .on_diagonal(t.u0 + s * t.du, t.v0 + s * t.dv)
+                        .is_some_and(|z| above(s, z))
+                {
+                    return true;
+                }
+            }
+        }
+        false
+    }
+
+    /// The surface's height where the ray crosses a column line at (u, v).
+    #[inline]
+    fn on_column(&self, u: f64, v: f64) -> f64 {
+        let k = (u.round() as usize).min(self.width - 1);
+        let j = (v.floor() as usize).min(self.height - 2);
+        let f = (v - j as f64).clamp(0.0, 1.0);
+        self.at(k, j) + f * (self.at(k, j + 1) - self.at(k, j))
+    }
+
+    /// The surface's height where the ray crosses a row line at (u, v).
+    #[inline]
+    fn on_row(&self, u: f64, v: f64) -> f64 {
+        let k = (v.round() as usize).min(self.height - 1);
+        let i = (u.floor() as usize).min(self.width - 2);
+        let f = (u - i as f64).clamp(0.0, 1.0);
+        self.at(i, k) + f * (self.at(i + 1, k) - self.at(i, k))
+    }
+
+    /// The surface's height where the ray crosses a cell diagonal at (u, v), on the diagonal
+    /// u - v = k of cell (i, i - k); None where that line only touches the grid at a corner
+    /// sample, which the column and row crossings see.
+    #[inline]
+    fn on_diagonal(&self, u: f64, v: f64) -> Option<f64> {
+        let (w, h) = (self.width as isize, self.height as isize);
+        let k = (u - v).round() as isize;
+        let (lo, hi) = (k.max(0), (w - 2).min(h - 2 + k));
+        if lo > hi {
+            return None;
+        }
+        let i = (u.floor() as isize).clamp(lo, hi);
+        let j = (i - k) as usize;
+        let i = i as usize;
+        let f = (u - i as f64).clamp(0.0, 1.0);
+        Some(self.at(i, j) + f * (self.at(i + 1, j + 1) - self.at(i, j)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::angles::direction as sun_direction;
+
+    /// A wall one cell thick across the middle of a flat grid, `high` metres tall.
+    fn wall(w: usize, h: usize, high: f32) -> Dem {
+        let heights = (0..w * h)
+            .map(|i| if i % w == w / 2 { high } else { 0.0 })
+            .collect();
+        Dem::from_heights(w, h, heights, [10.0, 10.0])
+    }
+
+    #[test]
+    fn a_wall_casts_a_shadow_as_long_as_its_height_over_the_tangent() {
+        // A 35 m wall at column 10 and a sun in the east at 45 degrees: the shadow reaches
+        // 35 m (3.5 cells) west of the wall's top, so u = 7, 8, 9 are dark and u = 6 is lit.
+        let dem = wall(21, 5, 35.0);
+        let tin = Tin::new(&dem, 1.0);
+        let sun = sun_direction(90.0, 45.0);
+        let dark: Vec<bool> = (0..21).map(|u| tin.in_shadow(u as f64, 2.0, sun)).collect();
+        assert_eq!(
+            &dark[5..12],
+            &[false, false, true, true, true, false, false]
+        );
+        // East of the wall, facing the sun, everything is lit.
+        assert!(!dark[11..].iter().any(|d| *d));
+        // At 60 degrees it reaches 35 / tan 60 = 20.2 m: from u = 7.98 to the wall.
+        let high_sun = sun_direction(90.0, 60.0);
+        assert!(tin.in_shadow(8.0, 2.0, high_sun) && !tin.in_shadow(7.95, 2.0, high_sun));
+    }
+
+    #[test]
+    fn a_slope_steeper_than_the_sun_shades_itself() {
+        // A plane rising 1 m per 10 m cell toward the north: 5.7 degrees.
+        let heights = (0..100).map(|i| (9 - i / 10) as f32).collect();
+        let dem = Dem::from_heights(10, 10, heights, [10.0, 10.0]);
+        let tin = Tin::new(&dem, 1.0);
+        assert!(tin.in_shadow(4.5, 5.5, sun_direction(0.0, 5.0)));
+        assert!(!tin.in_shadow(4.5, 5.5, sun_direction(0.0, 6.0)));
+        // Facing away from a southern sun the slope is lit at any altitude.
+        assert!(!tin.in_shadow(4.5, 5.5, sun_direction(180.0, 1.0)));
+    }
+
+    #[test]
+    fn the_surface_passes_through_the_samples_and_splits_cells_on_the_diagonal() {
+        let dem = Dem::from_heights(2, 2, vec![0.0, 10.0, 20.0, 40.0], [1.0, 1.0]);
+        let tin = Tin::new(&dem, 1.0);
+        assert_eq!((tin.height(0.0, 0.0), tin.height(1.0, 1.0)), (0.0, 40.0));
+        // On the diagonal: the mean of its ends, not of all four corners.
+        assert_eq!(tin.height(0.5, 0.5), 20.0);
+        assert_eq!(tin.height(0.75, 0.25), 0.75 * 10.0 + 0.25 * 30.0);
+    }
+
+    /// Every front face the ray meets, nearest first: the definition [`Tin::first_hit`]'s
+    /// walk is checked against.
+    fn brute_force(tin: &Tin, ray: &Ray) -> Option<f64> {
+        let mut nearest: Option<f64> = None;
+        for j in 0..tin.height - 1 {
+            for i in 0..tin.width - 1 {
+                let [a, b, c, d] =
+                    [(i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1)].map(|(c, r)| tin.corner(c, r));
+                for corners in [[a, d, c], [a, c, b]] {
+                    if let Some(t) = ray_triangle(corners, ray, (0.0, f64::INFINITY), false) {
+                        nearest = Some(nearest.map_or(t, |n: f64| n.min(t)));
+                    }
+                }
+            }
+        }
+        nearest
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(256))]
+
+        #[test]
+        fn the_pyramids_first_hit_is_the_nearest_of_every_triangle(
+            cols in 2usize..40,
+            rows in 2usize..40,
+            seed in 1u32..u32::MAX,
+            eye in (-1.5f64..1.5, -1.5f64..1.5, 0.0f64..3.0),
+            look in (-1.0f64..1.0, -1.0f64..1.0, -1.0f64..0.3),
+            cell in proptest::sample::select(vec![[30.0, 30.0], [68.5, 92.6], [1.0, 3.0]]),
+            scale in proptest::sample::select(vec![1.0, 2.5, 0.3]),
+        ) {
+            let mut state = seed;
+            let heights: Vec<f32> = (0..cols * rows)
+                .map(|_| {
+                    state ^= state << 13;
+                    state ^= state >> 17;
+                    state ^= state << 5;
+                    (state % 10_000) as f32 / 100.0
+                })
+                .collect();
+            let dem = Dem::from_heights(cols, rows, heights, cell);
+            let tin = Tin::new(&dem, scale);
+            // The eye anywhere over the grid and a little beyond it, up to three times the
+            // grid's width above it.
+            let (half_w, half_h) = (cols as f64 * cell[0] / 2.0, rows as f64 * cell[1] / 2.0);
+            let origin = DVec3::new(eye.0 * half_w, eye.1 * half_h, eye.2 * 2.0 * half_w.max(half_h));
+            let dir = DVec3::new(look.0, look.1, look.2).normalize_or(DVec3::NEG_Z);
+            let ray = Ray { origin, dir };
+            let walked = tin.first_hit(&ray).map(|h| h.t);
+            let every = brute_force(&tin, &ray);
+            match (walked, every) {
+                (Some(a), Some(b)) => proptest::prop_assert!((a - b).abs() <= 1e-9 * b.max(1.0), "{a} {b}"),
+                (a, b) => proptest::prop_assert_eq!(a, b),
+            }
+            if let Some(hit) = tin.first_hit(&ray) {
+                // The hit lies on its own triangle, over the cell it names.
+                let p = origin + dir * hit.t;
+                let (u, v) = tin.sample_position(p);
+                proptest::prop_assert!((u - hit.cell.0 as f64) > -1e-6 && (u - hit.cell.0 as f64) < 1.0 + 1e-6);
+                proptest::prop_assert!((v - hit.cell.1 as f64) > -1e-6 && (v - hit.cell.1 as f64) < 1.0 + 1e-6);
+                proptest::prop_assert!((tin.height(u, v) - p.z).abs() < 1e-6 * p.z.abs().max(1.0));
+            }
+        }
+    }
+
+    #[test]
+    fn a_ray_straight_down_meets_the_surface_at_its_height() {
+        let dem = wall(21, 5, 35.0);
+        let tin = Tin::new(&dem, 2.0);
+        // Over the wall's top (column 10, x = 0) and beside it.
+        for (x, z) in [(0.0, 70.0), (-25.0, 0.0), (5.0, 35.0)] {
+            let ray = Ray {
+                origin: DVec3::new(x, 0.0, 500.0),
+                dir: DVec3::NEG_Z,
+            };
+            let hit = tin.first_hit(&ray).expect("the surface is below");
+            assert!((500.0 - hit.t - z).abs() < 1e-9, "{x}: {}", 500.0 - hit.t);
+        }
+        // Looking up, or from beyond the grid away from it, nothing.
+        let up = Ray {
+            origin: DVec3::new(0.0, 0.0, 500.0),
+            dir: DVec3::Z,
+        };
+        assert_eq!(tin.first_hit(&up), None);
+        let away = Ray {
+            origin: DVec3::new(500.0, 0.0, 10.0),
+            dir: DVec3::X,
+        };
+        assert_eq!(tin.first_hit(&away), None);
+    }
+}
