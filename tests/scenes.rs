@@ -3,10 +3,11 @@
 use std::sync::Arc;
 
 use demray::dem::Dem;
+use demray::eye_pass::GBuffer;
 use demray::renderer::Renderer;
 use demray::scene::{Light, Scene};
 use demray::shade::{LightSpace, Material, Texture};
-use demray::shadow::ShadowMethod;
+use demray::shadow::{ShadowMask, ShadowMethod};
 
 fn flat(w: usize, h: usize, cell: f64) -> Dem {
     Dem::from_heights(w, h, vec![0.0; w * h], [cell, cell])
@@ -20,6 +21,23 @@ fn plain(ambient: f32, diffuse: f32, specular: f32) -> Material {
         gloss: 10.0,
         texture: Texture::None,
     }
+}
+
+fn bundled_tile() -> Arc<Dem> {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/N42E001.hgt");
+    Arc::new(demray::dem::format::load(&path).expect("the bundled tile loads"))
+}
+
+/// A frame of `scene`, with the G-buffer and shadow mask it left.
+fn render_decided(
+    renderer: &mut Renderer,
+    scene: &Scene,
+) -> (demray::Frame, Arc<GBuffer>, Arc<ShadowMask>) {
+    let frame = renderer
+        .render(scene, &demray::Cancel::never(), &mut |_| {})
+        .expect("renders");
+    let (gbuffer, mask) = renderer.last_mask().expect("a render leaves its mask");
+    (frame, gbuffer, mask)
 }
 
 fn render(dem: Dem, scene: &Scene) -> (demray::Frame, Renderer) {
@@ -299,8 +317,7 @@ fn cancelling_stops_a_render() {
 
 #[test]
 fn the_default_decides_like_the_exact_reference_on_the_bundled_tile() {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/N42E001.hgt");
-    let dem = Arc::new(demray::dem::format::load(&path).expect("the bundled tile loads"));
+    let dem = bundled_tile();
     let mut renderer = Renderer::new(dem.clone());
     for altitude in [10.0, 25.0, 45.0] {
         let scene = Scene {
@@ -314,17 +331,13 @@ fn the_default_decides_like_the_exact_reference_on_the_bundled_tile() {
         };
         assert_eq!(scene.shadows, ShadowMethod::Horizon);
         let mut decide = |shadows| {
-            let frame = renderer
-                .render(
-                    &Scene {
-                        shadows,
-                        ..scene.clone()
-                    },
-                    &demray::Cancel::never(),
-                    &mut |_| {},
-                )
-                .expect("renders");
-            let (gbuffer, mask) = renderer.last_mask().unwrap();
+            let (frame, gbuffer, mask) = render_decided(
+                &mut renderer,
+                &Scene {
+                    shadows,
+                    ..scene.clone()
+                },
+            );
             (frame.stats, gbuffer, mask)
         };
         let (stats, gbuffer, mask) = decide(scene.shadows);
@@ -356,8 +369,7 @@ fn the_default_decides_like_the_exact_reference_on_the_bundled_tile() {
 /// a point light; where the mesh is coarser its picture does not change.
 #[test]
 fn the_exact_method_is_the_reference_at_the_dems_own_resolution() {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/N42E001.hgt");
-    let dem = Arc::new(demray::dem::format::load(&path).expect("the bundled tile loads"));
+    let dem = bundled_tile();
     let base = Scene {
         size: [320, 180],
         ..Scene::for_dem(&dem)
@@ -372,13 +384,6 @@ fn the_exact_method_is_the_reference_at_the_dems_own_resolution() {
             },
         ),
     ];
-    let render_with = |renderer: &mut Renderer, scene: &Scene| {
-        let frame = renderer
-            .render(scene, &demray::Cancel::never(), &mut |_| {})
-            .expect("renders");
-        let (gbuffer, mask) = renderer.last_mask().unwrap();
-        (frame, gbuffer, mask)
-    };
     let mut renderer = Renderer::new(dem.clone());
     for (sun_radius, light) in lights {
         let scene = Scene {
@@ -394,8 +399,8 @@ fn the_exact_method_is_the_reference_at_the_dems_own_resolution() {
             shadows: ShadowMethod::Reference,
             ..scene.clone()
         };
-        let (exact_frame, exact_g, exact_mask) = render_with(&mut renderer, &exact);
-        let (ref_frame, ref_g, ref_mask) = render_with(&mut renderer, &reference);
+        let (exact_frame, exact_g, exact_mask) = render_decided(&mut renderer, &exact);
+        let (ref_frame, ref_g, ref_mask) = render_decided(&mut renderer, &reference);
         assert_eq!(exact_frame.stats.precision, 1.0);
         let seen_by_one = exact_g
             .texels
@@ -437,9 +442,9 @@ fn the_exact_method_is_the_reference_at_the_dems_own_resolution() {
         shadows: ShadowMethod::Reference,
         ..base.clone()
     };
-    let (fine_frame, ..) = render_with(&mut renderer, &exact);
-    let (coarse_frame, ..) = render_with(&mut coarse, &exact);
-    let (coarse_ref, ..) = render_with(&mut coarse, &reference);
+    let (fine_frame, ..) = render_decided(&mut renderer, &exact);
+    let (coarse_frame, ..) = render_decided(&mut coarse, &exact);
+    let (coarse_ref, ..) = render_decided(&mut coarse, &reference);
     assert!(coarse_ref.stats.precision < 0.11);
     assert!(fine_frame.image.pixels == coarse_frame.image.pixels);
     assert!(coarse_ref.image.pixels != coarse_frame.image.pixels);
@@ -453,8 +458,7 @@ fn the_exact_method_is_the_reference_at_the_dems_own_resolution() {
 /// mesh leaves out are what it misses.
 #[test]
 fn beyond_the_vertex_budget_the_default_decides_as_the_exact_method() {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/N42E001.hgt");
-    let dem = Arc::new(demray::dem::format::load(&path).expect("the bundled tile loads"));
+    let dem = bundled_tile();
     let mut renderer = Renderer::new(dem.clone());
     // Half the samples on a side: the sweep's mesh at precision 0.5.
     renderer.set_vertex_budget(600 * 600);
@@ -465,17 +469,13 @@ fn beyond_the_vertex_budget_the_default_decides_as_the_exact_method() {
             ..Scene::for_dem(&dem)
         };
         let mut render = |shadows| {
-            let frame = renderer
-                .render(
-                    &Scene {
-                        shadows,
-                        ..scene.clone()
-                    },
-                    &demray::Cancel::never(),
-                    &mut |_| {},
-                )
-                .expect("renders");
-            let (gbuffer, mask) = renderer.last_mask().unwrap();
+            let (frame, gbuffer, mask) = render_decided(
+                &mut renderer,
+                &Scene {
+                    shadows,
+                    ..scene.clone()
+                },
+            );
             (frame.stats, gbuffer, mask)
         };
         let (stats, gbuffer, mask) = render(ShadowMethod::Horizon);
@@ -513,8 +513,7 @@ fn beyond_the_vertex_budget_the_default_decides_as_the_exact_method() {
 /// point falls on are not drawn at all.
 #[test]
 fn the_light_pass_draws_only_what_the_eye_sees() {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/N42E001.hgt");
-    let dem = Arc::new(demray::dem::format::load(&path).expect("the bundled tile loads"));
+    let dem = bundled_tile();
     let mut renderer = Renderer::new(dem.clone());
     let whole = Scene {
         size: [320, 180],
