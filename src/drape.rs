@@ -67,6 +67,12 @@ pub enum DrapeError {
     },
 }
 
+impl crate::stage::Bytes for Drape {
+    fn bytes(&self) -> usize {
+        crate::stage::bytes_of(&self.pixels)
+    }
+}
+
 /// An image placed on a DEM.
 #[derive(Debug)]
 pub struct Drape {

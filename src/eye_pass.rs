@@ -18,6 +18,18 @@ use crate::reference::Bvh;
 use crate::surface::Surface;
 use crate::tin::Tin;
 
+impl crate::stage::Bytes for Visibility {
+    fn bytes(&self) -> usize {
+        self.buffer.bytes()
+    }
+}
+
+impl crate::stage::Bytes for GBuffer {
+    fn bytes(&self) -> usize {
+        crate::stage::bytes_of(&self.texels)
+    }
+}
+
 /// The nearest triangle at each pixel of a view.
 pub struct Visibility {
     pub view: View,

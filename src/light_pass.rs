@@ -54,6 +54,19 @@ impl LightSource {
     }
 }
 
+impl crate::stage::Bytes for LightPass {
+    fn bytes(&self) -> usize {
+        let buffers: usize = self.buffers.iter().map(crate::stage::Bytes::bytes).sum();
+        buffers + crate::stage::bytes_of(&self.lit)
+    }
+}
+
+impl crate::stage::Bytes for Focus {
+    fn bytes(&self) -> usize {
+        0 // a few windows
+    }
+}
+
 /// The light's views of the mesh, their buffers, and the per-triangle lit flags.
 pub struct LightPass {
     pub views: Vec<View>,

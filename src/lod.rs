@@ -34,6 +34,13 @@ const COARSEST_UNEVEN: u8 = 3;
 /// A flat block's level: stride 16, a fan from its north-west corner.
 const FLAT: u8 = 4;
 
+impl crate::stage::Bytes for Blocks {
+    fn bytes(&self) -> usize {
+        use crate::stage::bytes_of;
+        bytes_of(&self.flat) + bytes_of(&self.coarse_error) + bytes_of(&self.z_range)
+    }
+}
+
 /// What the blocks of a mesh's grid are like, found once per mesh.
 #[derive(Clone, Debug, Default)]
 pub struct Blocks {

@@ -27,6 +27,13 @@ pub enum MeshError {
     BadPrecision(f64),
 }
 
+impl crate::stage::Bytes for Mesh {
+    fn bytes(&self) -> usize {
+        use crate::stage::bytes_of;
+        bytes_of(&self.positions) + bytes_of(&self.normals) + self.blocks.bytes()
+    }
+}
+
 #[derive(Clone, Debug)]
 pub struct Mesh {
     /// Vertices per grid row (east-west) and per column (north-south).

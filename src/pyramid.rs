@@ -28,6 +28,12 @@ struct Level {
     max: Vec<f32>,
 }
 
+impl crate::stage::Bytes for MaxPyramid {
+    fn bytes(&self) -> usize {
+        MaxPyramid::bytes(self)
+    }
+}
+
 /// The maximum mipmap of a `width` x `height` grid of samples.
 #[derive(Clone)]
 pub struct MaxPyramid {

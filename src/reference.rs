@@ -12,6 +12,14 @@ use rayon::prelude::*;
 use crate::camera::Ray;
 use crate::mesh::Mesh;
 
+impl crate::stage::Bytes for Bvh {
+    fn bytes(&self) -> usize {
+        use crate::stage::bytes_of;
+        let levels: usize = self.levels.iter().map(|l| bytes_of(&l.bounds)).sum();
+        levels + bytes_of(&self.xs) + bytes_of(&self.ys)
+    }
+}
+
 pub struct Bvh {
     /// One level per power of two, the cells' own (2^0) first, a single node last.
     levels: Vec<Level>,

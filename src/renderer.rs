@@ -37,7 +37,7 @@ use crate::shade::{
 };
 use crate::shadow::{Occluders, Samples, ShadowMask, ShadowMethod, SunDisc};
 use crate::skyview::{SkyViewError, SkyViewSettings, sky_view_factor};
-use crate::stage::{Cache, Inputs, Key, Product, Run, Settings, Stage, StageTime};
+use crate::stage::{Bytes, Cache, Inputs, Key, Product, Run, Settings, Stage, StageTime};
 use crate::surface::Surface;
 use crate::tin::Tin;
 
@@ -112,6 +112,24 @@ pub struct Stats {
     pub samples: u32,
     /// The visibility through the haze in km (0: none).
     pub haze_km: f64,
+    /// What the renderer holds after the frame, against the memory budget.
+    pub memory: MemoryUse,
+}
+
+/// What the DEM and every stage's cached results hold (their buffers kept for reuse
+/// included), against the memory budget a DEM's load is checked against
+/// ([`crate::dem::default_memory_budget`]): `--stats` and the status bar show it.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct MemoryUse {
+    pub budget: u64,
+    pub dem: u64,
+    pub stages: Vec<(Stage, u64)>,
+}
+
+impl MemoryUse {
+    pub fn total(&self) -> u64 {
+        self.dem + self.stages.iter().map(|(_, bytes)| bytes).sum::<u64>()
+    }
 }
 
 impl Stats {
@@ -155,6 +173,14 @@ impl Stats {
             "rays_per_pixel": self.rays_per_pixel,
             "samples": self.samples,
             "haze_km": self.haze_km,
+            "memory": {
+                "budget": self.memory.budget,
+                "total": self.memory.total(),
+                "dem": self.memory.dem,
+                "stages": self.memory.stages.iter()
+                    .map(|(stage, bytes)| (stage.name().to_owned(), (*bytes).into()))
+                    .collect::<serde_json::Map<String, serde_json::Value>>(),
+            },
         })
     }
 }
@@ -352,7 +378,20 @@ pub struct Renderer {
     focus_light: bool,
     /// The most vertices a mesh takes: a finer precision is lowered to fit.
     vertex_budget: usize,
+    /// The memory the DEM and every cached stage may hold together: the mesh is made no
+    /// larger than what is left of it.
+    memory_budget: u64,
 }
+
+/// Bytes a mesh's vertex costs across the stages that grow with it: its position and normal
+/// (24), the sweep's heights and clearances (12 under a point sun, 20 under a disc), the
+/// hierarchy's bounds (about 11 over its levels) and the blocks' (under 1).
+const MESH_BYTES_PER_VERTEX: usize = 64;
+
+/// Bytes a frame's pixel costs across the stages kept between frames: the eye pass's
+/// z-buffer (8), the G-buffer's texel (64), its colour (12) and its share of light (4), a
+/// light pass's buffer besides.
+const FRAME_BYTES_PER_PIXEL: usize = 128;
 
 /// The near clipping distance of the eye in metres. Depth is stored as 1 / Ze, whose
 /// floating-point precision does not depend on the near distance, so it can be small.
@@ -391,6 +430,7 @@ impl Renderer {
             cache,
             focus_light: true,
             vertex_budget: crate::mesh::DEFAULT_VERTEX_BUDGET,
+            memory_budget: crate::dem::default_memory_budget(),
         }
     }
 
@@ -404,6 +444,7 @@ impl Renderer {
             cache: Cache::default(),
             focus_light: self.focus_light,
             vertex_budget: self.vertex_budget,
+            memory_budget: self.memory_budget,
         }
     }
 
@@ -412,6 +453,23 @@ impl Renderer {
     /// for it to fit ([`Stats::precision`] tells the precision used).
     pub fn set_vertex_budget(&mut self, vertices: usize) {
         self.vertex_budget = vertices.max(4);
+    }
+
+    /// Sets the memory the DEM and every cached stage may hold together (default: the load's
+    /// budget, half the machine's memory).
+    pub fn set_memory_budget(&mut self, bytes: u64) {
+        self.memory_budget = bytes;
+    }
+
+    /// The most vertices a mesh may take for frames of `pixels`: the vertex budget, or
+    /// fewer where the memory budget, less the DEM, its surface, the maximum mipmap and
+    /// the frame's buffers, holds fewer.
+    fn vertices_allowed(&self, pixels: usize) -> usize {
+        let held = self.dem.bytes() + self.surface.bytes();
+        let pyramid = self.dem.width * self.dem.height * 4 / 3;
+        let frame = pixels * FRAME_BYTES_PER_PIXEL;
+        let left = (self.memory_budget as usize).saturating_sub(held + pyramid + frame);
+        self.vertex_budget.min(left / MESH_BYTES_PER_VERTEX).max(4)
     }
 
     /// Lets the light pass draw every light view whole (false) or only what the eye's points
@@ -447,6 +505,7 @@ impl Renderer {
         // Several samples per pixel: every pass runs at that many times the size, and the
         // resolve averages each block (see `shade::resolve`).
         let [width, height] = scene.size.map(|side| side * scene.samples);
+        let vertices_allowed = self.vertices_allowed(width as usize * height as usize);
         let mut run = Run::new(&mut self.cache, cancel, progress);
         match self.surface_time.take() {
             Some(time) => run.record(time.stage, time.ms, time.ran),
@@ -485,7 +544,7 @@ impl Renderer {
             self.dem.width,
             self.dem.height,
             scene.precision,
-            self.vertex_budget,
+            vertices_allowed,
         );
         let over_samples = scene.shadows == ShadowMethod::Horizon
             && matches!(light, LightSource::Sun { .. })
@@ -789,8 +848,28 @@ impl Renderer {
             rays_per_pixel: mask.rays_per_pixel,
             samples: scene.samples,
             haze_km: scene.haze,
+            memory: MemoryUse::default(),
+        };
+        drop(run);
+        let stats = Stats {
+            memory: self.memory_use(),
+            ..stats
         };
         Ok(Frame { image, stats })
+    }
+
+    /// What the DEM and the cached stages hold now, against the memory budget.
+    pub fn memory_use(&self) -> MemoryUse {
+        MemoryUse {
+            budget: crate::dem::default_memory_budget(),
+            dem: self.dem.bytes() as u64,
+            stages: self
+                .cache
+                .bytes()
+                .into_iter()
+                .map(|(stage, bytes)| (stage, bytes as u64))
+                .collect(),
+        }
     }
 
     /// Forgets every per-frame result (passes, G-buffer, shadows) but keeps the surface, the

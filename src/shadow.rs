@@ -94,6 +94,12 @@ impl ShadowMethod {
     }
 }
 
+impl crate::stage::Bytes for ShadowMask {
+    fn bytes(&self) -> usize {
+        crate::stage::bytes_of(&self.sunlit)
+    }
+}
+
 /// Per pixel: the share of the light that reaches the visible point.
 pub struct ShadowMask {
     /// 0 in shadow, 1 in full light, between in a penumbra; 0 where the pixel shows sky.

@@ -113,6 +113,12 @@ impl SkyViewSettings {
     }
 }
 
+impl crate::stage::Bytes for SkyViewFactor {
+    fn bytes(&self) -> usize {
+        crate::stage::bytes_of(&self.values)
+    }
+}
+
 /// The sky-view factor of every DEM sample, rows from the north like the DEM.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SkyViewFactor {

@@ -213,6 +213,24 @@ tuple_inputs!(A B);
 tuple_inputs!(A B C);
 tuple_inputs!(A B C D);
 
+/// What a stage's product holds in memory: counted against the memory budget that `--stats`
+/// and the status bar show.
+pub trait Bytes {
+    fn bytes(&self) -> usize;
+}
+
+/// A plain buffer (the surface's colours under each pixel).
+impl<T> Bytes for Vec<T> {
+    fn bytes(&self) -> usize {
+        bytes_of(self)
+    }
+}
+
+/// The bytes of a slice's elements.
+pub fn bytes_of<T>(values: &[T]) -> usize {
+    std::mem::size_of_val(values)
+}
+
 /// A stage's own settings: part of its key.
 pub trait Settings: Debug + Clone + PartialEq + Send + 'static {
     /// Whether a result made with `self` is also the result for `wanted`. Default: only for
@@ -251,9 +269,11 @@ trait AnySlot: Send {
     fn as_any_mut(&mut self) -> &mut dyn Any;
     /// Invalidates the result, keeping its buffers as the spare.
     fn forget(&mut self);
+    /// Bytes held by the result and the spare.
+    fn bytes(&self) -> usize;
 }
 
-impl<S: Settings, T: Send + Sync + 'static> AnySlot for Slot<S, T> {
+impl<S: Settings, T: Bytes + Send + Sync + 'static> AnySlot for Slot<S, T> {
     fn as_any(&self) -> &dyn Any {
         self
     }
@@ -267,6 +287,11 @@ impl<S: Settings, T: Send + Sync + 'static> AnySlot for Slot<S, T> {
             self.spare = Some(product.value);
         }
     }
+
+    fn bytes(&self) -> usize {
+        let made = self.made.as_ref().map_or(0, |(_, _, p)| p.value.bytes());
+        made + self.spare.as_ref().map_or(0, |s| s.bytes())
+    }
 }
 
 /// The cached results of every stage, one slot per stage.
@@ -277,7 +302,10 @@ pub struct Cache {
 
 impl Cache {
     /// The slot of `stage`, made empty the first time (or if a stage's types changed).
-    fn slot<S: Settings, T: Send + Sync + 'static>(&mut self, stage: Stage) -> &mut Slot<S, T> {
+    fn slot<S: Settings, T: Bytes + Send + Sync + 'static>(
+        &mut self,
+        stage: Stage,
+    ) -> &mut Slot<S, T> {
         let fits = self
             .slots
             .get_mut(&stage)
@@ -310,6 +338,14 @@ impl Cache {
             .as_any()
             .downcast_ref::<Slot<S, T>>()?;
         slot.made.as_ref().map(|(_, _, p)| p.clone())
+    }
+
+    /// Bytes held by each stage's results and spare buffers, in the stages' order.
+    pub fn bytes(&self) -> Vec<(Stage, usize)> {
+        Stage::ALL
+            .iter()
+            .filter_map(|stage| Some((*stage, self.slots.get(stage)?.bytes())))
+            .collect()
     }
 
     /// Marks the results of `stages` invalid; their buffers stay to be reused.
@@ -346,7 +382,7 @@ impl<'a> Run<'a> {
     }
 
     /// The product of `stage` for `inputs` and `settings`: cached, or made by `make`.
-    pub fn run<I: Inputs, S: Settings, T: Send + Sync + 'static, E>(
+    pub fn run<I: Inputs, S: Settings, T: Bytes + Send + Sync + 'static, E>(
         &mut self,
         stage: Stage,
         inputs: I,

@@ -15,6 +15,12 @@ use crate::dem::Dem;
 
 const POLE: f64 = -0.267_949_192_431_122_7; // sqrt(3) - 2
 
+impl crate::stage::Bytes for Surface {
+    fn bytes(&self) -> usize {
+        crate::stage::bytes_of(&self.control)
+    }
+}
+
 /// An interpolating bicubic B-spline over a DEM's (void-filled) heights.
 #[derive(Clone, Debug)]
 pub struct Surface {

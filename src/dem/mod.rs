@@ -83,6 +83,12 @@ pub(crate) const PAR_CHUNK: usize = 1 << 16;
 
 const GIB: f64 = (1u64 << 30) as f64;
 
+impl crate::stage::Bytes for Dem {
+    fn bytes(&self) -> usize {
+        crate::stage::bytes_of(&self.heights) + crate::stage::bytes_of(&self.valid)
+    }
+}
+
 /// Bytes a DEM holds per cell at the peak of its load: 4 for the height, 1 for the valid
 /// flag, and up to 8/3 for the void-filling pyramid (8 bytes per coarse cell, a third of the
 /// cells over all levels), rounded up. Chunk buffers are per thread and small.

@@ -588,6 +588,20 @@ pub fn disc_share(margin: f64, radius: f64) -> f64 {
 /// short of the zenith, where the walk would have no direction and a ray's slope no bound.
 pub(crate) const HIGHEST_SWEPT_ALTITUDE: f64 = 89.9 * std::f64::consts::PI / 180.0;
 
+impl crate::stage::Bytes for Horizon {
+    fn bytes(&self) -> usize {
+        let swept =
+            |s: &Swept| crate::stage::bytes_of(&s.points) + crate::stage::bytes_of(&s.cells);
+        swept(&self.low) + self.high.as_ref().map_or(0, swept)
+    }
+}
+
+impl crate::stage::Bytes for SweepGrid {
+    fn bytes(&self) -> usize {
+        crate::stage::bytes_of(&self.heights)
+    }
+}
+
 /// The clearance of a mesh's vertices under a sun, and what it takes to read it anywhere.
 pub struct Horizon {
     cols: usize,

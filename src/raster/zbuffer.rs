@@ -13,6 +13,12 @@ pub struct Sample {
     pub id: u32,
 }
 
+impl crate::stage::Bytes for ZBuffer {
+    fn bytes(&self) -> usize {
+        crate::stage::bytes_of(&self.texels)
+    }
+}
+
 /// A depth buffer with the id of the nearest triangle at each pixel.
 pub struct ZBuffer {
     width: u32,

@@ -261,8 +261,10 @@ pub const FLAGS: &[Flag] = &[
         "shadows",
         "METHOD",
         "How cast shadows are decided: horizon (a sun's sweep, exact rays at shadow \
-               edges), hybrid (the light buffer, exact rays where unsure), indirect (the \
-               paper's lit flags), shadow-map, reference (exact ray tracing), none",
+               edges; beyond the vertex budget its rays meet every sample), hybrid (the light \
+               buffer, exact rays where unsure), indirect (the paper's lit flags), shadow-map, \
+               reference (exact ray tracing of the mesh), exact (exact ray tracing of every \
+               sample, whatever the precision), none",
         |s| Some(name_of(&s.shadows)),
         |s, v| {
             s.shadows = parse_name::<ShadowMethod>(v, SHADOW_CHOICES)?;

@@ -146,6 +146,18 @@ impl ViewerApp {
                     s.drawn,
                     100.0 * s.lit_pixels as f64 / s.terrain_pixels.max(1) as f64
                 ));
+                ui.separator();
+                const GIB: f64 = (1u64 << 30) as f64;
+                ui.label(format!(
+                    "memory {:.2} of {:.1} GiB",
+                    s.memory.total() as f64 / GIB,
+                    s.memory.budget as f64 / GIB
+                ))
+                .on_hover_text(
+                    "What the DEM and the cached stages hold (the surface, the mesh, the \
+                     pyramid, the G-buffer, ...), against the memory budget a DEM's load is \
+                     checked against: half the machine's memory",
+                );
             }
             if self.is_busy() {
                 ui.separator();
