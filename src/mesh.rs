@@ -9,7 +9,7 @@ use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 
 use crate::lod::{BLOCK, BLOCK_PRIMITIVES, Blocks, half_of_cell};
-use crate::surface::Surface;
+use crate::surface::{Surface, SurfacePoint};
 
 /// The most vertices a mesh may have; checked before allocating (24 bytes each).
 pub const MAX_VERTICES: usize = 64 << 20;
@@ -126,17 +126,34 @@ impl Mesh {
         } else {
             1.0
         };
-        // Unzipped as they are made: no third array of pairs to copy from.
-        let (positions, normals): (Vec<Vec3>, Vec<Vec3>) = (0..cols * rows)
-            .into_par_iter()
-            .map(|k| {
-                let (u, v) = ((k % cols) as f64 * step[0], (k / cols) as f64 * step[1]);
-                let (z, [gx, gy]) = surface.height_and_gradient(u, v);
-                let p = DVec3::new((u - half_u) * cx, (half_v - v) * cy, z * e);
-                let n = DVec3::new(-e * gx, -e * gy, 1.0).normalize_or(DVec3::Z);
-                (p.as_vec3(), n.as_vec3())
-            })
-            .unzip();
+        // Row by row through the surface's separable grid, straight into both arrays.
+        let grid = surface.grid(cols, rows);
+        let (mut positions, mut normals) =
+            (vec![Vec3::ZERO; cols * rows], vec![Vec3::ZERO; cols * rows]);
+        positions
+            .par_chunks_mut(cols.max(1))
+            .zip(normals.par_chunks_mut(cols.max(1)))
+            .enumerate()
+            .for_each_init(
+                || (Vec::new(), vec![SurfacePoint::default(); cols]),
+                |(scratch, points), (j, (row, row_normals))| {
+                    grid.row(j, true, scratch, points);
+                    let v = j as f64 * step[1];
+                    for (i, (point, (p, n))) in points
+                        .iter()
+                        .zip(row.iter_mut().zip(row_normals))
+                        .enumerate()
+                    {
+                        let u = i as f64 * step[0];
+                        let [gx, gy] = surface.gradient(point);
+                        *p = DVec3::new((u - half_u) * cx, (half_v - v) * cy, point.height * e)
+                            .as_vec3();
+                        *n = DVec3::new(-e * gx, -e * gy, 1.0)
+                            .normalize_or(DVec3::Z)
+                            .as_vec3();
+                    }
+                },
+            );
         let (min, max) = positions
             .par_iter()
             .fold(

@@ -95,16 +95,19 @@ impl MaxPyramid {
         let (w1, h1) = (cells_w.div_ceil(2), cells_h.div_ceil(2));
         let mut base = vec![0.0f32; w1 * h1];
         base.par_chunks_mut(w1).enumerate().for_each(|(j, row)| {
+            // The highest of the node row's three sample rows, column by column, then of
+            // each node's three columns: a sample read three times, not nine.
             let rows = 2 * j..=(2 * j + 2).min(height - 1);
-            for (i, out) in row.iter_mut().enumerate() {
-                let cols = 2 * i..=(2 * i + 2).min(width - 1);
-                let mut m = f64::NEG_INFINITY;
-                for r in rows.clone() {
-                    for c in cols.clone() {
-                        m = m.max(heights[r * width + c] as f64 * exaggeration);
-                    }
+            let mut columns = vec![f64::NEG_INFINITY; width];
+            for r in rows {
+                let line = &heights[r * width..(r + 1) * width];
+                for (m, h) in columns.iter_mut().zip(line) {
+                    *m = m.max(*h as f64 * exaggeration);
                 }
-                *out = up(m);
+            }
+            for (i, out) in row.iter_mut().enumerate() {
+                let cols = &columns[2 * i..=(2 * i + 2).min(width - 1)];
+                *out = up(cols.iter().copied().fold(f64::NEG_INFINITY, f64::max));
             }
         });
         levels.push(Level {

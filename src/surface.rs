@@ -32,7 +32,7 @@ pub struct Surface {
 }
 
 /// Height and its partial derivatives per sample step.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct SurfacePoint {
     pub height: f64,
     pub d_du: f64,
@@ -178,56 +178,123 @@ impl Surface {
     }
 
     /// The surface's heights on a `cols` x `rows` grid (both at least 2) spanning the same
-    /// first to last sample, row-major: a resampling of the DEM through its spline. Separable:
-    /// each output row first combines four rows of the net, then each output column four of
-    /// those values, so a sample costs eight products rather than sixteen.
+    /// first to last sample, row-major: a resampling of the DEM through its spline.
     pub fn heights_on(&self, cols: usize, rows: usize) -> Vec<f32> {
-        let (w, h) = (self.width, self.height);
-        // An axis's output positions: the interval each falls in and its four weights.
-        let weights = |n: usize, samples: usize| -> Vec<(usize, [f64; 4])> {
-            (0..n)
-                .map(|k| {
-                    let x = k as f64 * (samples - 1) as f64 / (n - 1).max(1) as f64;
-                    let i = (x as usize).min(samples.saturating_sub(2));
-                    (i, basis(x - i as f64).0)
-                })
-                .collect()
-        };
-        let (across, down) = (weights(cols, w), weights(rows, h));
-        let stride = w + 2;
+        let grid = self.grid(cols, rows);
         let mut out = vec![0f32; cols * rows];
-        out.par_chunks_mut(cols).zip(&down).for_each_init(
-            || vec![0f64; stride],
-            |line, (row, &(iv, bv))| {
-                for (k, l) in line.iter_mut().enumerate() {
-                    *l = (0..4)
-                        .map(|j| bv[j] * self.control[(iv + j).min(h + 1) * stride + k] as f64)
-                        .sum();
-                }
-                for (o, &(iu, bu)) in row.iter_mut().zip(&across) {
-                    *o = (0..4)
-                        .map(|i| bu[i] * line[(iu + i).min(w + 1)])
-                        .sum::<f64>() as f32;
+        out.par_chunks_mut(cols.max(1)).enumerate().for_each_init(
+            || (Vec::new(), vec![SurfacePoint::default(); cols]),
+            |(scratch, points), (j, row)| {
+                grid.row(j, false, scratch, points);
+                for (o, p) in row.iter_mut().zip(points.iter()) {
+                    *o = p.height as f32;
                 }
             },
         );
         out
     }
 
+    /// The surface on a `cols` x `rows` grid (both at least 2) spanning the same first to
+    /// last sample, a row at a time ([`Grid::row`]).
+    pub fn grid(&self, cols: usize, rows: usize) -> Grid<'_> {
+        // An axis's output positions: the interval each falls in and its four weights.
+        let taps = |n: usize, samples: usize| -> Vec<Tap> {
+            (0..n)
+                .map(|k| {
+                    let x = k as f64 * (samples.max(1) - 1) as f64 / (n - 1).max(1) as f64;
+                    let first = (x as usize).min(samples.saturating_sub(2));
+                    let (weights, slopes) = basis(x - first as f64);
+                    Tap {
+                        first,
+                        weights,
+                        slopes,
+                    }
+                })
+                .collect()
+        };
+        Grid {
+            surface: self,
+            across: taps(cols, self.width),
+            down: taps(rows, self.height),
+        }
+    }
+
+    /// The ground gradient (dh/dx east, dh/dy north, in metres per metre) of a point.
+    pub fn gradient(&self, p: &SurfacePoint) -> [f64; 2] {
+        let per_metre = |d: f64, cell: f64| if cell > 0.0 { d / cell } else { 0.0 };
+        [
+            per_metre(p.d_du, self.cell_size[0]),
+            -per_metre(p.d_dv, self.cell_size[1]),
+        ]
+    }
+
     /// Height and ground gradient (dh/dx east, dh/dy north, in metres per metre) at (u, v).
     pub fn height_and_gradient(&self, u: f64, v: f64) -> (f64, [f64; 2]) {
         let p = self.eval(u, v);
-        let gx = if self.cell_size[0] > 0.0 {
-            p.d_du / self.cell_size[0]
-        } else {
-            0.0
-        };
-        let gy = if self.cell_size[1] > 0.0 {
-            -p.d_dv / self.cell_size[1]
-        } else {
-            0.0
-        };
-        (p.height, [gx, gy])
+        (p.height, self.gradient(&p))
+    }
+}
+
+/// One output position along an axis of a [`Grid`]: the first of the four net coefficients it
+/// reads, their weights and the weights' derivatives.
+struct Tap {
+    first: usize,
+    weights: [f64; 4],
+    slopes: [f64; 4],
+}
+
+/// A [`Surface`] sampled on a regular grid, separably: each output row first combines four
+/// rows of the net (and their derivatives across the rows), then each point four of those
+/// values, so a point costs four products for its height and eight more for its derivatives,
+/// rather than sixteen and thirty-two.
+pub struct Grid<'a> {
+    surface: &'a Surface,
+    across: Vec<Tap>,
+    down: Vec<Tap>,
+}
+
+impl Grid<'_> {
+    /// Row `j`'s points into `out` (one per column): heights, and derivatives where
+    /// `derivatives` (zero otherwise); `scratch` keeps its memory between calls.
+    pub fn row(
+        &self,
+        j: usize,
+        derivatives: bool,
+        scratch: &mut Vec<f64>,
+        out: &mut [SurfacePoint],
+    ) {
+        let s = self.surface;
+        let (w, h, stride) = (s.width, s.height, s.width + 2);
+        if s.control.is_empty() {
+            out.fill(SurfacePoint::default());
+            return;
+        }
+        let tap = &self.down[j];
+        scratch.clear();
+        scratch.resize(2 * stride, 0.0);
+        let (line, line_dv) = scratch.split_at_mut(stride);
+        for r in 0..4 {
+            let net = &s.control[(tap.first + r).min(h + 1) * stride..][..stride];
+            let (b, d) = (tap.weights[r], tap.slopes[r]);
+            for ((l, ldv), c) in line.iter_mut().zip(line_dv.iter_mut()).zip(net) {
+                *l += b * *c as f64;
+                *ldv += d * *c as f64;
+            }
+        }
+        for (o, t) in out.iter_mut().zip(&self.across) {
+            let at = |i: usize| (t.first + i).min(w + 1);
+            let mut p = SurfacePoint::default();
+            for i in 0..4 {
+                p.height += t.weights[i] * line[at(i)];
+            }
+            if derivatives {
+                for i in 0..4 {
+                    p.d_du += t.slopes[i] * line[at(i)];
+                    p.d_dv += t.weights[i] * line_dv[at(i)];
+                }
+            }
+            *o = p;
+        }
     }
 }
 
@@ -386,6 +453,22 @@ mod tests {
         for (k, h) in fine.iter().enumerate() {
             let (u, v) = ((k % 25) as f64 / 3.0, (k / 25) as f64 / 3.0);
             assert!((*h as f64 - s.eval(u, v).height).abs() < 1e-3, "({u}, {v})");
+        }
+        // Its derivatives too, row by row.
+        let grid = s.grid(25, 19);
+        let (mut scratch, mut points) = (Vec::new(), vec![SurfacePoint::default(); 25]);
+        for j in 0..19 {
+            grid.row(j, true, &mut scratch, &mut points);
+            for (i, p) in points.iter().enumerate() {
+                let exact = s.eval(i as f64 / 3.0, j as f64 / 3.0);
+                for (a, b) in [
+                    (p.height, exact.height),
+                    (p.d_du, exact.d_du),
+                    (p.d_dv, exact.d_dv),
+                ] {
+                    assert!((a - b).abs() < 1e-3, "({i}, {j}): {a} against {b}");
+                }
+            }
         }
         let plane = Surface::fit(&dem(6, 5, |c, r| 2.0 * c as f32 - 3.0 * r as f32 + 100.0));
         for (k, h) in plane.heights_on(11, 9).iter().enumerate() {

@@ -1,6 +1,7 @@
 //! Level of detail: drawing flat blocks as fans must change nothing a user can see, on a real
 //! coast (tests/data/n57_coast.tif, a 320 x 320 crop of the SRTM3 tile N57E011, sea at 0 m and
-//! islands), and drawing rough blocks coarser far off must change very little.
+//! islands), and drawing rough blocks coarser far off must change very little; a DEM whose
+//! whole-grid mesh the memory budget cannot hold is meshed coarser and still decided well.
 
 use std::path::Path;
 
@@ -167,5 +168,83 @@ fn coarser_blocks_where_the_image_cannot_resolve_them_change_few_pixels() {
     assert!(
         changed * 200 < pixels,
         "{changed} of {pixels} pixels changed"
+    );
+}
+
+/// A 2402^2 DEM (the bundled tile resampled, with fine detail) rendered under a memory budget
+/// that the whole grid's mesh alone would break: the mesh is made as large as what is left
+/// of the budget allows, everything the renderer holds after the frame stays inside it, and
+/// the frame decides as the exact method does within 0.5 % of the terrain.
+#[test]
+fn a_2402_square_frame_stays_inside_a_memory_budget_a_whole_grid_mesh_would_break() {
+    use std::sync::Arc;
+
+    use demray::renderer::Renderer;
+    use demray::scene::Scene;
+    use demray::shadow::ShadowMethod;
+
+    let tile = demray::dem::format::load(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/N42E001.hgt"),
+    )
+    .expect("the bundled tile loads");
+    let dem = Arc::new(demray::synthetic::with_fine_detail(&tile, 2402, 3.0).expect("made"));
+    let scene = Scene {
+        size: [640, 360],
+        ..Scene::for_dem(&dem)
+    };
+    let never = demray::Cancel::never();
+    let mut whole = Renderer::new(dem.clone());
+    let whole_frame = whole.render(&scene, &never, &mut |_| {}).expect("renders");
+    assert_eq!(whole_frame.stats.precision, 1.0);
+    let whole_held = whole_frame.stats.memory.total();
+    let mesh_held = whole_frame
+        .stats
+        .memory
+        .stages
+        .iter()
+        .find(|(stage, _)| *stage == demray::Stage::Mesh)
+        .map_or(0, |(_, bytes)| *bytes);
+    // The DEM, its surface and 120 MB: less than the whole grid's mesh alone needs.
+    let cells = (dem.width * dem.height) as u64;
+    let budget = 9 * cells + 120_000_000;
+    assert!(
+        mesh_held > 120_000_000 && whole_held > budget,
+        "{mesh_held} {whole_held}"
+    );
+
+    let mut within = Renderer::new(dem.clone());
+    within.set_memory_budget(budget);
+    let frame = within.render(&scene, &never, &mut |_| {}).expect("renders");
+    let (gbuffer, mask) = within.last_mask().expect("a mask");
+    let held = frame.stats.memory.total();
+    eprintln!(
+        "whole grid: {:.0} MB held; within {:.0} MB: {:.0} MB held at precision {:.2}",
+        whole_held as f64 / 1e6,
+        budget as f64 / 1e6,
+        held as f64 / 1e6,
+        frame.stats.precision
+    );
+    assert!(
+        held <= budget,
+        "{held} bytes held, over the budget of {budget}"
+    );
+    assert!(frame.stats.precision < 0.9 && frame.stats.rays_meet_samples);
+
+    whole
+        .render(
+            &Scene {
+                shadows: ShadowMethod::Exact,
+                ..scene.clone()
+            },
+            &never,
+            &mut |_| {},
+        )
+        .expect("renders");
+    let (exact_g, exact_mask) = whole.last_mask().expect("a mask");
+    let differ = demray::evaluate::decision_error((&gbuffer, &mask), (&exact_g, &exact_mask));
+    assert!(
+        differ <= 5e-3,
+        "{:.3} % decided differently",
+        differ * 100.0
     );
 }
