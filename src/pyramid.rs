@@ -26,6 +26,105 @@ struct Level {
     width: usize,
     height: usize,
     max: Vec<f32>,
+    /// The lowest height of each node, from [`LOWEST_FROM`] up (empty below).
+    min: Vec<f32>,
+}
+
+/// The first level (an index into the levels, nodes of `2 << LOWEST_FROM` cells a side) whose
+/// nodes also keep their lowest height: 8 x 8 cells, a 48th of the maxima's memory. A ray
+/// that passes under a node's lowest sample cannot meet a face from above in it, so a ray
+/// under the surface (looking at the grid's side from below its edge) skips the terrain
+/// above it 8 cells at a time, where it visited every block.
+const LOWEST_FROM: usize = 2;
+
+/// Which extreme a level keeps.
+#[derive(Clone, Copy)]
+enum Extreme {
+    Highest,
+    Lowest,
+}
+
+impl Extreme {
+    fn start(self) -> f64 {
+        match self {
+            Extreme::Highest => f64::NEG_INFINITY,
+            Extreme::Lowest => f64::INFINITY,
+        }
+    }
+
+    fn pick(self, a: f64, b: f64) -> f64 {
+        match self {
+            Extreme::Highest => a.max(b),
+            Extreme::Lowest => a.min(b),
+        }
+    }
+
+    /// The f32 of an f64 height, rounded outward: never inside the true extreme.
+    fn round(self, z: f64) -> f32 {
+        let f = z as f32;
+        match self {
+            Extreme::Highest if (f as f64) < z => f.next_up(),
+            Extreme::Lowest if (f as f64) > z => f.next_down(),
+            _ => f,
+        }
+    }
+}
+
+/// A level straight from the samples, its nodes `span` cells a side: each node row's
+/// `span + 1` sample rows combined column by column first, then each node's columns, so a
+/// sample is read once per node row that holds it.
+fn from_samples(
+    width: usize,
+    height: usize,
+    heights: &[f32],
+    exaggeration: f64,
+    span: usize,
+    extreme: Extreme,
+) -> Vec<f32> {
+    let (w, h) = ((width - 1).div_ceil(span), (height - 1).div_ceil(span));
+    let mut out = vec![0.0f32; w * h];
+    out.par_chunks_mut(w).enumerate().for_each(|(j, row)| {
+        let rows = span * j..=(span * (j + 1)).min(height - 1);
+        let mut columns = vec![extreme.start(); width];
+        for r in rows {
+            let line = &heights[r * width..(r + 1) * width];
+            for (m, z) in columns.iter_mut().zip(line) {
+                *m = extreme.pick(*m, *z as f64 * exaggeration);
+            }
+        }
+        for (i, out) in row.iter_mut().enumerate() {
+            let cols = &columns[span * i..=(span * (i + 1)).min(width - 1)];
+            let z = cols
+                .iter()
+                .fold(extreme.start(), |m, z| extreme.pick(m, *z));
+            *out = extreme.round(z);
+        }
+    });
+    out
+}
+
+/// A level from the one below (`below`'s nodes, with the values `of_below`): each node the
+/// extreme of its four children.
+fn from_children(below: &Level, of_below: &[f32], extreme: Extreme) -> Vec<f32> {
+    let (w, h) = (below.width.div_ceil(2), below.height.div_ceil(2));
+    let mut out = vec![0.0f32; w * h];
+    out.par_chunks_mut(w).enumerate().for_each(|(j, row)| {
+        for (i, out) in row.iter_mut().enumerate() {
+            let mut m = extreme.start();
+            for (ci, cj) in [
+                (2 * i, 2 * j),
+                (2 * i + 1, 2 * j),
+                (2 * i, 2 * j + 1),
+                (2 * i + 1, 2 * j + 1),
+            ] {
+                if ci < below.width && cj < below.height {
+                    m = extreme.pick(m, of_below[cj * below.width + ci] as f64);
+                }
+            }
+            *out = m as f32;
+        }
+    });
+    out
 }
 
 impl crate::stage::Bytes for MaxPyramid {
@@ -68,12 +167,6 @@ pub struct Block {
     pub s_out: f64,
 }
 
-/// The rounded-up f32 of an f64 height: never below it.
-fn up(z: f64) -> f32 {
-    let f = z as f32;
-    if (f as f64) < z { f.next_up() } else { f }
-}
-
 impl MaxPyramid {
     /// The pyramid of `heights` (`width` x `height`, row-major) times `exaggeration`.
     pub fn build(width: usize, height: usize, heights: &[f32], exaggeration: f64) -> MaxPyramid {
@@ -83,65 +176,43 @@ impl MaxPyramid {
             "heights do not match the grid"
         );
         let (cells_w, cells_h) = (width.saturating_sub(1), height.saturating_sub(1));
-        let mut levels: Vec<Level> = Vec::new();
         if cells_w == 0 || cells_h == 0 {
             return MaxPyramid {
                 width,
                 height,
-                levels,
+                levels: Vec::new(),
             };
         }
         // Level 1 from the samples: node (i, j) spans samples 2i..=2i + 2 (clamped).
-        let (w1, h1) = (cells_w.div_ceil(2), cells_h.div_ceil(2));
-        let mut base = vec![0.0f32; w1 * h1];
-        base.par_chunks_mut(w1).enumerate().for_each(|(j, row)| {
-            // The highest of the node row's three sample rows, column by column, then of
-            // each node's three columns: a sample read three times, not nine.
-            let rows = 2 * j..=(2 * j + 2).min(height - 1);
-            let mut columns = vec![f64::NEG_INFINITY; width];
-            for r in rows {
-                let line = &heights[r * width..(r + 1) * width];
-                for (m, h) in columns.iter_mut().zip(line) {
-                    *m = m.max(*h as f64 * exaggeration);
-                }
-            }
-            for (i, out) in row.iter_mut().enumerate() {
-                let cols = &columns[2 * i..=(2 * i + 2).min(width - 1)];
-                *out = up(cols.iter().copied().fold(f64::NEG_INFINITY, f64::max));
-            }
-        });
-        levels.push(Level {
-            width: w1,
-            height: h1,
-            max: base,
-        });
-        loop {
-            let last = levels.last().expect("level 1 exists");
-            if last.width == 1 && last.height == 1 {
-                break;
-            }
-            let (w, h) = (last.width.div_ceil(2), last.height.div_ceil(2));
-            let mut max = vec![0.0f32; w * h];
-            max.par_chunks_mut(w).enumerate().for_each(|(j, row)| {
-                for (i, out) in row.iter_mut().enumerate() {
-                    let mut m = f32::NEG_INFINITY;
-                    for (ci, cj) in [
-                        (2 * i, 2 * j),
-                        (2 * i + 1, 2 * j),
-                        (2 * i, 2 * j + 1),
-                        (2 * i + 1, 2 * j + 1),
-                    ] {
-                        if ci < last.width && cj < last.height {
-                            m = m.max(last.max[cj * last.width + ci]);
-                        }
-                    }
-                    *out = m;
-                }
-            });
+        let max = from_samples(width, height, heights, exaggeration, 2, Extreme::Highest);
+        let mut levels = vec![Level {
+            width: cells_w.div_ceil(2),
+            height: cells_h.div_ceil(2),
+            max,
+            min: Vec::new(),
+        }];
+        while let Some(last) = levels.last()
+            && (last.width > 1 || last.height > 1)
+        {
+            let k = levels.len();
+            let min = match k {
+                LOWEST_FROM => from_samples(
+                    width,
+                    height,
+                    heights,
+                    exaggeration,
+                    2 << k,
+                    Extreme::Lowest,
+                ),
+                k if k > LOWEST_FROM => from_children(last, &last.min, Extreme::Lowest),
+                _ => Vec::new(),
+            };
+            let max = from_children(last, &last.max, Extreme::Highest);
             levels.push(Level {
-                width: w,
-                height: h,
+                width: last.width.div_ceil(2),
+                height: last.height.div_ceil(2),
                 max,
+                min,
             });
         }
         MaxPyramid {
@@ -166,17 +237,22 @@ impl MaxPyramid {
 
     /// Bytes the pyramid holds.
     pub fn bytes(&self) -> usize {
-        self.levels.iter().map(|l| l.max.len() * 4).sum()
+        self.levels
+            .iter()
+            .map(|l| (l.max.len() + l.min.len()) * 4)
+            .sum()
     }
 
     /// Walks the nodes the ray `track` might meet within `clearance` metres (a node whose
-    /// maximum is below the ray's lowest point in it by more than `clearance` is skipped),
-    /// nearest first, and hands each level-1 block reached to `visit`; stops and returns true
-    /// as soon as `visit` does.
+    /// maximum is below the ray's lowest point in it by more than `clearance` is skipped;
+    /// with `from_above`, for a ray that meets faces from above only, so is a node it passes
+    /// wholly under), nearest first, and hands each level-1 block reached to `visit`; stops
+    /// and returns true as soon as `visit` does.
     pub fn walk(
         &self,
         track: &Track,
         clearance: f64,
+        from_above: bool,
         mut visit: impl FnMut(Block) -> bool,
     ) -> bool {
         let Some(top) = self.levels.len().checked_sub(1) else {
@@ -207,6 +283,12 @@ impl MaxPyramid {
             let lowest = track.z0 + (s_in * track.rise).min(s_out * track.rise);
             if max <= lowest + clearance {
                 continue;
+            }
+            if from_above && let Some(min) = nodes.min.get(j * nodes.width + i) {
+                let highest = track.z0 + (s_in * track.rise).max(s_out * track.rise);
+                if highest < *min as f64 {
+                    continue;
+                }
             }
             if level == 0 {
                 if visit(Block {
@@ -290,8 +372,29 @@ mod tests {
             }
         }
         assert_eq!(p.levels.last().map(|l| (l.width, l.height)), Some((1, 1)));
-        // 6 x 4 cells: 3 x 2 nodes, then 2 x 1, then 1.
-        assert_eq!(p.bytes(), 4 * (6 + 2 + 1));
+        // 6 x 4 cells: 3 x 2 nodes, then 2 x 1, then 1 with its lowest height too.
+        assert_eq!(p.bytes(), 4 * (6 + 2 + 1 + 1));
+        // From the third level up, the lowest of the samples as well, on a larger grid.
+        let (w, h) = (41, 27);
+        let heights: Vec<f32> = (0..w * h).map(|i| ((i * 37) % 23) as f32 * 1.1).collect();
+        let p = MaxPyramid::build(w, h, &heights, 0.3);
+        for (k, level) in p.levels.iter().enumerate() {
+            assert_eq!(level.min.is_empty(), k < LOWEST_FROM);
+            let span = 2usize << k;
+            for (n, stored) in level.min.iter().enumerate() {
+                let (i, j) = (n % level.width, n / level.width);
+                let mut m = f64::INFINITY;
+                for r in j * span..=((j + 1) * span).min(h - 1) {
+                    for c in i * span..=((i + 1) * span).min(w - 1) {
+                        m = m.min(heights[r * w + c] as f64 * 0.3);
+                    }
+                }
+                assert!(
+                    *stored as f64 <= m && m - (*stored as f64) < 1e-5,
+                    "{k} {i} {j}"
+                );
+            }
+        }
     }
 
     #[test]
@@ -307,10 +410,10 @@ mod tests {
             rise: 0.0,
             reach: 100.0,
         };
-        assert!(!p.walk(&track, 0.0, |_| panic!("visited")));
+        assert!(!p.walk(&track, 0.0, false, |_| panic!("visited")));
         let low = Track { z0: 9.0, ..track };
         let mut blocks = Vec::new();
-        p.walk(&low, 0.0, |b| {
+        p.walk(&low, 0.0, false, |b| {
             blocks.push(b);
             false
         });

@@ -130,6 +130,26 @@ impl MemoryUse {
     pub fn total(&self) -> u64 {
         self.dem + self.stages.iter().map(|(_, bytes)| bytes).sum::<u64>()
     }
+
+    /// This and another renderer's use of the same DEM together: each stage's bytes added,
+    /// the DEM counted once.
+    pub fn and(&self, other: &MemoryUse) -> MemoryUse {
+        let stages = Stage::ALL
+            .iter()
+            .filter_map(|stage| {
+                let of = |m: &MemoryUse| m.stages.iter().find(|(s, _)| s == stage).map(|s| s.1);
+                match (of(self), of(other)) {
+                    (None, None) => None,
+                    (a, b) => Some((*stage, a.unwrap_or(0) + b.unwrap_or(0))),
+                }
+            })
+            .collect();
+        MemoryUse {
+            budget: self.budget,
+            dem: self.dem,
+            stages,
+        }
+    }
 }
 
 impl Stats {

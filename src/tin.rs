@@ -223,7 +223,7 @@ impl<'a> Tin<'a> {
             return None;
         }
         let mut nearest: Option<TinHit> = None;
-        self.pyramid.walk(&track, 0.0, |block| {
+        self.pyramid.walk(&track, 0.0, true, |block| {
             for j in block.rows.0..block.rows.1 {
                 for i in block.cols.0..block.cols.1 {
                     let [a, b, c, d] = [(i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1)]
@@ -289,7 +289,7 @@ impl<'a> Tin<'a> {
         // The track's parameter is metres of ground.
         track.reach = track.reach.min(distance * dir.x.hypot(dir.y));
         self.pyramid
-            .walk(&track, GRAZE, |block| self.blocked_in(&track, block))
+            .walk(&track, GRAZE, false, |block| self.blocked_in(&track, block))
     }
 
     /// [`Self::in_shadow`] by a walk across every cell the ray crosses until it leaves the

@@ -140,10 +140,15 @@ impl ViewerApp {
                     } else {
                         String::new()
                     };
+                // Rays from the eye draw no triangles.
+                let drawn = if s.rays_meet_samples {
+                    String::new()
+                } else {
+                    format!(", {} drawn", s.drawn)
+                };
                 ui.label(format!(
-                    "{} triangles{lowered}, {} drawn{flagged}; {:.0} % of the terrain in the light",
+                    "{} triangles{lowered}{drawn}{flagged}; {:.0} % of the terrain in the light",
                     s.triangles,
-                    s.drawn,
                     100.0 * s.lit_pixels as f64 / s.terrain_pixels.max(1) as f64
                 ));
                 ui.separator();

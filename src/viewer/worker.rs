@@ -461,16 +461,18 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
                     let Some((full, preview)) = renderers.as_mut() else {
                         continue;
                     };
-                    let (renderer, scene) = match quality {
-                        Quality::Full => (full, scene),
+                    let (renderer, other, scene) = match quality {
+                        Quality::Full => (full, &*preview, scene),
                         Quality::Preview => {
                             let scene = Box::new(preview_mesh(&scene, preview.dem()));
-                            (preview, scene)
+                            (preview, &*full, scene)
                         }
                     };
                     let mut progress = |stage| reply(Reply::Progress { generation, stage });
                     match renderer.render(&scene, &cancel, &mut progress) {
-                        Ok(frame) => {
+                        Ok(mut frame) => {
+                            // What both renderers hold, the DEM once.
+                            frame.stats.memory = frame.stats.memory.and(&other.memory_use());
                             reply(Reply::Rendered {
                                 generation,
                                 quality,
