@@ -5,7 +5,8 @@
 //!
 //! Rules of use:
 //! - Building it is O(cells) (each level a quarter of the one below) and it takes 4 bytes per
-//!   node from level 1 up, 4/3 of a byte per cell: a third of the grid's f32 heights.
+//!   node from level 1 up, 4/3 of a byte per cell: a third of the grid's f32 heights; nodes
+//!   of 8 x 8 cells and up keep their lowest height too, a 48th more.
 //! - A node's value is never below the true maximum of its samples in f64: heights are
 //!   exaggerated in f64 and rounded up to f32, so skipping a node whose maximum the ray
 //!   clears is exact.
@@ -31,10 +32,10 @@ struct Level {
 }
 
 /// The first level (an index into the levels, nodes of `2 << LOWEST_FROM` cells a side) whose
-/// nodes also keep their lowest height: 8 x 8 cells, a 48th of the maxima's memory. A ray
-/// that passes under a node's lowest sample cannot meet a face from above in it, so a ray
-/// under the surface (looking at the grid's side from below its edge) skips the terrain
-/// above it 8 cells at a time, where it visited every block.
+/// nodes also keep their lowest height: 8 x 8 cells, a 48th of the grid's memory beside the
+/// maxima's third. A ray that passes under a node's lowest sample cannot meet a face from
+/// above in it, so a ray under the surface (looking at the grid's side from below its edge)
+/// skips the terrain above it 8 cells at a time, where it visited every block.
 const LOWEST_FROM: usize = 2;
 
 /// Which extreme a level keeps.

@@ -50,11 +50,14 @@ proptest! {
     }
 }
 
+/// A third of the grid for the maxima (a quarter, a sixteenth, ...) and a 48th for the
+/// lowest heights kept from nodes of 8 x 8 cells up.
 #[test]
-fn the_pyramid_is_a_third_of_the_grid() {
+fn the_pyramid_is_a_third_of_the_grid_and_a_48th() {
     let (w, h) = (1201, 1201);
     let heights = vec![0.0f32; w * h];
     let pyramid = MaxPyramid::build(w, h, &heights, 1.0);
     let share = pyramid.bytes() as f64 / (heights.len() * 4) as f64;
-    assert!((0.32..0.34).contains(&share), "{share}");
+    let expected = 1.0 / 3.0 + 1.0 / 48.0;
+    assert!((share - expected).abs() < 0.005, "{share}");
 }
