@@ -206,7 +206,6 @@ impl GBuffer {
         view: &View,
         surface: &Surface,
         dem: &Dem,
-        exaggeration: f64,
         reuse: Option<GBuffer>,
         cancel: &Cancel,
     ) -> Result<GBuffer, Cancelled> {
@@ -228,7 +227,7 @@ impl GBuffer {
                 at,
                 surface,
                 dem,
-                exaggeration,
+                tin.exaggeration(),
             ))
         };
         GBuffer::of(view, texels, cancel, texel_at)

@@ -139,6 +139,8 @@ impl crate::stage::Bytes for MaxPyramid {
 pub struct MaxPyramid {
     width: usize,
     height: usize,
+    /// The factor the heights were scaled by.
+    exaggeration: f64,
     /// Level 1 first: `levels[k - 1]` has nodes of 2^k x 2^k cells.
     levels: Vec<Level>,
 }
@@ -181,6 +183,7 @@ impl MaxPyramid {
             return MaxPyramid {
                 width,
                 height,
+                exaggeration,
                 levels: Vec::new(),
             };
         }
@@ -219,6 +222,7 @@ impl MaxPyramid {
         MaxPyramid {
             width,
             height,
+            exaggeration,
             levels,
         }
     }
@@ -234,6 +238,11 @@ impl MaxPyramid {
     /// The grid's samples, [width, height].
     pub fn size(&self) -> [usize; 2] {
         [self.width, self.height]
+    }
+
+    /// The factor the heights were scaled by.
+    pub fn exaggeration(&self) -> f64 {
+        self.exaggeration
     }
 
     /// Bytes the pyramid holds.

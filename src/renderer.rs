@@ -265,7 +265,6 @@ impl Settings for PyramidSettings {}
 #[derive(Clone, Debug, PartialEq)]
 struct EyeRays {
     view: View,
-    exaggeration: f64,
 }
 impl Settings for EyeRays {}
 
@@ -331,7 +330,6 @@ enum ShadowSource {
 struct SampleRays {
     dem: Product<Dem>,
     pyramid: Product<MaxPyramid>,
-    exaggeration: f64,
 }
 
 impl SampleRays {
@@ -339,7 +337,6 @@ impl SampleRays {
         Samples {
             dem: &self.dem,
             pyramid: &self.pyramid,
-            exaggeration: self.exaggeration,
         }
     }
 }
@@ -352,7 +349,7 @@ impl Inputs for ShadowSource {
             ShadowSource::Hybrid(pass, bvh) => (pass, bvh).keys(out),
             ShadowSource::Horizon(horizon, bvh) => (horizon, bvh).keys(out),
             ShadowSource::Reference(bvh) => bvh.keys(out),
-            // The pyramid's key holds the DEM's and the exaggeration.
+            // The pyramid's key holds the DEM's and its exaggeration.
             ShadowSource::Exact(rays) => rays.pyramid.keys(out),
             ShadowSource::HorizonOverSamples(horizon, rays) => (horizon, &rays.pyramid).keys(out),
         }
@@ -641,20 +638,11 @@ impl Renderer {
                 let gbuffer = run.run(
                     Stage::GBuffer,
                     (pyramid, &self.surface, &self.dem),
-                    EyeRays {
-                        view,
-                        exaggeration: scene.exaggeration,
-                    },
+                    EyeRays { view },
                     |(pyramid, surface, dem), s, old, cancel| {
-                        let tin = Tin::with_pyramid(dem, s.exaggeration, pyramid);
+                        let tin = Tin::with_pyramid(dem, pyramid);
                         Ok::<_, RenderError>(GBuffer::trace_samples(
-                            &tin,
-                            &s.view,
-                            surface,
-                            dem,
-                            s.exaggeration,
-                            old,
-                            cancel,
+                            &tin, &s.view, surface, dem, old, cancel,
                         )?)
                     },
                 )?;
@@ -722,7 +710,6 @@ impl Renderer {
                 Some(pyramid) => pyramid.clone(),
                 None => unreachable!("the pyramid is made wherever rays meet the samples"),
             },
-            exaggeration: scene.exaggeration,
         };
         let source = match (method, light) {
             (ShadowMethod::None, _) => ShadowSource::None,
@@ -832,10 +819,14 @@ impl Renderer {
         });
 
         let pass = source.light_pass();
+        // The cache is free again once the stage times are taken: what it holds goes in the
+        // statistics.
+        let stages = std::mem::take(&mut run.times);
+        drop(run);
         let stats = Stats {
             width,
             height,
-            stages: std::mem::take(&mut run.times),
+            stages,
             total_ms: start.elapsed().as_secs_f64() * 1e3,
             precision: mesh.precision,
             rays_meet_samples,
@@ -868,12 +859,7 @@ impl Renderer {
             rays_per_pixel: mask.rays_per_pixel,
             samples: scene.samples,
             haze_km: scene.haze,
-            memory: MemoryUse::default(),
-        };
-        drop(run);
-        let stats = Stats {
             memory: self.memory_use(),
-            ..stats
         };
         Ok(Frame { image, stats })
     }
@@ -881,7 +867,7 @@ impl Renderer {
     /// What the DEM and the cached stages hold now, against the memory budget.
     pub fn memory_use(&self) -> MemoryUse {
         MemoryUse {
-            budget: crate::dem::default_memory_budget(),
+            budget: self.memory_budget,
             dem: self.dem.bytes() as u64,
             stages: self
                 .cache

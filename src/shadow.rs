@@ -238,12 +238,11 @@ pub enum Occluders<'a> {
 }
 
 /// The DEM's own samples as exact rays meet them: through `pyramid`, built from `dem`'s
-/// heights at `exaggeration`.
+/// heights.
 #[derive(Clone, Copy)]
 pub struct Samples<'a> {
     pub dem: &'a Dem,
     pub pyramid: &'a MaxPyramid,
-    pub exaggeration: f64,
 }
 
 /// What exact shadow rays are traced through.
@@ -488,6 +487,15 @@ impl Decision<'_> {
 }
 
 impl Decision<'_> {
+    /// The sweep's test for the light: a sun's disc or a point.
+    fn swept(&self, horizon: &Horizon, p: DVec3) -> Verdict {
+        if self.disc.radius > 0.0 {
+            self.horizon_disc(horizon, p)
+        } else {
+            self.horizon(horizon, p)
+        }
+    }
+
     /// The horizon's test: the clearances at the corners of the point's cell decide when
     /// they all stand clear of zero on the same side by a fraction of what the sun's ray
     /// climbs across a cell; a shadow edge through the cell, or a corner too close to call,
@@ -601,7 +609,7 @@ impl ShadowMask {
             _ => None,
         };
         let patterned = matches!(occluders, Occluders::Reference(_) | Occluders::Exact(_));
-        let tin = samples.map(|s| Tin::with_pyramid(s.dem, s.exaggeration, s.pyramid));
+        let tin = samples.map(|s| Tin::with_pyramid(s.dem, s.pyramid));
         let rays_per_pixel = if patterned {
             disc_samples.len().max(1)
         } else {
@@ -649,21 +657,13 @@ impl ShadowMask {
                         Occluders::Reference(bvh) => (Verdict::Unsure, Some(Rays::Mesh(bvh))),
                         Occluders::Exact(_) => (Verdict::Unsure, tin.as_ref().map(Rays::Samples)),
                         Occluders::HorizonOverSamples { horizon, .. } => {
-                            let verdict = if decision.disc.radius > 0.0 {
-                                decision.horizon_disc(horizon, p)
-                            } else {
-                                decision.horizon(horizon, p)
-                            };
-                            (verdict, tin.as_ref().map(Rays::Samples))
+                            (decision.swept(horizon, p), tin.as_ref().map(Rays::Samples))
                         }
                         Occluders::Hybrid { pass, bvh } => {
                             (decision.hybrid(pass, texel, p, n), Some(Rays::Mesh(bvh)))
                         }
-                        Occluders::Horizon { horizon, bvh } if decision.disc.radius > 0.0 => {
-                            (decision.horizon_disc(horizon, p), Some(Rays::Mesh(bvh)))
-                        }
                         Occluders::Horizon { horizon, bvh } => {
-                            (decision.horizon(horizon, p), Some(Rays::Mesh(bvh)))
+                            (decision.swept(horizon, p), Some(Rays::Mesh(bvh)))
                         }
                     };
                     let share = match (verdict, rays) {

@@ -139,14 +139,14 @@ impl<'a> Tin<'a> {
     }
 
     /// The surface of `dem` walked through `pyramid`, which must have been built from `dem`'s
-    /// heights at `exaggeration` (a pyramid kept between frames).
-    pub fn with_pyramid(dem: &'a Dem, exaggeration: f64, pyramid: &'a MaxPyramid) -> Tin<'a> {
+    /// heights (a pyramid kept between frames), at the pyramid's exaggeration.
+    pub fn with_pyramid(dem: &'a Dem, pyramid: &'a MaxPyramid) -> Tin<'a> {
         assert_eq!(
             pyramid.size(),
             [dem.width, dem.height],
             "the pyramid is not this DEM's"
         );
-        Tin::over(dem, exaggeration, Cow::Borrowed(pyramid))
+        Tin::over(dem, pyramid.exaggeration(), Cow::Borrowed(pyramid))
     }
 
     fn over(dem: &'a Dem, exaggeration: f64, pyramid: Cow<'a, MaxPyramid>) -> Tin<'a> {
@@ -158,6 +158,11 @@ impl<'a> Tin<'a> {
             pyramid,
             cell_size: dem.cell_size,
         }
+    }
+
+    /// The factor the heights are scaled by.
+    pub fn exaggeration(&self) -> f64 {
+        self.exaggeration
     }
 
     /// Sample coordinates (u east, v south) of a point of the scene's local frame, whose

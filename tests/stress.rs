@@ -555,7 +555,6 @@ fn decide(dem: &Dem, scene: &Scene, methods: &[ShadowMethod]) -> (GBuffer, Vec<S
     let samples = Samples {
         dem,
         pyramid: &pyramid,
-        exaggeration: scene.exaggeration,
     };
     let light = scene.local_light();
     let horizon = match light {
