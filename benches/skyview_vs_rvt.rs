@@ -81,7 +81,7 @@ fn main() {
             dem.heights
                 .iter()
                 .zip(&dem.valid)
-                .map(|(h, v)| if *v { *h } else { f32::NAN })
+                .map(|(h, v)| if v { *h } else { f32::NAN })
                 .collect(),
             [cell, cell],
         );
@@ -207,7 +207,7 @@ fn write_npy(path: &Path, dem: &Dem) {
     bytes.extend((header.len() as u16).to_le_bytes());
     bytes.extend(header.as_bytes());
     for (h, valid) in dem.heights.iter().zip(&dem.valid) {
-        let v = if *valid { *h } else { f32::NAN };
+        let v = if valid { *h } else { f32::NAN };
         bytes.extend(v.to_le_bytes());
     }
     std::fs::write(path, bytes).expect("write .npy");
@@ -319,7 +319,7 @@ fn gdal_comparisons(manifest: &Path, dir: &Path) -> String {
         .iter()
         .zip(&dem.valid)
         .map(|(h, v)| {
-            if *v {
+            if v {
                 ramp.colour(*h as f64, (lo as f64, hi as f64))
             } else {
                 ramp.nodata.unwrap_or_default()

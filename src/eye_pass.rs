@@ -286,7 +286,8 @@ fn texel(
     // Rounded to the nearest sample, clamped into the grid (a point may lie a hair outside).
     let nearest = |x: f64, n: usize| (x.max(0.0) + 0.5).min(n.saturating_sub(1) as f64) as usize;
     let (col, row) = (nearest(u, dem.width), nearest(v, dem.height));
-    let void = dem.valid.get(row * dem.width + col).is_some_and(|v| !v);
+    let sample = row * dem.width + col;
+    let void = sample < dem.valid.len() && !dem.valid[sample];
     Texel {
         triangle: id,
         point,

@@ -437,7 +437,7 @@ impl Renderer {
         let (never, mut quiet) = (Cancel::never(), |_| {});
         let mut run = Run::new(&mut cache, &never, &mut quiet);
         let Ok(surface) = run.run(Stage::Surface, &dem, (), |dem, _, _, _| {
-            Ok::<_, Infallible>(Surface::fit(dem))
+            Ok::<_, Infallible>(Surface::fit_shared(dem.arc()))
         });
         let surface_time = run.times.pop();
         Renderer {

@@ -9,6 +9,9 @@
 //! the grid needs. Parameters are in samples: u along a row (east), v down the columns
 //! (south); sample (col, row) sits at (u, v) = (col, row).
 
+use std::sync::Arc;
+
+use half::f16;
 use rayon::prelude::*;
 
 use crate::dem::Dem;
@@ -17,7 +20,11 @@ const POLE: f64 = -0.267_949_192_431_122_7; // sqrt(3) - 2
 
 impl crate::stage::Bytes for Surface {
     fn bytes(&self) -> usize {
-        crate::stage::bytes_of(&self.control)
+        match &self.net {
+            Net::Full(control) => crate::stage::bytes_of(control),
+            // The samples it reads are the DEM's, counted there.
+            Net::OverSamples { residual, .. } => crate::stage::bytes_of(residual),
+        }
     }
 }
 
@@ -26,10 +33,40 @@ impl crate::stage::Bytes for Surface {
 pub struct Surface {
     width: usize,
     height: usize,
-    control: Vec<f32>,
+    net: Net,
     /// Metres between samples: [x, y], copied from the DEM.
     pub cell_size: [f64; 2],
 }
+
+/// The control net, (width + 2) x (height + 2) coefficients.
+#[derive(Clone, Debug)]
+enum Net {
+    /// Every coefficient in f32.
+    Full(Vec<f32>),
+    /// Each coefficient as its difference from the sample it sits on ([`predicted`]), in
+    /// half precision: half the memory of a net in f32, which on a large DEM is the largest
+    /// grid after the heights. The difference is about a sixth of the samples' second
+    /// differences, a few metres on most terrain. Those of [`EXACT_FROM`] metres or more
+    /// (cliffs, spikes) are NaN there and kept in `exact` instead, whole and in f32, so that
+    /// half precision's rounding stays under 8 mm.
+    OverSamples {
+        dem: Arc<Dem>,
+        residual: Vec<f16>,
+        /// (index in the net, coefficient), by index.
+        exact: Vec<(usize, f32)>,
+    },
+}
+
+/// The smallest difference from its sample that a net over the samples keeps whole: half
+/// precision rounds below it by at most 2^-11 of 32 m.
+const EXACT_FROM: f64 = 32.0;
+
+/// DEMs of this many samples or more get a net over their samples ([`Surface::fit_shared`]):
+/// 8192^2, where a net in f32 takes 256 MB.
+pub const COMPACT_FROM_SAMPLES: usize = 1 << 26;
+
+/// Each band of the fit holds about this many bytes of coefficients at a time.
+const BAND_BYTES: usize = 64 << 20;
 
 /// Height and its partial derivatives per sample step.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -40,85 +77,148 @@ pub struct SurfacePoint {
 }
 
 impl Surface {
+    /// The surface with its net in f32.
     pub fn fit(dem: &Dem) -> Surface {
         let (w, h) = (dem.width, dem.height);
-        if w == 0 || h == 0 {
-            return Surface {
-                width: w,
-                height: h,
-                control: Vec::new(),
-                cell_size: dem.cell_size,
-            };
-        }
-        // Each pass runs LANES lines side by side (see `coefficients`), read into a buffer of
-        // its own, and writes the net in place: a second grid beside it took a third of a
-        // large DEM's peak memory. Columns first: w columns of h samples become h + 2
-        // coefficients each, a block of columns per task, a batch of blocks at a time,
-        // each batch copied into the net's first w columns.
-        const LANES: usize = 16;
-        const BATCH: usize = 64;
         let mut control = vec![0f32; (w + 2) * (h + 2)];
-        let blocks: Vec<_> = (0..w)
-            .step_by(LANES)
-            .map(|c| c..(c + LANES).min(w))
-            .collect();
-        for batch in blocks.chunks(BATCH) {
-            let made: Vec<Vec<f32>> = batch
-                .par_iter()
-                .map(|columns| {
-                    let lanes = columns.len();
-                    let mut line = vec![0f64; (h + 2 * PADDING) * lanes];
-                    let samples =
-                        line[PADDING * lanes..(PADDING + h) * lanes].chunks_exact_mut(lanes);
-                    for (r, to) in samples.enumerate() {
-                        let from = &dem.heights[r * w + columns.start..r * w + columns.end];
-                        to.iter_mut().zip(from).for_each(|(t, f)| *t = *f as f64);
-                    }
-                    let mut block = vec![0f32; (h + 2) * lanes];
-                    coefficients(&mut line, lanes, &mut block);
-                    block
-                })
-                .collect();
-            control
-                .par_chunks_mut(w + 2)
-                .enumerate()
-                .for_each(|(r, row)| {
-                    for (columns, block) in batch.iter().zip(&made) {
-                        let lanes = columns.len();
-                        row[columns.clone()].copy_from_slice(&block[r * lanes..(r + 1) * lanes]);
-                    }
-                });
-        }
-        // Then the h + 2 rows of w values become the net's rows of w + 2 coefficients.
-        control.par_chunks_mut((w + 2) * LANES).for_each_init(
-            || {
-                (
-                    vec![0f64; (w + 2 * PADDING) * LANES],
-                    vec![0f32; (w + 2) * LANES],
-                )
-            },
-            |(line, out), rows| {
-                let lanes = rows.len() / (w + 2);
-                let line = &mut line[..(w + 2 * PADDING) * lanes];
-                let out = &mut out[..(w + 2) * lanes];
-                for (i, row) in rows.chunks_exact(w + 2).enumerate() {
-                    for (k, v) in row[..w].iter().enumerate() {
-                        line[(PADDING + k) * lanes + i] = *v as f64;
-                    }
-                }
-                coefficients(line, lanes, out);
-                for (i, row) in rows.chunks_exact_mut(w + 2).enumerate() {
-                    row.iter_mut()
-                        .zip(out[i..].iter().step_by(lanes))
-                        .for_each(|(r, o)| *r = *o);
-                }
-            },
-        );
+        fit_bands(dem, band_rows(dem), |first, rows| {
+            control[first * (w + 2)..][..rows.len()].copy_from_slice(rows);
+        });
         Surface {
             width: w,
             height: h,
-            control,
+            net: Net::Full(control),
             cell_size: dem.cell_size,
+        }
+    }
+
+    /// The surface a renderer keeps: over a DEM of [`COMPACT_FROM_SAMPLES`] or more, its net
+    /// held over the samples ([`Surface::fit_over_samples`]), otherwise in f32.
+    pub fn fit_shared(dem: &Arc<Dem>) -> Surface {
+        if dem.width * dem.height >= COMPACT_FROM_SAMPLES {
+            Surface::fit_over_samples(dem)
+        } else {
+            Surface::fit(dem)
+        }
+    }
+
+    /// The surface with each coefficient held as its difference from the sample under it, in
+    /// half precision where that difference is under [`EXACT_FROM`] metres.
+    pub fn fit_over_samples(dem: &Arc<Dem>) -> Surface {
+        let (w, h) = (dem.width, dem.height);
+        let mut residual = vec![f16::ZERO; (w + 2) * (h + 2)];
+        let mut exact = Vec::new();
+        fit_bands(dem, band_rows(dem), |first, rows| {
+            let out = &mut residual[first * (w + 2)..][..rows.len()];
+            let kept: Vec<Vec<(usize, f32)>> = out
+                .par_chunks_mut(w + 2)
+                .zip(rows.par_chunks(w + 2))
+                .enumerate()
+                .map_init(
+                    || vec![0f64; w + 2],
+                    |predicted, (k, (out, row))| {
+                        let start = (first + k) * (w + 2);
+                        predicted_row(dem, first + k, predicted);
+                        let mut kept = Vec::new();
+                        for (i, ((o, c), p)) in out.iter_mut().zip(row).zip(&*predicted).enumerate()
+                        {
+                            let difference = *c as f64 - p;
+                            *o = if difference.abs() < EXACT_FROM {
+                                f16::from_f64(difference)
+                            } else {
+                                kept.push((start + i, *c));
+                                f16::NAN
+                            };
+                        }
+                        kept
+                    },
+                )
+                .collect();
+            exact.extend(kept.into_iter().flatten());
+        });
+        Surface {
+            width: w,
+            height: h,
+            net: Net::OverSamples {
+                dem: dem.clone(),
+                residual,
+                exact,
+            },
+            cell_size: dem.cell_size,
+        }
+    }
+
+    /// The largest error the net's storage adds to a coefficient, in metres: f32 rounding,
+    /// and half precision's rounding of the largest difference held in it.
+    pub fn coefficient_error_bound(&self) -> f64 {
+        let largest = |values: &mut dyn Iterator<Item = f64>| values.fold(0f64, f64::max);
+        let f32_rounding = |control: &mut dyn Iterator<Item = f32>| {
+            largest(&mut control.map(|c| c.abs() as f64)) * f32::EPSILON as f64 / 2.0
+        };
+        match &self.net {
+            Net::Full(control) => f32_rounding(&mut control.iter().copied()),
+            Net::OverSamples {
+                residual, exact, ..
+            } => {
+                let held = residual.iter().filter(|d| !d.is_nan());
+                largest(&mut held.map(|d| d.to_f64().abs())) * f16::EPSILON.to_f64() / 2.0
+                    + f32_rounding(&mut exact.iter().map(|(_, c)| *c))
+            }
+        }
+    }
+
+    /// How many coefficients a net over the samples keeps whole (none for a net in f32).
+    pub fn coefficients_kept_whole(&self) -> usize {
+        match &self.net {
+            Net::Full(_) => 0,
+            Net::OverSamples { exact, .. } => exact.len(),
+        }
+    }
+
+    /// Coefficient `i` of net row `j`.
+    fn coefficient(&self, i: usize, j: usize) -> f64 {
+        let k = j * (self.width + 2) + i;
+        match &self.net {
+            Net::Full(control) => control[k] as f64,
+            Net::OverSamples {
+                dem,
+                residual,
+                exact,
+            } => match residual[k] {
+                d if d.is_nan() => exact
+                    .binary_search_by_key(&k, |(at, _)| *at)
+                    .map_or(0.0, |found| exact[found].1 as f64),
+                d => predicted(dem, i, j) + d.to_f64(),
+            },
+        }
+    }
+
+    /// Net row `j` into `out` (width + 2 values).
+    fn net_row(&self, j: usize, out: &mut [f64]) {
+        let stride = self.width + 2;
+        match &self.net {
+            Net::Full(control) => out
+                .iter_mut()
+                .zip(&control[j * stride..][..stride])
+                .for_each(|(o, c)| *o = *c as f64),
+            Net::OverSamples {
+                dem,
+                residual,
+                exact,
+            } => {
+                let start = j * stride;
+                predicted_row(dem, j, out);
+                out.iter_mut()
+                    .zip(&residual[start..][..stride])
+                    .for_each(|(o, d)| *o += d.to_f64());
+                let first = exact.partition_point(|(at, _)| *at < start);
+                for (at, c) in exact[first..]
+                    .iter()
+                    .take_while(|(at, _)| *at < start + stride)
+                {
+                    out[at - start] = *c as f64;
+                }
+            }
         }
     }
 
@@ -156,17 +256,16 @@ impl Surface {
         let iv = (v as usize).min(self.height.saturating_sub(2));
         let (bu, du) = basis(u - iu as f64);
         let (bv, dv) = basis(v - iv as f64);
-        let stride = self.width + 2;
         let mut p = SurfacePoint {
             height: 0.0,
             d_du: 0.0,
             d_dv: 0.0,
         };
         for (j, (bvj, dvj)) in bv.iter().zip(&dv).enumerate() {
-            let row = (iv + j).min(self.height + 1) * stride;
+            let row = (iv + j).min(self.height + 1);
             let (mut s, mut su) = (0.0, 0.0);
             for (i, (bui, dui)) in bu.iter().zip(&du).enumerate() {
-                let c = self.control[row + (iu + i).min(self.width + 1)] as f64;
+                let c = self.coefficient((iu + i).min(self.width + 1), row);
                 s += bui * c;
                 su += dui * c;
             }
@@ -235,6 +334,156 @@ impl Surface {
     }
 }
 
+/// Sample rows per band of the fit: about [`BAND_BYTES`] of coefficients, and enough rows
+/// for the padding of the next.
+fn band_rows(dem: &Dem) -> usize {
+    (BAND_BYTES / (4 * (dem.width + 2))).max(2 * PADDING)
+}
+
+/// Fits the net a band of `band` sample rows at a time and passes each band's coefficient rows
+/// to `emit` with the first net row they fill, so that no second grid sits beside what
+/// `emit` keeps. The columns' recursions run over the band and PADDING real samples beyond
+/// each side that is not the grid's edge, where they settle to within z^PADDING (1e-9) of
+/// the whole columns'; the rows' recursions run over whole rows.
+fn fit_bands(dem: &Dem, band: usize, mut emit: impl FnMut(usize, &[f32])) {
+    let (w, h) = (dem.width, dem.height);
+    let mut rows = Vec::new();
+    let mut start = 0;
+    while start < h && w > 0 {
+        // A band ending too near the bottom for the padding takes the rest.
+        let end = match (start + band).min(h) {
+            end if h - end < PADDING => h,
+            end => end,
+        };
+        // Net row r holds sample row r - 1; the first and last bands hold the edge rows too.
+        let first = if start == 0 { 0 } else { start + 1 };
+        let last = if end == h { h + 2 } else { end + 1 };
+        rows.clear();
+        rows.resize((last - first) * (w + 2), 0f32);
+        band_coefficients(dem, start..end, first - start, &mut rows);
+        emit(first, &rows);
+        start = end;
+    }
+}
+
+/// The net rows of sample rows `samples` into `out`, from the `skip`-th of the band's
+/// coefficient rows (the band's own rows and one beyond each end) on.
+fn band_coefficients(dem: &Dem, samples: std::ops::Range<usize>, skip: usize, out: &mut [f32]) {
+    // Each pass runs LANES lines side by side (see `coefficients`), read into a buffer of its
+    // own. Columns first: a block of columns per task, each block's coefficient rows copied
+    // into the first w columns of `out`, which the rows' pass then fills in place.
+    const LANES: usize = 16;
+    let (w, h) = (dem.width, dem.height);
+    let n = samples.len();
+    let open = [samples.start > 0, samples.end < h];
+    let from = samples.start - if open[0] { PADDING } else { 0 };
+    let to = samples.end + if open[1] { PADDING } else { 0 };
+    let blocks: Vec<_> = (0..w)
+        .step_by(LANES)
+        .map(|c| c..(c + LANES).min(w))
+        .collect();
+    let made: Vec<Vec<f32>> = blocks
+        .par_iter()
+        .map(|columns| {
+            let lanes = columns.len();
+            let mut line = vec![0f64; (n + 2 * PADDING) * lanes];
+            for r in from..to {
+                let at = (r + PADDING - samples.start) * lanes;
+                let from = &dem.heights[r * w + columns.start..r * w + columns.end];
+                line[at..at + lanes]
+                    .iter_mut()
+                    .zip(from)
+                    .for_each(|(t, f)| *t = *f as f64);
+            }
+            let mut block = vec![0f32; (n + 2) * lanes];
+            coefficients(&mut line, lanes, open, &mut block);
+            block
+        })
+        .collect();
+    out.par_chunks_mut(w + 2).enumerate().for_each(|(r, row)| {
+        for (columns, block) in blocks.iter().zip(&made) {
+            let lanes = columns.len();
+            row[columns.clone()].copy_from_slice(&block[(skip + r) * lanes..][..lanes]);
+        }
+    });
+    // Then each row of w values becomes a row of w + 2 coefficients.
+    out.par_chunks_mut((w + 2) * LANES).for_each_init(
+        || {
+            (
+                vec![0f64; (w + 2 * PADDING) * LANES],
+                vec![0f32; (w + 2) * LANES],
+            )
+        },
+        |(line, coefficients_out), rows| {
+            let lanes = rows.len() / (w + 2);
+            let line = &mut line[..(w + 2 * PADDING) * lanes];
+            let made = &mut coefficients_out[..(w + 2) * lanes];
+            for (i, row) in rows.chunks_exact(w + 2).enumerate() {
+                for (k, v) in row[..w].iter().enumerate() {
+                    line[(PADDING + k) * lanes + i] = *v as f64;
+                }
+            }
+            coefficients(line, lanes, [false; 2], made);
+            for (i, row) in rows.chunks_exact_mut(w + 2).enumerate() {
+                row.iter_mut()
+                    .zip(made[i..].iter().step_by(lanes))
+                    .for_each(|(r, o)| *r = *o);
+            }
+        },
+    );
+}
+
+/// The sample a coefficient sits on (coefficient i of net row j on sample (i - 1, j - 1)),
+/// continued beyond the edges as the fit continues the samples: what a net over the samples
+/// holds its differences from.
+fn predicted(dem: &Dem, i: usize, j: usize) -> f64 {
+    let (w, h) = (dem.width, dem.height);
+    if (1..=w).contains(&i) && (1..=h).contains(&j) {
+        return dem.heights[(j - 1) * w + i - 1] as f64;
+    }
+    let mut sum = 0.0;
+    for (row, along_rows) in continued(j, h) {
+        for (col, along_cols) in continued(i, w) {
+            sum += along_rows * along_cols * dem.heights[row * w + col] as f64;
+        }
+    }
+    sum
+}
+
+/// [`predicted`] for a whole net row (width + 2 values).
+fn predicted_row(dem: &Dem, j: usize, out: &mut [f64]) {
+    let w = dem.width;
+    out.fill(0.0);
+    for (row, weight) in continued(j, dem.height) {
+        if weight == 0.0 {
+            continue;
+        }
+        let samples = &dem.heights[row * w..][..w];
+        out[1..=w]
+            .iter_mut()
+            .zip(samples)
+            .for_each(|(o, s)| *o += weight * *s as f64);
+        for i in [0, w + 1] {
+            for (col, along_cols) in continued(i, w) {
+                out[i] += weight * along_cols * samples[col] as f64;
+            }
+        }
+    }
+}
+
+/// Net index k along an axis of n samples as samples and their weights: the sample k - 1
+/// itself inside, and beyond an end twice the edge sample less its neighbour (the edge
+/// sample alone on an axis of one).
+fn continued(k: usize, n: usize) -> [(usize, f64); 2] {
+    if k == 0 {
+        [(0, 2.0), (1.min(n - 1), -1.0)]
+    } else if k > n {
+        [(n - 1, 2.0), (n.saturating_sub(2), -1.0)]
+    } else {
+        [(k - 1, 1.0), (k - 1, 0.0)]
+    }
+}
+
 /// One output position along an axis of a [`Grid`]: the first of the four net coefficients it
 /// reads, their weights and the weights' derivatives.
 struct Tap {
@@ -265,20 +514,21 @@ impl Grid<'_> {
     ) {
         let s = self.surface;
         let (w, h, stride) = (s.width, s.height, s.width + 2);
-        if s.control.is_empty() {
+        if w == 0 || h == 0 {
             out.fill(SurfacePoint::default());
             return;
         }
         let tap = &self.down[j];
         scratch.clear();
-        scratch.resize(2 * stride, 0.0);
-        let (line, line_dv) = scratch.split_at_mut(stride);
+        scratch.resize(3 * stride, 0.0);
+        let (line, rest) = scratch.split_at_mut(stride);
+        let (line_dv, net) = rest.split_at_mut(stride);
         for r in 0..4 {
-            let net = &s.control[(tap.first + r).min(h + 1) * stride..][..stride];
+            s.net_row((tap.first + r).min(h + 1), net);
             let (b, d) = (tap.weights[r], tap.slopes[r]);
-            for ((l, ldv), c) in line.iter_mut().zip(line_dv.iter_mut()).zip(net) {
-                *l += b * *c as f64;
-                *ldv += d * *c as f64;
+            for ((l, ldv), c) in line.iter_mut().zip(line_dv.iter_mut()).zip(net.iter()) {
+                *l += b * *c;
+                *ldv += d * *c;
             }
         }
         for (o, t) in out.iter_mut().zip(&self.across) {
@@ -324,16 +574,24 @@ fn basis(t: f64) -> ([f64; 4], [f64; 4]) {
 const PADDING: usize = 16;
 
 /// The coefficients of `lanes` lines of n samples each into `out`, with one more beyond each
-/// end: (n + 2) x lanes values. The lines are interleaved (sample k of line l at `k * lanes +
+/// end: (n + 2) x lanes values. An end that is `open` is not the line's own: its padding
+/// holds the real samples beyond it, which settle the recursions to within z^PADDING there. The lines are interleaved (sample k of line l at `k * lanes +
 /// l`, in `out` alike) and held in `line` at rows `PADDING..PADDING + n`, whose padding this
 /// fills. Running the lines side by side lets each step of the recursions work on a row of
 /// lanes at once, where one line alone waits on its previous value at every step.
-fn coefficients(line: &mut [f64], lanes: usize, out: &mut [f32]) {
+fn coefficients(line: &mut [f64], lanes: usize, open: [bool; 2], out: &mut [f32]) {
     let n = line.len() / lanes - 2 * PADDING;
     for l in 0..lanes {
         let at = |k: usize| PADDING * lanes + k * lanes + l;
         // Point-symmetric about the edge sample; lines too short for that continue linearly.
-        for (edge, inward) in [(0, 1isize), (n - 1, -1)] {
+        // An open end's padding holds the samples beyond it already.
+        let ends = [(0, 1isize), (n - 1, -1)];
+        for (edge, inward) in ends
+            .into_iter()
+            .zip(open)
+            .filter(|(_, o)| !o)
+            .map(|(e, _)| e)
+        {
             let s0 = line[at(edge)];
             let step = if n >= 2 {
                 line[at((edge as isize + inward) as usize)] - s0
@@ -421,6 +679,72 @@ mod tests {
     fn dem(w: usize, h: usize, f: impl Fn(usize, usize) -> f32) -> Dem {
         let heights = (0..w * h).map(|i| f(i % w, i / w)).collect();
         Dem::from_heights(w, h, heights, [10.0, 10.0])
+    }
+
+    /// Rough heights: a hash of the position, hundreds of metres apart from one sample to
+    /// the next (far rougher than any terrain, so the net's differences are large).
+    fn rough(w: usize, h: usize) -> Dem {
+        dem(w, h, |c, r| {
+            ((c * 7919 + r * 104_729) % 1000) as f32 * 0.37 + 2000.0
+        })
+    }
+
+    #[test]
+    fn a_net_fitted_in_bands_is_the_whole_columns_net() {
+        let d = rough(37, 300);
+        let whole = Surface::fit(&d);
+        let Net::Full(whole) = &whole.net else {
+            unreachable!()
+        };
+        // Bands of 40 rows: the recursions start again every 40 rows, from 16 real samples.
+        let mut banded = vec![f32::NAN; whole.len()];
+        let mut bands = 0;
+        fit_bands(&d, 40, |first, rows| {
+            banded[first * 39..][..rows.len()].copy_from_slice(rows);
+            bands += 1;
+        });
+        assert_eq!(bands, 8, "seven of 40 rows and the last 20");
+        for (k, (a, b)) in banded.iter().zip(whole).enumerate() {
+            assert!(
+                (a - b).abs() < 1e-3,
+                "coefficient {k}: {a} banded, {b} whole"
+            );
+        }
+    }
+
+    #[test]
+    fn a_net_over_the_samples_evaluates_as_the_net_in_f32_within_its_bound() {
+        // Hills and noise of up to 80 m a sample: most differences under 32 m, some over.
+        let d = Arc::new(dem(41, 29, |c, r| {
+            let hills = 200.0 * (c as f32 * 0.3).sin() * (r as f32 * 0.2).cos();
+            2000.0 + hills + ((c * 7919 + r * 104_729) % 1000) as f32 * 0.08
+        }));
+        let (full, compact) = (Surface::fit(&d), Surface::fit_over_samples(&d));
+        // Rough enough that some coefficients are kept whole, not all.
+        let whole = compact.coefficients_kept_whole();
+        assert!(whole > 0 && whole < 43 * 31 / 2, "{whole} kept whole");
+        // The basis weights sum to one, and their derivatives' magnitudes to at most two.
+        let bound = compact.coefficient_error_bound() + full.coefficient_error_bound();
+        assert!(bound > 0.0 && bound < 1.0, "{bound}");
+        for k in 0..500 {
+            let (u, v) = ((k * 37 % 400) as f64 / 10.0, (k * 53 % 280) as f64 / 10.0);
+            let (a, b) = (compact.eval(u, v), full.eval(u, v));
+            assert!((a.height - b.height).abs() <= bound, "({u}, {v})");
+            assert!((a.d_du - b.d_du).abs() <= 2.0 * bound);
+            assert!((a.d_dv - b.d_dv).abs() <= 2.0 * bound);
+        }
+        let (mut scratch, mut points) = (Vec::new(), vec![SurfacePoint::default(); 81]);
+        let grid = compact.grid(81, 57);
+        for j in 0..57 {
+            grid.row(j, true, &mut scratch, &mut points);
+            for (i, p) in points.iter().enumerate() {
+                let exact = full.eval(i as f64 / 2.0, j as f64 / 2.0);
+                assert!((p.height - exact.height).abs() <= bound, "({i}, {j})");
+            }
+        }
+        // A plane's net is its samples, continued: no differences at all.
+        let plane = Arc::new(dem(9, 7, |c, r| 2.0 * c as f32 - 3.0 * r as f32 + 100.0));
+        assert!(Surface::fit_over_samples(&plane).coefficient_error_bound() < 1e-6);
     }
 
     #[test]

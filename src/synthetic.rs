@@ -52,9 +52,9 @@ pub fn with_fine_detail(dem: &Dem, side: usize, amplitude: f64) -> Result<Dem, D
         .par_chunks_mut(cols)
         .enumerate()
         .for_each(|(r, row)| {
-            let valid = &dem.valid[source_row[r] * dem.width..][..dem.width];
+            let source = source_row[r] * dem.width;
             for (c, h) in row.iter_mut().enumerate() {
-                if !valid[source_col[c]] {
+                if !dem.valid[source + source_col[c]] {
                     *h = f32::NAN;
                     continue;
                 }

@@ -248,3 +248,40 @@ fn a_2402_square_frame_stays_inside_a_memory_budget_a_whole_grid_mesh_would_brea
         differ * 100.0
     );
 }
+
+#[test]
+fn the_bundled_tiles_surface_held_over_its_samples_is_its_surface_within_a_centimetre() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/N42E001.hgt");
+    let dem = std::sync::Arc::new(load(&path).expect("the tile loads"));
+    let (full, compact) = (Surface::fit(&dem), Surface::fit_over_samples(&dem));
+    // Mountains at 3 arc-seconds: their net's differences from the samples reach hundreds of
+    // metres on a few cliffs, kept whole, and a few metres elsewhere.
+    let cells = (dem.width + 2) * (dem.height + 2);
+    let whole = compact.coefficients_kept_whole();
+    assert!(
+        whole > 0 && whole * 50 < cells,
+        "{whole} of {cells} kept whole"
+    );
+    let bound = compact.coefficient_error_bound() + full.coefficient_error_bound();
+    assert!(bound < 0.02, "coefficients within {bound} m");
+    let (mut worst_height, mut worst_slope) = (0f64, 0f64);
+    for k in 0..20_000u64 {
+        // A scatter over the tile, the same on every run.
+        let (u, v) = (
+            (k * 7919 % 12_000) as f64 / 10.0,
+            (k * 104_729 % 12_000) as f64 / 10.0,
+        );
+        let (a, b) = (compact.eval(u, v), full.eval(u, v));
+        worst_height = worst_height.max((a.height - b.height).abs());
+        worst_slope = worst_slope.max((a.d_du - b.d_du).abs().max((a.d_dv - b.d_dv).abs()));
+    }
+    assert!(
+        worst_height <= bound,
+        "{worst_height} m against a bound of {bound}"
+    );
+    assert!(worst_slope <= 2.0 * bound, "{worst_slope} m a sample");
+    assert!(
+        worst_height > 0.0,
+        "the net over the samples rounds somewhere"
+    );
+}

@@ -453,7 +453,10 @@ fn an_ascii_grid_by_cell_centres_with_dx_and_dy() {
     let georef = dem.georef.as_ref().unwrap();
     assert_eq!(georef.transform, [9.75, 0.5, 0.0, 20.375, 0.0, -0.25]);
     assert_eq!(dem.cell_size, [0.5, 0.25]);
-    assert_eq!(dem.valid, [true, true, false, true, false, true]);
+    assert_eq!(
+        dem.valid.iter().collect::<Vec<_>>(),
+        [true, true, false, true, false, true]
+    );
     assert_eq!(
         [dem.at(0, 0), dem.at(1, 0), dem.at(0, 1), dem.at(2, 1)],
         [1.0, 2.0, 4.0, 6.0]

@@ -411,7 +411,7 @@ fn the_sky_view_geotiff_lies_on_the_dems_grid_with_values_from_0_to_1() {
         panic!("not float32")
     };
     for (v, valid) in values.iter().zip(&loaded.valid) {
-        assert!(if *valid {
+        assert!(if valid {
             (0.0..=1.0).contains(v)
         } else {
             *v == -1.0

@@ -6,6 +6,9 @@
 //! viewer and the statistics can still tell data from fill.
 
 pub mod format;
+mod mask;
+
+pub use mask::Mask;
 
 use std::path::{Path, PathBuf};
 
@@ -85,7 +88,7 @@ const GIB: f64 = (1u64 << 30) as f64;
 
 impl crate::stage::Bytes for Dem {
     fn bytes(&self) -> usize {
-        crate::stage::bytes_of(&self.heights) + crate::stage::bytes_of(&self.valid)
+        crate::stage::bytes_of(&self.heights) + crate::stage::Bytes::bytes(&self.valid)
     }
 }
 
@@ -260,6 +263,13 @@ fn pick<T: Copy>(values: &[T], width: usize, rows: &[usize], cols: &[usize]) -> 
         .collect()
 }
 
+/// [`pick`] for flags.
+fn pick_flags(flags: &Mask, width: usize, rows: &[usize], cols: &[usize]) -> Mask {
+    Mask::from_fn(rows.len() * cols.len(), |i| {
+        flags[rows[i / cols.len()] * width + cols[i % cols.len()]]
+    })
+}
+
 /// The step between the samples a coarse copy of a `width` x `height` grid keeps for at most
 /// `side` samples along its longer side.
 pub(crate) fn coarse_step(width: usize, height: usize, side: usize) -> usize {
@@ -295,7 +305,7 @@ pub struct Dem {
     /// Heights in metres above the datum, row-major, always finite.
     pub heights: Vec<f32>,
     /// `false` where the file had nodata (the height there is filled).
-    pub valid: Vec<bool>,
+    pub valid: Mask,
     /// Ground distance between neighbouring samples in metres: [along x (east), along y (north)].
     pub cell_size: [f64; 2],
     pub georef: Option<GeoRef>,
@@ -320,11 +330,7 @@ impl Dem {
             width * height,
             "heights do not match the grid size"
         );
-        let mut valid = vec![false; heights.len()];
-        valid
-            .par_chunks_mut(PAR_CHUNK)
-            .zip(heights.par_chunks(PAR_CHUNK))
-            .for_each(|(v, h)| v.iter_mut().zip(h).for_each(|(v, h)| *v = h.is_finite()));
+        let valid = Mask::from_fn(heights.len(), |i| heights[i].is_finite());
         fill_voids(width, height, &mut heights, &valid);
         Dem {
             width,
@@ -357,7 +363,7 @@ impl Dem {
         let step = coarse_step(self.width, self.height, side);
         let (cols, rows) = (spread(self.width, step), spread(self.height, step));
         let heights = pick(&self.heights, self.width, &rows, &cols);
-        let valid = pick(&self.valid, self.width, &rows, &cols);
+        let valid = pick_flags(&self.valid, self.width, &rows, &cols);
         let mut cell_size = self.cell_size;
         let mut georef = self.georef.clone();
         stretch_to_coarse(
@@ -391,7 +397,7 @@ impl Dem {
         };
         let (c, r) = (picks(cols, last[0]), picks(rows, last[1]));
         let heights = pick(&self.heights, self.width, &r, &c);
-        let valid = pick(&self.valid, self.width, &r, &c);
+        let valid = pick_flags(&self.valid, self.width, &r, &c);
         let georef = self.georef.clone().map(|mut g| {
             let t = &mut g.transform;
             let (x, y) = (c[0] as f64, r[0] as f64);
@@ -418,10 +424,7 @@ impl Dem {
     }
 
     pub fn void_count(&self) -> usize {
-        self.valid
-            .par_chunks(PAR_CHUNK)
-            .map(|c| c.iter().filter(|v| !**v).count())
-            .sum()
+        self.valid.len() - self.valid.count()
     }
 
     /// The lowest and highest valid height in metres ((0, 0) when all are void). Heights are
@@ -463,11 +466,11 @@ impl Dem {
     ) -> T {
         self.heights
             .par_chunks(PAR_CHUNK)
-            .zip(self.valid.par_chunks(PAR_CHUNK))
-            .map(|(h, v)| {
+            .enumerate()
+            .map(|(k, h)| {
                 h.iter()
-                    .zip(v)
-                    .filter(|(_, v)| **v)
+                    .zip(self.valid.range(k * PAR_CHUNK..k * PAR_CHUNK + h.len()))
+                    .filter(|(_, v)| *v)
                     .fold(identity, |acc, (h, _)| fold(acc, *h))
             })
             .reduce(|| identity, merge)
@@ -499,11 +502,12 @@ pub fn metres_per_degree(latitude_deg: f64) -> (f64, f64) {
 ///
 /// The pyramid costs 8 bytes per coarse cell, a third of the grid's own 4 bytes per cell
 /// summed over the levels, so a large DEM stays within twice its float size while filled.
-pub fn fill_voids(width: usize, height: usize, heights: &mut [f32], valid: &[bool]) {
-    if valid.par_chunks(PAR_CHUNK).all(|c| c.iter().all(|v| *v)) {
+pub fn fill_voids(width: usize, height: usize, heights: &mut [f32], valid: &Mask) {
+    let set = valid.count();
+    if set == valid.len() {
         return;
     }
-    if !valid.par_chunks(PAR_CHUNK).any(|c| c.iter().any(|v| *v)) {
+    if set == 0 {
         heights.par_iter_mut().for_each(|h| *h = 0.0);
         return;
     }
@@ -542,9 +546,9 @@ pub fn fill_voids(width: usize, height: usize, heights: &mut [f32], valid: &[boo
     }
     heights
         .par_chunks_mut(width)
-        .zip(valid.par_chunks(width))
         .enumerate()
-        .for_each(|(r, (row, valid))| {
+        .for_each(|(r, row)| {
+            let valid = valid.range(r * width..(r + 1) * width);
             for (c, (h, v)) in row.iter_mut().zip(valid).enumerate() {
                 if !v {
                     *h = levels[0].interpolate(c, r);
@@ -636,7 +640,7 @@ mod tests {
         let (w, h) = (1001, 601);
         let heights = (0..w * h).map(|i| (i % w + 7 * (i / w)) as f32).collect();
         let mut dem = Dem::from_heights(w, h, heights, [30.0, 20.0]);
-        dem.valid[3 * w + 1000] = false;
+        dem.valid.set(3 * w + 1000, false);
         dem.georef = Some(GeoRef {
             crs: Crs::None,
             transform: [500.0, 30.0, 0.0, 9000.0, 0.0, -20.0],

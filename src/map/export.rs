@@ -117,15 +117,15 @@ pub fn write_sky_view(path: &Path, dem: &Dem, svf: &SkyViewFactor) -> Result<(),
     let values: Vec<f32> = svf
         .values
         .iter()
-        .zip(&dem.valid)
-        .map(|(v, valid)| if *valid { *v } else { SKY_VIEW_NODATA })
+        .zip(dem.valid.iter())
+        .map(|(v, valid)| if valid { *v } else { SKY_VIEW_NODATA })
         .collect();
     let png = svf
         .values
         .iter()
-        .zip(&dem.valid)
+        .zip(dem.valid.iter())
         .map(|(v, valid)| {
-            if *valid {
+            if valid {
                 super::hillshade::shade_byte(*v as f64)
             } else {
                 SHADE_NODATA
