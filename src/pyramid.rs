@@ -60,6 +60,13 @@ impl Extreme {
         }
     }
 
+    fn opposite(self) -> Extreme {
+        match self {
+            Extreme::Highest => Extreme::Lowest,
+            Extreme::Lowest => Extreme::Highest,
+        }
+    }
+
     /// The f32 of an f64 height, rounded outward: never inside the true extreme.
     fn round(self, z: f64) -> f32 {
         let f = z as f32;
@@ -73,7 +80,9 @@ impl Extreme {
 
 /// A level straight from the samples, its nodes `span` cells a side: each node row's
 /// `span + 1` sample rows combined column by column first, then each node's columns, so a
-/// sample is read once per node row that holds it.
+/// sample is read once per node row that holds it. The raw f32 heights are compared, and
+/// each node's extreme scaled once: a scale keeps the order of heights, or reverses it
+/// where negative.
 fn from_samples(
     width: usize,
     height: usize,
@@ -82,23 +91,51 @@ fn from_samples(
     span: usize,
     extreme: Extreme,
 ) -> Vec<f32> {
+    let raw = if exaggeration < 0.0 {
+        extreme.opposite()
+    } else {
+        extreme
+    };
+    let scaled = |z: f32| extreme.round(z as f64 * exaggeration);
+    match raw {
+        Extreme::Highest => raw_extremes(width, height, heights, span, f32::max, scaled),
+        Extreme::Lowest => raw_extremes(width, height, heights, span, f32::min, scaled),
+    }
+}
+
+/// [`from_samples`] with the raw extreme `pick` (monomorphic, so that the rows' loop is
+/// vectorised) and each node's value passed through `scaled`.
+fn raw_extremes(
+    width: usize,
+    height: usize,
+    heights: &[f32],
+    span: usize,
+    pick: impl Fn(f32, f32) -> f32 + Copy + Sync,
+    scaled: impl Fn(f32) -> f32 + Sync,
+) -> Vec<f32> {
     let (w, h) = ((width - 1).div_ceil(span), (height - 1).div_ceil(span));
     let mut out = vec![0.0f32; w * h];
     out.par_chunks_mut(w).enumerate().for_each(|(j, row)| {
-        let rows = span * j..=(span * (j + 1)).min(height - 1);
-        let mut columns = vec![extreme.start(); width];
-        for r in rows {
+        let first = span * j;
+        let mut columns = heights[first * width..(first + 1) * width].to_vec();
+        for r in first + 1..=(span * (j + 1)).min(height - 1) {
             let line = &heights[r * width..(r + 1) * width];
-            for (m, z) in columns.iter_mut().zip(line) {
-                *m = extreme.pick(*m, *z as f64 * exaggeration);
-            }
+            columns
+                .iter_mut()
+                .zip(line)
+                .for_each(|(m, z)| *m = pick(*m, *z));
         }
-        for (i, out) in row.iter_mut().enumerate() {
-            let cols = &columns[span * i..=(span * (i + 1)).min(width - 1)];
-            let z = cols
-                .iter()
-                .fold(extreme.start(), |m, z| extreme.pick(m, *z));
-            *out = extreme.round(z);
+        // Node i spans columns span * i ..= span * (i + 1), the last perhaps fewer.
+        let extreme = |cols: &[f32]| scaled(cols[1..].iter().fold(cols[0], |m, z| pick(m, *z)));
+        let nodes = row.len();
+        let mut outs = row.iter_mut();
+        // The windows first: zip takes from its first iterator first, and one past the last
+        // whole window would lose the last node.
+        for (cols, out) in columns.windows(span + 1).step_by(span).zip(&mut outs) {
+            *out = extreme(cols);
+        }
+        if let Some(out) = outs.next() {
+            *out = extreme(&columns[span * (nodes - 1)..]);
         }
     });
     out
@@ -384,25 +421,40 @@ mod tests {
         assert_eq!(p.levels.last().map(|l| (l.width, l.height)), Some((1, 1)));
         // 6 x 4 cells: 3 x 2 nodes, then 2 x 1, then 1 with its lowest height too.
         assert_eq!(p.bytes(), 4 * (6 + 2 + 1 + 1));
-        // From the third level up, the lowest of the samples as well, on a larger grid.
-        let (w, h) = (41, 27);
+        // From the third level up, the lowest of the samples as well, on a larger grid; and
+        // under a negative exaggeration, which turns the highest samples into the lowest.
+        let (w, h) = (42, 27);
         let heights: Vec<f32> = (0..w * h).map(|i| ((i * 37) % 23) as f32 * 1.1).collect();
-        let p = MaxPyramid::build(w, h, &heights, 0.3);
-        for (k, level) in p.levels.iter().enumerate() {
-            assert_eq!(level.min.is_empty(), k < LOWEST_FROM);
-            let span = 2usize << k;
-            for (n, stored) in level.min.iter().enumerate() {
-                let (i, j) = (n % level.width, n / level.width);
-                let mut m = f64::INFINITY;
-                for r in j * span..=((j + 1) * span).min(h - 1) {
-                    for c in i * span..=((i + 1) * span).min(w - 1) {
-                        m = m.min(heights[r * w + c] as f64 * 0.3);
+        for e in [0.3, -0.7] {
+            let p = MaxPyramid::build(w, h, &heights, e);
+            for (k, level) in p.levels.iter().enumerate() {
+                assert_eq!(level.min.is_empty(), k < LOWEST_FROM);
+                let span = 2usize << k;
+                let exact = |n: usize| {
+                    let (i, j) = (n % level.width, n / level.width);
+                    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+                    for r in j * span..=((j + 1) * span).min(h - 1) {
+                        for c in i * span..=((i + 1) * span).min(w - 1) {
+                            lo = lo.min(heights[r * w + c] as f64 * e);
+                            hi = hi.max(heights[r * w + c] as f64 * e);
+                        }
                     }
+                    (lo, hi)
+                };
+                for (n, stored) in level.max.iter().enumerate() {
+                    let hi = exact(n).1;
+                    assert!(
+                        *stored as f64 >= hi && (*stored as f64) - hi < 1e-5,
+                        "{e} {k} {n}"
+                    );
                 }
-                assert!(
-                    *stored as f64 <= m && m - (*stored as f64) < 1e-5,
-                    "{k} {i} {j}"
-                );
+                for (n, stored) in level.min.iter().enumerate() {
+                    let lo = exact(n).0;
+                    assert!(
+                        *stored as f64 <= lo && lo - (*stored as f64) < 1e-5,
+                        "{e} {k} {n}"
+                    );
+                }
             }
         }
     }
