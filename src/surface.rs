@@ -175,6 +175,47 @@ impl Surface {
         }
     }
 
+    /// The 4 x 4 coefficients from `iu` of net rows from `iv` (clamped to the net), by rows:
+    /// straight from the arrays where all are inside, as nearly all are.
+    fn patch(&self, iu: usize, iv: usize) -> [[f64; 4]; 4] {
+        let (w, h) = (self.width, self.height);
+        let stride = w + 2;
+        let mut patch = [[0.0; 4]; 4];
+        match &self.net {
+            Net::Full(control) if iu + 3 <= w + 1 && iv + 3 <= h + 1 => {
+                for (j, row) in patch.iter_mut().enumerate() {
+                    let net = &control[(iv + j) * stride + iu..][..4];
+                    row.iter_mut().zip(net).for_each(|(c, n)| *c = *n as f64);
+                }
+            }
+            // Coefficients on samples: net index k sits on sample k - 1.
+            Net::OverSamples { dem, residual, .. }
+                if iu >= 1 && iu + 3 <= w && iv >= 1 && iv + 3 <= h =>
+            {
+                for (j, row) in patch.iter_mut().enumerate() {
+                    let net = &residual[(iv + j) * stride + iu..][..4];
+                    let samples = &dem.heights[(iv + j - 1) * w + iu - 1..][..4];
+                    for (i, (c, (d, z))) in row.iter_mut().zip(net.iter().zip(samples)).enumerate()
+                    {
+                        *c = if d.is_nan() {
+                            self.coefficient(iu + i, iv + j)
+                        } else {
+                            *z as f64 + d.to_f64()
+                        };
+                    }
+                }
+            }
+            _ => {
+                for (j, row) in patch.iter_mut().enumerate() {
+                    for (i, c) in row.iter_mut().enumerate() {
+                        *c = self.coefficient((iu + i).min(w + 1), (iv + j).min(h + 1));
+                    }
+                }
+            }
+        }
+        patch
+    }
+
     /// Coefficient `i` of net row `j`.
     fn coefficient(&self, i: usize, j: usize) -> f64 {
         let k = j * (self.width + 2) + i;
@@ -261,11 +302,10 @@ impl Surface {
             d_du: 0.0,
             d_dv: 0.0,
         };
-        for (j, (bvj, dvj)) in bv.iter().zip(&dv).enumerate() {
-            let row = (iv + j).min(self.height + 1);
+        let patch = self.patch(iu, iv);
+        for (row, (bvj, dvj)) in patch.iter().zip(bv.iter().zip(&dv)) {
             let (mut s, mut su) = (0.0, 0.0);
-            for (i, (bui, dui)) in bu.iter().zip(&du).enumerate() {
-                let c = self.coefficient((iu + i).min(self.width + 1), row);
+            for (c, (bui, dui)) in row.iter().zip(bu.iter().zip(&du)) {
                 s += bui * c;
                 su += dui * c;
             }
