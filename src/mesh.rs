@@ -30,7 +30,7 @@ pub enum MeshError {
 impl crate::stage::Bytes for Mesh {
     fn bytes(&self) -> usize {
         use crate::stage::bytes_of;
-        bytes_of(&self.positions) + bytes_of(&self.normals) + self.blocks.bytes()
+        bytes_of(&self.positions) + self.blocks.bytes()
     }
 }
 
@@ -41,8 +41,6 @@ pub struct Mesh {
     pub rows: usize,
     /// Positions in the scene's local frame (metres, origin at the DEM's centre, z exaggerated).
     pub positions: Vec<Vec3>,
-    /// Unit normals from the surface's analytic derivatives.
-    pub normals: Vec<Vec3>,
     /// DEM samples between neighbouring vertices: [along u, along v].
     pub step: [f64; 2],
     /// Metres between neighbouring vertices: [along x, along y].
@@ -126,30 +124,21 @@ impl Mesh {
         } else {
             1.0
         };
-        // Row by row through the surface's separable grid, straight into both arrays.
+        // Row by row through the surface's separable grid. Shading takes its normals from the
+        // surface at each pixel's own point, so the vertices need none.
         let grid = surface.grid(cols, rows);
-        let (mut positions, mut normals) =
-            (vec![Vec3::ZERO; cols * rows], vec![Vec3::ZERO; cols * rows]);
+        let mut positions = vec![Vec3::ZERO; cols * rows];
         positions
             .par_chunks_mut(cols.max(1))
-            .zip(normals.par_chunks_mut(cols.max(1)))
             .enumerate()
             .for_each_init(
                 || (Vec::new(), vec![SurfacePoint::default(); cols]),
-                |(scratch, points), (j, (row, row_normals))| {
-                    grid.row(j, true, scratch, points);
+                |(scratch, points), (j, row)| {
+                    grid.row(j, false, scratch, points);
                     let v = j as f64 * step[1];
-                    for (i, (point, (p, n))) in points
-                        .iter()
-                        .zip(row.iter_mut().zip(row_normals))
-                        .enumerate()
-                    {
+                    for (i, (point, p)) in points.iter().zip(row.iter_mut()).enumerate() {
                         let u = i as f64 * step[0];
-                        let [gx, gy] = surface.gradient(point);
                         *p = DVec3::new((u - half_u) * cx, (half_v - v) * cy, point.height * e)
-                            .as_vec3();
-                        *n = DVec3::new(-e * gx, -e * gy, 1.0)
-                            .normalize_or(DVec3::Z)
                             .as_vec3();
                     }
                 },
@@ -173,7 +162,6 @@ impl Mesh {
             cols,
             rows,
             positions,
-            normals,
             step,
             spacing: [step[0] * cx, step[1] * cy],
             precision,

@@ -400,10 +400,10 @@ pub struct Renderer {
     memory_budget: u64,
 }
 
-/// Bytes a mesh's vertex costs across the stages that grow with it: its position and normal
-/// (24), the sweep's heights and clearances (12 under a point sun, 20 under a disc), the
-/// hierarchy's bounds (about 11 over its levels) and the blocks' (under 1).
-const MESH_BYTES_PER_VERTEX: usize = 64;
+/// Bytes a mesh's vertex costs across the stages that grow with it: its position (12), the
+/// sweep's heights and clearances (12 under a point sun, 20 under a disc), the hierarchy's
+/// bounds (about 11 over its levels) and the blocks' (under 1), and 8 to spare.
+const MESH_BYTES_PER_VERTEX: usize = 52;
 
 /// Bytes a frame's pixel costs across the stages kept between frames: the eye pass's
 /// z-buffer (8), the G-buffer's texel (64), its colour (12) and its share of light (4), a

@@ -566,9 +566,15 @@ impl Grid<'_> {
         for r in 0..4 {
             s.net_row((tap.first + r).min(h + 1), net);
             let (b, d) = (tap.weights[r], tap.slopes[r]);
-            for ((l, ldv), c) in line.iter_mut().zip(line_dv.iter_mut()).zip(net.iter()) {
-                *l += b * *c;
-                *ldv += d * *c;
+            if derivatives {
+                for ((l, ldv), c) in line.iter_mut().zip(line_dv.iter_mut()).zip(net.iter()) {
+                    *l += b * *c;
+                    *ldv += d * *c;
+                }
+            } else {
+                line.iter_mut()
+                    .zip(net.iter())
+                    .for_each(|(l, c)| *l += b * *c);
             }
         }
         for (o, t) in out.iter_mut().zip(&self.across) {

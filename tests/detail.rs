@@ -204,11 +204,11 @@ fn a_2402_square_frame_stays_inside_a_memory_budget_a_whole_grid_mesh_would_brea
         .iter()
         .find(|(stage, _)| *stage == demray::Stage::Mesh)
         .map_or(0, |(_, bytes)| *bytes);
-    // The DEM, its surface and 120 MB: less than the whole grid's mesh alone needs.
+    // The DEM, its surface and 60 MB: less than the whole grid's mesh alone needs.
     let cells = (dem.width * dem.height) as u64;
-    let budget = 9 * cells + 120_000_000;
+    let budget = 9 * cells + 60_000_000;
     assert!(
-        mesh_held > 120_000_000 && whole_held > budget,
+        mesh_held > 60_000_000 && whole_held > budget,
         "{mesh_held} {whole_held}"
     );
 
@@ -242,6 +242,7 @@ fn a_2402_square_frame_stays_inside_a_memory_budget_a_whole_grid_mesh_would_brea
         .expect("renders");
     let (exact_g, exact_mask) = whole.last_mask().expect("a mask");
     let differ = demray::evaluate::decision_error((&gbuffer, &mask), (&exact_g, &exact_mask));
+    eprintln!("{:.3} % decided differently", differ * 100.0);
     assert!(
         differ <= 5e-3,
         "{:.3} % decided differently",
