@@ -31,6 +31,9 @@ struct Measured {
     decisions_differ: f64,
     rmse: f64,
     exact_ms: f64,
+    /// The process's peak once the default's frames were made, and at the end (with the
+    /// exact method's frames beside them).
+    default_peak_gb: f64,
     peak_gb: f64,
 }
 
@@ -76,17 +79,18 @@ fn main() {
             decisions_differ: number(&row["decisions_differ_vs_exact"]) * 100.0,
             rmse: number(&row["intensity_vs_exact"]["rmse"]),
             exact_ms: number(&exact["ms"]),
+            default_peak_gb: number(&row["peak_memory_bytes"]) / 1e9,
             peak_gb: number(&report["peak_memory_bytes"]) / 1e9,
         });
     }
     let _ = std::fs::remove_file(&json);
     let mut table = String::from(
-        "| DEM | made | mesh precision | frame | light move | eye move | material | vs exact: decisions differ | vs exact: intensity RMSE | exact frame | peak memory | peak / heights |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| DEM | made | mesh precision | frame | light move | eye move | material | vs exact: decisions differ | vs exact: intensity RMSE | exact frame | peak memory, default | default's peak / heights | peak memory, with exact |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for m in &measured {
         let heights_gb = (m.side * m.side * 4) as f64 / 1e9;
         table.push_str(&format!(
-            "| {0}^2 | {1:.1} s | {2:.2} | {3:.0} ms | {4:.0} ms | {5:.0} ms | {6:.0} ms | {7:.3} % | {8:.2} | {9:.0} ms | {10:.2} GB | {11:.1} |\n",
+            "| {0}^2 | {1:.1} s | {2:.2} | {3:.0} ms | {4:.0} ms | {5:.0} ms | {6:.0} ms | {7:.3} % | {8:.2} | {9:.0} ms | {10:.2} GB | {11:.2} | {12:.2} GB |\n",
             m.side,
             m.made_s,
             m.precision,
@@ -97,15 +101,16 @@ fn main() {
             m.decisions_differ,
             m.rmse,
             m.exact_ms,
+            m.default_peak_gb,
+            m.default_peak_gb / heights_gb,
             m.peak_gb,
-            m.peak_gb / heights_gb,
         ));
     }
     print!("{table}");
     std::fs::write(
         results.join("size_sweep.md"),
         format!(
-            "# A frame's cost against the DEM's size\n\n`cargo bench --bench size_sweep`: the bundled tile resampled through its surface with fractal detail finer than its cells (`demray bench --upsample N --methods default,exact --repeat 3`), the default method's median frame at 1280 x 720 with the mesh built and its frames after one change, against the exact method at the DEM's own resolution (every sample, by rays through the maximum mipmap), and the whole process's peak memory (made in memory, the 1201^2 tile itself first). Where the DEM has more samples than the mesh's vertex budget, the default's rays from the eye and its rays where the sweep is unsure meet the samples themselves.\n\n{table}\n![Frame time and peak memory against cells, log-log](size_sweep.png)\n"
+            "# A frame's cost against the DEM's size\n\n`cargo bench --bench size_sweep`: the bundled tile resampled through its surface with fractal detail finer than its cells (`demray bench --upsample N --methods default,exact --repeat 3`), the default method's median frame at 1280 x 720 with the mesh built and its frames after one change, against the exact method at the DEM's own resolution (every sample, by rays through the maximum mipmap), and the process's peak memory once the default's frames were made and at the end, with the exact method's frames beside them (made in memory, the 1201^2 tile itself first). Where the DEM has more samples than the mesh's vertex budget, the default's rays from the eye and its rays where the sweep is unsure meet the samples themselves.\n\n{table}\n![Frame time and peak memory against cells, log-log](size_sweep.png)\n"
         ),
     )
     .expect("the results file");
@@ -134,7 +139,7 @@ fn plot(measured: &[Measured], path: &Path) {
             ("frame (ms)", BLUE, |m| m.frame_ms),
             ("light move (ms)", GREEN, |m| m.light_ms),
             ("exact frame (ms)", MAGENTA, |m| m.exact_ms),
-            ("peak memory (MB)", RED, |m| m.peak_gb * 1e3),
+            ("peak memory, default (MB)", RED, |m| m.default_peak_gb * 1e3),
         ];
         let mut chart = ChartBuilder::on(&root)
             .caption(

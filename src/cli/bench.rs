@@ -101,6 +101,9 @@ pub struct Row {
     pub intensity_vs_exact: Option<IntensityError>,
     pub triangles: usize,
     pub shadow_rays: usize,
+    /// The process's peak memory once this row's frames were made: the first row's is its
+    /// method's alone, a later one's the most of every row so far.
+    pub peak_memory_bytes: Option<u64>,
 }
 
 /// What a frame costs when only part of the scene changed: medians, the default method.
@@ -206,6 +209,8 @@ struct Case {
 struct Measured {
     case: Case,
     ms: f64,
+    /// The process's peak memory once this case's frames were made.
+    peak_memory_bytes: Option<u64>,
     frame: Frame,
     gbuffer: Arc<demray::eye_pass::GBuffer>,
     mask: Arc<demray::shadow::ShadowMask>,
@@ -319,6 +324,7 @@ pub fn run(args: BenchArgs) -> CliResult {
                 lod_error_px: DEFAULT_LOD_ERROR_PX,
             },
             ms,
+            peak_memory_bytes: peak_memory_bytes(),
             frame,
             gbuffer,
             mask,
@@ -354,6 +360,7 @@ pub fn run(args: BenchArgs) -> CliResult {
         measured.push(Measured {
             case,
             ms,
+            peak_memory_bytes: peak_memory_bytes(),
             frame,
             gbuffer,
             mask,
@@ -423,6 +430,7 @@ pub fn run(args: BenchArgs) -> CliResult {
                 intensity_vs_exact: exact.map(|e| intensity_error(&m.frame.image, &e.frame.image)),
                 triangles: m.frame.stats.triangles,
                 shadow_rays: m.frame.stats.shadow_rays,
+                peak_memory_bytes: m.peak_memory_bytes,
             };
             eprintln!(
                 "  {:<10} p={:<5} R={:<5} lod={:<4} {:>9.1} ms  differ {:>7.3} %  rmse {:>6.2}  max {:>6.1}",
