@@ -139,7 +139,9 @@ fn plot(measured: &[Measured], path: &Path) {
             ("frame (ms)", BLUE, |m| m.frame_ms),
             ("light move (ms)", GREEN, |m| m.light_ms),
             ("exact frame (ms)", MAGENTA, |m| m.exact_ms),
-            ("peak memory, default (MB)", RED, |m| m.default_peak_gb * 1e3),
+            ("peak memory, default (MB)", RED, |m| {
+                m.default_peak_gb * 1e3
+            }),
         ];
         let mut chart = ChartBuilder::on(&root)
             .caption(
