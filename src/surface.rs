@@ -103,7 +103,8 @@ impl Surface {
     }
 
     /// The surface with each coefficient held as its difference from the sample under it, in
-    /// half precision where that difference is under [`EXACT_FROM`] metres.
+    /// half precision where that difference is under [`EXACT_FROM`] metres; in f32 where so
+    /// many differences are larger that holding them whole would take more memory.
     pub fn fit_over_samples(dem: &Arc<Dem>) -> Surface {
         let (w, h) = (dem.width, dem.height);
         let mut residual = vec![f16::ZERO; (w + 2) * (h + 2)];
@@ -136,6 +137,11 @@ impl Surface {
                 .collect();
             exact.extend(kept.into_iter().flatten());
         });
+        // On terrain rough everywhere the coefficients kept whole would outgrow what half
+        // precision saves: the net in f32 is smaller then.
+        if std::mem::size_of_val(exact.as_slice()) >= std::mem::size_of_val(residual.as_slice()) {
+            return Surface::fit(dem);
+        }
         Surface {
             width: w,
             height: h,
@@ -760,15 +766,17 @@ mod tests {
 
     #[test]
     fn a_net_over_the_samples_evaluates_as_the_net_in_f32_within_its_bound() {
-        // Hills and noise of up to 80 m a sample: most differences under 32 m, some over.
+        // Hills, and three spikes of 400 m whose coefficients differ from them by more than
+        // 32 m.
         let d = Arc::new(dem(41, 29, |c, r| {
             let hills = 200.0 * (c as f32 * 0.3).sin() * (r as f32 * 0.2).cos();
-            2000.0 + hills + ((c * 7919 + r * 104_729) % 1000) as f32 * 0.08
+            let spike = [(5, 7), (20, 14), (39, 27)].contains(&(c, r));
+            2000.0 + hills + if spike { 400.0 } else { 0.0 }
         }));
         let (full, compact) = (Surface::fit(&d), Surface::fit_over_samples(&d));
         // Rough enough that some coefficients are kept whole, not all.
         let whole = compact.coefficients_kept_whole();
-        assert!(whole > 0 && whole < 43 * 31 / 2, "{whole} kept whole");
+        assert!(whole > 0 && whole < 43 * 31 / 8, "{whole} kept whole");
         // The basis weights sum to one, and their derivatives' magnitudes to at most two.
         let bound = compact.coefficient_error_bound() + full.coefficient_error_bound();
         assert!(bound > 0.0 && bound < 1.0, "{bound}");
@@ -788,6 +796,10 @@ mod tests {
                 assert!((p.height - exact.height).abs() <= bound, "({i}, {j})");
             }
         }
+        // Noise of hundreds of metres a sample: most coefficients would be kept whole, and
+        // the net is held in f32 instead.
+        let noise = Surface::fit_over_samples(&Arc::new(rough(41, 29)));
+        assert!(matches!(noise.net, Net::Full(_)));
         // A plane's net is its samples, continued: no differences at all.
         let plane = Arc::new(dem(9, 7, |c, r| 2.0 * c as f32 - 3.0 * r as f32 + 100.0));
         assert!(Surface::fit_over_samples(&plane).coefficient_error_bound() < 1e-6);
