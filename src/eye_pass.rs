@@ -159,11 +159,11 @@ impl GBuffer {
             // is then treated as if drawn itself.
             let t = match mesh.block_of_primitive(sample.id) {
                 None => sample.id as usize,
-                Some(block) if mesh.blocks.is_flat(block) => {
+                Some(block) if mesh.blocks().is_flat(block) => {
                     // Exactly on the block's plane, through three of its corners: the coarse
                     // triangle itself may be a sliver along a side, with no plane of its own.
                     let [a, b, c] = mesh
-                        .blocks
+                        .blocks()
                         .corners(block, mesh.cols)
                         .map(|v| mesh.positions[v as usize].as_dvec3());
                     mesh.triangle_under(block, plane_hit(a, b, c, ray.origin, ray.dir))

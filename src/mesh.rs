@@ -30,7 +30,7 @@ pub enum MeshError {
 impl crate::stage::Bytes for Mesh {
     fn bytes(&self) -> usize {
         use crate::stage::bytes_of;
-        bytes_of(&self.positions) + self.blocks.bytes()
+        bytes_of(&self.positions) + self.blocks.get().map_or(0, Blocks::bytes)
     }
 }
 
@@ -53,8 +53,9 @@ pub struct Mesh {
     /// The steepest triangle's gradient (tan of its slope): a sun higher than this can cast
     /// no shadow on this mesh.
     pub max_slope: f64,
-    /// Its blocks, which the eye pass may draw coarser (see `lod`).
-    pub blocks: Blocks,
+    /// Its blocks, which a rasterised pass may draw coarser (see `lod`): found on first use,
+    /// as a mesh that only feeds the sun's sweep needs none.
+    blocks: std::sync::OnceLock<Blocks>,
 }
 
 /// The most vertices a renderer's mesh takes by default (4096^2): a larger DEM is meshed at
@@ -169,9 +170,8 @@ impl Mesh {
             min,
             max,
             max_slope: 0.0,
-            blocks: Blocks::default(),
+            blocks: std::sync::OnceLock::new(),
         };
-        mesh.blocks = Blocks::find(cols, rows, &mesh.positions, e);
         // Compared squared, and from the faces' unnormalised normals: one root for the mesh.
         let steepest_squared = (0..mesh.triangle_count())
             .into_par_iter()
@@ -190,6 +190,17 @@ impl Mesh {
             .reduce(|| 0.0, f64::max);
         mesh.max_slope = steepest_squared.sqrt();
         Ok(mesh)
+    }
+
+    /// The mesh's blocks, found the first time they are asked for.
+    pub fn blocks(&self) -> &Blocks {
+        self.blocks
+            .get_or_init(|| Blocks::find(self.cols, self.rows, &self.positions, self.exaggeration))
+    }
+
+    /// Its blocks where something has asked for them already.
+    pub fn found_blocks(&self) -> Option<&Blocks> {
+        self.blocks.get()
     }
 
     pub fn triangle_count(&self) -> usize {
@@ -243,7 +254,7 @@ impl Mesh {
 
     /// Triangle ids and the ids of blocks' coarser triangles after them: how many in all.
     pub fn primitive_count(&self) -> usize {
-        self.triangle_count() + self.blocks.count() * BLOCK_PRIMITIVES
+        self.triangle_count() + self.blocks().count() * BLOCK_PRIMITIVES
     }
 
     /// Id of triangle k of block b drawn coarser than the mesh.
@@ -274,7 +285,7 @@ impl Mesh {
     /// The mesh's own triangle under a point of block `block` (the nearest in the block to
     /// a point beyond it).
     pub fn triangle_under(&self, block: usize, p: DVec3) -> usize {
-        let (i0, j0) = self.blocks.origin(block);
+        let (i0, j0) = self.blocks().origin(block);
         self.triangle_within(p, (i0, j0), (BLOCK, BLOCK))
     }
 

@@ -832,7 +832,7 @@ impl Renderer {
             rays_meet_samples,
             triangles: mesh.triangle_count(),
             drawn: visibility.as_ref().map_or(0, |v| v.drawn_triangles(&mesh)),
-            flat_cells: mesh.blocks.flat_cells(),
+            flat_cells: mesh.found_blocks().map_or(0, |b| b.flat_cells()),
             coarse_blocks: visibility.as_ref().map_or(0, |v| v.raster.coarse_blocks),
             lit: pass.map_or(0, |l| l.lit_count),
             light_buffer: pass

@@ -20,7 +20,7 @@ fn fans_on_flat_ground_draw_fewer_triangles_and_change_no_pixel() {
     let dem = load(&path).expect("the crop loads");
     let surface = Surface::fit(&dem);
     let mesh = Mesh::build(&surface, 1.0, 1.0).expect("a mesh");
-    let flat_share = mesh.blocks.flat_cells() as f64 / (mesh.triangle_count() / 2) as f64;
+    let flat_share = mesh.blocks().flat_cells() as f64 / (mesh.triangle_count() / 2) as f64;
     assert!(
         flat_share > 0.2,
         "only {flat_share:.2} of the cells are flat"
@@ -47,11 +47,11 @@ fn fans_on_flat_ground_draw_fewer_triangles_and_change_no_pixel() {
     );
     // A block's 512 triangles become 62: at least half of the flat triangles are saved.
     assert!(
-        fine.raster.set_up - fans.raster.set_up >= mesh.blocks.flat_cells(),
+        fine.raster.set_up - fans.raster.set_up >= mesh.blocks().flat_cells(),
         "fans set up {} triangles, the mesh {}, for {} flat cells",
         fans.raster.set_up,
         fine.raster.set_up,
-        mesh.blocks.flat_cells()
+        mesh.blocks().flat_cells()
     );
 
     let (a, b) = (

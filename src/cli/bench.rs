@@ -637,7 +637,7 @@ fn savings(r: &mut Renderer, base: &Scene, repeat: usize) -> Result<Savings, dem
         alternating_default_ms,
         alternating_reference_ms,
         default_speed_up: alternating_reference_ms / alternating_default_ms,
-        flat_cells: mesh.blocks.flat_cells(),
+        flat_cells: mesh.blocks().flat_cells(),
         eye_pass_lod_ms: eye_pass(Detail::Adaptive {
             max_error_px: DEFAULT_LOD_ERROR_PX,
         })?,

@@ -81,7 +81,7 @@ impl Detail {
             Detail::Triangles => None,
             Detail::Adaptive { max_error_px } => {
                 Some(
-                    mesh.blocks
+                    mesh.blocks()
                         .levels(view, max_error_px, &mesh.positions, mesh.cols),
                 )
             }
@@ -259,7 +259,7 @@ mod tests {
         )
         .unwrap();
         let mesh = plane(41, 37);
-        assert_eq!(mesh.blocks.flat_count, 4, "2 x 2 whole blocks are flat");
+        assert_eq!(mesh.blocks().flat_count, 4, "2 x 2 whole blocks are flat");
         for detail in [Detail::Triangles, Detail::Adaptive { max_error_px: 0.0 }] {
             let hits = counts(&view, &mesh, detail);
             assert!(hits.iter().all(|h| *h == 1), "{detail:?}: {hits:?}");
@@ -292,10 +292,11 @@ mod tests {
         // More error than a render allows, so that most blocks are coarse.
         let max_error_px = 1.0;
         let levels = mesh
-            .blocks
+            .blocks()
             .levels(&view, max_error_px, &mesh.positions, mesh.cols);
-        let strides: std::collections::BTreeSet<u8> =
-            (0..mesh.blocks.count()).map(|b| levels.level(b)).collect();
+        let strides: std::collections::BTreeSet<u8> = (0..mesh.blocks().count())
+            .map(|b| levels.level(b))
+            .collect();
         assert!(strides.len() >= 3, "levels {strides:?}");
         let hits = counts(&view, &mesh, Detail::Adaptive { max_error_px });
         assert!(hits.iter().all(|h| *h == 1), "{hits:?}");

@@ -23,11 +23,15 @@ pub(super) fn for_each_primitive(
     for j in rows {
         for i in columns.clone() {
             if let Some(levels) = levels
-                && let Some(block) = mesh.blocks.block_of_cell(i, j)
+                && let Some(block) = mesh.blocks().block_of_cell(i, j)
                 && levels.is_coarse(block)
             {
-                if mesh.blocks.origin(block) == (i, j) {
-                    for (k, t) in mesh.blocks.triangles(levels, block, mesh.cols).enumerate() {
+                if mesh.blocks().origin(block) == (i, j) {
+                    for (k, t) in mesh
+                        .blocks()
+                        .triangles(levels, block, mesh.cols)
+                        .enumerate()
+                    {
                         draw(t, mesh.block_primitive_id(block, k));
                     }
                 }
