@@ -83,6 +83,7 @@ impl Surface {
         let mut control = vec![0f32; (w + 2) * (h + 2)];
         fit_bands(dem, band_rows(dem), |first, rows| {
             control[first * (w + 2)..][..rows.len()].copy_from_slice(rows);
+            true
         });
         Surface {
             width: w,
@@ -109,6 +110,11 @@ impl Surface {
         let (w, h) = (dem.width, dem.height);
         let mut residual = vec![f16::ZERO; (w + 2) * (h + 2)];
         let mut exact = Vec::new();
+        // On terrain rough everywhere the coefficients kept whole would outgrow what half
+        // precision saves: the net in f32 is smaller then, and the fit stops to make it.
+        let outgrown = |exact: &Vec<(usize, f32)>, residual: &Vec<f16>| {
+            std::mem::size_of_val(exact.as_slice()) >= std::mem::size_of_val(residual.as_slice())
+        };
         fit_bands(dem, band_rows(dem), |first, rows| {
             let out = &mut residual[first * (w + 2)..][..rows.len()];
             let kept: Vec<Vec<(usize, f32)>> = out
@@ -136,10 +142,9 @@ impl Surface {
                 )
                 .collect();
             exact.extend(kept.into_iter().flatten());
+            !outgrown(&exact, &residual)
         });
-        // On terrain rough everywhere the coefficients kept whole would outgrow what half
-        // precision saves: the net in f32 is smaller then.
-        if std::mem::size_of_val(exact.as_slice()) >= std::mem::size_of_val(residual.as_slice()) {
+        if outgrown(&exact, &residual) {
             return Surface::fit(dem);
         }
         Surface {
@@ -158,17 +163,17 @@ impl Surface {
     /// and half precision's rounding of the largest difference held in it.
     pub fn coefficient_error_bound(&self) -> f64 {
         let largest = |values: &mut dyn Iterator<Item = f64>| values.fold(0f64, f64::max);
-        let f32_rounding = |control: &mut dyn Iterator<Item = f32>| {
-            largest(&mut control.map(|c| c.abs() as f64)) * f32::EPSILON as f64 / 2.0
-        };
+        let f32_rounding = f32::EPSILON as f64 / 2.0;
         match &self.net {
-            Net::Full(control) => f32_rounding(&mut control.iter().copied()),
+            Net::Full(control) => {
+                largest(&mut control.iter().map(|c| c.abs() as f64)) * f32_rounding
+            }
             Net::OverSamples {
                 residual, exact, ..
             } => {
                 let held = residual.iter().filter(|d| !d.is_nan());
                 largest(&mut held.map(|d| d.to_f64().abs())) * f16::EPSILON.to_f64() / 2.0
-                    + f32_rounding(&mut exact.iter().map(|(_, c)| *c))
+                    + largest(&mut exact.iter().map(|(_, c)| c.abs() as f64)) * f32_rounding
             }
         }
     }
@@ -388,10 +393,10 @@ fn band_rows(dem: &Dem) -> usize {
 
 /// Fits the net a band of `band` sample rows at a time and passes each band's coefficient rows
 /// to `emit` with the first net row they fill, so that no second grid sits beside what
-/// `emit` keeps. The columns' recursions run over the band and PADDING real samples beyond
+/// `emit` keeps; stops where `emit` returns false. The columns' recursions run over the band and PADDING real samples beyond
 /// each side that is not the grid's edge, where they settle to within z^PADDING (1e-9) of
 /// the whole columns'; the rows' recursions run over whole rows.
-fn fit_bands(dem: &Dem, band: usize, mut emit: impl FnMut(usize, &[f32])) {
+fn fit_bands(dem: &Dem, band: usize, mut emit: impl FnMut(usize, &[f32]) -> bool) {
     let (w, h) = (dem.width, dem.height);
     let mut rows = Vec::new();
     let mut start = 0;
@@ -407,7 +412,9 @@ fn fit_bands(dem: &Dem, band: usize, mut emit: impl FnMut(usize, &[f32])) {
         rows.clear();
         rows.resize((last - first) * (w + 2), 0f32);
         band_coefficients(dem, start..end, first - start, &mut rows);
-        emit(first, &rows);
+        if !emit(first, &rows) {
+            return;
+        }
         start = end;
     }
 }
@@ -496,24 +503,22 @@ fn predicted(dem: &Dem, i: usize, j: usize) -> f64 {
     sum
 }
 
-/// [`predicted`] for a whole net row (width + 2 values).
+/// [`predicted`] for a whole net row (width + 2 values): a row of samples copied, between
+/// its two continued ends.
 fn predicted_row(dem: &Dem, j: usize, out: &mut [f64]) {
     let w = dem.width;
-    out.fill(0.0);
-    for (row, weight) in continued(j, dem.height) {
-        if weight == 0.0 {
-            continue;
-        }
-        let samples = &dem.heights[row * w..][..w];
+    if (1..=dem.height).contains(&j) {
+        let samples = &dem.heights[(j - 1) * w..][..w];
         out[1..=w]
             .iter_mut()
             .zip(samples)
-            .for_each(|(o, s)| *o += weight * *s as f64);
-        for i in [0, w + 1] {
-            for (col, along_cols) in continued(i, w) {
-                out[i] += weight * along_cols * samples[col] as f64;
-            }
-        }
+            .for_each(|(o, s)| *o = *s as f64);
+        out[0] = predicted(dem, 0, j);
+        out[w + 1] = predicted(dem, w + 1, j);
+    } else {
+        out.iter_mut()
+            .enumerate()
+            .for_each(|(i, o)| *o = predicted(dem, i, j));
     }
 }
 
@@ -626,10 +631,10 @@ fn basis(t: f64) -> ([f64; 4], [f64; 4]) {
 const PADDING: usize = 16;
 
 /// The coefficients of `lanes` lines of n samples each into `out`, with one more beyond each
-/// end: (n + 2) x lanes values. An end that is `open` is not the line's own: its padding
-/// holds the real samples beyond it, which settle the recursions to within z^PADDING there. The lines are interleaved (sample k of line l at `k * lanes +
-/// l`, in `out` alike) and held in `line` at rows `PADDING..PADDING + n`, whose padding this
-/// fills. Running the lines side by side lets each step of the recursions work on a row of
+/// end: (n + 2) x lanes values. The lines are interleaved (sample k of line l at
+/// `k * lanes + l`, in `out` alike) and held in `line` at rows `PADDING..PADDING + n`, whose
+/// padding this fills. An end that is `open` is not the line's own: its padding holds the
+/// real samples beyond it already, which settle the recursions to within z^PADDING there. Running the lines side by side lets each step of the recursions work on a row of
 /// lanes at once, where one line alone waits on its previous value at every step.
 fn coefficients(line: &mut [f64], lanes: usize, open: [bool; 2], out: &mut [f32]) {
     let n = line.len() / lanes - 2 * PADDING;
@@ -754,6 +759,7 @@ mod tests {
         fit_bands(&d, 40, |first, rows| {
             banded[first * 39..][..rows.len()].copy_from_slice(rows);
             bands += 1;
+            true
         });
         assert_eq!(bands, 8, "seven of 40 rows and the last 20");
         for (k, (a, b)) in banded.iter().zip(whole).enumerate() {
