@@ -16,7 +16,7 @@ use crate::mesh::{Mesh, plane_normal};
 use crate::raster::{Cull, Detail, RasterStats, ZBuffer, rasterise};
 use crate::reference::Bvh;
 use crate::surface::Surface;
-use crate::tin::Tin;
+use crate::tin::{Footprint, Tin};
 
 impl crate::stage::Bytes for Visibility {
     fn bytes(&self) -> usize {
@@ -198,14 +198,15 @@ impl GBuffer {
     }
 
     /// The G-buffer of one primary ray per pixel centre against the DEM's own triangulated
-    /// samples (`tin`, walked through its maximum mipmap): the exact reference at full
-    /// resolution, with no mesh. Triangle ids number the cells of the sample grid as a mesh at
+    /// samples (`tin`, walked through its maximum mipmap), with no mesh: the exact reference
+    /// at full resolution, or with a `footprint` coarser cells where a pixel covers them. Triangle ids number the cells of the sample grid as a mesh at
     /// precision 1 would.
     pub fn trace_samples(
         tin: &Tin,
         view: &View,
         surface: &Surface,
         dem: &Dem,
+        footprint: Option<&Footprint>,
         reuse: Option<GBuffer>,
         cancel: &Cancel,
     ) -> Result<GBuffer, Cancelled> {
@@ -214,8 +215,8 @@ impl GBuffer {
         texels.resize(w * view.height as usize, None);
         let texel_at = |i: usize| -> Option<Texel> {
             let ray = view.ray((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
-            let hit = tin.first_hit(&ray)?;
-            let point = ray.origin + ray.dir * hit.t;
+            let hit = tin.first_hit(&ray, footprint)?;
+            let point = hit.point;
             let cells = dem.width.saturating_sub(1);
             let id = 2 * (hit.cell.1 * cells + hit.cell.0) + hit.half;
             let id = u32::try_from(id).unwrap_or(u32::MAX);

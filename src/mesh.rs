@@ -8,6 +8,7 @@
 use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 
+use crate::dem::Dem;
 use crate::lod::{BLOCK, BLOCK_PRIMITIVES, Blocks, half_of_cell};
 use crate::surface::{Surface, SurfacePoint};
 
@@ -87,13 +88,76 @@ fn vertex_count(samples: usize, precision: f64) -> usize {
     ((((samples - 1) as f64) * precision).round() as usize).max(1) + 1
 }
 
+/// Where a mesh's heights come from.
+#[derive(Clone, Copy)]
+pub enum Heights<'a> {
+    /// The B-spline surface, as the paper cuts it.
+    Surface(&'a Surface),
+    /// The DEM's samples themselves, by cubic convolution (Keys' kernel, GDAL's "cubic"),
+    /// for a mesh that only feeds a sun's sweep where the rays from the eye and the sun meet
+    /// the samples: sixteen samples read a vertex where the surface would decode sixteen
+    /// coefficients. Like the surface it passes through the samples and keeps a ridge's
+    /// crest between them, which straight lines between samples would cut, shortening the
+    /// shadows it casts.
+    Samples(&'a Dem),
+}
+
+/// The cubic convolution of `dem`'s samples at sample position (u, v) (Keys 1981, a = -1/2),
+/// the edge samples repeated beyond the grid.
+fn cubic_convolution(dem: &Dem, u: f64, v: f64) -> f64 {
+    let weights = |t: f64| {
+        let (t2, t3) = (t * t, t * t * t);
+        [
+            (-t3 + 2.0 * t2 - t) / 2.0,
+            (3.0 * t3 - 5.0 * t2 + 2.0) / 2.0,
+            (-3.0 * t3 + 4.0 * t2 + t) / 2.0,
+            (t3 - t2) / 2.0,
+        ]
+    };
+    let first = |x: f64, n: usize| (x.floor() as isize).clamp(0, n as isize - 1);
+    let (i, j) = (first(u, dem.width), first(v, dem.height));
+    let (wu, wv) = (weights(u - i as f64), weights(v - j as f64));
+    let clamped = |k: isize, n: usize| k.clamp(0, n as isize - 1) as usize;
+    let mut height = 0.0;
+    for (b, wb) in wv.iter().enumerate() {
+        let row = clamped(j - 1 + b as isize, dem.height) * dem.width;
+        let mut across = 0.0;
+        for (a, wa) in wu.iter().enumerate() {
+            across += wa * dem.heights[row + clamped(i - 1 + a as isize, dem.width)] as f64;
+        }
+        height += wb * across;
+    }
+    height
+}
+
+impl Heights<'_> {
+    fn size(&self) -> (usize, usize) {
+        match self {
+            Heights::Surface(s) => (s.width(), s.height()),
+            Heights::Samples(d) => (d.width, d.height),
+        }
+    }
+
+    fn cell_size(&self) -> [f64; 2] {
+        match self {
+            Heights::Surface(s) => s.cell_size,
+            Heights::Samples(d) => d.cell_size,
+        }
+    }
+}
+
 impl Mesh {
     /// Samples `surface` at `precision` with heights scaled by `exaggeration`.
     pub fn build(surface: &Surface, precision: f64, exaggeration: f64) -> Result<Mesh, MeshError> {
+        Mesh::of(Heights::Surface(surface), precision, exaggeration)
+    }
+
+    /// Cuts `heights` at `precision` with heights scaled by `exaggeration`.
+    pub fn of(heights: Heights, precision: f64, exaggeration: f64) -> Result<Mesh, MeshError> {
         if !(precision.is_finite() && precision > 0.0) {
             return Err(MeshError::BadPrecision(precision));
         }
-        let (w, h) = (surface.width(), surface.height());
+        let (w, h) = heights.size();
         let (cols, rows) = (
             vertex_count(w, precision.min(1e6)),
             vertex_count(h, precision.min(1e6)),
@@ -118,32 +182,42 @@ impl Mesh {
                 0.0
             },
         ];
-        let [cx, cy] = surface.cell_size;
+        let [cx, cy] = heights.cell_size();
         let (half_u, half_v) = ((w.max(1) - 1) as f64 / 2.0, (h.max(1) - 1) as f64 / 2.0);
         let e = if exaggeration.is_finite() {
             exaggeration
         } else {
             1.0
         };
-        // Row by row through the surface's separable grid. Shading takes its normals from the
-        // surface at each pixel's own point, so the vertices need none.
-        let grid = surface.grid(cols, rows);
+        let position = |i: usize, j: usize, height: f64| {
+            let (u, v) = (i as f64 * step[0], j as f64 * step[1]);
+            DVec3::new((u - half_u) * cx, (half_v - v) * cy, height * e).as_vec3()
+        };
+        // Shading takes its normals from the surface at each pixel's own point, so the
+        // vertices need none.
         let mut positions = vec![Vec3::ZERO; cols * rows];
-        positions
-            .par_chunks_mut(cols.max(1))
-            .enumerate()
-            .for_each_init(
-                || (Vec::new(), vec![SurfacePoint::default(); cols]),
-                |(scratch, points), (j, row)| {
-                    grid.row(j, false, scratch, points);
-                    let v = j as f64 * step[1];
-                    for (i, (point, p)) in points.iter().zip(row.iter_mut()).enumerate() {
-                        let u = i as f64 * step[0];
-                        *p = DVec3::new((u - half_u) * cx, (half_v - v) * cy, point.height * e)
-                            .as_vec3();
-                    }
-                },
-            );
+        let rows_of = positions.par_chunks_mut(cols.max(1)).enumerate();
+        match heights {
+            // Row by row through the surface's separable grid.
+            Heights::Surface(surface) => {
+                let grid = surface.grid(cols, rows);
+                rows_of.for_each_init(
+                    || (Vec::new(), vec![SurfacePoint::default(); cols]),
+                    |(scratch, points), (j, row)| {
+                        grid.row(j, false, scratch, points);
+                        for (i, (point, p)) in points.iter().zip(row.iter_mut()).enumerate() {
+                            *p = position(i, j, point.height);
+                        }
+                    },
+                );
+            }
+            Heights::Samples(dem) => rows_of.for_each(|(j, row)| {
+                let v = j as f64 * step[1];
+                for (i, p) in row.iter_mut().enumerate() {
+                    *p = position(i, j, cubic_convolution(dem, i as f64 * step[0], v));
+                }
+            }),
+        }
         let (min, max) = positions
             .par_iter()
             .fold(
@@ -173,19 +247,26 @@ impl Mesh {
             blocks: std::sync::OnceLock::new(),
         };
         // Compared squared, and from the faces' unnormalised normals: one root for the mesh.
-        let steepest_squared = (0..mesh.triangle_count())
+        // Cell by cell along the rows, where triangle by triangle would divide its id.
+        let steepest_squared = (0..rows.saturating_sub(1))
             .into_par_iter()
-            .map(|t| {
-                let [a, b, c] = mesh.vertices(t);
-                let n = (b - a).cross(c - a);
-                let (level, size) = (n.z * n.z, n.length_squared());
-                if size == 0.0 {
-                    0.0 // no face, as a level one
-                } else if level < 1e-24 * size {
-                    f64::INFINITY
-                } else {
-                    (n.x * n.x + n.y * n.y) / level
+            .map(|j| {
+                let mut steepest = 0.0f64;
+                for i in 0..cols - 1 {
+                    for corners in mesh.cell_triangles(i, j) {
+                        let [a, b, c] = corners.map(|k| mesh.positions[k as usize].as_dvec3());
+                        let n = (b - a).cross(c - a);
+                        let (level, size) = (n.z * n.z, n.length_squared());
+                        steepest = steepest.max(if size == 0.0 {
+                            0.0 // no face, as a level one
+                        } else if level < 1e-24 * size {
+                            f64::INFINITY
+                        } else {
+                            (n.x * n.x + n.y * n.y) / level
+                        });
+                    }
                 }
+                steepest
             })
             .reduce(|| 0.0, f64::max);
         mesh.max_slope = steepest_squared.sqrt();
@@ -331,6 +412,36 @@ mod tests {
     fn surface(w: usize, h: usize) -> Surface {
         let heights = (0..w * h).map(|i| (i % w) as f32 * 2.0).collect();
         Surface::fit(&Dem::from_heights(w, h, heights, [10.0, 20.0]))
+    }
+
+    #[test]
+    fn a_mesh_through_the_samples_passes_through_them_and_keeps_their_planes() {
+        // Random heights: at a whole step of 2 samples each vertex is its sample, exaggerated.
+        let (w, h) = (9, 7);
+        let heights: Vec<f32> = (0..w * h).map(|i| ((i * 37) % 97) as f32).collect();
+        let dem = Dem::from_heights(w, h, heights.clone(), [10.0, 20.0]);
+        let m = Mesh::of(Heights::Samples(&dem), 0.5, 1.5).unwrap();
+        assert_eq!((m.cols, m.rows), (5, 4));
+        for j in 0..m.rows {
+            for i in 0..m.cols {
+                let z = m.positions[j * m.cols + i].z;
+                assert_eq!(z, heights[2 * j * w + 2 * i] * 1.5, "({i}, {j})");
+            }
+        }
+        // A plane: at 0.4 vertices a cell (a step of 8/3 samples across) the vertices between
+        // samples stay on it, the edges' too.
+        let plane = |u: f64, v: f64| 3.0 * u - 2.0 * v + 50.0;
+        let heights = (0..w * h).map(|k| plane((k % w) as f64, (k / w) as f64) as f32);
+        let dem = Dem::from_heights(w, h, heights.collect(), [10.0, 20.0]);
+        let m = Mesh::of(Heights::Samples(&dem), 0.4, 1.0).unwrap();
+        assert!((m.step[0] - 8.0 / 3.0).abs() < 1e-12);
+        for j in 0..m.rows {
+            for i in 0..m.cols {
+                let expect = plane(i as f64 * m.step[0], j as f64 * m.step[1]);
+                let z = m.positions[j * m.cols + i].z as f64;
+                assert!((z - expect).abs() < 1e-4, "({i}, {j}): {z} {expect}");
+            }
+        }
     }
 
     #[test]

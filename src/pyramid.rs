@@ -78,47 +78,79 @@ impl Extreme {
     }
 }
 
-/// A level straight from the samples, its nodes `span` cells a side: each node row's
-/// `span + 1` sample rows combined column by column first, then each node's columns, so a
-/// sample is read once per node row that holds it. The raw f32 heights are compared, and
-/// each node's extreme scaled once: a scale keeps the order of heights, or reverses it
-/// where negative.
-fn from_samples(
+/// The grid's samples, row-major, and the factor their heights are scaled by.
+#[derive(Clone, Copy)]
+struct Samples<'a> {
     width: usize,
     height: usize,
-    heights: &[f32],
+    heights: &'a [f32],
     exaggeration: f64,
-    span: usize,
-    extreme: Extreme,
-) -> Vec<f32> {
-    let raw = if exaggeration < 0.0 {
-        extreme.opposite()
-    } else {
-        extreme
-    };
-    let scaled = |z: f32| extreme.round(z as f64 * exaggeration);
-    match raw {
-        Extreme::Highest => raw_extremes(width, height, heights, span, f32::max, scaled),
-        Extreme::Lowest => raw_extremes(width, height, heights, span, f32::min, scaled),
-    }
 }
 
-/// [`from_samples`] with the raw extreme `pick` (monomorphic, so that the rows' loop is
-/// vectorised) and each node's value passed through `scaled`.
-fn raw_extremes(
-    width: usize,
-    height: usize,
-    heights: &[f32],
-    span: usize,
-    pick: impl Fn(f32, f32) -> f32 + Copy + Sync,
-    scaled: impl Fn(f32) -> f32 + Sync,
-) -> Vec<f32> {
-    let (w, h) = ((width - 1).div_ceil(span), (height - 1).div_ceil(span));
-    let mut out = vec![0.0f32; w * h];
-    out.par_chunks_mut(w).enumerate().for_each(|(j, row)| {
+impl Samples<'_> {
+    /// Level 1's highest heights and the lowest of the first level to keep them (nodes of
+    /// `2 << LOWEST_FROM` cells), straight from the samples in one pass: the level-1 node
+    /// rows of one lower node row are made together, then that row, while its sample rows
+    /// are still in the cache, so that the grid is read from memory about once.
+    fn first_levels(&self) -> (Vec<f32>, Vec<f32>) {
+        let span = 2 << LOWEST_FROM;
+        let (cols, rows) = (self.width - 1, self.height - 1);
+        let mut highest = vec![0.0f32; cols.div_ceil(2) * rows.div_ceil(2)];
+        let mut lowest = vec![0.0f32; cols.div_ceil(span) * rows.div_ceil(span)];
+        let rows_each = span / 2;
+        highest
+            .par_chunks_mut(rows_each * cols.div_ceil(2))
+            .zip(lowest.par_chunks_mut(cols.div_ceil(span)))
+            .enumerate()
+            .for_each_init(Vec::new, |columns, (j, (highs, lows))| {
+                for (k, row) in highs.chunks_mut(cols.div_ceil(2)).enumerate() {
+                    self.node_row(2, Extreme::Highest, rows_each * j + k, columns, row);
+                }
+                self.node_row(span, Extreme::Lowest, j, columns, lows);
+            });
+        (highest, lowest)
+    }
+
+    /// Node row `j` of a level with nodes `span` cells a side into `row`: the node row's
+    /// `span + 1` sample rows combined column by column into `columns` first, then each
+    /// node's columns. The raw f32 heights are compared, and each node's extreme scaled
+    /// once: a scale keeps the order of heights, or reverses it where negative.
+    fn node_row(
+        &self,
+        span: usize,
+        extreme: Extreme,
+        j: usize,
+        columns: &mut Vec<f32>,
+        row: &mut [f32],
+    ) {
+        let raw = if self.exaggeration < 0.0 {
+            extreme.opposite()
+        } else {
+            extreme
+        };
+        let scaled = |z: f32| extreme.round(z as f64 * self.exaggeration);
+        match raw {
+            Extreme::Highest => self.node_row_by(span, j, f32::max, scaled, columns, row),
+            Extreme::Lowest => self.node_row_by(span, j, f32::min, scaled, columns, row),
+        }
+    }
+
+    /// [`Samples::node_row`] with the raw extreme `pick` (monomorphic, so that the rows'
+    /// loop is vectorised) and each node's value passed through `scaled`.
+    fn node_row_by(
+        &self,
+        span: usize,
+        j: usize,
+        pick: impl Fn(f32, f32) -> f32 + Copy,
+        scaled: impl Fn(f32) -> f32,
+        columns: &mut Vec<f32>,
+        row: &mut [f32],
+    ) {
+        let (width, heights) = (self.width, self.heights);
         let first = span * j;
-        let mut columns = heights[first * width..(first + 1) * width].to_vec();
-        for r in first + 1..=(span * (j + 1)).min(height - 1) {
+        columns.clear();
+        columns.extend_from_slice(&heights[first * width..(first + 1) * width]);
+        for r in first + 1..=(span * (j + 1)).min(self.height - 1) {
             let line = &heights[r * width..(r + 1) * width];
             columns
                 .iter_mut()
@@ -137,8 +169,7 @@ fn raw_extremes(
         if let Some(out) = outs.next() {
             *out = extreme(&columns[span * (nodes - 1)..]);
         }
-    });
-    out
+    }
 }
 
 /// A level from the one below (`below`'s nodes, with the values `of_below`): each node the
@@ -199,12 +230,16 @@ pub struct Track {
 
 /// A block of cells handed to [`MaxPyramid::walk`]'s visitor: samples `cols` x `rows`
 /// (inclusive), and the ray's parameter on entering and leaving it (padded by a hair).
+/// `step` is 1 for a block of the finest level; a coarser node handed whole (see
+/// [`MaxPyramid::walk_coarsening`]) is 2 x 2 cells of `step` samples a side, its corners
+/// every `step`-th sample (the last cut short at the grid's edge).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Block {
     pub cols: (usize, usize),
     pub rows: (usize, usize),
     pub s_in: f64,
     pub s_out: f64,
+    pub step: usize,
 }
 
 impl MaxPyramid {
@@ -224,8 +259,15 @@ impl MaxPyramid {
                 levels: Vec::new(),
             };
         }
-        // Level 1 from the samples: node (i, j) spans samples 2i..=2i + 2 (clamped).
-        let max = from_samples(width, height, heights, exaggeration, 2, Extreme::Highest);
+        // Level 1 from the samples (node (i, j) spans samples 2i..=2i + 2, clamped), and the
+        // first lowest heights with it.
+        let samples = Samples {
+            width,
+            height,
+            heights,
+            exaggeration,
+        };
+        let (max, mut lowest) = samples.first_levels();
         let mut levels = vec![Level {
             width: cells_w.div_ceil(2),
             height: cells_h.div_ceil(2),
@@ -237,14 +279,7 @@ impl MaxPyramid {
         {
             let k = levels.len();
             let min = match k {
-                LOWEST_FROM => from_samples(
-                    width,
-                    height,
-                    heights,
-                    exaggeration,
-                    2 << k,
-                    Extreme::Lowest,
-                ),
+                LOWEST_FROM => std::mem::take(&mut lowest),
                 k if k > LOWEST_FROM => from_children(last, &last.min, Extreme::Lowest),
                 _ => Vec::new(),
             };
@@ -270,6 +305,11 @@ impl MaxPyramid {
         self.levels
             .last()
             .map_or(f64::NEG_INFINITY, |top| top.max[0] as f64)
+    }
+
+    /// How many levels the pyramid has above the samples.
+    pub fn levels(&self) -> usize {
+        self.levels.len()
     }
 
     /// The grid's samples, [width, height].
@@ -300,6 +340,22 @@ impl MaxPyramid {
         track: &Track,
         clearance: f64,
         from_above: bool,
+        visit: impl FnMut(Block) -> bool,
+    ) -> bool {
+        self.walk_coarsening(track, clearance, from_above, &[], visit)
+    }
+
+    /// [`MaxPyramid::walk`], but a node of 2^(k + 1) cells a side that the ray enters at a
+    /// parameter of at least `coarse_from[k]` is handed whole, as a block with a `step` of
+    /// 2^k, rather than walked into: how a ray from the eye stops at its pixel's footprint.
+    /// The parameters must not fall as k grows, and `coarse_from[0]` is never read (the
+    /// finest blocks are always handed).
+    pub fn walk_coarsening(
+        &self,
+        track: &Track,
+        clearance: f64,
+        from_above: bool,
+        coarse_from: &[f64],
         mut visit: impl FnMut(Block) -> bool,
     ) -> bool {
         let Some(top) = self.levels.len().checked_sub(1) else {
@@ -337,12 +393,13 @@ impl MaxPyramid {
                     continue;
                 }
             }
-            if level == 0 {
+            if level == 0 || coarse_from.get(level).is_some_and(|&from| s_in >= from) {
                 if visit(Block {
                     cols,
                     rows,
                     s_in,
                     s_out,
+                    step: 1 << level,
                 }) {
                     return true;
                 }

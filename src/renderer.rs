@@ -24,7 +24,7 @@ use crate::drape::{Drape, DrapeError};
 use crate::eye_pass::{GBuffer, Visibility};
 use crate::horizon::{Horizon, LineOrder, SweepGrid};
 use crate::light_pass::{Focus, LightPass, LightSource, light_views};
-use crate::mesh::{Mesh, MeshError};
+use crate::mesh::{Heights, Mesh, MeshError};
 use crate::pyramid::MaxPyramid;
 use crate::ramp::Ramp;
 use crate::raster::Detail;
@@ -39,7 +39,7 @@ use crate::shadow::{Occluders, Samples, ShadowMask, ShadowMethod, SunDisc};
 use crate::skyview::{SkyViewError, SkyViewSettings, sky_view_factor};
 use crate::stage::{Bytes, Cache, Inputs, Key, Product, Run, Settings, Stage, StageTime};
 use crate::surface::Surface;
-use crate::tin::Tin;
+use crate::tin::{Footprint, Tin};
 
 /// The largest image side accepted, and the most pixels.
 pub const MAX_IMAGE_SIDE: u32 = 16384;
@@ -243,6 +243,9 @@ impl DrapeFile {
 struct MeshSettings {
     precision: f64,
     exaggeration: f64,
+    /// Through the DEM's samples rather than the surface: a mesh that only feeds the sun's
+    /// sweep where rays meet the samples.
+    through_samples: bool,
 }
 impl Settings for MeshSettings {}
 
@@ -265,6 +268,9 @@ impl Settings for PyramidSettings {}
 #[derive(Clone, Debug, PartialEq)]
 struct EyeRays {
     view: View,
+    /// The pixels' footprint, where coarser cells may stand in for the samples (none for
+    /// the exact method).
+    footprint: Option<Footprint>,
 }
 impl Settings for EyeRays {}
 
@@ -568,13 +574,18 @@ impl Renderer {
             && meshed < scene.precision.min(1.0);
         let mesh = run.run(
             Stage::Mesh,
-            &self.surface,
+            (&self.surface, &self.dem),
             MeshSettings {
                 precision: meshed,
                 exaggeration: scene.exaggeration,
+                through_samples: over_samples,
             },
-            |surface, s, _, _| {
-                Ok::<_, RenderError>(Mesh::build(surface, s.precision, s.exaggeration)?)
+            |(surface, dem), s, _, _| {
+                let heights = match s.through_samples {
+                    true => Heights::Samples(dem),
+                    false => Heights::Surface(surface),
+                };
+                Ok::<_, RenderError>(Mesh::of(heights, s.precision, s.exaggeration)?)
             },
         )?;
 
@@ -638,11 +649,21 @@ impl Renderer {
                 let gbuffer = run.run(
                     Stage::GBuffer,
                     (pyramid, &self.surface, &self.dem),
-                    EyeRays { view },
+                    EyeRays {
+                        view,
+                        footprint: (!exact)
+                            .then(|| Footprint::of(&view, self.dem.cell_size, scene.lod_error_px)),
+                    },
                     |(pyramid, surface, dem), s, old, cancel| {
                         let tin = Tin::with_pyramid(dem, pyramid);
                         Ok::<_, RenderError>(GBuffer::trace_samples(
-                            &tin, &s.view, surface, dem, old, cancel,
+                            &tin,
+                            &s.view,
+                            surface,
+                            dem,
+                            s.footprint.as_ref(),
+                            old,
+                            cancel,
                         )?)
                     },
                 )?;

@@ -17,7 +17,7 @@ use std::borrow::Cow;
 
 use glam::DVec3;
 
-use crate::camera::Ray;
+use crate::camera::{Ray, View};
 use crate::dem::Dem;
 use crate::pyramid::{Block, MaxPyramid, Track};
 use crate::reference::ray_triangle;
@@ -79,11 +79,123 @@ fn beyond(p: f64, rate: f64, hi: f64) -> f64 {
     }
 }
 
+/// The cells `block` is cut into, as (first, last) sample columns and rows: every
+/// `step`-th sample, the last cell cut short at the block's edge.
+fn block_cells(block: &Block) -> impl Iterator<Item = ((usize, usize), (usize, usize))> {
+    let block = *block;
+    let spans = move |(lo, hi): (usize, usize)| {
+        (lo..hi)
+            .step_by(block.step)
+            .map(move |first| (first, (first + block.step).min(hi)))
+    };
+    spans(block.rows).flat_map(move |rows| spans(block.cols).map(move |cols| (cols, rows)))
+}
+
+/// The cell of a `width` x `height` grid (at least 2 x 2) under sample position (u, v),
+/// as its first and last columns and rows, and (u, v) clamped into the grid.
+fn cell_under(width: usize, height: usize, u: f64, v: f64) -> CellAt {
+    let u = u.clamp(0.0, (width - 1) as f64);
+    let v = v.clamp(0.0, (height - 1) as f64);
+    let (i, j) = (
+        (u.floor() as usize).min(width - 2),
+        (v.floor() as usize).min(height - 2),
+    );
+    ((i, i + 1), (j, j + 1), u, v)
+}
+
+type CellAt = ((usize, usize), (usize, usize), f64, f64);
+
+/// The height at (u, v) of the two triangles between samples `cols` x `rows` whose heights
+/// `at` gives, split along the diagonal from (cols.0, rows.0) to (cols.1, rows.1).
+fn cell_height(
+    at: impl Fn(usize, usize) -> f64,
+    cols: (usize, usize),
+    rows: (usize, usize),
+    u: f64,
+    v: f64,
+) -> f64 {
+    let span = |(lo, hi): (usize, usize), x: f64| {
+        ((x - lo as f64) / (hi - lo).max(1) as f64).clamp(0.0, 1.0)
+    };
+    let (fu, fv) = (span(cols, u), span(rows, v));
+    let a = at(cols.0, rows.0);
+    let c = at(cols.1, rows.1);
+    if fv >= fu {
+        // Triangle (a, d, c): below the diagonal in v-down coordinates.
+        let d = at(cols.0, rows.1);
+        a + fv * (d - a) + fu * (c - d)
+    } else {
+        let b = at(cols.1, rows.0);
+        a + fu * (b - a) + fv * (c - b)
+    }
+}
+
+/// Enough coarser levels for any grid a `usize` can index.
+const COARSE_LEVELS: usize = usize::BITS as usize;
+
+/// How finely a ray from the eye needs the surface: where a cell of 2^k samples a side is at
+/// most `max_error_px` pixels wide on the image, the triangles between every 2^k-th sample
+/// stand in for the samples' own, and the ray walks no deeper into the maximum mipmap. A
+/// point it meets is then within half a coarse cell, half that many pixels, of where the
+/// samples would put it, and is moved onto them.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Footprint {
+    /// The depth (metres along the line of sight) from which cells of 2^k samples may
+    /// stand in, for each k.
+    depth_from: [f64; COARSE_LEVELS],
+    forward: DVec3,
+}
+
+impl Footprint {
+    /// The footprint of `view`'s pixels over cells `cell_size` metres a side.
+    pub fn of(view: &View, cell_size: [f64; 2], max_error_px: f64) -> Footprint {
+        // A pixel's size in metres at depth d is near + per_depth * d.
+        let near = view.footprint(0.0);
+        let per_depth = view.footprint(1.0) - near;
+        let cell = cell_size[0].abs().max(cell_size[1].abs());
+        let mut depth_from = [f64::INFINITY; COARSE_LEVELS];
+        let mut wide = cell / max_error_px.max(0.0);
+        for from in &mut depth_from {
+            let depth = if wide <= near {
+                0.0
+            } else {
+                (wide - near) / per_depth
+            };
+            *from = if depth.is_nan() { f64::INFINITY } else { depth };
+            wide *= 2.0;
+        }
+        Footprint {
+            depth_from,
+            forward: view.frame.forward,
+        }
+    }
+
+    /// Along `ray`, the distance from which cells of 2^k samples may stand in, for the first
+    /// `levels` k (written into `out`, which it returns).
+    fn along<'o>(&self, ray: &Ray, levels: usize, out: &'o mut [f64; COARSE_LEVELS]) -> &'o [f64] {
+        // Depth grows along the ray by its cosine with the line of sight.
+        let cosine = ray.dir.dot(self.forward);
+        let levels = levels.min(COARSE_LEVELS);
+        for (from, depth) in out[..levels].iter_mut().zip(&self.depth_from) {
+            let distance = depth / cosine;
+            *from = if distance.is_nan() || cosine <= 0.0 {
+                f64::INFINITY
+            } else {
+                distance
+            };
+        }
+        &out[..levels]
+    }
+}
+
 /// Where a ray from the eye first meets a [`Tin`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TinHit {
     /// Distance along the (unit) ray.
     pub t: f64,
+    /// Where: on the ray, or straight below or above it on the samples' own triangle where
+    /// the ray met coarser cells.
+    pub point: DVec3,
     /// The cell's column and row, and which of its triangles: 0 for (i, j), (i, j + 1),
     /// (i + 1, j + 1), 1 for (i, j), (i + 1, j + 1), (i + 1, j), as [`crate::mesh::Mesh`]
     /// numbers them.
@@ -193,8 +305,10 @@ impl<'a> Tin<'a> {
     }
 
     /// The nearest front face the ray from the eye meets, walking the maximum mipmap: the
-    /// blocks come nearest first, so the first block with a hit holds the nearest.
-    pub fn first_hit(&self, ray: &Ray) -> Option<TinHit> {
+    /// blocks come nearest first, so the first block with a hit holds the nearest. With a
+    /// `footprint`, the ray meets coarser cells where its pixel covers them (see
+    /// [`Footprint`]); without, the samples' own triangles everywhere.
+    pub fn first_hit(&self, ray: &Ray, footprint: Option<&Footprint>) -> Option<TinHit> {
         if self.width < 2 || self.height < 2 {
             return None;
         }
@@ -227,31 +341,91 @@ impl<'a> Tin<'a> {
         if track.reach.is_nan() || track.reach < 0.0 {
             return None;
         }
+        let mut coarse_from = [f64::INFINITY; COARSE_LEVELS];
+        let coarse_from = match footprint {
+            Some(footprint) => footprint.along(ray, self.pyramid.levels(), &mut coarse_from),
+            None => &[],
+        };
         let mut nearest: Option<TinHit> = None;
-        self.pyramid.walk(&track, 0.0, true, |block| {
-            for j in block.rows.0..block.rows.1 {
-                for i in block.cols.0..block.cols.1 {
-                    let [a, b, c, d] = [(i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1)]
-                        .map(|(c, r)| self.corner(c, r));
+        let mut last_step = None;
+        self.pyramid
+            .walk_coarsening(&track, 0.0, true, coarse_from, |block| {
+                let step = block.step;
+                // A ray that leaves finer cells above them and enters coarser ones below
+                // their surface has met the step between the two: a skirt, as chunked
+                // terrain hangs at its seams, so that no ray slips through.
+                if last_step.is_some_and(|last| last < step) {
+                    let s = block.s_in;
+                    let (u, v) = (track.u0 + s * track.du, track.v0 + s * track.dv);
+                    if track.z0 + s * track.rise < self.block_height(&block, u, v) {
+                        nearest = Some(self.onto_samples(s, ray.origin + ray.dir * s));
+                        return true;
+                    }
+                }
+                last_step = Some(step);
+                for (cols, rows) in block_cells(&block) {
+                    let [a, b, c, d] = [
+                        (cols.0, rows.0),
+                        (cols.1, rows.0),
+                        (cols.1, rows.1),
+                        (cols.0, rows.1),
+                    ]
+                    .map(|(c, r)| self.corner(c, r));
                     for (half, corners) in [[a, d, c], [a, c, b]].into_iter().enumerate() {
                         let Some(t) = ray_triangle(corners, ray, (0.0, f64::INFINITY), false)
                         else {
                             continue;
                         };
                         if nearest.is_none_or(|n| t < n.t) {
-                            nearest = Some(TinHit {
-                                t,
-                                cell: (i, j),
-                                half,
-                                corners,
+                            let point = ray.origin + ray.dir * t;
+                            nearest = Some(match step {
+                                1 => TinHit {
+                                    t,
+                                    point,
+                                    cell: (cols.0, rows.0),
+                                    half,
+                                    corners,
+                                },
+                                _ => self.onto_samples(t, point),
                             });
                         }
                     }
                 }
-            }
-            nearest.is_some()
-        });
+                nearest.is_some()
+            });
         nearest
+    }
+
+    /// The hit at distance `t` of a ray that met coarser cells at `point`, moved straight
+    /// down (or up) onto the samples' own triangle there: the point whose shadow and facing
+    /// the samples decide.
+    fn onto_samples(&self, t: f64, point: DVec3) -> TinHit {
+        let (u, v) = self.sample_position(point);
+        let ((i, _), (j, _), u, v) = cell_under(self.width, self.height, u, v);
+        let [a, b, c, d] =
+            [(i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1)].map(|(c, r)| self.corner(c, r));
+        let half = usize::from(v - (j as f64) < u - (i as f64));
+        TinHit {
+            t,
+            point: DVec3::new(point.x, point.y, self.height(u, v)),
+            cell: (i, j),
+            half,
+            corners: [[a, d, c], [a, c, b]][half],
+        }
+    }
+
+    /// The height at sample position (u, v) of the cells `block` is cut into.
+    fn block_height(&self, block: &Block, u: f64, v: f64) -> f64 {
+        let within = |x: f64, (lo, hi): (usize, usize)| {
+            let last = ((hi - lo).div_ceil(block.step).max(1) - 1) as f64;
+            let k = ((x - lo as f64) / block.step as f64)
+                .floor()
+                .clamp(0.0, last);
+            let first = lo + k as usize * block.step;
+            (first, (first + block.step).min(hi))
+        };
+        let (cols, rows) = (within(u, block.cols), within(v, block.rows));
+        cell_height(|c, r| self.at(c, r), cols, rows, u, v)
     }
 
     #[inline]
@@ -261,23 +435,8 @@ impl<'a> Tin<'a> {
 
     /// The surface's height at sample coordinates (u, v), clamped into the grid.
     pub fn height(&self, u: f64, v: f64) -> f64 {
-        let u = u.clamp(0.0, (self.width - 1) as f64);
-        let v = v.clamp(0.0, (self.height - 1) as f64);
-        let (i, j) = (
-            (u.floor() as usize).min(self.width - 2),
-            (v.floor() as usize).min(self.height - 2),
-        );
-        let (fu, fv) = (u - i as f64, v - j as f64);
-        let a = self.at(i, j);
-        let c = self.at(i + 1, j + 1);
-        if fv >= fu {
-            // Triangle (a, d, c): below the diagonal in v-down coordinates.
-            let d = self.at(i, j + 1);
-            a + fv * (d - a) + fu * (c - d)
-        } else {
-            let b = self.at(i + 1, j);
-            a + fu * (b - a) + fv * (c - b)
-        }
+        let (cols, rows, u, v) = cell_under(self.width, self.height, u, v);
+        cell_height(|c, r| self.at(c, r), cols, rows, u, v)
     }
 
     /// Whether the ray from the surface point at (u, v) toward a sun in direction `sun` meets
@@ -501,6 +660,19 @@ mod tests {
         nearest
     }
 
+    /// Random heights of 0 to 100 m.
+    fn random_heights(n: usize, seed: u32) -> Vec<f32> {
+        let mut state = seed;
+        (0..n)
+            .map(|_| {
+                state ^= state << 13;
+                state ^= state >> 17;
+                state ^= state << 5;
+                (state % 10_000) as f32 / 100.0
+            })
+            .collect()
+    }
+
     proptest::proptest! {
         #![proptest_config(proptest::prelude::ProptestConfig::with_cases(256))]
 
@@ -514,16 +686,7 @@ mod tests {
             cell in proptest::sample::select(vec![[30.0, 30.0], [68.5, 92.6], [1.0, 3.0]]),
             scale in proptest::sample::select(vec![1.0, 2.5, 0.3]),
         ) {
-            let mut state = seed;
-            let heights: Vec<f32> = (0..cols * rows)
-                .map(|_| {
-                    state ^= state << 13;
-                    state ^= state >> 17;
-                    state ^= state << 5;
-                    (state % 10_000) as f32 / 100.0
-                })
-                .collect();
-            let dem = Dem::from_heights(cols, rows, heights, cell);
+            let dem = Dem::from_heights(cols, rows, random_heights(cols * rows, seed), cell);
             let tin = Tin::new(&dem, scale);
             // The eye anywhere over the grid and a little beyond it, up to three times the
             // grid's width above it.
@@ -531,13 +694,13 @@ mod tests {
             let origin = DVec3::new(eye.0 * half_w, eye.1 * half_h, eye.2 * 2.0 * half_w.max(half_h));
             let dir = DVec3::new(look.0, look.1, look.2).normalize_or(DVec3::NEG_Z);
             let ray = Ray { origin, dir };
-            let walked = tin.first_hit(&ray).map(|h| h.t);
+            let walked = tin.first_hit(&ray, None).map(|h| h.t);
             let every = brute_force(&tin, &ray);
             match (walked, every) {
                 (Some(a), Some(b)) => proptest::prop_assert!((a - b).abs() <= 1e-9 * b.max(1.0), "{a} {b}"),
                 (a, b) => proptest::prop_assert_eq!(a, b),
             }
-            if let Some(hit) = tin.first_hit(&ray) {
+            if let Some(hit) = tin.first_hit(&ray, None) {
                 // The hit lies on its own triangle, over the cell it names.
                 let p = origin + dir * hit.t;
                 let (u, v) = tin.sample_position(p);
@@ -546,6 +709,107 @@ mod tests {
                 proptest::prop_assert!((tin.height(u, v) - p.z).abs() < 1e-6 * p.z.abs().max(1.0));
             }
         }
+
+        /// Watertight at every level: coarser cells stand in for the samples at random
+        /// distances, and a ray from above every sample (over the grid) toward a point below
+        /// every sample cannot pass through the seams between levels without meeting the
+        /// surface.
+        #[test]
+        fn a_ray_into_the_ground_meets_it_at_any_footprint(
+            cols in 2usize..48,
+            rows in 2usize..48,
+            seed in 1u32..u32::MAX,
+            eye in (-0.99f64..0.99, -0.99f64..0.99, 0.2f64..3.0),
+            target in (0.0f64..1.0, 0.0f64..1.0),
+            error_px in 0.05f64..50.0,
+            cell in proptest::sample::select(vec![[30.0, 30.0], [68.5, 92.6], [1.0, 3.0]]),
+        ) {
+            let dem = Dem::from_heights(cols, rows, random_heights(cols * rows, seed), cell);
+            let tin = Tin::new(&dem, 1.0);
+            // The samples span half_u cells either side of the centre.
+            let (half_u, half_v) = ((cols - 1) as f64 / 2.0, (rows - 1) as f64 / 2.0);
+            let (half_w, half_h) = (half_u * cell[0], half_v * cell[1]);
+            let origin = DVec3::new(
+                eye.0 * half_w,
+                eye.1 * half_h,
+                100.0 + eye.2 * 2.0 * half_w.max(half_h),
+            );
+            let view = View::perspective(origin, DVec3::new(0.0, 0.0, 50.0), 1.0, 0.01, 64, 64)
+                .expect("a view");
+            let footprint = Footprint::of(&view, cell, error_px);
+            let (u, v) = (target.0 * (cols - 1) as f64, target.1 * (rows - 1) as f64);
+            let below = DVec3::new((u - half_u) * cell[0], (half_v - v) * cell[1], -1.0);
+            let ray = Ray { origin, dir: (below - origin).normalize() };
+            let hit = tin.first_hit(&ray, Some(&footprint));
+            proptest::prop_assert!(hit.is_some(), "slipped through");
+            let hit = hit.unwrap();
+            proptest::prop_assert!(hit.t <= (below - origin).length() + 1e-6);
+            // The point is on the samples' own surface, straight under or over the ray.
+            let on_ray = origin + ray.dir * hit.t;
+            proptest::prop_assert!(on_ray.truncate().distance(hit.point.truncate()) < 1e-6 * hit.t.max(1.0));
+            let (hu, hv) = tin.sample_position(hit.point);
+            proptest::prop_assert!((tin.height(hu, hv) - hit.point.z).abs() < 1e-6 * hit.point.z.abs().max(1.0));
+        }
+    }
+
+    #[test]
+    fn coarser_cells_of_a_plane_are_the_plane() {
+        // z = 0.3 u - 0.2 v + 40 on a 257 x 257 grid of 10 m cells, seen from 4 to 8 km, where
+        // cells of 2 and 4 samples stand in: every hit is where the samples' own triangles
+        // put it.
+        let (w, h) = (257, 257);
+        let heights = (0..w * h)
+            .map(|i| 0.3 * (i % w) as f32 - 0.2 * (i / w) as f32 + 40.0)
+            .collect();
+        let dem = Dem::from_heights(w, h, heights, [10.0, 10.0]);
+        let tin = Tin::new(&dem, 1.0);
+        let view = View::perspective(
+            DVec3::new(-4000.0, -3000.0, 2500.0),
+            DVec3::new(0.0, 0.0, 40.0),
+            1.0,
+            0.01,
+            80,
+            60,
+        )
+        .expect("a view");
+        let footprint = Footprint::of(&view, dem.cell_size, 0.5);
+        let (mut seen, mut farthest) = (0, 0.0f64);
+        for y in 0..60 {
+            for x in 0..80 {
+                let ray = view.ray(x as f64 + 0.5, y as f64 + 0.5);
+                let exact = tin.first_hit(&ray, None);
+                let stood_in = tin.first_hit(&ray, Some(&footprint));
+                match (exact, stood_in) {
+                    (Some(a), Some(b)) => {
+                        assert!(a.point.distance(b.point) < 1e-3, "{x} {y}: {a:?} {b:?}");
+                        seen += 1;
+                        farthest = farthest.max(a.t);
+                    }
+                    (a, b) => assert_eq!(a, b, "{x} {y}"),
+                }
+            }
+        }
+        assert!(farthest > footprint.depth_from[2], "{farthest}");
+        assert!(seen > 500, "{seen}");
+    }
+
+    #[test]
+    fn a_pixel_covers_a_cell_of_2_to_the_k_samples_from_a_depth_that_doubles_with_k() {
+        // 1000 pixels across at f = 1: a pixel spans depth / 1000 metres. Cells of 20 m (the
+        // larger side) at most half a pixel wide: from 40 km on.
+        let view = View::perspective(DVec3::ZERO, DVec3::X, 1.0, 0.01, 1000, 500).expect("a view");
+        let footprint = Footprint::of(&view, [10.0, 20.0], 0.5);
+        assert!((footprint.depth_from[0] - 40e3).abs() < 1e-6);
+        assert!((footprint.depth_from[3] - 320e3).abs() < 1e-6);
+        // Along a ray 60 degrees off the line of sight, depth grows half as fast.
+        let ray = Ray {
+            origin: DVec3::ZERO,
+            dir: DVec3::new(0.5, 0.75f64.sqrt(), 0.0),
+        };
+        let mut out = [0.0; COARSE_LEVELS];
+        let along = footprint.along(&ray, 2, &mut out);
+        assert_eq!(along.len(), 2);
+        assert!((along[1] - 160e3).abs() < 1e-6);
     }
 
     #[test]
@@ -558,7 +822,7 @@ mod tests {
                 origin: DVec3::new(x, 0.0, 500.0),
                 dir: DVec3::NEG_Z,
             };
-            let hit = tin.first_hit(&ray).expect("the surface is below");
+            let hit = tin.first_hit(&ray, None).expect("the surface is below");
             assert!((500.0 - hit.t - z).abs() < 1e-9, "{x}: {}", 500.0 - hit.t);
         }
         // Looking up, or from beyond the grid away from it, nothing.
@@ -566,11 +830,11 @@ mod tests {
             origin: DVec3::new(0.0, 0.0, 500.0),
             dir: DVec3::Z,
         };
-        assert_eq!(tin.first_hit(&up), None);
+        assert_eq!(tin.first_hit(&up, None), None);
         let away = Ray {
             origin: DVec3::new(500.0, 0.0, 10.0),
             dir: DVec3::X,
         };
-        assert_eq!(tin.first_hit(&away), None);
+        assert_eq!(tin.first_hit(&away, None), None);
     }
 }
