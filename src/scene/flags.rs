@@ -237,7 +237,8 @@ pub const FLAGS: &[Flag] = &[
         "lod-error",
         "PX",
         "Level of detail: the most pixels by which drawing part of the mesh with fewer \
-               triangles may move a point of the terrain (0: every triangle, but flat ground)",
+               triangles, or meeting coarser cells of the samples, may move a point of the \
+               terrain (0: every triangle, but flat ground)",
         |s| Some(s.lod_error_px.to_string()),
         |s, v| {
             s.lod_error_px = number(v)?;
