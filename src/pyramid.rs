@@ -12,8 +12,11 @@
 //!   clears is exact.
 //! - [`MaxPyramid::walk`] hands the caller blocks of at most 2 x 2 cells, nearest to the
 //!   ray's origin first, with the stretch of the ray inside each; the caller tests its own
-//!   surface there (the triangulated grid of [`crate::map::shadows::Tin`], for one) and says
-//!   when to stop. A ray visits O(log cells) nodes where the terrain is below it.
+//!   surface there (the triangulated grid of [`crate::tin::Tin`], for one) and says when to
+//!   stop. A ray visits O(log cells) nodes where the terrain is below it.
+//!   [`MaxPyramid::walk_coarsening`] hands a coarser node whole from a given distance on
+//!   (2 x 2 cells of every 2^k-th sample), so that a ray from the eye walks no deeper than
+//!   its pixel's footprint.
 
 use rayon::prelude::*;
 

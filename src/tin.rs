@@ -11,7 +11,7 @@
 //! open terrain. [`Tin::in_shadow_cell_by_cell`] tests every crossing in turn, the same
 //! crossings at the same ray parameters, and gives the same answer. A ray from the eye
 //! ([`Tin::first_hit`]) walks the same way and meets the triangles of the first block that
-//! holds any.
+//! holds any; with a [`Footprint`] it meets coarser cells where its pixel covers them.
 
 use std::borrow::Cow;
 

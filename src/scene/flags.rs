@@ -262,7 +262,7 @@ pub const FLAGS: &[Flag] = &[
         "shadows",
         "METHOD",
         "How cast shadows are decided: horizon (a sun's sweep, exact rays at shadow \
-               edges; beyond the vertex budget its rays meet every sample), hybrid (the light \
+               edges; beyond the vertex budget its rays meet the samples), hybrid (the light \
                buffer, exact rays where unsure), indirect (the paper's lit flags), shadow-map, \
                reference (exact ray tracing of the mesh), exact (exact ray tracing of every \
                sample, whatever the precision), none",

@@ -129,17 +129,17 @@ impl ViewerApp {
                 // A preview's precision is lowered on purpose; a full render's only to fit.
                 let lowered = if s.rays_meet_samples {
                     format!(
-                        " (the sun's sweep at precision {:.2}; rays from the eye meet every sample)",
+                        " (the sun's sweep at precision {:.2}; rays from the eye meet the samples)",
                         s.precision
                     )
                 } else if shown.quality == Quality::Full && s.precision < self.scene.precision {
-                        format!(
-                            " at precision {:.2} (the most the vertex budget allows)",
-                            s.precision
-                        )
-                    } else {
-                        String::new()
-                    };
+                    format!(
+                        " at precision {:.2} (the most the vertex budget allows)",
+                        s.precision
+                    )
+                } else {
+                    String::new()
+                };
                 // Rays from the eye draw no triangles.
                 let drawn = if s.rays_meet_samples {
                     String::new()
