@@ -243,6 +243,19 @@ pub struct Block {
     pub s_in: f64,
     pub s_out: f64,
     pub step: usize,
+    /// The highest of its samples, exaggerated (rounded up to f32).
+    pub highest: f64,
+}
+
+/// What a visitor of [`MaxPyramid::walk_coarsening`] wants next.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Visit {
+    /// Stop the walk.
+    Stop,
+    /// Go on to the next block along the ray.
+    Next,
+    /// Walk into this coarser block's nodes instead (as `Next` for a finest block).
+    Finer,
 }
 
 impl MaxPyramid {
@@ -343,23 +356,29 @@ impl MaxPyramid {
         track: &Track,
         clearance: f64,
         from_above: bool,
-        visit: impl FnMut(Block) -> bool,
+        mut visit: impl FnMut(Block) -> bool,
     ) -> bool {
-        self.walk_coarsening(track, clearance, from_above, &[], visit)
+        self.walk_coarsening(track, clearance, from_above, &[], |block| {
+            if visit(block) {
+                Visit::Stop
+            } else {
+                Visit::Next
+            }
+        })
     }
 
     /// [`MaxPyramid::walk`], but a node of 2^(k + 1) cells a side that the ray enters at a
     /// parameter of at least `coarse_from[k]` is handed whole, as a block with a `step` of
-    /// 2^k, rather than walked into: how a ray from the eye stops at its pixel's footprint.
-    /// The parameters must not fall as k grows, and `coarse_from[0]` is never read (the
-    /// finest blocks are always handed).
+    /// 2^k, rather than walked into, unless the visitor asks for [`Visit::Finer`]: how a
+    /// ray from the eye stops at its pixel's footprint. The parameters must not fall as k
+    /// grows, and `coarse_from[0]` is never read (the finest blocks are always handed).
     pub fn walk_coarsening(
         &self,
         track: &Track,
         clearance: f64,
         from_above: bool,
         coarse_from: &[f64],
-        mut visit: impl FnMut(Block) -> bool,
+        mut visit: impl FnMut(Block) -> Visit,
     ) -> bool {
         let Some(top) = self.levels.len().checked_sub(1) else {
             return false;
@@ -397,16 +416,19 @@ impl MaxPyramid {
                 }
             }
             if level == 0 || coarse_from.get(level).is_some_and(|&from| s_in >= from) {
-                if visit(Block {
+                let block = Block {
                     cols,
                     rows,
                     s_in,
                     s_out,
                     step: 1 << level,
-                }) {
-                    return true;
+                    highest: max,
+                };
+                match visit(block) {
+                    Visit::Stop => return true,
+                    Visit::Finer if level > 0 => {}
+                    Visit::Next | Visit::Finer => continue,
                 }
-                continue;
             }
             let below = &self.levels[level - 1];
             for k in (0..4).rev() {

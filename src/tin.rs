@@ -19,7 +19,7 @@ use glam::DVec3;
 
 use crate::camera::{Ray, View};
 use crate::dem::Dem;
-use crate::pyramid::{Block, MaxPyramid, Track};
+use crate::pyramid::{Block, MaxPyramid, Track, Visit};
 use crate::reference::ray_triangle;
 
 /// A ray grazing the terrain within this many metres counts as passing (heights are stored in
@@ -135,15 +135,21 @@ const COARSE_LEVELS: usize = usize::BITS as usize;
 
 /// How finely a ray from the eye needs the surface: where a cell of 2^k samples a side is at
 /// most `max_error_px` pixels wide on the image, the triangles between every 2^k-th sample
-/// stand in for the samples' own, and the ray walks no deeper into the maximum mipmap. A
-/// point it meets is then within half a coarse cell, half that many pixels, of where the
-/// samples would put it, and is moved onto them.
+/// stand in for the samples' own, and the ray walks no deeper into the maximum mipmap,
+/// unless a sample between them stands higher than all of them by more than that many
+/// pixels (a spike, a tower: detail narrower than a pixel but not lower). A point it meets
+/// is within half a coarse cell, half that many pixels, of where the samples would put it,
+/// and is moved onto them.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Footprint {
     /// The depth (metres along the line of sight) from which cells of 2^k samples may
     /// stand in, for each k.
     depth_from: [f64; COARSE_LEVELS],
     forward: DVec3,
+    /// A pixel's size in metres at depth d is `near + per_depth * d`.
+    near: f64,
+    per_depth: f64,
+    max_error_px: f64,
 }
 
 impl Footprint {
@@ -167,7 +173,17 @@ impl Footprint {
         Footprint {
             depth_from,
             forward: view.frame.forward,
+            near,
+            per_depth,
+            max_error_px: max_error_px.max(0.0),
         }
+    }
+
+    /// The metres the error allowed spans at distance `t` along `ray`: how far coarser
+    /// cells may cut a peak off.
+    fn allowance(&self, ray: &Ray, t: f64) -> f64 {
+        let depth = t * ray.dir.dot(self.forward).max(0.0);
+        (self.near + self.per_depth * depth) * self.max_error_px
     }
 
     /// Along `ray`, the distance from which cells of 2^k samples may stand in, for the first
@@ -351,6 +367,13 @@ impl<'a> Tin<'a> {
         self.pyramid
             .walk_coarsening(&track, 0.0, true, coarse_from, |block| {
                 let step = block.step;
+                if step > 1
+                    && let Some(footprint) = footprint
+                    && block.highest - self.corners_highest(&block)
+                        > footprint.allowance(ray, block.s_in)
+                {
+                    return Visit::Finer;
+                }
                 // A ray that leaves finer cells above them and enters coarser ones below
                 // their surface has met the step between the two: a skirt, as chunked
                 // terrain hangs at its seams, so that no ray slips through.
@@ -359,7 +382,7 @@ impl<'a> Tin<'a> {
                     let (u, v) = (track.u0 + s * track.du, track.v0 + s * track.dv);
                     if track.z0 + s * track.rise < self.block_height(&block, u, v) {
                         nearest = Some(self.onto_samples(s, ray.origin + ray.dir * s));
-                        return true;
+                        return Visit::Stop;
                     }
                 }
                 last_step = Some(step);
@@ -391,9 +414,27 @@ impl<'a> Tin<'a> {
                         }
                     }
                 }
-                nearest.is_some()
+                match nearest {
+                    Some(_) => Visit::Stop,
+                    None => Visit::Next,
+                }
             });
         nearest
+    }
+
+    /// The highest corner of the cells `block` is cut into.
+    fn corners_highest(&self, block: &Block) -> f64 {
+        block_cells(block)
+            .flat_map(|(cols, rows)| {
+                [
+                    (cols.0, rows.0),
+                    (cols.1, rows.0),
+                    (cols.0, rows.1),
+                    (cols.1, rows.1),
+                ]
+            })
+            .map(|(c, r)| self.at(c, r))
+            .fold(f64::NEG_INFINITY, f64::max)
     }
 
     /// The hit at distance `t` of a ray that met coarser cells at `point`, moved straight
@@ -752,26 +793,29 @@ mod tests {
         }
     }
 
+    /// Samples a side of the grids seen from afar: 257, of 10 m.
+    const FAR_GRID: usize = 257;
+
+    /// A grid of [`FAR_GRID`]^2 samples 10 m apart, sample k (row-major) at `height(k)`.
+    fn far_grid(height: impl Fn(usize) -> f32) -> Dem {
+        let heights = (0..FAR_GRID * FAR_GRID).map(height).collect();
+        Dem::from_heights(FAR_GRID, FAR_GRID, heights, [10.0, 10.0])
+    }
+
+    /// An 80 x 60 view at f = 1 from `eye` toward the grid's centre at height `z`.
+    fn far_view(eye: DVec3, z: f64) -> View {
+        View::perspective(eye, DVec3::new(0.0, 0.0, z), 1.0, 0.01, 80, 60).expect("a view")
+    }
+
     #[test]
     fn coarser_cells_of_a_plane_are_the_plane() {
         // z = 0.3 u - 0.2 v + 40 on a 257 x 257 grid of 10 m cells, seen from 4 to 8 km, where
         // cells of 2 and 4 samples stand in: every hit is where the samples' own triangles
         // put it.
-        let (w, h) = (257, 257);
-        let heights = (0..w * h)
-            .map(|i| 0.3 * (i % w) as f32 - 0.2 * (i / w) as f32 + 40.0)
-            .collect();
-        let dem = Dem::from_heights(w, h, heights, [10.0, 10.0]);
+        let w = FAR_GRID;
+        let dem = far_grid(|i| 0.3 * (i % w) as f32 - 0.2 * (i / w) as f32 + 40.0);
         let tin = Tin::new(&dem, 1.0);
-        let view = View::perspective(
-            DVec3::new(-4000.0, -3000.0, 2500.0),
-            DVec3::new(0.0, 0.0, 40.0),
-            1.0,
-            0.01,
-            80,
-            60,
-        )
-        .expect("a view");
+        let view = far_view(DVec3::new(-4000.0, -3000.0, 2500.0), 40.0);
         let footprint = Footprint::of(&view, dem.cell_size, 0.5);
         let (mut seen, mut farthest) = (0, 0.0f64);
         for y in 0..60 {
@@ -791,6 +835,35 @@ mod tests {
         }
         assert!(farthest > footprint.depth_from[2], "{farthest}");
         assert!(seen > 500, "{seen}");
+    }
+
+    #[test]
+    fn a_wall_narrower_than_a_pixel_stays_in_view() {
+        // A wall one sample thick and 600 m tall on flat ground (257 x 257 samples of 10 m),
+        // seen broadside from 5 to 6 km, where a pixel spans 60 m and cells of 2 samples
+        // would stand in: it stands on an odd column, between their corners, so they alone
+        // would cut it off.
+        let w = FAR_GRID;
+        let wall = |k: usize| k % w == 127 && (78..178).contains(&(k / w));
+        let dem = far_grid(|k| if wall(k) { 600.0 } else { 0.0 });
+        let tin = Tin::new(&dem, 1.0);
+        let view = far_view(DVec3::new(-5500.0, 0.0, 2500.0), 300.0);
+        let footprint = Footprint::of(&view, dem.cell_size, 0.5);
+        assert!(footprint.depth_from[1] < 5000.0);
+        let on_wall = |footprint: Option<&Footprint>| {
+            let mut seen = 0;
+            for y in 0..60 {
+                for x in 0..80 {
+                    let ray = view.ray(x as f64 + 0.5, y as f64 + 0.5);
+                    let hit = tin.first_hit(&ray, footprint);
+                    seen += usize::from(hit.is_some_and(|hit| hit.point.z > 10.0));
+                }
+            }
+            seen
+        };
+        let (exact, stood_in) = (on_wall(None), on_wall(Some(&footprint)));
+        assert!(exact > 20, "{exact}");
+        assert!(stood_in * 10 >= exact * 9, "{stood_in} of {exact}");
     }
 
     #[test]
