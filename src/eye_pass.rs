@@ -199,8 +199,8 @@ impl GBuffer {
 
     /// The G-buffer of one primary ray per pixel centre against the DEM's own triangulated
     /// samples (`tin`, walked through its maximum mipmap), with no mesh: the exact reference
-    /// at full resolution, or with a `footprint` coarser cells where a pixel covers them. Triangle ids number the cells of the sample grid as a mesh at
-    /// precision 1 would.
+    /// at full resolution, or with a `footprint` coarser cells where a pixel covers them.
+    /// Triangle ids number the cells of the sample grid as a mesh at precision 1 would.
     pub fn trace_samples(
         tin: &Tin,
         view: &View,

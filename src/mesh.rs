@@ -189,8 +189,9 @@ impl Mesh {
         } else {
             1.0
         };
-        let position = |i: usize, j: usize, height: f64| {
-            let (u, v) = (i as f64 * step[0], j as f64 * step[1]);
+        // Vertex (i, j) sits at sample position (i, j) * step.
+        let sample_at = |i: usize, j: usize| (i as f64 * step[0], j as f64 * step[1]);
+        let position = |(u, v): (f64, f64), height: f64| {
             DVec3::new((u - half_u) * cx, (half_v - v) * cy, height * e).as_vec3()
         };
         // Shading takes its normals from the surface at each pixel's own point, so the
@@ -206,15 +207,15 @@ impl Mesh {
                     |(scratch, points), (j, row)| {
                         grid.row(j, false, scratch, points);
                         for (i, (point, p)) in points.iter().zip(row.iter_mut()).enumerate() {
-                            *p = position(i, j, point.height);
+                            *p = position(sample_at(i, j), point.height);
                         }
                     },
                 );
             }
             Heights::Samples(dem) => rows_of.for_each(|(j, row)| {
-                let v = j as f64 * step[1];
                 for (i, p) in row.iter_mut().enumerate() {
-                    *p = position(i, j, cubic_convolution(dem, i as f64 * step[0], v));
+                    let (u, v) = sample_at(i, j);
+                    *p = position((u, v), cubic_convolution(dem, u, v));
                 }
             }),
         }

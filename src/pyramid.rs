@@ -98,15 +98,16 @@ impl Samples<'_> {
     fn first_levels(&self) -> (Vec<f32>, Vec<f32>) {
         let span = 2 << LOWEST_FROM;
         let (cols, rows) = (self.width - 1, self.height - 1);
-        let mut highest = vec![0.0f32; cols.div_ceil(2) * rows.div_ceil(2)];
-        let mut lowest = vec![0.0f32; cols.div_ceil(span) * rows.div_ceil(span)];
-        let rows_each = span / 2;
+        // Nodes a row at level 1 and at the lower level, and level-1 rows to a lower one.
+        let (high_w, low_w, rows_each) = (cols.div_ceil(2), cols.div_ceil(span), span / 2);
+        let mut highest = vec![0.0f32; high_w * rows.div_ceil(2)];
+        let mut lowest = vec![0.0f32; low_w * rows.div_ceil(span)];
         highest
-            .par_chunks_mut(rows_each * cols.div_ceil(2))
-            .zip(lowest.par_chunks_mut(cols.div_ceil(span)))
+            .par_chunks_mut(rows_each * high_w)
+            .zip(lowest.par_chunks_mut(low_w))
             .enumerate()
             .for_each_init(Vec::new, |columns, (j, (highs, lows))| {
-                for (k, row) in highs.chunks_mut(cols.div_ceil(2)).enumerate() {
+                for (k, row) in highs.chunks_mut(high_w).enumerate() {
                     self.node_row(2, Extreme::Highest, rows_each * j + k, columns, row);
                 }
                 self.node_row(span, Extreme::Lowest, j, columns, lows);

@@ -581,9 +581,10 @@ impl Renderer {
                 through_samples: over_samples,
             },
             |(surface, dem), s, _, _| {
-                let heights = match s.through_samples {
-                    true => Heights::Samples(dem),
-                    false => Heights::Surface(surface),
+                let heights = if s.through_samples {
+                    Heights::Samples(dem)
+                } else {
+                    Heights::Surface(surface)
                 };
                 Ok::<_, RenderError>(Mesh::of(heights, s.precision, s.exaggeration)?)
             },

@@ -393,9 +393,10 @@ fn band_rows(dem: &Dem) -> usize {
 
 /// Fits the net a band of `band` sample rows at a time and passes each band's coefficient rows
 /// to `emit` with the first net row they fill, so that no second grid sits beside what
-/// `emit` keeps; stops where `emit` returns false. The columns' recursions run over the band and PADDING real samples beyond
-/// each side that is not the grid's edge, where they settle to within z^PADDING (1e-9) of
-/// the whole columns'; the rows' recursions run over whole rows.
+/// `emit` keeps; stops where `emit` returns false. The columns' recursions run over the band
+/// and PADDING real samples beyond each side that is not the grid's edge, where they settle
+/// to within z^PADDING (1e-9) of the whole columns'; the rows' recursions run over whole
+/// rows.
 fn fit_bands(dem: &Dem, band: usize, mut emit: impl FnMut(usize, &[f32]) -> bool) {
     let (w, h) = (dem.width, dem.height);
     let mut rows = Vec::new();
@@ -634,8 +635,9 @@ const PADDING: usize = 16;
 /// end: (n + 2) x lanes values. The lines are interleaved (sample k of line l at
 /// `k * lanes + l`, in `out` alike) and held in `line` at rows `PADDING..PADDING + n`, whose
 /// padding this fills. An end that is `open` is not the line's own: its padding holds the
-/// real samples beyond it already, which settle the recursions to within z^PADDING there. Running the lines side by side lets each step of the recursions work on a row of
-/// lanes at once, where one line alone waits on its previous value at every step.
+/// real samples beyond it already, which settle the recursions to within z^PADDING there.
+/// Running the lines side by side lets each step of the recursions work on a row of lanes
+/// at once, where one line alone waits on its previous value at every step.
 fn coefficients(line: &mut [f64], lanes: usize, open: [bool; 2], out: &mut [f32]) {
     let n = line.len() / lanes - 2 * PADDING;
     for l in 0..lanes {

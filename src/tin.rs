@@ -189,16 +189,15 @@ impl Footprint {
     /// Along `ray`, the distance from which cells of 2^k samples may stand in, for the first
     /// `levels` k (written into `out`, which it returns).
     fn along<'o>(&self, ray: &Ray, levels: usize, out: &'o mut [f64; COARSE_LEVELS]) -> &'o [f64] {
-        // Depth grows along the ray by its cosine with the line of sight.
+        // Depth grows along the ray by its cosine with the line of sight; a ray that does
+        // not go forward (or a NaN one) keeps every sample.
         let cosine = ray.dir.dot(self.forward);
+        if cosine.is_nan() || cosine <= 0.0 {
+            return &[];
+        }
         let levels = levels.min(COARSE_LEVELS);
         for (from, depth) in out[..levels].iter_mut().zip(&self.depth_from) {
-            let distance = depth / cosine;
-            *from = if distance.is_nan() || cosine <= 0.0 {
-                f64::INFINITY
-            } else {
-                distance
-            };
+            *from = depth / cosine;
         }
         &out[..levels]
     }
@@ -442,13 +441,15 @@ impl<'a> Tin<'a> {
     /// the samples decide.
     fn onto_samples(&self, t: f64, point: DVec3) -> TinHit {
         let (u, v) = self.sample_position(point);
-        let ((i, _), (j, _), u, v) = cell_under(self.width, self.height, u, v);
+        let (cols, rows, u, v) = cell_under(self.width, self.height, u, v);
+        let (i, j) = (cols.0, rows.0);
         let [a, b, c, d] =
             [(i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1)].map(|(c, r)| self.corner(c, r));
         let half = usize::from(v - (j as f64) < u - (i as f64));
+        let height = cell_height(|c, r| self.at(c, r), cols, rows, u, v);
         TinHit {
             t,
-            point: DVec3::new(point.x, point.y, self.height(u, v)),
+            point: DVec3::new(point.x, point.y, height),
             cell: (i, j),
             half,
             corners: [[a, d, c], [a, c, b]][half],
