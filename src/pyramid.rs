@@ -1,15 +1,18 @@
 //! A maximum mipmap over a DEM's heights (Tevs, Ihrke and Seidel 2008, "Maximum mipmaps for
 //! fast, accurate, and scalable dynamic height field rendering"): a quadtree whose node at
-//! level k >= 1 holds the highest exaggerated height of the (2^k + 1)^2 samples of its
+//! level k >= 1 holds the highest height of the (2^k + 1)^2 samples of its
 //! 2^k x 2^k cells, and a ray walk that visits only the nodes a ray could meet.
 //!
 //! Rules of use:
 //! - Building it is O(cells) (each level a quarter of the one below) and it takes 4 bytes per
 //!   node from level 1 up, 4/3 of a byte per cell: a third of the grid's f32 heights; nodes
 //!   of 8 x 8 cells and up keep their lowest height too, a 48th more.
-//! - A node's value is never below the true maximum of its samples in f64: heights are
-//!   exaggerated in f64 and rounded up to f32, so skipping a node whose maximum the ray
-//!   clears is exact.
+//! - It is built once per DEM, on the raw heights: a node holds its samples' highest f32
+//!   height exactly, and [`MaxPyramid::at_exaggeration`] scales the values as they are read
+//!   (a scale keeps the order of heights). The product is then the highest of the samples'
+//!   exaggerated heights computed in f64, to the bit, so skipping a node whose maximum the
+//!   ray clears is exact. A negative exaggeration turns the highest samples into the lowest:
+//!   it needs a pyramid built upside down.
 //! - [`MaxPyramid::walk`] hands the caller blocks of at most 2 x 2 cells, nearest to the
 //!   ray's origin first, with the stretch of the ray inside each; the caller tests its own
 //!   surface there (the triangulated grid of [`crate::tin::Tin`], for one) and says when to
@@ -17,6 +20,8 @@
 //!   [`MaxPyramid::walk_coarsening`] hands a coarser node whole from a given distance on
 //!   (2 x 2 cells of every 2^k-th sample), so that a ray from the eye walks no deeper than
 //!   its pixel's footprint.
+
+use std::sync::Arc;
 
 use rayon::prelude::*;
 
@@ -69,25 +74,15 @@ impl Extreme {
             Extreme::Lowest => Extreme::Highest,
         }
     }
-
-    /// The f32 of an f64 height, rounded outward: never inside the true extreme.
-    fn round(self, z: f64) -> f32 {
-        let f = z as f32;
-        match self {
-            Extreme::Highest if (f as f64) < z => f.next_up(),
-            Extreme::Lowest if (f as f64) > z => f.next_down(),
-            _ => f,
-        }
-    }
 }
 
-/// The grid's samples, row-major, and the factor their heights are scaled by.
+/// The grid's samples, row-major, and whether they are read upside down (negated).
 #[derive(Clone, Copy)]
 struct Samples<'a> {
     width: usize,
     height: usize,
     heights: &'a [f32],
-    exaggeration: f64,
+    upside_down: bool,
 }
 
 impl Samples<'_> {
@@ -117,8 +112,8 @@ impl Samples<'_> {
 
     /// Node row `j` of a level with nodes `span` cells a side into `row`: the node row's
     /// `span + 1` sample rows combined column by column into `columns` first, then each
-    /// node's columns. The raw f32 heights are compared, and each node's extreme scaled
-    /// once: a scale keeps the order of heights, or reverses it where negative.
+    /// node's columns. The raw f32 heights are compared, and each node's extreme negated
+    /// once upside down, where the highest of the negated heights is the lowest raw one.
     fn node_row(
         &self,
         span: usize,
@@ -127,26 +122,25 @@ impl Samples<'_> {
         columns: &mut Vec<f32>,
         row: &mut [f32],
     ) {
-        let raw = if self.exaggeration < 0.0 {
-            extreme.opposite()
-        } else {
-            extreme
+        let (raw, sign) = match self.upside_down {
+            true => (extreme.opposite(), -1.0),
+            false => (extreme, 1.0),
         };
-        let scaled = |z: f32| extreme.round(z as f64 * self.exaggeration);
+        let signed = |z: f32| sign * z;
         match raw {
-            Extreme::Highest => self.node_row_by(span, j, f32::max, scaled, columns, row),
-            Extreme::Lowest => self.node_row_by(span, j, f32::min, scaled, columns, row),
+            Extreme::Highest => self.node_row_by(span, j, f32::max, signed, columns, row),
+            Extreme::Lowest => self.node_row_by(span, j, f32::min, signed, columns, row),
         }
     }
 
     /// [`Samples::node_row`] with the raw extreme `pick` (monomorphic, so that the rows'
-    /// loop is vectorised) and each node's value passed through `scaled`.
+    /// loop is vectorised) and each node's value passed through `signed`.
     fn node_row_by(
         &self,
         span: usize,
         j: usize,
         pick: impl Fn(f32, f32) -> f32 + Copy,
-        scaled: impl Fn(f32) -> f32,
+        signed: impl Fn(f32) -> f32,
         columns: &mut Vec<f32>,
         row: &mut [f32],
     ) {
@@ -162,7 +156,7 @@ impl Samples<'_> {
                 .for_each(|(m, z)| *m = pick(*m, *z));
         }
         // Node i spans columns span * i ..= span * (i + 1), the last perhaps fewer.
-        let extreme = |cols: &[f32]| scaled(cols[1..].iter().fold(cols[0], |m, z| pick(m, *z)));
+        let extreme = |cols: &[f32]| signed(cols[1..].iter().fold(cols[0], |m, z| pick(m, *z)));
         let nodes = row.len();
         let mut outs = row.iter_mut();
         // The windows first: zip takes from its first iterator first, and one past the last
@@ -206,15 +200,18 @@ impl crate::stage::Bytes for MaxPyramid {
     }
 }
 
-/// The maximum mipmap of a `width` x `height` grid of samples.
+/// The maximum mipmap of a `width` x `height` grid of samples, read at an exaggeration.
+/// Cloning it shares the levels.
 #[derive(Clone)]
 pub struct MaxPyramid {
     width: usize,
     height: usize,
-    /// The factor the heights were scaled by.
-    exaggeration: f64,
+    /// Whether the levels hold the negated heights' extremes (for a negative exaggeration).
+    upside_down: bool,
+    /// The factor the levels' values are read at: the exaggeration's magnitude.
+    scale: f64,
     /// Level 1 first: `levels[k - 1]` has nodes of 2^k x 2^k cells.
-    levels: Vec<Level>,
+    levels: Arc<[Level]>,
 }
 
 /// A ray's ground track over the grid and its height along it: at parameter s >= 0 the ray is
@@ -244,7 +241,7 @@ pub struct Block {
     pub s_in: f64,
     pub s_out: f64,
     pub step: usize,
-    /// The highest of its samples, exaggerated (rounded up to f32).
+    /// The highest of its samples, exaggerated.
     pub highest: f64,
 }
 
@@ -260,68 +257,75 @@ pub enum Visit {
 }
 
 impl MaxPyramid {
-    /// The pyramid of `heights` (`width` x `height`, row-major) times `exaggeration`.
+    /// The pyramid of `heights` (`width` x `height`, row-major) times `exaggeration`: built
+    /// for the exaggeration's sign, and read at it.
     pub fn build(width: usize, height: usize, heights: &[f32], exaggeration: f64) -> MaxPyramid {
         assert_eq!(
             heights.len(),
             width * height,
             "heights do not match the grid"
         );
+        let upside_down = exaggeration < 0.0;
         let (cells_w, cells_h) = (width.saturating_sub(1), height.saturating_sub(1));
-        if cells_w == 0 || cells_h == 0 {
-            return MaxPyramid {
+        let mut levels = Vec::new();
+        if cells_w > 0 && cells_h > 0 {
+            // Level 1 from the samples (node (i, j) spans samples 2i..=2i + 2, clamped), and
+            // the first lowest heights with it.
+            let samples = Samples {
                 width,
                 height,
-                exaggeration,
-                levels: Vec::new(),
+                heights,
+                upside_down,
             };
-        }
-        // Level 1 from the samples (node (i, j) spans samples 2i..=2i + 2, clamped), and the
-        // first lowest heights with it.
-        let samples = Samples {
-            width,
-            height,
-            heights,
-            exaggeration,
-        };
-        let (max, mut lowest) = samples.first_levels();
-        let mut levels = vec![Level {
-            width: cells_w.div_ceil(2),
-            height: cells_h.div_ceil(2),
-            max,
-            min: Vec::new(),
-        }];
-        while let Some(last) = levels.last()
-            && (last.width > 1 || last.height > 1)
-        {
-            let k = levels.len();
-            let min = match k {
-                LOWEST_FROM => std::mem::take(&mut lowest),
-                k if k > LOWEST_FROM => from_children(last, &last.min, Extreme::Lowest),
-                _ => Vec::new(),
-            };
-            let max = from_children(last, &last.max, Extreme::Highest);
+            let (max, mut lowest) = samples.first_levels();
             levels.push(Level {
-                width: last.width.div_ceil(2),
-                height: last.height.div_ceil(2),
+                width: cells_w.div_ceil(2),
+                height: cells_h.div_ceil(2),
                 max,
-                min,
+                min: Vec::new(),
             });
+            while let Some(last) = levels.last()
+                && (last.width > 1 || last.height > 1)
+            {
+                let k = levels.len();
+                let min = match k {
+                    LOWEST_FROM => std::mem::take(&mut lowest),
+                    k if k > LOWEST_FROM => from_children(last, &last.min, Extreme::Lowest),
+                    _ => Vec::new(),
+                };
+                let max = from_children(last, &last.max, Extreme::Highest);
+                levels.push(Level {
+                    width: last.width.div_ceil(2),
+                    height: last.height.div_ceil(2),
+                    max,
+                    min,
+                });
+            }
         }
         MaxPyramid {
             width,
             height,
-            exaggeration,
-            levels,
+            upside_down,
+            scale: exaggeration.abs(),
+            levels: levels.into(),
         }
     }
 
-    /// The highest exaggerated height of the grid (rounded up to f32), or -infinity for a
+    /// The same pyramid read at `exaggeration`, sharing the levels, or None where the
+    /// exaggeration's sign needs the pyramid the other way up.
+    pub fn at_exaggeration(&self, exaggeration: f64) -> Option<MaxPyramid> {
+        (self.upside_down == (exaggeration < 0.0)).then(|| MaxPyramid {
+            scale: exaggeration.abs(),
+            ..self.clone()
+        })
+    }
+
+    /// The highest exaggerated height of the grid, or -infinity for a
     /// grid without cells.
     pub fn highest(&self) -> f64 {
         self.levels
             .last()
-            .map_or(f64::NEG_INFINITY, |top| top.max[0] as f64)
+            .map_or(f64::NEG_INFINITY, |top| top.max[0] as f64 * self.scale)
     }
 
     /// How many levels the pyramid has above the samples.
@@ -334,9 +338,13 @@ impl MaxPyramid {
         [self.width, self.height]
     }
 
-    /// The factor the heights were scaled by.
+    /// The factor the heights are read at.
     pub fn exaggeration(&self) -> f64 {
-        self.exaggeration
+        if self.upside_down {
+            -self.scale
+        } else {
+            self.scale
+        }
     }
 
     /// Bytes the pyramid holds.
@@ -405,14 +413,14 @@ impl MaxPyramid {
                 continue;
             };
             let nodes = &self.levels[level];
-            let max = nodes.max[j * nodes.width + i] as f64;
+            let max = nodes.max[j * nodes.width + i] as f64 * self.scale;
             let lowest = track.z0 + (s_in * track.rise).min(s_out * track.rise);
             if max <= lowest + clearance {
                 continue;
             }
             if from_above && let Some(min) = nodes.min.get(j * nodes.width + i) {
                 let highest = track.z0 + (s_in * track.rise).max(s_out * track.rise);
-                if highest < *min as f64 {
+                if highest < *min as f64 * self.scale {
                     continue;
                 }
             }
@@ -479,67 +487,52 @@ mod tests {
 
     #[test]
     fn each_node_holds_the_highest_of_its_samples() {
-        let (w, h) = (7, 5);
-        let heights: Vec<f32> = (0..w * h).map(|i| ((i * 37) % 23) as f32 * 1.1).collect();
-        let p = MaxPyramid::build(w, h, &heights, 0.3);
-        let expect = |level: usize, i: usize, j: usize| {
-            let span = 1usize << level;
-            let mut m = f64::NEG_INFINITY;
-            for r in j * span..=((j + 1) * span).min(h - 1) {
-                for c in i * span..=((i + 1) * span).min(w - 1) {
-                    m = m.max(heights[r * w + c] as f64 * 0.3);
-                }
-            }
-            m
-        };
-        for (k, level) in p.levels.iter().enumerate() {
-            for j in 0..level.height {
-                for i in 0..level.width {
-                    let stored = level.max[j * level.width + i] as f64;
-                    let exact = expect(k + 1, i, j);
-                    assert!(stored >= exact && stored - exact < 1e-5, "{k} {i} {j}");
-                }
-            }
-        }
-        assert_eq!(p.levels.last().map(|l| (l.width, l.height)), Some((1, 1)));
         // 6 x 4 cells: 3 x 2 nodes, then 2 x 1, then 1 with its lowest height too.
+        let heights: Vec<f32> = (0..7 * 5).map(|i| ((i * 37) % 23) as f32 * 1.1).collect();
+        let p = MaxPyramid::build(7, 5, &heights, 0.3);
+        assert_eq!(p.levels.last().map(|l| (l.width, l.height)), Some((1, 1)));
         assert_eq!(p.bytes(), 4 * (6 + 2 + 1 + 1));
         // From the third level up, the lowest of the samples as well, on a larger grid; and
         // under a negative exaggeration, which turns the highest samples into the lowest.
-        let (w, h) = (42, 27);
-        let heights: Vec<f32> = (0..w * h).map(|i| ((i * 37) % 23) as f32 * 1.1).collect();
-        for e in [0.3, -0.7] {
-            let p = MaxPyramid::build(w, h, &heights, e);
-            for (k, level) in p.levels.iter().enumerate() {
-                assert_eq!(level.min.is_empty(), k < LOWEST_FROM);
-                let span = 2usize << k;
-                let exact = |n: usize| {
-                    let (i, j) = (n % level.width, n / level.width);
-                    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-                    for r in j * span..=((j + 1) * span).min(h - 1) {
-                        for c in i * span..=((i + 1) * span).min(w - 1) {
-                            lo = lo.min(heights[r * w + c] as f64 * e);
-                            hi = hi.max(heights[r * w + c] as f64 * e);
+        // Read at any exaggeration of its sign, a node is its samples' extreme to the bit.
+        for (w, h) in [(7, 5), (42, 27)] {
+            let heights: Vec<f32> = (0..w * h).map(|i| ((i * 37) % 23) as f32 * 1.1).collect();
+            for (built, e) in [
+                (0.3, 0.3),
+                (1.0, 0.3),
+                (1.0, 0.0),
+                (-0.7, -0.7),
+                (-1.0, -2.5),
+            ] {
+                let p = MaxPyramid::build(w, h, &heights, built);
+                let p = p.at_exaggeration(e).expect("the same sign");
+                assert_eq!(p.exaggeration(), e);
+                let read = |v: f32| v as f64 * p.scale;
+                for (k, level) in p.levels.iter().enumerate() {
+                    assert_eq!(level.min.is_empty(), k < LOWEST_FROM);
+                    let span = 2usize << k;
+                    let exact = |n: usize| {
+                        let (i, j) = (n % level.width, n / level.width);
+                        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+                        for r in j * span..=((j + 1) * span).min(h - 1) {
+                            for c in i * span..=((i + 1) * span).min(w - 1) {
+                                lo = lo.min(heights[r * w + c] as f64 * e);
+                                hi = hi.max(heights[r * w + c] as f64 * e);
+                            }
                         }
+                        (lo, hi)
+                    };
+                    for (n, stored) in level.max.iter().enumerate() {
+                        assert_eq!(read(*stored), exact(n).1, "{e} {k} {n}");
                     }
-                    (lo, hi)
-                };
-                for (n, stored) in level.max.iter().enumerate() {
-                    let hi = exact(n).1;
-                    assert!(
-                        *stored as f64 >= hi && (*stored as f64) - hi < 1e-5,
-                        "{e} {k} {n}"
-                    );
-                }
-                for (n, stored) in level.min.iter().enumerate() {
-                    let lo = exact(n).0;
-                    assert!(
-                        *stored as f64 <= lo && lo - (*stored as f64) < 1e-5,
-                        "{e} {k} {n}"
-                    );
+                    for (n, stored) in level.min.iter().enumerate() {
+                        assert_eq!(read(*stored), exact(n).0, "{e} {k} {n}");
+                    }
                 }
             }
         }
+        let upright = MaxPyramid::build(7, 5, &heights, 1.0);
+        assert!(upright.at_exaggeration(-1.0).is_none());
     }
 
     #[test]

@@ -258,9 +258,30 @@ struct SunSettings {
 impl Settings for SunSettings {}
 impl Settings for LineOrder {}
 
+/// The maximum mipmap over the DEM's heights, built upright or, for a negative
+/// exaggeration, upside down; any exaggeration of that sign reads it.
 #[derive(Clone, Debug, PartialEq)]
 struct PyramidSettings {
-    exaggeration: f64,
+    upside_down: bool,
+}
+
+impl PyramidSettings {
+    fn of(exaggeration: f64) -> PyramidSettings {
+        PyramidSettings {
+            upside_down: exaggeration < 0.0,
+        }
+    }
+}
+
+/// Builds the maximum mipmap (a stage).
+fn build_pyramid(
+    dem: &&Product<Dem>,
+    settings: &PyramidSettings,
+    _: Option<MaxPyramid>,
+    _: &Cancel,
+) -> Result<MaxPyramid, Infallible> {
+    let sign = if settings.upside_down { -1.0 } else { 1.0 };
+    Ok(MaxPyramid::build(dem.width, dem.height, &dem.heights, sign))
 }
 impl Settings for PyramidSettings {}
 
@@ -268,6 +289,7 @@ impl Settings for PyramidSettings {}
 #[derive(Clone, Debug, PartialEq)]
 struct EyeRays {
     view: View,
+    exaggeration: f64,
     /// The pixels' footprint, where coarser cells may stand in for the samples (none for
     /// the exact method).
     footprint: Option<Footprint>,
@@ -316,6 +338,8 @@ struct ShadowSettings {
     light: LightSource,
     disc: SunDisc,
     method: ShadowMethod,
+    /// What rays against the samples read the pyramid at.
+    exaggeration: f64,
 }
 impl Settings for ShadowSettings {}
 
@@ -336,6 +360,7 @@ enum ShadowSource {
 struct SampleRays {
     dem: Product<Dem>,
     pyramid: Product<MaxPyramid>,
+    exaggeration: f64,
 }
 
 impl SampleRays {
@@ -343,6 +368,7 @@ impl SampleRays {
         Samples {
             dem: &self.dem,
             pyramid: &self.pyramid,
+            exaggeration: self.exaggeration,
         }
     }
 }
@@ -355,7 +381,7 @@ impl Inputs for ShadowSource {
             ShadowSource::Hybrid(pass, bvh) => (pass, bvh).keys(out),
             ShadowSource::Horizon(horizon, bvh) => (horizon, bvh).keys(out),
             ShadowSource::Reference(bvh) => bvh.keys(out),
-            // The pyramid's key holds the DEM's and its exaggeration.
+            // The pyramid's key holds the DEM's; the exaggeration is the shadows' setting.
             ShadowSource::Exact(rays) => rays.pyramid.keys(out),
             ShadowSource::HorizonOverSamples(horizon, rays) => (horizon, &rays.pyramid).keys(out),
         }
@@ -393,8 +419,9 @@ impl ShadowSource {
 pub struct Renderer {
     dem: Product<Dem>,
     surface: Product<Surface>,
-    /// The surface's fit, reported with the first render.
-    surface_time: Option<StageTime>,
+    /// The load's stages (the surface's fit, the pyramid's build), reported with the first
+    /// render.
+    load_times: Vec<StageTime>,
     cache: Cache,
     /// Whether the light pass draws only what the seen points need (always, but for
     /// measuring what that saves).
@@ -436,7 +463,8 @@ const PER_FRAME: [Stage; 8] = [
 ];
 
 impl Renderer {
-    /// Fits the surface to `dem` (the one stage that depends on the DEM alone).
+    /// Fits the surface to `dem` and builds the maximum mipmap over its heights: the stages
+    /// that depend on the DEM alone, made once for every scene.
     pub fn new(dem: Arc<Dem>) -> Renderer {
         let dem = Product::source(dem);
         let mut cache = Cache::default();
@@ -445,11 +473,17 @@ impl Renderer {
         let Ok(surface) = run.run(Stage::Surface, &dem, (), |dem, _, _, _| {
             Ok::<_, Infallible>(Surface::fit_shared(dem.arc()))
         });
-        let surface_time = run.times.pop();
+        let Ok(_) = run.run(
+            Stage::Pyramid,
+            &dem,
+            PyramidSettings::of(1.0),
+            build_pyramid,
+        );
+        let load_times = std::mem::take(&mut run.times);
         Renderer {
             dem,
             surface,
-            surface_time,
+            load_times,
             cache,
             focus_light: true,
             vertex_budget: crate::mesh::DEFAULT_VERTEX_BUDGET,
@@ -457,14 +491,15 @@ impl Renderer {
         }
     }
 
-    /// A renderer of the same DEM and surface with caches of its own (the viewer keeps one
-    /// for previews, so that a preview's coarser mesh does not evict the full render's).
-    pub fn sharing_surface(&self) -> Renderer {
+    /// A renderer of the same DEM, sharing what its load made (the surface, the pyramid),
+    /// with caches of its own: the viewer keeps one for previews, so that a preview's
+    /// coarser mesh does not evict the full render's.
+    pub fn sharing_load(&self) -> Renderer {
         Renderer {
             dem: self.dem.clone(),
             surface: self.surface.clone(),
-            surface_time: None,
-            cache: Cache::default(),
+            load_times: Vec::new(),
+            cache: self.cache.sharing(&[Stage::Surface, Stage::Pyramid]),
             focus_light: self.focus_light,
             vertex_budget: self.vertex_budget,
             memory_budget: self.memory_budget,
@@ -530,9 +565,8 @@ impl Renderer {
         let [width, height] = scene.size.map(|side| side * scene.samples);
         let vertices_allowed = self.vertices_allowed(width as usize * height as usize);
         let mut run = Run::new(&mut self.cache, cancel, progress);
-        match self.surface_time.take() {
-            Some(time) => run.record(time.stage, time.ms, time.ran),
-            None => run.record(Stage::Surface, 0.0, false),
+        for time in std::mem::take(&mut self.load_times) {
+            run.record(time.stage, time.ms, time.ran);
         }
         // The colour sources first, so that a bad ramp or drape is reported before any work.
         let tints = match scene.material.texture {
@@ -627,21 +661,13 @@ impl Renderer {
         };
 
         let pyramid = if rays_meet_samples {
-            Some(run.run(
+            let Ok(built) = run.run(
                 Stage::Pyramid,
                 &self.dem,
-                PyramidSettings {
-                    exaggeration: scene.exaggeration,
-                },
-                |dem, s, _, _| {
-                    Ok::<_, RenderError>(MaxPyramid::build(
-                        dem.width,
-                        dem.height,
-                        &dem.heights,
-                        s.exaggeration,
-                    ))
-                },
-            )?)
+                PyramidSettings::of(scene.exaggeration),
+                build_pyramid,
+            );
+            Some(built)
         } else {
             None
         };
@@ -652,11 +678,12 @@ impl Renderer {
                     (pyramid, &self.surface, &self.dem),
                     EyeRays {
                         view,
+                        exaggeration: scene.exaggeration,
                         footprint: (!exact)
                             .then(|| Footprint::of(&view, self.dem.cell_size, scene.lod_error_px)),
                     },
                     |(pyramid, surface, dem), s, old, cancel| {
-                        let tin = Tin::with_pyramid(dem, pyramid);
+                        let tin = Tin::with_pyramid(dem, pyramid, s.exaggeration);
                         Ok::<_, RenderError>(GBuffer::trace_samples(
                             &tin,
                             &s.view,
@@ -732,6 +759,7 @@ impl Renderer {
                 Some(pyramid) => pyramid.clone(),
                 None => unreachable!("the pyramid is made wherever rays meet the samples"),
             },
+            exaggeration: scene.exaggeration,
         };
         let source = match (method, light) {
             (ShadowMethod::None, _) => ShadowSource::None,
@@ -786,6 +814,7 @@ impl Renderer {
                 light,
                 disc: SunDisc::degrees(scene.sun_radius),
                 method,
+                exaggeration: scene.exaggeration,
             },
             |(gbuffer, mesh, source), s, _, cancel| {
                 Ok::<_, RenderError>(ShadowMask::decide(

@@ -237,12 +237,13 @@ pub enum Occluders<'a> {
     },
 }
 
-/// The DEM's own samples as exact rays meet them: through `pyramid`, built from `dem`'s
-/// heights.
+/// The DEM's own samples as exact rays meet them, heights times `exaggeration`: through
+/// `pyramid`, built from `dem`'s heights for the exaggeration's sign.
 #[derive(Clone, Copy)]
 pub struct Samples<'a> {
     pub dem: &'a Dem,
     pub pyramid: &'a MaxPyramid,
+    pub exaggeration: f64,
 }
 
 /// What exact shadow rays are traced through.
@@ -609,7 +610,7 @@ impl ShadowMask {
             _ => None,
         };
         let patterned = matches!(occluders, Occluders::Reference(_) | Occluders::Exact(_));
-        let tin = samples.map(|s| Tin::with_pyramid(s.dem, s.pyramid));
+        let tin = samples.map(|s| Tin::with_pyramid(s.dem, s.pyramid, s.exaggeration));
         let rays_per_pixel = if patterned {
             disc_samples.len().max(1)
         } else {

@@ -54,15 +54,16 @@ macro_rules! stages {
 stages! {
     /// The bicubic B-spline through every sample: depends on the DEM alone.
     Surface => "surface",
+    /// The maximum mipmap over the DEM's heights that rays against the samples walk: depends
+    /// on the DEM alone (built upside down for a negative exaggeration), made with the
+    /// surface at load.
+    Pyramid => "pyramid",
     /// A draped image, read and placed on the DEM: depends on the DEM and the file alone.
     Drape => "drape",
     /// Triangles at the scene's precision and exaggeration.
     Mesh => "mesh",
     /// The exact ray tracer's hierarchy over the mesh.
     Bvh => "bvh",
-    /// The maximum mipmap over the DEM's heights that the exact method's rays walk: depends
-    /// on the DEM and the exaggeration alone.
-    Pyramid => "pyramid",
     /// The z-buffer of triangle ids from the eye.
     EyePass => "eye_pass",
     /// The exact hit point and normal per pixel.
@@ -271,6 +272,8 @@ trait AnySlot: Send {
     fn forget(&mut self);
     /// Bytes held by the result and the spare.
     fn bytes(&self) -> usize;
+    /// A slot holding the same result (shared, not copied) and no spare.
+    fn sharing(&self) -> Box<dyn AnySlot>;
 }
 
 impl<S: Settings, T: Bytes + Send + Sync + 'static> AnySlot for Slot<S, T> {
@@ -291,6 +294,13 @@ impl<S: Settings, T: Bytes + Send + Sync + 'static> AnySlot for Slot<S, T> {
     fn bytes(&self) -> usize {
         let made = self.made.as_ref().map_or(0, |(_, _, p)| p.value.bytes());
         made + self.spare.as_ref().map_or(0, |s| s.bytes())
+    }
+
+    fn sharing(&self) -> Box<dyn AnySlot> {
+        Box::new(Slot {
+            made: self.made.clone(),
+            spare: None,
+        })
     }
 }
 
@@ -346,6 +356,16 @@ impl Cache {
             .iter()
             .filter_map(|stage| Some((*stage, self.slots.get(stage)?.bytes())))
             .collect()
+    }
+
+    /// A cache holding the results of `stages` this one holds, shared, and nothing else.
+    pub fn sharing(&self, stages: &[Stage]) -> Cache {
+        Cache {
+            slots: stages
+                .iter()
+                .filter_map(|stage| Some((*stage, self.slots.get(stage)?.sharing())))
+                .collect(),
+        }
     }
 
     /// Marks the results of `stages` invalid; their buffers stay to be reused.

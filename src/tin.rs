@@ -13,8 +13,6 @@
 //! ([`Tin::first_hit`]) walks the same way and meets the triangles of the first block that
 //! holds any; with a [`Footprint`] it meets coarser cells where its pixel covers them.
 
-use std::borrow::Cow;
-
 use glam::DVec3;
 
 use crate::camera::{Ray, View};
@@ -63,7 +61,7 @@ pub struct Tin<'a> {
     height: usize,
     heights: &'a [f32],
     exaggeration: f64,
-    pyramid: Cow<'a, MaxPyramid>,
+    pyramid: MaxPyramid,
     cell_size: [f64; 2],
 }
 
@@ -262,21 +260,24 @@ impl Crossings {
 impl<'a> Tin<'a> {
     pub fn new(dem: &'a Dem, exaggeration: f64) -> Tin<'a> {
         let pyramid = MaxPyramid::build(dem.width, dem.height, &dem.heights, exaggeration);
-        Tin::over(dem, exaggeration, Cow::Owned(pyramid))
+        Tin::over(dem, exaggeration, pyramid)
     }
 
-    /// The surface of `dem` walked through `pyramid`, which must have been built from `dem`'s
-    /// heights (a pyramid kept between frames), at the pyramid's exaggeration.
-    pub fn with_pyramid(dem: &'a Dem, pyramid: &'a MaxPyramid) -> Tin<'a> {
+    /// The surface of `dem` at `exaggeration`, walked through `pyramid`, which must have been
+    /// built from `dem`'s heights for the exaggeration's sign (a pyramid kept between frames).
+    pub fn with_pyramid(dem: &'a Dem, pyramid: &MaxPyramid, exaggeration: f64) -> Tin<'a> {
         assert_eq!(
             pyramid.size(),
             [dem.width, dem.height],
             "the pyramid is not this DEM's"
         );
-        Tin::over(dem, pyramid.exaggeration(), Cow::Borrowed(pyramid))
+        let pyramid = pyramid
+            .at_exaggeration(exaggeration)
+            .expect("the pyramid is built for the exaggeration's sign");
+        Tin::over(dem, exaggeration, pyramid)
     }
 
-    fn over(dem: &'a Dem, exaggeration: f64, pyramid: Cow<'a, MaxPyramid>) -> Tin<'a> {
+    fn over(dem: &'a Dem, exaggeration: f64, pyramid: MaxPyramid) -> Tin<'a> {
         Tin {
             width: dem.width,
             height: dem.height,

@@ -306,6 +306,42 @@ fn stages_are_reused_when_their_inputs_do_not_change() {
 }
 
 #[test]
+fn the_maximum_mipmap_is_made_at_load_and_read_at_any_exaggeration_of_its_sign() {
+    let (dem, _) = step(50.0, 10.0);
+    let dem = Arc::new(dem);
+    let scene = Scene {
+        size: [120, 80],
+        eye: [0.0, -900.0, 700.0],
+        target: [0.0; 3],
+        shadows: ShadowMethod::Exact,
+        ..Scene::default()
+    };
+    let never = demray::Cancel::never();
+    let mut r = Renderer::new(dem.clone());
+    let first = r.render(&scene, &never, &mut |_| {}).unwrap();
+    assert!(first.stats.ran().starts_with(&["surface", "pyramid"]));
+    let taller = Scene {
+        exaggeration: 2.5,
+        ..scene.clone()
+    };
+    let frame = r.render(&taller, &never, &mut |_| {}).unwrap();
+    assert!(!frame.stats.ran().contains(&"pyramid"));
+    // The same picture as a renderer that never saw the first exaggeration.
+    let fresh = Renderer::new(dem.clone())
+        .render(&taller, &never, &mut |_| {})
+        .unwrap();
+    assert_eq!(frame.image.pixels, fresh.image.pixels);
+    assert_ne!(frame.image.pixels, first.image.pixels);
+    // Upside down, the highest samples are the lowest: a pyramid of its own.
+    let inverted = Scene {
+        exaggeration: -1.0,
+        ..scene.clone()
+    };
+    let frame = r.render(&inverted, &never, &mut |_| {}).unwrap();
+    assert!(frame.stats.ran().contains(&"pyramid"));
+}
+
+#[test]
 fn cancelling_stops_a_render() {
     let (dem, _) = step(50.0, 10.0);
     let mut r = Renderer::new(Arc::new(dem));

@@ -555,6 +555,7 @@ fn decide(dem: &Dem, scene: &Scene, methods: &[ShadowMethod]) -> (GBuffer, Vec<S
     let samples = Samples {
         dem,
         pyramid: &pyramid,
+        exaggeration: scene.exaggeration,
     };
     let light = scene.local_light();
     let horizon = match light {

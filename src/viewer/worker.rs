@@ -361,7 +361,7 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
                         mapped = None;
                         highs = None;
                         let full = Renderer::new(dem.clone());
-                        let preview = full.sharing_surface();
+                        let preview = full.sharing_load();
                         renderers = Some((full, preview));
                         reply(Reply::Opened { dem, files, coarse });
                     }
