@@ -24,6 +24,7 @@
 use std::sync::Arc;
 
 use rayon::prelude::*;
+use smallvec::SmallVec;
 
 /// Padding of a node's box, in cells, so that a crossing on a node's edge is handed to both
 /// nodes that share it whatever the rounding of the ray's parameter there.
@@ -393,25 +394,35 @@ impl MaxPyramid {
             return false;
         };
         let (last_col, last_row) = (self.width - 1, self.height - 1);
-        // Children nearest the ray's origin first: the ray's track is monotone in u and v,
-        // so it cannot visit both off-diagonal children of a node, and this order is the
-        // order along the ray.
-        let (flip_i, flip_j) = (track.du < 0.0, track.dv < 0.0);
         let inverse = (1.0 / track.du, 1.0 / track.dv);
-        let mut stack: Vec<(usize, usize, usize)> = Vec::with_capacity(4 * self.levels.len());
         let top_level = &self.levels[top];
+        let mut stack: SmallVec<[Node; 64]> = SmallVec::new();
         for j in (0..top_level.height).rev() {
             for i in (0..top_level.width).rev() {
-                stack.push((top, i, j));
+                let cols = (i << (top + 1), ((i + 1) << (top + 1)).min(last_col));
+                let rows = (j << (top + 1), ((j + 1) << (top + 1)).min(last_row));
+                if let Some((s_in, s_out)) = interval(track, inverse, cols, rows) {
+                    stack.push(Node {
+                        level: top,
+                        i,
+                        j,
+                        s_in,
+                        s_out,
+                    });
+                }
             }
         }
-        while let Some((level, i, j)) = stack.pop() {
+        while let Some(Node {
+            level,
+            i,
+            j,
+            s_in,
+            s_out,
+        }) = stack.pop()
+        {
             let span = 2usize << level; // cells per node side at level + 1
             let cols = (i * span, ((i + 1) * span).min(last_col));
             let rows = (j * span, ((j + 1) * span).min(last_row));
-            let Some((s_in, s_out)) = interval(track, inverse, cols, rows) else {
-                continue;
-            };
             let nodes = &self.levels[level];
             let max = nodes.max[j * nodes.width + i] as f64 * self.scale;
             let lowest = track.z0 + (s_in * track.rise).min(s_out * track.rise);
@@ -439,17 +450,85 @@ impl MaxPyramid {
                     Visit::Next | Visit::Finer => continue,
                 }
             }
+            // The children the ray passes, nearest its origin first: its track is monotone
+            // in u and v, so it cannot visit both off-diagonal children of a node, and this
+            // order is the order along the ray. A child's range is the node's cut at the
+            // midlines, the same numbers as its own box would give.
             let below = &self.levels[level - 1];
-            for k in (0..4).rev() {
-                let (di, dj) = (k & 1, k >> 1);
-                let ci = 2 * i + if flip_i { 1 - di } else { di };
-                let cj = 2 * j + if flip_j { 1 - dj } else { dj };
-                if ci < below.width && cj < below.height {
-                    stack.push((level - 1, ci, cj));
+            let half = span / 2;
+            let split = |(p, d, inv): (f64, f64, f64), first: usize, node: usize, nodes: usize| {
+                halves(p, d, inv, (first + half) as f64, 2 * node + 1 < nodes)
+            };
+            let along_u = split((track.u0, track.du, inverse.0), cols.0, i, below.width);
+            let along_v = split((track.v0, track.dv, inverse.1), rows.0, j, below.height);
+            for &(dj, v_range) in along_v.iter().rev() {
+                let Some((v_in, v_out)) = v_range else {
+                    continue;
+                };
+                for &(di, u_range) in along_u.iter().rev() {
+                    let Some((u_in, u_out)) = u_range else {
+                        continue;
+                    };
+                    let (c_in, c_out) = (s_in.max(u_in).max(v_in), s_out.min(u_out).min(v_out));
+                    if c_in <= c_out {
+                        stack.push(Node {
+                            level: level - 1,
+                            i: 2 * i + di,
+                            j: 2 * j + dj,
+                            s_in: c_in,
+                            s_out: c_out,
+                        });
+                    }
                 }
             }
         }
         false
+    }
+}
+
+/// A node of a walk, at `level` (an index into the levels), and the ray's parameter range
+/// inside its (padded) box.
+#[derive(Clone, Copy)]
+struct Node {
+    level: usize,
+    i: usize,
+    j: usize,
+    s_in: f64,
+    s_out: f64,
+}
+
+/// Along one axis, the two halves of a node either side of its midline at `mid`, nearest
+/// the ray's origin first: each as 0 (the lower) or 1, and the range of the ray's parameter
+/// over it, padded as a box is (None where the ray misses it). A track at `p` moving `d`
+/// (`inv` = 1 / d) a unit of the parameter; without an `upper` half (the grid ends at the
+/// midline), the lower takes the whole node.
+#[inline]
+fn halves(p: f64, d: f64, inv: f64, mid: f64, upper: bool) -> [(usize, Option<(f64, f64)>); 2] {
+    let whole = (f64::NEG_INFINITY, f64::INFINITY);
+    if !upper {
+        return [(0, Some(whole)), (1, None)];
+    }
+    let (below, above) = (mid + BOX_PAD, mid - BOX_PAD);
+    let (lower, higher) = if d == 0.0 {
+        ((p <= below).then_some(whole), (p >= above).then_some(whole))
+    } else {
+        let (to_below, to_above) = ((below - p) * inv, (above - p) * inv);
+        if d > 0.0 {
+            (
+                Some((f64::NEG_INFINITY, to_below)),
+                Some((to_above, f64::INFINITY)),
+            )
+        } else {
+            (
+                Some((to_below, f64::INFINITY)),
+                Some((f64::NEG_INFINITY, to_above)),
+            )
+        }
+    };
+    if d < 0.0 {
+        [(1, higher), (0, lower)]
+    } else {
+        [(0, lower), (1, higher)]
     }
 }
 
