@@ -59,10 +59,14 @@ pub struct Mesh {
     blocks: std::sync::OnceLock<Blocks>,
 }
 
-/// The most vertices a renderer's mesh takes by default (4096^2): a larger DEM is meshed at
+/// The most vertices a renderer's mesh takes by default (2896^2): a larger DEM is meshed at
 /// the highest precision that fits, so that memory and the passes over every vertex stay
-/// bounded whatever the DEM's size.
-pub const DEFAULT_VERTEX_BUDGET: usize = 1 << 24;
+/// bounded whatever the DEM's size. Beyond it the mesh only feeds the sun's sweep, and this
+/// many is about nine vertices a pixel at 1280 x 720: twice as many (4096^2) decided 0.309 %
+/// of a 20000^2 DEM's terrain differently from the exact reference where this decides
+/// 0.375 %, but made and touched twice the memory, and the first frame after the load took
+/// 1.6 to 2.4 s where this takes 1.0 to 1.1 s.
+pub const DEFAULT_VERTEX_BUDGET: usize = 1 << 23;
 
 /// The highest precision no higher than `precision` at which a `width` x `height` surface
 /// gives at most `budget` vertices (at least 2 x 2).

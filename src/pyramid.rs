@@ -429,11 +429,15 @@ impl MaxPyramid {
             if max <= lowest + clearance {
                 continue;
             }
-            if from_above && let Some(min) = nodes.min.get(j * nodes.width + i) {
-                let highest = track.z0 + (s_in * track.rise).max(s_out * track.rise);
-                if highest < *min as f64 * self.scale {
-                    continue;
-                }
+            // A ray that rises above the node's highest sample in it does not pass under its
+            // lowest: the lowest is read only where it could.
+            let highest = track.z0 + (s_in * track.rise).max(s_out * track.rise);
+            if from_above
+                && highest < max
+                && let Some(min) = nodes.min.get(j * nodes.width + i)
+                && highest < *min as f64 * self.scale
+            {
+                continue;
             }
             if level == 0 || coarse_from.get(level).is_some_and(|&from| s_in >= from) {
                 let block = Block {

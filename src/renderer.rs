@@ -130,26 +130,6 @@ impl MemoryUse {
     pub fn total(&self) -> u64 {
         self.dem + self.stages.iter().map(|(_, bytes)| bytes).sum::<u64>()
     }
-
-    /// This and another renderer's use of the same DEM together: each stage's bytes added,
-    /// the DEM counted once.
-    pub fn and(&self, other: &MemoryUse) -> MemoryUse {
-        let stages = Stage::ALL
-            .iter()
-            .filter_map(|stage| {
-                let of = |m: &MemoryUse| m.stages.iter().find(|(s, _)| s == stage).map(|s| s.1);
-                match (of(self), of(other)) {
-                    (None, None) => None,
-                    (a, b) => Some((*stage, a.unwrap_or(0) + b.unwrap_or(0))),
-                }
-            })
-            .collect();
-        MemoryUse {
-            budget: self.budget,
-            dem: self.dem,
-            stages,
-        }
-    }
 }
 
 impl Stats {
@@ -480,6 +460,8 @@ impl Renderer {
             build_pyramid,
         );
         let load_times = std::mem::take(&mut run.times);
+        // Found once, with the load: every frame's colour ramp spans it.
+        dem.height_range();
         Renderer {
             dem,
             surface,
@@ -917,12 +899,20 @@ impl Renderer {
 
     /// What the DEM and the cached stages hold now, against the memory budget.
     pub fn memory_use(&self) -> MemoryUse {
+        self.memory_of(self.cache.bytes())
+    }
+
+    /// What this renderer and `other`, of the same DEM, hold together: the DEM and what
+    /// both share (the load's products, from [`Renderer::sharing_load`]) counted once.
+    pub fn memory_use_with(&self, other: &Renderer) -> MemoryUse {
+        self.memory_of(self.cache.bytes_with(&other.cache))
+    }
+
+    fn memory_of(&self, stages: Vec<(Stage, usize)>) -> MemoryUse {
         MemoryUse {
             budget: self.memory_budget,
             dem: self.dem.bytes() as u64,
-            stages: self
-                .cache
-                .bytes()
+            stages: stages
                 .into_iter()
                 .map(|(stage, bytes)| (stage, bytes as u64))
                 .collect(),

@@ -274,6 +274,10 @@ trait AnySlot: Send {
     fn bytes(&self) -> usize;
     /// A slot holding the same result (shared, not copied) and no spare.
     fn sharing(&self) -> Box<dyn AnySlot>;
+    /// Bytes held beside `other`'s slot: a result both hold (shared) is `other`'s.
+    fn bytes_beside(&self, other: &dyn AnySlot) -> usize;
+    /// Where the result lies in memory, if there is one.
+    fn result_at(&self) -> Option<*const ()>;
 }
 
 impl<S: Settings, T: Bytes + Send + Sync + 'static> AnySlot for Slot<S, T> {
@@ -301,6 +305,19 @@ impl<S: Settings, T: Bytes + Send + Sync + 'static> AnySlot for Slot<S, T> {
             made: self.made.clone(),
             spare: None,
         })
+    }
+
+    fn bytes_beside(&self, other: &dyn AnySlot) -> usize {
+        let shared = self.result_at().is_some() && self.result_at() == other.result_at();
+        match &self.made {
+            Some((_, _, product)) if shared => self.bytes() - product.value.bytes(),
+            _ => self.bytes(),
+        }
+    }
+
+    fn result_at(&self) -> Option<*const ()> {
+        let (_, _, product) = self.made.as_ref()?;
+        Some(Arc::as_ptr(&product.value).cast())
     }
 }
 
@@ -355,6 +372,23 @@ impl Cache {
         Stage::ALL
             .iter()
             .filter_map(|stage| Some((*stage, self.slots.get(stage)?.bytes())))
+            .collect()
+    }
+
+    /// Bytes held by each stage's results and spare buffers, here and in `other` together: a
+    /// result both hold (shared from one load) counted once.
+    pub fn bytes_with(&self, other: &Cache) -> Vec<(Stage, usize)> {
+        Stage::ALL
+            .iter()
+            .filter_map(|stage| {
+                let bytes = match (self.slots.get(stage), other.slots.get(stage)) {
+                    (None, None) => return None,
+                    (Some(mine), None) => mine.bytes(),
+                    (None, Some(theirs)) => theirs.bytes(),
+                    (Some(mine), Some(theirs)) => mine.bytes() + theirs.bytes_beside(&**mine),
+                };
+                Some((*stage, bytes))
+            })
             .collect()
     }
 

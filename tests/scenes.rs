@@ -247,8 +247,8 @@ fn the_eye_straight_above_the_target_renders_north_up() {
     assert!(height_at(32, 10) > height_at(32, 54) + 20.0);
 }
 
-#[test]
-fn stages_are_reused_when_their_inputs_do_not_change() {
+/// The step of `step(50.0, 10.0)` and a small view of it from the south.
+fn step_in_view() -> (Dem, Scene) {
     let (dem, _) = step(50.0, 10.0);
     let scene = Scene {
         size: [120, 80],
@@ -256,6 +256,12 @@ fn stages_are_reused_when_their_inputs_do_not_change() {
         target: [0.0; 3],
         ..Scene::default()
     };
+    (dem, scene)
+}
+
+#[test]
+fn stages_are_reused_when_their_inputs_do_not_change() {
+    let (dem, scene) = step_in_view();
     let mut r = Renderer::new(Arc::new(dem));
     let first = r
         .render(&scene, &demray::Cancel::never(), &mut |_| {})
@@ -307,14 +313,11 @@ fn stages_are_reused_when_their_inputs_do_not_change() {
 
 #[test]
 fn the_maximum_mipmap_is_made_at_load_and_read_at_any_exaggeration_of_its_sign() {
-    let (dem, _) = step(50.0, 10.0);
+    let (dem, scene) = step_in_view();
     let dem = Arc::new(dem);
     let scene = Scene {
-        size: [120, 80],
-        eye: [0.0, -900.0, 700.0],
-        target: [0.0; 3],
         shadows: ShadowMethod::Exact,
-        ..Scene::default()
+        ..scene
     };
     let never = demray::Cancel::never();
     let mut r = Renderer::new(dem.clone());
@@ -339,6 +342,39 @@ fn the_maximum_mipmap_is_made_at_load_and_read_at_any_exaggeration_of_its_sign()
     };
     let frame = r.render(&inverted, &never, &mut |_| {}).unwrap();
     assert!(frame.stats.ran().contains(&"pyramid"));
+}
+
+#[test]
+fn renderers_sharing_a_load_count_its_products_once() {
+    let (dem, scene) = step_in_view();
+    let never = demray::Cancel::never();
+    let mut full = Renderer::new(Arc::new(dem));
+    let mut preview = full.sharing_load();
+    full.render(&scene, &never, &mut |_| {}).unwrap();
+    let coarse = Scene {
+        precision: 0.5,
+        ..scene.clone()
+    };
+    preview.render(&coarse, &never, &mut |_| {}).unwrap();
+    let bytes = |m: &demray::renderer::MemoryUse, stage: demray::Stage| {
+        m.stages
+            .iter()
+            .find(|(s, _)| *s == stage)
+            .map_or(0, |s| s.1)
+    };
+    let (own, theirs, both) = (
+        full.memory_use(),
+        preview.memory_use(),
+        full.memory_use_with(&preview),
+    );
+    for stage in [demray::Stage::Surface, demray::Stage::Pyramid] {
+        assert!(bytes(&own, stage) > 0);
+        assert_eq!(bytes(&both, stage), bytes(&own, stage), "{stage:?}");
+    }
+    // Each made its own mesh.
+    let mesh = demray::Stage::Mesh;
+    assert_eq!(bytes(&both, mesh), bytes(&own, mesh) + bytes(&theirs, mesh));
+    assert!(bytes(&theirs, mesh) > 0);
 }
 
 #[test]
@@ -789,13 +825,7 @@ fn a_point_sun_casts_only_full_light_and_full_shadow() {
 
 #[test]
 fn no_haze_runs_no_air_and_haze_taken_away_gives_the_same_pixels_back() {
-    let (dem, _) = step(50.0, 10.0);
-    let scene = Scene {
-        size: [120, 80],
-        eye: [0.0, -900.0, 700.0],
-        target: [0.0; 3],
-        ..Scene::default()
-    };
+    let (dem, scene) = step_in_view();
     let mut r = Renderer::new(Arc::new(dem));
     let mut draw = |scene: &Scene| {
         r.render(scene, &demray::Cancel::never(), &mut |_| {})

@@ -471,8 +471,8 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
                     let mut progress = |stage| reply(Reply::Progress { generation, stage });
                     match renderer.render(&scene, &cancel, &mut progress) {
                         Ok(mut frame) => {
-                            // What both renderers hold, the DEM once.
-                            frame.stats.memory = frame.stats.memory.and(&other.memory_use());
+                            // What both renderers hold, the DEM and the load's products once.
+                            frame.stats.memory = renderer.memory_use_with(other);
                             reply(Reply::Rendered {
                                 generation,
                                 quality,
