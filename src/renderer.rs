@@ -244,6 +244,7 @@ impl Settings for LineOrder {}
 struct PyramidSettings {
     upside_down: bool,
 }
+impl Settings for PyramidSettings {}
 
 impl PyramidSettings {
     fn of(exaggeration: f64) -> PyramidSettings {
@@ -263,7 +264,6 @@ fn build_pyramid(
     let sign = if settings.upside_down { -1.0 } else { 1.0 };
     Ok(MaxPyramid::build(dem.width, dem.height, &dem.heights, sign))
 }
-impl Settings for PyramidSettings {}
 
 /// Rays from the eye against the DEM's own samples.
 #[derive(Clone, Debug, PartialEq)]
