@@ -374,10 +374,12 @@ impl<'a> Tin<'a> {
                 {
                     return Visit::Finer;
                 }
-                // A ray that leaves finer cells above them and enters coarser ones below
-                // their surface has met the step between the two: a skirt, as chunked
-                // terrain hangs at its seams, so that no ray slips through.
-                if last_step.is_some_and(|last| last < step) {
+                // A ray that leaves cells of one size above them and enters cells of
+                // another below their surface has met the step between the two: a skirt,
+                // as chunked terrain hangs at its seams, so that no ray slips through
+                // (from finer to coarser cells, or from coarser to finer, whose samples
+                // between the coarser corners may stand higher).
+                if last_step.is_some_and(|last| last != step) {
                     let s = block.s_in;
                     let (u, v) = (track.u0 + s * track.du, track.v0 + s * track.dv);
                     if track.z0 + s * track.rise < self.block_height(&block, u, v) {
