@@ -394,13 +394,20 @@ impl MaxPyramid {
             return false;
         };
         let (last_col, last_row) = (self.width - 1, self.height - 1);
+        // The samples a node spans, its cells 2^(level + 1) a side (the last cut short).
+        let spans = |level: usize, i: usize, j: usize| {
+            let span = 2usize << level;
+            (
+                (i * span, ((i + 1) * span).min(last_col)),
+                (j * span, ((j + 1) * span).min(last_row)),
+            )
+        };
         let inverse = (1.0 / track.du, 1.0 / track.dv);
         let top_level = &self.levels[top];
         let mut stack: SmallVec<[Node; 64]> = SmallVec::new();
         for j in (0..top_level.height).rev() {
             for i in (0..top_level.width).rev() {
-                let cols = (i << (top + 1), ((i + 1) << (top + 1)).min(last_col));
-                let rows = (j << (top + 1), ((j + 1) << (top + 1)).min(last_row));
+                let (cols, rows) = spans(top, i, j);
                 if let Some((s_in, s_out)) = interval(track, inverse, cols, rows) {
                     stack.push(Node {
                         level: top,
@@ -420,9 +427,7 @@ impl MaxPyramid {
             s_out,
         }) = stack.pop()
         {
-            let span = 2usize << level; // cells per node side at level + 1
-            let cols = (i * span, ((i + 1) * span).min(last_col));
-            let rows = (j * span, ((j + 1) * span).min(last_row));
+            let (cols, rows) = spans(level, i, j);
             let nodes = &self.levels[level];
             let max = nodes.max[j * nodes.width + i] as f64 * self.scale;
             let lowest = track.z0 + (s_in * track.rise).min(s_out * track.rise);
@@ -459,7 +464,7 @@ impl MaxPyramid {
             // order is the order along the ray. A child's range is the node's cut at the
             // midlines, the same numbers as its own box would give.
             let below = &self.levels[level - 1];
-            let half = span / 2;
+            let half = 1usize << level; // cells per child side
             let split = |(p, d, inv): (f64, f64, f64), first: usize, node: usize, nodes: usize| {
                 halves(p, d, inv, (first + half) as f64, 2 * node + 1 < nodes)
             };

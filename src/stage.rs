@@ -308,9 +308,10 @@ impl<S: Settings, T: Bytes + Send + Sync + 'static> AnySlot for Slot<S, T> {
     }
 
     fn bytes_beside(&self, other: &dyn AnySlot) -> usize {
-        let shared = self.result_at().is_some() && self.result_at() == other.result_at();
         match &self.made {
-            Some((_, _, product)) if shared => self.bytes() - product.value.bytes(),
+            Some((_, _, product)) if other.result_at() == self.result_at() => {
+                self.bytes() - product.value.bytes()
+            }
             _ => self.bytes(),
         }
     }

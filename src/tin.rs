@@ -259,8 +259,10 @@ impl Crossings {
 
 impl<'a> Tin<'a> {
     pub fn new(dem: &'a Dem, exaggeration: f64) -> Tin<'a> {
-        let pyramid = MaxPyramid::build(dem.width, dem.height, &dem.heights, exaggeration);
-        Tin::over(dem, exaggeration, pyramid)
+        Tin::over(
+            dem,
+            MaxPyramid::build(dem.width, dem.height, &dem.heights, exaggeration),
+        )
     }
 
     /// The surface of `dem` at `exaggeration`, walked through `pyramid`, which must have been
@@ -274,15 +276,17 @@ impl<'a> Tin<'a> {
         let pyramid = pyramid
             .at_exaggeration(exaggeration)
             .expect("the pyramid is built for the exaggeration's sign");
-        Tin::over(dem, exaggeration, pyramid)
+        Tin::over(dem, pyramid)
     }
 
-    fn over(dem: &'a Dem, exaggeration: f64, pyramid: MaxPyramid) -> Tin<'a> {
+    /// The surface of `dem` at the exaggeration `pyramid` is read at.
+    fn over(dem: &'a Dem, pyramid: MaxPyramid) -> Tin<'a> {
         Tin {
             width: dem.width,
             height: dem.height,
             heights: &dem.heights,
-            exaggeration,
+            // Kept beside the pyramid: every height read scales by it.
+            exaggeration: pyramid.exaggeration(),
             pyramid,
             cell_size: dem.cell_size,
         }
