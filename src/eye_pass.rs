@@ -16,7 +16,7 @@ use crate::mesh::{Mesh, plane_normal};
 use crate::raster::{Cull, Detail, RasterStats, ZBuffer, rasterise};
 use crate::reference::Bvh;
 use crate::surface::Surface;
-use crate::tin::{Footprint, Tin};
+use crate::tin::{Footprint, Tin, TinHit};
 
 impl crate::stage::Bytes for Visibility {
     fn bytes(&self) -> usize {
@@ -124,6 +124,9 @@ pub struct Texel {
     pub void: bool,
 }
 
+/// Pixels whose hits [`GBuffer::trace_samples`] finds before it reads their texels' data.
+const HIT_BATCH: usize = 32;
+
 /// Steps from a coarse block's surface down to the mesh's own triangle under a pixel.
 const REFINEMENTS: usize = 4;
 
@@ -191,7 +194,12 @@ impl GBuffer {
             let at = mesh.surface_param(t, bary);
             Some(texel(t as u32, corners, point, at, surface, dem, e))
         };
-        match GBuffer::of(view, texels, &Cancel::never(), texel_at) {
+        let fill_row = |y: usize, row: &mut [Option<Texel>]| {
+            for (x, out) in row.iter_mut().enumerate() {
+                *out = texel_at(y * w + x);
+            }
+        };
+        match GBuffer::of(view, texels, &Cancel::never(), fill_row) {
             Ok(gbuffer) => gbuffer,
             Err(Cancelled) => unreachable!("nothing cancels a G-buffer from the eye pass"),
         }
@@ -213,34 +221,40 @@ impl GBuffer {
         let w = view.width as usize;
         let mut texels = reuse.map(|g| g.texels).unwrap_or_default();
         texels.resize(w * view.height as usize, None);
-        let texel_at = |i: usize| -> Option<Texel> {
-            let ray = view.ray((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
-            let hit = tin.first_hit(&ray, footprint)?;
-            let point = hit.point;
-            let cells = dem.width.saturating_sub(1);
-            let id = 2 * (hit.cell.1 * cells + hit.cell.0) + hit.half;
-            let id = u32::try_from(id).unwrap_or(u32::MAX);
-            let at = tin.sample_position(point);
-            Some(texel(
-                id,
-                hit.corners,
-                point,
-                at,
-                surface,
-                dem,
-                tin.exaggeration(),
-            ))
+        let cells = dem.width.saturating_sub(1);
+        // A batch of pixels' hits first, then their texels: the coefficients and samples
+        // each texel reads are asked for as soon as every hit of the batch is found, so that
+        // their cache misses (one or more per texel on a large DEM) overlap.
+        let fill_row = |y: usize, row: &mut [Option<Texel>]| {
+            for (batch, first) in row.chunks_mut(HIT_BATCH).zip((0..).step_by(HIT_BATCH)) {
+                let mut hits = [None; HIT_BATCH];
+                for (x, hit) in (first..).zip(&mut hits[..batch.len()]) {
+                    *hit = tin.first_hit(&view.ray(x as f64 + 0.5, y as f64 + 0.5), footprint);
+                }
+                let at = |hit: &TinHit| tin.sample_position(hit.point);
+                for hit in hits.iter().flatten() {
+                    prefetch_texel(at(hit), surface, dem);
+                }
+                for (out, hit) in batch.iter_mut().zip(hits) {
+                    *out = hit.map(|hit| {
+                        let id = 2 * (hit.cell.1 * cells + hit.cell.0) + hit.half;
+                        let id = u32::try_from(id).unwrap_or(u32::MAX);
+                        let e = tin.exaggeration();
+                        texel(id, hit.corners, hit.point, at(&hit), surface, dem, e)
+                    });
+                }
+            }
         };
-        GBuffer::of(view, texels, cancel, texel_at)
+        GBuffer::of(view, texels, cancel, fill_row)
     }
 
-    /// Fills `texels` from `texel_at`, rows in parallel, and counts the terrain; `cancel` is
-    /// heard between rows.
+    /// Fills `texels` a row at a time with `fill_row(y, row)`, rows in parallel, and counts
+    /// the terrain; `cancel` is heard between rows.
     fn of(
         view: &View,
         mut texels: Vec<Option<Texel>>,
         cancel: &Cancel,
-        texel_at: impl Fn(usize) -> Option<Texel> + Sync,
+        fill_row: impl Fn(usize, &mut [Option<Texel>]) + Sync,
     ) -> Result<GBuffer, Cancelled> {
         let w = (view.width as usize).max(1);
         let terrain_pixels = texels
@@ -248,12 +262,8 @@ impl GBuffer {
             .enumerate()
             .map(|(y, row)| {
                 cancel.check()?;
-                let mut terrain = 0;
-                for (x, out) in row.iter_mut().enumerate() {
-                    *out = texel_at(y * w + x);
-                    terrain += usize::from(out.is_some());
-                }
-                Ok(terrain)
+                fill_row(y, row);
+                Ok(row.iter().filter(|t| t.is_some()).count())
             })
             .try_reduce(|| 0, |a, b| Ok(a + b))?;
         Ok(GBuffer {
@@ -284,10 +294,7 @@ fn texel(
 ) -> Texel {
     let (h, [gx, gy]) = surface.height_and_gradient(u, v);
     let smooth = DVec3::new(-exaggeration * gx, -exaggeration * gy, 1.0).normalize_or(DVec3::Z);
-    // Rounded to the nearest sample, clamped into the grid (a point may lie a hair outside).
-    let nearest = |x: f64, n: usize| (x.max(0.0) + 0.5).min(n.saturating_sub(1) as f64) as usize;
-    let (col, row) = (nearest(u, dem.width), nearest(v, dem.height));
-    let sample = row * dem.width + col;
+    let sample = nearest_sample((u, v), dem);
     let void = sample < dem.valid.len() && !dem.valid[sample];
     Texel {
         triangle: id,
@@ -297,6 +304,19 @@ fn texel(
         height: h as f32,
         void,
     }
+}
+
+/// Asks for what [`texel`] at sample coordinates `at` reads to be brought into the cache.
+fn prefetch_texel(at: (f64, f64), surface: &Surface, dem: &Dem) {
+    surface.prefetch(at.0, at.1);
+    dem.valid.prefetch(nearest_sample(at, dem));
+}
+
+/// The index of the sample nearest sample coordinates (u, v), clamped into the grid (a point
+/// may lie a hair outside).
+fn nearest_sample((u, v): (f64, f64), dem: &Dem) -> usize {
+    let nearest = |x: f64, n: usize| (x.max(0.0) + 0.5).min(n.saturating_sub(1) as f64) as usize;
+    nearest(v, dem.height) * dem.width + nearest(u, dem.width)
 }
 
 /// Where the ray meets the plane of (a, b, c); `a` for a ray along the plane.

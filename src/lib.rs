@@ -30,6 +30,7 @@ pub mod lod;
 pub mod map;
 pub mod mesh;
 pub mod output;
+mod prefetch;
 pub mod pyramid;
 pub mod ramp;
 pub mod raster;

@@ -291,21 +291,7 @@ impl Surface {
                 d_dv: 0.0,
             };
         }
-        let u = if u.is_finite() {
-            u.clamp(0.0, (self.width - 1) as f64)
-        } else {
-            0.0
-        };
-        let v = if v.is_finite() {
-            v.clamp(0.0, (self.height - 1) as f64)
-        } else {
-            0.0
-        };
-        // The net has one coefficient beyond each edge (sample k's is stored at k + 1), and
-        // the last interval is evaluated from its left end so that sample k + 2 stays inside.
-        // Both are clamped to zero or more, where truncation is the floor.
-        let iu = (u as usize).min(self.width.saturating_sub(2));
-        let iv = (v as usize).min(self.height.saturating_sub(2));
+        let (u, v, iu, iv) = self.patch_at(u, v);
         let (bu, du) = basis(u - iu as f64);
         let (bv, dv) = basis(v - iv as f64);
         let mut p = SurfacePoint {
@@ -325,6 +311,51 @@ impl Surface {
             p.d_dv += dvj * s;
         }
         p
+    }
+
+    /// (u, v) clamped to the grid (NaN to 0), and the first net column and row of the 4 x 4
+    /// coefficients that weigh there.
+    fn patch_at(&self, u: f64, v: f64) -> (f64, f64, usize, usize) {
+        let u = if u.is_finite() {
+            u.clamp(0.0, (self.width - 1) as f64)
+        } else {
+            0.0
+        };
+        let v = if v.is_finite() {
+            v.clamp(0.0, (self.height - 1) as f64)
+        } else {
+            0.0
+        };
+        // The net has one coefficient beyond each edge (sample k's is stored at k + 1), and
+        // the last interval is evaluated from its left end so that sample k + 2 stays inside.
+        // Both are clamped to zero or more, where truncation is the floor.
+        let iu = (u as usize).min(self.width.saturating_sub(2));
+        let iv = (v as usize).min(self.height.saturating_sub(2));
+        (u, v, iu, iv)
+    }
+
+    /// Asks for what [`Surface::eval`] at (u, v) reads to be brought into the cache
+    /// ([`crate::prefetch`]): each row of its coefficients, and of the samples under them.
+    pub fn prefetch(&self, u: f64, v: f64) {
+        if self.width == 0 || self.height == 0 {
+            return;
+        }
+        let (_, _, iu, iv) = self.patch_at(u, v);
+        let stride = self.width + 2;
+        for j in iv..iv + 4 {
+            let net = (j * stride + iu)..(j * stride + iu + 4);
+            match &self.net {
+                Net::Full(control) => crate::prefetch::run(control.get(net).unwrap_or(&[])),
+                Net::OverSamples { dem, residual, .. } => {
+                    crate::prefetch::run(residual.get(net).unwrap_or(&[]));
+                    // Net index k sits on sample k - 1.
+                    if let (Some(row), Some(col)) = (j.checked_sub(1), iu.checked_sub(1)) {
+                        let first = row * self.width + col;
+                        crate::prefetch::run(dem.heights.get(first..first + 4).unwrap_or(&[]));
+                    }
+                }
+            }
+        }
     }
 
     /// The surface's heights on a `cols` x `rows` grid (both at least 2) spanning the same

@@ -40,6 +40,13 @@ impl Mask {
         self.words[i / 64] >> (i % 64) & 1 == 1
     }
 
+    /// Asks for sample i's flag to be brought into the cache ([`crate::prefetch`]).
+    pub fn prefetch(&self, i: usize) {
+        if let Some(word) = self.words.get(i / 64) {
+            crate::prefetch::line_of(word);
+        }
+    }
+
     pub fn set(&mut self, i: usize, flag: bool) {
         assert!(i < self.len, "flag {i} of {}", self.len);
         let bit = 1u64 << (i % 64);
