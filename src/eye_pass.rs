@@ -16,7 +16,7 @@ use crate::mesh::{Mesh, plane_normal};
 use crate::raster::{Cull, Detail, RasterStats, ZBuffer, rasterise};
 use crate::reference::Bvh;
 use crate::surface::Surface;
-use crate::tin::{Footprint, Tin, TinHit};
+use crate::tin::{Footprint, Tin};
 
 impl crate::stage::Bytes for Visibility {
     fn bytes(&self) -> usize {
@@ -231,16 +231,16 @@ impl GBuffer {
                 for (x, hit) in (first..).zip(&mut hits[..batch.len()]) {
                     *hit = tin.first_hit(&view.ray(x as f64 + 0.5, y as f64 + 0.5), footprint);
                 }
-                let at = |hit: &TinHit| tin.sample_position(hit.point);
-                for hit in hits.iter().flatten() {
-                    prefetch_texel(at(hit), surface, dem);
+                let seen = hits.map(|hit| hit.map(|hit| (hit, tin.sample_position(hit.point))));
+                for &(_, at) in seen.iter().flatten() {
+                    prefetch_texel(at, surface, dem);
                 }
-                for (out, hit) in batch.iter_mut().zip(hits) {
-                    *out = hit.map(|hit| {
+                for (out, seen) in batch.iter_mut().zip(seen) {
+                    *out = seen.map(|(hit, at)| {
                         let id = 2 * (hit.cell.1 * cells + hit.cell.0) + hit.half;
                         let id = u32::try_from(id).unwrap_or(u32::MAX);
                         let e = tin.exaggeration();
-                        texel(id, hit.corners, hit.point, at(&hit), surface, dem, e)
+                        texel(id, hit.corners, hit.point, at, surface, dem, e)
                     });
                 }
             }

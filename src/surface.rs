@@ -190,12 +190,11 @@ impl Surface {
     /// straight from the arrays where all are inside, as nearly all are.
     fn patch(&self, iu: usize, iv: usize) -> [[f64; 4]; 4] {
         let (w, h) = (self.width, self.height);
-        let stride = w + 2;
         let mut patch = [[0.0; 4]; 4];
         match &self.net {
             Net::Full(control) if iu + 3 <= w + 1 && iv + 3 <= h + 1 => {
                 for (j, row) in patch.iter_mut().enumerate() {
-                    let net = &control[(iv + j) * stride + iu..][..4];
+                    let net = &control[self.net_index(iu, iv + j)..][..4];
                     row.iter_mut().zip(net).for_each(|(c, n)| *c = *n as f64);
                 }
             }
@@ -204,8 +203,8 @@ impl Surface {
                 if iu >= 1 && iu + 3 <= w && iv >= 1 && iv + 3 <= h =>
             {
                 for (j, row) in patch.iter_mut().enumerate() {
-                    let net = &residual[(iv + j) * stride + iu..][..4];
-                    let samples = &dem.heights[(iv + j - 1) * w + iu - 1..][..4];
+                    let net = &residual[self.net_index(iu, iv + j)..][..4];
+                    let samples = &dem.heights[self.sample_under(iu, iv + j)..][..4];
                     for (i, (c, (d, z))) in row.iter_mut().zip(net.iter().zip(samples)).enumerate()
                     {
                         *c = if d.is_nan() {
@@ -227,9 +226,20 @@ impl Surface {
         patch
     }
 
+    /// Where coefficient `i` of net row `j` is stored.
+    fn net_index(&self, i: usize, j: usize) -> usize {
+        j * (self.width + 2) + i
+    }
+
+    /// The sample coefficient (i, j) sits on (both at least 1): net index k sits on sample
+    /// k - 1.
+    fn sample_under(&self, i: usize, j: usize) -> usize {
+        (j - 1) * self.width + i - 1
+    }
+
     /// Coefficient `i` of net row `j`.
     fn coefficient(&self, i: usize, j: usize) -> f64 {
-        let k = j * (self.width + 2) + i;
+        let k = self.net_index(i, j);
         match &self.net {
             Net::Full(control) => control[k] as f64,
             Net::OverSamples {
@@ -341,16 +351,14 @@ impl Surface {
             return;
         }
         let (_, _, iu, iv) = self.patch_at(u, v);
-        let stride = self.width + 2;
         for j in iv..iv + 4 {
-            let net = (j * stride + iu)..(j * stride + iu + 4);
+            let net = self.net_index(iu, j)..self.net_index(iu + 4, j);
             match &self.net {
                 Net::Full(control) => crate::prefetch::run(control.get(net).unwrap_or(&[])),
                 Net::OverSamples { dem, residual, .. } => {
                     crate::prefetch::run(residual.get(net).unwrap_or(&[]));
-                    // Net index k sits on sample k - 1.
-                    if let (Some(row), Some(col)) = (j.checked_sub(1), iu.checked_sub(1)) {
-                        let first = row * self.width + col;
+                    if iu >= 1 && j >= 1 {
+                        let first = self.sample_under(iu, j);
                         crate::prefetch::run(dem.heights.get(first..first + 4).unwrap_or(&[]));
                     }
                 }
