@@ -222,21 +222,29 @@ impl GBuffer {
         let mut texels = reuse.map(|g| g.texels).unwrap_or_default();
         texels.resize(w * view.height as usize, None);
         let cells = dem.width.saturating_sub(1);
-        // A batch of pixels' hits first, then their texels: the coefficients and samples
-        // each texel reads are asked for as soon as every hit of the batch is found, so that
-        // their cache misses (one or more per texel on a large DEM) overlap.
+        // A batch of pixels' hits first, then their texels: the samples a point met on
+        // coarser cells settles onto, and the coefficients and samples each texel reads, are
+        // asked for as soon as every hit of the batch is found, so that their cache misses
+        // (one or more per texel on a large DEM) overlap.
         let fill_row = |y: usize, row: &mut [Option<Texel>]| {
             for (batch, first) in row.chunks_mut(HIT_BATCH).zip((0..).step_by(HIT_BATCH)) {
-                let mut hits = [None; HIT_BATCH];
-                for (x, hit) in (first..).zip(&mut hits[..batch.len()]) {
-                    *hit = tin.first_hit(&view.ray(x as f64 + 0.5, y as f64 + 0.5), footprint);
+                let mut met = [None; HIT_BATCH];
+                for (x, meeting) in (first..).zip(&mut met[..batch.len()]) {
+                    *meeting = tin.meet(&view.ray(x as f64 + 0.5, y as f64 + 0.5), footprint);
                 }
-                let seen = hits.map(|hit| hit.map(|hit| (hit, tin.sample_position(hit.point))));
-                for &(_, at) in seen.iter().flatten() {
-                    prefetch_texel(at, surface, dem);
+                // A point met on coarser cells settles onto the samples straight below it:
+                // over the same sample position.
+                let mut seen_at = [(0.0, 0.0); HIT_BATCH];
+                for (meeting, at) in met.iter().zip(&mut seen_at) {
+                    if let Some(meeting) = meeting {
+                        *at = tin.sample_position(meeting.point());
+                        tin.prefetch_cell(*at);
+                        prefetch_texel(*at, surface, dem);
+                    }
                 }
-                for (out, seen) in batch.iter_mut().zip(seen) {
-                    *out = seen.map(|(hit, at)| {
+                for ((out, meeting), &at) in batch.iter_mut().zip(&met).zip(&seen_at) {
+                    *out = meeting.map(|meeting| {
+                        let hit = tin.settle(meeting);
                         let id = 2 * (hit.cell.1 * cells + hit.cell.0) + hit.half;
                         let id = u32::try_from(id).unwrap_or(u32::MAX);
                         let e = tin.exaggeration();

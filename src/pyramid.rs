@@ -462,7 +462,10 @@ impl MaxPyramid {
             // The children the ray passes, nearest its origin first: its track is monotone
             // in u and v, so it cannot visit both off-diagonal children of a node, and this
             // order is the order along the ray. A child's range is the node's cut at the
-            // midlines, the same numbers as its own box would give.
+            // midlines, the same numbers as its own box would give. A child the ray clears
+            // by the node's own highest sample is not pushed: its highest is no higher, so
+            // it would be skipped when popped, and most rays from the eye clear most
+            // children of the nodes they descend through.
             let below = &self.levels[level - 1];
             let half = 1usize << level; // cells per child side
             let split = |(p, d, inv): (f64, f64, f64), first: usize, node: usize, nodes: usize| {
@@ -479,7 +482,9 @@ impl MaxPyramid {
                         continue;
                     };
                     let (c_in, c_out) = (s_in.max(u_in).max(v_in), s_out.min(u_out).min(v_out));
-                    if c_in <= c_out {
+                    if c_in <= c_out
+                        && max > track.z0 + (c_in * track.rise).min(c_out * track.rise) + clearance
+                    {
                         stack.push(Node {
                             level: level - 1,
                             i: 2 * i + di,

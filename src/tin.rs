@@ -77,16 +77,51 @@ fn beyond(p: f64, rate: f64, hi: f64) -> f64 {
     }
 }
 
-/// The cells `block` is cut into, as (first, last) sample columns and rows: every
-/// `step`-th sample, the last cell cut short at the block's edge.
-fn block_cells(block: &Block) -> impl Iterator<Item = ((usize, usize), (usize, usize))> {
-    let block = *block;
-    let spans = move |(lo, hi): (usize, usize)| {
-        (lo..hi)
-            .step_by(block.step)
-            .map(move |first| (first, (first + block.step).min(hi)))
-    };
-    spans(block.rows).flat_map(move |rows| spans(block.cols).map(move |cols| (cols, rows)))
+/// The corners of the cells a block is cut into, each read once: its sample columns and
+/// rows (every `step`-th, the last cell cut short at the block's edge: a block is at most
+/// 2 x 2 cells, so two or three lines each way) and the local-frame points over them.
+struct BlockCorners {
+    cols: [usize; 3],
+    rows: [usize; 3],
+    lines: (usize, usize),
+    /// `points[r][c]` over column `cols[c]` and row `rows[r]`.
+    points: [[DVec3; 3]; 3],
+}
+
+impl BlockCorners {
+    /// The highest of the corners.
+    fn highest(&self) -> f64 {
+        self.points[..self.lines.1]
+            .iter()
+            .flat_map(|row| &row[..self.lines.0])
+            .fold(f64::NEG_INFINITY, |m, p| m.max(p.z))
+    }
+
+    /// Each cell, rows outer: its first and last columns and rows, and its corners
+    /// (first column and row, then counter-clockwise seen with v down: a, b, c, d).
+    fn cells(&self) -> impl Iterator<Item = ((usize, usize), (usize, usize), [DVec3; 4])> + '_ {
+        (0..self.lines.1 - 1).flat_map(move |r| {
+            (0..self.lines.0 - 1).map(move |c| {
+                let p = &self.points;
+                (
+                    (self.cols[c], self.cols[c + 1]),
+                    (self.rows[r], self.rows[r + 1]),
+                    [p[r][c], p[r][c + 1], p[r + 1][c + 1], p[r + 1][c]],
+                )
+            })
+        })
+    }
+}
+
+/// The sample lines across `(lo, hi)` every `step`-th, the last cut short, and how many:
+/// a block spans at most two steps.
+fn block_lines((lo, hi): (usize, usize), step: usize) -> ([usize; 3], usize) {
+    let mid = lo + step;
+    if mid < hi {
+        ([lo, mid, hi], 3)
+    } else {
+        ([lo, hi, hi], 2)
+    }
 }
 
 /// The cell of a `width` x `height` grid (at least 2 x 2) under sample position (u, v),
@@ -198,6 +233,34 @@ impl Footprint {
             *from = depth / cosine;
         }
         &out[..levels]
+    }
+}
+
+/// Where a ray from the eye first meets a [`Tin`], before a point met on coarser cells is
+/// moved onto the samples ([`Tin::settle`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Meeting {
+    /// On the samples' own triangle.
+    Samples(TinHit),
+    /// On coarser cells, `t` along the (unit) ray at `point`.
+    Coarse { t: f64, point: DVec3 },
+}
+
+impl Meeting {
+    /// Distance along the ray.
+    pub fn t(&self) -> f64 {
+        match self {
+            Meeting::Samples(hit) => hit.t,
+            Meeting::Coarse { t, .. } => *t,
+        }
+    }
+
+    /// The point met: over the same ground as the hit it settles to.
+    pub fn point(&self) -> DVec3 {
+        match self {
+            Meeting::Samples(hit) => hit.point,
+            Meeting::Coarse { point, .. } => *point,
+        }
     }
 }
 
@@ -329,6 +392,14 @@ impl<'a> Tin<'a> {
     /// `footprint`, the ray meets coarser cells where its pixel covers them (see
     /// [`Footprint`]); without, the samples' own triangles everywhere.
     pub fn first_hit(&self, ray: &Ray, footprint: Option<&Footprint>) -> Option<TinHit> {
+        self.meet(ray, footprint)
+            .map(|meeting| self.settle(meeting))
+    }
+
+    /// [`Tin::first_hit`] up to where a point met on coarser cells is still to be moved onto
+    /// the samples, whose heights there are then a cache miss of their own on a large DEM:
+    /// [`Tin::prefetch_cell`] asks for them, and [`Tin::settle`] moves it.
+    pub fn meet(&self, ray: &Ray, footprint: Option<&Footprint>) -> Option<Meeting> {
         if self.width < 2 || self.height < 2 {
             return None;
         }
@@ -366,15 +437,15 @@ impl<'a> Tin<'a> {
             Some(footprint) => footprint.along(ray, self.pyramid.levels(), &mut coarse_from),
             None => &[],
         };
-        let mut nearest: Option<TinHit> = None;
+        let mut nearest: Option<Meeting> = None;
         let mut last_step = None;
         self.pyramid
             .walk_coarsening(&track, 0.0, true, coarse_from, |block| {
                 let step = block.step;
+                let corners = self.block_corners(&block);
                 if step > 1
                     && let Some(footprint) = footprint
-                    && block.highest - self.corners_highest(&block)
-                        > footprint.allowance(ray, block.s_in)
+                    && block.highest - corners.highest() > footprint.allowance(ray, block.s_in)
                 {
                     return Visit::Finer;
                 }
@@ -387,35 +458,31 @@ impl<'a> Tin<'a> {
                     let s = block.s_in;
                     let (u, v) = (track.u0 + s * track.du, track.v0 + s * track.dv);
                     if track.z0 + s * track.rise < self.block_height(&block, u, v) {
-                        nearest = Some(self.onto_samples(s, ray.origin + ray.dir * s));
+                        let point = ray.origin + ray.dir * s;
+                        nearest = Some(Meeting::Coarse { t: s, point });
                         return Visit::Stop;
                     }
                 }
                 last_step = Some(step);
-                for (cols, rows) in block_cells(&block) {
-                    let [a, b, c, d] = [
-                        (cols.0, rows.0),
-                        (cols.1, rows.0),
-                        (cols.1, rows.1),
-                        (cols.0, rows.1),
-                    ]
-                    .map(|(c, r)| self.corner(c, r));
-                    for (half, corners) in [[a, d, c], [a, c, b]].into_iter().enumerate() {
+                for (cols, rows, [a, b, c, d]) in corners.cells() {
+                    // Indexed, not an array's iterator, which copies both triangles first.
+                    for half in 0..2 {
+                        let corners = if half == 0 { [a, d, c] } else { [a, c, b] };
                         let Some(t) = ray_triangle(corners, ray, (0.0, f64::INFINITY), false)
                         else {
                             continue;
                         };
-                        if nearest.is_none_or(|n| t < n.t) {
+                        if nearest.is_none_or(|n| t < n.t()) {
                             let point = ray.origin + ray.dir * t;
                             nearest = Some(match step {
-                                1 => TinHit {
+                                1 => Meeting::Samples(TinHit {
                                     t,
                                     point,
                                     cell: (cols.0, rows.0),
                                     half,
                                     corners,
-                                },
-                                _ => self.onto_samples(t, point),
+                                }),
+                                _ => Meeting::Coarse { t, point },
                             });
                         }
                     }
@@ -428,19 +495,43 @@ impl<'a> Tin<'a> {
         nearest
     }
 
-    /// The highest corner of the cells `block` is cut into.
-    fn corners_highest(&self, block: &Block) -> f64 {
-        block_cells(block)
-            .flat_map(|(cols, rows)| {
-                [
-                    (cols.0, rows.0),
-                    (cols.1, rows.0),
-                    (cols.0, rows.1),
-                    (cols.1, rows.1),
-                ]
-            })
-            .map(|(c, r)| self.at(c, r))
-            .fold(f64::NEG_INFINITY, f64::max)
+    /// The corners of the cells `block` is cut into.
+    fn block_corners(&self, block: &Block) -> BlockCorners {
+        let (cols, n_cols) = block_lines(block.cols, block.step);
+        let (rows, n_rows) = block_lines(block.rows, block.step);
+        let mut points = [[DVec3::ZERO; 3]; 3];
+        for (row, &r) in points.iter_mut().zip(&rows).take(n_rows) {
+            for (point, &c) in row.iter_mut().zip(&cols).take(n_cols) {
+                *point = self.corner(c, r);
+            }
+        }
+        BlockCorners {
+            cols,
+            rows,
+            lines: (n_cols, n_rows),
+            points,
+        }
+    }
+
+    /// The hit a [`Meeting`] stands for: a point met on coarser cells moved onto the samples.
+    pub fn settle(&self, meeting: Meeting) -> TinHit {
+        match meeting {
+            Meeting::Samples(hit) => hit,
+            Meeting::Coarse { t, point } => self.onto_samples(t, point),
+        }
+    }
+
+    /// Asks for the heights of the cell under sample position (u, v) to be brought into the
+    /// cache: what [`Tin::settle`] reads there.
+    pub fn prefetch_cell(&self, (u, v): (f64, f64)) {
+        if self.width < 2 || self.height < 2 {
+            return;
+        }
+        let ((i, _), (j, _), _, _) = cell_under(self.width, self.height, u, v);
+        for r in [j, j + 1] {
+            let first = r * self.width + i;
+            crate::prefetch::run(&self.heights[first..first + 2]);
+        }
     }
 
     /// The hit at distance `t` of a ray that met coarser cells at `point`, moved straight
@@ -640,6 +731,15 @@ impl<'a> Tin<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_block_is_cut_every_step_and_its_last_cell_short() {
+        assert_eq!(block_lines((0, 8), 4), ([0, 4, 8], 3));
+        assert_eq!(block_lines((8, 14), 4), ([8, 12, 14], 3));
+        assert_eq!(block_lines((8, 10), 4), ([8, 10, 10], 2));
+        assert_eq!(block_lines((6, 8), 1), ([6, 7, 8], 3));
+        assert_eq!(block_lines((6, 7), 1), ([6, 7, 7], 2));
+    }
     use crate::scene::angles::direction as sun_direction;
 
     /// A wall one cell thick across the middle of a flat grid, `high` metres tall.
