@@ -439,8 +439,13 @@ impl<'a> Tin<'a> {
         };
         let mut nearest: Option<Meeting> = None;
         let mut last_step = None;
-        self.pyramid
-            .walk_coarsening(&track, 0.0, true, coarse_from, |block| {
+        self.pyramid.walk_coarsening(
+            &track,
+            0.0,
+            true,
+            coarse_from,
+            |block| self.prefetch_corners(block),
+            |block| {
                 let step = block.step;
                 let corners = self.block_corners(&block);
                 if step > 1
@@ -491,8 +496,20 @@ impl<'a> Tin<'a> {
                     Some(_) => Visit::Stop,
                     None => Visit::Next,
                 }
-            });
+            },
+        );
         nearest
+    }
+
+    /// Asks for the rows of samples at `block`'s corners to be brought into the cache.
+    fn prefetch_corners(&self, block: &Block) {
+        let (cols, n_cols) = block_lines(block.cols, block.step);
+        let (rows, n_rows) = block_lines(block.rows, block.step);
+        for &r in &rows[..n_rows] {
+            for &c in &cols[..n_cols] {
+                crate::prefetch::line_of(&self.heights[r * self.width + c]);
+            }
+        }
     }
 
     /// The corners of the cells `block` is cut into.
@@ -592,8 +609,13 @@ impl<'a> Tin<'a> {
         let mut track = self.track(u, v, &SunTrack::new(dir, self.cell_size));
         // The track's parameter is metres of ground.
         track.reach = track.reach.min(distance * dir.x.hypot(dir.y));
-        self.pyramid
-            .walk(&track, GRAZE, false, |block| self.blocked_in(&track, block))
+        self.pyramid.walk(
+            &track,
+            GRAZE,
+            false,
+            |block| self.prefetch_corners(block),
+            |block| self.blocked_in(&track, block),
+        )
     }
 
     /// [`Self::in_shadow`] by a walk across every cell the ray crosses until it leaves the
