@@ -221,7 +221,7 @@ impl GBuffer {
         let w = view.width as usize;
         let mut texels = reuse.map(|g| g.texels).unwrap_or_default();
         texels.resize(w * view.height as usize, None);
-        let cells = dem.width.saturating_sub(1);
+        let (cells, e) = (dem.width.saturating_sub(1), tin.exaggeration());
         // A batch of pixels' hits first, then their texels: the samples a point met on
         // coarser cells settles onto, and the coefficients and samples each texel reads, are
         // asked for as soon as every hit of the batch is found, so that their cache misses
@@ -247,7 +247,6 @@ impl GBuffer {
                         let hit = tin.settle(meeting);
                         let id = 2 * (hit.cell.1 * cells + hit.cell.0) + hit.half;
                         let id = u32::try_from(id).unwrap_or(u32::MAX);
-                        let e = tin.exaggeration();
                         texel(id, hit.corners, hit.point, at, surface, dem, e)
                     });
                 }

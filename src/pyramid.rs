@@ -360,15 +360,16 @@ impl MaxPyramid {
     /// maximum is below the ray's lowest point in it by more than `clearance` is skipped;
     /// with `from_above`, for a ray that meets faces from above only, so is a node it passes
     /// wholly under), nearest first, and hands each level-1 block reached to `visit`; stops
-    /// and returns true as soon as `visit` does. `ahead` is shown each block it may hand
-    /// over before the block's node is read (the node may yet be skipped), so that the
-    /// caller can ask for the samples it would test there.
+    /// and returns true as soon as `visit` does. `ahead` is shown the samples and step of each
+    /// block it may hand over (as a [`Block`]'s `cols`, `rows` and `step`) before the
+    /// block's node is read (the node may yet be skipped), so that the caller can ask for
+    /// the samples it would test there.
     pub fn walk(
         &self,
         track: &Track,
         clearance: f64,
         from_above: bool,
-        ahead: impl Fn(&Block),
+        ahead: impl Fn((usize, usize), (usize, usize), usize),
         mut visit: impl FnMut(Block) -> bool,
     ) -> bool {
         self.walk_coarsening(track, clearance, from_above, &[], ahead, |block| {
@@ -391,7 +392,7 @@ impl MaxPyramid {
         clearance: f64,
         from_above: bool,
         coarse_from: &[f64],
-        ahead: impl Fn(&Block),
+        ahead: impl Fn((usize, usize), (usize, usize), usize),
         mut visit: impl FnMut(Block) -> Visit,
     ) -> bool {
         let Some(top) = self.levels.len().checked_sub(1) else {
@@ -433,18 +434,10 @@ impl MaxPyramid {
         {
             let (cols, rows) = spans(level, i, j);
             let handed = level == 0 || coarse_from.get(level).is_some_and(|&from| s_in >= from);
-            let mut block = Block {
-                cols,
-                rows,
-                s_in,
-                s_out,
-                step: 1 << level,
-                highest: f64::NAN,
-            };
             // Before the node's maximum is read (a cache miss of its own on a large DEM),
             // so that the two wait together.
             if handed {
-                ahead(&block);
+                ahead(cols, rows, 1 << level);
             }
             let nodes = &self.levels[level];
             let max = nodes.max[j * nodes.width + i] as f64 * self.scale;
@@ -463,7 +456,14 @@ impl MaxPyramid {
                 continue;
             }
             if handed {
-                block.highest = max;
+                let block = Block {
+                    cols,
+                    rows,
+                    s_in,
+                    s_out,
+                    step: 1 << level,
+                    highest: max,
+                };
                 match visit(block) {
                     Visit::Stop => return true,
                     Visit::Finer if level > 0 => {}
@@ -652,14 +652,14 @@ mod tests {
             rise: 0.0,
             reach: 100.0,
         };
-        assert!(!p.walk(&track, 0.0, false, |_| {}, |_| panic!("visited")));
+        assert!(!p.walk(&track, 0.0, false, |_, _, _| {}, |_| panic!("visited")));
         let low = Track { z0: 9.0, ..track };
         let mut blocks = Vec::new();
         p.walk(
             &low,
             0.0,
             false,
-            |_| {},
+            |_, _, _| {},
             |b| {
                 blocks.push(b);
                 false

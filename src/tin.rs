@@ -113,6 +113,15 @@ impl BlockCorners {
     }
 }
 
+/// A block's sample columns and rows (see [`block_lines`]): the lines and how many, each way.
+type CornerLines = (([usize; 3], usize), ([usize; 3], usize));
+
+/// The sample columns and rows at the corners of the cells of the block of samples `cols`
+/// x `rows` cut every `step`-th.
+fn corner_lines(cols: (usize, usize), rows: (usize, usize), step: usize) -> CornerLines {
+    (block_lines(cols, step), block_lines(rows, step))
+}
+
 /// The sample lines across `(lo, hi)` every `step`-th, the last cut short, and how many:
 /// a block spans at most two steps.
 fn block_lines((lo, hi): (usize, usize), step: usize) -> ([usize; 3], usize) {
@@ -444,7 +453,7 @@ impl<'a> Tin<'a> {
             0.0,
             true,
             coarse_from,
-            |block| self.prefetch_corners(block),
+            |cols, rows, step| self.prefetch_corners(corner_lines(cols, rows, step)),
             |block| {
                 let step = block.step;
                 let corners = self.block_corners(&block);
@@ -501,10 +510,8 @@ impl<'a> Tin<'a> {
         nearest
     }
 
-    /// Asks for the rows of samples at `block`'s corners to be brought into the cache.
-    fn prefetch_corners(&self, block: &Block) {
-        let (cols, n_cols) = block_lines(block.cols, block.step);
-        let (rows, n_rows) = block_lines(block.rows, block.step);
+    /// Asks for the samples at a block's corners to be brought into the cache.
+    fn prefetch_corners(&self, ((cols, n_cols), (rows, n_rows)): CornerLines) {
         for &r in &rows[..n_rows] {
             for &c in &cols[..n_cols] {
                 crate::prefetch::line_of(&self.heights[r * self.width + c]);
@@ -514,8 +521,7 @@ impl<'a> Tin<'a> {
 
     /// The corners of the cells `block` is cut into.
     fn block_corners(&self, block: &Block) -> BlockCorners {
-        let (cols, n_cols) = block_lines(block.cols, block.step);
-        let (rows, n_rows) = block_lines(block.rows, block.step);
+        let ((cols, n_cols), (rows, n_rows)) = corner_lines(block.cols, block.rows, block.step);
         let mut points = [[DVec3::ZERO; 3]; 3];
         for (row, &r) in points.iter_mut().zip(&rows).take(n_rows) {
             for (point, &c) in row.iter_mut().zip(&cols).take(n_cols) {
@@ -613,7 +619,7 @@ impl<'a> Tin<'a> {
             &track,
             GRAZE,
             false,
-            |block| self.prefetch_corners(block),
+            |cols, rows, step| self.prefetch_corners(corner_lines(cols, rows, step)),
             |block| self.blocked_in(&track, block),
         )
     }
