@@ -759,6 +759,7 @@ impl<'a> Tin<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::scene::angles::direction as sun_direction;
 
     #[test]
     fn a_block_is_cut_every_step_and_its_last_cell_short() {
@@ -768,7 +769,6 @@ mod tests {
         assert_eq!(block_lines((6, 8), 1), ([6, 7, 8], 3));
         assert_eq!(block_lines((6, 7), 1), ([6, 7, 7], 2));
     }
-    use crate::scene::angles::direction as sun_direction;
 
     /// A wall one cell thick across the middle of a flat grid, `high` metres tall.
     fn wall(w: usize, h: usize, high: f32) -> Dem {
