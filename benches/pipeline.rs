@@ -6,14 +6,14 @@
 use std::sync::Arc;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use demray::camera::View;
 use demray::dem::format::load;
-use demray::eye_pass::Visibility;
-use demray::light_pass::{Focus, LightPass, light_views};
-use demray::raster::Detail;
-use demray::renderer::Renderer;
+use demray::pipeline::camera::View;
+use demray::pipeline::eye_pass::Visibility;
+use demray::pipeline::light_pass::{Focus, LightPass, light_views};
+use demray::pipeline::raster::Detail;
+use demray::pipeline::shadow::ShadowMethod;
+use demray::render::Renderer;
 use demray::scene::{DEFAULT_LOD_ERROR_PX, Scene};
-use demray::shadow::ShadowMethod;
 
 fn stages(c: &mut Criterion) {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/N42E001.hgt");
@@ -22,7 +22,7 @@ fn stages(c: &mut Criterion) {
     let mut group = c.benchmark_group("pyrenees_1280x720");
     group.sample_size(10);
     group.bench_function("surface_fit", |b| {
-        b.iter(|| demray::surface::Surface::fit(&dem))
+        b.iter(|| demray::pipeline::surface::Surface::fit(&dem))
     });
     let mut renderer = Renderer::new(dem.clone());
     for method in [

@@ -19,8 +19,8 @@ use std::time::Instant;
 
 use demray::Dem;
 use demray::dem::format::{LoadOptions, load_with};
-use demray::ramp::Ramp;
-use demray::skyview::{SkyViewSettings, sky_view_factor};
+use demray::look::ramp::Ramp;
+use demray::look::skyview::{SkyViewSettings, sky_view_factor};
 
 const DEMRAY_RUNS: usize = 3;
 

@@ -1,6 +1,9 @@
 //! The `demray` command: the viewer, and stills, facts and benchmarks from the command line.
+//! Both front ends live in the binary, so the library exposes neither.
 
 mod cli;
+#[cfg(feature = "viewer")]
+mod viewer;
 
 use std::process::ExitCode;
 

@@ -14,7 +14,7 @@
 //!   and the status bar read them from there.
 //!
 //! Adding a stage: its module with the function, one line in `stages!` below, and one
-//! `run` call in [`crate::renderer::Renderer::render`].
+//! `run` call in [`crate::render::Renderer::render`].
 
 use std::any::Any;
 use std::collections::HashMap;
@@ -26,7 +26,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::cancel::Cancel;
+use crate::support::cancel::Cancel;
 
 macro_rules! stages {
     ($($(#[doc = $doc:literal])* $variant:ident => $name:literal,)*) => {

@@ -4,7 +4,7 @@
 //!
 //! The MP4 checks read the video with `ffprobe` (Debian's `ffmpeg` package), the program
 //! players are built on; demray itself does not need it.
-#![cfg(feature = "cli")]
+#![cfg(all(feature = "cli", feature = "video"))]
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -13,7 +13,7 @@ use std::sync::Arc;
 use demray::animation::keyframes::{KEYFRAME_FILE_VERSION, KeyframeFile};
 use demray::animation::{Animation, ExportError, ExportTarget, Keyframe, export};
 use demray::dem::format::{LoadOptions, load_with};
-use demray::renderer::Renderer;
+use demray::render::Renderer;
 use demray::scene::Scene;
 use demray::scene::file::DemSource;
 use demray::{Cancel, Stage};
@@ -62,6 +62,7 @@ fn animate(video: &Path, flags: &str) -> Output {
 }
 
 #[test]
+#[ignore = "needs ffmpeg (ffprobe)"]
 fn an_orbit_of_48_frames_is_an_mp4_that_ffprobe_reads_as_2_s_of_640_x_360_h264() {
     let dir = folder("orbit");
     let video = dir.join("orbit.mp4");
@@ -312,6 +313,92 @@ fn a_cancelled_export_leaves_no_partial_file() {
     assert!(matches!(result, Err(ExportError::Cancelled)), "{result:?}");
     assert_eq!(files_in(&dir), ["frames"]);
     assert_eq!(files_in(&dir.join("frames")), Vec::<String>::new());
+}
+
+/// Frames of a short orbit into `dir`, cancelled once `cancel_after` frames are rendered.
+fn frames_into(dir: &Path, frames: usize, cancel_after: Option<usize>) -> Result<(), ExportError> {
+    let dem = bundled_tile();
+    let animation = Animation::of_scene(small_scene(&dem), frames)
+        .unwrap()
+        .with_orbit(60.0)
+        .unwrap();
+    let target = ExportTarget {
+        video: None,
+        frames_dir: Some(dir.to_owned()),
+        dem: DemSource::file(DEM, None),
+        fps: 24.0,
+    };
+    let cancel = Cancel::new();
+    let progress = &mut |p: &demray::animation::ExportProgress| {
+        if cancel_after.is_some_and(|k| p.rendered >= k) {
+            cancel.cancel();
+        }
+    };
+    export(
+        &mut Renderer::new(dem),
+        &animation,
+        &target,
+        &cancel,
+        progress,
+    )
+    .map(|_| ())
+}
+
+#[test]
+fn a_cancelled_run_leaves_the_earlier_frames_as_they_were() {
+    let dir = folder("earlier-frames").join("frames");
+    frames_into(&dir, 4, None).unwrap();
+    let earlier: Vec<Vec<u8>> = files_in(&dir)
+        .iter()
+        .map(|f| std::fs::read(dir.join(f)).unwrap())
+        .collect();
+    assert_eq!(earlier.len(), 8, "four frames and their scene files");
+    let cancelled = frames_into(&dir, 6, Some(2));
+    assert!(
+        matches!(cancelled, Err(ExportError::Cancelled)),
+        "{cancelled:?}"
+    );
+    let after: Vec<Vec<u8>> = files_in(&dir)
+        .iter()
+        .map(|f| std::fs::read(dir.join(f)).unwrap())
+        .collect();
+    assert!(
+        after == earlier,
+        "the earlier frames are untouched, and nothing was added"
+    );
+}
+
+#[test]
+fn a_shorter_run_replaces_every_earlier_frame() {
+    let dir = folder("shorter-run").join("frames");
+    frames_into(&dir, 5, None).unwrap();
+    frames_into(&dir, 2, None).unwrap();
+    assert_eq!(
+        files_in(&dir),
+        [
+            "frame_00000.json",
+            "frame_00000.png",
+            "frame_00001.json",
+            "frame_00001.png"
+        ],
+        "no frame of the longer run is left among the new ones"
+    );
+}
+
+#[test]
+fn a_folder_holding_other_files_is_not_a_frames_folder() {
+    let dir = folder("not-frames");
+    std::fs::write(dir.join("notes.txt"), "the user's").unwrap();
+    let refused = frames_into(&dir, 2, None);
+    match refused {
+        Err(ExportError::NotAFramesFolder { file, .. }) => assert_eq!(file, "notes.txt"),
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(files_in(&dir), ["notes.txt"]);
+    assert_eq!(
+        std::fs::read_to_string(dir.join("notes.txt")).unwrap(),
+        "the user's"
+    );
 }
 
 #[test]

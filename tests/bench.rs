@@ -1,5 +1,6 @@
 //! `demray bench --methods`: only the methods asked for are timed, each against the exact
 //! reference, so that the bench finishes on DEMs too large for the whole sweep.
+#![cfg(feature = "cli")]
 
 use std::path::{Path, PathBuf};
 use std::process::Output;

@@ -81,6 +81,7 @@ fn without_overviews_every_kth_sample_of_every_kth_row_is_read() {
 }
 
 #[test]
+#[ignore = "needs gdal-bin (gdal_translate)"]
 fn tiles_without_overviews_give_the_full_grids_samples() {
     let path = data("n42_float32_deflate_tiled.tif");
     let full = load(&path).unwrap();
@@ -135,10 +136,10 @@ fn deep_tiles_without_overviews_give_a_copy_from_their_top_rows() {
         .args(["-co", "COMPRESS=DEFLATE", "-co", "PREDICTOR=3"])
         .args([&plain, &tiled])
         .status();
-    if !made.is_ok_and(|s| s.success()) {
-        eprintln!("gdal_translate is not installed: skipped");
-        return;
-    }
+    assert!(
+        made.is_ok_and(|s| s.success()),
+        "gdal_translate (apt's gdal-bin) must run"
+    );
     let full = load(&tiled).unwrap();
     assert_eq!(full.at(0, 1), 0.0, "the rows between the tops hold 0");
     let copy = coarse(&tiled, 100).unwrap();

@@ -6,9 +6,9 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use demray::dem::{Crs, Dem, GeoRef};
-use demray::renderer::{RenderError, Renderer};
+use demray::pipeline::shade::{LightSpace, Material, Texture};
+use demray::render::{RenderError, Renderer};
 use demray::scene::{Light, Scene};
-use demray::shade::{LightSpace, Material, Texture};
 
 /// A fresh folder for one test's files.
 fn scratch(test: &str) -> PathBuf {

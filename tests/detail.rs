@@ -5,14 +5,14 @@
 
 use std::path::Path;
 
-use demray::camera::View;
 use demray::dem::format::load;
-use demray::eye_pass::{GBuffer, Visibility};
-use demray::mesh::Mesh;
-use demray::raster::Detail;
-use demray::renderer::Renderer;
+use demray::pipeline::camera::View;
+use demray::pipeline::eye_pass::{GBuffer, Visibility};
+use demray::pipeline::mesh::Mesh;
+use demray::pipeline::raster::Detail;
+use demray::pipeline::surface::Surface;
+use demray::render::Renderer;
 use demray::scene::{DEFAULT_LOD_ERROR_PX, Scene};
-use demray::surface::Surface;
 
 #[test]
 fn fans_on_flat_ground_draw_fewer_triangles_and_change_no_pixel() {
@@ -179,15 +179,16 @@ fn coarser_blocks_where_the_image_cannot_resolve_them_change_few_pixels() {
 fn a_2402_square_frame_stays_inside_a_memory_budget_a_whole_grid_mesh_would_break() {
     use std::sync::Arc;
 
-    use demray::renderer::Renderer;
+    use demray::pipeline::shadow::ShadowMethod;
+    use demray::render::Renderer;
     use demray::scene::Scene;
-    use demray::shadow::ShadowMethod;
 
     let tile = demray::dem::format::load(
         &Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/N42E001.hgt"),
     )
     .expect("the bundled tile loads");
-    let dem = Arc::new(demray::synthetic::with_fine_detail(&tile, 2402, 3.0).expect("made"));
+    let dem =
+        Arc::new(demray::measure::synthetic::with_fine_detail(&tile, 2402, 3.0).expect("made"));
     let scene = Scene {
         size: [640, 360],
         ..Scene::for_dem(&dem)
@@ -241,7 +242,8 @@ fn a_2402_square_frame_stays_inside_a_memory_budget_a_whole_grid_mesh_would_brea
         )
         .expect("renders");
     let (exact_g, exact_mask) = whole.last_mask().expect("a mask");
-    let differ = demray::evaluate::decision_error((&gbuffer, &mask), (&exact_g, &exact_mask));
+    let differ =
+        demray::measure::evaluate::decision_error((&gbuffer, &mask), (&exact_g, &exact_mask));
     eprintln!("{:.3} % decided differently", differ * 100.0);
     assert!(
         differ <= 5e-3,

@@ -13,7 +13,7 @@
 //! COMPRESS=DEFLATE|LZW|PACKBITS`, `-co TILED=YES`, `-co ENDIANNESS=BIG`, `-of COG`, `-of
 //! AAIGrid`) and `gdalwarp -dstnodata` for the other nodata values. The Terrain-RGB copy was
 //! encoded from the ASCII grid with `awk` (voids transparent) and written by ImageMagick.
-//! The full originals are only checked where `../shared/dem` (beside the project) exists.
+//! The full originals are checked from `../shared/dem` beside the project, in an ignored test.
 
 use std::path::{Path, PathBuf};
 
@@ -331,14 +331,12 @@ fn progress_rises_to_one() {
     }
 }
 
-/// The real files, where this machine has them (a user's clone does not).
+/// The real files, beside the project where this machine has them (a clone alone does not).
 #[test]
+#[ignore = "needs the full DEMs of ../shared/dem beside the project"]
 fn every_shared_dem_loads_as_gdal_reads_it() {
     let shared = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/dem");
-    if !shared.exists() {
-        eprintln!("skipped: {} is not here", shared.display());
-        return;
-    }
+    assert!(shared.exists(), "{} is not here", shared.display());
     let png = LoadOptions {
         heightmap: HeightmapScale {
             metres_per_unit: 0.1,
@@ -408,6 +406,7 @@ fn every_shared_dem_loads_as_gdal_reads_it() {
     }
 }
 
+#[cfg(feature = "cli")]
 /// What `demray info FILE ARGS...` prints, as JSON.
 fn demray_info(file: &str, args: &[&str]) -> serde_json::Value {
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_demray"))
@@ -423,6 +422,7 @@ fn demray_info(file: &str, args: &[&str]) -> serde_json::Value {
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
+#[cfg(feature = "cli")]
 #[test]
 fn demray_info_names_format_crs_and_metres() {
     let info = demray_info("bigtujunga_utm11_int16.tif", &[]);
@@ -431,6 +431,7 @@ fn demray_info_names_format_crs_and_metres() {
     assert_eq!(info["crs"]["Projected"]["epsg"], 32611);
 }
 
+#[cfg(feature = "cli")]
 #[test]
 fn the_command_line_takes_a_png_heightmaps_scale() {
     let raw = demray_info("puget_16bit.png", &[]);

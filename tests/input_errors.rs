@@ -240,3 +240,158 @@ fn a_bad_ascii_header() {
         "more than the 2 x 2 heights",
     );
 }
+
+/// A small ESRI grid of 3 x 3 metre cells with its lower-left corner at `x`, `y`.
+fn grid_at(name: &str, x: &str, y: &str) -> PathBuf {
+    let text = format!(
+        "ncols 3\nnrows 3\nxllcorner {x}\nyllcorner {y}\ncellsize 30\nNODATA_value -9999\n\
+         1 2 3\n4 5 6\n7 8 9\n"
+    );
+    scratch(name, text.as_bytes())
+}
+
+#[test]
+fn a_mosaic_tile_whose_corner_is_absurdly_far_is_refused_naming_it() {
+    let near = grid_at("near.asc", "500000", "4000000");
+    for (name, x) in [("far.asc", "1e300"), ("farther.asc", "-1e308")] {
+        let far = grid_at(name, x, "4000000");
+        let error =
+            demray::dem::format::load_mosaic(&[near.clone(), far.clone()], &LoadOptions::default())
+                .map(|dem| (dem.width, dem.height));
+        let message = match error {
+            Ok(size) => panic!("{name}: a mosaic of {size:?}"),
+            Err(e) => e.to_string(),
+        };
+        assert!(message.starts_with(&far.display().to_string()), "{message}");
+        assert!(
+            message.contains("farther than a mosaic can reach"),
+            "{message}"
+        );
+    }
+}
+
+#[cfg(feature = "cli")]
+mod on_the_command_line {
+    use std::path::Path;
+    use std::process::Output;
+
+    fn demray(args: &[&str]) -> Output {
+        std::process::Command::new(env!("CARGO_BIN_EXE_demray"))
+            .args(args)
+            .output()
+            .unwrap()
+    }
+
+    /// Refused with a message that says `reason`, and without a panic.
+    fn refused(args: &[&str], reason: &str) {
+        let out = demray(args);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} succeeded");
+        assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
+        assert!(
+            stderr.contains(reason),
+            "{args:?}: {stderr:?} does not say {reason:?}"
+        );
+    }
+
+    const DEM: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/N42E001.hgt");
+
+    #[test]
+    fn info_on_a_mosaic_with_a_tile_at_1e300_says_why() {
+        let near = super::grid_at("cli-near.asc", "500000", "4000000");
+        let far = super::grid_at("cli-far.asc", "1e300", "4000000");
+        refused(
+            &["info", near.to_str().unwrap(), far.to_str().unwrap()],
+            "farther than a mosaic can reach",
+        );
+    }
+
+    #[test]
+    fn an_absurd_precision_is_a_setting_refused() {
+        let out = Path::new(env!("CARGO_TARGET_TMPDIR")).join("precision.png");
+        for p in ["1e16", "0", "-1", "NaN", "inf"] {
+            refused(
+                &[
+                    "render",
+                    DEM,
+                    "-o",
+                    out.to_str().unwrap(),
+                    "--size",
+                    "64x36",
+                    "--precision",
+                    p,
+                ],
+                "precision",
+            );
+        }
+        assert!(!out.exists());
+    }
+
+    #[test]
+    fn an_impossible_date_is_refused() {
+        let out = Path::new(env!("CARGO_TARGET_TMPDIR")).join("feb31.png");
+        for when in [
+            "2026-02-31T06:00Z",
+            "2026-02-29T06:00Z",
+            "99999999999999999-01-01T06:00Z",
+        ] {
+            refused(
+                &[
+                    "animate",
+                    DEM,
+                    "-o",
+                    out.to_str().unwrap(),
+                    "--size",
+                    "64x36",
+                    "--frames",
+                    "2",
+                    "--when-from",
+                    when,
+                    "--when-to",
+                    "2026-03-01T18:00Z",
+                ],
+                "is not a date and time",
+            );
+        }
+    }
+
+    #[test]
+    fn a_huge_upsample_is_refused_before_any_allocation() {
+        refused(
+            &[
+                "bench",
+                DEM,
+                "--upsample",
+                "18446744073709551615",
+                "--methods",
+                "default",
+            ],
+            "too large",
+        );
+    }
+
+    #[test]
+    fn a_still_whose_scene_file_cannot_be_written_keeps_the_png_it_would_replace() {
+        let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("save-scene");
+        std::fs::create_dir_all(&dir).unwrap();
+        let png = dir.join("a.png");
+        std::fs::write(&png, "the user's picture").unwrap();
+        let scene = dir.join("no/such/dir/s.json");
+        refused(
+            &[
+                "render",
+                DEM,
+                "-o",
+                png.to_str().unwrap(),
+                "--size",
+                "64x36",
+                "--save-scene",
+                scene.to_str().unwrap(),
+            ],
+            "s.json",
+        );
+        assert_eq!(std::fs::read_to_string(&png).unwrap(), "the user's picture");
+        let names: Vec<_> = std::fs::read_dir(&dir).unwrap().collect();
+        assert_eq!(names.len(), 1, "no temporary file is left: {names:?}");
+    }
+}

@@ -5,13 +5,14 @@
 //! sky-view factor's
 //! GeoTIFF lies on the DEM's grid, and a colour file gives the colours of `gdaldem
 //! color-relief`. Needs GDAL's command-line tools (gdal-bin).
+#![cfg(feature = "cli")]
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use demray::dem::format::load;
+use demray::look::ramp::Ramp;
 use demray::map::{MapSettings, MapShadows, render_map};
-use demray::ramp::Ramp;
 
 const PYRENEES: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/N42E001.hgt");
 const SAN_GABRIEL: &str = concat!(
@@ -150,6 +151,7 @@ fn san_gabriel() -> demray::Dem {
 }
 
 #[test]
+#[ignore = "needs gdal-bin (GDAL's command-line tools)"]
 fn srtm_exports_carry_the_tiles_crs_and_transform() {
     let (out, mask) = (scratch("pyrenees.tif"), scratch("pyrenees-mask.tif"));
     let (o, m) = (out.to_str().unwrap(), mask.to_str().unwrap());
@@ -216,6 +218,7 @@ fn largest_difference(dem: &demray::Dem, a: &[u8], b: &[u8]) -> i32 {
 }
 
 #[test]
+#[ignore = "needs gdal-bin (GDAL's command-line tools)"]
 fn the_plain_hillshade_correlates_with_gdaldems() {
     // gdaldem takes one scale for both axes of a lat/lon grid (-s 111120: metres per degree
     // of latitude), so east-west slopes at 42.5 N come out 1 / cos(42.5) too gentle; demray
@@ -245,6 +248,7 @@ fn the_plain_hillshade_correlates_with_gdaldems() {
 }
 
 #[test]
+#[ignore = "needs gdal-bin (GDAL's command-line tools)"]
 fn the_multidirectional_hillshade_correlates_with_gdaldems() {
     let ours = scratch("pyrenees-multi.tif");
     demray(&[
@@ -332,6 +336,7 @@ fn the_sweep_agrees_with_the_exact_rays_on_the_pyrenees() {
 }
 
 #[test]
+#[ignore = "needs gdal-bin (GDAL's command-line tools)"]
 fn san_gabriel_exports_match_gdal() {
     let dem = san_gabriel();
     let ours = scratch("san-gabriel.tif");
@@ -376,6 +381,7 @@ fn the_sun_from_a_date_lights_the_tile_from_the_east_in_the_morning() {
 }
 
 #[test]
+#[ignore = "needs gdal-bin (GDAL's command-line tools)"]
 fn the_sky_view_geotiff_lies_on_the_dems_grid_with_values_from_0_to_1() {
     let out = scratch("crop-svf.tif");
     demray(&[
@@ -425,6 +431,7 @@ fn the_sky_view_geotiff_lies_on_the_dems_grid_with_values_from_0_to_1() {
 }
 
 #[test]
+#[ignore = "needs gdal-bin (GDAL's command-line tools)"]
 fn a_colour_file_gives_the_colours_of_gdaldem_color_relief() {
     // Every kind of line gdaldem reads: heights, percentages, nodata, RGB and RGBA, names,
     // each separator, comments, and stops out of order.
@@ -529,8 +536,8 @@ fn sky_light_and_a_ramp_leave_the_plain_hillshade_alone_when_off() {
 
 #[test]
 fn exact_map_shadows_are_the_rays_of_every_sample_and_need_few_of_them() {
-    use demray::horizon::Certainty;
-    use demray::map::shadows::{Tin, certain};
+    use demray::accel::sun_sweep::Certainty;
+    use demray::map::shadows::{SampleGrid, certain};
     use demray::scene::angles::direction;
     // Suns walking rows and columns, both ways, along an axis and a diagonal, high and low:
     // where the bounding sweeps decide, the ray must agree, and where they do not, the
@@ -554,7 +561,7 @@ fn exact_map_shadows_are_the_rays_of_every_sample_and_need_few_of_them() {
             };
             let map = render_map(&dem, &settings, &demray::Cancel::never()).unwrap();
             let sun = direction(azimuth, altitude);
-            let tin = Tin::new(&dem, settings.exaggeration);
+            let tin = SampleGrid::new(&dem, settings.exaggeration);
             let known = certain(&dem, settings.exaggeration, sun);
             let w = dem.width;
             let (mut unsure, mut dark_unsure) = (0, 0);

@@ -62,6 +62,7 @@ fn the_budget_is_reported_with_its_numbers() {
     );
 }
 
+#[cfg(feature = "cli")]
 /// The peak resident memory of the children this process has waited for, in bytes.
 #[cfg(target_os = "linux")]
 fn children_peak_rss() -> u64 {
@@ -77,6 +78,7 @@ fn children_peak_rss() -> u64 {
 /// `demray info` on a header announcing 200,000 x 200,000 cells (320 GB to load) says no
 /// without ever taking more memory than a small process does.
 #[cfg(target_os = "linux")]
+#[cfg(feature = "cli")]
 #[test]
 fn a_file_over_the_budget_is_refused_before_allocating() {
     let path = scratch("200k.tif", &header_only_tiff(200_000, 200_000));

@@ -130,9 +130,8 @@ fn four_quarters_sharing_their_edges_are_the_whole_tile() {
     assert!(a.shade == b.shade && a.in_shadow == b.in_shadow && a.geotransform == b.geotransform);
 }
 
-/// The bundled tile cut into its four quarters by `gdal_translate -srcwin` (Deflate, tiled),
-/// or `None` where GDAL is not installed.
-fn quarters_cut_by_gdal(dir: &Path) -> Option<Vec<PathBuf>> {
+/// The bundled tile cut into its four quarters by `gdal_translate -srcwin` (Deflate, tiled).
+fn quarters_cut_by_gdal(dir: &Path) -> Vec<PathBuf> {
     let half = SIDE / 2;
     let mut parts = Vec::new();
     for (name, col0, row0) in [
@@ -155,26 +154,24 @@ fn quarters_cut_by_gdal(dir: &Path) -> Option<Vec<PathBuf>> {
             .arg(BUNDLED)
             .arg(&path)
             .status();
-        match cut {
-            Ok(status) if status.success() => parts.push(path),
-            _ => {
-                eprintln!("gdal_translate is not installed: skipped");
-                return None;
-            }
-        }
+        assert!(
+            cut.is_ok_and(|status| status.success()),
+            "gdal_translate (apt's gdal-bin) must run"
+        );
+        parts.push(path);
     }
-    Some(parts)
+    parts
 }
 
 #[test]
+#[ignore = "needs gdal-bin (gdal_translate)"]
 fn quarters_cut_by_gdal_are_the_whole_tile() {
-    let Some(parts) = quarters_cut_by_gdal(&scratch_dir("gdal")) else {
-        return;
-    };
+    let parts = quarters_cut_by_gdal(&scratch_dir("gdal"));
     let mosaic = load_mosaic(&parts, &LoadOptions::default()).unwrap();
     assert_same_grid(&mosaic, &load(Path::new(BUNDLED)).unwrap());
 }
 
+#[cfg(feature = "cli")]
 /// Runs the `demray` command; its stderr on failure.
 fn demray(args: &[&std::ffi::OsStr]) -> Result<(), String> {
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_demray"))
@@ -188,6 +185,7 @@ fn demray(args: &[&std::ffi::OsStr]) -> Result<(), String> {
     }
 }
 
+#[cfg(feature = "cli")]
 /// `demray SUBCOMMAND DEM... -o OUT EXTRA...`, the output's bytes.
 fn command_output(subcommand: &str, dems: &[PathBuf], out: &Path, extra: &[&str]) -> Vec<u8> {
     let mut args: Vec<&std::ffi::OsStr> = vec![subcommand.as_ref()];
@@ -198,12 +196,13 @@ fn command_output(subcommand: &str, dems: &[PathBuf], out: &Path, extra: &[&str]
     std::fs::read(out).unwrap()
 }
 
+#[cfg(feature = "cli")]
 /// The quarters named on the command line render and hillshade to the same PNGs, byte for
 /// byte, as the whole tile: a seam would change the pixels along the shared edges.
 #[test]
 fn the_quarters_named_on_the_command_line_render_and_shade_as_the_whole_tile() {
     let dir = scratch_dir("command_line");
-    let parts = quarters_cut_by_gdal(&dir).unwrap_or_else(|| quarters(&dir));
+    let parts = quarters(&dir);
     let whole = [PathBuf::from(BUNDLED)];
     for (subcommand, extra) in [
         ("render", &["--size", "480x270"][..]),
@@ -229,6 +228,7 @@ fn the_quarters_named_on_the_command_line_render_and_shade_as_the_whole_tile() {
     }
 }
 
+#[cfg(feature = "cli")]
 #[test]
 fn the_command_line_names_the_tiles_that_do_not_fit() {
     let dir = scratch_dir("command_line_misfit");

@@ -1,9 +1,9 @@
 //! The maximum mipmap's shadow rays decide exactly as a walk across every cell does, on
 //! random height fields, suns and starting points.
 
+use demray::accel::max_mipmap::MaxMipmap;
 use demray::dem::Dem;
-use demray::map::shadows::Tin;
-use demray::pyramid::MaxPyramid;
+use demray::map::shadows::SampleGrid;
 use demray::scene::angles::direction as sun_direction;
 use proptest::prelude::*;
 
@@ -32,7 +32,7 @@ proptest! {
         offsets in prop::collection::vec((0.0f64..1.0, 0.0f64..1.0), 4),
     ) {
         let dem = Dem::from_heights(w, h, field(w, h, &seed, roughness), cell);
-        let tin = Tin::new(&dem, exaggeration);
+        let tin = SampleGrid::new(&dem, exaggeration);
         let sun = sun_direction(azimuth, altitude);
         for r in 0..h {
             for c in 0..w {
@@ -56,7 +56,7 @@ proptest! {
 fn the_pyramid_is_a_third_of_the_grid_and_a_48th() {
     let (w, h) = (1201, 1201);
     let heights = vec![0.0f32; w * h];
-    let pyramid = MaxPyramid::build(w, h, &heights, 1.0);
+    let pyramid = MaxMipmap::build(w, h, &heights, 1.0);
     let share = pyramid.bytes() as f64 / (heights.len() * 4) as f64;
     let expected = 1.0 / 3.0 + 1.0 / 48.0;
     assert!((share - expected).abs() < 0.005, "{share}");

@@ -3,11 +3,11 @@
 use std::sync::Arc;
 
 use demray::dem::Dem;
-use demray::eye_pass::GBuffer;
-use demray::renderer::Renderer;
+use demray::pipeline::eye_pass::GBuffer;
+use demray::pipeline::shade::{LightSpace, Material, Texture};
+use demray::pipeline::shadow::{ShadowMask, ShadowMethod};
+use demray::render::Renderer;
 use demray::scene::{Light, Scene};
-use demray::shade::{LightSpace, Material, Texture};
-use demray::shadow::{ShadowMask, ShadowMethod};
 
 fn flat(w: usize, h: usize, cell: f64) -> Dem {
     Dem::from_heights(w, h, vec![0.0; w * h], [cell, cell])
@@ -356,7 +356,7 @@ fn renderers_sharing_a_load_count_its_products_once() {
         ..scene.clone()
     };
     preview.render(&coarse, &never, &mut |_| {}).unwrap();
-    let bytes = |m: &demray::renderer::MemoryUse, stage: demray::Stage| {
+    let bytes = |m: &demray::render::MemoryUse, stage: demray::Stage| {
         m.stages
             .iter()
             .find(|(s, _)| *s == stage)
@@ -414,7 +414,8 @@ fn the_default_decides_like_the_exact_reference_on_the_bundled_tile() {
         };
         let (stats, gbuffer, mask) = decide(scene.shadows);
         let (_, ref_gbuffer, ref_mask) = decide(ShadowMethod::Reference);
-        let differ = demray::evaluate::decision_error((&gbuffer, &mask), (&ref_gbuffer, &ref_mask));
+        let differ =
+            demray::measure::evaluate::decision_error((&gbuffer, &mask), (&ref_gbuffer, &ref_mask));
         eprintln!(
             "sun at {altitude}: {:.3} % differ, {} pixels decided by rays of {}",
             differ * 100.0,
@@ -480,7 +481,8 @@ fn the_exact_method_is_the_reference_at_the_dems_own_resolution() {
             .zip(&ref_g.texels)
             .filter(|(a, b)| a.is_some() != b.is_some())
             .count();
-        let differ = demray::evaluate::decision_error((&exact_g, &exact_mask), (&ref_g, &ref_mask));
+        let differ =
+            demray::measure::evaluate::decision_error((&exact_g, &exact_mask), (&ref_g, &ref_mask));
         let pixels = exact_g.texels.len();
         eprintln!(
             "{:?}, sun radius {sun_radius}: {seen_by_one} pixels seen by one, {:.4} % decided differently",
@@ -558,7 +560,8 @@ fn beyond_the_vertex_budget_the_default_decides_as_the_exact_method() {
         );
         // The same points seen: the rays from the eye are the exact method's own.
         assert!(gbuffer.texels == exact_g.texels);
-        let differ = demray::evaluate::decision_error((&gbuffer, &mask), (&exact_g, &exact_mask));
+        let differ =
+            demray::measure::evaluate::decision_error((&gbuffer, &mask), (&exact_g, &exact_mask));
         let share_error = mask
             .sunlit
             .iter()
@@ -618,8 +621,10 @@ fn the_light_pass_draws_only_what_the_eye_sees() {
             };
             let (all, all_gbuffer, all_mask) = decide(false);
             let (cut, gbuffer, mask) = decide(true);
-            let differ =
-                demray::evaluate::decision_error((&gbuffer, &mask), (&all_gbuffer, &all_mask));
+            let differ = demray::measure::evaluate::decision_error(
+                (&gbuffer, &mask),
+                (&all_gbuffer, &all_mask),
+            );
             eprintln!(
                 "{name}, {shadows:?}: {} of {} samples, {:.4} % differ",
                 cut.light_samples,

@@ -8,19 +8,19 @@
 
 use std::sync::Arc;
 
-use demray::camera::{CameraError, Frame, View};
+use demray::accel::max_mipmap::MaxMipmap;
+use demray::accel::mesh_bvh::Bvh;
+use demray::accel::sun_sweep::SunSweep;
 use demray::dem::Dem;
-use demray::eye_pass::{GBuffer, Visibility};
-use demray::horizon::Horizon;
-use demray::light_pass::{Focus, LightPass, LightSource, light_views};
-use demray::mesh::Mesh;
-use demray::pyramid::MaxPyramid;
-use demray::raster::Detail;
-use demray::reference::Bvh;
-use demray::renderer::{RenderError, Renderer};
+use demray::pipeline::camera::{CameraError, Frame, View};
+use demray::pipeline::eye_pass::{GBuffer, Visibility};
+use demray::pipeline::light_pass::{Focus, LightPass, LightSource, light_views};
+use demray::pipeline::mesh::Mesh;
+use demray::pipeline::raster::Detail;
+use demray::pipeline::shade::Normals;
+use demray::pipeline::shadow::{Occluders, Samples, ShadowMask, ShadowMethod, SunDisc};
+use demray::render::{RenderError, Renderer};
 use demray::scene::{Light, Scene};
-use demray::shade::Normals;
-use demray::shadow::{Occluders, Samples, ShadowMask, ShadowMethod, SunDisc};
 use glam::DVec3;
 use proptest::prelude::*;
 use proptest::test_runner::{Config, FileFailurePersistence, RngSeed};
@@ -548,10 +548,10 @@ proptest! {
 /// renderer would skip the shadow work (a sun higher than every slope).
 fn decide(dem: &Dem, scene: &Scene, methods: &[ShadowMethod]) -> (GBuffer, Vec<ShadowMask>) {
     let never = demray::Cancel::never();
-    let surface = demray::surface::Surface::fit(dem);
+    let surface = demray::pipeline::surface::Surface::fit(dem);
     let mesh = Mesh::build(&surface, scene.precision, scene.exaggeration).expect("a mesh");
     let bvh = Bvh::build(&mesh);
-    let pyramid = MaxPyramid::build(dem.width, dem.height, &dem.heights, scene.exaggeration);
+    let pyramid = MaxMipmap::build(dem.width, dem.height, &dem.heights, scene.exaggeration);
     let samples = Samples {
         dem,
         pyramid: &pyramid,
@@ -559,7 +559,7 @@ fn decide(dem: &Dem, scene: &Scene, methods: &[ShadowMethod]) -> (GBuffer, Vec<S
     };
     let light = scene.local_light();
     let horizon = match light {
-        LightSource::Sun { direction } => Some(Horizon::of_mesh(&mesh, direction)),
+        LightSource::Sun { direction } => Some(SunSweep::of_mesh(&mesh, direction)),
         LightSource::Point { .. } => None,
     };
     let view = View::perspective(
@@ -612,7 +612,7 @@ fn decide(dem: &Dem, scene: &Scene, methods: &[ShadowMethod]) -> (GBuffer, Vec<S
 /// inscribed circle is wider than a sample's diagonal): the paper's flags need that, since a
 /// triangle that wins no sample is taken to be in shadow.
 fn light_buffer_resolves_every_triangle(dem: &Dem, scene: &Scene) -> bool {
-    let surface = demray::surface::Surface::fit(dem);
+    let surface = demray::pipeline::surface::Surface::fit(dem);
     let mesh = Mesh::build(&surface, scene.precision, scene.exaggeration).expect("a mesh");
     let views = light_views(&mesh, &scene.local_light(), scene.light_resolution);
     let [view] = views.as_slice() else {

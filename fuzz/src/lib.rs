@@ -21,6 +21,28 @@ fn options() -> LoadOptions {
     }
 }
 
+/// Opens `tiles` as one mosaic: a DEM that keeps the rules, or an error naming a tile.
+pub fn check_mosaic(tiles: &[std::path::PathBuf]) {
+    match format::load_mosaic(tiles, &options()) {
+        Ok(dem) => keeps_the_rules(&dem),
+        Err(e) => {
+            let message = e.to_string();
+            assert!(
+                tiles.iter().any(|t| message.starts_with(&t.display().to_string())),
+                "{message}"
+            );
+        }
+    }
+}
+
+fn keeps_the_rules(dem: &demray::Dem) {
+    assert_eq!(dem.heights.len(), dem.width * dem.height);
+    assert_eq!(dem.valid.len(), dem.heights.len());
+    assert!(dem.width >= 2 && dem.height >= 2);
+    assert!(dem.heights.iter().all(|h| h.is_finite()));
+    assert!(dem.cell_size.iter().all(|s| s.is_finite() && *s > 0.0));
+}
+
 /// Runs one reader (or, with `None`, format detection and then the reader) on `bytes`.
 pub fn check(format: Option<Format>, bytes: &[u8]) {
     let path = Path::new(NAME);
@@ -36,13 +58,7 @@ pub fn check(format: Option<Format>, bytes: &[u8]) {
         None => format::load_bytes(path, bytes, &options()),
     };
     match result {
-        Ok(dem) => {
-            assert_eq!(dem.heights.len(), dem.width * dem.height);
-            assert_eq!(dem.valid.len(), dem.heights.len());
-            assert!(dem.width >= 2 && dem.height >= 2);
-            assert!(dem.heights.iter().all(|h| h.is_finite()));
-            assert!(dem.cell_size.iter().all(|s| s.is_finite() && *s > 0.0));
-        }
+        Ok(dem) => keeps_the_rules(&dem),
         Err(e) => assert!(e.to_string().starts_with(NAME), "{e}"),
     }
 }

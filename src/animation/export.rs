@@ -10,7 +10,10 @@
 //!   frame's PNG likewise; a cancelled or failed export (a full disk, a render error)
 //!   removes what it wrote, so it leaves no partial file behind.
 //! - A frames folder holds `frame_00000.png`, ... and beside each its scene file
-//!   (`frame_00000.json`), from which `demray render --scene` makes the same still.
+//!   (`frame_00000.json`), from which `demray render --scene` makes the same still. A folder
+//!   holding any other file is refused. The new frames are written into a folder of their
+//!   own inside it, and only once the last is written are an earlier run's frames removed
+//!   and the new ones moved into place: a cancelled or failed run leaves them as they were.
 //! - `cancel` is polled between frames and within each render; `progress` hears after every
 //!   frame how far the export has come.
 
@@ -21,13 +24,13 @@ use std::time::{Duration, Instant};
 
 use super::timeline::Animation;
 use super::video::{FrameWriter, VideoFormat, open_writer};
-use crate::cancel::Cancel;
-use crate::output::{WriteError, save_png, write_atomically};
-use crate::renderer::{RenderError, Renderer};
+use crate::pipeline::shade::Image;
+use crate::render::{RenderError, Renderer};
 use crate::scene::Scene;
 use crate::scene::file::{DemSource, SceneFile, SceneFileError};
-use crate::shade::Image;
 use crate::stage::{Stage, StageTime};
+use crate::support::cancel::Cancel;
+use crate::support::output::{WriteError, save_png, stage};
 
 /// Frames rendered but not yet written that the export holds at most.
 pub const FRAMES_IN_FLIGHT: usize = 2;
@@ -134,6 +137,11 @@ pub enum ExportError {
     UnknownFormat(PathBuf),
     #[error("{path}: {problem}")]
     Unsupported { path: PathBuf, problem: String },
+    #[error(
+        "{dir} holds {file}, which is not a frame this program wrote: frames go into an empty \
+         folder or one of earlier frames"
+    )]
+    NotAFramesFolder { dir: PathBuf, file: String },
     #[error("the frame rate must be from {} to {} frames a second, got {fps}", FPS_RANGE.0, FPS_RANGE.1)]
     FrameRate { fps: f64 },
     #[error("frame {frame}: {source}")]
@@ -159,12 +167,6 @@ pub fn export(
 ) -> Result<ExportReport, ExportError> {
     let start = Instant::now();
     let plan = Plan::check(animation, target)?;
-    if let Some(dir) = &plan.frames_dir {
-        std::fs::create_dir_all(dir).map_err(|e| WriteError {
-            path: dir.clone(),
-            reason: e.to_string(),
-        })?;
-    }
     let written = AtomicUsize::new(0);
     let (send, receive) = sync_channel::<RenderedFrame>(FRAMES_IN_FLIGHT);
     let mut render_time = Duration::ZERO;
@@ -286,6 +288,9 @@ impl Plan {
                 Some((path.clone(), format))
             }
         };
+        if let Some(dir) = &target.frames_dir {
+            FrameSequence::check_folder(dir)?;
+        }
         Ok(Plan {
             video,
             frames_dir: target.frames_dir.clone(),
@@ -309,24 +314,26 @@ fn write_frames(
     plan: &Plan,
     written: &AtomicUsize,
 ) -> Result<Duration, ExportError> {
+    let sequence = match plan.frames_dir.as_deref() {
+        Some(dir) => Some(FrameSequence::new(dir, &plan.dem)?),
+        None => None,
+    };
     let mut sink = Sink {
         frames,
         plan,
         written,
-        sequence: plan
-            .frames_dir
-            .as_deref()
-            .map(|dir| FrameSequence::new(dir, &plan.dem)),
+        sequence,
         frame_error: None,
         busy: Duration::ZERO,
     };
     let result = match &plan.video {
-        Some((path, format)) => write_atomically(path, |out| {
+        Some((path, format)) => stage(path, |out| {
             let video = open_writer(*format, out, plan.size, plan.frames, plan.fps)?;
             sink.pump(Some(video))
         })
+        .map(Some)
         .map_err(ExportError::Write),
-        None => sink.pump(None).map_err(|reason| {
+        None => sink.pump(None).map(|()| None).map_err(|reason| {
             ExportError::Write(WriteError {
                 path: plan.frames_dir.clone().unwrap_or_default(),
                 reason,
@@ -334,15 +341,15 @@ fn write_frames(
         }),
     };
     // A frame file's own error names that file, not the video.
-    match sink.frame_error.take().map_or(result, Err) {
-        Ok(()) => {
-            if let Some(sequence) = &mut sink.sequence {
-                sequence.keep();
-            }
-            Ok(sink.busy)
-        }
-        Err(e) => Err(e),
+    let video = sink.frame_error.take().map_or(result, Err)?;
+    // Every frame is written: only now are earlier files replaced.
+    if let Some(video) = video {
+        video.commit()?;
     }
+    if let Some(sequence) = sink.sequence.take() {
+        sequence.put_in_place()?;
+    }
+    Ok(sink.busy)
 }
 
 struct Sink<'a> {
@@ -387,29 +394,68 @@ impl Sink<'_> {
     }
 }
 
-/// The files of a frames folder written so far; removed when dropped unless kept.
+/// The frames of a run, written into a folder of their own inside the frames folder and put
+/// in place by [`FrameSequence::put_in_place`]; dropped before that, they are removed and the
+/// earlier run's frames stay as they were.
 struct FrameSequence {
     dir: PathBuf,
+    staging: PathBuf,
     dem: DemSource,
-    files: Vec<PathBuf>,
-    kept: bool,
+    placed: bool,
+}
+
+/// The prefix of the folder a run's frames are written into, inside the frames folder.
+const STAGING_PREFIX: &str = ".demray-frames-";
+
+/// Whether `name` is one of the files a frames folder holds: a frame, its scene file, or the
+/// folder of a run that was stopped before it could clean up.
+fn is_frames_folder_entry(name: &str) -> bool {
+    let frame = name
+        .strip_prefix("frame_")
+        .and_then(|rest| {
+            rest.strip_suffix(".png")
+                .or_else(|| rest.strip_suffix(".json"))
+        })
+        .is_some_and(|k| !k.is_empty() && k.bytes().all(|b| b.is_ascii_digit()));
+    frame || name.starts_with(STAGING_PREFIX)
 }
 
 impl FrameSequence {
-    fn new(dir: &Path, dem: &DemSource) -> FrameSequence {
-        FrameSequence {
-            dir: dir.to_owned(),
-            dem: dem.clone(),
-            files: Vec::new(),
-            kept: false,
+    /// Refuses a folder that holds anything but frames; a folder not there yet is fine.
+    fn check_folder(dir: &Path) -> Result<(), ExportError> {
+        let entries = match std::fs::read_dir(dir) {
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+            Err(e) => return Err(WriteError::new(dir, e).into()),
+            Ok(entries) => entries,
+        };
+        for entry in entries {
+            let name = entry.map_err(|e| WriteError::new(dir, e))?.file_name();
+            let name = name.to_string_lossy();
+            if !is_frames_folder_entry(&name) {
+                return Err(ExportError::NotAFramesFolder {
+                    dir: dir.to_owned(),
+                    file: name.into_owned(),
+                });
+            }
         }
+        Ok(())
+    }
+
+    fn new(dir: &Path, dem: &DemSource) -> Result<FrameSequence, ExportError> {
+        let staging = dir.join(format!("{STAGING_PREFIX}{}", std::process::id()));
+        std::fs::create_dir_all(&staging).map_err(|e| WriteError::new(&staging, e))?;
+        Ok(FrameSequence {
+            dir: dir.to_owned(),
+            staging,
+            dem: dem.clone(),
+            placed: false,
+        })
     }
 
     fn write(&mut self, frame: &RenderedFrame) -> Result<(), ExportError> {
         let name = frame_file_name(frame.index);
-        let png = self.dir.join(&name);
+        let png = self.staging.join(&name);
         save_png(&frame.image, &png)?;
-        self.files.push(png.clone());
         let scene = png.with_extension("json");
         let file = SceneFile::new(self.dem.clone(), frame.scene.clone());
         let extra = [("image".to_owned(), serde_json::Value::from(name))];
@@ -420,22 +466,41 @@ impl FrameSequence {
                     path: scene.clone(),
                     reason: other.to_string(),
                 }),
-            })?;
-        self.files.push(scene);
-        Ok(())
+            })
     }
 
-    fn keep(&mut self) {
-        self.kept = true;
+    /// Removes the earlier run's frames (and what stopped runs left), then moves this run's
+    /// frames into the folder.
+    fn put_in_place(mut self) -> Result<(), ExportError> {
+        let failed = |path: &Path, e: std::io::Error| ExportError::from(WriteError::new(path, e));
+        for entry in std::fs::read_dir(&self.dir).map_err(|e| failed(&self.dir, e))? {
+            let path = entry.map_err(|e| failed(&self.dir, e))?.path();
+            if path == self.staging {
+                continue;
+            }
+            let removed = if path.is_dir() {
+                std::fs::remove_dir_all(&path)
+            } else {
+                std::fs::remove_file(&path)
+            };
+            removed.map_err(|e| failed(&path, e))?;
+        }
+        for entry in std::fs::read_dir(&self.staging).map_err(|e| failed(&self.staging, e))? {
+            let from = entry.map_err(|e| failed(&self.staging, e))?.path();
+            let to = self
+                .dir
+                .join(from.file_name().expect("a folder entry has a name"));
+            std::fs::rename(&from, &to).map_err(|e| failed(&to, e))?;
+        }
+        self.placed = true;
+        std::fs::remove_dir(&self.staging).map_err(|e| failed(&self.staging, e))
     }
 }
 
 impl Drop for FrameSequence {
     fn drop(&mut self) {
-        if !self.kept {
-            for file in &self.files {
-                let _ = std::fs::remove_file(file);
-            }
+        if !self.placed {
+            let _ = std::fs::remove_dir_all(&self.staging);
         }
     }
 }

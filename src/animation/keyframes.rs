@@ -15,8 +15,8 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::timeline::Keyframe;
-use crate::output::{WriteError, save_text};
 use crate::scene::file::DemSource;
+use crate::support::output::{WriteError, save_text};
 
 /// The version this program writes and the newest it reads.
 pub const KEYFRAME_FILE_VERSION: u32 = 1;

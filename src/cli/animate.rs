@@ -11,7 +11,7 @@ use demray::animation::keyframes::KeyframeFile;
 use demray::animation::{Animation, ExportProgress, ExportTarget, Keyframe, SunMotion, export};
 use demray::dem::format::HeightmapScale;
 use demray::map::sun;
-use demray::renderer::Renderer;
+use demray::render::Renderer;
 use demray::scene::Scene;
 use demray::scene::file::{DemSource, SceneFile};
 

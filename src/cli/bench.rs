@@ -6,15 +6,16 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use clap::Args;
-use demray::camera::View;
-use demray::evaluate::{
+use demray::measure::evaluate::{
     FitError, IntensityError, decision_error, intensity_error, surface_fit_error,
 };
-use demray::eye_pass::Visibility;
-use demray::raster::Detail;
-use demray::renderer::{Frame, Renderer};
+use demray::pipeline::camera::View;
+use demray::pipeline::eye_pass::Visibility;
+use demray::pipeline::raster::Detail;
+use demray::pipeline::shadow::ShadowMethod;
+use demray::render::{Frame, Renderer};
 use demray::scene::{DEFAULT_LOD_ERROR_PX, Light, Scene};
-use demray::shadow::ShadowMethod;
+use demray::support::output::save_text;
 use glam::DVec3;
 use serde::Serialize;
 
@@ -212,8 +213,8 @@ struct Measured {
     /// The process's peak memory once this case's frames were made.
     peak_memory_bytes: Option<u64>,
     frame: Frame,
-    gbuffer: Arc<demray::eye_pass::GBuffer>,
-    mask: Arc<demray::shadow::ShadowMask>,
+    gbuffer: Arc<demray::pipeline::eye_pass::GBuffer>,
+    mask: Arc<demray::pipeline::shadow::ShadowMask>,
 }
 
 /// The process's peak resident set (VmHWM in /proc/self/status), in bytes.
@@ -267,7 +268,8 @@ pub fn run(args: BenchArgs) -> CliResult {
     let (dem, made_ms) = match args.upsample {
         Some(side) => {
             let start = Instant::now();
-            let made = demray::synthetic::with_fine_detail(&loaded, side, args.fine_detail)?;
+            let made =
+                demray::measure::synthetic::with_fine_detail(&loaded, side, args.fine_detail)?;
             (made, Some(start.elapsed().as_secs_f64() * 1e3))
         }
         None => (loaded, None),
@@ -478,10 +480,10 @@ pub fn run(args: BenchArgs) -> CliResult {
     };
     print_table(&report);
     if let Some(path) = &args.json {
-        std::fs::write(path, serde_json::to_string_pretty(&report)?)?;
+        save_text(&serde_json::to_string_pretty(&report)?, path)?;
     }
     if let Some(path) = &args.csv {
-        std::fs::write(path, to_csv(&report))?;
+        save_text(&to_csv(&report), path)?;
     }
     if let Some(path) = &args.plot {
         super::plot::time_against_error(&report, path)?;

@@ -4,8 +4,8 @@
 use std::path::PathBuf;
 
 use clap::Args;
+use demray::look::ramp::Ramp;
 use demray::map::{self, MapSettings, MapShadows, export, sun};
-use demray::ramp::Ramp;
 
 use super::{CliResult, HeightmapArgs};
 

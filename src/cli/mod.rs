@@ -181,7 +181,7 @@ pub fn info_json(dem: &demray::Dem) -> serde_json::Value {
 /// or on the bundled one.
 #[cfg(feature = "viewer")]
 fn view(dem: Vec<PathBuf>, heightmap: Option<HeightmapScale>) -> CliResult {
-    demray::viewer::run(dem, heightmap, PathBuf::from(BUNDLED_DEM))?;
+    crate::viewer::run(dem, heightmap, PathBuf::from(BUNDLED_DEM))?;
     Ok(())
 }
 

@@ -4,7 +4,7 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use demray::shadow::ShadowMethod;
+use demray::pipeline::shadow::ShadowMethod;
 
 use super::CliResult;
 use super::bench::Report;
@@ -102,8 +102,10 @@ pub fn time_against_error(report: &Report, path: &Path) -> CliResult {
         root.present()?;
     }
     let image = image::RgbImage::from_raw(w, h, buffer).ok_or("plot buffer size")?;
-    let tmp = path.with_extension("png.tmp");
-    image.save_with_format(&tmp, image::ImageFormat::Png)?;
-    std::fs::rename(&tmp, path)?;
+    demray::support::output::write_atomically(path, |out| {
+        image
+            .write_to(out, image::ImageFormat::Png)
+            .map_err(|e| e.to_string())
+    })?;
     Ok(())
 }

@@ -6,8 +6,9 @@ use std::path::PathBuf;
 use clap::Args;
 use demray::Cancel;
 use demray::dem::format::HeightmapScale;
-use demray::renderer::Renderer;
+use demray::render::Renderer;
 use demray::scene::file::{DemSource, SceneFile};
+use demray::support::output::{commit_together, stage_png};
 
 use super::scene_args::SceneArgs;
 use super::{CliResult, HeightmapArgs, progress};
@@ -83,10 +84,12 @@ pub fn run(args: RenderArgs) -> CliResult {
     let mut renderer = Renderer::new(dem);
     let frame =
         progress::rendering(|progress| renderer.render(&scene, &Cancel::never(), progress))?;
-    demray::output::save_png(&frame.image, &args.output)?;
+    // The still and its scene file are both written before either replaces a file.
+    let mut files = vec![stage_png(&frame.image, &args.output)?];
     if let Some(path) = &args.save_scene {
-        SceneFile::new(source.absolute(), scene).write(path, Default::default())?;
+        files.push(SceneFile::new(source.absolute(), scene).stage(path, Default::default())?);
     }
+    commit_together(files)?;
     if args.stats {
         println!("{}", frame.stats.to_json());
     } else {

@@ -107,10 +107,10 @@ impl clap::Args for SceneArgs {
 mod tests {
     use super::*;
     use clap::Parser;
+    use demray::pipeline::shade::{Normals, Texture};
+    use demray::pipeline::shadow::ShadowMethod;
     use demray::scene::Light;
     use demray::scene::flags::words;
-    use demray::shade::{Normals, Texture};
-    use demray::shadow::ShadowMethod;
 
     #[derive(Parser)]
     struct Wrapper {

@@ -4,8 +4,8 @@
 use std::path::PathBuf;
 
 use clap::Args;
+use demray::look::skyview::{SkyViewSettings, sky_view_factor};
 use demray::map::export;
-use demray::skyview::{SkyViewSettings, sky_view_factor};
 
 use super::{CliResult, HeightmapArgs};
 

@@ -40,10 +40,10 @@ impl Mask {
         self.words[i / 64] >> (i % 64) & 1 == 1
     }
 
-    /// Asks for sample i's flag to be brought into the cache ([`crate::prefetch`]).
+    /// Asks for sample i's flag to be brought into the cache ([`crate::support::prefetch`]).
     pub fn prefetch(&self, i: usize) {
         if let Some(word) = self.words.get(i / 64) {
-            crate::prefetch::line_of(word);
+            crate::support::prefetch::line_of(word);
         }
     }
 

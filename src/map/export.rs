@@ -20,7 +20,8 @@ use tiff::tags::{CompressionMethod, Tag};
 
 use super::{MASK_NODATA, MapImage, SHADE_NODATA};
 use crate::dem::{Crs, Dem, GeoRef};
-use crate::skyview::SkyViewFactor;
+use crate::look::skyview::SkyViewFactor;
+use crate::support::output::{WriteError, stage};
 
 #[derive(Debug, thiserror::Error)]
 pub enum ExportError {
@@ -169,29 +170,35 @@ fn write_raster(path: &Path, placement: &Placement, raster: Raster) -> Result<()
             });
         }
     };
-    // Written beside the target and renamed over it, so a failed write leaves no half file.
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".partial");
-    let tmp = PathBuf::from(tmp);
-    let result = if is_png {
-        write_png(&tmp, path, placement, raster)
-    } else {
-        write_geotiff(&tmp, path, placement, raster)
+    // The typed error of the encoder, kept beside the staged write's text.
+    let mut failure = None;
+    let io = |e: WriteError| ExportError::Io {
+        path: path.to_owned(),
+        source: std::io::Error::other(e.reason),
     };
-    let result = result.and_then(|()| {
-        std::fs::rename(&tmp, path).map_err(|source| ExportError::Io {
-            path: path.to_owned(),
-            source,
+    let staged = stage(path, |out| {
+        let written = if is_png {
+            write_png(out, path, placement, raster)
+        } else {
+            write_geotiff(out, path, placement, raster)
+        };
+        written.map_err(|e| {
+            let reason = e.to_string();
+            failure = Some(e);
+            reason
         })
     });
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
+    match staged {
+        Ok(staged) => staged.commit().map_err(io),
+        Err(e) => Err(failure.unwrap_or_else(|| io(e))),
     }
-    result
 }
 
+/// Where a raster's bytes go: the staged file of [`stage`].
+type Out<'a> = &'a mut BufWriter<File>;
+
 fn write_png(
-    tmp: &Path,
+    out: Out,
     path: &Path,
     placement: &Placement,
     raster: Raster,
@@ -202,14 +209,14 @@ fn write_png(
             let pixels = png.unwrap_or_else(|| tiff.to_vec());
             image::GrayImage::from_raw(w, h, pixels)
                 .expect("one byte per pixel")
-                .save_with_format(tmp, image::ImageFormat::Png)
+                .write_to(out, image::ImageFormat::Png)
         }
         Raster::Float32 { png, .. } => image::GrayImage::from_raw(w, h, png)
             .expect("one byte per pixel")
-            .save_with_format(tmp, image::ImageFormat::Png),
+            .write_to(out, image::ImageFormat::Png),
         Raster::Rgb8(rgb) => image::RgbImage::from_raw(w, h, rgb.to_vec())
             .expect("three bytes per pixel")
-            .save_with_format(tmp, image::ImageFormat::Png),
+            .write_to(out, image::ImageFormat::Png),
     };
     saved.map_err(|source| ExportError::Png {
         path: path.to_owned(),
@@ -218,19 +225,19 @@ fn write_png(
 }
 
 fn write_geotiff(
-    tmp: &Path,
+    out: Out,
     path: &Path,
     placement: &Placement,
     raster: Raster,
 ) -> Result<(), ExportError> {
     match raster {
         Raster::Gray8 { tiff, nodata, .. } => {
-            write_geotiff_of::<Gray8>(tmp, path, placement, tiff, Some(nodata.to_string()))
+            write_geotiff_of::<Gray8>(out, path, placement, tiff, Some(nodata.to_string()))
         }
         Raster::Float32 { tiff, nodata, .. } => {
-            write_geotiff_of::<Gray32Float>(tmp, path, placement, tiff, Some(nodata.to_string()))
+            write_geotiff_of::<Gray32Float>(out, path, placement, tiff, Some(nodata.to_string()))
         }
-        Raster::Rgb8(rgb) => write_geotiff_of::<RGB8>(tmp, path, placement, rgb, None),
+        Raster::Rgb8(rgb) => write_geotiff_of::<RGB8>(out, path, placement, rgb, None),
     }
 }
 
@@ -239,7 +246,7 @@ fn write_geotiff(
 const STRIP_BYTES: usize = 1 << 20;
 
 fn write_geotiff_of<C: ColorType>(
-    tmp: &Path,
+    out: Out,
     path: &Path,
     placement: &Placement,
     data: &[C::Inner],
@@ -252,10 +259,6 @@ where
         path: path.to_owned(),
         source,
     };
-    let file = File::create(tmp).map_err(|source| ExportError::Io {
-        path: path.to_owned(),
-        source,
-    })?;
     let samples_per_pixel = C::BITS_PER_SAMPLE.len();
     let row_samples = placement.width as usize * samples_per_pixel;
     let row_bytes = row_samples * size_of::<C::Inner>();
@@ -270,7 +273,7 @@ where
             path: path.to_owned(),
             source,
         })?;
-    let mut encoder = TiffEncoder::new(BufWriter::new(file)).map_err(tiff_error)?;
+    let mut encoder = TiffEncoder::new(out).map_err(tiff_error)?;
     let mut tags = encoder.image_directory().map_err(tiff_error)?;
     let write = |tags: &mut DirectoryEncoder<_, _>| -> tiff::TiffResult<()> {
         tags.write_tag(Tag::ImageWidth, placement.width)?;

@@ -11,14 +11,14 @@
 //! default), by the paper's indirect method (the light pass's z-buffer,
 //! [`shadows::Indirect`]), or exactly, across that same triangle surface: two sweeps bounding
 //! its shadow height decide every sample they can ([`shadows::certain`]) and a ray
-//! ([`shadows::Tin`]) the rest, and every pixel off the samples. [`render_map`] is the entry
+//! ([`shadows::SampleGrid`]) the rest, and every pixel off the samples. [`render_map`] is the entry
 //! point for the viewer and the command line alike; a [`MapWindow`] shades a part of a large
 //! DEM as the whole map would.
 //!
 //! Two further lights, both off by default: gdaldem's multidirectional shading (four suns at
 //! [`hillshade::MULTIDIRECTIONAL_AZIMUTHS`], the altitude of the settings, each casting its
 //! own shadows over its own share of the shading), and sky light, a share of the shading
-//! given by the sky-view factor ([`crate::skyview`]), which darkens valleys and pits that no
+//! given by the sky-view factor ([`crate::look::skyview`]), which darkens valleys and pits that no
 //! sun reaches. [`colour_map`] tints a map by a colour ramp.
 
 pub mod export;
@@ -30,15 +30,15 @@ use glam::DVec3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::cancel::{Cancel, Cancelled};
+use crate::accel::sun_sweep::Certainty;
 use crate::dem::{Dem, MAX_CELLS};
-use crate::horizon::Certainty;
-use crate::light_pass::{LightPass, LightSource, light_views};
-use crate::mesh::{Mesh, MeshError};
-use crate::ramp::Ramp;
+use crate::look::ramp::Ramp;
+use crate::look::skyview::{SkyViewError, SkyViewFactor, SkyViewSettings, sky_view_factor};
+use crate::pipeline::light_pass::{LightPass, LightSource, light_views};
+use crate::pipeline::mesh::{Mesh, MeshError};
+use crate::pipeline::surface::Surface;
 use crate::scene::angles::direction as sun_direction;
-use crate::skyview::{SkyViewError, SkyViewFactor, SkyViewSettings, sky_view_factor};
-use crate::surface::Surface;
+use crate::support::cancel::{Cancel, Cancelled};
 
 /// How cast shadows are decided on the map.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -641,7 +641,7 @@ fn cast_shadows(
     Ok(match settings.shadows {
         MapShadows::None => vec![false; camera.width as usize * camera.height as usize],
         MapShadows::Exact => {
-            let tin = shadows::Tin::new(dem, settings.exaggeration);
+            let tin = shadows::SampleGrid::new(dem, settings.exaggeration);
             if camera.is_one_pixel_per_sample(dem) {
                 // Pixels on samples: a ray only where the bounding sweeps leave doubt.
                 let known = shadows::certain(dem, settings.exaggeration, sun);
@@ -881,7 +881,7 @@ mod tests {
     #[test]
     fn bad_settings_are_refused_with_their_value() {
         let dem = Dem::from_heights(3, 3, vec![0.0; 9], [30.0, 30.0]);
-        let never = crate::cancel::Cancel::never();
+        let never = crate::support::cancel::Cancel::never();
         let bad = MapSettings {
             altitude: -5.0,
             ..MapSettings::default()

@@ -1,4 +1,4 @@
-//! Cast shadows on the map, decided on the triangulated sample grid ([`Tin`]: exact, by rays
+//! Cast shadows on the map, decided on the triangulated sample grid ([`SampleGrid`]: exact, by rays
 //! through the maximum mipmap).
 //!
 //! [`Indirect`] is the paper's method made per pixel: the light pass z-buffers the same
@@ -9,17 +9,17 @@
 
 use glam::DVec3;
 
-use crate::camera::Ray;
+use crate::accel::mesh_bvh::ray_triangle;
+pub use crate::accel::sample_grid::SampleGrid;
+use crate::accel::sample_grid::{GRAZE, SunTrack};
+use crate::accel::sun_sweep::{Certainty, HeightGrid};
 use crate::dem::Dem;
-use crate::horizon::{Certainty, HeightGrid};
-use crate::light_pass::LightPass;
-use crate::mesh::Mesh;
-use crate::reference::ray_triangle;
-pub use crate::tin::Tin;
-use crate::tin::{GRAZE, SunTrack};
+use crate::pipeline::camera::Ray;
+use crate::pipeline::light_pass::LightPass;
+use crate::pipeline::mesh::Mesh;
 
 /// Cells on each side of the light-buffer sample's triangle whose triangles the pixel's ray
-/// is tested against (chosen by measuring against [`Tin`]).
+/// is tested against (chosen by measuring against [`SampleGrid`]).
 const CANDIDATE_RING: usize = 1;
 
 /// The indirect decision over a light pass of the precision-1 mesh.
@@ -164,11 +164,11 @@ impl<'a> Indirect<'a> {
     }
 }
 
-/// What two sweeps bounding the shadow height of [`Tin`]'s surface decide for certain at
-/// every DEM sample (see [`crate::horizon::certain`]): [`Tin::in_shadow`] gives the same answer
+/// What two sweeps bounding the shadow height of [`SampleGrid`]'s surface decide for certain at
+/// every DEM sample (see [`crate::accel::sun_sweep::certain`]): [`SampleGrid::in_shadow`] gives the same answer
 /// wherever they are sure, and only the samples left unsure need its ray.
 pub fn certain(dem: &Dem, exaggeration: f64, sun: DVec3) -> Vec<Certainty> {
-    crate::horizon::certain(&height_grid(dem, exaggeration), sun, GRAZE)
+    crate::accel::sun_sweep::certain(&height_grid(dem, exaggeration), sun, GRAZE)
 }
 
 /// The DEM's heights as the sweeps read them.
@@ -183,13 +183,13 @@ fn height_grid(dem: &Dem, exaggeration: f64) -> HeightGrid<'_> {
 }
 
 /// Cast shadows at every DEM sample by one sweep across the grid away from the sun, O(cells)
-/// (see [`crate::horizon`]): a sample is in shadow when its clearance is below zero. The sweep
-/// follows the triangle surface only approximately; its agreement with [`Tin`] is measured
+/// (see [`crate::accel::sun_sweep`]): a sample is in shadow when its clearance is below zero. The sweep
+/// follows the triangle surface only approximately; its agreement with [`SampleGrid`] is measured
 /// in the tests.
 ///
-/// Only a block of lines is held at a time ([`crate::horizon::shadowed`]): on a grid of
+/// Only a block of lines is held at a time ([`crate::accel::sun_sweep::shadowed`]): on a grid of
 /// 10^8 samples, whole-grid copies of the heights and clearances took gigabytes of fresh
 /// pages and most of the time.
 pub fn sweep(dem: &Dem, exaggeration: f64, sun: DVec3) -> Vec<bool> {
-    crate::horizon::shadowed(&height_grid(dem, exaggeration), sun, GRAZE)
+    crate::accel::sun_sweep::shadowed(&height_grid(dem, exaggeration), sun, GRAZE)
 }

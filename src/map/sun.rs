@@ -41,7 +41,13 @@ pub fn julian_day(text: &str) -> Result<f64, SunError> {
         let (c, zone) = rest.split_at(at);
         let sign = if zone.starts_with('-') { -1 } else { 1 };
         let (hh, mm) = zone[1..].split_once(':').unwrap_or((&zone[1..], "0"));
-        (c, sign * (number(hh)? * 60 + number(mm)?))
+        let (hh, mm) = (number(hh)?, number(mm)?);
+        // Zones reach 14 hours from UTC; checked before the arithmetic, which a huge number
+        // would overflow.
+        if !((0..=14).contains(&hh) && (0..=59).contains(&mm)) {
+            return Err(bad());
+        }
+        (c, sign * (hh * 60 + mm))
     } else {
         return Err(bad());
     };
@@ -51,8 +57,11 @@ pub fn julian_day(text: &str) -> Result<f64, SunError> {
         [h, m, s] => (number(h)?, number(m)?, s.parse::<f64>().map_err(|_| bad())?),
         _ => return Err(bad()),
     };
-    let in_range = (1..=12).contains(&month)
-        && (1..=31).contains(&day)
+    // Four-digit years, as ISO 8601 writes them without an agreement on more; the formulas
+    // themselves are good from 1800 to 2100.
+    let in_range = (1..=9999).contains(&year)
+        && (1..=12).contains(&month)
+        && (1..=days_in_month(year, month)).contains(&day)
         && (0..=23).contains(&hour)
         && (0..=59).contains(&minute)
         && (0.0..61.0).contains(&second);
@@ -61,6 +70,17 @@ pub fn julian_day(text: &str) -> Result<f64, SunError> {
     }
     let minutes = (hour * 60 + minute - offset_minutes) as f64 + second / 60.0;
     Ok(days_from_civil(year, month, day) as f64 + 2_440_587.5 + minutes / 1440.0)
+}
+
+/// The days of `month` (1 to 12) in `year` of the Gregorian calendar.
+fn days_in_month(year: i64, month: i64) -> i64 {
+    let leap = year % 4 == 0 && (year % 100 != 0 || year % 400 == 0);
+    match month {
+        2 if leap => 29,
+        2 => 28,
+        4 | 6 | 9 | 11 => 30,
+        _ => 31,
+    }
 }
 
 /// Days from 1970-01-01 to a date of the proleptic Gregorian calendar (Hinnant's algorithm).
@@ -206,6 +226,20 @@ mod tests {
             2_451_545.0
         );
         assert!(julian_day("2000-13-01T12:00Z").is_err());
+        // Days a month does not have, once taken as the next month's first days.
+        assert!(julian_day("2026-02-31T06:00Z").is_err());
+        assert!(julian_day("2026-02-29T06:00Z").is_err());
+        assert!(julian_day("2026-04-31T06:00Z").is_err());
+        assert_eq!(
+            julian_day("2024-02-29T12:00Z").unwrap() + 1.0,
+            julian_day("2024-03-01T12:00Z").unwrap()
+        );
+        assert!(julian_day("2000-02-29T12:00Z").is_ok());
+        assert!(julian_day("1900-02-29T12:00Z").is_err());
+        // Numbers that once overflowed the arithmetic.
+        assert!(julian_day("99999999999999999-01-01T12:00Z").is_err());
+        assert!(julian_day("2026-01-01T12:00+9999999999999999:00").is_err());
+        assert!(julian_day("2026-01-01T12:00+15:00").is_err());
         assert!(julian_day("noon").is_err());
         assert!(
             julian_day("2000-01-01T12:00").is_err(),

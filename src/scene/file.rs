@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 use super::Scene;
 use crate::dem::format::{HeightmapScale, LoadOptions, load_mosaic};
 use crate::dem::{Dem, DemError};
-use crate::output::{WriteError, save_text};
+use crate::support::output::{Staged, WriteError, stage_text};
 
 /// The schema this build writes and the newest it reads.
 pub const SCENE_FILE_VERSION: u32 = 1;
@@ -88,6 +88,11 @@ pub enum SceneFileError {
          {SCENE_FILE_VERSION})"
     )]
     Newer { path: PathBuf, version: u32 },
+    #[error(
+        "{path} exists and is not a scene file demray wrote ({reason}): it is left as it is; \
+         choose another name"
+    )]
+    NotOurs { path: PathBuf, reason: String },
     #[error(transparent)]
     Write(#[from] WriteError),
 }
@@ -119,7 +124,7 @@ impl SceneFile {
         if let Some(drape) = scene.drape.as_mut().filter(|p| p.is_relative()) {
             *drape = folder.join(&*drape);
         }
-        if !crate::ramp::PRESETS.contains(&scene.ramp.as_str())
+        if !crate::look::ramp::PRESETS.contains(&scene.ramp.as_str())
             && Path::new(&scene.ramp).is_relative()
         {
             scene.ramp = folder.join(&scene.ramp).display().to_string();
@@ -173,8 +178,45 @@ impl SceneFile {
         path: &Path,
         extra: serde_json::Map<String, serde_json::Value>,
     ) -> Result<(), SceneFileError> {
+        Ok(self.stage(path, extra)?.commit()?)
+    }
+
+    /// Writes the file beside `path`, to be committed with the still it goes with.
+    pub fn stage(
+        &self,
+        path: &Path,
+        extra: serde_json::Map<String, serde_json::Value>,
+    ) -> Result<Staged, SceneFileError> {
         let text = serde_json::to_string_pretty(&self.to_json(extra)).unwrap_or_default();
-        Ok(save_text(&(text + "\n"), path)?)
+        Ok(stage_text(&(text + "\n"), path)?)
+    }
+
+    /// Whether a sidecar may be written at `path`: nothing is there, or a scene file that
+    /// demray wrote (of any version). Any other file of that name is the user's, and kept.
+    pub fn may_replace(path: &Path) -> Result<(), SceneFileError> {
+        /// Larger than any scene file, so not read to find out.
+        const LARGEST: u64 = 16 << 20;
+        let not_ours = |reason: String| SceneFileError::NotOurs {
+            path: path.to_owned(),
+            reason,
+        };
+        let io = |source| SceneFileError::Io {
+            path: path.to_owned(),
+            source,
+        };
+        match std::fs::metadata(path) {
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+            Err(e) => return Err(io(e)),
+            Ok(m) if !m.is_file() => return Err(not_ours("it is not a plain file".into())),
+            Ok(m) if m.len() > LARGEST => return Err(not_ours(format!("{} bytes", m.len()))),
+            Ok(_) => {}
+        }
+        let text = std::fs::read_to_string(path).map_err(io)?;
+        match SceneFile::parse(path, &text) {
+            Ok(_) | Err(SceneFileError::Newer { .. }) => Ok(()),
+            Err(SceneFileError::Malformed { reason, .. }) => Err(not_ours(reason)),
+            Err(e) => Err(e),
+        }
     }
 }
 

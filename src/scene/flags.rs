@@ -14,11 +14,11 @@ use serde::de::DeserializeOwned;
 
 use super::file::DemSource;
 use super::{Light, Scene};
-use crate::shade::{LightSpace, Normals, Texture};
-use crate::shadow::ShadowMethod;
+use crate::pipeline::shade::{LightSpace, Normals, Texture};
+use crate::pipeline::shadow::ShadowMethod;
 
 /// The largest image side a flag accepts (the renderer checks the same).
-const MAX_SIDE: f64 = crate::renderer::MAX_IMAGE_SIDE as f64;
+const MAX_SIDE: f64 = crate::render::MAX_IMAGE_SIDE as f64;
 
 /// One scene setting on the command line.
 pub struct Flag {
@@ -332,7 +332,7 @@ pub const FLAGS: &[Flag] = &[
                colour file",
         |s| Some(s.ramp.clone()),
         |s, v| {
-            s.ramp = if crate::ramp::PRESETS.contains(&v.trim()) {
+            s.ramp = if crate::look::ramp::PRESETS.contains(&v.trim()) {
                 v.trim().to_owned()
             } else {
                 file_path(v)?.display().to_string()

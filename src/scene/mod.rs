@@ -11,9 +11,9 @@ use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
 use crate::dem::Dem;
-use crate::light_pass::LightSource;
-use crate::shade::{LightSpace, Material, Normals};
-use crate::shadow::ShadowMethod;
+use crate::pipeline::light_pass::LightSource;
+use crate::pipeline::shade::{LightSpace, Material, Normals};
+use crate::pipeline::shadow::ShadowMethod;
 
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -72,10 +72,10 @@ pub struct Scene {
     /// many times larger and each pixel is the mean of its block.
     pub samples: u32,
     /// The colours by height (with the elevation texture): a preset's name
-    /// ([`crate::ramp::PRESETS`]) or a `gdaldem color-relief` colour file's path.
+    /// ([`crate::look::ramp::PRESETS`]) or a `gdaldem color-relief` colour file's path.
     pub ramp: String,
     /// A georeferenced image in the DEM's CRS whose colours the terrain takes where it
-    /// covers it, over the ramp's by its alpha (see [`crate::drape`]).
+    /// covers it, over the ramp's by its alpha (see [`crate::look::drape`]).
     pub drape: Option<PathBuf>,
 }
 
@@ -204,7 +204,7 @@ impl Light {
 /// flags.
 #[cfg(test)]
 pub(crate) fn arbitrary_scene() -> impl proptest::strategy::Strategy<Value = Scene> {
-    use crate::shade::{Material, Normals, Texture};
+    use crate::pipeline::shade::{Material, Normals, Texture};
     use proptest::prelude::*;
     let f64s = || -1e7..1e7f64;
     let point = move || [f64s(), f64s(), f64s()];
@@ -257,7 +257,7 @@ pub(crate) fn arbitrary_scene() -> impl proptest::strategy::Strategy<Value = Sce
     );
     let colour_source = (
         prop_oneof![
-            proptest::sample::select(crate::ramp::PRESETS.to_vec()).prop_map(str::to_owned),
+            proptest::sample::select(crate::look::ramp::PRESETS.to_vec()).prop_map(str::to_owned),
             "/[a-z]{1,8}/[a-z ]{1,8}\\.txt",
         ],
         proptest::option::of("/[a-z]{1,8}/[a-z ]{1,8}\\.tif".prop_map(PathBuf::from)),

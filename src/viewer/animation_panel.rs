@@ -13,13 +13,13 @@ use std::time::Instant;
 use eframe::egui::{self, Color32};
 
 use super::app::{ViewerApp, file_name};
-use crate::animation::keyframes::{KEYFRAME_FILE_VERSION, KeyframeFile};
-use crate::animation::{Animation, ExportProgress, ExportTarget, Keyframe, export};
-use crate::cancel::Cancel;
-use crate::dem::Dem;
-use crate::renderer::Renderer;
-use crate::scene::Light;
-use crate::scene::file::DemSource;
+use demray::animation::keyframes::{KEYFRAME_FILE_VERSION, KeyframeFile};
+use demray::animation::{Animation, ExportProgress, ExportTarget, Keyframe, export};
+use demray::dem::Dem;
+use demray::render::Renderer;
+use demray::scene::Light;
+use demray::scene::file::DemSource;
+use demray::support::cancel::Cancel;
 
 /// What the panel keeps, between frames and (the keyframes and export settings) between runs.
 pub(super) struct AnimationPanel {
@@ -69,7 +69,7 @@ impl AnimationPanel {
             .iter()
             .map(|k| Keyframe {
                 time: k.time,
-                scene: crate::scene::Scene {
+                scene: demray::scene::Scene {
                     size,
                     ..k.scene.clone()
                 },
@@ -162,7 +162,7 @@ impl ViewerApp {
         let duration = self.animation.duration_s().max(1e-3);
         let fraction = start.elapsed().as_secs_f64() / duration;
         let size = self.scene.size;
-        self.scene = crate::scene::Scene {
+        self.scene = demray::scene::Scene {
             size,
             ..animation.scene_at(fraction.min(1.0))
         };

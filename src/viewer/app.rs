@@ -18,15 +18,15 @@ use super::files::DemFiles;
 use super::status_bar::FrameTimes;
 use super::tiles::TiledTexture;
 use super::worker::{MapView, Quality, Reply, Worker};
-use crate::animation::Keyframe;
-use crate::dem::Dem;
-use crate::dem::format::{HeightmapScale, LoadOptions};
-use crate::map::{MapSettings, MapShadows, MapWindow};
-use crate::renderer::Stats;
-use crate::scene::file::DemSource;
-use crate::scene::{Light, Scene, angles};
-use crate::shade::{Image, Texture};
-use crate::stage::Stage;
+use demray::animation::Keyframe;
+use demray::dem::Dem;
+use demray::dem::format::{HeightmapScale, LoadOptions};
+use demray::map::{MapSettings, MapShadows, MapWindow};
+use demray::pipeline::shade::{Image, Texture};
+use demray::render::Stats;
+use demray::scene::file::DemSource;
+use demray::scene::{Light, Scene, angles};
+use demray::stage::Stage;
 
 /// How many recently opened files the File menu lists.
 const RECENT_FILES: usize = 8;
@@ -49,6 +49,8 @@ struct Settings {
 /// The newest render shown in the central panel.
 pub(super) struct Shown {
     pub texture: TiledTexture,
+    /// The pixels, for the tests to read; the window draws the texture.
+    #[cfg(test)]
     pub image: Image,
     pub stats: Stats,
     pub quality: Quality,
@@ -132,6 +134,7 @@ pub struct ViewerApp {
 impl ViewerApp {
     /// The app, with `dem` (a file or a mosaic's tiles; none: the DEM open at the last exit,
     /// or the bundled one) loading.
+    #[cfg(test)]
     pub fn new(cc: &eframe::CreationContext<'_>, dem: Vec<PathBuf>, bundled: PathBuf) -> ViewerApp {
         ViewerApp::with_storage(cc, cc.storage, dem, None, bundled)
     }
@@ -331,74 +334,6 @@ impl ViewerApp {
                 } || self.answered_generation < self.requested_generation))
     }
 
-    pub fn scene(&self) -> &Scene {
-        &self.scene
-    }
-
-    pub fn scene_mut(&mut self) -> &mut Scene {
-        &mut self.scene
-    }
-
-    /// Whether the DEM shown is a coarse copy of a large file, shown while its full grid loads.
-    pub fn is_coarse(&self) -> bool {
-        self.coarse
-    }
-
-    /// Whether a file is being read.
-    pub fn is_loading(&self) -> bool {
-        self.loading.is_some()
-    }
-
-    /// The DEM shown and the files it came from (one, or a mosaic's tiles).
-    pub fn dem(&self) -> Option<(&Arc<Dem>, &[PathBuf])> {
-        self.dem.as_ref().map(|(d, f)| (d, f.paths()))
-    }
-
-    /// What the central panel shows.
-    pub fn mode(&self) -> ViewMode {
-        self.mode
-    }
-
-    /// The newest map shown.
-    pub fn shown_map(&self) -> Option<&Image> {
-        self.map_shown.as_ref().map(|m| &m.image)
-    }
-
-    /// The newest window on the map shown over it, where its whole grid's samples from
-    /// (x0, y0) to (x1, y1) lie, and its pixels' spacing in cells; None where there is none
-    /// or it belongs to another map.
-    pub fn shown_map_window(&self) -> Option<(&Image, [f64; 4], f64)> {
-        let whole = self.map_shown.as_ref()?;
-        let d = self.map_detail.as_ref().filter(|d| d.view == whole.view)?;
-        Some((&d.image, d.placed?, d.cells_per_pixel))
-    }
-
-    /// The size of the newest map shown.
-    pub fn map_size(&self) -> Option<[u32; 2]> {
-        self.shown_map().map(|image| [image.width, image.height])
-    }
-
-    /// How far the picture of the current view (3-D or map) is zoomed in the panel (1: fitted).
-    pub fn zoom(&self) -> f32 {
-        self.views[self.mode as usize].zoom
-    }
-
-    /// The newest image shown, its statistics, and whether it was a preview.
-    pub fn shown(&self) -> Option<(&Image, &Stats, bool)> {
-        self.shown
-            .as_ref()
-            .map(|s| (&s.image, &s.stats, s.quality == Quality::Preview))
-    }
-
-    /// The error the window shows, if any.
-    pub fn error(&self) -> Option<&str> {
-        self.error.as_deref()
-    }
-
-    pub fn frame_times(&self) -> FrameTimes {
-        self.frames
-    }
-
     fn handle_replies(&mut self, ctx: &egui::Context) {
         let replies: Vec<Reply> = self.worker.replies().collect();
         for reply in replies {
@@ -470,6 +405,7 @@ impl ViewerApp {
                     let texture = TiledTexture::upload(ctx, old, "render", &frame.image);
                     self.shown = Some(Shown {
                         texture,
+                        #[cfg(test)]
                         image: frame.image,
                         stats: frame.stats,
                         quality,
@@ -735,4 +671,72 @@ pub(super) fn file_name(path: &Path) -> String {
         || path.display().to_string(),
         |n| n.to_string_lossy().into_owned(),
     )
+}
+
+/// What the tests read of the app's state.
+#[cfg(test)]
+impl ViewerApp {
+    pub fn scene(&self) -> &Scene {
+        &self.scene
+    }
+
+    pub fn scene_mut(&mut self) -> &mut Scene {
+        &mut self.scene
+    }
+
+    /// Whether the DEM shown is a coarse copy of a large file, shown while its full grid loads.
+    pub fn is_coarse(&self) -> bool {
+        self.coarse
+    }
+
+    /// Whether a file is being read.
+    pub fn is_loading(&self) -> bool {
+        self.loading.is_some()
+    }
+
+    /// The DEM shown and the files it came from (one, or a mosaic's tiles).
+    pub fn dem(&self) -> Option<(&Arc<Dem>, &[PathBuf])> {
+        self.dem.as_ref().map(|(d, f)| (d, f.paths()))
+    }
+
+    /// What the central panel shows.
+    pub fn mode(&self) -> ViewMode {
+        self.mode
+    }
+
+    /// The newest map shown.
+    pub fn shown_map(&self) -> Option<&Image> {
+        self.map_shown.as_ref().map(|m| &m.image)
+    }
+
+    /// The newest window on the map shown over it, where its whole grid's samples from
+    /// (x0, y0) to (x1, y1) lie, and its pixels' spacing in cells; None where there is none
+    /// or it belongs to another map.
+    pub fn shown_map_window(&self) -> Option<(&Image, [f64; 4], f64)> {
+        let whole = self.map_shown.as_ref()?;
+        let d = self.map_detail.as_ref().filter(|d| d.view == whole.view)?;
+        Some((&d.image, d.placed?, d.cells_per_pixel))
+    }
+
+    /// The size of the newest map shown.
+    pub fn map_size(&self) -> Option<[u32; 2]> {
+        self.shown_map().map(|image| [image.width, image.height])
+    }
+
+    /// How far the picture of the current view (3-D or map) is zoomed in the panel (1: fitted).
+    pub fn zoom(&self) -> f32 {
+        self.views[self.mode as usize].zoom
+    }
+
+    /// The newest image shown, its statistics, and whether it was a preview.
+    pub fn shown(&self) -> Option<(&Image, &Stats, bool)> {
+        self.shown
+            .as_ref()
+            .map(|s| (&s.image, &s.stats, s.quality == Quality::Preview))
+    }
+
+    /// The error the window shows, if any.
+    pub fn error(&self) -> Option<&str> {
+        self.error.as_deref()
+    }
 }

@@ -6,7 +6,7 @@ use eframe::egui::{self, Color32, Rect, Sense, Vec2};
 use super::ViewMode;
 use super::app::ViewerApp;
 use super::worker::MAP_SIDE;
-use crate::map::MapWindow;
+use demray::map::MapWindow;
 
 /// Zoom and pan of the image in the central panel (a view of the picture, not of the scene).
 #[derive(Clone, Copy, Debug)]

@@ -11,11 +11,11 @@ use eframe::egui::{self, Slider, SliderClamping};
 use glam::DVec3;
 
 use super::app::file_name;
-use crate::dem::Dem;
-use crate::ramp::PRESETS;
-use crate::scene::{Light, Scene};
-use crate::shade::{Material, Normals, Texture};
-use crate::shadow::ShadowMethod;
+use demray::dem::Dem;
+use demray::look::ramp::PRESETS;
+use demray::pipeline::shade::{Material, Normals, Texture};
+use demray::pipeline::shadow::ShadowMethod;
+use demray::scene::{Light, Scene};
 
 /// Slider ranges that follow the DEM: positions reach a span and a half around it.
 struct Ranges {
@@ -304,7 +304,7 @@ fn light_controls(ui: &mut egui::Ui, scene: &mut Scene, ranges: &Ranges, dem: &D
         (Light::Sun { azimuth, altitude }, false) => {
             let (ex, ey) = dem.extent();
             let distance = ex.max(ey);
-            let dir = crate::scene::angles::direction(azimuth, altitude);
+            let dir = demray::scene::angles::direction(azimuth, altitude);
             let position =
                 DVec3::new(0.0, 0.0, dem.mean_height() * scene.exaggeration) + distance * dir;
             Light::Point {

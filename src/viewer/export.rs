@@ -9,14 +9,14 @@ use std::time::Instant;
 
 use eframe::egui;
 
-use crate::cancel::Cancel;
-use crate::dem::Dem;
-use crate::output::save_png;
-use crate::renderer::{RenderError, Renderer};
-use crate::scene::Scene;
-use crate::scene::file::{DemSource, SceneFile};
-use crate::scene::flags::command_line;
-use crate::stage::Stage;
+use demray::dem::Dem;
+use demray::render::{RenderError, Renderer};
+use demray::scene::Scene;
+use demray::scene::file::{DemSource, SceneFile};
+use demray::scene::flags::command_line;
+use demray::stage::Stage;
+use demray::support::cancel::Cancel;
+use demray::support::output::{commit_together, stage_png};
 
 /// The largest export offered (8K UHD); the renderer's own limits are larger.
 pub const MAX_EXPORT_SIZE: [u32; 2] = [7680, 4320];
@@ -32,7 +32,7 @@ fn sidecar_extras(
     dem: &DemSource,
     scene: &Scene,
     png: &Path,
-    stats: &crate::Stats,
+    stats: &demray::Stats,
 ) -> serde_json::Map<String, serde_json::Value> {
     let mut extras = serde_json::Map::new();
     extras.insert("image".into(), png.display().to_string().into());
@@ -122,6 +122,8 @@ fn export(
             MAX_EXPORT_SIZE[0], MAX_EXPORT_SIZE[1]
         ));
     }
+    // Refused before the render, not after it: another file of the sidecar's name is kept.
+    SceneFile::may_replace(&sidecar_path(png)).map_err(|e| e.to_string())?;
     progress(Stage::Surface);
     let mut renderer = Renderer::new(dem);
     let frame = renderer
@@ -131,12 +133,14 @@ fn export(
             e => format!("cannot render {}: {e}", png.display()),
         })?;
     let sidecar = sidecar_path(png);
-    save_png(&frame.image, png).map_err(|e| e.to_string())?;
+    // The still and its settings are both written in full before either replaces a file: a
+    // failure leaves an older still and its sidecar as they were.
+    let still = stage_png(&frame.image, png).map_err(|e| e.to_string())?;
     let file = SceneFile::new(source.absolute(), scene.clone());
-    if let Err(e) = file.write(&sidecar, sidecar_extras(source, scene, png, &frame.stats)) {
-        let _ = std::fs::remove_file(png); // a still without its settings is half an export
-        return Err(e.to_string());
-    }
+    let settings = file
+        .stage(&sidecar, sidecar_extras(source, scene, png, &frame.stats))
+        .map_err(|e| e.to_string())?;
+    commit_together(vec![still, settings]).map_err(|e| e.to_string())?;
     Ok(ExportDone {
         png: png.to_owned(),
         sidecar,
@@ -152,7 +156,7 @@ mod tests {
     fn the_sidecar_is_a_scene_file_with_the_command_line() {
         let dem = DemSource::file("/data/a.hgt", None);
         let scene = Scene::default();
-        let stats = crate::Stats::default();
+        let stats = demray::Stats::default();
         let file = SceneFile::new(dem.clone(), scene.clone());
         let json = file.to_json(sidecar_extras(
             &dem,

@@ -8,9 +8,9 @@ use eframe::egui::{self, Color32};
 use super::app::{ViewerApp, file_name};
 use super::dialogs::PendingDialog;
 use super::export::{ExportEvent, ExportJob, MAX_EXPORT_SIZE};
-use crate::scene::Scene;
-use crate::scene::flags::command_line;
-use crate::stage::Stage;
+use demray::scene::Scene;
+use demray::scene::flags::command_line;
+use demray::stage::Stage;
 
 /// The export dialog's state.
 pub(super) struct ExportDialog {
@@ -22,6 +22,8 @@ pub(super) struct ExportDialog {
     browsing: Option<PendingDialog<PathBuf>>,
     /// The outcome of the last export, and whether it failed.
     message: Option<(String, bool)>,
+    /// An existing file the export would replace, while the user is asked about it.
+    asking_to_replace: Option<PathBuf>,
 }
 
 impl ExportDialog {
@@ -33,6 +35,7 @@ impl ExportDialog {
             job: None,
             browsing: None,
             message: None,
+            asking_to_replace: None,
         }
     }
 }
@@ -123,6 +126,10 @@ impl ViewerApp {
             ..self.scene.clone()
         };
         let command = command_line(&source, &scene, &png);
+        if dialog.asking_to_replace.as_ref().is_some_and(|p| *p != png) {
+            dialog.asking_to_replace = None; // the path changed since the question
+        }
+        let mut start = false;
         ui.horizontal(|ui| {
             let running = dialog.job.is_some();
             if ui
@@ -133,14 +140,11 @@ impl ViewerApp {
                 .clicked()
             {
                 dialog.message = None;
-                let job = ExportJob::start(
-                    dem.clone(),
-                    source.clone(),
-                    scene.clone(),
-                    png.clone(),
-                    ui.ctx().clone(),
-                );
-                dialog.job = Some(job);
+                if png.exists() {
+                    dialog.asking_to_replace = Some(png.clone());
+                } else {
+                    start = true;
+                }
             }
             if ui.button("Copy as command line").clicked() {
                 ui.ctx().copy_text(command.clone());
@@ -151,6 +155,28 @@ impl ViewerApp {
                 job.cancel();
             }
         });
+        if dialog.asking_to_replace.is_some() {
+            ui.horizontal(|ui| {
+                ui.label(format!("{} exists.", file_name(&png)));
+                if ui.button("Replace it").clicked() {
+                    start = true;
+                }
+                if ui.button("Keep it").clicked() {
+                    dialog.asking_to_replace = None;
+                }
+            });
+        }
+        if start {
+            dialog.asking_to_replace = None;
+            let job = ExportJob::start(
+                dem.clone(),
+                source.clone(),
+                scene.clone(),
+                png.clone(),
+                ui.ctx().clone(),
+            );
+            dialog.job = Some(job);
+        }
         if let Some(job) = &dialog.job {
             let stage = job.stage.unwrap_or(Stage::Surface);
             ui.add(

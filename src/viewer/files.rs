@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::app::file_name;
-use crate::scene::file::DemSource;
+use demray::scene::file::DemSource;
 
 /// At most this many tiles are named one by one in the window; more are counted.
 const NAMED: usize = 4;
@@ -62,7 +62,7 @@ impl DemFiles {
     }
 
     /// The source a scene file or a command line names these files by.
-    pub fn source(&self, heightmap: Option<crate::dem::format::HeightmapScale>) -> DemSource {
+    pub fn source(&self, heightmap: Option<demray::dem::format::HeightmapScale>) -> DemSource {
         DemSource {
             paths: self.0.clone(),
             heightmap,

@@ -20,14 +20,15 @@ mod status_bar;
 mod tiles;
 pub mod worker;
 
+#[cfg(test)]
+mod tests;
+
 use std::path::PathBuf;
 
 use eframe::egui;
 
-use crate::dem::format::HeightmapScale;
 pub use app::{ViewMode, ViewerApp};
-pub use files::DemFiles;
-pub use status_bar::FrameTimes;
+use demray::dem::format::HeightmapScale;
 
 /// Opens the viewer window on `dem` (a file, or the adjacent tiles of a mosaic; none: the DEM
 /// of the last run, or `bundled`), reading files without a scale of their own at `heightmap`

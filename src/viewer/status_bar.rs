@@ -8,7 +8,7 @@ use eframe::egui;
 use super::ViewMode;
 use super::app::ViewerApp;
 use super::worker::Quality;
-use crate::stage::Stage;
+use demray::stage::Stage;
 
 /// How long the interface takes, to show that rendering never holds it up.
 #[derive(Clone, Copy, Debug, Default)]

@@ -7,7 +7,7 @@
 
 use eframe::egui::{self, Color32, Rect, TextureHandle, Vec2, pos2};
 
-use crate::shade::Image;
+use demray::pipeline::shade::Image;
 
 /// One tile: its texture, and the image's pixels it draws and holds (`[x0, y0, x1, y1]`,
 /// ends excluded; `held` is `drawn` and the bordering pixels).

@@ -16,16 +16,16 @@ use std::sync::mpsc::{Receiver, Sender, channel};
 
 use eframe::egui;
 
-use crate::cancel::Cancel;
-use crate::dem::Dem;
-use crate::dem::DemError;
-use crate::dem::format::{LoadOptions, load_coarse, load_mosaic_cancellable};
-use crate::map::{Highs, MapError, MapImage, MapSettings, MapWindow, colour_map, render_map};
-use crate::ramp::Ramp;
-use crate::renderer::{Frame, RenderError, Renderer};
-use crate::scene::Scene;
-use crate::shade::Image;
-use crate::stage::Stage;
+use demray::dem::Dem;
+use demray::dem::DemError;
+use demray::dem::format::{LoadOptions, load_coarse, load_mosaic_cancellable};
+use demray::look::ramp::Ramp;
+use demray::map::{Highs, MapError, MapImage, MapSettings, MapWindow, colour_map, render_map};
+use demray::pipeline::shade::Image;
+use demray::render::{Frame, RenderError, Renderer};
+use demray::scene::Scene;
+use demray::stage::Stage;
+use demray::support::cancel::Cancel;
 
 use super::files::DemFiles;
 
@@ -300,7 +300,7 @@ impl Drop for Worker {
 }
 
 /// A preview's mesh needs no more vertices than about four per preview pixel.
-fn preview_mesh(scene: &Scene, dem: &crate::dem::Dem) -> Scene {
+fn preview_mesh(scene: &Scene, dem: &demray::dem::Dem) -> Scene {
     let pixels = scene.size[0] as f64 * scene.size[1] as f64;
     let cells = (dem.width as f64 * dem.height as f64).max(1.0);
     let precision = scene.precision.min((4.0 * pixels / cells).sqrt().max(0.05));

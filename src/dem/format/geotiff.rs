@@ -350,9 +350,11 @@ fn read_chunk_by_chunk<R: Read + Seek>(
         ChunkType::Tile => decoder.tile_count().map_err(tiff)?,
     };
     let is_tiled = decoder.get_chunk_type() == ChunkType::Tile;
-    let expected_chunks =
-        height.div_ceil(chunk_h.max(1)) * if is_tiled { chunks_across } else { 1 };
-    if chunk_count < expected_chunks {
+    // In u64: tiles of one cell over a grid of 2^16 x 2^16 already overflow a u32 count, and
+    // a file saying fewer chunks than that is malformed, not a wrapped product.
+    let expected_chunks = u64::from(height.div_ceil(chunk_h.max(1)))
+        * u64::from(if is_tiled { chunks_across } else { 1 });
+    if u64::from(chunk_count) < expected_chunks {
         return Err(DemError::malformed(
             path,
             format!(
@@ -360,6 +362,8 @@ fn read_chunk_by_chunk<R: Read + Seek>(
             ),
         ));
     }
+    // At most `chunk_count`, a u32, from here on.
+    let expected_chunks = expected_chunks as u32;
     for index in 0..expected_chunks {
         let (col0, row0) = if is_tiled {
             (

@@ -26,7 +26,7 @@ use std::path::Path;
 use rayon::prelude::*;
 
 use super::{Crs, Dem, DemError, GeoRef, PAR_CHUNK, check_size, default_memory_budget};
-pub use crate::cancel::Cancel;
+pub use crate::support::cancel::Cancel;
 
 /// The scale of a file that carries none of its own: a PNG heightmap, a plain TIFF.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]

@@ -173,6 +173,11 @@ fn read_tile(path: &Path, options: &LoadOptions, monitor: &Monitor) -> Result<Ti
     })
 }
 
+/// The most cells a tile's corner may lie from the first tile's: no mosaic wider than this
+/// fits in memory (2^32 cells on a side), and the integer arithmetic of the layout stays far
+/// from overflowing.
+const FARTHEST_TILE: f64 = (1u64 << 32) as f64;
+
 /// Where the tiles go on the mosaic's grid.
 struct Layout {
     width: usize,
@@ -221,6 +226,14 @@ impl Layout {
             }
             let col = (g.transform[0] - reference.transform[0]) / dx;
             let row = (reference.transform[3] - g.transform[3]) / dy;
+            // Checked before the offsets become integers: a corner at 1e300 would saturate
+            // them, and the mosaic's extent would overflow. NaN fails the test too.
+            if !(col.abs() <= FARTHEST_TILE && row.abs() <= FARTHEST_TILE) {
+                return Err(differ(format!(
+                    "its corner lies {col:.4e} columns and {row:.4e} rows from the other's, \
+                     farther than a mosaic can reach ({FARTHEST_TILE:e} cells)"
+                )));
+            }
             if (col - col.round()).abs() > ON_THE_GRID || (row - row.round()).abs() > ON_THE_GRID {
                 return Err(differ(format!(
                     "its corner lies {col:.4} columns and {row:.4} rows from the other's, off \

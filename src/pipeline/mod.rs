@@ -1,0 +1,17 @@
+//! The paper's pipeline, a module per stage, in the order a render runs them:
+//! [`surface`] (the DEM fitted by a bicubic B-spline) -> [`mesh`] (the surface cut into
+//! triangles at a precision) -> [`eye_pass`] (the z-buffer from the eye and the G-buffer) ->
+//! [`light_pass`] (the z-buffer from the light and the lit flags), or another of the
+//! [`shadow`] methods -> [`shade`] (ambient + diffuse + specular) -> pixels.
+//!
+//! Beneath the passes: [`camera`] (the viewing transform T and the view distance f) and
+//! [`raster`] (the one z-buffer scan-line rasteriser both passes draw with).
+
+pub mod camera;
+pub mod eye_pass;
+pub mod light_pass;
+pub mod mesh;
+pub mod raster;
+pub mod shade;
+pub mod shadow;
+pub mod surface;
