@@ -6,7 +6,6 @@
 //! the keyframe file `demray animate --keyframes` reads.
 
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 use std::sync::mpsc::{Receiver, channel};
 use std::time::Instant;
 
@@ -15,7 +14,6 @@ use eframe::egui::{self, Color32};
 use super::app::{ViewerApp, file_name};
 use demray::animation::keyframes::{KEYFRAME_FILE_VERSION, KeyframeFile};
 use demray::animation::{Animation, ExportProgress, ExportTarget, Keyframe, export};
-use demray::dem::Dem;
 use demray::render::Renderer;
 use demray::scene::Light;
 use demray::scene::file::DemSource;
@@ -102,8 +100,9 @@ struct AnimationJob {
 }
 
 impl AnimationJob {
+    /// Renders `animation` with `renderer`, which shares the viewer's load.
     fn start(
-        dem: Arc<Dem>,
+        mut renderer: Renderer,
         animation: Animation,
         target: ExportTarget,
         keyframes: KeyframeFile,
@@ -118,7 +117,6 @@ impl AnimationJob {
                 let _ = tx.send(e);
                 wake.request_repaint();
             };
-            let mut renderer = Renderer::new(dem);
             let result = export(
                 &mut renderer,
                 &animation,
@@ -171,8 +169,9 @@ impl ViewerApp {
         }
     }
 
-    pub(super) fn animation_controls(&mut self, ui: &mut egui::Ui, dem: &Arc<Dem>) {
+    pub(super) fn animation_controls(&mut self, ui: &mut egui::Ui) {
         self.animation_events();
+        let load = self.load.as_ref().map(Renderer::sharing_load);
         let source = self.dem_source();
         egui::CollapsingHeader::new("Animation")
             .default_open(false)
@@ -279,8 +278,8 @@ impl ViewerApp {
                     {
                         panel.message = None;
                         let video = PathBuf::from(panel.path.trim());
-                        match (panel.animation(panel.size, frames), source.clone()) {
-                            (Ok(animation), Some(source)) => {
+                        match (panel.animation(panel.size, frames), source.clone(), load) {
+                            (Ok(animation), Some(source), Some(renderer)) => {
                                 let keyframes = KeyframeFile {
                                     version: KEYFRAME_FILE_VERSION,
                                     dem: source.absolute(),
@@ -293,15 +292,15 @@ impl ViewerApp {
                                     fps: panel.fps,
                                 };
                                 panel.job = Some(AnimationJob::start(
-                                    dem.clone(),
+                                    renderer,
                                     animation,
                                     target,
                                     keyframes,
                                     ui.ctx().clone(),
                                 ));
                             }
-                            (Err(e), _) => panel.message = Some((e, true)),
-                            (_, None) => {}
+                            (Err(e), _, _) => panel.message = Some((e, true)),
+                            _ => {}
                         }
                     }
                     if let Some(job) = &panel.job

@@ -23,7 +23,7 @@ use demray::dem::Dem;
 use demray::dem::format::{HeightmapScale, LoadOptions};
 use demray::map::{MapSettings, MapShadows, MapWindow};
 use demray::pipeline::shade::{Image, Texture};
-use demray::render::Stats;
+use demray::render::{Renderer, Stats};
 use demray::scene::file::DemSource;
 use demray::scene::{Light, Scene, angles};
 use demray::stage::Stage;
@@ -93,6 +93,9 @@ pub struct ViewerApp {
     /// Whether the map view is shaded by four suns, as gdaldem's -multidirectional.
     map_multidirectional: bool,
     pub(super) dem: Option<(Arc<Dem>, DemFiles)>,
+    /// A renderer sharing the worker's load of that DEM (its surface and maximum mipmap),
+    /// from which exports take theirs: a DEM is fitted once, whatever is exported.
+    pub(super) load: Option<Renderer>,
     pub(super) scene: Scene,
     /// A scene kept from the last run, used when its DEM finishes loading.
     pub(super) restore: Option<(DemFiles, Scene)>,
@@ -158,6 +161,7 @@ impl ViewerApp {
         let mut app = ViewerApp {
             worker: Worker::spawn(cc.egui_ctx.clone()),
             dem: None,
+            load: None,
             scene: settings.scene.clone().unwrap_or_default(),
             restore: settings.dem.clone().zip(settings.scene.clone()),
             loading: None,
@@ -384,7 +388,15 @@ impl ViewerApp {
                         grid,
                     });
                 }
-                Reply::Opened { dem, files, coarse } => self.opened(dem, files, coarse),
+                Reply::Opened {
+                    dem,
+                    files,
+                    coarse,
+                    load,
+                } => {
+                    self.opened(dem, files, coarse);
+                    self.load = Some(*load);
+                }
                 Reply::OpenFailed { files, message } => {
                     self.loading = None;
                     self.stage = None;
@@ -582,7 +594,7 @@ impl eframe::App for ViewerApp {
                         let wanted = controls::show(ui, &mut self.scene, &dem);
                         self.open_colour_dialog(ui.ctx(), wanted);
                         self.heightmap_controls(ui, &dem);
-                        self.animation_controls(ui, &dem);
+                        self.animation_controls(ui);
                     });
                 });
         }

@@ -3,13 +3,11 @@
 //! (`demray render --scene`), with the equivalent command line.
 
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 use std::sync::mpsc::{Receiver, channel};
 use std::time::Instant;
 
 use eframe::egui;
 
-use demray::dem::Dem;
 use demray::render::{RenderError, Renderer};
 use demray::scene::Scene;
 use demray::scene::file::{DemSource, SceneFile};
@@ -62,9 +60,10 @@ pub struct ExportJob {
 }
 
 impl ExportJob {
-    /// Renders `scene` of `dem` (read from `source`) and writes the PNG and its sidecar.
+    /// Renders `scene` with `renderer` (one sharing the viewer's load: the DEM, its surface
+    /// and mipmap are not made again) and writes the PNG and its sidecar.
     pub fn start(
-        dem: Arc<Dem>,
+        renderer: Renderer,
         source: DemSource,
         scene: Scene,
         png: PathBuf,
@@ -79,7 +78,7 @@ impl ExportJob {
                 wake.request_repaint();
             };
             let result = export(
-                dem,
+                renderer,
                 &source,
                 &scene,
                 &thread_png,
@@ -107,7 +106,7 @@ impl ExportJob {
 }
 
 fn export(
-    dem: Arc<Dem>,
+    mut renderer: Renderer,
     source: &DemSource,
     scene: &Scene,
     png: &Path,
@@ -124,8 +123,6 @@ fn export(
     }
     // Refused before the render, not after it: another file of the sidecar's name is kept.
     SceneFile::may_replace(&sidecar_path(png)).map_err(|e| e.to_string())?;
-    progress(Stage::Surface);
-    let mut renderer = Renderer::new(dem);
     let frame = renderer
         .render(scene, cancel, progress)
         .map_err(|e| match e {

@@ -75,7 +75,7 @@ impl ViewerApp {
     }
 
     fn export_contents(&mut self, ui: &mut egui::Ui) {
-        let (Some((dem, _)), Some(source)) = (self.dem.clone(), self.dem_source()) else {
+        let (Some(load), Some(source)) = (self.load.as_ref(), self.dem_source()) else {
             return;
         };
         let dialog = &mut self.export;
@@ -169,7 +169,7 @@ impl ViewerApp {
         if start {
             dialog.asking_to_replace = None;
             let job = ExportJob::start(
-                dem.clone(),
+                load.sharing_load(),
                 source.clone(),
                 scene.clone(),
                 png.clone(),

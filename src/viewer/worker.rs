@@ -185,6 +185,8 @@ pub enum Reply {
         dem: Arc<Dem>,
         files: DemFiles,
         coarse: bool,
+        /// A renderer sharing this load, for exports (see [`Renderer::sharing_load`]).
+        load: Box<Renderer>,
     },
     /// A DEM could not be loaded; the previous one stays.
     OpenFailed {
@@ -362,8 +364,14 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
                         highs = None;
                         let full = Renderer::new(dem.clone());
                         let preview = full.sharing_load();
+                        let load = Box::new(full.sharing_load());
                         renderers = Some((full, preview));
-                        reply(Reply::Opened { dem, files, coarse });
+                        reply(Reply::Opened {
+                            dem,
+                            files,
+                            coarse,
+                            load,
+                        });
                     }
                     Err(e) => reply(Reply::OpenFailed {
                         files,
