@@ -709,7 +709,9 @@ fn export_through_the_dialog(harness: &mut Harness<'static, ViewerApp>, png: &Pa
     harness.get_by_label(size).click();
     harness.run();
     harness.get_by_label("Export").click();
-    harness.run();
+    // Stepped, not run: a started export keeps the window repainting its progress.
+    harness.step();
+    harness.step();
     // A file of that name is there: the dialog asks, and this export replaces it.
     if let Some(replace) = harness.query_by_label("Replace it") {
         replace.click();
@@ -843,7 +845,8 @@ fn an_existing_png_and_json_survive_an_export_that_fails() {
         .type_text(&png.display().to_string());
     harness.run();
     harness.get_by_label("Export").click();
-    harness.run();
+    harness.step();
+    harness.step();
     harness.get_by_label("still.png exists.");
     harness.get_by_label("Keep it").click();
     settle(&mut harness);
