@@ -256,6 +256,50 @@ mod tests {
     }
 
     #[test]
+    fn a_black_object_at_the_visibility_has_2_percent_contrast_against_the_horizon() {
+        // Koschmieder: an object of luminance B0 at distance d in uniform air of extinction
+        // sigma is seen at B0 exp(-sigma d) + Bh (1 - exp(-sigma d)), Bh the horizon's
+        // luminance (the air light of an unbounded path through the same air), so a black
+        // one has the contrast (Bh - B) / Bh = exp(-sigma d) whatever the sun, and the
+        // visibility V is where that falls to 2 %: sigma = ln 50 / V. The visibility is the
+        // meteorological one, at 550 nm (green) and at sea level, so the eye and the object
+        // stand at height 0 on a level line.
+        let visibility_km = 20.0;
+        let v = visibility_km * 1000.0;
+        // The sun behind the eye and ahead of it: the phase functions change the air light,
+        // not the contrast.
+        for sun in [DVec3::new(0.3, 0.8, 0.5), DVec3::new(0.3, -0.8, 0.5)] {
+            let a = Atmosphere::new(
+                visibility_km,
+                sun,
+                Vec3::ONE,
+                DVec3::ZERO,
+                0.0,
+                LightSpace::Linear,
+            );
+            let black = Vec3::ZERO;
+            let seen = a.through_air(black, DVec3::new(0.0, -v, 0.0));
+            // The same air a hundred visibilities deep, of which exp(-391) of the far end
+            // shows: the horizon's luminance along that line.
+            let horizon = a.through_air(black, DVec3::new(0.0, -100.0 * v, 0.0));
+            let contrast = (horizon - seen) / horizon;
+            // exp(-3.912) = 0.0200004 (3.912 is ln 50 = 3.91202 rounded), and the colours'
+            // f32 rounding moves the contrast by about 1e-7, so 1e-5 is ample; leaving the
+            // air's own extinction (13.5e-6 per metre in green) out of the total would add
+            // 0.27 to the optical depth and give 0.0153.
+            assert!(
+                (contrast.y - 0.02).abs() < 1e-5,
+                "sun {sun}: green contrast {contrast:?}"
+            );
+            // Red sees farther through haze and air than green, blue less far.
+            assert!(
+                contrast.x > contrast.y && contrast.y > contrast.z,
+                "sun {sun}: {contrast:?}"
+            );
+        }
+    }
+
+    #[test]
     fn far_terrain_fades_toward_the_sky_and_near_terrain_keeps_its_colour() {
         let a = air(30.0);
         let dark = Vec3::splat(0.02);
