@@ -155,6 +155,69 @@ fn a_constant_red_drape_turns_every_terrain_pixel_red() {
     );
 }
 
+/// An 8 x 8 PNG with a world file laying it exactly over the test DEM (as [`drape_png`]
+/// does): its north-west quarter red, its north-east quarter green, its southern half blue.
+/// Flipped north-south the red goes to the south-west, flipped east-west to the north-east,
+/// and with rows and columns swapped the green goes to the south-west.
+fn quarters_png(dir: &Path) -> PathBuf {
+    let path = dir.join("quarters.png");
+    image::RgbaImage::from_fn(8, 8, |column, row| match (row < 4, column < 4) {
+        (true, true) => image::Rgba([255, 0, 0, 255]),
+        (true, false) => image::Rgba([0, 255, 0, 255]),
+        (false, _) => image::Rgba([0, 0, 255, 255]),
+    })
+    .save(&path)
+    .unwrap();
+    let pixel = SIDE as f64 * CELL / 8.0;
+    let world = format!(
+        "{pixel}\n0\n0\n{}\n{}\n{}\n",
+        -pixel,
+        WEST + pixel / 2.0,
+        NORTH - pixel / 2.0
+    );
+    std::fs::write(path.with_extension("pgw"), world).unwrap();
+    path
+}
+
+#[test]
+fn a_drape_s_north_west_quarter_colours_the_terrain_s_north_west() {
+    let dir = scratch("quarters");
+    let drape = quarters_png(&dir);
+    let mut renderer = Renderer::new(Arc::new(plane(100.0)));
+    let scene = Scene {
+        drape: Some(drape),
+        ..overhead(Texture::None)
+    };
+    let frame = render(&mut renderer, &scene).unwrap();
+    let (gbuffer, _) = renderer.last_mask().expect("a render");
+    // The local frame has its origin at the DEM's centre, x east and y north (as azimuths
+    // turn from north toward east); the image covers the DEM exactly, so its quarters meet
+    // at (0, 0). Colours blend between pixel centres, so only points more than one drape
+    // pixel (40 m) from the lines between quarters are pure: there 255 x (0.2 + 0.6) of
+    // their quarter's colour.
+    let margin = SIDE as f64 * CELL / 8.0;
+    let (mut north_west, mut north_east, mut south) = (Vec::new(), Vec::new(), Vec::new());
+    for (pixel, texel) in frame.image.pixels.iter().zip(&gbuffer.texels) {
+        let Some(texel) = texel else { continue };
+        let (x, y) = (texel.point.x, texel.point.y);
+        if y > margin && x < -margin {
+            north_west.push(*pixel);
+        } else if y > margin && x > margin {
+            north_east.push(*pixel);
+        } else if y < -margin {
+            south.push(*pixel);
+        }
+    }
+    for (pixels, colour, what) in [
+        (&north_west, [204, 0, 0], "north-west: red"),
+        (&north_east, [0, 204, 0], "north-east: green"),
+        (&south, [0, 0, 204], "south: blue"),
+    ] {
+        assert!(pixels.len() > 100, "{what}: only {} pixels", pixels.len());
+        assert_all_near(pixels, colour, what);
+    }
+}
+
 #[test]
 fn a_drape_beside_the_dem_is_refused_naming_the_file() {
     let dir = scratch("beside");
