@@ -71,7 +71,10 @@ fn every_command_of_the_readme_runs_as_written() {
         if command.starts_with("cargo ") {
             continue; // the two commands this test is run by
         }
-        assert!(command.starts_with("demray"), "not a demray command: {command}");
+        assert!(
+            command.starts_with("demray"),
+            "not a demray command: {command}"
+        );
         let opens_window = command == "demray" || command.starts_with("demray view");
         if opens_window {
             left.push(command.clone());
@@ -106,12 +109,18 @@ fn every_command_of_the_readme_runs_as_written() {
         "--help",
     ] {
         assert!(
-            ran.iter().any(|c| c.split_whitespace().nth(1) == Some(subcommand)),
+            ran.iter()
+                .any(|c| c.split_whitespace().nth(1) == Some(subcommand)),
             "no `demray {subcommand}` was run: {ran:?}"
         );
     }
     // What the scene files' section promises of the first two of its commands.
-    let same = |a: &str, b: &str| std::fs::read(dir.join(a)).unwrap() == std::fs::read(dir.join(b)).unwrap();
-    assert!(same("a.png", "b.png"), "a scene file renders the same PNG again");
+    let same = |a: &str, b: &str| {
+        std::fs::read(dir.join(a)).unwrap() == std::fs::read(dir.join(b)).unwrap()
+    };
+    assert!(
+        same("a.png", "b.png"),
+        "a scene file renders the same PNG again"
+    );
     assert!(!same("a.png", "c.png"), "another sun renders another PNG");
 }

@@ -990,13 +990,28 @@ fn resident_bytes() -> u64 {
 fn a_thousand_slider_moves_show_the_newest_scene_and_give_the_memory_back() {
     const ALONE: &str = "DEMRAY_TEST_ALONE";
     if std::env::var_os(ALONE).is_none() {
-        let name = "a_thousand_slider_moves_show_the_newest_scene_and_give_the_memory_back";
-        let status = std::process::Command::new(std::env::current_exe().unwrap())
-            .args(["--exact", name, "--nocapture"])
+        // The harness names a test by its path below the crate.
+        let (_, module) = module_path!()
+            .split_once("::")
+            .expect("a module of the crate");
+        let name = format!(
+            "{module}::a_thousand_slider_moves_show_the_newest_scene_and_give_the_memory_back"
+        );
+        let run = std::process::Command::new(std::env::current_exe().unwrap())
+            .args(["--exact", &name, "--nocapture"])
             .env(ALONE, "1")
-            .status()
+            .output()
             .unwrap();
-        assert!(status.success(), "the test failed when run alone");
+        let stdout = String::from_utf8_lossy(&run.stdout);
+        assert!(
+            run.status.success(),
+            "the test failed when run alone: {stdout}{}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        assert!(
+            stdout.contains("1 passed"),
+            "{name} did not run alone: {stdout}"
+        );
         return;
     }
     let mut harness = open(data("pyrenees_crop.png"));
