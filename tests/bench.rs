@@ -83,15 +83,48 @@ fn the_bench_upsamples_with_fine_detail_and_reports_the_making_and_the_memory() 
     std::fs::create_dir_all(&dir).unwrap();
     let json = dir.join("bench.json");
     let dem = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data/pyrenees_crop.png");
-    let out = bench(&dem, &["--methods", "default", "--upsample", "399"], &json);
-    let report = json_report(&out, &json);
+    let upsampled = |side: usize| {
+        let out = bench(
+            &dem,
+            &["--methods", "default", "--upsample", &side.to_string()],
+            &json,
+        );
+        let report = json_report(&out, &json);
+        let made = format!("with fine detail at {side} x {side}");
+        assert!(String::from_utf8_lossy(&out.stdout).contains(&made));
+        report
+    };
+    let small = upsampled(399);
     // 200 samples, 199 cells, become 398 cells: 399 samples a side.
-    assert_eq!(report["dem_size"], serde_json::json!([399, 399]));
-    assert!(report["made_ms"].as_f64().unwrap() > 0.0);
+    assert_eq!(small["dem_size"], serde_json::json!([399, 399]));
+    assert!(small["made_ms"].as_f64().unwrap() > 0.0);
     if cfg!(target_os = "linux") {
-        // More than the new heights alone, which the process held.
-        assert!(report["peak_memory_bytes"].as_u64().unwrap() > 399 * 399 * 4);
+        // The peak is the whole process's (its code, its threads, the 160 x 90 frame's
+        // buffers, the same at any DEM size), so only what a larger DEM adds to it measures
+        // the DEM's share: 1197 samples a side (three times 399) against 399.
+        let large = upsampled(1197);
+        assert_eq!(large["dem_size"], serde_json::json!([1197, 1197]));
+        // The default method is measured at one mesh vertex a sample, as the lower bound
+        // below takes.
+        assert_eq!(large["rows"][0]["precision"], 1.0);
+        let peak = |r: &serde_json::Value| r["peak_memory_bytes"].as_u64().unwrap() as f64;
+        let added = peak(&large) - peak(&small);
+        let heights = ((1197 * 1197 - 399 * 399) * 4) as f64;
+        // At least the heights (f32) and the mesh's positions (three f32 a vertex), which
+        // the renderer holds together while it renders: 4 heights' bytes a sample.
+        // At most 24: the renderer's own account of what grows with the DEM is about 62
+        // bytes a sample, 15.6 heights' worth: the heights 4, their validity 1, the
+        // surface's net in f32 4 (half precision only from 8192^2), the maximum mipmap's
+        // maxima and minima 1.4 (a third and a 48th of the heights), and the mesh's 52 a
+        // vertex across the stages it feeds (`MESH_BYTES_PER_VERTEX` in src/render); 24
+        // leaves half as much again for the allocator and what making the DEM holds for a
+        // moment.
+        assert!(
+            (4.0 * heights..=24.0 * heights).contains(&added),
+            "1197^2 samples against 399^2 add {added} bytes to the peak, {:.1} times the \
+             {heights} bytes of the heights they add",
+            added / heights
+        );
     }
-    assert!(String::from_utf8_lossy(&out.stdout).contains("with fine detail at 399 x 399"));
     std::fs::remove_dir_all(&dir).unwrap();
 }
