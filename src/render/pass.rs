@@ -1,0 +1,562 @@
+//! One render's pass through the stages, a function per group of them (the mesh, the eye's
+//! stages, the colours, the shadows, shading), and the plan of how its rays and shadows go.
+
+use std::convert::Infallible;
+
+use glam::DVec3;
+
+use crate::accel::max_mipmap::MaxMipmap;
+use crate::accel::mesh_bvh::Bvh;
+use crate::accel::sample_grid::{Footprint, SampleGrid};
+use crate::accel::sun_sweep::{LineOrder, SunSweep, SweepGrid};
+use crate::dem::Dem;
+use crate::look::atmosphere::Atmosphere;
+use crate::look::drape::Drape;
+use crate::look::ramp::Ramp;
+use crate::look::skyview::{SkyViewError, SkyViewFactor, SkyViewSettings, sky_view_factor};
+use crate::pipeline::camera::View;
+use crate::pipeline::eye_pass::{GBuffer, Visibility};
+use crate::pipeline::light_pass::{Focus, LightPass, LightSource};
+use crate::pipeline::mesh::{Heights, Mesh};
+use crate::pipeline::raster::Detail;
+use crate::pipeline::shade::{
+    AmbientShare, ColourSettings, Image, Lighting, Texture, resolve, shade, surface_colours,
+    through_air,
+};
+use crate::pipeline::shadow::{ShadowMask, ShadowMethod, SunDisc};
+use crate::pipeline::surface::Surface;
+use crate::scene::Scene;
+use crate::stage::{Product, Run, Stage};
+use crate::support::cancel::Cancel;
+
+use super::RenderError;
+use super::keys::{
+    DrapeFile, EyeRays, EyeSettings, LightPassSettings, LightViews, MeshSettings, PyramidSettings,
+    SampleRays, ShadowSettings, ShadowSource, SunSettings,
+};
+
+/// Light samples per mesh spacing that an automatic buffer gets for the indirect method.
+const INDIRECT_SAMPLES_PER_SPACING: f64 = 4.0;
+
+/// How a frame's rays and shadows go: decided from the scene and its mesh before the eye's
+/// stages run.
+pub(super) struct Plan {
+    light: LightSource,
+    /// The default method on a DEM over the vertex budget (see [`Pass::mesh`]).
+    over_samples: bool,
+    exact: bool,
+    /// Whether the rays from the eye meet the DEM's own samples rather than the mesh.
+    pub(super) rays_meet_samples: bool,
+    /// False when the light is too high for any shadow: the shadow work is skipped.
+    pub(super) shadows_possible: bool,
+    /// The method run: the scene's, or none where no shadow is possible.
+    method: ShadowMethod,
+    /// The reference traces the eye's rays through the hierarchy too.
+    traced: bool,
+}
+
+impl Plan {
+    pub(super) fn of(scene: &Scene, light: LightSource, mesh: &Mesh, over_samples: bool) -> Plan {
+        let exact = scene.shadows == ShadowMethod::Exact;
+        let rays_meet_samples = exact || over_samples;
+        // A sun steeper than every face can cast no shadow: skip the shadow work entirely
+        // (not where rays meet the samples, which may be steeper than a coarser mesh).
+        let shadows_possible = match light {
+            LightSource::Sun { .. } if rays_meet_samples => true,
+            LightSource::Sun { direction } => {
+                let ground = direction.truncate().length();
+                match SunDisc::degrees(scene.sun_radius).radius {
+                    0.0 => direction.z <= ground * mesh.max_slope,
+                    // A disc's lowest ray is the one that can still be shadowed.
+                    radius => (direction.z.atan2(ground) - radius).tan() <= mesh.max_slope,
+                }
+            }
+            LightSource::Point { .. } => true,
+        };
+        let method = if shadows_possible {
+            scene.shadows
+        } else {
+            ShadowMethod::None
+        };
+        Plan {
+            light,
+            over_samples,
+            exact,
+            rays_meet_samples,
+            shadows_possible,
+            method,
+            traced: scene.shadows == ShadowMethod::Reference,
+        }
+    }
+}
+
+/// What the eye's stages made.
+pub(super) struct Eye {
+    pub(super) view: View,
+    /// Made wherever rays meet the samples.
+    pyramid: Option<Product<MaxMipmap>>,
+    /// The eye pass over the mesh, where rays do not meet the samples.
+    pub(super) visibility: Option<Product<Visibility>>,
+    pub(super) gbuffer: Product<GBuffer>,
+}
+
+/// What the shadow stages made.
+pub(super) struct Shadows {
+    pub(super) views: LightViews,
+    pub(super) source: ShadowSource,
+    pub(super) mask: Product<ShadowMask>,
+}
+
+/// One render's pass through the stages: the graph, the DEM's load and the scene.
+pub(super) struct Pass<'a> {
+    pub(super) run: Run<'a>,
+    pub(super) dem: &'a Product<Dem>,
+    pub(super) surface: &'a Product<Surface>,
+    pub(super) scene: &'a Scene,
+}
+
+impl Pass<'_> {
+    /// The ramp's tints and the drape: what the surface's colours are made of.
+    pub(super) fn colour_sources(
+        &mut self,
+    ) -> Result<(ColourSettings, Option<Product<Drape>>), RenderError> {
+        let scene = self.scene;
+        let tints = match scene.material.texture {
+            Texture::Elevation => Some(
+                Ramp::preset_or_file(&scene.ramp)
+                    .map_err(|e| RenderError::Settings(e.to_string()))?
+                    .tints(self.dem.height_range()),
+            ),
+            Texture::None => None,
+        };
+        let drape = match &scene.drape {
+            Some(path) => Some(self.run.run(
+                Stage::Drape,
+                self.dem,
+                DrapeFile::of(path),
+                |dem, file, _, _| Ok::<_, RenderError>(Drape::read(&file.path, dem)?),
+            )?),
+            None => None,
+        };
+        let colour_settings = ColourSettings {
+            tints,
+            space: scene.light_space,
+            show_voids: scene.show_voids,
+        };
+        Ok((colour_settings, drape))
+    }
+
+    /// The mesh at the scene's precision, or coarser where `vertices_allowed` holds fewer
+    /// vertices, and whether the eye's rays meet the samples instead.
+    pub(super) fn mesh(
+        &mut self,
+        light: LightSource,
+        vertices_allowed: usize,
+    ) -> Result<(Product<Mesh>, bool), RenderError> {
+        let scene = self.scene;
+        // The default method on a DEM over the vertex budget: its rays from the eye meet the
+        // samples themselves, so every face seen (and turned from the sun) is the samples'
+        // own; a sun's sweep over a coarser mesh decides where its cell's corners agree, and
+        // rays against the samples where they do not.
+        let meshed = crate::pipeline::mesh::precision_within(
+            self.dem.width,
+            self.dem.height,
+            scene.precision,
+            vertices_allowed,
+        );
+        let over_samples = scene.shadows == ShadowMethod::Horizon
+            && matches!(light, LightSource::Sun { .. })
+            && meshed < scene.precision.min(1.0);
+        let mesh = self.run.run(
+            Stage::Mesh,
+            (self.surface, self.dem),
+            MeshSettings {
+                precision: meshed,
+                exaggeration: scene.exaggeration,
+                through_samples: over_samples,
+            },
+            |(surface, dem), s, _, _| {
+                let heights = if s.through_samples {
+                    Heights::Samples(dem)
+                } else {
+                    Heights::Surface(surface)
+                };
+                Ok::<_, RenderError>(Mesh::of(heights, s.precision, s.exaggeration)?)
+            },
+        )?;
+        Ok((mesh, over_samples))
+    }
+
+    /// The hierarchy where the plan needs it, then the G-buffer: traced against the samples
+    /// (over their pyramid) where rays meet them, else from the eye pass over the mesh.
+    pub(super) fn eye(
+        &mut self,
+        plan: &Plan,
+        mesh: &Product<Mesh>,
+        view: View,
+    ) -> Result<Eye, RenderError> {
+        let scene = self.scene;
+        let hierarchy = if plan.traced || (plan.method.needs_bvh() && !plan.over_samples) {
+            Some(bvh(&mut self.run, mesh)?)
+        } else {
+            None
+        };
+        let pyramid = if plan.rays_meet_samples {
+            let Ok(built) = self.run.run(
+                Stage::Pyramid,
+                self.dem,
+                PyramidSettings::of(scene.exaggeration),
+                build_pyramid,
+            );
+            Some(built)
+        } else {
+            None
+        };
+        let (visibility, gbuffer) = match &pyramid {
+            Some(pyramid) => {
+                let gbuffer = self.run.run(
+                    Stage::GBuffer,
+                    (pyramid, self.surface, self.dem),
+                    EyeRays {
+                        view,
+                        exaggeration: scene.exaggeration,
+                        footprint: (!plan.exact)
+                            .then(|| Footprint::of(&view, self.dem.cell_size, scene.lod_error_px)),
+                    },
+                    |(pyramid, surface, dem), s, old, cancel| {
+                        let tin = SampleGrid::with_pyramid(dem, pyramid, s.exaggeration);
+                        Ok::<_, RenderError>(GBuffer::trace_samples(
+                            &tin,
+                            &s.view,
+                            surface,
+                            dem,
+                            s.footprint.as_ref(),
+                            old,
+                            cancel,
+                        )?)
+                    },
+                )?;
+                (None, gbuffer)
+            }
+            None => {
+                let visibility = self.run.run(
+                    Stage::EyePass,
+                    (mesh, hierarchy.as_ref().filter(|_| plan.traced)),
+                    EyeSettings {
+                        view,
+                        lod_error_px: scene.lod_error_px,
+                    },
+                    |(mesh, traced), s, old, cancel| {
+                        let buffer = old.map(|v: Visibility| v.buffer);
+                        Ok::<_, RenderError>(match traced {
+                            Some(bvh) => Visibility::trace(mesh, bvh, &s.view, buffer, cancel)?,
+                            None => {
+                                let detail = Detail::Adaptive {
+                                    max_error_px: s.lod_error_px,
+                                };
+                                Visibility::rasterise(mesh, &s.view, detail, buffer, cancel)?
+                            }
+                        })
+                    },
+                )?;
+                let gbuffer = self.run.run(
+                    Stage::GBuffer,
+                    (&visibility, mesh, self.surface, self.dem),
+                    (),
+                    |(visibility, mesh, surface, dem), _, old, _| {
+                        Ok::<_, RenderError>(GBuffer::build(visibility, mesh, surface, dem, old))
+                    },
+                )?;
+                (Some(visibility), gbuffer)
+            }
+        };
+        Ok(Eye {
+            view,
+            pyramid,
+            visibility,
+            gbuffer,
+        })
+    }
+
+    /// The surface's colour under every pixel.
+    pub(super) fn colours(
+        &mut self,
+        gbuffer: &Product<GBuffer>,
+        drape: Option<&Product<Drape>>,
+        settings: ColourSettings,
+    ) -> Result<Product<Vec<glam::Vec3>>, RenderError> {
+        self.run.run(
+            Stage::Colours,
+            (gbuffer, drape),
+            settings,
+            |(gbuffer, drape), s, old, _| {
+                let rays = sky_rays(&gbuffer.view, gbuffer.width);
+                Ok::<_, RenderError>(surface_colours(gbuffer, drape.map(|d| &**d), s, &rays, old))
+            },
+        )
+    }
+
+    /// What the plan's method consumes (a light pass, a sun's sweep, the hierarchy, rays
+    /// against the samples), then the shadow decision per pixel. `cut`: whether the light
+    /// pass draws only what the seen points need.
+    pub(super) fn shadows(
+        &mut self,
+        plan: &Plan,
+        mesh: &Product<Mesh>,
+        eye: &Eye,
+        cut: bool,
+    ) -> Result<Shadows, RenderError> {
+        let scene = self.scene;
+        let (method, light) = (plan.method, plan.light);
+        // The paper's flags need a triangle to win a whole sample, so on its own the
+        // indirect method gets a buffer four times denser than the hybrid needs (and a point
+        // light's densest).
+        let resolution = match (scene.light_resolution, method, light) {
+            (0, ShadowMethod::Indirect, LightSource::Sun { .. }) => {
+                crate::pipeline::light_pass::sun_resolution(mesh, INDIRECT_SAMPLES_PER_SPACING)
+            }
+            (0, ShadowMethod::Indirect, LightSource::Point { .. }) => {
+                crate::pipeline::light_pass::POINT_LIGHT_MAX_AUTO_RESOLUTION
+            }
+            (r, _, _) => r,
+        };
+        let views = LightViews { light, resolution };
+        let (run, dem, gbuffer) = (&mut self.run, self.dem, &eye.gbuffer);
+        let sample_rays = || SampleRays {
+            dem: dem.clone(),
+            pyramid: match &eye.pyramid {
+                Some(pyramid) => pyramid.clone(),
+                None => unreachable!("the pyramid is made wherever rays meet the samples"),
+            },
+            exaggeration: scene.exaggeration,
+        };
+        let source = match (method, light) {
+            (ShadowMethod::None, _) => ShadowSource::None,
+            (ShadowMethod::Indirect, _) => {
+                ShadowSource::Indirect(light_pass(run, mesh, gbuffer, &views, cut)?)
+            }
+            (ShadowMethod::ShadowMap, _) => {
+                ShadowSource::ShadowMap(light_pass(run, mesh, gbuffer, &views, cut)?)
+            }
+            (ShadowMethod::Reference, _) => ShadowSource::Reference(bvh(run, mesh)?),
+            (ShadowMethod::Exact, _) => ShadowSource::Exact(sample_rays()),
+            (ShadowMethod::Horizon, LightSource::Sun { direction }) => {
+                let horizon = sun_sweep(run, scene, mesh, direction)?;
+                if plan.over_samples {
+                    ShadowSource::HorizonOverSamples(horizon, sample_rays())
+                } else {
+                    ShadowSource::Horizon(horizon, bvh(run, mesh)?)
+                }
+            }
+            // A point light's rays are not parallel: no sweep, the hybrid instead.
+            (ShadowMethod::Horizon | ShadowMethod::Hybrid, _) => ShadowSource::Hybrid(
+                light_pass(run, mesh, gbuffer, &views, cut)?,
+                bvh(run, mesh)?,
+            ),
+        };
+        let mask = run.run(
+            Stage::Shadows,
+            (gbuffer, mesh, &source),
+            ShadowSettings {
+                light,
+                disc: SunDisc::degrees(scene.sun_radius),
+                method,
+                exaggeration: scene.exaggeration,
+            },
+            |(gbuffer, mesh, source), s, _, cancel| {
+                Ok::<_, RenderError>(ShadowMask::decide(
+                    gbuffer,
+                    mesh,
+                    &s.light,
+                    s.disc,
+                    source.occluders(),
+                    cancel,
+                )?)
+            },
+        )?;
+        Ok(Shadows {
+            views,
+            source,
+            mask,
+        })
+    }
+
+    /// The sky light (when the scene has some), shading, the haze and the resolve into the
+    /// image's pixels.
+    pub(super) fn shade(
+        &mut self,
+        light: LightSource,
+        mesh: &Mesh,
+        eye: &Eye,
+        mask: &ShadowMask,
+        colours: &[glam::Vec3],
+    ) -> Result<Image, RenderError> {
+        let scene = self.scene;
+        let sky_view = self.sky_light()?;
+        let corner = mesh.positions.first().map_or(DVec3::ZERO, |v| v.as_dvec3());
+        let cell = self.dem.cell_size;
+        let weight = scene.sky_light as f32;
+        let ambient_share = sky_view.as_deref().map(|svf| {
+            move |p: DVec3| {
+                let u = (p.x - corner.x) / cell[0];
+                let v = (corner.y - p.y) / cell[1];
+                1.0 - weight + weight * svf.bilinear(u, v)
+            }
+        });
+        let ambient_share = ambient_share.as_ref().map(|share| share as &AmbientShare);
+        let lighting = lighting(scene, light);
+        let rays = sky_rays(&eye.view, eye.view.width);
+        let gbuffer = &eye.gbuffer;
+        let mut radiance = self.run.always(Stage::Shading, || {
+            shade(gbuffer, mask, &lighting, colours, &rays, ambient_share)
+        });
+        if let Some(air) = &lighting.atmosphere {
+            self.run
+                .always(Stage::Haze, || through_air(&mut radiance, gbuffer, air));
+        }
+        Ok(self.run.always(Stage::Resolve, || {
+            resolve(&radiance, scene.samples, scene.exposure, scene.light_space)
+        }))
+    }
+
+    /// The sky-view factor, with sky light: it depends on the DEM and the exaggeration
+    /// alone, so neither a sun nor an eye move reruns it.
+    fn sky_light(&mut self) -> Result<Option<Product<SkyViewFactor>>, RenderError> {
+        if self.scene.sky_light > 0.0 {
+            let settings = SkyViewSettings {
+                exaggeration: self.scene.exaggeration,
+                ..SkyViewSettings::default()
+            };
+            let sky_view =
+                self.run
+                    .run(Stage::SkyLight, self.dem, settings, |dem, s, _, cancel| {
+                        sky_view_factor(dem, s, cancel).map_err(|e| match e {
+                            SkyViewError::Cancelled => RenderError::Cancelled,
+                            e => RenderError::Settings(e.to_string()),
+                        })
+                    })?;
+            Ok(Some(sky_view))
+        } else {
+            Ok(None)
+        }
+    }
+}
+
+/// Builds the maximum mipmap (a stage).
+pub(super) fn build_pyramid(
+    dem: &&Product<Dem>,
+    settings: &PyramidSettings,
+    _: Option<MaxMipmap>,
+    _: &Cancel,
+) -> Result<MaxMipmap, Infallible> {
+    let sign = if settings.upside_down { -1.0 } else { 1.0 };
+    Ok(MaxMipmap::build(dem.width, dem.height, &dem.heights, sign))
+}
+
+/// The direction of the ray through the centre of each pixel of `view`, an image `width`
+/// pixels wide, by index.
+fn sky_rays(view: &View, width: u32) -> impl Fn(usize) -> DVec3 + Sync + '_ {
+    let w = width.max(1) as usize;
+    move |i| view.ray((i % w) as f64 + 0.5, (i / w) as f64 + 0.5).dir
+}
+
+fn bvh(run: &mut Run, mesh: &Product<Mesh>) -> Result<Product<Bvh>, RenderError> {
+    run.run(Stage::Bvh, mesh, (), |mesh, _, _, _| {
+        Ok::<_, RenderError>(Bvh::build(mesh))
+    })
+}
+
+/// The light pass over the windows of the light's views that the G-buffer's points fall on
+/// (or the whole views when `cut` is false).
+fn light_pass(
+    run: &mut Run,
+    mesh: &Product<Mesh>,
+    gbuffer: &Product<GBuffer>,
+    views: &LightViews,
+    cut: bool,
+) -> Result<Product<LightPass>, RenderError> {
+    let focus = if cut {
+        *run.run(
+            Stage::LightFocus,
+            (gbuffer, mesh),
+            views.clone(),
+            |(gbuffer, mesh), views, _, _| {
+                Ok::<_, RenderError>(Focus::on(&views.of(mesh), gbuffer))
+            },
+        )?
+    } else {
+        Focus::whole(&views.of(mesh))
+    };
+    run.run(
+        Stage::LightPass,
+        mesh,
+        LightPassSettings {
+            views: views.clone(),
+            focus,
+            cut,
+        },
+        |mesh, s, old, cancel| {
+            let views = s.focus.apply(&s.views.of(mesh));
+            Ok::<_, RenderError>(LightPass::run(mesh, views, old, cancel)?)
+        },
+    )
+}
+
+/// What shading needs of `scene`: the material and light, and the air when there is haze.
+fn lighting(scene: &Scene, light: LightSource) -> Lighting {
+    let colour = glam::Vec3::from(scene.light_colour);
+    let atmosphere = (scene.haze > 0.0).then(|| {
+        let toward_light = light.toward(scene.local_target());
+        Atmosphere::new(
+            scene.haze,
+            toward_light,
+            colour * scene.light_intensity,
+            scene.local_eye(),
+            scene.local_target().z,
+            scene.light_space,
+        )
+    });
+    // The sun shines through the air to the ground; a point light is in it already.
+    let colour = match (&atmosphere, light) {
+        (Some(air), LightSource::Sun { .. }) => air.tint_light(colour, scene.local_target().z),
+        _ => colour,
+    };
+    Lighting {
+        light,
+        colour: colour.to_array(),
+        intensity: scene.light_intensity,
+        material: scene.material,
+        normals: scene.normals,
+        space: scene.light_space,
+        exposure: scene.exposure,
+        water_level: scene.water_level.map(|h| h as f32),
+        atmosphere,
+    }
+}
+
+/// A sun's sweep over the mesh: its heights in the sweep's line order, then each vertex's
+/// clearance above the shadow cast on it.
+fn sun_sweep(
+    run: &mut Run,
+    scene: &Scene,
+    mesh: &Product<Mesh>,
+    direction: DVec3,
+) -> Result<Product<SunSweep>, RenderError> {
+    let grid = run.run(
+        Stage::SweepGrid,
+        mesh,
+        LineOrder::of(mesh, direction),
+        |mesh, order, _, _| Ok::<_, RenderError>(SweepGrid::of_mesh(mesh, *order)),
+    )?;
+    run.run(
+        Stage::Horizon,
+        (mesh, &grid),
+        SunSettings {
+            direction,
+            radius: SunDisc::degrees(scene.sun_radius).radius,
+        },
+        |(mesh, grid), s, old, _| {
+            Ok::<_, RenderError>(SunSweep::sweep_mesh(mesh, grid, s.direction, s.radius, old))
+        },
+    )
+}
