@@ -3,7 +3,6 @@
 mod animate;
 mod bench;
 mod hillshade;
-mod plot;
 mod progress;
 mod render;
 mod scene_args;

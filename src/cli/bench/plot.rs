@@ -6,8 +6,8 @@ use plotters::prelude::*;
 
 use demray::pipeline::shadow::ShadowMethod;
 
-use super::CliResult;
-use super::bench::Report;
+use super::report::Report;
+use crate::cli::CliResult;
 
 /// Errors of exactly zero cannot sit on a log axis: they are drawn on this floor (percent).
 const ERROR_FLOOR_PERCENT: f64 = 1e-3;
@@ -16,7 +16,7 @@ pub fn time_against_error(report: &Report, path: &Path) -> CliResult {
     plotters::style::register_font(
         "sans-serif",
         FontStyle::Normal,
-        include_bytes!("../../assets/fonts/DejaVuSans.ttf"),
+        include_bytes!("../../../assets/fonts/DejaVuSans.ttf"),
     )
     .map_err(|_| "the bundled plot font could not be read")?;
     let (w, h) = (1000u32, 640u32);

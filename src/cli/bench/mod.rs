@@ -1,0 +1,207 @@
+//! `demray bench`: run time against error for every shadow method, light-buffer size and
+//! precision on one scene, the savings of each skipped stage, and the surface fit.
+
+mod cases;
+mod plot;
+mod report;
+mod sections;
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Instant;
+
+use clap::Args;
+use demray::dem::Dem;
+use demray::measure::evaluate::surface_fit_error;
+use demray::pipeline::shadow::ShadowMethod;
+use demray::render::{Frame, Renderer};
+use demray::scene::Scene;
+
+use super::{CliResult, HeightmapArgs};
+use report::Report;
+
+#[derive(Args, Debug, Clone)]
+pub struct BenchArgs {
+    /// The DEM file.
+    pub dem: PathBuf,
+    /// Image size in pixels, WIDTHxHEIGHT.
+    #[arg(long, default_value = "1280x720", value_parser = super::parse_size)]
+    pub size: [u32; 2],
+    /// Timed repetitions per case (the median is reported).
+    #[arg(long, default_value_t = 3)]
+    pub repeat: usize,
+    #[command(flatten)]
+    pub heightmap: HeightmapArgs,
+    /// Write the results as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Write the table as CSV here.
+    #[arg(long)]
+    pub csv: Option<PathBuf>,
+    /// Draw time against error (log axes) into this PNG.
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
+    /// Draw where the default method and the paper's method (at 8192 samples) decide
+    /// differently from the reference into PNGs named from this path (`-default`, `-paper`):
+    /// green wrongly lit, red wrongly shadowed.
+    #[arg(long)]
+    pub diff: Option<PathBuf>,
+    /// Time only these shadow methods, comma-separated (default or horizon, hybrid,
+    /// indirect, shadow-map, reference, none), at precision 1 and their default settings,
+    /// each against the exact reference (rendered once for its errors where not chosen):
+    /// the precision sweep, light-buffer sizes and the sections after the table are left out,
+    /// so that the bench finishes on large DEMs.
+    #[arg(long, value_delimiter = ',', value_parser = parse_method)]
+    pub methods: Option<Vec<ShadowMethod>>,
+    /// Bench on the DEM resampled through its surface to this many samples along its longer
+    /// side, with deterministic fractal detail finer than its own cells: a size sweep made
+    /// in memory from one tile (the time to make it is reported apart, as the load).
+    #[arg(long)]
+    pub upsample: Option<usize>,
+    /// The fine detail's amplitude in metres at the source's cell size, halving in wavelength
+    /// and shrinking by 2^-0.8 an octave down to two new cells (with --upsample).
+    #[arg(long, default_value_t = 3.0)]
+    pub fine_detail: f64,
+}
+
+fn parse_method(s: &str) -> Result<ShadowMethod, String> {
+    let s = s.trim();
+    if s == "default" {
+        return Ok(ShadowMethod::default());
+    }
+    ShadowMethod::ALL
+        .into_iter()
+        .find(|m| m.name() == s)
+        .ok_or_else(|| {
+            let names: Vec<&str> = ShadowMethod::ALL.iter().map(|m| m.name()).collect();
+            format!("{s:?} is not default or one of {}", names.join(", "))
+        })
+}
+
+/// The process's peak resident set (VmHWM in /proc/self/status), in bytes.
+fn peak_memory_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// Renders once to build what is reusable, then times `repeat` full frames.
+fn time_frames(
+    r: &mut Renderer,
+    scene: &Scene,
+    repeat: usize,
+) -> Result<(f64, Frame), demray::RenderError> {
+    let mut frame = r.render(scene, &demray::Cancel::never(), &mut |_| {})?;
+    let mut times = Vec::new();
+    for _ in 0..repeat.max(1) {
+        r.forget_frame();
+        frame = r.render(scene, &demray::Cancel::never(), &mut |_| {})?;
+        times.push(frame.stats.total_ms);
+    }
+    Ok((median(times), frame))
+}
+
+fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_owned())
+        })
+        .unwrap_or_else(|| "unknown CPU".into());
+    format!("{cpu}, {} threads", rayon::current_num_threads())
+}
+
+pub fn run(args: BenchArgs) -> CliResult {
+    let (dem, made_ms) = load(&args)?;
+    // A point sun: the tables compare the methods' decisions, which a penumbra would blur;
+    // soft shadows are measured on their own below.
+    let base = Scene {
+        size: args.size,
+        sun_radius: 0.0,
+        ..Scene::for_dem(&dem)
+    };
+    let mut renderer = Renderer::new(dem.clone());
+    eprintln!(
+        "demray bench: {} ({} x {}) at {} x {} on {}",
+        dem.source,
+        dem.width,
+        dem.height,
+        args.size[0],
+        args.size[1],
+        machine()
+    );
+
+    // The exact reference at each precision first: every other case is compared with it.
+    let chosen = args.methods.as_deref();
+    let precisions: &[f64] = if chosen.is_some() {
+        &[1.0]
+    } else {
+        &[0.25, 0.5, 1.0]
+    };
+    let timed_reference = chosen.is_none_or(|m| m.contains(&ShadowMethod::Reference));
+    let bar = super::progress::Progress::new("bench");
+    let (r, repeat) = (&mut renderer, args.repeat);
+    let references = cases::references(r, &base, precisions, timed_reference, repeat, &bar)?;
+    let measured = cases::measure(r, &base, cases::cases(chosen, precisions), repeat, &bar)?;
+    drop(bar);
+    if let Some(path) = &args.diff {
+        let finest = references.last().expect("at least one precision");
+        cases::draw_differences(path, &measured, finest, chosen.is_some())?;
+    }
+    let rows = cases::rows(&references, &measured, timed_reference);
+
+    let moves = sections::moves(r, &base, repeat)?;
+    let (savings, light_focus, soft_shadows, surface_fit) = if chosen.is_some() {
+        (None, Vec::new(), Vec::new(), None)
+    } else {
+        (
+            Some(sections::savings(r, &base, repeat)?),
+            sections::light_focus(r, &base, repeat)?,
+            [demray::scene::SUN_RADIUS_DEG, 2.0]
+                .into_iter()
+                .map(|radius| sections::soft_shadows(r, &base, radius, repeat))
+                .collect::<Result<Vec<_>, _>>()?,
+            Some(surface_fit_error(&dem, 4)),
+        )
+    };
+    let report = Report {
+        dem: dem.source.clone(),
+        dem_size: [dem.width, dem.height],
+        made_ms,
+        peak_memory_bytes: peak_memory_bytes(),
+        machine: machine(),
+        width: args.size[0],
+        height: args.size[1],
+        rows,
+        moves,
+        savings,
+        light_focus,
+        soft_shadows,
+        surface_fit,
+    };
+    report::write(&report, &args)
+}
+
+/// The DEM benched: the file's, or with `--upsample` one made from it, and the milliseconds
+/// that took.
+fn load(args: &BenchArgs) -> Result<(Arc<Dem>, Option<f64>), Box<dyn std::error::Error>> {
+    let loaded = super::progress::loading(&args.heightmap.source(&args.dem))?;
+    let (dem, made_ms) = match args.upsample {
+        Some(side) => {
+            let start = Instant::now();
+            let made =
+                demray::measure::synthetic::with_fine_detail(&loaded, side, args.fine_detail)?;
+            (made, Some(start.elapsed().as_secs_f64() * 1e3))
+        }
+        None => (loaded, None),
+    };
+    Ok((Arc::new(dem), made_ms))
+}

@@ -1,0 +1,268 @@
+//! The sections after the bench's table: what each skipped stage saves, a frame after one
+//! change, the light pass focused on the seen points, and soft shadows.
+
+use std::time::Instant;
+
+use demray::measure::evaluate::{decision_error, intensity_error};
+use demray::pipeline::camera::View;
+use demray::pipeline::eye_pass::Visibility;
+use demray::pipeline::raster::Detail;
+use demray::pipeline::shadow::ShadowMethod;
+use demray::render::Renderer;
+use demray::scene::{DEFAULT_LOD_ERROR_PX, Light, Scene};
+use glam::DVec3;
+
+use super::report::{FocusCase, FocusSaving, Moves, Savings, SoftShadows};
+use super::{median, time_frames};
+
+/// What each skipped stage saves, on the default method.
+pub(super) fn savings(
+    r: &mut Renderer,
+    base: &Scene,
+    repeat: usize,
+) -> Result<Savings, demray::RenderError> {
+    let (full_frame_ms, frame) = time_frames(r, base, repeat)?;
+    let reference = Scene {
+        shadows: ShadowMethod::Reference,
+        ..base.clone()
+    };
+    time_frames(r, &reference, 0)?; // builds the hierarchy
+    let (mut default_times, mut reference_times) = (Vec::new(), Vec::new());
+    for _ in 0..repeat.max(1) {
+        for (scene, times) in [
+            (base, &mut default_times),
+            (&reference, &mut reference_times),
+        ] {
+            r.forget_frame();
+            times.push(
+                r.render(scene, &demray::Cancel::never(), &mut |_| {})?
+                    .stats
+                    .total_ms,
+            );
+        }
+    }
+    let (alternating_default_ms, alternating_reference_ms) =
+        (median(default_times), median(reference_times));
+    let shading = |r: &mut Renderer, specular: f32| -> Result<f64, demray::RenderError> {
+        let mut scene = base.clone();
+        scene.material.specular = [specular; 3];
+        r.render(&scene, &demray::Cancel::never(), &mut |_| {})?;
+        let mut times = Vec::new();
+        for k in 0..repeat.max(1) {
+            scene.material.diffuse[1] = 0.8 + 0.01 * k as f32;
+            let f = r.render(&scene, &demray::Cancel::never(), &mut |_| {})?;
+            times.push(
+                f.stats
+                    .stages
+                    .iter()
+                    .filter(|s| {
+                        use demray::Stage::{Haze, Resolve, Shading};
+                        matches!(s.stage, Shading | Haze | Resolve)
+                    })
+                    .map(|s| s.ms)
+                    .sum(),
+            );
+        }
+        Ok(median(times))
+    };
+    let shading_with_specular_ms = shading(r, 0.2)?;
+    let shading_without_specular_ms = shading(r, 0.0)?;
+    let high_sun = Scene {
+        light: Light::Sun {
+            azimuth: 315.0,
+            altitude: 89.0,
+        },
+        ..base.clone()
+    };
+    let (high_sun_frame_ms, high) = time_frames(r, &high_sun, repeat)?;
+    let mesh = r.mesh().expect("a render leaves its mesh");
+    let [w, h] = base.size;
+    let view = View::perspective(base.local_eye(), base.local_target(), base.f, 0.01, w, h)?;
+    let eye_pass = |detail| -> Result<f64, demray::RenderError> {
+        let mut times = Vec::new();
+        for _ in 0..repeat.max(1) {
+            let start = Instant::now();
+            Visibility::rasterise(&mesh, &view, detail, None, &demray::Cancel::never())?;
+            times.push(start.elapsed().as_secs_f64() * 1e3);
+        }
+        Ok(median(times))
+    };
+    Ok(Savings {
+        alternating_default_ms,
+        alternating_reference_ms,
+        default_speed_up: alternating_reference_ms / alternating_default_ms,
+        flat_cells: mesh.blocks().flat_cells(),
+        eye_pass_lod_ms: eye_pass(Detail::Adaptive {
+            max_error_px: DEFAULT_LOD_ERROR_PX,
+        })?,
+        eye_pass_flat_only_ms: eye_pass(Detail::Adaptive { max_error_px: 0.0 })?,
+        eye_pass_every_triangle_ms: eye_pass(Detail::Triangles)?,
+        full_frame_ms,
+        shading_with_specular_ms,
+        shading_without_specular_ms,
+        high_sun_frame_ms,
+        high_sun_shadows_skipped: high.stats.shadows_skipped,
+        eye_pass_triangles_drawn: frame.stats.drawn,
+        triangles: frame.stats.triangles,
+    })
+}
+
+/// The default method's frame after a change of the material, the sun, or the eye alone,
+/// each timed from a frame of the unchanged scene.
+pub(super) fn moves(
+    r: &mut Renderer,
+    base: &Scene,
+    repeat: usize,
+) -> Result<Moves, demray::RenderError> {
+    let mut timed = |change: &dyn Fn(&mut Scene, usize)| -> Result<f64, demray::RenderError> {
+        let mut times = Vec::new();
+        for k in 0..repeat.max(1) {
+            let mut scene = base.clone();
+            r.render(&scene, &demray::Cancel::never(), &mut |_| {})?;
+            change(&mut scene, k);
+            times.push(
+                r.render(&scene, &demray::Cancel::never(), &mut |_| {})?
+                    .stats
+                    .total_ms,
+            );
+        }
+        Ok(median(times))
+    };
+    let material_change_ms = timed(&|s, k| s.material.diffuse[0] *= 0.9 - 0.01 * k as f32)?;
+    let light_change_ms = timed(&|s, k| {
+        if let Light::Sun { azimuth, .. } = &mut s.light {
+            *azimuth += 5.0 + k as f64;
+        }
+    })?;
+    let eye_change_ms = timed(&|s, k| s.eye[0] += 50.0 + k as f64)?;
+    Ok(Moves {
+        material_change_ms,
+        light_change_ms,
+        eye_change_ms,
+    })
+}
+
+/// What focusing the light pass on the seen points saves: on the default view, a close view
+/// (the eye at a quarter of its distance) and a point light above the target, for the
+/// hybrid and the paper's flags.
+pub(super) fn light_focus(
+    r: &mut Renderer,
+    base: &Scene,
+    repeat: usize,
+) -> Result<Vec<FocusSaving>, demray::RenderError> {
+    let target = DVec3::from(base.target);
+    let close = Scene {
+        eye: (target + (DVec3::from(base.eye) - target) * 0.25).to_array(),
+        ..base.clone()
+    };
+    let (low, high) = r.dem().height_range();
+    let above = (2.0 * (high - low) as f64).max(100.0);
+    let point = Scene {
+        light: Light::Point {
+            position: (target + DVec3::Z * above).to_array(),
+        },
+        ..base.clone()
+    };
+    let mut out = Vec::new();
+    for (name, scene) in [
+        ("default view", base),
+        ("close view", &close),
+        ("point light", &point),
+    ] {
+        let reference = Scene {
+            shadows: ShadowMethod::Reference,
+            ..scene.clone()
+        };
+        time_frames(r, &reference, 0)?;
+        let (ref_gbuffer, ref_mask) = r.last_mask().expect("a render leaves its mask");
+        for method in [ShadowMethod::Hybrid, ShadowMethod::Indirect] {
+            let scene = Scene {
+                shadows: method,
+                ..scene.clone()
+            };
+            let mut case = |focus: bool| -> Result<_, demray::RenderError> {
+                r.set_light_focus(focus);
+                let (frame_ms, frame) = time_frames(r, &scene, repeat)?;
+                let (gbuffer, mask) = r.last_mask().expect("a render leaves its mask");
+                let light_pass_ms = frame
+                    .stats
+                    .stages
+                    .iter()
+                    .find(|s| s.stage == demray::Stage::LightPass)
+                    .map_or(0.0, |s| s.ms);
+                let measured = FocusCase {
+                    frame_ms,
+                    light_pass_ms,
+                    light_samples: frame.stats.light_samples,
+                    decisions_differ: decision_error((&gbuffer, &mask), (&ref_gbuffer, &ref_mask)),
+                };
+                Ok((measured, gbuffer, mask))
+            };
+            let (whole, whole_gbuffer, whole_mask) = case(false)?;
+            let (focused, gbuffer, mask) = case(true)?;
+            eprintln!(
+                "  light pass on the {name}, {}: whole {:.1} ms ({} samples), focused {:.1} ms ({})",
+                method.name(),
+                whole.light_pass_ms,
+                whole.light_samples,
+                focused.light_pass_ms,
+                focused.light_samples
+            );
+            out.push(FocusSaving {
+                scene: name,
+                method: method.name(),
+                decisions_differ_between: decision_error(
+                    (&gbuffer, &mask),
+                    (&whole_gbuffer, &whole_mask),
+                ),
+                whole,
+                focused,
+            });
+        }
+    }
+    Ok(out)
+}
+
+/// Times the default method and the reference with a sun of angular radius `radius` (degrees)
+/// and compares the share of the sun each sees.
+pub(super) fn soft_shadows(
+    r: &mut Renderer,
+    base: &Scene,
+    radius: f64,
+    repeat: usize,
+) -> Result<SoftShadows, demray::RenderError> {
+    let (point_sun_ms, _) = time_frames(r, base, repeat)?;
+    let soft = Scene {
+        sun_radius: radius,
+        ..base.clone()
+    };
+    let (default_ms, default_frame) = time_frames(r, &soft, repeat)?;
+    let (gbuffer, mask) = r.last_mask().expect("a render leaves its mask");
+    let reference = Scene {
+        shadows: ShadowMethod::Reference,
+        ..soft.clone()
+    };
+    let (reference_ms, reference_frame) = time_frames(r, &reference, repeat)?;
+    let (ref_gbuffer, ref_mask) = r.last_mask().expect("a render leaves its mask");
+    let (mut sum, mut max, mut both) = (0.0f64, 0.0f64, 0usize);
+    for (i, (a, b)) in gbuffer.texels.iter().zip(&ref_gbuffer.texels).enumerate() {
+        if a.is_some() && b.is_some() {
+            let d = (mask.sunlit[i] - ref_mask.sunlit[i]).abs() as f64;
+            sum += d;
+            max = max.max(d);
+            both += 1;
+        }
+    }
+    Ok(SoftShadows {
+        sun_radius_deg: radius,
+        default_ms,
+        reference_ms,
+        rays_per_pixel: reference_frame.stats.rays_per_pixel,
+        default_rays: default_frame.stats.shadow_rays,
+        share_mean_error: sum / both.max(1) as f64,
+        share_max_error: max,
+        intensity: intensity_error(&default_frame.image, &reference_frame.image),
+        decisions_differ: decision_error((&gbuffer, &mask), (&ref_gbuffer, &ref_mask)),
+        point_sun_ms,
+    })
+}
