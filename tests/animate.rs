@@ -15,7 +15,7 @@ use demray::animation::{Animation, ExportError, ExportTarget, Keyframe, export};
 use demray::dem::format::{LoadOptions, load_with};
 use demray::render::Renderer;
 use demray::scene::Scene;
-use demray::scene::file::DemSource;
+use demray::scene::file::{DemSource, SceneFile};
 use demray::{Cancel, Stage};
 
 const DEM: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/N42E001.hgt");
@@ -121,27 +121,34 @@ fn a_short_loop_as_an_animated_png_holds_every_frame() {
 }
 
 #[test]
-fn the_first_a_middle_and_the_last_frame_are_the_stills_render_makes_of_their_scenes() {
+fn the_first_and_last_frames_are_the_keyframes_stills_and_the_middle_one_is_halfway() {
     let dir = folder("frames");
     let dem = bundled_tile();
-    let first = small_scene(&dem);
-    let mut second = first.clone();
-    second.eye = [
-        first.eye[0] + 8000.0,
-        first.eye[1] + 3000.0,
-        first.eye[2] - 2000.0,
-    ];
-    second.f = 1.4;
-    let mut third = second.clone();
-    third.target = [2000.0, 1000.0, first.target[2]];
-    third.light = demray::Light::Sun {
-        azimuth: 200.0,
-        altitude: 35.0,
+    let first = Scene {
+        light: demray::Light::Sun {
+            azimuth: 330.0,
+            altitude: 30.0,
+        },
+        ..small_scene(&dem)
+    };
+    let second = Scene {
+        eye: [
+            first.eye[0] + 8000.0,
+            first.eye[1] + 3000.0,
+            first.eye[2] - 2000.0,
+        ],
+        target: [2000.0, 1000.0, first.target[2]],
+        f: 1.4,
+        light: demray::Light::Sun {
+            azimuth: 50.0,
+            altitude: 40.0,
+        },
+        ..first.clone()
     };
     let keyframes = KeyframeFile {
         version: KEYFRAME_FILE_VERSION,
         dem: DemSource::file(DEM, None),
-        keyframes: [(0.0, first), (1.0, second), (2.5, third)]
+        keyframes: [(0.0, first.clone()), (2.0, second.clone())]
             .map(|(time, scene)| Keyframe { time, scene })
             .to_vec(),
     };
@@ -153,22 +160,62 @@ fn the_first_a_middle_and_the_last_frame_are_the_stills_render_makes_of_their_sc
         "--keyframes",
         path(&file),
         "--frames",
-        "7",
+        "5",
         "--frames-dir",
         path(&frames),
     ]);
     assert!(run.status.success(), "{}", stderr(&run));
-    for k in [0, 3, 6] {
-        let frame = frames.join(format!("frame_{k:05}.png"));
-        let still = dir.join(format!("still_{k}.png"));
-        let scene = frame.with_extension("json");
-        let render = demray(&["render", "--scene", path(&scene), "-o", path(&still)]);
+    let frame = |k: usize| frames.join(format!("frame_{k:05}.png"));
+    // `demray render` of a scene file, to compare with a frame byte for byte.
+    let still = |scene: &Path, name: &str| {
+        let out = dir.join(name);
+        let render = demray(&["render", "--scene", path(scene), "-o", path(&out)]);
         assert!(render.status.success(), "{}", stderr(&render));
+        std::fs::read(out).unwrap()
+    };
+    // The first and the last frame stand at the keyframes' times: their stills.
+    for (k, key) in [(0, &first), (4, &second)] {
+        let scene = dir.join(format!("key_{k}.json"));
+        SceneFile::new(DemSource::file(DEM, None), key.clone())
+            .write(&scene, Default::default())
+            .unwrap();
         assert!(
-            std::fs::read(&frame).unwrap() == std::fs::read(&still).unwrap(),
-            "frame {k} differs from its still"
+            std::fs::read(frame(k)).unwrap() == still(&scene, &format!("key_{k}.png")),
+            "frame {k} is not its keyframe's still"
         );
     }
+    // Frame 2 of 5 stands halfway, at 1 s. Through two keyframes the eye and the target
+    // go straight at constant speed, so they are at the midpoints; f goes linearly, to
+    // (1 + 1.4) / 2; the altitude to (30 + 40) / 2; and the azimuth the shorter way from
+    // 330 to 50, 80 degrees through north, so halfway it is 330 + 40 = 370, that is 10.
+    let sidecar = frames.join("frame_00002.json");
+    let middle = SceneFile::read(&sidecar).unwrap().scene;
+    let midpoint = |a: [f64; 3], b: [f64; 3]| [0, 1, 2].map(|i| (a[i] + b[i]) / 2.0);
+    let near = |got: [f64; 3], want: [f64; 3]| (0..3).all(|i| (got[i] - want[i]).abs() < 1e-6);
+    let (eye, target) = (
+        midpoint(first.eye, second.eye),
+        midpoint(first.target, second.target),
+    );
+    assert!(near(middle.eye, eye), "eye {:?}, not {eye:?}", middle.eye);
+    assert!(
+        near(middle.target, target),
+        "target {:?}, not {target:?}",
+        middle.target
+    );
+    assert!((middle.f - 1.2).abs() < 1e-9, "f {}", middle.f);
+    let demray::Light::Sun { azimuth, altitude } = middle.light else {
+        panic!("a sun: {:?}", middle.light)
+    };
+    let turn = (azimuth - 10.0).rem_euclid(360.0);
+    assert!(
+        turn.min(360.0 - turn) < 1e-9 && (altitude - 35.0).abs() < 1e-9,
+        "sun at {azimuth}, {altitude}"
+    );
+    // And the frame is the still of that scene.
+    assert!(
+        std::fs::read(frame(2)).unwrap() == still(&sidecar, "middle.png"),
+        "frame 2 differs from the still of its scene"
+    );
 }
 
 #[test]
