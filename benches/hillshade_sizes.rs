@@ -6,6 +6,7 @@
 //! `cargo bench --bench hillshade_sizes` writes the table to `benches/results/hillshade.md`.
 
 mod generated;
+mod provenance;
 
 use generated::{BUNDLED, best_s, folder, upsampled};
 
@@ -91,9 +92,10 @@ fn main() {
     }
     let results = concat!(env!("CARGO_MANIFEST_DIR"), "/benches/results/hillshade.md");
     let text = format!(
-        "# Hillshading large DEMs: demray against gdaldem\n\n`cargo bench --bench hillshade_sizes`, \
+        "# Hillshading large DEMs: demray against gdaldem\n\n{}\n\n`cargo bench --bench hillshade_sizes`, \
          sun at 315 / 45 degrees (and at 270 / 8 where said), best of {RUNS} runs of each whole command \
          (read, shade, write), taken in turn, on {} threads.\n\n{table}",
+        provenance::line(),
         std::thread::available_parallelism().map_or(1, |n| n.get())
     );
     std::fs::write(results, text).expect("benches/results/hillshade.md");

@@ -6,6 +6,7 @@
 //! The files are made once in `DEMRAY_BENCH_DIR` (default `/tmp/demray-bench`).
 
 mod generated;
+mod provenance;
 
 use generated::{best_s, folder, translate, upsampled};
 
@@ -85,8 +86,9 @@ fn main() {
     }
     let results = concat!(env!("CARGO_MANIFEST_DIR"), "/benches/results/reading.md");
     let text = format!(
-        "# Reading large GeoTIFFs: demray against GDAL\n\n`cargo bench --bench reading_vs_gdal`, \
+        "# Reading large GeoTIFFs: demray against GDAL\n\n{}\n\n`cargo bench --bench reading_vs_gdal`, \
          best of {RUNS} runs of each whole command, taken in turn, on {} threads.\n\n{table}",
+        provenance::line(),
         std::thread::available_parallelism().map_or(1, |n| n.get())
     );
     std::fs::write(results, text).expect("benches/results/reading.md");

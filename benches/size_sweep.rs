@@ -9,6 +9,8 @@
 //! `cargo bench --bench size_sweep` writes `benches/results/size_sweep.md` and a log-log plot
 //! of frame time and peak memory against cells, `benches/results/size_sweep.png`.
 
+mod provenance;
+
 use std::path::Path;
 use std::process::Command;
 
@@ -110,7 +112,8 @@ fn main() {
     std::fs::write(
         results.join("size_sweep.md"),
         format!(
-            "# A frame's cost against the DEM's size\n\n`cargo bench --bench size_sweep`: the bundled tile resampled through its surface with fractal detail finer than its cells (`demray bench --upsample N --methods default,exact --repeat 3`), the default method's median frame at 1280 x 720 with the mesh built and its frames after one change, against the exact method at the DEM's own resolution (every sample, by rays through the maximum mipmap), and the process's peak memory once the default's frames were made and at the end, with the exact method's frames beside them (made in memory, the 1201^2 tile itself first). Where the DEM has more samples than the mesh's vertex budget, the default's rays from the eye and its rays where the sweep is unsure meet the samples themselves.\n\n{table}\n![Frame time and peak memory against cells, log-log](size_sweep.png)\n"
+            "# A frame's cost against the DEM's size\n\n{}\n\n`cargo bench --bench size_sweep`: the bundled tile resampled through its surface with fractal detail finer than its cells (`demray bench --upsample N --methods default,exact --repeat 3`), the default method's median frame at 1280 x 720 with the mesh built and its frames after one change, against the exact method at the DEM's own resolution (every sample, by rays through the maximum mipmap), and the process's peak memory once the default's frames were made and at the end, with the exact method's frames beside them (made in memory, the 1201^2 tile itself first). Where the DEM has more samples than the mesh's vertex budget, the default's rays from the eye and its rays where the sweep is unsure meet the samples themselves.\n\n{table}\n![Frame time and peak memory against cells, log-log](size_sweep.png)\n",
+            provenance::line()
         ),
     )
     .expect("the results file");

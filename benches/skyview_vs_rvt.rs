@@ -12,6 +12,8 @@
 //! searches a radius in pixels; demray is given the same radius in metres. Correlations are
 //! over valid cells at least a radius from the edge (RVT pads the edges by reflection).
 
+mod provenance;
+
 use std::fmt::Write as _;
 use std::path::Path;
 use std::process::Command;
@@ -40,10 +42,12 @@ fn main() {
     };
     let mut report = format!(
         "# Sky-view factor, multidirectional hillshade and colour ramps against their peers\n\n\
+         {}\n\n\
          One run of `benches/skyview_vs_rvt.rs` from {build}, on {} threads, load average \
          {load} at the start. 16 directions; demray's time is the best of 3 runs of the \
          library call, RVT's the `sky_view_factor` call alone (rvt-py 2.2, numpy, one \
          thread), gdaldem's the whole command.\n\n",
+        provenance::line(),
         std::thread::available_parallelism().map_or(1, |n| n.get()),
     );
     let mut dems = vec![(

@@ -307,24 +307,37 @@ mod on_the_command_line {
     }
 
     #[test]
-    fn an_absurd_precision_is_a_setting_refused() {
+    fn a_precision_that_is_no_number_of_vertices_is_refused_and_a_huge_one_lowered() {
         let out = Path::new(env!("CARGO_TARGET_TMPDIR")).join("precision.png");
-        for p in ["1e16", "0", "-1", "NaN", "inf"] {
-            refused(
-                &[
-                    "render",
-                    DEM,
-                    "-o",
-                    out.to_str().unwrap(),
-                    "--size",
-                    "64x36",
-                    "--precision",
-                    p,
-                ],
-                "precision",
-            );
+        let flags = |p: &'static str| {
+            let path = out.to_str().unwrap();
+            [
+                "render",
+                DEM,
+                "-o",
+                path,
+                "--size",
+                "64x36",
+                "--precision",
+                p,
+            ]
+            .map(str::to_owned)
+        };
+        for p in ["0", "-1", "NaN", "inf"] {
+            let args = flags(p);
+            refused(&args.each_ref().map(String::as_str), "precision");
         }
         assert!(!out.exists());
+        // 1e16 vertices a cell overflowed the vertex count; it is the most the mesh may take,
+        // lowered to what the vertex budget holds, as any precision finer than that is.
+        let args = flags("1e16");
+        let run = demray(&args.each_ref().map(String::as_str));
+        assert!(
+            run.status.success(),
+            "{}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        assert!(out.exists());
     }
 
     #[test]

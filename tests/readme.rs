@@ -124,3 +124,45 @@ fn every_command_of_the_readme_runs_as_written() {
     );
     assert!(!same("a.png", "c.png"), "another sun renders another PNG");
 }
+
+/// The README's figures of speed and error are the benches', not copies that drift: every
+/// number in its "Speed and error" table stands in a results file that section links to.
+#[test]
+fn the_readmes_speed_table_is_in_the_bench_results_it_cites() {
+    let section = README
+        .split("## Speed and error")
+        .nth(1)
+        .expect("a Speed and error section")
+        .split("\n## ")
+        .next()
+        .unwrap();
+    let project = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let cited: Vec<String> = section
+        .split("](")
+        .skip(1)
+        .filter_map(|link| link.split(')').next())
+        .filter(|link| link.ends_with(".md"))
+        .map(|link| std::fs::read_to_string(project.join(link)).unwrap())
+        .collect();
+    assert!(!cited.is_empty(), "the section cites no results file");
+    let mut figures = 0;
+    for row in section.lines().filter(|l| l.starts_with('|')) {
+        for cell in row.split('|').skip(2) {
+            let number = cell.trim().trim_matches('*').trim();
+            let value = number.trim_end_matches(" ms").trim_end_matches(" %");
+            if value.is_empty() || value.parse::<f64>().is_err() {
+                continue;
+            }
+            // In the results' tables a figure stands alone in its cell.
+            let in_a_file = cited.iter().any(|text| {
+                text.contains(&format!("| {value} ")) || text.contains(&format!(" {value} ms"))
+            });
+            assert!(
+                in_a_file,
+                "{number} (in {row:?}) is in no cited results file"
+            );
+            figures += 1;
+        }
+    }
+    assert!(figures >= 10, "only {figures} figures in the table");
+}

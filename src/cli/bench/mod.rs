@@ -107,6 +107,12 @@ fn time_frames(
     Ok((median(times), frame))
 }
 
+/// The command as it was given, with `demray` for the program's path.
+fn command_line() -> String {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    format!("demray {}", args.join(" "))
+}
+
 fn machine() -> String {
     let cpu = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
@@ -178,6 +184,8 @@ pub fn run(args: BenchArgs) -> CliResult {
         made_ms,
         peak_memory_bytes: peak_memory_bytes(),
         machine: machine(),
+        date: humantime::format_rfc3339_seconds(std::time::SystemTime::now()).to_string(),
+        command: command_line(),
         width: args.size[0],
         height: args.size[1],
         rows,

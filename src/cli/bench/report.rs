@@ -76,6 +76,10 @@ pub struct Report {
     /// The process's peak resident memory so far, where the system tells (Linux).
     pub peak_memory_bytes: Option<u64>,
     pub machine: String,
+    /// When the bench ran (UTC, RFC 3339) and the command that ran it, so that a results
+    /// file says how to make it again.
+    pub date: String,
+    pub command: String,
     pub width: u32,
     pub height: u32,
     pub rows: Vec<Row>,
@@ -155,6 +159,7 @@ fn print_table(report: &Report) {
         "# {} at {} x {} on {}",
         report.dem, report.width, report.height, report.machine
     );
+    println!("`{}`, {}", report.command, report.date);
     if let Some(ms) = report.made_ms {
         println!("made in {ms:.0} ms");
     }
