@@ -694,8 +694,9 @@ fn hovering_a_file_shows_the_drop_overlay() {
     snapshot_without_timings(&mut harness, "drop_overlay");
 }
 
-/// File > Export…, the path typed over the default, the 1920 x 1080 preset, Export.
-fn export_through_the_dialog(harness: &mut Harness<'static, ViewerApp>, png: &Path, size: &str) {
+/// File > Export…, the path typed over the default, the `size` preset, Export: the dialog
+/// then asks whether to replace a file of that name, or starts the export.
+fn click_export(harness: &mut Harness<'static, ViewerApp>, png: &Path, size: &str) {
     harness.get_by_label("File").click();
     harness.run();
     harness.get_by_label("Export…").click();
@@ -712,7 +713,11 @@ fn export_through_the_dialog(harness: &mut Harness<'static, ViewerApp>, png: &Pa
     // Stepped, not run: a started export keeps the window repainting its progress.
     harness.step();
     harness.step();
-    // A file of that name is there: the dialog asks, and this export replaces it.
+}
+
+/// An export through the dialog, replacing a file of that name when asked.
+fn export_through_the_dialog(harness: &mut Harness<'static, ViewerApp>, png: &Path, size: &str) {
+    click_export(harness, png, size);
     if let Some(replace) = harness.query_by_label("Replace it") {
         replace.click();
     }
@@ -834,19 +839,7 @@ fn an_existing_png_and_json_survive_an_export_that_fails() {
     std::fs::write(&png, "the user's picture").unwrap();
     std::fs::write(&json, r#"{"notes": "the user's"}"#).unwrap();
     // Asked first: keeping the file starts no export.
-    harness.get_by_label("File").click();
-    harness.run();
-    harness.get_by_label("Export…").click();
-    harness.run();
-    harness.get_by_label("PNG file").focus();
-    harness.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::A);
-    harness
-        .get_by_label("PNG file")
-        .type_text(&png.display().to_string());
-    harness.run();
-    harness.get_by_label("Export").click();
-    harness.step();
-    harness.step();
+    click_export(&mut harness, &png, "1920 x 1080");
     harness.get_by_label("still.png exists.");
     harness.get_by_label("Keep it").click();
     settle(&mut harness);
