@@ -14,7 +14,8 @@
 //!   and the status bar read them from there.
 //!
 //! Adding a stage: its module with the function, one line in `stages!` below, and one
-//! `run` call in [`crate::render::Renderer::render`].
+//! `run` call in the group of `render/pass.rs` that [`crate::render::Renderer::render`] runs
+//! it in.
 
 use std::any::Any;
 use std::collections::HashMap;
