@@ -25,7 +25,10 @@
 use glam::DVec3;
 use rayon::prelude::*;
 
-use super::{Certainty, HeightGrid, LineStepper, UpstreamOf, Walk, blockwise};
+use super::Certainty;
+use super::lines::Walk;
+use super::map::{HeightGrid, LineStepper, blockwise};
+use super::sweep::UpstreamOf;
 
 /// What a sweep's bounds must clear the graze by, in metres, before they decide: far more
 /// than the rounding a bound gathers over tens of thousands of lines, far less than a

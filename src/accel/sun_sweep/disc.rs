@@ -1,0 +1,177 @@
+//! The sun's disc: how much of it a vertex sees, read from the sweeps along the lowest and the
+//! highest ray of its vertical diameter.
+//!
+//! A sun of finite size is swept twice, along the lowest and the highest ray of its disc (its
+//! vertical diameter): a point whose lowest ray is clear sees the whole disc, one whose highest
+//! ray is blocked none of it. Between, the sun's angular *margin* above the horizon gives the
+//! share of the disc in view. Seen from a point, `F(t) = max over q (z(q) - z(p) - d(q) t)`,
+//! for rays of slope t toward the sun at ground distance d, is convex and decreasing, and the
+//! horizon's slope is its zero. Each sweep gives F at its ray's slope (minus the clearance)
+//! and, as the *reach*, the distance d to the terrain that sets it: F's slope there. A tangent
+//! of a convex function lies below it, so a Newton step from either ray bounds the horizon's
+//! slope from below; the chord between the two rays lies above it and bounds it from above.
+//! One ridge makes F straight and both bounds exact; where they part, the terrain's several
+//! ridges compete and an exact ray decides.
+
+use super::mesh::{CellPosition, SunSweep};
+
+/// The share of a disc of angular radius `radius` that stands above a straight horizon
+/// `margin` below its centre (both in radians): the area of a circular segment.
+pub fn disc_share(margin: f64, radius: f64) -> f64 {
+    if radius <= 0.0 {
+        return if margin > 0.0 { 1.0 } else { 0.0 };
+    }
+    let x = (margin / radius).clamp(-1.0, 1.0);
+    0.5 + (x * (1.0 - x * x).sqrt() + x.asin()) / std::f64::consts::PI
+}
+
+/// One vertex under a sun's disc: the clearance and reach along its lowest and highest ray.
+#[derive(Clone, Copy, Debug)]
+pub struct DiscCorner {
+    pub low: f64,
+    pub low_reach: f64,
+    pub high: f64,
+    pub high_reach: f64,
+}
+
+/// What the sweeps tell of a vertex's margin (radians, the sun's centre above the horizon):
+/// its best estimate and the bounds it surely lies within.
+#[derive(Clone, Copy, Debug)]
+pub struct Margin {
+    pub estimate: f64,
+    pub least: f64,
+    pub most: f64,
+}
+
+impl SunSweep {
+    /// The corners of `cell` under a disc, or None for a point sun.
+    pub fn disc_corners(&self, cell: CellPosition) -> Option<[DiscCorner; 4]> {
+        let high = self.high.as_ref()?;
+        Some(self.corner_indices(cell).map(|k| {
+            let (low, high) = (self.low.points[k], high.points[k]);
+            DiscCorner {
+                low: low.clearance as f64,
+                low_reach: low.reach as f64,
+                high: high.clearance as f64,
+                high_reach: high.reach as f64,
+            }
+        }))
+    }
+
+    /// The sun's margin above the horizon at a vertex, each clearance known to within
+    /// `tolerance` metres: the Newton steps from both rays bound the horizon's slope from
+    /// below (the larger is the estimate), the chord between them from above (see the
+    /// module's docs).
+    pub fn margin(&self, c: DiscCorner, tolerance: f64) -> Margin {
+        let (t_low, t_high) = self.slopes;
+        let newton = |t: f64, clearance: f64, reach: f64| {
+            if clearance.is_finite() && reach.is_finite() && reach > 0.0 {
+                t - clearance / reach
+            } else {
+                f64::NEG_INFINITY // nothing toward the sun along this ray
+            }
+        };
+        let estimate = newton(t_low, c.low, c.low_reach).max(newton(t_high, c.high, c.high_reach));
+        let lowest = newton(t_low, c.low + tolerance, c.low_reach).max(newton(
+            t_high,
+            c.high + tolerance,
+            c.high_reach,
+        ));
+        // F's largest values at the two rays: the chord through them crosses zero past the
+        // horizon's slope, if it crosses at all.
+        let (f_low, f_high) = (tolerance - c.low, tolerance - c.high);
+        let highest = if f_low <= 0.0 {
+            t_low
+        } else if f_high < 0.0 {
+            t_low + (t_high - t_low) * f_low / (f_low - f_high)
+        } else {
+            f64::INFINITY
+        };
+        let margin = |slope: f64| self.altitude - slope.atan();
+        Margin {
+            estimate: margin(estimate),
+            least: margin(highest),
+            most: margin(lowest),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::accel::sun_sweep::sweep::Swept;
+
+    /// A horizon that holds only what [`SunSweep::margin`] reads: a sun at `altitude` degrees
+    /// with a disc of `radius` degrees.
+    fn disc(altitude: f64, radius: f64) -> SunSweep {
+        let (a, r) = (altitude.to_radians(), radius.to_radians());
+        let none = || Swept::open(0, 0);
+        SunSweep {
+            cols: 0,
+            rows: 0,
+            lines: None,
+            low: none(),
+            high: None,
+            altitude: a,
+            slopes: ((a - r).tan(), (a + r).tan()),
+            climb_per_spacing: 10.0,
+        }
+    }
+
+    /// A vertex whose horizon is the highest of ridges `(height above it, distance)`, as the
+    /// sweeps see it: at each ray, the ridge that stands highest above the ray.
+    fn corner(h: &SunSweep, ridges: &[(f64, f64)]) -> DiscCorner {
+        let along = |t: f64| {
+            let (f, d) = ridges.iter().map(|(z, d)| (z - d * t, *d)).fold(
+                (f64::NEG_INFINITY, 0.0),
+                |a, b| if b.0 > a.0 { b } else { a },
+            );
+            (-f, d)
+        };
+        let ((low, low_reach), (high, high_reach)) = (along(h.slopes.0), along(h.slopes.1));
+        DiscCorner {
+            low,
+            low_reach,
+            high,
+            high_reach,
+        }
+    }
+
+    #[test]
+    fn one_ridge_gives_the_margin_exactly_and_two_ridges_bound_it() {
+        let h = disc(30.0, 3.0);
+        // A wall 100 m up at 170 m: its top stands at atan(100 / 170) = 30.47 degrees.
+        let m = h.margin(corner(&h, &[(100.0, 170.0)]), 0.0);
+        let exact = h.altitude - (100.0f64 / 170.0).atan();
+        for v in [m.estimate, m.least, m.most] {
+            assert!((v - exact).abs() < 1e-9, "{m:?} against {exact}");
+        }
+        // A far ridge sets the shadow height along the lowest ray, a near one, higher in the
+        // sky (31 degrees), along the highest: the bounds hold the true margin between them.
+        let ridges = [(6.0, 10.0), (1000.0, 1732.0)];
+        let m = h.margin(corner(&h, &ridges), 0.0);
+        let horizon = ridges
+            .iter()
+            .map(|(z, d)| (z / d).atan())
+            .fold(f64::MIN, f64::max);
+        let exact = h.altitude - horizon;
+        assert!(
+            m.least <= exact + 1e-12 && exact <= m.most + 1e-12,
+            "{m:?} against {exact}"
+        );
+        assert!((m.estimate - exact).abs() < 1e-9, "{m:?} against {exact}");
+        // A tolerance widens the bounds.
+        let loose = h.margin(corner(&h, &[(100.0, 170.0)]), 1.0);
+        assert!(loose.least < loose.estimate && loose.estimate < loose.most);
+    }
+
+    #[test]
+    fn the_disc_share_runs_from_none_to_all_across_its_diameter() {
+        assert_eq!(disc_share(-0.01, 0.01), 0.0);
+        assert_eq!(disc_share(0.0, 0.01), 0.5);
+        assert_eq!(disc_share(0.01, 0.01), 1.0);
+        assert!((disc_share(0.005, 0.01) - 0.8045).abs() < 1e-3);
+        assert_eq!(disc_share(1e-9, 0.0), 1.0);
+        assert_eq!(disc_share(0.0, 0.0), 0.0);
+    }
+}
