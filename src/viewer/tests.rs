@@ -736,6 +736,16 @@ fn export_writes_a_png_of_the_chosen_size_its_sidecar_and_a_command_that_remakes
     assert_eq!((written.width(), written.height()), (1920, 1080));
     let sidecar: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("still.json")).unwrap()).unwrap();
+    // The export rendered with the viewer's load: the surface and the mipmap were not made
+    // again for it.
+    let ran = sidecar["stats"]["ran"]
+        .as_array()
+        .expect("the stages that ran");
+    assert!(ran.iter().any(|s| s == "mesh"), "{ran:?}");
+    assert!(
+        !ran.iter().any(|s| s == "surface" || s == "pyramid"),
+        "the export fitted the DEM again: {ran:?}"
+    );
     let scene: demray::Scene = serde_json::from_value(sidecar["scene"].clone()).unwrap();
     assert_eq!(
         scene,
