@@ -81,7 +81,6 @@ fn without_overviews_every_kth_sample_of_every_kth_row_is_read() {
 }
 
 #[test]
-#[ignore = "needs gdal-bin (gdal_translate)"]
 fn tiles_without_overviews_give_the_full_grids_samples() {
     let path = data("n42_float32_deflate_tiled.tif");
     let full = load(&path).unwrap();
@@ -101,6 +100,7 @@ fn tiles_without_overviews_give_the_full_grids_samples() {
 }
 
 #[test]
+#[ignore = "needs gdal-bin (gdal_translate)"]
 fn deep_tiles_without_overviews_give_a_copy_from_their_top_rows() {
     // 1001 x 1210 samples in 16 x 16 tiles: a copy 13 cells apart would inflate every tile
     // through, so it takes the 76 tiles' top rows and the last row alone. Only those rows
