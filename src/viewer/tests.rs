@@ -604,11 +604,10 @@ fn a_large_file_shows_a_coarse_picture_before_its_full_grid_has_loaded() {
 }
 
 /// The 20000 x 20000 float32 tiled GeoTIFF (1.6 GB of heights) that the large-file goals
-/// are set on: a copy from its tiles' top rows first. Minutes to make the file and load it
-/// in the test build, so run by hand, best in release:
-/// `cargo test --release --bin demray a_20000 -- --ignored --nocapture`.
+/// are set on: a copy from its tiles' top rows first. About 4 GB at the peak, so left to
+/// `cargo test -- --ignored` (`--nocapture` prints when each picture came).
 #[test]
-#[ignore = "slow, and needs gdal-bin: a 20000^2 file; run with cargo test --release -- --ignored"]
+#[ignore = "needs gdal-bin and 4 GB of memory: a 20000^2 file of 1.6 GB"]
 fn a_20000_square_tiled_file_shows_a_coarse_picture_before_its_full_grid_has_loaded() {
     coarse_picture_before_full_grid(large_geotiff(20000, true), 20000);
 }
@@ -786,10 +785,9 @@ fn export_writes_a_png_of_the_chosen_size_its_sidecar_and_a_command_that_remakes
 }
 
 /// The largest still, through the dialog, of the whole Pyrenees tile: 33 million pixels and
-/// about 3 GB at the peak, too slow for an unoptimised build, so run by hand with
-/// `cargo test --release --bin demray largest -- --ignored`.
+/// about 3 GB at the peak, so left to `cargo test -- --ignored`.
 #[test]
-#[ignore = "slow: 33 million pixels and 3 GB; run with cargo test --release -- --ignored"]
+#[ignore = "needs 3 GB of memory: a still of 33 million pixels"]
 fn export_of_the_largest_still_through_the_dialog() {
     let mut harness = open(bundled());
     let dir = scratch("largest");
