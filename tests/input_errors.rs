@@ -309,6 +309,7 @@ mod on_the_command_line {
     #[test]
     fn a_precision_that_is_no_number_of_vertices_is_refused_and_a_huge_one_lowered() {
         let out = Path::new(env!("CARGO_TARGET_TMPDIR")).join("precision.png");
+        let _ = std::fs::remove_file(&out); // an earlier run's
         let flags = |p: &'static str| {
             let path = out.to_str().unwrap();
             [
