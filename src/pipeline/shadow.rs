@@ -22,7 +22,9 @@ use serde::{Deserialize, Serialize};
 use crate::accel::max_mipmap::MaxMipmap;
 use crate::accel::mesh_bvh::{Bvh, Sightline};
 use crate::accel::sample_grid::SampleGrid;
-use crate::accel::sun_sweep::{Certainty, HIGHEST_SWEPT_ALTITUDE, SunSweep, disc_share};
+use crate::accel::sun_sweep::{
+    CellPosition, Certainty, HIGHEST_SWEPT_ALTITUDE, SunSweep, disc_share,
+};
 use crate::dem::Dem;
 use crate::pipeline::camera::{Ray, View};
 use crate::pipeline::eye_pass::{GBuffer, Texel};
@@ -488,12 +490,17 @@ impl Decision<'_> {
 }
 
 impl Decision<'_> {
-    /// The sweep's test for the light: a sun's disc or a point.
+    /// The sweep's test for the light: a sun's disc or a point. A cell the sweep found
+    /// wholly lit or wholly shadowed decides for both; an unknown cell leaves it to rays.
     fn swept(&self, horizon: &SunSweep, p: DVec3) -> Verdict {
-        if self.disc.radius > 0.0 {
-            self.horizon_disc(horizon, p)
-        } else {
-            self.horizon(horizon, p)
+        let Some(cell) = horizon.cell(self.mesh.grid_position(p)) else {
+            return Verdict::Unsure;
+        };
+        match horizon.verdict(cell) {
+            Certainty::Lit => Verdict::Lit,
+            Certainty::Shadowed => Verdict::Shadowed,
+            Certainty::Unsure if self.disc.radius > 0.0 => self.horizon_disc(horizon, cell, p),
+            Certainty::Unsure => self.horizon(horizon, cell, p),
         }
     }
 
@@ -501,15 +508,7 @@ impl Decision<'_> {
     /// they all stand clear of zero on the same side by a fraction of what the sun's ray
     /// climbs across a cell; a shadow edge through the cell, or a corner too close to call,
     /// leaves it to an exact ray.
-    fn horizon(&self, horizon: &SunSweep, p: DVec3) -> Verdict {
-        let Some(cell) = horizon.cell(self.mesh.grid_position(p)) else {
-            return Verdict::Unsure;
-        };
-        match horizon.verdict(cell) {
-            Certainty::Lit => return Verdict::Lit,
-            Certainty::Shadowed => return Verdict::Shadowed,
-            Certainty::Unsure => {}
-        }
+    fn horizon(&self, horizon: &SunSweep, cell: CellPosition, p: DVec3) -> Verdict {
         let corners = horizon.corners(cell);
         let tolerance = horizon.tolerance(p.z);
         if corners.iter().all(|c| *c > tolerance) {
@@ -527,16 +526,8 @@ impl Decision<'_> {
     /// interpolated across the cell when the cell resolves the penumbra: its corners' margins
     /// differ by less than the disc's radius, and each is known to a quarter of it, within
     /// the disc. The hierarchy decides otherwise.
-    fn horizon_disc(&self, horizon: &SunSweep, p: DVec3) -> Verdict {
+    fn horizon_disc(&self, horizon: &SunSweep, cell: CellPosition, p: DVec3) -> Verdict {
         let radius = self.disc.radius;
-        let Some(cell) = horizon.cell(self.mesh.grid_position(p)) else {
-            return Verdict::Unsure;
-        };
-        match horizon.verdict(cell) {
-            Certainty::Lit => return Verdict::Lit,
-            Certainty::Shadowed => return Verdict::Shadowed,
-            Certainty::Unsure => {}
-        }
         let Some(corners) = horizon.disc_corners(cell) else {
             return Verdict::Unsure;
         };
