@@ -69,10 +69,11 @@ fn lit_plane_view(altitude: f64) -> Scene {
 #[test]
 fn a_flat_plane_shades_to_ambient_plus_diffuse_times_sin_altitude_everywhere() {
     for method in ShadowMethod::ALL {
-        for altitude in [5.0f64, 30.0, 71.0] {
+        for (altitude, samples) in [(5.0f64, 1), (30.0, 1), (71.0, 1), (30.0, 2), (5.0, 3)] {
             let scene = Scene {
                 shadows: method,
                 light_space: LightSpace::Display,
+                samples,
                 ..lit_plane_view(altitude)
             };
             let (frame, _) = render(flat(64, 64, 10.0), &scene);
@@ -85,7 +86,8 @@ fn a_flat_plane_shades_to_ambient_plus_diffuse_times_sin_altitude_everywhere() {
             for p in terrain {
                 assert!(
                     p[0].abs_diff(expected) <= 1,
-                    "{method:?} at {altitude} deg: {p:?}, expected {expected}"
+                    "{method:?} at {altitude} deg, {samples} x {samples} samples: {p:?}, \
+                     expected {expected}"
                 );
             }
         }
@@ -181,49 +183,59 @@ fn step(h: f32, cell: f64) -> (Dem, usize) {
 #[test]
 fn a_step_casts_a_shadow_of_length_h_over_tan_altitude() {
     let (h, cell) = (100.0f32, 10.0);
-    for altitude in [30.0f64, 45.0] {
-        for method in [
-            ShadowMethod::Horizon,
-            ShadowMethod::Hybrid,
-            ShadowMethod::Indirect,
-            ShadowMethod::Reference,
-        ] {
-            let (dem, wall) = step(h, cell);
-            // The top edge of the wall: the last column at full height.
-            let top_x = (wall as f64 - 1.0 - (dem.width as f64 - 1.0) / 2.0) * cell;
-            let scene = Scene {
-                sun_radius: 0.0,
-                size: [400, 200],
-                eye: [0.0, 0.0, 2500.0],
-                target: [0.0; 3],
-                light: Light::Sun {
-                    azimuth: 270.0,
-                    altitude,
-                },
-                light_resolution: 4096,
-                material: plain(0.1, 0.8, 0.0),
-                shadows: method,
-                ..Scene::default()
-            };
-            let (_, renderer) = render(dem, &scene);
-            let (gbuffer, mask) = renderer.last_mask().unwrap();
-            // The farthest shadowed point on the low ground, along the sun's direction.
-            let tip = gbuffer
-                .texels
-                .iter()
-                .zip(&mask.sunlit)
-                .filter_map(|(t, sunlit)| {
-                    t.as_ref()
-                        .filter(|t| *sunlit < 0.5 && t.height.abs() < 5.0)
-                        .map(|t| gbuffer.point(t).x)
-                })
-                .fold(f64::NEG_INFINITY, f64::max);
-            let expected = top_x + h as f64 / altitude.to_radians().tan();
-            assert!(
-                (tip - expected).abs() <= cell,
-                "{method:?} at {altitude}: tip {tip:.1}, expected {expected:.1}"
-            );
-        }
+    let methods = [
+        ShadowMethod::Horizon,
+        ShadowMethod::Hybrid,
+        ShadowMethod::Indirect,
+        ShadowMethod::Reference,
+    ];
+    // Every method at one sample a pixel, and the default at more: each sample, jittered
+    // within its pixel, casts the same shadow (the last one's G-buffer and mask are read).
+    let cases = [30.0f64, 45.0]
+        .into_iter()
+        .flat_map(|altitude| methods.map(|method| (altitude, method, 1)))
+        .chain([
+            (30.0, ShadowMethod::Horizon, 2),
+            (45.0, ShadowMethod::Horizon, 3),
+        ]);
+    for (altitude, method, samples) in cases {
+        let (dem, wall) = step(h, cell);
+        // The top edge of the wall: the last column at full height.
+        let top_x = (wall as f64 - 1.0 - (dem.width as f64 - 1.0) / 2.0) * cell;
+        let scene = Scene {
+            sun_radius: 0.0,
+            size: [400, 200],
+            eye: [0.0, 0.0, 2500.0],
+            target: [0.0; 3],
+            light: Light::Sun {
+                azimuth: 270.0,
+                altitude,
+            },
+            light_resolution: 4096,
+            material: plain(0.1, 0.8, 0.0),
+            shadows: method,
+            samples,
+            ..Scene::default()
+        };
+        let (_, renderer) = render(dem, &scene);
+        let (gbuffer, mask) = renderer.last_mask().unwrap();
+        // The farthest shadowed point on the low ground, along the sun's direction.
+        let tip = gbuffer
+            .texels
+            .iter()
+            .zip(&mask.sunlit)
+            .filter_map(|(t, sunlit)| {
+                t.as_ref()
+                    .filter(|t| *sunlit < 0.5 && t.height.abs() < 5.0)
+                    .map(|t| gbuffer.point(t).x)
+            })
+            .fold(f64::NEG_INFINITY, f64::max);
+        let expected = top_x + h as f64 / altitude.to_radians().tan();
+        assert!(
+            (tip - expected).abs() <= cell,
+            "{method:?} at {altitude}, {samples} x {samples}: tip {tip:.1}, expected \
+                 {expected:.1}"
+        );
     }
 }
 
@@ -930,11 +942,11 @@ fn water_reflects_more_of_the_sky_at_grazing_angles() {
 }
 
 #[test]
-fn more_samples_than_the_largest_image_are_refused_with_the_reason() {
+fn more_samples_than_allowed_are_refused_with_the_reason_and_many_cost_no_larger_image() {
     let mut r = Renderer::new(Arc::new(flat(8, 8, 10.0)));
     let scene = Scene {
-        size: [8192, 4320],
-        samples: 2,
+        size: [64, 36],
+        samples: demray::scene::MAX_SAMPLES + 1,
         ..Scene::default()
     };
     let err = r
@@ -942,10 +954,22 @@ fn more_samples_than_the_largest_image_are_refused_with_the_reason() {
         .err()
         .unwrap()
         .to_string();
-    assert!(
-        err.contains("16384 x 8640") && err.contains("fewer samples"),
-        "{err}"
-    );
+    assert!(err.contains("1 to 16 along each side"), "{err}");
+    // The samples are rendered one after another at the image's size: the G-buffer is the
+    // image's, however many a pixel takes.
+    let frame = r
+        .render(
+            &Scene {
+                samples: 3,
+                ..scene
+            },
+            &demray::Cancel::never(),
+            &mut |_| {},
+        )
+        .unwrap();
+    let (gbuffer, _) = r.last_mask().unwrap();
+    assert_eq!((gbuffer.width, gbuffer.height), (64, 36));
+    assert_eq!((frame.stats.width, frame.stats.samples), (64, 3));
 }
 
 #[test]

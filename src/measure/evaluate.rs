@@ -34,6 +34,68 @@ pub fn intensity_error(a: &Image, b: &Image) -> IntensityError {
     }
 }
 
+/// A picture's error against a truth in grey levels (the mean of R, G and B, 0 to 255), over
+/// the pixels that show terrain.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct PictureError {
+    pub rmse: f64,
+    /// The largest error but for the worst 1 % of pixels (the 99th percentile).
+    pub p99: f64,
+    /// The structural similarity (8 x 8 windows, 1 for the same picture), the mean of its
+    /// map over the terrain.
+    pub ssim: f64,
+}
+
+/// The error of `image` against `truth` over the pixels where `is_terrain(pixel)`.
+pub fn picture_error(
+    image: &Image,
+    truth: &Image,
+    is_terrain: impl Fn(usize) -> bool,
+) -> PictureError {
+    assert_eq!(
+        (image.width, image.height),
+        (truth.width, truth.height),
+        "images of different sizes"
+    );
+    let grey = |p: &[u8; 4]| (p[0] as f64 + p[1] as f64 + p[2] as f64) / 3.0;
+    let mut errors: Vec<f64> = (0..image.pixels.len())
+        .filter(|&i| is_terrain(i))
+        .map(|i| (grey(&image.pixels[i]) - grey(&truth.pixels[i])).abs())
+        .collect();
+    if errors.is_empty() {
+        return PictureError {
+            rmse: 0.0,
+            p99: 0.0,
+            ssim: 1.0,
+        };
+    }
+    let rmse = (errors.iter().map(|e| e * e).sum::<f64>() / errors.len() as f64).sqrt();
+    let at = ((errors.len() - 1) as f64 * 0.99).round() as usize;
+    let p99 = *errors.select_nth_unstable_by(at, f64::total_cmp).1;
+    let luma = |img: &Image| {
+        image::GrayImage::from_fn(img.width, img.height, |x, y| {
+            let p = &img.pixels[(y * img.width + x) as usize];
+            image::Luma([grey(p).round() as u8])
+        })
+    };
+    let ssim = image_compare::gray_similarity_structure(
+        &image_compare::Algorithm::MSSIMSimple,
+        &luma(image),
+        &luma(truth),
+    )
+    .map_or(f64::NAN, |similarity| {
+        // The map, quantised to 1/255 (negative similarities as 0): its mean over terrain.
+        let map = similarity.image.to_color_map().to_luma8();
+        let (sum, n) = map
+            .pixels()
+            .enumerate()
+            .filter(|(i, _)| is_terrain(*i))
+            .fold((0.0, 0usize), |(s, n), (_, p)| (s + p.0[0] as f64, n + 1));
+        sum / n.max(1) as f64 / 255.0
+    });
+    PictureError { rmse, p99, ssim }
+}
+
 /// The share of pixels showing terrain in both renders whose lit-or-shadow decision differs.
 pub fn decision_error(a: (&GBuffer, &ShadowMask), b: (&GBuffer, &ShadowMask)) -> f64 {
     let (mut both, mut differ) = (0usize, 0usize);
@@ -117,6 +179,39 @@ mod tests {
         let fit = surface_fit_error(&Dem::from_heights(w, h, heights, [30.0, 30.0]), 4);
         assert_eq!(fit.held_out, 81 * 61 - 21 * 16);
         assert!(fit.bspline_rmse_m < fit.bilinear_rmse_m / 4.0, "{fit:?}");
+    }
+
+    #[test]
+    fn a_picture_error_counts_terrain_pixels_alone() {
+        fn image(v: impl Fn(usize) -> u8) -> Image {
+            Image {
+                width: 16,
+                height: 16,
+                pixels: (0..256).map(|i| [v(i), v(i), v(i), 255]).collect(),
+            }
+        }
+        let truth = image(|i| (i % 16 * 8) as u8);
+        assert_eq!(
+            picture_error(&truth, &truth, |_| true),
+            PictureError {
+                rmse: 0.0,
+                p99: 0.0,
+                ssim: 1.0
+            }
+        );
+        // Ten pixels off by 40 among 100 terrain pixels; sky pixels off by far more.
+        let off = image(|i| match i {
+            0..10 => (i % 16 * 8 + 40) as u8,
+            10..100 => (i % 16 * 8) as u8,
+            _ => 255,
+        });
+        let e = picture_error(&off, &truth, |i| i < 100);
+        assert!(
+            (e.rmse - (10.0 * 1600.0 / 100.0f64).sqrt()).abs() < 1e-9,
+            "{e:?}"
+        );
+        assert_eq!(e.p99, 40.0);
+        assert!(e.ssim < 1.0 && e.ssim > 0.0, "{e:?}");
     }
 
     #[test]

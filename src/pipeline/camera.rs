@@ -176,6 +176,15 @@ impl View {
         }
     }
 
+    /// This view with each pixel's ray through the point `[u, v]` of the pixel (in pixels
+    /// from its top-left corner) rather than its centre: one of a pixel's samples.
+    pub fn jittered(&self, [u, v]: [f64; 2]) -> View {
+        View {
+            offset: [self.offset[0] + 0.5 - u, self.offset[1] + 0.5 - v],
+            ..*self
+        }
+    }
+
     /// Pixels per unit of x / z and y / z (perspective) or per metre (orthographic).
     #[inline]
     fn scale(&self) -> [f64; 2] {
@@ -388,6 +397,18 @@ mod tests {
         // The target is in the middle of the image.
         let (cx, cy, _) = v.project(DVec3::ZERO).unwrap();
         assert!((cx - 320.0).abs() < 1e-9 && (cy - 240.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_jittered_pixel_centre_sees_its_sample_point() {
+        let v = oblique();
+        let jittered = v.jittered([0.125, 0.875]);
+        let (a, b) = (jittered.ray(100.5, 40.5), v.ray(100.125, 40.875));
+        assert!((a.dir - b.dir).length() < 1e-12 && a.origin == b.origin);
+        // And a point projects that much nearer the pixel's centre.
+        let (x, y, _) = v.project(DVec3::new(12.0, 7.0, 3.0)).unwrap();
+        let (jx, jy, _) = jittered.project(DVec3::new(12.0, 7.0, 3.0)).unwrap();
+        assert!((jx - x - 0.375).abs() < 1e-9 && (jy - y + 0.375).abs() < 1e-9);
     }
 
     #[test]

@@ -2,7 +2,8 @@
 //! [`surface`] (the DEM fitted by a bicubic B-spline) -> [`mesh`] (the surface cut into
 //! triangles at a precision) -> [`eye_pass`] (the z-buffer from the eye and the G-buffer) ->
 //! [`light_pass`] (the z-buffer from the light and the lit flags), or another of the
-//! [`shadow`] methods -> [`shade`] (ambient + diffuse + specular) -> pixels.
+//! [`shadow`] methods -> [`shade`] (ambient + diffuse + specular) -> [`pixel_samples`] (the
+//! mean of a pixel's jittered samples) -> pixels.
 //!
 //! Beneath the passes: [`camera`] (the viewing transform T and the view distance f) and
 //! [`raster`] (the one z-buffer scan-line rasteriser both passes draw with).
@@ -11,6 +12,7 @@ pub mod camera;
 pub mod eye_pass;
 pub mod light_pass;
 pub mod mesh;
+pub mod pixel_samples;
 pub mod raster;
 pub mod shade;
 pub mod shadow;

@@ -328,7 +328,7 @@ pub fn surface_colours(
 }
 
 /// Display value of a colour channel, with anything not finite drawn black.
-fn to_byte(v: f32) -> u8 {
+pub(crate) fn to_byte(v: f32) -> u8 {
     if v.is_finite() {
         // Rounds half up: the value is not negative, and truncation is all `as` costs.
         (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8
@@ -371,7 +371,7 @@ impl Image {
 }
 
 /// Working-space colours per pixel, rows from the top: what shading and the air make and
-/// [`resolve`] encodes.
+/// [`Accumulation`](crate::pipeline::pixel_samples::Accumulation) averages and encodes.
 pub struct Radiance {
     pub width: u32,
     pub height: u32,
@@ -433,46 +433,6 @@ pub fn through_air(radiance: &mut Radiance, gbuffer: &GBuffer, air: &Atmosphere)
         });
 }
 
-/// Encodes working values into an image `samples` times smaller on each side, each pixel the
-/// mean of its `samples` x `samples` block (taken in the working space, so in linear light
-/// when shading is), times 2^exposure.
-pub fn resolve(radiance: &Radiance, samples: u32, exposure: f32, space: LightSpace) -> Image {
-    let n = samples.max(1) as usize;
-    let (width, height) = (radiance.width / n as u32, radiance.height / n as u32);
-    let (w, src_w) = (width as usize, radiance.width as usize);
-    let gain = exposure.exp2();
-    let weight = 1.0 / (n * n) as f32;
-    let pixels = (0..w * height as usize)
-        .into_par_iter()
-        .map(|i| {
-            let (x, y) = (i % w, i / w);
-            let c = if n == 1 {
-                radiance.pixels[y * src_w + x]
-            } else {
-                let mut sum = Vec3::ZERO;
-                for row in radiance.pixels[y * n * src_w..].chunks(src_w).take(n) {
-                    for c in &row[x * n..x * n + n] {
-                        // A sample that is not finite counts as black, not as a NaN pixel.
-                        sum += if c.is_finite() { *c } else { Vec3::ZERO };
-                    }
-                }
-                sum * weight
-            };
-            let c = c * gain;
-            let c = match space {
-                LightSpace::Display => c,
-                LightSpace::Linear => encode_srgb(c),
-            };
-            [to_byte(c.x), to_byte(c.y), to_byte(c.z), 255]
-        })
-        .collect();
-    Image {
-        width,
-        height,
-        pixels,
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -504,31 +464,6 @@ mod tests {
             assert!((back.x - v).abs() < 1e-5, "{v}: {back}");
         }
         assert!((encode_srgb(Vec3::splat(0.18)).x - 0.4614).abs() < 1e-3);
-    }
-
-    #[test]
-    fn resolving_averages_each_block_and_exposure_scales() {
-        let radiance = Radiance {
-            width: 4,
-            height: 2,
-            pixels: vec![
-                Vec3::splat(0.0),
-                Vec3::splat(1.0),
-                Vec3::splat(0.2),
-                Vec3::splat(0.2),
-                Vec3::splat(1.0),
-                Vec3::splat(f32::NAN),
-                Vec3::splat(0.2),
-                Vec3::splat(0.2),
-            ],
-        };
-        let image = resolve(&radiance, 2, 0.0, LightSpace::Display);
-        assert_eq!((image.width, image.height), (2, 1));
-        assert_eq!(image.pixels, vec![[128, 128, 128, 255], [51, 51, 51, 255]]);
-        let brighter = resolve(&radiance, 2, 1.0, LightSpace::Display);
-        assert_eq!(brighter.pixels[1], [102, 102, 102, 255]);
-        let linear = resolve(&radiance, 1, 0.0, LightSpace::Linear);
-        assert_eq!(linear.pixels[2], [124, 124, 124, 255]);
     }
 
     #[test]

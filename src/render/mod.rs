@@ -23,6 +23,7 @@ use crate::look::drape::DrapeError;
 use crate::pipeline::camera::{CameraError, View};
 use crate::pipeline::eye_pass::GBuffer;
 use crate::pipeline::mesh::{Mesh, MeshError};
+use crate::pipeline::pixel_samples::{Accumulation, sample_position};
 use crate::pipeline::shade::Image;
 use crate::pipeline::shadow::ShadowMask;
 use crate::pipeline::surface::Surface;
@@ -162,8 +163,8 @@ impl Renderer {
         Some(mesh.arc().clone())
     }
 
-    /// Renders `scene`. `cancel` is polled between chunks of work; `progress` hears of each
-    /// stage as it starts.
+    /// Renders `scene`: each of its samples a pixel in turn, averaged. `cancel` is polled
+    /// between chunks of work; `progress` hears of each stage as it starts.
     pub fn render(
         &mut self,
         scene: &Scene,
@@ -172,9 +173,44 @@ impl Renderer {
     ) -> Result<Frame, RenderError> {
         let start = Instant::now();
         check_settings(scene)?;
-        // Several samples per pixel: every pass runs at that many times the size, and the
-        // resolve averages each block (see `shade::resolve`).
-        let [width, height] = scene.size.map(|side| side * scene.samples);
+        let mut accumulation = Accumulation::new(scene.size);
+        let mut stats = Stats::default();
+        for k in 0..scene.samples * scene.samples {
+            let sample = self.render_sample(scene, k, &mut accumulation, cancel, progress)?;
+            stats = sample.after(stats);
+        }
+        progress(Stage::Resolve);
+        let resolving = Instant::now();
+        let image = accumulation.image(scene.exposure, scene.light_space);
+        stats.add_times(&[StageTime {
+            stage: Stage::Resolve,
+            ms: resolving.elapsed().as_secs_f64() * 1e3,
+            ran: true,
+        }]);
+        stats.total_ms = start.elapsed().as_secs_f64() * 1e3;
+        Ok(Frame { image, stats })
+    }
+
+    /// Renders sample `k` of the `scene.samples` x `scene.samples` a pixel takes (see
+    /// [`sample_position`]) and adds it to `accumulation`, an accumulation of the scene's
+    /// size: what the viewer calls, one sample at a time, while the view rests.
+    pub fn render_sample(
+        &mut self,
+        scene: &Scene,
+        k: u32,
+        accumulation: &mut Accumulation,
+        cancel: &Cancel,
+        progress: &mut dyn FnMut(Stage),
+    ) -> Result<Stats, RenderError> {
+        let start = Instant::now();
+        check_settings(scene)?;
+        let [width, height] = scene.size;
+        if [accumulation.width, accumulation.height] != scene.size {
+            return Err(RenderError::Settings(format!(
+                "a sample of {width} x {height} pixels added to an accumulation of {} x {}",
+                accumulation.width, accumulation.height
+            )));
+        }
         let vertices_allowed = self.vertices_allowed(width as usize * height as usize);
         let mut pass = Pass {
             run: Run::new(&mut self.cache, cancel, progress),
@@ -196,12 +232,15 @@ impl Renderer {
             EYE_NEAR,
             width,
             height,
-        )?;
+        )?
+        .jittered(sample_position(scene.samples, k));
         let plan = Plan::of(scene, light, &mesh, over_samples);
         let eye = pass.eye(&plan, &mesh, view)?;
         let colours = pass.colours(&eye.gbuffer, drape.as_ref(), colour_settings)?;
         let shadows = pass.shadows(&plan, &mesh, &eye, self.focus_light)?;
-        let image = pass.shade(light, &mesh, &eye, &shadows.mask, &colours)?;
+        let radiance = pass.shade(light, &mesh, &eye, &shadows.mask, &colours)?;
+        let texels = &eye.gbuffer.texels;
+        accumulation.add(&radiance, |i| texels[i].is_some());
         // The cache is free again once the stage times are taken: what it holds goes in the
         // statistics.
         let stages = std::mem::take(&mut pass.run.times);
@@ -212,8 +251,7 @@ impl Renderer {
             eye: &eye,
             shadows: &shadows,
         };
-        let stats = self.stats(scene, stages, start, counts);
-        Ok(Frame { image, stats })
+        Ok(self.stats(scene, stages, start, counts))
     }
 
     /// The statistics of a frame whose stages took `stages`.

@@ -20,8 +20,7 @@ use crate::pipeline::light_pass::{Focus, LightPass, LightSource};
 use crate::pipeline::mesh::{Heights, Mesh};
 use crate::pipeline::raster::Detail;
 use crate::pipeline::shade::{
-    AmbientShare, ColourSettings, Image, Lighting, Texture, resolve, shade, surface_colours,
-    through_air,
+    AmbientShare, ColourSettings, Lighting, Radiance, Texture, shade, surface_colours, through_air,
 };
 use crate::pipeline::shadow::{ShadowMask, ShadowMethod, SunDisc};
 use crate::pipeline::surface::Surface;
@@ -381,8 +380,7 @@ impl Pass<'_> {
         })
     }
 
-    /// The sky light (when the scene has some), shading, the haze and the resolve into the
-    /// image's pixels.
+    /// The sky light (when the scene has some), shading and the haze: the sample's colours.
     pub(super) fn shade(
         &mut self,
         light: LightSource,
@@ -390,7 +388,7 @@ impl Pass<'_> {
         eye: &Eye,
         mask: &ShadowMask,
         colours: &[glam::Vec3],
-    ) -> Result<Image, RenderError> {
+    ) -> Result<Radiance, RenderError> {
         let scene = self.scene;
         let sky_view = self.sky_light()?;
         let corner = mesh.positions.first().map_or(DVec3::ZERO, |v| v.as_dvec3());
@@ -414,9 +412,7 @@ impl Pass<'_> {
             self.run
                 .always(Stage::Haze, || through_air(&mut radiance, gbuffer, air));
         }
-        Ok(self.run.always(Stage::Resolve, || {
-            resolve(&radiance, scene.samples, scene.exposure, scene.light_space)
-        }))
+        Ok(radiance)
     }
 
     /// The sky-view factor, with sky light: it depends on the DEM and the exaggeration

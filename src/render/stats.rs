@@ -47,7 +47,7 @@ pub struct Stats {
     /// samples of the sun's disc).
     pub sun_radius_deg: f64,
     pub rays_per_pixel: usize,
-    /// Samples per pixel along each side (the passes ran at this many times the size).
+    /// Samples per pixel along each side (every pass ran once per sample).
     pub samples: u32,
     /// The visibility through the haze in km (0: none).
     pub haze_km: f64,
@@ -72,6 +72,27 @@ impl MemoryUse {
 }
 
 impl Stats {
+    /// These statistics of one sample after `earlier`, those of the samples before it: the
+    /// stages' times summed, the counts this sample's.
+    pub(super) fn after(mut self, earlier: Stats) -> Stats {
+        let mine = std::mem::replace(&mut self.stages, earlier.stages);
+        self.add_times(&mine);
+        self
+    }
+
+    /// Adds `times` to the stages' times: a stage's milliseconds summed, run if it ran once.
+    pub(super) fn add_times(&mut self, times: &[StageTime]) {
+        for time in times {
+            match self.stages.iter_mut().find(|s| s.stage == time.stage) {
+                Some(s) => {
+                    s.ms += time.ms;
+                    s.ran |= time.ran;
+                }
+                None => self.stages.push(time.clone()),
+            }
+        }
+    }
+
     /// The stages that ran, by name.
     pub fn ran(&self) -> Vec<&'static str> {
         self.stages

@@ -50,20 +50,6 @@ pub(super) fn check_settings(scene: &Scene) -> Result<(), RenderError> {
         ));
     }
     let [w, h] = scene.size;
-    if scene.samples > 1 {
-        let [sw, sh] = [
-            w as u64 * scene.samples as u64,
-            h as u64 * scene.samples as u64,
-        ];
-        if sw > MAX_IMAGE_SIDE as u64 || sh > MAX_IMAGE_SIDE as u64 || sw * sh > MAX_IMAGE_PIXELS {
-            return Err(RenderError::Settings(format!(
-                "{w} x {h} pixels at {n} x {n} samples each renders {sw} x {sh}, outside \
-                 {MAX_IMAGE_SIDE} x {MAX_IMAGE_SIDE} ({MAX_IMAGE_PIXELS} pixels at most): \
-                 take fewer samples or a smaller image",
-                n = scene.samples
-            )));
-        }
-    }
     if w == 0
         || h == 0
         || w > MAX_IMAGE_SIDE

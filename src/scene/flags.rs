@@ -466,7 +466,8 @@ pub const FLAGS: &[Flag] = &[
     Flag::value(
         "samples",
         "N",
-        "N x N samples per pixel (1 to 8), for smooth edges in stills",
+        "N x N samples per pixel (1 to 16): the frame rendered N^2 times, jittered within each \
+         pixel (stratified), and averaged, for smooth edges and the relief as the eye sees it",
         |s| Some(s.samples.to_string()),
         |s, v| {
             s.samples = v

@@ -68,8 +68,9 @@ pub struct Scene {
     pub sky_light: f64,
     /// Below this DEM height in metres the surface is water (None: no water).
     pub water_level: Option<f64>,
-    /// Samples per pixel along each side, 1 to [`MAX_SAMPLES`]: the image is rendered this
-    /// many times larger and each pixel is the mean of its block.
+    /// Samples per pixel along each side, 1 to [`MAX_SAMPLES`]: the frame is rendered once
+    /// per sample, jittered within each pixel, and each pixel is their mean (see
+    /// [`crate::pipeline::pixel_samples`]).
     pub samples: u32,
     /// The colours by height (with the elevation texture): a preset's name
     /// ([`crate::look::ramp::PRESETS`]) or a `gdaldem color-relief` colour file's path.
@@ -83,8 +84,8 @@ pub struct Scene {
 pub const DEFAULT_RAMP: &str = "elevation";
 /// The largest sun radius accepted, in degrees: an overcast look.
 pub const MAX_SUN_RADIUS_DEG: f64 = 10.0;
-/// The most samples per pixel along a side.
-pub const MAX_SAMPLES: u32 = 8;
+/// The most samples per pixel along a side: 256 renders of the frame.
+pub const MAX_SAMPLES: u32 = 16;
 /// The sun's angular radius seen from the Earth, in degrees.
 pub const SUN_RADIUS_DEG: f64 = 0.27;
 

@@ -4,6 +4,7 @@
 use std::path::Path;
 use std::sync::Arc;
 
+use demray::measure::converged::{Converged, converged};
 use demray::measure::evaluate::{decision_error, intensity_error};
 use demray::pipeline::eye_pass::GBuffer;
 use demray::pipeline::shadow::{ShadowMask, ShadowMethod};
@@ -80,6 +81,27 @@ pub(super) fn references(
         references.push(Measured::of(r, case, ms, frame));
     }
     Ok(references)
+}
+
+/// The converged picture of `base` (the exact method, up to `most` x `most` samples a
+/// pixel) that every picture's error is taken against.
+pub(super) fn truth(
+    r: &mut Renderer,
+    base: &Scene,
+    most: u32,
+    bar: &Progress,
+) -> Result<Converged, demray::RenderError> {
+    let truth = converged(r, base, most, &demray::Cancel::never(), &mut |k, n| {
+        bar.set(1.0, &format!("the truth, sample {} of {n}", k + 1));
+    })?;
+    eprintln!(
+        "  the truth: the exact method at {n} x {n} samples a pixel, {:.1} s, moving {:.2} grey levels from {h} x {h}",
+        truth.ms / 1e3,
+        truth.change.rmse,
+        n = truth.per_side,
+        h = truth.per_side / 2
+    );
+    Ok(truth)
 }
 
 /// The cases after the references: the methods in `chosen` at precision 1 and their default
@@ -220,6 +242,7 @@ pub(super) fn rows(
     references: &[Measured],
     measured: &[Measured],
     timed_reference: bool,
+    truth: Option<&Converged>,
 ) -> Vec<Row> {
     let finest = references.last().expect("at least one precision");
     let exact = measured
@@ -261,12 +284,13 @@ pub(super) fn rows(
                 decisions_differ_vs_exact: exact
                     .map(|e| decision_error((&m.gbuffer, &m.mask), (&e.gbuffer, &e.mask))),
                 intensity_vs_exact: exact.map(|e| intensity_error(&m.frame.image, &e.frame.image)),
+                picture: truth.map(|t| t.error_of(&m.frame.image)),
                 triangles: m.frame.stats.triangles,
                 shadow_rays: m.frame.stats.shadow_rays,
                 peak_memory_bytes: m.peak_memory_bytes,
             };
             eprintln!(
-                "  {:<10} p={:<5} R={:<5} lod={:<4} {:>9.1} ms  differ {:>7.3} %  rmse {:>6.2}  max {:>6.1}",
+                "  {:<10} p={:<5} R={:<5} lod={:<4} {:>9.1} ms  differ {:>7.3} %  rmse {:>6.2}  max {:>6.1}  vs truth {}",
                 row.method,
                 rounded(row.precision),
                 row.light_buffer,
@@ -274,7 +298,8 @@ pub(super) fn rows(
                 row.ms,
                 row.decisions_differ * 100.0,
                 row.intensity.rmse,
-                row.intensity.max
+                row.intensity.max,
+                row.picture.map_or("-".into(), |p| format!("{:.2}", p.rmse))
             );
             row
         })

@@ -58,6 +58,11 @@ pub struct BenchArgs {
     /// in memory from one tile (the time to make it is reported apart, as the load).
     #[arg(long)]
     pub upsample: Option<usize>,
+    /// The most samples a pixel along each side for the converged picture every method's
+    /// picture is measured against (the exact method, doubled from 2 x 2 until it moves by
+    /// less than half a grey level); 0 leaves the picture's error out.
+    #[arg(long, default_value_t = 16)]
+    pub truth_samples: u32,
     /// The fine detail's amplitude in metres at the source's cell size, halving in wavelength
     /// and shrinking by 2^-0.8 an octave down to two new cells (with --upsample).
     #[arg(long, default_value_t = 3.0)]
@@ -157,12 +162,20 @@ pub fn run(args: BenchArgs) -> CliResult {
     let (r, repeat) = (&mut renderer, args.repeat);
     let references = cases::references(r, &base, precisions, timed_reference, repeat, &bar)?;
     let measured = cases::measure(r, &base, cases::cases(chosen, precisions), repeat, &bar)?;
+    let truth = match args.truth_samples {
+        0 => None,
+        most => Some(cases::truth(r, &base, most, &bar)?),
+    };
+    let samples = match &truth {
+        Some(truth) => sections::samples(r, &base, repeat, truth)?,
+        None => Vec::new(),
+    };
     drop(bar);
     if let Some(path) = &args.diff {
         let finest = references.last().expect("at least one precision");
         cases::draw_differences(path, &measured, finest, chosen.is_some())?;
     }
-    let rows = cases::rows(&references, &measured, timed_reference);
+    let rows = cases::rows(&references, &measured, timed_reference, truth.as_ref());
 
     let moves = sections::moves(r, &base, repeat)?;
     let (savings, light_focus, soft_shadows, surface_fit) = if chosen.is_some() {
@@ -188,7 +201,9 @@ pub fn run(args: BenchArgs) -> CliResult {
         command: command_line(),
         width: args.size[0],
         height: args.size[1],
+        truth: truth.as_ref().map(report::Truth::of),
         rows,
+        samples,
         moves,
         savings,
         light_focus,

@@ -9,8 +9,11 @@ use demray::pipeline::shadow::ShadowMethod;
 use super::report::Report;
 use crate::cli::CliResult;
 
-/// Errors of exactly zero cannot sit on a log axis: they are drawn on this floor (percent).
-const ERROR_FLOOR_PERCENT: f64 = 1e-3;
+/// Errors of exactly zero cannot sit on a log axis: they are drawn on this floor.
+const ERROR_FLOOR: f64 = 1e-3;
+
+/// The default method's stills of 2 x 2 and 4 x 4 samples a pixel.
+const SAMPLES_SERIES: &str = "default, 2 x 2 and 4 x 4 samples";
 
 pub fn time_against_error(report: &Report, path: &Path) -> CliResult {
     plotters::style::register_font(
@@ -24,23 +27,30 @@ pub fn time_against_error(report: &Report, path: &Path) -> CliResult {
     {
         let root = BitMapBackend::with_buffer(&mut buffer, (w, h)).into_drawing_area();
         root.fill(&WHITE)?;
-        let points: Vec<(&str, f64, f64)> = report
+        // The picture's error against the converged one where the bench made it, else the
+        // share of decisions that differ from the exact reference.
+        let against_truth = report.truth.is_some();
+        let error_of = |r: &super::report::Row| match r.picture {
+            Some(p) => p.rmse,
+            None => r.decisions_differ_vs_finest * 100.0,
+        };
+        let mut points: Vec<(&str, f64, f64)> = report
             .rows
             .iter()
-            .map(|r| {
-                (
-                    r.method,
-                    r.ms.max(1e-3),
-                    (r.decisions_differ_vs_finest * 100.0).max(ERROR_FLOOR_PERCENT),
-                )
-            })
+            .map(|r| (r.method, r.ms.max(1e-3), error_of(r).max(ERROR_FLOOR)))
             .collect();
+        points.extend(report.samples.iter().filter(|s| s.per_side > 1).map(|s| {
+            (
+                SAMPLES_SERIES,
+                s.ms.max(1e-3),
+                s.picture.rmse.max(ERROR_FLOOR),
+            )
+        }));
         let (x0, x1) = points.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), p| {
             (lo.min(p.1), hi.max(p.1))
         });
-        let y1 = points
-            .iter()
-            .fold(ERROR_FLOOR_PERCENT * 10.0, |hi, p| hi.max(p.2));
+        let y1 = points.iter().fold(ERROR_FLOOR * 10.0, |hi, p| hi.max(p.2));
+        let y0 = points.iter().fold(y1, |lo, p| lo.min(p.2));
         let name = Path::new(&report.dem)
             .file_name()
             .map_or(report.dem.clone(), |n| n.to_string_lossy().into_owned());
@@ -57,15 +67,20 @@ pub fn time_against_error(report: &Report, path: &Path) -> CliResult {
             .y_label_area_size(80)
             .build_cartesian_2d(
                 (x0 / 1.5..x1 * 1.5).log_scale(),
-                (ERROR_FLOOR_PERCENT / 1.5..y1 * 2.0).log_scale(),
+                (y0 / 1.5..y1 * 2.0).log_scale(),
             )?;
         chart
             .configure_mesh()
             .x_desc("milliseconds per frame (median)")
-            .y_desc("terrain pixels lit/shadowed differently from the exact reference (%)")
+            .y_desc(if against_truth {
+                "grey levels RMSE from the converged picture"
+            } else {
+                "terrain pixels lit/shadowed differently from the exact reference (%)"
+            })
             .label_style(("sans-serif", 14))
             .draw()?;
         let methods = ShadowMethod::ALL.map(|m| m.name());
+        let methods = methods.iter().copied().chain([SAMPLES_SERIES]);
         let colours = [
             RGBColor(230, 140, 0),
             RED,
@@ -73,11 +88,13 @@ pub fn time_against_error(report: &Report, path: &Path) -> CliResult {
             RGBColor(0, 150, 0),
             BLACK,
             MAGENTA,
+            RGBColor(0, 160, 170),
+            RGBColor(120, 70, 20),
         ];
-        for (method, colour) in methods.iter().zip(colours) {
+        for (method, colour) in methods.zip(colours) {
             let series: Vec<(f64, f64)> = points
                 .iter()
-                .filter(|p| p.0 == *method)
+                .filter(|p| p.0 == method)
                 .map(|p| (p.1, p.2))
                 .collect();
             if series.is_empty() {
@@ -89,7 +106,7 @@ pub fn time_against_error(report: &Report, path: &Path) -> CliResult {
                         .iter()
                         .map(|(x, y)| Circle::new((*x, *y), 6, colour.filled())),
                 )?
-                .label(*method)
+                .label(method)
                 .legend(move |(x, y)| Circle::new((x, y), 6, colour.filled()));
         }
         chart

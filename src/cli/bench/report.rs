@@ -1,7 +1,8 @@
 //! What the bench reports: the table's rows and the sections after it, printed as a
 //! Markdown table and written as JSON, CSV and a plot.
 
-use demray::measure::evaluate::{FitError, IntensityError};
+use demray::measure::converged::Converged;
+use demray::measure::evaluate::{FitError, IntensityError, PictureError};
 use demray::scene::DEFAULT_LOD_ERROR_PX;
 use demray::support::output::save_text;
 use serde::Serialize;
@@ -30,11 +31,46 @@ pub struct Row {
     /// With `exact` among `--methods`: against the exact method at the DEM's own resolution.
     pub decisions_differ_vs_exact: Option<f64>,
     pub intensity_vs_exact: Option<IntensityError>,
+    /// The picture against the converged one (none with `--truth-samples 0`).
+    pub picture: Option<PictureError>,
     pub triangles: usize,
     pub shadow_rays: usize,
     /// The process's peak memory once this row's frames were made: the first row's is its
     /// method's alone, a later one's the most of every row so far.
     pub peak_memory_bytes: Option<u64>,
+}
+
+/// The converged picture the rows' pictures are measured against.
+#[derive(Clone, Debug, Serialize)]
+pub struct Truth {
+    /// Samples a pixel along each side, and whether the picture moved by less than half a
+    /// grey level from half as many (else they are the most allowed).
+    pub per_side: u32,
+    pub converged: bool,
+    pub change: PictureError,
+    pub ms: f64,
+}
+
+impl Truth {
+    pub(super) fn of(c: &Converged) -> Truth {
+        Truth {
+            per_side: c.per_side,
+            converged: c.converged,
+            change: c.change,
+            ms: c.ms,
+        }
+    }
+}
+
+/// The default method at a number of samples a pixel, against the converged picture.
+#[derive(Clone, Debug, Serialize)]
+pub struct SampleRow {
+    pub method: &'static str,
+    pub per_side: u32,
+    /// Median milliseconds per still, and how many one-sample frames that is.
+    pub ms: f64,
+    pub frames: f64,
+    pub picture: PictureError,
 }
 
 /// What a frame costs when only part of the scene changed: medians, the default method.
@@ -82,7 +118,9 @@ pub struct Report {
     pub command: String,
     pub width: u32,
     pub height: u32,
+    pub truth: Option<Truth>,
     pub rows: Vec<Row>,
+    pub samples: Vec<SampleRow>,
     pub moves: Moves,
     /// The sections after the table: absent when only some methods were asked for.
     pub savings: Option<Savings>,
@@ -166,10 +204,24 @@ fn print_table(report: &Report) {
     if let Some(bytes) = report.peak_memory_bytes {
         println!("peak memory {:.2} GB", bytes as f64 / 1e9);
     }
+    if let Some(t) = &report.truth {
+        println!(
+            "the truth: the exact method at {n} x {n} samples a pixel ({:.1} s), {} {:.2} grey levels RMSE from {h} x {h}",
+            t.ms / 1e3,
+            if t.converged {
+                "converged:"
+            } else {
+                "the most allowed, still"
+            },
+            t.change.rmse,
+            n = t.per_side,
+            h = t.per_side / 2
+        );
+    }
     println!(
-        "| method | precision | light buffer | LOD error | ms/frame | decisions differ | RMSE | max | vs finest: differ | vs exact: differ, RMSE | shadow rays |"
+        "| method | precision | light buffer | LOD error | ms/frame | vs truth: RMSE, p99, SSIM | decisions differ | RMSE | max | vs finest: differ | vs exact: differ, RMSE | shadow rays |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     for r in &report.rows {
         let vs_exact = match (r.decisions_differ_vs_exact, &r.intensity_vs_exact) {
             (Some(differ), Some(intensity)) => {
@@ -178,18 +230,33 @@ fn print_table(report: &Report) {
             _ => "-".to_string(),
         };
         println!(
-            "| {} | {} | {} | {} px | {:.1} | {:.3} % | {:.2} | {:.0} | {:.3} % | {vs_exact} | {} |",
+            "| {} | {} | {} | {} px | {:.1} | {} | {:.3} % | {:.2} | {:.0} | {:.3} % | {vs_exact} | {} |",
             r.method,
             rounded(r.precision),
             r.light_buffer,
             r.lod_error_px,
             r.ms,
+            r.picture.as_ref().map_or("-".into(), picture_cell),
             r.decisions_differ * 100.0,
             r.intensity.rmse,
             r.intensity.max,
             r.decisions_differ_vs_finest * 100.0,
             r.shadow_rays
         );
+    }
+    if !report.samples.is_empty() {
+        println!("\n| method | samples a pixel | ms/still | frames | vs truth: RMSE, p99, SSIM |");
+        println!("|---|---|---|---|---|");
+        for row in &report.samples {
+            println!(
+                "| {} | {n} x {n} | {:.1} | {:.2} | {} |",
+                row.method,
+                row.ms,
+                row.frames,
+                picture_cell(&row.picture),
+                n = row.per_side
+            );
+        }
     }
     let m = &report.moves;
     println!(
@@ -278,13 +345,21 @@ fn print_table(report: &Report) {
     }
 }
 
+/// A picture's error as the tables print it.
+fn picture_cell(p: &PictureError) -> String {
+    format!("{:.2}, {:.0}, {:.3}", p.rmse, p.p99, p.ssim)
+}
+
 fn to_csv(report: &Report) -> String {
     let mut out = String::from(
-        "method,precision,light_buffer,lod_error_px,ms,decisions_differ,rmse,max,decisions_differ_vs_finest,rmse_vs_finest,triangles,shadow_rays\n",
+        "method,precision,light_buffer,lod_error_px,ms,picture_rmse,picture_p99,picture_ssim,decisions_differ,rmse,max,decisions_differ_vs_finest,rmse_vs_finest,triangles,shadow_rays\n",
     );
     for r in &report.rows {
+        let picture = r.picture.map_or(",,".into(), |p| {
+            format!("{:.4},{:.1},{:.4}", p.rmse, p.p99, p.ssim)
+        });
         out += &format!(
-            "{},{},{},{},{:.3},{:.6},{:.4},{:.1},{:.6},{:.4},{},{}\n",
+            "{},{},{},{},{:.3},{picture},{:.6},{:.4},{:.1},{:.6},{:.4},{},{}\n",
             r.method,
             r.precision,
             r.light_buffer,

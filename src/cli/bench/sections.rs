@@ -1,8 +1,9 @@
 //! The sections after the bench's table: what each skipped stage saves, a frame after one
-//! change, the light pass focused on the seen points, and soft shadows.
+//! change, the light pass focused on the seen points, soft shadows, and samples a pixel.
 
 use std::time::Instant;
 
+use demray::measure::converged::Converged;
 use demray::measure::evaluate::{decision_error, intensity_error};
 use demray::pipeline::camera::View;
 use demray::pipeline::eye_pass::Visibility;
@@ -12,7 +13,7 @@ use demray::render::Renderer;
 use demray::scene::{DEFAULT_LOD_ERROR_PX, Light, Scene};
 use glam::DVec3;
 
-use super::report::{FocusCase, FocusSaving, Moves, Savings, SoftShadows};
+use super::report::{FocusCase, FocusSaving, Moves, SampleRow, Savings, SoftShadows};
 use super::{median, time_frames};
 
 /// What each skipped stage saves, on the default method.
@@ -265,4 +266,39 @@ pub(super) fn soft_shadows(
         decisions_differ: decision_error((&gbuffer, &mask), (&ref_gbuffer, &ref_mask)),
         point_sun_ms,
     })
+}
+
+/// The default method at 1 x 1, 2 x 2 and 4 x 4 samples a pixel, each against `truth`.
+pub(super) fn samples(
+    r: &mut Renderer,
+    base: &Scene,
+    repeat: usize,
+    truth: &Converged,
+) -> Result<Vec<SampleRow>, demray::RenderError> {
+    let mut rows: Vec<SampleRow> = Vec::new();
+    for per_side in [1, 2, 4] {
+        let scene = Scene {
+            samples: per_side,
+            ..base.clone()
+        };
+        let (ms, frame) = time_frames(r, &scene, repeat)?;
+        let one_sample_ms = rows.first().map_or(ms, |first| first.ms);
+        let row = SampleRow {
+            method: base.shadows.name(),
+            per_side,
+            ms,
+            frames: ms / one_sample_ms,
+            picture: truth.error_of(&frame.image),
+        };
+        eprintln!(
+            "  {} at {n} x {n} samples: {:.1} ms, {:.2} frames, {:.2} grey levels RMSE from the truth",
+            row.method,
+            row.ms,
+            row.frames,
+            row.picture.rmse,
+            n = per_side
+        );
+        rows.push(row);
+    }
+    Ok(rows)
 }

@@ -1,0 +1,162 @@
+//! The last step: samples within each pixel and their mean in 8-bit pixels.
+//!
+//! A still of N x N samples a pixel renders the whole frame N^2 times, each time with the
+//! view shifted by a sub-pixel offset (so that every stage that does not depend on the view,
+//! the mesh, the sun's sweep, the sky light, is made once), and averages the working-space
+//! colours. The offsets are the first N^2 points of an Owen-scrambled Sobol sequence, whose
+//! two first dimensions are a (0, 2)-sequence: for N a power of two they put one sample in
+//! each of the pixel's N x N sub-squares (stratified, each jittered within its square), and
+//! the sets are nested, so the first N^2 samples of a 2N x 2N still are the N x N still's.
+//! That is what lets the viewer accumulate a still sample by sample while the view rests,
+//! and the converged picture grow by doubling N without starting again.
+
+use glam::Vec3;
+use rayon::prelude::*;
+
+use crate::pipeline::shade::{Image, LightSpace, Radiance, encode_srgb, to_byte};
+
+/// The scramble of the sequence: any fixed value gives the same stratification.
+const SCRAMBLE: u32 = 0x5eed_d3a1;
+
+/// The most samples a pixel takes (the sequence's length, 2^16).
+pub const MAX_SAMPLES_PER_PIXEL: u32 = 1 << 16;
+
+/// Where sample `k` of `per_side` x `per_side` falls in its pixel, in pixels from the pixel's
+/// top-left corner: the pixel's centre when one sample is all a pixel takes.
+pub fn sample_position(per_side: u32, k: u32) -> [f64; 2] {
+    if per_side <= 1 {
+        return [0.5, 0.5];
+    }
+    let k = k % MAX_SAMPLES_PER_PIXEL;
+    [0, 1].map(|dimension| sobol_burley::sample(k, dimension, SCRAMBLE) as f64)
+}
+
+/// The sum of the samples taken so far of every pixel, and how many of them met terrain.
+pub struct Accumulation {
+    pub width: u32,
+    pub height: u32,
+    sum: Vec<Vec3>,
+    terrain: Vec<u16>,
+    samples: u32,
+}
+
+impl Accumulation {
+    pub fn new([width, height]: [u32; 2]) -> Accumulation {
+        let n = width as usize * height as usize;
+        Accumulation {
+            width,
+            height,
+            sum: vec![Vec3::ZERO; n],
+            terrain: vec![0; n],
+            samples: 0,
+        }
+    }
+
+    /// The samples added so far.
+    pub fn samples(&self) -> u32 {
+        self.samples
+    }
+
+    /// Adds one sample of every pixel; `is_terrain(pixel)` says whether it met terrain.
+    pub fn add(&mut self, radiance: &Radiance, is_terrain: impl Fn(usize) -> bool + Sync) {
+        assert_eq!(
+            (radiance.width, radiance.height),
+            (self.width, self.height),
+            "a sample of another size"
+        );
+        self.sum
+            .par_iter_mut()
+            .zip(self.terrain.par_iter_mut())
+            .zip(&radiance.pixels)
+            .enumerate()
+            .for_each(|(i, ((sum, terrain), c))| {
+                // A sample that is not finite counts as black, not as a NaN pixel.
+                *sum += if c.is_finite() { *c } else { Vec3::ZERO };
+                *terrain = terrain.saturating_add(is_terrain(i) as u16);
+            });
+        self.samples += 1;
+    }
+
+    /// The share of pixel `i`'s samples that met terrain (0 before any sample).
+    pub fn terrain_share(&self, i: usize) -> f32 {
+        self.terrain[i] as f32 / self.samples.max(1) as f32
+    }
+
+    /// The mean of the samples so far, times 2^`exposure`, encoded for `space`.
+    pub fn image(&self, exposure: f32, space: LightSpace) -> Image {
+        let gain = exposure.exp2();
+        let weight = 1.0 / self.samples.max(1) as f32;
+        let pixels = self
+            .sum
+            .par_iter()
+            .map(|sum| {
+                let c = *sum * weight * gain;
+                let c = match space {
+                    LightSpace::Display => c,
+                    LightSpace::Linear => encode_srgb(c),
+                };
+                [to_byte(c.x), to_byte(c.y), to_byte(c.z), 255]
+            })
+            .collect();
+        Image {
+            width: self.width,
+            height: self.height,
+            pixels,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn one_sample_is_the_pixel_centre() {
+        assert_eq!(sample_position(1, 0), [0.5, 0.5]);
+    }
+
+    /// For N a power of two the first N^2 samples put one in each of N x N sub-squares, and
+    /// as the first N^2 of (2N)^2 they are the N x N set: stratified and nested.
+    #[test]
+    fn samples_are_stratified_at_every_power_of_two() {
+        for n in [2u32, 4, 8, 16] {
+            let mut seen = vec![false; (n * n) as usize];
+            for k in 0..n * n {
+                let [u, v] = sample_position(n, k);
+                assert!((0.0..1.0).contains(&u) && (0.0..1.0).contains(&v));
+                let cell = (v * n as f64) as u32 * n + (u * n as f64) as u32;
+                assert!(
+                    !seen[cell as usize],
+                    "two samples in one of {n} x {n} squares"
+                );
+                seen[cell as usize] = true;
+            }
+            assert_eq!(sample_position(n, 3), sample_position(2 * n, 3));
+        }
+    }
+
+    #[test]
+    fn the_mean_of_samples_is_encoded_and_non_finite_samples_are_black() {
+        let radiance = |c: Vec3| Radiance {
+            width: 2,
+            height: 1,
+            pixels: vec![c, Vec3::splat(f32::NAN)],
+        };
+        let mut acc = Accumulation::new([2, 1]);
+        acc.add(&radiance(Vec3::splat(0.2)), |i| i == 0);
+        acc.add(&radiance(Vec3::splat(0.6)), |_| false);
+        let image = acc.image(0.0, LightSpace::Display);
+        // (0.2 + 0.6) / 2 * 255 = 102; the NaN pixel black.
+        assert_eq!(image.pixels, vec![[102, 102, 102, 255], [0, 0, 0, 255]]);
+        assert_eq!((acc.samples(), acc.terrain_share(0)), (2, 0.5));
+        assert_eq!(
+            acc.image(1.0, LightSpace::Display).pixels[0],
+            [204, 204, 204, 255]
+        );
+        // 0.4 in linear light is sRGB's 0.665.
+        assert_eq!(
+            acc.image(0.0, LightSpace::Linear).pixels[0],
+            [170, 170, 170, 255]
+        );
+    }
+}
