@@ -1,6 +1,7 @@
 //! The app: its state, the menu bar, and what happens each frame. It never renders: it
 //! posts each change of the scene to the [`worker`](super::worker) and draws whatever
-//! finished image is newest. The panels live in modules of their own.
+//! finished image is newest, a full render's refinement at rest included. The panels live in
+//! modules of their own.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -11,7 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use super::animation_panel::AnimationPanel;
 use super::canvas::ImageView;
-use super::controls::{self, FileWanted};
+use super::controls::{self, DEFAULT_SAMPLES_AT_REST, FileWanted};
 use super::dialogs::PendingDialog;
 use super::export_dialog::ExportDialog;
 use super::files::DemFiles;
@@ -25,7 +26,7 @@ use demray::map::{MapSettings, MapShadows, MapWindow};
 use demray::pipeline::shade::{Image, Texture};
 use demray::render::{Renderer, Stats};
 use demray::scene::file::DemSource;
-use demray::scene::{Light, Scene, angles};
+use demray::scene::{Light, MAX_SAMPLES, Scene, angles};
 use demray::stage::Stage;
 
 /// How many recently opened files the File menu lists.
@@ -44,6 +45,7 @@ struct Settings {
     export_path: Option<PathBuf>,
     keyframes: Vec<Keyframe>,
     animation_path: Option<PathBuf>,
+    samples_at_rest: Option<u32>,
 }
 
 /// The newest render shown in the central panel.
@@ -54,6 +56,23 @@ pub(super) struct Shown {
     pub image: Image,
     pub stats: Stats,
     pub quality: Quality,
+    /// For a full render refined at rest, how far the refinement has come.
+    pub refinement: Option<Refinement>,
+}
+
+/// How many of the jittered samples that refine a picture at rest it holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) struct Refinement {
+    /// The samples in the picture: 0 while it is the one-sample render.
+    pub samples: u32,
+    /// The samples it converges at: N x N.
+    pub of: u32,
+}
+
+impl Refinement {
+    pub fn converged(self) -> bool {
+        self.samples == self.of
+    }
 }
 
 /// What the central panel shows.
@@ -97,6 +116,8 @@ pub struct ViewerApp {
     /// from which exports take theirs: a DEM is fitted once, whatever is exported.
     pub(super) load: Option<Renderer>,
     pub(super) scene: Scene,
+    /// Samples a pixel along each side that refine the view while it rests (1: none).
+    pub(super) samples_at_rest: u32,
     /// A scene kept from the last run, used when its DEM finishes loading.
     pub(super) restore: Option<(DemFiles, Scene)>,
     /// The files being loaded.
@@ -105,8 +126,8 @@ pub struct ViewerApp {
     pub(super) coarse: bool,
     /// How much of the file being loaded has been read (0 to 1).
     pub(super) read_fraction: f32,
-    /// The scene and quality last posted to the worker, and its generation.
-    pub(super) requested: Option<(Scene, Quality)>,
+    /// The scene, quality and samples at rest last posted to the worker, and its generation.
+    pub(super) requested: Option<(Scene, Quality, u32)>,
     pub(super) requested_generation: u64,
     /// A newly opened terrain is first rendered as a preview, which comes in a fraction of
     /// the full render's time: `Some(0)` until it is asked for, then its generation until it
@@ -163,6 +184,10 @@ impl ViewerApp {
             dem: None,
             load: None,
             scene: settings.scene.clone().unwrap_or_default(),
+            samples_at_rest: settings
+                .samples_at_rest
+                .unwrap_or(DEFAULT_SAMPLES_AT_REST)
+                .clamp(1, MAX_SAMPLES),
             restore: settings.dem.clone().zip(settings.scene.clone()),
             loading: None,
             coarse: false,
@@ -326,16 +351,22 @@ impl ViewerApp {
         }
     }
 
-    /// True while a file loads, a render is outstanding, or an export runs.
+    /// True while a file loads, a render is outstanding or refined at rest, or an export runs.
     pub fn is_busy(&self) -> bool {
         self.loading.is_some()
             || self.export.job.is_some()
             || self.animation.is_busy()
             || (self.dem.is_some()
                 && (match self.mode {
-                    ViewMode::ThreeD => self.requested.is_none(),
+                    ViewMode::ThreeD => self.requested.is_none() || self.refining().is_some(),
                     ViewMode::Map => self.requested_map.is_none(),
                 } || self.answered_generation < self.requested_generation))
+    }
+
+    /// The refinement of the picture shown, while samples are still to come.
+    pub(super) fn refining(&self) -> Option<Refinement> {
+        let refinement = self.shown.as_ref()?.refinement?;
+        (!refinement.converged()).then_some(refinement)
     }
 
     fn handle_replies(&mut self, ctx: &egui::Context) {
@@ -415,13 +446,50 @@ impl ViewerApp {
                     self.stage = None;
                     let old = self.shown.take().map(|s| s.texture);
                     let texture = TiledTexture::upload(ctx, old, "render", &frame.image);
+                    // The newest full render is refined by the samples that follow it.
+                    let refinement = match self.requested {
+                        Some((_, Quality::Full, per_side))
+                            if quality == Quality::Full
+                                && generation == self.requested_generation
+                                && per_side > 1 =>
+                        {
+                            Some(Refinement {
+                                samples: 0,
+                                of: per_side * per_side,
+                            })
+                        }
+                        _ => None,
+                    };
                     self.shown = Some(Shown {
                         texture,
                         #[cfg(test)]
                         image: frame.image,
                         stats: frame.stats,
                         quality,
+                        refinement,
                     });
+                }
+                Reply::Accumulated {
+                    generation,
+                    image,
+                    samples,
+                    of,
+                } => {
+                    // The samples of a superseded request belong to another picture.
+                    if generation != self.requested_generation {
+                        continue;
+                    }
+                    let Some(mut shown) = self.shown.take() else {
+                        continue;
+                    };
+                    shown.texture =
+                        TiledTexture::upload(ctx, Some(shown.texture), "render", &image);
+                    #[cfg(test)]
+                    {
+                        shown.image = image;
+                    }
+                    shown.refinement = Some(Refinement { samples, of });
+                    self.shown = Some(shown);
                 }
                 Reply::RenderFailed {
                     generation,
@@ -430,6 +498,12 @@ impl ViewerApp {
                     self.answered_generation = self.answered_generation.max(generation);
                     self.stage = None;
                     self.error = Some(format!("Cannot render: {message}"));
+                    // A sample that failed ends the refinement.
+                    if generation == self.requested_generation
+                        && let Some(shown) = &mut self.shown
+                    {
+                        shown.refinement = None;
+                    }
                 }
             }
         }
@@ -505,19 +579,22 @@ impl ViewerApp {
             self.first_preview = None;
         }
         let previewing = dragging || self.first_preview.is_some();
+        // A coarse copy is not refined: the full grid's read needs the cores.
+        let samples_at_rest = if self.coarse { 1 } else { self.samples_at_rest };
         let up_to_date = matches!(&self.requested,
-            Some((scene, quality)) if *scene == self.scene && (*quality == Quality::Full || previewing));
+            Some((scene, quality, at_rest)) if *scene == self.scene
+                && ((*quality == Quality::Full && *at_rest == samples_at_rest) || previewing));
         if !up_to_date {
             let quality = if previewing {
                 Quality::Preview
             } else {
                 Quality::Full
             };
-            self.requested_generation = self.worker.render(&self.scene, quality);
+            self.requested_generation = self.worker.render(&self.scene, quality, samples_at_rest);
             if self.first_preview.is_some() {
                 self.first_preview = Some(self.requested_generation);
             }
-            self.requested = Some((self.scene.clone(), quality));
+            self.requested = Some((self.scene.clone(), quality, samples_at_rest));
             self.frames.worst_ui_ms = 0.0;
             self.frames.worst_gap_ms = 0.0;
         }
@@ -591,7 +668,8 @@ impl eframe::App for ViewerApp {
                 .default_size(330.0)
                 .show(ui, |ui| {
                     egui::ScrollArea::vertical().show(ui, |ui| {
-                        let wanted = controls::show(ui, &mut self.scene, &dem);
+                        let wanted =
+                            controls::show(ui, &mut self.scene, &mut self.samples_at_rest, &dem);
                         self.open_colour_dialog(ui.ctx(), wanted);
                         self.heightmap_controls(ui, &dem);
                         self.animation_controls(ui);
@@ -626,6 +704,7 @@ impl eframe::App for ViewerApp {
             export_path: Some(PathBuf::from(&self.export.path)),
             keyframes: self.animation.keyframes.clone(),
             animation_path: Some(PathBuf::from(&self.animation.path)),
+            samples_at_rest: Some(self.samples_at_rest),
         };
         eframe::set_value(storage, eframe::APP_KEY, &settings);
     }
@@ -750,5 +829,11 @@ impl ViewerApp {
     /// The error the window shows, if any.
     pub fn error(&self) -> Option<&str> {
         self.error.as_deref()
+    }
+
+    /// How far the picture shown is refined at rest: its samples and how many it takes.
+    pub fn refinement(&self) -> Option<[u32; 2]> {
+        let r = self.shown.as_ref()?.refinement?;
+        Some([r.samples, r.of])
     }
 }

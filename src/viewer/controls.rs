@@ -1,8 +1,9 @@
 //! The side panel: every setting of the scene as a slider with its unit and a typed value,
 //! in groups that each have a reset, with ranges taken from the DEM's extent.
 //!
-//! The controls edit a [`Scene`] in place; the app compares it with what it last asked the
-//! worker for, so a control needs no callback of its own.
+//! The controls edit a [`Scene`] in place, and the samples that refine the view at rest; the
+//! app compares them with what it last asked the worker for, so a control needs no callback of
+//! its own.
 
 use std::ops::RangeInclusive;
 use std::path::Path;
@@ -15,7 +16,28 @@ use demray::dem::Dem;
 use demray::look::ramp::PRESETS;
 use demray::pipeline::shade::{Material, Normals, Texture};
 use demray::pipeline::shadow::ShadowMethod;
-use demray::scene::{Light, Scene};
+use demray::scene::{Light, MAX_SAMPLES, Scene};
+
+/// Samples a pixel along each side that refine the view while it rests, until changed.
+pub const DEFAULT_SAMPLES_AT_REST: u32 = 4;
+
+/// Samples a pixel along each side, `n`, as "n x n".
+pub fn samples_text(n: f64, _decimals: RangeInclusive<usize>) -> String {
+    format!("{n} x {n}")
+}
+
+/// Samples along each side typed as "n" or "n x n".
+pub fn parse_samples(text: &str) -> Option<f64> {
+    text.split('x').next()?.trim().parse().ok()
+}
+
+/// A control for samples a pixel along each side, shown as "n x n".
+pub fn samples_slider<'a>(samples: &'a mut u32, label: &str) -> Slider<'a> {
+    Slider::new(samples, 1..=MAX_SAMPLES)
+        .text(label)
+        .custom_formatter(samples_text)
+        .custom_parser(parse_samples)
+}
 
 /// Slider ranges that follow the DEM: positions reach a span and a half around it.
 struct Ranges {
@@ -89,8 +111,14 @@ pub enum FileWanted {
     Drape,
 }
 
-/// Shows every control for `scene` of `dem`; says which file dialog, if any, was asked for.
-pub fn show(ui: &mut egui::Ui, scene: &mut Scene, dem: &Dem) -> Option<FileWanted> {
+/// Shows every control for `scene` of `dem` and for the samples that refine it at rest; says
+/// which file dialog, if any, was asked for.
+pub fn show(
+    ui: &mut egui::Ui,
+    scene: &mut Scene,
+    samples_at_rest: &mut u32,
+    dem: &Dem,
+) -> Option<FileWanted> {
     let mut wanted = None;
     let ranges = Ranges::for_dem(dem, scene.exaggeration);
     let defaults = Scene::default();
@@ -207,6 +235,13 @@ pub fn show(ui: &mut egui::Ui, scene: &mut Scene, dem: &Dem) -> Option<FileWante
                 (ShadowMethod::None, "None"),
             ],
         );
+        ui.add(samples_slider(samples_at_rest, "Samples at rest"))
+            .on_hover_text(
+                "While the view rests, its picture is refined sample by sample, up to N x N \
+                 renders of the whole frame, each shifted within every pixel, averaged: the \
+                 still an export of N x N samples a pixel writes. Each sample costs as much as \
+                 a full render; any change starts again from one sample (1: not refined)",
+            );
         ui.horizontal(|ui| {
             ui.label("View image");
             ui.add(
@@ -228,6 +263,7 @@ pub fn show(ui: &mut egui::Ui, scene: &mut Scene, dem: &Dem) -> Option<FileWante
         scene.light_resolution = defaults.light_resolution;
         scene.shadows = defaults.shadows;
         scene.size = defaults.size;
+        *samples_at_rest = DEFAULT_SAMPLES_AT_REST;
     }
 
     if group(ui, "Terrain", |ui| {

@@ -1,11 +1,13 @@
-//! The export window: a file and a size, Export, Cancel and "Copy as command line", with the
-//! job's progress and outcome. The file chooser runs off the UI thread.
+//! The export window: a file, a size and samples a pixel (by default the view's samples at
+//! rest, so that the still is the picture the view converges to), Export, Cancel and "Copy as
+//! command line", with the job's progress and outcome. The file chooser runs off the UI thread.
 
 use std::path::PathBuf;
 
 use eframe::egui::{self, Color32};
 
 use super::app::{ViewerApp, file_name};
+use super::controls::samples_slider;
 use super::dialogs::PendingDialog;
 use super::export::{ExportEvent, ExportJob, MAX_EXPORT_SIZE};
 use demray::scene::Scene;
@@ -17,6 +19,8 @@ pub(super) struct ExportDialog {
     pub open: bool,
     pub path: String,
     pub size: [u32; 2],
+    /// Samples a pixel along each side, where set here (None: the view's samples at rest).
+    pub samples: Option<u32>,
     pub job: Option<ExportJob>,
     /// The file chooser, while it is open.
     browsing: Option<PendingDialog<PathBuf>>,
@@ -32,6 +36,7 @@ impl ExportDialog {
             open: false,
             path,
             size,
+            samples: None,
             job: None,
             browsing: None,
             message: None,
@@ -120,9 +125,21 @@ impl ViewerApp {
                 }
             }
         });
+        let mut samples = dialog.samples.unwrap_or(self.samples_at_rest);
+        if ui
+            .add(samples_slider(&mut samples, "Samples a pixel"))
+            .on_hover_text(
+                "N x N renders of the whole frame, each shifted within every pixel, averaged; \
+                 by default the view's samples at rest, whose picture this is once converged",
+            )
+            .changed()
+        {
+            dialog.samples = Some(samples);
+        }
         let png = PathBuf::from(dialog.path.trim());
         let scene = Scene {
             size: dialog.size,
+            samples,
             ..self.scene.clone()
         };
         let command = command_line(&source, &scene, &png);

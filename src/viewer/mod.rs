@@ -3,7 +3,8 @@
 //!
 //! The app ([`app`]) never renders: it posts each change of the scene to the [`worker`] and
 //! draws whatever finished image is newest. While a control or the image is being dragged it
-//! asks for quick previews, and for the full render once the drag ends. Dropping a file
+//! asks for quick previews, and for the full render once the drag ends, refined by jittered
+//! samples a pixel while the view rests. Dropping a file
 //! anywhere opens it (several dropped together open as one mosaic, [`files`]); a file that
 //! cannot be opened is reported and the previous terrain stays. Dialogs run off the UI thread ([`dialogs`]), so the window never waits.
 

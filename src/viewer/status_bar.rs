@@ -1,5 +1,6 @@
-//! The status bar: the open DEM, the newest render's stage times (or "reused"), its counts,
-//! the interface's own frame time, and a progress bar while work runs.
+//! The status bar: the open DEM, the newest render's stage times (or "reused"), how far it is
+//! refined at rest, its counts, the interface's own frame time, and a progress bar while work
+//! runs.
 
 use std::time::Instant;
 
@@ -120,6 +121,15 @@ impl ViewerApp {
                     };
                     ui.label(text);
                 }
+                if let Some(r) = shown.refinement.filter(|r| r.samples > 0) {
+                    ui.separator();
+                    ui.label(if r.converged() {
+                        let n = r.of.isqrt();
+                        format!("converged, {n} x {n} samples")
+                    } else {
+                        format!("sample {} of {}", r.samples, r.of)
+                    });
+                }
                 ui.separator();
                 let flagged = if s.lit > 0 {
                     format!(", {} flagged lit", s.lit)
@@ -167,6 +177,7 @@ impl ViewerApp {
             if self.is_busy() {
                 ui.separator();
                 let stage = self.stage.unwrap_or(Stage::Surface);
+                let refining = self.refining();
                 let (label, fraction) = match (self.loading.as_ref(), self.stage, self.mode) {
                     (Some(_), ..) if self.read_fraction < 1.0 => {
                         ("reading the file", self.read_fraction)
@@ -174,6 +185,10 @@ impl ViewerApp {
                     (Some(_), ..) => ("fitting the surface", 1.0),
                     // The map reports no stages: it is shading until it is shown.
                     (None, None, ViewMode::Map) => ("shading the map", 0.5),
+                    // Samples report no stages: the picture is refined until it converges.
+                    (None, None, ViewMode::ThreeD) if let Some(r) = refining => {
+                        ("refining at rest", r.samples as f32 / r.of as f32)
+                    }
                     (None, ..) => (stage.name(), stage.fraction()),
                 };
                 ui.add(

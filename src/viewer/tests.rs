@@ -42,13 +42,19 @@ enum Drawn {
     OnTheDevice,
 }
 
-/// The app in a window of `size` points, opened on `dem`, with its first render shown.
+/// The app in a window of `size` points, opened on `dem`, with its first render shown. Its
+/// view is not refined at rest (a test that wants it sets its samples at rest): what the
+/// tests below look at is the one-sample render a change brings at once.
 fn open_in(dem: PathBuf, size: [f32; 2], drawn: Drawn) -> Harness<'static, ViewerApp> {
     let mut builder = Harness::builder().with_size(size);
     if drawn == Drawn::OnTheDevice {
         builder = builder.wgpu();
     }
-    let mut harness = builder.build_eframe(move |cc| ViewerApp::new(cc, vec![dem], bundled()));
+    let mut harness = builder.build_eframe(move |cc| {
+        let mut app = ViewerApp::new(cc, vec![dem], bundled());
+        app.samples_at_rest = 1;
+        app
+    });
     settle(&mut harness);
     assert_eq!(harness.state().error(), None);
     harness
@@ -920,6 +926,7 @@ fn settings_persist_between_runs() {
     first
         .get_by_role_and_label(egui::accesskit::Role::Slider, "Diffuse red")
         .set_value_accesskit(0.3);
+    set_samples_at_rest(&mut first, 2);
     settle(&mut first);
     let scene = first.state().scene().clone();
     let mut storage = FileStorage::open(file.clone());
@@ -939,6 +946,7 @@ fn settings_persist_between_runs() {
     assert_eq!(second.state().error(), None);
     second.get_by_label("pyrenees_crop.png");
     assert_eq!(second.state().scene(), &scene);
+    assert_eq!(second.state().samples_at_rest, 2);
     assert!(
         second.state().shown().is_some(),
         "it renders the restored scene"
@@ -1138,4 +1146,164 @@ fn run_command_line(command: &str) {
     let args = <crate::cli::Args as clap::Parser>::try_parse_from(&words)
         .unwrap_or_else(|e| panic!("{command}: {e}"));
     crate::cli::run(args).unwrap_or_else(|e| panic!("{command}: {e}"));
+}
+
+/// Sets the Samples at rest slider to `n` (samples a pixel along each side).
+fn set_samples_at_rest(harness: &mut Harness<'static, ViewerApp>, n: u32) {
+    harness
+        .get_by_role_and_label(egui::accesskit::Role::Slider, "Samples at rest")
+        .set_value_accesskit(n as f64);
+    harness.step();
+}
+
+/// `scene` rendered as `demray render --samples=N` renders it, on a renderer of its own.
+fn still(dem: &std::sync::Arc<demray::dem::Dem>, scene: &demray::Scene, n: u32) -> Vec<[u8; 4]> {
+    let scene = demray::Scene {
+        samples: n,
+        ..scene.clone()
+    };
+    let mut renderer = demray::Renderer::new(dem.clone());
+    let frame = renderer
+        .render(&scene, &demray::Cancel::never(), &mut |_| {})
+        .unwrap();
+    frame.image.pixels
+}
+
+#[test]
+fn the_view_at_rest_converges_to_the_still_of_as_many_samples() {
+    let mut harness = open(data("pyrenees_crop.png"));
+    harness.state_mut().scene_mut().size = [160, 90];
+    set_samples_at_rest(&mut harness, 2);
+    settle(&mut harness);
+    let app = harness.state();
+    assert_eq!(app.refinement(), Some([4, 4]), "all 2 x 2 samples are in");
+    harness.get_by_label("converged, 2 x 2 samples");
+    let (dem, _) = app.dem().unwrap();
+    let (image, _, preview) = app.shown().unwrap();
+    assert!(!preview);
+    assert!(
+        image.pixels == still(dem, app.scene(), 2),
+        "the picture at rest is the still of 2 x 2 samples a pixel"
+    );
+    assert!(
+        image.pixels != still(dem, app.scene(), 1),
+        "and not the one-sample render"
+    );
+}
+
+/// The replies of `worker` until `last` says one is the last wanted, in order.
+fn replies_until(
+    worker: &super::worker::Worker,
+    mut last: impl FnMut(&super::worker::Reply) -> bool,
+) -> Vec<super::worker::Reply> {
+    let start = Instant::now();
+    let mut replies = Vec::new();
+    loop {
+        for reply in worker.replies() {
+            let done = last(&reply);
+            replies.push(reply);
+            if done {
+                return replies;
+            }
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(120),
+            "the worker has not answered in two minutes"
+        );
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
+/// The worker's replies are read one by one here, none drained unseen as the app drains them
+/// between frames.
+#[test]
+fn a_change_while_the_view_rests_starts_its_samples_again() {
+    use super::worker::{Quality, Reply, Worker};
+    let mut worker = Worker::spawn(egui::Context::default());
+    worker.open(
+        super::files::DemFiles::one(data("pyrenees_crop.png")),
+        Default::default(),
+    );
+    let opened = replies_until(&worker, |r| matches!(r, Reply::Opened { .. }));
+    let Some(Reply::Opened { dem, .. }) = opened.into_iter().last() else {
+        unreachable!()
+    };
+    let mut scene = demray::Scene {
+        size: [320, 180],
+        ..demray::Scene::default()
+    };
+    scene.aim_at(&dem);
+    let sampled = |replies: &[Reply], generation: u64| -> Vec<u32> {
+        replies
+            .iter()
+            .filter_map(|r| match r {
+                Reply::Accumulated {
+                    generation: g,
+                    samples,
+                    of: 16,
+                    ..
+                } if *g == generation => Some(*samples),
+                _ => None,
+            })
+            .collect()
+    };
+
+    let first = worker.render(&scene, Quality::Full, 4);
+    let before = replies_until(
+        &worker,
+        |r| matches!(r, Reply::Accumulated { generation, samples: 2, .. } if *generation == first),
+    );
+    assert_eq!(sampled(&before, first), [1, 2]);
+    // The sun moves while the first scene's samples are being added.
+    scene.light = demray::Light::Sun {
+        azimuth: 135.0,
+        altitude: 25.0,
+    };
+    let second = worker.render(&scene, Quality::Full, 4);
+    let after = replies_until(
+        &worker,
+        |r| matches!(r, Reply::Accumulated { generation, samples: 16, .. } if *generation == second),
+    );
+    let starts = after
+        .iter()
+        .position(|r| matches!(r, Reply::Rendered { generation, .. } if *generation == second))
+        .expect("the new scene's one-sample render");
+    assert!(
+        sampled(&after[starts..], first).is_empty(),
+        "the first scene's samples stop once the sun moves"
+    );
+    assert_eq!(
+        sampled(&after, second),
+        (1..=16).collect::<Vec<_>>(),
+        "counted again from one"
+    );
+    let Some(Reply::Accumulated { image, .. }) = after.last() else {
+        unreachable!()
+    };
+    assert!(
+        image.pixels == still(&dem, &scene, 4),
+        "the new scene's samples alone: the still of 4 x 4 samples a pixel"
+    );
+}
+
+#[test]
+fn an_export_takes_the_samples_at_rest_and_writes_the_converged_picture() {
+    let mut harness = open(data("pyrenees_crop.png"));
+    harness.state_mut().scene_mut().size = [160, 90];
+    set_samples_at_rest(&mut harness, 3);
+    settle(&mut harness);
+    assert_eq!(harness.state().refinement(), Some([9, 9]));
+    let converged = shown_pixels(&harness);
+    let dir = scratch("converged");
+    let png = dir.join("still.png");
+    export_through_the_dialog(&mut harness, &png, "160 x 90");
+    harness.get_by_label_contains("Wrote");
+    harness.get_by_label_contains("--samples=3");
+    let file = demray::scene::file::SceneFile::read(&png.with_extension("json")).unwrap();
+    assert_eq!(file.scene.samples, 3, "the view's samples at rest");
+    let written = image::open(&png).unwrap().to_rgba8();
+    assert_eq!((written.width(), written.height()), (160, 90));
+    let written: Vec<[u8; 4]> = written.pixels().map(|p| p.0).collect();
+    assert!(written == converged, "the still is the converged view");
+    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -7,6 +7,10 @@
 //! copy (when the file offers one quickly, [`load_coarse`]) and then the full grid, so the
 //! worker renders the coarse copy while the rest is read. The worker skips cancelled requests it has not started, and running work polls
 //! its flag between chunks, so an outdated render stops promptly and the newest request wins.
+//! A full render at rest is then refined, as Blender's viewport refines its picture: the
+//! worker adds the scene's jittered samples one at a time ([`Renderer::render_sample`]) and
+//! sends the mean so far after each, looking at its queue between samples, so that any newer
+//! request ends the refinement and starts again from one sample.
 //! Replies arrive on a channel; the UI drains it each frame and is woken by `request_repaint`
 //! whenever one is sent. Dropping the worker cancels everything and does not wait for the
 //! thread, so quitting returns at once.
@@ -21,6 +25,7 @@ use demray::dem::DemError;
 use demray::dem::format::{LoadOptions, load_coarse, load_mosaic_cancellable};
 use demray::look::ramp::Ramp;
 use demray::map::{Highs, MapError, MapImage, MapSettings, MapWindow, colour_map, render_map};
+use demray::pipeline::pixel_samples::Accumulation;
 use demray::pipeline::shade::Image;
 use demray::render::{Frame, RenderError, Renderer};
 use demray::scene::Scene;
@@ -40,7 +45,8 @@ pub enum Quality {
 
 impl Quality {
     /// The scene actually rendered for `scene` at this quality: the interactive view takes
-    /// one sample per pixel (several are for exported stills).
+    /// one sample per pixel, so that its picture comes at once (the samples that refine it
+    /// at rest follow).
     pub fn apply(self, scene: &Scene) -> Scene {
         match self {
             Quality::Full => Scene {
@@ -136,6 +142,8 @@ enum Request {
         // Boxed: a scene is large beside the other requests.
         scene: Box<Scene>,
         quality: Quality,
+        /// Samples a pixel along each side that refine a full render at rest (1: none).
+        samples_at_rest: u32,
         cancel: Cancel,
     },
 }
@@ -198,6 +206,14 @@ pub enum Reply {
         quality: Quality,
         frame: Frame,
     },
+    /// The full render of the request `generation` refined at rest: the mean of its first
+    /// `samples` of `of` jittered samples a pixel.
+    Accumulated {
+        generation: u64,
+        image: Image,
+        samples: u32,
+        of: u32,
+    },
     RenderFailed {
         generation: u64,
         message: String,
@@ -252,12 +268,15 @@ impl Worker {
     }
 
     /// Asks for a render of `scene`, superseding every earlier render; returns its generation.
-    pub fn render(&mut self, scene: &Scene, quality: Quality) -> u64 {
+    /// A full render is then refined by `samples_at_rest` x `samples_at_rest` jittered samples
+    /// a pixel until a newer request comes (1: not refined).
+    pub fn render(&mut self, scene: &Scene, quality: Quality, samples_at_rest: u32) -> u64 {
         let generation = self.next_render();
         self.send(Request::Render {
             generation,
             scene: Box::new(quality.apply(scene)),
             quality,
+            samples_at_rest,
             cancel: self.render.clone(),
         });
         generation
@@ -312,6 +331,53 @@ fn preview_mesh(scene: &Scene, dem: &demray::dem::Dem) -> Scene {
     }
 }
 
+/// A full render being refined at rest: `scene` (with its samples a pixel at rest) and the
+/// samples added so far.
+struct Accumulating {
+    generation: u64,
+    scene: Scene,
+    accumulation: Accumulation,
+    cancel: Cancel,
+}
+
+impl Accumulating {
+    /// Adds the next sample, rendered by `renderer`, and sends the picture so far; says whether
+    /// samples remain.
+    fn add_sample(&mut self, renderer: &mut Renderer, reply: &impl Fn(Reply)) -> bool {
+        let k = self.accumulation.samples();
+        let of = self.scene.samples * self.scene.samples;
+        let added = renderer.render_sample(
+            &self.scene,
+            k,
+            &mut self.accumulation,
+            &self.cancel,
+            &mut |_| {},
+        );
+        match added {
+            Ok(_) => {
+                let image = self
+                    .accumulation
+                    .image(self.scene.exposure, self.scene.light_space);
+                reply(Reply::Accumulated {
+                    generation: self.generation,
+                    image,
+                    samples: k + 1,
+                    of,
+                });
+                k + 1 < of
+            }
+            Err(RenderError::Cancelled) => false,
+            Err(e) => {
+                reply(Reply::RenderFailed {
+                    generation: self.generation,
+                    message: e.to_string(),
+                });
+                false
+            }
+        }
+    }
+}
+
 fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Context) {
     let reply = |r: Reply| {
         let _ = replies.send(r);
@@ -329,8 +395,34 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
     let mut highs: Option<Highs> = None;
     // Where to say that a coarse copy's first picture is made.
     let mut coarse_pictured: Option<Sender<()>> = None;
-    while let Ok(first) = requests.recv() {
-        let pending: Vec<Request> = std::iter::once(first).chain(requests.try_iter()).collect();
+    // The full render being refined, until a newer request cancels it.
+    let mut accumulating: Option<Accumulating> = None;
+    loop {
+        if accumulating
+            .as_ref()
+            .is_some_and(|a| a.cancel.is_cancelled())
+        {
+            accumulating = None;
+        }
+        let pending: Vec<Request> = if accumulating.is_some() {
+            requests.try_iter().collect()
+        } else {
+            let Ok(first) = requests.recv() else {
+                return; // the app has quit
+            };
+            std::iter::once(first).chain(requests.try_iter()).collect()
+        };
+        if pending.is_empty() {
+            // Nothing newer asked for: one more sample of the picture at rest.
+            let more = match (accumulating.as_mut(), renderers.as_mut()) {
+                (Some(a), Some((full, _))) => a.add_sample(full, &reply),
+                _ => false,
+            };
+            if !more {
+                accumulating = None;
+            }
+            continue;
+        }
         for request in pending {
             if request.cancel().is_cancelled() {
                 continue; // superseded before it started
@@ -358,6 +450,7 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
                         let coarse = pictured.is_some();
                         coarse_pictured = pictured;
                         let dem = Arc::new(*dem);
+                        accumulating = None; // a picture of the old terrain
                         drop(renderers.take()); // free the old terrain's caches first
                         map_copy = None;
                         mapped = None;
@@ -464,6 +557,7 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
                     generation,
                     scene,
                     quality,
+                    samples_at_rest,
                     cancel,
                 } => {
                     let Some((full, preview)) = renderers.as_mut() else {
@@ -488,6 +582,19 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
                             });
                             if let Some(pictured) = coarse_pictured.take() {
                                 let _ = pictured.send(());
+                            }
+                            // Refined by the same renderer, which keeps what does not depend
+                            // on the view (the mesh, the sun's sweep) for every sample.
+                            if quality == Quality::Full && samples_at_rest > 1 {
+                                accumulating = Some(Accumulating {
+                                    generation,
+                                    accumulation: Accumulation::new(scene.size),
+                                    scene: Scene {
+                                        samples: samples_at_rest,
+                                        ..*scene
+                                    },
+                                    cancel,
+                                });
                             }
                         }
                         Err(RenderError::Cancelled) => {}
