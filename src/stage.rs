@@ -83,6 +83,12 @@ stages! {
     LightPass => "light_pass",
     /// The shadow decision per pixel.
     Shadows => "shadows",
+    /// The summed-area table of the terrain's normals that shading reads at each pixel's footprint:
+    /// depends on the DEM and the exaggeration alone.
+    NormalPyramid => "normal_pyramid",
+    /// The mean normal under every pixel's footprint: neither a light nor a material change
+    /// reruns it.
+    FootprintNormals => "footprint_normals",
     /// The sky-view factor of every DEM sample: the ambient light's share (only with sky
     /// light).
     SkyLight => "sky_light",
@@ -90,7 +96,7 @@ stages! {
     Shading => "shading",
     /// Aerial perspective: the air between the eye and the terrain (only with haze).
     Haze => "haze",
-    /// Exposure, the encoding into 8-bit pixels and the filter of several samples per pixel.
+    /// The mean of a pixel's samples, the exposure and the encoding into 8-bit pixels.
     Resolve => "resolve",
 }
 

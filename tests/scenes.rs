@@ -94,6 +94,78 @@ fn a_flat_plane_shades_to_ambient_plus_diffuse_times_sin_altitude_everywhere() {
     }
 }
 
+/// Slopes finer than a pixel: facets rising and falling by 0.3 of a cell in turn along both
+/// axes, seen from straight above at 8 cells a pixel under a sun from the east at 60 degrees
+/// (steeper than every facet: no cast shadow). A pixel shows the mean of the shading under
+/// it, which is found here by integrating the surface's own normals over whole periods.
+#[test]
+fn slopes_finer_than_a_pixel_shade_to_their_mean_in_one_sample() {
+    let (side, cell) = (129usize, 10.0);
+    let heights = (0..side * side)
+        .map(|i| 3.0 * ((i % side % 2) + (i / side % 2)) as f32)
+        .collect();
+    let dem = Dem::from_heights(side, side, heights, [cell, cell]);
+    let altitude = 60f64.to_radians();
+    let l = glam::DVec3::new(altitude.cos(), 0.0, altitude.sin());
+    let surface = demray::pipeline::surface::Surface::fit(&dem);
+    let steps = 64;
+    let mut mean_cosine = 0.0;
+    for j in 0..steps {
+        for i in 0..steps {
+            // Two periods around the centre, away from the fit's edges.
+            let (u, v) = (
+                62.0 + 4.0 * (i as f64 + 0.5) / steps as f64,
+                62.0 + 4.0 * (j as f64 + 0.5) / steps as f64,
+            );
+            let (_, [gx, gy]) = surface.height_and_gradient(u, v);
+            let n = glam::DVec3::new(-gx, -gy, 1.0).normalize();
+            mean_cosine += n.dot(l).max(0.0) / (steps * steps) as f64;
+        }
+    }
+    let expected = 255.0 * (0.1 + 0.8 * mean_cosine);
+    let scene = Scene {
+        sun_radius: 0.0,
+        size: [32, 32],
+        eye: [0.0, 0.0, 2560.0],
+        target: [0.0; 3],
+        light: Light::Sun {
+            azimuth: 90.0,
+            altitude: 60.0,
+        },
+        light_colour: [1.0; 3],
+        material: plain(0.1, 0.8, 0.0),
+        ..Scene::default()
+    };
+    let (frame, _) = render(dem.clone(), &scene);
+    // The DEM spans the middle 16 x 16 pixels: its inner 12 x 12.
+    let inner = |image: &demray::pipeline::shade::Image| -> Vec<f64> {
+        (10..22)
+            .flat_map(|y| (10..22).map(move |x| (x, y)))
+            .map(|(x, y)| image.pixels[y * 32 + x][0] as f64)
+            .collect()
+    };
+    for p in inner(&frame.image) {
+        assert!(
+            (p - expected).abs() <= 2.0,
+            "a pixel of {p} where the slopes' mean shading is {expected:.1}"
+        );
+    }
+    // One exact sample a pixel is a random draw from the facets instead.
+    let exact = Scene {
+        shadows: ShadowMethod::Exact,
+        ..scene
+    };
+    let (point_sampled, _) = render(dem, &exact);
+    let worst = inner(&point_sampled.image)
+        .into_iter()
+        .map(|p| (p - expected).abs())
+        .fold(0.0, f64::max);
+    assert!(
+        worst > 10.0,
+        "the point samples are within {worst} of the mean"
+    );
+}
+
 #[test]
 fn a_dem_too_large_for_the_vertex_budget_is_meshed_coarser_and_shades_the_same() {
     // A plane tilted 1 in 10 toward the east, 257 x 257 samples: 66,049 vertices at precision
@@ -318,7 +390,13 @@ fn stages_are_reused_when_their_inputs_do_not_change() {
     assert_eq!(
         seen.stats.ran(),
         vec![
-            "eye_pass", "gbuffer", "colours", "shadows", "shading", "resolve"
+            "eye_pass",
+            "gbuffer",
+            "colours",
+            "shadows",
+            "footprint_normals",
+            "shading",
+            "resolve"
         ]
     );
 }
@@ -682,6 +760,7 @@ fn the_light_pass_draws_only_what_the_eye_sees() {
             "colours",
             "light_focus",
             "shadows",
+            "footprint_normals",
             "shading",
             "resolve"
         ]

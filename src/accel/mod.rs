@@ -2,6 +2,8 @@
 //!
 //! - [`mesh_bvh`]: a bounding volume hierarchy over the mesh's triangles, following its grid;
 //!   the exact rays of the `exact`, `hybrid` and `horizon` methods and the reference walk it.
+//! - [`mean_normals`]: the mean mipmap of the terrain's normals, read at each pixel's
+//!   footprint so that one sample a pixel shades what the pixel covers.
 //! - [`max_mipmap`]: the maximum (and minimum) mipmap over the DEM's samples, built once per
 //!   DEM (Tevs et al. 2008).
 //! - [`sample_grid`]: the triangulated grid of samples, whose rays from the eye and towards
@@ -14,6 +16,7 @@
 
 pub mod lod;
 pub mod max_mipmap;
+pub mod mean_normals;
 pub mod mesh_bvh;
 pub mod sample_grid;
 pub mod sun_sweep;

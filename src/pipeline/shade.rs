@@ -21,6 +21,7 @@ use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::accel::mean_normals::FootprintNormal;
 use crate::look::atmosphere::Atmosphere;
 use crate::look::drape::Drape;
 use crate::look::ramp::Tints;
@@ -165,6 +166,49 @@ fn plain_sky(dir: DVec3) -> Vec3 {
     Vec3::new(0.80, 0.86, 0.93).lerp(Vec3::new(0.36, 0.55, 0.84), up.sqrt())
 }
 
+/// The mean of max(0, n . l) over the normals under a footprint: for one normal n . l
+/// clamped; for several, n . l spread as a normal distribution of their mean and variance
+/// along l, clamped at 0, whose mean is mu Phi(mu / sigma) + sigma phi(mu / sigma).
+fn clamped_cosine(normals: &FootprintNormal, l: Vec3) -> f32 {
+    let mu = normals.mean.dot(l);
+    let sigma = normals.variance_along(l).sqrt();
+    if sigma < 1e-4 {
+        return mu.max(0.0);
+    }
+    let x = mu / sigma;
+    let density = (-0.5 * x * x).exp() / (2.0 * std::f32::consts::PI).sqrt();
+    (mu * normal_cdf(x) + sigma * density).max(0.0)
+}
+
+/// The standard normal distribution's cumulative function (Abramowitz and Stegun 7.1.26 for
+/// erf, within 1.5e-7).
+fn normal_cdf(x: f32) -> f32 {
+    let z = x.abs() / std::f32::consts::SQRT_2;
+    let t = 1.0 / (1.0 + 0.327_591_1 * z);
+    let poly = t
+        * (0.254_829_6
+            + t * (-0.284_496_74 + t * (1.421_413_7 + t * (-1.453_152_1 + t * 1.061_405_4))));
+    let erf = 1.0 - poly * (-z * z).exp();
+    if x >= 0.0 {
+        0.5 * (1.0 + erf)
+    } else {
+        0.5 * (1.0 - erf)
+    }
+}
+
+/// The specular lobe of a mean normal `n` (shorter than 1 where the normals under it vary):
+/// its direction, the gloss Toksvig's factor lowers it to, and the gain that keeps the
+/// lobe's energy. A unit normal's lobe as it is.
+fn widened_lobe(n: Vec3, gloss: f32) -> (Vec3, f32, f32) {
+    let length = n.length();
+    if length >= 0.9999 || length <= 0.0 {
+        return (n, gloss, 1.0);
+    }
+    let toksvig = length / (length + gloss * (1.0 - length));
+    let widened = toksvig * gloss;
+    (n / length, widened, (1.0 + widened) / (1.0 + gloss))
+}
+
 /// Water's colour beneath its surface, as a display colour: a dark blue-green.
 const WATER_BODY: Vec3 = Vec3::new(0.06, 0.14, 0.18);
 /// Reflectance of water seen head-on (refractive index 1.33).
@@ -200,11 +244,13 @@ impl<'a> Working<'a> {
     }
 
     /// The colour of one terrain point of colour `albedo` (working values). `sunlit` is the
-    /// share of the light that reaches it; `to_eye` points at the eye.
+    /// share of the light that reaches it; `to_eye` points at the eye. `normals` may be a
+    /// footprint's, whose mean is shorter than 1: the diffuse term is then the footprint's
+    /// mean, and the specular lobe is widened by Toksvig's factor.
     fn point(
         &self,
         point: DVec3,
-        normal: Vec3,
+        normals: FootprintNormal,
         to_eye: Vec3,
         height: f32,
         sunlit: f32,
@@ -222,14 +268,16 @@ impl<'a> Working<'a> {
         if sunlit > 0.0 {
             let l = lighting.light.toward(point).as_vec3();
             let light = self.light * sunlit;
-            let n_dot_l = normal.dot(l).max(0.0);
+            let normal = normals.mean;
+            let n_dot_l = clamped_cosine(&normals, l);
             c += Vec3::from(m.diffuse) * albedo * light * n_dot_l;
             let ks = Vec3::from(m.specular);
             if ks != Vec3::ZERO && n_dot_l > 0.0 {
+                let (normal, gloss, gain) = widened_lobe(normal, m.gloss.max(0.0));
                 let r = 2.0 * normal.dot(l) * normal - l;
                 let r_dot_v = r.dot(to_eye);
                 if r_dot_v > 0.0 {
-                    c += ks * light * r_dot_v.powf(m.gloss.max(0.0));
+                    c += ks * light * gain * r_dot_v.powf(gloss);
                 }
             }
         }
@@ -382,13 +430,15 @@ pub struct Radiance {
 pub type AmbientShare<'a> = dyn Fn(DVec3) -> f32 + Sync + 'a;
 
 /// Shades every pixel of the G-buffer: terrain by the lighting model in the pixel's colour
-/// of `colours` (its ambient term scaled by `ambient_share` where given), the rest as sky:
-/// the air's along `rays(pixel)` under haze, else the plain sky `colours` holds.
+/// of `colours` (its ambient term scaled by `ambient_share` where given) with smooth normals
+/// the mean normals under the pixels' footprints where `footprint_normals` gives them, the
+/// rest as sky: the air's along `rays(pixel)` under haze, else the plain sky `colours` holds.
 pub fn shade(
     gbuffer: &GBuffer,
     mask: &ShadowMask,
     lighting: &Lighting,
     colours: &[Vec3],
+    footprint_normals: Option<&[FootprintNormal]>,
     rays: &(dyn Fn(usize) -> DVec3 + Sync),
     ambient_share: Option<&AmbientShare>,
 ) -> Radiance {
@@ -404,12 +454,17 @@ pub fn shade(
             },
             Some(t) => {
                 let point = gbuffer.point(t);
-                let normal = match lighting.normals {
-                    Normals::Smooth => t.smooth_normal,
-                    Normals::Flat => t.flat_normal,
+                let normal = match (lighting.normals, footprint_normals) {
+                    (Normals::Smooth, Some(under)) => under[i],
+                    (Normals::Smooth, None) => FootprintNormal::of(t.smooth_normal),
+                    (Normals::Flat, _) => FootprintNormal::of(t.flat_normal),
                 };
                 let to_eye = (gbuffer.eye - point).normalize_or(DVec3::Z).as_vec3();
-                working.point(point, normal, to_eye, t.height, mask.sunlit[i], colours[i])
+                let sunlit = match footprint_normals {
+                    Some(_) if mask.faces_away[i] => neighbours_cast_light(gbuffer, mask, i),
+                    _ => mask.sunlit[i],
+                };
+                working.point(point, normal, to_eye, t.height, sunlit, colours[i])
             }
         })
         .collect();
@@ -418,6 +473,25 @@ pub fn shade(
         height: gbuffer.height,
         pixels,
     }
+}
+
+/// The light that cast shadows leave a pixel whose own point faces away from it, for the
+/// part of its footprint that faces the light: the mean over its eight neighbours that face
+/// the light (none: in shadow).
+fn neighbours_cast_light(gbuffer: &GBuffer, mask: &ShadowMask, i: usize) -> f32 {
+    let (w, h) = (gbuffer.width as usize, gbuffer.height as usize);
+    let (x, y) = (i % w.max(1), i / w.max(1));
+    let (mut sum, mut n) = (0.0, 0);
+    for ny in y.saturating_sub(1)..(y + 2).min(h) {
+        for nx in x.saturating_sub(1)..(x + 2).min(w) {
+            let j = ny * w + nx;
+            if !mask.faces_away[j] && gbuffer.texels[j].is_some() {
+                sum += mask.sunlit[j];
+                n += 1;
+            }
+        }
+    }
+    if n == 0 { 0.0 } else { sum / n as f32 }
 }
 
 /// Veils every terrain pixel by the air between it and the eye (the sky is already the air's).

@@ -106,6 +106,10 @@ impl crate::stage::Bytes for ShadowMask {
 pub struct ShadowMask {
     /// 0 in shadow, 1 in full light, between in a penumbra; 0 where the pixel shows sky.
     pub sunlit: Vec<f32>,
+    /// Where the point seen faces away from the light (its own shadow, 0 in `sunlit`, no
+    /// cast shadow decided): shading over a footprint, part of which may face the light, takes
+    /// the cast shadow of its neighbours instead.
+    pub faces_away: Vec<bool>,
     /// Pixels that needed exact shadow rays (hybrid, horizon and reference).
     pub rays: usize,
     /// The exact shadow rays traced for them.
@@ -622,13 +626,15 @@ impl ShadowMask {
         };
         let w = gbuffer.width as usize;
         let mut sunlit = vec![0.0f32; gbuffer.texels.len()];
+        let mut faces_away = vec![false; gbuffer.texels.len()];
         let counts = sunlit
             .par_chunks_mut(w.max(1))
+            .zip(faces_away.par_chunks_mut(w.max(1)))
             .enumerate()
-            .map(|(y, row)| {
+            .map(|(y, (row, away_row))| {
                 cancel.check()?;
                 let mut counts = Counts::default();
-                for (x, out) in row.iter_mut().enumerate() {
+                for (x, (out, away)) in row.iter_mut().zip(away_row).enumerate() {
                     let Some(texel) = &gbuffer.texels[y * w + x] else {
                         continue;
                     };
@@ -636,6 +642,7 @@ impl ShadowMask {
                     let to_light = light.toward(p);
                     let n = texel.flat_normal.as_dvec3();
                     if n.dot(to_light) <= 0.0 {
+                        *away = true;
                         continue;
                     }
                     let (verdict, rays) = match occluders {
@@ -696,6 +703,7 @@ impl ShadowMask {
             .try_reduce(Counts::default, |a, b| Ok(a + b))?;
         Ok(ShadowMask {
             sunlit,
+            faces_away,
             rays: counts.rays,
             traced: counts.traced,
             rays_per_pixel,

@@ -77,6 +77,21 @@ impl PyramidSettings {
         }
     }
 }
+/// The mean mipmap of the normals, at the scene's exaggeration.
+#[derive(Clone, Debug, PartialEq)]
+pub(super) struct NormalPyramidSettings {
+    pub(super) exaggeration: f64,
+}
+impl Settings for NormalPyramidSettings {}
+
+/// The footprints the mean normals are read over: `scale` pixels wide (1 / the samples
+/// along a pixel's side).
+#[derive(Clone, Debug, PartialEq)]
+pub(super) struct FootprintSettings {
+    pub(super) scale: f64,
+}
+impl Settings for FootprintSettings {}
+
 /// Rays from the eye against the DEM's own samples.
 #[derive(Clone, Debug, PartialEq)]
 pub(super) struct EyeRays {

@@ -86,10 +86,11 @@ pub struct Renderer {
 const EYE_NEAR: f64 = 0.01;
 
 /// The stages that depend on the view or the light: what [`Renderer::forget_frame`] drops.
-const PER_FRAME: [Stage; 8] = [
+const PER_FRAME: [Stage; 9] = [
     Stage::EyePass,
     Stage::GBuffer,
     Stage::Colours,
+    Stage::FootprintNormals,
     Stage::SweepGrid,
     Stage::Horizon,
     Stage::LightFocus,
@@ -238,7 +239,8 @@ impl Renderer {
         let eye = pass.eye(&plan, &mesh, view)?;
         let colours = pass.colours(&eye.gbuffer, drape.as_ref(), colour_settings)?;
         let shadows = pass.shadows(&plan, &mesh, &eye, self.focus_light)?;
-        let radiance = pass.shade(light, &mesh, &eye, &shadows.mask, &colours)?;
+        let normals = pass.footprint_normals(&eye)?;
+        let radiance = pass.shade(light, &mesh, &eye, &shadows.mask, &colours, normals)?;
         let texels = &eye.gbuffer.texels;
         accumulation.add(&radiance, |i| texels[i].is_some());
         // The cache is free again once the stage times are taken: what it holds goes in the

@@ -6,6 +6,7 @@ use std::convert::Infallible;
 use glam::DVec3;
 
 use crate::accel::max_mipmap::MaxMipmap;
+use crate::accel::mean_normals::{FootprintNormal, MeanNormals};
 use crate::accel::mesh_bvh::Bvh;
 use crate::accel::sample_grid::{Footprint, SampleGrid};
 use crate::accel::sun_sweep::{LineOrder, SunSweep, SweepGrid};
@@ -20,7 +21,8 @@ use crate::pipeline::light_pass::{Focus, LightPass, LightSource};
 use crate::pipeline::mesh::{Heights, Mesh};
 use crate::pipeline::raster::Detail;
 use crate::pipeline::shade::{
-    AmbientShare, ColourSettings, Lighting, Radiance, Texture, shade, surface_colours, through_air,
+    AmbientShare, ColourSettings, Lighting, Normals, Radiance, Texture, shade, surface_colours,
+    through_air,
 };
 use crate::pipeline::shadow::{ShadowMask, ShadowMethod, SunDisc};
 use crate::pipeline::surface::Surface;
@@ -30,8 +32,9 @@ use crate::support::cancel::Cancel;
 
 use super::RenderError;
 use super::keys::{
-    DrapeFile, EyeRays, EyeSettings, LightPassSettings, LightViews, MeshSettings, PyramidSettings,
-    SampleRays, ShadowSettings, ShadowSource, SunSettings,
+    DrapeFile, EyeRays, EyeSettings, FootprintSettings, LightPassSettings, LightViews,
+    MeshSettings, NormalPyramidSettings, PyramidSettings, SampleRays, ShadowSettings, ShadowSource,
+    SunSettings,
 };
 
 /// Light samples per mesh spacing that an automatic buffer gets for the indirect method.
@@ -380,6 +383,41 @@ impl Pass<'_> {
         })
     }
 
+    /// The mean normal under each pixel's footprint, with smooth normals: what the pixel
+    /// covers rather than the point at its sample. Not for the exact method and the
+    /// reference, the exact answers that jittered samples converge to.
+    pub(super) fn footprint_normals(
+        &mut self,
+        eye: &Eye,
+    ) -> Result<Option<Product<Vec<FootprintNormal>>>, RenderError> {
+        let scene = self.scene;
+        let exact = matches!(scene.shadows, ShadowMethod::Exact | ShadowMethod::Reference);
+        if scene.normals != Normals::Smooth || exact {
+            return Ok(None);
+        }
+        let Ok(pyramid) = self.run.run(
+            Stage::NormalPyramid,
+            (self.dem, self.surface),
+            NormalPyramidSettings {
+                exaggeration: scene.exaggeration,
+            },
+            |(dem, surface), s, _, _| {
+                Ok::<_, Infallible>(MeanNormals::build(dem, surface, s.exaggeration))
+            },
+        );
+        let Ok(normals) = self.run.run(
+            Stage::FootprintNormals,
+            (&eye.gbuffer, &pyramid),
+            FootprintSettings {
+                scale: 1.0 / scene.samples.max(1) as f64,
+            },
+            |(gbuffer, pyramid), s, old, _| {
+                Ok::<_, Infallible>(pyramid.under_pixels(gbuffer, s.scale, old))
+            },
+        );
+        Ok(Some(normals))
+    }
+
     /// The sky light (when the scene has some), shading and the haze: the sample's colours.
     pub(super) fn shade(
         &mut self,
@@ -388,6 +426,7 @@ impl Pass<'_> {
         eye: &Eye,
         mask: &ShadowMask,
         colours: &[glam::Vec3],
+        normals: Option<Product<Vec<FootprintNormal>>>,
     ) -> Result<Radiance, RenderError> {
         let scene = self.scene;
         let sky_view = self.sky_light()?;
@@ -406,7 +445,16 @@ impl Pass<'_> {
         let rays = sky_rays(&eye.view, eye.view.width);
         let gbuffer = &eye.gbuffer;
         let mut radiance = self.run.always(Stage::Shading, || {
-            shade(gbuffer, mask, &lighting, colours, &rays, ambient_share)
+            let normals = normals.as_deref().map(|n| n.as_slice());
+            shade(
+                gbuffer,
+                mask,
+                &lighting,
+                colours,
+                normals,
+                &rays,
+                ambient_share,
+            )
         });
         if let Some(air) = &lighting.atmosphere {
             self.run

@@ -1,0 +1,417 @@
+//! A mean mipmap of the terrain's unit normals, read at each pixel's footprint: what lets a
+//! single sample a pixel shade the relief as the eye sees it, the mean of the terrain under
+//! the pixel, rather than one point of it drawn at random.
+//!
+//! Diffuse light is linear in the normal, so over a footprint the sun reaches whole, the mean
+//! of n . l is the mean normal's dot l: the mean normal, not normalised, is the exact
+//! prefilter of the diffuse term, as mipmapped normal maps are for textures. Where part of
+//! the footprint faces away from the light, n . l is clamped at 0 there: the normals' second
+//! moments (as LEAN mapping keeps them) give the spread of n . l for any light, and shading
+//! takes the mean of its clamp. The mean's length, under 1 where the slopes vary, widens the
+//! specular lobe (Toksvig).
+//!
+//! The moments are summed over the DEM's cells in a summed-area table, so that the mean over
+//! any box is exact. A pixel's footprint on the terrain (by ray differentials against the
+//! plane of the surface there) is read as boxes along its longer axis, as GPUs read a texture
+//! anisotropically.
+
+use glam::{DVec3, Vec3};
+use rayon::prelude::*;
+
+use crate::dem::Dem;
+use crate::pipeline::camera::View;
+use crate::pipeline::eye_pass::GBuffer;
+use crate::pipeline::surface::Surface;
+
+/// The most probes along a footprint's longer axis: a longer one is read blurrier across.
+const MAX_PROBES: usize = 8;
+
+/// The most cells the summed-area table holds (72 bytes each): a larger DEM's is made over
+/// blocks of 2 x 2, 4 x 4, ... cells, whose footprints span many cells anyway.
+const MOST_TABLE_CELLS: usize = 1 << 22;
+
+/// A normal's moments: n (x, y, z), then n n^T (xx, yy, zz, xy, xz, yz).
+type Moments = [f64; 9];
+
+fn moments(n: DVec3) -> Moments {
+    [
+        n.x,
+        n.y,
+        n.z,
+        n.x * n.x,
+        n.y * n.y,
+        n.z * n.z,
+        n.x * n.y,
+        n.x * n.z,
+        n.y * n.z,
+    ]
+}
+
+fn add(a: Moments, b: &Moments) -> Moments {
+    std::array::from_fn(|k| a[k] + b[k])
+}
+
+/// The normals under a footprint: their mean (not normalised) and the second moments.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FootprintNormal {
+    pub mean: Vec3,
+    /// The mean of n n^T: xx, yy, zz, xy, xz, yz.
+    pub second: [f32; 6],
+}
+
+impl FootprintNormal {
+    /// A footprint of one normal.
+    pub fn of(n: Vec3) -> FootprintNormal {
+        FootprintNormal {
+            mean: n,
+            second: [
+                n.x * n.x,
+                n.y * n.y,
+                n.z * n.z,
+                n.x * n.y,
+                n.x * n.z,
+                n.y * n.z,
+            ],
+        }
+    }
+
+    /// The variance of n . l over the footprint.
+    pub fn variance_along(&self, l: Vec3) -> f32 {
+        let [xx, yy, zz, xy, xz, yz] = self.second;
+        let second = xx * l.x * l.x
+            + yy * l.y * l.y
+            + zz * l.z * l.z
+            + 2.0 * (xy * l.x * l.y + xz * l.x * l.z + yz * l.y * l.z);
+        (second - self.mean.dot(l).powi(2)).max(0.0)
+    }
+
+    fn lerp(self, other: FootprintNormal, t: f32) -> FootprintNormal {
+        FootprintNormal {
+            mean: self.mean.lerp(other.mean, t),
+            second: std::array::from_fn(|k| {
+                self.second[k] + (other.second[k] - self.second[k]) * t
+            }),
+        }
+    }
+}
+
+pub struct MeanNormals {
+    width: usize,
+    height: usize,
+    cell: [f64; 2],
+    /// The table's cells are blocks of 2^level x 2^level of the DEM's.
+    level: u32,
+    /// Cells of the table along each side.
+    cols: usize,
+    rows: usize,
+    /// The sums of the cells' normals' moments above and left of each corner, (cols + 1) x
+    /// (rows + 1): exact in f64 for any box.
+    sums: Vec<Moments>,
+}
+
+impl crate::stage::Bytes for MeanNormals {
+    fn bytes(&self) -> usize {
+        crate::stage::bytes_of(&self.sums)
+    }
+}
+
+impl MeanNormals {
+    /// The table of the normals of `dem` at `exaggeration`: of `surface`, its fit, where the
+    /// table holds the DEM's own cells (each cell the mean of the surface's normals at its
+    /// four Gauss points), else of the cells' mean slopes.
+    pub fn build(dem: &Dem, surface: &Surface, exaggeration: f64) -> MeanNormals {
+        let [cells_x, cells_y] = [dem.width.max(2) - 1, dem.height.max(2) - 1];
+        let mut level = 0;
+        while (cells_x >> level).max(1) * (cells_y >> level).max(1) > MOST_TABLE_CELLS {
+            level += 1;
+        }
+        let block = 1usize << level;
+        let (cols, rows) = (cells_x.div_ceil(block), cells_y.div_ceil(block));
+        // Each row of blocks summed along itself, in parallel; then down the columns.
+        let mut sums = vec![[0.0f64; 9]; (cols + 1) * (rows + 1)];
+        sums[cols + 1..]
+            .par_chunks_mut(cols + 1)
+            .enumerate()
+            .for_each(|(j, row)| {
+                let mut along = [0.0f64; 9];
+                for i in 0..cols {
+                    let mut sum = [0.0f64; 9];
+                    for r in j * block..((j + 1) * block).min(cells_y) {
+                        for c in i * block..((i + 1) * block).min(cells_x) {
+                            sum = add(sum, &cell_moments(surface, dem, exaggeration, level, c, r));
+                        }
+                    }
+                    // Per unit of the block's area: a block cut by the edge counts whole.
+                    let area = (((j + 1) * block).min(cells_y) - j * block)
+                        * (((i + 1) * block).min(cells_x) - i * block);
+                    along = add(along, &sum.map(|m| m / area as f64));
+                    row[i + 1] = along;
+                }
+            });
+        for j in 1..=rows {
+            for i in 0..=cols {
+                let above = sums[(j - 1) * (cols + 1) + i];
+                let here = &mut sums[j * (cols + 1) + i];
+                *here = add(*here, &above);
+            }
+        }
+        MeanNormals {
+            width: dem.width,
+            height: dem.height,
+            cell: dem.cell_size,
+            level,
+            cols,
+            rows,
+            sums,
+        }
+    }
+
+    /// The table's sum up to (x, y) in its cells, read bilinearly: exact for the cells'
+    /// piecewise constant normals, whose integral is bilinear within each cell.
+    fn sum_to(&self, x: f64, y: f64) -> Moments {
+        let x = x.clamp(0.0, self.cols as f64);
+        let y = y.clamp(0.0, self.rows as f64);
+        let (i, j) = (
+            (x as usize).min(self.cols.saturating_sub(1)),
+            (y as usize).min(self.rows.saturating_sub(1)),
+        );
+        let (fx, fy) = (x - i as f64, y - j as f64);
+        let at = |i: usize, j: usize| &self.sums[j * (self.cols + 1) + i];
+        let (a, b, c, d) = (at(i, j), at(i + 1, j), at(i, j + 1), at(i + 1, j + 1));
+        std::array::from_fn(|k| {
+            let top = a[k] + (b[k] - a[k]) * fx;
+            let bottom = c[k] + (d[k] - c[k]) * fx;
+            top + (bottom - top) * fy
+        })
+    }
+
+    /// The normals over the box of sample coordinates centred on (u, v) with half-sides
+    /// (hu, hv), cut to the grid.
+    fn box_mean(&self, (u, v): (f64, f64), (hu, hv): (f64, f64)) -> FootprintNormal {
+        let scale = (1u64 << self.level) as f64;
+        let clip = |c: f64, most: usize| (c / scale).clamp(0.0, most as f64);
+        // At least a table cell wide, so that a thin box stays an average of something.
+        let (hu, hv) = (hu.max(scale / 2.0), hv.max(scale / 2.0));
+        let (x0, x1) = (clip(u - hu, self.cols), clip(u + hu, self.cols));
+        let (y0, y1) = (clip(v - hv, self.rows), clip(v + hv, self.rows));
+        let area = (x1 - x0) * (y1 - y0);
+        if area <= 1e-12 {
+            return FootprintNormal::of(Vec3::Z);
+        }
+        let [a, b, c, d] = [
+            self.sum_to(x1, y1),
+            self.sum_to(x0, y1),
+            self.sum_to(x1, y0),
+            self.sum_to(x0, y0),
+        ];
+        let m: Moments = std::array::from_fn(|k| (a[k] - b[k] - c[k] + d[k]) / area);
+        FootprintNormal {
+            mean: Vec3::new(m[0] as f32, m[1] as f32, m[2] as f32),
+            second: [3, 4, 5, 6, 7, 8].map(|k| m[k] as f32),
+        }
+    }
+
+    /// Where a point of the local frame lies in sample coordinates (u east, v south).
+    fn sample_coordinates(&self, p: DVec3) -> (f64, f64) {
+        let (half_u, half_v) = (
+            (self.width.max(1) - 1) as f64 / 2.0,
+            (self.height.max(1) - 1) as f64 / 2.0,
+        );
+        (p.x / self.cell[0] + half_u, half_v - p.y / self.cell[1])
+    }
+
+    /// The mean normal over the footprint on the plane through `p` with normal `plane` of the
+    /// region of `view`'s image around pixel centre (sx, sy) `scale` pixels wide; `exact`, the
+    /// surface's own normal at `p`, where the footprint is within a sample.
+    fn over_footprint(
+        &self,
+        view: &View,
+        (sx, sy): (f64, f64),
+        p: DVec3,
+        plane: DVec3,
+        scale: f64,
+        exact: Vec3,
+    ) -> FootprintNormal {
+        let (u, v) = self.sample_coordinates(p);
+        // Ray differentials: where the rays a pixel over meet the plane, in samples.
+        let step = |dx: f64, dy: f64| -> (f64, f64) {
+            let ray = view.ray(sx + dx * scale, sy + dy * scale);
+            let along = plane.dot(ray.dir);
+            let t = plane.dot(p - ray.origin) / along;
+            let (hu, hv) = self.sample_coordinates(ray.origin + ray.dir * t);
+            let d = (hu - u, hv - v);
+            // Edge-on, or behind: the footprint is as long as the terrain.
+            let most = (self.width + self.height) as f64;
+            if along.abs() < 1e-9 || t.is_nan() || t <= 0.0 || !d.0.is_finite() || !d.1.is_finite()
+            {
+                (most, 0.0)
+            } else {
+                (d.0.clamp(-most, most), d.1.clamp(-most, most))
+            }
+        };
+        let (a, b) = (step(1.0, 0.0), step(0.0, 1.0));
+        let (la, lb) = (a.0.hypot(a.1), b.0.hypot(b.1));
+        let (major, minor, major_len) = if la >= lb { (a, b, la) } else { (b, a, lb) };
+        let exact = FootprintNormal::of(exact);
+        if major_len <= 1.0 {
+            return exact;
+        }
+        // Boxes along the longer axis, each bounding its slice of the parallelogram.
+        let probes = ((major_len / la.min(lb).max(1e-9)).ceil() as usize).clamp(1, MAX_PROBES);
+        let n = probes as f64;
+        let half = (
+            (major.0.abs() / n + minor.0.abs()) / 2.0,
+            (major.1.abs() / n + minor.1.abs()) / 2.0,
+        );
+        let mut sum = [0.0f32; 9];
+        for k in 0..probes {
+            let t = (k as f64 + 0.5) / n - 0.5;
+            let b = self.box_mean((u + major.0 * t, v + major.1 * t), half);
+            let m = [b.mean.x, b.mean.y, b.mean.z];
+            for (s, v) in sum.iter_mut().zip(m.iter().chain(&b.second)) {
+                *s += v / n as f32;
+            }
+        }
+        let filtered = FootprintNormal {
+            mean: Vec3::new(sum[0], sum[1], sum[2]),
+            second: [sum[3], sum[4], sum[5], sum[6], sum[7], sum[8]],
+        };
+        // From the exact normal at a sample's width to the filtered one at two.
+        exact.lerp(filtered, ((major_len - 1.0) as f32).min(1.0))
+    }
+
+    /// The normals under every pixel of `gbuffer` seen through regions `scale` pixels wide
+    /// (1 / the samples along a pixel's side), on the plane of the surface's normal there;
+    /// none at the sky.
+    pub fn under_pixels(
+        &self,
+        gbuffer: &GBuffer,
+        scale: f64,
+        reuse: Option<Vec<FootprintNormal>>,
+    ) -> Vec<FootprintNormal> {
+        let w = gbuffer.width.max(1) as usize;
+        let view = &gbuffer.view;
+        let mut out = reuse.unwrap_or_default();
+        gbuffer
+            .texels
+            .par_iter()
+            .enumerate()
+            .map(|(i, texel)| match texel {
+                None => FootprintNormal::default(),
+                Some(t) => {
+                    let centre = ((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
+                    let p = gbuffer.point(t);
+                    let exact = t.smooth_normal;
+                    self.over_footprint(view, centre, p, exact.as_dvec3(), scale, exact)
+                }
+            })
+            .collect_into_vec(&mut out);
+        out
+    }
+}
+
+/// The moments of the normals over cell (col, row) of the table's level: of `surface`'s unit
+/// normals at the cell's 2 x 2 Gauss points for the DEM's own cells, else of the cell's mean
+/// slope.
+fn cell_moments(
+    surface: &Surface,
+    dem: &Dem,
+    exaggeration: f64,
+    level: u32,
+    col: usize,
+    row: usize,
+) -> Moments {
+    const GAUSS: [f64; 2] = [0.211_324_865_405_187_1, 0.788_675_134_594_812_9];
+    if level > 0 {
+        return moments(cell_normal(dem, exaggeration, col, row));
+    }
+    let mut sum = [0.0; 9];
+    for dv in GAUSS {
+        for du in GAUSS {
+            let (_, [gx, gy]) = surface.height_and_gradient(col as f64 + du, row as f64 + dv);
+            let n = DVec3::new(-exaggeration * gx, -exaggeration * gy, 1.0).normalize_or(DVec3::Z);
+            sum = add(sum, &moments(if n.is_finite() { n } else { DVec3::Z }));
+        }
+    }
+    sum.map(|m| m / 4.0)
+}
+
+/// The unit normal of cell (col, row) of `dem` at `exaggeration`, between samples col..col + 1
+/// and row..row + 1: of its mean gradient, from the differences of its corners' heights.
+fn cell_normal(dem: &Dem, exaggeration: f64, col: usize, row: usize) -> DVec3 {
+    let at = |c: usize, r: usize| {
+        dem.heights[r.min(dem.height - 1) * dem.width + c.min(dem.width - 1)] as f64
+    };
+    let west = at(col, row) + at(col, row + 1);
+    let east = at(col + 1, row) + at(col + 1, row + 1);
+    let north = at(col, row) + at(col + 1, row);
+    let south = at(col, row + 1) + at(col + 1, row + 1);
+    // x east along a row, y north: against the rows' order.
+    let gx = (east - west) / (2.0 * dem.cell_size[0]);
+    let gy = (north - south) / (2.0 * dem.cell_size[1]);
+    let n = DVec3::new(-exaggeration * gx, -exaggeration * gy, 1.0).normalize_or(DVec3::Z);
+    if n.is_finite() { n } else { DVec3::Z }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A ridge-and-furrow field: rising and falling by `rise` every sample along x.
+    fn furrows(w: usize, h: usize, rise: f32) -> Dem {
+        let heights = (0..w * h)
+            .map(|i| if (i % w).is_multiple_of(2) { 0.0 } else { rise })
+            .collect();
+        Dem::from_heights(w, h, heights, [10.0, 10.0])
+    }
+
+    #[test]
+    fn a_plane_has_its_normal_over_any_box() {
+        // A plane rising 1 in 10 to the east.
+        let (w, h) = (37, 20);
+        let heights = (0..w * h).map(|i| (i % w) as f32).collect();
+        let dem = Dem::from_heights(w, h, heights, [10.0, 10.0]);
+        let normals = MeanNormals::build(&dem, &Surface::fit(&dem), 1.0);
+        let n = DVec3::new(-0.1, 0.0, 1.0).normalize().as_vec3();
+        for half in [0.3, 1.0, 2.7, 9.0, 40.0] {
+            let m = normals.box_mean((17.3, 8.6), (half, half * 0.5));
+            assert!((m.mean - n).length() < 1e-5, "half side {half}: {m:?}");
+            // One normal: n . l does not spread.
+            assert!(m.variance_along(Vec3::new(0.6, 0.0, 0.8)) < 1e-5);
+        }
+    }
+
+    #[test]
+    fn a_box_is_the_mean_of_its_cells_normals_and_their_spread() {
+        // Beyond the table's cells, so that a cell's normal is its mean slope: cells slope
+        // up and down by 1 in 1 in turn along x.
+        let (w, h) = (4099, 1025);
+        let dem = furrows(w, h, 10.0);
+        let normals = MeanNormals::build(&dem, &Surface::fit(&furrows(8, 8, 10.0)), 1.0);
+        assert_eq!(normals.level, 1);
+        // Blocks of 2 x 2 cells: one up, one down. Their mean normal points up, shortened to
+        // cos 45 degrees, where either leans by 45 degrees.
+        let m = normals.box_mean((200.0, 100.0), (4.0, 4.0));
+        let cos = 0.5f32.sqrt();
+        assert!((m.mean - Vec3::new(0.0, 0.0, cos)).length() < 1e-6, "{m:?}");
+        // n . l for a light from the east at 45 degrees is 1 or 0 in turn: variance 1/4.
+        let l = Vec3::new(cos, 0.0, cos);
+        assert!(
+            (m.variance_along(l) - 0.25).abs() < 1e-5,
+            "{}",
+            m.variance_along(l)
+        );
+        // Straight down from above it is cos 45 everywhere: no spread.
+        assert!(m.variance_along(Vec3::Z) < 1e-6);
+    }
+
+    #[test]
+    fn a_dem_beyond_the_table_s_cells_is_summed_over_blocks() {
+        let dem = Dem::from_heights(4097, 4099, vec![0.0; 4097 * 4099], [1.0, 1.0]);
+        let surface = Surface::fit(&Dem::from_heights(8, 8, vec![0.0; 64], [1.0, 1.0]));
+        let normals = MeanNormals::build(&dem, &surface, 1.0);
+        assert_eq!((normals.level, normals.cols, normals.rows), (1, 2048, 2049));
+        let m = normals.box_mean((100.0, 100.0), (3.0, 3.0));
+        assert!((m.mean - Vec3::Z).length() < 1e-9);
+    }
+}
