@@ -112,15 +112,15 @@ fn the_bench_upsamples_with_fine_detail_and_reports_the_making_and_the_memory() 
         let heights = ((1197 * 1197 - 399 * 399) * 4) as f64;
         // At least the heights (f32) and the mesh's positions (three f32 a vertex), which
         // the renderer holds together while it renders: 4 heights' bytes a sample.
-        // At most 24: the renderer's own account of what grows with the DEM is about 62
-        // bytes a sample, 15.6 heights' worth: the heights 4, their validity 1, the
+        // At most 50: the renderer's own account of what grows with the DEM is about 134
+        // bytes a sample, 33.5 heights' worth: the heights 4, their validity 1, the
         // surface's net in f32 4 (half precision only from 8192^2), the maximum mipmap's
-        // maxima and minima 1.4 (a third and a 48th of the heights), and the mesh's 52 a
-        // vertex across the stages it feeds (`MESH_BYTES_PER_VERTEX` in src/render); 24
-        // leaves half as much again for the allocator and what making the DEM holds for a
-        // moment.
+        // maxima and minima 1.4 (a third and a 48th of the heights), the mesh's 52 a vertex
+        // across the stages it feeds (`MESH_BYTES_PER_VERTEX` in src/render), and the
+        // normals' summed-area table 72 a cell (`TABLE_CELL_BYTES`); 50 leaves half as much
+        // again for the allocator and what making the DEM holds for a moment.
         assert!(
-            (4.0 * heights..=24.0 * heights).contains(&added),
+            (4.0 * heights..=50.0 * heights).contains(&added),
             "1197^2 samples against 399^2 add {added} bytes to the peak, {:.1} times the \
              {heights} bytes of the heights they add",
             added / heights

@@ -30,6 +30,9 @@ const MAX_PROBES: usize = 8;
 /// blocks of 2 x 2, 4 x 4, ... cells, whose footprints span many cells anyway.
 const MOST_TABLE_CELLS: usize = 1 << 22;
 
+/// The bytes a cell of the table takes.
+pub const TABLE_CELL_BYTES: u64 = std::mem::size_of::<Moments>() as u64;
+
 /// A normal's moments: n (x, y, z), then n n^T (xx, yy, zz, xy, xz, yz).
 type Moments = [f64; 9];
 
@@ -116,13 +119,14 @@ impl crate::stage::Bytes for MeanNormals {
 }
 
 impl MeanNormals {
-    /// The table of the normals of `dem` at `exaggeration`: of `surface`, its fit, where the
-    /// table holds the DEM's own cells (each cell the mean of the surface's normals at its
+    /// The table of the normals of `dem` at `exaggeration`, in at most `most_bytes` (and
+    /// 2^22 cells): of `surface`, its fit, where the table holds the DEM's own cells (each cell the mean of the surface's normals at its
     /// four Gauss points), else of the cells' mean slopes.
-    pub fn build(dem: &Dem, surface: &Surface, exaggeration: f64) -> MeanNormals {
+    pub fn build(dem: &Dem, surface: &Surface, exaggeration: f64, most_bytes: u64) -> MeanNormals {
         let [cells_x, cells_y] = [dem.width.max(2) - 1, dem.height.max(2) - 1];
+        let most_cells = MOST_TABLE_CELLS.min((most_bytes / TABLE_CELL_BYTES) as usize);
         let mut level = 0;
-        while (cells_x >> level).max(1) * (cells_y >> level).max(1) > MOST_TABLE_CELLS {
+        while level < 62 && (cells_x >> level).max(1) * (cells_y >> level).max(1) > most_cells {
             level += 1;
         }
         let block = 1usize << level;
@@ -371,7 +375,7 @@ mod tests {
         let (w, h) = (37, 20);
         let heights = (0..w * h).map(|i| (i % w) as f32).collect();
         let dem = Dem::from_heights(w, h, heights, [10.0, 10.0]);
-        let normals = MeanNormals::build(&dem, &Surface::fit(&dem), 1.0);
+        let normals = MeanNormals::build(&dem, &Surface::fit(&dem), 1.0, u64::MAX);
         let n = DVec3::new(-0.1, 0.0, 1.0).normalize().as_vec3();
         for half in [0.3, 1.0, 2.7, 9.0, 40.0] {
             let m = normals.box_mean((17.3, 8.6), (half, half * 0.5));
@@ -387,7 +391,7 @@ mod tests {
         // up and down by 1 in 1 in turn along x.
         let (w, h) = (4099, 1025);
         let dem = furrows(w, h, 10.0);
-        let normals = MeanNormals::build(&dem, &Surface::fit(&furrows(8, 8, 10.0)), 1.0);
+        let normals = MeanNormals::build(&dem, &Surface::fit(&furrows(8, 8, 10.0)), 1.0, u64::MAX);
         assert_eq!(normals.level, 1);
         // Blocks of 2 x 2 cells: one up, one down. Their mean normal points up, shortened to
         // cos 45 degrees, where either leans by 45 degrees.
@@ -407,10 +411,11 @@ mod tests {
 
     #[test]
     fn a_dem_beyond_the_table_s_cells_is_summed_over_blocks() {
-        let dem = Dem::from_heights(4097, 4099, vec![0.0; 4097 * 4099], [1.0, 1.0]);
+        // 2048 x 2050 cells, just over the table's 2^22: blocks of 2 x 2.
+        let dem = Dem::from_heights(2049, 2051, vec![0.0; 2049 * 2051], [1.0, 1.0]);
         let surface = Surface::fit(&Dem::from_heights(8, 8, vec![0.0; 64], [1.0, 1.0]));
-        let normals = MeanNormals::build(&dem, &surface, 1.0);
-        assert_eq!((normals.level, normals.cols, normals.rows), (1, 2048, 2049));
+        let normals = MeanNormals::build(&dem, &surface, 1.0, u64::MAX);
+        assert_eq!((normals.level, normals.cols, normals.rows), (1, 1024, 1025));
         let m = normals.box_mean((100.0, 100.0), (3.0, 3.0));
         assert!((m.mean - Vec3::Z).length() < 1e-9);
     }

@@ -81,6 +81,8 @@ impl PyramidSettings {
 #[derive(Clone, Debug, PartialEq)]
 pub(super) struct NormalPyramidSettings {
     pub(super) exaggeration: f64,
+    /// The table's share of the memory budget.
+    pub(super) most_bytes: u64,
 }
 impl Settings for NormalPyramidSettings {}
 

@@ -218,6 +218,7 @@ impl Renderer {
             dem: &self.dem,
             surface: &self.surface,
             scene,
+            memory_budget: self.memory_budget,
         };
         for time in std::mem::take(&mut self.load_times) {
             pass.run.record(time.stage, time.ms, time.ran);

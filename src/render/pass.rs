@@ -37,6 +37,10 @@ use super::keys::{
     SunSettings,
 };
 
+/// The normals' summed-area table takes at most this share of the memory budget (beyond it,
+/// it is made over blocks of cells).
+const NORMAL_TABLE_SHARE: u64 = 8;
+
 /// Light samples per mesh spacing that an automatic buffer gets for the indirect method.
 const INDIRECT_SAMPLES_PER_SPACING: f64 = 4.0;
 
@@ -115,6 +119,8 @@ pub(super) struct Pass<'a> {
     pub(super) dem: &'a Product<Dem>,
     pub(super) surface: &'a Product<Surface>,
     pub(super) scene: &'a Scene,
+    /// The renderer's memory budget.
+    pub(super) memory_budget: u64,
 }
 
 impl Pass<'_> {
@@ -400,9 +406,15 @@ impl Pass<'_> {
             (self.dem, self.surface),
             NormalPyramidSettings {
                 exaggeration: scene.exaggeration,
+                most_bytes: self.memory_budget / NORMAL_TABLE_SHARE,
             },
             |(dem, surface), s, _, _| {
-                Ok::<_, Infallible>(MeanNormals::build(dem, surface, s.exaggeration))
+                Ok::<_, Infallible>(MeanNormals::build(
+                    dem,
+                    surface,
+                    s.exaggeration,
+                    s.most_bytes,
+                ))
             },
         );
         let Ok(normals) = self.run.run(
