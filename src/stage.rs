@@ -85,7 +85,7 @@ stages! {
     Shadows => "shadows",
     /// The summed-area table of the terrain's normals that shading reads at each pixel's footprint:
     /// depends on the DEM and the exaggeration alone.
-    NormalPyramid => "normal_pyramid",
+    NormalTable => "normal_table",
     /// The mean normal under every pixel's footprint: neither a light nor a material change
     /// reruns it.
     FootprintNormals => "footprint_normals",

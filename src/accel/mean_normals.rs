@@ -1,4 +1,4 @@
-//! A mean mipmap of the terrain's unit normals, read at each pixel's footprint: what lets a
+//! The mean of the terrain's unit normals over each pixel's footprint: what lets a
 //! single sample a pixel shade the relief as the eye sees it, the mean of the terrain under
 //! the pixel, rather than one point of it drawn at random.
 //!
@@ -63,18 +63,16 @@ pub struct FootprintNormal {
 }
 
 impl FootprintNormal {
-    /// A footprint of one normal.
+    /// A footprint of one normal. (The products of f32 values are exact in f64, so these
+    /// are the f32 products.)
     pub fn of(n: Vec3) -> FootprintNormal {
+        FootprintNormal::from_moments(&moments(n.as_dvec3()))
+    }
+
+    fn from_moments(m: &Moments) -> FootprintNormal {
         FootprintNormal {
-            mean: n,
-            second: [
-                n.x * n.x,
-                n.y * n.y,
-                n.z * n.z,
-                n.x * n.y,
-                n.x * n.z,
-                n.y * n.z,
-            ],
+            mean: Vec3::new(m[0] as f32, m[1] as f32, m[2] as f32),
+            second: std::array::from_fn(|k| m[k + 3] as f32),
         }
     }
 
@@ -189,9 +187,9 @@ impl MeanNormals {
         })
     }
 
-    /// The normals over the box of sample coordinates centred on (u, v) with half-sides
+    /// The mean moments over the box of sample coordinates centred on (u, v) with half-sides
     /// (hu, hv), cut to the grid.
-    fn box_mean(&self, (u, v): (f64, f64), (hu, hv): (f64, f64)) -> FootprintNormal {
+    fn box_mean(&self, (u, v): (f64, f64), (hu, hv): (f64, f64)) -> Moments {
         let scale = (1u64 << self.level) as f64;
         let clip = |c: f64, most: usize| (c / scale).clamp(0.0, most as f64);
         // At least a table cell wide, so that a thin box stays an average of something.
@@ -200,7 +198,7 @@ impl MeanNormals {
         let (y0, y1) = (clip(v - hv, self.rows), clip(v + hv, self.rows));
         let area = (x1 - x0) * (y1 - y0);
         if area <= 1e-12 {
-            return FootprintNormal::of(Vec3::Z);
+            return moments(DVec3::Z);
         }
         let [a, b, c, d] = [
             self.sum_to(x1, y1),
@@ -208,11 +206,7 @@ impl MeanNormals {
             self.sum_to(x1, y0),
             self.sum_to(x0, y0),
         ];
-        let m: Moments = std::array::from_fn(|k| (a[k] - b[k] - c[k] + d[k]) / area);
-        FootprintNormal {
-            mean: Vec3::new(m[0] as f32, m[1] as f32, m[2] as f32),
-            second: [3, 4, 5, 6, 7, 8].map(|k| m[k] as f32),
-        }
+        std::array::from_fn(|k| (a[k] - b[k] - c[k] + d[k]) / area)
     }
 
     /// Where a point of the local frame lies in sample coordinates (u east, v south).
@@ -224,19 +218,19 @@ impl MeanNormals {
         (p.x / self.cell[0] + half_u, half_v - p.y / self.cell[1])
     }
 
-    /// The mean normal over the footprint on the plane through `p` with normal `plane` of the
-    /// region of `view`'s image around pixel centre (sx, sy) `scale` pixels wide; `exact`, the
-    /// surface's own normal at `p`, where the footprint is within a sample.
+    /// The normals over the footprint, on the plane through `p` of the surface's own normal
+    /// there, `exact`, of the region of `view`'s image around pixel centre (sx, sy) `scale`
+    /// pixels wide; `exact` itself where the footprint is within a sample.
     fn over_footprint(
         &self,
         view: &View,
         (sx, sy): (f64, f64),
         p: DVec3,
-        plane: DVec3,
         scale: f64,
         exact: Vec3,
     ) -> FootprintNormal {
         let (u, v) = self.sample_coordinates(p);
+        let plane = exact.as_dvec3();
         // Ray differentials: where the rays a pixel over meet the plane, in samples.
         let step = |dx: f64, dy: f64| -> (f64, f64) {
             let ray = view.ray(sx + dx * scale, sy + dy * scale);
@@ -267,19 +261,14 @@ impl MeanNormals {
             (major.0.abs() / n + minor.0.abs()) / 2.0,
             (major.1.abs() / n + minor.1.abs()) / 2.0,
         );
-        let mut sum = [0.0f32; 9];
-        for k in 0..probes {
+        let sum = (0..probes).fold([0.0; 9], |sum, k| {
             let t = (k as f64 + 0.5) / n - 0.5;
-            let b = self.box_mean((u + major.0 * t, v + major.1 * t), half);
-            let m = [b.mean.x, b.mean.y, b.mean.z];
-            for (s, v) in sum.iter_mut().zip(m.iter().chain(&b.second)) {
-                *s += v / n as f32;
-            }
-        }
-        let filtered = FootprintNormal {
-            mean: Vec3::new(sum[0], sum[1], sum[2]),
-            second: [sum[3], sum[4], sum[5], sum[6], sum[7], sum[8]],
-        };
+            add(
+                sum,
+                &self.box_mean((u + major.0 * t, v + major.1 * t), half),
+            )
+        });
+        let filtered = FootprintNormal::from_moments(&sum.map(|m| m / n));
         // From the exact normal at a sample's width to the filtered one at two.
         exact.lerp(filtered, ((major_len - 1.0) as f32).min(1.0))
     }
@@ -305,8 +294,7 @@ impl MeanNormals {
                 Some(t) => {
                     let centre = ((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
                     let p = gbuffer.point(t);
-                    let exact = t.smooth_normal;
-                    self.over_footprint(view, centre, p, exact.as_dvec3(), scale, exact)
+                    self.over_footprint(view, centre, p, scale, t.smooth_normal)
                 }
             })
             .collect_into_vec(&mut out);
@@ -378,7 +366,8 @@ mod tests {
         let normals = MeanNormals::build(&dem, &Surface::fit(&dem), 1.0, u64::MAX);
         let n = DVec3::new(-0.1, 0.0, 1.0).normalize().as_vec3();
         for half in [0.3, 1.0, 2.7, 9.0, 40.0] {
-            let m = normals.box_mean((17.3, 8.6), (half, half * 0.5));
+            let m =
+                FootprintNormal::from_moments(&normals.box_mean((17.3, 8.6), (half, half * 0.5)));
             assert!((m.mean - n).length() < 1e-5, "half side {half}: {m:?}");
             // One normal: n . l does not spread.
             assert!(m.variance_along(Vec3::new(0.6, 0.0, 0.8)) < 1e-5);
@@ -395,7 +384,7 @@ mod tests {
         assert_eq!(normals.level, 1);
         // Blocks of 2 x 2 cells: one up, one down. Their mean normal points up, shortened to
         // cos 45 degrees, where either leans by 45 degrees.
-        let m = normals.box_mean((200.0, 100.0), (4.0, 4.0));
+        let m = FootprintNormal::from_moments(&normals.box_mean((200.0, 100.0), (4.0, 4.0)));
         let cos = 0.5f32.sqrt();
         assert!((m.mean - Vec3::new(0.0, 0.0, cos)).length() < 1e-6, "{m:?}");
         // n . l for a light from the east at 45 degrees is 1 or 0 in turn: variance 1/4.
@@ -416,7 +405,7 @@ mod tests {
         let surface = Surface::fit(&Dem::from_heights(8, 8, vec![0.0; 64], [1.0, 1.0]));
         let normals = MeanNormals::build(&dem, &surface, 1.0, u64::MAX);
         assert_eq!((normals.level, normals.cols, normals.rows), (1, 1024, 1025));
-        let m = normals.box_mean((100.0, 100.0), (3.0, 3.0));
+        let m = FootprintNormal::from_moments(&normals.box_mean((100.0, 100.0), (3.0, 3.0)));
         assert!((m.mean - Vec3::Z).length() < 1e-9);
     }
 }

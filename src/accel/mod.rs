@@ -2,7 +2,7 @@
 //!
 //! - [`mesh_bvh`]: a bounding volume hierarchy over the mesh's triangles, following its grid;
 //!   the exact rays of the `exact`, `hybrid` and `horizon` methods and the reference walk it.
-//! - [`mean_normals`]: the mean mipmap of the terrain's normals, read at each pixel's
+//! - [`mean_normals`]: a summed-area table of the terrain's normals, read at each pixel's
 //!   footprint so that one sample a pixel shades what the pixel covers.
 //! - [`max_mipmap`]: the maximum (and minimum) mipmap over the DEM's samples, built once per
 //!   DEM (Tevs et al. 2008).

@@ -32,14 +32,9 @@ pub struct Converged {
 }
 
 impl Converged {
-    /// Whether pixel `i` shows terrain in any of its samples.
-    pub fn is_terrain(&self, i: usize) -> bool {
-        self.accumulation.terrain_share(i) > 0.0
-    }
-
-    /// The error of `image` against this picture.
+    /// The error of `image` against this picture, over the pixels where it shows terrain.
     pub fn error_of(&self, image: &Image) -> PictureError {
-        picture_error(image, &self.image, |i| self.is_terrain(i))
+        picture_error(image, &self.image, |i| self.accumulation.saw_terrain(i))
     }
 }
 
@@ -72,8 +67,7 @@ pub fn converged(
         }
         let image = accumulation.image(scene.exposure, scene.light_space);
         if let Some(before) = &previous {
-            let terrain = |i: usize| accumulation.terrain_share(i) > 0.0;
-            let change = picture_error(before, &image, terrain);
+            let change = picture_error(before, &image, |i| accumulation.saw_terrain(i));
             let converged = change.rmse < CONVERGED_CHANGE;
             if converged || per_side >= most {
                 return Ok(Converged {

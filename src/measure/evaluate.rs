@@ -20,10 +20,9 @@ pub fn intensity_error(a: &Image, b: &Image) -> IntensityError {
         (b.width, b.height),
         "images of different sizes"
     );
-    let intensity = |p: &[u8; 4]| (p[0] as f64 + p[1] as f64 + p[2] as f64) / 3.0;
     let (mut sum, mut max) = (0.0, 0.0f64);
     for (pa, pb) in a.pixels.iter().zip(&b.pixels) {
-        let d = (intensity(pa) - intensity(pb)).abs();
+        let d = (grey(pa) - grey(pb)).abs();
         sum += d * d;
         max = max.max(d);
     }
@@ -32,6 +31,11 @@ pub fn intensity_error(a: &Image, b: &Image) -> IntensityError {
         rmse: (sum / n).sqrt(),
         max,
     }
+}
+
+/// A pixel's grey level: the mean of R, G and B, 0 to 255.
+fn grey(p: &[u8; 4]) -> f64 {
+    (p[0] as f64 + p[1] as f64 + p[2] as f64) / 3.0
 }
 
 /// A picture's error against a truth in grey levels (the mean of R, G and B, 0 to 255), over
@@ -57,7 +61,6 @@ pub fn picture_error(
         (truth.width, truth.height),
         "images of different sizes"
     );
-    let grey = |p: &[u8; 4]| (p[0] as f64 + p[1] as f64 + p[2] as f64) / 3.0;
     let mut errors: Vec<f64> = (0..image.pixels.len())
         .filter(|&i| is_terrain(i))
         .map(|i| (grey(&image.pixels[i]) - grey(&truth.pixels[i])).abs())

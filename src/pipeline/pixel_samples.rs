@@ -82,6 +82,11 @@ impl Accumulation {
         self.terrain[i] as f32 / self.samples.max(1) as f32
     }
 
+    /// Whether any of pixel `i`'s samples met terrain.
+    pub fn saw_terrain(&self, i: usize) -> bool {
+        self.terrain[i] > 0
+    }
+
     /// The mean of the samples so far, times 2^`exposure`, encoded for `space`.
     pub fn image(&self, exposure: f32, space: LightSpace) -> Image {
         let gain = exposure.exp2();

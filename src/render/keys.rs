@@ -77,14 +77,14 @@ impl PyramidSettings {
         }
     }
 }
-/// The mean mipmap of the normals, at the scene's exaggeration.
+/// The summed-area table of the normals, at the scene's exaggeration.
 #[derive(Clone, Debug, PartialEq)]
-pub(super) struct NormalPyramidSettings {
+pub(super) struct NormalTableSettings {
     pub(super) exaggeration: f64,
     /// The table's share of the memory budget.
     pub(super) most_bytes: u64,
 }
-impl Settings for NormalPyramidSettings {}
+impl Settings for NormalTableSettings {}
 
 /// The footprints the mean normals are read over: `scale` pixels wide (1 / the samples
 /// along a pixel's side).

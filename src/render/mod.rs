@@ -240,7 +240,7 @@ impl Renderer {
         let eye = pass.eye(&plan, &mesh, view)?;
         let colours = pass.colours(&eye.gbuffer, drape.as_ref(), colour_settings)?;
         let shadows = pass.shadows(&plan, &mesh, &eye, self.focus_light)?;
-        let normals = pass.footprint_normals(&eye)?;
+        let normals = pass.footprint_normals(&plan, &eye)?;
         let radiance = pass.shade(light, &mesh, &eye, &shadows.mask, &colours, normals)?;
         let texels = &eye.gbuffer.texels;
         accumulation.add(&radiance, |i| texels[i].is_some());

@@ -33,7 +33,7 @@ use crate::support::cancel::Cancel;
 use super::RenderError;
 use super::keys::{
     DrapeFile, EyeRays, EyeSettings, FootprintSettings, LightPassSettings, LightViews,
-    MeshSettings, NormalPyramidSettings, PyramidSettings, SampleRays, ShadowSettings, ShadowSource,
+    MeshSettings, NormalTableSettings, PyramidSettings, SampleRays, ShadowSettings, ShadowSource,
     SunSettings,
 };
 
@@ -394,17 +394,17 @@ impl Pass<'_> {
     /// reference, the exact answers that jittered samples converge to.
     pub(super) fn footprint_normals(
         &mut self,
+        plan: &Plan,
         eye: &Eye,
     ) -> Result<Option<Product<Vec<FootprintNormal>>>, RenderError> {
         let scene = self.scene;
-        let exact = matches!(scene.shadows, ShadowMethod::Exact | ShadowMethod::Reference);
-        if scene.normals != Normals::Smooth || exact {
+        if scene.normals != Normals::Smooth || plan.exact || plan.traced {
             return Ok(None);
         }
-        let Ok(pyramid) = self.run.run(
-            Stage::NormalPyramid,
+        let Ok(table) = self.run.run(
+            Stage::NormalTable,
             (self.dem, self.surface),
-            NormalPyramidSettings {
+            NormalTableSettings {
                 exaggeration: scene.exaggeration,
                 most_bytes: self.memory_budget / NORMAL_TABLE_SHARE,
             },
@@ -419,12 +419,12 @@ impl Pass<'_> {
         );
         let Ok(normals) = self.run.run(
             Stage::FootprintNormals,
-            (&eye.gbuffer, &pyramid),
+            (&eye.gbuffer, &table),
             FootprintSettings {
                 scale: 1.0 / scene.samples.max(1) as f64,
             },
-            |(gbuffer, pyramid), s, old, _| {
-                Ok::<_, Infallible>(pyramid.under_pixels(gbuffer, s.scale, old))
+            |(gbuffer, table), s, old, _| {
+                Ok::<_, Infallible>(table.under_pixels(gbuffer, s.scale, old))
             },
         );
         Ok(Some(normals))
