@@ -219,9 +219,9 @@ fn print_table(report: &Report) {
         );
     }
     println!(
-        "| method | precision | light buffer | LOD error | ms/frame | vs truth: RMSE, p99, SSIM | decisions differ | RMSE | max | vs finest: differ | vs exact: differ, RMSE | shadow rays |"
+        "| method | precision | light buffer | LOD error | ms/frame | vs truth: RMSE | p99 | SSIM | decisions differ | RMSE | max | vs finest: differ | vs exact: differ, RMSE | shadow rays |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for r in &report.rows {
         let vs_exact = match (r.decisions_differ_vs_exact, &r.intensity_vs_exact) {
             (Some(differ), Some(intensity)) => {
@@ -236,7 +236,7 @@ fn print_table(report: &Report) {
             r.light_buffer,
             r.lod_error_px,
             r.ms,
-            r.picture.as_ref().map_or("-".into(), picture_cell),
+            r.picture.as_ref().map_or("- | - | -".into(), picture_cells),
             r.decisions_differ * 100.0,
             r.intensity.rmse,
             r.intensity.max,
@@ -245,15 +245,17 @@ fn print_table(report: &Report) {
         );
     }
     if !report.samples.is_empty() {
-        println!("\n| method | samples a pixel | ms/still | frames | vs truth: RMSE, p99, SSIM |");
-        println!("|---|---|---|---|---|");
+        println!(
+            "\n| method | samples a pixel | ms/still | frames | vs truth: RMSE | p99 | SSIM |"
+        );
+        println!("|---|---|---|---|---|---|---|");
         for row in &report.samples {
             println!(
                 "| {} | {n} x {n} | {:.1} | {:.2} | {} |",
                 row.method,
                 row.ms,
                 row.frames,
-                picture_cell(&row.picture),
+                picture_cells(&row.picture),
                 n = row.per_side
             );
         }
@@ -345,9 +347,9 @@ fn print_table(report: &Report) {
     }
 }
 
-/// A picture's error as the tables print it.
-fn picture_cell(p: &PictureError) -> String {
-    format!("{:.2}, {:.0}, {:.3}", p.rmse, p.p99, p.ssim)
+/// A picture's error as the tables print it: RMSE, 99th percentile and SSIM, a cell each.
+fn picture_cells(p: &PictureError) -> String {
+    format!("{:.2} | {:.0} | {:.3}", p.rmse, p.p99, p.ssim)
 }
 
 fn to_csv(report: &Report) -> String {
