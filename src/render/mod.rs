@@ -144,6 +144,17 @@ impl Renderer {
         }
     }
 
+    /// A renderer of the same DEM holding, shared, everything this one's caches hold, but
+    /// making its own from here on: the viewer refines a view at rest with one, so that the
+    /// jittered samples leave this renderer's own frame cached for the next change.
+    pub fn sharing_everything(&self) -> Renderer {
+        Renderer {
+            load_times: Vec::new(),
+            cache: self.cache.sharing(Stage::ALL),
+            ..self.sharing_load()
+        }
+    }
+
     /// Lets the light pass draw every light view whole (false) or only what the eye's points
     /// need (true, the default): the benchmark measures one against the other.
     pub fn set_light_focus(&mut self, on: bool) {

@@ -1191,6 +1191,59 @@ fn the_view_at_rest_converges_to_the_still_of_as_many_samples() {
     );
 }
 
+/// The refinement at rest renders its samples apart: a change after it finds the view's
+/// own frame cached, as it would have without the refinement.
+#[test]
+fn after_a_rest_a_material_change_still_only_reshades() {
+    use super::worker::{Quality, Reply};
+    let (mut worker, _, mut scene) = worker_on_the_crop([160, 90]);
+    let rested = worker.render(&scene, Quality::Full, 2);
+    replies_until(
+        &worker,
+        |r| matches!(r, Reply::Accumulated { generation, samples: 4, .. } if *generation == rested),
+    );
+    scene.material.diffuse[0] = 0.3;
+    let changed = worker.render(&scene, Quality::Full, 2);
+    let replies = replies_until(
+        &worker,
+        |r| matches!(r, Reply::Rendered { generation, .. } if *generation == changed),
+    );
+    let Some(Reply::Rendered { frame, .. }) = replies.last() else {
+        unreachable!()
+    };
+    assert_eq!(
+        frame.stats.ran(),
+        ["shading", "resolve"],
+        "the sweep, eye pass and shadows of the view are reused"
+    );
+}
+
+/// A worker with the Pyrenees crop open, the crop, and its default scene at `size`.
+fn worker_on_the_crop(
+    size: [u32; 2],
+) -> (
+    super::worker::Worker,
+    std::sync::Arc<demray::dem::Dem>,
+    demray::Scene,
+) {
+    use super::worker::{Reply, Worker};
+    let mut worker = Worker::spawn(egui::Context::default());
+    worker.open(
+        super::files::DemFiles::one(data("pyrenees_crop.png")),
+        Default::default(),
+    );
+    let opened = replies_until(&worker, |r| matches!(r, Reply::Opened { .. }));
+    let Some(Reply::Opened { dem, .. }) = opened.into_iter().last() else {
+        unreachable!()
+    };
+    let mut scene = demray::Scene {
+        size,
+        ..demray::Scene::default()
+    };
+    scene.aim_at(&dem);
+    (worker, dem, scene)
+}
+
 /// The replies of `worker` until `last` says one is the last wanted, in order.
 fn replies_until(
     worker: &super::worker::Worker,
@@ -1218,21 +1271,8 @@ fn replies_until(
 /// between frames.
 #[test]
 fn a_change_while_the_view_rests_starts_its_samples_again() {
-    use super::worker::{Quality, Reply, Worker};
-    let mut worker = Worker::spawn(egui::Context::default());
-    worker.open(
-        super::files::DemFiles::one(data("pyrenees_crop.png")),
-        Default::default(),
-    );
-    let opened = replies_until(&worker, |r| matches!(r, Reply::Opened { .. }));
-    let Some(Reply::Opened { dem, .. }) = opened.into_iter().last() else {
-        unreachable!()
-    };
-    let mut scene = demray::Scene {
-        size: [320, 180],
-        ..demray::Scene::default()
-    };
-    scene.aim_at(&dem);
+    use super::worker::{Quality, Reply};
+    let (mut worker, dem, mut scene) = worker_on_the_crop([320, 180]);
     let sampled = |replies: &[Reply], generation: u64| -> Vec<u32> {
         replies
             .iter()

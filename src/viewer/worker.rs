@@ -331,9 +331,10 @@ fn preview_mesh(scene: &Scene, dem: &demray::dem::Dem) -> Scene {
     }
 }
 
-/// A full render being refined at rest: `scene` (with its samples a pixel at rest) and the
-/// samples added so far.
+/// A full render being refined at rest: `scene` (with its samples a pixel at rest), the
+/// samples added so far, and the renderer that makes them.
 struct Accumulating {
+    renderer: Renderer,
     generation: u64,
     scene: Scene,
     accumulation: Accumulation,
@@ -341,12 +342,12 @@ struct Accumulating {
 }
 
 impl Accumulating {
-    /// Adds the next sample, rendered by `renderer`, and sends the picture so far; says whether
+    /// Adds the next sample and sends the picture so far; says whether
     /// samples remain.
-    fn add_sample(&mut self, renderer: &mut Renderer, reply: &impl Fn(Reply)) -> bool {
+    fn add_sample(&mut self, reply: &impl Fn(Reply)) -> bool {
         let k = self.accumulation.samples();
         let of = self.scene.samples * self.scene.samples;
-        let added = renderer.render_sample(
+        let added = self.renderer.render_sample(
             &self.scene,
             k,
             &mut self.accumulation,
@@ -414,10 +415,7 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
         };
         if pending.is_empty() {
             // Nothing newer asked for: one more sample of the picture at rest.
-            let more = match (accumulating.as_mut(), renderers.as_mut()) {
-                (Some(a), Some((full, _))) => a.add_sample(full, &reply),
-                _ => false,
-            };
+            let more = accumulating.as_mut().is_some_and(|a| a.add_sample(&reply));
             if !more {
                 accumulating = None;
             }
@@ -583,10 +581,13 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
                             if let Some(pictured) = coarse_pictured.take() {
                                 let _ = pictured.send(());
                             }
-                            // Refined by the same renderer, which keeps what does not depend
-                            // on the view (the mesh, the sun's sweep) for every sample.
+                            // Refined by a renderer sharing what this one made, so that what
+                            // does not depend on the view (the mesh, the sun's sweep) serves
+                            // every sample and this one keeps its own frame for the next
+                            // change.
                             if quality == Quality::Full && samples_at_rest > 1 {
                                 accumulating = Some(Accumulating {
+                                    renderer: renderer.sharing_everything(),
                                     generation,
                                     accumulation: Accumulation::new(scene.size),
                                     scene: Scene {
