@@ -32,6 +32,9 @@ struct Measured {
     /// the intensity's RMSE; and the exact method's own frame.
     decisions_differ: f64,
     rmse: f64,
+    /// The default's picture against the converged one (the exact method at up to 8 x 8
+    /// samples a pixel), in grey levels.
+    truth_rmse: f64,
     exact_ms: f64,
     /// The process's peak once the default's frames were made, and at the end (with the
     /// exact method's frames beside them).
@@ -54,6 +57,8 @@ fn main() {
             "default,exact",
             "--repeat",
             "3",
+            "--truth-samples",
+            "8",
             "--json",
         ];
         let status = Command::new(env!("CARGO_BIN_EXE_demray"))
@@ -80,6 +85,7 @@ fn main() {
             precision: number(&row["precision"]),
             decisions_differ: number(&row["decisions_differ_vs_exact"]) * 100.0,
             rmse: number(&row["intensity_vs_exact"]["rmse"]),
+            truth_rmse: number(&row["picture"]["rmse"]),
             exact_ms: number(&exact["ms"]),
             default_peak_gb: number(&row["peak_memory_bytes"]) / 1e9,
             peak_gb: number(&report["peak_memory_bytes"]) / 1e9,
@@ -87,12 +93,12 @@ fn main() {
     }
     let _ = std::fs::remove_file(&json);
     let mut table = String::from(
-        "| DEM | made | mesh precision | frame | light move | eye move | material | vs exact: decisions differ | vs exact: intensity RMSE | exact frame | peak memory, default | default's peak / heights | peak memory, with exact |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| DEM | made | mesh precision | frame | light move | eye move | material | vs exact: decisions differ | vs exact: intensity RMSE | vs the truth: RMSE | exact frame | peak memory, default | default's peak / heights | peak memory, with exact |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for m in &measured {
         let heights_gb = (m.side * m.side * 4) as f64 / 1e9;
         table.push_str(&format!(
-            "| {0}^2 | {1:.1} s | {2:.2} | {3:.0} ms | {4:.0} ms | {5:.0} ms | {6:.0} ms | {7:.3} % | {8:.2} | {9:.0} ms | {10:.2} GB | {11:.2} | {12:.2} GB |\n",
+            "| {0}^2 | {1:.1} s | {2:.2} | {3:.0} ms | {4:.0} ms | {5:.0} ms | {6:.0} ms | {7:.3} % | {8:.2} | {13:.2} | {9:.0} ms | {10:.2} GB | {11:.2} | {12:.2} GB |\n",
             m.side,
             m.made_s,
             m.precision,
@@ -106,13 +112,14 @@ fn main() {
             m.default_peak_gb,
             m.default_peak_gb / heights_gb,
             m.peak_gb,
+            m.truth_rmse,
         ));
     }
     print!("{table}");
     std::fs::write(
         results.join("size_sweep.md"),
         format!(
-            "# A frame's cost against the DEM's size\n\n{}\n\n`cargo bench --bench size_sweep`: the bundled tile resampled through its surface with fractal detail finer than its cells (`demray bench --upsample N --methods default,exact --repeat 3`), the default method's median frame at 1280 x 720 with the mesh built and its frames after one change, against the exact method at the DEM's own resolution (every sample, by rays through the maximum mipmap), and the process's peak memory once the default's frames were made and at the end, with the exact method's frames beside them (made in memory, the 1201^2 tile itself first). Where the DEM has more samples than the mesh's vertex budget, the default's rays from the eye and its rays where the sweep is unsure meet the samples themselves.\n\n{table}\n![Frame time and peak memory against cells, log-log](size_sweep.png)\n",
+            "# A frame's cost against the DEM's size\n\n{}\n\n`cargo bench --bench size_sweep`: the bundled tile resampled through its surface with fractal detail finer than its cells (`demray bench --upsample N --methods default,exact --repeat 3 --truth-samples 8`), the default method's median frame at 1280 x 720 with the mesh built and its frames after one change, against the exact method at the DEM's own resolution (every sample, by rays through the maximum mipmap) and its picture against the converged one, and the process's peak memory once the default's frames were made and at the end, with the exact method's frames beside them (made in memory, the 1201^2 tile itself first). Where the DEM has more samples than the mesh's vertex budget, the default's rays from the eye and its rays where the sweep is unsure meet the samples themselves.\n\n{table}\n![Frame time and peak memory against cells, log-log](size_sweep.png)\n",
             provenance::line()
         ),
     )
