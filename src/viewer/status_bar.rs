@@ -41,7 +41,10 @@ impl FrameTimes {
 
 impl ViewerApp {
     pub(super) fn status_bar(&mut self, ui: &mut egui::Ui) {
-        ui.horizontal_wrapped(|ui| {
+        // Each row on one line, scrolled sideways where it is longer than the window: rows
+        // that wrapped would make the bar's height, and so the picture's place, depend on how
+        // many digits the timings have.
+        one_line(ui, "status: terrain", |ui| {
             match &self.dem {
                 Some((dem, files)) => {
                     ui.strong(files.name());
@@ -75,7 +78,7 @@ impl ViewerApp {
                 f.ui_ms, f.worst_ui_ms, f.worst_gap_ms
             ));
         });
-        ui.horizontal_wrapped(|ui| {
+        one_line(ui, "status: render", |ui| {
             if let (ViewMode::Map, Some(map)) = (self.mode, &self.map_shown) {
                 let spacing = |cells: f64| {
                     if cells == 1.0 {
@@ -203,4 +206,11 @@ impl ViewerApp {
             }
         });
     }
+}
+
+/// A row of the status bar: one line, scrolled sideways where it does not fit.
+fn one_line(ui: &mut egui::Ui, id: &str, row: impl FnOnce(&mut egui::Ui)) {
+    egui::ScrollArea::horizontal()
+        .id_salt(id)
+        .show(ui, |ui| ui.horizontal(row));
 }
