@@ -65,6 +65,9 @@ impl ViewerApp {
                 ui.spinner();
                 ui.label(format!("opening {}", files.name()));
             }
+            // What is under way and how far the picture at rest is refined come first, where
+            // a narrow window still shows them.
+            self.refinement_and_progress(ui);
             ui.separator();
             let f = &self.frames;
             let painter = if self.painted_on_cpu {
@@ -124,15 +127,6 @@ impl ViewerApp {
                     };
                     ui.label(text);
                 }
-                if let Some(r) = shown.refinement.filter(|r| r.samples > 0) {
-                    ui.separator();
-                    ui.label(if r.converged() {
-                        let n = r.of.isqrt();
-                        format!("converged, {n} x {n} samples")
-                    } else {
-                        format!("sample {} of {}", r.samples, r.of)
-                    });
-                }
                 ui.separator();
                 let flagged = if s.lit > 0 {
                     format!(", {} flagged lit", s.lit)
@@ -177,34 +171,52 @@ impl ViewerApp {
                      checked against: half the machine's memory",
                 );
             }
-            if self.is_busy() {
-                ui.separator();
-                let stage = self.stage.unwrap_or(Stage::Surface);
-                let refining = self.refining();
-                let (label, fraction) = match (self.loading.as_ref(), self.stage, self.mode) {
-                    (Some(_), ..) if self.read_fraction < 1.0 => {
-                        ("reading the file", self.read_fraction)
-                    }
-                    (Some(_), ..) => ("fitting the surface", 1.0),
-                    // The map reports no stages: it is shading until it is shown.
-                    (None, None, ViewMode::Map) => ("shading the map", 0.5),
-                    // Samples report no stages: the picture is refined until it converges.
-                    (None, None, ViewMode::ThreeD) if let Some(r) = refining => {
-                        ("refining at rest", r.samples as f32 / r.of as f32)
-                    }
-                    (None, ..) => (stage.name(), stage.fraction()),
-                };
-                ui.add(
-                    egui::ProgressBar::new(fraction)
-                        .desired_width(180.0)
-                        .text(label)
-                        .animate(true),
-                );
-                if self.loading.is_some() && ui.button("Cancel").clicked() {
-                    self.cancel_load();
-                }
-            }
         });
+    }
+
+    /// How far the picture at rest is refined, and a progress bar while work runs.
+    fn refinement_and_progress(&mut self, ui: &mut egui::Ui) {
+        if let Some(r) = self
+            .shown
+            .as_ref()
+            .and_then(|shown| shown.refinement)
+            .filter(|r| r.samples > 0 && self.mode == ViewMode::ThreeD)
+        {
+            ui.separator();
+            ui.label(if r.converged() {
+                let n = r.of.isqrt();
+                format!("converged, {n} x {n} samples")
+            } else {
+                format!("sample {} of {}", r.samples, r.of)
+            });
+        }
+        if self.is_busy() {
+            ui.separator();
+            let stage = self.stage.unwrap_or(Stage::Surface);
+            let refining = self.refining();
+            let (label, fraction) = match (self.loading.as_ref(), self.stage, self.mode) {
+                (Some(_), ..) if self.read_fraction < 1.0 => {
+                    ("reading the file", self.read_fraction)
+                }
+                (Some(_), ..) => ("fitting the surface", 1.0),
+                // The map reports no stages: it is shading until it is shown.
+                (None, None, ViewMode::Map) => ("shading the map", 0.5),
+                // Samples report no stages: the picture is refined until it converges.
+                (None, None, ViewMode::ThreeD) if let Some(r) = refining => {
+                    ("refining at rest", r.samples as f32 / r.of as f32)
+                }
+                (None, ..) => (stage.name(), stage.fraction()),
+            };
+            ui.add(
+                egui::ProgressBar::new(fraction)
+                    .desired_width(180.0)
+                    .text(label)
+                    .animate(true),
+            );
+            if self.loading.is_some() && ui.button("Cancel").clicked() {
+                self.cancel_load();
+            }
+        }
     }
 }
 
