@@ -22,6 +22,8 @@
 pub mod accel;
 pub mod animation;
 pub mod dem;
+#[cfg(feature = "gpu")]
+pub mod gpu;
 pub mod look;
 pub mod map;
 pub mod measure;

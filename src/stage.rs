@@ -63,6 +63,8 @@ stages! {
     Drape => "drape",
     /// Triangles at the scene's precision and exaggeration.
     Mesh => "mesh",
+    /// The mesh's vertices copied to the GPU (the GPU back end only).
+    GpuMesh => "gpu_mesh",
     /// The exact ray tracer's hierarchy over the mesh.
     Bvh => "bvh",
     /// The z-buffer of triangle ids from the eye.

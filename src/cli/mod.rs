@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 
 use clap::{Parser, Subcommand};
 use demray::dem::format::HeightmapScale;
+use demray::render::BackendChoice;
 use demray::scene::file::DemSource;
 
 pub use render::RenderArgs;
@@ -132,6 +133,32 @@ where
     use clap::builder::TypedValueParser;
     clap::builder::PossibleValuesParser::new(names)
         .try_map(|name| serde_json::from_value(serde_json::Value::String(name)))
+}
+
+/// What draws the eye's and the light's z-buffers.
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct BackendArgs {
+    /// What draws the z-buffers from the eye and the light: `gpu` the graphics adapter
+    /// (every triangle of the mesh), `cpu` the CPU's rasteriser (far blocks drawn coarser),
+    /// `auto` the GPU where the adapter is a real GPU and the CPU where it is a software
+    /// rasteriser or there is none. Everything else runs on the CPU either way.
+    #[arg(long, default_value = "auto", value_parser = choice(&BackendChoice::ALL))]
+    pub backend: BackendChoice,
+}
+
+impl BackendArgs {
+    /// A renderer of `dem` on the back end asked for, saying on stderr when it is not the
+    /// one asked for and why.
+    pub fn renderer(&self, dem: std::sync::Arc<demray::Dem>) -> demray::render::Renderer {
+        let (backend, why_not) = self.backend.open();
+        if let Some(why) = why_not {
+            let asked = self.backend.name();
+            eprintln!("demray: --backend {asked}: the CPU draws ({why})");
+        }
+        let mut renderer = demray::render::Renderer::new(dem);
+        renderer.set_backend(backend);
+        renderer
+    }
 }
 
 /// Two numbers, `a,b`.

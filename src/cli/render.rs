@@ -6,12 +6,11 @@ use std::path::PathBuf;
 use clap::Args;
 use demray::Cancel;
 use demray::dem::format::HeightmapScale;
-use demray::render::Renderer;
 use demray::scene::file::{DemSource, SceneFile};
 use demray::support::output::{commit_together, stage_png};
 
 use super::scene_args::SceneArgs;
-use super::{CliResult, HeightmapArgs, progress};
+use super::{BackendArgs, CliResult, HeightmapArgs, progress};
 
 #[derive(Args, Debug, Clone)]
 pub struct RenderArgs {
@@ -31,6 +30,8 @@ pub struct RenderArgs {
     pub save_scene: Option<PathBuf>,
     #[command(flatten)]
     pub settings: SceneArgs,
+    #[command(flatten)]
+    pub backend: BackendArgs,
     /// Print one JSON object with the milliseconds per stage and the triangle counts.
     #[arg(long)]
     pub stats: bool,
@@ -47,6 +48,7 @@ impl RenderArgs {
             scene: None,
             save_scene: None,
             settings: SceneArgs::default(),
+            backend: BackendArgs::default(),
             stats: false,
         }
     }
@@ -81,7 +83,7 @@ pub fn run(args: RenderArgs) -> CliResult {
         heightmap: HeightmapScale::needed_by(&dem).then_some(scale),
         ..source
     };
-    let mut renderer = Renderer::new(dem);
+    let mut renderer = args.backend.renderer(dem);
     let frame =
         progress::rendering(|progress| renderer.render(&scene, &Cancel::never(), progress))?;
     // The still and its scene file are both written before either replaces a file.

@@ -59,6 +59,17 @@ impl Visibility {
         })
     }
 
+    /// The z-buffer of `view` drawn by another rasteriser (the GPU's), every triangle at the
+    /// mesh's precision.
+    pub fn drawn(view: &View, buffer: ZBuffer) -> Visibility {
+        Visibility {
+            view: *view,
+            buffer,
+            raster: RasterStats::default(),
+            drawn: OnceLock::new(),
+        }
+    }
+
     /// One primary ray per pixel centre through the reference's hierarchy.
     pub fn trace(
         mesh: &Mesh,

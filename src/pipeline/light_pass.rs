@@ -340,19 +340,13 @@ impl LightPass {
         let lit: Vec<AtomicBool> = (0..mesh.triangle_count())
             .map(|_| AtomicBool::new(false))
             .collect();
-        let mut old = reuse
-            .map(|pass| pass.buffers)
-            .unwrap_or_default()
-            .into_iter();
-        let mut buffers = Vec::with_capacity(views.len());
-        for view in &views {
-            let buffer = ZBuffer::reused(old.next(), view.width, view.height);
+        let buffers = LightPass::draw_buffers(&views, reuse, |view, buffer| {
             rasterise(
                 view,
                 mesh,
                 Cull::BackFaces,
                 Detail::Triangles,
-                &buffer,
+                buffer,
                 cancel,
             )?;
             (0..buffer.len()).into_par_iter().for_each(|i| {
@@ -360,16 +354,42 @@ impl LightPass {
                     lit[s.id as usize].store(true, Relaxed);
                 }
             });
-            buffers.push(buffer);
-        }
-        let lit: Vec<bool> = lit.into_iter().map(AtomicBool::into_inner).collect();
+            Ok(())
+        })?;
+        let lit = lit.into_iter().map(AtomicBool::into_inner).collect();
+        Ok(LightPass::of(views, buffers, lit))
+    }
+
+    /// The pass of these views, buffers and flags, its lit triangles counted.
+    pub fn of(views: Vec<View>, buffers: Vec<ZBuffer>, lit: Vec<bool>) -> LightPass {
         let lit_count = lit.iter().filter(|l| **l).count();
-        Ok(LightPass {
+        LightPass {
             views,
             buffers,
             lit,
             lit_count,
-        })
+        }
+    }
+
+    /// A buffer for each of `views`, made of `reuse`'s where it has them and cleared, each
+    /// drawn by `draw`: what a light pass on any back end begins with.
+    pub fn draw_buffers<E>(
+        views: &[View],
+        reuse: Option<LightPass>,
+        mut draw: impl FnMut(&View, &ZBuffer) -> Result<(), E>,
+    ) -> Result<Vec<ZBuffer>, E> {
+        let mut old = reuse
+            .map(|pass| pass.buffers)
+            .unwrap_or_default()
+            .into_iter();
+        views
+            .iter()
+            .map(|view| {
+                let buffer = ZBuffer::reused(old.next(), view.width, view.height);
+                draw(view, &buffer)?;
+                Ok(buffer)
+            })
+            .collect()
     }
 
     /// Samples in all the light's buffers.

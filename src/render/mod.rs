@@ -8,6 +8,7 @@
 //! when the eye now sees points that fall on other parts of the light's view). The
 //! statistics say which stages ran.
 
+mod backend;
 mod budget;
 mod keys;
 mod pass;
@@ -31,6 +32,9 @@ use crate::scene::Scene;
 use crate::stage::{Cache, Product, Run, Stage, StageTime};
 use crate::support::cancel::{Cancel, Cancelled};
 
+pub use backend::{Backend, BackendChoice};
+#[cfg(feature = "gpu")]
+pub use backend::{Gpu, GpuError, GpuHandle};
 use keys::{EyeRays, MeshSettings, PyramidSettings, ShadowSettings};
 use pass::{Eye, Pass, Plan, Shadows, build_pyramid};
 pub use stats::{MemoryUse, Stats};
@@ -49,6 +53,9 @@ pub enum RenderError {
     Settings(String),
     #[error(transparent)]
     Drape(#[from] DrapeError),
+    #[cfg(feature = "gpu")]
+    #[error(transparent)]
+    Gpu(backend::GpuError),
 }
 
 impl From<Cancelled> for RenderError {
@@ -79,6 +86,10 @@ pub struct Renderer {
     /// The memory the DEM and every cached stage may hold together: the mesh is made no
     /// larger than what is left of it.
     memory_budget: u64,
+    /// What draws the z-buffers.
+    backend: Backend,
+    /// Why the GPU back end was left for the CPU's, once it failed.
+    gpu_refused: Option<String>,
 }
 
 /// The near clipping distance of the eye in metres. Depth is stored as 1 / Ze, whose
@@ -126,6 +137,8 @@ impl Renderer {
             focus_light: true,
             vertex_budget: crate::pipeline::mesh::DEFAULT_VERTEX_BUDGET,
             memory_budget: crate::dem::default_memory_budget(),
+            backend: Backend::Cpu,
+            gpu_refused: None,
         }
     }
 
@@ -141,6 +154,8 @@ impl Renderer {
             focus_light: self.focus_light,
             vertex_budget: self.vertex_budget,
             memory_budget: self.memory_budget,
+            backend: self.backend.clone(),
+            gpu_refused: self.gpu_refused.clone(),
         }
     }
 
@@ -153,6 +168,23 @@ impl Renderer {
             cache: self.cache.sharing(Stage::ALL),
             ..self.sharing_load()
         }
+    }
+
+    /// Draws the z-buffers with `backend` from the next render on.
+    pub fn set_backend(&mut self, backend: Backend) {
+        self.backend = backend;
+        self.gpu_refused = None;
+    }
+
+    /// What draws the z-buffers now.
+    pub fn backend(&self) -> &Backend {
+        &self.backend
+    }
+
+    /// Why the GPU back end asked for draws nothing: it failed on a render (a mesh larger
+    /// than its buffers, a lost device), and the CPU's draws instead.
+    pub fn gpu_refused(&self) -> Option<&str> {
+        self.gpu_refused.as_deref()
     }
 
     /// Lets the light pass draw every light view whole (false) or only what the eye's points
@@ -214,6 +246,26 @@ impl Renderer {
         cancel: &Cancel,
         progress: &mut dyn FnMut(Stage),
     ) -> Result<Stats, RenderError> {
+        match self.render_sample_on_backend(scene, k, accumulation, cancel, progress) {
+            // The GPU failed before the sample was added: the CPU draws it, and the next.
+            #[cfg(feature = "gpu")]
+            Err(RenderError::Gpu(e)) => {
+                self.gpu_refused = Some(e.to_string());
+                self.backend = Backend::Cpu;
+                self.render_sample_on_backend(scene, k, accumulation, cancel, progress)
+            }
+            done => done,
+        }
+    }
+
+    fn render_sample_on_backend(
+        &mut self,
+        scene: &Scene,
+        k: u32,
+        accumulation: &mut Accumulation,
+        cancel: &Cancel,
+        progress: &mut dyn FnMut(Stage),
+    ) -> Result<Stats, RenderError> {
         let start = Instant::now();
         check_settings(scene)?;
         let [width, height] = scene.size;
@@ -230,6 +282,7 @@ impl Renderer {
             surface: &self.surface,
             scene,
             memory_budget: self.memory_budget,
+            backend: &self.backend,
         };
         for time in std::mem::take(&mut self.load_times) {
             pass.run.record(time.stage, time.ms, time.ran);
@@ -323,6 +376,8 @@ impl Renderer {
             sun_radius_deg: scene.sun_radius,
             rays_per_pixel: mask.rays_per_pixel,
             samples: scene.samples,
+            backend: self.backend.name(),
+            gpu_refused: self.gpu_refused.clone(),
             haze_km: scene.haze,
             memory: self.memory_use(),
         }

@@ -31,6 +31,7 @@ use crate::stage::{Product, Run, Stage};
 use crate::support::cancel::Cancel;
 
 use super::RenderError;
+use super::backend::{self, Backend, GpuMesh};
 use super::keys::{
     DrapeFile, EyeRays, EyeSettings, FootprintSettings, LightPassSettings, LightViews,
     MeshSettings, NormalTableSettings, PyramidSettings, SampleRays, ShadowSettings, ShadowSource,
@@ -121,6 +122,8 @@ pub(super) struct Pass<'a> {
     pub(super) scene: &'a Scene,
     /// The renderer's memory budget.
     pub(super) memory_budget: u64,
+    /// What draws the z-buffers.
+    pub(super) backend: &'a Backend,
 }
 
 impl Pass<'_> {
@@ -247,18 +250,28 @@ impl Pass<'_> {
                 (None, gbuffer)
             }
             None => {
+                let on_gpu = match plan.traced {
+                    true => None,
+                    false => backend::gpu_mesh(&mut self.run, self.backend, mesh)?,
+                };
                 let visibility = self.run.run(
                     Stage::EyePass,
-                    (mesh, hierarchy.as_ref().filter(|_| plan.traced)),
+                    (mesh, hierarchy.as_ref().filter(|_| plan.traced), on_gpu),
                     EyeSettings {
                         view,
                         lod_error_px: scene.lod_error_px,
                     },
-                    |(mesh, traced), s, old, cancel| {
+                    |(mesh, traced, on_gpu), s, old, cancel| {
                         let buffer = old.map(|v: Visibility| v.buffer);
-                        Ok::<_, RenderError>(match traced {
-                            Some(bvh) => Visibility::trace(mesh, bvh, &s.view, buffer, cancel)?,
-                            None => {
+                        Ok::<_, RenderError>(match (traced, on_gpu) {
+                            (Some(bvh), _) => {
+                                Visibility::trace(mesh, bvh, &s.view, buffer, cancel)?
+                            }
+                            (None, Some(gpu)) => Visibility::drawn(
+                                &s.view,
+                                backend::draw_ids(gpu, &s.view, buffer, cancel)?,
+                            ),
+                            (None, None) => {
                                 let detail = Detail::Adaptive {
                                     max_error_px: s.lod_error_px,
                                 };
@@ -329,7 +342,16 @@ impl Pass<'_> {
             (r, _, _) => r,
         };
         let views = LightViews { light, resolution };
+        // A point light's default method is the hybrid, with a light pass.
+        let draws_light_pass = method.needs_light_pass()
+            || (method == ShadowMethod::Horizon && matches!(light, LightSource::Point { .. }));
+        let on_gpu = match draws_light_pass {
+            true => backend::gpu_mesh(&mut self.run, self.backend, mesh)?,
+            false => None,
+        };
         let (run, dem, gbuffer) = (&mut self.run, self.dem, &eye.gbuffer);
+        let light_pass =
+            |run: &mut Run| light_pass(run, mesh, on_gpu.as_ref(), gbuffer, &views, cut);
         let sample_rays = || SampleRays {
             dem: dem.clone(),
             pyramid: match &eye.pyramid {
@@ -340,12 +362,8 @@ impl Pass<'_> {
         };
         let source = match (method, light) {
             (ShadowMethod::None, _) => ShadowSource::None,
-            (ShadowMethod::Indirect, _) => {
-                ShadowSource::Indirect(light_pass(run, mesh, gbuffer, &views, cut)?)
-            }
-            (ShadowMethod::ShadowMap, _) => {
-                ShadowSource::ShadowMap(light_pass(run, mesh, gbuffer, &views, cut)?)
-            }
+            (ShadowMethod::Indirect, _) => ShadowSource::Indirect(light_pass(run)?),
+            (ShadowMethod::ShadowMap, _) => ShadowSource::ShadowMap(light_pass(run)?),
             (ShadowMethod::Reference, _) => ShadowSource::Reference(bvh(run, mesh)?),
             (ShadowMethod::Exact, _) => ShadowSource::Exact(sample_rays()),
             (ShadowMethod::Horizon, LightSource::Sun { direction }) => {
@@ -357,10 +375,9 @@ impl Pass<'_> {
                 }
             }
             // A point light's rays are not parallel: no sweep, the hybrid instead.
-            (ShadowMethod::Horizon | ShadowMethod::Hybrid, _) => ShadowSource::Hybrid(
-                light_pass(run, mesh, gbuffer, &views, cut)?,
-                bvh(run, mesh)?,
-            ),
+            (ShadowMethod::Horizon | ShadowMethod::Hybrid, _) => {
+                ShadowSource::Hybrid(light_pass(run)?, bvh(run, mesh)?)
+            }
         };
         let mask = run.run(
             Stage::Shadows,
@@ -527,6 +544,7 @@ fn bvh(run: &mut Run, mesh: &Product<Mesh>) -> Result<Product<Bvh>, RenderError>
 fn light_pass(
     run: &mut Run,
     mesh: &Product<Mesh>,
+    on_gpu: Option<&Product<GpuMesh>>,
     gbuffer: &Product<GBuffer>,
     views: &LightViews,
     cut: bool,
@@ -545,15 +563,18 @@ fn light_pass(
     };
     run.run(
         Stage::LightPass,
-        mesh,
+        (mesh, on_gpu),
         LightPassSettings {
             views: views.clone(),
             focus,
             cut,
         },
-        |mesh, s, old, cancel| {
+        |(mesh, on_gpu), s, old, cancel| {
             let views = s.focus.apply(&s.views.of(mesh));
-            Ok::<_, RenderError>(LightPass::run(mesh, views, old, cancel)?)
+            match on_gpu {
+                Some(gpu) => backend::light_pass(gpu, views, old, cancel),
+                None => Ok(LightPass::run(mesh, views, old, cancel)?),
+            }
         },
     )
 }

@@ -49,6 +49,10 @@ pub struct Stats {
     pub rays_per_pixel: usize,
     /// Samples per pixel along each side (every pass ran once per sample).
     pub samples: u32,
+    /// What drew the z-buffers ("CPU", or "GPU: " and the adapter).
+    pub backend: String,
+    /// Why the GPU back end asked for left the frame to the CPU's, if it did.
+    pub gpu_refused: Option<String>,
     /// The visibility through the haze in km (0: none).
     pub haze_km: f64,
     /// What the renderer holds after the frame, against the memory budget.
@@ -132,6 +136,8 @@ impl Stats {
             "sun_radius_deg": self.sun_radius_deg,
             "rays_per_pixel": self.rays_per_pixel,
             "samples": self.samples,
+            "backend": self.backend,
+            "gpu_refused": self.gpu_refused,
             "haze_km": self.haze_km,
             "memory": {
                 "budget": self.memory.budget,

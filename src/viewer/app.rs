@@ -24,7 +24,7 @@ use demray::dem::Dem;
 use demray::dem::format::{HeightmapScale, LoadOptions};
 use demray::map::{MapSettings, MapShadows, MapWindow};
 use demray::pipeline::shade::{Image, Texture};
-use demray::render::{Renderer, Stats};
+use demray::render::{BackendChoice, Renderer, Stats};
 use demray::scene::file::DemSource;
 use demray::scene::{Light, MAX_SAMPLES, Scene, angles};
 use demray::stage::Stage;
@@ -46,6 +46,7 @@ struct Settings {
     keyframes: Vec<Keyframe>,
     animation_path: Option<PathBuf>,
     samples_at_rest: Option<u32>,
+    backend: Option<BackendChoice>,
 }
 
 /// The newest render shown in the central panel.
@@ -118,6 +119,10 @@ pub struct ViewerApp {
     pub(super) scene: Scene,
     /// Samples a pixel along each side that refine the view while it rests (1: none).
     pub(super) samples_at_rest: u32,
+    /// What the user chose to draw the z-buffers, and what draws them (the worker's answer:
+    /// the back end's name, and why it is not the one chosen where it is not).
+    pub(super) backend: BackendChoice,
+    pub(super) backend_drawing: Option<(String, Option<String>)>,
     /// A scene kept from the last run, used when its DEM finishes loading.
     pub(super) restore: Option<(DemFiles, Scene)>,
     /// The files being loaded.
@@ -188,6 +193,8 @@ impl ViewerApp {
                 .samples_at_rest
                 .unwrap_or(DEFAULT_SAMPLES_AT_REST)
                 .clamp(1, MAX_SAMPLES),
+            backend: settings.backend.unwrap_or_default(),
+            backend_drawing: None,
             restore: settings.dem.clone().zip(settings.scene.clone()),
             loading: None,
             coarse: false,
@@ -231,8 +238,23 @@ impl ViewerApp {
                 .as_ref()
                 .is_none_or(|state| state.adapter.get_info().device_type == wgpu::DeviceType::Cpu),
         };
+        app.use_backend(app.backend);
         app.open(files);
         app
+    }
+
+    /// Draws the z-buffers with `choice` from the next render on, and renders again. `auto`
+    /// where the window itself is painted by a software rasteriser is the CPU, without
+    /// opening a device to find the same.
+    pub(super) fn use_backend(&mut self, choice: BackendChoice) {
+        self.backend = choice;
+        let software = choice == BackendChoice::Auto && self.painted_on_cpu;
+        self.worker.use_backend(match software {
+            true => BackendChoice::Cpu,
+            false => choice,
+        });
+        self.backend_drawing = None;
+        self.requested = None;
     }
 
     /// Starts loading `files` (one DEM, or adjacent tiles opened as one); the current
@@ -491,6 +513,13 @@ impl ViewerApp {
                     shown.refinement = Some(Refinement { samples, of });
                     self.shown = Some(shown);
                 }
+                Reply::Backend { name, why_not } => {
+                    let software = self.backend == BackendChoice::Auto && self.painted_on_cpu;
+                    let why_not = why_not.or_else(|| {
+                        software.then(|| "the window's adapter is a software rasteriser".into())
+                    });
+                    self.backend_drawing = Some((name, why_not));
+                }
                 Reply::RenderFailed {
                     generation,
                     message,
@@ -637,6 +666,25 @@ impl ViewerApp {
                     self.export.open = true;
                 }
                 ui.separator();
+                ui.menu_button("Back end", |ui| {
+                    for (choice, label) in [
+                        (BackendChoice::Auto, "Auto: the GPU where it is a real GPU"),
+                        (BackendChoice::Gpu, "GPU"),
+                        (BackendChoice::Cpu, "CPU"),
+                    ] {
+                        if ui.radio(self.backend == choice, label).clicked() {
+                            self.use_backend(choice);
+                        }
+                    }
+                    if let Some((name, why_not)) = &self.backend_drawing {
+                        ui.separator();
+                        ui.label(format!("Drawing: {name}"));
+                        if let Some(why) = why_not {
+                            ui.weak(format!("not the GPU: {why}"));
+                        }
+                    }
+                });
+                ui.separator();
                 if ui.button("Quit").clicked() {
                     ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);
                 }
@@ -705,6 +753,7 @@ impl eframe::App for ViewerApp {
             keyframes: self.animation.keyframes.clone(),
             animation_path: Some(PathBuf::from(&self.animation.path)),
             samples_at_rest: Some(self.samples_at_rest),
+            backend: Some(self.backend),
         };
         eframe::set_value(storage, eframe::APP_KEY, &settings);
     }

@@ -114,10 +114,18 @@ impl ViewerApp {
                 } else {
                     "render"
                 };
+                let why_not = self
+                    .backend_drawing
+                    .as_ref()
+                    .and_then(|(_, why)| why.clone());
                 ui.label(format!(
-                    "{kind} {} x {} in {:.0} ms:",
-                    s.width, s.height, s.total_ms
-                ));
+                    "{kind} {} x {} in {:.0} ms, z-buffers by the {}:",
+                    s.width, s.height, s.total_ms, s.backend
+                ))
+                .on_hover_text(why_not.map_or(String::new(), |why| format!("not the GPU: {why}")));
+                if let Some(why) = &s.gpu_refused {
+                    ui.label(format!("(the GPU failed: {why})"));
+                }
                 for stage in &s.stages {
                     let text = if stage.ran {
                         egui::RichText::new(format!("{} {:.0} ms", stage.stage.name(), stage.ms))

@@ -27,7 +27,7 @@ use demray::look::ramp::Ramp;
 use demray::map::{Highs, MapError, MapImage, MapSettings, MapWindow, colour_map, render_map};
 use demray::pipeline::pixel_samples::Accumulation;
 use demray::pipeline::shade::Image;
-use demray::render::{Frame, RenderError, Renderer};
+use demray::render::{Backend, BackendChoice, Frame, RenderError, Renderer};
 use demray::scene::Scene;
 use demray::stage::Stage;
 use demray::support::cancel::Cancel;
@@ -146,6 +146,12 @@ enum Request {
         samples_at_rest: u32,
         cancel: Cancel,
     },
+    /// Draw the z-buffers with this back end from the next render on.
+    UseBackend {
+        choice: BackendChoice,
+        /// Never cancelled: a later choice simply follows it.
+        cancel: Cancel,
+    },
 }
 
 impl Request {
@@ -154,7 +160,8 @@ impl Request {
             Request::Open { cancel, .. }
             | Request::Loaded { cancel, .. }
             | Request::Map { cancel, .. }
-            | Request::Render { cancel, .. } => cancel,
+            | Request::Render { cancel, .. }
+            | Request::UseBackend { cancel, .. } => cancel,
         }
     }
 }
@@ -218,6 +225,11 @@ pub enum Reply {
         generation: u64,
         message: String,
     },
+    /// The back end that draws from now on, and why it is not the one chosen where it is not.
+    Backend {
+        name: String,
+        why_not: Option<String>,
+    },
 }
 
 pub struct Worker {
@@ -259,6 +271,15 @@ impl Worker {
             options,
             cancel: self.load.clone(),
             back: self.requests.clone(),
+        });
+    }
+
+    /// Asks for the z-buffers to be drawn by `choice` from the next render on (opening a GPU
+    /// takes a moment, on the worker's thread).
+    pub fn use_backend(&mut self, choice: BackendChoice) {
+        self.send(Request::UseBackend {
+            choice,
+            cancel: Cancel::new(),
         });
     }
 
@@ -398,6 +419,8 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
     let mut coarse_pictured: Option<Sender<()>> = None;
     // The full render being refined, until a newer request cancels it.
     let mut accumulating: Option<Accumulating> = None;
+    // What draws the z-buffers of every renderer made.
+    let mut backend = Backend::Cpu;
     loop {
         if accumulating
             .as_ref()
@@ -453,7 +476,8 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
                         map_copy = None;
                         mapped = None;
                         highs = None;
-                        let full = Renderer::new(dem.clone());
+                        let mut full = Renderer::new(dem.clone());
+                        full.set_backend(backend.clone());
                         let preview = full.sharing_load();
                         let load = Box::new(full.sharing_load());
                         renderers = Some((full, preview));
@@ -604,6 +628,19 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
                             message: e.to_string(),
                         }),
                     }
+                }
+                Request::UseBackend { choice, .. } => {
+                    let why_not;
+                    (backend, why_not) = choice.open();
+                    accumulating = None; // its samples would mix the two back ends
+                    if let Some((full, preview)) = renderers.as_mut() {
+                        full.set_backend(backend.clone());
+                        preview.set_backend(backend.clone());
+                    }
+                    reply(Reply::Backend {
+                        name: backend.name(),
+                        why_not,
+                    });
                 }
             }
         }

@@ -67,6 +67,8 @@ pub struct BenchArgs {
     /// and shrinking by 2^-0.8 an octave down to two new cells (with --upsample).
     #[arg(long, default_value_t = 3.0)]
     pub fine_detail: f64,
+    #[command(flatten)]
+    pub backend: super::BackendArgs,
 }
 
 fn parse_method(s: &str) -> Result<ShadowMethod, String> {
@@ -139,9 +141,10 @@ pub fn run(args: BenchArgs) -> CliResult {
         sun_radius: 0.0,
         ..Scene::for_dem(&dem)
     };
-    let mut renderer = Renderer::new(dem.clone());
+    let mut renderer = args.backend.renderer(dem.clone());
+    let backend = renderer.backend().name();
     eprintln!(
-        "demray bench: {} ({} x {}) at {} x {} on {}",
+        "demray bench: {} ({} x {}) at {} x {} on {}, z-buffers by the {backend}",
         dem.source,
         dem.width,
         dem.height,
@@ -197,6 +200,7 @@ pub fn run(args: BenchArgs) -> CliResult {
         made_ms,
         peak_memory_bytes: peak_memory_bytes(),
         machine: machine(),
+        backend,
         date: humantime::format_rfc3339_seconds(std::time::SystemTime::now()).to_string(),
         command: command_line(),
         width: args.size[0],

@@ -112,6 +112,8 @@ pub struct Report {
     /// The process's peak resident memory so far, where the system tells (Linux).
     pub peak_memory_bytes: Option<u64>,
     pub machine: String,
+    /// What drew the z-buffers: the CPU, or the GPU's adapter.
+    pub backend: String,
     /// When the bench ran (UTC, RFC 3339) and the command that ran it, so that a results
     /// file says how to make it again.
     pub date: String,
@@ -194,8 +196,8 @@ pub(super) fn write(report: &Report, args: &BenchArgs) -> CliResult {
 
 fn print_table(report: &Report) {
     println!(
-        "# {} at {} x {} on {}",
-        report.dem, report.width, report.height, report.machine
+        "# {} at {} x {} on {}, z-buffers by the {}",
+        report.dem, report.width, report.height, report.machine, report.backend
     );
     println!("`{}`, {}", report.command, report.date);
     if let Some(ms) = report.made_ms {

@@ -1,0 +1,146 @@
+//! The GPU back end: the paper's two z-buffers drawn by a graphics adapter through wgpu.
+//!
+//! The eye pass and the light pass are what a GPU is built for: triangles drawn with their
+//! ids into an integer target, the nearest kept by the depth test, and (from the light) a
+//! compute pass setting the lit flag of every id that won a sample. [`Gpu`] is a headless
+//! device (no window), [`GpuMesh`] the mesh in its memory, and [`GpuMesh::draw_ids`] and
+//! [`GpuMesh::light_pass`] make the same products as the CPU's rasteriser
+//! ([`ZBuffer`](crate::pipeline::raster::ZBuffer), [`LightPass`](crate::pipeline::light_pass::LightPass)),
+//! so every later stage reads them unchanged and the two back ends can be compared pixel by
+//! pixel.
+//!
+//! Only with the `gpu` feature; the core builds and renders without it.
+
+mod zbuffers;
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering::Relaxed};
+
+pub use zbuffers::{GpuMesh, PassError};
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum GpuError {
+    #[error("no GPU adapter was found ({0})")]
+    NoAdapter(String),
+    #[error("the GPU adapter {adapter} gave no device: {reason}")]
+    NoDevice { adapter: String, reason: String },
+    #[error("the mesh needs {needed} bytes in one GPU buffer, and {adapter} allows {allowed}")]
+    TooLarge {
+        adapter: String,
+        needed: u64,
+        allowed: u64,
+    },
+    #[error("the GPU ({adapter}) failed: {reason}")]
+    Device { adapter: String, reason: String },
+}
+
+/// A headless wgpu device and the pipelines that draw the paper's z-buffers.
+pub struct Gpu {
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    adapter: wgpu::AdapterInfo,
+    limits: wgpu::Limits,
+    ids: wgpu::RenderPipeline,
+    flags: wgpu::ComputePipeline,
+    /// Unique within the process: a product made on one device is never taken for another's.
+    instance: u64,
+}
+
+/// The depth target's format: f32, compared reversed (nearer is greater), as the CPU's
+/// z-buffer keeps the greatest nearness.
+const DEPTH: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+/// The id target's format: the triangle's id plus one.
+const IDS: wgpu::TextureFormat = wgpu::TextureFormat::R32Uint;
+
+impl Gpu {
+    /// The adapter wgpu prefers (a discrete GPU before an integrated one before a software
+    /// rasteriser; `WGPU_BACKEND` and `WGPU_ADAPTER_NAME` choose another), without a window.
+    pub fn open() -> Result<Arc<Gpu>, GpuError> {
+        let instance =
+            wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+        let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+            power_preference: wgpu::PowerPreference::HighPerformance,
+            ..Default::default()
+        }))
+        .map_err(|e| GpuError::NoAdapter(e.to_string()))?;
+        let info = adapter.get_info();
+        // The adapter's own limits: a light buffer of 8192^2 samples and a mesh of 2^23
+        // vertices need more than the defaults every adapter has.
+        let limits = adapter.limits();
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("demray"),
+            required_limits: limits.clone(),
+            ..Default::default()
+        }))
+        .map_err(|e| GpuError::NoDevice {
+            adapter: info.name.clone(),
+            reason: e.to_string(),
+        })?;
+        // Errors are caught in scopes around each pass; one that escapes them is reported,
+        // never a panic.
+        device.on_uncaptured_error(Arc::new(|e| eprintln!("demray: GPU error: {e}")));
+        let ids = zbuffers::id_pipeline(&device);
+        let flags = zbuffers::flag_pipeline(&device);
+        static NEXT: AtomicU64 = AtomicU64::new(1);
+        Ok(Arc::new(Gpu {
+            device,
+            queue,
+            adapter: info,
+            limits,
+            ids,
+            flags,
+            instance: NEXT.fetch_add(1, Relaxed),
+        }))
+    }
+
+    /// The adapter's name and its driver, as the status bar and the bench name it.
+    pub fn name(&self) -> String {
+        let info = &self.adapter;
+        match info.driver_info.is_empty() {
+            true => format!("{} ({})", info.name, info.backend),
+            false => format!("{} ({}, {})", info.name, info.backend, info.driver_info),
+        }
+    }
+
+    /// Whether the adapter is a rasteriser on the CPU (lavapipe, llvmpipe, WARP): it runs
+    /// the GPU code correctly but no faster than the CPU back end.
+    pub fn is_software(&self) -> bool {
+        self.adapter.device_type == wgpu::DeviceType::Cpu
+    }
+
+    /// Runs `work` with the device's validation and memory errors caught, naming the adapter.
+    fn checked<T>(&self, work: impl FnOnce() -> T) -> Result<T, GpuError> {
+        let memory = self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let validation = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let done = work();
+        let failed = pollster::block_on(validation.pop()).or(pollster::block_on(memory.pop()));
+        match failed {
+            None => Ok(done),
+            Some(e) => Err(self.failure(e)),
+        }
+    }
+
+    fn failure(&self, reason: impl std::fmt::Display) -> GpuError {
+        GpuError::Device {
+            adapter: self.adapter.name.clone(),
+            reason: reason.to_string(),
+        }
+    }
+}
+
+/// A shared device, as a stage's settings hold it: compared by identity, and named in the
+/// key by its adapter and instance, so that products of different devices never mix.
+#[derive(Clone)]
+pub struct GpuHandle(pub Arc<Gpu>);
+
+impl std::fmt::Debug for GpuHandle {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Gpu({} #{})", self.0.adapter.name, self.0.instance)
+    }
+}
+
+impl PartialEq for GpuHandle {
+    fn eq(&self, other: &Self) -> bool {
+        Arc::ptr_eq(&self.0, &other.0)
+    }
+}

@@ -1,0 +1,498 @@
+//! The paper's z-buffers on the GPU: the mesh drawn with its triangle ids from the eye or the
+//! light, read back into the CPU's [`ZBuffer`], and from the light the lit flags set by a
+//! compute pass.
+//!
+//! A view is drawn in tiles of at most [`MAX_TILE`] samples a side (and the adapter's
+//! largest texture), each a [`View::window`] of it: the same samples as one large target,
+//! within every adapter's limits.
+
+use std::sync::Arc;
+
+use glam::{DVec3, DVec4};
+use rayon::prelude::*;
+use wgpu::util::DeviceExt;
+
+use super::{DEPTH, Gpu, GpuError, IDS};
+use crate::pipeline::camera::{Projection, View};
+use crate::pipeline::light_pass::LightPass;
+use crate::pipeline::mesh::Mesh;
+use crate::pipeline::raster::ZBuffer;
+use crate::support::cancel::{Cancel, Cancelled};
+
+/// The largest side of a tile drawn at once: a 4096^2 tile's ids and depths are 128 MiB.
+const MAX_TILE: u32 = 4096;
+/// The compute pass's workgroup side (`flags.wgsl`).
+const WORKGROUP: u32 = 16;
+
+impl crate::stage::Bytes for GpuMesh {
+    fn bytes(&self) -> usize {
+        0 // in the adapter's memory, not the host's
+    }
+}
+
+/// The mesh's vertices in the adapter's memory.
+pub struct GpuMesh {
+    gpu: Arc<Gpu>,
+    positions: wgpu::Buffer,
+    cols: u32,
+    triangles: u32,
+}
+
+/// What drawing a tile failed of.
+enum TileError {
+    Cancelled,
+    Gpu(GpuError),
+}
+
+impl From<GpuError> for TileError {
+    fn from(e: GpuError) -> Self {
+        TileError::Gpu(e)
+    }
+}
+
+/// A GPU pass's failure: cancelled between tiles, or the device's error.
+#[derive(Debug)]
+pub enum PassError {
+    Cancelled,
+    Gpu(GpuError),
+}
+
+impl From<TileError> for PassError {
+    fn from(e: TileError) -> Self {
+        match e {
+            TileError::Cancelled => PassError::Cancelled,
+            TileError::Gpu(e) => PassError::Gpu(e),
+        }
+    }
+}
+
+impl From<Cancelled> for TileError {
+    fn from(_: Cancelled) -> Self {
+        TileError::Cancelled
+    }
+}
+
+pub(super) fn id_pipeline(device: &wgpu::Device) -> wgpu::RenderPipeline {
+    let module = device.create_shader_module(wgpu::include_wgsl!("ids.wgsl"));
+    device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some("triangle ids"),
+        layout: None,
+        vertex: wgpu::VertexState {
+            module: &module,
+            entry_point: Some("corner"),
+            compilation_options: Default::default(),
+            buffers: &[],
+        },
+        primitive: wgpu::PrimitiveState {
+            topology: wgpu::PrimitiveTopology::TriangleList,
+            // Counter-clockwise seen from above, as the mesh's triangles are: the faces seen
+            // from below are skipped, as the CPU's rasteriser skips them.
+            front_face: wgpu::FrontFace::Ccw,
+            cull_mode: Some(wgpu::Face::Back),
+            ..Default::default()
+        },
+        depth_stencil: Some(wgpu::DepthStencilState {
+            format: DEPTH,
+            depth_write_enabled: Some(true),
+            depth_compare: Some(wgpu::CompareFunction::Greater),
+            stencil: Default::default(),
+            bias: Default::default(),
+        }),
+        multisample: Default::default(),
+        fragment: Some(wgpu::FragmentState {
+            module: &module,
+            entry_point: Some("id"),
+            compilation_options: Default::default(),
+            targets: &[Some(IDS.into())],
+        }),
+        multiview_mask: None,
+        cache: None,
+    })
+}
+
+pub(super) fn flag_pipeline(device: &wgpu::Device) -> wgpu::ComputePipeline {
+    let module = device.create_shader_module(wgpu::include_wgsl!("flags.wgsl"));
+    device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: Some("lit flags"),
+        layout: None,
+        module: &module,
+        entry_point: Some("flag"),
+        compilation_options: Default::default(),
+        cache: None,
+    })
+}
+
+/// The uniform `Camera` of `ids.wgsl` for `view`, and the factor from a stored depth to the
+/// CPU's nearness. Clip space is the CPU's (`View::clip`) scaled to the GPU's: x and y to
+/// -1..1 with y up, and the nearness d / w to a depth in 0..1 (near / Ze from the eye, half
+/// the nearness from a light).
+fn camera(view: &View, cols: u32) -> (Vec<u8>, f64) {
+    let depth_scale = match view.projection {
+        Projection::Perspective { near, .. } => near,
+        Projection::Orthographic { .. } => 0.5,
+    };
+    let [half_w, half_h] = [view.width as f64 / 2.0, view.height as f64 / 2.0];
+    let at = |q: DVec3| {
+        let c = view.clip(view.frame.to_eye(q));
+        DVec4::new(c.x / half_w, -c.y / half_h, depth_scale * c.d, c.w)
+    };
+    // The shader subtracts the origin rounded to f32; the map takes the rounding back.
+    let origin = view.origin.as_vec3();
+    let shift = origin.as_dvec3() - view.origin;
+    let constant = at(shift);
+    let columns = [
+        at(shift + DVec3::X) - constant,
+        at(shift + DVec3::Y) - constant,
+        at(shift + DVec3::Z) - constant,
+        constant,
+    ];
+    let mut bytes = Vec::with_capacity(96);
+    for value in columns.iter().flat_map(|c| c.to_array()) {
+        bytes.extend_from_slice(&(value as f32).to_le_bytes());
+    }
+    for value in [origin.x, origin.y, origin.z, 0.0] {
+        bytes.extend_from_slice(&value.to_le_bytes());
+    }
+    for value in [cols, 0, 0, 0] {
+        bytes.extend_from_slice(&value.to_le_bytes());
+    }
+    (bytes, depth_scale)
+}
+
+/// The tiles of a `width` x `height` view: [x0, y0, width, height] each.
+fn tiles(width: u32, height: u32, most: u32) -> Vec<[u32; 4]> {
+    let mut tiles = Vec::new();
+    for y0 in (0..height).step_by(most as usize) {
+        for x0 in (0..width).step_by(most as usize) {
+            tiles.push([x0, y0, most.min(width - x0), most.min(height - y0)]);
+        }
+    }
+    tiles
+}
+
+/// Bytes a row of a copy from a texture takes in a buffer: a multiple of 256.
+fn padded_row(width: u32) -> u32 {
+    (width * 4).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
+}
+
+impl GpuMesh {
+    /// Copies `mesh`'s vertices to the adapter, after checking that they fit one buffer.
+    pub fn upload(gpu: &Arc<Gpu>, mesh: &Mesh) -> Result<GpuMesh, GpuError> {
+        let bytes = mesh.positions.len() as u64 * 12;
+        let allowed = gpu
+            .limits
+            .max_storage_buffer_binding_size
+            .min(gpu.limits.max_buffer_size);
+        let triangle_corners = mesh.triangle_count() as u64 * 3;
+        if bytes > allowed || triangle_corners > u32::MAX as u64 {
+            return Err(GpuError::TooLarge {
+                adapter: gpu.adapter.name.clone(),
+                needed: bytes,
+                allowed,
+            });
+        }
+        let flat: Vec<f32> = mesh.positions.iter().flat_map(|p| p.to_array()).collect();
+        let positions = gpu.checked(|| {
+            gpu.device
+                .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                    label: Some("mesh positions"),
+                    contents: bytemuck::cast_slice(&flat),
+                    usage: wgpu::BufferUsages::STORAGE,
+                })
+        })?;
+        Ok(GpuMesh {
+            gpu: gpu.clone(),
+            positions,
+            cols: mesh.cols as u32,
+            triangles: mesh.triangle_count() as u32,
+        })
+    }
+
+    /// The nearest triangle at each pixel of `view`, back faces skipped: the CPU
+    /// rasteriser's [`ZBuffer`] with every triangle drawn at the mesh's own precision.
+    pub fn draw_ids(
+        &self,
+        view: &View,
+        reuse: Option<ZBuffer>,
+        cancel: &Cancel,
+    ) -> Result<ZBuffer, PassError> {
+        let buffer = ZBuffer::reused(reuse, view.width, view.height);
+        self.draw_view(view, &buffer, None, cancel)?;
+        Ok(buffer)
+    }
+
+    /// The paper's light pass: the mesh z-buffered in each of `views` and every triangle
+    /// that wins a sample flagged lit, by a compute pass over the ids drawn.
+    pub fn light_pass(
+        &self,
+        views: Vec<View>,
+        reuse: Option<LightPass>,
+        cancel: &Cancel,
+    ) -> Result<LightPass, PassError> {
+        let gpu = &self.gpu;
+        let flag_bytes = (self.triangles.max(1) as u64) * 4;
+        let flags = gpu
+            .checked(|| {
+                gpu.device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("lit flags"),
+                    size: flag_bytes,
+                    usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+                    // wgpu zeroes a new buffer: no triangle is lit before a sample is drawn.
+                    mapped_at_creation: false,
+                })
+            })
+            .map_err(PassError::Gpu)?;
+        let buffers = LightPass::draw_buffers(&views, reuse, |view, buffer| {
+            self.draw_view(view, buffer, Some(&flags), cancel)
+        })?;
+        let words = gpu.read(&flags, flag_bytes).map_err(PassError::Gpu)?;
+        let lit = words
+            .chunks_exact(4)
+            .take(self.triangles as usize)
+            .map(|w| w != [0; 4])
+            .collect();
+        Ok(LightPass::of(views, buffers, lit))
+    }
+
+    /// Draws `view` tile by tile into `buffer` (and flags the winners in `flags`).
+    fn draw_view(
+        &self,
+        view: &View,
+        buffer: &ZBuffer,
+        flags: Option<&wgpu::Buffer>,
+        cancel: &Cancel,
+    ) -> Result<(), TileError> {
+        let most = MAX_TILE.min(self.gpu.limits.max_texture_dimension_2d);
+        for [x0, y0, width, height] in tiles(view.width, view.height, most) {
+            cancel.check()?;
+            let tile = view.window(x0, y0, width, height);
+            let (ids, depths, depth_scale) = self.draw_tile(&tile, flags)?;
+            let full_width = view.width as usize;
+            let row_words = padded_row(width) as usize / 4;
+            (0..height as usize).into_par_iter().for_each(|y| {
+                let row = y * row_words;
+                for x in 0..width as usize {
+                    let id = ids[row + x];
+                    if id != 0 {
+                        let nearness = depths[row + x] as f64 / depth_scale;
+                        let index = (y0 as usize + y) * full_width + x0 as usize + x;
+                        buffer.offer(index, nearness as f32, id - 1);
+                    }
+                }
+            });
+        }
+        Ok(())
+    }
+
+    /// One tile's ids and depths, in rows of [`padded_row`] bytes, and the factor from a
+    /// depth to a nearness.
+    fn draw_tile(
+        &self,
+        tile: &View,
+        flags: Option<&wgpu::Buffer>,
+    ) -> Result<(Vec<u32>, Vec<f32>, f64), GpuError> {
+        let gpu = &self.gpu;
+        let device = &gpu.device;
+        let (uniform, depth_scale) = camera(tile, self.cols);
+        let size = wgpu::Extent3d {
+            width: tile.width,
+            height: tile.height,
+            depth_or_array_layers: 1,
+        };
+        let target = |label, format, usage| {
+            device.create_texture(&wgpu::TextureDescriptor {
+                label: Some(label),
+                size,
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage: wgpu::TextureUsages::RENDER_ATTACHMENT
+                    | wgpu::TextureUsages::COPY_SRC
+                    | usage,
+                view_formats: &[],
+            })
+        };
+        let row_bytes = padded_row(tile.width);
+        let read_bytes = row_bytes as u64 * tile.height as u64;
+        let submitted = gpu.checked(|| {
+            let ids = target("ids", IDS, wgpu::TextureUsages::TEXTURE_BINDING);
+            let depth = target("depth", DEPTH, wgpu::TextureUsages::empty());
+            let camera = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("camera"),
+                contents: &uniform,
+                usage: wgpu::BufferUsages::UNIFORM,
+            });
+            let draw_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("mesh and camera"),
+                layout: &gpu.ids.get_bind_group_layout(0),
+                entries: &[
+                    wgpu::BindGroupEntry {
+                        binding: 0,
+                        resource: camera.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 1,
+                        resource: self.positions.as_entire_binding(),
+                    },
+                ],
+            });
+            let ids_view = ids.create_view(&Default::default());
+            let depth_view = depth.create_view(&Default::default());
+            let mut encoder = device.create_command_encoder(&Default::default());
+            {
+                let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                    label: Some("z-buffer"),
+                    color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                        view: &ids_view,
+                        depth_slice: None,
+                        resolve_target: None,
+                        ops: wgpu::Operations {
+                            load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
+                            store: wgpu::StoreOp::Store,
+                        },
+                    })],
+                    depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                        view: &depth_view,
+                        depth_ops: Some(wgpu::Operations {
+                            load: wgpu::LoadOp::Clear(0.0),
+                            store: wgpu::StoreOp::Store,
+                        }),
+                        stencil_ops: None,
+                    }),
+                    timestamp_writes: None,
+                    occlusion_query_set: None,
+                    multiview_mask: None,
+                });
+                pass.set_pipeline(&gpu.ids);
+                pass.set_bind_group(0, &draw_group, &[]);
+                pass.draw(0..3 * self.triangles, 0..1);
+            }
+            if let Some(flags) = flags {
+                let flag_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some("ids and flags"),
+                    layout: &gpu.flags.get_bind_group_layout(0),
+                    entries: &[
+                        wgpu::BindGroupEntry {
+                            binding: 0,
+                            resource: wgpu::BindingResource::TextureView(&ids_view),
+                        },
+                        wgpu::BindGroupEntry {
+                            binding: 1,
+                            resource: flags.as_entire_binding(),
+                        },
+                    ],
+                });
+                let mut pass = encoder.begin_compute_pass(&Default::default());
+                pass.set_pipeline(&gpu.flags);
+                pass.set_bind_group(0, &flag_group, &[]);
+                pass.dispatch_workgroups(
+                    tile.width.div_ceil(WORKGROUP),
+                    tile.height.div_ceil(WORKGROUP),
+                    1,
+                );
+            }
+            let readback = |label| {
+                device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some(label),
+                    size: read_bytes,
+                    usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+                    mapped_at_creation: false,
+                })
+            };
+            let (ids_out, depth_out) = (readback("ids read back"), readback("depth read back"));
+            for (texture, out, aspect) in [
+                (&ids, &ids_out, wgpu::TextureAspect::All),
+                (&depth, &depth_out, wgpu::TextureAspect::DepthOnly),
+            ] {
+                encoder.copy_texture_to_buffer(
+                    wgpu::TexelCopyTextureInfo {
+                        texture,
+                        mip_level: 0,
+                        origin: wgpu::Origin3d::ZERO,
+                        aspect,
+                    },
+                    wgpu::TexelCopyBufferInfo {
+                        buffer: out,
+                        layout: wgpu::TexelCopyBufferLayout {
+                            offset: 0,
+                            bytes_per_row: Some(row_bytes),
+                            rows_per_image: Some(tile.height),
+                        },
+                    },
+                    size,
+                );
+            }
+            gpu.queue.submit([encoder.finish()]);
+            (ids_out, depth_out)
+        })?;
+        let (ids_out, depth_out) = submitted;
+        let ids = gpu.mapped(&ids_out, read_bytes)?;
+        let depths = gpu.mapped(&depth_out, read_bytes)?;
+        Ok((
+            bytemuck::pod_collect_to_vec(&ids),
+            bytemuck::pod_collect_to_vec(&depths),
+            depth_scale,
+        ))
+    }
+}
+
+impl Gpu {
+    /// The first `bytes` of `buffer` (a storage buffer), copied back to the host.
+    fn read(&self, buffer: &wgpu::Buffer, bytes: u64) -> Result<Vec<u8>, GpuError> {
+        let out = self.checked(|| {
+            let out = self.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("read back"),
+                size: bytes,
+                usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+                mapped_at_creation: false,
+            });
+            let mut encoder = self.device.create_command_encoder(&Default::default());
+            encoder.copy_buffer_to_buffer(buffer, 0, &out, 0, bytes);
+            self.queue.submit([encoder.finish()]);
+            out
+        })?;
+        self.mapped(&out, bytes)
+    }
+
+    /// Waits for the work that writes `buffer` (a readable buffer) and copies its first
+    /// `bytes` out.
+    fn mapped(&self, buffer: &wgpu::Buffer, bytes: u64) -> Result<Vec<u8>, GpuError> {
+        let slice = buffer.slice(..bytes);
+        let (sender, receiver) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |done| {
+            let _ = sender.send(done);
+        });
+        self.device
+            .poll(wgpu::PollType::Wait {
+                submission_index: None,
+                timeout: None,
+            })
+            .map_err(|e| self.failure(e))?;
+        match receiver.recv() {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => return Err(self.failure(e)),
+            Err(e) => return Err(self.failure(e)),
+        }
+        let data = slice
+            .get_mapped_range()
+            .map_err(|e| self.failure(e))?
+            .to_vec();
+        buffer.unmap();
+        Ok(data)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tiles_cover_a_view_once() {
+        let tiles = tiles(10_000, 5_000, 4096);
+        assert_eq!(tiles.len(), 6);
+        let area: u64 = tiles.iter().map(|t| t[2] as u64 * t[3] as u64).sum();
+        assert_eq!(area, 10_000 * 5_000);
+        assert_eq!(tiles[5], [8192, 4096, 1808, 904]);
+    }
+}

@@ -1,0 +1,167 @@
+//! Which back end draws the paper's z-buffers: the CPU's rasteriser, or the GPU (with the
+//! `gpu` feature). Both make the same products, so every other stage is shared, and the CPU
+//! stays the reference the GPU is compared with.
+//!
+//! Without the `gpu` feature the GPU's types are uninhabited: the render code names them
+//! without a `cfg`, and their arms compile away.
+
+use crate::pipeline::camera::View;
+use crate::pipeline::light_pass::LightPass;
+use crate::pipeline::mesh::Mesh;
+use crate::pipeline::raster::ZBuffer;
+use crate::stage::{Product, Run};
+#[cfg(feature = "gpu")]
+use crate::stage::{Settings, Stage};
+use crate::support::cancel::Cancel;
+
+use super::RenderError;
+
+#[cfg(feature = "gpu")]
+pub use crate::gpu::{Gpu, GpuError, GpuHandle};
+
+#[cfg(feature = "gpu")]
+pub(super) use crate::gpu::GpuMesh;
+
+/// The mesh in a GPU's memory (none without the `gpu` feature).
+#[cfg(not(feature = "gpu"))]
+pub(super) enum GpuMesh {}
+
+#[cfg(not(feature = "gpu"))]
+impl crate::stage::Bytes for GpuMesh {
+    fn bytes(&self) -> usize {
+        match *self {}
+    }
+}
+
+/// What draws the eye's and the light's z-buffers.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub enum Backend {
+    /// The scan-line rasteriser on the CPU's threads (with the level of detail).
+    #[default]
+    Cpu,
+    /// The GPU, every triangle at the mesh's precision.
+    #[cfg(feature = "gpu")]
+    Gpu(GpuHandle),
+}
+
+/// The back end a user asks for.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum BackendChoice {
+    /// The GPU where the adapter is a real GPU, the CPU where it is a software rasteriser
+    /// or there is none.
+    #[default]
+    Auto,
+    Gpu,
+    Cpu,
+}
+
+impl BackendChoice {
+    pub const ALL: [BackendChoice; 3] =
+        [BackendChoice::Auto, BackendChoice::Gpu, BackendChoice::Cpu];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            BackendChoice::Auto => "auto",
+            BackendChoice::Gpu => "gpu",
+            BackendChoice::Cpu => "cpu",
+        }
+    }
+
+    /// The back end chosen, and why it is not the one asked for where it is not: `gpu`
+    /// without an adapter, or `auto` on a software rasteriser, is the CPU.
+    pub fn open(self) -> (Backend, Option<String>) {
+        match self {
+            BackendChoice::Cpu => (Backend::Cpu, None),
+            #[cfg(feature = "gpu")]
+            BackendChoice::Auto | BackendChoice::Gpu => match Gpu::open() {
+                Ok(gpu) if self == BackendChoice::Auto && gpu.is_software() => (
+                    Backend::Cpu,
+                    Some(format!("{} is a software rasteriser", gpu.name())),
+                ),
+                Ok(gpu) => (Backend::Gpu(GpuHandle(gpu)), None),
+                Err(e) => (Backend::Cpu, Some(e.to_string())),
+            },
+            #[cfg(not(feature = "gpu"))]
+            BackendChoice::Auto | BackendChoice::Gpu => (
+                Backend::Cpu,
+                Some("this build has no GPU back end (the `gpu` feature)".into()),
+            ),
+        }
+    }
+}
+
+impl Backend {
+    /// The back end's name in the statistics, the status bar and the bench.
+    pub fn name(&self) -> String {
+        match self {
+            Backend::Cpu => "CPU".into(),
+            #[cfg(feature = "gpu")]
+            Backend::Gpu(gpu) => format!("GPU: {}", gpu.0.name()),
+        }
+    }
+}
+
+#[cfg(feature = "gpu")]
+impl Settings for GpuHandle {}
+
+/// The mesh copied to the GPU, where the back end is one.
+#[cfg_attr(not(feature = "gpu"), expect(unused_variables))]
+pub(super) fn gpu_mesh(
+    run: &mut Run,
+    backend: &Backend,
+    mesh: &Product<Mesh>,
+) -> Result<Option<Product<GpuMesh>>, RenderError> {
+    match backend {
+        Backend::Cpu => Ok(None),
+        #[cfg(feature = "gpu")]
+        Backend::Gpu(gpu) => {
+            let uploaded = run.run(Stage::GpuMesh, mesh, gpu.clone(), |mesh, gpu, _, _| {
+                GpuMesh::upload(&gpu.0, mesh).map_err(RenderError::Gpu)
+            })?;
+            Ok(Some(uploaded))
+        }
+    }
+}
+
+/// The eye's z-buffer drawn by the GPU.
+#[cfg_attr(not(feature = "gpu"), expect(unused_variables))]
+pub(super) fn draw_ids(
+    mesh: &GpuMesh,
+    view: &View,
+    reuse: Option<ZBuffer>,
+    cancel: &Cancel,
+) -> Result<ZBuffer, RenderError> {
+    #[cfg(feature = "gpu")]
+    return mesh
+        .draw_ids(view, reuse, cancel)
+        .map_err(RenderError::from);
+    #[cfg(not(feature = "gpu"))]
+    match *mesh {}
+}
+
+/// The paper's light pass drawn by the GPU.
+#[cfg_attr(not(feature = "gpu"), expect(unused_variables))]
+pub(super) fn light_pass(
+    mesh: &GpuMesh,
+    views: Vec<View>,
+    reuse: Option<LightPass>,
+    cancel: &Cancel,
+) -> Result<LightPass, RenderError> {
+    #[cfg(feature = "gpu")]
+    return mesh
+        .light_pass(views, reuse, cancel)
+        .map_err(RenderError::from);
+    #[cfg(not(feature = "gpu"))]
+    match *mesh {}
+}
+
+#[cfg(feature = "gpu")]
+impl From<crate::gpu::PassError> for RenderError {
+    fn from(e: crate::gpu::PassError) -> Self {
+        match e {
+            crate::gpu::PassError::Cancelled => RenderError::Cancelled,
+            crate::gpu::PassError::Gpu(e) => RenderError::Gpu(e),
+        }
+    }
+}

@@ -1,0 +1,198 @@
+//! The GPU back end against the CPU's, pixel by pixel: the same scene drawn by both must show
+//! the same triangles, flag the same ones lit, and give the same picture within the bounds
+//! the back ends are held to (at most 0.5 % of terrain pixels decided differently, at most 2
+//! grey levels RMSE). On a machine without a GPU the adapter is Mesa's lavapipe.
+#![cfg(feature = "gpu")]
+
+use std::sync::{Arc, OnceLock};
+
+use demray::dem::Dem;
+use demray::measure::evaluate::{decision_error, picture_error};
+use demray::pipeline::shadow::ShadowMethod;
+use demray::render::{Backend, Gpu, GpuHandle, Renderer};
+use demray::scene::{Light, Scene};
+
+/// One device for every test here: opening one takes a while.
+fn gpu() -> Backend {
+    static GPU: OnceLock<Arc<Gpu>> = OnceLock::new();
+    let gpu = GPU.get_or_init(|| Gpu::open().expect("a GPU adapter (lavapipe at least)"));
+    Backend::Gpu(GpuHandle(gpu.clone()))
+}
+
+fn bundled_tile() -> Arc<Dem> {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/N42E001.hgt");
+    Arc::new(demray::dem::format::load(&path).expect("the bundled tile loads"))
+}
+
+/// How far `scene` drawn by the GPU is from the CPU's: the share of terrain pixels decided
+/// differently, the picture's RMSE and the share of pixels that show terrain in one alone.
+struct Gap {
+    decided: f64,
+    rmse: f64,
+    coverage: f64,
+}
+
+fn gap(dem: &Arc<Dem>, scene: &Scene) -> Gap {
+    let frame_of = |backend: Backend| {
+        let mut renderer = Renderer::new(dem.clone());
+        renderer.set_backend(backend);
+        let frame = renderer
+            .render(scene, &demray::Cancel::never(), &mut |_| {})
+            .expect("renders");
+        assert_eq!(renderer.gpu_refused(), None);
+        let (gbuffer, mask) = renderer.last_mask().expect("a render leaves its mask");
+        (frame, gbuffer, mask)
+    };
+    let (cpu, cpu_gbuffer, cpu_mask) = frame_of(Backend::Cpu);
+    let (gpu, gpu_gbuffer, gpu_mask) = frame_of(gpu());
+    assert!(
+        gpu.stats.backend.starts_with("GPU"),
+        "{}",
+        gpu.stats.backend
+    );
+    let texels = |g: &demray::pipeline::eye_pass::GBuffer, i: usize| g.texels[i].is_some();
+    let alone = (0..cpu_gbuffer.texels.len())
+        .filter(|&i| texels(&cpu_gbuffer, i) != texels(&gpu_gbuffer, i))
+        .count();
+    let error = picture_error(&gpu.image, &cpu.image, |i| {
+        texels(&cpu_gbuffer, i) || texels(&gpu_gbuffer, i)
+    });
+    Gap {
+        decided: decision_error((&gpu_gbuffer, &gpu_mask), (&cpu_gbuffer, &cpu_mask)),
+        rmse: error.rmse,
+        coverage: alone as f64 / cpu_gbuffer.terrain_pixels.max(1) as f64,
+    }
+}
+
+fn pyrenees(method: ShadowMethod) -> (Arc<Dem>, Scene) {
+    let dem = bundled_tile();
+    let mut scene = Scene::for_dem(&dem);
+    scene.size = [640, 360];
+    scene.shadows = method;
+    (dem, scene)
+}
+
+/// With the CPU's level of detail off, both back ends draw every triangle of the mesh: what
+/// is left between them is where a pixel centre falls on an edge, decided at the GPU's
+/// sub-pixel precision.
+#[test]
+#[ignore = "needs a Vulkan driver (mesa-vulkan-drivers)"]
+fn the_paper_on_the_gpu_sees_and_flags_what_the_cpu_does() {
+    let (dem, mut scene) = pyrenees(ShadowMethod::Indirect);
+    scene.lod_error_px = 0.0;
+    let gap = gap(&dem, &scene);
+    eprintln!(
+        "indirect, every triangle: decided {:.4} %, RMSE {:.3}, coverage {:.4} %",
+        gap.decided * 100.0,
+        gap.rmse,
+        gap.coverage * 100.0
+    );
+    assert!(gap.decided <= 0.0005, "{} decided differently", gap.decided);
+    assert!(gap.rmse <= 0.5, "RMSE {}", gap.rmse);
+    assert!(gap.coverage <= 0.0001, "coverage {}", gap.coverage);
+}
+
+/// The default scene, whose CPU eye pass draws far blocks coarser: within the bounds.
+#[test]
+#[ignore = "needs a Vulkan driver (mesa-vulkan-drivers)"]
+fn the_paper_on_the_gpu_is_within_bounds_of_the_cpus_level_of_detail() {
+    let (dem, scene) = pyrenees(ShadowMethod::Indirect);
+    let gap = gap(&dem, &scene);
+    eprintln!(
+        "indirect: decided {:.4} %, RMSE {:.3}, coverage {:.4} %",
+        gap.decided * 100.0,
+        gap.rmse,
+        gap.coverage * 100.0
+    );
+    assert!(gap.decided <= 0.005, "{} decided differently", gap.decided);
+    assert!(gap.rmse <= 2.0, "RMSE {}", gap.rmse);
+    assert!(gap.coverage <= 0.005, "coverage {}", gap.coverage);
+}
+
+#[test]
+#[ignore = "needs a Vulkan driver (mesa-vulkan-drivers)"]
+fn every_method_drawn_on_the_gpu_stays_within_bounds() {
+    for method in [
+        ShadowMethod::Horizon,
+        ShadowMethod::Hybrid,
+        ShadowMethod::ShadowMap,
+    ] {
+        let (dem, scene) = pyrenees(method);
+        let gap = gap(&dem, &scene);
+        eprintln!(
+            "{}: decided {:.4} %, RMSE {:.3}, coverage {:.4} %",
+            method.name(),
+            gap.decided * 100.0,
+            gap.rmse,
+            gap.coverage * 100.0
+        );
+        assert!(gap.decided <= 0.005, "{}: {}", method.name(), gap.decided);
+        assert!(gap.rmse <= 2.0, "{}: RMSE {}", method.name(), gap.rmse);
+    }
+}
+
+#[test]
+#[ignore = "needs a Vulkan driver (mesa-vulkan-drivers)"]
+fn a_point_lights_pass_on_the_gpu_flags_what_the_cpus_does() {
+    let (dem, mut scene) = pyrenees(ShadowMethod::Indirect);
+    let target = scene.target;
+    scene.light = Light::Point {
+        position: [target[0] + 2000.0, target[1] + 1000.0, target[2] + 600.0],
+    };
+    let gap = gap(&dem, &scene);
+    eprintln!(
+        "point light: decided {:.4} %, RMSE {:.3}",
+        gap.decided * 100.0,
+        gap.rmse
+    );
+    assert!(gap.decided <= 0.005, "{}", gap.decided);
+    assert!(gap.rmse <= 2.0, "RMSE {}", gap.rmse);
+}
+
+/// `demray render --backend gpu` against `--backend cpu`: the stills of the same scene, as a
+/// user makes them, within the bounds, and each says which back end drew it.
+#[cfg(feature = "cli")]
+#[test]
+#[ignore = "needs a Vulkan driver (mesa-vulkan-drivers)"]
+fn the_command_lines_back_ends_make_the_same_still() {
+    let dir = std::env::temp_dir().join(format!("demray-gpu-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let still = |backend: &str| {
+        let path = dir.join(format!("{backend}.png"));
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_demray"))
+            .args([
+                "render",
+                "assets/N42E001.hgt",
+                "--size",
+                "640x360",
+                "--stats",
+            ])
+            .args(["--backend", backend, "-o"])
+            .arg(&path)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .expect("demray runs");
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let stats: serde_json::Value = serde_json::from_slice(&out.stdout).expect("--stats");
+        let image = image::open(&path).expect("a PNG").to_rgb8();
+        (stats["backend"].as_str().unwrap_or("").to_owned(), image)
+    };
+    let (gpu_name, gpu) = still("gpu");
+    let (cpu_name, cpu) = still("cpu");
+    assert!(gpu_name.starts_with("GPU: "), "{gpu_name}");
+    assert_eq!(cpu_name, "CPU");
+    let squares: f64 = gpu
+        .as_raw()
+        .iter()
+        .zip(cpu.as_raw())
+        .map(|(a, b)| (*a as f64 - *b as f64).powi(2))
+        .sum();
+    let rmse = (squares / gpu.as_raw().len() as f64).sqrt();
+    eprintln!("the two stills differ by {rmse:.3} RMSE");
+    assert!(rmse <= 2.0, "RMSE {rmse}");
+    std::fs::remove_dir_all(&dir).ok();
+}
