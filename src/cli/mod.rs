@@ -66,6 +66,10 @@ pub enum Command {
         /// The scale of a file without one (default: as in the last run).
         #[command(flatten)]
         heightmap: HeightmapArgs,
+        /// What draws the z-buffers (`auto`, `gpu` or `cpu`, as the Back end menu; default:
+        /// as in the last run, first `auto`).
+        #[arg(long, value_parser = choice(&BackendChoice::ALL))]
+        backend: Option<BackendChoice>,
     },
 }
 
@@ -174,11 +178,15 @@ pub fn run(args: Args) -> CliResult {
         Some(Command::Skyview(s)) => skyview::run(s),
         Some(Command::Info { dem, heightmap }) => info(&dem, &heightmap),
         Some(Command::Bench(b)) => bench::run(b),
-        Some(Command::View { dem, heightmap }) => {
+        Some(Command::View {
+            dem,
+            heightmap,
+            backend,
+        }) => {
             let dem = if dem.is_empty() { args.dem } else { dem };
-            view(dem, heightmap.given())
+            view(dem, heightmap.given(), backend)
         }
-        None => view(args.dem, None),
+        None => view(args.dem, None, None),
     }
 }
 
@@ -206,16 +214,27 @@ pub fn info_json(dem: &demray::Dem) -> serde_json::Value {
 /// Opens the viewer on `dem` (one file or a mosaic's tiles), or on the DEM of the last run,
 /// or on the bundled one.
 #[cfg(feature = "viewer")]
-fn view(dem: Vec<PathBuf>, heightmap: Option<HeightmapScale>) -> CliResult {
-    crate::viewer::run(dem, heightmap, PathBuf::from(BUNDLED_DEM))?;
+fn view(
+    dem: Vec<PathBuf>,
+    heightmap: Option<HeightmapScale>,
+    backend: Option<BackendChoice>,
+) -> CliResult {
+    crate::viewer::run(dem, heightmap, backend, PathBuf::from(BUNDLED_DEM))?;
     Ok(())
 }
 
 /// Built without the viewer, the default action renders the DEM to a PNG instead.
 #[cfg(not(feature = "viewer"))]
-fn view(dem: Vec<PathBuf>, heightmap: Option<HeightmapScale>) -> CliResult {
+fn view(
+    dem: Vec<PathBuf>,
+    heightmap: Option<HeightmapScale>,
+    backend: Option<BackendChoice>,
+) -> CliResult {
     let output = PathBuf::from("demray.png");
     let mut args = RenderArgs::for_file(dem, output.clone());
+    if let Some(backend) = backend {
+        args.backend = BackendArgs { backend };
+    }
     if args.dem.is_empty() {
         args.dem.push(PathBuf::from(BUNDLED_DEM));
     }

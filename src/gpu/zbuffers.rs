@@ -38,6 +38,14 @@ pub struct GpuMesh {
     triangles: u32,
 }
 
+/// A tile's ids (plus one) and depths read back, in rows of [`padded_row`] bytes, and the
+/// factor from a depth to the CPU's nearness.
+struct TileRead {
+    ids: Vec<u32>,
+    depths: Vec<f32>,
+    depth_scale: f64,
+}
+
 /// What drawing a tile failed of.
 enum TileError {
     Cancelled,
@@ -217,16 +225,19 @@ impl GpuMesh {
         cancel: &Cancel,
     ) -> Result<ZBuffer, PassError> {
         let buffer = ZBuffer::reused(reuse, view.width, view.height);
-        self.draw_view(view, &buffer, None, cancel)?;
+        self.draw_view(view, Some(&buffer), None, cancel)?;
         Ok(buffer)
     }
 
     /// The paper's light pass: the mesh z-buffered in each of `views` and every triangle
-    /// that wins a sample flagged lit, by a compute pass over the ids drawn.
+    /// that wins a sample flagged lit, by a compute pass over the ids drawn. The buffers
+    /// are read back only with `depths` (for the shadow map and the hybrid): the paper's
+    /// method reads the flags alone, and its buffers are left empty.
     pub fn light_pass(
         &self,
         views: Vec<View>,
         reuse: Option<LightPass>,
+        depths: bool,
         cancel: &Cancel,
     ) -> Result<LightPass, PassError> {
         let gpu = &self.gpu;
@@ -242,9 +253,17 @@ impl GpuMesh {
                 })
             })
             .map_err(PassError::Gpu)?;
-        let buffers = LightPass::draw_buffers(&views, reuse, |view, buffer| {
-            self.draw_view(view, buffer, Some(&flags), cancel)
-        })?;
+        let buffers = match depths {
+            true => LightPass::draw_buffers(&views, reuse, |view, buffer| {
+                self.draw_view(view, Some(buffer), Some(&flags), cancel)
+            })?,
+            false => {
+                for view in &views {
+                    self.draw_view(view, None, Some(&flags), cancel)?;
+                }
+                Vec::new()
+            }
+        };
         let words = gpu.read(&flags, flag_bytes).map_err(PassError::Gpu)?;
         let lit = words
             .chunks_exact(4)
@@ -254,11 +273,12 @@ impl GpuMesh {
         Ok(LightPass::of(views, buffers, lit))
     }
 
-    /// Draws `view` tile by tile into `buffer` (and flags the winners in `flags`).
+    /// Draws `view` tile by tile, read back into `buffer` where there is one (and flags the
+    /// winners in `flags`).
     fn draw_view(
         &self,
         view: &View,
-        buffer: &ZBuffer,
+        buffer: Option<&ZBuffer>,
         flags: Option<&wgpu::Buffer>,
         cancel: &Cancel,
     ) -> Result<(), TileError> {
@@ -266,7 +286,15 @@ impl GpuMesh {
         for [x0, y0, width, height] in tiles(view.width, view.height, most) {
             cancel.check()?;
             let tile = view.window(x0, y0, width, height);
-            let (ids, depths, depth_scale) = self.draw_tile(&tile, flags)?;
+            let drawn = self.draw_tile(&tile, flags, buffer.is_some())?;
+            let (Some(buffer), Some(read)) = (buffer, drawn) else {
+                continue;
+            };
+            let TileRead {
+                ids,
+                depths,
+                depth_scale,
+            } = read;
             let full_width = view.width as usize;
             let row_words = padded_row(width) as usize / 4;
             (0..height as usize).into_par_iter().for_each(|y| {
@@ -284,13 +312,14 @@ impl GpuMesh {
         Ok(())
     }
 
-    /// One tile's ids and depths, in rows of [`padded_row`] bytes, and the factor from a
-    /// depth to a nearness.
+    /// One tile drawn (its winners flagged in `flags`), and with `read_back` its ids and
+    /// depths.
     fn draw_tile(
         &self,
         tile: &View,
         flags: Option<&wgpu::Buffer>,
-    ) -> Result<(Vec<u32>, Vec<f32>, f64), GpuError> {
+        read_back: bool,
+    ) -> Result<Option<TileRead>, GpuError> {
         let gpu = &self.gpu;
         let device = &gpu.device;
         let (uniform, depth_scale) = camera(tile, self.cols);
@@ -392,6 +421,10 @@ impl GpuMesh {
                     1,
                 );
             }
+            if !read_back {
+                gpu.queue.submit([encoder.finish()]);
+                return None;
+            }
             let readback = |label| {
                 device.create_buffer(&wgpu::BufferDescriptor {
                     label: Some(label),
@@ -424,16 +457,18 @@ impl GpuMesh {
                 );
             }
             gpu.queue.submit([encoder.finish()]);
-            (ids_out, depth_out)
+            Some((ids_out, depth_out))
         })?;
-        let (ids_out, depth_out) = submitted;
+        let Some((ids_out, depth_out)) = submitted else {
+            return Ok(None);
+        };
         let ids = gpu.mapped(&ids_out, read_bytes)?;
         let depths = gpu.mapped(&depth_out, read_bytes)?;
-        Ok((
-            bytemuck::pod_collect_to_vec(&ids),
-            bytemuck::pod_collect_to_vec(&depths),
+        Ok(Some(TileRead {
+            ids: bytemuck::pod_collect_to_vec(&ids),
+            depths: bytemuck::pod_collect_to_vec(&depths),
             depth_scale,
-        ))
+        }))
     }
 }
 

@@ -392,8 +392,11 @@ impl LightPass {
             .collect()
     }
 
-    /// Samples in all the light's buffers.
+    /// Samples in all the light's views (drawn, whether or not their buffers are kept).
     pub fn samples(&self) -> usize {
-        self.buffers.iter().map(ZBuffer::len).sum()
+        self.views
+            .iter()
+            .map(|v| v.width as usize * v.height as usize)
+            .sum()
     }
 }

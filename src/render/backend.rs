@@ -140,17 +140,18 @@ pub(super) fn draw_ids(
     match *mesh {}
 }
 
-/// The paper's light pass drawn by the GPU.
+/// The paper's light pass drawn by the GPU; its buffers are read back only with `depths`.
 #[cfg_attr(not(feature = "gpu"), expect(unused_variables))]
 pub(super) fn light_pass(
     mesh: &GpuMesh,
     views: Vec<View>,
     reuse: Option<LightPass>,
+    depths: bool,
     cancel: &Cancel,
 ) -> Result<LightPass, RenderError> {
     #[cfg(feature = "gpu")]
     return mesh
-        .light_pass(views, reuse, cancel)
+        .light_pass(views, reuse, depths, cancel)
         .map_err(RenderError::from);
     #[cfg(not(feature = "gpu"))]
     match *mesh {}

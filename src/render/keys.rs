@@ -132,13 +132,19 @@ pub(super) struct LightPassSettings {
     /// The windows of the views drawn, and whether they were cut to what the eye sees.
     pub(super) focus: Focus,
     pub(super) cut: bool,
+    /// Whether the shadow test reads the buffers' depths (the shadow map, the hybrid) or
+    /// the flags alone (the paper's method, whose GPU pass then reads nothing else back).
+    pub(super) depths: bool,
 }
 
 impl Settings for LightPassSettings {
     /// A pass drawn for a window that holds the one wanted has all the samples it needs: an
     /// eye move that sees no new part of the light's view (zooming in) keeps it.
     fn serves(&self, wanted: &Self) -> bool {
-        self.views == wanted.views && self.cut == wanted.cut && self.focus.covers(&wanted.focus)
+        self.views == wanted.views
+            && self.cut == wanted.cut
+            && self.focus.covers(&wanted.focus)
+            && (self.depths || !wanted.depths)
     }
 }
 

@@ -350,8 +350,15 @@ impl Pass<'_> {
             false => None,
         };
         let (run, dem, gbuffer) = (&mut self.run, self.dem, &eye.gbuffer);
-        let light_pass =
-            |run: &mut Run| light_pass(run, mesh, on_gpu.as_ref(), gbuffer, &views, cut);
+        let light_pass = |run: &mut Run, depths| {
+            let drawn = LightDrawn {
+                on_gpu: on_gpu.as_ref(),
+                views: &views,
+                cut,
+                depths,
+            };
+            light_pass(run, mesh, gbuffer, drawn)
+        };
         let sample_rays = || SampleRays {
             dem: dem.clone(),
             pyramid: match &eye.pyramid {
@@ -362,8 +369,8 @@ impl Pass<'_> {
         };
         let source = match (method, light) {
             (ShadowMethod::None, _) => ShadowSource::None,
-            (ShadowMethod::Indirect, _) => ShadowSource::Indirect(light_pass(run)?),
-            (ShadowMethod::ShadowMap, _) => ShadowSource::ShadowMap(light_pass(run)?),
+            (ShadowMethod::Indirect, _) => ShadowSource::Indirect(light_pass(run, false)?),
+            (ShadowMethod::ShadowMap, _) => ShadowSource::ShadowMap(light_pass(run, true)?),
             (ShadowMethod::Reference, _) => ShadowSource::Reference(bvh(run, mesh)?),
             (ShadowMethod::Exact, _) => ShadowSource::Exact(sample_rays()),
             (ShadowMethod::Horizon, LightSource::Sun { direction }) => {
@@ -376,7 +383,7 @@ impl Pass<'_> {
             }
             // A point light's rays are not parallel: no sweep, the hybrid instead.
             (ShadowMethod::Horizon | ShadowMethod::Hybrid, _) => {
-                ShadowSource::Hybrid(light_pass(run)?, bvh(run, mesh)?)
+                ShadowSource::Hybrid(light_pass(run, true)?, bvh(run, mesh)?)
             }
         };
         let mask = run.run(
@@ -539,16 +546,31 @@ fn bvh(run: &mut Run, mesh: &Product<Mesh>) -> Result<Product<Bvh>, RenderError>
     })
 }
 
+/// How a light pass is drawn.
+struct LightDrawn<'a> {
+    /// The mesh on the GPU, where the GPU draws.
+    on_gpu: Option<&'a Product<GpuMesh>>,
+    views: &'a LightViews,
+    /// Whether the views are cut to the windows the seen points fall on.
+    cut: bool,
+    /// Whether the shadow test reads the buffers' depths, not only the flags.
+    depths: bool,
+}
+
 /// The light pass over the windows of the light's views that the G-buffer's points fall on
-/// (or the whole views when `cut` is false).
+/// (or the whole views when `drawn.cut` is false).
 fn light_pass(
     run: &mut Run,
     mesh: &Product<Mesh>,
-    on_gpu: Option<&Product<GpuMesh>>,
     gbuffer: &Product<GBuffer>,
-    views: &LightViews,
-    cut: bool,
+    drawn: LightDrawn,
 ) -> Result<Product<LightPass>, RenderError> {
+    let LightDrawn {
+        on_gpu,
+        views,
+        cut,
+        depths,
+    } = drawn;
     let focus = if cut {
         *run.run(
             Stage::LightFocus,
@@ -568,11 +590,13 @@ fn light_pass(
             views: views.clone(),
             focus,
             cut,
+            // The CPU's pass keeps its buffers whatever the method.
+            depths: depths || on_gpu.is_none(),
         },
         |(mesh, on_gpu), s, old, cancel| {
             let views = s.focus.apply(&s.views.of(mesh));
             match on_gpu {
-                Some(gpu) => backend::light_pass(gpu, views, old, cancel),
+                Some(gpu) => backend::light_pass(gpu, views, old, s.depths, cancel),
                 None => Ok(LightPass::run(mesh, views, old, cancel)?),
             }
         },

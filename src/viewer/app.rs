@@ -666,27 +666,26 @@ impl ViewerApp {
                     self.export.open = true;
                 }
                 ui.separator();
-                ui.menu_button("Back end", |ui| {
-                    for (choice, label) in [
-                        (BackendChoice::Auto, "Auto: the GPU where it is a real GPU"),
-                        (BackendChoice::Gpu, "GPU"),
-                        (BackendChoice::Cpu, "CPU"),
-                    ] {
-                        if ui.radio(self.backend == choice, label).clicked() {
-                            self.use_backend(choice);
-                        }
-                    }
-                    if let Some((name, why_not)) = &self.backend_drawing {
-                        ui.separator();
-                        ui.label(format!("Drawing: {name}"));
-                        if let Some(why) = why_not {
-                            ui.weak(format!("not the GPU: {why}"));
-                        }
-                    }
-                });
-                ui.separator();
                 if ui.button("Quit").clicked() {
                     ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);
+                }
+            });
+            ui.menu_button("Back end", |ui| {
+                for (choice, label) in [
+                    (BackendChoice::Auto, "Auto: the GPU where it is a real GPU"),
+                    (BackendChoice::Gpu, "GPU"),
+                    (BackendChoice::Cpu, "CPU"),
+                ] {
+                    if ui.radio(self.backend == choice, label).clicked() {
+                        self.use_backend(choice);
+                    }
+                }
+                if let Some((name, why_not)) = &self.backend_drawing {
+                    ui.separator();
+                    ui.label(format!("Drawing: {name}"));
+                    if let Some(why) = why_not {
+                        ui.weak(format!("not the GPU: {why}"));
+                    }
                 }
             });
         });

@@ -30,6 +30,7 @@ use eframe::egui;
 
 pub use app::{ViewMode, ViewerApp};
 use demray::dem::format::HeightmapScale;
+use demray::render::BackendChoice;
 
 /// Opens the viewer window on `dem` (a file, or the adjacent tiles of a mosaic; none: the DEM
 /// of the last run, or `bundled`), reading files without a scale of their own at `heightmap`
@@ -37,6 +38,7 @@ use demray::dem::format::HeightmapScale;
 pub fn run(
     dem: Vec<PathBuf>,
     heightmap: Option<HeightmapScale>,
+    backend: Option<BackendChoice>,
     bundled: PathBuf,
 ) -> Result<(), eframe::Error> {
     let options = eframe::NativeOptions {
@@ -52,9 +54,11 @@ pub fn run(
         "demray",
         options,
         Box::new(|cc| {
-            Ok(Box::new(ViewerApp::with_storage(
-                cc, cc.storage, dem, heightmap, bundled,
-            )))
+            let mut app = ViewerApp::with_storage(cc, cc.storage, dem, heightmap, bundled);
+            if let Some(choice) = backend {
+                app.use_backend(choice);
+            }
+            Ok(Box::new(app))
         }),
     )
 }

@@ -7,6 +7,7 @@ use std::time::{Duration, Instant};
 
 use super::ViewerApp;
 use super::worker::MAP_SIDE;
+use demray::render::BackendChoice;
 use eframe::egui;
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
@@ -1346,4 +1347,25 @@ fn an_export_takes_the_samples_at_rest_and_writes_the_converged_picture() {
     let written: Vec<[u8; 4]> = written.pixels().map(|p| p.0).collect();
     assert!(written == converged, "the still is the converged view");
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The Back end menu: each choice draws the next frame, and the status bar names what drew
+/// it. The GPU here is Mesa's lavapipe, which `auto` leaves for the CPU.
+#[test]
+#[ignore = "needs a Vulkan driver (mesa-vulkan-drivers)"]
+fn the_back_end_menu_switches_what_draws_and_the_status_bar_names_it() {
+    let mut harness = open_in(bundled(), [1400.0, 900.0], Drawn::No);
+    harness.get_by_label_contains("z-buffers by the CPU");
+    for (choice, named) in [
+        ("GPU", "z-buffers by the GPU: "),
+        ("CPU", "z-buffers by the CPU"),
+    ] {
+        harness.get_by_label("Back end").click();
+        harness.run();
+        harness.get_by_label(choice).click();
+        settle(&mut harness);
+        harness.get_by_label_contains(named);
+        assert_eq!(harness.state().error(), None);
+    }
+    assert_eq!(harness.state().backend, BackendChoice::Cpu);
 }

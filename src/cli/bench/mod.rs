@@ -179,6 +179,11 @@ pub fn run(args: BenchArgs) -> CliResult {
         cases::draw_differences(path, &measured, finest, chosen.is_some())?;
     }
     let rows = cases::rows(&references, &measured, timed_reference, truth.as_ref());
+    let compared: Vec<ShadowMethod> = match chosen {
+        Some(methods) => methods.to_vec(),
+        None => ShadowMethod::ALL.to_vec(),
+    };
+    let backends = sections::backends(r, &base, &compared, repeat)?;
 
     let moves = sections::moves(r, &base, repeat)?;
     let (savings, light_focus, soft_shadows, surface_fit) = if chosen.is_some() {
@@ -208,6 +213,7 @@ pub fn run(args: BenchArgs) -> CliResult {
         truth: truth.as_ref().map(report::Truth::of),
         rows,
         samples,
+        backends,
         moves,
         savings,
         light_focus,

@@ -73,6 +73,21 @@ pub struct SampleRow {
     pub picture: PictureError,
 }
 
+/// A method on the GPU beside the CPU: the frames' medians timed in turn, the passes' own
+/// times, and the GPU's decisions and picture against the CPU's.
+#[derive(Clone, Debug, Serialize)]
+pub struct BackendRow {
+    pub method: &'static str,
+    pub gpu_ms: f64,
+    pub cpu_ms: f64,
+    pub gpu_eye_pass_ms: f64,
+    pub cpu_eye_pass_ms: f64,
+    pub gpu_light_pass_ms: f64,
+    pub cpu_light_pass_ms: f64,
+    pub decisions_differ: f64,
+    pub picture: PictureError,
+}
+
 /// What a frame costs when only part of the scene changed: medians, the default method.
 #[derive(Clone, Debug, Serialize)]
 pub struct Moves {
@@ -123,6 +138,8 @@ pub struct Report {
     pub truth: Option<Truth>,
     pub rows: Vec<Row>,
     pub samples: Vec<SampleRow>,
+    /// With the GPU back end: each method on the GPU beside the CPU.
+    pub backends: Vec<BackendRow>,
     pub moves: Moves,
     /// The sections after the table: absent when only some methods were asked for.
     pub savings: Option<Savings>,
@@ -259,6 +276,26 @@ fn print_table(report: &Report) {
                 row.frames,
                 picture_cells(&row.picture),
                 n = row.per_side
+            );
+        }
+    }
+    if !report.backends.is_empty() {
+        println!(
+            "\n| method | GPU ms/frame | CPU ms/frame | eye pass GPU / CPU ms | light pass GPU / CPU ms | GPU vs CPU: decisions differ | RMSE | p99 | SSIM |"
+        );
+        println!("|---|---|---|---|---|---|---|---|---|");
+        for row in &report.backends {
+            println!(
+                "| {} | {:.1} | {:.1} | {:.1} / {:.1} | {:.1} / {:.1} | {:.3} % | {} |",
+                row.method,
+                row.gpu_ms,
+                row.cpu_ms,
+                row.gpu_eye_pass_ms,
+                row.cpu_eye_pass_ms,
+                row.gpu_light_pass_ms,
+                row.cpu_light_pass_ms,
+                row.decisions_differ * 100.0,
+                picture_cells(&row.picture),
             );
         }
     }

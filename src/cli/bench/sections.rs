@@ -4,16 +4,17 @@
 use std::time::Instant;
 
 use demray::measure::converged::Converged;
-use demray::measure::evaluate::{decision_error, intensity_error};
+use demray::measure::evaluate::{decision_error, intensity_error, picture_error};
 use demray::pipeline::camera::View;
 use demray::pipeline::eye_pass::Visibility;
 use demray::pipeline::raster::Detail;
 use demray::pipeline::shadow::ShadowMethod;
-use demray::render::Renderer;
+use demray::render::{Backend, Renderer};
 use demray::scene::{DEFAULT_LOD_ERROR_PX, Light, Scene};
+use demray::stage::Stage;
 use glam::DVec3;
 
-use super::report::{FocusCase, FocusSaving, Moves, SampleRow, Savings, SoftShadows};
+use super::report::{BackendRow, FocusCase, FocusSaving, Moves, SampleRow, Savings, SoftShadows};
 use super::{median, time_frames};
 
 /// What each skipped stage saves, on the default method.
@@ -301,4 +302,69 @@ pub(super) fn samples(
         rows.push(row);
     }
     Ok(rows)
+}
+
+/// With the GPU back end: each method that draws a z-buffer on the GPU and on the CPU, their
+/// frames timed in turn (so that both meet the same load), and the GPU's picture and
+/// decisions against the CPU's, the reference it mirrors.
+pub(super) fn backends(
+    r: &mut Renderer,
+    base: &Scene,
+    methods: &[ShadowMethod],
+    repeat: usize,
+) -> Result<Vec<BackendRow>, demray::RenderError> {
+    if *r.backend() == Backend::Cpu {
+        return Ok(Vec::new());
+    }
+    let mut cpu = r.sharing_load();
+    cpu.set_backend(Backend::Cpu);
+    let mut rows = Vec::new();
+    for &method in methods {
+        // The exact methods trace their rays from the eye on the CPU whatever draws.
+        if matches!(method, ShadowMethod::Reference | ShadowMethod::Exact) {
+            continue;
+        }
+        let scene = Scene {
+            shadows: method,
+            ..base.clone()
+        };
+        let (mut gpu_times, mut cpu_times) = (Vec::new(), Vec::new());
+        let (mut gpu_frame, mut cpu_frame) = (None, None);
+        for _ in 0..repeat.max(1) {
+            let (ms, frame) = time_frames(r, &scene, 0)?;
+            gpu_times.push(ms);
+            gpu_frame = Some(frame);
+            let (ms, frame) = time_frames(&mut cpu, &scene, 0)?;
+            cpu_times.push(ms);
+            cpu_frame = Some(frame);
+        }
+        let (Some(gpu_frame), Some(cpu_frame)) = (gpu_frame, cpu_frame) else {
+            unreachable!("at least one frame of each");
+        };
+        let (gpu_gbuffer, gpu_mask) = r.last_mask().expect("a render leaves its mask");
+        let (cpu_gbuffer, cpu_mask) = cpu.last_mask().expect("a render leaves its mask");
+        let terrain = |i: usize| gpu_gbuffer.texels[i].is_some() || cpu_gbuffer.texels[i].is_some();
+        rows.push(BackendRow {
+            method: method.name(),
+            gpu_ms: median(gpu_times),
+            cpu_ms: median(cpu_times),
+            gpu_eye_pass_ms: stage_ms(&gpu_frame, Stage::EyePass),
+            cpu_eye_pass_ms: stage_ms(&cpu_frame, Stage::EyePass),
+            gpu_light_pass_ms: stage_ms(&gpu_frame, Stage::LightPass),
+            cpu_light_pass_ms: stage_ms(&cpu_frame, Stage::LightPass),
+            decisions_differ: decision_error((&gpu_gbuffer, &gpu_mask), (&cpu_gbuffer, &cpu_mask)),
+            picture: picture_error(&gpu_frame.image, &cpu_frame.image, terrain),
+        });
+    }
+    Ok(rows)
+}
+
+/// What `stage` took in `frame` (0 where it did not run).
+fn stage_ms(frame: &demray::render::Frame, stage: Stage) -> f64 {
+    frame
+        .stats
+        .stages
+        .iter()
+        .filter(|s| s.stage == stage && s.ran)
+        .fold(0.0, |sum, s| sum + s.ms)
 }
