@@ -50,6 +50,15 @@ fn gap(dem: &Arc<Dem>, scene: &Scene) -> Gap {
         "{}",
         gpu.stats.backend
     );
+    // The mesh held in the adapter's memory, three f32 a vertex (about half as many as
+    // triangles); none by the CPU.
+    let vertices = gpu.stats.triangles as u64 / 2;
+    assert!(
+        gpu.stats.memory.gpu >= 12 * vertices,
+        "{}",
+        gpu.stats.memory.gpu
+    );
+    assert_eq!(cpu.stats.memory.gpu, 0);
     let texels = |g: &demray::pipeline::eye_pass::GBuffer, i: usize| g.texels[i].is_some();
     let alone = (0..cpu_gbuffer.texels.len())
         .filter(|&i| texels(&cpu_gbuffer, i) != texels(&gpu_gbuffer, i))
@@ -195,4 +204,29 @@ fn the_command_lines_back_ends_make_the_same_still() {
     eprintln!("the two stills differ by {rmse:.3} RMSE");
     assert!(rmse <= 2.0, "RMSE {rmse}");
     std::fs::remove_dir_all(&dir).ok();
+}
+
+/// A mesh larger than the GPU's buffers is refused before anything is allocated on the
+/// device: the CPU draws the frame, and the renderer and the frame say why.
+#[test]
+#[ignore = "needs a Vulkan driver (mesa-vulkan-drivers)"]
+fn a_mesh_larger_than_the_gpus_buffers_is_drawn_by_the_cpu_which_says_why() {
+    let (dem, scene) = pyrenees(ShadowMethod::Horizon);
+    let small = Gpu::open_within(Some(1 << 20)).expect("a GPU adapter (lavapipe at least)");
+    let mut renderer = Renderer::new(dem.clone());
+    renderer.set_backend(Backend::Gpu(GpuHandle(small)));
+    let frame = renderer
+        .render(&scene, &demray::Cancel::never(), &mut |_| {})
+        .expect("the CPU draws what the GPU cannot");
+    let why = renderer.gpu_refused().expect("the GPU's refusal is kept");
+    assert!(why.contains("1048576"), "{why}");
+    assert_eq!(frame.stats.backend, "CPU");
+    assert_eq!(frame.stats.gpu_refused.as_deref(), Some(why));
+    assert_eq!(*renderer.backend(), Backend::Cpu);
+    // The same picture as the CPU's own.
+    let mut cpu = Renderer::new(dem);
+    let own = cpu
+        .render(&scene, &demray::Cancel::never(), &mut |_| {})
+        .expect("renders");
+    assert!(frame.image.pixels == own.image.pixels);
 }

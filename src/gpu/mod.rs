@@ -56,6 +56,12 @@ impl Gpu {
     /// The adapter wgpu prefers (a discrete GPU before an integrated one before a software
     /// rasteriser; `WGPU_BACKEND` and `WGPU_ADAPTER_NAME` choose another), without a window.
     pub fn open() -> Result<Arc<Gpu>, GpuError> {
+        Gpu::open_within(None)
+    }
+
+    /// As [`Gpu::open`], with no buffer larger than `most_buffer_bytes` where it is given (a
+    /// GPU shared with other work): a mesh that needs more is left to the CPU.
+    pub fn open_within(most_buffer_bytes: Option<u64>) -> Result<Arc<Gpu>, GpuError> {
         let instance =
             wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
         let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
@@ -66,7 +72,12 @@ impl Gpu {
         let info = adapter.get_info();
         // The adapter's own limits: a light buffer of 8192^2 samples and a mesh of 2^23
         // vertices need more than the defaults every adapter has.
-        let limits = adapter.limits();
+        let mut limits = adapter.limits();
+        if let Some(most) = most_buffer_bytes {
+            limits.max_buffer_size = limits.max_buffer_size.min(most);
+            limits.max_storage_buffer_binding_size =
+                limits.max_storage_buffer_binding_size.min(most);
+        }
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("demray"),
             required_limits: limits.clone(),
@@ -93,13 +104,10 @@ impl Gpu {
         }))
     }
 
-    /// The adapter's name and its driver, as the status bar and the bench name it.
+    /// The adapter's name and its graphics API, as the status bar and the bench name it.
     pub fn name(&self) -> String {
         let info = &self.adapter;
-        match info.driver_info.is_empty() {
-            true => format!("{} ({})", info.name, info.backend),
-            false => format!("{} ({}, {})", info.name, info.backend, info.driver_info),
-        }
+        format!("{} ({})", info.name, info.backend)
     }
 
     /// Whether the adapter is a rasteriser on the CPU (lavapipe, llvmpipe, WARP): it runs

@@ -216,6 +216,11 @@ impl GpuMesh {
         })
     }
 
+    /// Bytes this mesh holds in the adapter's memory.
+    pub fn device_bytes(&self) -> u64 {
+        self.positions.size()
+    }
+
     /// The nearest triangle at each pixel of `view`, back faces skipped: the CPU
     /// rasteriser's [`ZBuffer`] with every triangle drawn at the mesh's own precision.
     pub fn draw_ids(

@@ -60,6 +60,7 @@ impl Renderer {
                 .into_iter()
                 .map(|(stage, bytes)| (stage, bytes as u64))
                 .collect(),
+            gpu: self.gpu_bytes(),
         }
     }
 }

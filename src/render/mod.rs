@@ -176,6 +176,18 @@ impl Renderer {
         self.gpu_refused = None;
     }
 
+    /// What the GPU back end's cached mesh holds in the adapter's memory.
+    fn gpu_bytes(&self) -> u64 {
+        #[cfg(feature = "gpu")]
+        if let Some(mesh) = self
+            .cache
+            .current::<GpuHandle, backend::GpuMesh>(Stage::GpuMesh)
+        {
+            return mesh.device_bytes();
+        }
+        0
+    }
+
     /// What draws the z-buffers now.
     pub fn backend(&self) -> &Backend {
         &self.backend

@@ -67,6 +67,9 @@ pub struct MemoryUse {
     pub budget: u64,
     pub dem: u64,
     pub stages: Vec<(Stage, u64)>,
+    /// What the GPU back end holds in the adapter's memory between frames (the mesh), beside
+    /// the host's: its targets live only while a pass draws.
+    pub gpu: u64,
 }
 
 impl MemoryUse {
@@ -143,6 +146,7 @@ impl Stats {
                 "budget": self.memory.budget,
                 "total": self.memory.total(),
                 "dem": self.memory.dem,
+                "gpu": self.memory.gpu,
                 "stages": self.memory.stages.iter()
                     .map(|(stage, bytes)| (stage.name().to_owned(), (*bytes).into()))
                     .collect::<serde_json::Map<String, serde_json::Value>>(),

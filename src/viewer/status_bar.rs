@@ -178,6 +178,10 @@ impl ViewerApp {
                      pyramid, the G-buffer, ...), against the memory budget a DEM's load is \
                      checked against: half the machine's memory",
                 );
+                if s.memory.gpu > 0 {
+                    ui.label(format!("GPU {:.2} GiB", s.memory.gpu as f64 / GIB))
+                        .on_hover_text("The mesh in the GPU's memory, kept between frames");
+                }
             }
         });
     }
