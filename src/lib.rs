@@ -14,6 +14,7 @@
 //!   by the inputs it used;
 //! - products beside the 3-D still: [`map`] (the DEM seen straight down), [`animation`]
 //!   (a scene per frame, to a video) and [`scene`] (a still's settings and their files);
+//! - [`carto`]: what maps are made of besides pictures: contour lines as GeoJSON;
 //! - [`measure`]: error against exact references, and terrain made for measuring;
 //! - [`support`]: cancelling long work, atomic file writes, memory prefetch hints.
 //!
@@ -21,6 +22,7 @@
 
 pub mod accel;
 pub mod animation;
+pub mod carto;
 pub mod dem;
 pub mod look;
 pub mod map;

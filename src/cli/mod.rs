@@ -2,6 +2,7 @@
 
 mod animate;
 mod bench;
+mod contours;
 mod hillshade;
 mod progress;
 mod render;
@@ -45,6 +46,8 @@ pub enum Command {
     Hillshade(hillshade::HillshadeArgs),
     /// Write the sky-view factor (the share of the sky each sample sees) to a GeoTIFF or PNG.
     Skyview(skyview::SkyViewArgs),
+    /// Write contour lines at an interval, every k-th an index line, to GeoJSON.
+    Contours(contours::ContoursArgs),
     /// Print a DEM's size, cell size in metres, height range and nodata count as JSON.
     Info {
         /// The DEM file (GeoTIFF, SRTM .hgt, ESRI ASCII grid, PNG heightmap or Terrain-RGB);
@@ -145,6 +148,7 @@ pub fn run(args: Args) -> CliResult {
         Some(Command::Animate(a)) => animate::run(a),
         Some(Command::Hillshade(h)) => hillshade::run(h),
         Some(Command::Skyview(s)) => skyview::run(s),
+        Some(Command::Contours(c)) => contours::run(c),
         Some(Command::Info { dem, heightmap }) => info(&dem, &heightmap),
         Some(Command::Bench(b)) => bench::run(b),
         Some(Command::View { dem, heightmap }) => {

@@ -1,0 +1,38 @@
+//! The cartographic products: `demray contours` (`contours.rs`), against GDAL's
+//! `gdal_contour` (gdal-bin) where it is installed.
+#![cfg(feature = "cli")]
+
+mod contours;
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+/// 600 x 400 samples of 30 m in UTM zone 11N, 533 to 2014 m.
+const SAN_GABRIEL: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/tests/data/bigtujunga_crop_utm11.tif"
+);
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("demray-carto-{}", std::process::id()));
+    let path = dir.join(name);
+    std::fs::create_dir_all(path.parent().unwrap()).expect("temporary directory");
+    path
+}
+
+fn demray(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_demray"))
+        .args(args)
+        .output()
+        .expect("demray runs")
+}
+
+/// `demray args`, which must succeed.
+fn demray_ok(args: &[&str]) {
+    let out = demray(args);
+    assert!(
+        out.status.success(),
+        "demray {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
