@@ -14,7 +14,7 @@
 //!   by the inputs it used;
 //! - products beside the 3-D still: [`map`] (the DEM seen straight down), [`animation`]
 //!   (a scene per frame, to a video) and [`scene`] (a still's settings and their files);
-//! - [`carto`]: what maps are made of besides pictures: contour lines as GeoJSON;
+//! - [`carto`]: contour lines as GeoJSON, and the terrain as a solid mesh (STL, glTF);
 //! - [`measure`]: error against exact references, and terrain made for measuring;
 //! - [`support`]: cancelling long work, atomic file writes, memory prefetch hints.
 //!

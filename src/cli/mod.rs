@@ -4,6 +4,7 @@ mod animate;
 mod bench;
 mod contours;
 mod hillshade;
+mod mesh;
 mod progress;
 mod render;
 mod scene_args;
@@ -48,6 +49,9 @@ pub enum Command {
     Skyview(skyview::SkyViewArgs),
     /// Write contour lines at an interval, every k-th an index line, to GeoJSON.
     Contours(contours::ContoursArgs),
+    /// Write the terrain as a solid block (walls and a base) to an STL for printing or a
+    /// textured glTF binary (.glb), its triangles set by an error bound.
+    Mesh(mesh::MeshArgs),
     /// Print a DEM's size, cell size in metres, height range and nodata count as JSON.
     Info {
         /// The DEM file (GeoTIFF, SRTM .hgt, ESRI ASCII grid, PNG heightmap or Terrain-RGB);
@@ -149,6 +153,7 @@ pub fn run(args: Args) -> CliResult {
         Some(Command::Hillshade(h)) => hillshade::run(h),
         Some(Command::Skyview(s)) => skyview::run(s),
         Some(Command::Contours(c)) => contours::run(c),
+        Some(Command::Mesh(m)) => mesh::run(m),
         Some(Command::Info { dem, heightmap }) => info(&dem, &heightmap),
         Some(Command::Bench(b)) => bench::run(b),
         Some(Command::View { dem, heightmap }) => {

@@ -1,8 +1,10 @@
-//! The cartographic products: `demray contours` (`contours.rs`), against GDAL's
-//! `gdal_contour` (gdal-bin) where it is installed.
+//! The cartographic products: `demray contours` (`contours.rs`) and `demray mesh`
+//! (`mesh.rs`), each against referees from outside where one is installed: GDAL's
+//! `gdal_contour` (gdal-bin), trimesh (PyPI) and Khronos's glTF-Validator (npm).
 #![cfg(feature = "cli")]
 
 mod contours;
+mod mesh;
 
 use std::path::PathBuf;
 use std::process::{Command, Output};
