@@ -28,9 +28,9 @@ use crate::dem::Dem;
 /// The longest side of a tile in cells: a flat 256 x 256 cells takes two triangles.
 pub const TILE: usize = 256;
 
-/// The most samples a DEM meshed whole may have (8192^2): a byte budget of twelve bytes a
-/// sample (the error and vertex number of each, besides its height) and a triangle list that
-/// fits in memory even at a bound of zero.
+/// The most samples a DEM meshed whole may have (8192^2): meshing takes eight bytes a sample
+/// beside its height (its error and its vertex number), and even at a bound of zero the
+/// triangles (two a cell, twelve bytes each) stay within a few gigabytes.
 pub const MAX_SAMPLES: usize = 1 << 26;
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
