@@ -215,11 +215,12 @@ impl Grid<'_> {
         let heights = corners.map(|(c, r)| self.height(c, r));
         let width = self.dem.width as u64;
         let east_of = |c: usize, r: usize| 2 * (r as u64 * width + c as u64);
+        let south_of = |c: usize, r: usize| east_of(c, r) + 1;
         let edges = [
             east_of(col, row + 1),
-            east_of(col + 1, row) + 1,
+            south_of(col + 1, row),
             east_of(col, row),
-            east_of(col, row) + 1,
+            south_of(col, row),
         ];
         let low = heights.iter().copied().fold(f64::INFINITY, f64::min);
         let high = heights.iter().copied().fold(f64::NEG_INFINITY, f64::max);
