@@ -11,9 +11,10 @@ use demray::measure::evaluate::{decision_error, picture_error};
 use demray::pipeline::shadow::ShadowMethod;
 use demray::render::{Backend, Gpu, GpuHandle, Renderer};
 use demray::scene::{Light, Scene};
+use demray::stage::Stage;
 
 /// One device for every test here: opening one takes a while.
-fn gpu() -> Backend {
+fn gpu_backend() -> Backend {
     static GPU: OnceLock<Arc<Gpu>> = OnceLock::new();
     let gpu = GPU.get_or_init(|| Gpu::open().expect("a GPU adapter (lavapipe at least)"));
     Backend::Gpu(GpuHandle(gpu.clone()))
@@ -44,7 +45,7 @@ fn gap(dem: &Arc<Dem>, scene: &Scene) -> Gap {
         (frame, gbuffer, mask)
     };
     let (cpu, cpu_gbuffer, cpu_mask) = frame_of(Backend::Cpu);
-    let (gpu, gpu_gbuffer, gpu_mask) = frame_of(gpu());
+    let (gpu, gpu_gbuffer, gpu_mask) = frame_of(gpu_backend());
     assert!(
         gpu.stats.backend.starts_with("GPU"),
         "{}",
@@ -59,6 +60,20 @@ fn gap(dem: &Arc<Dem>, scene: &Scene) -> Gap {
         gpu.stats.memory.gpu
     );
     assert_eq!(cpu.stats.memory.gpu, 0);
+    // The adapter's own time in the passes it drew, no longer than the stage took on the
+    // host's clock; none on the CPU.
+    let Backend::Gpu(GpuHandle(device)) = gpu_backend() else {
+        unreachable!("the GPU back end")
+    };
+    if device.times_passes() {
+        let eye = gpu.stats.gpu_ms.iter().find(|(s, _)| *s == Stage::EyePass);
+        let wall = gpu.stats.stages.iter().find(|s| s.stage == Stage::EyePass);
+        let (Some((_, own)), Some(wall)) = (eye, wall) else {
+            panic!("the eye pass's GPU time: {:?}", gpu.stats.gpu_ms)
+        };
+        assert!(*own > 0.0 && *own <= wall.ms, "{own} of {} ms", wall.ms);
+    }
+    assert!(cpu.stats.gpu_ms.is_empty());
     let texels = |g: &demray::pipeline::eye_pass::GBuffer, i: usize| g.texels[i].is_some();
     let alone = (0..cpu_gbuffer.texels.len())
         .filter(|&i| texels(&cpu_gbuffer, i) != texels(&gpu_gbuffer, i))

@@ -42,6 +42,8 @@ pub struct Gpu {
     limits: wgpu::Limits,
     ids: wgpu::RenderPipeline,
     flags: wgpu::ComputePipeline,
+    /// Whether the device times its passes (timestamp queries).
+    timestamps: bool,
     /// Unique within the process: a product made on one device is never taken for another's.
     instance: u64,
 }
@@ -78,8 +80,11 @@ impl Gpu {
             limits.max_storage_buffer_binding_size =
                 limits.max_storage_buffer_binding_size.min(most);
         }
+        // The passes are timed where the adapter can.
+        let timing = adapter.features() & wgpu::Features::TIMESTAMP_QUERY;
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("demray"),
+            required_features: timing,
             required_limits: limits.clone(),
             ..Default::default()
         }))
@@ -100,6 +105,7 @@ impl Gpu {
             limits,
             ids,
             flags,
+            timestamps: !timing.is_empty(),
             instance: NEXT.fetch_add(1, Relaxed),
         }))
     }
@@ -114,6 +120,11 @@ impl Gpu {
     /// the GPU code correctly but no faster than the CPU back end.
     pub fn is_software(&self) -> bool {
         self.adapter.device_type == wgpu::DeviceType::Cpu
+    }
+
+    /// Whether the device times its own passes (timestamp queries): `Stats::gpu_ms`.
+    pub fn times_passes(&self) -> bool {
+        self.timestamps
     }
 
     /// Runs `work` with the device's validation and memory errors caught, naming the adapter.

@@ -46,6 +46,71 @@ struct TileRead {
     depth_scale: f64,
 }
 
+/// A tile drawn: what was read back of it, and the adapter's own time drawing it.
+struct Tile {
+    read: Option<TileRead>,
+    gpu_ms: Option<f64>,
+}
+
+/// The adapter's clock at the start and end of a tile's render pass and of its compute pass
+/// (where the adapter has timestamp queries): the GPU's own time, apart from the waits and
+/// copies the host's clock also counts.
+struct Stopwatch {
+    queries: wgpu::QuerySet,
+    resolved: wgpu::Buffer,
+}
+
+impl Stopwatch {
+    const QUERIES: u32 = 4;
+
+    fn new(gpu: &Gpu) -> Stopwatch {
+        Stopwatch {
+            queries: gpu.device.create_query_set(&wgpu::QuerySetDescriptor {
+                label: Some("pass times"),
+                ty: wgpu::QueryType::Timestamp,
+                count: Self::QUERIES,
+            }),
+            resolved: gpu.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("pass times resolved"),
+                size: 8 * Self::QUERIES as u64,
+                usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
+                mapped_at_creation: false,
+            }),
+        }
+    }
+
+    fn render(&self) -> wgpu::RenderPassTimestampWrites<'_> {
+        wgpu::RenderPassTimestampWrites {
+            query_set: &self.queries,
+            beginning_of_pass_write_index: Some(0),
+            end_of_pass_write_index: Some(1),
+        }
+    }
+
+    fn compute(&self) -> wgpu::ComputePassTimestampWrites<'_> {
+        wgpu::ComputePassTimestampWrites {
+            query_set: &self.queries,
+            beginning_of_pass_write_index: Some(2),
+            end_of_pass_write_index: Some(3),
+        }
+    }
+
+    fn resolve(&self, encoder: &mut wgpu::CommandEncoder) {
+        encoder.resolve_query_set(&self.queries, 0..Self::QUERIES, &self.resolved, 0);
+    }
+
+    /// Milliseconds inside the passes that ran (a pass not run leaves its pair at zero).
+    fn read(&self, gpu: &Gpu) -> Result<f64, GpuError> {
+        let bytes = gpu.read(&self.resolved, 8 * Self::QUERIES as u64)?;
+        let ticks: Vec<u64> = bytemuck::pod_collect_to_vec(&bytes);
+        let inside: u64 = ticks
+            .chunks_exact(2)
+            .map(|pair| pair[1].saturating_sub(pair[0]))
+            .sum();
+        Ok(inside as f64 * gpu.queue.get_timestamp_period() as f64 / 1e6)
+    }
+}
+
 /// What drawing a tile failed of.
 enum TileError {
     Cancelled,
@@ -222,16 +287,17 @@ impl GpuMesh {
     }
 
     /// The nearest triangle at each pixel of `view`, back faces skipped: the CPU
-    /// rasteriser's [`ZBuffer`] with every triangle drawn at the mesh's own precision.
+    /// rasteriser's [`ZBuffer`] with every triangle drawn at the mesh's own precision, and
+    /// the adapter's own milliseconds where it has timestamp queries.
     pub fn draw_ids(
         &self,
         view: &View,
         reuse: Option<ZBuffer>,
         cancel: &Cancel,
-    ) -> Result<ZBuffer, PassError> {
+    ) -> Result<(ZBuffer, Option<f64>), PassError> {
         let buffer = ZBuffer::reused(reuse, view.width, view.height);
-        self.draw_view(view, Some(&buffer), None, cancel)?;
-        Ok(buffer)
+        let gpu_ms = self.draw_view(view, Some(&buffer), None, cancel)?;
+        Ok((buffer, gpu_ms))
     }
 
     /// The paper's light pass: the mesh z-buffered in each of `views` and every triangle
@@ -258,13 +324,20 @@ impl GpuMesh {
                 })
             })
             .map_err(PassError::Gpu)?;
+        let mut gpu_ms = None;
+        let mut timed = |ms: Option<f64>| {
+            if let Some(ms) = ms {
+                *gpu_ms.get_or_insert(0.0) += ms;
+            }
+        };
         let buffers = match depths {
             true => LightPass::draw_buffers(&views, reuse, |view, buffer| {
-                self.draw_view(view, Some(buffer), Some(&flags), cancel)
+                timed(self.draw_view(view, Some(buffer), Some(&flags), cancel)?);
+                Ok::<_, TileError>(())
             })?,
             false => {
                 for view in &views {
-                    self.draw_view(view, None, Some(&flags), cancel)?;
+                    timed(self.draw_view(view, None, Some(&flags), cancel)?);
                 }
                 Vec::new()
             }
@@ -275,24 +348,28 @@ impl GpuMesh {
             .take(self.triangles as usize)
             .map(|w| w != [0; 4])
             .collect();
-        Ok(LightPass::of(views, buffers, lit))
+        Ok(LightPass::of(views, buffers, lit, gpu_ms))
     }
 
     /// Draws `view` tile by tile, read back into `buffer` where there is one (and flags the
-    /// winners in `flags`).
+    /// winners in `flags`); the adapter's own milliseconds, where it has timestamp queries.
     fn draw_view(
         &self,
         view: &View,
         buffer: Option<&ZBuffer>,
         flags: Option<&wgpu::Buffer>,
         cancel: &Cancel,
-    ) -> Result<(), TileError> {
+    ) -> Result<Option<f64>, TileError> {
         let most = MAX_TILE.min(self.gpu.limits.max_texture_dimension_2d);
+        let mut gpu_ms = None;
         for [x0, y0, width, height] in tiles(view.width, view.height, most) {
             cancel.check()?;
             let tile = view.window(x0, y0, width, height);
             let drawn = self.draw_tile(&tile, flags, buffer.is_some())?;
-            let (Some(buffer), Some(read)) = (buffer, drawn) else {
+            if let Some(ms) = drawn.gpu_ms {
+                *gpu_ms.get_or_insert(0.0) += ms;
+            }
+            let (Some(buffer), Some(read)) = (buffer, drawn.read) else {
                 continue;
             };
             let TileRead {
@@ -314,7 +391,7 @@ impl GpuMesh {
                 }
             });
         }
-        Ok(())
+        Ok(gpu_ms)
     }
 
     /// One tile drawn (its winners flagged in `flags`), and with `read_back` its ids and
@@ -324,7 +401,7 @@ impl GpuMesh {
         tile: &View,
         flags: Option<&wgpu::Buffer>,
         read_back: bool,
-    ) -> Result<Option<TileRead>, GpuError> {
+    ) -> Result<Tile, GpuError> {
         let gpu = &self.gpu;
         let device = &gpu.device;
         let (uniform, depth_scale) = camera(tile, self.cols);
@@ -350,6 +427,7 @@ impl GpuMesh {
         let row_bytes = padded_row(tile.width);
         let read_bytes = row_bytes as u64 * tile.height as u64;
         let submitted = gpu.checked(|| {
+            let stopwatch = gpu.timestamps.then(|| Stopwatch::new(gpu));
             let ids = target("ids", IDS, wgpu::TextureUsages::TEXTURE_BINDING);
             let depth = target("depth", DEPTH, wgpu::TextureUsages::empty());
             let camera = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -394,7 +472,7 @@ impl GpuMesh {
                         }),
                         stencil_ops: None,
                     }),
-                    timestamp_writes: None,
+                    timestamp_writes: stopwatch.as_ref().map(Stopwatch::render),
                     occlusion_query_set: None,
                     multiview_mask: None,
                 });
@@ -417,7 +495,10 @@ impl GpuMesh {
                         },
                     ],
                 });
-                let mut pass = encoder.begin_compute_pass(&Default::default());
+                let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                    label: Some("lit flags"),
+                    timestamp_writes: stopwatch.as_ref().map(Stopwatch::compute),
+                });
                 pass.set_pipeline(&gpu.flags);
                 pass.set_bind_group(0, &flag_group, &[]);
                 pass.dispatch_workgroups(
@@ -426,9 +507,12 @@ impl GpuMesh {
                     1,
                 );
             }
+            if let Some(stopwatch) = &stopwatch {
+                stopwatch.resolve(&mut encoder);
+            }
             if !read_back {
                 gpu.queue.submit([encoder.finish()]);
-                return None;
+                return (None, stopwatch);
             }
             let readback = |label| {
                 device.create_buffer(&wgpu::BufferDescriptor {
@@ -462,18 +546,24 @@ impl GpuMesh {
                 );
             }
             gpu.queue.submit([encoder.finish()]);
-            Some((ids_out, depth_out))
+            (Some((ids_out, depth_out)), stopwatch)
         })?;
-        let Some((ids_out, depth_out)) = submitted else {
-            return Ok(None);
+        let (out, stopwatch) = submitted;
+        let gpu_ms = stopwatch.map(|s| s.read(gpu)).transpose()?;
+        let Some((ids_out, depth_out)) = out else {
+            return Ok(Tile { read: None, gpu_ms });
         };
         let ids = gpu.mapped(&ids_out, read_bytes)?;
         let depths = gpu.mapped(&depth_out, read_bytes)?;
-        Ok(Some(TileRead {
+        let read = TileRead {
             ids: bytemuck::pod_collect_to_vec(&ids),
             depths: bytemuck::pod_collect_to_vec(&depths),
             depth_scale,
-        }))
+        };
+        Ok(Tile {
+            read: Some(read),
+            gpu_ms,
+        })
     }
 }
 

@@ -35,6 +35,8 @@ pub struct Visibility {
     pub view: View,
     pub buffer: ZBuffer,
     pub raster: RasterStats,
+    /// The GPU's own milliseconds drawing it (timestamp queries), where one drew it.
+    pub gpu_ms: Option<f64>,
     /// [`Visibility::drawn_triangles`], counted once: a sun move's statistics reuse it.
     drawn: OnceLock<usize>,
 }
@@ -55,17 +57,19 @@ impl Visibility {
             view: *view,
             buffer,
             raster,
+            gpu_ms: None,
             drawn: OnceLock::new(),
         })
     }
 
-    /// The z-buffer of `view` drawn by another rasteriser (the GPU's), every triangle at the
-    /// mesh's precision.
-    pub fn drawn(view: &View, buffer: ZBuffer) -> Visibility {
+    /// The z-buffer of `view` drawn by another rasteriser (the GPU's, in `gpu_ms` of its own
+    /// time where it could tell), every triangle at the mesh's precision.
+    pub fn drawn(view: &View, (buffer, gpu_ms): (ZBuffer, Option<f64>)) -> Visibility {
         Visibility {
             view: *view,
             buffer,
             raster: RasterStats::default(),
+            gpu_ms,
             drawn: OnceLock::new(),
         }
     }
@@ -99,6 +103,7 @@ impl Visibility {
             view: *view,
             buffer,
             raster: RasterStats::default(),
+            gpu_ms: None,
             drawn: OnceLock::new(),
         })
     }

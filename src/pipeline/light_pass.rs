@@ -74,6 +74,8 @@ pub struct LightPass {
     /// The paper's `Index` flag of each triangle.
     pub lit: Vec<bool>,
     pub lit_count: usize,
+    /// The GPU's own milliseconds drawing the pass (timestamp queries), where one drew it.
+    pub gpu_ms: Option<f64>,
 }
 
 /// A point light this far inside the cone of its single view (half-angle) is fitted with one
@@ -357,17 +359,24 @@ impl LightPass {
             Ok(())
         })?;
         let lit = lit.into_iter().map(AtomicBool::into_inner).collect();
-        Ok(LightPass::of(views, buffers, lit))
+        Ok(LightPass::of(views, buffers, lit, None))
     }
 
-    /// The pass of these views, buffers and flags, its lit triangles counted.
-    pub fn of(views: Vec<View>, buffers: Vec<ZBuffer>, lit: Vec<bool>) -> LightPass {
+    /// The pass of these views, buffers and flags (drawn in `gpu_ms` of a GPU's own time,
+    /// where one drew it and could tell), its lit triangles counted.
+    pub fn of(
+        views: Vec<View>,
+        buffers: Vec<ZBuffer>,
+        lit: Vec<bool>,
+        gpu_ms: Option<f64>,
+    ) -> LightPass {
         let lit_count = lit.iter().filter(|l| **l).count();
         LightPass {
             views,
             buffers,
             lit,
             lit_count,
+            gpu_ms,
         }
     }
 

@@ -124,14 +124,14 @@ pub(super) fn gpu_mesh(
     }
 }
 
-/// The eye's z-buffer drawn by the GPU.
+/// The eye's z-buffer drawn by the GPU, and the GPU's own milliseconds where it can tell.
 #[cfg_attr(not(feature = "gpu"), expect(unused_variables))]
 pub(super) fn draw_ids(
     mesh: &GpuMesh,
     view: &View,
     reuse: Option<ZBuffer>,
     cancel: &Cancel,
-) -> Result<ZBuffer, RenderError> {
+) -> Result<(ZBuffer, Option<f64>), RenderError> {
     #[cfg(feature = "gpu")]
     return mesh
         .draw_ids(view, reuse, cancel)

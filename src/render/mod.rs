@@ -347,6 +347,15 @@ impl Renderer {
             mask,
         } = shadows;
         let pass = source.light_pass();
+        let ran = |stage| stages.iter().any(|t| t.stage == stage && t.ran);
+        let eye_gpu_ms = eye.visibility.as_ref().and_then(|v| v.gpu_ms);
+        let gpu_ms = [
+            (Stage::EyePass, eye_gpu_ms),
+            (Stage::LightPass, pass.and_then(|l| l.gpu_ms)),
+        ]
+        .into_iter()
+        .filter_map(|(stage, ms)| Some((stage, ms.filter(|_| ran(stage))?)))
+        .collect();
         Stats {
             width: eye.view.width,
             height: eye.view.height,
@@ -389,6 +398,7 @@ impl Renderer {
             rays_per_pixel: mask.rays_per_pixel,
             samples: scene.samples,
             backend: self.backend.name(),
+            gpu_ms,
             gpu_refused: self.gpu_refused.clone(),
             haze_km: scene.haze,
             memory: self.memory_use(),

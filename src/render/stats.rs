@@ -51,6 +51,9 @@ pub struct Stats {
     pub samples: u32,
     /// What drew the z-buffers ("CPU", or "GPU: " and the adapter).
     pub backend: String,
+    /// The GPU's own milliseconds in the stages it drew this frame (timestamp queries, where
+    /// the adapter has them): without the waits and copies the stages' times also count.
+    pub gpu_ms: Vec<(Stage, f64)>,
     /// Why the GPU back end asked for left the frame to the CPU's, if it did.
     pub gpu_refused: Option<String>,
     /// The visibility through the haze in km (0: none).
@@ -84,6 +87,12 @@ impl Stats {
     pub(super) fn after(mut self, earlier: Stats) -> Stats {
         let mine = std::mem::replace(&mut self.stages, earlier.stages);
         self.add_times(&mine);
+        for (stage, ms) in earlier.gpu_ms {
+            match self.gpu_ms.iter_mut().find(|(s, _)| *s == stage) {
+                Some((_, mine)) => *mine += ms,
+                None => self.gpu_ms.push((stage, ms)),
+            }
+        }
         self
     }
 
@@ -141,6 +150,9 @@ impl Stats {
             "samples": self.samples,
             "backend": self.backend,
             "gpu_refused": self.gpu_refused,
+            "gpu_ms": self.gpu_ms.iter()
+                .map(|(stage, ms)| (stage.name().to_owned(), round3(*ms).into()))
+                .collect::<serde_json::Map<String, serde_json::Value>>(),
             "haze_km": self.haze_km,
             "memory": {
                 "budget": self.memory.budget,

@@ -123,6 +123,10 @@ impl ViewerApp {
                     s.width, s.height, s.total_ms, s.backend
                 ))
                 .on_hover_text(why_not.map_or(String::new(), |why| format!("not the GPU: {why}")));
+                for (stage, ms) in &s.gpu_ms {
+                    ui.label(format!("({} {ms:.0} ms on the GPU's clock)", stage.name()))
+                        .on_hover_text("The adapter's own time in the pass (timestamp queries)");
+                }
                 if let Some(why) = &s.gpu_refused {
                     ui.label(format!("(the GPU failed: {why})"));
                 }

@@ -86,6 +86,9 @@ pub struct BackendRow {
     pub cpu_light_pass_ms: f64,
     pub decisions_differ: f64,
     pub picture: PictureError,
+    /// The adapter's own milliseconds in the passes it drew (timestamp queries), where it
+    /// has them.
+    pub gpu_own_ms: Vec<(demray::stage::Stage, f64)>,
 }
 
 /// What a frame costs when only part of the scene changed: medians, the default method.
@@ -281,12 +284,12 @@ fn print_table(report: &Report) {
     }
     if !report.backends.is_empty() {
         println!(
-            "\n| method | GPU ms/frame | CPU ms/frame | eye pass GPU / CPU ms | light pass GPU / CPU ms | GPU vs CPU: decisions differ | RMSE | p99 | SSIM |"
+            "\n| method | GPU ms/frame | CPU ms/frame | eye pass GPU / CPU ms | light pass GPU / CPU ms | on the GPU's clock | GPU vs CPU: decisions differ | RMSE | p99 | SSIM |"
         );
-        println!("|---|---|---|---|---|---|---|---|---|");
+        println!("|---|---|---|---|---|---|---|---|---|---|");
         for row in &report.backends {
             println!(
-                "| {} | {:.1} | {:.1} | {:.1} / {:.1} | {:.1} / {:.1} | {:.3} % | {} |",
+                "| {} | {:.1} | {:.1} | {:.1} / {:.1} | {:.1} / {:.1} | {} | {:.3} % | {} |",
                 row.method,
                 row.gpu_ms,
                 row.cpu_ms,
@@ -294,6 +297,7 @@ fn print_table(report: &Report) {
                 row.cpu_eye_pass_ms,
                 row.gpu_light_pass_ms,
                 row.cpu_light_pass_ms,
+                gpu_clock(&row.gpu_own_ms),
                 row.decisions_differ * 100.0,
                 picture_cells(&row.picture),
             );
@@ -387,6 +391,18 @@ fn print_table(report: &Report) {
 }
 
 /// A picture's error as the tables print it: RMSE, 99th percentile and SSIM, a cell each.
+/// The GPU's own times, "eye_pass 12.3 ms, light_pass 4.5 ms", or "-" without them.
+fn gpu_clock(times: &[(demray::stage::Stage, f64)]) -> String {
+    if times.is_empty() {
+        return "-".into();
+    }
+    let each: Vec<String> = times
+        .iter()
+        .map(|(stage, ms)| format!("{} {ms:.1} ms", stage.name()))
+        .collect();
+    each.join(", ")
+}
+
 fn picture_cells(p: &PictureError) -> String {
     format!("{:.2} | {:.0} | {:.3}", p.rmse, p.p99, p.ssim)
 }

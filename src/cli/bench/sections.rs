@@ -354,6 +354,7 @@ pub(super) fn backends(
             cpu_light_pass_ms: stage_ms(&cpu_frame, Stage::LightPass),
             decisions_differ: decision_error((&gpu_gbuffer, &gpu_mask), (&cpu_gbuffer, &cpu_mask)),
             picture: picture_error(&gpu_frame.image, &cpu_frame.image, terrain),
+            gpu_own_ms: gpu_frame.stats.gpu_ms.clone(),
         });
     }
     Ok(rows)
