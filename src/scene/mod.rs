@@ -86,6 +86,9 @@ pub const DEFAULT_RAMP: &str = "elevation";
 pub const MAX_SUN_RADIUS_DEG: f64 = 10.0;
 /// The most samples per pixel along a side: 256 renders of the frame.
 pub const MAX_SAMPLES: u32 = 16;
+/// Samples a pixel along each side that refine the viewer's view while it rests, until
+/// changed (the bench measures the view at rest with as many).
+pub const DEFAULT_SAMPLES_AT_REST: u32 = 4;
 /// The sun's angular radius seen from the Earth, in degrees.
 pub const SUN_RADIUS_DEG: f64 = 0.27;
 

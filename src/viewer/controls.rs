@@ -16,10 +16,8 @@ use demray::dem::Dem;
 use demray::look::ramp::PRESETS;
 use demray::pipeline::shade::{Material, Normals, Texture};
 use demray::pipeline::shadow::ShadowMethod;
+pub use demray::scene::DEFAULT_SAMPLES_AT_REST;
 use demray::scene::{Light, MAX_SAMPLES, Scene};
-
-/// Samples a pixel along each side that refine the view while it rests, until changed.
-pub const DEFAULT_SAMPLES_AT_REST: u32 = 4;
 
 /// Samples a pixel along each side, `n`, as "n x n".
 pub fn samples_text(n: f64, _decimals: RangeInclusive<usize>) -> String {

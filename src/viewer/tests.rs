@@ -1294,7 +1294,8 @@ fn a_change_while_the_view_rests_starts_its_samples_again() {
         &worker,
         |r| matches!(r, Reply::Accumulated { generation, samples: 2, .. } if *generation == first),
     );
-    assert_eq!(sampled(&before, first), [1, 2]);
+    // The first sample alone is not shown: the change's own frame is nearer the truth.
+    assert_eq!(sampled(&before, first), [2]);
     // The sun moves while the first scene's samples are being added.
     scene.light = demray::Light::Sun {
         azimuth: 135.0,
@@ -1315,8 +1316,8 @@ fn a_change_while_the_view_rests_starts_its_samples_again() {
     );
     assert_eq!(
         sampled(&after, second),
-        (1..=16).collect::<Vec<_>>(),
-        "counted again from one"
+        (2..=16).collect::<Vec<_>>(),
+        "counted again from the start"
     );
     let Some(Reply::Accumulated { image, .. }) = after.last() else {
         unreachable!()

@@ -363,7 +363,7 @@ struct Accumulating {
 }
 
 impl Accumulating {
-    /// Adds the next sample and sends the picture so far; says whether
+    /// Adds the next sample and sends the picture so far (from the second on); says whether
     /// samples remain.
     fn add_sample(&mut self, reply: &impl Fn(Reply)) -> bool {
         let k = self.accumulation.samples();
@@ -377,15 +377,21 @@ impl Accumulating {
         );
         match added {
             Ok(_) => {
-                let image = self
-                    .accumulation
-                    .image(self.scene.exposure, self.scene.light_space);
-                reply(Reply::Accumulated {
-                    generation: self.generation,
-                    image,
-                    samples: k + 1,
-                    of,
-                });
+                // The first sample alone, its footprint narrowed for the N x N that follow,
+                // is noisier than the change's own frame (12.2 against 4.35 grey levels from
+                // the truth on the Pyrenees, benches/results/at_rest_pyrenees_1280x720.md);
+                // the mean of two is already nearer (4.14): the picture stays until then.
+                if k > 0 {
+                    let image = self
+                        .accumulation
+                        .image(self.scene.exposure, self.scene.light_space);
+                    reply(Reply::Accumulated {
+                        generation: self.generation,
+                        image,
+                        samples: k + 1,
+                        of,
+                    });
+                }
                 k + 1 < of
             }
             Err(RenderError::Cancelled) => false,

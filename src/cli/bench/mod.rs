@@ -15,7 +15,7 @@ use demray::dem::Dem;
 use demray::measure::evaluate::surface_fit_error;
 use demray::pipeline::shadow::ShadowMethod;
 use demray::render::{Frame, Renderer};
-use demray::scene::Scene;
+use demray::scene::{DEFAULT_SAMPLES_AT_REST, Scene};
 
 use super::{CliResult, HeightmapArgs};
 use report::Report;
@@ -169,9 +169,12 @@ pub fn run(args: BenchArgs) -> CliResult {
         0 => None,
         most => Some(cases::truth(r, &base, most, &bar)?),
     };
-    let samples = match &truth {
-        Some(truth) => sections::samples(r, &base, repeat, truth)?,
-        None => Vec::new(),
+    let (samples, at_rest) = match &truth {
+        Some(truth) => (
+            sections::samples(r, &base, repeat, truth)?,
+            sections::at_rest(r, &base, DEFAULT_SAMPLES_AT_REST, truth)?,
+        ),
+        None => (Vec::new(), Vec::new()),
     };
     drop(bar);
     if let Some(path) = &args.diff {
@@ -213,6 +216,7 @@ pub fn run(args: BenchArgs) -> CliResult {
         truth: truth.as_ref().map(report::Truth::of),
         rows,
         samples,
+        at_rest,
         backends,
         moves,
         savings,

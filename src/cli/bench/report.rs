@@ -73,6 +73,15 @@ pub struct SampleRow {
     pub picture: PictureError,
 }
 
+/// The view at rest after `samples` of its refinement (0: the change's one-sample frame),
+/// `ms` after the change.
+#[derive(Clone, Debug, Serialize)]
+pub struct RestRow {
+    pub samples: u32,
+    pub ms: f64,
+    pub picture: PictureError,
+}
+
 /// A method on the GPU beside the CPU: the frames' medians timed in turn, the passes' own
 /// times, and the GPU's decisions and picture against the CPU's.
 #[derive(Clone, Debug, Serialize)]
@@ -141,6 +150,8 @@ pub struct Report {
     pub truth: Option<Truth>,
     pub rows: Vec<Row>,
     pub samples: Vec<SampleRow>,
+    /// The view at rest, refined sample by sample as the viewer does (with a truth).
+    pub at_rest: Vec<RestRow>,
     /// With the GPU back end: each method on the GPU beside the CPU.
     pub backends: Vec<BackendRow>,
     pub moves: Moves,
@@ -279,6 +290,21 @@ fn print_table(report: &Report) {
                 row.frames,
                 picture_cells(&row.picture),
                 n = row.per_side
+            );
+        }
+    }
+    if !report.at_rest.is_empty() {
+        println!("\n| the view at rest | ms since the change | vs truth: RMSE | p99 | SSIM |");
+        println!("|---|---|---|---|---|");
+        for row in &report.at_rest {
+            let shown = match row.samples {
+                0 => "the change's frame".to_string(),
+                k => format!("sample {k}"),
+            };
+            println!(
+                "| {shown} | {:.0} | {} |",
+                row.ms,
+                picture_cells(&row.picture)
             );
         }
     }

@@ -7,6 +7,7 @@ use demray::measure::converged::Converged;
 use demray::measure::evaluate::{decision_error, intensity_error, picture_error};
 use demray::pipeline::camera::View;
 use demray::pipeline::eye_pass::Visibility;
+use demray::pipeline::pixel_samples::Accumulation;
 use demray::pipeline::raster::Detail;
 use demray::pipeline::shadow::ShadowMethod;
 use demray::render::{Backend, Renderer};
@@ -14,7 +15,9 @@ use demray::scene::{DEFAULT_LOD_ERROR_PX, Light, Scene};
 use demray::stage::Stage;
 use glam::DVec3;
 
-use super::report::{BackendRow, FocusCase, FocusSaving, Moves, SampleRow, Savings, SoftShadows};
+use super::report::{
+    BackendRow, FocusCase, FocusSaving, Moves, RestRow, SampleRow, Savings, SoftShadows,
+};
 use super::{median, time_frames};
 
 /// What each skipped stage saves, on the default method.
@@ -300,6 +303,43 @@ pub(super) fn samples(
             n = per_side
         );
         rows.push(row);
+    }
+    Ok(rows)
+}
+
+/// The view at rest as the viewer refines it: the one-sample frame of a change, then its
+/// jittered samples one at a time on a renderer sharing what that frame made (the viewer's
+/// Samples at rest, 4 x 4 by default), each mean measured against the truth with the
+/// milliseconds since the change.
+pub(super) fn at_rest(
+    r: &mut Renderer,
+    base: &Scene,
+    per_side: u32,
+    truth: &Converged,
+) -> Result<Vec<RestRow>, demray::RenderError> {
+    let never = demray::Cancel::never();
+    r.forget_frame();
+    let start = Instant::now();
+    let frame = r.render(base, &never, &mut |_| {})?;
+    let mut rows = vec![RestRow {
+        samples: 0,
+        ms: start.elapsed().as_secs_f64() * 1e3,
+        picture: truth.error_of(&frame.image),
+    }];
+    let mut refining = r.sharing_everything();
+    let scene = Scene {
+        samples: per_side,
+        ..base.clone()
+    };
+    let mut accumulation = Accumulation::new(scene.size);
+    for k in 0..per_side * per_side {
+        refining.render_sample(&scene, k, &mut accumulation, &never, &mut |_| {})?;
+        let image = accumulation.image(scene.exposure, scene.light_space);
+        rows.push(RestRow {
+            samples: k + 1,
+            ms: start.elapsed().as_secs_f64() * 1e3,
+            picture: truth.error_of(&image),
+        });
     }
     Ok(rows)
 }
