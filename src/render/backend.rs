@@ -74,7 +74,10 @@ impl BackendChoice {
         match self {
             BackendChoice::Cpu => (Backend::Cpu, None),
             #[cfg(feature = "gpu")]
-            BackendChoice::Auto | BackendChoice::Gpu => match Gpu::open() {
+            // A driver that panics while opening leaves the CPU to draw, as one that refuses.
+            BackendChoice::Auto | BackendChoice::Gpu => match std::panic::catch_unwind(Gpu::open)
+                .unwrap_or_else(|_| Err(GpuError::NoAdapter("the driver failed".into())))
+            {
                 Ok(gpu) if self == BackendChoice::Auto && gpu.is_software() => (
                     Backend::Cpu,
                     Some(format!("{} is a software rasteriser", gpu.name())),
