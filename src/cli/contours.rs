@@ -7,15 +7,12 @@ use clap::Args;
 use demray::carto::contours::{ContourSettings, contours};
 use demray::carto::geojson::write_contours;
 
-use super::{CliResult, HeightmapArgs};
+use super::{CliResult, DemArgs};
 
 #[derive(Args, Debug, Clone)]
 pub struct ContoursArgs {
-    /// The DEM file, or the adjacent tiles of a mosaic.
-    #[arg(required = true, num_args = 1..)]
-    pub dem: Vec<PathBuf>,
     #[command(flatten)]
-    pub heightmap: HeightmapArgs,
+    pub input: DemArgs,
     /// The GeoJSON file to write: one feature a level, with its `height` and `index`.
     #[arg(short, long)]
     pub output: PathBuf,
@@ -29,7 +26,7 @@ pub struct ContoursArgs {
 
 pub fn run(args: ContoursArgs) -> CliResult {
     let start = std::time::Instant::now();
-    let dem = super::progress::loading(&args.heightmap.tiles(&args.dem))?;
+    let dem = args.input.load()?;
     let settings = ContourSettings {
         interval: args.interval,
         index_every: args.index_every,

@@ -7,15 +7,12 @@ use clap::Args;
 use demray::look::ramp::Ramp;
 use demray::map::{self, MapSettings, MapShadows, export, sun};
 
-use super::{CliResult, HeightmapArgs};
+use super::{CliResult, DemArgs};
 
 #[derive(Args, Debug, Clone)]
 pub struct HillshadeArgs {
-    /// The DEM file, or the adjacent tiles of a mosaic.
-    #[arg(required = true, num_args = 1..)]
-    pub dem: Vec<PathBuf>,
     #[command(flatten)]
-    pub heightmap: HeightmapArgs,
+    pub input: DemArgs,
     /// The map to write: .tif (GeoTIFF with the DEM's CRS and transform) or .png.
     #[arg(short, long)]
     pub output: PathBuf,
@@ -66,7 +63,7 @@ pub fn run(args: HillshadeArgs) -> CliResult {
     let start = std::time::Instant::now();
     // A bad ramp is reported before any work.
     let ramp = args.ramp.as_deref().map(Ramp::preset_or_file).transpose()?;
-    let dem = super::progress::loading(&args.heightmap.tiles(&args.dem))?;
+    let dem = args.input.load()?;
     let loaded_ms = start.elapsed().as_secs_f64() * 1e3;
     let [azimuth, altitude] = match (&args.when, args.sun) {
         (Some(when), _) => {

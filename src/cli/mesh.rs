@@ -9,15 +9,12 @@ use demray::carto::glb::write_glb;
 use demray::carto::solid::{SolidSettings, solid};
 use demray::carto::stl::write_stl;
 
-use super::{CliResult, HeightmapArgs};
+use super::{CliResult, DemArgs};
 
 #[derive(Args, Debug, Clone)]
 pub struct MeshArgs {
-    /// The DEM file, or the adjacent tiles of a mosaic.
-    #[arg(required = true, num_args = 1..)]
-    pub dem: Vec<PathBuf>,
     #[command(flatten)]
-    pub heightmap: HeightmapArgs,
+    pub input: DemArgs,
     /// The mesh to write: .stl (binary STL in millimetres) or .glb (glTF 2.0 binary, in
     /// metres, the same model a thousandth the size).
     #[arg(short, long)]
@@ -61,7 +58,7 @@ pub fn run(args: MeshArgs) -> CliResult {
             .into());
         }
     };
-    let dem = super::progress::loading(&args.heightmap.tiles(&args.dem))?;
+    let dem = args.input.load()?;
     let settings = SolidSettings {
         size_mm: args.size_mm,
         exaggeration: args.exaggeration,

@@ -146,6 +146,23 @@ where
         .try_map(|name| serde_json::from_value(serde_json::Value::String(name)))
 }
 
+/// The DEM a subcommand reads, and the scale of a file without one.
+#[derive(clap::Args, Debug, Clone)]
+pub struct DemArgs {
+    /// The DEM file, or the adjacent tiles of a mosaic.
+    #[arg(required = true, num_args = 1..)]
+    pub dem: Vec<PathBuf>,
+    #[command(flatten)]
+    pub heightmap: HeightmapArgs,
+}
+
+impl DemArgs {
+    /// The DEM, read with a progress bar.
+    pub fn load(&self) -> Result<demray::Dem, demray::dem::DemError> {
+        progress::loading(&self.heightmap.tiles(&self.dem))
+    }
+}
+
 /// What draws the eye's and the light's z-buffers.
 #[derive(clap::Args, Debug, Clone, Default)]
 pub struct BackendArgs {

@@ -7,15 +7,12 @@ use clap::Args;
 use demray::look::skyview::{SkyViewSettings, sky_view_factor};
 use demray::map::export;
 
-use super::{CliResult, HeightmapArgs};
+use super::{CliResult, DemArgs};
 
 #[derive(Args, Debug, Clone)]
 pub struct SkyViewArgs {
-    /// The DEM file, or the adjacent tiles of a mosaic.
-    #[arg(required = true, num_args = 1..)]
-    pub dem: Vec<PathBuf>,
     #[command(flatten)]
-    pub heightmap: HeightmapArgs,
+    pub input: DemArgs,
     /// The factor to write: .tif (float32 GeoTIFF with the DEM's CRS and transform) or .png.
     #[arg(short, long)]
     pub output: PathBuf,
@@ -32,7 +29,7 @@ pub struct SkyViewArgs {
 
 pub fn run(args: SkyViewArgs) -> CliResult {
     let start = std::time::Instant::now();
-    let dem = super::progress::loading(&args.heightmap.tiles(&args.dem))?;
+    let dem = args.input.load()?;
     let settings = SkyViewSettings {
         directions: args.directions,
         radius_m: args.radius,
