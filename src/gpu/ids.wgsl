@@ -34,7 +34,14 @@ fn corner(@builtin(vertex_index) k: u32) -> Corner {
     return Corner(camera.to_clip * vec4<f32>(p, 1.0), t + 1u);
 }
 
+// The id and the depth kept: the depth again as a colour, which (unlike a depth target) can
+// be read back from part of a larger target.
+struct Nearest {
+    @location(0) id: u32,
+    @location(1) depth: f32,
+};
+
 @fragment
-fn id(corner: Corner) -> @location(0) u32 {
-    return corner.id;
+fn id(corner: Corner) -> Nearest {
+    return Nearest(corner.id, corner.clip.z);
 }

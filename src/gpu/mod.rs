@@ -44,6 +44,8 @@ pub struct Gpu {
     flags: wgpu::ComputePipeline,
     /// Whether the device times its passes (timestamp queries).
     timestamps: bool,
+    /// The targets of the last tile drawn, for the next (one pass draws at a time).
+    targets: std::sync::Mutex<Option<zbuffers::Targets>>,
     /// Unique within the process: a product made on one device is never taken for another's.
     instance: u64,
 }
@@ -53,6 +55,8 @@ pub struct Gpu {
 const DEPTH: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 /// The id target's format: the triangle's id plus one.
 const IDS: wgpu::TextureFormat = wgpu::TextureFormat::R32Uint;
+/// The depth kept as a colour, the target read back.
+const DEPTHS: wgpu::TextureFormat = wgpu::TextureFormat::R32Float;
 
 impl Gpu {
     /// The adapter wgpu prefers (a discrete GPU before an integrated one before a software
@@ -106,6 +110,7 @@ impl Gpu {
             ids,
             flags,
             timestamps: !timing.is_empty(),
+            targets: std::sync::Mutex::new(None),
             instance: NEXT.fetch_add(1, Relaxed),
         }))
     }

@@ -12,7 +12,7 @@ use glam::{DVec3, DVec4};
 use rayon::prelude::*;
 use wgpu::util::DeviceExt;
 
-use super::{DEPTH, Gpu, GpuError, IDS};
+use super::{DEPTH, DEPTHS, Gpu, GpuError, IDS};
 use crate::pipeline::camera::{Projection, View};
 use crate::pipeline::light_pass::LightPass;
 use crate::pipeline::mesh::Mesh;
@@ -44,6 +44,56 @@ struct TileRead {
     ids: Vec<u32>,
     depths: Vec<f32>,
     depth_scale: f64,
+}
+
+/// The targets tiles are drawn into and read back through: kept by the device and grown to
+/// the largest tile asked for, so that a frame does not make them again.
+pub(super) struct Targets {
+    extent: [u32; 2],
+    ids: wgpu::Texture,
+    /// The depth test's own target, and the depths kept as a colour for reading back.
+    depth: wgpu::Texture,
+    depths: wgpu::Texture,
+    ids_out: wgpu::Buffer,
+    depth_out: wgpu::Buffer,
+}
+
+impl Targets {
+    fn new(device: &wgpu::Device, [width, height]: [u32; 2]) -> Targets {
+        let target = |label, format, usage: wgpu::TextureUsages| {
+            device.create_texture(&wgpu::TextureDescriptor {
+                label: Some(label),
+                size: wgpu::Extent3d {
+                    width,
+                    height,
+                    depth_or_array_layers: 1,
+                },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage: wgpu::TextureUsages::RENDER_ATTACHMENT | usage,
+                view_formats: &[],
+            })
+        };
+        let read = wgpu::TextureUsages::COPY_SRC;
+        let readback = |label| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: padded_row(width) as u64 * height as u64,
+                usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+                mapped_at_creation: false,
+            })
+        };
+        Targets {
+            extent: [width, height],
+            ids: target("ids", IDS, read | wgpu::TextureUsages::TEXTURE_BINDING),
+            depth: target("depth", DEPTH, wgpu::TextureUsages::empty()),
+            depths: target("depths", DEPTHS, read),
+            ids_out: readback("ids read back"),
+            depth_out: readback("depth read back"),
+        }
+    }
 }
 
 /// A tile drawn: what was read back of it, and the adapter's own time drawing it.
@@ -176,7 +226,7 @@ pub(super) fn id_pipeline(device: &wgpu::Device) -> wgpu::RenderPipeline {
             module: &module,
             entry_point: Some("id"),
             compilation_options: Default::default(),
-            targets: &[Some(IDS.into())],
+            targets: &[Some(IDS.into()), Some(DEPTHS.into())],
         }),
         multiview_mask: None,
         cache: None,
@@ -410,26 +460,26 @@ impl GpuMesh {
             height: tile.height,
             depth_or_array_layers: 1,
         };
-        let target = |label, format, usage| {
-            device.create_texture(&wgpu::TextureDescriptor {
-                label: Some(label),
-                size,
-                mip_level_count: 1,
-                sample_count: 1,
-                dimension: wgpu::TextureDimension::D2,
-                format,
-                usage: wgpu::TextureUsages::RENDER_ATTACHMENT
-                    | wgpu::TextureUsages::COPY_SRC
-                    | usage,
-                view_formats: &[],
-            })
-        };
         let row_bytes = padded_row(tile.width);
         let read_bytes = row_bytes as u64 * tile.height as u64;
+        let mut kept = gpu
+            .targets
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        let needed = match kept.as_ref() {
+            Some(t) => [t.extent[0].max(tile.width), t.extent[1].max(tile.height)],
+            None => [tile.width, tile.height],
+        };
+        if kept.as_ref().is_none_or(|t| t.extent != needed) {
+            *kept = None; // the old targets freed before the larger are made
+            *kept = Some(gpu.checked(|| Targets::new(device, needed))?);
+        }
+        let Some(targets) = kept.as_ref() else {
+            unreachable!("the targets are made above")
+        };
+        let (ids, depth, depths) = (&targets.ids, &targets.depth, &targets.depths);
         let submitted = gpu.checked(|| {
             let stopwatch = gpu.timestamps.then(|| Stopwatch::new(gpu));
-            let ids = target("ids", IDS, wgpu::TextureUsages::TEXTURE_BINDING);
-            let depth = target("depth", DEPTH, wgpu::TextureUsages::empty());
             let camera = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                 label: Some("camera"),
                 contents: &uniform,
@@ -451,19 +501,23 @@ impl GpuMesh {
             });
             let ids_view = ids.create_view(&Default::default());
             let depth_view = depth.create_view(&Default::default());
+            let depths_view = depths.create_view(&Default::default());
+            let cleared = |view| {
+                Some(wgpu::RenderPassColorAttachment {
+                    view,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
+                        store: wgpu::StoreOp::Store,
+                    },
+                })
+            };
             let mut encoder = device.create_command_encoder(&Default::default());
             {
                 let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                     label: Some("z-buffer"),
-                    color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                        view: &ids_view,
-                        depth_slice: None,
-                        resolve_target: None,
-                        ops: wgpu::Operations {
-                            load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
-                            store: wgpu::StoreOp::Store,
-                        },
-                    })],
+                    color_attachments: &[cleared(&ids_view), cleared(&depths_view)],
                     depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
                         view: &depth_view,
                         depth_ops: Some(wgpu::Operations {
@@ -476,6 +530,9 @@ impl GpuMesh {
                     occlusion_query_set: None,
                     multiview_mask: None,
                 });
+                // The tile's corner of targets that may be larger.
+                let [w, h] = [tile.width as f32, tile.height as f32];
+                pass.set_viewport(0.0, 0.0, w, h, 0.0, 1.0);
                 pass.set_pipeline(&gpu.ids);
                 pass.set_bind_group(0, &draw_group, &[]);
                 pass.draw(0..3 * self.triangles, 0..1);
@@ -514,25 +571,13 @@ impl GpuMesh {
                 gpu.queue.submit([encoder.finish()]);
                 return (None, stopwatch);
             }
-            let readback = |label| {
-                device.create_buffer(&wgpu::BufferDescriptor {
-                    label: Some(label),
-                    size: read_bytes,
-                    usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
-                    mapped_at_creation: false,
-                })
-            };
-            let (ids_out, depth_out) = (readback("ids read back"), readback("depth read back"));
-            for (texture, out, aspect) in [
-                (&ids, &ids_out, wgpu::TextureAspect::All),
-                (&depth, &depth_out, wgpu::TextureAspect::DepthOnly),
-            ] {
+            for (texture, out) in [(ids, &targets.ids_out), (depths, &targets.depth_out)] {
                 encoder.copy_texture_to_buffer(
                     wgpu::TexelCopyTextureInfo {
                         texture,
                         mip_level: 0,
                         origin: wgpu::Origin3d::ZERO,
-                        aspect,
+                        aspect: wgpu::TextureAspect::All,
                     },
                     wgpu::TexelCopyBufferInfo {
                         buffer: out,
@@ -546,15 +591,15 @@ impl GpuMesh {
                 );
             }
             gpu.queue.submit([encoder.finish()]);
-            (Some((ids_out, depth_out)), stopwatch)
+            (Some(()), stopwatch)
         })?;
-        let (out, stopwatch) = submitted;
+        let (read_back, stopwatch) = submitted;
         let gpu_ms = stopwatch.map(|s| s.read(gpu)).transpose()?;
-        let Some((ids_out, depth_out)) = out else {
+        if read_back.is_none() {
             return Ok(Tile { read: None, gpu_ms });
-        };
-        let ids = gpu.mapped(&ids_out, read_bytes)?;
-        let depths = gpu.mapped(&depth_out, read_bytes)?;
+        }
+        let ids = gpu.mapped(&targets.ids_out, read_bytes)?;
+        let depths = gpu.mapped(&targets.depth_out, read_bytes)?;
         let read = TileRead {
             ids: bytemuck::pod_collect_to_vec(&ids),
             depths: bytemuck::pod_collect_to_vec(&depths),
