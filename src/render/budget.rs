@@ -52,6 +52,18 @@ impl Renderer {
         self.memory_of(self.cache.bytes_with(&other.cache))
     }
 
+    /// What the GPU back end's cached mesh holds in the adapter's memory.
+    fn gpu_bytes(&self) -> u64 {
+        #[cfg(feature = "gpu")]
+        if let Some(mesh) = self
+            .cache
+            .current::<super::GpuHandle, super::backend::GpuMesh>(Stage::GpuMesh)
+        {
+            return mesh.device_bytes();
+        }
+        0
+    }
+
     fn memory_of(&self, stages: Vec<(Stage, usize)>) -> MemoryUse {
         MemoryUse {
             budget: self.memory_budget,

@@ -25,7 +25,7 @@ use crate::pipeline::camera::{CameraError, View};
 use crate::pipeline::eye_pass::GBuffer;
 use crate::pipeline::mesh::{Mesh, MeshError};
 use crate::pipeline::pixel_samples::{Accumulation, sample_position};
-use crate::pipeline::shade::Image;
+use crate::pipeline::shade::{Image, Radiance};
 use crate::pipeline::shadow::ShadowMask;
 use crate::pipeline::surface::Surface;
 use crate::scene::Scene;
@@ -176,18 +176,6 @@ impl Renderer {
         self.gpu_refused = None;
     }
 
-    /// What the GPU back end's cached mesh holds in the adapter's memory.
-    fn gpu_bytes(&self) -> u64 {
-        #[cfg(feature = "gpu")]
-        if let Some(mesh) = self
-            .cache
-            .current::<GpuHandle, backend::GpuMesh>(Stage::GpuMesh)
-        {
-            return mesh.device_bytes();
-        }
-        0
-    }
-
     /// What draws the z-buffers now.
     pub fn backend(&self) -> &Backend {
         &self.backend
@@ -258,26 +246,6 @@ impl Renderer {
         cancel: &Cancel,
         progress: &mut dyn FnMut(Stage),
     ) -> Result<Stats, RenderError> {
-        match self.render_sample_on_backend(scene, k, accumulation, cancel, progress) {
-            // The GPU failed before the sample was added: the CPU draws it, and the next.
-            #[cfg(feature = "gpu")]
-            Err(RenderError::Gpu(e)) => {
-                self.gpu_refused = Some(e.to_string());
-                self.backend = Backend::Cpu;
-                self.render_sample_on_backend(scene, k, accumulation, cancel, progress)
-            }
-            done => done,
-        }
-    }
-
-    fn render_sample_on_backend(
-        &mut self,
-        scene: &Scene,
-        k: u32,
-        accumulation: &mut Accumulation,
-        cancel: &Cancel,
-        progress: &mut dyn FnMut(Stage),
-    ) -> Result<Stats, RenderError> {
         let start = Instant::now();
         check_settings(scene)?;
         let [width, height] = scene.size;
@@ -287,6 +255,32 @@ impl Renderer {
                 accumulation.width, accumulation.height
             )));
         }
+        let (radiance, gbuffer, stats) = match self.sample(scene, k, start, cancel, progress) {
+            // The GPU failed: the CPU draws this sample, and the next.
+            #[cfg(feature = "gpu")]
+            Err(RenderError::Gpu(e)) => {
+                self.gpu_refused = Some(e.to_string());
+                self.backend = Backend::Cpu;
+                self.sample(scene, k, start, cancel, progress)
+            }
+            drawn => drawn,
+        }?;
+        accumulation.add(&radiance, |i| gbuffer.texels[i].is_some());
+        self.load_times.clear();
+        Ok(stats)
+    }
+
+    /// Sample `k` of `scene` (its settings checked) begun at `start`: its colours, the
+    /// G-buffer saying which pixels show terrain, and its statistics.
+    fn sample(
+        &mut self,
+        scene: &Scene,
+        k: u32,
+        start: Instant,
+        cancel: &Cancel,
+        progress: &mut dyn FnMut(Stage),
+    ) -> Result<(Radiance, Product<GBuffer>, Stats), RenderError> {
+        let [width, height] = scene.size;
         let vertices_allowed = self.vertices_allowed(width as usize * height as usize);
         let mut pass = Pass {
             run: Run::new(&mut self.cache, cancel, progress),
@@ -296,7 +290,8 @@ impl Renderer {
             memory_budget: self.memory_budget,
             backend: &self.backend,
         };
-        for time in std::mem::take(&mut self.load_times) {
+        // Reported with the first sample drawn (kept through one the GPU failed).
+        for time in &self.load_times {
             pass.run.record(time.stage, time.ms, time.ran);
         }
         // The colour sources first, so that a bad ramp or drape is reported before any work.
@@ -318,8 +313,6 @@ impl Renderer {
         let shadows = pass.shadows(&plan, &mesh, &eye, self.focus_light)?;
         let normals = pass.footprint_normals(&plan, &eye)?;
         let radiance = pass.shade(light, &mesh, &eye, &shadows.mask, &colours, normals)?;
-        let texels = &eye.gbuffer.texels;
-        accumulation.add(&radiance, |i| texels[i].is_some());
         // The cache is free again once the stage times are taken: what it holds goes in the
         // statistics.
         let stages = std::mem::take(&mut pass.run.times);
@@ -330,7 +323,8 @@ impl Renderer {
             eye: &eye,
             shadows: &shadows,
         };
-        Ok(self.stats(scene, stages, start, counts))
+        let stats = self.stats(scene, stages, start, counts);
+        Ok((radiance, eye.gbuffer.clone(), stats))
     }
 
     /// The statistics of a frame whose stages took `stages`.
