@@ -100,6 +100,11 @@ stages! {
     Haze => "haze",
     /// The mean of a pixel's samples, the exposure and the encoding into 8-bit pixels.
     Resolve => "resolve",
+    /// The overlays' files read and carried into the DEM's local frame, their polygons'
+    /// coverage of the grid and the contour lines: the DEM and the files alone.
+    Overlays => "overlays",
+    /// The overlays drawn over the resolved frame, hidden where terrain stands in front.
+    DrawOverlays => "draw_overlays",
 }
 
 impl Stage {

@@ -12,7 +12,9 @@ use std::str::FromStr;
 
 use ab_glyph::{Font as _, FontRef, PxScale, ScaleFont as _, point};
 use serde::{Deserialize, Serialize};
-use tiny_skia::{FillRule, LineCap, LineJoin, Paint, PathBuilder, Pixmap, Stroke, Transform};
+use tiny_skia::{
+    FillRule, LineCap, LineJoin, Paint, PathBuilder, Pixmap, PixmapPaint, Stroke, Transform,
+};
 
 use crate::pipeline::shade::Image;
 
@@ -267,6 +269,53 @@ impl Layer {
                 }
             });
         }
+    }
+
+    /// `text` at `size` pixels centred on `centre` and turned by `angle` radians (clockwise,
+    /// as y runs down), with the halo of [`Layer::text`]: a label along a line.
+    #[allow(clippy::too_many_arguments)]
+    pub fn text_along(
+        &mut self,
+        font: &Font,
+        centre: [f32; 2],
+        angle: f32,
+        size: f32,
+        text: &str,
+        colour: Colour,
+        halo: Option<Colour>,
+    ) {
+        let [width, line] = font.measure(text, size);
+        // A margin of two pixels holds the halo and the glyphs' overhang.
+        let (w, h) = (width.ceil() + 4.0, line.ceil() + 4.0);
+        let Some(mut label) = Layer::new(w as u32, h as u32) else {
+            return;
+        };
+        let ascent = font.0.as_scaled(PxScale::from(size)).ascent();
+        label.text(font, [2.0, 2.0 + ascent], size, text, colour, halo);
+        let transform = Transform::from_translate(centre[0], centre[1])
+            .pre_rotate(angle.to_degrees())
+            .pre_translate(-w / 2.0, -h / 2.0);
+        self.pixmap.draw_pixmap(
+            0,
+            0,
+            label.pixmap.as_ref(),
+            &PixmapPaint::default(),
+            transform,
+            None,
+        );
+    }
+
+    /// `colour` at `coverage` (0 to 1) over pixel (x, y); nothing outside the layer.
+    pub fn blend(&mut self, x: u32, y: u32, colour: Colour, coverage: f32) {
+        if x < self.width() && y < self.height() {
+            let i = 4 * (y as usize * self.width() as usize + x as usize);
+            blend_premultiplied(&mut self.pixmap.data_mut()[i..i + 4], colour, coverage);
+        }
+    }
+
+    /// Each pixel's opacity, 0 to 255, row by row.
+    pub fn opacities(&self) -> Vec<u8> {
+        self.pixmap.data().chunks_exact(4).map(|p| p[3]).collect()
     }
 
     /// Lays the layer over `image` (of the same size): each pixel is the layer's colour over

@@ -8,6 +8,8 @@ pub mod contours;
 pub mod draw;
 pub mod geojson;
 pub mod glb;
+pub mod overlay;
 pub mod solid;
 pub mod stl;
 pub mod tin;
+pub mod vector;

@@ -4,8 +4,12 @@
 use std::path::PathBuf;
 
 use clap::Args;
+use demray::carto::overlay::map_view::draw_on_map;
+use demray::carto::overlay::prepare::OverlaySettings;
+use demray::carto::overlay::{ContourOverlay, Overlay};
 use demray::look::ramp::Ramp;
 use demray::map::{self, MapSettings, MapShadows, export, sun};
+use demray::pipeline::shade::Image;
 
 use super::{CliResult, DemArgs};
 
@@ -54,6 +58,18 @@ pub struct HillshadeArgs {
     /// file, times the shading: the output becomes RGB.
     #[arg(long)]
     pub ramp: Option<String>,
+    /// A vector file drawn over the map, given once a file, as `demray render --overlay`
+    /// takes it: FILE[:line=#rrggbb,width=PX,fill=#rrggbbaa,marker=PX,label=ATTRIBUTE]. The
+    /// output becomes RGB.
+    #[arg(long, value_parser = parse_overlay)]
+    pub overlay: Vec<Overlay>,
+    /// Contour lines over the map every INTERVAL metres, as `demray render --contours`
+    /// takes them: INTERVAL[:index=K,line=#rrggbb[aa],width=PX]. The output becomes RGB.
+    #[arg(long, value_parser = parse_contours)]
+    pub contours: Option<ContourOverlay>,
+    /// Label the overlays' points with their names and index contours with their heights.
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
+    pub labels: bool,
     /// Print one JSON object with the sun, the timings and the share in shadow.
     #[arg(long)]
     pub stats: bool,
@@ -110,12 +126,33 @@ pub fn run(args: HillshadeArgs) -> CliResult {
     )?;
     bar.set(0.8, "writing");
     let rendered_ms = start.elapsed().as_secs_f64() * 1e3 - loaded_ms;
-    match &ramp {
-        Some(ramp) => {
-            let rgb = map::colour_map(&dem, &image, ramp);
+    let overlays = OverlaySettings {
+        files: args.overlay.clone(),
+        contours: args.contours.clone(),
+    };
+    match (&ramp, overlays.is_empty()) {
+        (None, true) => export::write_hillshade(&args.output, &image, dem.georef.as_ref())?,
+        _ => {
+            let rgb = match &ramp {
+                Some(ramp) => map::colour_map(&dem, &image, ramp),
+                None => image.shade.iter().flat_map(|s| [*s; 3]).collect(),
+            };
+            let mut picture = Image {
+                width: image.width(),
+                height: image.height(),
+                pixels: rgb
+                    .chunks_exact(3)
+                    .map(|c| [c[0], c[1], c[2], 255])
+                    .collect(),
+            };
+            draw_on_map(&dem, image.camera, &overlays, args.labels, &mut picture)?;
+            let rgb: Vec<u8> = picture
+                .pixels
+                .iter()
+                .flat_map(|p| [p[0], p[1], p[2]])
+                .collect();
             export::write_colour(&args.output, &image, &rgb, dem.georef.as_ref())?;
         }
-        None => export::write_hillshade(&args.output, &image, dem.georef.as_ref())?,
     }
     if let Some(mask) = &args.mask {
         export::write_shadow_mask(mask, &image, dem.georef.as_ref())?;
@@ -147,6 +184,14 @@ pub fn run(args: HillshadeArgs) -> CliResult {
         );
     }
     Ok(())
+}
+
+fn parse_overlay(s: &str) -> Result<Overlay, String> {
+    s.parse()
+}
+
+fn parse_contours(s: &str) -> Result<ContourOverlay, String> {
+    s.parse()
 }
 
 fn parse_sun(s: &str) -> Result<[f64; 2], String> {

@@ -3,7 +3,7 @@
 //! starts from (a scene file's, or the DEM's default), so every default lives in the core.
 
 use clap::builder::PossibleValuesParser;
-use clap::{Arg, ArgMatches, Command, FromArgMatches};
+use clap::{Arg, ArgAction, ArgMatches, Command, FromArgMatches};
 use demray::Dem;
 use demray::scene::Scene;
 use demray::scene::flags::{FLAGS, Flag};
@@ -48,7 +48,10 @@ impl FromArgMatches for SceneArgs {
     fn from_arg_matches(matches: &ArgMatches) -> Result<Self, clap::Error> {
         let given = FLAGS
             .iter()
-            .filter_map(|f| Some((f.name, matches.get_one::<String>(f.name)?.clone())))
+            .flat_map(|f| {
+                let values = matches.get_many::<String>(f.name).into_iter().flatten();
+                values.map(|v| (f.name, v.clone()))
+            })
             .collect();
         Ok(SceneArgs { given })
     }
@@ -90,6 +93,9 @@ impl clap::Args for SceneArgs {
                     .num_args(0..=1)
                     .require_equals(true)
                     .default_missing_value("true");
+            }
+            if flag.repeated {
+                arg = arg.action(ArgAction::Append);
             }
             if let Some(other) = flag.conflicts_with {
                 arg = arg.conflicts_with(other);

@@ -88,16 +88,16 @@ pub struct Drape {
 
 /// A 2-D affine map in GDAL's order: `(a + b x + c y, d + e x + f y)`.
 #[derive(Clone, Copy, Debug, PartialEq)]
-struct Affine([f64; 6]);
+pub(crate) struct Affine(pub(crate) [f64; 6]);
 
 impl Affine {
-    fn apply(&self, x: f64, y: f64) -> (f64, f64) {
+    pub(crate) fn apply(&self, x: f64, y: f64) -> (f64, f64) {
         let t = &self.0;
         (t[0] + t[1] * x + t[2] * y, t[3] + t[4] * x + t[5] * y)
     }
 
     /// `self` after `inner`.
-    fn after(&self, inner: &Affine) -> Affine {
+    pub(crate) fn after(&self, inner: &Affine) -> Affine {
         let (o, i) = (&self.0, &inner.0);
         let (a, d) = self.apply(i[0], i[3]);
         Affine([
@@ -110,7 +110,7 @@ impl Affine {
         ])
     }
 
-    fn inverse(&self) -> Option<Affine> {
+    pub(crate) fn inverse(&self) -> Option<Affine> {
         let t = &self.0;
         let det = t[1] * t[5] - t[2] * t[4];
         if !(det.is_finite() && det != 0.0) {
@@ -144,6 +144,30 @@ impl Affine {
             |[w, e, s, n], (x, y)| [w.min(x), e.max(x), s.min(y), n.max(y)],
         )
     }
+}
+
+/// The map from the DEM's local frame (metres from its centre, x east, y north) to its CRS
+/// by the geotransform `transform`: the one conversion between the two, which drapes and
+/// vector overlays share.
+pub(crate) fn local_to_crs(dem: &Dem, transform: &[f64; 6]) -> Affine {
+    Affine(*transform).after(&local_to_cells(dem))
+}
+
+/// The map from the DEM's local frame to its grid's cell coordinates, in which cell (col,
+/// row) spans [col, col + 1] x [row, row + 1] and its sample sits at the middle.
+pub(crate) fn local_to_cells(dem: &Dem) -> Affine {
+    // The local frame's (x, y) is sample (u, v) = (x / cx + (w - 1) / 2, (h - 1) / 2 -
+    // y / cy), whose centre is the geotransform's cell corner plus a half.
+    let [cx, cy] = dem.cell_size;
+    let half = |n: usize| (n.max(1) - 1) as f64 / 2.0 + 0.5;
+    Affine([
+        half(dem.width),
+        1.0 / cx,
+        0.0,
+        half(dem.height),
+        0.0,
+        -1.0 / cy,
+    ])
 }
 
 /// An image file's kind, from its first bytes.
@@ -227,18 +251,6 @@ impl Drape {
         let crs_to_image = image_to_crs
             .inverse()
             .ok_or_else(|| unreadable(format!("its geotransform {transform:?} is degenerate")))?;
-        // The local frame's (x, y) is sample (u, v) = (x / cx + (w - 1) / 2, (h - 1) / 2 -
-        // y / cy), whose centre is the geotransform's cell corner plus a half.
-        let [cx, cy] = dem.cell_size;
-        let half = |n: usize| (n.max(1) - 1) as f64 / 2.0 + 0.5;
-        let local_to_cells = Affine([
-            half(dem.width),
-            1.0 / cx,
-            0.0,
-            half(dem.height),
-            0.0,
-            -1.0 / cy,
-        ]);
         let pixels = match kind {
             Kind::Tiff => tiff_pixels(path)?,
             Kind::Picture => picture_pixels(path, &header)?,
@@ -253,7 +265,7 @@ impl Drape {
             width: header.width,
             height: header.height,
             pixels,
-            to_pixel: crs_to_image.after(&dem_to_crs).after(&local_to_cells),
+            to_pixel: crs_to_image.after(&local_to_crs(dem, &georef.transform)),
         })
     }
 

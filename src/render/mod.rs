@@ -19,6 +19,10 @@ use std::convert::Infallible;
 use std::sync::Arc;
 use std::time::Instant;
 
+use crate::carto::draw::Layer;
+use crate::carto::overlay::paint;
+use crate::carto::overlay::perspective::Perspective;
+use crate::carto::overlay::prepare::{OverlayError, OverlaySettings, prepare};
 use crate::dem::Dem;
 use crate::look::drape::DrapeError;
 use crate::pipeline::camera::{CameraError, View};
@@ -53,6 +57,8 @@ pub enum RenderError {
     Settings(String),
     #[error(transparent)]
     Drape(#[from] DrapeError),
+    #[error(transparent)]
+    Overlay(#[from] OverlayError),
     #[cfg(feature = "gpu")]
     #[error(transparent)]
     Gpu(backend::GpuError),
@@ -225,12 +231,13 @@ impl Renderer {
         }
         progress(Stage::Resolve);
         let resolving = Instant::now();
-        let image = accumulation.image(scene.exposure, scene.light_space);
+        let mut image = accumulation.image(scene.exposure, scene.light_space);
         stats.add_times(&[StageTime {
             stage: Stage::Resolve,
             ms: resolving.elapsed().as_secs_f64() * 1e3,
             ran: true,
         }]);
+        stats.add_times(&self.draw_overlays(scene, &mut image)?);
         stats.total_ms = start.elapsed().as_secs_f64() * 1e3;
         Ok(Frame { image, stats })
     }
@@ -408,15 +415,66 @@ impl Renderer {
 
     /// The shadow mask and G-buffer of the last render (for comparing methods).
     pub fn last_mask(&self) -> Option<(Arc<GBuffer>, Arc<ShadowMask>)> {
+        let mask = self
+            .cache
+            .current::<ShadowSettings, ShadowMask>(Stage::Shadows)?;
+        Some((self.last_gbuffer()?, mask.arc().clone()))
+    }
+
+    /// The G-buffer of the last sample rendered.
+    fn last_gbuffer(&self) -> Option<Arc<GBuffer>> {
         // Made from the eye pass, or by the exact method's rays.
         let gbuffer = self
             .cache
             .current::<(), GBuffer>(Stage::GBuffer)
             .or_else(|| self.cache.current::<EyeRays, GBuffer>(Stage::GBuffer))?;
-        let mask = self
-            .cache
-            .current::<ShadowSettings, ShadowMask>(Stage::Shadows)?;
-        Some((gbuffer.arc().clone(), mask.arc().clone()))
+        Some(gbuffer.arc().clone())
+    }
+
+    /// Draws `scene`'s overlays (its vector files, contours and labels) over `image`, the
+    /// resolved frame of `scene` this renderer rendered last, hidden where the terrain of
+    /// that frame stands in front: what [`Renderer::render`] does once it has resolved the
+    /// frame, and what a caller resolving its own accumulation does after. The files are
+    /// read once and kept while the scene's overlays and the DEM stay the same. Returns the
+    /// stages' times.
+    pub fn draw_overlays(
+        &mut self,
+        scene: &Scene,
+        image: &mut Image,
+    ) -> Result<Vec<StageTime>, RenderError> {
+        let settings = OverlaySettings {
+            files: scene.overlays.clone(),
+            contours: scene.contours.clone(),
+        };
+        if settings.is_empty() {
+            return Ok(Vec::new());
+        }
+        let gbuffer = self.last_gbuffer().ok_or_else(|| {
+            RenderError::Settings("overlays are drawn over a rendered frame: none yet".into())
+        })?;
+        if [gbuffer.width, gbuffer.height] != [image.width, image.height] {
+            return Err(RenderError::Settings(format!(
+                "overlays of a {} x {} frame asked for over an image of {} x {}",
+                gbuffer.width, gbuffer.height, image.width, image.height
+            )));
+        }
+        let (never, mut quiet) = (Cancel::never(), |_| {});
+        let mut run = Run::new(&mut self.cache, &never, &mut quiet);
+        let prepared = run.run(Stage::Overlays, &self.dem, settings, |dem, s, _, _| {
+            prepare(dem, s)
+        })?;
+        let surface = &self.surface;
+        run.always(Stage::DrawOverlays, || {
+            let Some(mut layer) = Layer::new(image.width, image.height) else {
+                return;
+            };
+            let light = scene.local_light();
+            let projector =
+                Perspective::new(&prepared, &gbuffer, surface, scene.exaggeration, light);
+            paint::draw(&prepared, &projector, &mut layer, scene.labels);
+            layer.over(image);
+        });
+        Ok(run.times)
     }
 }
 

@@ -14,6 +14,7 @@ use serde::de::DeserializeOwned;
 
 use super::file::DemSource;
 use super::{Light, Scene};
+use crate::carto::overlay::Overlay;
 use crate::pipeline::shade::{LightSpace, Normals, Texture};
 use crate::pipeline::shadow::ShadowMethod;
 
@@ -32,6 +33,11 @@ pub struct Flag {
     pub choices: &'static [&'static str],
     /// Another flag that sets the same part of the scene.
     pub conflicts_with: Option<&'static str>,
+    /// A flag given once for each item of a list (`--overlay A --overlay B`): each value
+    /// given adds an item, `none` empties the list.
+    pub repeated: bool,
+    /// A repeated flag's values in `scene`, one an item.
+    items: fn(&Scene) -> Vec<String>,
     /// The flag's value in `scene`; None where it does not apply (`--light` for a sun) or a
     /// switch is off.
     get: fn(&Scene) -> Option<String>,
@@ -54,8 +60,26 @@ impl Flag {
             switch: false,
             choices: &[],
             conflicts_with: None,
+            repeated: false,
+            items: |_| Vec::new(),
             get,
             set,
+        }
+    }
+
+    /// A flag given once for each item of a list; `add` adds the item a value names (or
+    /// empties the list for `none`).
+    const fn list(
+        name: &'static str,
+        value_name: &'static str,
+        help: &'static str,
+        items: fn(&Scene) -> Vec<String>,
+        add: fn(&mut Scene, &str) -> Result<(), String>,
+    ) -> Flag {
+        Flag {
+            repeated: true,
+            items,
+            ..Flag::value(name, value_name, help, |_| None, add)
         }
     }
 
@@ -93,6 +117,20 @@ impl Flag {
     /// The flag's value in `scene`, if it applies.
     pub fn value_in(&self, scene: &Scene) -> Option<String> {
         (self.get)(scene)
+    }
+
+    /// `--name=value` for each value of the flag in `scene`: one for a flag that applies,
+    /// one an item for a repeated flag.
+    pub fn words(&self, scene: &Scene) -> Vec<String> {
+        if self.repeated {
+            let name = self.name;
+            (self.items)(scene)
+                .into_iter()
+                .map(|v| format!("--{name}={v}"))
+                .collect()
+        } else {
+            self.word(scene).into_iter().collect()
+        }
     }
 
     /// `--name=value` for `scene`, if the flag applies.
@@ -382,10 +420,7 @@ pub const FLAGS: &[Flag] = &[
         "Tint cells that were voids in the file",
         |s| s.show_voids.then(|| "true".to_owned()),
         |s, v| {
-            s.show_voids = v
-                .trim()
-                .parse()
-                .map_err(|_| format!("{v:?} is neither true nor false"))?;
+            s.show_voids = boolean(v)?;
             Ok(())
         },
     ),
@@ -477,6 +512,55 @@ pub const FLAGS: &[Flag] = &[
             Ok(())
         },
     ),
+    Flag::list(
+        "overlay",
+        "FILE[:KEY=VALUE,...]",
+        "A vector file drawn over the terrain, given once a file: a GeoJSON or GPX (longitude \
+         and latitude) or an ESRI shapefile (in the CRS of its .prj, or without one the \
+         DEM's), reprojected to the DEM's CRS; lines draped and hidden behind the terrain, \
+         polygons filled, points marked and labelled. Keys: line=#rrggbb[aa] (lines, outlines, \
+         markers), width=PX (lines), fill=#rrggbbaa (polygons; default the line colour at a \
+         quarter), marker=PX (points' radius), shaded=true (lines darken with the light on \
+         the slope), label=ATTRIBUTE (points' label; default name). none: no overlays",
+        |s| s.overlays.iter().map(|o| o.to_string()).collect(),
+        |s, v| {
+            if v.trim() == "none" {
+                s.overlays.clear();
+                return Ok(());
+            }
+            let mut overlay: Overlay = v.parse()?;
+            overlay.path = file_path(&overlay.path.display().to_string())?;
+            s.overlays.push(overlay);
+            Ok(())
+        },
+    ),
+    Flag::value(
+        "contours",
+        "INTERVAL[:KEY=VALUE,...]",
+        "Contour lines drawn over the terrain every INTERVAL metres. Keys: index=K (every \
+         K-th line twice as wide and labelled with its height; default 5), line=#rrggbb[aa], \
+         width=PX. none: no contours",
+        |s| s.contours.as_ref().map(|c| c.to_string()),
+        |s, v| {
+            s.contours = if v.trim() == "none" {
+                None
+            } else {
+                Some(v.parse()?)
+            };
+            Ok(())
+        },
+    ),
+    Flag::value(
+        "labels",
+        "BOOL",
+        "Label the overlays' points with their names and index contours with their heights",
+        |s| Some(s.labels.to_string()),
+        |s, v| {
+            s.labels = boolean(v)?;
+            Ok(())
+        },
+    )
+    .choosing(&["true", "false"]),
     Flag::value(
         "world-offset",
         "X,Y,Z",
@@ -496,7 +580,7 @@ pub fn flag(name: &str) -> Option<&'static Flag> {
 
 /// Every flag that applies to `scene`, as `--name=value` words.
 pub fn words(scene: &Scene) -> Vec<String> {
-    FLAGS.iter().filter_map(|f| f.word(scene)).collect()
+    FLAGS.iter().flat_map(|f| f.words(scene)).collect()
 }
 
 /// Applies `--name=value` words (as [`words`] writes them) to `scene`.
@@ -570,6 +654,12 @@ pub fn numbers<const N: usize>(s: &str, sep: char, what: &str) -> Result<[f64; N
         *o = number(p).map_err(|e| format!("{e} (expected {what})"))?;
     }
     Ok(out)
+}
+
+fn boolean(s: &str) -> Result<bool, String> {
+    s.trim()
+        .parse()
+        .map_err(|_| format!("{s:?} is neither true nor false"))
 }
 
 fn number(s: &str) -> Result<f64, String> {

@@ -10,6 +10,7 @@ use std::path::PathBuf;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
+use crate::carto::overlay::{ContourOverlay, Overlay};
 use crate::dem::Dem;
 use crate::pipeline::light_pass::LightSource;
 use crate::pipeline::shade::{LightSpace, Material, Normals};
@@ -78,6 +79,13 @@ pub struct Scene {
     /// A georeferenced image in the DEM's CRS whose colours the terrain takes where it
     /// covers it, over the ramp's by its alpha (see [`crate::look::drape`]).
     pub drape: Option<PathBuf>,
+    /// Vector files (GeoJSON, GPX, shapefiles) drawn over the terrain, each with its style
+    /// (see [`crate::carto::overlay`]).
+    pub overlays: Vec<Overlay>,
+    /// Contour lines drawn over the terrain (None: none).
+    pub contours: Option<ContourOverlay>,
+    /// Whether points are labelled with their names and index contours with their heights.
+    pub labels: bool,
 }
 
 /// The default ramp: the renderer's elevation tints.
@@ -123,6 +131,9 @@ impl Default for Scene {
             samples: 1,
             ramp: DEFAULT_RAMP.to_owned(),
             drape: None,
+            overlays: Vec::new(),
+            contours: None,
+            labels: true,
         }
     }
 }
@@ -266,7 +277,39 @@ pub(crate) fn arbitrary_scene() -> impl proptest::strategy::Strategy<Value = Sce
         ],
         proptest::option::of("/[a-z]{1,8}/[a-z ]{1,8}\\.tif".prop_map(PathBuf::from)),
     );
-    (look, quality, atmosphere, colour_source).prop_map(
+    let rgba = || any::<[u8; 4]>().prop_map(crate::carto::draw::Colour);
+    let overlay = (
+        "/[a-z]{1,8}/[a-z :]{1,8}\\.(gpx|shp|geojson)",
+        rgba(),
+        0.0..20.0f32,
+        proptest::option::of(rgba()),
+        0.0..20.0f32,
+        any::<bool>(),
+        proptest::option::of("[a-z_]{1,8}"),
+    )
+        .prop_map(|(path, line, width, fill, marker, shaded, label)| Overlay {
+            path: PathBuf::from(path),
+            line,
+            width,
+            fill,
+            marker,
+            shaded,
+            label,
+        });
+    let contours = (0.01..1000.0f64, 1u32..10, rgba(), 0.0..10.0f32).prop_map(
+        |(interval, index_every, line, width)| ContourOverlay {
+            interval,
+            index_every,
+            line,
+            width,
+        },
+    );
+    let cartography = (
+        proptest::collection::vec(overlay, 0..3),
+        proptest::option::of(contours),
+        any::<bool>(),
+    );
+    (look, quality, atmosphere, colour_source, cartography).prop_map(
         |(
             (size, eye, target, f, light, light_colour, light_intensity),
             (
@@ -282,6 +325,7 @@ pub(crate) fn arbitrary_scene() -> impl proptest::strategy::Strategy<Value = Sce
             ),
             (linear, exposure, sun_radius, haze, (water_level, sky_light), samples),
             (ramp, drape),
+            (overlays, contours, labels),
         )| Scene {
             size,
             eye,
@@ -312,6 +356,9 @@ pub(crate) fn arbitrary_scene() -> impl proptest::strategy::Strategy<Value = Sce
             samples,
             ramp,
             drape,
+            overlays,
+            contours,
+            labels,
         },
     )
 }

@@ -5,6 +5,7 @@
 
 mod contours;
 mod mesh;
+mod overlays;
 
 use std::path::PathBuf;
 use std::process::{Command, Output};

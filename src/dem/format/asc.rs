@@ -144,7 +144,11 @@ pub(super) fn read(
 /// The CRS kind from a `.prj` beside the grid (WKT, ESRI or OGC flavour): projected with
 /// its last `UNIT` as the linear unit, or geographic.
 pub(crate) fn crs_from_prj(path: &Path) -> Option<Crs> {
-    let wkt = std::fs::read_to_string(path.with_extension("prj")).ok()?;
+    crs_from_wkt(&std::fs::read_to_string(path.with_extension("prj")).ok()?)
+}
+
+/// The CRS kind a WKT text (ESRI or OGC flavour) describes, as [`crs_from_prj`] reads it.
+pub(crate) fn crs_from_wkt(wkt: &str) -> Option<Crs> {
     let upper = wkt.to_ascii_uppercase();
     let epsg = upper
         .rfind("\"EPSG\",")
