@@ -126,10 +126,7 @@ pub fn run(args: HillshadeArgs) -> CliResult {
     )?;
     bar.set(0.8, "writing");
     let rendered_ms = start.elapsed().as_secs_f64() * 1e3 - loaded_ms;
-    let overlays = OverlaySettings {
-        files: args.overlay.clone(),
-        contours: args.contours.clone(),
-    };
+    let overlays = OverlaySettings::shown(&args.overlay, args.contours.as_ref());
     match (&ramp, overlays.is_empty()) {
         (None, true) => export::write_hillshade(&args.output, &image, dem.georef.as_ref())?,
         _ => {

@@ -22,7 +22,7 @@ use std::time::Instant;
 use crate::carto::draw::Layer;
 use crate::carto::overlay::paint;
 use crate::carto::overlay::perspective::Perspective;
-use crate::carto::overlay::prepare::{OverlayError, OverlaySettings, prepare};
+use crate::carto::overlay::prepare::{OverlayError, prepare};
 use crate::dem::Dem;
 use crate::look::drape::DrapeError;
 use crate::pipeline::camera::{CameraError, View};
@@ -442,10 +442,7 @@ impl Renderer {
         scene: &Scene,
         image: &mut Image,
     ) -> Result<Vec<StageTime>, RenderError> {
-        let settings = OverlaySettings {
-            files: scene.overlays.clone(),
-            contours: scene.contours.clone(),
-        };
+        let settings = scene.overlay_settings();
         if settings.is_empty() {
             return Ok(Vec::new());
         }

@@ -10,6 +10,7 @@ use std::path::PathBuf;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
+use crate::carto::overlay::prepare::OverlaySettings;
 use crate::carto::overlay::{ContourOverlay, Overlay};
 use crate::dem::Dem;
 use crate::pipeline::light_pass::LightSource;
@@ -148,6 +149,11 @@ pub const DEFAULT_EYE_ELEVATION_DEG: f64 = 38.0;
 pub const DEFAULT_EYE_AZIMUTH_DEG: f64 = 190.0;
 
 impl Scene {
+    /// The overlays drawn over this scene's frames: its shown files and its contours.
+    pub fn overlay_settings(&self) -> OverlaySettings {
+        OverlaySettings::shown(&self.overlays, self.contours.as_ref())
+    }
+
     /// A good first picture of any DEM: the whole extent in view from the south-south-west,
     /// lit from the north-west as on a map.
     pub fn for_dem(dem: &Dem) -> Scene {
@@ -286,16 +292,20 @@ pub(crate) fn arbitrary_scene() -> impl proptest::strategy::Strategy<Value = Sce
         0.0..20.0f32,
         any::<bool>(),
         proptest::option::of("[a-z_]{1,8}"),
+        any::<bool>(),
     )
-        .prop_map(|(path, line, width, fill, marker, shaded, label)| Overlay {
-            path: PathBuf::from(path),
-            line,
-            width,
-            fill,
-            marker,
-            shaded,
-            label,
-        });
+        .prop_map(
+            |(path, line, width, fill, marker, shaded, label, shown)| Overlay {
+                path: PathBuf::from(path),
+                shown,
+                line,
+                width,
+                fill,
+                marker,
+                shaded,
+                label,
+            },
+        );
     let contours = (0.01..1000.0f64, 1u32..10, rgba(), 0.0..10.0f32).prop_map(
         |(interval, index_every, line, width)| ContourOverlay {
             interval,

@@ -351,6 +351,7 @@ impl ViewerApp {
             let dialog = match wanted {
                 FileWanted::Ramp => PendingDialog::open_ramp(ctx),
                 FileWanted::Drape => PendingDialog::open_drape(ctx),
+                FileWanted::Overlay => PendingDialog::open_overlay(ctx),
             };
             self.colour_dialog = Some((wanted, dialog));
         }
@@ -369,6 +370,7 @@ impl ViewerApp {
         match (wanted, answer) {
             (FileWanted::Ramp, Some(path)) => self.scene.ramp = path.display().to_string(),
             (FileWanted::Drape, Some(path)) => self.scene.drape = Some(path),
+            (FileWanted::Overlay, Some(path)) => self.add_overlay(path),
             (_, None) => {}
         }
     }
@@ -802,6 +804,8 @@ fn map_view(scene: &Scene, multidirectional: bool) -> MapView {
         },
         ramp: (scene.material.texture == Texture::Elevation).then(|| scene.ramp.clone()),
         window: None,
+        overlays: scene.overlay_settings(),
+        labels: scene.labels,
     }
 }
 

@@ -12,6 +12,8 @@ use eframe::egui::{self, Slider, SliderClamping};
 use glam::DVec3;
 
 use super::app::file_name;
+use super::map_controls;
+use demray::carto::overlay::Overlay;
 use demray::dem::Dem;
 use demray::look::ramp::PRESETS;
 use demray::pipeline::shade::{Material, Normals, Texture};
@@ -107,6 +109,8 @@ pub enum FileWanted {
     Ramp,
     /// An image to drape.
     Drape,
+    /// A vector file to draw over the terrain.
+    Overlay,
 }
 
 /// Shows every control for `scene` of `dem` and for the samples that refine it at rest; says
@@ -181,6 +185,28 @@ pub fn show(
     }) {
         scene.ramp = defaults.ramp.clone();
         scene.drape = None;
+    }
+
+    if group(ui, "Overlays", |ui| {
+        wanted = wanted.or(map_controls::overlays(ui, scene));
+        reset_button(ui, "overlays' styles")
+    }) {
+        for overlay in &mut scene.overlays {
+            *overlay = Overlay {
+                path: std::mem::take(&mut overlay.path),
+                ..Overlay::default()
+            };
+        }
+        scene.contours = defaults.contours.clone();
+        scene.labels = defaults.labels;
+    }
+
+    if group(ui, "Map plate and base", |ui| {
+        map_controls::plate_and_base(ui, scene);
+        reset_button(ui, "plate")
+    }) {
+        scene.plate = defaults.plate.clone();
+        scene.base = defaults.base;
     }
 
     if group(ui, "Quality", |ui| {

@@ -74,6 +74,11 @@ impl PendingDialog<PathBuf> {
         PendingDialog::open_file(wake, "Image", &["tif", "tiff", "png", "jpg", "jpeg"])
     }
 
+    /// The Overlays group's "Add file…": a vector file.
+    pub fn open_overlay(wake: &egui::Context) -> Self {
+        PendingDialog::open_file(wake, "Vector file", &demray::carto::vector::EXTENSIONS)
+    }
+
     /// The export's Browse button.
     pub fn save_png(wake: &egui::Context) -> Self {
         let dialog = rfd::AsyncFileDialog::new()

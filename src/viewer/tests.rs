@@ -1370,3 +1370,45 @@ fn the_back_end_menu_switches_what_draws_and_the_status_bar_names_it() {
     }
     assert_eq!(harness.state().backend, BackendChoice::Cpu);
 }
+
+/// Drops `paths` on the window together.
+fn drop_files(harness: &mut Harness<'static, ViewerApp>, paths: &[PathBuf]) {
+    for path in paths {
+        harness
+            .input_mut()
+            .dropped_files
+            .push(std::sync::Arc::new(DroppedPath(path.clone())));
+    }
+    settle(harness);
+}
+
+#[test]
+fn dropped_vector_files_are_drawn_over_the_terrain_listed_and_hidden_at_will() {
+    let dem = data("bigtujunga_crop_utm11.tif");
+    let mut harness = open(dem.clone());
+    let bare = shown_pixels(&harness);
+    // A GPX track and a shapefile with the files it keeps beside it, dropped together.
+    let overlay = |name: &str| data("overlay").join(name);
+    let dropped = ["trail.gpx", "lakes.shp", "lakes.shx", "lakes.dbf", "lakes.prj"].map(overlay);
+    drop_files(&mut harness, &dropped);
+    assert_eq!(harness.state().error(), None);
+    let listed: Vec<PathBuf> = (harness.state().scene().overlays.iter())
+        .map(|o| o.path.clone())
+        .collect();
+    assert_eq!(listed, [overlay("trail.gpx"), overlay("lakes.shp")]);
+    let (_, paths) = harness.state().dem().unwrap();
+    assert_eq!(paths, [dem], "the DEM stays open");
+    let drawn = shown_pixels(&harness);
+    let trail_red = |p: &[u8; 4]| p[0] > 150 && p[1] < 90 && p[2] < 90;
+    let red = |pixels: &[[u8; 4]]| pixels.iter().filter(|p| trail_red(p)).count();
+    assert_eq!(red(&bare), 0, "the bare terrain has no trail's red");
+    assert!(red(&drawn) > 200, "the trail is drawn: {} red pixels", red(&drawn));
+    assert!(changed_share(&bare, &drawn) > 0.01, "the lakes are filled");
+
+    // Unticked in the Overlays group, both leave the picture as it was.
+    harness.get_by_label("trail.gpx").click();
+    harness.get_by_label("lakes.shp").click();
+    settle(&mut harness);
+    assert!(harness.state().scene().overlays.iter().all(|o| !o.shown));
+    assert_eq!(shown_pixels(&harness), bare);
+}

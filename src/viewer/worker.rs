@@ -20,6 +20,8 @@ use std::sync::mpsc::{Receiver, Sender, channel};
 
 use eframe::egui;
 
+use demray::carto::overlay::map_view::draw_on_map;
+use demray::carto::overlay::prepare::OverlaySettings;
 use demray::dem::Dem;
 use demray::dem::DemError;
 use demray::dem::format::{LoadOptions, load_coarse, load_mosaic_cancellable};
@@ -85,6 +87,9 @@ pub struct MapView {
     pub settings: MapSettings,
     pub ramp: Option<String>,
     pub window: Option<MapWindow>,
+    /// The vector files and contours drawn over the map, and whether they are labelled.
+    pub overlays: OverlaySettings,
+    pub labels: bool,
 }
 
 impl MapView {
@@ -382,9 +387,16 @@ impl Accumulating {
                 // the truth on the Pyrenees, benches/results/at_rest_pyrenees_1280x720.md);
                 // the mean of two is already nearer (4.14): the picture stays until then.
                 if k > 0 {
-                    let image = self
+                    let mut image = self
                         .accumulation
                         .image(self.scene.exposure, self.scene.light_space);
+                    if let Err(e) = self.renderer.draw_overlays(&self.scene, &mut image) {
+                        reply(Reply::RenderFailed {
+                            generation: self.generation,
+                            message: e.to_string(),
+                        });
+                        return false;
+                    }
                     reply(Reply::Accumulated {
                         generation: self.generation,
                         image,
@@ -530,7 +542,21 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
                         let start = std::time::Instant::now();
                         match render_map(terrain, &view.settings, &cancel) {
                             Ok(map) => {
-                                let image = map_pixels(terrain, &map, ramp.as_ref());
+                                let mut image = map_pixels(terrain, &map, ramp.as_ref());
+                                let overlays = &view.overlays;
+                                if let Err(e) = draw_on_map(
+                                    terrain,
+                                    map.camera,
+                                    overlays,
+                                    view.labels,
+                                    &mut image,
+                                ) {
+                                    reply(Reply::RenderFailed {
+                                        generation,
+                                        message: e.to_string(),
+                                    });
+                                    return false;
+                                }
                                 let image = match shown {
                                     Some((_, [x, y], [w, h])) => image.crop(x, y, w, h),
                                     None => image,

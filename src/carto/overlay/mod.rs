@@ -8,7 +8,7 @@
 //! On the command line and in scene files an overlay is written `PATH[:KEY=VALUE,...]`,
 //! the keys `line` (colour), `width` (pixels), `fill` (polygons' colour), `marker` (points'
 //! radius in pixels), `shaded` (true: lines darken with the sun's light on the slope) and
-//! `label` (the attribute points are labelled with); contours `INTERVAL[:KEY=VALUE,...]`
+//! `label` (the attribute points are labelled with), `shown` (false: kept but not drawn); contours `INTERVAL[:KEY=VALUE,...]`
 //! with `index` (every how many levels a thicker, labelled line comes), `line`, `width`.
 
 pub mod labels;
@@ -30,6 +30,8 @@ use super::draw::Colour;
 #[serde(default)]
 pub struct Overlay {
     pub path: PathBuf,
+    /// Drawn, or kept in the list but hidden.
+    pub shown: bool,
     /// The colour of lines, polygons' outlines and markers' rims.
     pub line: Colour,
     /// Lines' width in pixels.
@@ -48,6 +50,7 @@ impl Default for Overlay {
     fn default() -> Self {
         Overlay {
             path: PathBuf::new(),
+            shown: true,
             line: Colour([0xd6, 0x27, 0x28, 255]),
             width: 2.0,
             fill: None,
@@ -141,9 +144,11 @@ impl FromStr for Overlay {
                 "marker" => overlay.marker = positive(key, value)?,
                 "shaded" => overlay.shaded = number(key, value)?,
                 "label" => overlay.label = Some(value.to_owned()),
+                "shown" => overlay.shown = number(key, value)?,
                 _ => {
                     return Err(format!(
-                        "{key}: not an overlay setting (line, fill, width, marker, shaded, label)"
+                        "{key}: not an overlay setting (line, fill, width, marker, shaded, \
+                         label, shown)"
                     ));
                 }
             }
@@ -156,6 +161,7 @@ impl fmt::Display for Overlay {
     fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
         let Overlay {
             path,
+            shown,
             line,
             width,
             fill,
@@ -173,6 +179,9 @@ impl fmt::Display for Overlay {
         }
         if let Some(label) = label {
             write!(f, ",label={label}")?;
+        }
+        if !shown {
+            write!(f, ",shown=false")?;
         }
         Ok(())
     }

@@ -20,6 +20,14 @@ pub struct OverlaySettings {
 impl crate::stage::Settings for OverlaySettings {}
 
 impl OverlaySettings {
+    /// What is drawn of `files` (those shown) and `contours`.
+    pub fn shown(files: &[Overlay], contours: Option<&ContourOverlay>) -> OverlaySettings {
+        OverlaySettings {
+            files: files.iter().filter(|f| f.shown).cloned().collect(),
+            contours: contours.cloned(),
+        }
+    }
+
     pub fn is_empty(&self) -> bool {
         self.files.is_empty() && self.contours.is_none()
     }

@@ -17,6 +17,9 @@ mod shapefile_file;
 
 use std::path::{Path, PathBuf};
 
+/// The extensions of the files [`read`] reads, as file dialogs and drops offer them.
+pub const EXTENSIONS: [&str; 4] = ["geojson", "json", "gpx", "shp"];
+
 /// The largest vector file read, in bytes.
 pub const MAX_FILE_BYTES: u64 = 1 << 30;
 /// The most vertices (line, ring and point positions) one file may hold.
@@ -148,9 +151,10 @@ pub fn read(path: &Path, label: Option<&str>) -> Result<VectorFile, VectorError>
         "gpx" => gpx_file::read(path)?,
         "shp" => shapefile_file::read(path, label)?,
         _ => {
+            let known: Vec<String> = EXTENSIONS.iter().map(|e| format!(".{e}")).collect();
             return Err(VectorError::malformed(
                 path,
-                "its extension is none of .geojson, .json, .gpx and .shp",
+                format!("its extension is none of {}", known.join(", ")),
             ));
         }
     };
