@@ -71,6 +71,8 @@ stages! {
     EyePass => "eye_pass",
     /// The exact hit point and normal per pixel.
     GBuffer => "gbuffer",
+    /// The G-buffer with the solid base's faces where they are nearer than the terrain.
+    Base => "base",
     /// The surface's colour under every pixel (ramp, drape, voids): neither a light nor a
     /// material change reruns it.
     Colours => "colours",

@@ -602,7 +602,16 @@ fn decide(dem: &Dem, scene: &Scene, methods: &[ShadowMethod]) -> (GBuffer, Vec<S
                     bvh: &bvh,
                 },
             };
-            ShadowMask::decide(&gbuffer, &mesh, &light, SunDisc::POINT, occluders, &never).unwrap()
+            ShadowMask::decide(
+                &gbuffer,
+                &mesh,
+                &light,
+                SunDisc::POINT,
+                occluders,
+                None,
+                &never,
+            )
+            .unwrap()
         })
         .collect();
     (gbuffer, masks)

@@ -291,6 +291,8 @@ impl MeanNormals {
             .enumerate()
             .map(|(i, texel)| match texel {
                 None => FootprintNormal::default(),
+                // A wall of the base is a plane: its own normal.
+                Some(t) if t.wall => FootprintNormal::of(t.smooth_normal),
                 Some(t) => {
                     let centre = ((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
                     let p = gbuffer.point(t);

@@ -109,6 +109,12 @@ impl Font {
         }
         [width, font.ascent() - font.descent()]
     }
+
+    /// The height of the font's ascent above the baseline at `size` pixels: where a line's
+    /// baseline lies below its top.
+    pub fn ascent(&self, size: f32) -> f32 {
+        self.0.as_scaled(PxScale::from(size)).ascent()
+    }
 }
 
 /// How a line's corners and ends are drawn.

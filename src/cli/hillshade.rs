@@ -1,12 +1,15 @@
 //! `demray hillshade`: the map view to a georeferenced GeoTIFF (or a PNG), with cast shadows,
-//! and optionally the shadow mask beside it.
+//! and optionally the shadow mask beside it and the map plate over it (which makes it RGB).
 
 use std::path::PathBuf;
 
 use clap::Args;
+use demray::carto::plate::draw_map_plate;
 use demray::look::ramp::Ramp;
-use demray::map::{self, MapSettings, MapShadows, export, sun};
+use demray::map::{self, MapImage, MapSettings, MapShadows, export, sun};
+use demray::pipeline::shade::Image;
 
+use super::scene_args::PlateArgs;
 use super::{CliResult, DemArgs};
 
 #[derive(Args, Debug, Clone)]
@@ -57,6 +60,8 @@ pub struct HillshadeArgs {
     /// Print one JSON object with the sun, the timings and the share in shadow.
     #[arg(long)]
     pub stats: bool,
+    #[command(flatten)]
+    pub plate: PlateArgs,
 }
 
 pub fn run(args: HillshadeArgs) -> CliResult {
@@ -110,12 +115,26 @@ pub fn run(args: HillshadeArgs) -> CliResult {
     )?;
     bar.set(0.8, "writing");
     let rendered_ms = start.elapsed().as_secs_f64() * 1e3 - loaded_ms;
-    match &ramp {
-        Some(ramp) => {
-            let rgb = map::colour_map(&dem, &image, ramp);
+    let plate = args.plate.plate()?;
+    match (&ramp, plate.is_empty()) {
+        (None, true) => export::write_hillshade(&args.output, &image, dem.georef.as_ref())?,
+        _ => {
+            let mut rgb = match &ramp {
+                Some(ramp) => map::colour_map(&dem, &image, ramp),
+                None => image.shade.iter().flat_map(|&s| [s, s, s]).collect(),
+            };
+            if !plate.is_empty() {
+                let mut still = still_of(&image, &rgb);
+                let drawn = draw_map_plate(&mut still, &plate, &dem, &image.camera, ramp.as_ref());
+                super::say_left_out(&drawn, &plate);
+                rgb = still
+                    .pixels
+                    .iter()
+                    .flat_map(|p| [p[0], p[1], p[2]])
+                    .collect();
+            }
             export::write_colour(&args.output, &image, &rgb, dem.georef.as_ref())?;
         }
-        None => export::write_hillshade(&args.output, &image, dem.georef.as_ref())?,
     }
     if let Some(mask) = &args.mask {
         export::write_shadow_mask(mask, &image, dem.georef.as_ref())?;
@@ -147,6 +166,18 @@ pub fn run(args: HillshadeArgs) -> CliResult {
         );
     }
     Ok(())
+}
+
+/// The map's RGB pixels as a still, to draw the plate on.
+fn still_of(map: &MapImage, rgb: &[u8]) -> Image {
+    Image {
+        width: map.width(),
+        height: map.height(),
+        pixels: rgb
+            .chunks_exact(3)
+            .map(|c| [c[0], c[1], c[2], 255])
+            .collect(),
+    }
 }
 
 fn parse_sun(s: &str) -> Result<[f64; 2], String> {

@@ -189,6 +189,17 @@ impl BackendArgs {
     }
 }
 
+/// Says which parts of `plate` were asked for but left out of the still.
+pub fn say_left_out(drawn: &demray::carto::plate::Drawn, plate: &demray::carto::plate::Plate) {
+    let left_out = drawn.left_out(plate);
+    if !left_out.is_empty() {
+        eprintln!(
+            "demray: left out {}: no room in the image, or nothing to show",
+            left_out.join(", ")
+        );
+    }
+}
+
 /// Two numbers, `a,b`.
 pub fn parse_pair(s: &str, what: &str) -> Result<[f64; 2], String> {
     demray::scene::flags::numbers::<2>(s, ',', what)

@@ -1,10 +1,12 @@
 //! `demray render`: one still to a PNG, from a DEM's default scene or a scene file, with
-//! each scene flag an override; the stage timings on request.
+//! each scene flag an override, and the map plate drawn over it; the stage timings on
+//! request.
 
 use std::path::PathBuf;
 
 use clap::Args;
 use demray::Cancel;
+use demray::carto::plate::draw_scene_plate;
 use demray::dem::format::HeightmapScale;
 use demray::scene::file::{DemSource, SceneFile};
 use demray::support::output::{commit_together, stage_png};
@@ -84,8 +86,10 @@ pub fn run(args: RenderArgs) -> CliResult {
         ..source
     };
     let mut renderer = args.backend.renderer(dem);
-    let frame =
+    let mut frame =
         progress::rendering(|progress| renderer.render(&scene, &Cancel::never(), progress))?;
+    let drawn = draw_scene_plate(&mut frame.image, &scene, renderer.dem())?;
+    super::say_left_out(&drawn, &scene.plate);
     // The still and its scene file are both written before either replaces a file.
     let mut files = vec![stage_png(&frame.image, &args.output)?];
     if let Some(path) = &args.save_scene {

@@ -5,8 +5,9 @@
 use clap::builder::PossibleValuesParser;
 use clap::{Arg, ArgMatches, Command, FromArgMatches};
 use demray::Dem;
+use demray::carto::plate::Plate;
 use demray::scene::Scene;
-use demray::scene::flags::{FLAGS, Flag};
+use demray::scene::flags::{FLAGS, Flag, PLATE_FLAGS};
 
 /// The scene flags given on the command line, in the table's order.
 #[derive(Debug, Clone, Default)]
@@ -30,6 +31,14 @@ impl SceneArgs {
         Ok(scene)
     }
 
+    /// Those of `flags` given in `matches`.
+    fn given(matches: &ArgMatches, flags: impl Iterator<Item = &'static Flag>) -> SceneArgs {
+        let given = flags
+            .filter_map(|f| Some((f.name, matches.get_one::<String>(f.name)?.clone())))
+            .collect();
+        SceneArgs { given }
+    }
+
     fn apply_where(&self, scene: &mut Scene, wanted: impl Fn(&str) -> bool) -> Result<(), String> {
         for (name, value) in self.given.iter().filter(|(name, _)| wanted(name)) {
             let flag = flag(name)?;
@@ -46,11 +55,7 @@ fn flag(name: &str) -> Result<&'static Flag, String> {
 
 impl FromArgMatches for SceneArgs {
     fn from_arg_matches(matches: &ArgMatches) -> Result<Self, clap::Error> {
-        let given = FLAGS
-            .iter()
-            .filter_map(|f| Some((f.name, matches.get_one::<String>(f.name)?.clone())))
-            .collect();
-        Ok(SceneArgs { given })
+        Ok(SceneArgs::given(matches, FLAGS.iter()))
     }
 
     fn update_from_arg_matches(&mut self, matches: &ArgMatches) -> Result<(), clap::Error> {
@@ -62,44 +67,96 @@ impl FromArgMatches for SceneArgs {
 impl clap::Args for SceneArgs {
     fn augment_args(command: Command) -> Command {
         FLAGS.iter().fold(command, |command, flag| {
-            // Defaults are the scene's, shown from it rather than written twice.
-            let default = flag.value_in(&Scene::default());
-            let help = match default {
-                Some(value) if !flag.help.contains("default") => {
-                    format!("{} (default: {value})", flag.help)
-                }
-                _ => flag.help.to_owned(),
-            };
-            let mut arg = Arg::new(flag.name)
-                .long(flag.name)
-                .value_name(flag.value_name)
-                .help(help)
-                .help_heading("Scene (each overrides the scene file's or the DEM's default)")
-                .allow_hyphen_values(true);
-            arg = if flag.choices.is_empty() {
-                // Checked as it is parsed, so a bad value is reported by clap with its flag.
-                arg.value_parser(move |value: &str| {
-                    flag.apply(&mut Scene::default(), value)
-                        .map(|()| value.to_owned())
-                })
-            } else {
-                arg.value_parser(PossibleValuesParser::new(flag.choices))
-            };
-            if flag.switch {
-                arg = arg
-                    .num_args(0..=1)
-                    .require_equals(true)
-                    .default_missing_value("true");
-            }
-            if let Some(other) = flag.conflicts_with {
-                arg = arg.conflicts_with(other);
-            }
-            command.arg(arg)
+            command.arg(
+                scene_arg(flag)
+                    .help_heading("Scene (each overrides the scene file's or the DEM's default)"),
+            )
         })
     }
 
     fn augment_args_for_update(command: Command) -> Command {
         SceneArgs::augment_args(command)
+    }
+}
+
+/// The clap argument of a scene flag: its help, the scene's default, its checks.
+fn scene_arg(flag: &'static Flag) -> Arg {
+    // Defaults are the scene's, shown from it rather than written twice.
+    let default = flag.value_in(&Scene::default());
+    let help = match default {
+        Some(value) if !flag.help.contains("default") => {
+            format!("{} (default: {value})", flag.help)
+        }
+        _ => flag.help.to_owned(),
+    };
+    let mut arg = Arg::new(flag.name)
+        .long(flag.name)
+        .value_name(flag.value_name)
+        .help(help)
+        .allow_hyphen_values(true);
+    arg = if flag.choices.is_empty() {
+        // Checked as it is parsed, so a bad value is reported by clap with its flag.
+        arg.value_parser(move |value: &str| {
+            flag.apply(&mut Scene::default(), value)
+                .map(|()| value.to_owned())
+        })
+    } else {
+        arg.value_parser(PossibleValuesParser::new(flag.choices))
+    };
+    if flag.switch {
+        arg = arg
+            .num_args(0..=1)
+            .require_equals(true)
+            .default_missing_value("true");
+    }
+    if let Some(other) = flag.conflicts_with {
+        arg = arg.conflicts_with(other);
+    }
+    arg
+}
+
+/// The map plate's flags, for `demray hillshade`: the same entries of the scene's table
+/// ([`PLATE_FLAGS`]) that `demray render` takes.
+#[derive(Debug, Clone, Default)]
+pub struct PlateArgs {
+    scene: SceneArgs,
+}
+
+impl PlateArgs {
+    /// The plate the flags given ask for.
+    pub fn plate(&self) -> Result<Plate, String> {
+        let mut scene = Scene::default();
+        self.scene.apply(&mut scene)?;
+        Ok(scene.plate)
+    }
+}
+
+fn plate_flags() -> impl Iterator<Item = &'static Flag> {
+    FLAGS.iter().filter(|f| PLATE_FLAGS.contains(&f.name))
+}
+
+impl FromArgMatches for PlateArgs {
+    fn from_arg_matches(matches: &ArgMatches) -> Result<Self, clap::Error> {
+        Ok(PlateArgs {
+            scene: SceneArgs::given(matches, plate_flags()),
+        })
+    }
+
+    fn update_from_arg_matches(&mut self, matches: &ArgMatches) -> Result<(), clap::Error> {
+        *self = PlateArgs::from_arg_matches(matches)?;
+        Ok(())
+    }
+}
+
+impl clap::Args for PlateArgs {
+    fn augment_args(command: Command) -> Command {
+        plate_flags().fold(command, |command, flag| {
+            command.arg(scene_arg(flag).help_heading("Map plate"))
+        })
+    }
+
+    fn augment_args_for_update(command: Command) -> Command {
+        PlateArgs::augment_args(command)
     }
 }
 

@@ -138,6 +138,9 @@ pub struct Texel {
     pub height: f32,
     /// Whether the nearest DEM sample was a void.
     pub void: bool,
+    /// A face of the solid base rather than the terrain (see [`crate::pipeline::base`]): its
+    /// colour the soil's, its shadow decided by an exact ray, `triangle` no triangle's.
+    pub wall: bool,
 }
 
 /// Pixels whose hits [`GBuffer::trace_samples`] finds before it reads their texels' data.
@@ -273,7 +276,7 @@ impl GBuffer {
 
     /// Fills `texels` a row at a time with `fill_row(y, row)`, rows in parallel, and counts
     /// the terrain; `cancel` is heard between rows.
-    fn of(
+    pub(crate) fn of(
         view: &View,
         mut texels: Vec<Option<Texel>>,
         cancel: &Cancel,
@@ -326,6 +329,7 @@ fn texel(
         flat_normal: plane_normal(corners).as_vec3(),
         height: h as f32,
         void,
+        wall: false,
     }
 }
 

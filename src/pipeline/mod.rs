@@ -1,6 +1,7 @@
 //! The paper's pipeline, a module per stage, in the order a render runs them:
 //! [`surface`] (the DEM fitted by a bicubic B-spline) -> [`mesh`] (the surface cut into
 //! triangles at a precision) -> [`eye_pass`] (the z-buffer from the eye and the G-buffer) ->
+//! [`base`] (the solid base's walls, met by the eye's rays, where the scene has one) ->
 //! [`light_pass`] (the z-buffer from the light and the lit flags), or another of the
 //! [`shadow`] methods -> [`shade`] (ambient + diffuse + specular) -> [`pixel_samples`] (the
 //! mean of a pixel's jittered samples) -> pixels.
@@ -8,6 +9,7 @@
 //! Beneath the passes: [`camera`] (the viewing transform T and the view distance f) and
 //! [`raster`] (the one z-buffer scan-line rasteriser both passes draw with).
 
+pub mod base;
 pub mod camera;
 pub mod eye_pass;
 pub mod light_pass;

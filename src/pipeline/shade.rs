@@ -243,7 +243,8 @@ impl<'a> Working<'a> {
         }
     }
 
-    /// The colour of one terrain point of colour `albedo` (working values). `sunlit` is the
+    /// The colour of one terrain point of colour `albedo` (working values), flat water where
+    /// `under_water`. `sunlit` is the
     /// share of the light that reaches it; `to_eye` points at the eye. `normals` may be a
     /// footprint's, whose mean is shorter than 1: the diffuse term is then the footprint's
     /// mean, and the specular lobe is widened by Toksvig's factor.
@@ -252,12 +253,12 @@ impl<'a> Working<'a> {
         point: DVec3,
         normals: FootprintNormal,
         to_eye: Vec3,
-        height: f32,
+        under_water: bool,
         sunlit: f32,
         albedo: Vec3,
     ) -> Vec3 {
         let lighting = self.lighting;
-        if lighting.water_level.is_some_and(|level| height < level) {
+        if under_water {
             return self.water(point, to_eye, sunlit);
         }
         let m = &lighting.material;
@@ -330,6 +331,8 @@ pub struct ColourSettings {
     pub space: LightSpace,
     /// Tint voids (filled cells) so they can be told from data.
     pub show_voids: bool,
+    /// The solid base's colour (display values, as the ramp's).
+    pub wall: [f32; 3],
 }
 
 /// The surface's colour under every pixel of `gbuffer` in the working space, from the ramp's
@@ -357,6 +360,7 @@ pub fn surface_colours(
         .enumerate()
         .map(|(i, texel)| match texel {
             None => settings.space.working_colour(plain_sky(rays(i))),
+            Some(t) if t.wall => settings.space.working_colour(Vec3::from(settings.wall)),
             Some(t) => {
                 let colour = if plain {
                     Vec3::ONE
@@ -464,7 +468,9 @@ pub fn shade(
                     Some(_) if mask.faces_away[i] => neighbours_cast_light(gbuffer, mask, i),
                     _ => mask.sunlit[i],
                 };
-                working.point(point, normal, to_eye, t.height, sunlit, colours[i])
+                let under_water =
+                    !t.wall && lighting.water_level.is_some_and(|level| t.height < level);
+                working.point(point, normal, to_eye, under_water, sunlit, colours[i])
             }
         })
         .collect();

@@ -353,11 +353,32 @@ impl Decision<'_> {
                     }
                 }
         };
+        self.share_clear(to_light, clear)
+    }
+
+    /// The share of the light toward `to_light` along whose rays `clear` holds: the one ray
+    /// for a point, the disc's pattern for a sun of finite size.
+    fn share_clear(&self, to_light: DVec3, clear: impl Fn(DVec3) -> bool) -> f64 {
         if self.disc_samples.is_empty() {
             return if clear(to_light) { 1.0 } else { 0.0 };
         }
         let seen = self.disc_samples.iter().filter(|d| clear(**d)).count();
         seen as f64 / self.disc_samples.len() as f64
+    }
+
+    /// The share of the light that reaches `p` on a face of the solid base (outward normal
+    /// `n`), by exact rays through the samples from just off the face: the faces lie off the
+    /// terrain's surface, where the sweeps, the light buffer and the mesh's rays know nothing.
+    fn on_wall(&self, tin: &SampleGrid, p: DVec3, n: DVec3, to_light: DVec3) -> f64 {
+        let origin = p + n * self.ray_offset;
+        let distance = self.light.distance(p);
+        let clear = |dir: DVec3| {
+            n.dot(dir) > 0.0
+                && tin
+                    .meet(&Ray { origin, dir }, None)
+                    .is_none_or(|m| m.point().distance(origin) > distance)
+        };
+        self.share_clear(to_light, clear)
     }
 
     /// The share of a sun's disc that reaches `p`, taking the horizon across the disc as
@@ -581,13 +602,15 @@ fn locate(pass: &LightPass, p: DVec3) -> Option<(&View, &ZBuffer, f64, f64, f64)
 
 impl ShadowMask {
     /// Decides, for every pixel of `gbuffer` that shows terrain, whether `light` reaches it.
-    /// A sun's `disc` softens its shadows; a point light ignores it.
+    /// A sun's `disc` softens its shadows; a point light ignores it. The solid base's faces
+    /// are decided by exact rays through `walls`, the samples, whatever the method.
     pub fn decide(
         gbuffer: &GBuffer,
         mesh: &Mesh,
         light: &LightSource,
         disc: SunDisc,
         occluders: Occluders,
+        walls: Option<Samples>,
         cancel: &Cancel,
     ) -> Result<ShadowMask, Cancelled> {
         let (disc, disc_samples) = match light {
@@ -606,6 +629,7 @@ impl ShadowMask {
         };
         let patterned = matches!(occluders, Occluders::Reference(_) | Occluders::Exact(_));
         let tin = samples.map(|s| SampleGrid::with_pyramid(s.dem, s.pyramid, s.exaggeration));
+        let walls = walls.map(|s| SampleGrid::with_pyramid(s.dem, s.pyramid, s.exaggeration));
         let rays_per_pixel = if patterned {
             disc_samples.len().max(1)
         } else {
@@ -645,54 +669,68 @@ impl ShadowMask {
                         *away = true;
                         continue;
                     }
-                    let (verdict, rays) = match occluders {
-                        Occluders::None => (Verdict::Lit, None),
-                        Occluders::Indirect(pass) => {
-                            (Verdict::from(pass.lit[texel.triangle as usize]), None)
+                    let share = if texel.wall {
+                        match &walls {
+                            Some(tin) => {
+                                counts.rays += 1;
+                                counts.traced += decision.disc_samples.len().max(1);
+                                decision.on_wall(tin, p, n, to_light)
+                            }
+                            // No cast shadows asked for.
+                            None => 1.0,
                         }
-                        Occluders::ShadowMap(pass) => {
-                            (Verdict::from(decision.shadow_map(pass, p, n)), None)
+                    } else {
+                        let (verdict, rays) = match occluders {
+                            Occluders::None => (Verdict::Lit, None),
+                            Occluders::Indirect(pass) => {
+                                (Verdict::from(pass.lit[texel.triangle as usize]), None)
+                            }
+                            Occluders::ShadowMap(pass) => {
+                                (Verdict::from(decision.shadow_map(pass, p, n)), None)
+                            }
+                            Occluders::Reference(bvh) => (Verdict::Unsure, Some(Rays::Mesh(bvh))),
+                            Occluders::Exact(_) => {
+                                (Verdict::Unsure, tin.as_ref().map(Rays::Samples))
+                            }
+                            Occluders::HorizonOverSamples { horizon, .. } => {
+                                (decision.swept(horizon, p), tin.as_ref().map(Rays::Samples))
+                            }
+                            Occluders::Hybrid { pass, bvh } => {
+                                (decision.hybrid(pass, texel, p, n), Some(Rays::Mesh(bvh)))
+                            }
+                            Occluders::Horizon { horizon, bvh } => {
+                                (decision.swept(horizon, p), Some(Rays::Mesh(bvh)))
+                            }
+                        };
+                        match (verdict, rays) {
+                            (Verdict::Lit, _) => 1.0,
+                            (Verdict::Shadowed, _) => 0.0,
+                            (Verdict::Partly(share), _) => share,
+                            // The other methods find the horizon across a disc: in one walk over the
+                            // mesh, by bisection over the samples.
+                            (Verdict::Unsure, Some(Rays::Mesh(bvh)))
+                                if !patterned && disc.radius > 0.0 =>
+                            {
+                                counts.rays += 1;
+                                counts.traced += 1;
+                                decision.exact_across(bvh, texel, p, n)
+                            }
+                            (Verdict::Unsure, Some(Rays::Samples(tin)))
+                                if !patterned && disc.radius > 0.0 =>
+                            {
+                                let (share, traced) = decision.across_samples(tin, p, n);
+                                counts.rays += 1;
+                                counts.traced += traced;
+                                share
+                            }
+                            (Verdict::Unsure, Some(rays)) => {
+                                counts.rays += 1;
+                                counts.traced += rays_per_pixel;
+                                decision.exact(rays, texel, p, n, to_light)
+                            }
+                            // Only the methods without rays are never unsure.
+                            (Verdict::Unsure, None) => 1.0,
                         }
-                        Occluders::Reference(bvh) => (Verdict::Unsure, Some(Rays::Mesh(bvh))),
-                        Occluders::Exact(_) => (Verdict::Unsure, tin.as_ref().map(Rays::Samples)),
-                        Occluders::HorizonOverSamples { horizon, .. } => {
-                            (decision.swept(horizon, p), tin.as_ref().map(Rays::Samples))
-                        }
-                        Occluders::Hybrid { pass, bvh } => {
-                            (decision.hybrid(pass, texel, p, n), Some(Rays::Mesh(bvh)))
-                        }
-                        Occluders::Horizon { horizon, bvh } => {
-                            (decision.swept(horizon, p), Some(Rays::Mesh(bvh)))
-                        }
-                    };
-                    let share = match (verdict, rays) {
-                        (Verdict::Lit, _) => 1.0,
-                        (Verdict::Shadowed, _) => 0.0,
-                        (Verdict::Partly(share), _) => share,
-                        // The other methods find the horizon across a disc: in one walk over the
-                        // mesh, by bisection over the samples.
-                        (Verdict::Unsure, Some(Rays::Mesh(bvh)))
-                            if !patterned && disc.radius > 0.0 =>
-                        {
-                            counts.rays += 1;
-                            counts.traced += 1;
-                            decision.exact_across(bvh, texel, p, n)
-                        }
-                        (Verdict::Unsure, Some(Rays::Samples(tin)))
-                            if !patterned && disc.radius > 0.0 =>
-                        {
-                            let (share, traced) = decision.across_samples(tin, p, n);
-                            counts.rays += 1;
-                            counts.traced += traced;
-                            share
-                        }
-                        (Verdict::Unsure, Some(rays)) => {
-                            counts.rays += 1;
-                            counts.traced += rays_per_pixel;
-                            decision.exact(rays, texel, p, n, to_light)
-                        }
-                        // Only the methods without rays are never unsure.
-                        (Verdict::Unsure, None) => 1.0,
                     };
                     *out = share as f32;
                     counts.lit_pixels += usize::from(*out >= LIT_SHARE);

@@ -96,10 +96,25 @@ pub struct Renderer {
 /// floating-point precision does not depend on the near distance, so it can be small.
 const EYE_NEAR: f64 = 0.01;
 
+/// The eye's view of `scene` in an image of `width` x `height` pixels, each pixel's ray
+/// through its centre: what the renderer draws (each sample jittered from it), and what the
+/// map plate measures the still with.
+pub fn eye_view(scene: &Scene, width: u32, height: u32) -> Result<View, CameraError> {
+    View::perspective(
+        scene.local_eye(),
+        scene.local_target(),
+        scene.f,
+        EYE_NEAR,
+        width,
+        height,
+    )
+}
+
 /// The stages that depend on the view or the light: what [`Renderer::forget_frame`] drops.
-const PER_FRAME: [Stage; 9] = [
+const PER_FRAME: [Stage; 10] = [
     Stage::EyePass,
     Stage::GBuffer,
+    Stage::Base,
     Stage::Colours,
     Stage::FootprintNormals,
     Stage::SweepGrid,
@@ -298,15 +313,7 @@ impl Renderer {
         let (colour_settings, drape) = pass.colour_sources()?;
         let light = scene.local_light();
         let (mesh, over_samples) = pass.mesh(light, vertices_allowed)?;
-        let view = View::perspective(
-            scene.local_eye(),
-            scene.local_target(),
-            scene.f,
-            EYE_NEAR,
-            width,
-            height,
-        )?
-        .jittered(sample_position(scene.samples, k));
+        let view = eye_view(scene, width, height)?.jittered(sample_position(scene.samples, k));
         let plan = Plan::of(scene, light, &mesh, over_samples);
         let eye = pass.eye(&plan, &mesh, view)?;
         let colours = pass.colours(&eye.gbuffer, drape.as_ref(), colour_settings)?;

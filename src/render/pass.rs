@@ -15,6 +15,7 @@ use crate::look::atmosphere::Atmosphere;
 use crate::look::drape::Drape;
 use crate::look::ramp::Ramp;
 use crate::look::skyview::{SkyViewError, SkyViewFactor, SkyViewSettings, sky_view_factor};
+use crate::pipeline::base::{BaseSettings, with_base};
 use crate::pipeline::camera::View;
 use crate::pipeline::eye_pass::{GBuffer, Visibility};
 use crate::pipeline::light_pass::{Focus, LightPass, LightSource};
@@ -24,7 +25,7 @@ use crate::pipeline::shade::{
     AmbientShare, ColourSettings, Lighting, Normals, Radiance, Texture, shade, surface_colours,
     through_air,
 };
-use crate::pipeline::shadow::{ShadowMask, ShadowMethod, SunDisc};
+use crate::pipeline::shadow::{Samples, ShadowMask, ShadowMethod, SunDisc};
 use crate::pipeline::surface::Surface;
 use crate::scene::Scene;
 use crate::stage::{Product, Run, Stage};
@@ -100,7 +101,7 @@ impl Plan {
 /// What the eye's stages made.
 pub(super) struct Eye {
     pub(super) view: View,
-    /// Made wherever rays meet the samples.
+    /// Made wherever rays meet the samples, and for the solid base's shadow rays.
     pyramid: Option<Product<MaxMipmap>>,
     /// The eye pass over the mesh, where rays do not meet the samples.
     pub(super) visibility: Option<Product<Visibility>>,
@@ -153,6 +154,7 @@ impl Pass<'_> {
             tints,
             space: scene.light_space,
             show_voids: scene.show_voids,
+            wall: scene.base.colour,
         };
         Ok((colour_settings, drape))
     }
@@ -212,7 +214,9 @@ impl Pass<'_> {
         } else {
             None
         };
-        let pyramid = if plan.rays_meet_samples {
+        // The base's faces take their shadows from rays through the samples.
+        let base = BaseSettings::of(&scene.base, self.dem, scene.exaggeration);
+        let pyramid = if plan.rays_meet_samples || base.is_some() {
             let Ok(built) = self.run.run(
                 Stage::Pyramid,
                 self.dem,
@@ -223,7 +227,7 @@ impl Pass<'_> {
         } else {
             None
         };
-        let (visibility, gbuffer) = match &pyramid {
+        let (visibility, gbuffer) = match pyramid.as_ref().filter(|_| plan.rays_meet_samples) {
             Some(pyramid) => {
                 let gbuffer = self.run.run(
                     Stage::GBuffer,
@@ -290,6 +294,18 @@ impl Pass<'_> {
                 )?;
                 (Some(visibility), gbuffer)
             }
+        };
+        // The solid base's faces, met by the same rays, where nearer than the terrain.
+        let gbuffer = match base {
+            Some(settings) => self.run.run(
+                Stage::Base,
+                (&gbuffer, self.dem),
+                settings,
+                |(gbuffer, dem), s, old, cancel| {
+                    Ok::<_, RenderError>(with_base(gbuffer, dem, s, old, cancel)?)
+                },
+            )?,
+            None => gbuffer,
         };
         Ok(Eye {
             view,
@@ -386,22 +402,35 @@ impl Pass<'_> {
                 ShadowSource::Hybrid(light_pass(run, true)?, bvh(run, mesh)?)
             }
         };
+        // The base's faces are decided by rays through the samples, whatever the method.
+        let walls = match (&eye.pyramid, scene.base.depth, method) {
+            (Some(pyramid), Some(_), method) if method != ShadowMethod::None => {
+                Some((dem, pyramid))
+            }
+            _ => None,
+        };
         let mask = run.run(
             Stage::Shadows,
-            (gbuffer, mesh, &source),
+            (gbuffer, mesh, &source, walls),
             ShadowSettings {
                 light,
                 disc: SunDisc::degrees(scene.sun_radius),
                 method,
                 exaggeration: scene.exaggeration,
             },
-            |(gbuffer, mesh, source), s, _, cancel| {
+            |(gbuffer, mesh, source, walls), s, _, cancel| {
+                let walls = walls.map(|(dem, pyramid)| Samples {
+                    dem,
+                    pyramid,
+                    exaggeration: s.exaggeration,
+                });
                 Ok::<_, RenderError>(ShadowMask::decide(
                     gbuffer,
                     mesh,
                     &s.light,
                     s.disc,
                     source.occluders(),
+                    walls,
                     cancel,
                 )?)
             },

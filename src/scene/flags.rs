@@ -119,6 +119,9 @@ const NORMAL_CHOICES: &[&str] = &["smooth", "flat"];
 const TEXTURE_CHOICES: &[&str] = &["elevation", "none"];
 const LIGHT_SPACE_CHOICES: &[&str] = &["display", "linear"];
 
+/// The flags of the map plate, which `demray hillshade` takes too.
+pub const PLATE_FLAGS: [&str; 4] = ["title", "scale-bar", "north-arrow", "legend"];
+
 /// Every scene setting, in the order a command line lists them.
 pub const FLAGS: &[Flag] = &[
     Flag::value(
@@ -382,10 +385,7 @@ pub const FLAGS: &[Flag] = &[
         "Tint cells that were voids in the file",
         |s| s.show_voids.then(|| "true".to_owned()),
         |s, v| {
-            s.show_voids = v
-                .trim()
-                .parse()
-                .map_err(|_| format!("{v:?} is neither true nor false"))?;
+            s.show_voids = boolean(v)?;
             Ok(())
         },
     ),
@@ -487,6 +487,79 @@ pub const FLAGS: &[Flag] = &[
             Ok(())
         },
     ),
+    Flag::value(
+        "title",
+        "TEXT",
+        "A title across the top of the still (an empty text: none)",
+        |s| s.plate.title.clone(),
+        |s, v| {
+            s.plate.title = (!v.is_empty()).then(|| v.to_owned());
+            Ok(())
+        },
+    ),
+    Flag::switch(
+        "scale-bar",
+        "BOOL",
+        "A scale bar at the bottom left: a round length in metres or kilometres on the \
+         ground at the target (on the map, at its cell size)",
+        |s| s.plate.scale_bar.then(|| "true".to_owned()),
+        |s, v| {
+            s.plate.scale_bar = boolean(v)?;
+            Ok(())
+        },
+    ),
+    Flag::switch(
+        "north-arrow",
+        "BOOL",
+        "A north arrow at the top right, pointing where north lies in the image at the \
+         target (left out when north is along the line of sight)",
+        |s| s.plate.north_arrow.then(|| "true".to_owned()),
+        |s, v| {
+            s.plate.north_arrow = boolean(v)?;
+            Ok(())
+        },
+    ),
+    Flag::switch(
+        "legend",
+        "BOOL",
+        "The colour ramp's legend at the bottom right, labelled with the heights it spans \
+         in metres (with the elevation texture)",
+        |s| s.plate.legend.then(|| "true".to_owned()),
+        |s, v| {
+            s.plate.legend = boolean(v)?;
+            Ok(())
+        },
+    ),
+    Flag::value(
+        "base",
+        "DEPTH_M",
+        "The terrain as a solid block: walls straight down from its edges to a base DEPTH_M \
+         metres below its lowest point (times the exaggeration), lit and shadowed like the \
+         terrain (none: no base)",
+        |s| s.base.depth.map(|d| d.to_string()),
+        |s, v| {
+            s.base.depth = if v.trim() == "none" {
+                None
+            } else {
+                let depth = number(v)?;
+                if depth < 0.0 {
+                    return Err(format!("{v:?}: the depth must be 0 or more metres"));
+                }
+                Some(depth)
+            };
+            Ok(())
+        },
+    ),
+    Flag::value(
+        "base-colour",
+        "R,G,B",
+        "The solid base's colour, 0 to 1 per channel (a soil's brown)",
+        |s| Some(join_f32(&s.base.colour)),
+        |s, v| {
+            s.base.colour = rgb(v)?;
+            Ok(())
+        },
+    ),
 ];
 
 /// The flag named `name` (without dashes).
@@ -570,6 +643,12 @@ pub fn numbers<const N: usize>(s: &str, sep: char, what: &str) -> Result<[f64; N
         *o = number(p).map_err(|e| format!("{e} (expected {what})"))?;
     }
     Ok(out)
+}
+
+fn boolean(s: &str) -> Result<bool, String> {
+    s.trim()
+        .parse()
+        .map_err(|_| format!("{s:?} is neither true nor false"))
 }
 
 fn number(s: &str) -> Result<f64, String> {

@@ -10,7 +10,9 @@ use std::path::PathBuf;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
+use crate::carto::plate::Plate;
 use crate::dem::Dem;
+use crate::pipeline::base::SolidBase;
 use crate::pipeline::light_pass::LightSource;
 use crate::pipeline::shade::{LightSpace, Material, Normals};
 use crate::pipeline::shadow::ShadowMethod;
@@ -78,6 +80,11 @@ pub struct Scene {
     /// A georeferenced image in the DEM's CRS whose colours the terrain takes where it
     /// covers it, over the ramp's by its alpha (see [`crate::look::drape`]).
     pub drape: Option<PathBuf>,
+    /// The map plate drawn over the still: title, scale bar, north arrow, legend (see
+    /// [`crate::carto::plate`]).
+    pub plate: Plate,
+    /// The terrain as a solid block: walls down to a base (see [`crate::pipeline::base`]).
+    pub base: SolidBase,
 }
 
 /// The default ramp: the renderer's elevation tints.
@@ -123,6 +130,8 @@ impl Default for Scene {
             samples: 1,
             ramp: DEFAULT_RAMP.to_owned(),
             drape: None,
+            plate: Plate::default(),
+            base: SolidBase::default(),
         }
     }
 }
@@ -266,7 +275,19 @@ pub(crate) fn arbitrary_scene() -> impl proptest::strategy::Strategy<Value = Sce
         ],
         proptest::option::of("/[a-z]{1,8}/[a-z ]{1,8}\\.tif".prop_map(PathBuf::from)),
     );
-    (look, quality, atmosphere, colour_source).prop_map(
+    let plate = (
+        proptest::option::of("[A-Za-z'][A-Za-z' ]{0,15}"),
+        any::<[bool; 3]>(),
+    )
+        .prop_map(|(title, [scale_bar, north_arrow, legend])| Plate {
+            title,
+            scale_bar,
+            north_arrow,
+            legend,
+        });
+    let base = (proptest::option::of(0.0..5000.0f64), colour())
+        .prop_map(|(depth, colour)| SolidBase { depth, colour });
+    (look, quality, atmosphere, colour_source, (plate, base)).prop_map(
         |(
             (size, eye, target, f, light, light_colour, light_intensity),
             (
@@ -282,6 +303,7 @@ pub(crate) fn arbitrary_scene() -> impl proptest::strategy::Strategy<Value = Sce
             ),
             (linear, exposure, sun_radius, haze, (water_level, sky_light), samples),
             (ramp, drape),
+            (plate, base),
         )| Scene {
             size,
             eye,
@@ -312,6 +334,8 @@ pub(crate) fn arbitrary_scene() -> impl proptest::strategy::Strategy<Value = Sce
             samples,
             ramp,
             drape,
+            plate,
+            base,
         },
     )
 }

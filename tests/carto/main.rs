@@ -1,10 +1,11 @@
-//! The cartographic products: `demray contours` (`contours.rs`) and `demray mesh`
-//! (`mesh.rs`), each against referees from outside where one is installed: GDAL's
+//! The cartographic products: `demray contours` (`contours.rs`), `demray mesh`
+//! (`mesh.rs`) and the map plate over stills and maps (`plate.rs`), each against referees from outside where one is installed: GDAL's
 //! `gdal_contour` (gdal-bin), trimesh (PyPI) and Khronos's glTF-Validator (npm).
 #![cfg(feature = "cli")]
 
 mod contours;
 mod mesh;
+mod plate;
 
 use std::path::PathBuf;
 use std::process::{Command, Output};
