@@ -1,5 +1,5 @@
 //! `demray hillshade`: the map view to a georeferenced GeoTIFF (or a PNG), with cast shadows,
-//! and optionally the shadow mask beside it.
+//! and optionally the shadow mask beside it and the map plate over it (which makes it RGB).
 
 use std::path::PathBuf;
 
@@ -7,10 +7,12 @@ use clap::Args;
 use demray::carto::overlay::map_view::draw_on_map;
 use demray::carto::overlay::prepare::OverlaySettings;
 use demray::carto::overlay::{ContourOverlay, Overlay};
+use demray::carto::plate::draw_map_plate;
 use demray::look::ramp::Ramp;
-use demray::map::{self, MapSettings, MapShadows, export, sun};
+use demray::map::{self, MapImage, MapSettings, MapShadows, export, sun};
 use demray::pipeline::shade::Image;
 
+use super::scene_args::PlateArgs;
 use super::{CliResult, DemArgs};
 
 #[derive(Args, Debug, Clone)]
@@ -73,6 +75,8 @@ pub struct HillshadeArgs {
     /// Print one JSON object with the sun, the timings and the share in shadow.
     #[arg(long)]
     pub stats: bool,
+    #[command(flatten)]
+    pub plate: PlateArgs,
 }
 
 pub fn run(args: HillshadeArgs) -> CliResult {
@@ -127,23 +131,21 @@ pub fn run(args: HillshadeArgs) -> CliResult {
     bar.set(0.8, "writing");
     let rendered_ms = start.elapsed().as_secs_f64() * 1e3 - loaded_ms;
     let overlays = OverlaySettings::shown(&args.overlay, args.contours.as_ref());
-    match (&ramp, overlays.is_empty()) {
+    let plate = args.plate.plate()?;
+    match (&ramp, overlays.is_empty() && plate.is_empty()) {
         (None, true) => export::write_hillshade(&args.output, &image, dem.georef.as_ref())?,
         _ => {
             let rgb = match &ramp {
                 Some(ramp) => map::colour_map(&dem, &image, ramp),
-                None => image.shade.iter().flat_map(|s| [*s; 3]).collect(),
+                None => image.shade.iter().flat_map(|&s| [s, s, s]).collect(),
             };
-            let mut picture = Image {
-                width: image.width(),
-                height: image.height(),
-                pixels: rgb
-                    .chunks_exact(3)
-                    .map(|c| [c[0], c[1], c[2], 255])
-                    .collect(),
-            };
-            draw_on_map(&dem, image.camera, &overlays, args.labels, &mut picture)?;
-            let rgb: Vec<u8> = picture
+            let mut still = still_of(&image, &rgb);
+            draw_on_map(&dem, image.camera, &overlays, args.labels, &mut still)?;
+            if !plate.is_empty() {
+                let drawn = draw_map_plate(&mut still, &plate, &dem, &image.camera, ramp.as_ref());
+                super::say_left_out(&drawn, &plate);
+            }
+            let rgb: Vec<u8> = still
                 .pixels
                 .iter()
                 .flat_map(|p| [p[0], p[1], p[2]])
@@ -189,6 +191,18 @@ fn parse_overlay(s: &str) -> Result<Overlay, String> {
 
 fn parse_contours(s: &str) -> Result<ContourOverlay, String> {
     s.parse()
+}
+
+/// The map's RGB pixels as a still, to draw the overlays and the plate on.
+fn still_of(map: &MapImage, rgb: &[u8]) -> Image {
+    Image {
+        width: map.width(),
+        height: map.height(),
+        pixels: rgb
+            .chunks_exact(3)
+            .map(|c| [c[0], c[1], c[2], 255])
+            .collect(),
+    }
 }
 
 fn parse_sun(s: &str) -> Result<[f64; 2], String> {

@@ -157,6 +157,9 @@ const NORMAL_CHOICES: &[&str] = &["smooth", "flat"];
 const TEXTURE_CHOICES: &[&str] = &["elevation", "none"];
 const LIGHT_SPACE_CHOICES: &[&str] = &["display", "linear"];
 
+/// The flags of the map plate, which `demray hillshade` takes too.
+pub const PLATE_FLAGS: [&str; 4] = ["title", "scale-bar", "north-arrow", "legend"];
+
 /// Every scene setting, in the order a command line lists them.
 pub const FLAGS: &[Flag] = &[
     Flag::value(
@@ -568,6 +571,79 @@ pub const FLAGS: &[Flag] = &[
         |s| Some(join(&s.world_offset)),
         |s, v| {
             s.world_offset = numbers(v, ',', "x,y,z")?;
+            Ok(())
+        },
+    ),
+    Flag::value(
+        "title",
+        "TEXT",
+        "A title across the top of the still (an empty text: none)",
+        |s| s.plate.title.clone(),
+        |s, v| {
+            s.plate.title = (!v.is_empty()).then(|| v.to_owned());
+            Ok(())
+        },
+    ),
+    Flag::switch(
+        "scale-bar",
+        "BOOL",
+        "A scale bar at the bottom left: a round length in metres or kilometres on the \
+         ground at the target (on the map, at its cell size)",
+        |s| s.plate.scale_bar.then(|| "true".to_owned()),
+        |s, v| {
+            s.plate.scale_bar = boolean(v)?;
+            Ok(())
+        },
+    ),
+    Flag::switch(
+        "north-arrow",
+        "BOOL",
+        "A north arrow at the top right, pointing where north lies in the image at the \
+         target (left out when north is along the line of sight)",
+        |s| s.plate.north_arrow.then(|| "true".to_owned()),
+        |s, v| {
+            s.plate.north_arrow = boolean(v)?;
+            Ok(())
+        },
+    ),
+    Flag::switch(
+        "legend",
+        "BOOL",
+        "The colour ramp's legend at the bottom right, labelled with the heights it spans \
+         in metres (with the elevation texture)",
+        |s| s.plate.legend.then(|| "true".to_owned()),
+        |s, v| {
+            s.plate.legend = boolean(v)?;
+            Ok(())
+        },
+    ),
+    Flag::value(
+        "base",
+        "DEPTH_M",
+        "The terrain as a solid block: walls straight down from its edges to a base DEPTH_M \
+         metres below its lowest point (times the exaggeration), lit and shadowed like the \
+         terrain (none: no base)",
+        |s| s.base.depth.map(|d| d.to_string()),
+        |s, v| {
+            s.base.depth = if v.trim() == "none" {
+                None
+            } else {
+                let depth = number(v)?;
+                if depth < 0.0 {
+                    return Err(format!("{v:?}: the depth must be 0 or more metres"));
+                }
+                Some(depth)
+            };
+            Ok(())
+        },
+    ),
+    Flag::value(
+        "base-colour",
+        "R,G,B",
+        "The solid base's colour, 0 to 1 per channel (a soil's brown)",
+        |s| Some(join_f32(&s.base.colour)),
+        |s, v| {
+            s.base.colour = rgb(v)?;
             Ok(())
         },
     ),

@@ -12,7 +12,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::carto::overlay::prepare::OverlaySettings;
 use crate::carto::overlay::{ContourOverlay, Overlay};
+use crate::carto::plate::Plate;
 use crate::dem::Dem;
+use crate::pipeline::base::SolidBase;
 use crate::pipeline::light_pass::LightSource;
 use crate::pipeline::shade::{LightSpace, Material, Normals};
 use crate::pipeline::shadow::ShadowMethod;
@@ -87,6 +89,11 @@ pub struct Scene {
     pub contours: Option<ContourOverlay>,
     /// Whether points are labelled with their names and index contours with their heights.
     pub labels: bool,
+    /// The map plate drawn over the still: title, scale bar, north arrow, legend (see
+    /// [`crate::carto::plate`]).
+    pub plate: Plate,
+    /// The terrain as a solid block: walls down to a base (see [`crate::pipeline::base`]).
+    pub base: SolidBase,
 }
 
 /// The default ramp: the renderer's elevation tints.
@@ -135,6 +142,8 @@ impl Default for Scene {
             overlays: Vec::new(),
             contours: None,
             labels: true,
+            plate: Plate::default(),
+            base: SolidBase::default(),
         }
     }
 }
@@ -319,58 +328,79 @@ pub(crate) fn arbitrary_scene() -> impl proptest::strategy::Strategy<Value = Sce
         proptest::option::of(contours),
         any::<bool>(),
     );
-    (look, quality, atmosphere, colour_source, cartography).prop_map(
-        |(
-            (size, eye, target, f, light, light_colour, light_intensity),
-            (
+    let plate = (
+        proptest::option::of("[A-Za-z'][A-Za-z' ]{0,15}"),
+        any::<[bool; 3]>(),
+    )
+        .prop_map(|(title, [scale_bar, north_arrow, legend])| Plate {
+            title,
+            scale_bar,
+            north_arrow,
+            legend,
+        });
+    let base = (proptest::option::of(0.0..5000.0f64), colour())
+        .prop_map(|(depth, colour)| SolidBase { depth, colour });
+    (
+        look,
+        quality,
+        atmosphere,
+        colour_source,
+        (cartography, plate, base),
+    )
+        .prop_map(
+            |(
+                (size, eye, target, f, light, light_colour, light_intensity),
+                (
+                    precision,
+                    lod_error_px,
+                    light_resolution,
+                    shadows,
+                    material,
+                    flat,
+                    exaggeration,
+                    show_voids,
+                    world_offset,
+                ),
+                (linear, exposure, sun_radius, haze, (water_level, sky_light), samples),
+                (ramp, drape),
+                ((overlays, contours, labels), plate, base),
+            )| Scene {
+                size,
+                eye,
+                target,
+                f,
+                light,
+                light_colour,
+                light_intensity,
                 precision,
                 lod_error_px,
                 light_resolution,
                 shadows,
                 material,
-                flat,
+                normals: if flat { Normals::Flat } else { Normals::Smooth },
                 exaggeration,
                 show_voids,
                 world_offset,
-            ),
-            (linear, exposure, sun_radius, haze, (water_level, sky_light), samples),
-            (ramp, drape),
-            (overlays, contours, labels),
-        )| Scene {
-            size,
-            eye,
-            target,
-            f,
-            light,
-            light_colour,
-            light_intensity,
-            precision,
-            lod_error_px,
-            light_resolution,
-            shadows,
-            material,
-            normals: if flat { Normals::Flat } else { Normals::Smooth },
-            exaggeration,
-            show_voids,
-            world_offset,
-            light_space: if linear {
-                LightSpace::Linear
-            } else {
-                LightSpace::Display
+                light_space: if linear {
+                    LightSpace::Linear
+                } else {
+                    LightSpace::Display
+                },
+                exposure,
+                sun_radius,
+                haze,
+                sky_light,
+                water_level,
+                samples,
+                ramp,
+                drape,
+                overlays,
+                contours,
+                labels,
+                plate,
+                base,
             },
-            exposure,
-            sun_radius,
-            haze,
-            sky_light,
-            water_level,
-            samples,
-            ramp,
-            drape,
-            overlays,
-            contours,
-            labels,
-        },
-    )
+        )
 }
 
 #[cfg(test)]

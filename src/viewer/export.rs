@@ -8,6 +8,7 @@ use std::time::Instant;
 
 use eframe::egui;
 
+use demray::carto::plate::draw_scene_plate;
 use demray::render::{RenderError, Renderer};
 use demray::scene::Scene;
 use demray::scene::file::{DemSource, SceneFile};
@@ -123,12 +124,13 @@ fn export(
     }
     // Refused before the render, not after it: another file of the sidecar's name is kept.
     SceneFile::may_replace(&sidecar_path(png)).map_err(|e| e.to_string())?;
-    let frame = renderer
+    let mut frame = renderer
         .render(scene, cancel, progress)
         .map_err(|e| match e {
             RenderError::Cancelled => "the export was cancelled".to_owned(),
             e => format!("cannot render {}: {e}", png.display()),
         })?;
+    draw_scene_plate(&mut frame.image, scene, renderer.dem()).map_err(|e| e.to_string())?;
     let sidecar = sidecar_path(png);
     // The still and its settings are both written in full before either replaces a file: a
     // failure leaves an older still and its sidecar as they were.

@@ -1389,7 +1389,14 @@ fn dropped_vector_files_are_drawn_over_the_terrain_listed_and_hidden_at_will() {
     let bare = shown_pixels(&harness);
     // A GPX track and a shapefile with the files it keeps beside it, dropped together.
     let overlay = |name: &str| data("overlay").join(name);
-    let dropped = ["trail.gpx", "lakes.shp", "lakes.shx", "lakes.dbf", "lakes.prj"].map(overlay);
+    let dropped = [
+        "trail.gpx",
+        "lakes.shp",
+        "lakes.shx",
+        "lakes.dbf",
+        "lakes.prj",
+    ]
+    .map(overlay);
     drop_files(&mut harness, &dropped);
     assert_eq!(harness.state().error(), None);
     let listed: Vec<PathBuf> = (harness.state().scene().overlays.iter())
@@ -1402,13 +1409,25 @@ fn dropped_vector_files_are_drawn_over_the_terrain_listed_and_hidden_at_will() {
     let trail_red = |p: &[u8; 4]| p[0] > 150 && p[1] < 90 && p[2] < 90;
     let red = |pixels: &[[u8; 4]]| pixels.iter().filter(|p| trail_red(p)).count();
     assert_eq!(red(&bare), 0, "the bare terrain has no trail's red");
-    assert!(red(&drawn) > 200, "the trail is drawn: {} red pixels", red(&drawn));
+    assert!(
+        red(&drawn) > 200,
+        "the trail is drawn: {} red pixels",
+        red(&drawn)
+    );
     assert!(changed_share(&bare, &drawn) > 0.01, "the lakes are filled");
 
     // Unticked in the Overlays group, both leave the picture as it was.
-    harness.get_by_label("trail.gpx").click();
-    harness.get_by_label("lakes.shp").click();
+    for name in ["trail.gpx", "lakes.shp"] {
+        // By its accessibility action: the group lies below the panel's fold.
+        harness.get_by_label(name).click_accesskit();
+        harness.step();
+    }
     settle(&mut harness);
     assert!(harness.state().scene().overlays.iter().all(|o| !o.shown));
-    assert_eq!(shown_pixels(&harness), bare);
+    let hidden = shown_pixels(&harness);
+    assert!(
+        hidden == bare,
+        "{} of the pixels differ",
+        changed_share(&bare, &hidden)
+    );
 }

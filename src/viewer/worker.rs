@@ -22,6 +22,7 @@ use eframe::egui;
 
 use demray::carto::overlay::map_view::draw_on_map;
 use demray::carto::overlay::prepare::OverlaySettings;
+use demray::carto::plate::draw_scene_plate;
 use demray::dem::Dem;
 use demray::dem::DemError;
 use demray::dem::format::{LoadOptions, load_coarse, load_mosaic_cancellable};
@@ -390,10 +391,17 @@ impl Accumulating {
                     let mut image = self
                         .accumulation
                         .image(self.scene.exposure, self.scene.light_space);
-                    if let Err(e) = self.renderer.draw_overlays(&self.scene, &mut image) {
+                    let drawn = (self.renderer.draw_overlays(&self.scene, &mut image))
+                        .map_err(|e| e.to_string())
+                        .and_then(|_| {
+                            let dem = self.renderer.dem();
+                            draw_scene_plate(&mut image, &self.scene, dem)
+                                .map_err(|e| e.to_string())
+                        });
+                    if let Err(message) = drawn {
                         reply(Reply::RenderFailed {
                             generation: self.generation,
-                            message: e.to_string(),
+                            message,
                         });
                         return false;
                     }
@@ -625,7 +633,13 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
                         }
                     };
                     let mut progress = |stage| reply(Reply::Progress { generation, stage });
-                    match renderer.render(&scene, &cancel, &mut progress) {
+                    let rendered = renderer.render(&scene, &cancel, &mut progress);
+                    let plated = rendered.and_then(|mut frame| {
+                        draw_scene_plate(&mut frame.image, &scene, renderer.dem())
+                            .map_err(|e| RenderError::Settings(e.to_string()))?;
+                        Ok(frame)
+                    });
+                    match plated {
                         Ok(mut frame) => {
                             // What both renderers hold, the DEM and the load's products once.
                             frame.stats.memory = renderer.memory_use_with(other);
