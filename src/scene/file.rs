@@ -278,5 +278,13 @@ mod tests {
                 ..Scene::default()
             }
         );
+        // A plate or base given in part takes the rest of its defaults.
+        let text = r#"{"version": 1, "dem": {"paths": ["a.hgt"]},
+                       "scene": {"plate": {"legend": true}, "base": {"depth": 250.0}}}"#;
+        let scene = SceneFile::parse(Path::new("s.json"), text).unwrap().scene;
+        let mut expected = Scene::default();
+        expected.plate.legend = true;
+        expected.base.depth = Some(250.0);
+        assert_eq!(scene, expected);
     }
 }
