@@ -5,14 +5,12 @@ use std::path::PathBuf;
 
 use clap::Args;
 use demray::carto::overlay::map_view::draw_on_map;
-use demray::carto::overlay::prepare::OverlaySettings;
-use demray::carto::overlay::{ContourOverlay, Overlay};
 use demray::carto::plate::draw_map_plate;
 use demray::look::ramp::Ramp;
 use demray::map::{self, MapImage, MapSettings, MapShadows, export, sun};
 use demray::pipeline::shade::Image;
 
-use super::scene_args::PlateArgs;
+use super::scene_args::MapArgs;
 use super::{CliResult, DemArgs};
 
 #[derive(Args, Debug, Clone)]
@@ -60,23 +58,12 @@ pub struct HillshadeArgs {
     /// file, times the shading: the output becomes RGB.
     #[arg(long)]
     pub ramp: Option<String>,
-    /// A vector file drawn over the map, given once a file, as `demray render --overlay`
-    /// takes it: FILE[:line=#rrggbb,width=PX,fill=#rrggbbaa,marker=PX,label=ATTRIBUTE]. The
-    /// output becomes RGB.
-    #[arg(long, value_parser = parse_overlay)]
-    pub overlay: Vec<Overlay>,
-    /// Contour lines over the map every INTERVAL metres, as `demray render --contours`
-    /// takes them: INTERVAL[:index=K,line=#rrggbb[aa],width=PX]. The output becomes RGB.
-    #[arg(long, value_parser = parse_contours)]
-    pub contours: Option<ContourOverlay>,
-    /// Label the overlays' points with their names and index contours with their heights.
-    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
-    pub labels: bool,
     /// Print one JSON object with the sun, the timings and the share in shadow.
     #[arg(long)]
     pub stats: bool,
+    /// The plate, overlays, contours and labels over the map (the output becomes RGB).
     #[command(flatten)]
-    pub plate: PlateArgs,
+    pub drawn_over: MapArgs,
 }
 
 pub fn run(args: HillshadeArgs) -> CliResult {
@@ -130,8 +117,8 @@ pub fn run(args: HillshadeArgs) -> CliResult {
     )?;
     bar.set(0.8, "writing");
     let rendered_ms = start.elapsed().as_secs_f64() * 1e3 - loaded_ms;
-    let overlays = OverlaySettings::shown(&args.overlay, args.contours.as_ref());
-    let plate = args.plate.plate()?;
+    let drawn_over = args.drawn_over.scene()?;
+    let (overlays, plate) = (drawn_over.overlay_settings(), &drawn_over.plate);
     match (&ramp, overlays.is_empty() && plate.is_empty()) {
         (None, true) => export::write_hillshade(&args.output, &image, dem.georef.as_ref())?,
         _ => {
@@ -140,10 +127,10 @@ pub fn run(args: HillshadeArgs) -> CliResult {
                 None => image.shade.iter().flat_map(|&s| [s, s, s]).collect(),
             };
             let mut still = still_of(&image, &rgb);
-            draw_on_map(&dem, image.camera, &overlays, args.labels, &mut still)?;
+            draw_on_map(&dem, image.camera, &overlays, drawn_over.labels, &mut still)?;
             if !plate.is_empty() {
-                let drawn = draw_map_plate(&mut still, &plate, &dem, &image.camera, ramp.as_ref());
-                super::say_left_out(&drawn, &plate);
+                let drawn = draw_map_plate(&mut still, plate, &dem, &image.camera, ramp.as_ref());
+                super::say_left_out(&drawn, plate);
             }
             let rgb: Vec<u8> = still
                 .pixels
@@ -183,14 +170,6 @@ pub fn run(args: HillshadeArgs) -> CliResult {
         );
     }
     Ok(())
-}
-
-fn parse_overlay(s: &str) -> Result<Overlay, String> {
-    s.parse()
-}
-
-fn parse_contours(s: &str) -> Result<ContourOverlay, String> {
-    s.parse()
 }
 
 /// The map's RGB pixels as a still, to draw the overlays and the plate on.

@@ -5,9 +5,8 @@
 use clap::builder::PossibleValuesParser;
 use clap::{Arg, ArgAction, ArgMatches, Command, FromArgMatches};
 use demray::Dem;
-use demray::carto::plate::Plate;
 use demray::scene::Scene;
-use demray::scene::flags::{FLAGS, Flag, PLATE_FLAGS};
+use demray::scene::flags::{FLAGS, Flag, MAP_FLAGS};
 
 /// The scene flags given on the command line, in the table's order.
 #[derive(Debug, Clone, Default)]
@@ -121,48 +120,48 @@ fn scene_arg(flag: &'static Flag) -> Arg {
     arg
 }
 
-/// The map plate's flags, for `demray hillshade`: the same entries of the scene's table
-/// ([`PLATE_FLAGS`]) that `demray render` takes.
+/// What `demray hillshade` draws over its map, from the same entries of the scene's table
+/// ([`MAP_FLAGS`]) that `demray render` takes: the plate, the overlays, contours and labels.
 #[derive(Debug, Clone, Default)]
-pub struct PlateArgs {
+pub struct MapArgs {
     scene: SceneArgs,
 }
 
-impl PlateArgs {
-    /// The plate the flags given ask for.
-    pub fn plate(&self) -> Result<Plate, String> {
+impl MapArgs {
+    /// The default scene with the flags given: what it draws over a still.
+    pub fn scene(&self) -> Result<Scene, String> {
         let mut scene = Scene::default();
         self.scene.apply(&mut scene)?;
-        Ok(scene.plate)
+        Ok(scene)
     }
 }
 
-fn plate_flags() -> impl Iterator<Item = &'static Flag> {
-    FLAGS.iter().filter(|f| PLATE_FLAGS.contains(&f.name))
+fn map_flags() -> impl Iterator<Item = &'static Flag> {
+    FLAGS.iter().filter(|f| MAP_FLAGS.contains(&f.name))
 }
 
-impl FromArgMatches for PlateArgs {
+impl FromArgMatches for MapArgs {
     fn from_arg_matches(matches: &ArgMatches) -> Result<Self, clap::Error> {
-        Ok(PlateArgs {
-            scene: SceneArgs::given(matches, plate_flags()),
+        Ok(MapArgs {
+            scene: SceneArgs::given(matches, map_flags()),
         })
     }
 
     fn update_from_arg_matches(&mut self, matches: &ArgMatches) -> Result<(), clap::Error> {
-        *self = PlateArgs::from_arg_matches(matches)?;
+        *self = MapArgs::from_arg_matches(matches)?;
         Ok(())
     }
 }
 
-impl clap::Args for PlateArgs {
+impl clap::Args for MapArgs {
     fn augment_args(command: Command) -> Command {
-        plate_flags().fold(command, |command, flag| {
-            command.arg(scene_arg(flag).help_heading("Map plate"))
+        map_flags().fold(command, |command, flag| {
+            command.arg(scene_arg(flag).help_heading("Drawn over the map"))
         })
     }
 
     fn augment_args_for_update(command: Command) -> Command {
-        PlateArgs::augment_args(command)
+        MapArgs::augment_args(command)
     }
 }
 

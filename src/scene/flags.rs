@@ -157,8 +157,17 @@ const NORMAL_CHOICES: &[&str] = &["smooth", "flat"];
 const TEXTURE_CHOICES: &[&str] = &["elevation", "none"];
 const LIGHT_SPACE_CHOICES: &[&str] = &["display", "linear"];
 
-/// The flags of the map plate, which `demray hillshade` takes too.
-pub const PLATE_FLAGS: [&str; 4] = ["title", "scale-bar", "north-arrow", "legend"];
+/// The flags of what is drawn over a still (the map plate, the overlays, contours and
+/// labels), which `demray hillshade` takes too.
+pub const MAP_FLAGS: [&str; 7] = [
+    "title",
+    "scale-bar",
+    "north-arrow",
+    "legend",
+    "overlay",
+    "contours",
+    "labels",
+];
 
 /// Every scene setting, in the order a command line lists them.
 pub const FLAGS: &[Flag] = &[
@@ -524,7 +533,8 @@ pub const FLAGS: &[Flag] = &[
          polygons filled, points marked and labelled. Keys: line=#rrggbb[aa] (lines, outlines, \
          markers), width=PX (lines), fill=#rrggbbaa (polygons; default the line colour at a \
          quarter), marker=PX (points' radius), shaded=true (lines darken with the light on \
-         the slope), label=ATTRIBUTE (points' label; default name). none: no overlays",
+         the slope), label=ATTRIBUTE (points' label; default name), shown=false (kept in \
+         the scene, not drawn). none: no overlays",
         |s| s.overlays.iter().map(|o| o.to_string()).collect(),
         |s, v| {
             if v.trim() == "none" {
