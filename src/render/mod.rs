@@ -19,6 +19,7 @@ use std::convert::Infallible;
 use std::sync::Arc;
 use std::time::Instant;
 
+use crate::accel::sample_grid::SampleGrid;
 use crate::carto::draw::Layer;
 use crate::carto::overlay::paint;
 use crate::carto::overlay::perspective::Perspective;
@@ -463,14 +464,27 @@ impl Renderer {
         let prepared = run.run(Stage::Overlays, &self.dem, settings, |dem, s, _, _| {
             prepare(dem, s)
         })?;
-        let surface = &self.surface;
+        let Ok(pyramid) = run.run(
+            Stage::Pyramid,
+            &self.dem,
+            PyramidSettings::of(scene.exaggeration),
+            build_pyramid,
+        );
+        let (dem, surface) = (&self.dem, &self.surface);
         run.always(Stage::DrawOverlays, || {
             let Some(mut layer) = Layer::new(image.width, image.height) else {
                 return;
             };
+            let grid = SampleGrid::with_pyramid(dem, &pyramid, scene.exaggeration);
             let light = scene.local_light();
-            let projector =
-                Perspective::new(&prepared, &gbuffer, surface, scene.exaggeration, light);
+            let projector = Perspective::new(
+                &prepared,
+                &gbuffer,
+                &grid,
+                surface,
+                scene.exaggeration,
+                light,
+            );
             paint::draw(&prepared, &projector, &mut layer, scene.labels);
             layer.over(image);
         });

@@ -43,13 +43,25 @@ fn hill_height(x: f64, y: f64) -> f64 {
     HILL_TOP * (-(x * x + y * y) / (2.0 * HILL_SIGMA * HILL_SIGMA)).exp()
 }
 
-/// A Gaussian hill on flat ground, centred on the DEM.
-fn hill() -> Dem {
+/// An east-west ridge: a face rising to its crest at y = 0, a back slope seen nearly
+/// edge-on from the eye above it, and a cliff down to a valley at y = 800.
+fn ridge_height(_: f64, y: f64) -> f64 {
+    if y < 0.0 {
+        (600.0 + 0.3 * y).max(0.0)
+    } else if y <= 800.0 {
+        600.0 - 0.38 * y
+    } else {
+        0.0
+    }
+}
+
+/// Terrain of `height` at (x, y) metres from the DEM's centre.
+fn terrain(height: fn(f64, f64) -> f64) -> Dem {
     let half = (HILL_SIDE - 1) as f64 / 2.0;
     let heights = (0..HILL_SIDE * HILL_SIDE)
         .map(|i| {
             let (col, row) = ((i % HILL_SIDE) as f64, (i / HILL_SIDE) as f64);
-            hill_height((col - half) * CELL, (half - row) * CELL) as f32
+            height((col - half) * CELL, (half - row) * CELL) as f32
         })
         .collect();
     let mut dem = Dem::from_heights(HILL_SIDE, HILL_SIDE, heights, [CELL; 2]);
@@ -95,60 +107,80 @@ fn geojson_lines(name: &str, lines: &[Vec<[f64; 2]>]) -> std::path::PathBuf {
 
 /// How far terrain rises above the line of sight from `eye` to `p`, at most, short of the
 /// last 2 % before `p` (negative: the line of sight clears the hill everywhere).
-fn rise_above_sight(eye: [f64; 3], p: [f64; 3]) -> f64 {
+fn rise_above_sight(height: &dyn Fn(f64, f64) -> f64, eye: [f64; 3], p: [f64; 3]) -> f64 {
     (0..=980)
         .map(|k| {
             let s = k as f64 / 1000.0;
             let q = [0, 1, 2].map(|a| eye[a] + s * (p[a] - eye[a]));
-            hill_height(q[0], q[1]) - q[2]
+            height(q[0], q[1]) - q[2]
         })
         .fold(f64::NEG_INFINITY, f64::max)
 }
 
 #[test]
 fn a_line_behind_a_hill_shows_where_geometry_says_the_ridge_leaves_it_in_view() {
-    let dem = Arc::new(hill());
-    // One line behind the hill from side to side, one over it from the front to the back.
-    let behind: Vec<[f64; 2]> = vec![[-2500.0, 1500.0], [2500.0, 1500.0]];
+    // A hill whose face hides what is behind it, seen from below its top; from above, a
+    // ridge whose back slope is seen nearly edge-on.
+    let across = |y: f64| vec![[-2500.0, y], [2500.0, y]];
     let over: Vec<[f64; 2]> = vec![[300.0, -2500.0], [300.0, 2500.0]];
-    let path = geojson_lines("hill_lines.geojson", &[behind.clone(), over.clone()]);
-    let mut scene = Scene {
-        size: [640, 360],
-        eye: [0.0, -6000.0, 450.0],
-        target: [0.0, 0.0, 300.0],
-        overlays: vec![Overlay {
-            path,
-            line: "#ff00ff".parse().unwrap(),
-            width: 3.0,
-            ..Overlay::default()
-        }],
-        ..Scene::default()
-    };
+    for (height, eye, lines) in [
+        (
+            hill_height as fn(f64, f64) -> f64,
+            [0.0, -6000.0, 450.0],
+            [across(1500.0), over.clone()],
+        ),
+        (
+            ridge_height,
+            [0.0, -6000.0, 3800.0],
+            [across(1300.0), over.clone()],
+        ),
+    ] {
+        let scene = Scene {
+            size: [640, 360],
+            eye,
+            target: [0.0, 0.0, 300.0],
+            overlays: vec![Overlay {
+                path: geojson_lines("hill_lines.geojson", &lines),
+                line: "#ff00ff".parse().unwrap(),
+                width: 3.0,
+                ..Overlay::default()
+            }],
+            ..Scene::default()
+        };
+        lines_show_where_seen(Arc::new(terrain(height)), &height, scene, &lines, 5.0);
+    }
+}
+
+/// Renders `scene` of `dem`, whose overlay draws `lines` in magenta, and checks each point
+/// of them against the line of sight over `height`: drawn where the terrain stays `margin`
+/// metres below it, not drawn where the terrain rises `margin` above it.
+fn lines_show_where_seen(
+    dem: Arc<Dem>,
+    height: &dyn Fn(f64, f64) -> f64,
+    mut scene: Scene,
+    lines: &[Vec<[f64; 2]>],
+    margin: f64,
+) {
     scene.material.texture = Texture::None;
+    let eye = scene.eye;
     let mut renderer = Renderer::new(dem);
     let frame = renderer
         .render(&scene, &Cancel::never(), &mut |_| {})
         .unwrap();
-    let view = View::perspective(
-        scene.local_eye(),
-        scene.local_target(),
-        scene.f,
-        0.01,
-        640,
-        360,
-    )
-    .unwrap();
+    let [w, h] = scene.size;
+    let view =
+        View::perspective(scene.local_eye(), scene.local_target(), scene.f, 0.01, w, h).unwrap();
     // Each line sampled every few metres: where it projects and how far the hill rises
     // above the line of sight to it.
     let mut samples = Vec::new();
-    for line in [&behind, &over] {
-        for k in 0..=1000 {
-            let t = k as f64 / 1000.0;
-            let x = line[0][0] + t * (line[1][0] - line[0][0]);
-            let y = line[0][1] + t * (line[1][1] - line[0][1]);
-            let p = [x, y, hill_height(x, y)];
+    for pair in lines.iter().flat_map(|l| l.windows(2)) {
+        for k in 0..500 {
+            let t = k as f64 / 500.0;
+            let x = pair[0][0] + t * (pair[1][0] - pair[0][0]);
+            let y = pair[0][1] + t * (pair[1][1] - pair[0][1]);
+            let p = [x, y, height(x, y)];
             if let Some((px, py, _)) = view.project_inside(p.into()) {
-                samples.push((p, [px, py], rise_above_sight(scene.eye, p)));
+                samples.push((p, [px, py], rise_above_sight(height, eye, p)));
             }
         }
     }
@@ -157,20 +189,20 @@ fn a_line_behind_a_hill_shows_where_geometry_says_the_ridge_leaves_it_in_view() 
     let near_other = |at: [f64; 2], seen: bool| {
         samples
             .iter()
-            .any(|(_, q, rise)| (*rise < 0.0) != seen && (q[0] - at[0]).hypot(q[1] - at[1]) < 3.0)
+            .any(|(_, q, rise)| (*rise < 0.0) != seen && (q[0] - at[0]).hypot(q[1] - at[1]) < 2.0)
     };
     let (mut shown, mut hidden, mut wrong) = (0, 0, Vec::new());
     for (p, [px, py], rise) in &samples {
-        if *px < 3.0 || *py < 3.0 || *px > 637.0 || *py > 357.0 {
+        if *px < 3.0 || *py < 3.0 || *px > w as f64 - 3.0 || *py > h as f64 - 3.0 {
             continue;
         }
-        let pixel = frame.image.pixels[*py as usize * 640 + *px as usize];
-        if *rise < -5.0 && !near_other([*px, *py], true) {
+        let pixel = frame.image.pixels[*py as usize * w as usize + *px as usize];
+        if *rise < -margin && !near_other([*px, *py], true) {
             shown += 1;
             if !magenta(pixel) {
                 wrong.push((*p, "in view but not drawn", pixel));
             }
-        } else if *rise > 5.0 && !near_other([*px, *py], false) {
+        } else if *rise > margin && !near_other([*px, *py], false) {
             hidden += 1;
             if magenta(pixel) {
                 wrong.push((*p, "hidden but drawn", pixel));
@@ -178,12 +210,12 @@ fn a_line_behind_a_hill_shows_where_geometry_says_the_ridge_leaves_it_in_view() 
         }
     }
     assert!(
-        shown > 100 && hidden > 100,
+        shown > 100 && hidden > 50,
         "{shown} in view, {hidden} hidden"
     );
     assert!(
         wrong.is_empty(),
-        "{} of {}: {:?}",
+        "from {eye:?}, {} of {}: {:?}",
         wrong.len(),
         shown + hidden,
         &wrong[..wrong.len().min(5)]

@@ -1,14 +1,18 @@
 //! The 3-D view's [`Projector`]: a ground point is set on the surface (the B-spline's
 //! height times the exaggeration), projected by the frame's view, and seen where the
 //! terrain the G-buffer holds at its pixel is not nearer than the point itself by more than
-//! the depth one pixel spans there (the G-buffer's hit is exact, but a pixel's centre sees
-//! a neighbouring point of the same slope, and the mesh lies within its precision of the
-//! surface).
+//! two pixels' footprint (the G-buffer's hit is exact, but a pixel's centre sees a
+//! neighbouring point of the same slope, and the mesh lies within its precision of the
+//! surface). Where the terrain is nearer by more, but by no more than the depth a grazing
+//! slope spans over two pixels, the G-buffer cannot tell a slope seen edge-on from a ridge
+//! in front: an exact ray from the point to the eye through the samples' maximum mipmap
+//! decides.
 
 use glam::DVec3;
 
 use super::paint::{MARGIN_PX, Projector, Sight};
 use super::prepare::Prepared;
+use crate::accel::sample_grid::SampleGrid;
 use crate::look::drape::Affine;
 use crate::pipeline::eye_pass::GBuffer;
 use crate::pipeline::light_pass::LightSource;
@@ -21,6 +25,7 @@ const DEPTH_TOLERANCE_PX: f64 = 2.0;
 
 pub struct Perspective<'a> {
     gbuffer: &'a GBuffer,
+    samples: &'a SampleGrid<'a>,
     surface: &'a Surface,
     exaggeration: f64,
     light: LightSource,
@@ -32,12 +37,14 @@ impl<'a> Perspective<'a> {
     pub fn new(
         prepared: &Prepared,
         gbuffer: &'a GBuffer,
+        samples: &'a SampleGrid<'a>,
         surface: &'a Surface,
         exaggeration: f64,
         light: LightSource,
     ) -> Perspective<'a> {
         Perspective {
             gbuffer,
+            samples,
             surface,
             exaggeration,
             light,
@@ -57,6 +64,19 @@ impl<'a> Perspective<'a> {
         let e = self.exaggeration;
         let normal = DVec3::new(-e * gx, -e * gy, 1.0).normalize_or(DVec3::Z);
         Some((DVec3::new(x, y, e * height), normal))
+    }
+}
+
+impl Perspective<'_> {
+    /// Whether no terrain stands between `point` of the surface and the eye.
+    fn clear_to_eye(&self, point: DVec3) -> bool {
+        let to_eye = self.gbuffer.view.origin - point;
+        let (u, v) = self.to_samples.apply(point.x, point.y);
+        let distance = to_eye.length();
+        distance > 0.0
+            && !self
+                .samples
+                .blocked_toward(u, v, to_eye / distance, distance)
     }
 }
 
@@ -99,10 +119,11 @@ impl Projector for Perspective<'_> {
             Some(texel) => {
                 let depth = view.to_eye(point).z;
                 let terrain = view.to_eye(texel.point).z;
+                let near = DEPTH_TOLERANCE_PX * view.footprint(depth);
                 let normal = texel.smooth_normal.as_dvec3();
-                let allowed = DEPTH_TOLERANCE_PX
-                    * (view.depth_step(texel.point, normal) + view.footprint(depth));
-                depth <= terrain + allowed
+                let grazing = DEPTH_TOLERANCE_PX * view.depth_step(texel.point, normal);
+                depth <= terrain + near
+                    || (depth <= terrain + near + grazing && self.clear_to_eye(point))
             }
         };
         Sight {
