@@ -1,6 +1,7 @@
-//! The cartographic products: `demray contours` (`contours.rs`) and `demray mesh`
-//! (`mesh.rs`), each against referees from outside where one is installed: GDAL's
-//! `gdal_contour` (gdal-bin), trimesh (PyPI) and Khronos's glTF-Validator (npm).
+//! The cartographic products: `demray contours` (`contours.rs`), `demray mesh` (`mesh.rs`)
+//! and the overlays drawn over stills and maps (`overlays.rs`), each against referees from
+//! outside where one is installed: GDAL's `gdal_contour` and `gdaltransform` (gdal-bin),
+//! trimesh (PyPI) and Khronos's glTF-Validator (npm).
 #![cfg(feature = "cli")]
 
 mod contours;
