@@ -1,6 +1,7 @@
-//! The cartographic products: `demray contours` (`contours.rs`), `demray mesh`
-//! (`mesh.rs`) and the map plate over stills and maps (`plate.rs`), each against referees from outside where one is installed: GDAL's
-//! `gdal_contour` (gdal-bin), trimesh (PyPI) and Khronos's glTF-Validator (npm).
+//! The cartographic products: `demray contours` (`contours.rs`), `demray mesh` (`mesh.rs`),
+//! the overlays drawn over stills and maps (`overlays.rs`) and the map plate (`plate.rs`),
+//! each against referees from outside where one is installed: GDAL's `gdal_contour` and
+//! `gdaltransform` (gdal-bin), trimesh (PyPI) and Khronos's glTF-Validator (npm).
 #![cfg(feature = "cli")]
 
 mod contours;
