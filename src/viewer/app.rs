@@ -773,8 +773,9 @@ fn scene_for_new_dem(previous: &Scene, dem: &Dem) -> Scene {
         eye: Scene::default().eye,
         target: Scene::default().target,
         world_offset: [0.0; 3],
-        // An image lies on the terrain it was placed on.
+        // An image, or a vector file, lies on the terrain it was placed on.
         drape: None,
+        overlays: Vec::new(),
         ..previous.clone()
     };
     scene.aim_at(dem);
