@@ -51,6 +51,7 @@ fn wall_scene(azimuth: f64, shadows: ShadowMethod) -> Scene {
         base: SolidBase {
             depth: Some(200.0),
             colour: [1.0; 3],
+            around_voids: false,
         },
         ..Scene::default()
     }
@@ -182,4 +183,75 @@ fn the_gpu_s_z_buffer_gives_the_same_wall() {
         .filter(|(p, q)| p != q)
         .count();
     assert!(differ < a.pixels.len() / 200, "{differ} pixels differ");
+}
+
+/// [`flat`] with the 21 x 21 samples around its centre void: a hole from -105 to 105 m in x
+/// and y once the block has holes.
+fn holed() -> Arc<Dem> {
+    let heights = (0..101 * 101)
+        .map(|i| {
+            let (c, r) = (i % 101, i / 101);
+            if (40..=60).contains(&c) && (40..=60).contains(&r) {
+                f32::NAN
+            } else {
+                100.0
+            }
+        })
+        .collect();
+    Arc::new(Dem::from_heights(101, 101, heights, [10.0, 10.0]))
+}
+
+/// The hole of [`holed`] seen from 3 km above, a red block 200 m deep (its bottom at
+/// -100 m), under a sun in the west `altitude` degrees up.
+fn hole_scene(altitude: f64, around_voids: bool, shadows: ShadowMethod) -> Scene {
+    Scene {
+        eye: [0.0, -10.0, 3000.0],
+        target: [0.0, 0.0, -100.0],
+        light: Light::Sun {
+            azimuth: 270.0,
+            altitude,
+        },
+        base: SolidBase {
+            depth: Some(200.0),
+            colour: [1.0, 0.0, 0.0],
+            around_voids,
+        },
+        ..wall_scene(270.0, shadows)
+    }
+}
+
+#[test]
+fn a_void_s_hole_reaches_the_bottom_whose_shadow_from_its_wall_is_h_over_tan_a() {
+    // tan a = 2: the west wall, 200 m high, shades 100 m of the floor, from x = -105 to -5;
+    // the 110 m beyond are lit.
+    let altitude = 2f64.atan().to_degrees();
+    let lit = shaded(altitude.to_radians().sin());
+    for method in [ShadowMethod::Horizon, ShadowMethod::Indirect] {
+        let mut renderer = Renderer::new(holed());
+        let image = render(&mut renderer, &hole_scene(altitude, true, method));
+        let row = |x: u32| image.pixels[(300 * 800 + x) as usize];
+        let red = |p: [u8; 4], value: u8| p[0].abs_diff(value) <= 1 && p[1] == 0 && p[2] == 0;
+        let floor_lit = (0..800).filter(|&x| red(row(x), lit)).count() as f64;
+        let floor_dark = (0..800).filter(|&x| red(row(x), shaded(0.0))).count() as f64;
+        assert!(
+            floor_lit > 20.0 && floor_dark > 20.0,
+            "{floor_lit} {floor_dark}"
+        );
+        let share = floor_lit / (floor_lit + floor_dark);
+        assert!(
+            (share - 110.0 / 210.0).abs() < 0.03,
+            "{method:?}: {floor_lit} pixels lit and {floor_dark} in the wall's shadow"
+        );
+        // The shadow lies on the west side, next to the wall that casts it.
+        let first_dark = (0..800).find(|&x| red(row(x), shaded(0.0))).unwrap();
+        let first_lit = (0..800).find(|&x| red(row(x), lit)).unwrap();
+        assert!(first_dark < first_lit, "{method:?}");
+    }
+    // Without holes the voids are filled ground: no floor.
+    let mut renderer = Renderer::new(holed());
+    let image = render(
+        &mut renderer,
+        &hole_scene(altitude, false, ShadowMethod::Horizon),
+    );
+    assert!(image.pixels.iter().all(|p| p[1] > 0 || p[0] == 0));
 }

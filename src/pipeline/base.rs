@@ -12,8 +12,15 @@
 //! A wall's top follows the DEM's edge samples, straight between them: the edge of the
 //! triangulated samples, and of the mesh at precision 1 (the surface passes through the
 //! samples). A wall faces outward: seen from inside the block's outline, as from an eye over
-//! the terrain looking at a far edge, it is not drawn (the terrain is the block's top). Walls
-//! around voids are not made: a void is filled terrain (see [`crate::dem`]).
+//! the terrain looking at a far edge, it is not drawn (the terrain is the block's top).
+//!
+//! Around voids, as an option ([`SolidBase::around_voids`]), the block has holes: each void
+//! sample's square of the grid is open from the bottom up ([`Holes`]). A pixel whose ray meets
+//! the (filled) surface over a void walks on through the void squares to the wall of the
+//! first square that is not void, below the surface's height there, or to the bottom; its
+//! shadow ray walks out of the hole the same way before the samples decide the rest. A ray
+//! that leaves a hole over its rim keeps the filled surface it met: the filled heights lie
+//! within the rim's, so this is a glancing ray at the rim.
 
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
@@ -32,6 +39,9 @@ pub struct SolidBase {
     /// The walls' colour, 0 to 1 per channel, read as the ramp's colours are. Default:
     /// [`SOIL`].
     pub colour: [f32; 3],
+    /// Holes through the block where the DEM has voids, walled down to the bottom. Default:
+    /// false (voids are filled terrain).
+    pub around_voids: bool,
 }
 
 /// A soil's brown.
@@ -42,6 +52,7 @@ impl Default for SolidBase {
         SolidBase {
             depth: None,
             colour: SOIL,
+            around_voids: false,
         }
     }
 }
@@ -53,6 +64,8 @@ pub struct BaseSettings {
     /// The bottom's height in the local frame (metres, exaggerated).
     pub bottom: f64,
     pub exaggeration: f64,
+    /// Holes where the DEM has voids.
+    pub around_voids: bool,
 }
 impl crate::stage::Settings for BaseSettings {}
 
@@ -64,6 +77,7 @@ impl BaseSettings {
         Some(BaseSettings {
             bottom: (lowest - depth) * exaggeration,
             exaggeration,
+            around_voids: base.around_voids,
         })
     }
 }
@@ -79,10 +93,155 @@ struct Block<'a> {
 }
 
 /// A face met: how far along the ray, where, and its outward normal.
-struct Face {
-    t: f64,
-    point: DVec3,
-    normal: DVec3,
+pub struct Face {
+    pub t: f64,
+    pub point: DVec3,
+    pub normal: DVec3,
+}
+
+/// Where a walk through the voids' holes ends.
+pub enum HoleExit {
+    /// The wall of a square that is not void, below the surface there (its normal into the
+    /// hole).
+    Wall(Face),
+    /// The block's bottom.
+    Bottom(Face),
+    /// Over the rim of the hole: this point, above the surface at the square's edge.
+    Rim(DVec3),
+    /// Out of the grid still inside a hole.
+    Out,
+}
+
+/// The DEM's voids as holes through the block, in the local frame: the square around each
+/// void sample, one cell a side, open from the bottom up.
+pub struct Holes<'a> {
+    dem: &'a Dem,
+    half: [f64; 2],
+    exaggeration: f64,
+}
+
+impl<'a> Holes<'a> {
+    pub fn new(dem: &'a Dem, exaggeration: f64) -> Holes<'a> {
+        let (width, height) = dem.extent();
+        Holes {
+            dem,
+            half: [width / 2.0, height / 2.0],
+            exaggeration,
+        }
+    }
+
+    /// The grid's coordinates of a point: columns east, rows south, a sample at each whole
+    /// number (its square half a cell around it).
+    fn grid(&self, x: f64, y: f64) -> [f64; 2] {
+        let cell = self.dem.cell_size;
+        [(x + self.half[0]) / cell[0], (self.half[1] - y) / cell[1]]
+    }
+
+    fn is_void(&self, col: i64, row: i64) -> bool {
+        !self
+            .dem
+            .valid
+            .get(row as usize * self.dem.width + col as usize)
+    }
+
+    /// The surface's height at (x, y), bilinear between the samples, exaggerated.
+    fn surface(&self, x: f64, y: f64) -> f64 {
+        let dem = self.dem;
+        let [u, v] = self.grid(x, y);
+        let u = u.clamp(0.0, (dem.width - 1) as f64);
+        let v = v.clamp(0.0, (dem.height - 1) as f64);
+        let (c, r) = (
+            (u.floor() as usize).min(dem.width.saturating_sub(2)),
+            (v.floor() as usize).min(dem.height.saturating_sub(2)),
+        );
+        let (s, t) = (u - c as f64, v - r as f64);
+        let at = |c: usize, r: usize| dem.at(c.min(dem.width - 1), r.min(dem.height - 1)) as f64;
+        let top = at(c, r) * (1.0 - s) + at(c + 1, r) * s;
+        let bottom = at(c, r + 1) * (1.0 - s) + at(c + 1, r + 1) * s;
+        (top * (1.0 - t) + bottom * t) * self.exaggeration
+    }
+
+    /// Walks `origin + t dir` from `t0`, a point in a void's square, through the void squares
+    /// to where it ends: a wall, the `bottom` (where one is given), over a rim, or out.
+    pub fn walk(&self, origin: DVec3, dir: DVec3, t0: f64, bottom: Option<f64>) -> HoleExit {
+        let dem = self.dem;
+        let cell = dem.cell_size;
+        let [u0, v0] = self.grid(origin.x, origin.y);
+        // Squares are centred on the samples: their edges at half-integer grid coordinates.
+        let (du, dv) = (dir.x / cell[0], -dir.y / cell[1]);
+        let start = origin + t0 * dir;
+        let [us, vs] = self.grid(start.x, start.y);
+        let (mut col, mut row) = ((us + 0.5).floor() as i64, (vs + 0.5).floor() as i64);
+        let inside = |c: i64, r: i64| {
+            (0..dem.width as i64).contains(&c) && (0..dem.height as i64).contains(&r)
+        };
+        let next = |index: i64, rate: f64, from: f64| {
+            let edge = if rate > 0.0 {
+                index as f64 + 0.5
+            } else {
+                index as f64 - 0.5
+            };
+            if rate == 0.0 {
+                f64::INFINITY
+            } else {
+                (edge - from) / rate
+            }
+        };
+        for _ in 0..2 * (dem.width + dem.height) {
+            if !inside(col, row) {
+                return HoleExit::Out;
+            }
+            let (tu, tv) = (next(col, du, u0), next(row, dv, v0));
+            let t_exit = tu.min(tv);
+            if let Some(bottom) = bottom
+                && dir.z < 0.0
+            {
+                let t = (bottom - origin.z) / dir.z;
+                if t <= t_exit {
+                    let point = origin + t * dir;
+                    return HoleExit::Bottom(Face {
+                        t,
+                        point,
+                        normal: DVec3::Z,
+                    });
+                }
+            }
+            if !t_exit.is_finite() {
+                // Straight up or down: the bottom (below), or the open sky over the hole.
+                return match dir.z > 0.0 {
+                    true => {
+                        let above = (dem.height_range().1 as f64 + 1.0) * self.exaggeration;
+                        HoleExit::Rim(DVec3::new(start.x, start.y, above.max(start.z)))
+                    }
+                    false => HoleExit::Out,
+                };
+            }
+            let mut normal = DVec3::ZERO;
+            if tu < tv {
+                col += du.signum() as i64;
+                normal.x = -du.signum();
+            } else {
+                row += dv.signum() as i64;
+                normal.y = dv.signum();
+            }
+            if !inside(col, row) {
+                return HoleExit::Out;
+            }
+            if self.is_void(col, row) {
+                continue;
+            }
+            let point = origin + t_exit * dir;
+            if point.z <= self.surface(point.x, point.y) {
+                return HoleExit::Wall(Face {
+                    t: t_exit,
+                    point,
+                    normal,
+                });
+            }
+            return HoleExit::Rim(point);
+        }
+        HoleExit::Out
+    }
 }
 
 impl Block<'_> {
@@ -175,6 +334,9 @@ pub fn with_base(
         bottom: settings.bottom,
         exaggeration: settings.exaggeration,
     };
+    let holes = settings
+        .around_voids
+        .then(|| Holes::new(dem, settings.exaggeration));
     let view = &gbuffer.view;
     let mut texels = reuse.map(|g| g.texels).unwrap_or_default();
     texels.clear();
@@ -182,19 +344,31 @@ pub fn with_base(
     GBuffer::of(view, texels, cancel, |y, row| {
         for (x, texel) in row.iter_mut().enumerate() {
             let ray = view.ray(x as f64 + 0.5, y as f64 + 0.5);
-            let Some(face) = block.meet(ray.origin, ray.dir) else {
+            let terrain_t = texel.map(|t| (t.point - ray.origin).dot(ray.dir));
+            if let Some(face) = block.meet(ray.origin, ray.dir)
+                && terrain_t.is_none_or(|t| face.t < t)
+            {
+                *texel = Some(wall_texel(&face, settings.exaggeration, false));
+                continue;
+            }
+            let (Some(holes), Some(met), Some(t)) = (&holes, &texel, terrain_t) else {
                 continue;
             };
-            let terrain_t = texel.map(|t| (t.point - ray.origin).dot(ray.dir));
-            if terrain_t.is_none_or(|t| face.t < t) {
-                *texel = Some(wall_texel(&face, settings.exaggeration));
+            if !met.void {
+                continue;
+            }
+            match holes.walk(ray.origin, ray.dir, t, Some(settings.bottom)) {
+                HoleExit::Wall(face) | HoleExit::Bottom(face) => {
+                    *texel = Some(wall_texel(&face, settings.exaggeration, true));
+                }
+                HoleExit::Rim(_) | HoleExit::Out => {}
             }
         }
     })
 }
 
-/// The texel of a face of the block.
-fn wall_texel(face: &Face, exaggeration: f64) -> Texel {
+/// The texel of a face of the block (`in_hole`: of a void's hole, marked void as well).
+fn wall_texel(face: &Face, exaggeration: f64, in_hole: bool) -> Texel {
     let normal = face.normal.as_vec3();
     let height = if exaggeration != 0.0 {
         face.point.z / exaggeration
@@ -208,7 +382,7 @@ fn wall_texel(face: &Face, exaggeration: f64) -> Texel {
         smooth_normal: normal,
         flat_normal: normal,
         height: height as f32,
-        void: false,
+        void: in_hole,
         wall: true,
     }
 }
@@ -231,6 +405,55 @@ mod tests {
             bottom,
             exaggeration,
         }
+    }
+
+    /// [`ramp`] flat at 100 m with the 3 x 3 samples around its centre (x and y from -10 to
+    /// 10 m) void: a hole 30 m square, from -15 to 15 m.
+    fn holed() -> Dem {
+        let heights = (0..121)
+            .map(|i| {
+                let (c, r) = (i % 11, i / 11);
+                if (4..=6).contains(&c) && (4..=6).contains(&r) {
+                    f32::NAN
+                } else {
+                    100.0
+                }
+            })
+            .collect();
+        Dem::from_heights(11, 11, heights, [10.0, 10.0])
+    }
+
+    #[test]
+    fn a_ray_into_a_hole_meets_its_far_wall_its_bottom_or_leaves_over_its_rim() {
+        let dem = holed();
+        let holes = Holes::new(&dem, 1.0);
+        // Straight down through the middle: the bottom.
+        let down = holes.walk(DVec3::new(0.0, 0.0, 200.0), DVec3::NEG_Z, 100.0, Some(20.0));
+        let HoleExit::Bottom(face) = down else {
+            panic!("the bottom")
+        };
+        assert!((face.t - 180.0).abs() < 1e-9 && face.normal == DVec3::Z);
+        // Eastward and down at 45 degrees from (0, 0, 100): the east wall at x = 15 m, 15 m
+        // lower, facing west into the hole.
+        let dir = DVec3::new(1.0, 0.0, -1.0).normalize();
+        let HoleExit::Wall(face) = holes.walk(DVec3::new(0.0, 0.0, 100.0), dir, 0.0, Some(20.0))
+        else {
+            panic!("the east wall")
+        };
+        assert!((face.point - DVec3::new(15.0, 0.0, 85.0)).length() < 1e-9);
+        assert_eq!(face.normal, DVec3::NEG_X);
+        // Northward and down: the north wall, facing south.
+        let dir = DVec3::new(0.0, 1.0, -1.0).normalize();
+        let HoleExit::Wall(face) = holes.walk(DVec3::new(0.0, 0.0, 100.0), dir, 0.0, None) else {
+            panic!("the north wall")
+        };
+        assert!((face.point.y - 15.0).abs() < 1e-9 && face.normal == DVec3::NEG_Y);
+        // Up and out: over the rim, at the hole's edge.
+        let up = DVec3::new(1.0, 0.0, 1.0).normalize();
+        let HoleExit::Rim(p) = holes.walk(DVec3::new(0.0, 0.0, 90.0), up, 0.0, None) else {
+            panic!("over the rim")
+        };
+        assert!((p - DVec3::new(15.0, 0.0, 105.0)).length() < 1e-9);
     }
 
     #[test]

@@ -26,6 +26,7 @@ use crate::accel::sun_sweep::{
     CellPosition, Certainty, HIGHEST_SWEPT_ALTITUDE, SunSweep, disc_share,
 };
 use crate::dem::Dem;
+use crate::pipeline::base::{HoleExit, Holes};
 use crate::pipeline::camera::{Ray, View};
 use crate::pipeline::eye_pass::{GBuffer, Texel};
 use crate::pipeline::light_pass::{LightPass, LightSource};
@@ -369,13 +370,26 @@ impl Decision<'_> {
     /// The share of the light that reaches `p` on a face of the solid base (outward normal
     /// `n`), by exact rays through the samples from just off the face: the faces lie off the
     /// terrain's surface, where the sweeps, the light buffer and the mesh's rays know nothing.
-    fn on_wall(&self, tin: &SampleGrid, p: DVec3, n: DVec3, to_light: DVec3) -> f64 {
+    fn on_wall(
+        &self,
+        tin: &SampleGrid,
+        holes: Option<&Holes>,
+        p: DVec3,
+        n: DVec3,
+        to_light: DVec3,
+    ) -> f64 {
         let origin = p + n * self.ray_offset;
         let distance = self.light.distance(p);
         let clear = |dir: DVec3| {
+            // Out of a hole first: the rest of the way from over its rim.
+            let from = match holes.map(|h| h.walk(origin, dir, 0.0, None)) {
+                None => origin,
+                Some(HoleExit::Rim(rim)) => rim + dir * self.ray_offset,
+                Some(_) => return false,
+            };
             n.dot(dir) > 0.0
                 && tin
-                    .meet(&Ray { origin, dir }, None)
+                    .meet(&Ray { origin: from, dir }, None)
                     .is_none_or(|m| m.point().distance(origin) > distance)
         };
         self.share_clear(to_light, clear)
@@ -629,7 +643,10 @@ impl ShadowMask {
         };
         let patterned = matches!(occluders, Occluders::Reference(_) | Occluders::Exact(_));
         let tin = samples.map(|s| SampleGrid::with_pyramid(s.dem, s.pyramid, s.exaggeration));
-        let walls = walls.map(|s| SampleGrid::with_pyramid(s.dem, s.pyramid, s.exaggeration));
+        let walls = walls.map(|s| {
+            let grid = SampleGrid::with_pyramid(s.dem, s.pyramid, s.exaggeration);
+            (grid, Holes::new(s.dem, s.exaggeration))
+        });
         let rays_per_pixel = if patterned {
             disc_samples.len().max(1)
         } else {
@@ -671,10 +688,13 @@ impl ShadowMask {
                     }
                     let share = if texel.wall {
                         match &walls {
-                            Some(tin) => {
+                            Some((tin, holes)) => {
                                 counts.rays += 1;
                                 counts.traced += decision.disc_samples.len().max(1);
-                                decision.on_wall(tin, p, n, to_light)
+                                // A face inside a void's hole sees the light only over
+                                // the hole's rim.
+                                let holes = texel.void.then_some(holes);
+                                decision.on_wall(tin, holes, p, n, to_light)
                             }
                             // No cast shadows asked for.
                             None => 1.0,

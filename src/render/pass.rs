@@ -69,8 +69,10 @@ impl Plan {
         let rays_meet_samples = exact || over_samples;
         // A sun steeper than every face can cast no shadow: skip the shadow work entirely
         // (not where rays meet the samples, which may be steeper than a coarser mesh).
+        // The walls of the base's holes at voids stand vertical: any sun can be shadowed.
+        let holes = scene.base.depth.is_some() && scene.base.around_voids;
         let shadows_possible = match light {
-            LightSource::Sun { .. } if rays_meet_samples => true,
+            LightSource::Sun { .. } if rays_meet_samples || holes => true,
             LightSource::Sun { direction } => {
                 let ground = direction.truncate().length();
                 match SunDisc::degrees(scene.sun_radius).radius {

@@ -657,6 +657,17 @@ pub const FLAGS: &[Flag] = &[
             Ok(())
         },
     ),
+    Flag::switch(
+        "base-around-voids",
+        "BOOL",
+        "With --base: holes through the block where the DEM has voids, walled down to its \
+         bottom (rather than the voids' filled heights)",
+        |s| s.base.around_voids.then(|| "true".to_owned()),
+        |s, v| {
+            s.base.around_voids = boolean(v)?;
+            Ok(())
+        },
+    ),
 ];
 
 /// The flag named `name` (without dashes).

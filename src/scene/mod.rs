@@ -338,8 +338,16 @@ pub(crate) fn arbitrary_scene() -> impl proptest::strategy::Strategy<Value = Sce
             north_arrow,
             legend,
         });
-    let base = (proptest::option::of(0.0..5000.0f64), colour())
-        .prop_map(|(depth, colour)| SolidBase { depth, colour });
+    let base = (
+        proptest::option::of(0.0..5000.0f64),
+        colour(),
+        any::<bool>(),
+    )
+        .prop_map(|(depth, colour, around_voids)| SolidBase {
+            depth,
+            colour,
+            around_voids,
+        });
     (
         look,
         quality,

@@ -107,6 +107,10 @@ pub fn plate_and_base(ui: &mut egui::Ui, scene: &mut Scene) {
             color_picker::color_edit_button_rgb(ui, &mut base.colour);
         }
     });
+    if base.depth.is_some() {
+        ui.checkbox(&mut base.around_voids, "Holes at voids")
+            .on_hover_text("Voids cut through the block, walled down to its bottom");
+    }
 }
 
 /// The base's depth when it is first turned on.
