@@ -7,8 +7,7 @@ use clap::Args;
 use demray::carto::overlay::map_view::draw_on_map;
 use demray::carto::plate::draw_map_plate;
 use demray::look::ramp::Ramp;
-use demray::map::{self, MapImage, MapSettings, MapShadows, export, sun};
-use demray::pipeline::shade::Image;
+use demray::map::{self, MapSettings, MapShadows, export, sun};
 
 use super::scene_args::MapArgs;
 use super::{CliResult, DemArgs};
@@ -122,11 +121,7 @@ pub fn run(args: HillshadeArgs) -> CliResult {
     match (&ramp, overlays.is_empty() && plate.is_empty()) {
         (None, true) => export::write_hillshade(&args.output, &image, dem.georef.as_ref())?,
         _ => {
-            let rgb = match &ramp {
-                Some(ramp) => map::colour_map(&dem, &image, ramp),
-                None => image.shade.iter().flat_map(|&s| [s, s, s]).collect(),
-            };
-            let mut still = still_of(&image, &rgb);
+            let mut still = map::picture(&dem, &image, ramp.as_ref());
             draw_on_map(&dem, image.camera, &overlays, drawn_over.labels, &mut still)?;
             if !plate.is_empty() {
                 let drawn = draw_map_plate(&mut still, plate, &dem, &image.camera, ramp.as_ref());
@@ -170,18 +165,6 @@ pub fn run(args: HillshadeArgs) -> CliResult {
         );
     }
     Ok(())
-}
-
-/// The map's RGB pixels as a still, to draw the overlays and the plate on.
-fn still_of(map: &MapImage, rgb: &[u8]) -> Image {
-    Image {
-        width: map.width(),
-        height: map.height(),
-        pixels: rgb
-            .chunks_exact(3)
-            .map(|c| [c[0], c[1], c[2], 255])
-            .collect(),
-    }
 }
 
 fn parse_sun(s: &str) -> Result<[f64; 2], String> {

@@ -37,6 +37,7 @@ use crate::look::ramp::Ramp;
 use crate::look::skyview::{SkyViewError, SkyViewFactor, SkyViewSettings, sky_view_factor};
 use crate::pipeline::light_pass::{LightPass, LightSource, light_views};
 use crate::pipeline::mesh::{Mesh, MeshError};
+use crate::pipeline::shade::Image;
 use crate::pipeline::surface::Surface;
 use crate::scene::angles::direction as sun_direction;
 use crate::support::cancel::{Cancel, Cancelled};
@@ -531,6 +532,24 @@ pub fn colour_map(dem: &Dem, map: &MapImage, ramp: &Ramp) -> Vec<u8> {
             }
         });
     out
+}
+
+/// The pixels of `map`, made of `dem`: coloured by `ramp` where one is given
+/// ([`colour_map`]), else grey; what is drawn over a map (overlays, the plate) is drawn on
+/// this.
+pub fn picture(dem: &Dem, map: &MapImage, ramp: Option<&Ramp>) -> Image {
+    let pixels = match ramp {
+        Some(ramp) => colour_map(dem, map, ramp)
+            .chunks_exact(3)
+            .map(|c| [c[0], c[1], c[2], 255])
+            .collect(),
+        None => map.shade.iter().map(|&s| [s, s, s, 255]).collect(),
+    };
+    Image {
+        width: map.width(),
+        height: map.height(),
+        pixels,
+    }
 }
 
 /// Bilinear interpolation between the four samples around sample coordinates (u, v), which

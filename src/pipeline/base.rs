@@ -26,6 +26,7 @@ use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
 use crate::dem::Dem;
+use crate::map::Bilinear;
 use crate::pipeline::eye_pass::{GBuffer, Texel};
 use crate::support::cancel::{Cancel, Cancelled};
 
@@ -148,17 +149,7 @@ impl<'a> Holes<'a> {
     fn surface(&self, x: f64, y: f64) -> f64 {
         let dem = self.dem;
         let [u, v] = self.grid(x, y);
-        let u = u.clamp(0.0, (dem.width - 1) as f64);
-        let v = v.clamp(0.0, (dem.height - 1) as f64);
-        let (c, r) = (
-            (u.floor() as usize).min(dem.width.saturating_sub(2)),
-            (v.floor() as usize).min(dem.height.saturating_sub(2)),
-        );
-        let (s, t) = (u - c as f64, v - r as f64);
-        let at = |c: usize, r: usize| dem.at(c.min(dem.width - 1), r.min(dem.height - 1)) as f64;
-        let top = at(c, r) * (1.0 - s) + at(c + 1, r) * s;
-        let bottom = at(c, r + 1) * (1.0 - s) + at(c + 1, r + 1) * s;
-        (top * (1.0 - t) + bottom * t) * self.exaggeration
+        Bilinear::at(dem.width, dem.height, u, v).of(&dem.heights) * self.exaggeration
     }
 
     /// Walks `origin + t dir` from `t0`, a point in a void's square, through the void squares

@@ -27,7 +27,7 @@ use demray::dem::Dem;
 use demray::dem::DemError;
 use demray::dem::format::{LoadOptions, load_coarse, load_mosaic_cancellable};
 use demray::look::ramp::Ramp;
-use demray::map::{Highs, MapError, MapImage, MapSettings, MapWindow, colour_map, render_map};
+use demray::map::{Highs, MapError, MapSettings, MapWindow, picture, render_map};
 use demray::pipeline::pixel_samples::Accumulation;
 use demray::pipeline::shade::Image;
 use demray::render::{Backend, BackendChoice, Frame, RenderError, Renderer};
@@ -100,22 +100,6 @@ impl MapView {
             window: None,
             ..self.clone()
         }
-    }
-}
-
-/// The pixels of `map`, made of `dem`: coloured by `ramp` where one is given, else grey.
-fn map_pixels(dem: &Dem, map: &MapImage, ramp: Option<&Ramp>) -> Image {
-    let pixels = match ramp {
-        Some(ramp) => colour_map(dem, map, ramp)
-            .chunks_exact(3)
-            .map(|c| [c[0], c[1], c[2], 255])
-            .collect(),
-        None => map.shade.iter().map(|&s| [s, s, s, 255]).collect(),
-    };
-    Image {
-        width: map.width(),
-        height: map.height(),
-        pixels,
     }
 }
 
@@ -550,7 +534,7 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
                         let start = std::time::Instant::now();
                         match render_map(terrain, &view.settings, &cancel) {
                             Ok(map) => {
-                                let mut image = map_pixels(terrain, &map, ramp.as_ref());
+                                let mut image = picture(terrain, &map, ramp.as_ref());
                                 let overlays = &view.overlays;
                                 if let Err(e) = draw_on_map(
                                     terrain,
