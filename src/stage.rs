@@ -93,6 +93,10 @@ stages! {
     /// The mean normal under every pixel's footprint: neither a light nor a material change
     /// reruns it.
     FootprintNormals => "footprint_normals",
+    /// The share of every pixel's footprint the sun reaches, where a cast shadow's edge may
+    /// cross it (the default method under a sun): neither a material change nor the normals
+    /// rerun it.
+    FootprintShadows => "footprint_shadows",
     /// The sky-view factor of every DEM sample: the ambient light's share (only with sky
     /// light).
     SkyLight => "sky_light",
@@ -100,6 +104,9 @@ stages! {
     Shading => "shading",
     /// Aerial perspective: the air between the eye and the terrain (only with haze).
     Haze => "haze",
+    /// The terrain's outline against the sky, each pixel on it covered by its share of
+    /// terrain (not for the exact method and the reference).
+    Outline => "outline",
     /// The mean of a pixel's samples, the exposure and the encoding into 8-bit pixels.
     Resolve => "resolve",
     /// The overlays' files read and carried into the DEM's local frame, their polygons'

@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use demray::dem::{Crs, Dem, GeoRef};
+use demray::pipeline::eye_pass::GBuffer;
 use demray::pipeline::shade::{LightSpace, Material, Texture};
 use demray::render::{RenderError, Renderer};
 use demray::scene::{Light, Scene};
@@ -80,16 +81,24 @@ fn overhead(texture: Texture) -> Scene {
     }
 }
 
-/// The pixels that show terrain.
+/// The indices of the pixels that show terrain all round them (the outline's take a share
+/// of the sky).
+fn inside_the_outline(gbuffer: &GBuffer) -> Vec<usize> {
+    let (w, h) = (gbuffer.width as usize, gbuffer.height as usize);
+    let seen = |x: usize, y: usize| gbuffer.texels[y * w + x].is_some();
+    (1..h - 1)
+        .flat_map(|y| (1..w - 1).map(move |x| (x, y)))
+        .filter(|&(x, y)| (y - 1..=y + 1).all(|j| (x - 1..=x + 1).all(|i| seen(i, j))))
+        .map(|(x, y)| y * w + x)
+        .collect()
+}
+
+/// The pixels that show terrain, inside the outline.
 fn terrain_pixels(renderer: &Renderer, frame: &demray::Frame) -> Vec<[u8; 4]> {
     let (gbuffer, _) = renderer.last_mask().expect("a render");
-    let pixels: Vec<[u8; 4]> = frame
-        .image
-        .pixels
-        .iter()
-        .zip(&gbuffer.texels)
-        .filter(|(_, t)| t.is_some())
-        .map(|(p, _)| *p)
+    let pixels: Vec<[u8; 4]> = inside_the_outline(&gbuffer)
+        .into_iter()
+        .map(|i| frame.image.pixels[i])
         .collect();
     assert!(
         pixels.len() > 3000,
@@ -197,8 +206,10 @@ fn a_drape_s_north_west_quarter_colours_the_terrain_s_north_west() {
     // their quarter's colour.
     let margin = SIDE as f64 * CELL / 8.0;
     let (mut north_west, mut north_east, mut south) = (Vec::new(), Vec::new(), Vec::new());
-    for (pixel, texel) in frame.image.pixels.iter().zip(&gbuffer.texels) {
-        let Some(texel) = texel else { continue };
+    for i in inside_the_outline(&gbuffer) {
+        let (pixel, Some(texel)) = (&frame.image.pixels[i], &gbuffer.texels[i]) else {
+            continue;
+        };
         let (x, y) = (texel.point.x, texel.point.y);
         if y > margin && x < -margin {
             north_west.push(*pixel);

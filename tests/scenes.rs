@@ -48,6 +48,18 @@ fn render(dem: Dem, scene: &Scene) -> (demray::Frame, Renderer) {
     (frame, r)
 }
 
+/// The pixels that show terrain all round them: the outline's take a share of the sky.
+fn inside_the_outline(frame: &demray::Frame, renderer: &Renderer) -> Vec<[u8; 4]> {
+    let (gbuffer, _) = renderer.last_mask().expect("a render leaves its mask");
+    let (w, h) = (gbuffer.width as usize, gbuffer.height as usize);
+    let seen = |x: usize, y: usize| gbuffer.texels[y * w + x].is_some();
+    (1..h - 1)
+        .flat_map(|y| (1..w - 1).map(move |x| (x, y)))
+        .filter(|&(x, y)| (y - 1..=y + 1).all(|j| (x - 1..=x + 1).all(|i| seen(i, j))))
+        .map(|(x, y)| frame.image.pixels[y * w + x])
+        .collect()
+}
+
 /// A view of a level plane under a white point sun at `altitude` degrees, with ambient 0.1
 /// and diffuse 0.6: its pixels are 0.1 + 0.6 sin(altitude), by hand.
 fn lit_plane_view(altitude: f64) -> Scene {
@@ -76,9 +88,9 @@ fn a_flat_plane_shades_to_ambient_plus_diffuse_times_sin_altitude_everywhere() {
                 samples,
                 ..lit_plane_view(altitude)
             };
-            let (frame, _) = render(flat(64, 64, 10.0), &scene);
+            let (frame, renderer) = render(flat(64, 64, 10.0), &scene);
             let expected = (255.0 * (0.1 + 0.6 * altitude.to_radians().sin())).round() as u8;
-            let terrain: Vec<_> = frame.image.pixels.iter().filter(|p| p[0] == p[2]).collect();
+            let terrain = inside_the_outline(&frame, &renderer);
             assert!(
                 terrain.len() > 5000,
                 "{method:?}: the plane fills too little of the image"
@@ -311,6 +323,115 @@ fn a_step_casts_a_shadow_of_length_h_over_tan_altitude() {
     }
 }
 
+/// Seen from above at 1.25 cells a pixel, the shadow's tip crosses a row of pixels: each
+/// pixel's grey says the share of it the sun reaches, which is the share of its width beyond
+/// h / tan(a), wherever the tip falls within it. One sample at its centre says 0 or 1.
+#[test]
+fn a_shadow_s_edge_covers_its_pixels_by_their_share_in_one_sample() {
+    let (h, cell, altitude) = (100.0f32, 10.0, 45.0f64);
+    let (dark, lit) = (
+        0.1 * 255.0,
+        (0.1 + 0.8 * altitude.to_radians().sin()) * 255.0,
+    );
+    // Eye positions a fraction of a pixel apart, so that the tip falls across a pixel.
+    let mut worst = [0.0f64; 2];
+    for (k, offset) in [0.0, 3.1, 6.3, 9.4].into_iter().enumerate() {
+        let (dem, wall) = step(h, cell);
+        let top_x = (wall as f64 - 1.0 - (dem.width as f64 - 1.0) / 2.0) * cell;
+        let tip = top_x + h as f64 / altitude.to_radians().tan();
+        let eye_x = tip + offset;
+        let scene = Scene {
+            sun_radius: 0.0,
+            size: [200, 100],
+            eye: [eye_x, 0.0, 2500.0],
+            target: [eye_x, 0.0, 0.0],
+            light: Light::Sun {
+                azimuth: 270.0,
+                altitude,
+            },
+            light_colour: [1.0; 3],
+            material: plain(0.1, 0.8, 0.0),
+            ..Scene::default()
+        };
+        let methods = [ShadowMethod::Horizon, ShadowMethod::Exact];
+        for (m, method) in methods.into_iter().enumerate() {
+            let (frame, renderer) = render(
+                dem.clone(),
+                &Scene {
+                    shadows: method,
+                    ..scene.clone()
+                },
+            );
+            let (gbuffer, _) = renderer.last_mask().unwrap();
+            let width = 2500.0 / 200.0;
+            // The middle row, on the low ground from two cells past the wall's foot.
+            let y = 50;
+            for x in 0..200 {
+                let Some(t) = gbuffer.texels[y * 200 + x] else {
+                    continue;
+                };
+                let centre = gbuffer.point(&t).x;
+                if centre - width / 2.0 < top_x + 2.0 * cell || centre > tip + 3.0 * width {
+                    continue;
+                }
+                let share = (frame.image.pixels[y * 200 + x][0] as f64 - dark) / (lit - dark);
+                let expected = ((centre + width / 2.0 - tip) / width).clamp(0.0, 1.0);
+                worst[m] = worst[m].max((share - expected).abs());
+                if m == 0 {
+                    assert!(
+                        (share - expected).abs() <= 0.1,
+                        "eye {k}: the pixel at {centre:.1} m takes {share:.2} of the sun, \
+                         {expected:.2} of it lies beyond the tip at {tip:.1} m"
+                    );
+                }
+            }
+        }
+    }
+    // Somewhere the exact point sample is a pixel's 0 or 1 where a share was due.
+    assert!(worst[0] <= 0.1 && worst[1] > 0.3, "worst errors {worst:?}");
+}
+
+/// A level plain's far edge seen against the sky lies across a row of pixels: each pixel
+/// of that row is the terrain's colour and the sky's in the shares of it below and above the
+/// edge, placed by projecting the edge through the view.
+#[test]
+fn the_terrain_s_outline_covers_its_pixels_by_their_share() {
+    let dem = flat(400, 100, 10.0);
+    let far_edge = (dem.height as f64 - 1.0) / 2.0 * 10.0;
+    for (k, eye_z) in [40.0, 43.0, 46.5, 50.0].into_iter().enumerate() {
+        let scene = Scene {
+            sun_radius: 0.0,
+            size: [160, 90],
+            eye: [0.0, -600.0, eye_z],
+            // Short of the edge, which then lies above the image's centre.
+            target: [0.0, far_edge - 300.0, 0.0],
+            light: Light::Sun {
+                azimuth: 180.0,
+                altitude: 40.0,
+            },
+            light_colour: [1.0; 3],
+            material: plain(0.1, 0.8, 0.0),
+            ..Scene::default()
+        };
+        let view = demray::render::eye_view(&scene, 160, 90).unwrap();
+        let (frame, _) = render(dem.clone(), &scene);
+        let green = |x: usize, y: usize| frame.image.pixels[y * 160 + x][1] as f64;
+        // The edge runs level across the image, square to the line of sight.
+        let (_, edge_y, _) = view.project(glam::DVec3::new(0.0, far_edge, 0.0)).unwrap();
+        for x in [40, 80, 120] {
+            let row = edge_y.floor() as usize;
+            let expected = row as f64 + 1.0 - edge_y;
+            let (sky, ground) = (green(x, row - 2), green(x, row + 2));
+            let share = (green(x, row) - sky) / (ground - sky);
+            assert!(
+                (share - expected).abs() <= 0.1,
+                "eye {k}, column {x}: the edge at row {edge_y:.2} leaves {expected:.2} of \
+                 pixel row {row} to the terrain; it shows {share:.2} ({sky} sky, {ground} ground)"
+            );
+        }
+    }
+}
+
 #[test]
 fn the_eye_straight_above_the_target_renders_north_up() {
     // A ramp rising to the north: seen from straight above, the top of the image is higher.
@@ -369,7 +490,7 @@ fn stages_are_reused_when_their_inputs_do_not_change() {
     let shaded = r
         .render(&material, &demray::Cancel::never(), &mut |_| {})
         .unwrap();
-    assert_eq!(shaded.stats.ran(), vec!["shading", "resolve"]);
+    assert_eq!(shaded.stats.ran(), vec!["shading", "outline", "resolve"]);
     let mut light = material.clone();
     light.light = Light::Sun {
         azimuth: 100.0,
@@ -380,7 +501,14 @@ fn stages_are_reused_when_their_inputs_do_not_change() {
         .unwrap();
     assert_eq!(
         relit.stats.ran(),
-        vec!["horizon", "shadows", "shading", "resolve"]
+        vec![
+            "horizon",
+            "shadows",
+            "footprint_shadows",
+            "shading",
+            "outline",
+            "resolve"
+        ]
     );
     let mut moved = light.clone();
     moved.eye[0] += 10.0;
@@ -395,7 +523,9 @@ fn stages_are_reused_when_their_inputs_do_not_change() {
             "colours",
             "shadows",
             "footprint_normals",
+            "footprint_shadows",
             "shading",
+            "outline",
             "resolve"
         ]
     );
@@ -762,6 +892,7 @@ fn the_light_pass_draws_only_what_the_eye_sees() {
             "shadows",
             "footprint_normals",
             "shading",
+            "outline",
             "resolve"
         ]
     );
@@ -933,7 +1064,10 @@ fn no_haze_runs_no_air_and_haze_taken_away_gives_the_same_pixels_back() {
         haze: 5.0,
         ..scene.clone()
     });
-    assert_eq!(hazy.stats.ran(), vec!["shading", "haze", "resolve"]);
+    assert_eq!(
+        hazy.stats.ran(),
+        vec!["shading", "haze", "outline", "resolve"]
+    );
     assert_ne!(hazy.image, clear.image);
     assert!(hazy.image.pixels.iter().all(|p| p[3] == 255));
     assert_eq!(draw(&scene).image, clear.image);

@@ -230,24 +230,19 @@ impl MeanNormals {
         exact: Vec3,
     ) -> FootprintNormal {
         let (u, v) = self.sample_coordinates(p);
-        let plane = exact.as_dvec3();
-        // Ray differentials: where the rays a pixel over meet the plane, in samples.
-        let step = |dx: f64, dy: f64| -> (f64, f64) {
-            let ray = view.ray(sx + dx * scale, sy + dy * scale);
-            let along = plane.dot(ray.dir);
-            let t = plane.dot(p - ray.origin) / along;
-            let (hu, hv) = self.sample_coordinates(ray.origin + ray.dir * t);
-            let d = (hu - u, hv - v);
-            // Edge-on, or behind: the footprint is as long as the terrain.
-            let most = (self.width + self.height) as f64;
-            if along.abs() < 1e-9 || t.is_nan() || t <= 0.0 || !d.0.is_finite() || !d.1.is_finite()
-            {
-                (most, 0.0)
-            } else {
-                (d.0.clamp(-most, most), d.1.clamp(-most, most))
-            }
+        // Ray differentials in samples (v south); edge-on, or behind, the footprint is as long
+        // as the terrain.
+        let most = (self.width + self.height) as f64;
+        let in_samples = |d: Option<DVec3>| match d {
+            Some(d) => (
+                (d.x / self.cell[0]).clamp(-most, most),
+                (-d.y / self.cell[1]).clamp(-most, most),
+            ),
+            None => (most, 0.0),
         };
-        let (a, b) = (step(1.0, 0.0), step(0.0, 1.0));
+        let [a, b] = view
+            .footprint_on_plane((sx, sy), p, exact.as_dvec3(), scale)
+            .map(in_samples);
         let (la, lb) = (a.0.hypot(a.1), b.0.hypot(b.1));
         let (major, minor, major_len) = if la >= lb { (a, b, la) } else { (b, a, lb) };
         let exact = FootprintNormal::of(exact);

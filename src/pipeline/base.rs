@@ -27,6 +27,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::dem::Dem;
 use crate::map::Bilinear;
+use crate::pipeline::camera::Ray;
 use crate::pipeline::eye_pass::{GBuffer, Texel};
 use crate::support::cancel::{Cancel, Cancelled};
 
@@ -91,6 +92,23 @@ struct Block<'a> {
     half: [f64; 2],
     bottom: f64,
     exaggeration: f64,
+}
+
+impl Block<'_> {
+    fn of<'a>(dem: &'a Dem, settings: &BaseSettings) -> Block<'a> {
+        let (width, height) = dem.extent();
+        Block {
+            dem,
+            half: [width / 2.0, height / 2.0],
+            bottom: settings.bottom,
+            exaggeration: settings.exaggeration,
+        }
+    }
+}
+
+/// Whether a ray meets an outer face of the block that `settings` stands under `dem`.
+pub fn base_meets(dem: &Dem, settings: &BaseSettings, ray: &Ray) -> bool {
+    Block::of(dem, settings).meet(ray.origin, ray.dir).is_some()
 }
 
 /// A face met: how far along the ray, where, and its outward normal.
@@ -318,13 +336,7 @@ pub fn with_base(
     reuse: Option<GBuffer>,
     cancel: &Cancel,
 ) -> Result<GBuffer, Cancelled> {
-    let (width, height) = dem.extent();
-    let block = Block {
-        dem,
-        half: [width / 2.0, height / 2.0],
-        bottom: settings.bottom,
-        exaggeration: settings.exaggeration,
-    };
+    let block = Block::of(dem, settings);
     let holes = settings
         .around_voids
         .then(|| Holes::new(dem, settings.exaggeration));

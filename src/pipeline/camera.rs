@@ -286,6 +286,27 @@ impl View {
         if step.is_nan() { f64::INFINITY } else { step }
     }
 
+    /// Where the rays `scale` pixels right of and below image point (sx, sy) meet the plane
+    /// through `p` with `normal`, as offsets from `p` (ray differentials): the sides of the
+    /// parallelogram that a region `scale` pixels wide there covers. None for a ray that runs
+    /// along the plane or meets it behind the eye.
+    pub fn footprint_on_plane(
+        &self,
+        (sx, sy): (f64, f64),
+        p: DVec3,
+        normal: DVec3,
+        scale: f64,
+    ) -> [Option<DVec3>; 2] {
+        let offset = |dx: f64, dy: f64| {
+            let ray = self.ray(sx + dx * scale, sy + dy * scale);
+            let along = normal.dot(ray.dir);
+            let t = normal.dot(p - ray.origin) / along;
+            let d = ray.origin + ray.dir * t - p;
+            (along.abs() >= 1e-9 && t > 0.0 && d.is_finite()).then_some(d)
+        };
+        [offset(1.0, 0.0), offset(0.0, 1.0)]
+    }
+
     /// The ray through a point of the image (in pixels; pixel centres at k + 0.5).
     pub fn ray(&self, sx: f64, sy: f64) -> Ray {
         let [scale_x, scale_y] = self.scale();

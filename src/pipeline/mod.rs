@@ -12,10 +12,12 @@
 pub mod base;
 pub mod camera;
 pub mod eye_pass;
+pub mod footprint_shadows;
 pub mod light_pass;
 pub mod mesh;
 pub mod pixel_samples;
 pub mod raster;
 pub mod shade;
 pub mod shadow;
+pub mod silhouettes;
 pub mod surface;

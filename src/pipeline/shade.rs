@@ -26,6 +26,7 @@ use crate::look::atmosphere::Atmosphere;
 use crate::look::drape::Drape;
 use crate::look::ramp::Tints;
 use crate::pipeline::eye_pass::GBuffer;
+use crate::pipeline::footprint_shadows::facing_sun;
 use crate::pipeline::light_pass::LightSource;
 use crate::pipeline::shadow::ShadowMask;
 
@@ -182,7 +183,7 @@ fn clamped_cosine(normals: &FootprintNormal, l: Vec3) -> f32 {
 
 /// The standard normal distribution's cumulative function (Abramowitz and Stegun 7.1.26 for
 /// erf, within 1.5e-7).
-fn normal_cdf(x: f32) -> f32 {
+pub(crate) fn normal_cdf(x: f32) -> f32 {
     let z = x.abs() / std::f32::consts::SQRT_2;
     let t = 1.0 / (1.0 + 0.327_591_1 * z);
     let poly = t
@@ -433,16 +434,27 @@ pub struct Radiance {
 /// The share of the ambient light reaching a terrain point (in the local frame), 0 to 1.
 pub type AmbientShare<'a> = dyn Fn(DVec3) -> f32 + Sync + 'a;
 
+/// What shading reads over each pixel's footprint rather than at its centre.
+#[derive(Clone, Copy)]
+pub struct Footprints<'a> {
+    /// The normals under each pixel (used with smooth normals).
+    pub normals: &'a [FootprintNormal],
+    /// The share of each pixel's footprint the light reaches, faces turned from it counted
+    /// unlit (see [`crate::pipeline::footprint_shadows`]); none: the mask's decision, a face
+    /// turned away taking its neighbours' cast light.
+    pub sunlit: Option<&'a [f32]>,
+}
+
 /// Shades every pixel of the G-buffer: terrain by the lighting model in the pixel's colour
-/// of `colours` (its ambient term scaled by `ambient_share` where given) with smooth normals
-/// the mean normals under the pixels' footprints where `footprint_normals` gives them, the
-/// rest as sky: the air's along `rays(pixel)` under haze, else the plain sky `colours` holds.
+/// of `colours` (its ambient term scaled by `ambient_share` where given), with smooth normals
+/// and the light over the pixels' footprints where `footprints` gives them, the rest as sky:
+/// the air's along `rays(pixel)` under haze, else the plain sky `colours` holds.
 pub fn shade(
     gbuffer: &GBuffer,
     mask: &ShadowMask,
     lighting: &Lighting,
     colours: &[Vec3],
-    footprint_normals: Option<&[FootprintNormal]>,
+    footprints: Option<Footprints>,
     rays: &(dyn Fn(usize) -> DVec3 + Sync),
     ambient_share: Option<&AmbientShare>,
 ) -> Radiance {
@@ -458,14 +470,24 @@ pub fn shade(
             },
             Some(t) => {
                 let point = gbuffer.point(t);
-                let normal = match (lighting.normals, footprint_normals) {
-                    (Normals::Smooth, Some(under)) => under[i],
+                let normal = match (lighting.normals, footprints) {
+                    (Normals::Smooth, Some(under)) => under.normals[i],
                     (Normals::Smooth, None) => FootprintNormal::of(t.smooth_normal),
                     (Normals::Flat, _) => FootprintNormal::of(t.flat_normal),
                 };
                 let to_eye = (gbuffer.eye - point).normalize_or(DVec3::Z).as_vec3();
-                let sunlit = match footprint_normals {
-                    Some(_) if mask.faces_away[i] => neighbours_cast_light(gbuffer, mask, i),
+                let sunlit = match footprints.map(|f| f.sunlit) {
+                    // The clamped cosine leaves out the faces turned away already.
+                    Some(Some(share)) => {
+                        let l = lighting.light.toward(point).as_vec3();
+                        let facing = facing_sun(&normal, l);
+                        if facing > 1e-3 {
+                            (share[i] / facing).min(1.0)
+                        } else {
+                            share[i]
+                        }
+                    }
+                    Some(None) if mask.faces_away[i] => neighbours_cast_light(gbuffer, mask, i),
                     _ => mask.sunlit[i],
                 };
                 let under_water =

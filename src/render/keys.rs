@@ -94,6 +94,14 @@ pub(super) struct FootprintSettings {
 }
 impl Settings for FootprintSettings {}
 
+/// The footprints the sun's share is read over, and the sun's disc, whose penumbrae it reads.
+#[derive(Clone, Debug, PartialEq)]
+pub(super) struct FootprintShadowSettings {
+    pub(super) scale: f64,
+    pub(super) disc: SunDisc,
+}
+impl Settings for FootprintShadowSettings {}
+
 /// Rays from the eye against the DEM's own samples.
 #[derive(Clone, Debug, PartialEq)]
 pub(super) struct EyeRays {

@@ -118,12 +118,13 @@ pub fn eye_view(scene: &Scene, width: u32, height: u32) -> Result<View, CameraEr
 }
 
 /// The stages that depend on the view or the light: what [`Renderer::forget_frame`] drops.
-const PER_FRAME: [Stage; 10] = [
+const PER_FRAME: [Stage; 11] = [
     Stage::EyePass,
     Stage::GBuffer,
     Stage::Base,
     Stage::Colours,
     Stage::FootprintNormals,
+    Stage::FootprintShadows,
     Stage::SweepGrid,
     Stage::Horizon,
     Stage::LightFocus,
@@ -326,8 +327,9 @@ impl Renderer {
         let eye = pass.eye(&plan, &mesh, view)?;
         let colours = pass.colours(&eye.gbuffer, drape.as_ref(), colour_settings)?;
         let shadows = pass.shadows(&plan, &mesh, &eye, self.focus_light)?;
-        let normals = pass.footprint_normals(&plan, &eye)?;
-        let radiance = pass.shade(light, &mesh, &eye, &shadows.mask, &colours, normals)?;
+        let footprints = pass.footprints(&plan, &mesh, &eye, &shadows)?;
+        let mut radiance = pass.shade(light, &mesh, &eye, &shadows.mask, &colours, footprints)?;
+        pass.outline(&plan, &mesh, &eye, &mut radiance)?;
         // The cache is free again once the stage times are taken: what it holds goes in the
         // statistics.
         let stages = std::mem::take(&mut pass.run.times);

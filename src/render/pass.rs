@@ -15,17 +15,19 @@ use crate::look::atmosphere::Atmosphere;
 use crate::look::drape::Drape;
 use crate::look::ramp::Ramp;
 use crate::look::skyview::{SkyViewError, SkyViewFactor, SkyViewSettings, sky_view_factor};
-use crate::pipeline::base::{BaseSettings, with_base};
-use crate::pipeline::camera::View;
+use crate::pipeline::base::{BaseSettings, base_meets, with_base};
+use crate::pipeline::camera::{Ray, View};
 use crate::pipeline::eye_pass::{GBuffer, Visibility};
+use crate::pipeline::footprint_shadows::sunlit_over_footprints;
 use crate::pipeline::light_pass::{Focus, LightPass, LightSource};
 use crate::pipeline::mesh::{Heights, Mesh};
 use crate::pipeline::raster::Detail;
 use crate::pipeline::shade::{
-    AmbientShare, ColourSettings, Lighting, Normals, Radiance, Texture, shade, surface_colours,
-    through_air,
+    AmbientShare, ColourSettings, Footprints, Lighting, Normals, Radiance, Texture, shade,
+    surface_colours, through_air,
 };
 use crate::pipeline::shadow::{Samples, ShadowMask, ShadowMethod, SunDisc};
+use crate::pipeline::silhouettes::cover_outline;
 use crate::pipeline::surface::Surface;
 use crate::scene::Scene;
 use crate::stage::{Product, Run, Stage};
@@ -34,9 +36,9 @@ use crate::support::cancel::Cancel;
 use super::RenderError;
 use super::backend::{self, Backend, GpuMesh};
 use super::keys::{
-    DrapeFile, EyeRays, EyeSettings, FootprintSettings, LightPassSettings, LightViews,
-    MeshSettings, NormalTableSettings, PyramidSettings, SampleRays, ShadowSettings, ShadowSource,
-    SunSettings,
+    DrapeFile, EyeRays, EyeSettings, FootprintSettings, FootprintShadowSettings, LightPassSettings,
+    LightViews, MeshSettings, NormalTableSettings, PyramidSettings, SampleRays, ShadowSettings,
+    ShadowSource, SunSettings,
 };
 
 /// The normals' summed-area table takes at most this share of the memory budget (beyond it,
@@ -108,6 +110,12 @@ pub(super) struct Eye {
     /// The eye pass over the mesh, where rays do not meet the samples.
     pub(super) visibility: Option<Product<Visibility>>,
     pub(super) gbuffer: Product<GBuffer>,
+}
+
+/// What shading reads over the pixels' footprints (see [`Pass::footprints`]).
+pub(super) struct FootprintProducts {
+    normals: Product<Vec<FootprintNormal>>,
+    sunlit: Option<Product<Vec<f32>>>,
 }
 
 /// What the shadow stages made.
@@ -444,14 +452,17 @@ impl Pass<'_> {
         })
     }
 
-    /// The mean normal under each pixel's footprint, with smooth normals: what the pixel
-    /// covers rather than the point at its sample. Not for the exact method and the
-    /// reference, the exact answers that jittered samples converge to.
-    pub(super) fn footprint_normals(
+    /// What shading reads over each pixel's footprint, with smooth normals: the mean normal
+    /// under it, what the pixel covers rather than the point at its sample, and under the
+    /// default method's sweep the share of it the sun reaches. Not for the exact method and
+    /// the reference, the exact answers that jittered samples converge to.
+    pub(super) fn footprints(
         &mut self,
         plan: &Plan,
+        mesh: &Product<Mesh>,
         eye: &Eye,
-    ) -> Result<Option<Product<Vec<FootprintNormal>>>, RenderError> {
+        shadows: &Shadows,
+    ) -> Result<Option<FootprintProducts>, RenderError> {
         let scene = self.scene;
         if scene.normals != Normals::Smooth || plan.exact || plan.traced {
             return Ok(None);
@@ -472,17 +483,38 @@ impl Pass<'_> {
                 ))
             },
         );
+        let scale = 1.0 / scene.samples.max(1) as f64;
         let Ok(normals) = self.run.run(
             Stage::FootprintNormals,
             (&eye.gbuffer, &table),
-            FootprintSettings {
-                scale: 1.0 / scene.samples.max(1) as f64,
-            },
+            FootprintSettings { scale },
             |(gbuffer, table), s, old, _| {
                 Ok::<_, Infallible>(table.under_pixels(gbuffer, s.scale, old))
             },
         );
-        Ok(Some(normals))
+        let horizon = match &shadows.source {
+            ShadowSource::Horizon(horizon, _) | ShadowSource::HorizonOverSamples(horizon, _) => {
+                Some(horizon)
+            }
+            _ => None,
+        };
+        let sunlit = horizon.map(|horizon| {
+            let Ok(sunlit) = self.run.run(
+                Stage::FootprintShadows,
+                (&eye.gbuffer, &shadows.mask, mesh, horizon),
+                FootprintShadowSettings {
+                    scale,
+                    disc: SunDisc::degrees(scene.sun_radius),
+                },
+                |(gbuffer, mask, mesh, horizon), s, _, _| {
+                    Ok::<_, Infallible>(sunlit_over_footprints(
+                        gbuffer, mask, mesh, horizon, s.disc, s.scale,
+                    ))
+                },
+            );
+            sunlit
+        });
+        Ok(Some(FootprintProducts { normals, sunlit }))
     }
 
     /// The sky light (when the scene has some), shading and the haze: the sample's colours.
@@ -493,7 +525,7 @@ impl Pass<'_> {
         eye: &Eye,
         mask: &ShadowMask,
         colours: &[glam::Vec3],
-        normals: Option<Product<Vec<FootprintNormal>>>,
+        footprints: Option<FootprintProducts>,
     ) -> Result<Radiance, RenderError> {
         let scene = self.scene;
         let sky_view = self.sky_light()?;
@@ -512,13 +544,16 @@ impl Pass<'_> {
         let rays = sky_rays(&eye.view, eye.view.width);
         let gbuffer = &eye.gbuffer;
         let mut radiance = self.run.always(Stage::Shading, || {
-            let normals = normals.as_deref().map(|n| n.as_slice());
+            let footprints = footprints.as_ref().map(|f| Footprints {
+                normals: &f.normals,
+                sunlit: f.sunlit.as_deref().map(|s| s.as_slice()),
+            });
             shade(
                 gbuffer,
                 mask,
                 &lighting,
                 colours,
-                normals,
+                footprints,
                 &rays,
                 ambient_share,
             )
@@ -528,6 +563,44 @@ impl Pass<'_> {
                 .always(Stage::Haze, || through_air(&mut radiance, gbuffer, air));
         }
         Ok(radiance)
+    }
+
+    /// The terrain's outline against the sky covered by its share of each pixel, tested
+    /// by rays against what the eye's rays meet: the samples where they meet them, else the
+    /// mesh (and the solid base). Not for the exact method and the reference, whose
+    /// jittered samples converge to it.
+    pub(super) fn outline(
+        &mut self,
+        plan: &Plan,
+        mesh: &Product<Mesh>,
+        eye: &Eye,
+        radiance: &mut Radiance,
+    ) -> Result<(), RenderError> {
+        let scene = self.scene;
+        if plan.exact || plan.traced {
+            return Ok(());
+        }
+        let samples = eye.pyramid.as_ref().filter(|_| plan.rays_meet_samples);
+        let hierarchy = match samples {
+            Some(_) => None,
+            None => Some(bvh(&mut self.run, mesh)?),
+        };
+        let tin = samples.map(|p| SampleGrid::with_pyramid(self.dem, p, scene.exaggeration));
+        let base = BaseSettings::of(&scene.base, self.dem, scene.exaggeration);
+        let dem = &**self.dem;
+        let meets = |ray: &Ray| {
+            base.as_ref().is_some_and(|b| base_meets(dem, b, ray))
+                || match (&tin, &hierarchy) {
+                    (Some(tin), _) => tin.meet(ray, None).is_some(),
+                    (None, Some(bvh)) => bvh.occluded(mesh, ray, 0.0, f64::INFINITY, u32::MAX),
+                    (None, None) => false,
+                }
+        };
+        let scale = 1.0 / scene.samples.max(1) as f64;
+        self.run.always(Stage::Outline, || {
+            cover_outline(radiance, &eye.gbuffer, &meets, scale)
+        });
+        Ok(())
     }
 
     /// The sky-view factor, with sky light: it depends on the DEM and the exaggeration

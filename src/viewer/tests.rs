@@ -417,7 +417,7 @@ fn a_material_change_only_reshades() {
     assert!((harness.state().scene().material.diffuse[0] - 0.3).abs() < 1e-6);
     assert_eq!(
         ran(&harness),
-        ["shading", "resolve"],
+        ["shading", "outline", "resolve"],
         "the sweep, eye pass and shadows are reused"
     );
     let after = shown_pixels(&harness);
@@ -1214,7 +1214,7 @@ fn after_a_rest_a_material_change_still_only_reshades() {
     };
     assert_eq!(
         frame.stats.ran(),
-        ["shading", "resolve"],
+        ["shading", "outline", "resolve"],
         "the sweep, eye pass and shadows of the view are reused"
     );
 }

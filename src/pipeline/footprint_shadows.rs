@@ -1,0 +1,153 @@
+//! Cast shadows across each pixel's footprint. Where a shadow's edge crosses a pixel, the eye
+//! sees the mean of the terrain under it, part lit and part not: one point's yes or no at the
+//! pixel's centre makes the edge a staircase and turns small shadows to grain. Here the share
+//! of the footprint the sun reaches is read from the sun's sweep, whose clearances (under a
+//! disc, its margins) are interpolated at 4 x 4 points spread over the footprint, the
+//! parallelogram the pixel covers on the plane of the surface there.
+//!
+//! Only pixels beside a different decision (or in a penumbra) are read again: elsewhere the
+//! whole footprint shares the centre's answer. The share counts the parts of the footprint
+//! that face away from the sun as unlit, which they are; shading, whose clamped cosine over
+//! the footprint's normals leaves them out already, divides by the share that faces the sun
+//! (see [`facing_sun`]).
+
+use glam::{DVec3, Vec3};
+use rayon::prelude::*;
+
+use crate::accel::mean_normals::FootprintNormal;
+use crate::accel::sun_sweep::{SunSweep, disc_share};
+use crate::pipeline::eye_pass::GBuffer;
+use crate::pipeline::mesh::Mesh;
+use crate::pipeline::shade::normal_cdf;
+use crate::pipeline::shadow::{ShadowMask, SunDisc};
+
+/// Points read across a footprint along each of its sides.
+const POINTS_PER_SIDE: usize = 4;
+
+/// A neighbour whose share of the light differs by more than this marks a shadow's edge.
+const EDGE_STEP: f32 = 1.0 / 64.0;
+
+/// The most mesh spacings a footprint's side spans when read: a footprint seen edge-on is
+/// as long as the terrain, and its mean there is the centre's.
+const MOST_SPACINGS: f64 = 16.0;
+
+/// The share of each pixel's footprint, `scale` pixels wide, that the sun reaches under
+/// `horizon` (the sweep over `mesh`), where a shadow's edge may cross it; `mask.sunlit`
+/// elsewhere.
+pub fn sunlit_over_footprints(
+    gbuffer: &GBuffer,
+    mask: &ShadowMask,
+    mesh: &Mesh,
+    horizon: &SunSweep,
+    disc: SunDisc,
+    scale: f64,
+) -> Vec<f32> {
+    let w = gbuffer.width.max(1) as usize;
+    let most = MOST_SPACINGS * mesh.spacing[0].max(mesh.spacing[1]);
+    gbuffer
+        .texels
+        .par_iter()
+        .enumerate()
+        .map(|(i, texel)| {
+            let Some(t) = texel else { return 0.0 };
+            if t.wall || !beside_an_edge(gbuffer, mask, i) {
+                return mask.sunlit[i];
+            }
+            let centre = ((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
+            let sides =
+                gbuffer
+                    .view
+                    .footprint_on_plane(centre, t.point, t.smooth_normal.as_dvec3(), scale);
+            let [Some(a), Some(b)] = sides.map(|s| s.map(|s| s.clamp_length_max(most))) else {
+                return mask.sunlit[i];
+            };
+            // The footprint's corners first: where they agree, so does all of it, but for
+            // shadows too small to reach a corner.
+            let corners = [(-0.5, -0.5), (0.5, -0.5), (-0.5, 0.5), (0.5, 0.5)]
+                .map(|(s, r)| light_at(horizon, mesh, t.point + a * s + b * r, disc));
+            match corners {
+                [Some(c), ..]
+                    if (c == 0.0 || c == 1.0) && corners.iter().all(|k| *k == Some(c)) =>
+                {
+                    c as f32
+                }
+                _ => share_over(horizon, mesh, disc, t.point, [a, b], POINTS_PER_SIDE)
+                    .map_or(mask.sunlit[i], |share| share as f32),
+            }
+        })
+        .collect()
+}
+
+/// The mean share of the sun at `per_side` x `per_side` points spread evenly over the
+/// parallelogram with sides `sides` centred on `centre`; None where none lies on the mesh.
+fn share_over(
+    horizon: &SunSweep,
+    mesh: &Mesh,
+    disc: SunDisc,
+    centre: DVec3,
+    [a, b]: [DVec3; 2],
+    per_side: usize,
+) -> Option<f64> {
+    let n = per_side as f64;
+    let (mut sum, mut read) = (0.0, 0);
+    for r in 0..per_side {
+        for s in 0..per_side {
+            let q = centre + a * ((s as f64 + 0.5) / n - 0.5) + b * ((r as f64 + 0.5) / n - 0.5);
+            if let Some(light) = light_at(horizon, mesh, q, disc) {
+                sum += light;
+                read += 1;
+            }
+        }
+    }
+    (read > 0).then(|| sum / read as f64)
+}
+
+/// Whether pixel `i` or one of its eight neighbours lies in a penumbra, or beside a
+/// different decision or a face turned the other way (the sky counts as a shadow).
+fn beside_an_edge(gbuffer: &GBuffer, mask: &ShadowMask, i: usize) -> bool {
+    let (w, h) = (gbuffer.width as usize, gbuffer.height as usize);
+    let (x, y) = (i % w.max(1), i / w.max(1));
+    let (own, away) = (mask.sunlit[i], mask.faces_away[i]);
+    if own > 0.0 && own < 1.0 {
+        return true;
+    }
+    for ny in y.saturating_sub(1)..(y + 2).min(h) {
+        for nx in x.saturating_sub(1)..(x + 2).min(w) {
+            let j = ny * w + nx;
+            if (mask.sunlit[j] - own).abs() > EDGE_STEP || mask.faces_away[j] != away {
+                return true;
+            }
+        }
+    }
+    false
+}
+
+/// The share of the sun the sweep gives point `q` (its clearances or margins interpolated
+/// across its cell), or None off the mesh.
+fn light_at(horizon: &SunSweep, mesh: &Mesh, q: DVec3, disc: SunDisc) -> Option<f64> {
+    let cell = horizon.cell(mesh.grid_position(q))?;
+    let (fu, fv) = (cell.fu, cell.fv);
+    let across = |v: [f64; 4]| {
+        (v[0] * (1.0 - fu) + v[1] * fu) * (1.0 - fv) + (v[2] * (1.0 - fu) + v[3] * fu) * fv
+    };
+    match horizon.disc_corners(cell) {
+        Some(corners) if disc.radius > 0.0 => {
+            let tolerance = horizon.tolerance(q.z);
+            let margin = across(corners.map(|c| horizon.margin(c, tolerance).estimate));
+            Some(disc_share(margin, disc.radius))
+        }
+        _ => Some(disc_share(across(horizon.corners(cell)), 0.0)),
+    }
+}
+
+/// The share of a footprint's normals that face the light along `l`: n . l spread as a
+/// normal distribution of their mean and variance along l, as shading's clamped cosine takes
+/// it.
+pub fn facing_sun(normals: &FootprintNormal, l: Vec3) -> f32 {
+    let mu = normals.mean.dot(l);
+    let sigma = normals.variance_along(l).sqrt();
+    if sigma < 1e-4 {
+        return if mu > 0.0 { 1.0 } else { 0.0 };
+    }
+    normal_cdf(mu / sigma)
+}

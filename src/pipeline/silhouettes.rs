@@ -1,0 +1,175 @@
+//! The terrain's outline against the sky, each pixel covered by its share of terrain. One
+//! sample at a pixel's centre makes the outline a staircase between the terrain's colour and
+//! the sky's, the largest errors of a picture against what the eye sees. At each pixel on
+//! the outline, rays bisect the pixel along the outline's normal (from the terrain mask
+//! around it) to place the outline within the pixel, and the pixel takes the terrain's and
+//! the sky's colours in the shares of its square on either side of that line.
+
+use glam::{DVec2, Vec3};
+use rayon::prelude::*;
+
+use crate::pipeline::camera::Ray;
+use crate::pipeline::eye_pass::GBuffer;
+use crate::pipeline::shade::Radiance;
+
+/// Halvings of the interval along the normal that place the outline: to a sixteenth of the
+/// pixel's width across it.
+const BISECTIONS: usize = 3;
+
+/// Whether a ray from the eye meets the terrain (or anything drawn in front of the sky).
+pub type Meets<'a> = dyn Fn(&Ray) -> bool + Sync + 'a;
+
+/// Covers each pixel of `radiance` (of `gbuffer`'s view) on the terrain's outline by the
+/// share of its region, `scale` pixels wide about its sample point, that rays tested by
+/// `meets` find terrain in: the terrain's colour (the pixel's own, or its neighbour's across
+/// the outline) and the sky's in those shares.
+pub fn cover_outline(radiance: &mut Radiance, gbuffer: &GBuffer, meets: &Meets, scale: f64) {
+    let (w, h) = (gbuffer.width as usize, gbuffer.height as usize);
+    let inside = |x: isize, y: isize| x >= 0 && y >= 0 && (x as usize) < w && (y as usize) < h;
+    let seen: Vec<bool> = gbuffer.texels.par_iter().map(Option::is_some).collect();
+    // Beyond the image's edge as sky.
+    let terrain = |x: isize, y: isize| inside(x, y) && seen[y as usize * w + x as usize];
+    let covered: Vec<(usize, Vec3)> = (0..w * h)
+        .into_par_iter()
+        .filter_map(|i| {
+            let (x, y) = ((i % w) as isize, (i / w) as isize);
+            let own = seen[i];
+            // Most pixels lie wholly on one side: their row's neighbours say so at once.
+            if terrain(x - 1, y) == own
+                && terrain(x + 1, y) == own
+                && terrain(x, y - 1) == own
+                && terrain(x, y + 1) == own
+                && terrain(x - 1, y - 1) == own
+                && terrain(x + 1, y + 1) == own
+                && terrain(x - 1, y + 1) == own
+                && terrain(x + 1, y - 1) == own
+            {
+                return None;
+            }
+            // The gradient of the terrain mask over the 3 x 3 around: toward the terrain.
+            let mut gradient = DVec2::ZERO;
+            let mut mixed = false;
+            for dy in -1..=1 {
+                for dx in -1..=1 {
+                    let here = terrain(x + dx, y + dy);
+                    mixed |= here != own;
+                    let weight = if dx == 0 || dy == 0 { 2.0 } else { 1.0 };
+                    if here {
+                        gradient += DVec2::new(dx as f64, dy as f64) * weight;
+                    }
+                }
+            }
+            let normal = gradient.try_normalize().filter(|_| mixed)?;
+            let centre = DVec2::new(x as f64 + 0.5, y as f64 + 0.5);
+            let at = |s: f64| {
+                let p = centre + normal * s;
+                meets(&gbuffer.view.ray(p.x, p.y))
+            };
+            // The square's half-extent along the normal.
+            let reach = 0.5 * scale * (normal.x.abs() + normal.y.abs());
+            // The outline lies between a point with terrain and one without, or not in the
+            // pixel at all.
+            let (mut sky, mut ground) = if own { (-reach, 0.0) } else { (0.0, reach) };
+            if at(if own { sky } else { ground }) == own {
+                return None;
+            }
+            for _ in 0..BISECTIONS {
+                let mid = 0.5 * (sky + ground);
+                if at(mid) {
+                    ground = mid;
+                } else {
+                    sky = mid;
+                }
+            }
+            let share = share_beyond(normal * scale, 0.5 * (sky + ground) / scale) as f32;
+            // The colour across the outline: of the neighbour there most nearly along the
+            // normal.
+            let across = |toward: DVec2, want_terrain: bool| {
+                let mut best: Option<(f64, usize)> = None;
+                for dy in -1..=1isize {
+                    for dx in -1..=1isize {
+                        let alignment = DVec2::new(dx as f64, dy as f64)
+                            .normalize_or_zero()
+                            .dot(toward);
+                        if (dx, dy) != (0, 0)
+                            && inside(x + dx, y + dy)
+                            && terrain(x + dx, y + dy) == want_terrain
+                            && best.is_none_or(|(b, _)| alignment > b)
+                        {
+                            best = Some((alignment, (y + dy) as usize * w + (x + dx) as usize));
+                        }
+                    }
+                }
+                best.map(|(_, j)| radiance.pixels[j])
+            };
+            let here = radiance.pixels[i];
+            let (ground_colour, sky_colour) = if own {
+                (here, across(-normal, false)?)
+            } else {
+                (across(normal, true)?, here)
+            };
+            Some((i, ground_colour * share + sky_colour * (1.0 - share)))
+        })
+        .collect();
+    for (i, colour) in covered {
+        radiance.pixels[i] = colour;
+    }
+}
+
+/// The share of the unit square, centred on the origin and scaled along `n` (the normal
+/// times the square's side), where n . q > d: the chance that n.x X + n.y Y exceeds d for X
+/// and Y uniform over [-1/2, 1/2], one minus the distribution of a sum of two uniforms.
+fn share_beyond(n: DVec2, d: f64) -> f64 {
+    let (a, b) = (n.x.abs().max(n.y.abs()), n.x.abs().min(n.y.abs()));
+    if a <= 0.0 {
+        return if d < 0.0 { 1.0 } else { 0.0 };
+    }
+    // The sum's density is a trapezoid over [-(a + b)/2, (a + b)/2], flat over |s| < (a - b)/2.
+    let below = |s: f64| -> f64 {
+        let (lo, flat) = (-(a + b) / 2.0, (a - b) / 2.0);
+        if s <= lo {
+            0.0
+        } else if s >= -lo {
+            1.0
+        } else if b <= 0.0 {
+            (s - lo) / a
+        } else if s < -flat {
+            (s - lo).powi(2) / (2.0 * a * b)
+        } else if s <= flat {
+            (b / 2.0 + s + flat) / a
+        } else {
+            1.0 - (-lo - s).powi(2) / (2.0 * a * b)
+        }
+    };
+    1.0 - below(d)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_line_cuts_the_square_in_the_share_of_its_area() {
+        // Along an axis: the share beyond is the square's width beyond d.
+        let x = DVec2::new(1.0, 0.0);
+        for d in [-0.6f64, -0.5, -0.2, 0.0, 0.3, 0.5] {
+            let expected = (0.5 - d).clamp(0.0, 1.0);
+            assert!((share_beyond(x, d) - expected).abs() < 1e-12, "d {d}");
+        }
+        // A diagonal through a corner's neighbourhood: the corner triangle beyond
+        // x + y > 1 - e, of area e^2 / 2, scaled by 1 / sqrt 2 along n.
+        let diagonal = DVec2::new(1.0, 1.0).normalize();
+        for e in [0.1, 0.4, 0.9] {
+            let d = (1.0 - e) / 2f64.sqrt();
+            assert!(
+                (share_beyond(diagonal, d) - e * e / 2.0).abs() < 1e-12,
+                "e {e}"
+            );
+        }
+        // Symmetric: the share beyond -d is what is not beyond d.
+        let n = DVec2::new(0.8, -0.6);
+        for d in [0.05, 0.3, 0.65] {
+            assert!((share_beyond(n, -d) - (1.0 - share_beyond(n, d))).abs() < 1e-12);
+        }
+    }
+}
