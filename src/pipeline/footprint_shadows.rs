@@ -31,17 +31,29 @@ const EDGE_STEP: f32 = 1.0 / 64.0;
 /// as long as the terrain, and its mean there is the centre's.
 const MOST_SPACINGS: f64 = 16.0;
 
-/// The share of each pixel's footprint, `scale` pixels wide, that the sun reaches under
-/// `horizon` (the sweep over `mesh`), where a shadow's edge may cross it; `mask.sunlit`
-/// elsewhere.
+/// How the footprints are read: `scale` pixels wide (1 / the samples along a pixel's side)
+/// under the sun's `disc`; `converging` where several samples a pixel are averaged.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FootprintLight {
+    pub scale: f64,
+    pub disc: SunDisc,
+    pub converging: bool,
+}
+
+/// The share of each pixel's footprint that the sun reaches under `horizon` (the sweep over
+/// `mesh`), where a shadow's edge may cross it; `mask.sunlit` elsewhere.
 pub fn sunlit_over_footprints(
     gbuffer: &GBuffer,
     mask: &ShadowMask,
     mesh: &Mesh,
     horizon: &SunSweep,
-    disc: SunDisc,
-    scale: f64,
+    light: FootprintLight,
 ) -> Vec<f32> {
+    let FootprintLight {
+        scale,
+        disc,
+        converging,
+    } = light;
     let w = gbuffer.width.max(1) as usize;
     let most = MOST_SPACINGS * mesh.spacing[0].max(mesh.spacing[1]);
     gbuffer
@@ -65,15 +77,27 @@ pub fn sunlit_over_footprints(
             // shadows too small to reach a corner.
             let corners = [(-0.5, -0.5), (0.5, -0.5), (-0.5, 0.5), (0.5, 0.5)]
                 .map(|(s, r)| light_at(horizon, mesh, t.point + a * s + b * r, disc));
-            match corners {
+            let share = match corners {
                 [Some(c), ..]
                     if (c == 0.0 || c == 1.0) && corners.iter().all(|k| *k == Some(c)) =>
                 {
-                    c as f32
+                    c
                 }
-                _ => share_over(horizon, mesh, disc, t.point, [a, b], POINTS_PER_SIDE)
-                    .map_or(mask.sunlit[i], |share| share as f32),
-            }
+                _ => match share_over(horizon, mesh, disc, t.point, [a, b], POINTS_PER_SIDE) {
+                    Some(share) => share,
+                    None => return mask.sunlit[i],
+                },
+            };
+            // The sweep's edge lies a little off the exact one. Where samples are to be
+            // averaged, the share is moved by how far the sweep is off at the centre, where
+            // the exact decision is known, so that their mean converges to the exact one
+            // (a control variate); alone, the sweep's share is the nearer. (A face turned
+            // away has no exact decision of its own.)
+            let off = match light_at(horizon, mesh, t.point, disc) {
+                Some(swept) if converging && !mask.faces_away[i] => mask.sunlit[i] as f64 - swept,
+                _ => 0.0,
+            };
+            (share + off).clamp(0.0, 1.0) as f32
         })
         .collect()
 }

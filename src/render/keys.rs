@@ -13,6 +13,7 @@ use crate::accel::sun_sweep::{LineOrder, SunSweep};
 use crate::dem::Dem;
 use crate::look::skyview::SkyViewSettings;
 use crate::pipeline::camera::View;
+use crate::pipeline::footprint_shadows::FootprintLight;
 use crate::pipeline::light_pass::{Focus, LightPass, LightSource, light_views};
 use crate::pipeline::mesh::Mesh;
 use crate::pipeline::shade::ColourSettings;
@@ -94,13 +95,7 @@ pub(super) struct FootprintSettings {
 }
 impl Settings for FootprintSettings {}
 
-/// The footprints the sun's share is read over, and the sun's disc, whose penumbrae it reads.
-#[derive(Clone, Debug, PartialEq)]
-pub(super) struct FootprintShadowSettings {
-    pub(super) scale: f64,
-    pub(super) disc: SunDisc,
-}
-impl Settings for FootprintShadowSettings {}
+impl Settings for FootprintLight {}
 
 /// Rays from the eye against the DEM's own samples.
 #[derive(Clone, Debug, PartialEq)]

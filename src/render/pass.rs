@@ -18,7 +18,7 @@ use crate::look::skyview::{SkyViewError, SkyViewFactor, SkyViewSettings, sky_vie
 use crate::pipeline::base::{BaseSettings, base_meets, with_base};
 use crate::pipeline::camera::{Ray, View};
 use crate::pipeline::eye_pass::{GBuffer, Visibility};
-use crate::pipeline::footprint_shadows::sunlit_over_footprints;
+use crate::pipeline::footprint_shadows::{FootprintLight, sunlit_over_footprints};
 use crate::pipeline::light_pass::{Focus, LightPass, LightSource};
 use crate::pipeline::mesh::{Heights, Mesh};
 use crate::pipeline::raster::Detail;
@@ -36,9 +36,9 @@ use crate::support::cancel::Cancel;
 use super::RenderError;
 use super::backend::{self, Backend, GpuMesh};
 use super::keys::{
-    DrapeFile, EyeRays, EyeSettings, FootprintSettings, FootprintShadowSettings, LightPassSettings,
-    LightViews, MeshSettings, NormalTableSettings, PyramidSettings, SampleRays, ShadowSettings,
-    ShadowSource, SunSettings,
+    DrapeFile, EyeRays, EyeSettings, FootprintSettings, LightPassSettings, LightViews,
+    MeshSettings, NormalTableSettings, PyramidSettings, SampleRays, ShadowSettings, ShadowSource,
+    SunSettings,
 };
 
 /// The normals' summed-area table takes at most this share of the memory budget (beyond it,
@@ -502,13 +502,14 @@ impl Pass<'_> {
             let Ok(sunlit) = self.run.run(
                 Stage::FootprintShadows,
                 (&eye.gbuffer, &shadows.mask, mesh, horizon),
-                FootprintShadowSettings {
+                FootprintLight {
                     scale,
                     disc: SunDisc::degrees(scene.sun_radius),
+                    converging: scene.samples > 1,
                 },
-                |(gbuffer, mask, mesh, horizon), s, _, _| {
+                |(gbuffer, mask, mesh, horizon), light, _, _| {
                     Ok::<_, Infallible>(sunlit_over_footprints(
-                        gbuffer, mask, mesh, horizon, s.disc, s.scale,
+                        gbuffer, mask, mesh, horizon, *light,
                     ))
                 },
             );
