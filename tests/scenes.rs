@@ -4,6 +4,7 @@ use std::sync::Arc;
 
 use demray::dem::Dem;
 use demray::pipeline::eye_pass::GBuffer;
+use demray::pipeline::pixel_samples::sample_position;
 use demray::pipeline::shade::{LightSpace, Material, Texture};
 use demray::pipeline::shadow::{ShadowMask, ShadowMethod};
 use demray::render::Renderer;
@@ -325,81 +326,90 @@ fn a_step_casts_a_shadow_of_length_h_over_tan_altitude() {
 
 /// Seen from above at 1.25 cells a pixel, the shadow's tip crosses a row of pixels: each
 /// pixel's grey says the share of it the sun reaches, which is the share of its width beyond
-/// h / tan(a), wherever the tip falls within it. One sample at its centre says 0 or 1.
+/// h / tan(a), wherever the tip falls within it; at 2 x 2, the mean of the shares of the
+/// samples' regions. One exact sample at its centre says 0 or 1.
 #[test]
-fn a_shadow_s_edge_covers_its_pixels_by_their_share_in_one_sample() {
+fn a_shadow_s_edge_covers_its_pixels_by_their_share() {
     let (h, cell, altitude) = (100.0f32, 10.0, 45.0f64);
     let (dark, lit) = (
         0.1 * 255.0,
         (0.1 + 0.8 * altitude.to_radians().sin()) * 255.0,
     );
+    let (dem, wall) = step(h, cell);
+    let top_x = (wall as f64 - 1.0 - (dem.width as f64 - 1.0) / 2.0) * cell;
+    let tip = top_x + h as f64 / altitude.to_radians().tan();
+    // The default at one sample and at 2 x 2 must give the shares; the exact point sample
+    // is there to show that it does not.
+    let cases = [
+        (ShadowMethod::Horizon, 1),
+        (ShadowMethod::Horizon, 2),
+        (ShadowMethod::Exact, 1),
+    ];
+    let mut worst = [0.0f64; 3];
     // Eye positions a fraction of a pixel apart, so that the tip falls across a pixel.
-    let mut worst = [0.0f64; 2];
     for (k, offset) in [0.0, 3.1, 6.3, 9.4].into_iter().enumerate() {
-        let (dem, wall) = step(h, cell);
-        let top_x = (wall as f64 - 1.0 - (dem.width as f64 - 1.0) / 2.0) * cell;
-        let tip = top_x + h as f64 / altitude.to_radians().tan();
         let eye_x = tip + offset;
-        let scene = Scene {
-            sun_radius: 0.0,
-            size: [200, 100],
-            eye: [eye_x, 0.0, 2500.0],
-            target: [eye_x, 0.0, 0.0],
-            light: Light::Sun {
-                azimuth: 270.0,
-                altitude,
-            },
-            light_colour: [1.0; 3],
-            material: plain(0.1, 0.8, 0.0),
-            ..Scene::default()
-        };
-        let methods = [ShadowMethod::Horizon, ShadowMethod::Exact];
-        for (m, method) in methods.into_iter().enumerate() {
-            let (frame, renderer) = render(
-                dem.clone(),
-                &Scene {
-                    shadows: method,
-                    ..scene.clone()
+        for (case, (method, samples)) in cases.into_iter().enumerate() {
+            let scene = Scene {
+                sun_radius: 0.0,
+                size: [200, 100],
+                eye: [eye_x, 0.0, 2500.0],
+                target: [eye_x, 0.0, 0.0],
+                light: Light::Sun {
+                    azimuth: 270.0,
+                    altitude,
                 },
-            );
-            let (gbuffer, _) = renderer.last_mask().unwrap();
+                light_colour: [1.0; 3],
+                material: plain(0.1, 0.8, 0.0),
+                shadows: method,
+                samples,
+                ..Scene::default()
+            };
+            let (frame, _) = render(dem.clone(), &scene);
+            // 2500 m across 200 pixels, north up: the middle row, on the low ground from two
+            // cells past the wall's foot.
             let width = 2500.0 / 200.0;
-            // The middle row, on the low ground from two cells past the wall's foot.
             let y = 50;
             for x in 0..200 {
-                let Some(t) = gbuffer.texels[y * 200 + x] else {
-                    continue;
-                };
-                let centre = gbuffer.point(&t).x;
+                let centre = eye_x + (x as f64 + 0.5 - 100.0) * width;
                 if centre - width / 2.0 < top_x + 2.0 * cell || centre > tip + 3.0 * width {
                     continue;
                 }
                 let share = (frame.image.pixels[y * 200 + x][0] as f64 - dark) / (lit - dark);
-                let expected = ((centre + width / 2.0 - tip) / width).clamp(0.0, 1.0);
-                worst[m] = worst[m].max((share - expected).abs());
-                if m == 0 {
-                    assert!(
-                        (share - expected).abs() <= 0.1,
-                        "eye {k}: the pixel at {centre:.1} m takes {share:.2} of the sun, \
-                         {expected:.2} of it lies beyond the tip at {tip:.1} m"
-                    );
-                }
+                // The mean over the samples of the share of each one's region, 1 / N of a
+                // pixel wide about it, beyond the tip.
+                let n = samples as f64;
+                let expected = (0..samples * samples)
+                    .map(|j| {
+                        let u = sample_position(samples, j)[0];
+                        let right = centre + (u - 0.5 + 0.5 / n) * width;
+                        ((right - tip) / (width / n)).clamp(0.0, 1.0)
+                    })
+                    .sum::<f64>()
+                    / (n * n);
+                worst[case] = worst[case].max((share - expected).abs());
+                assert!(
+                    method == ShadowMethod::Exact || (share - expected).abs() <= 0.1,
+                    "eye {k}, {samples} x {samples}: the pixel at {centre:.1} m takes \
+                     {share:.2} of the sun, {expected:.2} of it lies beyond the tip at {tip:.1} m"
+                );
             }
         }
     }
-    // Somewhere the exact point sample is a pixel's 0 or 1 where a share was due.
-    assert!(worst[0] <= 0.1 && worst[1] > 0.3, "worst errors {worst:?}");
+    assert!(worst[2] > 0.3, "worst errors {worst:?}");
 }
 
 /// A level plain's far edge seen against the sky lies across a row of pixels: each pixel
 /// of that row is the terrain's colour and the sky's in the shares of it below and above the
-/// edge, placed by projecting the edge through the view.
+/// edge, placed by projecting the edge through the view, at one sample a pixel and at 2 x 2.
 #[test]
 fn the_terrain_s_outline_covers_its_pixels_by_their_share() {
     let dem = flat(400, 100, 10.0);
     let far_edge = (dem.height as f64 - 1.0) / 2.0 * 10.0;
-    for (k, eye_z) in [40.0, 43.0, 46.5, 50.0].into_iter().enumerate() {
+    let eyes = [40.0, 43.0, 46.5, 50.0].into_iter().enumerate();
+    for ((k, eye_z), samples) in eyes.flat_map(|eye| [(eye, 1), (eye, 2)]) {
         let scene = Scene {
+            samples,
             sun_radius: 0.0,
             size: [160, 90],
             eye: [0.0, -600.0, eye_z],
@@ -425,7 +435,7 @@ fn the_terrain_s_outline_covers_its_pixels_by_their_share() {
             let share = (green(x, row) - sky) / (ground - sky);
             assert!(
                 (share - expected).abs() <= 0.1,
-                "eye {k}, column {x}: the edge at row {edge_y:.2} leaves {expected:.2} of \
+                "eye {k}, {samples} x {samples}, column {x}: the edge at row {edge_y:.2} leaves {expected:.2} of \
                  pixel row {row} to the terrain; it shows {share:.2} ({sky} sky, {ground} ground)"
             );
         }

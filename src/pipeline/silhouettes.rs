@@ -34,18 +34,6 @@ pub fn cover_outline(radiance: &mut Radiance, gbuffer: &GBuffer, meets: &Meets, 
         .filter_map(|i| {
             let (x, y) = ((i % w) as isize, (i / w) as isize);
             let own = seen[i];
-            // Most pixels lie wholly on one side: their row's neighbours say so at once.
-            if terrain(x - 1, y) == own
-                && terrain(x + 1, y) == own
-                && terrain(x, y - 1) == own
-                && terrain(x, y + 1) == own
-                && terrain(x - 1, y - 1) == own
-                && terrain(x + 1, y + 1) == own
-                && terrain(x - 1, y + 1) == own
-                && terrain(x + 1, y - 1) == own
-            {
-                return None;
-            }
             // The gradient of the terrain mask over the 3 x 3 around: toward the terrain.
             let mut gradient = DVec2::ZERO;
             let mut mixed = false;
@@ -59,7 +47,11 @@ pub fn cover_outline(radiance: &mut Radiance, gbuffer: &GBuffer, meets: &Meets, 
                     }
                 }
             }
-            let normal = gradient.try_normalize().filter(|_| mixed)?;
+            // Most pixels lie wholly on one side.
+            if !mixed {
+                return None;
+            }
+            let normal = gradient.try_normalize()?;
             let centre = DVec2::new(x as f64 + 0.5, y as f64 + 0.5);
             let at = |s: f64| {
                 let p = centre + normal * s;
@@ -81,7 +73,7 @@ pub fn cover_outline(radiance: &mut Radiance, gbuffer: &GBuffer, meets: &Meets, 
                     sky = mid;
                 }
             }
-            let share = share_beyond(normal * scale, 0.5 * (sky + ground) / scale) as f32;
+            let share = share_beyond(normal * scale, 0.5 * (sky + ground)) as f32;
             // The colour across the outline: of the neighbour there most nearly along the
             // normal.
             let across = |toward: DVec2, want_terrain: bool| {

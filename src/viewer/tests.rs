@@ -1292,10 +1292,10 @@ fn a_change_while_the_view_rests_starts_its_samples_again() {
     let first = worker.render(&scene, Quality::Full, 4);
     let before = replies_until(
         &worker,
-        |r| matches!(r, Reply::Accumulated { generation, samples: 2, .. } if *generation == first),
+        |r| matches!(r, Reply::Accumulated { generation, samples: 4, .. } if *generation == first),
     );
-    // The first sample alone is not shown: the change's own frame is nearer the truth.
-    assert_eq!(sampled(&before, first), [2]);
+    // The first three samples are not shown: the change's own frame is nearer the truth.
+    assert_eq!(sampled(&before, first), [4]);
     // The sun moves while the first scene's samples are being added.
     scene.light = demray::Light::Sun {
         azimuth: 135.0,
@@ -1316,7 +1316,7 @@ fn a_change_while_the_view_rests_starts_its_samples_again() {
     );
     assert_eq!(
         sampled(&after, second),
-        (2..=16).collect::<Vec<_>>(),
+        (4..=16).collect::<Vec<_>>(),
         "counted again from the start"
     );
     let Some(Reply::Accumulated { image, .. }) = after.last() else {

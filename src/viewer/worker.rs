@@ -342,6 +342,9 @@ fn preview_mesh(scene: &Scene, dem: &demray::dem::Dem) -> Scene {
     }
 }
 
+/// The samples at rest added before their mean is shown (see [`Accumulating::add_sample`]).
+const FIRST_SHOWN: u32 = 4;
+
 /// A full render being refined at rest: `scene` (with its samples a pixel at rest), the
 /// samples added so far, and the renderer that makes them.
 struct Accumulating {
@@ -367,11 +370,12 @@ impl Accumulating {
         );
         match added {
             Ok(_) => {
-                // The first sample alone, its footprint narrowed for the N x N that follow,
-                // is noisier than the change's own frame (12.2 against 4.35 grey levels from
-                // the truth on the Pyrenees, benches/results/at_rest_pyrenees_1280x720.md);
-                // the mean of two is already nearer (4.14): the picture stays until then.
-                if k > 0 {
+                // The first samples, their footprints narrowed for the N x N that follow,
+                // cover only part of each pixel: alone they are noisier than the change's
+                // own frame (on the Pyrenees 11.94, then 3.85 and 3.63 grey levels from the
+                // truth against the frame's 2.78, benches/results/at_rest_pyrenees_1280x720.md);
+                // four, a whole 2 x 2, are nearer (2.27): the picture stays until then.
+                if k + 1 >= FIRST_SHOWN.min(of) {
                     let mut image = self
                         .accumulation
                         .image(self.scene.exposure, self.scene.light_space);
