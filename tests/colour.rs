@@ -6,10 +6,12 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use demray::dem::{Crs, Dem, GeoRef};
-use demray::pipeline::eye_pass::GBuffer;
 use demray::pipeline::shade::{LightSpace, Material, Texture};
 use demray::render::{RenderError, Renderer};
 use demray::scene::{Light, Scene};
+
+mod support;
+use support::inside_the_outline;
 
 /// A fresh folder for one test's files.
 fn scratch(test: &str) -> PathBuf {
@@ -79,18 +81,6 @@ fn overhead(texture: Texture) -> Scene {
         light_space: LightSpace::Display,
         ..Scene::default()
     }
-}
-
-/// The indices of the pixels that show terrain all round them (the outline's take a share
-/// of the sky).
-fn inside_the_outline(gbuffer: &GBuffer) -> Vec<usize> {
-    let (w, h) = (gbuffer.width as usize, gbuffer.height as usize);
-    let seen = |x: usize, y: usize| gbuffer.texels[y * w + x].is_some();
-    (1..h - 1)
-        .flat_map(|y| (1..w - 1).map(move |x| (x, y)))
-        .filter(|&(x, y)| (y - 1..=y + 1).all(|j| (x - 1..=x + 1).all(|i| seen(i, j))))
-        .map(|(x, y)| y * w + x)
-        .collect()
 }
 
 /// The pixels that show terrain, inside the outline.

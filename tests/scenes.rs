@@ -10,6 +10,8 @@ use demray::pipeline::shadow::{ShadowMask, ShadowMethod};
 use demray::render::Renderer;
 use demray::scene::{Light, Scene};
 
+mod support;
+
 fn flat(w: usize, h: usize, cell: f64) -> Dem {
     Dem::from_heights(w, h, vec![0.0; w * h], [cell, cell])
 }
@@ -50,14 +52,11 @@ fn render(dem: Dem, scene: &Scene) -> (demray::Frame, Renderer) {
 }
 
 /// The pixels that show terrain all round them: the outline's take a share of the sky.
-fn inside_the_outline(frame: &demray::Frame, renderer: &Renderer) -> Vec<[u8; 4]> {
+fn terrain_inside_the_outline(frame: &demray::Frame, renderer: &Renderer) -> Vec<[u8; 4]> {
     let (gbuffer, _) = renderer.last_mask().expect("a render leaves its mask");
-    let (w, h) = (gbuffer.width as usize, gbuffer.height as usize);
-    let seen = |x: usize, y: usize| gbuffer.texels[y * w + x].is_some();
-    (1..h - 1)
-        .flat_map(|y| (1..w - 1).map(move |x| (x, y)))
-        .filter(|&(x, y)| (y - 1..=y + 1).all(|j| (x - 1..=x + 1).all(|i| seen(i, j))))
-        .map(|(x, y)| frame.image.pixels[y * w + x])
+    support::inside_the_outline(&gbuffer)
+        .into_iter()
+        .map(|i| frame.image.pixels[i])
         .collect()
 }
 
@@ -91,7 +90,7 @@ fn a_flat_plane_shades_to_ambient_plus_diffuse_times_sin_altitude_everywhere() {
             };
             let (frame, renderer) = render(flat(64, 64, 10.0), &scene);
             let expected = (255.0 * (0.1 + 0.6 * altitude.to_radians().sin())).round() as u8;
-            let terrain = inside_the_outline(&frame, &renderer);
+            let terrain = terrain_inside_the_outline(&frame, &renderer);
             assert!(
                 terrain.len() > 5000,
                 "{method:?}: the plane fills too little of the image"

@@ -8,17 +8,15 @@
 //! Only pixels beside a different decision (or in a penumbra) are read again: elsewhere the
 //! whole footprint shares the centre's answer. The share counts the parts of the footprint
 //! that face away from the sun as unlit, which they are; shading, whose clamped cosine over
-//! the footprint's normals leaves them out already, divides by the share that faces the sun
-//! (see [`facing_sun`]).
+//! the footprint's normals leaves them out already, divides by the share of them that faces
+//! the sun.
 
-use glam::{DVec3, Vec3};
+use glam::DVec3;
 use rayon::prelude::*;
 
-use crate::accel::mean_normals::FootprintNormal;
 use crate::accel::sun_sweep::{SunSweep, disc_share};
 use crate::pipeline::eye_pass::GBuffer;
 use crate::pipeline::mesh::Mesh;
-use crate::pipeline::shade::normal_cdf;
 use crate::pipeline::shadow::{ShadowMask, SunDisc};
 
 /// Points read across a footprint along each of its sides.
@@ -150,28 +148,12 @@ fn beside_an_edge(gbuffer: &GBuffer, mask: &ShadowMask, i: usize) -> bool {
 /// across its cell), or None off the mesh.
 fn light_at(horizon: &SunSweep, mesh: &Mesh, q: DVec3, disc: SunDisc) -> Option<f64> {
     let cell = horizon.cell(mesh.grid_position(q))?;
-    let (fu, fv) = (cell.fu, cell.fv);
-    let across = |v: [f64; 4]| {
-        (v[0] * (1.0 - fu) + v[1] * fu) * (1.0 - fv) + (v[2] * (1.0 - fu) + v[3] * fu) * fv
-    };
     match horizon.disc_corners(cell) {
         Some(corners) if disc.radius > 0.0 => {
             let tolerance = horizon.tolerance(q.z);
-            let margin = across(corners.map(|c| horizon.margin(c, tolerance).estimate));
+            let margin = cell.across(corners.map(|c| horizon.margin(c, tolerance).estimate));
             Some(disc_share(margin, disc.radius))
         }
-        _ => Some(disc_share(across(horizon.corners(cell)), 0.0)),
+        _ => Some(disc_share(cell.across(horizon.corners(cell)), 0.0)),
     }
-}
-
-/// The share of a footprint's normals that face the light along `l`: n . l spread as a
-/// normal distribution of their mean and variance along l, as shading's clamped cosine takes
-/// it.
-pub fn facing_sun(normals: &FootprintNormal, l: Vec3) -> f32 {
-    let mu = normals.mean.dot(l);
-    let sigma = normals.variance_along(l).sqrt();
-    if sigma < 1e-4 {
-        return if mu > 0.0 { 1.0 } else { 0.0 };
-    }
-    normal_cdf(mu / sigma)
 }

@@ -26,7 +26,6 @@ use crate::look::atmosphere::Atmosphere;
 use crate::look::drape::Drape;
 use crate::look::ramp::Tints;
 use crate::pipeline::eye_pass::GBuffer;
-use crate::pipeline::footprint_shadows::facing_sun;
 use crate::pipeline::light_pass::LightSource;
 use crate::pipeline::shadow::ShadowMask;
 
@@ -171,8 +170,7 @@ fn plain_sky(dir: DVec3) -> Vec3 {
 /// clamped; for several, n . l spread as a normal distribution of their mean and variance
 /// along l, clamped at 0, whose mean is mu Phi(mu / sigma) + sigma phi(mu / sigma).
 fn clamped_cosine(normals: &FootprintNormal, l: Vec3) -> f32 {
-    let mu = normals.mean.dot(l);
-    let sigma = normals.variance_along(l).sqrt();
+    let (mu, sigma) = cosine_spread(normals, l);
     if sigma < 1e-4 {
         return mu.max(0.0);
     }
@@ -181,9 +179,24 @@ fn clamped_cosine(normals: &FootprintNormal, l: Vec3) -> f32 {
     (mu * normal_cdf(x) + sigma * density).max(0.0)
 }
 
+/// The share of a footprint's normals that face the light along `l`, by the same normal
+/// distribution of n . l.
+fn facing_sun(normals: &FootprintNormal, l: Vec3) -> f32 {
+    let (mu, sigma) = cosine_spread(normals, l);
+    if sigma < 1e-4 {
+        return if mu > 0.0 { 1.0 } else { 0.0 };
+    }
+    normal_cdf(mu / sigma)
+}
+
+/// The mean of n . l over a footprint's normals and its standard deviation.
+fn cosine_spread(normals: &FootprintNormal, l: Vec3) -> (f32, f32) {
+    (normals.mean.dot(l), normals.variance_along(l).sqrt())
+}
+
 /// The standard normal distribution's cumulative function (Abramowitz and Stegun 7.1.26 for
 /// erf, within 1.5e-7).
-pub(crate) fn normal_cdf(x: f32) -> f32 {
+fn normal_cdf(x: f32) -> f32 {
     let z = x.abs() / std::f32::consts::SQRT_2;
     let t = 1.0 / (1.0 + 0.327_591_1 * z);
     let poly = t

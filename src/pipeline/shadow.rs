@@ -577,10 +577,6 @@ impl Decision<'_> {
         if corners.iter().all(|c| c.high < -tolerance) {
             return Verdict::Shadowed;
         }
-        let (fu, fv) = (cell.fu, cell.fv);
-        let across = |v: [f64; 4]| {
-            (v[0] * (1.0 - fu) + v[1] * fu) * (1.0 - fv) + (v[2] * (1.0 - fu) + v[3] * fu) * fv
-        };
         // A corner in full light beside one in full shadow: the penumbra is narrower than the
         // cell, and only rays can place it.
         if corners.iter().any(|c| c.low > tolerance) && corners.iter().any(|c| c.high < -tolerance)
@@ -588,7 +584,7 @@ impl Decision<'_> {
             return Verdict::Unsure;
         }
         let margins = corners.map(|c| horizon.margin(c, tolerance));
-        let margin = across(margins.map(|m| m.estimate));
+        let margin = cell.across(margins.map(|m| m.estimate));
         let within = |m: f64| m.clamp(-radius, radius);
         let known = margins
             .iter()

@@ -70,6 +70,15 @@ pub struct CellPosition {
     pub fv: f64,
 }
 
+impl CellPosition {
+    /// Values at the cell's corners ((i, j), (i + 1, j), (i, j + 1), (i + 1, j + 1))
+    /// interpolated bilinearly at the position.
+    pub fn across(&self, v: [f64; 4]) -> f64 {
+        let (fu, fv) = (self.fu, self.fv);
+        (v[0] * (1.0 - fu) + v[1] * fu) * (1.0 - fv) + (v[2] * (1.0 - fu) + v[3] * fu) * fv
+    }
+}
+
 /// A mesh's heights in the order a sweep walks them, each line contiguous: they depend on
 /// the mesh and the [`LineOrder`] alone, so a sun that moves without changing the order
 /// reuses them rather than transposing the grid again.
