@@ -356,7 +356,7 @@ struct Accumulating {
 }
 
 impl Accumulating {
-    /// Adds the next sample and sends the picture so far (from the second on); says whether
+    /// Adds the next sample and sends the picture so far (from the fourth on); says whether
     /// samples remain.
     fn add_sample(&mut self, reply: &impl Fn(Reply)) -> bool {
         let k = self.accumulation.samples();
