@@ -5,8 +5,8 @@
 //! disc, its margins) are interpolated at 4 x 4 points spread over the footprint, the
 //! parallelogram the pixel covers on the plane of the surface there.
 //!
-//! Only pixels beside a different decision (or in a penumbra) are read again: elsewhere the
-//! whole footprint shares the centre's answer. The share counts the parts of the footprint
+//! Only pixels beside a different decision or a face turned the other way, or in a
+//! penumbra, are read again: elsewhere the whole footprint shares the centre's answer. The share counts the parts of the footprint
 //! that face away from the sun as unlit, which they are; shading, whose clamped cosine over
 //! the footprint's normals leaves them out already, divides by the share of them that faces
 //! the sun.
@@ -25,8 +25,8 @@ const POINTS_PER_SIDE: usize = 4;
 /// A neighbour whose share of the light differs by more than this marks a shadow's edge.
 const EDGE_STEP: f32 = 1.0 / 64.0;
 
-/// The most mesh spacings a footprint's side spans when read: a footprint seen edge-on is
-/// as long as the terrain, and its mean there is the centre's.
+/// The most mesh spacings a footprint's side is read over: one seen edge-on would reach
+/// across the terrain, far beyond what the pixel shows of it.
 const MOST_SPACINGS: f64 = 16.0;
 
 /// How the footprints are read: `scale` pixels wide (1 / the samples along a pixel's side)
@@ -101,7 +101,8 @@ pub fn sunlit_over_footprints(
 }
 
 /// The mean share of the sun at `per_side` x `per_side` points spread evenly over the
-/// parallelogram with sides `sides` centred on `centre`; None where none lies on the mesh.
+/// parallelogram with sides `a` and `b` centred on `centre`; None where none lies on the
+/// mesh.
 fn share_over(
     horizon: &SunSweep,
     mesh: &Mesh,
