@@ -91,8 +91,9 @@ pub fn sunlit_over_footprints(
             // the exact decision is known, so that their mean converges to the exact one
             // (a control variate); alone, the sweep's share is the nearer. (A face turned
             // away has no exact decision of its own.)
-            let off = match light_at(horizon, mesh, t.point, disc) {
-                Some(swept) if converging && !mask.faces_away[i] => mask.sunlit[i] as f64 - swept,
+            let corrected = converging && !mask.faces_away[i];
+            let off = match corrected.then(|| light_at(horizon, mesh, t.point, disc)) {
+                Some(Some(swept)) => mask.sunlit[i] as f64 - swept,
                 _ => 0.0,
             };
             (share + off).clamp(0.0, 1.0) as f32
