@@ -85,6 +85,12 @@ stages! {
     LightFocus => "light_focus",
     /// The z-buffer from the light and the paper's lit flags.
     LightPass => "light_pass",
+    /// The DEM's heights and the pyramid's maxima copied to the GPU, which the exact
+    /// method's shadow rays walk there (the GPU back end only).
+    GpuHeights => "gpu_heights",
+    /// The exact method's shadow rays traced by the GPU, the share of the sun each pixel
+    /// sees (the GPU back end under a sun only).
+    GpuShadowRays => "gpu_shadow_rays",
     /// The shadow decision per pixel.
     Shadows => "shadows",
     /// The summed-area table of the terrain's normals that shading reads at each pixel's footprint:

@@ -33,58 +33,79 @@ struct Gap {
     coverage: f64,
 }
 
+/// A frame of `scene` drawn by `backend`, the G-buffer and the shadow mask it was shaded by.
+struct Drawn {
+    frame: demray::render::Frame,
+    gbuffer: Arc<demray::pipeline::eye_pass::GBuffer>,
+    mask: Arc<demray::pipeline::shadow::ShadowMask>,
+}
+
+fn drawn_by(dem: &Arc<Dem>, scene: &Scene, backend: Backend) -> Drawn {
+    let mut renderer = Renderer::new(dem.clone());
+    renderer.set_backend(backend);
+    let frame = renderer
+        .render(scene, &demray::Cancel::never(), &mut |_| {})
+        .expect("renders");
+    assert_eq!(renderer.gpu_refused(), None);
+    let (gbuffer, mask) = renderer.last_mask().expect("a render leaves its mask");
+    Drawn {
+        frame,
+        gbuffer,
+        mask,
+    }
+}
+
+/// The device of [`gpu_backend`].
+fn device() -> Arc<Gpu> {
+    match gpu_backend() {
+        Backend::Gpu(GpuHandle(device)) => device,
+        Backend::Cpu => unreachable!("the GPU back end"),
+    }
+}
+
+/// The mesh's passes drawn by the GPU against the CPU's.
 fn gap(dem: &Arc<Dem>, scene: &Scene) -> Gap {
-    let frame_of = |backend: Backend| {
-        let mut renderer = Renderer::new(dem.clone());
-        renderer.set_backend(backend);
-        let frame = renderer
-            .render(scene, &demray::Cancel::never(), &mut |_| {})
-            .expect("renders");
-        assert_eq!(renderer.gpu_refused(), None);
-        let (gbuffer, mask) = renderer.last_mask().expect("a render leaves its mask");
-        (frame, gbuffer, mask)
-    };
-    let (cpu, cpu_gbuffer, cpu_mask) = frame_of(Backend::Cpu);
-    let (gpu, gpu_gbuffer, gpu_mask) = frame_of(gpu_backend());
-    assert!(
-        gpu.stats.backend.starts_with("GPU"),
-        "{}",
-        gpu.stats.backend
-    );
+    let cpu = drawn_by(dem, scene, Backend::Cpu);
+    let gpu = drawn_by(dem, scene, gpu_backend());
+    let stats = &gpu.frame.stats;
+    assert!(stats.backend.starts_with("GPU"), "{}", stats.backend);
     // The mesh held in the adapter's memory, three f32 a vertex (about half as many as
     // triangles); none by the CPU.
-    let vertices = gpu.stats.triangles as u64 / 2;
-    assert!(
-        gpu.stats.memory.gpu >= 12 * vertices,
-        "{}",
-        gpu.stats.memory.gpu
-    );
-    assert_eq!(cpu.stats.memory.gpu, 0);
+    let vertices = stats.triangles as u64 / 2;
+    assert!(stats.memory.gpu >= 12 * vertices, "{}", stats.memory.gpu);
+    assert_eq!(cpu.frame.stats.memory.gpu, 0);
     // The adapter's own time in the passes it drew, no longer than the stage took on the
     // host's clock; none on the CPU.
-    let Backend::Gpu(GpuHandle(device)) = gpu_backend() else {
-        unreachable!("the GPU back end")
-    };
-    if device.times_passes() {
-        let eye = gpu.stats.gpu_ms.iter().find(|(s, _)| *s == Stage::EyePass);
-        let wall = gpu.stats.stages.iter().find(|s| s.stage == Stage::EyePass);
-        let (Some((_, own)), Some(wall)) = (eye, wall) else {
-            panic!("the eye pass's GPU time: {:?}", gpu.stats.gpu_ms)
-        };
-        assert!(*own > 0.0 && *own <= wall.ms, "{own} of {} ms", wall.ms);
+    if device().times_passes() {
+        assert_own_time_within(stats, Stage::EyePass);
     }
-    assert!(cpu.stats.gpu_ms.is_empty());
+    assert!(cpu.frame.stats.gpu_ms.is_empty());
+    gap_between(&gpu, &cpu)
+}
+
+/// The adapter's own milliseconds in `stage` are above 0 and no more than the stage took
+/// on the host's clock.
+fn assert_own_time_within(stats: &demray::render::Stats, stage: Stage) {
+    let own = stats.gpu_ms.iter().find(|(s, _)| *s == stage);
+    let wall = stats.stages.iter().find(|s| s.stage == stage);
+    let (Some((_, own)), Some(wall)) = (own, wall) else {
+        panic!("{}'s GPU time: {:?}", stage.name(), stats.gpu_ms)
+    };
+    assert!(*own > 0.0 && *own <= wall.ms, "{own} of {} ms", wall.ms);
+}
+
+fn gap_between(gpu: &Drawn, cpu: &Drawn) -> Gap {
     let texels = |g: &demray::pipeline::eye_pass::GBuffer, i: usize| g.texels[i].is_some();
-    let alone = (0..cpu_gbuffer.texels.len())
-        .filter(|&i| texels(&cpu_gbuffer, i) != texels(&gpu_gbuffer, i))
+    let alone = (0..cpu.gbuffer.texels.len())
+        .filter(|&i| texels(&cpu.gbuffer, i) != texels(&gpu.gbuffer, i))
         .count();
-    let error = picture_error(&gpu.image, &cpu.image, |i| {
-        texels(&cpu_gbuffer, i) || texels(&gpu_gbuffer, i)
+    let error = picture_error(&gpu.frame.image, &cpu.frame.image, |i| {
+        texels(&cpu.gbuffer, i) || texels(&gpu.gbuffer, i)
     });
     Gap {
-        decided: decision_error((&gpu_gbuffer, &gpu_mask), (&cpu_gbuffer, &cpu_mask)),
+        decided: decision_error((&gpu.gbuffer, &gpu.mask), (&cpu.gbuffer, &cpu.mask)),
         rmse: error.rmse,
-        coverage: alone as f64 / cpu_gbuffer.terrain_pixels.max(1) as f64,
+        coverage: alone as f64 / cpu.gbuffer.terrain_pixels.max(1) as f64,
     }
 }
 
@@ -171,6 +192,64 @@ fn a_point_lights_pass_on_the_gpu_flags_what_the_cpus_does() {
     );
     assert!(gap.decided <= 0.005, "{}", gap.decided);
     assert!(gap.rmse <= 2.0, "RMSE {}", gap.rmse);
+}
+
+/// The exact method's shadow rays walked through the maximum mipmap by the GPU's compute
+/// shader, in f32 from each ray's origin, against the CPU's walk in f64: on the bundled tile
+/// under the sun's disc and under a point sun, and on a rough DEM of 2400^2 samples with
+/// metre-high detail on every one, where rays graze the most.
+#[test]
+#[ignore = "needs a Vulkan driver (mesa-vulkan-drivers)"]
+fn the_exact_methods_rays_traced_by_the_gpu_decide_as_the_cpus_do() {
+    let tile = bundled_tile();
+    let rough = Arc::new(
+        demray::measure::synthetic::with_fine_detail(&tile, 2400, 1.5).expect("the rough DEM"),
+    );
+    for (name, dem, sun_radius) in [
+        ("the tile, the sun's disc", &tile, None),
+        ("the tile, a point sun", &tile, Some(0.0)),
+        ("rough 2400^2", &rough, None),
+    ] {
+        let mut scene = Scene::for_dem(dem);
+        scene.size = [640, 360];
+        scene.shadows = ShadowMethod::Exact;
+        if let Some(radius) = sun_radius {
+            scene.sun_radius = radius;
+        }
+        let cpu = drawn_by(dem, &scene, Backend::Cpu);
+        let gpu = drawn_by(dem, &scene, gpu_backend());
+        let stats = &gpu.frame.stats;
+        assert!(stats.backend.starts_with("GPU"), "{}", stats.backend);
+        let ran = |stage| stats.stages.iter().any(|s| s.stage == stage && s.ran);
+        assert!(ran(Stage::GpuShadowRays), "{name}: the GPU traced no rays");
+        // The heights and the pyramid in the adapter's memory, 4 bytes a sample and more.
+        assert!(
+            stats.memory.gpu >= 4 * (dem.width * dem.height) as u64,
+            "{name}"
+        );
+        if device().times_passes() {
+            assert_own_time_within(stats, Stage::GpuShadowRays);
+        }
+        // The same pixels traced, with the same rays each.
+        assert_eq!(stats.shadow_rays, cpu.frame.stats.shadow_rays, "{name}");
+        let gap = gap_between(&gpu, &cpu);
+        let lit_share = |d: &Drawn| d.mask.lit_pixels as f64 / d.gbuffer.terrain_pixels as f64;
+        eprintln!(
+            "exact rays, {name}: decided {:.4} %, RMSE {:.3}, lit {:.2} % against {:.2} %",
+            gap.decided * 100.0,
+            gap.rmse,
+            lit_share(&gpu) * 100.0,
+            lit_share(&cpu) * 100.0
+        );
+        // The same walk and the same crossings: far inside the back ends' bounds (0.5 %,
+        // 2 grey levels). Leaving out the cells' diagonals alone moves 0.003 %.
+        assert!(
+            gap.decided <= 1e-5,
+            "{name}: {} decided differently",
+            gap.decided
+        );
+        assert!(gap.rmse <= 0.02, "{name}: RMSE {}", gap.rmse);
+    }
 }
 
 /// `demray render --backend gpu` against `--backend cpu`: the stills of the same scene, as a

@@ -329,6 +329,14 @@ impl MaxMipmap {
             .map_or(f64::NEG_INFINITY, |top| top.max[0] as f64 * self.scale)
     }
 
+    /// Each level's nodes across and down and their highest raw heights (the exaggeration
+    /// not applied), level 1 first: what a copy of the pyramid elsewhere is made of.
+    pub fn maxima(&self) -> impl Iterator<Item = ([usize; 2], &[f32])> {
+        self.levels
+            .iter()
+            .map(|l| ([l.width, l.height], &l.max[..]))
+    }
+
     /// How many levels the pyramid has above the samples.
     pub fn levels(&self) -> usize {
         self.levels.len()

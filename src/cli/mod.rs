@@ -166,10 +166,11 @@ impl DemArgs {
 /// What draws the eye's and the light's z-buffers.
 #[derive(clap::Args, Debug, Clone, Default)]
 pub struct BackendArgs {
-    /// What draws the z-buffers from the eye and the light: `gpu` the graphics adapter
-    /// (every triangle of the mesh), `cpu` the CPU's rasteriser (far blocks drawn coarser),
-    /// `auto` the GPU where the adapter is a real GPU and the CPU where it is a software
-    /// rasteriser or there is none. Everything else runs on the CPU either way.
+    /// What draws the z-buffers from the eye and the light and traces `--shadows exact`'s
+    /// rays toward the sun: `gpu` the graphics adapter (every triangle of the mesh), `cpu`
+    /// the CPU's rasteriser (far blocks drawn coarser), `auto` the GPU where the adapter is
+    /// a real GPU and the CPU where it is a software rasteriser or there is none. Everything
+    /// else runs on the CPU either way.
     #[arg(long, default_value = "auto", value_parser = choice(&BackendChoice::ALL))]
     pub backend: BackendChoice,
 }

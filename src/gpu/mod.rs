@@ -7,15 +7,18 @@
 //! [`GpuMesh::light_pass`] make the same products as the CPU's rasteriser
 //! ([`ZBuffer`](crate::pipeline::raster::ZBuffer), [`LightPass`](crate::pipeline::light_pass::LightPass)),
 //! so every later stage reads them unchanged and the two back ends can be compared pixel by
-//! pixel.
+//! pixel. The exact method's shadow rays walk the maximum mipmap in a compute shader
+//! ([`GpuHeights::sun_shares`]).
 //!
 //! Only with the `gpu` feature; the core builds and renders without it.
 
+mod shadow_rays;
 mod zbuffers;
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering::Relaxed};
 
+pub use shadow_rays::{GpuHeights, SunShares};
 pub use zbuffers::{GpuMesh, PassError};
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -42,6 +45,8 @@ pub struct Gpu {
     limits: wgpu::Limits,
     ids: wgpu::RenderPipeline,
     flags: wgpu::ComputePipeline,
+    /// The exact method's shadow rays through the maximum mipmap.
+    rays: wgpu::ComputePipeline,
     /// Whether the device times its passes (timestamp queries).
     timestamps: bool,
     /// The targets of the last tile drawn, for the next (one pass draws at a time).
@@ -101,6 +106,7 @@ impl Gpu {
         device.on_uncaptured_error(Arc::new(|e| eprintln!("demray: GPU error: {e}")));
         let ids = zbuffers::id_pipeline(&device);
         let flags = zbuffers::flag_pipeline(&device);
+        let rays = shadow_rays::ray_pipeline(&device);
         static NEXT: AtomicU64 = AtomicU64::new(1);
         Ok(Arc::new(Gpu {
             device,
@@ -109,6 +115,7 @@ impl Gpu {
             limits,
             ids,
             flags,
+            rays,
             timestamps: !timing.is_empty(),
             targets: std::sync::Mutex::new(None),
             instance: NEXT.fetch_add(1, Relaxed),
@@ -150,6 +157,24 @@ impl Gpu {
             reason: reason.to_string(),
         }
     }
+}
+
+/// The compute pipeline of `entry` in `shader`, its layout the shader's own.
+fn compute_pipeline(
+    device: &wgpu::Device,
+    shader: wgpu::ShaderModuleDescriptor,
+    label: &str,
+    entry: &str,
+) -> wgpu::ComputePipeline {
+    let module = device.create_shader_module(shader);
+    device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: Some(label),
+        layout: None,
+        module: &module,
+        entry_point: Some(entry),
+        compilation_options: Default::default(),
+        cache: None,
+    })
 }
 
 /// A shared device, as a stage's settings hold it: compared by identity, and named in the

@@ -105,7 +105,7 @@ struct Tile {
 /// The adapter's clock at the start and end of a tile's render pass and of its compute pass
 /// (where the adapter has timestamp queries): the GPU's own time, apart from the waits and
 /// copies the host's clock also counts.
-struct Stopwatch {
+pub(super) struct Stopwatch {
     queries: wgpu::QuerySet,
     resolved: wgpu::Buffer,
 }
@@ -113,7 +113,7 @@ struct Stopwatch {
 impl Stopwatch {
     const QUERIES: u32 = 4;
 
-    fn new(gpu: &Gpu) -> Stopwatch {
+    pub(super) fn new(gpu: &Gpu) -> Stopwatch {
         Stopwatch {
             queries: gpu.device.create_query_set(&wgpu::QuerySetDescriptor {
                 label: Some("pass times"),
@@ -137,7 +137,7 @@ impl Stopwatch {
         }
     }
 
-    fn compute(&self) -> wgpu::ComputePassTimestampWrites<'_> {
+    pub(super) fn compute(&self) -> wgpu::ComputePassTimestampWrites<'_> {
         wgpu::ComputePassTimestampWrites {
             query_set: &self.queries,
             beginning_of_pass_write_index: Some(2),
@@ -145,12 +145,12 @@ impl Stopwatch {
         }
     }
 
-    fn resolve(&self, encoder: &mut wgpu::CommandEncoder) {
+    pub(super) fn resolve(&self, encoder: &mut wgpu::CommandEncoder) {
         encoder.resolve_query_set(&self.queries, 0..Self::QUERIES, &self.resolved, 0);
     }
 
     /// Milliseconds inside the passes that ran (a pass not run leaves its pair at zero).
-    fn read(&self, gpu: &Gpu) -> Result<f64, GpuError> {
+    pub(super) fn read(&self, gpu: &Gpu) -> Result<f64, GpuError> {
         let bytes = gpu.read(&self.resolved, 8 * Self::QUERIES as u64)?;
         let ticks: Vec<u64> = bytemuck::pod_collect_to_vec(&bytes);
         let inside: u64 = ticks
@@ -234,15 +234,12 @@ pub(super) fn id_pipeline(device: &wgpu::Device) -> wgpu::RenderPipeline {
 }
 
 pub(super) fn flag_pipeline(device: &wgpu::Device) -> wgpu::ComputePipeline {
-    let module = device.create_shader_module(wgpu::include_wgsl!("flags.wgsl"));
-    device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-        label: Some("lit flags"),
-        layout: None,
-        module: &module,
-        entry_point: Some("flag"),
-        compilation_options: Default::default(),
-        cache: None,
-    })
+    super::compute_pipeline(
+        device,
+        wgpu::include_wgsl!("flags.wgsl"),
+        "lit flags",
+        "flag",
+    )
 }
 
 /// The uniform `Camera` of `ids.wgsl` for `view`, and the factor from a stored depth to the
@@ -614,7 +611,7 @@ impl GpuMesh {
 
 impl Gpu {
     /// The first `bytes` of `buffer` (a storage buffer), copied back to the host.
-    fn read(&self, buffer: &wgpu::Buffer, bytes: u64) -> Result<Vec<u8>, GpuError> {
+    pub(super) fn read(&self, buffer: &wgpu::Buffer, bytes: u64) -> Result<Vec<u8>, GpuError> {
         let out = self.checked(|| {
             let out = self.device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("read back"),

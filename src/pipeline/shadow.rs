@@ -236,6 +236,9 @@ pub enum Occluders<'a> {
     Reference(&'a Bvh),
     /// An exact shadow ray per pixel against the DEM's own samples.
     Exact(Samples<'a>),
+    /// The exact method's shares of the light, one a pixel, traced elsewhere (by the GPU)
+    /// for every pixel of the surface that faces the light.
+    Traced(&'a [f32]),
     /// A sun's sweep over a mesh coarser than the samples where its corners agree, exact rays
     /// against the samples elsewhere (the points seen lie on the samples' surface).
     HorizonOverSamples {
@@ -637,7 +640,10 @@ impl ShadowMask {
             }
             _ => None,
         };
-        let patterned = matches!(occluders, Occluders::Reference(_) | Occluders::Exact(_));
+        let patterned = matches!(
+            occluders,
+            Occluders::Reference(_) | Occluders::Exact(_) | Occluders::Traced(_)
+        );
         let tin = samples.map(|s| SampleGrid::with_pyramid(s.dem, s.pyramid, s.exaggeration));
         let walls = walls.map(|s| {
             let grid = SampleGrid::with_pyramid(s.dem, s.pyramid, s.exaggeration);
@@ -707,6 +713,16 @@ impl ShadowMask {
                             Occluders::Reference(bvh) => (Verdict::Unsure, Some(Rays::Mesh(bvh))),
                             Occluders::Exact(_) => {
                                 (Verdict::Unsure, tin.as_ref().map(Rays::Samples))
+                            }
+                            Occluders::Traced(shares) => {
+                                counts.rays += 1;
+                                counts.traced += rays_per_pixel;
+                                match shares[y * w + x] {
+                                    share if share.is_finite() => {
+                                        (Verdict::Partly(share as f64), None)
+                                    }
+                                    _ => (Verdict::Unsure, None),
+                                }
                             }
                             Occluders::HorizonOverSamples { horizon, .. } => {
                                 (decision.swept(horizon, p), tin.as_ref().map(Rays::Samples))

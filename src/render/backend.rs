@@ -5,7 +5,12 @@
 //! Without the `gpu` feature the GPU's types are uninhabited: the render code names them
 //! without a `cfg`, and their arms compile away.
 
+use crate::accel::max_mipmap::MaxMipmap;
+#[cfg(feature = "gpu")]
+use crate::accel::sample_grid::SampleGrid;
+use crate::dem::Dem;
 use crate::pipeline::camera::View;
+use crate::pipeline::eye_pass::GBuffer;
 use crate::pipeline::light_pass::LightPass;
 use crate::pipeline::mesh::Mesh;
 use crate::pipeline::raster::ZBuffer;
@@ -15,12 +20,13 @@ use crate::stage::{Settings, Stage};
 use crate::support::cancel::Cancel;
 
 use super::RenderError;
+use super::keys::SunRaySettings;
 
 #[cfg(feature = "gpu")]
 pub use crate::gpu::{Gpu, GpuError, GpuHandle};
 
 #[cfg(feature = "gpu")]
-pub(super) use crate::gpu::GpuMesh;
+pub(super) use crate::gpu::{GpuHeights, GpuMesh, SunShares};
 
 /// The mesh in a GPU's memory (none without the `gpu` feature).
 #[cfg(not(feature = "gpu"))]
@@ -28,6 +34,28 @@ pub(super) enum GpuMesh {}
 
 #[cfg(not(feature = "gpu"))]
 impl crate::stage::Bytes for GpuMesh {
+    fn bytes(&self) -> usize {
+        match *self {}
+    }
+}
+
+/// The exact method's shares of the sun traced by the GPU (none without the `gpu` feature).
+#[cfg(not(feature = "gpu"))]
+pub(super) enum SunShares {}
+
+#[cfg(not(feature = "gpu"))]
+impl SunShares {
+    pub(super) fn shares(&self) -> &[f32] {
+        match *self {}
+    }
+
+    pub(super) fn gpu_ms(&self) -> Option<f64> {
+        match *self {}
+    }
+}
+
+#[cfg(not(feature = "gpu"))]
+impl crate::stage::Bytes for SunShares {
     fn bytes(&self) -> usize {
         match *self {}
     }
@@ -166,6 +194,48 @@ impl From<crate::gpu::PassError> for RenderError {
         match e {
             crate::gpu::PassError::Cancelled => RenderError::Cancelled,
             crate::gpu::PassError::Gpu(e) => RenderError::Gpu(e),
+        }
+    }
+}
+
+/// The exact method's shadow rays under a sun, traced by the GPU where the back end is one:
+/// the heights and the pyramid copied once, then each pixel's share of the sun. None on the
+/// CPU, and for a negative exaggeration, whose pyramid is upside down (the CPU traces it).
+#[cfg_attr(not(feature = "gpu"), expect(unused_variables))]
+pub(super) fn gpu_sun_shares(
+    run: &mut Run,
+    backend: &Backend,
+    samples: (&Product<Dem>, &Product<MaxMipmap>),
+    gbuffer: &Product<GBuffer>,
+    rays: SunRaySettings,
+) -> Result<Option<Product<SunShares>>, RenderError> {
+    match backend {
+        Backend::Cpu => Ok(None),
+        #[cfg(feature = "gpu")]
+        Backend::Gpu(_) if rays.exaggeration < 0.0 => Ok(None),
+        #[cfg(feature = "gpu")]
+        Backend::Gpu(gpu) => {
+            let heights = run.run(
+                Stage::GpuHeights,
+                samples,
+                gpu.clone(),
+                |(dem, pyramid), gpu, _, _| {
+                    GpuHeights::upload(&gpu.0, dem, pyramid).map_err(RenderError::Gpu)
+                },
+            )?;
+            let (dem, pyramid) = samples;
+            let shares = run.run(
+                Stage::GpuShadowRays,
+                (gbuffer, &heights, dem, pyramid),
+                rays,
+                |(gbuffer, heights, dem, pyramid), s, _, cancel| {
+                    let grid = SampleGrid::with_pyramid(dem, pyramid, s.exaggeration);
+                    heights
+                        .sun_shares(gbuffer, &grid, s.sun, s.disc, cancel)
+                        .map_err(RenderError::from)
+                },
+            )?;
+            Ok(Some(shares))
         }
     }
 }

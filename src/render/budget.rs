@@ -52,15 +52,18 @@ impl Renderer {
         self.memory_of(self.cache.bytes_with(&other.cache))
     }
 
-    /// What the GPU back end's cached mesh holds in the adapter's memory.
+    /// What the GPU back end's cached mesh, heights and pyramid hold in the adapter's memory.
     fn gpu_bytes(&self) -> u64 {
         #[cfg(feature = "gpu")]
-        if let Some(mesh) = self
-            .cache
-            .current::<super::GpuHandle, super::backend::GpuMesh>(Stage::GpuMesh)
         {
-            return mesh.device_bytes();
+            use super::GpuHandle;
+            use super::backend::{GpuHeights, GpuMesh};
+            let cache = &self.cache;
+            let mesh = cache.current::<GpuHandle, GpuMesh>(Stage::GpuMesh);
+            let heights = cache.current::<GpuHandle, GpuHeights>(Stage::GpuHeights);
+            mesh.map_or(0, |m| m.device_bytes()) + heights.map_or(0, |h| h.device_bytes())
         }
+        #[cfg(not(feature = "gpu"))]
         0
     }
 

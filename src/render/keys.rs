@@ -20,6 +20,8 @@ use crate::pipeline::shade::ColourSettings;
 use crate::pipeline::shadow::{Occluders, Samples, ShadowMethod, SunDisc};
 use crate::stage::{Inputs, Key, Product, Settings};
 
+use super::backend::SunShares;
+
 impl Settings for SkyViewSettings {}
 
 /// A drape's file, with its modification time and length: an edited file is read again, an
@@ -161,6 +163,16 @@ pub(super) struct ShadowSettings {
 }
 impl Settings for ShadowSettings {}
 
+/// The exact method's rays toward a sun in `direction` of size `disc`, over the samples at
+/// `exaggeration`, traced by the GPU.
+#[derive(Clone, Debug, PartialEq)]
+pub(super) struct SunRaySettings {
+    pub(super) sun: DVec3,
+    pub(super) disc: SunDisc,
+    pub(super) exaggeration: f64,
+}
+impl Settings for SunRaySettings {}
+
 /// What a shadow method consumes, as products: exactly the inputs of its
 /// [`Occluders`] variant.
 pub(super) enum ShadowSource {
@@ -171,6 +183,8 @@ pub(super) enum ShadowSource {
     Horizon(Product<SunSweep>, Product<Bvh>),
     Reference(Product<Bvh>),
     Exact(SampleRays),
+    /// The exact method's rays traced by the GPU.
+    Traced(Product<SunShares>),
     HorizonOverSamples(Product<SunSweep>, SampleRays),
 }
 
@@ -201,6 +215,7 @@ impl Inputs for ShadowSource {
             ShadowSource::Reference(bvh) => bvh.keys(out),
             // The pyramid's key holds the DEM's; the exaggeration is the shadows' setting.
             ShadowSource::Exact(rays) => rays.pyramid.keys(out),
+            ShadowSource::Traced(shares) => shares.keys(out),
             ShadowSource::HorizonOverSamples(horizon, rays) => (horizon, &rays.pyramid).keys(out),
         }
     }
@@ -216,10 +231,19 @@ impl ShadowSource {
             ShadowSource::Horizon(horizon, bvh) => Occluders::Horizon { horizon, bvh },
             ShadowSource::Reference(bvh) => Occluders::Reference(bvh),
             ShadowSource::Exact(rays) => Occluders::Exact(rays.samples()),
+            ShadowSource::Traced(shares) => Occluders::Traced(shares.shares()),
             ShadowSource::HorizonOverSamples(horizon, rays) => Occluders::HorizonOverSamples {
                 horizon,
                 samples: rays.samples(),
             },
+        }
+    }
+
+    /// The adapter's own milliseconds in the GPU's shadow rays, where it traced them.
+    pub(super) fn rays_gpu_ms(&self) -> Option<f64> {
+        match self {
+            ShadowSource::Traced(shares) => shares.gpu_ms(),
+            _ => None,
         }
     }
 

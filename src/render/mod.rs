@@ -118,7 +118,7 @@ pub fn eye_view(scene: &Scene, width: u32, height: u32) -> Result<View, CameraEr
 }
 
 /// The stages that depend on the view or the light: what [`Renderer::forget_frame`] drops.
-const PER_FRAME: [Stage; 11] = [
+const PER_FRAME: [Stage; 12] = [
     Stage::EyePass,
     Stage::GBuffer,
     Stage::Base,
@@ -129,6 +129,7 @@ const PER_FRAME: [Stage; 11] = [
     Stage::Horizon,
     Stage::LightFocus,
     Stage::LightPass,
+    Stage::GpuShadowRays,
     Stage::Shadows,
 ];
 
@@ -363,6 +364,7 @@ impl Renderer {
         let gpu_ms = [
             (Stage::EyePass, eye_gpu_ms),
             (Stage::LightPass, pass.and_then(|l| l.gpu_ms)),
+            (Stage::GpuShadowRays, source.rays_gpu_ms()),
         ]
         .into_iter()
         .filter_map(|(stage, ms)| Some((stage, ms.filter(|_| ran(stage))?)))

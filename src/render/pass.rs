@@ -38,7 +38,7 @@ use super::backend::{self, Backend, GpuMesh};
 use super::keys::{
     DrapeFile, EyeRays, EyeSettings, FootprintSettings, LightPassSettings, LightViews,
     MeshSettings, NormalTableSettings, PyramidSettings, SampleRays, ShadowSettings, ShadowSource,
-    SunSettings,
+    SunRaySettings, SunSettings,
 };
 
 /// The normals' summed-area table takes at most this share of the memory budget (beyond it,
@@ -398,6 +398,19 @@ impl Pass<'_> {
             (ShadowMethod::Indirect, _) => ShadowSource::Indirect(light_pass(run, false)?),
             (ShadowMethod::ShadowMap, _) => ShadowSource::ShadowMap(light_pass(run, true)?),
             (ShadowMethod::Reference, _) => ShadowSource::Reference(bvh(run, mesh)?),
+            (ShadowMethod::Exact, LightSource::Sun { direction }) => {
+                let rays = SunRaySettings {
+                    sun: direction,
+                    disc: SunDisc::degrees(scene.sun_radius),
+                    exaggeration: scene.exaggeration,
+                };
+                let samples = sample_rays();
+                let pyramid = (&samples.dem, &samples.pyramid);
+                match backend::gpu_sun_shares(run, self.backend, pyramid, gbuffer, rays)? {
+                    Some(shares) => ShadowSource::Traced(shares),
+                    None => ShadowSource::Exact(samples),
+                }
+            }
             (ShadowMethod::Exact, _) => ShadowSource::Exact(sample_rays()),
             (ShadowMethod::Horizon, LightSource::Sun { direction }) => {
                 let horizon = sun_sweep(run, scene, mesh, direction)?;

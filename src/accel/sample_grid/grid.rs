@@ -161,6 +161,11 @@ impl<'a> SampleGrid<'a> {
         }
     }
 
+    /// Metres between samples, east and north.
+    pub fn cell_size(&self) -> [f64; 2] {
+        self.cell_size
+    }
+
     /// The factor the heights are scaled by.
     pub fn exaggeration(&self) -> f64 {
         self.exaggeration

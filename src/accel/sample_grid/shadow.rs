@@ -16,7 +16,7 @@ pub(crate) const GRAZE: f64 = 1e-3;
 pub(crate) struct SunTrack {
     pub(crate) du: f64,
     pub(crate) dv: f64,
-    rise: f64,
+    pub(crate) rise: f64,
 }
 
 impl SunTrack {

@@ -93,6 +93,9 @@ pub struct BackendRow {
     pub cpu_eye_pass_ms: f64,
     pub gpu_light_pass_ms: f64,
     pub cpu_light_pass_ms: f64,
+    /// The shadow decisions, with the exact method's rays where the GPU traced them.
+    pub gpu_shadows_ms: f64,
+    pub cpu_shadows_ms: f64,
     pub decisions_differ: f64,
     pub picture: PictureError,
     /// The adapter's own milliseconds in the passes it drew (timestamp queries), where it
@@ -310,12 +313,12 @@ fn print_table(report: &Report) {
     }
     if !report.backends.is_empty() {
         println!(
-            "\n| method | GPU ms/frame | CPU ms/frame | eye pass GPU / CPU ms | light pass GPU / CPU ms | on the GPU's clock | GPU vs CPU: decisions differ | RMSE | p99 | SSIM |"
+            "\n| method | GPU ms/frame | CPU ms/frame | eye pass GPU / CPU ms | light pass GPU / CPU ms | shadows GPU / CPU ms | on the GPU's clock | GPU vs CPU: decisions differ | RMSE | p99 | SSIM |"
         );
-        println!("|---|---|---|---|---|---|---|---|---|---|");
+        println!("|---|---|---|---|---|---|---|---|---|---|---|");
         for row in &report.backends {
             println!(
-                "| {} | {:.1} | {:.1} | {:.1} / {:.1} | {:.1} / {:.1} | {} | {:.3} % | {} |",
+                "| {} | {:.1} | {:.1} | {:.1} / {:.1} | {:.1} / {:.1} | {:.1} / {:.1} | {} | {:.3} % | {} |",
                 row.method,
                 row.gpu_ms,
                 row.cpu_ms,
@@ -323,6 +326,8 @@ fn print_table(report: &Report) {
                 row.cpu_eye_pass_ms,
                 row.gpu_light_pass_ms,
                 row.cpu_light_pass_ms,
+                row.gpu_shadows_ms,
+                row.cpu_shadows_ms,
                 gpu_clock(&row.gpu_own_ms),
                 row.decisions_differ * 100.0,
                 picture_cells(&row.picture),

@@ -360,8 +360,9 @@ pub(super) fn backends(
     cpu.set_backend(Backend::Cpu);
     let mut rows = Vec::new();
     for &method in methods {
-        // The exact methods trace their rays from the eye on the CPU whatever draws.
-        if matches!(method, ShadowMethod::Reference | ShadowMethod::Exact) {
+        // The reference traces its rays over the mesh on the CPU whatever draws; the exact
+        // method's shadow rays are the GPU's (its rays from the eye the CPU's).
+        if method == ShadowMethod::Reference {
             continue;
         }
         let scene = Scene {
@@ -392,6 +393,9 @@ pub(super) fn backends(
             cpu_eye_pass_ms: stage_ms(&cpu_frame, Stage::EyePass),
             gpu_light_pass_ms: stage_ms(&gpu_frame, Stage::LightPass),
             cpu_light_pass_ms: stage_ms(&cpu_frame, Stage::LightPass),
+            gpu_shadows_ms: stage_ms(&gpu_frame, Stage::GpuShadowRays)
+                + stage_ms(&gpu_frame, Stage::Shadows),
+            cpu_shadows_ms: stage_ms(&cpu_frame, Stage::Shadows),
             decisions_differ: decision_error((&gpu_gbuffer, &gpu_mask), (&cpu_gbuffer, &cpu_mask)),
             picture: picture_error(&gpu_frame.image, &cpu_frame.image, terrain),
             gpu_own_ms: gpu_frame.stats.gpu_ms.clone(),

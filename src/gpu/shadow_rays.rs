@@ -1,0 +1,357 @@
+//! The exact method's shadow rays on the GPU: every pixel's rays toward the sun's disc,
+//! walked through the maximum mipmap over the DEM's own samples by a compute shader
+//! (`shadow_rays.wgsl`), the same walk and the same line crossings as the CPU's
+//! [`SampleGrid::blocked_toward`], in f32 relative to each ray's origin.
+//!
+//! The heights and the pyramid are copied once per DEM ([`GpuHeights`]); a frame sends each
+//! pixel's origin and reads back one bit per ray. What decides the rest of the shadow mask
+//! (the faces turned away, the base's walls) stays the CPU's.
+
+use std::sync::Arc;
+
+use glam::DVec3;
+use wgpu::util::DeviceExt;
+
+use super::zbuffers::Stopwatch;
+use super::{Gpu, GpuError, PassError};
+use crate::accel::max_mipmap::MaxMipmap;
+use crate::accel::sample_grid::{GRAZE, SampleGrid, SunTrack};
+use crate::dem::Dem;
+use crate::pipeline::eye_pass::GBuffer;
+use crate::pipeline::shadow::{SUN_DISC_SAMPLES, SunDisc, disc_directions};
+use crate::support::cancel::Cancel;
+
+/// Invocations a workgroup (`shadow_rays.wgsl`).
+const WORKGROUP: u32 = 64;
+/// Rays a dispatch: the cancel is polled between dispatches, and a dispatch's buffers stay
+/// small.
+const RAYS_A_DISPATCH: usize = 1 << 20;
+/// The most levels the shader's table holds.
+const MOST_LEVELS: usize = 32;
+/// A node's box padded by this many cells: the CPU's pad of 1e-9 is below f32's rounding
+/// of a position within a grid of 2^16 samples (1 / 256 of a cell there); a wider box only
+/// hands a crossing to both nodes that share it.
+const BOX_PAD: f32 = 1.0 / 64.0;
+
+/// The DEM's samples and the pyramid's maxima in the adapter's memory, each less the
+/// highest sample.
+pub struct GpuHeights {
+    gpu: Arc<Gpu>,
+    heights: wgpu::Buffer,
+    maxima: wgpu::Buffer,
+    /// Nodes across, down, and the first of each level's maxima, level 1 first.
+    levels: Vec<[u32; 4]>,
+    size: [usize; 2],
+}
+
+impl crate::stage::Bytes for GpuHeights {
+    fn bytes(&self) -> usize {
+        0 // in the adapter's memory, not the host's
+    }
+}
+
+/// The shares of the sun each pixel's exact rays see, NaN where none was traced (the sky, a
+/// wall of the base, a face turned away), and the adapter's own milliseconds.
+pub struct SunShares {
+    pub shares: Vec<f32>,
+    pub gpu_ms: Option<f64>,
+}
+
+impl SunShares {
+    pub fn shares(&self) -> &[f32] {
+        &self.shares
+    }
+
+    pub fn gpu_ms(&self) -> Option<f64> {
+        self.gpu_ms
+    }
+}
+
+impl crate::stage::Bytes for SunShares {
+    fn bytes(&self) -> usize {
+        crate::stage::bytes_of(&self.shares)
+    }
+}
+
+/// The uniform `Grid` of `shadow_rays.wgsl`.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct GridUniform {
+    width: u32,
+    height: u32,
+    levels: u32,
+    rays: u32,
+    scale: f32,
+    graze: f32,
+    directions: u32,
+    pad: f32,
+    row: u32,
+    unused: [u32; 3],
+}
+
+/// A ray's origin, as `Start` of `shadow_rays.wgsl`.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct Start {
+    i: u32,
+    j: u32,
+    fu: f32,
+    fv: f32,
+    facing: u32,
+}
+
+pub(super) fn ray_pipeline(device: &wgpu::Device) -> wgpu::ComputePipeline {
+    let shader = wgpu::include_wgsl!("shadow_rays.wgsl");
+    super::compute_pipeline(device, shader, "shadow rays", "trace")
+}
+
+impl GpuHeights {
+    /// Copies `dem`'s heights and the maxima of `pyramid`, built from them, to the adapter,
+    /// after checking that each fits one buffer. The pyramid must be the right way up
+    /// (built for a positive exaggeration).
+    pub fn upload(gpu: &Arc<Gpu>, dem: &Dem, pyramid: &MaxMipmap) -> Result<GpuHeights, GpuError> {
+        let levels: Vec<([usize; 2], &[f32])> = pyramid.maxima().collect();
+        let allowed = gpu
+            .limits
+            .max_storage_buffer_binding_size
+            .min(gpu.limits.max_buffer_size);
+        let too_large = |needed: u64| GpuError::TooLarge {
+            adapter: gpu.adapter.name.clone(),
+            needed,
+            allowed,
+        };
+        let Some(&(_, top)) = levels.last() else {
+            return Err(too_large(0));
+        };
+        if levels.len() > MOST_LEVELS || pyramid.exaggeration() < 0.0 {
+            return Err(GpuError::Device {
+                adapter: gpu.adapter.name.clone(),
+                reason: "the pyramid is not one the shader reads".into(),
+            });
+        }
+        let highest = top[0] as f64;
+        let node_count: usize = levels.iter().map(|(_, max)| max.len()).sum();
+        let (height_bytes, node_bytes) = (dem.heights.len() as u64 * 4, node_count as u64 * 4);
+        if let Some(needed) = [height_bytes, node_bytes]
+            .into_iter()
+            .find(|b| *b > allowed)
+        {
+            return Err(too_large(needed));
+        }
+        // Less the highest sample, rounded once from f64.
+        let relative = |z: &f32| (*z as f64 - highest) as f32;
+        let heights: Vec<f32> = dem.heights.iter().map(relative).collect();
+        let mut table = Vec::with_capacity(levels.len());
+        let mut maxima = Vec::with_capacity(node_count);
+        for ([width, height], max) in &levels {
+            table.push([*width as u32, *height as u32, maxima.len() as u32, 0]);
+            maxima.extend(max.iter().map(relative));
+        }
+        let storage = |label, contents: &[f32]| {
+            gpu.device
+                .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                    label: Some(label),
+                    contents: bytemuck::cast_slice(contents),
+                    usage: wgpu::BufferUsages::STORAGE,
+                })
+        };
+        let (heights, maxima) = gpu.checked(|| {
+            (
+                storage("heights", &heights),
+                storage("pyramid maxima", &maxima),
+            )
+        })?;
+        Ok(GpuHeights {
+            gpu: gpu.clone(),
+            heights,
+            maxima,
+            levels: table,
+            size: [dem.width, dem.height],
+        })
+    }
+
+    /// Bytes the heights and the pyramid hold in the adapter's memory.
+    pub fn device_bytes(&self) -> u64 {
+        self.heights.size() + self.maxima.size()
+    }
+
+    /// The share of the sun (in direction `sun`, of angular size `disc`) that reaches each
+    /// pixel of `gbuffer` on the surface of `grid` (these heights, at its exaggeration):
+    /// the exact method's rays, [`SUN_DISC_SAMPLES`] across a disc and one for a point,
+    /// a ray into the pixel's own face blocked.
+    pub fn sun_shares(
+        &self,
+        gbuffer: &GBuffer,
+        grid: &SampleGrid,
+        sun: DVec3,
+        disc: SunDisc,
+        cancel: &Cancel,
+    ) -> Result<SunShares, PassError> {
+        let directions = match disc.radius > 0.0 {
+            true => disc_directions(sun, disc.radius),
+            false => vec![sun],
+        };
+        debug_assert!(directions.len() <= SUN_DISC_SAMPLES);
+        let [width, height] = self.size;
+        let (umax, vmax) = ((width - 1) as f64, (height - 1) as f64);
+        // The pixels whose rays are traced, and each one's origin.
+        let mut traced = Vec::new();
+        let mut starts = Vec::new();
+        for (index, texel) in gbuffer.texels.iter().enumerate() {
+            let Some(t) = texel else { continue };
+            let n = t.flat_normal.as_dvec3();
+            if t.wall || n.dot(sun) <= 0.0 {
+                continue;
+            }
+            let (u, v) = grid.sample_position(gbuffer.point(t));
+            let (u, v) = (u.clamp(0.0, umax), v.clamp(0.0, vmax));
+            let (i, j) = (
+                (u.floor() as usize).min(width - 2),
+                (v.floor() as usize).min(height - 2),
+            );
+            let facing = directions
+                .iter()
+                .enumerate()
+                .filter(|(_, d)| n.dot(**d) > 0.0)
+                .fold(0u32, |bits, (k, _)| bits | 1 << k);
+            traced.push(index);
+            starts.push(Start {
+                i: i as u32,
+                j: j as u32,
+                fu: (u - i as f64) as f32,
+                fv: (v - j as f64) as f32,
+                facing,
+            });
+        }
+        let tracks: Vec<[f32; 4]> = directions
+            .iter()
+            .map(|d| {
+                let track = SunTrack::new(*d, grid.cell_size());
+                // Straight up a ray clears everything at once: a rise f32 holds.
+                [
+                    track.du as f32,
+                    track.dv as f32,
+                    track.rise.min(1e30) as f32,
+                    0.0,
+                ]
+            })
+            .collect();
+        let mut shares = vec![f32::NAN; gbuffer.texels.len()];
+        let mut gpu_ms = None;
+        for (indices, batch) in traced
+            .chunks(RAYS_A_DISPATCH)
+            .zip(starts.chunks(RAYS_A_DISPATCH))
+        {
+            cancel.check().map_err(|_| PassError::Cancelled)?;
+            let (clear, ms) = self
+                .dispatch(batch, &tracks, grid.exaggeration())
+                .map_err(PassError::Gpu)?;
+            if let Some(ms) = ms {
+                *gpu_ms.get_or_insert(0.0) += ms;
+            }
+            for (index, bits) in indices.iter().zip(clear) {
+                shares[*index] = bits.count_ones() as f32 / directions.len() as f32;
+            }
+        }
+        Ok(SunShares { shares, gpu_ms })
+    }
+
+    /// One dispatch of the shader over `starts` (at least one) toward `tracks`: each ray's bits of the
+    /// directions it clears, and the adapter's milliseconds where it times its passes.
+    fn dispatch(
+        &self,
+        starts: &[Start],
+        tracks: &[[f32; 4]],
+        exaggeration: f64,
+    ) -> Result<(Vec<u32>, Option<f64>), GpuError> {
+        let gpu = &self.gpu;
+        let groups = (starts.len() as u32).div_ceil(WORKGROUP).max(1);
+        let across = groups.min(gpu.limits.max_compute_workgroups_per_dimension);
+        let down = groups.div_ceil(across);
+        let grid_uniform = GridUniform {
+            width: self.size[0] as u32,
+            height: self.size[1] as u32,
+            levels: self.levels.len() as u32,
+            rays: starts.len() as u32,
+            scale: exaggeration as f32,
+            graze: GRAZE as f32,
+            directions: tracks.len() as u32,
+            pad: BOX_PAD,
+            row: across * WORKGROUP,
+            unused: [0; 3],
+        };
+        let mut levels = [[0u32; 4]; MOST_LEVELS];
+        levels[..self.levels.len()].copy_from_slice(&self.levels);
+        let mut directions = [[0.0f32; 4]; SUN_DISC_SAMPLES];
+        directions[..tracks.len()].copy_from_slice(tracks);
+        let out_bytes = (starts.len() * 4) as u64;
+        let stopwatch = gpu.timestamps.then(|| Stopwatch::new(gpu));
+        let out = gpu.checked(|| {
+            let device = &gpu.device;
+            let init = |label, contents: &[u8], usage| {
+                device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                    label: Some(label),
+                    contents,
+                    usage,
+                })
+            };
+            let uniform = wgpu::BufferUsages::UNIFORM;
+            let grid = init("ray grid", bytemuck::bytes_of(&grid_uniform), uniform);
+            let levels = init("ray levels", bytemuck::cast_slice(&levels), uniform);
+            let directions = init("ray directions", bytemuck::cast_slice(&directions), uniform);
+            let starts = init(
+                "ray starts",
+                bytemuck::cast_slice(starts),
+                wgpu::BufferUsages::STORAGE,
+            );
+            let clear = device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("rays clear"),
+                size: out_bytes,
+                usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+                mapped_at_creation: false,
+            });
+            let layout = gpu.rays.get_bind_group_layout(0);
+            let buffers = [
+                &grid,
+                &levels,
+                &directions,
+                &self.heights,
+                &self.maxima,
+                &starts,
+                &clear,
+            ];
+            let entries: Vec<wgpu::BindGroupEntry> = buffers
+                .iter()
+                .enumerate()
+                .map(|(binding, buffer)| wgpu::BindGroupEntry {
+                    binding: binding as u32,
+                    resource: buffer.as_entire_binding(),
+                })
+                .collect();
+            let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("shadow rays"),
+                layout: &layout,
+                entries: &entries,
+            });
+            let mut encoder = device.create_command_encoder(&Default::default());
+            {
+                let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                    label: Some("shadow rays"),
+                    timestamp_writes: stopwatch.as_ref().map(|s| s.compute()),
+                });
+                pass.set_pipeline(&gpu.rays);
+                pass.set_bind_group(0, &group, &[]);
+                pass.dispatch_workgroups(across, down, 1);
+            }
+            if let Some(stopwatch) = &stopwatch {
+                stopwatch.resolve(&mut encoder);
+            }
+            gpu.queue.submit([encoder.finish()]);
+            clear
+        })?;
+        let words = gpu.read(&out, out_bytes)?;
+        let ms = stopwatch.map(|s| s.read(gpu)).transpose()?;
+        let clear = bytemuck::pod_collect_to_vec(&words[..starts.len() * 4]);
+        Ok((clear, ms))
+    }
+}

@@ -1,0 +1,350 @@
+// Exact shadow rays toward the sun over the DEM's own samples, through the maximum mipmap:
+// the walk of `MaxMipmap::walk` and the crossings of `SampleGrid::blocked_toward`, in f32.
+// Every position is taken relative to the ray's origin (whole samples first, then the
+// origin's fraction), and the heights are stored less the highest sample, so that rounding
+// stays far below a cell, and below a millimetre where the relief is a few hundred metres.
+
+struct Grid {
+    // Samples along a row and down a column.
+    width: u32,
+    height: u32,
+    // Levels of the pyramid above the samples (nodes of 2 x 2 cells first), and rays.
+    levels: u32,
+    rays: u32,
+    // The exaggeration the heights are read at (never negative here).
+    scale: f32,
+    // A ray passing within this many metres of the surface clears it.
+    graze: f32,
+    // Directions sampling the sun.
+    directions: u32,
+    // Padding of a node's box, in cells, as `BOX_PAD` of the CPU's walk, widened to f32.
+    pad: f32,
+    // Rays a row of the dispatch: invocations beyond the first row's take the next rows.
+    row: u32,
+    unused_0: u32,
+    unused_1: u32,
+    unused_2: u32,
+}
+
+// A level of the pyramid: its nodes across and down, and where its maxima start.
+struct Level {
+    width: u32,
+    height: u32,
+    offset: u32,
+    unused: u32,
+}
+
+// A direction toward the sun per metre of ground: samples east (du), samples south (dv),
+// metres up (rise).
+struct Direction {
+    du: f32,
+    dv: f32,
+    rise: f32,
+    unused: f32,
+}
+
+// A ray's origin: the sample (i, j) below it and its fraction (fu, fv) from there, and one
+// bit per direction that leaves the face it starts on (the others are blocked by the face).
+struct Start {
+    i: u32,
+    j: u32,
+    fu: f32,
+    fv: f32,
+    facing: u32,
+}
+
+@group(0) @binding(0) var<uniform> grid: Grid;
+@group(0) @binding(1) var<uniform> levels: array<Level, 32>;
+@group(0) @binding(2) var<uniform> directions: array<Direction, 16>;
+@group(0) @binding(3) var<storage, read> heights: array<f32>;
+@group(0) @binding(4) var<storage, read> maxima: array<f32>;
+@group(0) @binding(5) var<storage, read> starts: array<Start>;
+@group(0) @binding(6) var<storage, read_write> clear: array<u32>;
+
+const INFINITY: f32 = 3.4e38;
+// Deep enough for any grid a u32 indexes (2^16 samples a side, 16 levels): a node's
+// children the ray passes are at most three, the nearest walked at once, so a walk keeps at
+// most two siblings a level waiting, and the root.
+const STACK: u32 = 36u;
+
+// One ray: its origin in samples, its height there, its direction per metre of ground and
+// the farthest parameter that matters.
+struct Ray {
+    i: i32,
+    j: i32,
+    fu: f32,
+    fv: f32,
+    z0: f32,
+    du: f32,
+    dv: f32,
+    rise: f32,
+    reach: f32,
+}
+
+struct Node {
+    level: u32,
+    i: u32,
+    j: u32,
+    s_in: f32,
+    s_out: f32,
+}
+
+fn at(c: i32, r: i32) -> f32 {
+    return heights[u32(r) * grid.width + u32(c)] * grid.scale;
+}
+
+// Sample line k along u, less the ray's origin.
+fn from_u(ray: Ray, k: i32) -> f32 {
+    return f32(k - ray.i) - ray.fu;
+}
+
+fn from_v(ray: Ray, k: i32) -> f32 {
+    return f32(k - ray.j) - ray.fv;
+}
+
+// The height of the two triangles of cell (i, j) at fraction (fu, fv) of it, split along the
+// diagonal from (i, j) to (i + 1, j + 1) (`cell_height`).
+fn cell_height(i: i32, j: i32, fu: f32, fv: f32) -> f32 {
+    let a = at(i, j);
+    let c = at(i + 1, j + 1);
+    if fv >= fu {
+        let d = at(i, j + 1);
+        return a + fv * (d - a) + fu * (c - d);
+    }
+    let b = at(i + 1, j);
+    return a + fu * (b - a) + fv * (c - b);
+}
+
+// The parameter at which a track from 0 moving `rate` a unit reaches `to` (`beyond`).
+fn beyond(lo: f32, hi: f32, rate: f32) -> f32 {
+    if rate > 0.0 {
+        return hi / rate;
+    }
+    if rate < 0.0 {
+        return lo / rate;
+    }
+    return INFINITY;
+}
+
+// The ray's parameters inside the padded slab [lo, hi] (relative to the origin) along an
+// axis it moves `d` along; empty (x > y) where it misses.
+fn slab(lo: f32, hi: f32, d: f32) -> vec2<f32> {
+    let l = lo - grid.pad;
+    let h = hi + grid.pad;
+    if d == 0.0 {
+        if l <= 0.0 && 0.0 <= h {
+            return vec2(-INFINITY, INFINITY);
+        }
+        return vec2(INFINITY, -INFINITY);
+    }
+    let a = l / d;
+    let b = h / d;
+    return vec2(min(a, b), max(a, b));
+}
+
+// Samples `cols` x `rows` a node spans (inclusive).
+fn spans(level: u32, i: u32, j: u32) -> vec4<u32> {
+    let span = 2u << level;
+    return vec4(
+        i * span,
+        min((i + 1u) * span, grid.width - 1u),
+        j * span,
+        min((j + 1u) * span, grid.height - 1u),
+    );
+}
+
+fn interval(ray: Ray, box: vec4<u32>) -> vec2<f32> {
+    let a = slab(from_u(ray, i32(box.x)), from_u(ray, i32(box.y)), ray.du);
+    let b = slab(from_v(ray, i32(box.z)), from_v(ray, i32(box.w)), ray.dv);
+    return vec2(max(max(a.x, b.x), 0.0), min(min(a.y, b.y), ray.reach));
+}
+
+// Along one axis, the ranges of the parameter over a node's lower and upper halves either
+// side of `mid` (relative to the origin), padded as a box is (`halves`); the upper is
+// empty where the grid ends at the midline, the lower then taking the whole node.
+fn halves(mid: f32, d: f32, upper: bool) -> vec4<f32> {
+    let empty = vec2(INFINITY, -INFINITY);
+    let whole = vec2(-INFINITY, INFINITY);
+    if !upper {
+        return vec4(whole, empty);
+    }
+    let below = mid + grid.pad;
+    let above = mid - grid.pad;
+    if d == 0.0 {
+        return vec4(select(empty, whole, 0.0 <= below), select(empty, whole, 0.0 >= above));
+    }
+    let to_below = below / d;
+    let to_above = above / d;
+    if d > 0.0 {
+        return vec4(-INFINITY, to_below, to_above, INFINITY);
+    }
+    return vec4(to_below, INFINITY, -INFINITY, to_above);
+}
+
+fn counts(ray: Ray, s: f32, s_in: f32, s_out: f32) -> bool {
+    return s > 0.0 && s <= ray.reach && s >= s_in && s <= s_out;
+}
+
+fn above(ray: Ray, s: f32, z: f32) -> bool {
+    return z > ray.z0 + s * ray.rise + grid.graze;
+}
+
+// The sample row below a position `f` down from the origin's row, clamped to a cell's.
+fn row_below(ray: Ray, f: f32) -> i32 {
+    return clamp(ray.j + i32(floor(f)), 0, i32(grid.height) - 2);
+}
+
+fn column_left(ray: Ray, f: f32) -> i32 {
+    return clamp(ray.i + i32(floor(f)), 0, i32(grid.width) - 2);
+}
+
+// Whether the ray meets the surface at a line crossing inside a finest block (`blocked_in`).
+fn blocked_in(ray: Ray, box: vec4<u32>, s_in: f32, s_out: f32) -> bool {
+    if ray.du != 0.0 {
+        for (var k = i32(box.x); k <= i32(box.y); k++) {
+            let s = from_u(ray, k) / ray.du;
+            if counts(ray, s, s_in, s_out) {
+                let f = ray.fv + s * ray.dv;
+                let j = row_below(ray, f);
+                let t = clamp(f - f32(j - ray.j), 0.0, 1.0);
+                let z = at(k, j) + t * (at(k, j + 1) - at(k, j));
+                if above(ray, s, z) {
+                    return true;
+                }
+            }
+        }
+    }
+    if ray.dv != 0.0 {
+        for (var k = i32(box.z); k <= i32(box.w); k++) {
+            let s = from_v(ray, k) / ray.dv;
+            if counts(ray, s, s_in, s_out) {
+                let f = ray.fu + s * ray.du;
+                let i = column_left(ray, f);
+                let t = clamp(f - f32(i - ray.i), 0.0, 1.0);
+                let z = at(i, k) + t * (at(i + 1, k) - at(i, k));
+                if above(ray, s, z) {
+                    return true;
+                }
+            }
+        }
+    }
+    let rate = ray.du - ray.dv;
+    if rate != 0.0 {
+        let w = i32(grid.width);
+        let h = i32(grid.height);
+        for (var k = i32(box.x) - i32(box.w); k <= i32(box.y) - i32(box.z); k++) {
+            // The diagonal u - v = k, less the origin's u - v.
+            let s = (f32(k - (ray.i - ray.j)) - (ray.fu - ray.fv)) / rate;
+            let lo = max(k, 0);
+            let hi = min(w - 2, h - 2 + k);
+            if counts(ray, s, s_in, s_out) && lo <= hi {
+                let f = ray.fu + s * ray.du;
+                let i = clamp(ray.i + i32(floor(f)), lo, hi);
+                let t = clamp(f - f32(i - ray.i), 0.0, 1.0);
+                let z = at(i, i - k) + t * (at(i + 1, i - k + 1) - at(i, i - k));
+                if above(ray, s, z) {
+                    return true;
+                }
+            }
+        }
+    }
+    return false;
+}
+
+// Whether the surface stands between the ray's origin and the sun, by the pyramid's walk:
+// nodes nearest the origin first, each skipped where the ray clears its highest sample.
+fn blocked(ray: Ray) -> bool {
+    var stack: array<Node, STACK>;
+    let top = grid.levels - 1u;
+    let first = interval(ray, spans(top, 0u, 0u));
+    if first.x > first.y {
+        return false;
+    }
+    stack[0] = Node(top, 0u, 0u, first.x, first.y);
+    var depth = 1u;
+    while depth > 0u {
+        depth -= 1u;
+        let node = stack[depth];
+        let level = levels[node.level];
+        let highest = maxima[level.offset + node.j * level.width + node.i] * grid.scale;
+        let lowest = ray.z0 + min(node.s_in * ray.rise, node.s_out * ray.rise);
+        if highest <= lowest + grid.graze {
+            continue;
+        }
+        let box = spans(node.level, node.i, node.j);
+        if node.level == 0u {
+            if blocked_in(ray, box, node.s_in, node.s_out) {
+                return true;
+            }
+            continue;
+        }
+        // The children the ray passes, the farthest pushed first so that the nearest is
+        // walked first.
+        let below = levels[node.level - 1u];
+        let half = 1u << node.level;
+        let along_u = halves(
+            from_u(ray, i32(box.x + half)),
+            ray.du,
+            2u * node.i + 1u < below.width,
+        );
+        let along_v = halves(
+            from_v(ray, i32(box.z + half)),
+            ray.dv,
+            2u * node.j + 1u < below.height,
+        );
+        // The half nearest the origin along an axis: the upper where the ray moves down it.
+        let near_u = select(0u, 1u, ray.du < 0.0);
+        let near_v = select(0u, 1u, ray.dv < 0.0);
+        for (var b = 0u; b < 2u; b++) {
+            // The farther half along v first.
+            let dj = select(near_v, 1u - near_v, b == 0u);
+            let v_range = select(along_v.xy, along_v.zw, dj == 1u);
+            for (var a = 0u; a < 2u; a++) {
+                let di = select(near_u, 1u - near_u, a == 0u);
+                let u_range = select(along_u.xy, along_u.zw, di == 1u);
+                let c_in = max(max(node.s_in, u_range.x), v_range.x);
+                let c_out = min(min(node.s_out, u_range.y), v_range.y);
+                let clears = highest <= ray.z0 + min(c_in * ray.rise, c_out * ray.rise) + grid.graze;
+                if c_in <= c_out && !clears && depth < STACK {
+                    stack[depth] = Node(node.level - 1u, 2u * node.i + di, 2u * node.j + dj, c_in, c_out);
+                    depth += 1u;
+                }
+            }
+        }
+    }
+    return false;
+}
+
+@compute @workgroup_size(64)
+fn trace(@builtin(global_invocation_id) id: vec3<u32>) {
+    let index = id.y * grid.row + id.x;
+    if index >= grid.rays {
+        return;
+    }
+    let start = starts[index];
+    let i = i32(start.i);
+    let j = i32(start.j);
+    let z0 = cell_height(i, j, clamp(start.fu, 0.0, 1.0), clamp(start.fv, 0.0, 1.0));
+    // How far the grid reaches from the origin along each axis.
+    let to_west = -(f32(i) + start.fu);
+    let to_east = f32(i32(grid.width) - 1 - i) - start.fu;
+    let to_north = -(f32(j) + start.fv);
+    let to_south = f32(i32(grid.height) - 1 - j) - start.fv;
+    var seen = 0u;
+    for (var d = 0u; d < grid.directions; d++) {
+        if (start.facing & (1u << d)) == 0u {
+            continue;
+        }
+        let dir = directions[d];
+        var reach = min(beyond(to_west, to_east, dir.du), beyond(to_north, to_south, dir.dv));
+        // Above the highest sample, stored as 0, nothing is met.
+        if dir.rise > 0.0 {
+            reach = min(reach, -z0 / dir.rise);
+        }
+        let ray = Ray(i, j, start.fu, start.fv, z0, dir.du, dir.dv, dir.rise, reach);
+        if !blocked(ray) {
+            seen |= 1u << d;
+        }
+    }
+    clear[index] = seen;
+}
