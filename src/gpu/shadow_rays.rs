@@ -120,15 +120,17 @@ impl GpuHeights {
             needed,
             allowed,
         };
-        let Some(&(_, top)) = levels.last() else {
-            return Err(too_large(0));
+        let top = match levels.last() {
+            Some(&(_, top)) if levels.len() <= MOST_LEVELS && pyramid.exaggeration() >= 0.0 => top,
+            _ => {
+                return Err(GpuError::Device {
+                    adapter: gpu.adapter.name.clone(),
+                    reason: "the pyramid is not one the shader reads (no cells, too many \
+                             levels, or upside down)"
+                        .into(),
+                });
+            }
         };
-        if levels.len() > MOST_LEVELS || pyramid.exaggeration() < 0.0 {
-            return Err(GpuError::Device {
-                adapter: gpu.adapter.name.clone(),
-                reason: "the pyramid is not one the shader reads".into(),
-            });
-        }
         let highest = top[0] as f64;
         let node_count: usize = levels.iter().map(|(_, max)| max.len()).sum();
         let (height_bytes, node_bytes) = (dem.heights.len() as u64 * 4, node_count as u64 * 4);
