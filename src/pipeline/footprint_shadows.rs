@@ -71,17 +71,18 @@ pub fn sunlit_over_footprints(
             let [Some(a), Some(b)] = sides.map(|s| s.map(|s| s.clamp_length_max(most))) else {
                 return mask.sunlit[i];
             };
+            let mut sweep = SweepReader::new(horizon, mesh, disc);
             // The footprint's corners first: where they agree, so does all of it, but for
             // shadows too small to reach a corner.
             let corners = [(-0.5, -0.5), (0.5, -0.5), (-0.5, 0.5), (0.5, 0.5)]
-                .map(|(s, r)| light_at(horizon, mesh, t.point + a * s + b * r, disc));
+                .map(|(s, r)| sweep.light_at(t.point + a * s + b * r));
             let share = match corners {
                 [Some(c), ..]
                     if (c == 0.0 || c == 1.0) && corners.iter().all(|k| *k == Some(c)) =>
                 {
                     c
                 }
-                _ => match share_over(horizon, mesh, disc, t.point, [a, b], POINTS_PER_SIDE) {
+                _ => match share_over(&mut sweep, t.point, [a, b], POINTS_PER_SIDE) {
                     Some(share) => share,
                     None => return mask.sunlit[i],
                 },
@@ -92,7 +93,7 @@ pub fn sunlit_over_footprints(
             // (a control variate); alone, the sweep's share is the nearer. (A face turned
             // away has no exact decision of its own.)
             let corrected = converging && !mask.faces_away[i];
-            let off = match corrected.then(|| light_at(horizon, mesh, t.point, disc)) {
+            let off = match corrected.then(|| sweep.light_at(t.point)) {
                 Some(Some(swept)) => mask.sunlit[i] as f64 - swept,
                 _ => 0.0,
             };
@@ -105,9 +106,7 @@ pub fn sunlit_over_footprints(
 /// parallelogram with sides `a` and `b` centred on `centre`; None where none lies on the
 /// mesh.
 fn share_over(
-    horizon: &SunSweep,
-    mesh: &Mesh,
-    disc: SunDisc,
+    sweep: &mut SweepReader,
     centre: DVec3,
     [a, b]: [DVec3; 2],
     per_side: usize,
@@ -117,7 +116,7 @@ fn share_over(
     for r in 0..per_side {
         for s in 0..per_side {
             let q = centre + a * ((s as f64 + 0.5) / n - 0.5) + b * ((r as f64 + 0.5) / n - 0.5);
-            if let Some(light) = light_at(horizon, mesh, q, disc) {
+            if let Some(light) = sweep.light_at(q) {
                 sum += light;
                 read += 1;
             }
@@ -146,16 +145,54 @@ fn beside_an_edge(gbuffer: &GBuffer, mask: &ShadowMask, i: usize) -> bool {
     false
 }
 
-/// The share of the sun the sweep gives point `q` (its clearances or margins interpolated
-/// across its cell), or None off the mesh.
-fn light_at(horizon: &SunSweep, mesh: &Mesh, q: DVec3, disc: SunDisc) -> Option<f64> {
-    let cell = horizon.cell(mesh.grid_position(q))?;
-    match horizon.disc_corners(cell) {
-        Some(corners) if disc.radius > 0.0 => {
-            let tolerance = horizon.tolerance(q.z);
-            let margin = cell.across(corners.map(|c| horizon.margin(c, tolerance).estimate));
-            Some(disc_share(margin, disc.radius))
+/// Reads the sweep's share of the sun at points of one footprint, keeping the corner values of
+/// the last cell read: a footprint's points fall in few cells, and under a disc each corner's
+/// margin takes an arc tangent.
+struct SweepReader<'a> {
+    horizon: &'a SunSweep,
+    mesh: &'a Mesh,
+    disc: SunDisc,
+    last: Option<((usize, usize), Corners)>,
+}
+
+/// A cell's corners as the sweep reads them: the sun's margins above the horizon under a
+/// disc, else the clearances.
+#[derive(Clone, Copy)]
+enum Corners {
+    Margins([f64; 4]),
+    Clearances([f64; 4]),
+}
+
+impl<'a> SweepReader<'a> {
+    fn new(horizon: &'a SunSweep, mesh: &'a Mesh, disc: SunDisc) -> SweepReader<'a> {
+        SweepReader {
+            horizon,
+            mesh,
+            disc,
+            last: None,
         }
-        _ => Some(disc_share(cell.across(horizon.corners(cell)), 0.0)),
+    }
+
+    /// The share of the sun the sweep gives point `q` (its clearances or margins
+    /// interpolated across its cell), or None off the mesh.
+    fn light_at(&mut self, q: DVec3) -> Option<f64> {
+        let cell = self.horizon.cell(self.mesh.grid_position(q))?;
+        let corners = match self.last {
+            Some((at, corners)) if at == (cell.i, cell.j) => corners,
+            _ => {
+                let corners = match self.horizon.disc_corners(cell) {
+                    Some(corners) if self.disc.radius > 0.0 => {
+                        Corners::Margins(corners.map(|c| self.horizon.margin_estimate(c)))
+                    }
+                    _ => Corners::Clearances(self.horizon.corners(cell)),
+                };
+                self.last = Some(((cell.i, cell.j), corners));
+                corners
+            }
+        };
+        Some(match corners {
+            Corners::Margins(m) => disc_share(cell.across(m), self.disc.radius),
+            Corners::Clearances(c) => disc_share(cell.across(c), 0.0),
+        })
     }
 }

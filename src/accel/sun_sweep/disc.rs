@@ -21,7 +21,14 @@ pub fn disc_share(margin: f64, radius: f64) -> f64 {
     if radius <= 0.0 {
         return if margin > 0.0 { 1.0 } else { 0.0 };
     }
-    let x = (margin / radius).clamp(-1.0, 1.0);
+    // Wholly above or below: most points, without the arc sine.
+    if margin >= radius {
+        return 1.0;
+    }
+    if margin <= -radius {
+        return 0.0;
+    }
+    let x = margin / radius;
     0.5 + (x * (1.0 - x * x).sqrt() + x.asin()) / std::f64::consts::PI
 }
 
@@ -64,19 +71,11 @@ impl SunSweep {
     /// module's docs).
     pub fn margin(&self, c: DiscCorner, tolerance: f64) -> Margin {
         let (t_low, t_high) = self.slopes;
-        let newton = |t: f64, clearance: f64, reach: f64| {
-            if clearance.is_finite() && reach.is_finite() && reach > 0.0 {
-                t - clearance / reach
-            } else {
-                f64::NEG_INFINITY // nothing toward the sun along this ray
-            }
-        };
-        let estimate = newton(t_low, c.low, c.low_reach).max(newton(t_high, c.high, c.high_reach));
-        let lowest = newton(t_low, c.low + tolerance, c.low_reach).max(newton(
-            t_high,
-            c.high + tolerance,
-            c.high_reach,
-        ));
+        let lowest = self.horizon_slope(DiscCorner {
+            low: c.low + tolerance,
+            high: c.high + tolerance,
+            ..c
+        });
         // F's largest values at the two rays: the chord through them crosses zero past the
         // horizon's slope, if it crosses at all.
         let (f_low, f_high) = (tolerance - c.low, tolerance - c.high);
@@ -89,10 +88,29 @@ impl SunSweep {
         };
         let margin = |slope: f64| self.altitude - slope.atan();
         Margin {
-            estimate: margin(estimate),
+            estimate: self.margin_estimate(c),
             least: margin(highest),
             most: margin(lowest),
         }
+    }
+
+    /// [`Margin::estimate`] alone, which no tolerance moves.
+    pub fn margin_estimate(&self, c: DiscCorner) -> f64 {
+        self.altitude - self.horizon_slope(c).atan()
+    }
+
+    /// The horizon's slope as the larger Newton step from the two rays gives it: a bound
+    /// from below.
+    fn horizon_slope(&self, c: DiscCorner) -> f64 {
+        let (t_low, t_high) = self.slopes;
+        let newton = |t: f64, clearance: f64, reach: f64| {
+            if clearance.is_finite() && reach.is_finite() && reach > 0.0 {
+                t - clearance / reach
+            } else {
+                f64::NEG_INFINITY // nothing toward the sun along this ray
+            }
+        };
+        newton(t_low, c.low, c.low_reach).max(newton(t_high, c.high, c.high_reach))
     }
 }
 
