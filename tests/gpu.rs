@@ -252,6 +252,46 @@ fn the_exact_methods_rays_traced_by_the_gpu_decide_as_the_cpus_do() {
     }
 }
 
+/// The same rays with the heights and the pyramid's finer levels cut into the layers of a
+/// texture array, as on a DEM beyond one storage binding: a device whose bindings are held
+/// to 1 MiB, on a rough DEM of 2400^2 samples (its heights 2 x 2 tiles of 2048^2).
+#[test]
+#[ignore = "needs a Vulkan driver (mesa-vulkan-drivers)"]
+fn the_exact_methods_rays_read_heights_cut_into_tiles_as_whole_ones() {
+    let rough = Arc::new(
+        demray::measure::synthetic::with_fine_detail(&bundled_tile(), 2400, 1.5)
+            .expect("the rough DEM"),
+    );
+    let small = Gpu::open_within(Some(1 << 20)).expect("a GPU adapter (lavapipe at least)");
+    let mut scene = Scene::for_dem(&rough);
+    scene.size = [640, 360];
+    scene.shadows = ShadowMethod::Exact;
+    let cpu = drawn_by(&rough, &scene, Backend::Cpu);
+    let gpu = drawn_by(&rough, &scene, Backend::Gpu(GpuHandle(small)));
+    let stats = &gpu.frame.stats;
+    assert!(
+        stats
+            .stages
+            .iter()
+            .any(|s| s.stage == Stage::GpuShadowRays && s.ran),
+        "the GPU traced no rays"
+    );
+    // The heights' four tiles, and at least one of the pyramid's: 16 MiB each.
+    assert!(
+        stats.memory.gpu >= 5 * (2048 * 2048 * 4),
+        "{}",
+        stats.memory.gpu
+    );
+    let gap = gap_between(&gpu, &cpu);
+    eprintln!(
+        "exact rays over tiles: decided {:.4} %, RMSE {:.3}",
+        gap.decided * 100.0,
+        gap.rmse
+    );
+    assert!(gap.decided <= 1e-5, "{} decided differently", gap.decided);
+    assert!(gap.rmse <= 0.02, "RMSE {}", gap.rmse);
+}
+
 /// `demray render --backend gpu` against `--backend cpu`: the stills of the same scene, as a
 /// user makes them, within the bounds, and each says which back end drew it.
 #[cfg(feature = "cli")]

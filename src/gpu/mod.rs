@@ -139,6 +139,14 @@ impl Gpu {
         self.timestamps
     }
 
+    /// The most bytes one storage buffer may bind on this device.
+    fn largest_binding(&self) -> u64 {
+        let limits = &self.limits;
+        limits
+            .max_storage_buffer_binding_size
+            .min(limits.max_buffer_size)
+    }
+
     /// Runs `work` with the device's validation and memory errors caught, naming the adapter.
     fn checked<T>(&self, work: impl FnOnce() -> T) -> Result<T, GpuError> {
         let memory = self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);

@@ -26,12 +26,19 @@ const WORKGROUP: u32 = 64;
 /// Rays a dispatch: the cancel is polled between dispatches, and a dispatch's buffers stay
 /// small.
 const RAYS_A_DISPATCH: usize = 1 << 20;
-/// The most levels the shader's table holds.
-const MOST_LEVELS: usize = 32;
+/// The levels the shader's table holds (`levels` of `shadow_rays.wgsl`).
+const LEVEL_TABLE: usize = 32;
+/// The most levels a walk goes through: the shader's stack holds two nodes a level and the
+/// root (`STACK` of `shadow_rays.wgsl`), for grids of up to 2^18 cells a side.
+const MOST_LEVELS: usize = 17;
 /// A node's box padded by this many cells: the CPU's pad of 1e-9 is below f32's rounding
 /// of a position within a grid of 2^16 samples (1 / 256 of a cell there); a wider box only
 /// hands a crossing to both nodes that share it.
 const BOX_PAD: f32 = 1.0 / 64.0;
+
+/// A tile's side for grids beyond one storage binding (`TILE` of `shadow_rays.wgsl`): 2048
+/// is within every adapter's textures.
+const TILE: usize = 2048;
 
 /// The DEM's samples and the pyramid's maxima in the adapter's memory, each less the
 /// highest sample.
@@ -39,9 +46,95 @@ pub struct GpuHeights {
     gpu: Arc<Gpu>,
     heights: wgpu::Buffer,
     maxima: wgpu::Buffer,
-    /// Nodes across, down, and the first of each level's maxima, level 1 first.
+    /// The grids too large for one storage binding, tile by tile (one unused layer where
+    /// none is).
+    tiles: wgpu::Texture,
+    /// 0 where the heights are in `heights`, else 1 + the first layer of their tiles.
+    heights_at: u32,
+    /// Nodes across, down, the first of each level's maxima in `maxima` or its first
+    /// layer, and whether it is tiled; level 1 first.
     levels: Vec<[u32; 4]>,
     size: [usize; 2],
+}
+
+/// Grids cut into [`TILE`] x [`TILE`] layers, row by row, each padded with zeros.
+#[derive(Default)]
+struct Tiles {
+    layers: Vec<Vec<f32>>,
+}
+
+impl Tiles {
+    /// Adds `grid` (`width` samples a row), each value through `value`: its first layer.
+    fn add(&mut self, grid: &[f32], width: usize, value: impl Fn(&f32) -> f32) -> u32 {
+        let first = self.layers.len() as u32;
+        let height = grid.len() / width.max(1);
+        for ty in 0..height.div_ceil(TILE) {
+            for tx in 0..width.div_ceil(TILE) {
+                let mut layer = vec![0.0f32; TILE * TILE];
+                let (x0, y0) = (tx * TILE, ty * TILE);
+                let cols = (width - x0).min(TILE);
+                for y in 0..(height - y0).min(TILE) {
+                    let row = &grid[(y0 + y) * width + x0..][..cols];
+                    for (out, z) in layer[y * TILE..][..cols].iter_mut().zip(row) {
+                        *out = value(z);
+                    }
+                }
+                self.layers.push(layer);
+            }
+        }
+        first
+    }
+
+    /// The texture array of the layers, written one at a time.
+    fn upload(self, gpu: &Gpu) -> wgpu::Texture {
+        let side = if self.layers.is_empty() {
+            1
+        } else {
+            TILE as u32
+        };
+        let texture = gpu.device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("height tiles"),
+            size: wgpu::Extent3d {
+                width: side,
+                height: side,
+                depth_or_array_layers: self.layers.len().max(1) as u32,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: wgpu::TextureFormat::R32Float,
+            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            view_formats: &[],
+        });
+        for (z, layer) in self.layers.iter().enumerate() {
+            gpu.queue.write_texture(
+                wgpu::TexelCopyTextureInfo {
+                    texture: &texture,
+                    mip_level: 0,
+                    origin: wgpu::Origin3d {
+                        x: 0,
+                        y: 0,
+                        z: z as u32,
+                    },
+                    aspect: wgpu::TextureAspect::All,
+                },
+                bytemuck::cast_slice(layer),
+                wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(side * 4),
+                    rows_per_image: Some(side),
+                },
+                wgpu::Extent3d {
+                    width: side,
+                    height: side,
+                    depth_or_array_layers: 1,
+                },
+            );
+            // Each layer sent on its own, so that the staging memory stays one layer's.
+            gpu.queue.submit([]);
+        }
+        texture
+    }
 }
 
 impl crate::stage::Bytes for GpuHeights {
@@ -86,7 +179,8 @@ struct GridUniform {
     directions: u32,
     pad: f32,
     row: u32,
-    unused: [u32; 3],
+    heights_at: u32,
+    unused: [u32; 2],
 }
 
 /// A ray's origin, as `Start` of `shadow_rays.wgsl`.
@@ -106,20 +200,13 @@ pub(super) fn ray_pipeline(device: &wgpu::Device) -> wgpu::ComputePipeline {
 }
 
 impl GpuHeights {
-    /// Copies `dem`'s heights and the maxima of `pyramid`, built from them, to the adapter,
-    /// after checking that each fits one buffer. The pyramid must be the right way up
+    /// Copies `dem`'s heights and the maxima of `pyramid`, built from them, to the adapter.
+    /// A grid that fits one storage binding goes in one, the pyramid's levels together
+    /// while they fit; a larger one is cut into the layers of a texture array
+    /// ([`TILE`] a side), within the adapter's layers. The pyramid must be the right way up
     /// (built for a positive exaggeration).
     pub fn upload(gpu: &Arc<Gpu>, dem: &Dem, pyramid: &MaxMipmap) -> Result<GpuHeights, GpuError> {
         let levels: Vec<([usize; 2], &[f32])> = pyramid.maxima().collect();
-        let allowed = gpu
-            .limits
-            .max_storage_buffer_binding_size
-            .min(gpu.limits.max_buffer_size);
-        let too_large = |needed: u64| GpuError::TooLarge {
-            adapter: gpu.adapter.name.clone(),
-            needed,
-            allowed,
-        };
         let top = match levels.last() {
             Some(&(_, top)) if levels.len() <= MOST_LEVELS && pyramid.exaggeration() >= 0.0 => top,
             _ => {
@@ -132,22 +219,38 @@ impl GpuHeights {
             }
         };
         let highest = top[0] as f64;
-        let node_count: usize = levels.iter().map(|(_, max)| max.len()).sum();
-        let (height_bytes, node_bytes) = (dem.heights.len() as u64 * 4, node_count as u64 * 4);
-        if let Some(needed) = [height_bytes, node_bytes]
-            .into_iter()
-            .find(|b| *b > allowed)
-        {
-            return Err(too_large(needed));
-        }
         // Less the highest sample, rounded once from f64.
         let relative = |z: &f32| (*z as f64 - highest) as f32;
-        let heights: Vec<f32> = dem.heights.iter().map(relative).collect();
+        let binding = gpu.largest_binding() as usize / 4;
+        let mut tiles = Tiles::default();
+        let (heights, heights_at) = match dem.heights.len() <= binding {
+            true => (dem.heights.iter().map(relative).collect(), 0),
+            false => (vec![0.0], 1 + tiles.add(&dem.heights, dem.width, relative)),
+        };
         let mut table = Vec::with_capacity(levels.len());
-        let mut maxima = Vec::with_capacity(node_count);
+        let mut maxima = Vec::new();
         for ([width, height], max) in &levels {
-            table.push([*width as u32, *height as u32, maxima.len() as u32, 0]);
-            maxima.extend(max.iter().map(relative));
+            let (offset, tiled) = match maxima.len() + max.len() <= binding {
+                true => {
+                    let offset = maxima.len() as u32;
+                    maxima.extend(max.iter().map(relative));
+                    (offset, 0)
+                }
+                false => (tiles.add(max, *width, relative), 1),
+            };
+            table.push([*width as u32, *height as u32, offset, tiled]);
+        }
+        if maxima.is_empty() {
+            maxima.push(0.0);
+        }
+        let most_layers = gpu.limits.max_texture_array_layers as usize;
+        if tiles.layers.len() > most_layers || TILE > gpu.limits.max_texture_dimension_2d as usize {
+            let layer = (TILE * TILE * 4) as u64;
+            return Err(GpuError::TooLarge {
+                adapter: gpu.adapter.name.clone(),
+                needed: tiles.layers.len() as u64 * layer,
+                allowed: most_layers as u64 * layer,
+            });
         }
         let storage = |label, contents: &[f32]| {
             gpu.device
@@ -157,16 +260,19 @@ impl GpuHeights {
                     usage: wgpu::BufferUsages::STORAGE,
                 })
         };
-        let (heights, maxima) = gpu.checked(|| {
+        let (heights, maxima, tiles) = gpu.checked(|| {
             (
                 storage("heights", &heights),
                 storage("pyramid maxima", &maxima),
+                tiles.upload(gpu),
             )
         })?;
         Ok(GpuHeights {
             gpu: gpu.clone(),
             heights,
             maxima,
+            tiles,
+            heights_at,
             levels: table,
             size: [dem.width, dem.height],
         })
@@ -174,7 +280,9 @@ impl GpuHeights {
 
     /// Bytes the heights and the pyramid hold in the adapter's memory.
     pub fn device_bytes(&self) -> u64 {
-        self.heights.size() + self.maxima.size()
+        let size = self.tiles.size();
+        let tiles = size.width as u64 * size.height as u64 * size.depth_or_array_layers as u64;
+        self.heights.size() + self.maxima.size() + 4 * tiles
     }
 
     /// The share of the sun (in direction `sun`, of angular size `disc`) that reaches each
@@ -240,10 +348,12 @@ impl GpuHeights {
             .collect();
         let mut shares = vec![f32::NAN; gbuffer.texels.len()];
         let mut gpu_ms = None;
-        for (indices, batch) in traced
-            .chunks(RAYS_A_DISPATCH)
-            .zip(starts.chunks(RAYS_A_DISPATCH))
-        {
+        // No more rays a dispatch than their origins' buffer can bind.
+        let binding = self.gpu.largest_binding() as usize;
+        let per_dispatch = RAYS_A_DISPATCH
+            .min(binding / std::mem::size_of::<Start>())
+            .max(1);
+        for (indices, batch) in traced.chunks(per_dispatch).zip(starts.chunks(per_dispatch)) {
             cancel.check().map_err(|_| PassError::Cancelled)?;
             let (clear, ms) = self
                 .dispatch(batch, &tracks, grid.exaggeration())
@@ -258,8 +368,9 @@ impl GpuHeights {
         Ok(SunShares { shares, gpu_ms })
     }
 
-    /// One dispatch of the shader over `starts` (at least one) toward `tracks`: each ray's bits of the
-    /// directions it clears, and the adapter's milliseconds where it times its passes.
+    /// One dispatch of the shader over `starts` (at least one) toward `tracks`: each ray's
+    /// bits of the directions it clears, and the adapter's milliseconds where it times its
+    /// passes.
     fn dispatch(
         &self,
         starts: &[Start],
@@ -280,9 +391,10 @@ impl GpuHeights {
             directions: tracks.len() as u32,
             pad: BOX_PAD,
             row: across * WORKGROUP,
-            unused: [0; 3],
+            heights_at: self.heights_at,
+            unused: [0; 2],
         };
-        let mut levels = [[0u32; 4]; MOST_LEVELS];
+        let mut levels = [[0u32; 4]; LEVEL_TABLE];
         levels[..self.levels.len()].copy_from_slice(&self.levels);
         let mut directions = [[0.0f32; 4]; SUN_DISC_SAMPLES];
         directions[..tracks.len()].copy_from_slice(tracks);
@@ -322,7 +434,11 @@ impl GpuHeights {
                 &starts,
                 &clear,
             ];
-            let entries: Vec<wgpu::BindGroupEntry> = buffers
+            let tiles = self.tiles.create_view(&wgpu::TextureViewDescriptor {
+                dimension: Some(wgpu::TextureViewDimension::D2Array),
+                ..Default::default()
+            });
+            let mut entries: Vec<wgpu::BindGroupEntry> = buffers
                 .iter()
                 .enumerate()
                 .map(|(binding, buffer)| wgpu::BindGroupEntry {
@@ -330,6 +446,10 @@ impl GpuHeights {
                     resource: buffer.as_entire_binding(),
                 })
                 .collect();
+            entries.push(wgpu::BindGroupEntry {
+                binding: buffers.len() as u32,
+                resource: wgpu::BindingResource::TextureView(&tiles),
+            });
             let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("shadow rays"),
                 layout: &layout,

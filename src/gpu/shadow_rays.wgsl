@@ -21,17 +21,19 @@ struct Grid {
     pad: f32,
     // Rays a row of the dispatch: invocations beyond the first row's take the next rows.
     row: u32,
+    // Where the heights are: 0 in `heights`, else 1 + the first layer of their tiles.
+    heights_at: u32,
     unused_0: u32,
     unused_1: u32,
-    unused_2: u32,
 }
 
-// A level of the pyramid: its nodes across and down, and where its maxima start.
+// A level of the pyramid: its nodes across and down, and where its maxima are: from
+// `offset` in `maxima` where `tiled` is 0, else in the tiles from layer `offset`.
 struct Level {
     width: u32,
     height: u32,
     offset: u32,
-    unused: u32,
+    tiled: u32,
 }
 
 // A direction toward the sun per metre of ground: samples east (du), samples south (dv),
@@ -60,9 +62,14 @@ struct Start {
 @group(0) @binding(4) var<storage, read> maxima: array<f32>;
 @group(0) @binding(5) var<storage, read> starts: array<Start>;
 @group(0) @binding(6) var<storage, read_write> clear: array<u32>;
+// Grids too large for one storage binding, cut into TILE x TILE layers, row by row.
+@group(0) @binding(7) var tiles: texture_2d_array<f32>;
+
+// A tile's side (`TILE` of `shadow_rays.rs`).
+const TILE: u32 = 2048u;
 
 const INFINITY: f32 = 3.4e38;
-// Deep enough for any grid a u32 indexes (2^16 samples a side, 16 levels): a node's
+// Deep enough for a walk through 17 levels (`MOST_LEVELS` of `shadow_rays.rs`): a node's
 // children the ray passes are at most three, the nearest walked at once, so a walk keeps at
 // most two siblings a level waiting, and the root.
 const STACK: u32 = 36u;
@@ -89,8 +96,25 @@ struct Node {
     s_out: f32,
 }
 
+// Sample (x, y) of a grid `width` wide kept in the tiles from layer `first`.
+fn tiled(first: u32, width: u32, x: u32, y: u32) -> f32 {
+    let across = (width + TILE - 1u) / TILE;
+    let layer = first + (y / TILE) * across + x / TILE;
+    return textureLoad(tiles, vec2(x % TILE, y % TILE), layer, 0).r;
+}
+
 fn at(c: i32, r: i32) -> f32 {
+    if grid.heights_at != 0u {
+        return tiled(grid.heights_at - 1u, grid.width, u32(c), u32(r)) * grid.scale;
+    }
     return heights[u32(r) * grid.width + u32(c)] * grid.scale;
+}
+
+fn node_max(level: Level, i: u32, j: u32) -> f32 {
+    if level.tiled != 0u {
+        return tiled(level.offset, level.width, i, j);
+    }
+    return maxima[level.offset + j * level.width + i];
 }
 
 // Sample line k along u, less the ray's origin.
@@ -266,7 +290,7 @@ fn blocked(ray: Ray) -> bool {
         depth -= 1u;
         let node = stack[depth];
         let level = levels[node.level];
-        let highest = maxima[level.offset + node.j * level.width + node.i] * grid.scale;
+        let highest = node_max(level, node.i, node.j) * grid.scale;
         let lowest = ray.z0 + min(node.s_in * ray.rise, node.s_out * ray.rise);
         if highest <= lowest + grid.graze {
             continue;

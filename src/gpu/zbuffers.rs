@@ -299,10 +299,7 @@ impl GpuMesh {
     /// Copies `mesh`'s vertices to the adapter, after checking that they fit one buffer.
     pub fn upload(gpu: &Arc<Gpu>, mesh: &Mesh) -> Result<GpuMesh, GpuError> {
         let bytes = mesh.positions.len() as u64 * 12;
-        let allowed = gpu
-            .limits
-            .max_storage_buffer_binding_size
-            .min(gpu.limits.max_buffer_size);
+        let allowed = gpu.largest_binding();
         let triangle_corners = mesh.triangle_count() as u64 * 3;
         if bytes > allowed || triangle_corners > u32::MAX as u64 {
             return Err(GpuError::TooLarge {
