@@ -57,47 +57,35 @@ pub struct GpuHeights {
     size: [usize; 2],
 }
 
-/// Grids cut into [`TILE`] x [`TILE`] layers, row by row, each padded with zeros.
+/// Grids to be cut into [`TILE`] x [`TILE`] layers, row by row, each padded with zeros:
+/// counted as they are added, made one layer at a time as they are written, so that the
+/// host never holds more than one layer beside the grids themselves.
 #[derive(Default)]
-struct Tiles {
-    layers: Vec<Vec<f32>>,
+struct Tiles<'a> {
+    /// Each grid and its samples a row.
+    grids: Vec<(&'a [f32], usize)>,
+    layers: usize,
 }
 
-impl Tiles {
-    /// Adds `grid` (`width` samples a row), each value through `value`: its first layer.
-    fn add(&mut self, grid: &[f32], width: usize, value: impl Fn(&f32) -> f32) -> u32 {
-        let first = self.layers.len() as u32;
+impl<'a> Tiles<'a> {
+    /// Adds `grid` (`width` samples a row): its first layer.
+    fn add(&mut self, grid: &'a [f32], width: usize) -> u32 {
+        let first = self.layers as u32;
         let height = grid.len() / width.max(1);
-        for ty in 0..height.div_ceil(TILE) {
-            for tx in 0..width.div_ceil(TILE) {
-                let mut layer = vec![0.0f32; TILE * TILE];
-                let (x0, y0) = (tx * TILE, ty * TILE);
-                let cols = (width - x0).min(TILE);
-                for y in 0..(height - y0).min(TILE) {
-                    let row = &grid[(y0 + y) * width + x0..][..cols];
-                    for (out, z) in layer[y * TILE..][..cols].iter_mut().zip(row) {
-                        *out = value(z);
-                    }
-                }
-                self.layers.push(layer);
-            }
-        }
+        self.grids.push((grid, width));
+        self.layers += width.div_ceil(TILE) * height.div_ceil(TILE);
         first
     }
 
-    /// The texture array of the layers, written one at a time.
-    fn upload(self, gpu: &Gpu) -> wgpu::Texture {
-        let side = if self.layers.is_empty() {
-            1
-        } else {
-            TILE as u32
-        };
+    /// The texture array of the layers, each value through `value`, written one at a time.
+    fn upload(self, gpu: &Gpu, value: impl Fn(&f32) -> f32) -> wgpu::Texture {
+        let side = if self.layers == 0 { 1 } else { TILE as u32 };
         let texture = gpu.device.create_texture(&wgpu::TextureDescriptor {
             label: Some("height tiles"),
             size: wgpu::Extent3d {
                 width: side,
                 height: side,
-                depth_or_array_layers: self.layers.len().max(1) as u32,
+                depth_or_array_layers: self.layers.max(1) as u32,
             },
             mip_level_count: 1,
             sample_count: 1,
@@ -106,32 +94,45 @@ impl Tiles {
             usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
             view_formats: &[],
         });
-        for (z, layer) in self.layers.iter().enumerate() {
-            gpu.queue.write_texture(
-                wgpu::TexelCopyTextureInfo {
-                    texture: &texture,
-                    mip_level: 0,
-                    origin: wgpu::Origin3d {
-                        x: 0,
-                        y: 0,
-                        z: z as u32,
+        let mut layer = vec![0.0f32; TILE * TILE];
+        let mut z = 0;
+        for (grid, width) in self.grids {
+            let height = grid.len() / width.max(1);
+            for (ty, tx) in (0..height.div_ceil(TILE))
+                .flat_map(|ty| (0..width.div_ceil(TILE)).map(move |tx| (ty, tx)))
+            {
+                layer.fill(0.0);
+                let (x0, y0) = (tx * TILE, ty * TILE);
+                let cols = (width - x0).min(TILE);
+                for y in 0..(height - y0).min(TILE) {
+                    let row = &grid[(y0 + y) * width + x0..][..cols];
+                    for (out, sample) in layer[y * TILE..][..cols].iter_mut().zip(row) {
+                        *out = value(sample);
+                    }
+                }
+                gpu.queue.write_texture(
+                    wgpu::TexelCopyTextureInfo {
+                        texture: &texture,
+                        mip_level: 0,
+                        origin: wgpu::Origin3d { x: 0, y: 0, z },
+                        aspect: wgpu::TextureAspect::All,
                     },
-                    aspect: wgpu::TextureAspect::All,
-                },
-                bytemuck::cast_slice(layer),
-                wgpu::TexelCopyBufferLayout {
-                    offset: 0,
-                    bytes_per_row: Some(side * 4),
-                    rows_per_image: Some(side),
-                },
-                wgpu::Extent3d {
-                    width: side,
-                    height: side,
-                    depth_or_array_layers: 1,
-                },
-            );
-            // Each layer sent on its own, so that the staging memory stays one layer's.
-            gpu.queue.submit([]);
+                    bytemuck::cast_slice(&layer),
+                    wgpu::TexelCopyBufferLayout {
+                        offset: 0,
+                        bytes_per_row: Some(side * 4),
+                        rows_per_image: Some(side),
+                    },
+                    wgpu::Extent3d {
+                        width: side,
+                        height: side,
+                        depth_or_array_layers: 1,
+                    },
+                );
+                // Each layer sent on its own, so that the staging memory stays one layer's.
+                gpu.queue.submit([]);
+                z += 1;
+            }
         }
         texture
     }
@@ -146,8 +147,8 @@ impl crate::stage::Bytes for GpuHeights {
 /// The shares of the sun each pixel's exact rays see, NaN where none was traced (the sky, a
 /// wall of the base, a face turned away), and the adapter's own milliseconds.
 pub struct SunShares {
-    pub shares: Vec<f32>,
-    pub gpu_ms: Option<f64>,
+    shares: Vec<f32>,
+    gpu_ms: Option<f64>,
 }
 
 impl SunShares {
@@ -225,7 +226,7 @@ impl GpuHeights {
         let mut tiles = Tiles::default();
         let (heights, heights_at) = match dem.heights.len() <= binding {
             true => (dem.heights.iter().map(relative).collect(), 0),
-            false => (vec![0.0], 1 + tiles.add(&dem.heights, dem.width, relative)),
+            false => (vec![0.0], 1 + tiles.add(&dem.heights, dem.width)),
         };
         let mut table = Vec::with_capacity(levels.len());
         let mut maxima = Vec::new();
@@ -236,7 +237,7 @@ impl GpuHeights {
                     maxima.extend(max.iter().map(relative));
                     (offset, 0)
                 }
-                false => (tiles.add(max, *width, relative), 1),
+                false => (tiles.add(max, *width), 1),
             };
             table.push([*width as u32, *height as u32, offset, tiled]);
         }
@@ -244,11 +245,11 @@ impl GpuHeights {
             maxima.push(0.0);
         }
         let most_layers = gpu.limits.max_texture_array_layers as usize;
-        if tiles.layers.len() > most_layers || TILE > gpu.limits.max_texture_dimension_2d as usize {
+        if tiles.layers > most_layers || TILE > gpu.limits.max_texture_dimension_2d as usize {
             let layer = (TILE * TILE * 4) as u64;
             return Err(GpuError::TooLarge {
                 adapter: gpu.adapter.name.clone(),
-                needed: tiles.layers.len() as u64 * layer,
+                needed: tiles.layers as u64 * layer,
                 allowed: most_layers as u64 * layer,
             });
         }
@@ -264,7 +265,7 @@ impl GpuHeights {
             (
                 storage("heights", &heights),
                 storage("pyramid maxima", &maxima),
-                tiles.upload(gpu),
+                tiles.upload(gpu, relative),
             )
         })?;
         Ok(GpuHeights {

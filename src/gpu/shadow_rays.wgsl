@@ -213,13 +213,14 @@ fn above(ray: Ray, s: f32, z: f32) -> bool {
     return z > ray.z0 + s * ray.rise + grid.graze;
 }
 
-// The sample row below a position `f` down from the origin's row, clamped to a cell's.
-fn row_below(ray: Ray, f: f32) -> i32 {
-    return clamp(ray.j + i32(floor(f)), 0, i32(grid.height) - 2);
+// The first sample of the cell `f` samples on from sample `origin`, clamped to `lo..=hi`.
+fn cell_from(origin: i32, f: f32, lo: i32, hi: i32) -> i32 {
+    return clamp(origin + i32(floor(f)), lo, hi);
 }
 
-fn column_left(ray: Ray, f: f32) -> i32 {
-    return clamp(ray.i + i32(floor(f)), 0, i32(grid.width) - 2);
+// From `a` to `b` by the fraction `t`, clamped to the segment between them.
+fn between(a: f32, b: f32, t: f32) -> f32 {
+    return a + clamp(t, 0.0, 1.0) * (b - a);
 }
 
 // Whether the ray meets the surface at a line crossing inside a finest block (`blocked_in`).
@@ -229,10 +230,8 @@ fn blocked_in(ray: Ray, box: vec4<u32>, s_in: f32, s_out: f32) -> bool {
             let s = from_u(ray, k) / ray.du;
             if counts(ray, s, s_in, s_out) {
                 let f = ray.fv + s * ray.dv;
-                let j = row_below(ray, f);
-                let t = clamp(f - f32(j - ray.j), 0.0, 1.0);
-                let z = at(k, j) + t * (at(k, j + 1) - at(k, j));
-                if above(ray, s, z) {
+                let j = cell_from(ray.j, f, 0, i32(grid.height) - 2);
+                if above(ray, s, between(at(k, j), at(k, j + 1), f - f32(j - ray.j))) {
                     return true;
                 }
             }
@@ -243,10 +242,8 @@ fn blocked_in(ray: Ray, box: vec4<u32>, s_in: f32, s_out: f32) -> bool {
             let s = from_v(ray, k) / ray.dv;
             if counts(ray, s, s_in, s_out) {
                 let f = ray.fu + s * ray.du;
-                let i = column_left(ray, f);
-                let t = clamp(f - f32(i - ray.i), 0.0, 1.0);
-                let z = at(i, k) + t * (at(i + 1, k) - at(i, k));
-                if above(ray, s, z) {
+                let i = cell_from(ray.i, f, 0, i32(grid.width) - 2);
+                if above(ray, s, between(at(i, k), at(i + 1, k), f - f32(i - ray.i))) {
                     return true;
                 }
             }
@@ -263,9 +260,8 @@ fn blocked_in(ray: Ray, box: vec4<u32>, s_in: f32, s_out: f32) -> bool {
             let hi = min(w - 2, h - 2 + k);
             if counts(ray, s, s_in, s_out) && lo <= hi {
                 let f = ray.fu + s * ray.du;
-                let i = clamp(ray.i + i32(floor(f)), lo, hi);
-                let t = clamp(f - f32(i - ray.i), 0.0, 1.0);
-                let z = at(i, i - k) + t * (at(i + 1, i - k + 1) - at(i, i - k));
+                let i = cell_from(ray.i, f, lo, hi);
+                let z = between(at(i, i - k), at(i + 1, i - k + 1), f - f32(i - ray.i));
                 if above(ray, s, z) {
                     return true;
                 }
