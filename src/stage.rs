@@ -69,6 +69,12 @@ stages! {
     Bvh => "bvh",
     /// The z-buffer of triangle ids from the eye.
     EyePass => "eye_pass",
+    /// The DEM's heights and the pyramid's maxima copied to the GPU, which the exact
+    /// method's rays walk there (the GPU back end only).
+    GpuHeights => "gpu_heights",
+    /// The exact method's rays from the eye traced by the GPU, what each pixel's meets (the
+    /// GPU back end only).
+    GpuEyeRays => "gpu_eye_rays",
     /// The exact hit point and normal per pixel.
     GBuffer => "gbuffer",
     /// The G-buffer with the solid base's faces where they are nearer than the terrain.
@@ -85,9 +91,6 @@ stages! {
     LightFocus => "light_focus",
     /// The z-buffer from the light and the paper's lit flags.
     LightPass => "light_pass",
-    /// The DEM's heights and the pyramid's maxima copied to the GPU, which the exact
-    /// method's shadow rays walk there (the GPU back end only).
-    GpuHeights => "gpu_heights",
     /// The exact method's shadow rays traced by the GPU, the share of the sun each pixel
     /// sees (the GPU back end under a sun only).
     GpuShadowRays => "gpu_shadow_rays",

@@ -109,6 +109,77 @@ fn gap_between(gpu: &Drawn, cpu: &Drawn) -> Gap {
     }
 }
 
+/// How far the points the GPU's rays from the eye met are from the CPU's: the share of the
+/// CPU's terrain pixels that show another triangle or none, and the largest distance between
+/// the points of a pixel that shows the same triangle, as a share of its distance from the
+/// eye.
+fn points_apart(gpu: &Drawn, cpu: &Drawn) -> (f64, f64) {
+    let (mut other, mut farthest) = (0, 0.0f64);
+    for (g, c) in gpu.gbuffer.texels.iter().zip(&cpu.gbuffer.texels) {
+        match (g, c) {
+            (Some(g), Some(c)) if g.triangle == c.triangle => {
+                let depth = c.point.distance(cpu.gbuffer.eye);
+                farthest = farthest.max(g.point.distance(c.point) / depth);
+            }
+            (None, None) => {}
+            _ => other += 1,
+        }
+    }
+    (
+        other as f64 / cpu.gbuffer.terrain_pixels.max(1) as f64,
+        farthest,
+    )
+}
+
+/// The most grey levels RMSE between the exact method's frames of 640 x 360 drawn by the two
+/// back ends: a few pixels against the sky, where a ray grazes the outline within f32's
+/// rounding (each moves it by about 0.4), and nothing else.
+const EXACT_RMSE: f64 = 1.0;
+
+/// The exact method's frame drawn by the GPU against the CPU's, named `name`: both its rays
+/// from the eye and its rays toward the sun traced by the GPU, and the same points met.
+fn exact_gap(name: &str, gpu: &Drawn, cpu: &Drawn) -> Gap {
+    let stats = &gpu.frame.stats;
+    assert!(stats.backend.starts_with("GPU"), "{}", stats.backend);
+    let ran = |stage| stats.stages.iter().any(|s| s.stage == stage && s.ran);
+    assert!(
+        ran(Stage::GpuEyeRays),
+        "{name}: the GPU traced no rays from the eye"
+    );
+    assert!(
+        ran(Stage::GpuShadowRays),
+        "{name}: the GPU traced no rays to the sun"
+    );
+    let (other, farthest) = points_apart(gpu, cpu);
+    let gap = gap_between(gpu, cpu);
+    let lit_share = |d: &Drawn| d.mask.lit_pixels as f64 / d.gbuffer.terrain_pixels as f64;
+    eprintln!(
+        "exact rays, {name}: another triangle {:.4} %, same triangle's points {farthest:.1e} \
+         of their depth apart; decided {:.4} %, RMSE {:.3}, lit {:.2} % against {:.2} %",
+        other * 100.0,
+        gap.decided * 100.0,
+        gap.rmse,
+        lit_share(gpu) * 100.0,
+        lit_share(cpu) * 100.0
+    );
+    // The GPU finds the triangle in f32 and the CPU the point on it in f64: only a ray
+    // within f32's rounding of a triangle's edge may meet its neighbour.
+    assert!(other <= 1e-4, "{name}: {other} met another triangle");
+    assert!(
+        farthest <= 1e-6,
+        "{name}: points {farthest} of their depth apart"
+    );
+    // So nearly the same pixels traced toward the sun, with the same rays each.
+    let rays = |d: &Drawn| d.frame.stats.shadow_rays as f64;
+    assert!(
+        (rays(gpu) - rays(cpu)).abs() <= 1e-4 * rays(cpu),
+        "{name}: {} rays against {}",
+        rays(gpu),
+        rays(cpu)
+    );
+    gap
+}
+
 fn pyrenees(method: ShadowMethod) -> (Arc<Dem>, Scene) {
     let dem = bundled_tile();
     let mut scene = Scene::for_dem(&dem);
@@ -218,37 +289,26 @@ fn the_exact_methods_rays_traced_by_the_gpu_decide_as_the_cpus_do() {
         }
         let cpu = drawn_by(dem, &scene, Backend::Cpu);
         let gpu = drawn_by(dem, &scene, gpu_backend());
+        let gap = exact_gap(name, &gpu, &cpu);
         let stats = &gpu.frame.stats;
-        assert!(stats.backend.starts_with("GPU"), "{}", stats.backend);
-        let ran = |stage| stats.stages.iter().any(|s| s.stage == stage && s.ran);
-        assert!(ran(Stage::GpuShadowRays), "{name}: the GPU traced no rays");
         // The heights and the pyramid in the adapter's memory, 4 bytes a sample and more.
         assert!(
             stats.memory.gpu >= 4 * (dem.width * dem.height) as u64,
             "{name}"
         );
         if device().times_passes() {
+            assert_own_time_within(stats, Stage::GpuEyeRays);
             assert_own_time_within(stats, Stage::GpuShadowRays);
         }
-        // The same pixels traced, with the same rays each.
-        assert_eq!(stats.shadow_rays, cpu.frame.stats.shadow_rays, "{name}");
-        let gap = gap_between(&gpu, &cpu);
-        let lit_share = |d: &Drawn| d.mask.lit_pixels as f64 / d.gbuffer.terrain_pixels as f64;
-        eprintln!(
-            "exact rays, {name}: decided {:.4} %, RMSE {:.3}, lit {:.2} % against {:.2} %",
-            gap.decided * 100.0,
-            gap.rmse,
-            lit_share(&gpu) * 100.0,
-            lit_share(&cpu) * 100.0
-        );
         // The same walk and the same crossings: far inside the back ends' bounds (0.5 %,
-        // 2 grey levels). Leaving out the cells' diagonals alone moves 0.003 %.
+        // 2 grey levels). Leaving out the cells' diagonals alone moves 0.003 %. A pixel
+        // that shows terrain in one picture alone moves the RMSE by about 0.4 at this size.
         assert!(
             gap.decided <= 1e-5,
             "{name}: {} decided differently",
             gap.decided
         );
-        assert!(gap.rmse <= 0.02, "{name}: RMSE {}", gap.rmse);
+        assert!(gap.rmse <= EXACT_RMSE, "{name}: RMSE {}", gap.rmse);
     }
 }
 
@@ -268,28 +328,16 @@ fn the_exact_methods_rays_read_heights_cut_into_tiles_as_whole_ones() {
     scene.shadows = ShadowMethod::Exact;
     let cpu = drawn_by(&rough, &scene, Backend::Cpu);
     let gpu = drawn_by(&rough, &scene, Backend::Gpu(GpuHandle(small)));
+    let gap = exact_gap("over tiles", &gpu, &cpu);
     let stats = &gpu.frame.stats;
-    assert!(
-        stats
-            .stages
-            .iter()
-            .any(|s| s.stage == Stage::GpuShadowRays && s.ran),
-        "the GPU traced no rays"
-    );
     // The heights' four tiles, and at least one of the pyramid's: 16 MiB each.
     assert!(
         stats.memory.gpu >= 5 * (2048 * 2048 * 4),
         "{}",
         stats.memory.gpu
     );
-    let gap = gap_between(&gpu, &cpu);
-    eprintln!(
-        "exact rays over tiles: decided {:.4} %, RMSE {:.3}",
-        gap.decided * 100.0,
-        gap.rmse
-    );
     assert!(gap.decided <= 1e-5, "{} decided differently", gap.decided);
-    assert!(gap.rmse <= 0.02, "RMSE {}", gap.rmse);
+    assert!(gap.rmse <= EXACT_RMSE, "RMSE {}", gap.rmse);
 }
 
 /// `demray render --backend gpu` against `--backend cpu`: the stills of the same scene, as a

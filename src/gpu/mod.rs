@@ -7,18 +7,23 @@
 //! [`GpuMesh::light_pass`] make the same products as the CPU's rasteriser
 //! ([`ZBuffer`](crate::pipeline::raster::ZBuffer), [`LightPass`](crate::pipeline::light_pass::LightPass)),
 //! so every later stage reads them unchanged and the two back ends can be compared pixel by
-//! pixel. The exact method's shadow rays walk the maximum mipmap in a compute shader
-//! ([`GpuHeights::sun_shares`]).
+//! pixel. The exact method's rays walk the maximum mipmap over the DEM's samples in a
+//! compute shader ([`GpuHeights`]): from the eye to the nearest face
+//! ([`GpuHeights::eye_hits`]) and toward the sun ([`GpuHeights::sun_shares`]).
 //!
 //! Only with the `gpu` feature; the core builds and renders without it.
 
+mod eye_rays;
+mod heights;
 mod shadow_rays;
 mod zbuffers;
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering::Relaxed};
 
-pub use shadow_rays::{GpuHeights, SunShares};
+pub use eye_rays::EyeHits;
+pub use heights::GpuHeights;
+pub use shadow_rays::SunShares;
 pub use zbuffers::{GpuMesh, PassError};
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -45,8 +50,8 @@ pub struct Gpu {
     limits: wgpu::Limits,
     ids: wgpu::RenderPipeline,
     flags: wgpu::ComputePipeline,
-    /// The exact method's shadow rays through the maximum mipmap.
-    rays: wgpu::ComputePipeline,
+    /// The exact method's rays through the maximum mipmap: toward the sun, from the eye.
+    rays: [wgpu::ComputePipeline; 2],
     /// Whether the device times its passes (timestamp queries).
     timestamps: bool,
     /// The targets of the last tile drawn, for the next (one pass draws at a time).
@@ -106,7 +111,7 @@ impl Gpu {
         device.on_uncaptured_error(Arc::new(|e| eprintln!("demray: GPU error: {e}")));
         let ids = zbuffers::id_pipeline(&device);
         let flags = zbuffers::flag_pipeline(&device);
-        let rays = shadow_rays::ray_pipeline(&device);
+        let rays = heights::ray_pipelines(&device);
         static NEXT: AtomicU64 = AtomicU64::new(1);
         Ok(Arc::new(Gpu {
             device,

@@ -1,148 +1,19 @@
 //! The exact method's shadow rays on the GPU: every pixel's rays toward the sun's disc,
 //! walked through the maximum mipmap over the DEM's own samples by a compute shader
-//! (`shadow_rays.wgsl`), the same walk and the same line crossings as the CPU's
+//! (`rays.wgsl`'s `trace`), the same walk and the same line crossings as the CPU's
 //! [`SampleGrid::blocked_toward`], in f32 relative to each ray's origin.
 //!
-//! The heights and the pyramid are copied once per DEM ([`GpuHeights`]); a frame sends each
-//! pixel's origin and reads back one bit per ray. What decides the rest of the shadow mask
-//! (the faces turned away, the base's walls) stays the CPU's.
-
-use std::sync::Arc;
+//! A frame sends each pixel's origin and reads back one bit per ray. What decides the rest
+//! of the shadow mask (the faces turned away, the base's walls) stays the CPU's.
 
 use glam::DVec3;
-use wgpu::util::DeviceExt;
 
-use super::zbuffers::Stopwatch;
-use super::{Gpu, GpuError, PassError};
-use crate::accel::max_mipmap::MaxMipmap;
+use super::PassError;
+use super::heights::{GpuHeights, Rays};
 use crate::accel::sample_grid::{GRAZE, SampleGrid, SunTrack};
-use crate::dem::Dem;
 use crate::pipeline::eye_pass::GBuffer;
 use crate::pipeline::shadow::{SUN_DISC_SAMPLES, SunDisc, disc_directions};
 use crate::support::cancel::Cancel;
-
-/// Invocations a workgroup (`shadow_rays.wgsl`).
-const WORKGROUP: u32 = 64;
-/// Rays a dispatch: the cancel is polled between dispatches, and a dispatch's buffers stay
-/// small.
-const RAYS_A_DISPATCH: usize = 1 << 20;
-/// The levels the shader's table holds (`levels` of `shadow_rays.wgsl`).
-const LEVEL_TABLE: usize = 32;
-/// The most levels a walk goes through: the shader's stack holds two nodes a level and the
-/// root (`STACK` of `shadow_rays.wgsl`), for grids of up to 2^18 cells a side.
-const MOST_LEVELS: usize = 17;
-/// A node's box padded by this many cells: the CPU's pad of 1e-9 is below f32's rounding
-/// of a position within a grid of 2^16 samples (1 / 256 of a cell there); a wider box only
-/// hands a crossing to both nodes that share it.
-const BOX_PAD: f32 = 1.0 / 64.0;
-
-/// A tile's side for grids beyond one storage binding (`TILE` of `shadow_rays.wgsl`): 2048
-/// is within every adapter's textures.
-const TILE: usize = 2048;
-
-/// The DEM's samples and the pyramid's maxima in the adapter's memory, each less the
-/// highest sample.
-pub struct GpuHeights {
-    gpu: Arc<Gpu>,
-    heights: wgpu::Buffer,
-    maxima: wgpu::Buffer,
-    /// The grids too large for one storage binding, tile by tile (one unused layer where
-    /// none is).
-    tiles: wgpu::Texture,
-    /// 0 where the heights are in `heights`, else 1 + the first layer of their tiles.
-    heights_at: u32,
-    /// Nodes across, down, the first of each level's maxima in `maxima` or its first
-    /// layer, and whether it is tiled; level 1 first.
-    levels: Vec<[u32; 4]>,
-    size: [usize; 2],
-}
-
-/// Grids to be cut into [`TILE`] x [`TILE`] layers, row by row, each padded with zeros:
-/// counted as they are added, made one layer at a time as they are written, so that the
-/// host never holds more than one layer beside the grids themselves.
-#[derive(Default)]
-struct Tiles<'a> {
-    /// Each grid and its samples a row.
-    grids: Vec<(&'a [f32], usize)>,
-    layers: usize,
-}
-
-impl<'a> Tiles<'a> {
-    /// Adds `grid` (`width` samples a row): its first layer.
-    fn add(&mut self, grid: &'a [f32], width: usize) -> u32 {
-        let first = self.layers as u32;
-        let height = grid.len() / width.max(1);
-        self.grids.push((grid, width));
-        self.layers += width.div_ceil(TILE) * height.div_ceil(TILE);
-        first
-    }
-
-    /// The texture array of the layers, each value through `value`, written one at a time.
-    fn upload(self, gpu: &Gpu, value: impl Fn(&f32) -> f32) -> wgpu::Texture {
-        let side = if self.layers == 0 { 1 } else { TILE as u32 };
-        let texture = gpu.device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("height tiles"),
-            size: wgpu::Extent3d {
-                width: side,
-                height: side,
-                depth_or_array_layers: self.layers.max(1) as u32,
-            },
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: wgpu::TextureFormat::R32Float,
-            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-            view_formats: &[],
-        });
-        let mut layer = vec![0.0f32; TILE * TILE];
-        let mut z = 0;
-        for (grid, width) in self.grids {
-            let height = grid.len() / width.max(1);
-            for (ty, tx) in (0..height.div_ceil(TILE))
-                .flat_map(|ty| (0..width.div_ceil(TILE)).map(move |tx| (ty, tx)))
-            {
-                layer.fill(0.0);
-                let (x0, y0) = (tx * TILE, ty * TILE);
-                let cols = (width - x0).min(TILE);
-                for y in 0..(height - y0).min(TILE) {
-                    let row = &grid[(y0 + y) * width + x0..][..cols];
-                    for (out, sample) in layer[y * TILE..][..cols].iter_mut().zip(row) {
-                        *out = value(sample);
-                    }
-                }
-                gpu.queue.write_texture(
-                    wgpu::TexelCopyTextureInfo {
-                        texture: &texture,
-                        mip_level: 0,
-                        origin: wgpu::Origin3d { x: 0, y: 0, z },
-                        aspect: wgpu::TextureAspect::All,
-                    },
-                    bytemuck::cast_slice(&layer),
-                    wgpu::TexelCopyBufferLayout {
-                        offset: 0,
-                        bytes_per_row: Some(side * 4),
-                        rows_per_image: Some(side),
-                    },
-                    wgpu::Extent3d {
-                        width: side,
-                        height: side,
-                        depth_or_array_layers: 1,
-                    },
-                );
-                // Each layer sent on its own, so that the staging memory stays one layer's.
-                gpu.queue.submit([]);
-                z += 1;
-            }
-        }
-        texture
-    }
-}
-
-impl crate::stage::Bytes for GpuHeights {
-    fn bytes(&self) -> usize {
-        0 // in the adapter's memory, not the host's
-    }
-}
 
 /// The shares of the sun each pixel's exact rays see, NaN where none was traced (the sky, a
 /// wall of the base, a face turned away), and the adapter's own milliseconds.
@@ -167,24 +38,7 @@ impl crate::stage::Bytes for SunShares {
     }
 }
 
-/// The uniform `Grid` of `shadow_rays.wgsl`.
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct GridUniform {
-    width: u32,
-    height: u32,
-    levels: u32,
-    rays: u32,
-    scale: f32,
-    graze: f32,
-    directions: u32,
-    pad: f32,
-    row: u32,
-    heights_at: u32,
-    unused: [u32; 2],
-}
-
-/// A ray's origin, as `Start` of `shadow_rays.wgsl`.
+/// A ray's origin, as `Start` of `rays.wgsl`.
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct Start {
@@ -195,97 +49,7 @@ struct Start {
     facing: u32,
 }
 
-pub(super) fn ray_pipeline(device: &wgpu::Device) -> wgpu::ComputePipeline {
-    let shader = wgpu::include_wgsl!("shadow_rays.wgsl");
-    super::compute_pipeline(device, shader, "shadow rays", "trace")
-}
-
 impl GpuHeights {
-    /// Copies `dem`'s heights and the maxima of `pyramid`, built from them, to the adapter.
-    /// A grid that fits one storage binding goes in one, the pyramid's levels together
-    /// while they fit; a larger one is cut into the layers of a texture array
-    /// ([`TILE`] a side), within the adapter's layers. The pyramid must be the right way up
-    /// (built for a positive exaggeration).
-    pub fn upload(gpu: &Arc<Gpu>, dem: &Dem, pyramid: &MaxMipmap) -> Result<GpuHeights, GpuError> {
-        let levels: Vec<([usize; 2], &[f32])> = pyramid.maxima().collect();
-        let top = match levels.last() {
-            Some(&(_, top)) if levels.len() <= MOST_LEVELS && pyramid.exaggeration() >= 0.0 => top,
-            _ => {
-                return Err(GpuError::Device {
-                    adapter: gpu.adapter.name.clone(),
-                    reason: "the pyramid is not one the shader reads (no cells, too many \
-                             levels, or upside down)"
-                        .into(),
-                });
-            }
-        };
-        let highest = top[0] as f64;
-        // Less the highest sample, rounded once from f64.
-        let relative = |z: &f32| (*z as f64 - highest) as f32;
-        let binding = gpu.largest_binding() as usize / 4;
-        let mut tiles = Tiles::default();
-        let (heights, heights_at) = match dem.heights.len() <= binding {
-            true => (dem.heights.iter().map(relative).collect(), 0),
-            false => (vec![0.0], 1 + tiles.add(&dem.heights, dem.width)),
-        };
-        let mut table = Vec::with_capacity(levels.len());
-        let mut maxima = Vec::new();
-        for ([width, height], max) in &levels {
-            let (offset, tiled) = match maxima.len() + max.len() <= binding {
-                true => {
-                    let offset = maxima.len() as u32;
-                    maxima.extend(max.iter().map(relative));
-                    (offset, 0)
-                }
-                false => (tiles.add(max, *width), 1),
-            };
-            table.push([*width as u32, *height as u32, offset, tiled]);
-        }
-        if maxima.is_empty() {
-            maxima.push(0.0);
-        }
-        let most_layers = gpu.limits.max_texture_array_layers as usize;
-        if tiles.layers > most_layers || TILE > gpu.limits.max_texture_dimension_2d as usize {
-            let layer = (TILE * TILE * 4) as u64;
-            return Err(GpuError::TooLarge {
-                adapter: gpu.adapter.name.clone(),
-                needed: tiles.layers as u64 * layer,
-                allowed: most_layers as u64 * layer,
-            });
-        }
-        let storage = |label, contents: &[f32]| {
-            gpu.device
-                .create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                    label: Some(label),
-                    contents: bytemuck::cast_slice(contents),
-                    usage: wgpu::BufferUsages::STORAGE,
-                })
-        };
-        let (heights, maxima, tiles) = gpu.checked(|| {
-            (
-                storage("heights", &heights),
-                storage("pyramid maxima", &maxima),
-                tiles.upload(gpu, relative),
-            )
-        })?;
-        Ok(GpuHeights {
-            gpu: gpu.clone(),
-            heights,
-            maxima,
-            tiles,
-            heights_at,
-            levels: table,
-            size: [dem.width, dem.height],
-        })
-    }
-
-    /// Bytes the heights and the pyramid hold in the adapter's memory.
-    pub fn device_bytes(&self) -> u64 {
-        let size = self.tiles.size();
-        let tiles = size.width as u64 * size.height as u64 * size.depth_or_array_layers as u64;
-        self.heights.size() + self.maxima.size() + 4 * tiles
-    }
-
     /// The share of the sun (in direction `sun`, of angular size `disc`) that reaches each
     /// pixel of `gbuffer` on the surface of `grid` (these heights, at its exaggeration):
     /// the exact method's rays, [`SUN_DISC_SAMPLES`] across a disc and one for a point,
@@ -349,15 +113,15 @@ impl GpuHeights {
             .collect();
         let mut shares = vec![f32::NAN; gbuffer.texels.len()];
         let mut gpu_ms = None;
-        // No more rays a dispatch than their origins' buffer can bind.
-        let binding = self.gpu.largest_binding() as usize;
-        let per_dispatch = RAYS_A_DISPATCH
-            .min(binding / std::mem::size_of::<Start>())
-            .max(1);
+        let per_dispatch = self.rays_a_dispatch(std::mem::size_of::<Start>());
         for (indices, batch) in traced.chunks(per_dispatch).zip(starts.chunks(per_dispatch)) {
             cancel.check().map_err(|_| PassError::Cancelled)?;
+            let toward = Rays::TowardSun {
+                directions: &tracks,
+                graze: GRAZE as f32,
+            };
             let (clear, ms) = self
-                .dispatch(batch, &tracks, grid.exaggeration())
+                .dispatch::<Start, u32>(toward, batch, grid.exaggeration())
                 .map_err(PassError::Gpu)?;
             if let Some(ms) = ms {
                 *gpu_ms.get_or_insert(0.0) += ms;
@@ -367,114 +131,5 @@ impl GpuHeights {
             }
         }
         Ok(SunShares { shares, gpu_ms })
-    }
-
-    /// One dispatch of the shader over `starts` (at least one) toward `tracks`: each ray's
-    /// bits of the directions it clears, and the adapter's milliseconds where it times its
-    /// passes.
-    fn dispatch(
-        &self,
-        starts: &[Start],
-        tracks: &[[f32; 4]],
-        exaggeration: f64,
-    ) -> Result<(Vec<u32>, Option<f64>), GpuError> {
-        let gpu = &self.gpu;
-        let groups = (starts.len() as u32).div_ceil(WORKGROUP).max(1);
-        let across = groups.min(gpu.limits.max_compute_workgroups_per_dimension);
-        let down = groups.div_ceil(across);
-        let grid_uniform = GridUniform {
-            width: self.size[0] as u32,
-            height: self.size[1] as u32,
-            levels: self.levels.len() as u32,
-            rays: starts.len() as u32,
-            scale: exaggeration as f32,
-            graze: GRAZE as f32,
-            directions: tracks.len() as u32,
-            pad: BOX_PAD,
-            row: across * WORKGROUP,
-            heights_at: self.heights_at,
-            unused: [0; 2],
-        };
-        let mut levels = [[0u32; 4]; LEVEL_TABLE];
-        levels[..self.levels.len()].copy_from_slice(&self.levels);
-        let mut directions = [[0.0f32; 4]; SUN_DISC_SAMPLES];
-        directions[..tracks.len()].copy_from_slice(tracks);
-        let out_bytes = (starts.len() * 4) as u64;
-        let stopwatch = gpu.timestamps.then(|| Stopwatch::new(gpu));
-        let out = gpu.checked(|| {
-            let device = &gpu.device;
-            let init = |label, contents: &[u8], usage| {
-                device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                    label: Some(label),
-                    contents,
-                    usage,
-                })
-            };
-            let uniform = wgpu::BufferUsages::UNIFORM;
-            let grid = init("ray grid", bytemuck::bytes_of(&grid_uniform), uniform);
-            let levels = init("ray levels", bytemuck::cast_slice(&levels), uniform);
-            let directions = init("ray directions", bytemuck::cast_slice(&directions), uniform);
-            let starts = init(
-                "ray starts",
-                bytemuck::cast_slice(starts),
-                wgpu::BufferUsages::STORAGE,
-            );
-            let clear = device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some("rays clear"),
-                size: out_bytes,
-                usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
-                mapped_at_creation: false,
-            });
-            let layout = gpu.rays.get_bind_group_layout(0);
-            let buffers = [
-                &grid,
-                &levels,
-                &directions,
-                &self.heights,
-                &self.maxima,
-                &starts,
-                &clear,
-            ];
-            let tiles = self.tiles.create_view(&wgpu::TextureViewDescriptor {
-                dimension: Some(wgpu::TextureViewDimension::D2Array),
-                ..Default::default()
-            });
-            let mut entries: Vec<wgpu::BindGroupEntry> = buffers
-                .iter()
-                .enumerate()
-                .map(|(binding, buffer)| wgpu::BindGroupEntry {
-                    binding: binding as u32,
-                    resource: buffer.as_entire_binding(),
-                })
-                .collect();
-            entries.push(wgpu::BindGroupEntry {
-                binding: buffers.len() as u32,
-                resource: wgpu::BindingResource::TextureView(&tiles),
-            });
-            let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("shadow rays"),
-                layout: &layout,
-                entries: &entries,
-            });
-            let mut encoder = device.create_command_encoder(&Default::default());
-            {
-                let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                    label: Some("shadow rays"),
-                    timestamp_writes: stopwatch.as_ref().map(|s| s.compute()),
-                });
-                pass.set_pipeline(&gpu.rays);
-                pass.set_bind_group(0, &group, &[]);
-                pass.dispatch_workgroups(across, down, 1);
-            }
-            if let Some(stopwatch) = &stopwatch {
-                stopwatch.resolve(&mut encoder);
-            }
-            gpu.queue.submit([encoder.finish()]);
-            clear
-        })?;
-        let words = gpu.read(&out, out_bytes)?;
-        let ms = stopwatch.map(|s| s.read(gpu)).transpose()?;
-        let clear = bytemuck::pod_collect_to_vec(&words[..starts.len() * 4]);
-        Ok((clear, ms))
     }
 }

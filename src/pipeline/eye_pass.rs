@@ -10,9 +10,9 @@ use rayon::prelude::*;
 
 use crate::accel::lod::seen_point;
 use crate::accel::mesh_bvh::Bvh;
-use crate::accel::sample_grid::{Footprint, SampleGrid};
+use crate::accel::sample_grid::{Footprint, GridHit, SampleGrid};
 use crate::dem::Dem;
-use crate::pipeline::camera::View;
+use crate::pipeline::camera::{Ray, View};
 use crate::pipeline::mesh::{Mesh, plane_normal};
 use crate::pipeline::raster::{Cull, Detail, RasterStats, ZBuffer, rasterise};
 use crate::pipeline::surface::Surface;
@@ -237,9 +237,7 @@ impl GBuffer {
         reuse: Option<GBuffer>,
         cancel: &Cancel,
     ) -> Result<GBuffer, Cancelled> {
-        let w = view.width as usize;
-        let mut texels = reuse.map(|g| g.texels).unwrap_or_default();
-        texels.resize(w * view.height as usize, None);
+        let texels = texels_for(view, reuse);
         let (cells, e) = (dem.width.saturating_sub(1), tin.exaggeration());
         // A batch of pixels' hits first, then their texels: the samples a point met on
         // coarser cells settles onto, and the coefficients and samples each texel reads, are
@@ -263,12 +261,35 @@ impl GBuffer {
                 }
                 for ((out, meeting), &at) in batch.iter_mut().zip(&met).zip(&seen_at) {
                     *out = meeting.map(|meeting| {
-                        let hit = tin.settle(meeting);
-                        let id = 2 * (hit.cell.1 * cells + hit.cell.0) + hit.half;
-                        let id = u32::try_from(id).unwrap_or(u32::MAX);
-                        texel(id, hit.corners, hit.point, at, surface, dem, e)
+                        grid_texel(&tin.settle(meeting), at, cells, surface, dem, e)
                     });
                 }
+            }
+        };
+        GBuffer::of(view, texels, cancel, fill_row)
+    }
+
+    /// The G-buffer of `view` over the samples of `tin` where another walk (the GPU's) found
+    /// what each pixel's ray through its centre meets: `hit_at(pixel, ray)`. Each texel is
+    /// made as [`GBuffer::trace_samples`] makes it; `reuse` lends an old G-buffer's memory.
+    pub fn of_hits(
+        tin: &SampleGrid,
+        view: &View,
+        surface: &Surface,
+        dem: &Dem,
+        hit_at: impl Fn(usize, &Ray) -> Option<GridHit> + Sync,
+        reuse: Option<GBuffer>,
+        cancel: &Cancel,
+    ) -> Result<GBuffer, Cancelled> {
+        let (w, texels) = (view.width as usize, texels_for(view, reuse));
+        let (cells, e) = (dem.width.saturating_sub(1), tin.exaggeration());
+        let fill_row = |y: usize, row: &mut [Option<Texel>]| {
+            for (x, out) in row.iter_mut().enumerate() {
+                let ray = view.ray(x as f64 + 0.5, y as f64 + 0.5);
+                *out = hit_at(y * w + x, &ray).map(|hit| {
+                    let at = tin.sample_position(hit.point);
+                    grid_texel(&hit, at, cells, surface, dem, e)
+                });
             }
         };
         GBuffer::of(view, texels, cancel, fill_row)
@@ -305,6 +326,28 @@ impl GBuffer {
     pub fn point(&self, texel: &Texel) -> DVec3 {
         texel.point
     }
+}
+
+/// Room for a texel a pixel of `view`, in `reuse`'s memory where given.
+fn texels_for(view: &View, reuse: Option<GBuffer>) -> Vec<Option<Texel>> {
+    let mut texels = reuse.map(|g| g.texels).unwrap_or_default();
+    texels.resize(view.width as usize * view.height as usize, None);
+    texels
+}
+
+/// The texel of `hit` on the samples' triangles of a grid `cells` cells wide, its point over
+/// DEM sample coordinates `at`.
+fn grid_texel(
+    hit: &GridHit,
+    at: (f64, f64),
+    cells: usize,
+    surface: &Surface,
+    dem: &Dem,
+    exaggeration: f64,
+) -> Texel {
+    let id = 2 * (hit.cell.1 * cells + hit.cell.0) + hit.half;
+    let id = u32::try_from(id).unwrap_or(u32::MAX);
+    texel(id, hit.corners, hit.point, at, surface, dem, exaggeration)
 }
 
 /// The texel of triangle `id` with corners `corners` at `point`, which lies over DEM sample

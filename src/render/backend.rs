@@ -1,14 +1,17 @@
-//! Which back end draws the paper's z-buffers: the CPU's rasteriser, or the GPU (with the
-//! `gpu` feature). Both make the same products, so every other stage is shared, and the CPU
-//! stays the reference the GPU is compared with.
+//! Which back end draws the paper's z-buffers and traces the exact method's rays: the CPU,
+//! or the GPU (with the `gpu` feature). Both make the same products, so every other stage
+//! is shared, and the CPU stays the reference the GPU is compared with.
 //!
 //! Without the `gpu` feature the GPU's types are uninhabited: the render code names them
 //! without a `cfg`, and their arms compile away.
 
 use crate::accel::max_mipmap::MaxMipmap;
-#[cfg(feature = "gpu")]
+#[cfg(not(feature = "gpu"))]
+use crate::accel::sample_grid::GridHit;
 use crate::accel::sample_grid::SampleGrid;
 use crate::dem::Dem;
+#[cfg(not(feature = "gpu"))]
+use crate::pipeline::camera::Ray;
 use crate::pipeline::camera::View;
 use crate::pipeline::eye_pass::GBuffer;
 use crate::pipeline::light_pass::LightPass;
@@ -20,13 +23,13 @@ use crate::stage::{Settings, Stage};
 use crate::support::cancel::Cancel;
 
 use super::RenderError;
-use super::keys::SunRaySettings;
+use super::keys::{EyeRays, SunRaySettings};
 
 #[cfg(feature = "gpu")]
 pub use crate::gpu::{Gpu, GpuError, GpuHandle};
 
 #[cfg(feature = "gpu")]
-pub(super) use crate::gpu::{GpuHeights, GpuMesh, SunShares};
+pub(super) use crate::gpu::{EyeHits, GpuHeights, GpuMesh, SunShares};
 
 /// The mesh in a GPU's memory (none without the `gpu` feature).
 #[cfg(not(feature = "gpu"))]
@@ -56,6 +59,43 @@ impl SunShares {
 
 #[cfg(not(feature = "gpu"))]
 impl crate::stage::Bytes for SunShares {
+    fn bytes(&self) -> usize {
+        match *self {}
+    }
+}
+
+/// The DEM's heights in a GPU's memory (none without the `gpu` feature).
+#[cfg(not(feature = "gpu"))]
+pub(super) enum GpuHeights {}
+
+#[cfg(not(feature = "gpu"))]
+impl crate::stage::Bytes for GpuHeights {
+    fn bytes(&self) -> usize {
+        match *self {}
+    }
+}
+
+/// The exact method's rays from the eye traced by the GPU (none without the `gpu` feature).
+#[cfg(not(feature = "gpu"))]
+pub(super) enum EyeHits {}
+
+#[cfg(not(feature = "gpu"))]
+impl EyeHits {
+    pub(super) fn view(&self) -> &View {
+        match *self {}
+    }
+
+    pub(super) fn gpu_ms(&self) -> Option<f64> {
+        match *self {}
+    }
+
+    pub(super) fn hit(&self, _: usize, _: &Ray, _: &SampleGrid) -> Option<GridHit> {
+        match *self {}
+    }
+}
+
+#[cfg(not(feature = "gpu"))]
+impl crate::stage::Bytes for EyeHits {
     fn bytes(&self) -> usize {
         match *self {}
     }
@@ -198,21 +238,20 @@ impl From<crate::gpu::PassError> for RenderError {
     }
 }
 
-/// The exact method's shadow rays under a sun, traced by the GPU where the back end is one:
-/// the heights and the pyramid copied once, then each pixel's share of the sun. None on the
-/// CPU, and for a negative exaggeration, whose pyramid is upside down (the CPU traces it).
+/// The DEM's heights and the pyramid in the GPU's memory, copied once per DEM, which the
+/// exact method's rays walk there; none on the CPU, and for a negative exaggeration, whose
+/// pyramid is upside down (the CPU traces it).
 #[cfg_attr(not(feature = "gpu"), expect(unused_variables))]
-pub(super) fn gpu_sun_shares(
+fn gpu_heights(
     run: &mut Run,
     backend: &Backend,
     samples: (&Product<Dem>, &Product<MaxMipmap>),
-    gbuffer: &Product<GBuffer>,
-    rays: SunRaySettings,
-) -> Result<Option<Product<SunShares>>, RenderError> {
+    exaggeration: f64,
+) -> Result<Option<Product<GpuHeights>>, RenderError> {
     match backend {
         Backend::Cpu => Ok(None),
         #[cfg(feature = "gpu")]
-        Backend::Gpu(_) if rays.exaggeration < 0.0 => Ok(None),
+        Backend::Gpu(_) if exaggeration < 0.0 => Ok(None),
         #[cfg(feature = "gpu")]
         Backend::Gpu(gpu) => {
             let heights = run.run(
@@ -223,19 +262,67 @@ pub(super) fn gpu_sun_shares(
                     GpuHeights::upload(&gpu.0, dem, pyramid).map_err(RenderError::Gpu)
                 },
             )?;
-            let (dem, pyramid) = samples;
-            let shares = run.run(
-                Stage::GpuShadowRays,
-                (gbuffer, &heights, dem, pyramid),
-                rays,
-                |(gbuffer, heights, dem, pyramid), s, _, cancel| {
-                    let grid = SampleGrid::with_pyramid(dem, pyramid, s.exaggeration);
-                    heights
-                        .sun_shares(gbuffer, &grid, s.sun, s.disc, cancel)
-                        .map_err(RenderError::from)
-                },
-            )?;
-            Ok(Some(shares))
+            Ok(Some(heights))
         }
     }
+}
+
+/// The exact method's rays from the eye, traced by the GPU where the back end is one (see
+/// [`gpu_heights`]): what each pixel's ray meets first.
+pub(super) fn gpu_eye_hits(
+    run: &mut Run,
+    backend: &Backend,
+    samples: (&Product<Dem>, &Product<MaxMipmap>),
+    rays: EyeRays,
+) -> Result<Option<Product<EyeHits>>, RenderError> {
+    let Some(heights) = gpu_heights(run, backend, samples, rays.exaggeration)? else {
+        return Ok(None);
+    };
+    #[cfg(feature = "gpu")]
+    return run
+        .run(
+            Stage::GpuEyeRays,
+            (&heights, samples.0, samples.1),
+            rays,
+            |(heights, dem, pyramid), s, _, cancel| {
+                let grid = SampleGrid::with_pyramid(dem, pyramid, s.exaggeration);
+                heights
+                    .eye_hits(&s.view, &grid, cancel)
+                    .map_err(RenderError::from)
+            },
+        )
+        .map(Some);
+    #[cfg(not(feature = "gpu"))]
+    match *heights {}
+}
+
+/// The exact method's shadow rays under a sun, traced by the GPU where the back end is one
+/// (see [`gpu_heights`]): each pixel's share of the sun.
+#[cfg_attr(not(feature = "gpu"), expect(unused_variables))]
+pub(super) fn gpu_sun_shares(
+    run: &mut Run,
+    backend: &Backend,
+    samples: (&Product<Dem>, &Product<MaxMipmap>),
+    gbuffer: &Product<GBuffer>,
+    rays: SunRaySettings,
+) -> Result<Option<Product<SunShares>>, RenderError> {
+    let Some(heights) = gpu_heights(run, backend, samples, rays.exaggeration)? else {
+        return Ok(None);
+    };
+    #[cfg(feature = "gpu")]
+    return run
+        .run(
+            Stage::GpuShadowRays,
+            (gbuffer, &heights, samples.0, samples.1),
+            rays,
+            |(gbuffer, heights, dem, pyramid), s, _, cancel| {
+                let grid = SampleGrid::with_pyramid(dem, pyramid, s.exaggeration);
+                heights
+                    .sun_shares(gbuffer, &grid, s.sun, s.disc, cancel)
+                    .map_err(RenderError::from)
+            },
+        )
+        .map(Some);
+    #[cfg(not(feature = "gpu"))]
+    match *heights {}
 }

@@ -118,8 +118,9 @@ pub fn eye_view(scene: &Scene, width: u32, height: u32) -> Result<View, CameraEr
 }
 
 /// The stages that depend on the view or the light: what [`Renderer::forget_frame`] drops.
-const PER_FRAME: [Stage; 12] = [
+const PER_FRAME: [Stage; 13] = [
     Stage::EyePass,
+    Stage::GpuEyeRays,
     Stage::GBuffer,
     Stage::Base,
     Stage::Colours,
@@ -363,6 +364,10 @@ impl Renderer {
         let eye_gpu_ms = eye.visibility.as_ref().and_then(|v| v.gpu_ms);
         let gpu_ms = [
             (Stage::EyePass, eye_gpu_ms),
+            (
+                Stage::GpuEyeRays,
+                eye.gpu_hits.as_ref().and_then(|h| h.gpu_ms()),
+            ),
             (Stage::LightPass, pass.and_then(|l| l.gpu_ms)),
             (Stage::GpuShadowRays, source.rays_gpu_ms()),
         ]

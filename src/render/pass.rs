@@ -109,6 +109,8 @@ pub(super) struct Eye {
     pyramid: Option<Product<MaxMipmap>>,
     /// The eye pass over the mesh, where rays do not meet the samples.
     pub(super) visibility: Option<Product<Visibility>>,
+    /// The exact method's rays from the eye, where the GPU traced them.
+    pub(super) gpu_hits: Option<Product<backend::EyeHits>>,
     pub(super) gbuffer: Product<GBuffer>,
 }
 
@@ -237,7 +239,44 @@ impl Pass<'_> {
         } else {
             None
         };
+        let mut gpu_hits = None;
+        let exact_rays = EyeRays {
+            view,
+            exaggeration: scene.exaggeration,
+            footprint: None,
+        };
         let (visibility, gbuffer) = match pyramid.as_ref().filter(|_| plan.rays_meet_samples) {
+            // The exact method's rays, where the GPU traces them.
+            Some(pyramid)
+                if plan.exact
+                    && let Some(hits) = backend::gpu_eye_hits(
+                        &mut self.run,
+                        self.backend,
+                        (self.dem, pyramid),
+                        exact_rays.clone(),
+                    )? =>
+            {
+                let gbuffer = self.run.run(
+                    Stage::GBuffer,
+                    (&hits, pyramid, self.surface, self.dem),
+                    exact_rays,
+                    |(hits, pyramid, surface, dem), s, old, cancel| {
+                        let tin = SampleGrid::with_pyramid(dem, pyramid, s.exaggeration);
+                        let hit_at = |pixel, ray: &Ray| hits.hit(pixel, ray, &tin);
+                        Ok::<_, RenderError>(GBuffer::of_hits(
+                            &tin,
+                            hits.view(),
+                            surface,
+                            dem,
+                            hit_at,
+                            old,
+                            cancel,
+                        )?)
+                    },
+                )?;
+                gpu_hits = Some(hits);
+                (None, gbuffer)
+            }
             Some(pyramid) => {
                 let gbuffer = self.run.run(
                     Stage::GBuffer,
@@ -321,6 +360,7 @@ impl Pass<'_> {
             view,
             pyramid,
             visibility,
+            gpu_hits,
             gbuffer,
         })
     }

@@ -119,7 +119,7 @@ impl ViewerApp {
                     .as_ref()
                     .and_then(|(_, why)| why.clone());
                 ui.label(format!(
-                    "{kind} {} x {} in {:.0} ms, z-buffers by the {}:",
+                    "{kind} {} x {} in {:.0} ms on the {}:",
                     s.width, s.height, s.total_ms, s.backend
                 ))
                 .on_hover_text(why_not.map_or(String::new(), |why| format!("not the GPU: {why}")));

@@ -1356,11 +1356,8 @@ fn an_export_takes_the_samples_at_rest_and_writes_the_converged_picture() {
 #[ignore = "needs a Vulkan driver (mesa-vulkan-drivers)"]
 fn the_back_end_menu_switches_what_draws_and_the_status_bar_names_it() {
     let mut harness = open_in(bundled(), [1400.0, 900.0], Drawn::No);
-    harness.get_by_label_contains("z-buffers by the CPU");
-    for (choice, named) in [
-        ("GPU", "z-buffers by the GPU: "),
-        ("CPU", "z-buffers by the CPU"),
-    ] {
+    harness.get_by_label_contains("ms on the CPU");
+    for (choice, named) in [("GPU", "ms on the GPU: "), ("CPU", "ms on the CPU")] {
         harness.get_by_label("Back end").click();
         harness.run();
         harness.get_by_label(choice).click();

@@ -143,31 +143,7 @@ impl SampleGrid<'_> {
         if self.width < 2 || self.height < 2 {
             return None;
         }
-        let (u0, v0) = self.sample_position(ray.origin);
-        let (du, dv, rise) = (
-            ray.dir.x / self.cell_size[0],
-            -ray.dir.y / self.cell_size[1],
-            ray.dir.z,
-        );
-        let (umax, vmax) = ((self.width - 1) as f64, (self.height - 1) as f64);
-        // Past the far side of the grid, or above every sample, nothing more can be met;
-        // where the ray runs along a grid line the box's slabs decide.
-        let above_all = if rise > 0.0 {
-            (self.pyramid.highest() - ray.origin.z) / rise
-        } else {
-            f64::INFINITY
-        };
-        let track = Track {
-            u0,
-            v0,
-            z0: ray.origin.z,
-            du,
-            dv,
-            rise,
-            reach: beyond(u0, du, umax)
-                .min(beyond(v0, dv, vmax))
-                .min(above_all),
-        };
+        let track = self.track_of(ray);
         // Behind the eye, or NaN from a degenerate ray.
         if track.reach.is_nan() || track.reach < 0.0 {
             return None;
@@ -241,6 +217,36 @@ impl SampleGrid<'_> {
         nearest
     }
 
+    /// A ray from the eye over the grid (at least 2 x 2 samples): from its origin's sample
+    /// position, in samples east and south and metres up per metre along it, up to where it
+    /// leaves the grid or climbs above every sample, past which nothing more can be met.
+    pub fn track_of(&self, ray: &Ray) -> Track {
+        let (u0, v0) = self.sample_position(ray.origin);
+        let (du, dv, rise) = (
+            ray.dir.x / self.cell_size[0],
+            -ray.dir.y / self.cell_size[1],
+            ray.dir.z,
+        );
+        let (umax, vmax) = ((self.width - 1) as f64, (self.height - 1) as f64);
+        // Where the ray runs along a grid line the box's slabs decide.
+        let above_all = if rise > 0.0 {
+            (self.pyramid.highest() - ray.origin.z) / rise
+        } else {
+            f64::INFINITY
+        };
+        Track {
+            u0,
+            v0,
+            z0: ray.origin.z,
+            du,
+            dv,
+            rise,
+            reach: beyond(u0, du, umax)
+                .min(beyond(v0, dv, vmax))
+                .min(above_all),
+        }
+    }
+
     /// The hit a [`Meeting`] stands for: a point met on coarser cells moved onto the samples.
     pub fn settle(&self, meeting: Meeting) -> GridHit {
         match meeting {
@@ -269,8 +275,6 @@ impl SampleGrid<'_> {
         let (u, v) = self.sample_position(point);
         let (cols, rows, u, v) = cell_under(self.width, self.height, u, v);
         let (i, j) = (cols.0, rows.0);
-        let [a, b, c, d] =
-            [(i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1)].map(|(c, r)| self.corner(c, r));
         let half = usize::from(v - (j as f64) < u - (i as f64));
         let height = cell_height(|c, r| self.at(c, r), cols, rows, u, v);
         GridHit {
@@ -278,8 +282,44 @@ impl SampleGrid<'_> {
             point: DVec3::new(point.x, point.y, height),
             cell: (i, j),
             half,
-            corners: [[a, d, c], [a, c, b]][half],
+            corners: self.triangle((i, j), half),
         }
+    }
+
+    /// The hit of `ray` on triangle `half` of cell `cell`, which another walk (the GPU's,
+    /// in f32) found it to meet first, `t` along it: the distance found again in f64 on
+    /// that triangle. Where rounding had put the ray just outside it, the nearest triangle
+    /// of the cells around that the ray meets in f64 (`t` on the first where none does).
+    pub fn hit_on(&self, ray: &Ray, cell: (usize, usize), half: usize, t: f64) -> GridHit {
+        let meets =
+            |cell, half| ray_triangle(self.triangle(cell, half), ray, (0.0, f64::INFINITY), false);
+        let (t, cell, half) = match meets(cell, half) {
+            Some(t) => (t, cell, half),
+            None => {
+                let [cols, rows] = self.cells();
+                let around = |k: usize, n: usize| k.saturating_sub(1)..(k + 2).min(n);
+                around(cell.1, rows)
+                    .flat_map(|j| around(cell.0, cols).map(move |i| (i, j)))
+                    .flat_map(|cell| [(cell, 0), (cell, 1)])
+                    .filter_map(|(cell, half)| Some((meets(cell, half)?, cell, half)))
+                    .min_by(|a, b| a.0.total_cmp(&b.0))
+                    .unwrap_or((t, cell, half))
+            }
+        };
+        GridHit {
+            t,
+            point: ray.origin + ray.dir * t,
+            cell,
+            half,
+            corners: self.triangle(cell, half),
+        }
+    }
+
+    /// The corners of triangle `half` of cell (i, j), as [`GridHit::corners`] names them.
+    fn triangle(&self, (i, j): (usize, usize), half: usize) -> [DVec3; 3] {
+        let [a, b, c, d] =
+            [(i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1)].map(|(c, r)| self.corner(c, r));
+        if half == 0 { [a, d, c] } else { [a, c, b] }
     }
 }
 

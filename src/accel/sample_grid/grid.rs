@@ -166,6 +166,11 @@ impl<'a> SampleGrid<'a> {
         self.cell_size
     }
 
+    /// Cells across and down.
+    pub fn cells(&self) -> [usize; 2] {
+        [self.width.saturating_sub(1), self.height.saturating_sub(1)]
+    }
+
     /// The factor the heights are scaled by.
     pub fn exaggeration(&self) -> f64 {
         self.exaggeration

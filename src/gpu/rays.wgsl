@@ -1,6 +1,7 @@
-// Exact shadow rays toward the sun over the DEM's own samples, through the maximum mipmap:
-// the walk of `MaxMipmap::walk` and the crossings of `SampleGrid::blocked_toward`, in f32.
-// Every position is taken relative to the ray's origin (whole samples first, then the
+// Exact rays over the DEM's own samples through the maximum mipmap, in f32: toward the sun
+// (`trace`: the walk of `MaxMipmap::walk` and the crossings of `SampleGrid::blocked_toward`)
+// and from the eye (`meet`: the same walk to the nearest front face of the samples'
+// triangles, as `SampleGrid::meet` without a footprint). Every position is taken relative to the ray's origin (whole samples first, then the
 // origin's fraction), and the heights are stored less the highest sample, so that rounding
 // stays far below a cell, and below a millimetre where the relief is a few hundred metres.
 
@@ -23,8 +24,9 @@ struct Grid {
     row: u32,
     // Where the heights are: 0 in `heights`, else 1 + the first layer of their tiles.
     heights_at: u32,
-    unused_0: u32,
-    unused_1: u32,
+    // 1 for rays from the eye (`meet`), 0 for rays toward the sun (`trace`).
+    from_eye: u32,
+    unused: u32,
 }
 
 // A level of the pyramid: its nodes across and down, and where its maxima are: from
@@ -45,7 +47,18 @@ struct Direction {
     unused: f32,
 }
 
-// A ray's origin: the sample (i, j) below it and its fraction (fu, fv) from there, and one
+// Where a ray first meets the surface: the distance along it (metres), the cell's column and
+// row, and which of its triangles (0 for (i, j), (i, j + 1), (i + 1, j + 1), 1 for (i, j),
+// (i + 1, j + 1), (i + 1, j), as the mesh numbers them); `i` is `MISSED` where none is met.
+// A ray toward the sun reports only whether one is.
+struct Hit {
+    t: f32,
+    i: u32,
+    j: u32,
+    half: u32,
+}
+
+// A ray's origin toward the sun: the sample (i, j) below it and its fraction (fu, fv) from there, and one
 // bit per direction that leaves the face it starts on (the others are blocked by the face).
 struct Start {
     i: u32,
@@ -64,18 +77,27 @@ struct Start {
 @group(0) @binding(6) var<storage, read_write> clear: array<u32>;
 // Grids too large for one storage binding, cut into TILE x TILE layers, row by row.
 @group(0) @binding(7) var tiles: texture_2d_array<f32>;
+@group(0) @binding(8) var<storage, read> eye_rays: array<Ray>;
+@group(0) @binding(9) var<storage, read_write> hits: array<Hit>;
 
 // A tile's side (`TILE` of `shadow_rays.rs`).
 const TILE: u32 = 2048u;
 
 const INFINITY: f32 = 3.4e38;
+const MISSED: u32 = 0xffffffffu;
+// How far outside a triangle (in its barycentric coordinates) a ray from the eye still
+// meets it, for each sample it has come from its origin: f32's rounding there, so that no
+// ray slips between two triangles (the CPU then finds the point in f64).
+const EDGE_PER_SAMPLE: f32 = 1e-6;
 // Deep enough for a walk through 17 levels (`MOST_LEVELS` of `shadow_rays.rs`): a node's
 // children the ray passes are at most three, the nearest walked at once, so a walk keeps at
 // most two siblings a level waiting, and the root.
 const STACK: u32 = 36u;
 
-// One ray: its origin in samples, its height there, its direction per metre of ground and
-// the farthest parameter that matters.
+// One ray: its origin's sample (i, j) and its fraction (fu, fv) from there, its height (less
+// the highest sample), its direction per metre along it (toward the sun, per metre of
+// ground) in samples east, samples south and metres up, and the farthest parameter that
+// matters. A ray from the eye comes as it is (`eye_rays`).
 struct Ray {
     i: i32,
     j: i32,
@@ -271,14 +293,81 @@ fn blocked_in(ray: Ray, box: vec4<u32>, s_in: f32, s_out: f32) -> bool {
     return false;
 }
 
-// Whether the surface stands between the ray's origin and the sun, by the pyramid's walk:
-// nodes nearest the origin first, each skipped where the ray clears its highest sample.
-fn blocked(ray: Ray) -> bool {
+// Where triangle (a, b, c), counter-clockwise seen from above with v down (each relative
+// to the ray's origin), is met from its front by the ray, within `edge` outside it; INFINITY
+// where it is not (Moller and Trumbore, as `ray_triangle`).
+fn triangle(ray: Ray, a: vec3<f32>, b: vec3<f32>, c: vec3<f32>, edge: f32) -> f32 {
+    let dir = vec3(ray.du, ray.dv, ray.rise);
+    let e1 = b - a;
+    let e2 = c - a;
+    let p = cross(dir, e2);
+    let det = dot(e1, p);
+    if !(det > 0.0) {
+        return INFINITY;
+    }
+    let s = -a;
+    let u = dot(s, p) / det;
+    let q = cross(s, e1);
+    let v = dot(dir, q) / det;
+    if u < -edge || v < -edge || u + v > 1.0 + edge {
+        return INFINITY;
+    }
+    let t = dot(e2, q) / det;
+    return select(INFINITY, t, t > 0.0);
+}
+
+// Sample (c, r) relative to the ray's origin: samples east and south, metres up.
+fn corner(ray: Ray, c: i32, r: i32) -> vec3<f32> {
+    return vec3(from_u(ray, c), from_v(ray, r), at(c, r) - ray.z0);
+}
+
+// The nearest front face a ray from the eye meets in a finest block, entered at `s_in`.
+fn met_in(ray: Ray, box: vec4<u32>, s_in: f32) -> Hit {
+    var nearest = Hit(INFINITY, MISSED, 0u, 0u);
+    let travelled = s_in * max(abs(ray.du), abs(ray.dv)) + 2.0;
+    let edge = EDGE_PER_SAMPLE * travelled;
+    for (var r = i32(box.z); r < i32(box.w); r++) {
+        for (var c = i32(box.x); c < i32(box.y); c++) {
+            let a = corner(ray, c, r);
+            let b = corner(ray, c + 1, r);
+            let cc = corner(ray, c + 1, r + 1);
+            let d = corner(ray, c, r + 1);
+            // v runs south: each triangle's corners in the opposite order to the mesh's.
+            let lower = triangle(ray, a, cc, d, edge);
+            if lower < nearest.t {
+                nearest = Hit(lower, u32(c), u32(r), 0u);
+            }
+            let upper = triangle(ray, a, b, cc, edge);
+            if upper < nearest.t {
+                nearest = Hit(upper, u32(c), u32(r), 1u);
+            }
+        }
+    }
+    return nearest;
+}
+
+// What a finest block holds for the ray: the nearest face met from the eye, or toward the
+// sun whether the surface blocks it.
+fn leaf(ray: Ray, box: vec4<u32>, s_in: f32, s_out: f32) -> Hit {
+    if grid.from_eye != 0u {
+        return met_in(ray, box, s_in);
+    }
+    if blocked_in(ray, box, s_in, s_out) {
+        return Hit(0.0, 0u, 0u, 0u);
+    }
+    return Hit(INFINITY, MISSED, 0u, 0u);
+}
+
+// The pyramid's walk: nodes nearest the origin first, each skipped where the ray clears its
+// highest sample, up to the first finest block that holds a hit ([`leaf`]): nearest first,
+// it holds the nearest.
+fn walk(ray: Ray) -> Hit {
+    let missed = Hit(INFINITY, MISSED, 0u, 0u);
     var stack: array<Node, STACK>;
     let top = grid.levels - 1u;
     let first = interval(ray, spans(top, 0u, 0u));
     if first.x > first.y {
-        return false;
+        return missed;
     }
     stack[0] = Node(top, 0u, 0u, first.x, first.y);
     var depth = 1u;
@@ -293,8 +382,9 @@ fn blocked(ray: Ray) -> bool {
         }
         let box = spans(node.level, node.i, node.j);
         if node.level == 0u {
-            if blocked_in(ray, box, node.s_in, node.s_out) {
-                return true;
+            let hit = leaf(ray, box, node.s_in, node.s_out);
+            if hit.i != MISSED {
+                return hit;
             }
             continue;
         }
@@ -332,7 +422,7 @@ fn blocked(ray: Ray) -> bool {
             }
         }
     }
-    return false;
+    return missed;
 }
 
 @compute @workgroup_size(64)
@@ -362,9 +452,18 @@ fn trace(@builtin(global_invocation_id) id: vec3<u32>) {
             reach = min(reach, -z0 / dir.rise);
         }
         let ray = Ray(i, j, start.fu, start.fv, z0, dir.du, dir.dv, dir.rise, reach);
-        if !blocked(ray) {
+        if walk(ray).i == MISSED {
             seen |= 1u << d;
         }
     }
     clear[index] = seen;
+}
+
+@compute @workgroup_size(64)
+fn meet(@builtin(global_invocation_id) id: vec3<u32>) {
+    let index = id.y * grid.row + id.x;
+    if index >= grid.rays {
+        return;
+    }
+    hits[index] = walk(eye_rays[index]);
 }
