@@ -89,8 +89,9 @@ pub struct BackendRow {
     pub method: &'static str,
     pub gpu_ms: f64,
     pub cpu_ms: f64,
-    pub gpu_eye_pass_ms: f64,
-    pub cpu_eye_pass_ms: f64,
+    /// The eye pass, or where rays meet the samples the rays from the eye and the G-buffer.
+    pub gpu_eye_ms: f64,
+    pub cpu_eye_ms: f64,
     pub gpu_light_pass_ms: f64,
     pub cpu_light_pass_ms: f64,
     /// The shadow decisions, with the exact method's rays where the GPU traced them.
@@ -313,7 +314,7 @@ fn print_table(report: &Report) {
     }
     if !report.backends.is_empty() {
         println!(
-            "\n| method | GPU ms/frame | CPU ms/frame | eye pass GPU / CPU ms | light pass GPU / CPU ms | shadows GPU / CPU ms | on the GPU's clock | GPU vs CPU: decisions differ | RMSE | p99 | SSIM |"
+            "\n| method | GPU ms/frame | CPU ms/frame | eye pass or rays GPU / CPU ms | light pass GPU / CPU ms | shadows GPU / CPU ms | on the GPU's clock | GPU vs CPU: decisions differ | RMSE | p99 | SSIM |"
         );
         println!("|---|---|---|---|---|---|---|---|---|---|---|");
         for row in &report.backends {
@@ -322,8 +323,8 @@ fn print_table(report: &Report) {
                 row.method,
                 row.gpu_ms,
                 row.cpu_ms,
-                row.gpu_eye_pass_ms,
-                row.cpu_eye_pass_ms,
+                row.gpu_eye_ms,
+                row.cpu_eye_ms,
                 row.gpu_light_pass_ms,
                 row.cpu_light_pass_ms,
                 row.gpu_shadows_ms,

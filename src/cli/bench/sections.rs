@@ -361,7 +361,7 @@ pub(super) fn backends(
     let mut rows = Vec::new();
     for &method in methods {
         // The reference traces its rays over the mesh on the CPU whatever draws; the exact
-        // method's shadow rays are the GPU's (its rays from the eye the CPU's).
+        // method's rays are the GPU's.
         if method == ShadowMethod::Reference {
             continue;
         }
@@ -389,8 +389,8 @@ pub(super) fn backends(
             method: method.name(),
             gpu_ms: median(gpu_times),
             cpu_ms: median(cpu_times),
-            gpu_eye_pass_ms: stage_ms(&gpu_frame, Stage::EyePass),
-            cpu_eye_pass_ms: stage_ms(&cpu_frame, Stage::EyePass),
+            gpu_eye_ms: eye_ms(&gpu_frame),
+            cpu_eye_ms: eye_ms(&cpu_frame),
             gpu_light_pass_ms: stage_ms(&gpu_frame, Stage::LightPass),
             cpu_light_pass_ms: stage_ms(&cpu_frame, Stage::LightPass),
             gpu_shadows_ms: stage_ms(&gpu_frame, Stage::GpuShadowRays)
@@ -402,6 +402,15 @@ pub(super) fn backends(
         });
     }
     Ok(rows)
+}
+/// What finding the points seen took in `frame`: the eye pass over the mesh, or the rays
+/// from the eye against the samples with the G-buffer they make.
+fn eye_ms(frame: &demray::render::Frame) -> f64 {
+    let traced = match frame.stats.rays_meet_samples {
+        true => stage_ms(frame, Stage::GpuEyeRays) + stage_ms(frame, Stage::GBuffer),
+        false => 0.0,
+    };
+    stage_ms(frame, Stage::EyePass) + traced
 }
 
 /// What `stage` took in `frame` (0 where it did not run).
