@@ -41,8 +41,20 @@ struct Drawn {
 }
 
 fn drawn_by(dem: &Arc<Dem>, scene: &Scene, backend: Backend) -> Drawn {
+    drawn_within(
+        dem,
+        scene,
+        backend,
+        demray::pipeline::mesh::DEFAULT_VERTEX_BUDGET,
+    )
+}
+
+/// [`drawn_by`] with a mesh of at most `vertices`: beyond them, the default method's rays
+/// from the eye meet the samples.
+fn drawn_within(dem: &Arc<Dem>, scene: &Scene, backend: Backend, vertices: usize) -> Drawn {
     let mut renderer = Renderer::new(dem.clone());
     renderer.set_backend(backend);
+    renderer.set_vertex_budget(vertices);
     let frame = renderer
         .render(scene, &demray::Cancel::never(), &mut |_| {})
         .expect("renders");
@@ -310,6 +322,43 @@ fn the_exact_methods_rays_traced_by_the_gpu_decide_as_the_cpus_do() {
         );
         assert!(gap.rmse <= EXACT_RMSE, "{name}: RMSE {}", gap.rmse);
     }
+}
+
+/// The default method on a DEM beyond the mesh's vertex budget: its rays from the eye meet
+/// the samples, on coarser cells where a pixel covers them, and the GPU walks them as the
+/// CPU does. Where the two roundings decide a block's cells differently (coarse enough, or
+/// not, for the pixel; a skirt met or not) a point moves by up to the half pixel allowed.
+#[test]
+#[ignore = "needs a Vulkan driver (mesa-vulkan-drivers)"]
+fn the_default_methods_rays_over_the_samples_meet_on_the_gpu_what_they_meet_on_the_cpu() {
+    let rough = Arc::new(
+        demray::measure::synthetic::with_fine_detail(&bundled_tile(), 2400, 1.5)
+            .expect("the rough DEM"),
+    );
+    let mut scene = Scene::for_dem(&rough);
+    scene.size = [640, 360];
+    let vertices = 600 * 600;
+    let cpu = drawn_within(&rough, &scene, Backend::Cpu, vertices);
+    let gpu = drawn_within(&rough, &scene, gpu_backend(), vertices);
+    let stats = &gpu.frame.stats;
+    assert!(stats.rays_meet_samples, "the rays met the mesh");
+    let ran = |stage| stats.stages.iter().any(|s| s.stage == stage && s.ran);
+    assert!(
+        ran(Stage::GpuEyeRays),
+        "the GPU traced no rays from the eye"
+    );
+    let (other, farthest) = points_apart(&gpu, &cpu);
+    let gap = gap_between(&gpu, &cpu);
+    eprintln!(
+        "default over the samples: another triangle {:.4} %, same triangle's points \
+         {farthest:.1e} of their depth apart; decided {:.4} %, RMSE {:.3}",
+        other * 100.0,
+        gap.decided * 100.0,
+        gap.rmse,
+    );
+    assert!(other <= 0.002, "{other} met another triangle");
+    assert!(gap.decided <= 0.005, "{} decided differently", gap.decided);
+    assert!(gap.rmse <= 2.0, "RMSE {}", gap.rmse);
 }
 
 /// The same rays with the heights and the pyramid's finer levels cut into the layers of a

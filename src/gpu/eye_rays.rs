@@ -1,15 +1,17 @@
-//! The exact method's rays from the eye on the GPU: every pixel's ray walked through the
-//! maximum mipmap to the nearest front face of the DEM's own triangles by a compute shader
-//! (`rays.wgsl`'s `meet`), the walk of the CPU's [`SampleGrid::meet`] without a footprint,
-//! in f32 relative to the eye.
+//! Rays from the eye against the DEM's own samples on the GPU: every pixel's ray walked
+//! through the maximum mipmap to the nearest front face by a compute shader (`rays.wgsl`'s
+//! `meet`), the walk of the CPU's [`SampleGrid::meet`] in f32 relative to the eye: the
+//! samples' own triangles for the exact method, coarser cells where the pixel covers them
+//! for the default method over the samples.
 //!
 //! The GPU finds which triangle each ray meets, the search that costs; the CPU then finds
-//! the point again in f64 on that one triangle ([`SampleGrid::hit_on`]) and makes the texel
-//! from the surface there, as for its own rays.
+//! the point again in f64 on that one triangle ([`SampleGrid::hit_on`]), or moves a point on
+//! coarser cells onto the samples ([`SampleGrid::settle`]), and makes the texel from the
+//! surface there, as for its own rays.
 
 use super::PassError;
 use super::heights::{GpuHeights, Rays};
-use crate::accel::sample_grid::{GridHit, SampleGrid};
+use crate::accel::sample_grid::{Footprint, GridHit, Meeting, SampleGrid};
 use crate::pipeline::camera::{Ray, View};
 use crate::support::cancel::Cancel;
 
@@ -41,6 +43,8 @@ struct Hit {
 
 /// `MISSED` of `rays.wgsl`.
 const MISSED: u32 = u32::MAX;
+/// A hit's `half` on coarser cells (`COARSE` of `rays.wgsl`).
+const COARSE: u32 = 2;
 
 /// An origin this many samples from the grid or farther is not sent (an f32 fraction of it
 /// would be meaningless): its ray is taken to miss.
@@ -75,21 +79,32 @@ impl EyeHits {
     pub fn hit(&self, pixel: usize, ray: &Ray, grid: &SampleGrid) -> Option<GridHit> {
         let hit = self.hits.get(pixel)?;
         let [cols, rows] = grid.cells();
-        let (i, j) = (hit.i as usize, hit.j as usize);
-        if hit.i == MISSED || i >= cols || j >= rows || hit.half > 1 || !hit.t.is_finite() {
+        let (i, j, t) = (hit.i as usize, hit.j as usize, hit.t as f64);
+        if hit.i == MISSED || !(t >= 0.0 && t.is_finite()) {
             return None;
         }
-        Some(grid.hit_on(ray, (i, j), hit.half as usize, hit.t as f64))
+        match hit.half {
+            COARSE => {
+                let point = ray.origin + ray.dir * t;
+                Some(grid.settle(Meeting::Coarse { t, point }))
+            }
+            half @ (0 | 1) if i < cols && j < rows => {
+                Some(grid.hit_on(ray, (i, j), half as usize, t))
+            }
+            _ => None,
+        }
     }
 }
 
 impl GpuHeights {
     /// Where each pixel's ray of `view` through its centre first meets `grid` (these
-    /// heights, at its exaggeration) from the front.
+    /// heights, at its exaggeration) from the front, on coarser cells where `footprint`
+    /// lets them stand in.
     pub fn eye_hits(
         &self,
         view: &View,
         grid: &SampleGrid,
+        footprint: Option<&Footprint>,
         cancel: &Cancel,
     ) -> Result<EyeHits, PassError> {
         let (width, height) = (view.width as usize, view.height as usize);
@@ -127,10 +142,14 @@ impl GpuHeights {
         let mut hits = vec![missed; width * height];
         let mut gpu_ms = None;
         let per_dispatch = self.rays_a_dispatch(std::mem::size_of::<EyeRay>());
+        let walk = || Rays::FromEye {
+            footprint,
+            cell_size: grid.cell_size(),
+        };
         for (pixels, batch) in sent.chunks(per_dispatch).zip(rays.chunks(per_dispatch)) {
             cancel.check().map_err(|_| PassError::Cancelled)?;
             let (met, ms) = self
-                .dispatch::<EyeRay, Hit>(Rays::FromEye, batch, grid.exaggeration())
+                .dispatch::<EyeRay, Hit>(walk(), batch, grid.exaggeration())
                 .map_err(PassError::Gpu)?;
             if let Some(ms) = ms {
                 *gpu_ms.get_or_insert(0.0) += ms;

@@ -10,6 +10,7 @@ use wgpu::util::DeviceExt;
 use super::zbuffers::Stopwatch;
 use super::{Gpu, GpuError};
 use crate::accel::max_mipmap::MaxMipmap;
+use crate::accel::sample_grid::Footprint;
 use crate::dem::Dem;
 use crate::pipeline::shadow::SUN_DISC_SAMPLES;
 
@@ -164,8 +165,50 @@ pub(super) enum Rays<'a> {
         directions: &'a [[f32; 4]],
         graze: f32,
     },
-    /// From the eye: one `Hit` of `rays.wgsl` out a ray.
-    FromEye,
+    /// From the eye over cells `cell_size` metres a side, meeting coarser cells where
+    /// `footprint` lets them stand in: one `Hit` of `rays.wgsl` out a ray.
+    FromEye {
+        footprint: Option<&'a Footprint>,
+        cell_size: [f64; 2],
+    },
+}
+
+/// The uniform `Footprint` of `rays.wgsl` (all zero: none).
+#[repr(C)]
+#[derive(Clone, Copy, Default, bytemuck::Pod, bytemuck::Zeroable)]
+struct FootprintUniform {
+    near: f32,
+    per_depth: f32,
+    max_error_px: f32,
+    levels: u32,
+    forward: [f32; 4],
+    depth_from: [f32; LEVEL_TABLE],
+}
+
+impl FootprintUniform {
+    /// `footprint` over a grid of `levels` levels of cells `cell_size` metres a side.
+    fn of(footprint: &Footprint, levels: usize, [cell_u, cell_v]: [f64; 2]) -> FootprintUniform {
+        let forward = footprint.forward;
+        let mut depth_from = [0.0; LEVEL_TABLE];
+        for (out, depth) in depth_from.iter_mut().zip(&footprint.depth_from) {
+            // An infinite depth is never reached: f32's largest stands in for it.
+            *out = depth.min(f32::MAX as f64) as f32;
+        }
+        FootprintUniform {
+            near: footprint.near as f32,
+            per_depth: footprint.per_depth as f32,
+            max_error_px: footprint.max_error_px as f32,
+            levels: levels.min(LEVEL_TABLE) as u32,
+            // A ray's (du, dv, rise) is (x / cell_u, -y / cell_v, z) per metre along it.
+            forward: [
+                (forward.x * cell_u) as f32,
+                (-forward.y * cell_v) as f32,
+                forward.z as f32,
+                0.0,
+            ],
+            depth_from,
+        }
+    }
 }
 
 /// The entry points' pipelines.
@@ -286,6 +329,7 @@ impl GpuHeights {
         let across = groups.min(gpu.limits.max_compute_workgroups_per_dimension);
         let down = groups.div_ceil(across);
         let mut directions = [[0.0f32; 4]; SUN_DISC_SAMPLES];
+        let mut footprint_uniform = FootprintUniform::default();
         let (pipeline, in_binding, out_binding, graze, from_eye) = match rays {
             Rays::TowardSun {
                 directions: toward,
@@ -294,7 +338,16 @@ impl GpuHeights {
                 directions[..toward.len()].copy_from_slice(toward);
                 (&gpu.rays[0], 5, 6, graze, 0)
             }
-            Rays::FromEye => (&gpu.rays[1], 8, 9, 0.0, 1),
+            Rays::FromEye {
+                footprint,
+                cell_size,
+            } => {
+                if let Some(footprint) = footprint {
+                    footprint_uniform =
+                        FootprintUniform::of(footprint, self.levels.len(), cell_size);
+                }
+                (&gpu.rays[1], 8, 9, 0.0, 1)
+            }
         };
         let grid_uniform = GridUniform {
             width: self.size[0] as u32,
@@ -305,7 +358,7 @@ impl GpuHeights {
             graze,
             directions: match rays {
                 Rays::TowardSun { directions, .. } => directions.len() as u32,
-                Rays::FromEye => 0,
+                Rays::FromEye { .. } => 0,
             },
             pad: BOX_PAD,
             row: across * WORKGROUP,
@@ -330,6 +383,11 @@ impl GpuHeights {
             let grid = init("ray grid", bytemuck::bytes_of(&grid_uniform), uniform);
             let levels = init("ray levels", bytemuck::cast_slice(&levels), uniform);
             let directions = init("ray directions", bytemuck::cast_slice(&directions), uniform);
+            let footprint = init(
+                "ray footprint",
+                bytemuck::bytes_of(&footprint_uniform),
+                uniform,
+            );
             let input = init(
                 "rays",
                 bytemuck::cast_slice(input),
@@ -358,6 +416,7 @@ impl GpuHeights {
                 buffer(4, &self.maxima),
                 buffer(in_binding, &input),
                 buffer(out_binding, &out),
+                buffer(10, &footprint),
                 wgpu::BindGroupEntry {
                     binding: 7,
                     resource: wgpu::BindingResource::TextureView(&tiles),

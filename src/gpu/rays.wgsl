@@ -47,10 +47,24 @@ struct Direction {
     unused: f32,
 }
 
+// Where coarser cells may stand in for the samples along a ray from the eye, as
+// `Footprint` of `SampleGrid::meet` has it: a pixel spans near + per_depth d metres at depth
+// d, cells of 2^k samples may stand in from depth `depth_from[k]` on (k below `levels`),
+// and `forward` is the line of sight per unit of a ray's (du, dv, rise).
+struct Footprint {
+    near: f32,
+    per_depth: f32,
+    max_error_px: f32,
+    levels: u32,
+    forward: vec4<f32>,
+    depth_from: array<vec4<f32>, 8>,
+}
+
 // Where a ray first meets the surface: the distance along it (metres), the cell's column and
 // row, and which of its triangles (0 for (i, j), (i, j + 1), (i + 1, j + 1), 1 for (i, j),
-// (i + 1, j + 1), (i + 1, j), as the mesh numbers them); `i` is `MISSED` where none is met.
-// A ray toward the sun reports only whether one is.
+// (i + 1, j + 1), (i + 1, j), as the mesh numbers them), or `COARSE` where it met coarser
+// cells (the distance alone counts); `i` is `MISSED` where none is met. A ray toward the
+// sun reports only whether one is.
 struct Hit {
     t: f32,
     i: u32,
@@ -79,12 +93,17 @@ struct Start {
 @group(0) @binding(7) var tiles: texture_2d_array<f32>;
 @group(0) @binding(8) var<storage, read> eye_rays: array<Ray>;
 @group(0) @binding(9) var<storage, read_write> hits: array<Hit>;
+@group(0) @binding(10) var<uniform> footprint: Footprint;
 
 // A tile's side (`TILE` of `shadow_rays.rs`).
 const TILE: u32 = 2048u;
 
 const INFINITY: f32 = 3.4e38;
 const MISSED: u32 = 0xffffffffu;
+// A hit's `half` where a ray from the eye met coarser cells, and where a block's cells
+// are too coarse for the ray's pixel (`Visit::Finer`).
+const COARSE: u32 = 2u;
+const FINER: u32 = 3u;
 // How far outside a triangle (in its barycentric coordinates) a ray from the eye still
 // meets it, for each sample it has come from its origin: f32's rounding there, so that no
 // ray slips between two triangles (the CPU then finds the point in f64).
@@ -148,16 +167,17 @@ fn from_v(ray: Ray, k: i32) -> f32 {
     return f32(k - ray.j) - ray.fv;
 }
 
-// The height of the two triangles of cell (i, j) at fraction (fu, fv) of it, split along the
-// diagonal from (i, j) to (i + 1, j + 1) (`cell_height`).
-fn cell_height(i: i32, j: i32, fu: f32, fv: f32) -> f32 {
-    let a = at(i, j);
-    let c = at(i + 1, j + 1);
+// The height of the two triangles between sample columns `cols` and rows `rows` at fraction
+// (fu, fv) of the cell, split along its diagonal from the first corner to the last
+// (`cell_height`).
+fn cell_height(cols: vec2<i32>, rows: vec2<i32>, fu: f32, fv: f32) -> f32 {
+    let a = at(cols.x, rows.x);
+    let c = at(cols.y, rows.y);
     if fv >= fu {
-        let d = at(i, j + 1);
+        let d = at(cols.x, rows.y);
         return a + fv * (d - a) + fu * (c - d);
     }
-    let b = at(i + 1, j);
+    let b = at(cols.y, rows.x);
     return a + fu * (b - a) + fv * (c - b);
 }
 
@@ -321,46 +341,110 @@ fn corner(ray: Ray, c: i32, r: i32) -> vec3<f32> {
     return vec3(from_u(ray, c), from_v(ray, r), at(c, r) - ray.z0);
 }
 
-// The nearest front face a ray from the eye meets in a finest block, entered at `s_in`.
-fn met_in(ray: Ray, box: vec4<u32>, s_in: f32) -> Hit {
-    var nearest = Hit(INFINITY, MISSED, 0u, 0u);
+// The sample lines across `lo..=hi` every `step`-th, the last cut short, and how many (in
+// w): a block spans at most two steps (`block_lines`).
+fn block_lines(lo: u32, hi: u32, step: u32) -> vec4<i32> {
+    let mid = lo + step;
+    if mid < hi {
+        return vec4(i32(lo), i32(mid), i32(hi), 3);
+    }
+    return vec4(i32(lo), i32(hi), i32(hi), 2);
+}
+
+// The first and last lines of the cell of `lines` that position `f` (samples from the
+// ray's origin `origin` + `fraction`) falls in, clamped to the block (`block_height`).
+fn cell_of(lines: vec4<i32>, origin: i32, fraction: f32, f: f32) -> vec2<i32> {
+    let along = f32(origin - lines.x) + fraction + f;
+    let second = lines.w == 3 && along >= f32(lines.y - lines.x);
+    return select(vec2(lines.x, lines.y), vec2(lines.y, lines.z), second);
+}
+
+// The height at parameter `s` of the ray of the cells of a block cut along `cols` and
+// `rows`, each split along its diagonal (`SampleGrid::block_height`).
+fn block_height(ray: Ray, cols: vec4<i32>, rows: vec4<i32>, s: f32) -> f32 {
+    let cu = cell_of(cols, ray.i, ray.fu, s * ray.du);
+    let cv = cell_of(rows, ray.j, ray.fv, s * ray.dv);
+    let fu = clamp((s * ray.du - from_u(ray, cu.x)) / f32(max(cu.y - cu.x, 1)), 0.0, 1.0);
+    let fv = clamp((s * ray.dv - from_v(ray, cv.x)) / f32(max(cv.y - cv.x, 1)), 0.0, 1.0);
+    return cell_height(cu, cv, fu, fv);
+}
+
+// The metres along the line of sight per metre along the ray (none behind the eye).
+fn cosine(ray: Ray) -> f32 {
+    return dot(vec3(ray.du, ray.dv, ray.rise), footprint.forward.xyz);
+}
+
+// The metres the error allowed spans at distance `t` along the ray: how far coarser cells
+// may cut a peak off (`Footprint::allowance`).
+fn allowance(ray: Ray, t: f32) -> f32 {
+    return (footprint.near + footprint.per_depth * t * max(cosine(ray), 0.0)) * footprint.max_error_px;
+}
+
+// Whether a node of `level` the ray enters at `s_in` is handed whole, its cells 2^level
+// samples a side, rather than walked into: where the ray's pixel covers them (the
+// footprint's `along`); always on the finest level.
+fn handed(ray: Ray, level: u32, s_in: f32) -> bool {
+    if level == 0u {
+        return true;
+    }
+    let c = cosine(ray);
+    return grid.from_eye != 0u && level < footprint.levels && c > 0.0
+        && s_in * c >= footprint.depth_from[level / 4u][level % 4u];
+}
+
+// What a block handed to a ray from the eye holds (`SampleGrid::meet`'s visitor): the
+// nearest front face of its cells, on the samples' own triangles (half 0 or 1) or on
+// coarser cells (`COARSE`); `FINER` where a sample between its corners stands out of the
+// error allowed; none. `last_step` is the step of the last block that was met.
+fn visit(ray: Ray, box: vec4<u32>, step: u32, highest: f32, s_in: f32, last_step: ptr<function, u32>) -> Hit {
+    let missed = Hit(INFINITY, MISSED, 0u, 0u);
+    let cols = block_lines(box.x, box.y, step);
+    let rows = block_lines(box.z, box.w, step);
+    if step > 1u {
+        var corners = -INFINITY;
+        for (var r = 0; r < rows.w; r++) {
+            for (var c = 0; c < cols.w; c++) {
+                corners = max(corners, at(cols[c], rows[r]));
+            }
+        }
+        if highest - corners > allowance(ray, s_in) {
+            return Hit(INFINITY, MISSED, 0u, FINER);
+        }
+    }
+    // A ray that leaves cells of one size above them and enters cells of another below
+    // their surface has met the step between the two, a skirt, so that no ray slips
+    // through.
+    if *last_step != 0u && *last_step != step && ray.z0 + s_in * ray.rise < block_height(ray, cols, rows, s_in) {
+        return Hit(s_in, 0u, 0u, COARSE);
+    }
+    *last_step = step;
+    var nearest = missed;
     let travelled = s_in * max(abs(ray.du), abs(ray.dv)) + 2.0;
     let edge = EDGE_PER_SAMPLE * travelled;
-    for (var r = i32(box.z); r < i32(box.w); r++) {
-        for (var c = i32(box.x); c < i32(box.y); c++) {
-            let a = corner(ray, c, r);
-            let b = corner(ray, c + 1, r);
-            let cc = corner(ray, c + 1, r + 1);
-            let d = corner(ray, c, r + 1);
+    let kind = select(COARSE, 0u, step == 1u);
+    for (var r = 0; r + 1 < rows.w; r++) {
+        for (var c = 0; c + 1 < cols.w; c++) {
+            let a = corner(ray, cols[c], rows[r]);
+            let b = corner(ray, cols[c + 1], rows[r]);
+            let cc = corner(ray, cols[c + 1], rows[r + 1]);
+            let d = corner(ray, cols[c], rows[r + 1]);
             // v runs south: each triangle's corners in the opposite order to the mesh's.
             let lower = triangle(ray, a, cc, d, edge);
             if lower < nearest.t {
-                nearest = Hit(lower, u32(c), u32(r), 0u);
+                nearest = Hit(lower, u32(cols[c]), u32(rows[r]), kind);
             }
             let upper = triangle(ray, a, b, cc, edge);
             if upper < nearest.t {
-                nearest = Hit(upper, u32(c), u32(r), 1u);
+                nearest = Hit(upper, u32(cols[c]), u32(rows[r]), select(COARSE, 1u, step == 1u));
             }
         }
     }
     return nearest;
 }
 
-// What a finest block holds for the ray: the nearest face met from the eye, or toward the
-// sun whether the surface blocks it.
-fn leaf(ray: Ray, box: vec4<u32>, s_in: f32, s_out: f32) -> Hit {
-    if grid.from_eye != 0u {
-        return met_in(ray, box, s_in);
-    }
-    if blocked_in(ray, box, s_in, s_out) {
-        return Hit(0.0, 0u, 0u, 0u);
-    }
-    return Hit(INFINITY, MISSED, 0u, 0u);
-}
-
 // The pyramid's walk: nodes nearest the origin first, each skipped where the ray clears its
-// highest sample, up to the first finest block that holds a hit ([`leaf`]): nearest first,
-// it holds the nearest.
+// highest sample, up to the first block handed whole that holds a hit (toward the sun,
+// `blocked_in`; from the eye, `visit`): nearest first, it holds the nearest.
 fn walk(ray: Ray) -> Hit {
     let missed = Hit(INFINITY, MISSED, 0u, 0u);
     var stack: array<Node, STACK>;
@@ -371,6 +455,7 @@ fn walk(ray: Ray) -> Hit {
     }
     stack[0] = Node(top, 0u, 0u, first.x, first.y);
     var depth = 1u;
+    var last_step = 0u;
     while depth > 0u {
         depth -= 1u;
         let node = stack[depth];
@@ -381,12 +466,20 @@ fn walk(ray: Ray) -> Hit {
             continue;
         }
         let box = spans(node.level, node.i, node.j);
-        if node.level == 0u {
-            let hit = leaf(ray, box, node.s_in, node.s_out);
+        if handed(ray, node.level, node.s_in) {
+            if grid.from_eye == 0u {
+                if blocked_in(ray, box, node.s_in, node.s_out) {
+                    return Hit(0.0, 0u, 0u, 0u);
+                }
+                continue;
+            }
+            let hit = visit(ray, box, 1u << node.level, highest, node.s_in, &last_step);
             if hit.i != MISSED {
                 return hit;
             }
-            continue;
+            if hit.half != FINER || node.level == 0u {
+                continue;
+            }
         }
         // The children the ray passes, the farthest pushed first so that the nearest is
         // walked first.
@@ -434,7 +527,7 @@ fn trace(@builtin(global_invocation_id) id: vec3<u32>) {
     let start = starts[index];
     let i = i32(start.i);
     let j = i32(start.j);
-    let z0 = cell_height(i, j, clamp(start.fu, 0.0, 1.0), clamp(start.fv, 0.0, 1.0));
+    let z0 = cell_height(vec2(i, i + 1), vec2(j, j + 1), clamp(start.fu, 0.0, 1.0), clamp(start.fv, 0.0, 1.0));
     // How far the grid reaches from the origin along each axis.
     let to_west = -(f32(i) + start.fu);
     let to_east = f32(i32(grid.width) - 1 - i) - start.fu;

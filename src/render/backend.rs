@@ -267,8 +267,8 @@ fn gpu_heights(
     }
 }
 
-/// The exact method's rays from the eye, traced by the GPU where the back end is one (see
-/// [`gpu_heights`]): what each pixel's ray meets first.
+/// The rays from the eye against the samples, traced by the GPU where the back end is one
+/// (see [`gpu_heights`]): what each pixel's ray meets first.
 pub(super) fn gpu_eye_hits(
     run: &mut Run,
     backend: &Backend,
@@ -287,7 +287,7 @@ pub(super) fn gpu_eye_hits(
             |(heights, dem, pyramid), s, _, cancel| {
                 let grid = SampleGrid::with_pyramid(dem, pyramid, s.exaggeration);
                 heights
-                    .eye_hits(&s.view, &grid, cancel)
+                    .eye_hits(&s.view, &grid, s.footprint.as_ref(), cancel)
                     .map_err(RenderError::from)
             },
         )

@@ -109,7 +109,7 @@ pub(super) struct Eye {
     pyramid: Option<Product<MaxMipmap>>,
     /// The eye pass over the mesh, where rays do not meet the samples.
     pub(super) visibility: Option<Product<Visibility>>,
-    /// The exact method's rays from the eye, where the GPU traced them.
+    /// The rays from the eye against the samples, where the GPU traced them.
     pub(super) gpu_hits: Option<Product<backend::EyeHits>>,
     pub(super) gbuffer: Product<GBuffer>,
 }
@@ -240,26 +240,26 @@ impl Pass<'_> {
             None
         };
         let mut gpu_hits = None;
-        let exact_rays = EyeRays {
+        let eye_rays = EyeRays {
             view,
             exaggeration: scene.exaggeration,
-            footprint: None,
+            footprint: (!plan.exact)
+                .then(|| Footprint::of(&view, self.dem.cell_size, scene.lod_error_px)),
         };
         let (visibility, gbuffer) = match pyramid.as_ref().filter(|_| plan.rays_meet_samples) {
-            // The exact method's rays, where the GPU traces them.
+            // The rays against the samples, where the GPU traces them.
             Some(pyramid)
-                if plan.exact
-                    && let Some(hits) = backend::gpu_eye_hits(
-                        &mut self.run,
-                        self.backend,
-                        (self.dem, pyramid),
-                        exact_rays.clone(),
-                    )? =>
+                if let Some(hits) = backend::gpu_eye_hits(
+                    &mut self.run,
+                    self.backend,
+                    (self.dem, pyramid),
+                    eye_rays.clone(),
+                )? =>
             {
                 let gbuffer = self.run.run(
                     Stage::GBuffer,
                     (&hits, pyramid, self.surface, self.dem),
-                    exact_rays,
+                    eye_rays,
                     |(hits, pyramid, surface, dem), s, old, cancel| {
                         let tin = SampleGrid::with_pyramid(dem, pyramid, s.exaggeration);
                         let hit_at = |pixel, ray: &Ray| hits.hit(pixel, ray, &tin);
@@ -281,12 +281,7 @@ impl Pass<'_> {
                 let gbuffer = self.run.run(
                     Stage::GBuffer,
                     (pyramid, self.surface, self.dem),
-                    EyeRays {
-                        view,
-                        exaggeration: scene.exaggeration,
-                        footprint: (!plan.exact)
-                            .then(|| Footprint::of(&view, self.dem.cell_size, scene.lod_error_px)),
-                    },
+                    eye_rays,
                     |(pyramid, surface, dem), s, old, cancel| {
                         let tin = SampleGrid::with_pyramid(dem, pyramid, s.exaggeration);
                         Ok::<_, RenderError>(GBuffer::trace_samples(

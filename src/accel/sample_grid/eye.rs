@@ -22,12 +22,12 @@ const COARSE_LEVELS: usize = usize::BITS as usize;
 pub struct Footprint {
     /// The depth (metres along the line of sight) from which cells of 2^k samples may
     /// stand in, for each k.
-    depth_from: [f64; COARSE_LEVELS],
-    forward: DVec3,
+    pub(crate) depth_from: [f64; COARSE_LEVELS],
+    pub(crate) forward: DVec3,
     /// A pixel's size in metres at depth d is `near + per_depth * d`.
-    near: f64,
-    per_depth: f64,
-    max_error_px: f64,
+    pub(crate) near: f64,
+    pub(crate) per_depth: f64,
+    pub(crate) max_error_px: f64,
 }
 
 impl Footprint {
