@@ -308,7 +308,7 @@ fn the_exact_methods_rays_traced_by_the_gpu_decide_as_the_cpus_do() {
             stats.memory.gpu >= 4 * (dem.width * dem.height) as u64,
             "{name}"
         );
-        if device().times_passes() {
+        if device().times_compute() {
             assert_own_time_within(stats, Stage::GpuEyeRays);
             assert_own_time_within(stats, Stage::GpuShadowRays);
         }

@@ -369,7 +369,7 @@ impl GpuHeights {
         let mut levels = [[0u32; 4]; LEVEL_TABLE];
         levels[..self.levels.len()].copy_from_slice(&self.levels);
         let out_bytes = (count * std::mem::size_of::<Out>()) as u64;
-        let stopwatch = gpu.timestamps.then(|| Stopwatch::new(gpu));
+        let stopwatch = gpu.times_compute().then(|| Stopwatch::new(gpu));
         let out = gpu.checked(|| {
             let device = &gpu.device;
             let init = |label, contents: &[u8], usage| {

@@ -144,6 +144,14 @@ impl Gpu {
         self.timestamps
     }
 
+    /// Whether the device also times the rays' compute passes. Not on a software
+    /// rasteriser: Mesa's lavapipe's times for them do not hold (the exact method's rays
+    /// on the bundled tile took 0.9 ms by its clock against 1485 ms by the host's, where
+    /// at 20000^2 they took 2519 against 2948), and a time shown would mislead.
+    pub fn times_compute(&self) -> bool {
+        self.timestamps && !self.is_software()
+    }
+
     /// The most bytes one storage buffer may bind on this device.
     fn largest_binding(&self) -> u64 {
         let limits = &self.limits;
