@@ -5,13 +5,13 @@
 //! for the default method over the samples.
 //!
 //! The GPU finds which triangle each ray meets, the search that costs; the CPU then finds
-//! the point again in f64 on that one triangle ([`SampleGrid::hit_on`]), or moves a point on
-//! coarser cells onto the samples ([`SampleGrid::settle`]), and makes the texel from the
-//! surface there, as for its own rays.
+//! the point again in f64 on that one triangle, or moves a point on coarser cells onto the
+//! samples ([`SampleGrid::settle`]), and makes the texel from the surface there, as for its
+//! own rays.
 
 use super::PassError;
 use super::heights::{GpuHeights, Rays};
-use crate::accel::sample_grid::{Footprint, GridHit, Meeting, SampleGrid};
+use crate::accel::sample_grid::{Footprint, Meeting, SampleGrid};
 use crate::pipeline::camera::{Ray, View};
 use crate::support::cancel::Cancel;
 
@@ -74,9 +74,9 @@ impl EyeHits {
         self.gpu_ms
     }
 
-    /// Where the ray of `pixel`, `ray`, meets `grid` (the grid it was traced over), the point
-    /// found again in f64; none where it met nothing, or where the GPU named no cell of it.
-    pub fn hit(&self, pixel: usize, ray: &Ray, grid: &SampleGrid) -> Option<GridHit> {
+    /// What the ray of `pixel`, `ray`, meets (the ray it was traced along): none where it
+    /// met nothing, or where the GPU named no cell of `grid` (the grid it was traced over).
+    pub fn meeting(&self, pixel: usize, ray: &Ray, grid: &SampleGrid) -> Option<Meeting> {
         let hit = self.hits.get(pixel)?;
         let [cols, rows] = grid.cells();
         let (i, j, t) = (hit.i as usize, hit.j as usize, hit.t as f64);
@@ -84,13 +84,16 @@ impl EyeHits {
             return None;
         }
         match hit.half {
-            COARSE => {
-                let point = ray.origin + ray.dir * t;
-                Some(grid.settle(Meeting::Coarse { t, point }))
-            }
-            half @ (0 | 1) if i < cols && j < rows => {
-                Some(grid.hit_on(ray, (i, j), half as usize, t))
-            }
+            COARSE => Some(Meeting::Coarse {
+                t,
+                point: ray.origin + ray.dir * t,
+            }),
+            half @ (0 | 1) if i < cols && j < rows => Some(Meeting::Found {
+                ray: *ray,
+                t,
+                cell: (i, j),
+                half: half as usize,
+            }),
             _ => None,
         }
     }

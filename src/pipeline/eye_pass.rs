@@ -10,7 +10,7 @@ use rayon::prelude::*;
 
 use crate::accel::lod::seen_point;
 use crate::accel::mesh_bvh::Bvh;
-use crate::accel::sample_grid::{Footprint, GridHit, SampleGrid};
+use crate::accel::sample_grid::{GridHit, Meeting, SampleGrid};
 use crate::dem::Dem;
 use crate::pipeline::camera::{Ray, View};
 use crate::pipeline::mesh::{Mesh, plane_normal};
@@ -225,29 +225,30 @@ impl GBuffer {
     }
 
     /// The G-buffer of one primary ray per pixel centre against the DEM's own triangulated
-    /// samples (`tin`, walked through its maximum mipmap), with no mesh: the exact reference
-    /// at full resolution, or with a `footprint` coarser cells where a pixel covers them.
-    /// Triangle ids number the cells of the sample grid as a mesh at precision 1 would.
+    /// samples (`tin`), what `meet(pixel, ray)` says each ray meets: the walk through its
+    /// maximum mipmap ([`SampleGrid::meet`]: the exact reference at full resolution, or
+    /// with a footprint coarser cells where a pixel covers them), or the GPU's. Triangle ids
+    /// number the cells of the sample grid as a mesh at precision 1 would.
     pub fn trace_samples(
         tin: &SampleGrid,
         view: &View,
         surface: &Surface,
         dem: &Dem,
-        footprint: Option<&Footprint>,
+        meet: impl Fn(usize, &Ray) -> Option<Meeting> + Sync,
         reuse: Option<GBuffer>,
         cancel: &Cancel,
     ) -> Result<GBuffer, Cancelled> {
-        let texels = texels_for(view, reuse);
+        let (w, texels) = (view.width as usize, texels_for(view, reuse));
         let (cells, e) = (dem.width.saturating_sub(1), tin.exaggeration());
-        // A batch of pixels' hits first, then their texels: the samples a point met on
-        // coarser cells settles onto, and the coefficients and samples each texel reads, are
-        // asked for as soon as every hit of the batch is found, so that their cache misses
-        // (one or more per texel on a large DEM) overlap.
+        // A batch of pixels' hits first, then their texels: the samples a point met settles
+        // onto, and the coefficients and samples each texel reads, are asked for as soon
+        // as every hit of the batch is found, so that their cache misses (one or more per
+        // texel on a large DEM) overlap.
         let fill_row = |y: usize, row: &mut [Option<Texel>]| {
             for (batch, first) in row.chunks_mut(HIT_BATCH).zip((0..).step_by(HIT_BATCH)) {
                 let mut met = [None; HIT_BATCH];
                 for (x, meeting) in (first..).zip(&mut met[..batch.len()]) {
-                    *meeting = tin.meet(&view.ray(x as f64 + 0.5, y as f64 + 0.5), footprint);
+                    *meeting = meet(y * w + x, &view.ray(x as f64 + 0.5, y as f64 + 0.5));
                 }
                 // A point met on coarser cells settles onto the samples straight below it:
                 // over the same sample position.
@@ -261,35 +262,15 @@ impl GBuffer {
                 }
                 for ((out, meeting), &at) in batch.iter_mut().zip(&met).zip(&seen_at) {
                     *out = meeting.map(|meeting| {
-                        grid_texel(&tin.settle(meeting), at, cells, surface, dem, e)
+                        let hit = tin.settle(meeting);
+                        let at = match meeting {
+                            // Found again on its triangle: a hair from where it was found.
+                            Meeting::Found { .. } => tin.sample_position(hit.point),
+                            _ => at,
+                        };
+                        grid_texel(&hit, at, cells, surface, dem, e)
                     });
                 }
-            }
-        };
-        GBuffer::of(view, texels, cancel, fill_row)
-    }
-
-    /// The G-buffer of `view` over the samples of `tin` where another walk (the GPU's) found
-    /// what each pixel's ray through its centre meets: `hit_at(pixel, ray)`. Each texel is
-    /// made as [`GBuffer::trace_samples`] makes it; `reuse` lends an old G-buffer's memory.
-    pub fn of_hits(
-        tin: &SampleGrid,
-        view: &View,
-        surface: &Surface,
-        dem: &Dem,
-        hit_at: impl Fn(usize, &Ray) -> Option<GridHit> + Sync,
-        reuse: Option<GBuffer>,
-        cancel: &Cancel,
-    ) -> Result<GBuffer, Cancelled> {
-        let (w, texels) = (view.width as usize, texels_for(view, reuse));
-        let (cells, e) = (dem.width.saturating_sub(1), tin.exaggeration());
-        let fill_row = |y: usize, row: &mut [Option<Texel>]| {
-            for (x, out) in row.iter_mut().enumerate() {
-                let ray = view.ray(x as f64 + 0.5, y as f64 + 0.5);
-                *out = hit_at(y * w + x, &ray).map(|hit| {
-                    let at = tin.sample_position(hit.point);
-                    grid_texel(&hit, at, cells, surface, dem, e)
-                });
             }
         };
         GBuffer::of(view, texels, cancel, fill_row)

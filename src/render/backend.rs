@@ -7,7 +7,7 @@
 
 use crate::accel::max_mipmap::MaxMipmap;
 #[cfg(not(feature = "gpu"))]
-use crate::accel::sample_grid::GridHit;
+use crate::accel::sample_grid::Meeting;
 use crate::accel::sample_grid::SampleGrid;
 use crate::dem::Dem;
 #[cfg(not(feature = "gpu"))]
@@ -89,7 +89,7 @@ impl EyeHits {
         match *self {}
     }
 
-    pub(super) fn hit(&self, _: usize, _: &Ray, _: &SampleGrid) -> Option<GridHit> {
+    pub(super) fn meeting(&self, _: usize, _: &Ray, _: &SampleGrid) -> Option<Meeting> {
         match *self {}
     }
 }

@@ -262,13 +262,13 @@ impl Pass<'_> {
                     eye_rays,
                     |(hits, pyramid, surface, dem), s, old, cancel| {
                         let tin = SampleGrid::with_pyramid(dem, pyramid, s.exaggeration);
-                        let hit_at = |pixel, ray: &Ray| hits.hit(pixel, ray, &tin);
-                        Ok::<_, RenderError>(GBuffer::of_hits(
+                        let meet = |pixel, ray: &Ray| hits.meeting(pixel, ray, &tin);
+                        Ok::<_, RenderError>(GBuffer::trace_samples(
                             &tin,
                             hits.view(),
                             surface,
                             dem,
-                            hit_at,
+                            meet,
                             old,
                             cancel,
                         )?)
@@ -284,14 +284,9 @@ impl Pass<'_> {
                     eye_rays,
                     |(pyramid, surface, dem), s, old, cancel| {
                         let tin = SampleGrid::with_pyramid(dem, pyramid, s.exaggeration);
+                        let meet = |_, ray: &Ray| tin.meet(ray, s.footprint.as_ref());
                         Ok::<_, RenderError>(GBuffer::trace_samples(
-                            &tin,
-                            &s.view,
-                            surface,
-                            dem,
-                            s.footprint.as_ref(),
-                            old,
-                            cancel,
+                            &tin, &s.view, surface, dem, meet, old, cancel,
                         )?)
                     },
                 )?;

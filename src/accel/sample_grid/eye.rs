@@ -89,6 +89,14 @@ pub enum Meeting {
     Samples(GridHit),
     /// On coarser cells, `t` along the (unit) ray at `point`.
     Coarse { t: f64, point: DVec3 },
+    /// On triangle `half` of cell `cell`, about `t` along `ray`, as another walk (the GPU's,
+    /// in f32) found it: [`SampleGrid::settle`] finds the point again.
+    Found {
+        ray: Ray,
+        t: f64,
+        cell: (usize, usize),
+        half: usize,
+    },
 }
 
 impl Meeting {
@@ -96,15 +104,17 @@ impl Meeting {
     pub fn t(&self) -> f64 {
         match self {
             Meeting::Samples(hit) => hit.t,
-            Meeting::Coarse { t, .. } => *t,
+            Meeting::Coarse { t, .. } | Meeting::Found { t, .. } => *t,
         }
     }
 
-    /// The point met: over the same ground as the hit it settles to.
+    /// The point met: over the same ground as the hit it settles to (within f32's
+    /// rounding, for a point found).
     pub fn point(&self) -> DVec3 {
         match self {
             Meeting::Samples(hit) => hit.point,
             Meeting::Coarse { point, .. } => *point,
+            Meeting::Found { ray, t, .. } => ray.origin + ray.dir * *t,
         }
     }
 }
@@ -247,11 +257,13 @@ impl SampleGrid<'_> {
         }
     }
 
-    /// The hit a [`Meeting`] stands for: a point met on coarser cells moved onto the samples.
+    /// The hit a [`Meeting`] stands for: a point met on coarser cells moved onto the
+    /// samples, a point found elsewhere found again.
     pub fn settle(&self, meeting: Meeting) -> GridHit {
         match meeting {
             Meeting::Samples(hit) => hit,
             Meeting::Coarse { t, point } => self.onto_samples(t, point),
+            Meeting::Found { ray, t, cell, half } => self.hit_on(&ray, cell, half, t),
         }
     }
 
@@ -287,10 +299,10 @@ impl SampleGrid<'_> {
     }
 
     /// The hit of `ray` on triangle `half` of cell `cell`, which another walk (the GPU's,
-    /// in f32) found it to meet first, `t` along it: the distance found again in f64 on
-    /// that triangle. Where rounding had put the ray just outside it, the nearest triangle
+    /// in f32) found it to meet first, `t` along it ([`Meeting::Found`]): the distance
+    /// found again in f64 on that triangle. Where rounding had put the ray just outside it, the nearest triangle
     /// of the cells around that the ray meets in f64 (`t` on the first where none does).
-    pub fn hit_on(&self, ray: &Ray, cell: (usize, usize), half: usize, t: f64) -> GridHit {
+    fn hit_on(&self, ray: &Ray, cell: (usize, usize), half: usize, t: f64) -> GridHit {
         let meets =
             |cell, half| ray_triangle(self.triangle(cell, half), ray, (0.0, f64::INFINITY), false);
         let (t, cell, half) = match meets(cell, half) {
