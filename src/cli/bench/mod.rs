@@ -144,7 +144,7 @@ pub fn run(args: BenchArgs) -> CliResult {
     let mut renderer = args.backend.renderer(dem.clone());
     let backend = renderer.backend().name();
     eprintln!(
-        "demray bench: {} ({} x {}) at {} x {} on {}, z-buffers by the {backend}",
+        "demray bench: {} ({} x {}) at {} x {} on {}, back end {backend}",
         dem.source,
         dem.width,
         dem.height,

@@ -231,7 +231,7 @@ pub(super) fn write(report: &Report, args: &BenchArgs) -> CliResult {
 
 fn print_table(report: &Report) {
     println!(
-        "# {} at {} x {} on {}, z-buffers by the {}",
+        "# {} at {} x {} on {}, back end {}",
         report.dem, report.width, report.height, report.machine, report.backend
     );
     println!("`{}`, {}", report.command, report.date);
