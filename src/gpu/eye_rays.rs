@@ -9,6 +9,8 @@
 //! samples ([`SampleGrid::settle`]), and makes the texel from the surface there, as for its
 //! own rays.
 
+use rayon::prelude::*;
+
 use super::PassError;
 use super::heights::{GpuHeights, Rays};
 use crate::accel::sample_grid::{Footprint, Meeting, SampleGrid};
@@ -112,30 +114,31 @@ impl GpuHeights {
     ) -> Result<EyeHits, PassError> {
         let (width, height) = (view.width as usize, view.height as usize);
         let base = self.highest * grid.exaggeration();
-        let mut sent = Vec::with_capacity(width * height);
-        let mut rays = Vec::with_capacity(width * height);
-        for pixel in 0..width * height {
-            let ray = view.ray((pixel % width) as f64 + 0.5, (pixel / width) as f64 + 0.5);
-            let track = grid.track_of(&ray);
-            let near = |x: f64| x.abs() < FARTHEST_ORIGIN;
-            // Behind the eye, or NaN from a degenerate ray: nothing met.
-            if !(near(track.u0) && near(track.v0) && track.reach >= 0.0 && ray.dir.is_finite()) {
-                continue;
-            }
-            let (i, j) = (track.u0.floor(), track.v0.floor());
-            sent.push(pixel);
-            rays.push(EyeRay {
-                i: i as i32,
-                j: j as i32,
-                fu: (track.u0 - i) as f32,
-                fv: (track.v0 - j) as f32,
-                z0: (track.z0 - base) as f32,
-                du: track.du as f32,
-                dv: track.dv as f32,
-                rise: track.rise as f32,
-                reach: track.reach.min(f32::MAX as f64) as f32,
-            });
-        }
+        let (sent, rays): (Vec<usize>, Vec<EyeRay>) = (0..width * height)
+            .into_par_iter()
+            .filter_map(|pixel| {
+                let ray = view.ray((pixel % width) as f64 + 0.5, (pixel / width) as f64 + 0.5);
+                let track = grid.track_of(&ray);
+                let near = |x: f64| x.abs() < FARTHEST_ORIGIN;
+                // Behind the eye, or NaN from a degenerate ray: nothing met.
+                if !(near(track.u0) && near(track.v0) && track.reach >= 0.0) {
+                    return None;
+                }
+                let (i, j) = (track.u0.floor(), track.v0.floor());
+                let sent = EyeRay {
+                    i: i as i32,
+                    j: j as i32,
+                    fu: (track.u0 - i) as f32,
+                    fv: (track.v0 - j) as f32,
+                    z0: (track.z0 - base) as f32,
+                    du: track.du as f32,
+                    dv: track.dv as f32,
+                    rise: track.rise as f32,
+                    reach: track.reach.min(f32::MAX as f64) as f32,
+                };
+                ray.dir.is_finite().then_some((pixel, sent))
+            })
+            .unzip();
         let missed = Hit {
             t: f32::INFINITY,
             i: MISSED,
