@@ -347,14 +347,44 @@ fn the_default_methods_rays_over_the_samples_meet_on_the_gpu_what_they_meet_on_t
         ran(Stage::GpuEyeRays),
         "the GPU traced no rays from the eye"
     );
+    // The rays across the sun's disc where the sweep is unsure, by the same bisection.
+    assert!(
+        ran(Stage::GpuShadowRays),
+        "the GPU traced no rays to the sun"
+    );
+    let rays = |d: &Drawn| d.frame.stats.shadow_rays as f64;
     let (other, farthest) = points_apart(&gpu, &cpu);
     let gap = gap_between(&gpu, &cpu);
     eprintln!(
         "default over the samples: another triangle {:.4} %, same triangle's points \
-         {farthest:.1e} of their depth apart; decided {:.4} %, RMSE {:.3}",
+         {farthest:.1e} of their depth apart; decided {:.4} %, RMSE {:.3}; {} rays to the \
+         sun against {}",
         other * 100.0,
         gap.decided * 100.0,
         gap.rmse,
+        rays(&gpu),
+        rays(&cpu),
+    );
+    // The shares of the sun each pixel sees, where both show terrain.
+    let both = (0..cpu.mask.sunlit.len())
+        .filter(|&i| cpu.gbuffer.texels[i].is_some() && gpu.gbuffer.texels[i].is_some());
+    let (mut seen, mut apart) = (0, 0);
+    for i in both {
+        seen += 1;
+        apart += usize::from((gpu.mask.sunlit[i] - cpu.mask.sunlit[i]).abs() > 1.0 / 16.0);
+    }
+    let apart = apart as f64 / seen.max(1) as f64;
+    eprintln!(
+        "shares of the sun more than 1/16 apart: {:.4} %",
+        apart * 100.0
+    );
+    assert!(apart <= 5e-4, "{apart} of the shares apart");
+    assert!(rays(&gpu) > 0.0, "no rays to the sun");
+    assert!(
+        (rays(&gpu) - rays(&cpu)).abs() <= 0.01 * rays(&cpu),
+        "{} rays against {}",
+        rays(&gpu),
+        rays(&cpu)
     );
     assert!(other <= 0.002, "{other} met another triangle");
     assert!(gap.decided <= 0.005, "{} decided differently", gap.decided);

@@ -166,8 +166,9 @@ impl DemArgs {
 /// What draws the eye's and the light's z-buffers.
 #[derive(clap::Args, Debug, Clone, Default)]
 pub struct BackendArgs {
-    /// What draws the z-buffers from the eye and the light and traces the rays from the eye
-    /// that meet the DEM's samples and `--shadows exact`'s toward the sun: `gpu` the graphics adapter (every triangle of the mesh), `cpu`
+    /// What draws the z-buffers from the eye and the light and traces the rays that meet
+    /// the DEM's samples (`--shadows exact`'s, and the default's beyond the vertex budget):
+    /// `gpu` the graphics adapter (every triangle of the mesh), `cpu`
     /// the CPU's rasteriser (far blocks drawn coarser), `auto` the GPU where the adapter is
     /// a real GPU and the CPU where it is a software rasteriser or there is none. Everything
     /// else runs on the CPU either way.

@@ -165,6 +165,12 @@ pub(super) enum Rays<'a> {
         directions: &'a [[f32; 4]],
         graze: f32,
     },
+    /// Toward the sun across its disc, by bisection in its vertical `plane` (`[du, dv,
+    /// top, bisections]`): two `f32` out a ray, the horizon's slope and the rays traced.
+    Across {
+        plane: &'a [[f32; 4]; 1],
+        graze: f32,
+    },
     /// From the eye over cells `cell_size` metres a side, meeting coarser cells where
     /// `footprint` lets them stand in: one `Hit` of `rays.wgsl` out a ray.
     FromEye {
@@ -212,11 +218,12 @@ impl FootprintUniform {
 }
 
 /// The entry points' pipelines.
-pub(super) fn ray_pipelines(device: &wgpu::Device) -> [wgpu::ComputePipeline; 2] {
+pub(super) fn ray_pipelines(device: &wgpu::Device) -> [wgpu::ComputePipeline; 3] {
     let shader = || wgpu::include_wgsl!("rays.wgsl");
     [
         super::compute_pipeline(device, shader(), "shadow rays", "trace"),
         super::compute_pipeline(device, shader(), "eye rays", "meet"),
+        super::compute_pipeline(device, shader(), "rays across the disc", "across"),
     ]
 }
 
@@ -338,6 +345,10 @@ impl GpuHeights {
                 directions[..toward.len()].copy_from_slice(toward);
                 (&gpu.rays[0], 5, 6, graze, 0)
             }
+            Rays::Across { plane, graze } => {
+                directions[0] = plane[0];
+                (&gpu.rays[2], 5, 11, graze, 0)
+            }
             Rays::FromEye {
                 footprint,
                 cell_size,
@@ -358,6 +369,7 @@ impl GpuHeights {
             graze,
             directions: match rays {
                 Rays::TowardSun { directions, .. } => directions.len() as u32,
+                Rays::Across { .. } => 1,
                 Rays::FromEye { .. } => 0,
             },
             pad: BOX_PAD,

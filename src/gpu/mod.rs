@@ -50,8 +50,9 @@ pub struct Gpu {
     limits: wgpu::Limits,
     ids: wgpu::RenderPipeline,
     flags: wgpu::ComputePipeline,
-    /// The exact method's rays through the maximum mipmap: toward the sun, from the eye.
-    rays: [wgpu::ComputePipeline; 2],
+    /// The rays through the maximum mipmap: toward the sun, from the eye, across the
+    /// sun's disc.
+    rays: [wgpu::ComputePipeline; 3],
     /// Whether the device times its passes (timestamp queries).
     timestamps: bool,
     /// The targets of the last tile drawn, for the next (one pass draws at a time).

@@ -44,7 +44,8 @@ struct Direction {
     du: f32,
     dv: f32,
     rise: f32,
-    unused: f32,
+    // `across`'s bisections (the first direction's only).
+    bisections: f32,
 }
 
 // Where coarser cells may stand in for the samples along a ray from the eye, as
@@ -72,14 +73,16 @@ struct Hit {
     half: u32,
 }
 
-// A ray's origin toward the sun: the sample (i, j) below it and its fraction (fu, fv) from there, and one
-// bit per direction that leaves the face it starts on (the others are blocked by the face).
+// A ray's origin toward the sun: the sample (i, j) below it and its fraction (fu, fv) from
+// there; for `trace` one bit per direction that leaves the face it starts on (the others are
+// blocked by the face), for `across` the slope of the lowest ray that does.
 struct Start {
     i: u32,
     j: u32,
     fu: f32,
     fv: f32,
     facing: u32,
+    floor: f32,
 }
 
 @group(0) @binding(0) var<uniform> grid: Grid;
@@ -94,6 +97,8 @@ struct Start {
 @group(0) @binding(8) var<storage, read> eye_rays: array<Ray>;
 @group(0) @binding(9) var<storage, read_write> hits: array<Hit>;
 @group(0) @binding(10) var<uniform> footprint: Footprint;
+// `across`'s answers: the horizon's slope in the sun's vertical plane, and the rays traced.
+@group(0) @binding(11) var<storage, read_write> horizons: array<vec2<f32>>;
 
 // A tile's side (`TILE` of `shadow_rays.rs`).
 const TILE: u32 = 2048u;
@@ -518,6 +523,31 @@ fn walk(ray: Ray) -> Hit {
     return missed;
 }
 
+// The ray from `start`, on the surface at height `z0`, toward a direction per metre of
+// ground (du, dv, rise), up to where it leaves the grid or climbs above every sample.
+fn toward(start: Start, z0: f32, du: f32, dv: f32, rise: f32) -> Ray {
+    let i = i32(start.i);
+    let j = i32(start.j);
+    // How far the grid reaches from the origin along each axis.
+    let to_west = -(f32(i) + start.fu);
+    let to_east = f32(i32(grid.width) - 1 - i) - start.fu;
+    let to_north = -(f32(j) + start.fv);
+    let to_south = f32(i32(grid.height) - 1 - j) - start.fv;
+    var reach = min(beyond(to_west, to_east, du), beyond(to_north, to_south, dv));
+    // Above the highest sample, stored as 0, nothing is met.
+    if rise > 0.0 {
+        reach = min(reach, -z0 / rise);
+    }
+    return Ray(i, j, start.fu, start.fv, z0, du, dv, rise, reach);
+}
+
+// The surface's height under a ray's origin.
+fn start_height(start: Start) -> f32 {
+    let i = i32(start.i);
+    let j = i32(start.j);
+    return cell_height(vec2(i, i + 1), vec2(j, j + 1), clamp(start.fu, 0.0, 1.0), clamp(start.fv, 0.0, 1.0));
+}
+
 @compute @workgroup_size(64)
 fn trace(@builtin(global_invocation_id) id: vec3<u32>) {
     let index = id.y * grid.row + id.x;
@@ -525,31 +555,55 @@ fn trace(@builtin(global_invocation_id) id: vec3<u32>) {
         return;
     }
     let start = starts[index];
-    let i = i32(start.i);
-    let j = i32(start.j);
-    let z0 = cell_height(vec2(i, i + 1), vec2(j, j + 1), clamp(start.fu, 0.0, 1.0), clamp(start.fv, 0.0, 1.0));
-    // How far the grid reaches from the origin along each axis.
-    let to_west = -(f32(i) + start.fu);
-    let to_east = f32(i32(grid.width) - 1 - i) - start.fu;
-    let to_north = -(f32(j) + start.fv);
-    let to_south = f32(i32(grid.height) - 1 - j) - start.fv;
+    let z0 = start_height(start);
     var seen = 0u;
     for (var d = 0u; d < grid.directions; d++) {
         if (start.facing & (1u << d)) == 0u {
             continue;
         }
         let dir = directions[d];
-        var reach = min(beyond(to_west, to_east, dir.du), beyond(to_north, to_south, dir.dv));
-        // Above the highest sample, stored as 0, nothing is met.
-        if dir.rise > 0.0 {
-            reach = min(reach, -z0 / dir.rise);
-        }
-        let ray = Ray(i, j, start.fu, start.fv, z0, dir.du, dir.dv, dir.rise, reach);
-        if walk(ray).i == MISSED {
+        if walk(toward(start, z0, dir.du, dir.dv, dir.rise)).i == MISSED {
             seen |= 1u << d;
         }
     }
     clear[index] = seen;
+}
+
+// The horizon across the sun's disc in its vertical plane, by bisection between the lowest
+// ray that leaves the face (`floor`) and the disc's highest (`Decision::across_samples`):
+// `directions[0]` holds the plane's direction per metre of ground (du, dv), the highest
+// ray's slope and the bisections.
+@compute @workgroup_size(64)
+fn across(@builtin(global_invocation_id) id: vec3<u32>) {
+    let index = id.y * grid.row + id.x;
+    if index >= grid.rays {
+        return;
+    }
+    let start = starts[index];
+    let z0 = start_height(start);
+    let plane = directions[0];
+    let top = plane.rise;
+    let blocked = walk(toward(start, z0, plane.du, plane.dv, start.floor)).i != MISSED;
+    if !blocked {
+        horizons[index] = vec2(start.floor, 1.0);
+        return;
+    }
+    if walk(toward(start, z0, plane.du, plane.dv, top)).i != MISSED {
+        horizons[index] = vec2(top, 2.0);
+        return;
+    }
+    var lo = start.floor;
+    var hi = top;
+    let bisections = u32(plane.bisections);
+    for (var k = 0u; k < bisections; k++) {
+        let mid = 0.5 * (lo + hi);
+        if walk(toward(start, z0, plane.du, plane.dv, mid)).i != MISSED {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    horizons[index] = vec2(0.5 * (lo + hi), f32(2u + bisections));
 }
 
 @compute @workgroup_size(64)

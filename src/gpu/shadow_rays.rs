@@ -1,7 +1,8 @@
-//! The exact method's shadow rays on the GPU: every pixel's rays toward the sun's disc,
-//! walked through the maximum mipmap over the DEM's own samples by a compute shader
-//! (`rays.wgsl`'s `trace`), the same walk and the same line crossings as the CPU's
-//! [`SampleGrid::blocked_toward`], in f32 relative to each ray's origin.
+//! Shadow rays on the GPU over the DEM's own samples, walked through the maximum mipmap by
+//! a compute shader, the same walk and the same line crossings as the CPU's
+//! [`SampleGrid::blocked_toward`], in f32 relative to each ray's origin: the exact method's
+//! rays toward the sun's disc (`rays.wgsl`'s `trace`), and the default method's horizon
+//! across the disc where its sweep over a coarser mesh is unsure (`across`).
 //!
 //! A frame sends each pixel's origin and reads back one bit per ray. What decides the rest
 //! of the shadow mask (the faces turned away, the base's walls) stays the CPU's.
@@ -12,19 +13,26 @@ use super::PassError;
 use super::heights::{GpuHeights, Rays};
 use crate::accel::sample_grid::{GRAZE, SampleGrid, SunTrack};
 use crate::pipeline::eye_pass::GBuffer;
-use crate::pipeline::shadow::{SUN_DISC_SAMPLES, SunDisc, disc_directions};
+use crate::pipeline::shadow::{SUN_DISC_SAMPLES, SunDisc, UnsureAcross, disc_directions};
 use crate::support::cancel::Cancel;
 
 /// The shares of the sun each pixel's exact rays see, NaN where none was traced (the sky, a
 /// wall of the base, a face turned away), and the adapter's own milliseconds.
 pub struct SunShares {
     shares: Vec<f32>,
+    /// The rays each pixel's share took, where they vary (across the disc by bisection);
+    /// empty where each took the same.
+    rays: Vec<u8>,
     gpu_ms: Option<f64>,
 }
 
 impl SunShares {
     pub fn shares(&self) -> &[f32] {
         &self.shares
+    }
+
+    pub fn rays(&self) -> &[u8] {
+        &self.rays
     }
 
     pub fn gpu_ms(&self) -> Option<f64> {
@@ -47,6 +55,84 @@ struct Start {
     fu: f32,
     fv: f32,
     facing: u32,
+    floor: f32,
+}
+
+impl GpuHeights {
+    /// The origin of rays from `p` on the surface of `grid`: the sample below it and its
+    /// fraction from there, with the bits of the directions that leave its face (`trace`),
+    /// or the slope of the lowest ray that does (`across`).
+    fn start_at(&self, grid: &SampleGrid, p: DVec3, facing: u32, floor: f64) -> Start {
+        let [width, height] = self.size;
+        let (umax, vmax) = ((width - 1) as f64, (height - 1) as f64);
+        let (u, v) = grid.sample_position(p);
+        let (u, v) = (u.clamp(0.0, umax), v.clamp(0.0, vmax));
+        let (i, j) = (
+            (u.floor() as usize).min(width - 2),
+            (v.floor() as usize).min(height - 2),
+        );
+        Start {
+            i: i as u32,
+            j: j as u32,
+            fu: (u - i as f64) as f32,
+            fv: (v - j as f64) as f32,
+            facing,
+            floor: floor as f32,
+        }
+    }
+
+    /// The shares of a sun's disc that the pixels of `unsure` (of a G-buffer of `pixels`)
+    /// see above their horizon in the disc's vertical plane, over the surface of `grid`
+    /// (these heights, at its exaggeration): found by bisection between each one's lowest
+    /// ray and the disc's highest, as the CPU's `across_samples` finds it, NaN elsewhere.
+    pub fn across_shares(
+        &self,
+        pixels: usize,
+        grid: &SampleGrid,
+        unsure: &UnsureAcross,
+        cancel: &Cancel,
+    ) -> Result<SunShares, PassError> {
+        let starts: Vec<Start> = (unsure.points.iter().zip(&unsure.floors))
+            .map(|(p, floor)| self.start_at(grid, *p, 0, *floor))
+            .collect();
+        let [cell_u, cell_v] = grid.cell_size();
+        let (east, north) = unsure.toward;
+        // The plane's direction per metre of ground, the highest ray's slope, the bisections.
+        let plane = [[
+            (east / cell_u) as f32,
+            (-north / cell_v) as f32,
+            unsure.top as f32,
+            unsure.bisections as f32,
+        ]];
+        let mut shares = vec![f32::NAN; pixels];
+        let mut rays = vec![0u8; pixels];
+        let mut gpu_ms = None;
+        let per_dispatch = self.rays_a_dispatch(std::mem::size_of::<Start>());
+        for (indices, batch) in
+            (unsure.pixels.chunks(per_dispatch)).zip(starts.chunks(per_dispatch))
+        {
+            cancel.check().map_err(|_| PassError::Cancelled)?;
+            let across = Rays::Across {
+                plane: &plane,
+                graze: GRAZE as f32,
+            };
+            let (horizons, ms) = self
+                .dispatch::<Start, [f32; 2]>(across, batch, grid.exaggeration())
+                .map_err(PassError::Gpu)?;
+            if let Some(ms) = ms {
+                *gpu_ms.get_or_insert(0.0) += ms;
+            }
+            for (index, [horizon, traced]) in indices.iter().zip(horizons) {
+                shares[*index] = unsure.share_under(horizon as f64) as f32;
+                rays[*index] = traced as u8;
+            }
+        }
+        Ok(SunShares {
+            shares,
+            rays,
+            gpu_ms,
+        })
+    }
 }
 
 impl GpuHeights {
@@ -67,8 +153,6 @@ impl GpuHeights {
             false => vec![sun],
         };
         debug_assert!(directions.len() <= SUN_DISC_SAMPLES);
-        let [width, height] = self.size;
-        let (umax, vmax) = ((width - 1) as f64, (height - 1) as f64);
         // The pixels whose rays are traced, and each one's origin.
         let mut traced = Vec::new();
         let mut starts = Vec::new();
@@ -78,25 +162,13 @@ impl GpuHeights {
             if t.wall || n.dot(sun) <= 0.0 {
                 continue;
             }
-            let (u, v) = grid.sample_position(gbuffer.point(t));
-            let (u, v) = (u.clamp(0.0, umax), v.clamp(0.0, vmax));
-            let (i, j) = (
-                (u.floor() as usize).min(width - 2),
-                (v.floor() as usize).min(height - 2),
-            );
             let facing = directions
                 .iter()
                 .enumerate()
                 .filter(|(_, d)| n.dot(**d) > 0.0)
                 .fold(0u32, |bits, (k, _)| bits | 1 << k);
             traced.push(index);
-            starts.push(Start {
-                i: i as u32,
-                j: j as u32,
-                fu: (u - i as f64) as f32,
-                fv: (v - j as f64) as f32,
-                facing,
-            });
+            starts.push(self.start_at(grid, gbuffer.point(t), facing, 0.0));
         }
         let tracks: Vec<[f32; 4]> = directions
             .iter()
@@ -130,6 +202,10 @@ impl GpuHeights {
                 shares[*index] = bits.count_ones() as f32 / directions.len() as f32;
             }
         }
-        Ok(SunShares { shares, gpu_ms })
+        Ok(SunShares {
+            shares,
+            rays: Vec::new(),
+            gpu_ms,
+        })
     }
 }

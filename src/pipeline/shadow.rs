@@ -244,7 +244,36 @@ pub enum Occluders<'a> {
     HorizonOverSamples {
         horizon: &'a SunSweep,
         samples: Samples<'a>,
+        /// The shares across a sun's disc where the sweep is unsure, traced elsewhere (by
+        /// the GPU, for [`ShadowMask::unsure_across`]'s pixels), NaN where not, and the
+        /// rays each took.
+        traced: Option<(&'a [f32], &'a [u8])>,
     },
+}
+
+/// The pixels a sun's sweep over a coarser mesh leaves to rays across the sun's disc
+/// ([`Occluders::HorizonOverSamples`]), and what a ray walk across the disc needs of each:
+/// its point and the slope, in the disc's vertical plane, of the lowest ray that leaves its
+/// face.
+pub struct UnsureAcross {
+    pub pixels: Vec<usize>,
+    pub points: Vec<DVec3>,
+    pub floors: Vec<f64>,
+    /// The plane's horizontal direction toward the sun (a unit vector east, north).
+    pub toward: (f64, f64),
+    /// The slope of the disc's highest ray.
+    pub top: f64,
+    /// The bisections between the lowest ray and the highest.
+    pub bisections: usize,
+    plane: DiscPlane,
+    disc: SunDisc,
+}
+
+impl UnsureAcross {
+    /// The share of the disc above a horizon at slope `horizon`.
+    pub fn share_under(&self, horizon: f64) -> f64 {
+        self.plane.share_under(horizon, self.disc)
+    }
 }
 
 /// The DEM's own samples as exact rays meet them, heights times `exaggeration`: through
@@ -281,6 +310,7 @@ struct Decision<'a> {
 /// A sun's disc in its vertical plane: the plane's horizontal direction, the sun's altitude,
 /// and the slopes of the disc's lowest and highest rays (the highest taken no higher than
 /// [`HIGHEST_SWEPT_ALTITUDE`], above which the disc counts as clear).
+#[derive(Clone, Copy)]
 struct DiscPlane {
     toward: (f64, f64),
     altitude: f64,
@@ -613,7 +643,75 @@ fn locate(pass: &LightPass, p: DVec3) -> Option<(&View, &ZBuffer, f64, f64, f64)
         })
 }
 
+impl<'a> Decision<'a> {
+    /// How shadows from `light` over `mesh` are decided: a sun's `disc` softens its
+    /// shadows; a point light ignores it.
+    fn new(mesh: &'a Mesh, light: &'a LightSource, disc: SunDisc) -> Decision<'a> {
+        let (disc, disc_samples) = match light {
+            LightSource::Sun { direction } if disc.radius > 0.0 => {
+                (disc, disc_directions(*direction, disc.radius))
+            }
+            _ => (SunDisc::POINT, Vec::new()),
+        };
+        let sun = match light {
+            LightSource::Sun { direction } => *direction,
+            LightSource::Point { .. } => DVec3::Z,
+        };
+        let (_, radius) = mesh.bounding_sphere();
+        Decision {
+            mesh,
+            light,
+            disc,
+            disc_samples,
+            disc_plane: DiscPlane::of(sun, disc),
+            ray_offset: SHADOW_RAY_OFFSET * radius.max(1.0),
+        }
+    }
+}
+
 impl ShadowMask {
+    /// The pixels of `gbuffer` that [`ShadowMask::decide`] leaves to rays across the disc
+    /// of a sun in `direction` where its sweep `horizon` over `mesh` is unsure (the default
+    /// method over the samples), for another walk (the GPU's) to trace: the terrain that
+    /// faces the sun, but for the base's walls, whose disc is not wholly hidden by its face.
+    pub fn unsure_across(
+        gbuffer: &GBuffer,
+        mesh: &Mesh,
+        direction: DVec3,
+        disc: SunDisc,
+        horizon: &SunSweep,
+    ) -> UnsureAcross {
+        let light = LightSource::Sun { direction };
+        let decision = Decision::new(mesh, &light, disc);
+        let plane = decision.disc_plane;
+        let (mut pixels, mut points, mut floors) = (Vec::new(), Vec::new(), Vec::new());
+        if decision.disc.radius > 0.0 {
+            for (i, texel) in gbuffer.texels.iter().enumerate() {
+                let Some(texel) = texel.filter(|t| !t.wall) else {
+                    continue;
+                };
+                let (p, n) = (gbuffer.point(&texel), texel.flat_normal.as_dvec3());
+                let floor = plane.bottom.max(plane.face_slope(n));
+                let unsure = matches!(decision.swept(horizon, p), Verdict::Unsure);
+                if n.dot(direction) > 0.0 && unsure && floor < plane.top {
+                    pixels.push(i);
+                    points.push(p);
+                    floors.push(floor);
+                }
+            }
+        }
+        UnsureAcross {
+            pixels,
+            points,
+            floors,
+            toward: plane.toward,
+            top: plane.top,
+            bisections: HORIZON_BISECTIONS,
+            plane,
+            disc: decision.disc,
+        }
+    }
+
     /// Decides, for every pixel of `gbuffer` that shows terrain, whether `light` reaches it.
     /// A sun's `disc` softens its shadows; a point light ignores it. The solid base's faces
     /// are decided by exact rays through `walls`, the samples, whatever the method.
@@ -626,12 +724,8 @@ impl ShadowMask {
         walls: Option<Samples>,
         cancel: &Cancel,
     ) -> Result<ShadowMask, Cancelled> {
-        let (disc, disc_samples) = match light {
-            LightSource::Sun { direction } if disc.radius > 0.0 => {
-                (disc, disc_directions(*direction, disc.radius))
-            }
-            _ => (SunDisc::POINT, Vec::new()),
-        };
+        let decision = Decision::new(mesh, light, disc);
+        let disc = decision.disc;
         // The references sample the disc's pattern; the other methods find the horizon
         // across it.
         let samples = match occluders {
@@ -650,22 +744,9 @@ impl ShadowMask {
             (grid, Holes::new(s.dem, s.exaggeration))
         });
         let rays_per_pixel = if patterned {
-            disc_samples.len().max(1)
+            decision.disc_samples.len().max(1)
         } else {
             1
-        };
-        let sun = match light {
-            LightSource::Sun { direction } => *direction,
-            LightSource::Point { .. } => DVec3::Z,
-        };
-        let (_, radius) = mesh.bounding_sphere();
-        let decision = Decision {
-            mesh,
-            light,
-            disc,
-            disc_samples,
-            disc_plane: DiscPlane::of(sun, disc),
-            ray_offset: SHADOW_RAY_OFFSET * radius.max(1.0),
         };
         let w = gbuffer.width as usize;
         let mut sunlit = vec![0.0f32; gbuffer.texels.len()];
@@ -722,6 +803,20 @@ impl ShadowMask {
                                         (Verdict::Partly(share as f64), None)
                                     }
                                     _ => (Verdict::Unsure, None),
+                                }
+                            }
+                            Occluders::HorizonOverSamples {
+                                horizon,
+                                traced: Some((shares, rays)),
+                                ..
+                            } if shares[y * w + x].is_finite() => {
+                                match decision.swept(horizon, p) {
+                                    Verdict::Unsure => {
+                                        counts.rays += 1;
+                                        counts.traced += rays[y * w + x] as usize;
+                                        (Verdict::Partly(shares[y * w + x] as f64), None)
+                                    }
+                                    verdict => (verdict, None),
                                 }
                             }
                             Occluders::HorizonOverSamples { horizon, .. } => {

@@ -9,6 +9,7 @@ use crate::accel::max_mipmap::MaxMipmap;
 #[cfg(not(feature = "gpu"))]
 use crate::accel::sample_grid::Meeting;
 use crate::accel::sample_grid::SampleGrid;
+use crate::accel::sun_sweep::SunSweep;
 use crate::dem::Dem;
 #[cfg(not(feature = "gpu"))]
 use crate::pipeline::camera::Ray;
@@ -17,6 +18,8 @@ use crate::pipeline::eye_pass::GBuffer;
 use crate::pipeline::light_pass::LightPass;
 use crate::pipeline::mesh::Mesh;
 use crate::pipeline::raster::ZBuffer;
+#[cfg(feature = "gpu")]
+use crate::pipeline::shadow::ShadowMask;
 use crate::stage::{Product, Run};
 #[cfg(feature = "gpu")]
 use crate::stage::{Settings, Stage};
@@ -49,6 +52,10 @@ pub(super) enum SunShares {}
 #[cfg(not(feature = "gpu"))]
 impl SunShares {
     pub(super) fn shares(&self) -> &[f32] {
+        match *self {}
+    }
+
+    pub(super) fn rays(&self) -> &[u8] {
         match *self {}
     }
 
@@ -296,14 +303,17 @@ pub(super) fn gpu_eye_hits(
     match *heights {}
 }
 
-/// The exact method's shadow rays under a sun, traced by the GPU where the back end is one
-/// (see [`gpu_heights`]): each pixel's share of the sun.
+/// Shadow rays under a sun, traced by the GPU where the back end is one (see
+/// [`gpu_heights`]): without `swept`, the exact method's, each pixel's share of the sun;
+/// with the default method's sweep over a mesh coarser than the samples, its rays across the
+/// disc where the sweep is unsure, those pixels' shares (NaN elsewhere).
 #[cfg_attr(not(feature = "gpu"), expect(unused_variables))]
 pub(super) fn gpu_sun_shares(
     run: &mut Run,
     backend: &Backend,
     samples: (&Product<Dem>, &Product<MaxMipmap>),
     gbuffer: &Product<GBuffer>,
+    swept: Option<(&Product<Mesh>, &Product<SunSweep>)>,
     rays: SunRaySettings,
 ) -> Result<Option<Product<SunShares>>, RenderError> {
     let Some(heights) = gpu_heights(run, backend, samples, rays.exaggeration)? else {
@@ -313,13 +323,19 @@ pub(super) fn gpu_sun_shares(
     return run
         .run(
             Stage::GpuShadowRays,
-            (gbuffer, &heights, samples.0, samples.1),
+            (gbuffer, &heights, samples, swept),
             rays,
-            |(gbuffer, heights, dem, pyramid), s, _, cancel| {
+            |(gbuffer, heights, (dem, pyramid), swept), s, _, cancel| {
                 let grid = SampleGrid::with_pyramid(dem, pyramid, s.exaggeration);
-                heights
-                    .sun_shares(gbuffer, &grid, s.sun, s.disc, cancel)
-                    .map_err(RenderError::from)
+                let traced = match swept {
+                    None => heights.sun_shares(gbuffer, &grid, s.sun, s.disc, cancel),
+                    Some((mesh, horizon)) => {
+                        let unsure =
+                            ShadowMask::unsure_across(gbuffer, mesh, s.sun, s.disc, horizon);
+                        heights.across_shares(gbuffer.texels.len(), &grid, &unsure, cancel)
+                    }
+                };
+                traced.map_err(RenderError::from)
             },
         )
         .map(Some);

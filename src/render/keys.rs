@@ -185,7 +185,9 @@ pub(super) enum ShadowSource {
     Exact(SampleRays),
     /// The exact method's rays traced by the GPU.
     Traced(Product<SunShares>),
-    HorizonOverSamples(Product<SunSweep>, SampleRays),
+    /// The sweep, the samples, and the shares across the disc where the sweep is unsure
+    /// where the GPU traced them.
+    HorizonOverSamples(Product<SunSweep>, SampleRays, Option<Product<SunShares>>),
 }
 
 /// What exact rays against the DEM's own samples read.
@@ -216,7 +218,9 @@ impl Inputs for ShadowSource {
             // The pyramid's key holds the DEM's; the exaggeration is the shadows' setting.
             ShadowSource::Exact(rays) => rays.pyramid.keys(out),
             ShadowSource::Traced(shares) => shares.keys(out),
-            ShadowSource::HorizonOverSamples(horizon, rays) => (horizon, &rays.pyramid).keys(out),
+            ShadowSource::HorizonOverSamples(horizon, rays, traced) => {
+                (horizon, &rays.pyramid, traced.as_ref()).keys(out)
+            }
         }
     }
 }
@@ -232,17 +236,22 @@ impl ShadowSource {
             ShadowSource::Reference(bvh) => Occluders::Reference(bvh),
             ShadowSource::Exact(rays) => Occluders::Exact(rays.samples()),
             ShadowSource::Traced(shares) => Occluders::Traced(shares.shares()),
-            ShadowSource::HorizonOverSamples(horizon, rays) => Occluders::HorizonOverSamples {
-                horizon,
-                samples: rays.samples(),
-            },
+            ShadowSource::HorizonOverSamples(horizon, rays, traced) => {
+                Occluders::HorizonOverSamples {
+                    horizon,
+                    samples: rays.samples(),
+                    traced: traced.as_ref().map(|t| (t.shares(), t.rays())),
+                }
+            }
         }
     }
 
     /// The adapter's own milliseconds in the GPU's shadow rays, where it traced them.
     pub(super) fn rays_gpu_ms(&self) -> Option<f64> {
         match self {
-            ShadowSource::Traced(shares) => shares.gpu_ms(),
+            ShadowSource::Traced(shares) | ShadowSource::HorizonOverSamples(_, _, Some(shares)) => {
+                shares.gpu_ms()
+            }
             _ => None,
         }
     }

@@ -436,7 +436,7 @@ impl Pass<'_> {
                 };
                 let samples = sample_rays();
                 let pyramid = (&samples.dem, &samples.pyramid);
-                match backend::gpu_sun_shares(run, self.backend, pyramid, gbuffer, rays)? {
+                match backend::gpu_sun_shares(run, self.backend, pyramid, gbuffer, None, rays)? {
                     Some(shares) => ShadowSource::Traced(shares),
                     None => ShadowSource::Exact(samples),
                 }
@@ -445,7 +445,21 @@ impl Pass<'_> {
             (ShadowMethod::Horizon, LightSource::Sun { direction }) => {
                 let horizon = sun_sweep(run, scene, mesh, direction)?;
                 if plan.over_samples {
-                    ShadowSource::HorizonOverSamples(horizon, sample_rays())
+                    let samples = sample_rays();
+                    let rays = SunRaySettings {
+                        sun: direction,
+                        disc: SunDisc::degrees(scene.sun_radius),
+                        exaggeration: scene.exaggeration,
+                    };
+                    let traced = backend::gpu_sun_shares(
+                        run,
+                        self.backend,
+                        (&samples.dem, &samples.pyramid),
+                        gbuffer,
+                        Some((mesh, &horizon)),
+                        rays,
+                    )?;
+                    ShadowSource::HorizonOverSamples(horizon, samples, traced)
                 } else {
                     ShadowSource::Horizon(horizon, bvh(run, mesh)?)
                 }
@@ -536,7 +550,7 @@ impl Pass<'_> {
             },
         );
         let horizon = match &shadows.source {
-            ShadowSource::Horizon(horizon, _) | ShadowSource::HorizonOverSamples(horizon, _) => {
+            ShadowSource::Horizon(horizon, _) | ShadowSource::HorizonOverSamples(horizon, ..) => {
                 Some(horizon)
             }
             _ => None,
