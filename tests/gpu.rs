@@ -335,28 +335,39 @@ fn the_default_methods_rays_over_the_samples_meet_on_the_gpu_what_they_meet_on_t
         demray::measure::synthetic::with_fine_detail(&bundled_tile(), 2400, 1.5)
             .expect("the rough DEM"),
     );
-    let mut scene = Scene::for_dem(&rough);
-    scene.size = [640, 360];
+    for (name, sun_radius) in [("the sun's disc", None), ("a point sun", Some(0.0))] {
+        let mut scene = Scene::for_dem(&rough);
+        scene.size = [640, 360];
+        if let Some(radius) = sun_radius {
+            scene.sun_radius = radius;
+        }
+        over_the_samples(name, &rough, &scene);
+    }
+}
+
+/// The default method's frame of `scene` over the samples of `dem`, named `name`, drawn by
+/// the GPU against the CPU's.
+fn over_the_samples(name: &str, rough: &Arc<Dem>, scene: &Scene) {
     let vertices = 600 * 600;
-    let cpu = drawn_within(&rough, &scene, Backend::Cpu, vertices);
-    let gpu = drawn_within(&rough, &scene, gpu_backend(), vertices);
+    let cpu = drawn_within(rough, scene, Backend::Cpu, vertices);
+    let gpu = drawn_within(rough, scene, gpu_backend(), vertices);
     let stats = &gpu.frame.stats;
-    assert!(stats.rays_meet_samples, "the rays met the mesh");
+    assert!(stats.rays_meet_samples, "{name}: the rays met the mesh");
     let ran = |stage| stats.stages.iter().any(|s| s.stage == stage && s.ran);
     assert!(
         ran(Stage::GpuEyeRays),
-        "the GPU traced no rays from the eye"
+        "{name}: the GPU traced no rays from the eye"
     );
-    // The rays across the sun's disc where the sweep is unsure, by the same bisection.
+    // The rays where the sweep is unsure: across the disc by the same bisection, or one.
     assert!(
         ran(Stage::GpuShadowRays),
-        "the GPU traced no rays to the sun"
+        "{name}: the GPU traced no rays to the sun"
     );
     let rays = |d: &Drawn| d.frame.stats.shadow_rays as f64;
     let (other, farthest) = points_apart(&gpu, &cpu);
     let gap = gap_between(&gpu, &cpu);
     eprintln!(
-        "default over the samples: another triangle {:.4} %, same triangle's points \
+        "default over the samples, {name}: another triangle {:.4} %, same triangle's points \
          {farthest:.1e} of their depth apart; decided {:.4} %, RMSE {:.3}; {} rays to the \
          sun against {}",
         other * 100.0,
@@ -375,20 +386,24 @@ fn the_default_methods_rays_over_the_samples_meet_on_the_gpu_what_they_meet_on_t
     }
     let apart = apart as f64 / seen.max(1) as f64;
     eprintln!(
-        "shares of the sun more than 1/16 apart: {:.4} %",
+        "{name}: shares of the sun more than 1/16 apart: {:.4} %",
         apart * 100.0
     );
-    assert!(apart <= 5e-4, "{apart} of the shares apart");
-    assert!(rays(&gpu) > 0.0, "no rays to the sun");
+    assert!(apart <= 5e-4, "{name}: {apart} of the shares apart");
+    assert!(rays(&gpu) > 0.0, "{name}: no rays to the sun");
     assert!(
         (rays(&gpu) - rays(&cpu)).abs() <= 0.01 * rays(&cpu),
-        "{} rays against {}",
+        "{name}: {} rays against {}",
         rays(&gpu),
         rays(&cpu)
     );
-    assert!(other <= 0.002, "{other} met another triangle");
-    assert!(gap.decided <= 0.005, "{} decided differently", gap.decided);
-    assert!(gap.rmse <= 2.0, "RMSE {}", gap.rmse);
+    assert!(other <= 0.002, "{name}: {other} met another triangle");
+    assert!(
+        gap.decided <= 0.005,
+        "{name}: {} decided differently",
+        gap.decided
+    );
+    assert!(gap.rmse <= 2.0, "{name}: RMSE {}", gap.rmse);
 }
 
 /// The same rays with the heights and the pyramid's finer levels cut into the layers of a

@@ -1,8 +1,8 @@
 //! Shadow rays on the GPU over the DEM's own samples, walked through the maximum mipmap by
 //! a compute shader, the same walk and the same line crossings as the CPU's
 //! [`SampleGrid::blocked_toward`], in f32 relative to each ray's origin: the exact method's
-//! rays toward the sun's disc (`rays.wgsl`'s `trace`), and the default method's horizon
-//! across the disc where its sweep over a coarser mesh is unsure (`across`).
+//! rays toward the sun's disc (`rays.wgsl`'s `trace`), and the default method's where its
+//! sweep over a coarser mesh is unsure (across the disc by bisection, `across`).
 //!
 //! A frame sends each pixel's origin and reads back one bit per ray. What decides the rest
 //! of the shadow mask (the faces turned away, the base's walls) stays the CPU's.
@@ -13,7 +13,7 @@ use super::PassError;
 use super::heights::{GpuHeights, Rays};
 use crate::accel::sample_grid::{GRAZE, SampleGrid, SunTrack};
 use crate::pipeline::eye_pass::GBuffer;
-use crate::pipeline::shadow::{SUN_DISC_SAMPLES, SunDisc, UnsureAcross, disc_directions};
+use crate::pipeline::shadow::{SUN_DISC_SAMPLES, SunDisc, Unsure, disc_directions};
 use crate::support::cancel::Cancel;
 
 /// The shares of the sun each pixel's exact rays see, NaN where none was traced (the sky, a
@@ -81,19 +81,21 @@ impl GpuHeights {
         }
     }
 
-    /// The shares of a sun's disc that the pixels of `unsure` (of a G-buffer of `pixels`)
-    /// see above their horizon in the disc's vertical plane, over the surface of `grid`
-    /// (these heights, at its exaggeration): found by bisection between each one's lowest
-    /// ray and the disc's highest, as the CPU's `across_samples` finds it, NaN elsewhere.
-    pub fn across_shares(
+    /// The shares of the sun that the pixels of `unsure` (of a G-buffer of `pixels`) see
+    /// over the surface of `grid` (these heights, at its exaggeration), NaN elsewhere, as the
+    /// CPU's rays find them: across a disc, above their horizon in its vertical plane, found
+    /// by bisection between each one's lowest ray and the disc's highest (`across`); toward
+    /// a point, one ray (`trace`).
+    pub fn unsure_shares(
         &self,
         pixels: usize,
         grid: &SampleGrid,
-        unsure: &UnsureAcross,
+        unsure: &Unsure,
         cancel: &Cancel,
     ) -> Result<SunShares, PassError> {
+        let across = unsure.across();
         let starts: Vec<Start> = (unsure.points.iter().zip(&unsure.floors))
-            .map(|(p, floor)| self.start_at(grid, *p, 0, *floor))
+            .map(|(p, floor)| self.start_at(grid, *p, 1, *floor))
             .collect();
         let [cell_u, cell_v] = grid.cell_size();
         let (east, north) = unsure.toward;
@@ -104,27 +106,51 @@ impl GpuHeights {
             unsure.top as f32,
             unsure.bisections as f32,
         ]];
+        let sun = [track_toward(unsure.sun, grid.cell_size())];
         let mut shares = vec![f32::NAN; pixels];
         let mut rays = vec![0u8; pixels];
         let mut gpu_ms = None;
         let per_dispatch = self.rays_a_dispatch(std::mem::size_of::<Start>());
-        for (indices, batch) in
-            (unsure.pixels.chunks(per_dispatch)).zip(starts.chunks(per_dispatch))
-        {
+        let batches = unsure
+            .pixels
+            .chunks(per_dispatch)
+            .zip(starts.chunks(per_dispatch));
+        for (indices, batch) in batches {
             cancel.check().map_err(|_| PassError::Cancelled)?;
-            let across = Rays::Across {
-                plane: &plane,
-                graze: GRAZE as f32,
+            let graze = GRAZE as f32;
+            let (answers, ms): (Vec<(f64, u8)>, _) = match across {
+                true => {
+                    let rays = Rays::Across {
+                        plane: &plane,
+                        graze,
+                    };
+                    let (horizons, ms) = self
+                        .dispatch::<Start, [f32; 2]>(rays, batch, grid.exaggeration())
+                        .map_err(PassError::Gpu)?;
+                    let shares = horizons.iter();
+                    let answers = shares.map(|&[h, n]| (unsure.share_under(h as f64), n as u8));
+                    (answers.collect(), ms)
+                }
+                false => {
+                    let rays = Rays::TowardSun {
+                        directions: &sun,
+                        graze,
+                    };
+                    let (clear, ms) = self
+                        .dispatch::<Start, u32>(rays, batch, grid.exaggeration())
+                        .map_err(PassError::Gpu)?;
+                    (
+                        clear.iter().map(|bits| ((bits & 1) as f64, 1)).collect(),
+                        ms,
+                    )
+                }
             };
-            let (horizons, ms) = self
-                .dispatch::<Start, [f32; 2]>(across, batch, grid.exaggeration())
-                .map_err(PassError::Gpu)?;
             if let Some(ms) = ms {
                 *gpu_ms.get_or_insert(0.0) += ms;
             }
-            for (index, [horizon, traced]) in indices.iter().zip(horizons) {
-                shares[*index] = unsure.share_under(horizon as f64) as f32;
-                rays[*index] = traced as u8;
+            for (index, (share, traced)) in indices.iter().zip(answers) {
+                shares[*index] = share as f32;
+                rays[*index] = traced;
             }
         }
         Ok(SunShares {
@@ -133,6 +159,19 @@ impl GpuHeights {
             gpu_ms,
         })
     }
+}
+
+/// A ray's direction toward `sun` per metre of ground over cells `cell_size` metres a side,
+/// as `Direction` of `rays.wgsl` (straight up a ray clears everything at once: a rise f32
+/// holds).
+fn track_toward(sun: DVec3, cell_size: [f64; 2]) -> [f32; 4] {
+    let track = SunTrack::new(sun, cell_size);
+    [
+        track.du as f32,
+        track.dv as f32,
+        track.rise.min(1e30) as f32,
+        0.0,
+    ]
 }
 
 impl GpuHeights {
@@ -172,16 +211,7 @@ impl GpuHeights {
         }
         let tracks: Vec<[f32; 4]> = directions
             .iter()
-            .map(|d| {
-                let track = SunTrack::new(*d, grid.cell_size());
-                // Straight up a ray clears everything at once: a rise f32 holds.
-                [
-                    track.du as f32,
-                    track.dv as f32,
-                    track.rise.min(1e30) as f32,
-                    0.0,
-                ]
-            })
+            .map(|d| track_toward(*d, grid.cell_size()))
             .collect();
         let mut shares = vec![f32::NAN; gbuffer.texels.len()];
         let mut gpu_ms = None;

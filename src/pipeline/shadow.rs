@@ -245,20 +245,22 @@ pub enum Occluders<'a> {
         horizon: &'a SunSweep,
         samples: Samples<'a>,
         /// The shares across a sun's disc where the sweep is unsure, traced elsewhere (by
-        /// the GPU, for [`ShadowMask::unsure_across`]'s pixels), NaN where not, and the
+        /// the GPU, for [`ShadowMask::unsure_over_samples`]'s pixels), NaN where not, and the
         /// rays each took.
         traced: Option<(&'a [f32], &'a [u8])>,
     },
 }
 
-/// The pixels a sun's sweep over a coarser mesh leaves to rays across the sun's disc
-/// ([`Occluders::HorizonOverSamples`]), and what a ray walk across the disc needs of each:
-/// its point and the slope, in the disc's vertical plane, of the lowest ray that leaves its
+/// The pixels a sun's sweep over a coarser mesh leaves to rays against the samples
+/// ([`Occluders::HorizonOverSamples`]), and what the rays need of each: its point and,
+/// across a disc, the slope in the disc's vertical plane of the lowest ray that leaves its
 /// face.
-pub struct UnsureAcross {
+pub struct Unsure {
     pub pixels: Vec<usize>,
     pub points: Vec<DVec3>,
     pub floors: Vec<f64>,
+    /// The sun's direction.
+    pub sun: DVec3,
     /// The plane's horizontal direction toward the sun (a unit vector east, north).
     pub toward: (f64, f64),
     /// The slope of the disc's highest ray.
@@ -269,7 +271,12 @@ pub struct UnsureAcross {
     disc: SunDisc,
 }
 
-impl UnsureAcross {
+impl Unsure {
+    /// Whether the rays go across a disc (by bisection in its plane), not to a point.
+    pub fn across(&self) -> bool {
+        self.disc.radius > 0.0
+    }
+
     /// The share of the disc above a horizon at slope `horizon`.
     pub fn share_under(&self, horizon: f64) -> f64 {
         self.plane.share_under(horizon, self.disc)
@@ -670,40 +677,41 @@ impl<'a> Decision<'a> {
 }
 
 impl ShadowMask {
-    /// The pixels of `gbuffer` that [`ShadowMask::decide`] leaves to rays across the disc
-    /// of a sun in `direction` where its sweep `horizon` over `mesh` is unsure (the default
-    /// method over the samples), for another walk (the GPU's) to trace: the terrain that
-    /// faces the sun, but for the base's walls, whose disc is not wholly hidden by its face.
-    pub fn unsure_across(
+    /// The pixels of `gbuffer` that [`ShadowMask::decide`] leaves to rays against the
+    /// samples where the sweep `horizon` over `mesh` of a sun in `direction` is unsure (the
+    /// default method over the samples), for another walk (the GPU's) to trace: the
+    /// terrain that faces the sun, but for the base's walls, and across a disc where the
+    /// disc is not wholly hidden by the face.
+    pub fn unsure_over_samples(
         gbuffer: &GBuffer,
         mesh: &Mesh,
         direction: DVec3,
         disc: SunDisc,
         horizon: &SunSweep,
-    ) -> UnsureAcross {
+    ) -> Unsure {
         let light = LightSource::Sun { direction };
         let decision = Decision::new(mesh, &light, disc);
         let plane = decision.disc_plane;
+        let across = decision.disc.radius > 0.0;
         let (mut pixels, mut points, mut floors) = (Vec::new(), Vec::new(), Vec::new());
-        if decision.disc.radius > 0.0 {
-            for (i, texel) in gbuffer.texels.iter().enumerate() {
-                let Some(texel) = texel.filter(|t| !t.wall) else {
-                    continue;
-                };
-                let (p, n) = (gbuffer.point(&texel), texel.flat_normal.as_dvec3());
-                let floor = plane.bottom.max(plane.face_slope(n));
-                let unsure = matches!(decision.swept(horizon, p), Verdict::Unsure);
-                if n.dot(direction) > 0.0 && unsure && floor < plane.top {
-                    pixels.push(i);
-                    points.push(p);
-                    floors.push(floor);
-                }
+        for (i, texel) in gbuffer.texels.iter().enumerate() {
+            let Some(texel) = texel.filter(|t| !t.wall) else {
+                continue;
+            };
+            let (p, n) = (gbuffer.point(&texel), texel.flat_normal.as_dvec3());
+            let floor = plane.bottom.max(plane.face_slope(n));
+            let unsure = matches!(decision.swept(horizon, p), Verdict::Unsure);
+            if n.dot(direction) > 0.0 && unsure && (!across || floor < plane.top) {
+                pixels.push(i);
+                points.push(p);
+                floors.push(floor);
             }
         }
-        UnsureAcross {
+        Unsure {
             pixels,
             points,
             floors,
+            sun: direction,
             toward: plane.toward,
             top: plane.top,
             bisections: HORIZON_BISECTIONS,

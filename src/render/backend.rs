@@ -305,8 +305,8 @@ pub(super) fn gpu_eye_hits(
 
 /// Shadow rays under a sun, traced by the GPU where the back end is one (see
 /// [`gpu_heights`]): without `swept`, the exact method's, each pixel's share of the sun;
-/// with the default method's sweep over a mesh coarser than the samples, its rays across the
-/// disc where the sweep is unsure, those pixels' shares (NaN elsewhere).
+/// with the default method's sweep over a mesh coarser than the samples, its rays where the
+/// sweep is unsure, those pixels' shares (NaN elsewhere).
 #[cfg_attr(not(feature = "gpu"), expect(unused_variables))]
 pub(super) fn gpu_sun_shares(
     run: &mut Run,
@@ -331,8 +331,8 @@ pub(super) fn gpu_sun_shares(
                     None => heights.sun_shares(gbuffer, &grid, s.sun, s.disc, cancel),
                     Some((mesh, horizon)) => {
                         let unsure =
-                            ShadowMask::unsure_across(gbuffer, mesh, s.sun, s.disc, horizon);
-                        heights.across_shares(gbuffer.texels.len(), &grid, &unsure, cancel)
+                            ShadowMask::unsure_over_samples(gbuffer, mesh, s.sun, s.disc, horizon);
+                        heights.unsure_shares(gbuffer.texels.len(), &grid, &unsure, cancel)
                     }
                 };
                 traced.map_err(RenderError::from)
