@@ -693,20 +693,23 @@ impl ShadowMask {
         let decision = Decision::new(mesh, &light, disc);
         let plane = decision.disc_plane;
         let across = decision.disc.radius > 0.0;
-        let (mut pixels, mut points, mut floors) = (Vec::new(), Vec::new(), Vec::new());
-        for (i, texel) in gbuffer.texels.iter().enumerate() {
-            let Some(texel) = texel.filter(|t| !t.wall) else {
-                continue;
-            };
-            let (p, n) = (gbuffer.point(&texel), texel.flat_normal.as_dvec3());
-            let floor = plane.bottom.max(plane.face_slope(n));
-            let unsure = matches!(decision.swept(horizon, p), Verdict::Unsure);
-            if n.dot(direction) > 0.0 && unsure && (!across || floor < plane.top) {
-                pixels.push(i);
-                points.push(p);
-                floors.push(floor);
-            }
-        }
+        // On every core, as `decide` reads the sweep.
+        let found: Vec<(usize, DVec3, f64)> = gbuffer
+            .texels
+            .par_iter()
+            .enumerate()
+            .filter_map(|(i, texel)| {
+                let texel = texel.filter(|t| !t.wall)?;
+                let (p, n) = (gbuffer.point(&texel), texel.flat_normal.as_dvec3());
+                let floor = plane.bottom.max(plane.face_slope(n));
+                let unsure = matches!(decision.swept(horizon, p), Verdict::Unsure);
+                (n.dot(direction) > 0.0 && unsure && (!across || floor < plane.top))
+                    .then_some((i, p, floor))
+            })
+            .collect();
+        let pixels = found.iter().map(|f| f.0).collect();
+        let points = found.iter().map(|f| f.1).collect();
+        let floors = found.iter().map(|f| f.2).collect();
         Unsure {
             pixels,
             points,
