@@ -148,9 +148,9 @@ fn points_apart(gpu: &Drawn, cpu: &Drawn) -> (f64, f64) {
 /// rounding (each moves it by about 0.4), and nothing else.
 const EXACT_RMSE: f64 = 1.0;
 
-/// The exact method's frame drawn by the GPU against the CPU's, named `name`: both its rays
-/// from the eye and its rays toward the sun traced by the GPU, and the same points met.
-fn exact_gap(name: &str, gpu: &Drawn, cpu: &Drawn) -> Gap {
+/// That the frame `name` was drawn on the GPU, which traced its rays from the eye and
+/// toward the sun.
+fn assert_traced_by_the_gpu(name: &str, gpu: &Drawn) {
     let stats = &gpu.frame.stats;
     assert!(stats.backend.starts_with("GPU"), "{}", stats.backend);
     let ran = |stage| stats.stages.iter().any(|s| s.stage == stage && s.ran);
@@ -162,6 +162,25 @@ fn exact_gap(name: &str, gpu: &Drawn, cpu: &Drawn) -> Gap {
         ran(Stage::GpuShadowRays),
         "{name}: the GPU traced no rays to the sun"
     );
+}
+
+/// That the GPU traced some rays toward the sun in `name`, as many as the CPU within
+/// `share` of them.
+fn assert_rays_within(name: &str, gpu: &Drawn, cpu: &Drawn, share: f64) {
+    let rays = |d: &Drawn| d.frame.stats.shadow_rays as f64;
+    assert!(rays(gpu) > 0.0, "{name}: no rays to the sun");
+    assert!(
+        (rays(gpu) - rays(cpu)).abs() <= share * rays(cpu),
+        "{name}: {} rays against {}",
+        rays(gpu),
+        rays(cpu)
+    );
+}
+
+/// The exact method's frame drawn by the GPU against the CPU's, named `name`: both its rays
+/// from the eye and its rays toward the sun traced by the GPU, and the same points met.
+fn exact_gap(name: &str, gpu: &Drawn, cpu: &Drawn) -> Gap {
+    assert_traced_by_the_gpu(name, gpu);
     let (other, farthest) = points_apart(gpu, cpu);
     let gap = gap_between(gpu, cpu);
     let lit_share = |d: &Drawn| d.mask.lit_pixels as f64 / d.gbuffer.terrain_pixels as f64;
@@ -182,13 +201,7 @@ fn exact_gap(name: &str, gpu: &Drawn, cpu: &Drawn) -> Gap {
         "{name}: points {farthest} of their depth apart"
     );
     // So nearly the same pixels traced toward the sun, with the same rays each.
-    let rays = |d: &Drawn| d.frame.stats.shadow_rays as f64;
-    assert!(
-        (rays(gpu) - rays(cpu)).abs() <= 1e-4 * rays(cpu),
-        "{name}: {} rays against {}",
-        rays(gpu),
-        rays(cpu)
-    );
+    assert_rays_within(name, gpu, cpu, 1e-4);
     gap
 }
 
@@ -351,18 +364,12 @@ fn over_the_samples(name: &str, rough: &Arc<Dem>, scene: &Scene) {
     let vertices = 600 * 600;
     let cpu = drawn_within(rough, scene, Backend::Cpu, vertices);
     let gpu = drawn_within(rough, scene, gpu_backend(), vertices);
-    let stats = &gpu.frame.stats;
-    assert!(stats.rays_meet_samples, "{name}: the rays met the mesh");
-    let ran = |stage| stats.stages.iter().any(|s| s.stage == stage && s.ran);
     assert!(
-        ran(Stage::GpuEyeRays),
-        "{name}: the GPU traced no rays from the eye"
+        gpu.frame.stats.rays_meet_samples,
+        "{name}: the rays met the mesh"
     );
-    // The rays where the sweep is unsure: across the disc by the same bisection, or one.
-    assert!(
-        ran(Stage::GpuShadowRays),
-        "{name}: the GPU traced no rays to the sun"
-    );
+    // The rays where the sweep is unsure too: across the disc by the same bisection, or one.
+    assert_traced_by_the_gpu(name, &gpu);
     let rays = |d: &Drawn| d.frame.stats.shadow_rays as f64;
     let (other, farthest) = points_apart(&gpu, &cpu);
     let gap = gap_between(&gpu, &cpu);
@@ -390,13 +397,7 @@ fn over_the_samples(name: &str, rough: &Arc<Dem>, scene: &Scene) {
         apart * 100.0
     );
     assert!(apart <= 5e-4, "{name}: {apart} of the shares apart");
-    assert!(rays(&gpu) > 0.0, "{name}: no rays to the sun");
-    assert!(
-        (rays(&gpu) - rays(&cpu)).abs() <= 0.01 * rays(&cpu),
-        "{name}: {} rays against {}",
-        rays(&gpu),
-        rays(&cpu)
-    );
+    assert_rays_within(name, &gpu, &cpu, 0.01);
     assert!(other <= 0.002, "{name}: {other} met another triangle");
     assert!(
         gap.decided <= 0.005,

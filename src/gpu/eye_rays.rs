@@ -55,7 +55,6 @@ const FARTHEST_ORIGIN: f64 = (1u64 << 30) as f64;
 /// What each pixel's ray from the eye met, as the GPU found it, and the adapter's own
 /// milliseconds.
 pub struct EyeHits {
-    view: View,
     hits: Vec<Hit>,
     gpu_ms: Option<f64>,
 }
@@ -67,11 +66,6 @@ impl crate::stage::Bytes for EyeHits {
 }
 
 impl EyeHits {
-    /// The view the rays were traced for: each pixel's through its centre.
-    pub fn view(&self) -> &View {
-        &self.view
-    }
-
     pub fn gpu_ms(&self) -> Option<f64> {
         self.gpu_ms
     }
@@ -164,10 +158,6 @@ impl GpuHeights {
                 hits[*pixel] = hit;
             }
         }
-        Ok(EyeHits {
-            view: *view,
-            hits,
-            gpu_ms,
-        })
+        Ok(EyeHits { hits, gpu_ms })
     }
 }

@@ -88,10 +88,6 @@ pub(super) enum EyeHits {}
 
 #[cfg(not(feature = "gpu"))]
 impl EyeHits {
-    pub(super) fn view(&self) -> &View {
-        match *self {}
-    }
-
     pub(super) fn gpu_ms(&self) -> Option<f64> {
         match *self {}
     }

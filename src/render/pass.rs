@@ -264,13 +264,7 @@ impl Pass<'_> {
                         let tin = SampleGrid::with_pyramid(dem, pyramid, s.exaggeration);
                         let meet = |pixel, ray: &Ray| hits.meeting(pixel, ray, &tin);
                         Ok::<_, RenderError>(GBuffer::trace_samples(
-                            &tin,
-                            hits.view(),
-                            surface,
-                            dem,
-                            meet,
-                            old,
-                            cancel,
+                            &tin, &s.view, surface, dem, meet, old, cancel,
                         )?)
                     },
                 )?;
