@@ -3,12 +3,21 @@
 //! A still of N x N samples a pixel renders the whole frame N^2 times, each time with the
 //! view shifted by a sub-pixel offset (so that every stage that does not depend on the view,
 //! the mesh, the sun's sweep, the sky light, is made once), and averages the working-space
-//! colours. The offsets are the first N^2 points of an Owen-scrambled Sobol sequence, whose
-//! two first dimensions are a (0, 2)-sequence: for N a power of two they put one sample in
+//! colours. The offsets come from an Owen-scrambled Sobol sequence, whose two first
+//! dimensions are a (0, 2)-sequence: for N a power of two the first N^2 put one sample in
 //! each of the pixel's N x N sub-squares (stratified, each jittered within its square), and
 //! the sets are nested, so the first N^2 samples of a 2N x 2N still are the N x N still's.
 //! That is what lets the viewer accumulate a still sample by sample while the view rests,
 //! and the converged picture grow by doubling N without starting again.
+//!
+//! The samples come in pairs mirrored about the pixel's centre, so that the mean of every
+//! even number of them lies on the centre. Every pixel takes the same offsets, and a mean
+//! off the centre shifts the whole picture: on the Pyrenees the error of k samples against
+//! the truth followed their mean's distance from the centre (2.29 grey levels at 0.074 of a
+//! pixel, 0.98 at 0.015). A pair's first sample is a point of the sequence pressed into the
+//! pixel's left half, its mirror falls in the right half, and the first N^2 / 2 points of a
+//! (0, 2)-sequence so pressed hold one in each of the half's N^2 / 2 squares, so pairs keep
+//! the N x N stratification.
 
 use glam::Vec3;
 use rayon::prelude::*;
@@ -28,7 +37,22 @@ pub fn sample_position(per_side: u32, k: u32) -> [f64; 2] {
         return [0.5, 0.5];
     }
     let k = k % MAX_SAMPLES_PER_PIXEL;
-    [0, 1].map(|dimension| sobol_burley::sample(k, dimension, SCRAMBLE) as f64)
+    let [u, v] = [0, 1].map(|dimension| sobol_burley::sample(k / 2, dimension, SCRAMBLE) as f64);
+    let first = [u * 0.5, v];
+    match k % 2 {
+        0 => first,
+        _ => first.map(|c| 1.0 - c),
+    }
+}
+
+/// Whether the mean of the first `samples` of `of` is worth showing while they accumulate:
+/// fewer than a whole 2 x 2, their footprints narrowed for the N x N that follow, cover only
+/// part of each pixel and stand farther from the truth than a one-sample frame (on the
+/// Pyrenees 7.68, 3.06 and 3.60 grey levels against its 2.77, then 1.70 for four,
+/// benches/results/at_rest_pyrenees_1280x720.md); after them only pairs, whose mean lies on
+/// the pixels' centres (five 2.49, six 1.79); and the last.
+pub fn worth_showing(samples: u32, of: u32) -> bool {
+    samples == of || (samples >= 4 && samples.is_multiple_of(2))
 }
 
 /// The sum of the samples taken so far of every pixel, and how many of them met terrain.
@@ -137,6 +161,25 @@ mod tests {
                 seen[cell as usize] = true;
             }
             assert_eq!(sample_position(n, 3), sample_position(2 * n, 3));
+        }
+    }
+
+    /// The mean of every even number of samples is the pixel's centre, where the one sample
+    /// of a one-sample frame lies: a mean elsewhere would shift the whole picture.
+    #[test]
+    fn every_pair_of_samples_is_centred_on_the_pixel() {
+        let mut sum = [0.0; 2];
+        for k in 0..64 {
+            let [u, v] = sample_position(8, k);
+            sum = [sum[0] + u, sum[1] + v];
+            if k % 2 == 1 {
+                let n = (k + 1) as f64;
+                let off = [sum[0] / n - 0.5, sum[1] / n - 0.5];
+                assert!(
+                    off[0].abs() < 1e-9 && off[1].abs() < 1e-9,
+                    "{off:?} after {n}"
+                );
+            }
         }
     }
 

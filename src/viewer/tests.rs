@@ -1314,9 +1314,10 @@ fn a_change_while_the_view_rests_starts_its_samples_again() {
         sampled(&after[starts..], first).is_empty(),
         "the first scene's samples stop once the sun moves"
     );
+    // Then pairs, whose mean lies on the pixels' centres.
     assert_eq!(
         sampled(&after, second),
-        (4..=16).collect::<Vec<_>>(),
+        (4..=16).step_by(2).collect::<Vec<_>>(),
         "counted again from the start"
     );
     let Some(Reply::Accumulated { image, .. }) = after.last() else {

@@ -28,7 +28,7 @@ use demray::dem::DemError;
 use demray::dem::format::{LoadOptions, load_coarse, load_mosaic_cancellable};
 use demray::look::ramp::Ramp;
 use demray::map::{Highs, MapError, MapSettings, MapWindow, picture, render_map};
-use demray::pipeline::pixel_samples::Accumulation;
+use demray::pipeline::pixel_samples::{Accumulation, worth_showing};
 use demray::pipeline::shade::Image;
 use demray::render::{Backend, BackendChoice, Frame, RenderError, Renderer};
 use demray::scene::Scene;
@@ -342,9 +342,6 @@ fn preview_mesh(scene: &Scene, dem: &demray::dem::Dem) -> Scene {
     }
 }
 
-/// The samples at rest added before their mean is shown (see [`Accumulating::add_sample`]).
-const FIRST_SHOWN: u32 = 4;
-
 /// A full render being refined at rest: `scene` (with its samples a pixel at rest), the
 /// samples added so far, and the renderer that makes them.
 struct Accumulating {
@@ -356,7 +353,7 @@ struct Accumulating {
 }
 
 impl Accumulating {
-    /// Adds the next sample and sends the picture so far (from the fourth on); says whether
+    /// Adds the next sample and sends the picture so far where it is worth showing; says whether
     /// samples remain.
     fn add_sample(&mut self, reply: &impl Fn(Reply)) -> bool {
         let k = self.accumulation.samples();
@@ -370,12 +367,9 @@ impl Accumulating {
         );
         match added {
             Ok(_) => {
-                // The first samples, their footprints narrowed for the N x N that follow,
-                // cover only part of each pixel: alone they are noisier than the change's
-                // own frame (on the Pyrenees 11.94, then 3.85 and 3.63 grey levels from the
-                // truth against the frame's 2.78, benches/results/at_rest_pyrenees_1280x720.md);
-                // four, a whole 2 x 2, are nearer (2.27): the picture stays until then.
-                if k + 1 >= FIRST_SHOWN.min(of) {
+                // The mean is shown once it stands nearer the truth than the change's
+                // own frame, and then where it lies on the pixels' centres.
+                if worth_showing(k + 1, of) {
                     let mut image = self
                         .accumulation
                         .image(self.scene.exposure, self.scene.light_space);

@@ -74,11 +74,12 @@ pub struct SampleRow {
 }
 
 /// The view at rest after `samples` of its refinement (0: the change's one-sample frame),
-/// `ms` after the change.
+/// `ms` after the change; `shown` where the viewer shows this picture.
 #[derive(Clone, Debug, Serialize)]
 pub struct RestRow {
     pub samples: u32,
     pub ms: f64,
+    pub shown: bool,
     pub picture: PictureError,
 }
 
@@ -298,16 +299,19 @@ fn print_table(report: &Report) {
         }
     }
     if !report.at_rest.is_empty() {
-        println!("\n| the view at rest | ms since the change | vs truth: RMSE | p99 | SSIM |");
-        println!("|---|---|---|---|---|");
+        println!(
+            "\n| the view at rest | ms since the change | shown by the viewer | vs truth: RMSE | p99 | SSIM |"
+        );
+        println!("|---|---|---|---|---|---|");
         for row in &report.at_rest {
-            let shown = match row.samples {
+            let made = match row.samples {
                 0 => "the change's frame".to_string(),
                 k => format!("sample {k}"),
             };
             println!(
-                "| {shown} | {:.0} | {} |",
+                "| {made} | {:.0} | {} | {} |",
                 row.ms,
+                if row.shown { "yes" } else { "no" },
                 picture_cells(&row.picture)
             );
         }

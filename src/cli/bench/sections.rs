@@ -7,7 +7,7 @@ use demray::measure::converged::Converged;
 use demray::measure::evaluate::{decision_error, intensity_error, picture_error};
 use demray::pipeline::camera::View;
 use demray::pipeline::eye_pass::Visibility;
-use demray::pipeline::pixel_samples::Accumulation;
+use demray::pipeline::pixel_samples::{Accumulation, worth_showing};
 use demray::pipeline::raster::Detail;
 use demray::pipeline::shadow::ShadowMethod;
 use demray::render::{Backend, Renderer};
@@ -324,6 +324,7 @@ pub(super) fn at_rest(
     let mut rows = vec![RestRow {
         samples: 0,
         ms: start.elapsed().as_secs_f64() * 1e3,
+        shown: true,
         picture: truth.error_of(&frame.image),
     }];
     let mut refining = r.sharing_everything();
@@ -338,6 +339,7 @@ pub(super) fn at_rest(
         rows.push(RestRow {
             samples: k + 1,
             ms: start.elapsed().as_secs_f64() * 1e3,
+            shown: worth_showing(k + 1, per_side * per_side),
             picture: truth.error_of(&image),
         });
     }
