@@ -356,18 +356,29 @@ mod tests {
 
     #[test]
     fn a_plane_has_its_normal_over_any_box() {
-        // A plane rising 1 in 10 to the east.
+        // A plane rising 1 in 10 to the east and 1 in 20 to the north (up the rows).
         let (w, h) = (37, 20);
-        let heights = (0..w * h).map(|i| (i % w) as f32).collect();
+        let heights = (0..w * h)
+            .map(|i| (i % w) as f32 + 0.5 * (h - 1 - i / w) as f32)
+            .collect();
         let dem = Dem::from_heights(w, h, heights, [10.0, 10.0]);
-        let normals = MeanNormals::build(&dem, &Surface::fit(&dem), 1.0, u64::MAX);
-        let n = DVec3::new(-0.1, 0.0, 1.0).normalize().as_vec3();
-        for half in [0.3, 1.0, 2.7, 9.0, 40.0] {
-            let m =
-                FootprintNormal::from_moments(&normals.box_mean((17.3, 8.6), (half, half * 0.5)));
-            assert!((m.mean - n).length() < 1e-5, "half side {half}: {m:?}");
-            // One normal: n . l does not spread.
-            assert!(m.variance_along(Vec3::new(0.6, 0.0, 0.8)) < 1e-5);
+        let surface = Surface::fit(&dem);
+        let n = DVec3::new(-0.1, -0.05, 1.0).normalize().as_vec3();
+        // Over the DEM's cells, and over blocks of 2 x 2.
+        for most_bytes in [u64::MAX, 18 * 9 * TABLE_CELL_BYTES] {
+            let normals = MeanNormals::build(&dem, &surface, 1.0, most_bytes);
+            for half in [0.3, 1.0, 2.7, 9.0, 40.0] {
+                let m = FootprintNormal::from_moments(
+                    &normals.box_mean((17.3, 8.6), (half, half * 0.5)),
+                );
+                let level = normals.level;
+                assert!(
+                    (m.mean - n).length() < 1e-5,
+                    "level {level}, half side {half}: {m:?}"
+                );
+                // One normal: n . l does not spread.
+                assert!(m.variance_along(Vec3::new(0.6, 0.0, 0.8)) < 1e-5);
+            }
         }
     }
 

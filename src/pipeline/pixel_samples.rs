@@ -17,7 +17,7 @@
 //! pixel, 0.98 at 0.015). A pair's first sample is a point of the sequence pressed into the
 //! pixel's left half, its mirror falls in the right half, and the first N^2 / 2 points of a
 //! (0, 2)-sequence so pressed hold one in each of the half's N^2 / 2 squares, so pairs keep
-//! the N x N stratification.
+//! the N x N stratification. An odd N^2's last sample, without a mirror, is the centre.
 
 use glam::Vec3;
 use rayon::prelude::*;
@@ -31,9 +31,11 @@ const SCRAMBLE: u32 = 0x5eed_d3a1;
 pub const MAX_SAMPLES_PER_PIXEL: u32 = 1 << 16;
 
 /// Where sample `k` of `per_side` x `per_side` falls in its pixel, in pixels from the pixel's
-/// top-left corner: the pixel's centre when one sample is all a pixel takes.
+/// top-left corner. The last of an odd number, left without its mirror, is the pixel's
+/// centre, so that every still's mean is centred: the one sample of a one-sample frame too.
 pub fn sample_position(per_side: u32, k: u32) -> [f64; 2] {
-    if per_side <= 1 {
+    let count = per_side.saturating_mul(per_side);
+    if per_side <= 1 || (count % 2 == 1 && k + 1 == count) {
         return [0.5, 0.5];
     }
     let k = k % MAX_SAMPLES_PER_PIXEL;
@@ -164,22 +166,28 @@ mod tests {
         }
     }
 
-    /// The mean of every even number of samples is the pixel's centre, where the one sample
-    /// of a one-sample frame lies: a mean elsewhere would shift the whole picture.
+    /// The mean of every even number of samples, and of every still's, is the pixel's
+    /// centre, where the one sample of a one-sample frame lies: a mean elsewhere would shift
+    /// the whole picture.
     #[test]
-    fn every_pair_of_samples_is_centred_on_the_pixel() {
-        let mut sum = [0.0; 2];
-        for k in 0..64 {
-            let [u, v] = sample_position(8, k);
-            sum = [sum[0] + u, sum[1] + v];
-            if k % 2 == 1 {
-                let n = (k + 1) as f64;
-                let off = [sum[0] / n - 0.5, sum[1] / n - 0.5];
-                assert!(
-                    off[0].abs() < 1e-9 && off[1].abs() < 1e-9,
-                    "{off:?} after {n}"
-                );
-            }
+    fn every_pair_of_samples_and_every_still_is_centred_on_the_pixel() {
+        let off = |per_side: u32, count: u32| {
+            let sum = (0..count).fold([0.0; 2], |sum, k| {
+                let [u, v] = sample_position(per_side, k);
+                [sum[0] + u, sum[1] + v]
+            });
+            sum.map(|s| (s / count as f64 - 0.5).abs())
+                .into_iter()
+                .fold(0.0, f64::max)
+        };
+        for count in (2..=64).step_by(2) {
+            assert!(off(8, count) < 1e-9, "the first {count} of 8 x 8");
+        }
+        for per_side in 1..=16 {
+            assert!(
+                off(per_side, per_side * per_side) < 1e-9,
+                "{per_side} x {per_side}"
+            );
         }
     }
 
