@@ -507,3 +507,50 @@ fn a_mesh_larger_than_the_gpus_buffers_is_drawn_by_the_cpu_which_says_why() {
         .expect("renders");
     assert!(frame.image.pixels == own.image.pixels);
 }
+
+/// The view at rest refined on the GPU back end: each jittered sample drawn by the GPU, and
+/// their mean within the bounds of the CPU's still of as many samples a pixel.
+#[test]
+#[ignore = "needs a Vulkan driver (mesa-vulkan-drivers)"]
+fn samples_at_rest_drawn_by_the_gpu_reach_the_cpus_still() {
+    use demray::pipeline::pixel_samples::Accumulation;
+    let (dem, frame_scene) = pyrenees(ShadowMethod::Horizon);
+    let scene = Scene {
+        samples: 2,
+        ..frame_scene.clone()
+    };
+    let never = demray::Cancel::never();
+    let mut gpu = Renderer::new(dem.clone());
+    gpu.set_backend(gpu_backend());
+    gpu.render(&frame_scene, &never, &mut |_| {})
+        .expect("the change's frame");
+    let mut refining = gpu.sharing_everything();
+    let mut accumulation = Accumulation::new(scene.size);
+    for k in 0..4 {
+        let stats = refining
+            .render_sample(&scene, k, &mut accumulation, &never, &mut |_| {})
+            .expect("a sample");
+        assert!(
+            stats.backend.starts_with("GPU: "),
+            "sample {k}: {}",
+            stats.backend
+        );
+        assert!(
+            stats
+                .gpu_ms
+                .iter()
+                .any(|(stage, _)| *stage == Stage::EyePass),
+            "sample {k}'s eye pass drawn by the GPU"
+        );
+    }
+    let at_rest = accumulation.image(scene.exposure, scene.light_space);
+    let mut cpu = Renderer::new(dem);
+    cpu.set_backend(Backend::Cpu);
+    let still = cpu.render(&scene, &never, &mut |_| {}).expect("the still");
+    let error = picture_error(&at_rest, &still.image, |i| accumulation.saw_terrain(i));
+    eprintln!(
+        "2 x 2 at rest on the GPU against the CPU's still: RMSE {:.3}",
+        error.rmse
+    );
+    assert!(error.rmse <= 2.0, "RMSE {}", error.rmse);
+}
