@@ -26,9 +26,12 @@ use crate::pipeline::surface::Surface;
 /// The most probes along a footprint's longer axis: a longer one is read blurrier across.
 const MAX_PROBES: usize = 8;
 
-/// The most cells the summed-area table holds (72 bytes each): a larger DEM's is made over
-/// blocks of 2 x 2, 4 x 4, ... cells, whose footprints span many cells anyway.
-const MOST_TABLE_CELLS: usize = 1 << 22;
+/// The most cells the summed-area table holds (72 bytes each, 1.2 GB, and within its share of
+/// the memory budget): a larger DEM's is made over blocks of 2 x 2, 4 x 4, ... cells. A
+/// footprint narrower than a block reads the block's mean, too smooth: at 20000^2 blocks of
+/// 16 x 16 left the default 3.48 grey levels from the truth (8 x 8 samples), and 2.82 at
+/// 4 x 4 samples a pixel; blocks of 8 x 8, 2.67 and 1.23.
+const MOST_TABLE_CELLS: usize = 1 << 24;
 
 /// The bytes a cell of the table takes.
 pub const TABLE_CELL_BYTES: u64 = std::mem::size_of::<Moments>() as u64;
@@ -118,7 +121,7 @@ impl crate::stage::Bytes for MeanNormals {
 
 impl MeanNormals {
     /// The table of the normals of `dem` at `exaggeration`, in at most `most_bytes` (and
-    /// 2^22 cells): of `surface`, its fit, where the table holds the DEM's own cells (each cell the mean of the surface's normals at its
+    /// 2^24 cells): of `surface`, its fit, where the table holds the DEM's own cells (each cell the mean of the surface's normals at its
     /// four Gauss points), else of the cells' mean slopes.
     pub fn build(dem: &Dem, surface: &Surface, exaggeration: f64, most_bytes: u64) -> MeanNormals {
         let [cells_x, cells_y] = [dem.width.max(2) - 1, dem.height.max(2) - 1];
@@ -384,15 +387,16 @@ mod tests {
 
     #[test]
     fn a_box_is_the_mean_of_its_cells_normals_and_their_spread() {
-        // Beyond the table's cells, so that a cell's normal is its mean slope: cells slope
-        // up and down by 1 in 1 in turn along x.
-        let (w, h) = (4099, 1025);
-        let dem = furrows(w, h, 10.0);
-        let normals = MeanNormals::build(&dem, &Surface::fit(&furrows(8, 8, 10.0)), 1.0, u64::MAX);
+        // Beyond the cells the bytes allowed hold, so that a cell's normal is its mean slope:
+        // cells slope up and down by 1 in 1 in turn along x.
+        let dem = furrows(129, 65, 10.0);
+        let most_bytes = 64 * 32 * TABLE_CELL_BYTES;
+        let normals =
+            MeanNormals::build(&dem, &Surface::fit(&furrows(8, 8, 10.0)), 1.0, most_bytes);
         assert_eq!(normals.level, 1);
         // Blocks of 2 x 2 cells: one up, one down. Their mean normal points up, shortened to
         // cos 45 degrees, where either leans by 45 degrees.
-        let m = FootprintNormal::from_moments(&normals.box_mean((200.0, 100.0), (4.0, 4.0)));
+        let m = FootprintNormal::from_moments(&normals.box_mean((60.0, 30.0), (4.0, 4.0)));
         let cos = 0.5f32.sqrt();
         assert!((m.mean - Vec3::new(0.0, 0.0, cos)).length() < 1e-6, "{m:?}");
         // n . l for a light from the east at 45 degrees is 1 or 0 in turn: variance 1/4.
@@ -408,11 +412,11 @@ mod tests {
 
     #[test]
     fn a_dem_beyond_the_table_s_cells_is_summed_over_blocks() {
-        // 2048 x 2050 cells, just over the table's 2^22: blocks of 2 x 2.
-        let dem = Dem::from_heights(2049, 2051, vec![0.0; 2049 * 2051], [1.0, 1.0]);
+        // 4096 x 4098 cells, just over the table's 2^24: blocks of 2 x 2.
+        let dem = Dem::from_heights(4097, 4099, vec![0.0; 4097 * 4099], [1.0, 1.0]);
         let surface = Surface::fit(&Dem::from_heights(8, 8, vec![0.0; 64], [1.0, 1.0]));
         let normals = MeanNormals::build(&dem, &surface, 1.0, u64::MAX);
-        assert_eq!((normals.level, normals.cols, normals.rows), (1, 1024, 1025));
+        assert_eq!((normals.level, normals.cols, normals.rows), (1, 2048, 2049));
         let m = FootprintNormal::from_moments(&normals.box_mean((100.0, 100.0), (3.0, 3.0)));
         assert!((m.mean - Vec3::Z).length() < 1e-9);
     }
