@@ -35,7 +35,7 @@ pub const MAX_SAMPLES_PER_PIXEL: u32 = 1 << 16;
 /// centre, so that every still's mean is centred: the one sample of a one-sample frame too.
 pub fn sample_position(per_side: u32, k: u32) -> [f64; 2] {
     let count = per_side.saturating_mul(per_side);
-    if per_side <= 1 || (count % 2 == 1 && k + 1 == count) {
+    if per_side <= 1 || (count % 2 == 1 && k == count - 1) {
         return [0.5, 0.5];
     }
     let k = k % MAX_SAMPLES_PER_PIXEL;
