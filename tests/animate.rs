@@ -6,7 +6,7 @@
 //! players are built on; demray itself does not need it.
 #![cfg(all(feature = "cli", feature = "video"))]
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
 use std::sync::Arc;
 
@@ -27,12 +27,12 @@ fn demray(args: &[&str]) -> Output {
         .expect("the demray binary runs")
 }
 
-/// A fresh, empty folder for one test.
-fn folder(test: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("demray-animate-{}-{test}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+/// A fresh, empty folder for one test, removed when the test ends, passed or failed.
+fn folder(test: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("demray-animate-{test}-"))
+        .tempdir()
+        .unwrap()
 }
 
 fn files_in(dir: &Path) -> Vec<String> {
@@ -65,7 +65,7 @@ fn animate(video: &Path, flags: &str) -> Output {
 #[ignore = "needs ffmpeg (ffprobe)"]
 fn an_orbit_of_48_frames_is_an_mp4_that_ffprobe_reads_as_2_s_of_640_x_360_h264() {
     let dir = folder("orbit");
-    let video = dir.join("orbit.mp4");
+    let video = dir.path().join("orbit.mp4");
     let run = animate(&video, "--orbit 360 --frames 48 --fps 24 --size 640x360");
     assert!(run.status.success(), "{}", stderr(&run));
     let probe = Command::new("ffprobe")
@@ -96,13 +96,17 @@ fn an_orbit_of_48_frames_is_an_mp4_that_ffprobe_reads_as_2_s_of_640_x_360_h264()
     ] {
         assert!(report.lines().any(|l| l == line), "{line} in:\n{report}");
     }
-    assert_eq!(files_in(&dir), ["orbit.mp4"], "no temporary file is left");
+    assert_eq!(
+        files_in(dir.path()),
+        ["orbit.mp4"],
+        "no temporary file is left"
+    );
 }
 
 #[test]
 fn a_short_loop_as_an_animated_png_holds_every_frame() {
     let dir = folder("apng");
-    let video = dir.join("loop.png");
+    let video = dir.path().join("loop.png");
     let run = animate(&video, "--orbit 90 --frames 4 --fps 8 --size 161x91");
     assert!(run.status.success(), "{}", stderr(&run));
     let file = std::fs::File::open(&video).unwrap();
@@ -152,9 +156,9 @@ fn the_first_and_last_frames_are_the_keyframes_stills_and_the_middle_one_is_half
             .map(|(time, scene)| Keyframe { time, scene })
             .to_vec(),
     };
-    let file = dir.join("path.json");
+    let file = dir.path().join("path.json");
     keyframes.write(&file).unwrap();
-    let frames = dir.join("frames");
+    let frames = dir.path().join("frames");
     let run = demray(&[
         "animate",
         "--keyframes",
@@ -168,14 +172,14 @@ fn the_first_and_last_frames_are_the_keyframes_stills_and_the_middle_one_is_half
     let frame = |k: usize| frames.join(format!("frame_{k:05}.png"));
     // `demray render` of a scene file, to compare with a frame byte for byte.
     let still = |scene: &Path, name: &str| {
-        let out = dir.join(name);
+        let out = dir.path().join(name);
         let render = demray(&["render", "--scene", path(scene), "-o", path(&out)]);
         assert!(render.status.success(), "{}", stderr(&render));
         std::fs::read(out).unwrap()
     };
     // The first and the last frame stand at the keyframes' times: their stills.
     for (k, key) in [(0, &first), (4, &second)] {
-        let scene = dir.join(format!("key_{k}.json"));
+        let scene = dir.path().join(format!("key_{k}.json"));
         SceneFile::new(DemSource::file(DEM, None), key.clone())
             .write(&scene, Default::default())
             .unwrap();
@@ -221,9 +225,9 @@ fn the_first_and_last_frames_are_the_keyframes_stills_and_the_middle_one_is_half
 #[test]
 fn bad_input_is_refused_naming_the_file_or_the_flag() {
     let dir = folder("bad");
-    let video = dir.join("out.mp4");
+    let video = dir.path().join("out.mp4");
     let keyframes = |name: &str, text: &str| {
-        let file = dir.join(name);
+        let file = dir.path().join(name);
         std::fs::write(&file, text).unwrap();
         file
     };
@@ -285,7 +289,7 @@ fn bad_input_is_refused_naming_the_file_or_the_flag() {
             );
         }
     }
-    let names = files_in(&dir);
+    let names = files_in(dir.path());
     assert!(names.iter().all(|n| n.ends_with(".json")), "{names:?}");
 }
 
@@ -294,8 +298,8 @@ fn a_full_disk_leaves_no_partial_file() {
     // A file size limit makes writes fail as a full disk does (with SIGXFSZ ignored, which
     // an exec keeps): the video and the frames stop part-way.
     let dir = folder("full");
-    let video = dir.join("day.mp4");
-    let frames = dir.join("frames");
+    let video = dir.path().join("day.mp4");
+    let frames = dir.path().join("frames");
     let command = format!(
         "trap '' XFSZ; ulimit -f 24; exec {} animate {DEM} -o {} --frames-dir {} \
          --frames 12 --size 320x180 --sun-from 90,20 --sun-to 270,20",
@@ -313,10 +317,10 @@ fn a_full_disk_leaves_no_partial_file() {
         "the export cannot have fitted: {message}"
     );
     assert!(
-        message.contains("cannot write") && message.contains(path(&dir)),
+        message.contains("cannot write") && message.contains(path(dir.path())),
         "{message}"
     );
-    assert_eq!(files_in(&dir), ["frames"], "{message}");
+    assert_eq!(files_in(dir.path()), ["frames"], "{message}");
     assert_eq!(files_in(&frames), Vec::<String>::new());
 }
 
@@ -340,8 +344,8 @@ fn a_cancelled_export_leaves_no_partial_file() {
         .with_orbit(60.0)
         .unwrap();
     let target = ExportTarget {
-        video: Some(dir.join("orbit.mp4")),
-        frames_dir: Some(dir.join("frames")),
+        video: Some(dir.path().join("orbit.mp4")),
+        frames_dir: Some(dir.path().join("frames")),
         dem: DemSource::file(DEM, None),
         fps: 24.0,
     };
@@ -358,8 +362,8 @@ fn a_cancelled_export_leaves_no_partial_file() {
         },
     );
     assert!(matches!(result, Err(ExportError::Cancelled)), "{result:?}");
-    assert_eq!(files_in(&dir), ["frames"]);
-    assert_eq!(files_in(&dir.join("frames")), Vec::<String>::new());
+    assert_eq!(files_in(dir.path()), ["frames"]);
+    assert_eq!(files_in(&dir.path().join("frames")), Vec::<String>::new());
 }
 
 /// Frames of a short orbit into `dir`, cancelled once `cancel_after` frames are rendered.
@@ -393,7 +397,8 @@ fn frames_into(dir: &Path, frames: usize, cancel_after: Option<usize>) -> Result
 
 #[test]
 fn a_cancelled_run_leaves_the_earlier_frames_as_they_were() {
-    let dir = folder("earlier-frames").join("frames");
+    let scratch = folder("earlier-frames");
+    let dir = scratch.path().join("frames");
     frames_into(&dir, 4, None).unwrap();
     let earlier: Vec<Vec<u8>> = files_in(&dir)
         .iter()
@@ -417,7 +422,8 @@ fn a_cancelled_run_leaves_the_earlier_frames_as_they_were() {
 
 #[test]
 fn a_shorter_run_replaces_every_earlier_frame() {
-    let dir = folder("shorter-run").join("frames");
+    let scratch = folder("shorter-run");
+    let dir = scratch.path().join("frames");
     frames_into(&dir, 5, None).unwrap();
     frames_into(&dir, 2, None).unwrap();
     assert_eq!(
@@ -435,15 +441,15 @@ fn a_shorter_run_replaces_every_earlier_frame() {
 #[test]
 fn a_folder_holding_other_files_is_not_a_frames_folder() {
     let dir = folder("not-frames");
-    std::fs::write(dir.join("notes.txt"), "the user's").unwrap();
-    let refused = frames_into(&dir, 2, None);
+    std::fs::write(dir.path().join("notes.txt"), "the user's").unwrap();
+    let refused = frames_into(dir.path(), 2, None);
     match refused {
         Err(ExportError::NotAFramesFolder { file, .. }) => assert_eq!(file, "notes.txt"),
         other => panic!("{other:?}"),
     }
-    assert_eq!(files_in(&dir), ["notes.txt"]);
+    assert_eq!(files_in(dir.path()), ["notes.txt"]);
     assert_eq!(
-        std::fs::read_to_string(dir.join("notes.txt")).unwrap(),
+        std::fs::read_to_string(dir.path().join("notes.txt")).unwrap(),
         "the user's"
     );
 }
@@ -456,7 +462,7 @@ fn a_moving_sun_reuses_the_eye_pass_and_an_orbit_redraws_it_each_frame() {
     let frames = 4;
     let runs = |animation: &Animation, renderer: &mut Renderer, name: &str| {
         let target = ExportTarget {
-            video: Some(dir.join(name)),
+            video: Some(dir.path().join(name)),
             frames_dir: None,
             dem: DemSource::file(DEM, None),
             fps: 24.0,

@@ -5,6 +5,14 @@
 use std::path::{Path, PathBuf};
 use std::process::Output;
 
+/// A fresh folder for one test's files, removed when the test ends, passed or failed.
+fn folder(test: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("demray-bench-{test}-"))
+        .tempdir()
+        .unwrap()
+}
+
 /// `demray bench DEM` at 160 x 90, one frame a case, with `args`, writing its JSON to `json`.
 fn bench(dem: &Path, args: &[&str], json: &Path) -> Output {
     std::process::Command::new(env!("CARGO_BIN_EXE_demray"))
@@ -35,9 +43,8 @@ fn json_report(out: &Output, json: &Path) -> serde_json::Value {
 
 #[test]
 fn the_bench_times_only_the_methods_asked_for() {
-    let dir = std::env::temp_dir().join(format!("demray-bench-test-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let json = dir.join("bench.json");
+    let dir = folder("test");
+    let json = dir.path().join("bench.json");
     let dem = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data/pyrenees_crop.png");
     let run = |methods: &str| bench(&dem, &["--methods", methods], &json);
     let report = |methods: &str| json_report(&run(methods), &json);
@@ -74,14 +81,12 @@ fn the_bench_times_only_the_methods_asked_for() {
         message.contains("\"sideways\" is not default or one of horizon"),
         "{message}"
     );
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
 fn the_bench_upsamples_with_fine_detail_and_reports_the_making_and_the_memory() {
-    let dir = std::env::temp_dir().join(format!("demray-bench-up-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let json = dir.join("bench.json");
+    let dir = folder("up");
+    let json = dir.path().join("bench.json");
     let dem = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data/pyrenees_crop.png");
     let upsampled = |side: usize| {
         let out = bench(
@@ -126,5 +131,4 @@ fn the_bench_upsamples_with_fine_detail_and_reports_the_making_and_the_memory() 
             added / heights
         );
     }
-    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -13,12 +13,12 @@ use demray::scene::{Light, Scene};
 mod support;
 use support::inside_the_outline;
 
-/// A fresh folder for one test's files.
-fn scratch(test: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("demray-colour-{test}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+/// A fresh folder for one test's files, removed when the test ends, passed or failed.
+fn scratch(test: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("demray-colour-{test}-"))
+        .tempdir()
+        .unwrap()
 }
 
 /// The north-west corner of the test DEM in UTM zone 11 (metres), and its cell size.
@@ -113,7 +113,7 @@ fn assert_all_near(pixels: &[[u8; 4]], expected: [u8; 3], what: &str) {
 #[test]
 fn a_constant_red_drape_turns_every_terrain_pixel_red() {
     let dir = scratch("red");
-    let red = drape_png(&dir, "red.png", [255, 0, 0, 255], 0.0);
+    let red = drape_png(dir.path(), "red.png", [255, 0, 0, 255], 0.0);
     let mut renderer = Renderer::new(Arc::new(plane(100.0)));
     // Over the elevation tints and over the plain surface alike: 255 x (0.2 + 0.6) red.
     for texture in [Texture::Elevation, Texture::None] {
@@ -125,7 +125,7 @@ fn a_constant_red_drape_turns_every_terrain_pixel_red() {
         assert_all_near(&terrain_pixels(&renderer, &frame), [204, 0, 0], "red drape");
     }
     // Half transparent over the plain (white) surface: red at alpha a, white at 1 - a.
-    let half = drape_png(&dir, "half.png", [255, 0, 0, 128], 0.0);
+    let half = drape_png(dir.path(), "half.png", [255, 0, 0, 128], 0.0);
     let scene = Scene {
         drape: Some(half),
         ..overhead(Texture::None)
@@ -181,7 +181,7 @@ fn quarters_png(dir: &Path) -> PathBuf {
 #[test]
 fn a_drape_s_north_west_quarter_colours_the_terrain_s_north_west() {
     let dir = scratch("quarters");
-    let drape = quarters_png(&dir);
+    let drape = quarters_png(dir.path());
     let mut renderer = Renderer::new(Arc::new(plane(100.0)));
     let scene = Scene {
         drape: Some(drape),
@@ -223,7 +223,7 @@ fn a_drape_s_north_west_quarter_colours_the_terrain_s_north_west() {
 fn a_drape_beside_the_dem_is_refused_naming_the_file() {
     let dir = scratch("beside");
     // Just east of the DEM, sharing only its edge.
-    let east = drape_png(&dir, "east.png", [255, 0, 0, 255], SIDE as f64 * CELL);
+    let east = drape_png(dir.path(), "east.png", [255, 0, 0, 255], SIDE as f64 * CELL);
     let mut renderer = Renderer::new(Arc::new(plane(100.0)));
     let scene = Scene {
         drape: Some(east.clone()),
@@ -257,7 +257,7 @@ fn a_drape_in_another_crs_is_refused_naming_the_file() {
     );
     // A world file's image with a .prj in lon/lat beside it, on the projected plane.
     let dir = scratch("crs");
-    let png = drape_png(&dir, "geographic.png", [255, 0, 0, 255], 0.0);
+    let png = drape_png(dir.path(), "geographic.png", [255, 0, 0, 255], 0.0);
     std::fs::write(
         png.with_extension("prj"),
         r#"GEOGCS["WGS 84",DATUM["WGS_1984",SPHEROID["WGS 84",6378137,298.257223563]],PRIMEM["Greenwich",0],UNIT["degree",0.0174532925199433],AUTHORITY["EPSG","4326"]]"#,
@@ -278,7 +278,7 @@ fn a_drape_in_another_crs_is_refused_naming_the_file() {
 #[test]
 fn a_ramp_file_colours_the_terrain_as_its_stops_say() {
     let dir = scratch("ramp");
-    let ramp = dir.join("red to blue.txt");
+    let ramp = dir.path().join("red to blue.txt");
     std::fs::write(&ramp, "0 255 0 0\n200 0 0 255\n").unwrap();
     // The plane at 50 m is a quarter of the way from red to blue: (0.75, 0, 0.25), times
     // 255 x (0.2 + 0.6).
@@ -301,7 +301,7 @@ fn a_ramp_file_colours_the_terrain_as_its_stops_say() {
     let frame = render(&mut renderer, &greys).unwrap();
     // One height: the bottom of the range, black.
     assert_all_near(&terrain_pixels(&renderer, &frame), [0, 0, 0], "greys");
-    let missing = dir.join("missing.txt");
+    let missing = dir.path().join("missing.txt");
     let gone = Scene {
         ramp: missing.display().to_string(),
         ..scene

@@ -441,10 +441,12 @@ fn the_exact_methods_rays_read_heights_cut_into_tiles_as_whole_ones() {
 #[test]
 #[ignore = "needs a Vulkan driver (mesa-vulkan-drivers)"]
 fn the_command_lines_back_ends_make_the_same_still() {
-    let dir = std::env::temp_dir().join(format!("demray-gpu-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = tempfile::Builder::new()
+        .prefix("demray-gpu-")
+        .tempdir()
+        .unwrap();
     let still = |backend: &str| {
-        let path = dir.join(format!("{backend}.png"));
+        let path = dir.path().join(format!("{backend}.png"));
         let out = std::process::Command::new(env!("CARGO_BIN_EXE_demray"))
             .args([
                 "render",
@@ -480,7 +482,6 @@ fn the_command_lines_back_ends_make_the_same_still() {
     let rmse = (squares / gpu.as_raw().len() as f64).sqrt();
     eprintln!("the two stills differ by {rmse:.3} RMSE");
     assert!(rmse <= 2.0, "RMSE {rmse}");
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 /// A mesh larger than the GPU's buffers is refused before anything is allocated on the

@@ -23,10 +23,12 @@ const SAN_GABRIEL: &str = concat!(
 /// A 200 x 200 crop of the Pyrenees tile with 1507 voids (see `tests/input.rs`).
 const CROP: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/n42_int16_lzw.tif");
 
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("demray-map-tests-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("temporary directory");
-    dir.join(name)
+/// A fresh folder for one test's files, removed when the test ends, passed or failed.
+fn scratch() -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix("demray-map-tests-")
+        .tempdir()
+        .expect("temporary directory")
 }
 
 fn run(program: &str, args: &[&str]) -> String {
@@ -153,7 +155,11 @@ fn san_gabriel() -> demray::Dem {
 #[test]
 #[ignore = "needs gdal-bin (GDAL's command-line tools)"]
 fn srtm_exports_carry_the_tiles_crs_and_transform() {
-    let (out, mask) = (scratch("pyrenees.tif"), scratch("pyrenees-mask.tif"));
+    let dir = scratch();
+    let (out, mask) = (
+        dir.path().join("pyrenees.tif"),
+        dir.path().join("pyrenees-mask.tif"),
+    );
     let (o, m) = (out.to_str().unwrap(), mask.to_str().unwrap());
     demray(&[
         "hillshade",
@@ -179,11 +185,11 @@ fn srtm_exports_carry_the_tiles_crs_and_transform() {
 }
 
 /// The Pyrenees tile, and a copy of it whose transform is in metres (each axis's own cell
-/// size), on which gdaldem's formulas need no `-s` scale, written to `name`.
-fn pyrenees_in_metres(name: &str) -> (demray::Dem, PathBuf) {
+/// size), on which gdaldem's formulas need no `-s` scale, written to `name` in `dir`.
+fn pyrenees_in_metres(dir: &Path, name: &str) -> (demray::Dem, PathBuf) {
     let dem = load(Path::new(PYRENEES)).unwrap();
     let [cx, cy] = dem.cell_size;
-    let metric = scratch(name);
+    let metric = dir.join(name);
     let (ex, ny) = (
         (dem.width as f64 * cx).to_string(),
         (dem.height as f64 * cy).to_string(),
@@ -224,19 +230,20 @@ fn the_plain_hillshade_correlates_with_gdaldems() {
     // of latitude), so east-west slopes at 42.5 N come out 1 / cos(42.5) too gentle; demray
     // uses each axis's own cell size. Compared on a copy whose transform is in metres, the
     // formulas must agree to rounding.
-    let ours = scratch("pyrenees-plain.tif");
+    let dir = scratch();
+    let ours = dir.path().join("pyrenees-plain.tif");
     plain_hillshade_315_45(PYRENEES, &ours);
     let (w, _, a) = read_u8_tiff(&ours);
 
-    let scaled = scratch("pyrenees-gdaldem-s.tif");
+    let scaled = dir.path().join("pyrenees-gdaldem-s.tif");
     gdaldem_hillshade_315_45(PYRENEES, scaled.to_str().unwrap(), &["-s", "111120"]);
     let (_, _, b) = read_u8_tiff(&scaled);
     let r = correlation(w, &a, &b);
     eprintln!("correlation with gdaldem -s 111120: {r:.4}");
     assert!(r >= 0.98, "{r}");
 
-    let (dem, metric) = pyrenees_in_metres("pyrenees-metric.tif");
-    let exact = scratch("pyrenees-gdaldem-metric.tif");
+    let (dem, metric) = pyrenees_in_metres(dir.path(), "pyrenees-metric.tif");
+    let exact = dir.path().join("pyrenees-gdaldem-metric.tif");
     gdaldem_hillshade_315_45(metric.to_str().unwrap(), exact.to_str().unwrap(), &[]);
     let (_, _, c) = read_u8_tiff(&exact);
     let r = correlation(w, &a, &c);
@@ -250,7 +257,8 @@ fn the_plain_hillshade_correlates_with_gdaldems() {
 #[test]
 #[ignore = "needs gdal-bin (GDAL's command-line tools)"]
 fn the_multidirectional_hillshade_correlates_with_gdaldems() {
-    let ours = scratch("pyrenees-multi.tif");
+    let dir = scratch();
+    let ours = dir.path().join("pyrenees-multi.tif");
     demray(&[
         "hillshade",
         PYRENEES,
@@ -270,14 +278,18 @@ fn the_multidirectional_hillshade_correlates_with_gdaldems() {
     };
     // gdaldem's one scale for both axes flattens east-west slopes, which moves the weights
     // of its four suns too.
-    let b = gdaldem(PYRENEES, &scratch("gdal-multi.tif"), &["-s", "111120"]);
+    let b = gdaldem(
+        PYRENEES,
+        &dir.path().join("gdal-multi.tif"),
+        &["-s", "111120"],
+    );
     let r = correlation(w, &a, &b);
     eprintln!("multidirectional, correlation with gdaldem -s 111120: {r:.4}");
     assert!(r >= 0.98, "{r}");
-    let (dem, metric) = pyrenees_in_metres("pyrenees-metric-multi.tif");
+    let (dem, metric) = pyrenees_in_metres(dir.path(), "pyrenees-metric-multi.tif");
     let c = gdaldem(
         metric.to_str().unwrap(),
-        &scratch("gdal-multi-metric.tif"),
+        &dir.path().join("gdal-multi-metric.tif"),
         &[],
     );
     let r = correlation(w, &a, &c);
@@ -339,10 +351,11 @@ fn the_sweep_agrees_with_the_exact_rays_on_the_pyrenees() {
 #[ignore = "needs gdal-bin (GDAL's command-line tools)"]
 fn san_gabriel_exports_match_gdal() {
     let dem = san_gabriel();
-    let ours = scratch("san-gabriel.tif");
+    let dir = scratch();
+    let ours = dir.path().join("san-gabriel.tif");
     plain_hillshade_315_45(SAN_GABRIEL, &ours);
     assert_same_georeferencing(Path::new(SAN_GABRIEL), &ours);
-    let theirs = scratch("san-gabriel-gdaldem.tif");
+    let theirs = dir.path().join("san-gabriel-gdaldem.tif");
     gdaldem_hillshade_315_45(SAN_GABRIEL, theirs.to_str().unwrap(), &[]);
     let (w, _, a) = read_u8_tiff(&ours);
     let (_, _, b) = read_u8_tiff(&theirs);
@@ -363,7 +376,8 @@ fn san_gabriel_exports_match_gdal() {
 
 #[test]
 fn the_sun_from_a_date_lights_the_tile_from_the_east_in_the_morning() {
-    let out = scratch("pyrenees-morning.png");
+    let dir = scratch();
+    let out = dir.path().join("pyrenees-morning.png");
     let stats = demray(&[
         "hillshade",
         PYRENEES,
@@ -383,7 +397,8 @@ fn the_sun_from_a_date_lights_the_tile_from_the_east_in_the_morning() {
 #[test]
 #[ignore = "needs gdal-bin (GDAL's command-line tools)"]
 fn the_sky_view_geotiff_lies_on_the_dems_grid_with_values_from_0_to_1() {
-    let out = scratch("crop-svf.tif");
+    let dir = scratch();
+    let out = dir.path().join("crop-svf.tif");
     demray(&[
         "skyview",
         CROP,
@@ -424,7 +439,7 @@ fn the_sky_view_geotiff_lies_on_the_dems_grid_with_values_from_0_to_1() {
         });
     }
 
-    let png = scratch("crop-svf.png");
+    let png = dir.path().join("crop-svf.png");
     demray(&["skyview", CROP, "-o", png.to_str().unwrap()]);
     let picture = image::open(&png).unwrap();
     assert_eq!((picture.width(), picture.height()), (200, 200));
@@ -435,7 +450,8 @@ fn the_sky_view_geotiff_lies_on_the_dems_grid_with_values_from_0_to_1() {
 fn a_colour_file_gives_the_colours_of_gdaldem_color_relief() {
     // Every kind of line gdaldem reads: heights, percentages, nodata, RGB and RGBA, names,
     // each separator, comments, and stops out of order.
-    let ramp_file = scratch("ramp.txt");
+    let dir = scratch();
+    let ramp_file = dir.path().join("ramp.txt");
     std::fs::write(
         &ramp_file,
         "# heights and shares\n\
@@ -450,9 +466,9 @@ fn a_colour_file_gives_the_colours_of_gdaldem_color_relief() {
     )
     .unwrap();
     // gdaldem writes the source's statistics beside it: work on a copy.
-    let source = scratch("crop.tif");
+    let source = dir.path().join("crop.tif");
     std::fs::copy(CROP, &source).unwrap();
-    let theirs = scratch("crop-relief.tif");
+    let theirs = dir.path().join("crop-relief.tif");
     run(
         "gdaldem",
         &[

@@ -82,17 +82,20 @@ mod tests {
     use super::*;
     use crate::scene::Scene;
 
-    fn temp(name: &str) -> PathBuf {
-        let dir = std::env::temp_dir().join(format!("demray-keyframes-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        dir.join(name)
+    /// An empty folder, removed when the test ends, passed or failed.
+    fn folder() -> tempfile::TempDir {
+        tempfile::Builder::new()
+            .prefix("demray-keyframes-")
+            .tempdir()
+            .unwrap()
     }
 
     #[test]
     fn a_written_file_reads_back_the_same() {
+        let dir = folder();
         let file = KeyframeFile {
             version: KEYFRAME_FILE_VERSION,
-            dem: DemSource::file(temp("a.hgt"), None),
+            dem: DemSource::file(dir.path().join("a.hgt"), None),
             keyframes: vec![
                 Keyframe {
                     time: 0.0,
@@ -107,7 +110,7 @@ mod tests {
                 },
             ],
         };
-        let path = temp("roundtrip.json");
+        let path = dir.path().join("roundtrip.json");
         file.write(&path).unwrap();
         assert_eq!(KeyframeFile::read(&path).unwrap(), file);
     }
@@ -128,8 +131,9 @@ mod tests {
                 "newer than this program",
             ),
         ];
+        let dir = folder();
         for (name, text, reason) in cases {
-            let path = temp(name);
+            let path = dir.path().join(name);
             std::fs::write(&path, text).unwrap();
             let message = KeyframeFile::read(&path).unwrap_err().to_string();
             assert!(

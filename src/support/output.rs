@@ -150,11 +150,15 @@ pub fn stage_text(text: &str, path: &Path) -> Result<Staged, WriteError> {
 mod tests {
     use super::*;
 
+    /// An empty folder, removed when the test ends, passed or failed.
+    fn folder(prefix: &str) -> tempfile::TempDir {
+        tempfile::Builder::new().prefix(prefix).tempdir().unwrap()
+    }
+
     #[test]
     fn a_failed_write_leaves_nothing_behind() {
-        let dir = std::env::temp_dir().join(format!("demray-output-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let target = dir.join("still.png");
+        let dir = folder("demray-output-");
+        let target = dir.path().join("still.png");
         let err = write_atomically(&target, |out| {
             out.write_all(b"half a file").unwrap();
             Err("the disk is full".into())
@@ -164,20 +168,18 @@ mod tests {
             err.to_string().contains("still.png") && err.to_string().contains("the disk is full")
         );
         assert_eq!(
-            std::fs::read_dir(&dir).unwrap().count(),
+            std::fs::read_dir(dir.path()).unwrap().count(),
             0,
             "no partial or temporary file remains"
         );
         save_text("{}", &target).unwrap();
         assert_eq!(std::fs::read_to_string(&target).unwrap(), "{}");
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
     fn files_that_belong_together_replace_the_old_ones_only_once_all_are_written() {
-        let dir = std::env::temp_dir().join(format!("demray-together-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let (png, json) = (dir.join("still.png"), dir.join("still.json"));
+        let dir = folder("demray-together-");
+        let (png, json) = (dir.path().join("still.png"), dir.path().join("still.json"));
         std::fs::write(&png, "old picture").unwrap();
         std::fs::write(&json, "old settings").unwrap();
         let picture = stage_text("new picture", &png).unwrap();
@@ -188,7 +190,7 @@ mod tests {
         assert_eq!(std::fs::read_to_string(&png).unwrap(), "old picture");
         assert_eq!(std::fs::read_to_string(&json).unwrap(), "old settings");
         let names = |d: &Path| std::fs::read_dir(d).unwrap().count();
-        assert_eq!(names(&dir), 2, "no temporary file remains");
+        assert_eq!(names(dir.path()), 2, "no temporary file remains");
         commit_together(vec![
             stage_text("new picture", &png).unwrap(),
             stage_text("new settings", &json).unwrap(),
@@ -196,8 +198,7 @@ mod tests {
         .unwrap();
         assert_eq!(std::fs::read_to_string(&png).unwrap(), "new picture");
         assert_eq!(std::fs::read_to_string(&json).unwrap(), "new settings");
-        assert_eq!(names(&dir), 2);
-        std::fs::remove_dir_all(&dir).unwrap();
+        assert_eq!(names(dir.path()), 2);
     }
 
     #[test]

@@ -22,12 +22,12 @@ fn bundled() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/N42E001.hgt")
 }
 
-/// A fresh folder for one test's files.
-fn scratch(test: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("demray-viewer-{test}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+/// A fresh folder for one test's files, removed when the test ends, passed or failed.
+fn scratch(test: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("demray-viewer-{test}-"))
+        .tempdir()
+        .unwrap()
 }
 
 /// The app in a window, opened on `dem`, with its first render shown.
@@ -157,7 +157,7 @@ fn a_dem_wider_than_the_map_is_mapped_from_every_kth_sample() {
     // 4201 x 40 samples: more than the map's 4096 pixels, so every second sample (4200 /
     // 4095 rounded up) of every second row is shaded, the first and last kept.
     let dir = scratch("wide-map");
-    let harness = map_of_heightmap(&dir, [4201, 40], None, Drawn::No, |x, y| {
+    let harness = map_of_heightmap(dir.path(), [4201, 40], None, Drawn::No, |x, y| {
         1000.0 + 300.0 * (x / 150.0).sin() + y
     });
     let k = 4200usize.div_ceil(MAP_SIDE - 1);
@@ -171,7 +171,6 @@ fn a_dem_wider_than_the_map_is_mapped_from_every_kth_sample() {
         "a pixel every {:.1} cells",
         4200.0 / (w - 1) as f64
     ));
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
@@ -183,8 +182,20 @@ fn a_map_larger_than_the_devices_textures_is_drawn_in_tiles_without_seams() {
     // textures' coordinates round differently), and few that far.
     let dir = scratch("tiled-map");
     let height = |x: f64, y: f64| 1000.0 + 300.0 * (x / 37.0).sin() * (y / 23.0).cos() + y;
-    let mut tiled = map_of_heightmap(&dir, [2101, 1201], Some(1024), Drawn::OnTheDevice, height);
-    let mut whole = map_of_heightmap(&dir, [2101, 1201], Some(4096), Drawn::OnTheDevice, height);
+    let mut tiled = map_of_heightmap(
+        dir.path(),
+        [2101, 1201],
+        Some(1024),
+        Drawn::OnTheDevice,
+        height,
+    );
+    let mut whole = map_of_heightmap(
+        dir.path(),
+        [2101, 1201],
+        Some(4096),
+        Drawn::OnTheDevice,
+        height,
+    );
     assert_eq!(tiled.state().map_size(), Some([2101, 1201]));
     let textures = |h: &Harness<'static, ViewerApp>| h.ctx.tex_manager().read().num_allocated();
     assert_eq!(textures(&tiled), textures(&whole) + 5);
@@ -212,14 +223,13 @@ fn a_map_larger_than_the_devices_textures_is_drawn_in_tiles_without_seams() {
             "zoom {zoom}: {differ} pixels differ ({share:.5}), by {most:?} levels at most"
         );
     }
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
 fn zooming_into_a_map_shaded_from_every_kth_sample_shades_the_part_in_view_in_full() {
     // 4201 x 900 samples: mapped whole from every second sample (the map's 4096 pixels).
     let dir = scratch("zoomed-map");
-    let mut harness = map_of_heightmap(&dir, [4201, 900], None, Drawn::No, |x, y| {
+    let mut harness = map_of_heightmap(dir.path(), [4201, 900], None, Drawn::No, |x, y| {
         1000.0 + 300.0 * (x / 37.0).sin() * (y / 23.0).cos() + y
     });
     let k = 4200usize.div_ceil(MAP_SIDE - 1) as f64;
@@ -264,7 +274,6 @@ fn zooming_into_a_map_shaded_from_every_kth_sample_shades_the_part_in_view_in_fu
         .shown_map_window()
         .expect("a window for the new sun");
     assert!(image.pixels != window_before, "the window for the new sun");
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
@@ -456,14 +465,19 @@ impl egui::DroppedFile for DroppedPath {
 }
 
 /// Drops a file that is no DEM on the window. A fixed path: the message, path included, is
-/// part of a snapshot.
+/// part of a snapshot. The file is removed once the drop is handled, and the tests that drop
+/// it take turns, so that none removes it before another has read it.
 fn drop_a_broken_file(harness: &mut Harness<'static, ViewerApp>) {
-    let broken = std::env::temp_dir().join("demray-viewer-broken.hgt");
+    static TURN: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _turn = TURN.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+    let broken =
+        tempfile::TempPath::try_from_path(std::env::temp_dir().join("demray-viewer-broken.hgt"))
+            .unwrap();
     std::fs::write(&broken, vec![7u8; 1000]).unwrap(); // no SRTM tile has 1000 bytes
     harness
         .input_mut()
         .dropped_files
-        .push(std::sync::Arc::new(DroppedPath(broken)));
+        .push(std::sync::Arc::new(DroppedPath(broken.to_path_buf())));
     settle(harness);
 }
 
@@ -528,12 +542,12 @@ fn dropping_four_tiles_together_opens_them_as_one_dem() {
     // A 201 x 201 piece of the Pyrenees, and its four quarters sharing their edge row and
     // column as SRTM tiles do.
     let dir = scratch("mosaic");
-    let whole = dir.join("whole.tif");
+    let whole = dir.path().join("whole.tif");
     cut_bundled(&whole, 500, 500, 201);
     let quarters: Vec<PathBuf> = [(0, 0), (100, 0), (0, 100), (100, 100)]
         .iter()
         .map(|(c, r)| {
-            let path = dir.join(format!("q{c}_{r}.tif"));
+            let path = dir.path().join(format!("q{c}_{r}.tif"));
             cut_bundled(&path, 500 + c, 500 + r, 101);
             path
         })
@@ -734,14 +748,15 @@ fn export_through_the_dialog(harness: &mut Harness<'static, ViewerApp>, png: &Pa
 fn export_writes_a_png_of_the_chosen_size_its_sidecar_and_a_command_that_remakes_it() {
     let mut harness = open(data("pyrenees_crop.png"));
     let dir = scratch("export");
-    let png = dir.join("still.png");
+    let png = dir.path().join("still.png");
     export_through_the_dialog(&mut harness, &png, "1920 x 1080");
     harness.get_by_label_contains("Wrote");
 
     let written = image::open(&png).expect("the still is a PNG");
     assert_eq!((written.width(), written.height()), (1920, 1080));
     let sidecar: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("still.json")).unwrap()).unwrap();
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("still.json")).unwrap())
+            .unwrap();
     // The export rendered with the viewer's load: the surface and the mipmap were not made
     // again for it.
     let ran = sidecar["stats"]["ran"]
@@ -760,17 +775,17 @@ fn export_writes_a_png_of_the_chosen_size_its_sidecar_and_a_command_that_remakes
             ..harness.state().scene().clone()
         }
     );
-    let names: Vec<String> = std::fs::read_dir(&dir)
+    let names: Vec<String> = std::fs::read_dir(dir.path())
         .unwrap()
         .map(|e| e.unwrap().file_name().into_string().unwrap())
         .collect();
     assert_eq!(names.len(), 2, "no temporary file is left: {names:?}");
-    let file = demray::scene::file::SceneFile::read(&dir.join("still.json")).unwrap();
+    let file = demray::scene::file::SceneFile::read(&dir.path().join("still.json")).unwrap();
     assert_eq!(file.scene, scene);
     assert_eq!(file.dem.paths, [data("pyrenees_crop.png")]);
 
     // The command line of the sidecar, run, writes the same pixels.
-    let again = dir.join("again.png");
+    let again = dir.path().join("again.png");
     let command = sidecar["command_line"].as_str().unwrap().replace(
         &format!("-o {}", png.display()),
         &format!("-o {}", again.display()),
@@ -779,10 +794,10 @@ fn export_writes_a_png_of_the_chosen_size_its_sidecar_and_a_command_that_remakes
     assert_eq!(image::open(&again).unwrap().to_rgba8(), written.to_rgba8());
 
     // The sidecar is a scene file: rendered from it, the same pixels again.
-    let from_scene = dir.join("from-scene.png");
+    let from_scene = dir.path().join("from-scene.png");
     run_command_line(&format!(
         "demray render --scene '{}' -o '{}'",
-        dir.join("still.json").display(),
+        dir.path().join("still.json").display(),
         from_scene.display()
     ));
     assert_eq!(
@@ -798,7 +813,7 @@ fn export_writes_a_png_of_the_chosen_size_its_sidecar_and_a_command_that_remakes
 fn export_of_the_largest_still_through_the_dialog() {
     let mut harness = open(bundled());
     let dir = scratch("largest");
-    let png = dir.join("largest.png");
+    let png = dir.path().join("largest.png");
     let start = Instant::now();
     export_through_the_dialog(&mut harness, &png, "7680 x 4320");
     eprintln!(
@@ -808,7 +823,10 @@ fn export_of_the_largest_still_through_the_dialog() {
     harness.get_by_label_contains("Wrote");
     let written = image::open(&png).expect("the still is a PNG");
     assert_eq!((written.width(), written.height()), (7680, 4320));
-    assert!(dir.join("largest.json").exists(), "the sidecar is written");
+    assert!(
+        dir.path().join("largest.json").exists(),
+        "the sidecar is written"
+    );
 }
 
 #[test]
@@ -817,7 +835,7 @@ fn an_export_that_cannot_be_written_says_why_and_leaves_no_file() {
     // Where the still should go there is a folder of the user's: the rename onto it fails
     // after the image was written to a temporary file, which must not be left behind.
     let dir = scratch("unwritable");
-    let png = dir.join("still.png");
+    let png = dir.path().join("still.png");
     std::fs::create_dir(&png).unwrap();
     std::fs::write(png.join("keep.txt"), "the user's").unwrap();
     export_through_the_dialog(&mut harness, &png, "1920 x 1080");
@@ -830,7 +848,11 @@ fn an_export_that_cannot_be_written_says_why_and_leaves_no_file() {
         names.sort();
         names
     };
-    assert_eq!(names(&dir), ["still.png"], "no temporary file, no sidecar");
+    assert_eq!(
+        names(dir.path()),
+        ["still.png"],
+        "no temporary file, no sidecar"
+    );
     assert_eq!(
         names(&png),
         ["keep.txt"],
@@ -839,18 +861,22 @@ fn an_export_that_cannot_be_written_says_why_and_leaves_no_file() {
 
     // The sidecar's name is taken by something demray did not write: nothing is written.
     let dir = scratch("unwritable-sidecar");
-    let png = dir.join("still.png");
-    std::fs::create_dir(dir.join("still.json")).unwrap();
+    let png = dir.path().join("still.png");
+    std::fs::create_dir(dir.path().join("still.json")).unwrap();
     export_through_the_dialog(&mut harness, &png, "1920 x 1080");
     harness.get_by_label_contains("is not a scene file demray wrote");
-    assert_eq!(names(&dir), ["still.json"], "no still without its scene");
+    assert_eq!(
+        names(dir.path()),
+        ["still.json"],
+        "no still without its scene"
+    );
 }
 
 #[test]
 fn an_existing_png_and_json_survive_an_export_that_fails() {
     let mut harness = open(data("pyrenees_crop.png"));
     let dir = scratch("keep-old");
-    let (png, json) = (dir.join("still.png"), dir.join("still.json"));
+    let (png, json) = (dir.path().join("still.png"), dir.path().join("still.json"));
     std::fs::write(&png, "the user's picture").unwrap();
     std::fs::write(&json, r#"{"notes": "the user's"}"#).unwrap();
     // Asked first: keeping the file starts no export.
@@ -868,7 +894,7 @@ fn an_existing_png_and_json_survive_an_export_that_fails() {
         r#"{"notes": "the user's"}"#
     );
     assert_eq!(
-        std::fs::read_dir(&dir).unwrap().count(),
+        std::fs::read_dir(dir.path()).unwrap().count(),
         2,
         "no temporary file is left"
     );
@@ -919,7 +945,8 @@ impl eframe::Storage for FileStorage {
 
 #[test]
 fn settings_persist_between_runs() {
-    let file = scratch("persist").join("app.json");
+    let dir = scratch("persist");
+    let file = dir.path().join("app.json");
     let mut first = open(data("pyrenees_crop.png"));
     first
         .get_by_role_and_label(egui::accesskit::Role::Slider, "Azimuth")
@@ -971,7 +998,8 @@ fn a_heightmap_is_read_again_at_the_scale_set_for_it() {
     harness.get_by_label_contains("cell 160.0 x 160.0 m");
 
     // The export's command line reads the file at the same scale.
-    let png = scratch("heightmap").join("still.png");
+    let dir = scratch("heightmap");
+    let png = dir.path().join("still.png");
     export_through_the_dialog(&mut harness, &png, "1920 x 1080");
     let sidecar: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(png.with_extension("json")).unwrap())
@@ -1096,7 +1124,8 @@ fn the_animation_panel_adds_jumps_to_deletes_and_exports_keyframes() {
     assert_eq!(harness.state().scene(), &first);
 
     // A small animated PNG: 4 frames a second over the 2 s between the keyframes.
-    let video = scratch("animation").join("sun.png");
+    let dir = scratch("animation");
+    let video = dir.path().join("sun.png");
     harness.get_by_label("Video file").focus();
     harness.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::A);
     harness
@@ -1338,7 +1367,7 @@ fn an_export_takes_the_samples_at_rest_and_writes_the_converged_picture() {
     assert_eq!(harness.state().refinement(), Some([9, 9]));
     let converged = shown_pixels(&harness);
     let dir = scratch("converged");
-    let png = dir.join("still.png");
+    let png = dir.path().join("still.png");
     export_through_the_dialog(&mut harness, &png, "160 x 90");
     harness.get_by_label_contains("Wrote");
     harness.get_by_label_contains("--samples=3");
@@ -1348,7 +1377,6 @@ fn an_export_takes_the_samples_at_rest_and_writes_the_converged_picture() {
     assert_eq!((written.width(), written.height()), (160, 90));
     let written: Vec<[u8; 4]> = written.pixels().map(|p| p.0).collect();
     assert!(written == converged, "the still is the converged view");
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 /// The Back end menu: each choice draws the next frame, and the status bar names what drew

@@ -80,8 +80,8 @@ fn a_cones_lines_are_circles_of_its_radii() {
 
 #[test]
 fn the_command_writes_geojson_in_the_dems_crs_and_refuses_bad_intervals_naming_the_file() {
-    let out = scratch("command/san_gabriel.geojson");
-    std::fs::create_dir_all(out.parent().unwrap()).unwrap();
+    let dir = scratch();
+    let out = dir.path().join("san_gabriel.geojson");
     std::fs::write(&out, "old").unwrap();
     demray_ok(&[
         "contours",
@@ -148,7 +148,7 @@ fn the_command_writes_geojson_in_the_dems_crs_and_refuses_bad_intervals_naming_t
         );
         assert_eq!(std::fs::read(&out).unwrap(), good, "the old file is kept");
     }
-    let names = std::fs::read_dir(out.parent().unwrap()).unwrap().count();
+    let names = std::fs::read_dir(dir.path()).unwrap().count();
     assert_eq!(names, 1, "no temporary file is left");
 }
 
@@ -286,9 +286,9 @@ struct Nearness {
 /// demray's lines and `gdal_contour`'s at 50 m on `dem`, each vertex of either measured to
 /// the nearest segment of the other at the same height (GDAL's where demray has a field).
 fn agreement_with_gdal(path: &str, cell: f64, name: &str) -> [Nearness; 2] {
-    let ours = scratch(&format!("{name}_demray.geojson"));
-    let theirs = scratch(&format!("{name}_gdal.geojson"));
-    let _ = std::fs::remove_file(&theirs);
+    let dir = scratch();
+    let ours = dir.path().join(format!("{name}_demray.geojson"));
+    let theirs = dir.path().join(format!("{name}_gdal.geojson"));
     demray_ok(&[
         "contours",
         path,

@@ -9,7 +9,6 @@ mod mesh;
 mod overlays;
 mod plate;
 
-use std::path::PathBuf;
 use std::process::{Command, Output};
 
 /// 600 x 400 samples of 30 m in UTM zone 11N, 533 to 2014 m.
@@ -18,11 +17,12 @@ const SAN_GABRIEL: &str = concat!(
     "/tests/data/bigtujunga_crop_utm11.tif"
 );
 
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("demray-carto-{}", std::process::id()));
-    let path = dir.join(name);
-    std::fs::create_dir_all(path.parent().unwrap()).expect("temporary directory");
-    path
+/// A fresh folder for one test's files, removed when the test ends, passed or failed.
+fn scratch() -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix("demray-carto-")
+        .tempdir()
+        .expect("temporary directory")
 }
 
 fn demray(args: &[&str]) -> Output {

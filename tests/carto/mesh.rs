@@ -46,7 +46,8 @@ fn asked_extent() -> [f64; 3] {
 
 #[test]
 fn the_stl_is_a_closed_solid_of_the_size_asked() {
-    let path = scratch("closed.stl");
+    let dir = scratch();
+    let path = dir.path().join("closed.stl");
     mesh_san_gabriel(&path);
     let mut file = std::fs::File::open(&path).unwrap();
     // Corners that are one point in the file are one vertex here (stl_io merges them).
@@ -127,7 +128,8 @@ fn glb_chunks(bytes: &[u8]) -> (serde_json::Value, &[u8]) {
 
 #[test]
 fn the_glb_holds_the_textured_surface_and_the_base() {
-    let path = scratch("terrain.glb");
+    let dir = scratch();
+    let path = dir.path().join("terrain.glb");
     mesh_san_gabriel(&path);
     let bytes = std::fs::read(&path).unwrap();
     let (json, bin) = glb_chunks(&bytes);
@@ -173,7 +175,8 @@ fn referee_report(program: &str, script: &[&str], file: &Path, install: &str) ->
 #[test]
 #[ignore = "needs trimesh (PyPI)"]
 fn trimesh_finds_the_stl_watertight_and_of_the_size_asked() {
-    let path = scratch("trimesh.stl");
+    let dir = scratch();
+    let path = dir.path().join("trimesh.stl");
     mesh_san_gabriel(&path);
     let python = std::env::var("DEMRAY_PYTHON").unwrap_or_else(|_| "python3".into());
     let script = "import json, sys, trimesh\n\
@@ -199,7 +202,8 @@ fn trimesh_finds_the_stl_watertight_and_of_the_size_asked() {
 #[test]
 #[ignore = "needs gltf-validator (npm)"]
 fn the_khronos_validator_finds_no_error_in_the_glb() {
-    let path = scratch("validated.glb");
+    let dir = scratch();
+    let path = dir.path().join("validated.glb");
     mesh_san_gabriel(&path);
     // The package's folder, as `npm install gltf-validator` leaves it under node_modules.
     let validator =

@@ -84,8 +84,8 @@ fn terrain(height: fn(f64, f64) -> f64) -> Dem {
     dem
 }
 
-/// Lines in the hill DEM's local frame, written as GeoJSON in its UTM zone.
-fn geojson_lines(name: &str, lines: &[Vec<[f64; 2]>]) -> std::path::PathBuf {
+/// Lines in the hill DEM's local frame, written as GeoJSON in its UTM zone to `name` in `dir`.
+fn geojson_lines(dir: &Path, name: &str, lines: &[Vec<[f64; 2]>]) -> std::path::PathBuf {
     let utm: Vec<Vec<[f64; 2]>> = lines
         .iter()
         .map(|l| {
@@ -100,7 +100,7 @@ fn geojson_lines(name: &str, lines: &[Vec<[f64; 2]>]) -> std::path::PathBuf {
         "features": [{"type": "Feature", "properties": {},
             "geometry": {"type": "MultiLineString", "coordinates": utm}}],
     });
-    let path = scratch(name);
+    let path = dir.join(name);
     std::fs::write(&path, json.to_string()).unwrap();
     path
 }
@@ -123,6 +123,7 @@ fn a_line_behind_a_hill_shows_where_geometry_says_the_ridge_leaves_it_in_view() 
     // ridge whose back slope is seen nearly edge-on.
     let across = |y: f64| vec![[-2500.0, y], [2500.0, y]];
     let over: Vec<[f64; 2]> = vec![[300.0, -2500.0], [300.0, 2500.0]];
+    let dir = scratch();
     for (height, eye, lines) in [
         (
             hill_height as fn(f64, f64) -> f64,
@@ -140,7 +141,7 @@ fn a_line_behind_a_hill_shows_where_geometry_says_the_ridge_leaves_it_in_view() 
             eye,
             target: [0.0, 0.0, 300.0],
             overlays: vec![Overlay {
-                path: geojson_lines("hill_lines.geojson", &lines),
+                path: geojson_lines(dir.path(), "hill_lines.geojson", &lines),
                 line: "#ff00ff".parse().unwrap(),
                 width: 3.0,
                 ..Overlay::default()
@@ -501,7 +502,8 @@ fn contour_overlays_lie_on_the_cells_of_carto_contours_with_index_lines_thicker(
 
 #[test]
 fn bad_vector_files_are_errors_naming_them() {
-    let broken = scratch("broken.geojson");
+    let dir = scratch();
+    let broken = dir.path().join("broken.geojson");
     std::fs::write(
         &broken,
         r#"{"type": "FeatureCollection", "features": [{"type": "Feat"#,
@@ -515,12 +517,12 @@ fn bad_vector_files_are_errors_naming_them() {
     for ext in ["shp", "shx", "dbf"] {
         std::fs::copy(
             data(&format!("lakes.{ext}")),
-            scratch(&format!("mars.{ext}")),
+            dir.path().join(format!("mars.{ext}")),
         )
         .unwrap();
     }
     std::fs::write(
-        scratch("mars.prj"),
+        dir.path().join("mars.prj"),
         r#"PROJCS["Mars_Equidistant_Cylindrical",GEOGCS["GCS_Mars_2000",DATUM["D_Mars_2000",SPHEROID["Mars_2000_IAU_IAG",3396190.0,169.89444722361]],PRIMEM["Reference_Meridian",0.0],UNIT["Degree",0.0174532925199433]],PROJECTION["Equidistant_Cylindrical"],UNIT["Meter",1.0]]"#,
     )
     .unwrap();
@@ -528,7 +530,7 @@ fn bad_vector_files_are_errors_naming_them() {
     let mut scene = Scene::for_dem(&dem);
     scene.size = [64, 36];
     scene.overlays = vec![Overlay {
-        path: scratch("mars.shp"),
+        path: dir.path().join("mars.shp"),
         ..Overlay::default()
     }];
     let err = Renderer::new(dem.clone())
@@ -545,8 +547,8 @@ fn bad_vector_files_are_errors_naming_them() {
     // A record claiming far more bytes than the file holds: refused before it is read.
     let mut shp = std::fs::read(data("lakes.shp")).unwrap();
     shp[100 + 4..100 + 8].copy_from_slice(&0x4000_0000i32.to_be_bytes());
-    std::fs::write(scratch("huge.shp"), &shp).unwrap();
-    let err = vector::read(&scratch("huge.shp"), None).unwrap_err();
+    std::fs::write(dir.path().join("huge.shp"), &shp).unwrap();
+    let err = vector::read(&dir.path().join("huge.shp"), None).unwrap_err();
     assert!(
         err.to_string().contains("huge.shp") && err.to_string().contains("claims"),
         "{err}"

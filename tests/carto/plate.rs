@@ -286,7 +286,8 @@ fn the_legend_spans_the_ramp_s_heights() {
 
 #[test]
 fn demray_hillshade_draws_the_plate_on_the_map() {
-    let out = scratch("plate_map.png");
+    let dir = scratch();
+    let out = dir.path().join("plate_map.png");
     demray_ok(&[
         "hillshade",
         BUNDLED,
