@@ -245,6 +245,7 @@ tuple_inputs!(A);
 tuple_inputs!(A B);
 tuple_inputs!(A B C);
 tuple_inputs!(A B C D);
+tuple_inputs!(A B C D E);
 
 /// What a stage's product holds in memory: counted against the memory budget that `--stats`
 /// and the status bar show.

@@ -499,7 +499,7 @@ fn stages_are_reused_when_their_inputs_do_not_change() {
     let shaded = r
         .render(&material, &demray::Cancel::never(), &mut |_| {})
         .unwrap();
-    assert_eq!(shaded.stats.ran(), vec!["shading", "outline", "resolve"]);
+    assert_eq!(shaded.stats.ran(), vec!["shading", "resolve"]);
     let mut light = material.clone();
     light.light = Light::Sun {
         azimuth: 100.0,
@@ -515,7 +515,6 @@ fn stages_are_reused_when_their_inputs_do_not_change() {
             "shadows",
             "footprint_shadows",
             "shading",
-            "outline",
             "resolve"
         ]
     );
@@ -538,6 +537,13 @@ fn stages_are_reused_when_their_inputs_do_not_change() {
             "resolve"
         ]
     );
+    // What was reused makes the pictures of a renderer that saw none of the scenes before.
+    for (scene, frame) in [(&light, &relit), (&moved, &seen)] {
+        let fresh = Renderer::new(r.dem().clone())
+            .render(scene, &demray::Cancel::never(), &mut |_| {})
+            .unwrap();
+        assert_eq!(frame.image.pixels, fresh.image.pixels);
+    }
 }
 
 #[test]
@@ -1073,10 +1079,7 @@ fn no_haze_runs_no_air_and_haze_taken_away_gives_the_same_pixels_back() {
         haze: 5.0,
         ..scene.clone()
     });
-    assert_eq!(
-        hazy.stats.ran(),
-        vec!["shading", "haze", "outline", "resolve"]
-    );
+    assert_eq!(hazy.stats.ran(), vec!["shading", "haze", "resolve"]);
     assert_ne!(hazy.image, clear.image);
     assert!(hazy.image.pixels.iter().all(|p| p[3] == 255));
     assert_eq!(draw(&scene).image, clear.image);

@@ -19,17 +19,29 @@ const BISECTIONS: usize = 3;
 /// Whether a ray from the eye meets the terrain (or anything drawn in front of the sky).
 pub type Meets<'a> = dyn Fn(&Ray) -> bool + Sync + 'a;
 
-/// Covers each pixel of `radiance` (of `gbuffer`'s view) on the terrain's outline by the
-/// share of its region, `scale` pixels wide about its sample point, that rays tested by
-/// `meets` find terrain in: the terrain's colour (the pixel's own, or its neighbour's across
-/// the outline) and the sky's in those shares.
-pub fn cover_outline(radiance: &mut Radiance, gbuffer: &GBuffer, meets: &Meets, scale: f64) {
+/// A pixel on the terrain's outline and how it is covered: `share` of its region is terrain,
+/// the rest sky, each taking its colour from the pixel itself or from its neighbour `across`
+/// the outline.
+#[derive(Clone, Copy, Debug)]
+pub struct OutlinePixel {
+    pub pixel: u32,
+    pub across: u32,
+    /// Whether the pixel's own sample met terrain (then `across` gives the sky's colour).
+    pub own_terrain: bool,
+    pub share: f32,
+}
+
+/// The pixels of `gbuffer` (of its view) on the terrain's outline, each with the share of its
+/// region, `scale` pixels wide about its sample point, that rays tested by `meets` find
+/// terrain in. It depends on the view and the terrain alone, so that a change of the light or
+/// the material covers the new colours without tracing again ([`cover_outline`]).
+pub fn outline_pixels(gbuffer: &GBuffer, meets: &Meets, scale: f64) -> Vec<OutlinePixel> {
     let (w, h) = (gbuffer.width as usize, gbuffer.height as usize);
     let inside = |x: isize, y: isize| x >= 0 && y >= 0 && (x as usize) < w && (y as usize) < h;
     let seen: Vec<bool> = gbuffer.texels.par_iter().map(Option::is_some).collect();
     // Beyond the image's edge as sky.
     let terrain = |x: isize, y: isize| inside(x, y) && seen[y as usize * w + x as usize];
-    let covered: Vec<(usize, Vec3)> = (0..w * h)
+    (0..w * h)
         .into_par_iter()
         .filter_map(|i| {
             let (x, y) = ((i % w) as isize, (i / w) as isize);
@@ -75,36 +87,55 @@ pub fn cover_outline(radiance: &mut Radiance, gbuffer: &GBuffer, meets: &Meets, 
             }
             let share = share_beyond(normal * scale, 0.5 * (sky + ground)) as f32;
             // The colour across the outline: of the neighbour there most nearly along the
-            // normal.
-            let across = |toward: DVec2, want_terrain: bool| {
-                let mut best: Option<(f64, usize)> = None;
-                for dy in -1..=1isize {
-                    for dx in -1..=1isize {
-                        let alignment = DVec2::new(dx as f64, dy as f64)
-                            .normalize_or_zero()
-                            .dot(toward);
-                        if (dx, dy) != (0, 0)
-                            && inside(x + dx, y + dy)
-                            && terrain(x + dx, y + dy) == want_terrain
-                            && best.is_none_or(|(b, _)| alignment > b)
-                        {
-                            best = Some((alignment, (y + dy) as usize * w + (x + dx) as usize));
-                        }
+            // normal, on the other side.
+            let toward = if own { -normal } else { normal };
+            let mut best: Option<(f64, usize)> = None;
+            for dy in -1..=1isize {
+                for dx in -1..=1isize {
+                    let alignment = DVec2::new(dx as f64, dy as f64)
+                        .normalize_or_zero()
+                        .dot(toward);
+                    if (dx, dy) != (0, 0)
+                        && inside(x + dx, y + dy)
+                        && terrain(x + dx, y + dy) != own
+                        && best.is_none_or(|(b, _)| alignment > b)
+                    {
+                        best = Some((alignment, (y + dy) as usize * w + (x + dx) as usize));
                     }
                 }
-                best.map(|(_, j)| radiance.pixels[j])
-            };
-            let here = radiance.pixels[i];
-            let (ground_colour, sky_colour) = if own {
-                (here, across(-normal, false)?)
+            }
+            let (_, across) = best?;
+            Some(OutlinePixel {
+                pixel: i as u32,
+                across: across as u32,
+                own_terrain: own,
+                share,
+            })
+        })
+        .collect()
+}
+
+/// Covers each pixel of `radiance` on the outline by its share of terrain: the terrain's
+/// colour and the sky's, one the pixel's own, the other its neighbour's across the outline.
+pub fn cover_outline(radiance: &mut Radiance, outline: &[OutlinePixel]) {
+    // Every colour from the pixels as shaded, before any is covered.
+    let covered: Vec<Vec3> = outline
+        .par_iter()
+        .map(|o| {
+            let (here, there) = (
+                radiance.pixels[o.pixel as usize],
+                radiance.pixels[o.across as usize],
+            );
+            let (ground, sky) = if o.own_terrain {
+                (here, there)
             } else {
-                (across(normal, true)?, here)
+                (there, here)
             };
-            Some((i, ground_colour * share + sky_colour * (1.0 - share)))
+            ground * o.share + sky * (1.0 - o.share)
         })
         .collect();
-    for (i, colour) in covered {
-        radiance.pixels[i] = colour;
+    for (o, colour) in outline.iter().zip(covered) {
+        radiance.pixels[o.pixel as usize] = colour;
     }
 }
 

@@ -12,6 +12,7 @@ use crate::accel::sample_grid::Footprint;
 use crate::accel::sun_sweep::{LineOrder, SunSweep};
 use crate::dem::Dem;
 use crate::look::skyview::SkyViewSettings;
+use crate::pipeline::base::BaseSettings;
 use crate::pipeline::camera::View;
 use crate::pipeline::footprint_shadows::FootprintLight;
 use crate::pipeline::light_pass::{Focus, LightPass, LightSource, light_views};
@@ -98,6 +99,16 @@ pub(super) struct FootprintSettings {
 impl Settings for FootprintSettings {}
 
 impl Settings for FootprintLight {}
+
+/// The outline's pixels, `scale` pixels wide (1 / the samples along a pixel's side), found by
+/// rays against the terrain at `exaggeration` and the solid base where the scene has one.
+#[derive(Clone, Debug, PartialEq)]
+pub(super) struct OutlineSettings {
+    pub(super) scale: f64,
+    pub(super) exaggeration: f64,
+    pub(super) base: Option<BaseSettings>,
+}
+impl Settings for OutlineSettings {}
 
 /// Rays from the eye against the DEM's own samples.
 #[derive(Clone, Debug, PartialEq)]

@@ -27,7 +27,7 @@ use crate::pipeline::shade::{
     surface_colours, through_air,
 };
 use crate::pipeline::shadow::{Samples, ShadowMask, ShadowMethod, SunDisc};
-use crate::pipeline::silhouettes::cover_outline;
+use crate::pipeline::silhouettes::{cover_outline, outline_pixels};
 use crate::pipeline::surface::Surface;
 use crate::scene::Scene;
 use crate::stage::{Product, Run, Stage};
@@ -37,8 +37,8 @@ use super::RenderError;
 use super::backend::{self, Backend, GpuMesh};
 use super::keys::{
     DrapeFile, EyeRays, EyeSettings, FootprintSettings, LightPassSettings, LightViews,
-    MeshSettings, NormalTableSettings, PyramidSettings, SampleRays, ShadowSettings, ShadowSource,
-    SunRaySettings, SunSettings,
+    MeshSettings, NormalTableSettings, OutlineSettings, PyramidSettings, SampleRays,
+    ShadowSettings, ShadowSource, SunRaySettings, SunSettings,
 };
 
 /// The normals' summed-area table takes at most this share of the memory budget (beyond it,
@@ -619,8 +619,9 @@ impl Pass<'_> {
 
     /// The terrain's outline against the sky covered by its share of each pixel, tested
     /// by rays against what the eye's rays meet: the samples where they meet them, else the
-    /// mesh (and the solid base). Not for the exact method and the reference, whose
-    /// jittered samples converge to it.
+    /// mesh (and the solid base). The pixels and their shares are the eye's alone, so a
+    /// change of the light or the material reuses them. Not for the exact method and the
+    /// reference, whose jittered samples converge to it.
     pub(super) fn outline(
         &mut self,
         plan: &Plan,
@@ -637,21 +638,33 @@ impl Pass<'_> {
             Some(_) => None,
             None => Some(bvh(&mut self.run, mesh)?),
         };
-        let tin = samples.map(|p| SampleGrid::with_pyramid(self.dem, p, scene.exaggeration));
-        let base = BaseSettings::of(&scene.base, self.dem, scene.exaggeration);
-        let dem = &**self.dem;
-        let meets = |ray: &Ray| {
-            base.as_ref().is_some_and(|b| base_meets(dem, b, ray))
-                || match (&tin, &hierarchy) {
-                    (Some(tin), _) => tin.meet(ray, None).is_some(),
-                    (None, Some(bvh)) => bvh.occluded(mesh, ray, 0.0, f64::INFINITY, u32::MAX),
-                    (None, None) => false,
-                }
+        let settings = OutlineSettings {
+            scale: 1.0 / scene.samples.max(1) as f64,
+            exaggeration: scene.exaggeration,
+            base: BaseSettings::of(&scene.base, self.dem, scene.exaggeration),
         };
-        let scale = 1.0 / scene.samples.max(1) as f64;
-        self.run.always(Stage::Outline, || {
-            cover_outline(radiance, &eye.gbuffer, &meets, scale)
-        });
+        let Ok(outline) = self.run.run(
+            Stage::Outline,
+            (&eye.gbuffer, self.dem, mesh, samples, hierarchy),
+            settings,
+            |(gbuffer, dem, mesh, samples, hierarchy), s, _, _| {
+                let tin = samples
+                    .as_ref()
+                    .map(|p| SampleGrid::with_pyramid(dem, p, s.exaggeration));
+                let meets = |ray: &Ray| {
+                    s.base.as_ref().is_some_and(|b| base_meets(dem, b, ray))
+                        || match (&tin, hierarchy) {
+                            (Some(tin), _) => tin.meet(ray, None).is_some(),
+                            (None, Some(bvh)) => {
+                                bvh.occluded(mesh, ray, 0.0, f64::INFINITY, u32::MAX)
+                            }
+                            (None, None) => false,
+                        }
+                };
+                Ok::<_, Infallible>(outline_pixels(gbuffer, &meets, s.scale))
+            },
+        );
+        cover_outline(radiance, &outline);
         Ok(())
     }
 

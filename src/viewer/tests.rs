@@ -426,7 +426,7 @@ fn a_material_change_only_reshades() {
     assert!((harness.state().scene().material.diffuse[0] - 0.3).abs() < 1e-6);
     assert_eq!(
         ran(&harness),
-        ["shading", "outline", "resolve"],
+        ["shading", "resolve"],
         "the sweep, eye pass and shadows are reused"
     );
     let after = shown_pixels(&harness);
@@ -1243,7 +1243,7 @@ fn after_a_rest_a_material_change_still_only_reshades() {
     };
     assert_eq!(
         frame.stats.ran(),
-        ["shading", "outline", "resolve"],
+        ["shading", "resolve"],
         "the sweep, eye pass and shadows of the view are reused"
     );
 }
