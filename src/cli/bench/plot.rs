@@ -78,6 +78,9 @@ pub fn time_against_error(report: &Report, path: &Path) -> CliResult {
                 "terrain pixels lit/shadowed differently from the exact reference (%)"
             })
             .label_style(("sans-serif", 14))
+            // Whole milliseconds: the log scale's labels past 1000 run into each other with
+            // a decimal each.
+            .x_label_formatter(&|ms| format!("{ms:.0}"))
             .draw()?;
         let methods = ShadowMethod::ALL.map(|m| m.name());
         let methods = methods.iter().copied().chain([SAMPLES_SERIES]);
