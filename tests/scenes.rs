@@ -537,6 +537,17 @@ fn stages_are_reused_when_their_inputs_do_not_change() {
             "resolve"
         ]
     );
+    // A benchmark's full frame reruns every stage that a move of the eye or the light does.
+    r.forget_frame();
+    let full = r
+        .render(&moved, &demray::Cancel::never(), &mut |_| {})
+        .unwrap();
+    for stage in seen.stats.ran().into_iter().chain(relit.stats.ran()) {
+        assert!(
+            full.stats.ran().contains(&stage),
+            "{stage} after forget_frame"
+        );
+    }
     // What was reused makes the pictures of a renderer that saw none of the scenes before.
     for (scene, frame) in [(&light, &relit), (&moved, &seen)] {
         let fresh = Renderer::new(r.dem().clone())

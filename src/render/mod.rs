@@ -118,7 +118,7 @@ pub fn eye_view(scene: &Scene, width: u32, height: u32) -> Result<View, CameraEr
 }
 
 /// The stages that depend on the view or the light: what [`Renderer::forget_frame`] drops.
-const PER_FRAME: [Stage; 13] = [
+const PER_FRAME: [Stage; 14] = [
     Stage::EyePass,
     Stage::GpuEyeRays,
     Stage::GBuffer,
@@ -132,6 +132,7 @@ const PER_FRAME: [Stage; 13] = [
     Stage::LightPass,
     Stage::GpuShadowRays,
     Stage::Shadows,
+    Stage::Outline,
 ];
 
 impl Renderer {
