@@ -22,6 +22,7 @@ use crate::dem::Dem;
 use crate::pipeline::camera::View;
 use crate::pipeline::eye_pass::GBuffer;
 use crate::pipeline::surface::Surface;
+use crate::support::prefetch;
 
 /// The most probes along a footprint's longer axis: a longer one is read blurrier across.
 const MAX_PROBES: usize = 8;
@@ -171,9 +172,11 @@ impl MeanNormals {
         }
     }
 
-    /// The table's sum up to (x, y) in its cells, read bilinearly: exact for the cells'
-    /// piecewise constant normals, whose integral is bilinear within each cell.
-    fn sum_to(&self, x: f64, y: f64) -> Moments {
+    /// Where the table's sum up to (x, y) in its cells is read, bilinearly: the index of its
+    /// cell's first corner, and the weights of the corners (that one, the next along the
+    /// row, then the two below). Exact for the cells' piecewise constant normals, whose
+    /// integral is bilinear within each cell.
+    fn corners_of(&self, (x, y): (f64, f64)) -> (usize, [f64; 4]) {
         let x = x.clamp(0.0, self.cols as f64);
         let y = y.clamp(0.0, self.rows as f64);
         let (i, j) = (
@@ -181,18 +184,24 @@ impl MeanNormals {
             (y as usize).min(self.rows.saturating_sub(1)),
         );
         let (fx, fy) = (x - i as f64, y - j as f64);
-        let at = |i: usize, j: usize| &self.sums[j * (self.cols + 1) + i];
-        let (a, b, c, d) = (at(i, j), at(i + 1, j), at(i, j + 1), at(i + 1, j + 1));
-        std::array::from_fn(|k| {
-            let top = a[k] + (b[k] - a[k]) * fx;
-            let bottom = c[k] + (d[k] - c[k]) * fx;
-            top + (bottom - top) * fy
-        })
+        let weights = [
+            (1.0 - fx) * (1.0 - fy),
+            fx * (1.0 - fy),
+            (1.0 - fx) * fy,
+            fx * fy,
+        ];
+        (j * (self.cols + 1) + i, weights)
     }
 
-    /// The mean moments over the box of sample coordinates centred on (u, v) with half-sides
-    /// (hu, hv), cut to the grid.
-    fn box_mean(&self, (u, v): (f64, f64), (hu, hv): (f64, f64)) -> Moments {
+    /// Adds `weight` times the mean moments over the box of sample coordinates centred on
+    /// (u, v) with half-sides (hu, hv), cut to the grid, to `acc`.
+    fn add_box_mean(
+        &self,
+        acc: &mut Moments,
+        (u, v): (f64, f64),
+        (hu, hv): (f64, f64),
+        weight: f64,
+    ) {
         let scale = (1u64 << self.level) as f64;
         let clip = |c: f64, most: usize| (c / scale).clamp(0.0, most as f64);
         // At least a table cell wide, so that a thin box stays an average of something.
@@ -201,15 +210,31 @@ impl MeanNormals {
         let (y0, y1) = (clip(v - hv, self.rows), clip(v + hv, self.rows));
         let area = (x1 - x0) * (y1 - y0);
         if area <= 1e-12 {
-            return moments(DVec3::Z);
+            *acc = add(*acc, &moments(DVec3::Z).map(|m| m * weight));
+            return;
         }
-        let [a, b, c, d] = [
-            self.sum_to(x1, y1),
-            self.sum_to(x0, y1),
-            self.sum_to(x1, y0),
-            self.sum_to(x0, y0),
-        ];
-        std::array::from_fn(|k| (a[k] - b[k] - c[k] + d[k]) / area)
+        // The box's sum from the sums up to its four corners, whose sixteen cells of the table
+        // are asked for together: on a large table each is a cache miss of its own.
+        let below = self.cols + 1;
+        let reads = [(x1, y1), (x0, y1), (x1, y0), (x0, y0)].map(|p| self.corners_of(p));
+        for (row, _) in reads {
+            for first in [row, row + below] {
+                prefetch::line_of(&self.sums[first]);
+                prefetch::line_of(&self.sums[first + 1]);
+                prefetch::line_of(&self.sums[first + 1][8]);
+            }
+        }
+        let weight = weight / area;
+        for ((row, w), sign) in reads.into_iter().zip([1.0, -1.0, -1.0, 1.0]) {
+            let w = w.map(|w| w * weight * sign);
+            let (above, below) = (&self.sums[row..row + 2], &self.sums[row + below..]);
+            for (k, sum) in acc.iter_mut().enumerate() {
+                *sum += w[0] * above[0][k]
+                    + w[1] * above[1][k]
+                    + w[2] * below[0][k]
+                    + w[3] * below[1][k];
+            }
+        }
     }
 
     /// Where a point of the local frame lies in sample coordinates (u east, v south).
@@ -246,7 +271,9 @@ impl MeanNormals {
         let [a, b] = view
             .footprint_on_plane((sx, sy), p, exact.as_dvec3(), scale)
             .map(in_samples);
-        let (la, lb) = (a.0.hypot(a.1), b.0.hypot(b.1));
+        // (Clamped above, so no square overflows.)
+        let length = |(x, y): (f64, f64)| (x * x + y * y).sqrt();
+        let (la, lb) = (length(a), length(b));
         let (major, minor, major_len) = if la >= lb { (a, b, la) } else { (b, a, lb) };
         let exact = FootprintNormal::of(exact);
         if major_len <= 1.0 {
@@ -259,14 +286,12 @@ impl MeanNormals {
             (major.0.abs() / n + minor.0.abs()) / 2.0,
             (major.1.abs() / n + minor.1.abs()) / 2.0,
         );
-        let sum = (0..probes).fold([0.0; 9], |sum, k| {
+        let mut mean = [0.0; 9];
+        for k in 0..probes {
             let t = (k as f64 + 0.5) / n - 0.5;
-            add(
-                sum,
-                &self.box_mean((u + major.0 * t, v + major.1 * t), half),
-            )
-        });
-        let filtered = FootprintNormal::from_moments(&sum.map(|m| m / n));
+            self.add_box_mean(&mut mean, (u + major.0 * t, v + major.1 * t), half, 1.0 / n);
+        }
+        let filtered = FootprintNormal::from_moments(&mean);
         // From the exact normal at a sample's width to the filtered one at two.
         exact.lerp(filtered, ((major_len - 1.0) as f32).min(1.0))
     }
@@ -348,6 +373,14 @@ fn cell_normal(dem: &Dem, exaggeration: f64, col: usize, row: usize) -> DVec3 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    impl MeanNormals {
+        fn box_mean(&self, centre: (f64, f64), half: (f64, f64)) -> Moments {
+            let mut mean = [0.0; 9];
+            self.add_box_mean(&mut mean, centre, half, 1.0);
+            mean
+        }
+    }
 
     /// A ridge-and-furrow field: rising and falling by `rise` every sample along x.
     fn furrows(w: usize, h: usize, rise: f32) -> Dem {
