@@ -2,6 +2,7 @@
 
 use std::path::Path;
 
+use plotters::coord::combinators::WithKeyPoints;
 use plotters::prelude::*;
 
 use demray::pipeline::shadow::ShadowMethod;
@@ -65,10 +66,7 @@ pub fn time_against_error(report: &Report, path: &Path) -> CliResult {
             .margin(20)
             .x_label_area_size(50)
             .y_label_area_size(80)
-            .build_cartesian_2d(
-                (x0 / 1.5..x1 * 1.5).log_scale(),
-                (y0 / 1.5..y1 * 2.0).log_scale(),
-            )?;
+            .build_cartesian_2d(log_axis(x0 / 1.5, x1 * 1.5), log_axis(y0 / 1.5, y1 * 2.0))?;
         chart
             .configure_mesh()
             .x_desc("milliseconds per frame (median)")
@@ -78,9 +76,8 @@ pub fn time_against_error(report: &Report, path: &Path) -> CliResult {
                 "terrain pixels lit/shadowed differently from the exact reference (%)"
             })
             .label_style(("sans-serif", 14))
-            // Whole milliseconds: the log scale's labels past 1000 run into each other with
-            // a decimal each.
-            .x_label_formatter(&|ms| format!("{ms:.0}"))
+            .x_label_formatter(&|ms| tick_label(*ms))
+            .y_label_formatter(&|error| tick_label(*error))
             .draw()?;
         let methods = ShadowMethod::ALL.map(|m| m.name());
         let methods = methods.iter().copied().chain([SAMPLES_SERIES]);
@@ -128,4 +125,47 @@ pub fn time_against_error(report: &Report, path: &Path) -> CliResult {
             .map_err(|e| e.to_string())
     })?;
     Ok(())
+}
+
+/// A log axis over lo..hi labelled at 1, 2 and 5 times each power of ten, with a light line
+/// at every other multiple: plotters' own log axis labels only the powers of ten, which left
+/// a bench whose frames all take 100 to 999 ms with no label under them.
+fn log_axis(lo: f64, hi: f64) -> WithKeyPoints<LogCoord<f64>> {
+    let within = |multiples: &[f64]| -> Vec<f64> {
+        let mut decade = 10f64.powf(lo.log10().floor());
+        let mut points = Vec::new();
+        while decade <= hi {
+            points.extend(
+                multiples
+                    .iter()
+                    .map(|m| m * decade)
+                    .filter(|v| (lo..=hi).contains(v)),
+            );
+            decade *= 10.0;
+        }
+        points
+    };
+    (lo..hi)
+        .log_scale()
+        .with_key_points(within(&[1.0, 2.0, 5.0]))
+        .with_light_points(within(&[3.0, 4.0, 6.0, 7.0, 8.0, 9.0]))
+}
+
+/// A tick's value without trailing zeros: 0.5, 2, 300.
+fn tick_label(value: f64) -> String {
+    let text = format!("{value:.3}");
+    text.trim_end_matches('0').trim_end_matches('.').to_string()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_log_axis_is_labelled_at_one_two_and_five() {
+        let axis = log_axis(150.0, 4200.0);
+        assert_eq!(axis.bold_points(), [200.0, 500.0, 1000.0, 2000.0]);
+        assert_eq!(tick_label(0.5), "0.5");
+        assert_eq!(tick_label(2000.0), "2000");
+    }
 }
