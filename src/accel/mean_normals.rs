@@ -214,14 +214,14 @@ impl MeanNormals {
             return;
         }
         // The box's sum from the sums up to its four corners, whose sixteen cells of the table
-        // are asked for together: on a large table each is a cache miss of its own.
+        // are asked for together: on a large table each is a cache miss of its own. A cell's
+        // 72 bytes of 8-byte values span at most two lines, its first value's and its last's.
         let below = self.cols + 1;
         let reads = [(x1, y1), (x0, y1), (x1, y0), (x0, y0)].map(|p| self.corners_of(p));
         for (row, _) in reads {
-            for first in [row, row + below] {
-                prefetch::line_of(&self.sums[first]);
-                prefetch::line_of(&self.sums[first + 1]);
-                prefetch::line_of(&self.sums[first + 1][8]);
+            for cell in [row, row + 1, row + below, row + below + 1] {
+                prefetch::line_of(&self.sums[cell][0]);
+                prefetch::line_of(&self.sums[cell][8]);
             }
         }
         let weight = weight / area;
