@@ -134,7 +134,8 @@ fn log_axis(lo: f64, hi: f64) -> WithKeyPoints<LogCoord<f64>> {
     let within = |multiples: &[f64]| -> Vec<f64> {
         let mut decade = 10f64.powf(lo.log10().floor());
         let mut points = Vec::new();
-        while decade <= hi {
+        // A decade of 0 (lo 0) or infinity would never pass hi, or never reach it.
+        while decade.is_normal() && decade <= hi {
             points.extend(
                 multiples
                     .iter()
@@ -165,6 +166,7 @@ mod tests {
     fn a_log_axis_is_labelled_at_one_two_and_five() {
         let axis = log_axis(150.0, 4200.0);
         assert_eq!(axis.bold_points(), [200.0, 500.0, 1000.0, 2000.0]);
+        assert!(log_axis(0.0, 10.0).bold_points().is_empty());
         assert_eq!(tick_label(0.5), "0.5");
         assert_eq!(tick_label(2000.0), "2000");
     }
