@@ -146,8 +146,7 @@ fn beside_an_edge(gbuffer: &GBuffer, mask: &ShadowMask, i: usize) -> bool {
 }
 
 /// Reads the sweep's share of the sun at points of one footprint, keeping the corner values of
-/// the last cell read: a footprint's points fall in few cells, and under a disc each corner's
-/// margin takes an arc tangent.
+/// the last cell read: a footprint's points fall in few cells.
 struct SweepReader<'a> {
     horizon: &'a SunSweep,
     mesh: &'a Mesh,
@@ -180,10 +179,8 @@ impl<'a> SweepReader<'a> {
         let corners = match self.last {
             Some((at, corners)) if at == (cell.i, cell.j) => corners,
             _ => {
-                let corners = match self.horizon.disc_corners(cell) {
-                    Some(corners) if self.disc.radius > 0.0 => {
-                        Corners::Margins(corners.map(|c| self.horizon.margin_estimate(c)))
-                    }
+                let corners = match self.horizon.margin_estimates(cell) {
+                    Some(margins) if self.disc.radius > 0.0 => Corners::Margins(margins),
                     _ => Corners::Clearances(self.horizon.corners(cell)),
                 };
                 self.last = Some(((cell.i, cell.j), corners));

@@ -13,7 +13,10 @@
 //! One ridge makes F straight and both bounds exact; where they part, the terrain's several
 //! ridges compete and an exact ray decides.
 
+use rayon::prelude::*;
+
 use super::mesh::{CellPosition, SunSweep};
+use super::sweep::Swept;
 
 /// The share of a disc of angular radius `radius` that stands above a straight horizon
 /// `margin` below its centre (both in radians): the area of a circular segment.
@@ -54,15 +57,40 @@ impl SunSweep {
     /// The corners of `cell` under a disc, or None for a point sun.
     pub fn disc_corners(&self, cell: CellPosition) -> Option<[DiscCorner; 4]> {
         let high = self.high.as_ref()?;
-        Some(self.corner_indices(cell).map(|k| {
-            let (low, high) = (self.low.points[k], high.points[k]);
-            DiscCorner {
-                low: low.clearance as f64,
-                low_reach: low.reach as f64,
-                high: high.clearance as f64,
-                high_reach: high.reach as f64,
-            }
-        }))
+        Some(self.corner_indices(cell).map(|k| self.disc_corner(high, k)))
+    }
+
+    /// Vertex `k` (in the lines' order) under a disc swept along `high`.
+    fn disc_corner(&self, high: &Swept, k: usize) -> DiscCorner {
+        let (low, high) = (self.low.points[k], high.points[k]);
+        DiscCorner {
+            low: low.clearance as f64,
+            low_reach: low.reach as f64,
+            high: high.clearance as f64,
+            high_reach: high.reach as f64,
+        }
+    }
+
+    /// [`Margin::estimate`] at the corners of `cell`, or None for a point sun.
+    pub fn margin_estimates(&self, cell: CellPosition) -> Option<[f64; 4]> {
+        if self.margins.is_empty() {
+            return None;
+        }
+        Some(self.corner_indices(cell).map(|k| self.margins[k]))
+    }
+
+    /// Every vertex's [`Margin::estimate`] under a disc, written into `reuse` (none under a
+    /// point sun): the footprints' shadows read them at many points of each pixel, and
+    /// each costs an arc tangent.
+    pub(super) fn estimate_margins(&self, mut reuse: Vec<f64>) -> Vec<f64> {
+        reuse.clear();
+        if let Some(high) = &self.high {
+            (0..self.low.points.len())
+                .into_par_iter()
+                .map(|k| self.margin_estimate(self.disc_corner(high, k)))
+                .collect_into_vec(&mut reuse);
+        }
+        reuse
     }
 
     /// The sun's margin above the horizon at a vertex, each clearance known to within
@@ -95,7 +123,7 @@ impl SunSweep {
     }
 
     /// [`Margin::estimate`] alone, which no tolerance moves.
-    pub fn margin_estimate(&self, c: DiscCorner) -> f64 {
+    fn margin_estimate(&self, c: DiscCorner) -> f64 {
         self.altitude - self.horizon_slope(c).atan()
     }
 
@@ -117,7 +145,6 @@ impl SunSweep {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::accel::sun_sweep::sweep::Swept;
 
     /// A horizon that holds only what [`SunSweep::margin`] reads: a sun at `altitude` degrees
     /// with a disc of `radius` degrees.
@@ -133,6 +160,7 @@ mod tests {
             altitude: a,
             slopes: ((a - r).tan(), (a + r).tan()),
             climb_per_spacing: 10.0,
+            margins: Vec::new(),
         }
     }
 

@@ -16,7 +16,9 @@ impl crate::stage::Bytes for SunSweep {
     fn bytes(&self) -> usize {
         let swept =
             |s: &Swept| crate::stage::bytes_of(&s.points) + crate::stage::bytes_of(&s.cells);
-        swept(&self.low) + self.high.as_ref().map_or(0, swept)
+        swept(&self.low)
+            + self.high.as_ref().map_or(0, swept)
+            + crate::stage::bytes_of(&self.margins)
     }
 }
 
@@ -41,6 +43,8 @@ pub struct SunSweep {
     pub(super) slopes: (f64, f64),
     /// How far a sun ray climbs across one mesh spacing (the larger one).
     pub(super) climb_per_spacing: f64,
+    /// Under a disc, each vertex's margin estimate (see [`SunSweep::margin_estimates`]).
+    pub(super) margins: Vec<f64>,
 }
 
 /// The share of a cell's climb that a clearance must exceed to be trusted.
@@ -118,7 +122,8 @@ impl SunSweep {
         radius: f64,
         old: Option<SunSweep>,
     ) -> SunSweep {
-        let (old_low, old_high) = old.map_or((None, None), |o| (Some(o.low), o.high));
+        let (old_low, old_high, old_margins) =
+            old.map_or((None, None, Vec::new()), |o| (Some(o.low), o.high, o.margins));
         let (cols, rows) = (mesh.cols, mesh.rows);
         let ground = sun.x.hypot(sun.y);
         let altitude = sun.z.atan2(ground);
@@ -168,7 +173,7 @@ impl SunSweep {
                 }
             }
         };
-        SunSweep {
+        let mut swept = SunSweep {
             cols,
             rows,
             lines: walk.map(|w| w.lines),
@@ -177,7 +182,10 @@ impl SunSweep {
             altitude,
             slopes,
             climb_per_spacing,
-        }
+            margins: Vec::new(),
+        };
+        swept.margins = swept.estimate_margins(old_margins);
+        swept
     }
 
     /// How far a clearance at height `z` must stand from zero to be trusted: a share of what
