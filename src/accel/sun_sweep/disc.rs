@@ -211,6 +211,52 @@ mod tests {
         assert!(loose.least < loose.estimate && loose.estimate < loose.most);
     }
 
+    /// The margins kept per vertex are each cell's corners' own, whichever way the lines
+    /// run (a sun from the east or west sweeps by rows, one from the north or south by
+    /// columns, each reordering the vertices), and a point sun keeps none.
+    #[test]
+    fn the_margins_kept_are_those_of_each_cell_s_corners() {
+        use crate::accel::sun_sweep::lines::LineOrder;
+        use crate::accel::sun_sweep::mesh::SweepGrid;
+        use crate::dem::Dem;
+        use crate::pipeline::{mesh::Mesh, surface::Surface};
+        use glam::DVec3;
+
+        let (w, h) = (23, 17);
+        let heights = (0..w * h)
+            .map(|i| ((i % w) as f32 * 0.9).sin() * 30.0 + ((i / w) as f32 * 0.6).cos() * 25.0)
+            .collect();
+        let dem = Dem::from_heights(w, h, heights, [10.0, 12.0]);
+        let mesh = Mesh::build(&Surface::fit(&dem), 1.0, 1.0).unwrap();
+        for azimuth in [20.0f64, 100.0, 200.0, 290.0] {
+            let (a, alt) = (azimuth.to_radians(), 25.0f64.to_radians());
+            let sun = DVec3::new(a.sin() * alt.cos(), a.cos() * alt.cos(), alt.sin());
+            let grid = SweepGrid::of_mesh(&mesh, LineOrder::of(&mesh, sun));
+            let swept = SunSweep::sweep_mesh(&mesh, &grid, sun, 0.5f64.to_radians(), None);
+            let at = |i, j| CellPosition {
+                i,
+                j,
+                fu: 0.5,
+                fv: 0.5,
+            };
+            let mut partly = 0;
+            for (i, j) in (0..w - 1).flat_map(|i| (0..h - 1).map(move |j| (i, j))) {
+                let cell = at(i, j);
+                let kept = swept.margin_estimates(cell).unwrap();
+                let corners = swept.disc_corners(cell).unwrap();
+                assert_eq!(
+                    kept,
+                    corners.map(|c| swept.margin_estimate(c)),
+                    "{azimuth}: {i}, {j}"
+                );
+                partly += kept.iter().any(|m| m.abs() < 0.3) as usize;
+            }
+            assert!(partly > 0, "{azimuth}: no cell near a shadow's edge");
+            let point = SunSweep::sweep_mesh(&mesh, &grid, sun, 0.0, None);
+            assert!(point.margin_estimates(at(0, 0)).is_none());
+        }
+    }
+
     #[test]
     fn the_disc_share_runs_from_none_to_all_across_its_diameter() {
         assert_eq!(disc_share(-0.01, 0.01), 0.0);

@@ -122,8 +122,9 @@ impl SunSweep {
         radius: f64,
         old: Option<SunSweep>,
     ) -> SunSweep {
-        let (old_low, old_high, old_margins) =
-            old.map_or((None, None, Vec::new()), |o| (Some(o.low), o.high, o.margins));
+        let (old_low, old_high, old_margins) = old.map_or((None, None, Vec::new()), |o| {
+            (Some(o.low), o.high, o.margins)
+        });
         let (cols, rows) = (mesh.cols, mesh.rows);
         let ground = sun.x.hypot(sun.y);
         let altitude = sun.z.atan2(ground);
