@@ -13,6 +13,8 @@
 //! One ridge makes F straight and both bounds exact; where they part, the terrain's several
 //! ridges compete and an exact ray decides.
 
+use std::sync::atomic::{AtomicU64, Ordering};
+
 use rayon::prelude::*;
 
 use super::mesh::{CellPosition, SunSweep};
@@ -34,6 +36,10 @@ pub fn disc_share(margin: f64, radius: f64) -> f64 {
     let x = margin / radius;
     0.5 + (x * (1.0 - x * x).sqrt() + x.asin()) / std::f64::consts::PI
 }
+
+/// A vertex's margin not worked out yet: a NaN that [`SunSweep::margin_estimate`] does not
+/// give (were it given, the margin would only be worked out again).
+const UNKNOWN: u64 = u64::MAX;
 
 /// One vertex under a sun's disc: the clearance and reach along its lowest and highest ray.
 #[derive(Clone, Copy, Debug)]
@@ -71,25 +77,36 @@ impl SunSweep {
         }
     }
 
-    /// [`Margin::estimate`] at the corners of `cell`, or None for a point sun.
+    /// [`Margin::estimate`] at the corners of `cell`, or None for a point sun. Each vertex's
+    /// is worked out the first time it is asked for, then kept: the footprints' shadows read
+    /// them at many points of each pixel, sample after sample, and each costs an arc tangent,
+    /// while most vertices lie where no footprint looks.
     pub fn margin_estimates(&self, cell: CellPosition) -> Option<[f64; 4]> {
-        if self.margins.is_empty() {
-            return None;
-        }
-        Some(self.corner_indices(cell).map(|k| self.margins[k]))
+        let high = self.high.as_ref()?;
+        Some(self.corner_indices(cell).map(|k| {
+            let kept = &self.margins[k];
+            match kept.load(Ordering::Relaxed) {
+                UNKNOWN => {
+                    let margin = self.margin_estimate(self.disc_corner(high, k));
+                    kept.store(margin.to_bits(), Ordering::Relaxed);
+                    margin
+                }
+                bits => f64::from_bits(bits),
+            }
+        }))
     }
 
-    /// Every vertex's [`Margin::estimate`] under a disc, written into `reuse` (none under a
-    /// point sun): the footprints' shadows read them at many points of each pixel, and
-    /// each costs an arc tangent.
-    pub(super) fn estimate_margins(&self, mut reuse: Vec<f64>) -> Vec<f64> {
-        reuse.clear();
-        if let Some(high) = &self.high {
-            (0..self.low.points.len())
-                .into_par_iter()
-                .map(|k| self.margin_estimate(self.disc_corner(high, k)))
-                .collect_into_vec(&mut reuse);
-        }
+    /// Room for every vertex's margin under a disc, none known yet (none under a point sun),
+    /// in `reuse`'s memory.
+    pub(super) fn unknown_margins(&self, mut reuse: Vec<AtomicU64>) -> Vec<AtomicU64> {
+        let n = if self.high.is_some() {
+            self.low.points.len()
+        } else {
+            0
+        };
+        reuse.truncate(n);
+        reuse.par_iter_mut().for_each(|m| *m.get_mut() = UNKNOWN);
+        reuse.resize_with(n, || AtomicU64::new(UNKNOWN));
         reuse
     }
 
@@ -213,7 +230,8 @@ mod tests {
 
     /// The margins kept per vertex are each cell's corners' own, whichever way the lines
     /// run (a sun from the east or west sweeps by rows, one from the north or south by
-    /// columns, each reordering the vertices), and a point sun keeps none.
+    /// columns, each reordering the vertices), read first or again, and a point sun keeps
+    /// none.
     #[test]
     fn the_margins_kept_are_those_of_each_cell_s_corners() {
         use crate::accel::sun_sweep::lines::LineOrder;
@@ -242,13 +260,15 @@ mod tests {
             let mut partly = 0;
             for (i, j) in (0..w - 1).flat_map(|i| (0..h - 1).map(move |j| (i, j))) {
                 let cell = at(i, j);
-                let kept = swept.margin_estimates(cell).unwrap();
                 let corners = swept.disc_corners(cell).unwrap();
-                assert_eq!(
-                    kept,
-                    corners.map(|c| swept.margin_estimate(c)),
-                    "{azimuth}: {i}, {j}"
-                );
+                let kept = corners.map(|c| swept.margin_estimate(c));
+                for _ in 0..2 {
+                    assert_eq!(
+                        swept.margin_estimates(cell),
+                        Some(kept),
+                        "{azimuth}: {i}, {j}"
+                    );
+                }
                 partly += kept.iter().any(|m| m.abs() < 0.3) as usize;
             }
             assert!(partly > 0, "{azimuth}: no cell near a shadow's edge");

@@ -2,6 +2,8 @@
 //! along its lowest and highest rays), the marks that settle whole cells, and the readings
 //! the shadow stage interpolates or hands to an exact ray.
 
+use std::sync::atomic::AtomicU64;
+
 use glam::DVec3;
 
 use super::lines::{LineOrder, Lines, Walk};
@@ -43,8 +45,9 @@ pub struct SunSweep {
     pub(super) slopes: (f64, f64),
     /// How far a sun ray climbs across one mesh spacing (the larger one).
     pub(super) climb_per_spacing: f64,
-    /// Under a disc, each vertex's margin estimate (see [`SunSweep::margin_estimates`]).
-    pub(super) margins: Vec<f64>,
+    /// Under a disc, each vertex's margin estimate once asked for, as f64 bits (see
+    /// [`SunSweep::margin_estimates`]).
+    pub(super) margins: Vec<AtomicU64>,
 }
 
 /// The share of a cell's climb that a clearance must exceed to be trusted.
@@ -185,7 +188,7 @@ impl SunSweep {
             climb_per_spacing,
             margins: Vec::new(),
         };
-        swept.margins = swept.estimate_margins(old_margins);
+        swept.margins = swept.unknown_margins(old_margins);
         swept
     }
 
