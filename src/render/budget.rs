@@ -7,8 +7,9 @@ use super::Renderer;
 use super::stats::MemoryUse;
 
 /// Bytes a mesh's vertex costs across the stages that grow with it: its position (12), the
-/// sweep's heights and clearances (12 under a point sun, 20 under a disc), the hierarchy's
-/// bounds (about 11 over its levels) and the blocks' (under 1), and 8 to spare.
+/// sweep's heights and clearances (12 under a point sun, 20 and the margin 4 under a disc),
+/// the hierarchy's bounds (about 11 over its levels) and the blocks' (under 1), and 4 to
+/// spare.
 const MESH_BYTES_PER_VERTEX: usize = 52;
 
 /// Bytes a frame's pixel costs across the stages kept between frames: the eye pass's

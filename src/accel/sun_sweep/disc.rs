@@ -13,7 +13,7 @@
 //! One ridge makes F straight and both bounds exact; where they part, the terrain's several
 //! ridges compete and an exact ray decides.
 
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU32, Ordering};
 
 use rayon::prelude::*;
 
@@ -39,7 +39,7 @@ pub fn disc_share(margin: f64, radius: f64) -> f64 {
 
 /// A vertex's margin not worked out yet: a NaN that [`SunSweep::margin_estimate`] does not
 /// give (were it given, the margin would only be worked out again).
-const UNKNOWN: u64 = u64::MAX;
+const UNKNOWN: u32 = u32::MAX;
 
 /// One vertex under a sun's disc: the clearance and reach along its lowest and highest ray.
 #[derive(Clone, Copy, Debug)]
@@ -78,27 +78,29 @@ impl SunSweep {
     }
 
     /// [`Margin::estimate`] at the corners of `cell`, or None for a point sun. Each vertex's
-    /// is worked out the first time it is asked for, then kept: the footprints' shadows read
-    /// them at many points of each pixel, sample after sample, and each costs an arc tangent,
+    /// is worked out the first time it is asked for, then kept in f32 (within 2e-7 radians,
+    /// a twenty-thousandth of the default sun's radius): the footprints' shadows read them
+    /// at many points of each pixel, sample after sample, and each costs an arc tangent,
     /// while most vertices lie where no footprint looks.
     pub fn margin_estimates(&self, cell: CellPosition) -> Option<[f64; 4]> {
         let high = self.high.as_ref()?;
         Some(self.corner_indices(cell).map(|k| {
             let kept = &self.margins[k];
-            match kept.load(Ordering::Relaxed) {
+            let bits = match kept.load(Ordering::Relaxed) {
                 UNKNOWN => {
-                    let margin = self.margin_estimate(self.disc_corner(high, k));
+                    let margin = self.margin_estimate(self.disc_corner(high, k)) as f32;
                     kept.store(margin.to_bits(), Ordering::Relaxed);
-                    margin
+                    margin.to_bits()
                 }
-                bits => f64::from_bits(bits),
-            }
+                bits => bits,
+            };
+            f32::from_bits(bits) as f64
         }))
     }
 
     /// Room for every vertex's margin under a disc, none known yet (none under a point sun),
     /// in `reuse`'s memory.
-    pub(super) fn unknown_margins(&self, mut reuse: Vec<AtomicU64>) -> Vec<AtomicU64> {
+    pub(super) fn unknown_margins(&self, mut reuse: Vec<AtomicU32>) -> Vec<AtomicU32> {
         let n = if self.high.is_some() {
             self.low.points.len()
         } else {
@@ -106,7 +108,7 @@ impl SunSweep {
         };
         reuse.truncate(n);
         reuse.par_iter_mut().for_each(|m| *m.get_mut() = UNKNOWN);
-        reuse.resize_with(n, || AtomicU64::new(UNKNOWN));
+        reuse.resize_with(n, || AtomicU32::new(UNKNOWN));
         reuse
     }
 
@@ -261,7 +263,7 @@ mod tests {
             for (i, j) in (0..w - 1).flat_map(|i| (0..h - 1).map(move |j| (i, j))) {
                 let cell = at(i, j);
                 let corners = swept.disc_corners(cell).unwrap();
-                let kept = corners.map(|c| swept.margin_estimate(c));
+                let kept = corners.map(|c| swept.margin_estimate(c) as f32 as f64);
                 for _ in 0..2 {
                     assert_eq!(
                         swept.margin_estimates(cell),

@@ -2,7 +2,7 @@
 //! along its lowest and highest rays), the marks that settle whole cells, and the readings
 //! the shadow stage interpolates or hands to an exact ray.
 
-use std::sync::atomic::AtomicU64;
+use std::sync::atomic::AtomicU32;
 
 use glam::DVec3;
 
@@ -45,9 +45,9 @@ pub struct SunSweep {
     pub(super) slopes: (f64, f64),
     /// How far a sun ray climbs across one mesh spacing (the larger one).
     pub(super) climb_per_spacing: f64,
-    /// Under a disc, each vertex's margin estimate once asked for, as f64 bits (see
+    /// Under a disc, each vertex's margin estimate once asked for, as f32 bits (see
     /// [`SunSweep::margin_estimates`]).
-    pub(super) margins: Vec<AtomicU64>,
+    pub(super) margins: Vec<AtomicU32>,
 }
 
 /// The share of a cell's climb that a clearance must exceed to be trusted.
