@@ -231,8 +231,8 @@ mod tests {
     }
 
     /// The margins kept per vertex are each cell's corners' own, whichever way the lines
-    /// run (a sun from the east or west sweeps by rows, one from the north or south by
-    /// columns, each reordering the vertices), read first or again, and a point sun keeps
+    /// run (a sun nearer east or west sweeps by columns, one nearer north or south by rows,
+    /// each ordering the vertices its own way), read first or again, and a point sun keeps
     /// none.
     #[test]
     fn the_margins_kept_are_those_of_each_cell_s_corners() {
@@ -248,10 +248,13 @@ mod tests {
             .collect();
         let dem = Dem::from_heights(w, h, heights, [10.0, 12.0]);
         let mesh = Mesh::build(&Surface::fit(&dem), 1.0, 1.0).unwrap();
+        let mut orders = Vec::new();
         for azimuth in [20.0f64, 100.0, 200.0, 290.0] {
             let (a, alt) = (azimuth.to_radians(), 25.0f64.to_radians());
             let sun = DVec3::new(a.sin() * alt.cos(), a.cos() * alt.cos(), alt.sin());
-            let grid = SweepGrid::of_mesh(&mesh, LineOrder::of(&mesh, sun));
+            let order = LineOrder::of(&mesh, sun);
+            orders.push(order.columns);
+            let grid = SweepGrid::of_mesh(&mesh, order);
             let swept = SunSweep::sweep_mesh(&mesh, &grid, sun, 0.5f64.to_radians(), None);
             let at = |i, j| CellPosition {
                 i,
@@ -277,6 +280,11 @@ mod tests {
             let point = SunSweep::sweep_mesh(&mesh, &grid, sun, 0.0, None);
             assert!(point.margin_estimates(at(0, 0)).is_none());
         }
+        assert_eq!(
+            orders,
+            [false, true, false, true],
+            "rows, then columns, by turns"
+        );
     }
 
     #[test]
