@@ -104,14 +104,36 @@ fn time_frames(
     scene: &Scene,
     repeat: usize,
 ) -> Result<(f64, Frame), demray::RenderError> {
-    let mut frame = r.render(scene, &demray::Cancel::never(), &mut |_| {})?;
-    let mut times = Vec::new();
-    for _ in 0..repeat.max(1) {
-        r.forget_frame();
-        frame = r.render(scene, &demray::Cancel::never(), &mut |_| {})?;
-        times.push(frame.stats.total_ms);
+    let [timed] = time_frames_in_turn(r, [scene], repeat)?;
+    Ok(timed)
+}
+
+/// Renders each of `scenes` once to build what is reusable, then times `repeat` full frames
+/// of each in turn (the first's, the second's, ..., and again), so that the machine's drift
+/// over the minutes of a bench meets them alike and their ratios hold. Each scene's median
+/// and last frame; the last scene's frame is the renderer's last.
+fn time_frames_in_turn<const N: usize>(
+    r: &mut Renderer,
+    scenes: [&Scene; N],
+    repeat: usize,
+) -> Result<[(f64, Frame); N], demray::RenderError> {
+    let mut frames = Vec::with_capacity(N);
+    for scene in scenes {
+        frames.push(r.render(scene, &demray::Cancel::never(), &mut |_| {})?);
     }
-    Ok((median(times), frame))
+    let mut times = [(); N].map(|_| Vec::new());
+    for _ in 0..repeat.max(1) {
+        for (k, scene) in scenes.into_iter().enumerate() {
+            r.forget_frame();
+            frames[k] = r.render(scene, &demray::Cancel::never(), &mut |_| {})?;
+            times[k].push(frames[k].stats.total_ms);
+        }
+    }
+    let mut frames = frames.into_iter();
+    Ok(times.map(|times| {
+        let frame = frames.next().expect("a frame of each scene");
+        (median(times), frame)
+    }))
 }
 
 /// The command as it was given, with `demray` for the program's path.
@@ -241,4 +263,37 @@ fn load(args: &BenchArgs) -> Result<(Arc<Dem>, Option<f64>), Box<dyn std::error:
         None => (loaded, None),
     };
     Ok((Arc::new(dem), made_ms))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Frames timed in turn come back each with its own scene's last frame, whatever their
+    /// order: the sections name them by the scenes they passed.
+    #[test]
+    fn frames_timed_in_turn_are_each_their_own_scene_s() {
+        let (w, h) = (65, 65);
+        let heights = (0..w * h)
+            .map(|i| ((i % w) as f32 * 0.3).sin() * 40.0 + (i / w) as f32)
+            .collect();
+        let dem = Dem::from_heights(w, h, heights, [30.0, 30.0]);
+        let mut r = Renderer::new(Arc::new(dem));
+        let point = Scene {
+            size: [64, 36],
+            sun_radius: 0.0,
+            ..Scene::default()
+        };
+        let disc = Scene {
+            sun_radius: 2.0,
+            ..point.clone()
+        };
+        for (first, second) in [(&point, &disc), (&disc, &point)] {
+            let [(first_ms, first_frame), (second_ms, second_frame)] =
+                time_frames_in_turn(&mut r, [first, second], 3).unwrap();
+            assert!(first_ms > 0.0 && second_ms > 0.0);
+            assert_eq!(first_frame.stats.sun_radius_deg, first.sun_radius);
+            assert_eq!(second_frame.stats.sun_radius_deg, second.sun_radius);
+        }
+    }
 }

@@ -184,7 +184,7 @@ pub struct SoftShadows {
     /// differently (at least half the disc in view or not).
     pub intensity: IntensityError,
     pub decisions_differ: f64,
-    /// The default method's frame against the same method's with a point sun.
+    /// The default method's frame against the same method's with a point sun, timed in turn.
     pub point_sun_ms: f64,
 }
 

@@ -18,7 +18,7 @@ use glam::DVec3;
 use super::report::{
     BackendRow, FocusCase, FocusSaving, Moves, RestRow, SampleRow, Savings, SoftShadows,
 };
-use super::{median, time_frames};
+use super::{median, time_frames, time_frames_in_turn};
 
 /// What each skipped stage saves, on the default method.
 pub(super) fn savings(
@@ -31,23 +31,8 @@ pub(super) fn savings(
         shadows: ShadowMethod::Reference,
         ..base.clone()
     };
-    time_frames(r, &reference, 0)?; // builds the hierarchy
-    let (mut default_times, mut reference_times) = (Vec::new(), Vec::new());
-    for _ in 0..repeat.max(1) {
-        for (scene, times) in [
-            (base, &mut default_times),
-            (&reference, &mut reference_times),
-        ] {
-            r.forget_frame();
-            times.push(
-                r.render(scene, &demray::Cancel::never(), &mut |_| {})?
-                    .stats
-                    .total_ms,
-            );
-        }
-    }
-    let (alternating_default_ms, alternating_reference_ms) =
-        (median(default_times), median(reference_times));
+    let [(alternating_default_ms, _), (alternating_reference_ms, _)] =
+        time_frames_in_turn(r, [base, &reference], repeat)?;
     let shading = |r: &mut Renderer, specular: f32| -> Result<f64, demray::RenderError> {
         let mut scene = base.clone();
         scene.material.specular = [specular; 3];
@@ -236,12 +221,14 @@ pub(super) fn soft_shadows(
     radius: f64,
     repeat: usize,
 ) -> Result<SoftShadows, demray::RenderError> {
-    let (point_sun_ms, _) = time_frames(r, base, repeat)?;
     let soft = Scene {
         sun_radius: radius,
         ..base.clone()
     };
-    let (default_ms, default_frame) = time_frames(r, &soft, repeat)?;
+    // In turn: the disc's cost is the ratio of the two, which the machine's drift between
+    // two blocks of frames would move by as much.
+    let [(point_sun_ms, _), (default_ms, default_frame)] =
+        time_frames_in_turn(r, [base, &soft], repeat)?;
     let (gbuffer, mask) = r.last_mask().expect("a render leaves its mask");
     let reference = Scene {
         shadows: ShadowMethod::Reference,
