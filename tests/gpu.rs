@@ -555,3 +555,170 @@ fn samples_at_rest_drawn_by_the_gpu_reach_the_cpus_still() {
     );
     assert!(error.rmse <= 2.0, "RMSE {}", error.rmse);
 }
+
+/// The lighting model shaded by the GPU against the CPU's, on the same inputs: the bundled
+/// tile's G-buffer and shadow mask from the CPU, its footprints' normals and shares of the
+/// sun, shaded under lights and materials that take every branch of `shade.wgsl` (display
+/// and linear light, water, a point light, flat normals, faces turned away taking their
+/// neighbours' light, sky light), colour for colour.
+#[test]
+#[ignore = "needs a Vulkan driver (mesa-vulkan-drivers)"]
+fn the_gpus_shading_gives_the_cpus_colours() {
+    use demray::accel::mean_normals::MeanNormals;
+    use demray::accel::sun_sweep::SunSweep;
+    use demray::pipeline::footprint_shadows::{FootprintLight, sunlit_over_footprints};
+    use demray::pipeline::light_pass::LightSource;
+    use demray::pipeline::shade::{
+        ColourSettings, Footprints, LightSpace, Lighting, Material, Normals, shade, surface_colours,
+    };
+    use demray::pipeline::shadow::SunDisc;
+    use glam::DVec3;
+
+    let dem = bundled_tile();
+    let mut scene = Scene::for_dem(&dem);
+    scene.size = [640, 360];
+    scene.sun_radius = 0.0;
+    let mut renderer = Renderer::new(dem.clone());
+    renderer.set_backend(Backend::Cpu);
+    renderer
+        .render(&scene, &demray::Cancel::never(), &mut |_| {})
+        .expect("renders");
+    let (gbuffer, mask) = renderer.last_mask().expect("a render leaves its mask");
+    let mesh = renderer.mesh().expect("a render leaves its mesh");
+    let sun = scene.local_light();
+    let LightSource::Sun { direction } = sun else {
+        panic!("the default light is a sun")
+    };
+    let rays = |i: usize| {
+        let w = gbuffer.width as usize;
+        let ray = gbuffer.view.ray((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
+        ray.dir
+    };
+    let ramp = demray::look::ramp::Ramp::parse(
+        "500 40 110 60\n1500 200 170 120\n2900 250 250 250\n",
+        std::path::Path::new("ramp.txt"),
+    )
+    .expect("a ramp");
+    let normals = MeanNormals::build(&dem, renderer.surface(), 1.0, u64::MAX)
+        .under_pixels(&gbuffer, 1.0, None);
+    let light = FootprintLight {
+        scale: 1.0,
+        disc: SunDisc::degrees(0.0),
+        converging: false,
+    };
+    let shares = sunlit_over_footprints(
+        &gbuffer,
+        &mask,
+        &mesh,
+        &SunSweep::of_mesh(&mesh, direction),
+        light,
+    );
+    let sky_light = |p: DVec3| (0.6 + 0.4 * (p.x / 700.0).sin() * (p.y / 900.0).cos()) as f32;
+    let median = {
+        let mut heights: Vec<f32> = gbuffer.texels.iter().flatten().map(|t| t.height).collect();
+        heights.sort_by(f32::total_cmp);
+        heights[heights.len() / 2]
+    };
+    let lighting = |space, normals, light, water_level| Lighting {
+        light,
+        colour: [1.0, 0.97, 0.92],
+        intensity: 1.0,
+        material: Material {
+            specular: [0.3, 0.3, 0.3],
+            ..Material::default()
+        },
+        normals,
+        space,
+        exposure: 0.0,
+        water_level,
+        atmosphere: None,
+    };
+    let above = LightSource::Point {
+        position: DVec3::new(2000.0, -3000.0, 6000.0),
+    };
+    let footprints = |shared: bool| Footprints {
+        normals: &normals,
+        sunlit: shared.then_some(shares.as_slice()),
+    };
+    let cases = [
+        (
+            "display light, footprints' normals and shares",
+            lighting(LightSpace::Display, Normals::Smooth, sun, None),
+            Some(footprints(true)),
+            false,
+        ),
+        (
+            "linear light, water, faces turned away, sky light",
+            lighting(LightSpace::Linear, Normals::Smooth, sun, Some(median)),
+            Some(footprints(false)),
+            true,
+        ),
+        (
+            "a point light, flat normals",
+            lighting(LightSpace::Display, Normals::Flat, above, None),
+            None,
+            false,
+        ),
+        (
+            "a point light, the texels' own normals, water",
+            lighting(LightSpace::Linear, Normals::Smooth, above, Some(median)),
+            None,
+            true,
+        ),
+    ];
+    let gpu = device();
+    // A device whose buffers hold ten rows of pixels shades eight a dispatch, with the rows
+    // either side that a face turned away reads its neighbours' light from.
+    let few_rows = Gpu::open_within(Some(96 * 640 * 10)).expect("a device with small buffers");
+    for (name, lighting, footprints, with_sky_light) in cases {
+        let settings = ColourSettings {
+            tints: Some(ramp.tints((500.0, 2900.0))),
+            space: lighting.space,
+            show_voids: false,
+            wall: [0.5, 0.4, 0.3],
+        };
+        let colours = surface_colours(&gbuffer, None, &settings, &rays, None);
+        let sky_light =
+            with_sky_light.then_some(&sky_light as &demray::pipeline::shade::AmbientShare);
+        let cpu = shade(
+            &gbuffer, &mask, &lighting, &colours, footprints, &rays, sky_light,
+        );
+        let (shaded, _) = gpu
+            .shade(&gbuffer, &mask, &lighting, &colours, footprints, sky_light)
+            .expect("the GPU shades");
+        assert_eq!(shaded.pixels.len(), cpu.pixels.len());
+        let apart: Vec<f32> = shaded
+            .pixels
+            .iter()
+            .zip(&cpu.pixels)
+            .map(|(g, c)| (*g - *c).abs().max_element())
+            .collect();
+        assert!(
+            shaded.pixels.iter().all(|c| c.is_finite()),
+            "{name}: a colour not finite"
+        );
+        let largest = apart.iter().copied().fold(0.0, f32::max);
+        // A fortieth of a grey level; a pixel at a branch's threshold may take the other.
+        let off = apart.iter().filter(|d| **d > 1e-4).count();
+        let water = gbuffer
+            .texels
+            .iter()
+            .flatten()
+            .filter(|t| lighting.water_level.is_some_and(|l| t.height < l))
+            .count();
+        eprintln!(
+            "{name}: {off} of {} pixels more than 1e-4 apart, the most {largest:.2e}; {water} under water",
+            apart.len()
+        );
+        assert!(
+            off * 10_000 <= apart.len(),
+            "{name}: {off} pixels apart, the most {largest}"
+        );
+        // The water cases shade water.
+        assert_eq!(water > 0, lighting.water_level.is_some(), "{name}");
+        let (in_rows, _) = few_rows
+            .shade(&gbuffer, &mask, &lighting, &colours, footprints, sky_light)
+            .expect("the GPU shades a few rows at a time");
+        assert!(in_rows.pixels == shaded.pixels, "{name}: shaded in rows");
+    }
+}

@@ -9,12 +9,15 @@
 //! so every later stage reads them unchanged and the two back ends can be compared pixel by
 //! pixel. The exact method's rays walk the maximum mipmap over the DEM's samples in a
 //! compute shader ([`GpuHeights`]): from the eye to the nearest face
-//! ([`GpuHeights::eye_hits`]) and toward the sun ([`GpuHeights::sun_shares`]).
+//! ([`GpuHeights::eye_hits`]) and toward the sun ([`GpuHeights::sun_shares`]). Shading
+//! ([`Gpu::shade`]) runs the CPU's formulas per pixel in a compute shader, on the
+//! G-buffer, footprints and colours the CPU made, everywhere but under haze.
 //!
 //! Only with the `gpu` feature; the core builds and renders without it.
 
 mod eye_rays;
 mod heights;
+mod shading;
 mod shadow_rays;
 mod zbuffers;
 
@@ -53,6 +56,8 @@ pub struct Gpu {
     /// The rays through the maximum mipmap: toward the sun, from the eye, across the
     /// sun's disc.
     rays: [wgpu::ComputePipeline; 3],
+    /// The lighting model, a pixel an invocation.
+    shading: wgpu::ComputePipeline,
     /// Whether the device times its passes (timestamp queries).
     timestamps: bool,
     /// The targets of the last tile drawn, for the next (one pass draws at a time).
@@ -87,6 +92,17 @@ impl Gpu {
         }))
         .map_err(|e| GpuError::NoAdapter(e.to_string()))?;
         let info = adapter.get_info();
+        // A downlevel adapter (OpenGL's, where no Vulkan driver is installed) cannot render
+        // into the f32 target the eye's depth is read back from, among others: it is
+        // refused here, with its name, rather than failing in the first pass.
+        if !adapter.get_downlevel_capabilities().is_webgpu_compliant() {
+            return Err(GpuError::NoDevice {
+                adapter: format!("{} ({})", info.name, info.backend),
+                reason: "it lacks what WebGPU requires of an adapter (a Vulkan, Metal or \
+                         DX12 driver has it)"
+                    .to_owned(),
+            });
+        }
         // The adapter's own limits: a light buffer of 8192^2 samples and a mesh of 2^23
         // vertices need more than the defaults every adapter has.
         let mut limits = adapter.limits();
@@ -113,6 +129,7 @@ impl Gpu {
         let ids = zbuffers::id_pipeline(&device);
         let flags = zbuffers::flag_pipeline(&device);
         let rays = heights::ray_pipelines(&device);
+        let shading = shading::shading_pipeline(&device);
         static NEXT: AtomicU64 = AtomicU64::new(1);
         Ok(Arc::new(Gpu {
             device,
@@ -122,6 +139,7 @@ impl Gpu {
             ids,
             flags,
             rays,
+            shading,
             timestamps: !timing.is_empty(),
             targets: std::sync::Mutex::new(None),
             instance: NEXT.fetch_add(1, Relaxed),

@@ -25,7 +25,7 @@ use crate::accel::mean_normals::FootprintNormal;
 use crate::look::atmosphere::Atmosphere;
 use crate::look::drape::Drape;
 use crate::look::ramp::Tints;
-use crate::pipeline::eye_pass::GBuffer;
+use crate::pipeline::eye_pass::{GBuffer, Texel};
 use crate::pipeline::light_pass::LightSource;
 use crate::pipeline::shadow::ShadowMask;
 
@@ -160,10 +160,13 @@ impl Albedo<'_> {
     }
 }
 
+/// The plain sky's colours at the horizon and the zenith (display values).
+pub(crate) const PLAIN_SKY: [Vec3; 2] = [Vec3::new(0.80, 0.86, 0.93), Vec3::new(0.36, 0.55, 0.84)];
+
 /// The sky seen along a ray without an atmosphere: from a pale horizon to a deeper zenith.
 fn plain_sky(dir: DVec3) -> Vec3 {
     let up = dir.z.clamp(0.0, 1.0) as f32;
-    Vec3::new(0.80, 0.86, 0.93).lerp(Vec3::new(0.36, 0.55, 0.84), up.sqrt())
+    PLAIN_SKY[0].lerp(PLAIN_SKY[1], up.sqrt())
 }
 
 /// The mean of max(0, n . l) over the normals under a footprint: for one normal n . l
@@ -224,11 +227,11 @@ fn widened_lobe(n: Vec3, gloss: f32) -> (Vec3, f32, f32) {
 }
 
 /// Water's colour beneath its surface, as a display colour: a dark blue-green.
-const WATER_BODY: Vec3 = Vec3::new(0.06, 0.14, 0.18);
+pub(crate) const WATER_BODY: Vec3 = Vec3::new(0.06, 0.14, 0.18);
 /// Reflectance of water seen head-on (refractive index 1.33).
-const WATER_F0: f32 = 0.02;
+pub(crate) const WATER_F0: f32 = 0.02;
 /// The sun's glint on water: the specular exponent of a calm surface.
-const WATER_GLOSS: f32 = 400.0;
+pub(crate) const WATER_GLOSS: f32 = 400.0;
 
 /// Lighting with its colours in the working space, made once per image.
 struct Working<'a> {
@@ -245,7 +248,7 @@ impl<'a> Working<'a> {
         Working {
             lighting,
             ambient_share,
-            light: lighting.working_colour(Vec3::from(lighting.colour)) * lighting.intensity,
+            light: lighting.working_light(),
             water_body: lighting.working_colour(WATER_BODY),
         }
     }
@@ -332,8 +335,33 @@ impl LightSpace {
 
 impl Lighting {
     /// A colour given as a display (sRGB) value in the working space.
-    fn working_colour(&self, c: Vec3) -> Vec3 {
+    pub(crate) fn working_colour(&self, c: Vec3) -> Vec3 {
         self.space.working_colour(c)
+    }
+
+    /// The light's colour times its intensity, in the working space.
+    pub(crate) fn working_light(&self) -> Vec3 {
+        self.working_colour(Vec3::from(self.colour)) * self.intensity
+    }
+
+    /// The normals that shade pixel `i`, texel `t`: with smooth normals, the footprint's
+    /// where `footprints` gives them.
+    pub(crate) fn normals_at(
+        &self,
+        footprints: Option<Footprints>,
+        t: &Texel,
+        i: usize,
+    ) -> FootprintNormal {
+        match (self.normals, footprints) {
+            (Normals::Smooth, Some(under)) => under.normals[i],
+            (Normals::Smooth, None) => FootprintNormal::of(t.smooth_normal),
+            (Normals::Flat, _) => FootprintNormal::of(t.flat_normal),
+        }
+    }
+
+    /// Whether `t` is shaded as flat water: terrain below the water level.
+    pub(crate) fn under_water(&self, t: &Texel) -> bool {
+        !t.wall && self.water_level.is_some_and(|level| t.height < level)
     }
 }
 
@@ -483,11 +511,7 @@ pub fn shade(
             },
             Some(t) => {
                 let point = gbuffer.point(t);
-                let normal = match (lighting.normals, footprints) {
-                    (Normals::Smooth, Some(under)) => under.normals[i],
-                    (Normals::Smooth, None) => FootprintNormal::of(t.smooth_normal),
-                    (Normals::Flat, _) => FootprintNormal::of(t.flat_normal),
-                };
+                let normal = lighting.normals_at(footprints, t, i);
                 let to_eye = (gbuffer.eye - point).normalize_or(DVec3::Z).as_vec3();
                 let sunlit = match footprints.map(|f| f.sunlit) {
                     // The clamped cosine leaves out the faces turned away already.
@@ -503,8 +527,7 @@ pub fn shade(
                     Some(None) if mask.faces_away[i] => neighbours_cast_light(gbuffer, mask, i),
                     _ => mask.sunlit[i],
                 };
-                let under_water =
-                    !t.wall && lighting.water_level.is_some_and(|level| t.height < level);
+                let under_water = lighting.under_water(t);
                 working.point(point, normal, to_eye, under_water, sunlit, colours[i])
             }
         })

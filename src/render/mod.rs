@@ -331,7 +331,8 @@ impl Renderer {
         let colours = pass.colours(&eye.gbuffer, drape.as_ref(), colour_settings)?;
         let shadows = pass.shadows(&plan, &mesh, &eye, self.focus_light)?;
         let footprints = pass.footprints(&plan, &mesh, &eye, &shadows)?;
-        let mut radiance = pass.shade(light, &mesh, &eye, &shadows.mask, &colours, footprints)?;
+        let (mut radiance, shading_gpu_ms) =
+            pass.shade(light, &mesh, &eye, &shadows.mask, &colours, footprints)?;
         pass.outline(&plan, &mesh, &eye, &mut radiance)?;
         // The cache is free again once the stage times are taken: what it holds goes in the
         // statistics.
@@ -342,6 +343,7 @@ impl Renderer {
             mesh: &mesh,
             eye: &eye,
             shadows: &shadows,
+            shading_gpu_ms,
         };
         let stats = self.stats(scene, stages, start, counts);
         Ok((radiance, eye.gbuffer.clone(), stats))
@@ -354,6 +356,7 @@ impl Renderer {
             mesh,
             eye,
             shadows,
+            shading_gpu_ms,
         } = made;
         let Shadows {
             views,
@@ -371,6 +374,7 @@ impl Renderer {
             ),
             (Stage::LightPass, pass.and_then(|l| l.gpu_ms)),
             (Stage::GpuShadowRays, source.rays_gpu_ms()),
+            (Stage::Shading, shading_gpu_ms),
         ]
         .into_iter()
         .filter_map(|(stage, ms)| Some((stage, ms.filter(|_| ran(stage))?)))
@@ -512,4 +516,6 @@ struct Counts<'a> {
     mesh: &'a Mesh,
     eye: &'a Eye,
     shadows: &'a Shadows,
+    /// The adapter's own milliseconds for shading, where it shaded and timed them.
+    shading_gpu_ms: Option<f64>,
 }

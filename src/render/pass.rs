@@ -569,7 +569,9 @@ impl Pass<'_> {
         Ok(Some(FootprintProducts { normals, sunlit }))
     }
 
-    /// The sky light (when the scene has some), shading and the haze: the sample's colours.
+    /// The sky light (when the scene has some), shading (on the GPU where it draws, but
+    /// under haze) and the haze: the sample's colours, and the adapter's milliseconds
+    /// where it shaded and timed them.
     pub(super) fn shade(
         &mut self,
         light: LightSource,
@@ -578,7 +580,7 @@ impl Pass<'_> {
         mask: &ShadowMask,
         colours: &[glam::Vec3],
         footprints: Option<FootprintProducts>,
-    ) -> Result<Radiance, RenderError> {
+    ) -> Result<(Radiance, Option<f64>), RenderError> {
         let scene = self.scene;
         let sky_view = self.sky_light()?;
         let corner = mesh.positions.first().map_or(DVec3::ZERO, |v| v.as_dvec3());
@@ -595,26 +597,38 @@ impl Pass<'_> {
         let lighting = lighting(scene, light);
         let rays = sky_rays(&eye.view, eye.view.width);
         let gbuffer = &eye.gbuffer;
-        let mut radiance = self.run.always(Stage::Shading, || {
+        let backend = self.backend;
+        let (mut radiance, gpu_ms) = self.run.always(Stage::Shading, || {
             let footprints = footprints.as_ref().map(|f| Footprints {
                 normals: &f.normals,
                 sunlit: f.sunlit.as_deref().map(|s| s.as_slice()),
             });
-            shade(
-                gbuffer,
-                mask,
-                &lighting,
-                colours,
-                footprints,
-                &rays,
-                ambient_share,
-            )
-        });
+            match backend {
+                // Under haze the CPU shades: the shader has no air.
+                #[cfg(feature = "gpu")]
+                Backend::Gpu(gpu) if lighting.atmosphere.is_none() => gpu
+                    .0
+                    .shade(gbuffer, mask, &lighting, colours, footprints, ambient_share)
+                    .map_err(RenderError::Gpu),
+                _ => Ok::<_, RenderError>((
+                    shade(
+                        gbuffer,
+                        mask,
+                        &lighting,
+                        colours,
+                        footprints,
+                        &rays,
+                        ambient_share,
+                    ),
+                    None,
+                )),
+            }
+        })?;
         if let Some(air) = &lighting.atmosphere {
             self.run
                 .always(Stage::Haze, || through_air(&mut radiance, gbuffer, air));
         }
-        Ok(radiance)
+        Ok((radiance, gpu_ms))
     }
 
     /// The terrain's outline against the sky covered by its share of each pixel, tested

@@ -1,0 +1,225 @@
+// Shading pixel by pixel: the lighting model of `shade.rs` (`Working::point`, `water`,
+// `clamped_cosine`, `facing_sun`, `widened_lobe`, `neighbours_cast_light`), in f32 as the
+// CPU's is, so that the two back ends give the same colours to rounding.
+
+struct Lighting {
+    // Toward a sun (w = 0), or a point light's position less the eye's (w = 1).
+    light: vec4<f32>,
+    // The light's colour times its intensity, in the working space; w the gloss.
+    light_colour: vec4<f32>,
+    // The material's coefficients; w of `ambient` water's reflectance head-on, of
+    // `diffuse` the glint's exponent.
+    ambient: vec4<f32>,
+    diffuse: vec4<f32>,
+    specular: vec4<f32>,
+    // Water's body, in the working space.
+    water_body: vec4<f32>,
+    // The plain sky's horizon and zenith, display values.
+    sky_horizon: vec4<f32>,
+    sky_zenith: vec4<f32>,
+    // Pixels a row, and the rows of `pixels`.
+    width: u32,
+    rows: u32,
+    // The first row of `pixels` this dispatch shades, and how many.
+    first: u32,
+    shaded: u32,
+    // 1 where the working space is linear light (the sky's colours decoded from sRGB).
+    linear: u32,
+    // Where the light's share comes from: 0 the shadow mask; 1 the mask, a face turned away
+    // taking its neighbours' cast light; 2 the footprint's share (`Pixel::share`).
+    sunlit_from: u32,
+    unused: vec2<u32>,
+}
+
+// A pixel as the CPU hands it over.
+struct Pixel {
+    // The point less the eye, metres.
+    offset: vec3<f32>,
+    // Bit 0: a texel (terrain or a wall of the base); 1: faces away from the light (the
+    // mask's); 2: under water.
+    flags: u32,
+    // The normals under the pixel: their mean (not normalised) and the mean of n n^T.
+    mean: vec3<f32>,
+    // The mask's share of the light.
+    sunlit: f32,
+    squares: vec3<f32>,
+    // The footprint's share of the light (`sunlit_from` 2).
+    share: f32,
+    // xy, xz, yz.
+    products: vec3<f32>,
+    // The share of the ambient light that reaches the point.
+    ambient_share: f32,
+    // The surface's colour (the sky's at the sky), in the working space.
+    colour: vec3<f32>,
+    unused: f32,
+}
+
+@group(0) @binding(0) var<uniform> lighting: Lighting;
+@group(0) @binding(1) var<storage, read> pixels: array<Pixel>;
+@group(0) @binding(2) var<storage, read_write> radiance: array<vec4<f32>>;
+
+const TEXEL: u32 = 1u;
+const FACES_AWAY: u32 = 2u;
+const UNDER_WATER: u32 = 4u;
+
+fn unit_or_up(v: vec3<f32>) -> vec3<f32> {
+    let len = length(v);
+    if len > 0.0 && len < 3.4e38 {
+        return v / len;
+    }
+    return vec3<f32>(0.0, 0.0, 1.0);
+}
+
+fn decode_srgb(c: vec3<f32>) -> vec3<f32> {
+    let v = max(c, vec3<f32>(0.0));
+    return select(pow((v + 0.055) / 1.055, vec3<f32>(2.4)), v / 12.92, v <= vec3<f32>(0.04045));
+}
+
+// The plain sky along `dir`, in the working space.
+fn sky(dir: vec3<f32>) -> vec3<f32> {
+    let up = clamp(dir.z, 0.0, 1.0);
+    let c = mix(lighting.sky_horizon.xyz, lighting.sky_zenith.xyz, sqrt(up));
+    if lighting.linear == 1u {
+        return decode_srgb(c);
+    }
+    return c;
+}
+
+// Abramowitz and Stegun 7.1.26, as `normal_cdf`.
+fn normal_cdf(x: f32) -> f32 {
+    let z = abs(x) / 1.4142135;
+    let t = 1.0 / (1.0 + 0.3275911 * z);
+    let poly = t * (0.2548296 + t * (-0.28449674 + t * (1.4214137 + t * (-1.4531521 + t * 1.0614054))));
+    let erf = 1.0 - poly * exp(-z * z);
+    if x >= 0.0 {
+        return 0.5 * (1.0 + erf);
+    }
+    return 0.5 * (1.0 - erf);
+}
+
+// The mean of n . l over the pixel's normals and its standard deviation.
+fn cosine_spread(p: Pixel, l: vec3<f32>) -> vec2<f32> {
+    let mu = dot(p.mean, l);
+    let second = p.squares.x * l.x * l.x + p.squares.y * l.y * l.y + p.squares.z * l.z * l.z
+        + 2.0 * (p.products.x * l.x * l.y + p.products.y * l.x * l.z + p.products.z * l.y * l.z);
+    return vec2<f32>(mu, sqrt(max(second - mu * mu, 0.0)));
+}
+
+fn clamped_cosine(p: Pixel, l: vec3<f32>) -> f32 {
+    let spread = cosine_spread(p, l);
+    let mu = spread.x;
+    let sigma = spread.y;
+    if sigma < 1e-4 {
+        return max(mu, 0.0);
+    }
+    let x = mu / sigma;
+    let density = exp(-0.5 * x * x) / sqrt(2.0 * 3.14159265);
+    return max(mu * normal_cdf(x) + sigma * density, 0.0);
+}
+
+fn facing_sun(p: Pixel, l: vec3<f32>) -> f32 {
+    let spread = cosine_spread(p, l);
+    if spread.y < 1e-4 {
+        return select(0.0, 1.0, spread.x > 0.0);
+    }
+    return normal_cdf(spread.x / spread.y);
+}
+
+// The mean light cast on the eight neighbours that face the light (none: in shadow).
+fn neighbours_cast_light(x: u32, y: u32) -> f32 {
+    var sum = 0.0;
+    var n = 0u;
+    for (var ny = max(y, 1u) - 1u; ny < min(y + 2u, lighting.rows); ny++) {
+        for (var nx = max(x, 1u) - 1u; nx < min(x + 2u, lighting.width); nx++) {
+            let q = pixels[ny * lighting.width + nx];
+            if (q.flags & FACES_AWAY) == 0u && (q.flags & TEXEL) != 0u {
+                sum += q.sunlit;
+                n += 1u;
+            }
+        }
+    }
+    if n == 0u {
+        return 0.0;
+    }
+    return sum / f32(n);
+}
+
+fn water(to_eye: vec3<f32>, l: vec3<f32>, sunlit: f32) -> vec3<f32> {
+    let f0 = lighting.ambient.w;
+    let cos_view = clamp(to_eye.z, 0.0, 1.0);
+    let away = 1.0 - cos_view;
+    let fresnel = f0 + (1.0 - f0) * (away * away * away * away * away);
+    let reflected = vec3<f32>(-to_eye.x, -to_eye.y, to_eye.z);
+    let body_colour = lighting.water_body.xyz;
+    var body = lighting.ambient.xyz * body_colour;
+    var glint = vec3<f32>(0.0);
+    if sunlit > 0.0 {
+        let light = lighting.light_colour.xyz * sunlit;
+        body += lighting.diffuse.xyz * body_colour * light * max(l.z, 0.0);
+        let r_dot_l = dot(reflected, l);
+        if r_dot_l > 0.0 && l.z > 0.0 {
+            glint = light * fresnel * pow(r_dot_l, lighting.diffuse.w);
+        }
+    }
+    return body * (1.0 - fresnel) + sky(reflected) * fresnel + glint;
+}
+
+@compute @workgroup_size(64)
+fn shade(@builtin(global_invocation_id) at: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let k = at.y * groups.x * 64u + at.x;
+    if k >= lighting.shaded * lighting.width {
+        return;
+    }
+    let x = k % lighting.width;
+    let y = lighting.first + k / lighting.width;
+    let p = pixels[y * lighting.width + x];
+    if (p.flags & TEXEL) == 0u {
+        radiance[k] = vec4<f32>(p.colour, 1.0);
+        return;
+    }
+    let to_eye = unit_or_up(-p.offset);
+    var l = lighting.light.xyz;
+    if lighting.light.w == 1.0 {
+        l = unit_or_up(lighting.light.xyz - p.offset);
+    }
+    var sunlit = p.sunlit;
+    if lighting.sunlit_from == 2u {
+        // The clamped cosine leaves out the faces turned away already.
+        let facing = facing_sun(p, l);
+        sunlit = select(p.share, min(p.share / facing, 1.0), facing > 1e-3);
+    } else if lighting.sunlit_from == 1u && (p.flags & FACES_AWAY) != 0u {
+        sunlit = neighbours_cast_light(x, y);
+    }
+    if (p.flags & UNDER_WATER) != 0u {
+        radiance[k] = vec4<f32>(water(to_eye, l, sunlit), 1.0);
+        return;
+    }
+    let albedo = p.colour;
+    var c = lighting.ambient.xyz * albedo * p.ambient_share;
+    if sunlit > 0.0 {
+        let light = lighting.light_colour.xyz * sunlit;
+        let n_dot_l = clamped_cosine(p, l);
+        c += lighting.diffuse.xyz * albedo * light * n_dot_l;
+        let ks = lighting.specular.xyz;
+        if any(ks != vec3<f32>(0.0)) && n_dot_l > 0.0 {
+            // Toksvig's factor: a mean normal shorter than 1 widens the lobe.
+            var normal = p.mean;
+            var gloss = lighting.light_colour.w;
+            var gain = 1.0;
+            let len = length(p.mean);
+            if len < 0.9999 && len > 0.0 {
+                let toksvig = len / (len + gloss * (1.0 - len));
+                let widened = toksvig * gloss;
+                normal = p.mean / len;
+                gain = (1.0 + widened) / (1.0 + gloss);
+                gloss = widened;
+            }
+            let r = 2.0 * dot(normal, l) * normal - l;
+            let r_dot_v = dot(r, to_eye);
+            if r_dot_v > 0.0 {
+                c += ks * light * gain * pow(r_dot_v, gloss);
+            }
+        }
+    }
+    radiance[k] = vec4<f32>(c, 1.0);
+}

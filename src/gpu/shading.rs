@@ -1,0 +1,285 @@
+//! Shading on the GPU: `shade.wgsl`, the lighting model of [`crate::pipeline::shade`], one
+//! invocation a pixel. The host hands over what the CPU's [`shade`](crate::pipeline::shade::shade)
+//! reads at each pixel (its point less the eye in f32, its normals, the light's shares, its
+//! colour) and takes the colours back as the same [`Radiance`], so the two back ends are
+//! compared pixel by pixel. Under haze the CPU shades: the air's sky is not in the shader.
+
+use glam::{DVec3, Vec3};
+use rayon::prelude::*;
+use wgpu::util::DeviceExt;
+
+use super::zbuffers::Stopwatch;
+use super::{Gpu, GpuError};
+use crate::pipeline::eye_pass::GBuffer;
+use crate::pipeline::light_pass::LightSource;
+use crate::pipeline::shade::{
+    AmbientShare, Footprints, LightSpace, Lighting, PLAIN_SKY, Radiance, WATER_BODY, WATER_F0,
+    WATER_GLOSS,
+};
+use crate::pipeline::shadow::ShadowMask;
+
+/// Invocations a workgroup (`shade.wgsl`).
+const WORKGROUP: u32 = 64;
+
+/// `Pixel` of `shade.wgsl`.
+#[repr(C)]
+#[derive(Clone, Copy, Default, bytemuck::Pod, bytemuck::Zeroable)]
+struct Pixel {
+    offset: [f32; 3],
+    flags: u32,
+    mean: [f32; 3],
+    sunlit: f32,
+    squares: [f32; 3],
+    share: f32,
+    products: [f32; 3],
+    ambient_share: f32,
+    colour: [f32; 3],
+    unused: f32,
+}
+
+const TEXEL: u32 = 1;
+const FACES_AWAY: u32 = 2;
+const UNDER_WATER: u32 = 4;
+
+/// `Lighting` of `shade.wgsl`.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct LightingUniform {
+    colours: [[f32; 4]; 8],
+    width: u32,
+    rows: u32,
+    first: u32,
+    shaded: u32,
+    linear: u32,
+    sunlit_from: u32,
+    unused: [u32; 2],
+}
+
+/// The bytes a pixel takes in and out.
+const PIXEL_BYTES: u64 = (std::mem::size_of::<Pixel>() + 16) as u64;
+
+pub(super) fn shading_pipeline(device: &wgpu::Device) -> wgpu::ComputePipeline {
+    super::compute_pipeline(
+        device,
+        wgpu::include_wgsl!("shade.wgsl"),
+        "shading",
+        "shade",
+    )
+}
+
+impl Gpu {
+    /// What [`shade`](crate::pipeline::shade::shade) makes of the same inputs, shaded by
+    /// the adapter, and the adapter's milliseconds where it times its compute passes. Not
+    /// under haze (`lighting.atmosphere`).
+    pub fn shade(
+        &self,
+        gbuffer: &GBuffer,
+        mask: &ShadowMask,
+        lighting: &Lighting,
+        colours: &[Vec3],
+        footprints: Option<Footprints>,
+        ambient_share: Option<&AmbientShare>,
+    ) -> Result<(Radiance, Option<f64>), GpuError> {
+        if lighting.atmosphere.is_some() {
+            return Err(self.failure("the GPU's shading has no haze; the CPU shades under it"));
+        }
+        let (width, height) = (gbuffer.width as usize, gbuffer.height as usize);
+        let pixels = pixels(gbuffer, mask, lighting, colours, footprints, ambient_share);
+        let sunlit_from = match footprints.map(|f| f.sunlit) {
+            None => 0,
+            Some(None) => 1,
+            Some(Some(_)) => 2,
+        };
+        // Rows a dispatch, with the rows above and below whose faces' light a face turned
+        // away may take.
+        let row_bytes = PIXEL_BYTES * width.max(1) as u64;
+        let rows_a_dispatch = (self.largest_binding() / row_bytes).saturating_sub(2) as usize;
+        if rows_a_dispatch == 0 {
+            return Err(GpuError::TooLarge {
+                adapter: self.adapter.name.clone(),
+                needed: 3 * row_bytes,
+                allowed: self.largest_binding(),
+            });
+        }
+        let mut shaded = Vec::with_capacity(width * height);
+        let mut gpu_ms = None;
+        for first in (0..height).step_by(rows_a_dispatch) {
+            let last = (first + rows_a_dispatch).min(height);
+            let (from, to) = (first.saturating_sub(1), (last + 1).min(height));
+            let rows = [width, to - from, first - from, last - first];
+            let uniform = uniform(lighting, gbuffer.eye, sunlit_from, rows);
+            let (colours, ms) = self.shade_rows(&uniform, &pixels[from * width..to * width])?;
+            shaded.extend(colours.iter().map(|c| Vec3::new(c[0], c[1], c[2])));
+            if let Some(ms) = ms {
+                *gpu_ms.get_or_insert(0.0) += ms;
+            }
+        }
+        Ok((
+            Radiance {
+                width: gbuffer.width,
+                height: gbuffer.height,
+                pixels: shaded,
+            },
+            gpu_ms,
+        ))
+    }
+
+    /// One dispatch: the rows `uniform` names of `pixels`, shaded.
+    fn shade_rows(
+        &self,
+        uniform: &LightingUniform,
+        pixels: &[Pixel],
+    ) -> Result<(Vec<[f32; 4]>, Option<f64>), GpuError> {
+        let count = (uniform.shaded * uniform.width) as usize;
+        let out_bytes = (count.max(1) * 16) as u64;
+        let groups = (count as u32).div_ceil(WORKGROUP).max(1);
+        let across = groups.min(self.limits.max_compute_workgroups_per_dimension);
+        let down = groups.div_ceil(across);
+        let stopwatch = self.times_compute().then(|| Stopwatch::new(self));
+        let out = self.checked(|| {
+            let device = &self.device;
+            let uniform = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("shading lighting"),
+                contents: bytemuck::bytes_of(uniform),
+                usage: wgpu::BufferUsages::UNIFORM,
+            });
+            let input = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("shading pixels"),
+                contents: bytemuck::cast_slice(pixels),
+                usage: wgpu::BufferUsages::STORAGE,
+            });
+            let out = device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("shaded"),
+                size: out_bytes,
+                usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+                mapped_at_creation: false,
+            });
+            let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("shading"),
+                layout: &self.shading.get_bind_group_layout(0),
+                entries: &[
+                    wgpu::BindGroupEntry {
+                        binding: 0,
+                        resource: uniform.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 1,
+                        resource: input.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 2,
+                        resource: out.as_entire_binding(),
+                    },
+                ],
+            });
+            let mut encoder = device.create_command_encoder(&Default::default());
+            {
+                let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                    label: Some("shading"),
+                    timestamp_writes: stopwatch.as_ref().map(|s| s.compute()),
+                });
+                pass.set_pipeline(&self.shading);
+                pass.set_bind_group(0, &group, &[]);
+                pass.dispatch_workgroups(across, down, 1);
+            }
+            if let Some(stopwatch) = &stopwatch {
+                stopwatch.resolve(&mut encoder);
+            }
+            self.queue.submit([encoder.finish()]);
+            out
+        })?;
+        let bytes = self.read(&out, out_bytes)?;
+        let ms = stopwatch.map(|s| s.read(self)).transpose()?;
+        let mut colours: Vec<[f32; 4]> = bytemuck::pod_collect_to_vec(&bytes);
+        colours.truncate(count);
+        Ok((colours, ms))
+    }
+}
+
+/// What the shader reads at each pixel, chosen as [`shade`](crate::pipeline::shade::shade)
+/// chooses it.
+fn pixels(
+    gbuffer: &GBuffer,
+    mask: &ShadowMask,
+    lighting: &Lighting,
+    colours: &[Vec3],
+    footprints: Option<Footprints>,
+    ambient_share: Option<&AmbientShare>,
+) -> Vec<Pixel> {
+    let shares = footprints.and_then(|f| f.sunlit);
+    gbuffer
+        .texels
+        .par_iter()
+        .enumerate()
+        .map(|(i, texel)| {
+            let colour = colours[i].to_array();
+            let Some(t) = texel else {
+                return Pixel {
+                    colour,
+                    ..Pixel::default()
+                };
+            };
+            let point = gbuffer.point(t);
+            let normals = lighting.normals_at(footprints, t, i);
+            let [xx, yy, zz, xy, xz, yz] = normals.second;
+            let flags = TEXEL
+                | if mask.faces_away[i] { FACES_AWAY } else { 0 }
+                | if lighting.under_water(t) {
+                    UNDER_WATER
+                } else {
+                    0
+                };
+            Pixel {
+                offset: (point - gbuffer.eye).as_vec3().to_array(),
+                flags,
+                mean: normals.mean.to_array(),
+                sunlit: mask.sunlit[i],
+                squares: [xx, yy, zz],
+                share: shares.map_or(0.0, |s| s[i]),
+                products: [xy, xz, yz],
+                ambient_share: ambient_share.map_or(1.0, |share| share(point)),
+                colour,
+                unused: 0.0,
+            }
+        })
+        .collect()
+}
+
+/// The shader's uniform for `lighting` seen from `eye`, the light's share from `sunlit_from`
+/// (`Lighting::sunlit_from` of `shade.wgsl`), over `[width, rows, first, shaded]` rows.
+fn uniform(
+    lighting: &Lighting,
+    eye: DVec3,
+    sunlit_from: u32,
+    [width, rows, first, shaded]: [usize; 4],
+) -> LightingUniform {
+    let with = |c: Vec3, w: f32| [c.x, c.y, c.z, w];
+    let m = &lighting.material;
+    let light = match lighting.light {
+        LightSource::Sun { direction } => with(direction.as_vec3(), 0.0),
+        LightSource::Point { position } => with(
+            // Less the eye, as the pixels' points are: there f32 keeps millimetres.
+            (position - eye).as_vec3(),
+            1.0,
+        ),
+    };
+    LightingUniform {
+        colours: [
+            light,
+            with(lighting.working_light(), m.gloss.max(0.0)),
+            with(Vec3::from(m.ambient), WATER_F0),
+            with(Vec3::from(m.diffuse), WATER_GLOSS),
+            with(Vec3::from(m.specular), 0.0),
+            with(lighting.working_colour(WATER_BODY), 0.0),
+            with(PLAIN_SKY[0], 0.0),
+            with(PLAIN_SKY[1], 0.0),
+        ],
+        width: width as u32,
+        rows: rows as u32,
+        first: first as u32,
+        shaded: shaded as u32,
+        linear: (lighting.space == LightSpace::Linear) as u32,
+        sunlit_from,
+        unused: [0; 2],
+    }
+}
