@@ -47,14 +47,13 @@ pub fn sample_position(per_side: u32, k: u32) -> [f64; 2] {
     }
 }
 
-/// Whether the mean of the first `samples` of `of` is worth showing while they accumulate:
-/// fewer than a whole 2 x 2, their footprints narrowed for the N x N that follow, cover only
-/// part of each pixel and stand farther from the truth than a one-sample frame (on the
-/// Pyrenees 7.68, 3.06 and 3.60 grey levels against its 2.77, then 1.70 for four,
-/// benches/results/at_rest_pyrenees_1280x720.md); after them only pairs, whose mean lies on
-/// the pixels' centres (five 2.49, six 1.79); and the last.
+/// Whether the picture after the first `samples` of `of` is worth showing while they
+/// accumulate ([`Accumulation::image_at_rest`]): only pairs, whose mean lies on the pixels'
+/// centres, and the last. On the Pyrenees, against the change's frame's 2.77 grey levels,
+/// two stand at 2.24, three at 2.85, four at 1.48, five at 2.14
+/// (benches/results/at_rest_pyrenees_1280x720.md).
 pub fn worth_showing(samples: u32, of: u32) -> bool {
-    samples == of || (samples >= 4 && samples.is_multiple_of(2))
+    samples == of || (samples >= 2 && samples.is_multiple_of(2))
 }
 
 /// The sum of the samples taken so far of every pixel, and how many of them met terrain.
@@ -115,13 +114,46 @@ impl Accumulation {
 
     /// The mean of the samples so far, times 2^`exposure`, encoded for `space`.
     pub fn image(&self, exposure: f32, space: LightSpace) -> Image {
-        let gain = exposure.exp2();
         let weight = 1.0 / self.samples.max(1) as f32;
-        let pixels = self
-            .sum
-            .par_iter()
-            .map(|sum| {
-                let c = *sum * weight * gain;
+        self.encode(exposure, space, |i| self.sum[i] * weight)
+    }
+
+    /// The picture shown while the view rests, `self` holding the first of `of` samples:
+    /// their mean with the change's own frame `change` (a one-sample frame, its footprints
+    /// whole) counted as one more sample, and from the last sample on their mean alone,
+    /// the still of `of` samples. The frame's error is a bias where a few narrowed samples'
+    /// is noise, so the two together stand nearer the truth than either until the samples
+    /// are many (on the Pyrenees, eight 0.98 grey levels from it against 1.03 alone, four
+    /// 1.48 against 1.70; sixteen alone 0.64 against 0.65).
+    pub fn image_at_rest(
+        &self,
+        change: &Accumulation,
+        of: u32,
+        exposure: f32,
+        space: LightSpace,
+    ) -> Image {
+        if self.samples >= of || change.samples == 0 || change.sum.len() != self.sum.len() {
+            return self.image(exposure, space);
+        }
+        let change_weight = 1.0 / change.samples as f32;
+        let weight = 1.0 / (self.samples + 1) as f32;
+        self.encode(exposure, space, |i| {
+            (self.sum[i] + change.sum[i] * change_weight) * weight
+        })
+    }
+
+    /// The picture of `mean(pixel)` (working space), times 2^`exposure`, encoded for `space`.
+    fn encode(
+        &self,
+        exposure: f32,
+        space: LightSpace,
+        mean: impl Fn(usize) -> Vec3 + Sync,
+    ) -> Image {
+        let gain = exposure.exp2();
+        let pixels = (0..self.sum.len())
+            .into_par_iter()
+            .map(|i| {
+                let c = mean(i) * gain;
                 let c = match space {
                     LightSpace::Display => c,
                     LightSpace::Linear => encode_srgb(c),
@@ -213,6 +245,35 @@ mod tests {
         assert_eq!(
             acc.image(0.0, LightSpace::Linear).pixels[0],
             [170, 170, 170, 255]
+        );
+    }
+
+    /// At rest the change's frame counts as one more sample until the last is in, and
+    /// then the picture is the still of that many samples alone.
+    #[test]
+    fn at_rest_the_changes_frame_counts_as_a_sample_until_the_last() {
+        let grey = |v: f32| Radiance {
+            width: 1,
+            height: 1,
+            pixels: vec![Vec3::splat(v)],
+        };
+        let mut change = Accumulation::new([1, 1]);
+        change.add(&grey(0.8), |_| true);
+        let mut samples = Accumulation::new([1, 1]);
+        samples.add(&grey(0.2), |_| true);
+        let shown = |samples: &Accumulation| {
+            samples
+                .image_at_rest(&change, 2, 0.0, LightSpace::Display)
+                .pixels[0][0]
+        };
+        // (0.2 + 0.8) / 2 * 255 = 127.5, one of two samples in.
+        assert_eq!(shown(&samples), 128);
+        samples.add(&grey(0.4), |_| true);
+        // (0.2 + 0.4) / 2 * 255 = 76.5: both in, the frame left out.
+        assert_eq!(shown(&samples), 77);
+        assert_eq!(
+            shown(&samples),
+            samples.image(0.0, LightSpace::Display).pixels[0][0]
         );
     }
 }

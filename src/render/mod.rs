@@ -75,6 +75,9 @@ impl From<Cancelled> for RenderError {
 pub struct Frame {
     pub image: Image,
     pub stats: Stats,
+    /// Its samples in the working space, before the overlays: what the viewer's refinement
+    /// at rest leans on until its own samples are all in.
+    pub samples: Accumulation,
 }
 
 /// Renders stills of one DEM, reusing whatever the previous still left valid.
@@ -259,7 +262,11 @@ impl Renderer {
         }]);
         stats.add_times(&self.draw_overlays(scene, &mut image)?);
         stats.total_ms = start.elapsed().as_secs_f64() * 1e3;
-        Ok(Frame { image, stats })
+        Ok(Frame {
+            image,
+            stats,
+            samples: accumulation,
+        })
     }
 
     /// Renders sample `k` of the `scene.samples` x `scene.samples` a pixel takes (see

@@ -1323,8 +1323,8 @@ fn a_change_while_the_view_rests_starts_its_samples_again() {
         &worker,
         |r| matches!(r, Reply::Accumulated { generation, samples: 4, .. } if *generation == first),
     );
-    // The first three samples are not shown: the change's own frame is nearer the truth.
-    assert_eq!(sampled(&before, first), [4]);
+    // Pairs only, whose mean lies on the pixels' centres.
+    assert_eq!(sampled(&before, first), [2, 4]);
     // The sun moves while the first scene's samples are being added.
     scene.light = demray::Light::Sun {
         azimuth: 135.0,
@@ -1343,10 +1343,9 @@ fn a_change_while_the_view_rests_starts_its_samples_again() {
         sampled(&after[starts..], first).is_empty(),
         "the first scene's samples stop once the sun moves"
     );
-    // Then pairs, whose mean lies on the pixels' centres.
     assert_eq!(
         sampled(&after, second),
-        (4..=16).step_by(2).collect::<Vec<_>>(),
+        (2..=16).step_by(2).collect::<Vec<_>>(),
         "counted again from the start"
     );
     let Some(Reply::Accumulated { image, .. }) = after.last() else {

@@ -349,6 +349,8 @@ struct Accumulating {
     generation: u64,
     scene: Scene,
     accumulation: Accumulation,
+    /// The change's own frame, shown with the samples until they are all in.
+    change: Accumulation,
     cancel: Cancel,
 }
 
@@ -370,9 +372,12 @@ impl Accumulating {
                 // The mean is shown once it stands nearer the truth than the change's
                 // own frame, and then where it lies on the pixels' centres.
                 if worth_showing(k + 1, of) {
-                    let mut image = self
-                        .accumulation
-                        .image(self.scene.exposure, self.scene.light_space);
+                    let mut image = self.accumulation.image_at_rest(
+                        &self.change,
+                        of,
+                        self.scene.exposure,
+                        self.scene.light_space,
+                    );
                     let drawn = (self.renderer.draw_overlays(&self.scene, &mut image))
                         .map_err(|e| e.to_string())
                         .and_then(|_| {
@@ -625,6 +630,8 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
                         Ok(mut frame) => {
                             // What both renderers hold, the DEM and the load's products once.
                             frame.stats.memory = renderer.memory_use_with(other);
+                            let change =
+                                std::mem::replace(&mut frame.samples, Accumulation::new([0, 0]));
                             reply(Reply::Rendered {
                                 generation,
                                 quality,
@@ -642,6 +649,7 @@ fn serve(requests: Receiver<Request>, replies: Sender<Reply>, wake: egui::Contex
                                     renderer: renderer.sharing_everything(),
                                     generation,
                                     accumulation: Accumulation::new(scene.size),
+                                    change,
                                     scene: Scene {
                                         samples: samples_at_rest,
                                         ..*scene

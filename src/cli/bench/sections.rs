@@ -296,8 +296,9 @@ pub(super) fn samples(
 
 /// The view at rest as the viewer refines it: the one-sample frame of a change, then its
 /// jittered samples one at a time on a renderer sharing what that frame made (the viewer's
-/// Samples at rest, 4 x 4 by default), each mean measured against the truth with the
-/// milliseconds since the change.
+/// Samples at rest, 4 x 4 by default), each picture the viewer would show
+/// ([`Accumulation::image_at_rest`]) measured against the truth with the milliseconds since
+/// the change.
 pub(super) fn at_rest(
     r: &mut Renderer,
     base: &Scene,
@@ -319,14 +320,16 @@ pub(super) fn at_rest(
         samples: per_side,
         ..base.clone()
     };
+    let of = per_side * per_side;
     let mut accumulation = Accumulation::new(scene.size);
-    for k in 0..per_side * per_side {
+    for k in 0..of {
         refining.render_sample(&scene, k, &mut accumulation, &never, &mut |_| {})?;
-        let image = accumulation.image(scene.exposure, scene.light_space);
+        let image =
+            accumulation.image_at_rest(&frame.samples, of, scene.exposure, scene.light_space);
         rows.push(RestRow {
             samples: k + 1,
             ms: start.elapsed().as_secs_f64() * 1e3,
-            shown: worth_showing(k + 1, per_side * per_side),
+            shown: worth_showing(k + 1, of),
             picture: truth.error_of(&image),
         });
     }
