@@ -566,10 +566,12 @@ fn samples_at_rest_drawn_by_the_gpu_reach_the_cpus_still() {
 fn the_gpus_shading_gives_the_cpus_colours() {
     use demray::accel::mean_normals::MeanNormals;
     use demray::accel::sun_sweep::SunSweep;
+    use demray::look::atmosphere::Atmosphere;
     use demray::pipeline::footprint_shadows::{FootprintLight, sunlit_over_footprints};
     use demray::pipeline::light_pass::LightSource;
     use demray::pipeline::shade::{
-        ColourSettings, Footprints, LightSpace, Lighting, Material, Normals, shade, surface_colours,
+        ColourSettings, Footprints, LightSpace, Lighting, Material, Normals, ShadeInputs, shade,
+        surface_colours, through_air,
     };
     use demray::pipeline::shadow::SunDisc;
     use glam::DVec3;
@@ -636,6 +638,18 @@ fn the_gpus_shading_gives_the_cpus_colours() {
     let above = LightSource::Point {
         position: DVec3::new(2000.0, -3000.0, 6000.0),
     };
+    // Haze of 20 km seen from the view's eye, as a scene of that haze has it.
+    let hazy = |lighting: Lighting| Lighting {
+        atmosphere: Some(Atmosphere::new(
+            20.0,
+            direction,
+            glam::Vec3::from(lighting.colour),
+            gbuffer.eye,
+            median as f64,
+            lighting.space,
+        )),
+        ..lighting
+    };
     let footprints = |shared: bool| Footprints {
         normals: &normals,
         sunlit: shared.then_some(shares.as_slice()),
@@ -665,6 +679,23 @@ fn the_gpus_shading_gives_the_cpus_colours() {
             None,
             true,
         ),
+        (
+            "haze in display light, footprints' normals and shares",
+            hazy(lighting(LightSpace::Display, Normals::Smooth, sun, None)),
+            Some(footprints(true)),
+            false,
+        ),
+        (
+            "haze in linear light, water, sky light",
+            hazy(lighting(
+                LightSpace::Linear,
+                Normals::Smooth,
+                sun,
+                Some(median),
+            )),
+            Some(footprints(false)),
+            true,
+        ),
     ];
     let gpu = device();
     // A device whose buffers hold ten rows of pixels shades eight a dispatch, with the rows
@@ -680,12 +711,20 @@ fn the_gpus_shading_gives_the_cpus_colours() {
         let colours = surface_colours(&gbuffer, None, &settings, &rays, None);
         let sky_light =
             with_sky_light.then_some(&sky_light as &demray::pipeline::shade::AmbientShare);
-        let cpu = shade(
-            &gbuffer, &mask, &lighting, &colours, footprints, &rays, sky_light,
-        );
-        let (shaded, _) = gpu
-            .shade(&gbuffer, &mask, &lighting, &colours, footprints, sky_light)
-            .expect("the GPU shades");
+        let inputs = ShadeInputs {
+            gbuffer: &gbuffer,
+            mask: &mask,
+            lighting: &lighting,
+            colours: &colours,
+            footprints,
+            rays: &rays,
+            ambient_share: sky_light,
+        };
+        let mut cpu = shade(&inputs);
+        if let Some(air) = &lighting.atmosphere {
+            through_air(&mut cpu, &gbuffer, air);
+        }
+        let (shaded, _) = gpu.shade(&inputs).expect("the GPU shades");
         assert_eq!(shaded.pixels.len(), cpu.pixels.len());
         let apart: Vec<f32> = shaded
             .pixels
@@ -716,9 +755,7 @@ fn the_gpus_shading_gives_the_cpus_colours() {
         );
         // The water cases shade water.
         assert_eq!(water > 0, lighting.water_level.is_some(), "{name}");
-        let (in_rows, _) = few_rows
-            .shade(&gbuffer, &mask, &lighting, &colours, footprints, sky_light)
-            .expect("the GPU shades a few rows at a time");
+        let (in_rows, _) = (few_rows.shade(&inputs)).expect("the GPU shades a few rows at a time");
         assert!(in_rows.pixels == shaded.pixels, "{name}: shaded in rows");
     }
 }

@@ -171,8 +171,8 @@ pub struct BackendArgs {
     /// `gpu` the graphics adapter (every triangle of the mesh), `cpu`
     /// the CPU's rasteriser (far blocks drawn coarser), `auto` the GPU where the adapter is
     /// a real GPU and the CPU where it is a software rasteriser or there is none. `gpu`
-    /// shades on the adapter too, except under `--haze`; everything else runs on the CPU
-    /// either way.
+    /// shades on the adapter too, haze included; everything else runs on the CPU either
+    /// way.
     #[arg(long, default_value = "auto", value_parser = choice(&BackendChoice::ALL))]
     pub backend: BackendChoice,
 }

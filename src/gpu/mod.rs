@@ -11,7 +11,7 @@
 //! compute shader ([`GpuHeights`]): from the eye to the nearest face
 //! ([`GpuHeights::eye_hits`]) and toward the sun ([`GpuHeights::sun_shares`]). Shading
 //! ([`Gpu::shade`]) runs the CPU's formulas per pixel in a compute shader, on the
-//! G-buffer, footprints and colours the CPU made, everywhere but under haze.
+//! G-buffer, footprints and colours the CPU made, and sees the terrain through the air.
 //!
 //! Only with the `gpu` feature; the core builds and renders without it.
 

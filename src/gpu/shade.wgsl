@@ -1,6 +1,25 @@
 // Shading pixel by pixel: the lighting model of `shade.rs` (`Working::point`, `water`,
 // `clamped_cosine`, `facing_sun`, `widened_lobe`, `neighbours_cast_light`), in f32 as the
-// CPU's is, so that the two back ends give the same colours to rounding.
+// CPU's is, so that the two back ends give the same colours to rounding; and the air of
+// `atmosphere.rs` (its sky and `through_air`), which the CPU works in f64.
+
+// `Atmosphere`'s terms and constants.
+struct Air {
+    // Sea-level aerosol extinction per metre; w the height of the ground looked at.
+    mie: vec4<f32>,
+    // Unit vector toward the sun; w the aerosols' asymmetry.
+    sun: vec4<f32>,
+    // The sunlight above the atmosphere, linear; w the sky's brightness.
+    sunlight: vec4<f32>,
+    // Sea-level Rayleigh extinction per metre; w its scale height.
+    rayleigh: vec4<f32>,
+    // The ozone layer's vertical depths; w its height.
+    ozone: vec4<f32>,
+    // The air's eye less the pixels' (whose points `Pixel::offset` gives); w its height.
+    eye: vec4<f32>,
+    // x the aerosols' scale height, y the earth's radius.
+    heights: vec4<f32>,
+}
 
 struct Lighting {
     // Toward a sun (w = 0), or a point light's position less the eye's (w = 1).
@@ -17,6 +36,7 @@ struct Lighting {
     // The plain sky's horizon and zenith, display values.
     sky_horizon: vec4<f32>,
     sky_zenith: vec4<f32>,
+    air: Air,
     // Pixels a row, and the rows of `pixels`.
     width: u32,
     rows: u32,
@@ -28,12 +48,14 @@ struct Lighting {
     // Where the light's share comes from: 0 the shadow mask; 1 the mask, a face turned away
     // taking its neighbours' cast light; 2 the footprint's share (`Pixel::share`).
     sunlit_from: u32,
-    unused: vec2<u32>,
+    // 1 under haze: the sky is the air's, and the terrain is seen through it.
+    hazy: u32,
+    unused: u32,
 }
 
 // A pixel as the CPU hands it over.
 struct Pixel {
-    // The point less the eye, metres.
+    // The point less the eye, metres; at the sky under haze, the eye's ray.
     offset: vec3<f32>,
     // Bit 0: a texel (terrain or a wall of the base); 1: faces away from the light (the
     // mask's); 2: under water.
@@ -75,8 +97,105 @@ fn decode_srgb(c: vec3<f32>) -> vec3<f32> {
     return select(pow((v + 0.055) / 1.055, vec3<f32>(2.4)), v / 12.92, v <= vec3<f32>(0.04045));
 }
 
-// The plain sky along `dir`, in the working space.
+fn encode_srgb(c: vec3<f32>) -> vec3<f32> {
+    let v = max(c, vec3<f32>(0.0));
+    return select(1.055 * pow(v, vec3<f32>(1.0 / 2.4)) - 0.055, v * 12.92, v <= vec3<f32>(0.0031308));
+}
+
+// Optical depths, Rayleigh and Mie.
+struct Depths {
+    r: vec3<f32>,
+    m: vec3<f32>,
+}
+
+// `Atmosphere::depth_to_space`: from height `z` toward space at elevation sine `s`.
+fn air_column(height: f32, z: f32, s: f32) -> f32 {
+    let horizon_mass = sqrt(3.14159265 * lighting.air.heights.y / (2.0 * height));
+    let mass = 1.0 / (max(s, 0.0) + 1.0 / horizon_mass);
+    return height * exp(-max(z, 0.0) / height) * mass;
+}
+
+fn depth_to_space(z: f32, s: f32) -> Depths {
+    let air = lighting.air;
+    return Depths(
+        air.rayleigh.xyz * air_column(air.rayleigh.w, z, s),
+        air.mie.xyz * air_column(air.heights.x, z, s),
+    );
+}
+
+// `Atmosphere::depth_between`: along a straight segment `length` long from height `a` to `b`.
+fn mean_density(height: f32, z1: f32, z2: f32) -> f32 {
+    let dz = z2 - z1;
+    if abs(dz) < 1e-3 * height {
+        return exp(-(z1 + z2) / (2.0 * height));
+    }
+    return height * (exp(-z1 / height) - exp(-z2 / height)) / dz;
+}
+
+fn depth_between(a: f32, b: f32, length: f32) -> Depths {
+    let air = lighting.air;
+    let z1 = max(a, 0.0);
+    let z2 = max(b, 0.0);
+    return Depths(
+        air.rayleigh.xyz * (mean_density(air.rayleigh.w, z1, z2) * length),
+        air.mie.xyz * (mean_density(air.heights.x, z1, z2) * length),
+    );
+}
+
+fn transmittance_from_space(z: f32, s: f32) -> vec3<f32> {
+    let air = lighting.air;
+    let d = depth_to_space(z, s);
+    let ozone_mass = 1.0 / sqrt(max(s, 0.0) * max(s, 0.0) + 2.0 * air.ozone.w / air.heights.y);
+    return exp(-(d.r + d.m + air.ozone.xyz * ozone_mass));
+}
+
+// `Atmosphere::in_scattered`, the scatterers a scale height above the ground looked at.
+fn in_scattered(view: vec3<f32>, d: Depths) -> vec3<f32> {
+    let air = lighting.air;
+    let cos_theta = clamp(dot(view, air.sun.xyz), -1.0, 1.0);
+    let rayleigh_phase = 0.75 * (1.0 + cos_theta * cos_theta);
+    let g = air.sun.w;
+    let mie_phase = (1.0 - g * g) / pow(1.0 + g * g - 2.0 * g * cos_theta, 1.5);
+    let total = d.r + d.m;
+    let ground = air.mie.w;
+    let scattered = d.r * rayleigh_phase * transmittance_from_space(ground + air.rayleigh.w, air.sun.z)
+        + d.m * mie_phase * transmittance_from_space(ground + air.heights.x, air.sun.z);
+    let weighted = scattered / max(total, vec3<f32>(1e-12));
+    return air.sunlight.w * air.sunlight.xyz * weighted * (vec3<f32>(1.0) - exp(-total));
+}
+
+// A linear colour in the working space's values.
+fn hand_out(linear: vec3<f32>) -> vec3<f32> {
+    if lighting.linear == 1u {
+        return linear;
+    }
+    return encode_srgb(linear);
+}
+
+// The air's sky along `view` (unit, from the eye).
+fn air_sky(view: vec3<f32>) -> vec3<f32> {
+    return hand_out(in_scattered(view, depth_to_space(lighting.air.mie.w, view.z)));
+}
+
+// `Atmosphere::through_air`: terrain of colour `surface` at `offset` from the pixels' eye.
+fn through_air(surface: vec3<f32>, offset: vec3<f32>) -> vec3<f32> {
+    let air = lighting.air;
+    let from_eye = offset - air.eye.xyz;
+    let d = depth_between(air.eye.w, air.eye.w + from_eye.z, length(from_eye));
+    let kept = exp(-(d.r + d.m));
+    let added = in_scattered(unit_or_up(from_eye), d);
+    var linear = surface;
+    if lighting.linear == 0u {
+        linear = decode_srgb(surface);
+    }
+    return hand_out(linear * kept + added);
+}
+
+// The sky along `dir`, in the working space: the air's, or the plain one.
 fn sky(dir: vec3<f32>) -> vec3<f32> {
+    if lighting.hazy == 1u {
+        return air_sky(dir);
+    }
     let up = clamp(dir.z, 0.0, 1.0);
     let c = mix(lighting.sky_horizon.xyz, lighting.sky_zenith.xyz, sqrt(up));
     if lighting.linear == 1u {
@@ -174,9 +293,27 @@ fn shade(@builtin(global_invocation_id) at: vec3<u32>, @builtin(num_workgroups) 
     let y = lighting.first + k / lighting.width;
     let p = pixels[y * lighting.width + x];
     if (p.flags & TEXEL) == 0u {
-        radiance[k] = vec4<f32>(p.colour, 1.0);
+        if lighting.hazy == 1u {
+            radiance[k] = vec4<f32>(air_sky(p.offset), 1.0);
+        } else {
+            radiance[k] = vec4<f32>(p.colour, 1.0);
+        }
         return;
     }
+    radiance[k] = vec4<f32>(seen(p, x, y), 1.0);
+}
+
+// The terrain's colour at pixel `p` (at `x`, `y`), through the air under haze.
+fn seen(p: Pixel, x: u32, y: u32) -> vec3<f32> {
+    let c = lit(p, x, y);
+    if lighting.hazy == 1u {
+        return through_air(c, p.offset);
+    }
+    return c;
+}
+
+// The terrain's colour at pixel `p` (at `x`, `y`) as lit.
+fn lit(p: Pixel, x: u32, y: u32) -> vec3<f32> {
     let to_eye = unit_or_up(-p.offset);
     var l = lighting.light.xyz;
     if lighting.light.w == 1.0 {
@@ -191,8 +328,7 @@ fn shade(@builtin(global_invocation_id) at: vec3<u32>, @builtin(num_workgroups) 
         sunlit = neighbours_cast_light(x, y);
     }
     if (p.flags & UNDER_WATER) != 0u {
-        radiance[k] = vec4<f32>(water(to_eye, l, sunlit), 1.0);
-        return;
+        return water(to_eye, l, sunlit);
     }
     let albedo = p.colour;
     var c = lighting.ambient.xyz * albedo * p.ambient_share;
@@ -221,5 +357,5 @@ fn shade(@builtin(global_invocation_id) at: vec3<u32>, @builtin(num_workgroups) 
             }
         }
     }
-    radiance[k] = vec4<f32>(c, 1.0);
+    return c;
 }

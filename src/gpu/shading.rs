@@ -2,7 +2,8 @@
 //! invocation a pixel. The host hands over what the CPU's [`shade`](crate::pipeline::shade::shade)
 //! reads at each pixel (its point less the eye in f32, its normals, the light's shares, its
 //! colour) and takes the colours back as the same [`Radiance`], so the two back ends are
-//! compared pixel by pixel. Under haze the CPU shades: the air's sky is not in the shader.
+//! compared pixel by pixel. Under haze the shader also sees the sky and the terrain
+//! through the air, as [`Atmosphere`]'s sky and `through_air` do.
 
 use glam::{DVec3, Vec3};
 use rayon::prelude::*;
@@ -10,13 +11,14 @@ use wgpu::util::DeviceExt;
 
 use super::zbuffers::Stopwatch;
 use super::{Gpu, GpuError};
-use crate::pipeline::eye_pass::GBuffer;
+use crate::look::atmosphere::{
+    Atmosphere, EARTH_RADIUS, MIE_ASYMMETRY, MIE_HEIGHT, OZONE, OZONE_HEIGHT, RAYLEIGH,
+    RAYLEIGH_HEIGHT, SKY_BRIGHTNESS,
+};
 use crate::pipeline::light_pass::LightSource;
 use crate::pipeline::shade::{
-    AmbientShare, Footprints, LightSpace, Lighting, PLAIN_SKY, Radiance, WATER_BODY, WATER_F0,
-    WATER_GLOSS,
+    LightSpace, Lighting, PLAIN_SKY, Radiance, ShadeInputs, WATER_BODY, WATER_F0, WATER_GLOSS,
 };
-use crate::pipeline::shadow::ShadowMask;
 
 /// Invocations a workgroup (`shade.wgsl`).
 const WORKGROUP: u32 = 64;
@@ -46,13 +48,15 @@ const UNDER_WATER: u32 = 4;
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct LightingUniform {
     colours: [[f32; 4]; 8],
+    air: [[f32; 4]; 7],
     width: u32,
     rows: u32,
     first: u32,
     shaded: u32,
     linear: u32,
     sunlit_from: u32,
-    unused: [u32; 2],
+    hazy: u32,
+    unused: u32,
 }
 
 /// The bytes a pixel takes in and out.
@@ -68,24 +72,16 @@ pub(super) fn shading_pipeline(device: &wgpu::Device) -> wgpu::ComputePipeline {
 }
 
 impl Gpu {
-    /// What [`shade`](crate::pipeline::shade::shade) makes of the same inputs, shaded by
-    /// the adapter, and the adapter's milliseconds where it times its compute passes. Not
-    /// under haze (`lighting.atmosphere`).
-    pub fn shade(
-        &self,
-        gbuffer: &GBuffer,
-        mask: &ShadowMask,
-        lighting: &Lighting,
-        colours: &[Vec3],
-        footprints: Option<Footprints>,
-        ambient_share: Option<&AmbientShare>,
-    ) -> Result<(Radiance, Option<f64>), GpuError> {
-        if lighting.atmosphere.is_some() {
-            return Err(self.failure("the GPU's shading has no haze; the CPU shades under it"));
-        }
+    /// What [`shade`](crate::pipeline::shade::shade) makes of the same inputs, and under
+    /// haze [`through_air`](crate::pipeline::shade::through_air) after it, shaded by the
+    /// adapter; and the adapter's milliseconds where it times its compute passes.
+    pub fn shade(&self, inputs: &ShadeInputs) -> Result<(Radiance, Option<f64>), GpuError> {
+        let ShadeInputs {
+            gbuffer, lighting, ..
+        } = *inputs;
         let (width, height) = (gbuffer.width as usize, gbuffer.height as usize);
-        let pixels = pixels(gbuffer, mask, lighting, colours, footprints, ambient_share);
-        let sunlit_from = match footprints.map(|f| f.sunlit) {
+        let pixels = pixels(inputs);
+        let sunlit_from = match inputs.footprints.map(|f| f.sunlit) {
             None => 0,
             Some(None) => 1,
             Some(Some(_)) => 2,
@@ -198,23 +194,31 @@ impl Gpu {
 
 /// What the shader reads at each pixel, chosen as [`shade`](crate::pipeline::shade::shade)
 /// chooses it.
-fn pixels(
-    gbuffer: &GBuffer,
-    mask: &ShadowMask,
-    lighting: &Lighting,
-    colours: &[Vec3],
-    footprints: Option<Footprints>,
-    ambient_share: Option<&AmbientShare>,
-) -> Vec<Pixel> {
+fn pixels(inputs: &ShadeInputs) -> Vec<Pixel> {
+    let &ShadeInputs {
+        gbuffer,
+        mask,
+        lighting,
+        footprints,
+        ..
+    } = inputs;
     let shares = footprints.and_then(|f| f.sunlit);
+    let hazy = lighting.atmosphere.is_some();
     gbuffer
         .texels
         .par_iter()
         .enumerate()
         .map(|(i, texel)| {
-            let colour = colours[i].to_array();
+            let colour = inputs.colours[i].to_array();
             let Some(t) = texel else {
+                // The sky: the air's along the pixel's ray, or the plain one's colour.
+                let ray = if hazy {
+                    (inputs.rays)(i).as_vec3()
+                } else {
+                    Vec3::ZERO
+                };
                 return Pixel {
+                    offset: ray.to_array(),
                     colour,
                     ..Pixel::default()
                 };
@@ -237,7 +241,7 @@ fn pixels(
                 squares: [xx, yy, zz],
                 share: shares.map_or(0.0, |s| s[i]),
                 products: [xy, xz, yz],
-                ambient_share: ambient_share.map_or(1.0, |share| share(point)),
+                ambient_share: inputs.ambient_share.map_or(1.0, |share| share(point)),
                 colour,
                 unused: 0.0,
             }
@@ -264,6 +268,10 @@ fn uniform(
         ),
     };
     LightingUniform {
+        air: lighting
+            .atmosphere
+            .as_ref()
+            .map_or([[0.0; 4]; 7], |air| air_terms(air, eye)),
         colours: [
             light,
             with(lighting.working_light(), m.gloss.max(0.0)),
@@ -280,6 +288,22 @@ fn uniform(
         shaded: shaded as u32,
         linear: (lighting.space == LightSpace::Linear) as u32,
         sunlit_from,
-        unused: [0; 2],
+        hazy: lighting.atmosphere.is_some() as u32,
+        unused: 0,
     }
+}
+
+/// `Air` of `shade.wgsl`: `air`'s terms and the model's constants, the pixels' points
+/// taken from `eye`.
+fn air_terms(air: &Atmosphere, eye: DVec3) -> [[f32; 4]; 7] {
+    let with = |v: DVec3, w: f64| [v.x as f32, v.y as f32, v.z as f32, w as f32];
+    [
+        with(air.mie, air.ground),
+        with(air.sun, MIE_ASYMMETRY),
+        with(air.sunlight, SKY_BRIGHTNESS),
+        with(RAYLEIGH, RAYLEIGH_HEIGHT),
+        with(OZONE, OZONE_HEIGHT),
+        with(air.eye - eye, air.eye.z),
+        [MIE_HEIGHT as f32, EARTH_RADIUS as f32, 0.0, 0.0],
+    ]
 }

@@ -34,40 +34,40 @@ use glam::{DVec3, Vec3};
 use crate::pipeline::shade::LightSpace;
 
 /// Sea-level Rayleigh extinction per metre in red, green and blue.
-const RAYLEIGH: DVec3 = DVec3::new(5.8e-6, 13.5e-6, 33.1e-6);
-const RAYLEIGH_HEIGHT: f64 = 8000.0;
-const MIE_HEIGHT: f64 = 1200.0;
+pub(crate) const RAYLEIGH: DVec3 = DVec3::new(5.8e-6, 13.5e-6, 33.1e-6);
+pub(crate) const RAYLEIGH_HEIGHT: f64 = 8000.0;
+pub(crate) const MIE_HEIGHT: f64 = 1200.0;
 /// Aerosol extinction in red, green and blue relative to 550 nm: (lambda / 550)^-1.3 at 680,
 /// 550 and 440 nm.
 const MIE_COLOUR: DVec3 = DVec3::new(0.759, 1.0, 1.336);
-const MIE_ASYMMETRY: f64 = 0.7;
+pub(crate) const MIE_ASYMMETRY: f64 = 0.7;
 /// The ozone layer's vertical absorption depth in red, green and blue (its Chappuis band,
 /// strongest in the green: what keeps a low sun's sky blue rather than yellow-green), a thin
 /// shell at 25 km.
-const OZONE: DVec3 = DVec3::new(0.0081, 0.0235, 0.0011);
-const OZONE_HEIGHT: f64 = 25_000.0;
+pub(crate) const OZONE: DVec3 = DVec3::new(0.0081, 0.0235, 0.0011);
+pub(crate) const OZONE_HEIGHT: f64 = 25_000.0;
 /// Koschmieder's constant: the visibility is where contrast falls to 2 %, ln(50) = 3.912.
 const KOSCHMIEDER: f64 = 3.912;
-const EARTH_RADIUS: f64 = 6.371e6;
+pub(crate) const EARTH_RADIUS: f64 = 6.371e6;
 /// Scales the sunlight that single scattering sends toward the eye so that the horizon's sky
 /// (whose path saturates every channel) stays just below white with the sun behind the eye.
-const SKY_BRIGHTNESS: f64 = 0.9;
+pub(crate) const SKY_BRIGHTNESS: f64 = 0.9;
 
 /// The atmosphere of a scene: its constituents and the sun shining through it.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Atmosphere {
     /// Sea-level aerosol extinction per metre, red, green and blue.
-    mie: DVec3,
+    pub(crate) mie: DVec3,
     /// Unit vector toward the sun.
-    sun: DVec3,
+    pub(crate) sun: DVec3,
     /// The sunlight above the atmosphere in linear light: the scene's light colour.
-    sunlight: DVec3,
+    pub(crate) sunlight: DVec3,
     /// The eye, in the scene's local frame.
-    eye: DVec3,
+    pub(crate) eye: DVec3,
     /// The height the sky is seen from and the air is lit at: the ground looked at. An eye
     /// high above a large DEM is near space, where the sky would be black; the sky behind
     /// the terrain is the one seen from the terrain, as in a photograph taken there.
-    ground: f64,
+    pub(crate) ground: f64,
     /// Whether colours are handed out sRGB-encoded.
     space: LightSpace,
 }

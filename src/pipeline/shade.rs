@@ -486,19 +486,35 @@ pub struct Footprints<'a> {
     pub sunlit: Option<&'a [f32]>,
 }
 
-/// Shades every pixel of the G-buffer: terrain by the lighting model in the pixel's colour
-/// of `colours` (its ambient term scaled by `ambient_share` where given), with smooth normals
-/// and the light over the pixels' footprints where `footprints` gives them, the rest as sky:
-/// the air's along `rays(pixel)` under haze, else the plain sky `colours` holds.
-pub fn shade(
-    gbuffer: &GBuffer,
-    mask: &ShadowMask,
-    lighting: &Lighting,
-    colours: &[Vec3],
-    footprints: Option<Footprints>,
-    rays: &(dyn Fn(usize) -> DVec3 + Sync),
-    ambient_share: Option<&AmbientShare>,
-) -> Radiance {
+/// What shading reads, made by the stages before it.
+#[derive(Clone, Copy)]
+pub struct ShadeInputs<'a> {
+    pub gbuffer: &'a GBuffer,
+    pub mask: &'a ShadowMask,
+    pub lighting: &'a Lighting,
+    /// Each pixel's colour: the surface's, or the plain sky's.
+    pub colours: &'a [Vec3],
+    /// Where given, smooth normals and the light are taken over the pixels' footprints.
+    pub footprints: Option<Footprints<'a>>,
+    /// The eye's ray through each pixel, along which the air's sky is seen.
+    pub rays: &'a (dyn Fn(usize) -> DVec3 + Sync),
+    /// Where given, scales each point's ambient term.
+    pub ambient_share: Option<&'a AmbientShare<'a>>,
+}
+
+/// Shades every pixel of the G-buffer: terrain by the lighting model in the pixel's colour,
+/// the rest as sky: the air's along the pixel's ray under haze, else the plain sky the
+/// colours hold. The air in front of the terrain is [`through_air`]'s.
+pub fn shade(inputs: &ShadeInputs) -> Radiance {
+    let ShadeInputs {
+        gbuffer,
+        mask,
+        lighting,
+        colours,
+        footprints,
+        rays,
+        ambient_share,
+    } = *inputs;
     let working = Working::new(lighting, ambient_share);
     let pixels = gbuffer
         .texels

@@ -23,8 +23,8 @@ use crate::pipeline::light_pass::{Focus, LightPass, LightSource};
 use crate::pipeline::mesh::{Heights, Mesh};
 use crate::pipeline::raster::Detail;
 use crate::pipeline::shade::{
-    AmbientShare, ColourSettings, Footprints, Lighting, Normals, Radiance, Texture, shade,
-    surface_colours, through_air,
+    AmbientShare, ColourSettings, Footprints, Lighting, Normals, Radiance, ShadeInputs, Texture,
+    shade, surface_colours, through_air,
 };
 use crate::pipeline::shadow::{Samples, ShadowMask, ShadowMethod, SunDisc};
 use crate::pipeline::silhouettes::{cover_outline, outline_pixels};
@@ -598,33 +598,32 @@ impl Pass<'_> {
         let rays = sky_rays(&eye.view, eye.view.width);
         let gbuffer = &eye.gbuffer;
         let backend = self.backend;
-        let (mut radiance, gpu_ms) = self.run.always(Stage::Shading, || {
+        let (mut radiance, gpu_ms, seen_through_air) = self.run.always(Stage::Shading, || {
             let footprints = footprints.as_ref().map(|f| Footprints {
                 normals: &f.normals,
                 sunlit: f.sunlit.as_deref().map(|s| s.as_slice()),
             });
+            let inputs = ShadeInputs {
+                gbuffer,
+                mask,
+                lighting: &lighting,
+                colours,
+                footprints,
+                rays: &rays,
+                ambient_share,
+            };
             match backend {
-                // Under haze the CPU shades: the shader has no air.
+                // The GPU sees the terrain through the air as it shades.
                 #[cfg(feature = "gpu")]
-                Backend::Gpu(gpu) if lighting.atmosphere.is_none() => gpu
-                    .0
-                    .shade(gbuffer, mask, &lighting, colours, footprints, ambient_share)
+                Backend::Gpu(gpu) => (gpu.0.shade(&inputs))
+                    .map(|(radiance, ms)| (radiance, ms, true))
                     .map_err(RenderError::Gpu),
-                _ => Ok::<_, RenderError>((
-                    shade(
-                        gbuffer,
-                        mask,
-                        &lighting,
-                        colours,
-                        footprints,
-                        &rays,
-                        ambient_share,
-                    ),
-                    None,
-                )),
+                _ => Ok::<_, RenderError>((shade(&inputs), None, false)),
             }
         })?;
-        if let Some(air) = &lighting.atmosphere {
+        if let Some(air) = &lighting.atmosphere
+            && !seen_through_air
+        {
             self.run
                 .always(Stage::Haze, || through_air(&mut radiance, gbuffer, air));
         }
