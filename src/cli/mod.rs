@@ -73,8 +73,9 @@ pub enum Command {
         /// The scale of a file without one (default: as in the last run).
         #[command(flatten)]
         heightmap: HeightmapArgs,
-        /// What draws the z-buffers and traces the exact method's shadow rays (`auto`, `gpu`
-        /// or `cpu`, as the Back end menu; default: as in the last run, first `auto`).
+        /// What draws the z-buffers, traces the exact method's shadow rays and shades
+        /// (`auto`, `gpu` or `cpu`, as the Back end menu; default: as in the last run, first
+        /// `auto`).
         #[arg(long, value_parser = choice(&BackendChoice::ALL))]
         backend: Option<BackendChoice>,
     },
