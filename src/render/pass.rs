@@ -569,9 +569,9 @@ impl Pass<'_> {
         Ok(Some(FootprintProducts { normals, sunlit }))
     }
 
-    /// The sky light (when the scene has some), shading (on the GPU where it draws, but
-    /// under haze) and the haze: the sample's colours, and the adapter's milliseconds
-    /// where it shaded and timed them.
+    /// The sky light (when the scene has some), shading and the haze (both on the GPU
+    /// where it draws): the sample's colours, and the adapter's milliseconds where it
+    /// shaded and timed them.
     pub(super) fn shade(
         &mut self,
         light: LightSource,
