@@ -442,20 +442,7 @@ impl GpuHeights {
                 layout: &pipeline.get_bind_group_layout(0),
                 entries: &entries,
             });
-            let mut encoder = device.create_command_encoder(&Default::default());
-            {
-                let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                    label: Some("rays"),
-                    timestamp_writes: stopwatch.as_ref().map(|s| s.compute()),
-                });
-                pass.set_pipeline(pipeline);
-                pass.set_bind_group(0, &group, &[]);
-                pass.dispatch_workgroups(across, down, 1);
-            }
-            if let Some(stopwatch) = &stopwatch {
-                stopwatch.resolve(&mut encoder);
-            }
-            gpu.queue.submit([encoder.finish()]);
+            gpu.submit_compute("rays", pipeline, &group, [across, down], stopwatch.as_ref());
             out
         })?;
         let bytes = gpu.read(&out, out_bytes)?;

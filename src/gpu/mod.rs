@@ -191,6 +191,32 @@ impl Gpu {
         }
     }
 
+    /// Submits one dispatch of `pipeline` over `[across, down]` workgroups with `group`
+    /// bound, timed by `stopwatch` where given.
+    fn submit_compute(
+        &self,
+        label: &str,
+        pipeline: &wgpu::ComputePipeline,
+        group: &wgpu::BindGroup,
+        [across, down]: [u32; 2],
+        stopwatch: Option<&zbuffers::Stopwatch>,
+    ) {
+        let mut encoder = self.device.create_command_encoder(&Default::default());
+        {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some(label),
+                timestamp_writes: stopwatch.map(|s| s.compute()),
+            });
+            pass.set_pipeline(pipeline);
+            pass.set_bind_group(0, group, &[]);
+            pass.dispatch_workgroups(across, down, 1);
+        }
+        if let Some(stopwatch) = stopwatch {
+            stopwatch.resolve(&mut encoder);
+        }
+        self.queue.submit([encoder.finish()]);
+    }
+
     fn failure(&self, reason: impl std::fmt::Display) -> GpuError {
         GpuError::Device {
             adapter: self.adapter.name.clone(),

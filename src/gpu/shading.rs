@@ -168,20 +168,13 @@ impl Gpu {
                     },
                 ],
             });
-            let mut encoder = device.create_command_encoder(&Default::default());
-            {
-                let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                    label: Some("shading"),
-                    timestamp_writes: stopwatch.as_ref().map(|s| s.compute()),
-                });
-                pass.set_pipeline(&self.shading);
-                pass.set_bind_group(0, &group, &[]);
-                pass.dispatch_workgroups(across, down, 1);
-            }
-            if let Some(stopwatch) = &stopwatch {
-                stopwatch.resolve(&mut encoder);
-            }
-            self.queue.submit([encoder.finish()]);
+            self.submit_compute(
+                "shading",
+                &self.shading,
+                &group,
+                [across, down],
+                stopwatch.as_ref(),
+            );
             out
         })?;
         let bytes = self.read(&out, out_bytes)?;
