@@ -171,6 +171,51 @@ fn coarser_blocks_where_the_image_cannot_resolve_them_change_few_pixels() {
     );
 }
 
+/// Where the eye pass drew a block coarser, the G-buffer finds the mesh's own triangle the
+/// pixel's ray meets: on the bundled tile at the default level of detail, no point lies
+/// farther from the ray through its pixel than the level of detail lets a point move (half
+/// a pixel), and nearly all lie on it, even far off where the rays graze the ground (there
+/// the planes of the triangles tried first can meet the ray kilometres away).
+#[test]
+fn a_point_seen_through_a_coarser_block_lies_on_its_pixels_ray() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/N42E001.hgt");
+    let dem = std::sync::Arc::new(load(&path).expect("the bundled tile loads"));
+    let mut renderer = Renderer::new(dem.clone());
+    let scene = Scene {
+        size: [1280, 720],
+        ..Scene::for_dem(&dem)
+    };
+    renderer
+        .render(&scene, &demray::Cancel::never(), &mut |_| {})
+        .expect("renders");
+    let (gbuffer, _) = renderer.last_mask().expect("a render leaves its buffers");
+    let w = gbuffer.width as usize;
+    let radians_per_pixel = 1.0 / (scene.f * f64::from(gbuffer.width));
+    let (mut worst, mut off) = (0.0f64, 0);
+    for (i, texel) in gbuffer.texels.iter().enumerate() {
+        let Some(t) = texel.filter(|t| !t.wall) else {
+            continue;
+        };
+        let ray = gbuffer.view.ray((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
+        let to = t.point - ray.origin;
+        let pixels = (to - ray.dir * to.dot(ray.dir)).length() / (to.length() * radians_per_pixel);
+        worst = worst.max(pixels);
+        off += (pixels > 0.01) as usize;
+    }
+    eprintln!(
+        "{off} points more than 0.01 of a pixel off their rays, the farthest {worst:.3} pixels"
+    );
+    assert!(
+        worst <= scene.lod_error_px,
+        "a point {worst} pixels off its pixel's ray"
+    );
+    assert!(
+        off * 2000 < gbuffer.terrain_pixels,
+        "{off} of {} points off their rays",
+        gbuffer.terrain_pixels
+    );
+}
+
 /// A 2402^2 DEM (the bundled tile resampled, with fine detail) rendered under a memory budget
 /// that the whole grid's mesh alone would break: the mesh is made as large as what is left
 /// of the budget allows, everything the renderer holds after the frame stays inside it, and

@@ -193,17 +193,28 @@ impl GBuffer {
                 Some(_) => {
                     // From the coarse surface down to the mesh: the triangle under the point
                     // seen, then the one under where the ray meets that one's plane, until
-                    // it is the same.
-                    let mut t = mesh.triangle_at(seen_point(view, &ray, sample.nearness));
-                    for _ in 0..REFINEMENTS {
-                        let [a, b, c] = mesh.vertices(t);
+                    // it is the same (the ray meets it). At a grazing angle the planes' hits
+                    // can stray far along the ray without settling: then the triangle kept
+                    // is the one tried that is met nearest the ray.
+                    let mut tried = [mesh.triangle_at(seen_point(view, &ray, sample.nearness));
+                        REFINEMENTS + 1];
+                    let mut settled = None;
+                    for k in 0..REFINEMENTS {
+                        let [a, b, c] = mesh.vertices(tried[k]);
                         let next = mesh.triangle_at(plane_hit(a, b, c, ray.origin, ray.dir));
-                        if next == t {
+                        if next == tried[k] {
+                            settled = Some(next);
                             break;
                         }
-                        t = next;
+                        tried[k + 1] = next;
                     }
-                    t
+                    settled.unwrap_or_else(|| {
+                        let off = |t: &usize| off_ray(mesh.vertices(*t), &ray);
+                        *tried
+                            .iter()
+                            .min_by(|a, b| off(a).total_cmp(&off(b)))
+                            .unwrap_or(&tried[0])
+                    })
                 }
             };
             let corners = mesh.vertices(t);
@@ -368,6 +379,14 @@ fn prefetch_texel(at: (f64, f64), surface: &Surface, dem: &Dem) {
 fn nearest_sample((u, v): (f64, f64), dem: &Dem) -> usize {
     let nearest = |x: f64, n: usize| (x.max(0.0) + 0.5).min(n.saturating_sub(1) as f64) as usize;
     nearest(v, dem.height) * dem.width + nearest(u, dem.width)
+}
+
+/// How far from `ray` the point of triangle `corners` nearest where the ray meets its plane
+/// lies: 0 where the ray passes through the triangle.
+fn off_ray([a, b, c]: [DVec3; 3], ray: &Ray) -> f64 {
+    let [wa, wb, wc] = plane_barycentrics(a, b, c, ray.origin, ray.dir);
+    let to = a * wa + b * wb + c * wc - ray.origin;
+    (to - ray.dir * to.dot(ray.dir)).length()
 }
 
 /// Where the ray meets the plane of (a, b, c); `a` for a ray along the plane.
