@@ -257,6 +257,13 @@ impl MeanNormals {
         scale: f64,
         exact: Vec3,
     ) -> FootprintNormal {
+        let exact_normal = FootprintNormal::of(exact);
+        // Within a sample for certain (with room for the f32 normal's rounding): the rays
+        // need not be traced, as for most pixels of a still's narrowed samples.
+        let reach = view.footprint_reach(p, exact.as_dvec3(), scale) * (1.0 + 1e-4);
+        if reach < self.cell[0].min(self.cell[1]) {
+            return exact_normal;
+        }
         let (u, v) = self.sample_coordinates(p);
         // Ray differentials in samples (v south); edge-on, or behind, the footprint is as long
         // as the terrain.
@@ -275,9 +282,8 @@ impl MeanNormals {
         let length = |(x, y): (f64, f64)| (x * x + y * y).sqrt();
         let (la, lb) = (length(a), length(b));
         let (major, minor, major_len) = if la >= lb { (a, b, la) } else { (b, a, lb) };
-        let exact = FootprintNormal::of(exact);
         if major_len <= 1.0 {
-            return exact;
+            return exact_normal;
         }
         // Boxes along the longer axis, each bounding its slice of the parallelogram.
         let probes = ((major_len / la.min(lb).max(1e-9)).ceil() as usize).clamp(1, MAX_PROBES);
@@ -293,7 +299,7 @@ impl MeanNormals {
         }
         let filtered = FootprintNormal::from_moments(&mean);
         // From the exact normal at a sample's width to the filtered one at two.
-        exact.lerp(filtered, ((major_len - 1.0) as f32).min(1.0))
+        exact_normal.lerp(filtered, ((major_len - 1.0) as f32).min(1.0))
     }
 
     /// The normals under every pixel of `gbuffer` seen through regions `scale` pixels wide

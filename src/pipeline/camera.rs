@@ -286,6 +286,26 @@ impl View {
         if step.is_nan() { f64::INFINITY } else { step }
     }
 
+    /// The most metres that either side of [`View::footprint_on_plane`]'s parallelogram
+    /// at `p` on the plane with unit `normal` can span, without tracing its rays: infinite
+    /// where the plane is seen within the rays' angle of edge-on, or the view is orthographic.
+    /// The rays leave the eye at most `scale` / (f W) radians from the ray through `p`,
+    /// which meets the plane at the grazing angle b; by the law of sines a side is then at
+    /// most D sin(d) / sin(b - d) long, D the distance to `p` and d that angle.
+    pub fn footprint_reach(&self, p: DVec3, normal: DVec3, scale: f64) -> f64 {
+        let Projection::Perspective { .. } = self.projection else {
+            return f64::INFINITY;
+        };
+        let to_p = p - self.origin;
+        let distance = to_p.length();
+        let angle = scale / self.scale()[0].min(self.scale()[1]);
+        let grazing = (normal.dot(to_p).abs() / distance).min(1.0).asin();
+        if !(grazing > angle && distance > 0.0) {
+            return f64::INFINITY;
+        }
+        distance * angle.sin() / (grazing - angle).sin()
+    }
+
     /// Where the rays `scale` pixels right of and below image point (sx, sy) meet the plane
     /// through `p` with `normal`, as offsets from `p` (ray differentials): the sides of the
     /// parallelogram that a region `scale` pixels wide there covers. None for a ray that runs
@@ -418,6 +438,44 @@ mod tests {
         // The target is in the middle of the image.
         let (cx, cy, _) = v.project(DVec3::ZERO).unwrap();
         assert!((cx - 320.0).abs() < 1e-9 && (cy - 240.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_footprints_reach_bounds_its_traced_sides() {
+        let v = oblique().jittered([0.3, 0.7]);
+        let (mut tightest, mut grazing_seen) = (f64::INFINITY, false);
+        // Pixels across the image, planes from facing the eye to nearly edge-on.
+        for (k, (sx, sy)) in [(0.5, 0.5), (320.5, 240.5), (639.5, 100.5), (20.5, 479.5)]
+            .into_iter()
+            .enumerate()
+        {
+            let ray = v.ray(sx, sy);
+            let p = ray.origin + ray.dir * (60.0 + 40.0 * k as f64);
+            for tilt in [0.0f64, 0.5, 1.0, 1.3, 1.5, 1.565, 1.5705] {
+                for turn in [0.0f64, 1.0, 2.5, 4.0] {
+                    // A normal `tilt` radians from the ray back toward the eye.
+                    let side = ray.dir.any_orthonormal_pair();
+                    let across = side.0 * turn.cos() + side.1 * turn.sin();
+                    let normal = -ray.dir * tilt.cos() + across * tilt.sin();
+                    for scale in [1.0, 0.25] {
+                        let reach = v.footprint_reach(p, normal, scale);
+                        let sides = v.footprint_on_plane((sx, sy), p, normal, scale);
+                        let longest = sides
+                            .iter()
+                            .map(|s| s.map_or(f64::INFINITY, |s| s.length()))
+                            .fold(0.0, f64::max);
+                        assert!(longest <= reach, "{longest} > {reach} at tilt {tilt}");
+                        if tilt <= 1.3 {
+                            tightest = tightest.min(longest / reach);
+                        }
+                        grazing_seen |= reach.is_infinite();
+                    }
+                }
+            }
+        }
+        // A bound that is useful: at most twice the longer side for planes up to 75 degrees
+        // from facing the eye; within the rays' angle of edge-on there is none.
+        assert!(tightest > 0.5 && grazing_seen, "{tightest}");
     }
 
     #[test]
