@@ -74,7 +74,7 @@ pub struct SampleRow {
 }
 
 /// The view at rest after `samples` of its refinement (0: the change's one-sample frame),
-/// `ms` after the change; `shown` where the viewer shows this picture.
+/// `ms` of the viewer's work after the change; `shown` where the viewer shows this picture.
 #[derive(Clone, Debug, Serialize)]
 pub struct RestRow {
     pub samples: u32,

@@ -298,7 +298,9 @@ pub(super) fn samples(
 /// jittered samples one at a time on a renderer sharing what that frame made (the viewer's
 /// Samples at rest, 4 x 4 by default), each picture the viewer would show
 /// ([`Accumulation::image_at_rest`]) measured against the truth with the milliseconds since
-/// the change.
+/// the change. The clock runs only over the viewer's own work: the renders, and the mean of
+/// the pictures it shows; the errors measured here, and the means of the samples it does not
+/// show, are left out of it.
 pub(super) fn at_rest(
     r: &mut Renderer,
     base: &Scene,
@@ -309,9 +311,10 @@ pub(super) fn at_rest(
     r.forget_frame();
     let start = Instant::now();
     let frame = r.render(base, &never, &mut |_| {})?;
+    let mut viewer_ms = start.elapsed().as_secs_f64() * 1e3;
     let mut rows = vec![RestRow {
         samples: 0,
-        ms: start.elapsed().as_secs_f64() * 1e3,
+        ms: viewer_ms,
         shown: true,
         picture: truth.error_of(&frame.image),
     }];
@@ -323,13 +326,17 @@ pub(super) fn at_rest(
     let of = per_side * per_side;
     let mut accumulation = Accumulation::new(scene.size);
     for k in 0..of {
+        let start = Instant::now();
         refining.render_sample(&scene, k, &mut accumulation, &never, &mut |_| {})?;
+        let rendered = start.elapsed();
         let image =
             accumulation.image_at_rest(&frame.samples, of, scene.exposure, scene.light_space);
+        let shown = worth_showing(k + 1, of);
+        viewer_ms += if shown { start.elapsed() } else { rendered }.as_secs_f64() * 1e3;
         rows.push(RestRow {
             samples: k + 1,
-            ms: start.elapsed().as_secs_f64() * 1e3,
-            shown: worth_showing(k + 1, of),
+            ms: viewer_ms,
+            shown,
             picture: truth.error_of(&image),
         });
     }
