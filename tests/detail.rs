@@ -14,6 +14,12 @@ use demray::pipeline::surface::Surface;
 use demray::render::Renderer;
 use demray::scene::{DEFAULT_LOD_ERROR_PX, Scene};
 
+/// The bundled Pyrenees tile.
+fn bundled_tile() -> std::sync::Arc<demray::dem::Dem> {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/N42E001.hgt");
+    std::sync::Arc::new(load(&path).expect("the bundled tile loads"))
+}
+
 #[test]
 fn fans_on_flat_ground_draw_fewer_triangles_and_change_no_pixel() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/n57_coast.tif");
@@ -94,8 +100,7 @@ fn fans_on_flat_ground_draw_fewer_triangles_and_change_no_pixel() {
 /// sees the same point of the mesh.
 #[test]
 fn coarser_blocks_where_the_image_cannot_resolve_them_change_few_pixels() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/N42E001.hgt");
-    let dem = std::sync::Arc::new(load(&path).expect("the bundled tile loads"));
+    let dem = bundled_tile();
     let mut renderer = Renderer::new(dem.clone());
     let base = Scene {
         size: [640, 360],
@@ -178,8 +183,7 @@ fn coarser_blocks_where_the_image_cannot_resolve_them_change_few_pixels() {
 /// the planes of the triangles tried first can meet the ray kilometres away).
 #[test]
 fn a_point_seen_through_a_coarser_block_lies_on_its_pixels_ray() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/N42E001.hgt");
-    let dem = std::sync::Arc::new(load(&path).expect("the bundled tile loads"));
+    let dem = bundled_tile();
     let mut renderer = Renderer::new(dem.clone());
     let scene = Scene {
         size: [1280, 720],
@@ -228,10 +232,7 @@ fn a_2402_square_frame_stays_inside_a_memory_budget_a_whole_grid_mesh_would_brea
     use demray::render::Renderer;
     use demray::scene::Scene;
 
-    let tile = demray::dem::format::load(
-        &Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/N42E001.hgt"),
-    )
-    .expect("the bundled tile loads");
+    let tile = bundled_tile();
     let dem =
         Arc::new(demray::measure::synthetic::with_fine_detail(&tile, 2402, 3.0).expect("made"));
     let scene = Scene {
@@ -299,8 +300,7 @@ fn a_2402_square_frame_stays_inside_a_memory_budget_a_whole_grid_mesh_would_brea
 
 #[test]
 fn the_bundled_tiles_surface_held_over_its_samples_is_its_surface_within_a_centimetre() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/N42E001.hgt");
-    let dem = std::sync::Arc::new(load(&path).expect("the tile loads"));
+    let dem = bundled_tile();
     let (full, compact) = (Surface::fit(&dem), Surface::fit_over_samples(&dem));
     // Mountains at 3 arc-seconds: their net's differences from the samples reach hundreds of
     // metres on a few cliffs, kept whole, and a few metres elsewhere.

@@ -298,7 +298,8 @@ impl View {
         };
         let to_p = p - self.origin;
         let distance = to_p.length();
-        let angle = scale / self.scale()[0].min(self.scale()[1]);
+        let [scale_x, scale_y] = self.scale();
+        let angle = scale / scale_x.min(scale_y);
         let grazing = (normal.dot(to_p).abs() / distance).min(1.0).asin();
         if !(grazing > angle && distance > 0.0) {
             return f64::INFINITY;
