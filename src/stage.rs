@@ -96,7 +96,7 @@ stages! {
     GpuShadowRays => "gpu_shadow_rays",
     /// The shadow decision per pixel.
     Shadows => "shadows",
-    /// The summed-area table of the terrain's normals that shading reads at each pixel's footprint:
+    /// The pyramid of the terrain's normals that shading reads at each pixel's footprint:
     /// depends on the DEM and the exaggeration alone.
     NormalTable => "normal_table",
     /// The mean normal under every pixel's footprint: neither a light nor a material change

@@ -122,7 +122,7 @@ fn the_bench_upsamples_with_fine_detail_and_reports_the_making_and_the_memory() 
         // surface's net in f32 4 (half precision only from 8192^2), the maximum mipmap's
         // maxima and minima 1.4 (a third and a 48th of the heights), the mesh's 52 a vertex
         // across the stages it feeds (`MESH_BYTES_PER_VERTEX` in src/render), and the
-        // normals' summed-area table 72 a cell (`TABLE_CELL_BYTES`); 50 leaves half as much
+        // normals' pyramid 48 a cell (`TABLE_CELL_BYTES`); 50 leaves half as much
         // again for the allocator and what making the DEM holds for a moment.
         assert!(
             (4.0 * heights..=50.0 * heights).contains(&added),

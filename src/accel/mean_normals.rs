@@ -10,10 +10,12 @@
 //! takes the mean of its clamp. The mean's length, under 1 where the slopes vary, widens the
 //! specular lobe (Toksvig).
 //!
-//! The moments are summed over the DEM's cells in a summed-area table, so that the mean over
-//! any box is exact. A pixel's footprint on the terrain (by ray differentials against the
-//! plane of the surface there) is read as boxes along its longer axis, as GPUs read a texture
-//! anisotropically.
+//! The moments' means over the DEM's cells, and over blocks of 2 x 2, 4 x 4, ... of them,
+//! make a pyramid, a mipmap in f32 as a GPU would hold it. A pixel's footprint on the
+//! terrain (by ray differentials against the plane of the surface there) is read as boxes
+//! along its longer axis, each trilinearly from the levels of its size, as GPUs read a
+//! texture anisotropically. (A summed-area table gives each box's exact mean, but needs f64,
+//! which WGSL lacks, twice the bytes, and sixteen cells a box.)
 
 use glam::{DVec3, Vec3};
 use rayon::prelude::*;
@@ -25,17 +27,18 @@ use crate::pipeline::surface::Surface;
 use crate::support::prefetch;
 
 /// The most probes along a footprint's longer axis: a longer one is read blurrier across.
-const MAX_PROBES: usize = 8;
+pub const MAX_PROBES: usize = 8;
 
-/// The most cells the summed-area table holds (72 bytes each, 1.2 GB, and within its share of
-/// the memory budget): a larger DEM's is made over blocks of 2 x 2, 4 x 4, ... cells. A
-/// footprint narrower than a block reads the block's mean, too smooth: at 20000^2 blocks of
+/// The most texels the pyramid's finest level holds (0.8 GB with the coarser levels, and
+/// within its share of the memory budget): a larger DEM's is made over blocks of 2 x 2,
+/// 4 x 4, ... cells. A footprint narrower than a block reads the blocks' means, too smooth: at 20000^2 blocks of
 /// 16 x 16 left the default 3.48 grey levels from the truth (8 x 8 samples), and 2.82 at
 /// 4 x 4 samples a pixel; blocks of 8 x 8, 2.67 and 1.23.
 const MOST_TABLE_CELLS: usize = 1 << 24;
 
-/// The bytes a cell of the table takes.
-pub const TABLE_CELL_BYTES: u64 = std::mem::size_of::<Moments>() as u64;
+/// The bytes a cell of the finest level takes with its share of the coarser levels: 36, and
+/// a third more.
+pub const TABLE_CELL_BYTES: u64 = 48;
 
 /// A normal's moments: n (x, y, z), then n n^T (xx, yy, zz, xy, xz, yz).
 type Moments = [f64; 9];
@@ -104,97 +107,112 @@ pub struct MeanNormals {
     width: usize,
     height: usize,
     cell: [f64; 2],
-    /// The table's cells are blocks of 2^level x 2^level of the DEM's.
-    level: u32,
-    /// Cells of the table along each side.
-    cols: usize,
-    rows: usize,
-    /// The sums of the cells' normals' moments above and left of each corner, (cols + 1) x
-    /// (rows + 1): exact in f64 for any box.
-    sums: Vec<Moments>,
+    /// The finest level's texels are blocks of 2^base x 2^base of the DEM's cells.
+    base: u32,
+    /// The mean moments over each texel, finest first, each level's texel the mean of the
+    /// (at most) 2 x 2 below it, down to one texel.
+    levels: Vec<Level>,
+}
+
+/// A level of the pyramid: its texels' mean moments (n, then xx, yy, zz, xy, xz, yz), in
+/// f32 (moments of unit vectors, whose means need no more), row by row.
+pub struct Level {
+    pub cols: usize,
+    pub rows: usize,
+    pub texels: Vec<[f32; 9]>,
 }
 
 impl crate::stage::Bytes for MeanNormals {
     fn bytes(&self) -> usize {
-        crate::stage::bytes_of(&self.sums)
+        self.levels
+            .iter()
+            .map(|l| crate::stage::bytes_of(&l.texels))
+            .sum()
     }
 }
 
 impl MeanNormals {
-    /// The table of the normals of `dem` at `exaggeration`, in at most `most_bytes` (and
-    /// 2^24 cells): of `surface`, its fit, where the table holds the DEM's own cells (each cell the mean of the surface's normals at its
-    /// four Gauss points), else of the cells' mean slopes.
+    /// The pyramid of the normals of `dem` at `exaggeration`, in at most `most_bytes` (and
+    /// 2^24 finest texels): of `surface`, its fit, where the finest level holds the DEM's
+    /// own cells (each cell the mean of the surface's normals at its four Gauss points), else
+    /// of the cells' mean slopes.
     pub fn build(dem: &Dem, surface: &Surface, exaggeration: f64, most_bytes: u64) -> MeanNormals {
         let [cells_x, cells_y] = [dem.width.max(2) - 1, dem.height.max(2) - 1];
         let most_cells = MOST_TABLE_CELLS.min((most_bytes / TABLE_CELL_BYTES) as usize);
-        let mut level = 0;
-        while level < 62 && (cells_x >> level).max(1) * (cells_y >> level).max(1) > most_cells {
-            level += 1;
+        let mut base = 0;
+        while base < 62 && (cells_x >> base).max(1) * (cells_y >> base).max(1) > most_cells {
+            base += 1;
         }
-        let block = 1usize << level;
+        // The DEM's cells under texel i of a level of blocks `block` wide, along a side of n.
+        let span = |i: usize, block: usize, n: usize| i * block..((i + 1) * block).min(n);
+        let block = 1usize << base;
         let (cols, rows) = (cells_x.div_ceil(block), cells_y.div_ceil(block));
-        // Each row of blocks summed along itself, in parallel; then down the columns.
-        let mut sums = vec![[0.0f64; 9]; (cols + 1) * (rows + 1)];
-        sums[cols + 1..]
-            .par_chunks_mut(cols + 1)
+        let mut texels = vec![[0.0f32; 9]; cols * rows];
+        texels
+            .par_chunks_mut(cols.max(1))
             .enumerate()
             .for_each(|(j, row)| {
-                let mut along = [0.0f64; 9];
-                for i in 0..cols {
+                for (i, texel) in row.iter_mut().enumerate() {
                     let mut sum = [0.0f64; 9];
-                    for r in j * block..((j + 1) * block).min(cells_y) {
-                        for c in i * block..((i + 1) * block).min(cells_x) {
-                            sum = add(sum, &cell_moments(surface, dem, exaggeration, level, c, r));
+                    for r in span(j, block, cells_y) {
+                        for c in span(i, block, cells_x) {
+                            sum = add(sum, &cell_moments(surface, dem, exaggeration, base, c, r));
                         }
                     }
-                    // Per unit of the block's area: a block cut by the edge counts whole.
-                    let area = (((j + 1) * block).min(cells_y) - j * block)
-                        * (((i + 1) * block).min(cells_x) - i * block);
-                    along = add(along, &sum.map(|m| m / area as f64));
-                    row[i + 1] = along;
+                    let area = span(i, block, cells_x).len() * span(j, block, cells_y).len();
+                    *texel = sum.map(|m| (m / area as f64) as f32);
                 }
             });
-        for j in 1..=rows {
-            for i in 0..=cols {
-                let above = sums[(j - 1) * (cols + 1) + i];
-                let here = &mut sums[j * (cols + 1) + i];
-                *here = add(*here, &above);
-            }
+        let mut levels = vec![Level { cols, rows, texels }];
+        while let Some(below) = levels.last().filter(|l| l.cols > 1 || l.rows > 1) {
+            // Each texel the mean of those below it, weighted by the cells each covers (a
+            // texel cut by the DEM's edge covers fewer).
+            let k = levels.len();
+            let (below_block, block) = (
+                1usize << (base as usize + k - 1),
+                1usize << (base as usize + k),
+            );
+            let (cols, rows) = (below.cols.div_ceil(2), below.rows.div_ceil(2));
+            let mut texels = vec![[0.0f32; 9]; cols * rows];
+            texels
+                .par_chunks_mut(cols)
+                .enumerate()
+                .for_each(|(j, row)| {
+                    for (i, texel) in row.iter_mut().enumerate() {
+                        let mut sum = [0.0f64; 9];
+                        for bj in (2 * j)..(2 * j + 2).min(below.rows) {
+                            for bi in (2 * i)..(2 * i + 2).min(below.cols) {
+                                let cells = span(bi, below_block, cells_x).len()
+                                    * span(bj, below_block, cells_y).len();
+                                let m = &below.texels[bj * below.cols + bi];
+                                for (s, m) in sum.iter_mut().zip(m) {
+                                    *s += *m as f64 * cells as f64;
+                                }
+                            }
+                        }
+                        let area = span(i, block, cells_x).len() * span(j, block, cells_y).len();
+                        *texel = sum.map(|m| (m / area as f64) as f32);
+                    }
+                });
+            levels.push(Level { cols, rows, texels });
         }
         MeanNormals {
             width: dem.width,
             height: dem.height,
             cell: dem.cell_size,
-            level,
-            cols,
-            rows,
-            sums,
+            base,
+            levels,
         }
     }
 
-    /// Where the table's sum up to (x, y) in its cells is read, bilinearly: the index of its
-    /// cell's first corner, and the weights of the corners (that one, the next along the
-    /// row, then the two below). Exact for the cells' piecewise constant normals, whose
-    /// integral is bilinear within each cell.
-    fn corners_of(&self, (x, y): (f64, f64)) -> (usize, [f64; 4]) {
-        let x = x.clamp(0.0, self.cols as f64);
-        let y = y.clamp(0.0, self.rows as f64);
-        let (i, j) = (
-            (x as usize).min(self.cols.saturating_sub(1)),
-            (y as usize).min(self.rows.saturating_sub(1)),
-        );
-        let (fx, fy) = (x - i as f64, y - j as f64);
-        let weights = [
-            (1.0 - fx) * (1.0 - fy),
-            fx * (1.0 - fy),
-            (1.0 - fx) * fy,
-            fx * fy,
-        ];
-        (j * (self.cols + 1) + i, weights)
-    }
-
     /// Adds `weight` times the mean moments over the box of sample coordinates centred on
-    /// (u, v) with half-sides (hu, hv), cut to the grid, to `acc`.
+    /// (u, v) with half-sides (hu, hv) to `acc`: read, as a texture is, bilinearly (the
+    /// edge's texels held beyond it) from the two levels whose texels are nearest the box's
+    /// shorter half-side, so that the tent of a bilinear read spans the box across. (The
+    /// probes along a footprint cut its longer side.) On the bundled tile's default frame,
+    /// against 8 x 8 exact samples over the whole image, that read is 2.08 grey levels RMSE; levels by the longer
+    /// side 2.18, by the whole longer side 3.33; the exact box means of a summed-area table
+    /// 2.22.
     fn add_box_mean(
         &self,
         acc: &mut Moments,
@@ -202,43 +220,88 @@ impl MeanNormals {
         (hu, hv): (f64, f64),
         weight: f64,
     ) {
-        let scale = (1u64 << self.level) as f64;
-        let clip = |c: f64, most: usize| (c / scale).clamp(0.0, most as f64);
-        // At least a table cell wide, so that a thin box stays an average of something.
-        let (hu, hv) = (hu.max(scale / 2.0), hv.max(scale / 2.0));
-        let (x0, x1) = (clip(u - hu, self.cols), clip(u + hu, self.cols));
-        let (y0, y1) = (clip(v - hv, self.rows), clip(v + hv, self.rows));
-        let area = (x1 - x0) * (y1 - y0);
-        if area <= 1e-12 {
-            *acc = add(*acc, &moments(DVec3::Z).map(|m| m * weight));
-            return;
-        }
-        // The box's sum from the sums up to its four corners, whose sixteen cells of the table
-        // are asked for together: on a large table each is a cache miss of its own. A cell's
-        // 72 bytes of 8-byte values span at most two lines, its first value's and its last's.
-        let below = self.cols + 1;
-        let reads = [(x1, y1), (x0, y1), (x1, y0), (x0, y0)].map(|p| self.corners_of(p));
-        for (row, _) in reads {
-            for cell in [row, row + 1, row + below, row + below + 1] {
-                prefetch::line_of(&self.sums[cell][0]);
-                prefetch::line_of(&self.sums[cell][8]);
+        let finest = self.finest_texel();
+        let top = (self.levels.len() - 1) as f64;
+        // (A NaN side, of a degenerate box, reads the finest level.)
+        let lod = (hu.min(hv) / finest).max(1.0).log2().min(top);
+        let level = lod as usize;
+        let t = lod - level as f64;
+        let finer = self.bilinear(level, finest * (1u64 << level) as f64, (u, v), 1.0 - t);
+        let coarser =
+            (t > 0.0).then(|| self.bilinear(level + 1, finest * (2u64 << level) as f64, (u, v), t));
+        // The texels asked for together: on a large DEM each is a cache miss of its own.
+        let reads = [Some(finer), coarser];
+        for (l, texels, _) in reads.iter().flatten() {
+            for &k in texels {
+                prefetch::run(&self.levels[*l].texels[k][..]);
             }
         }
-        let weight = weight / area;
-        for ((row, w), sign) in reads.into_iter().zip([1.0, -1.0, -1.0, 1.0]) {
-            let w = w.map(|w| w * weight * sign);
-            let (above, below) = (&self.sums[row..row + 2], &self.sums[row + below..]);
-            for (k, sum) in acc.iter_mut().enumerate() {
-                *sum += w[0] * above[0][k]
-                    + w[1] * above[1][k]
-                    + w[2] * below[0][k]
-                    + w[3] * below[1][k];
+        for (l, texels, weights) in reads.into_iter().flatten() {
+            for (k, w) in texels.into_iter().zip(weights) {
+                let w = w * weight;
+                for (sum, m) in acc.iter_mut().zip(&self.levels[l].texels[k]) {
+                    *sum += w * *m as f64;
+                }
             }
         }
     }
 
+    /// The four texels of `level`, each `size` samples wide, around (u, v) in sample
+    /// coordinates, with their bilinear weights times `weight`.
+    fn bilinear(
+        &self,
+        level: usize,
+        size: f64,
+        (u, v): (f64, f64),
+        weight: f64,
+    ) -> (usize, [usize; 4], [f64; 4]) {
+        let Level { cols, rows, .. } = self.levels[level];
+        let at = |c: f64, n: usize| {
+            let x = (c / size - 0.5).clamp(0.0, (n - 1) as f64);
+            let i = (x as usize).min(n.saturating_sub(2));
+            (i, (i + 1).min(n - 1), x - i as f64)
+        };
+        let (i0, i1, fx) = at(u, cols);
+        let (j0, j1, fy) = at(v, rows);
+        (
+            level,
+            [
+                j0 * cols + i0,
+                j0 * cols + i1,
+                j1 * cols + i0,
+                j1 * cols + i1,
+            ],
+            [
+                (1.0 - fx) * (1.0 - fy) * weight,
+                fx * (1.0 - fy) * weight,
+                (1.0 - fx) * fy * weight,
+                fx * fy * weight,
+            ],
+        )
+    }
+
+    /// The levels, finest first, for a GPU to read as [`Self::under_pixels`] does.
+    pub fn levels(&self) -> &[Level] {
+        &self.levels
+    }
+
+    /// The finest level's texel side, in samples.
+    pub fn finest_texel(&self) -> f64 {
+        (1u64 << self.base) as f64
+    }
+
+    /// Metres between samples, east and north.
+    pub fn cell(&self) -> [f64; 2] {
+        self.cell
+    }
+
+    /// The most samples a footprint spans along either axis.
+    pub fn longest_footprint(&self) -> f64 {
+        (self.width + self.height) as f64
+    }
+
     /// Where a point of the local frame lies in sample coordinates (u east, v south).
-    fn sample_coordinates(&self, p: DVec3) -> (f64, f64) {
+    pub fn sample_coordinates(&self, p: DVec3) -> (f64, f64) {
         let (half_u, half_v) = (
             (self.width.max(1) - 1) as f64 / 2.0,
             (self.height.max(1) - 1) as f64 / 2.0,
@@ -267,7 +330,7 @@ impl MeanNormals {
         let (u, v) = self.sample_coordinates(p);
         // Ray differentials in samples (v south); edge-on, or behind, the footprint is as long
         // as the terrain.
-        let most = (self.width + self.height) as f64;
+        let most = self.longest_footprint();
         let in_samples = |d: Option<DVec3>| match d {
             Some(d) => (
                 (d.x / self.cell[0]).clamp(-most, most),
@@ -413,7 +476,7 @@ mod tests {
                 let m = FootprintNormal::from_moments(
                     &normals.box_mean((17.3, 8.6), (half, half * 0.5)),
                 );
-                let level = normals.level;
+                let level = normals.base;
                 assert!(
                     (m.mean - n).length() < 1e-5,
                     "level {level}, half side {half}: {m:?}"
@@ -432,7 +495,7 @@ mod tests {
         let most_bytes = 64 * 32 * TABLE_CELL_BYTES;
         let normals =
             MeanNormals::build(&dem, &Surface::fit(&furrows(8, 8, 10.0)), 1.0, most_bytes);
-        assert_eq!(normals.level, 1);
+        assert_eq!(normals.base, 1);
         // Blocks of 2 x 2 cells: one up, one down. Their mean normal points up, shortened to
         // cos 45 degrees, where either leans by 45 degrees.
         let m = FootprintNormal::from_moments(&normals.box_mean((60.0, 30.0), (4.0, 4.0)));
@@ -455,7 +518,10 @@ mod tests {
         let dem = Dem::from_heights(4097, 4099, vec![0.0; 4097 * 4099], [1.0, 1.0]);
         let surface = Surface::fit(&Dem::from_heights(8, 8, vec![0.0; 64], [1.0, 1.0]));
         let normals = MeanNormals::build(&dem, &surface, 1.0, u64::MAX);
-        assert_eq!((normals.level, normals.cols, normals.rows), (1, 2048, 2049));
+        assert_eq!(
+            (normals.base, normals.levels[0].cols, normals.levels[0].rows),
+            (1, 2048, 2049)
+        );
         let m = FootprintNormal::from_moments(&normals.box_mean((100.0, 100.0), (3.0, 3.0)));
         assert!((m.mean - Vec3::Z).length() < 1e-9);
     }

@@ -2,8 +2,8 @@
 //!
 //! - [`mesh_bvh`]: a bounding volume hierarchy over the mesh's triangles, following its grid;
 //!   the exact rays of the `exact`, `hybrid` and `horizon` methods and the reference walk it.
-//! - [`mean_normals`]: a summed-area table of the terrain's normals, read at each pixel's
-//!   footprint so that one sample a pixel shades what the pixel covers.
+//! - [`mean_normals`]: a pyramid (mipmap) of the terrain's normals' moments, read at each
+//!   pixel's footprint so that one sample a pixel shades what the pixel covers.
 //! - [`max_mipmap`]: the maximum (and minimum) mipmap over the DEM's samples, built once per
 //!   DEM (Tevs et al. 2008).
 //! - [`sample_grid`]: the triangulated grid of samples, whose rays from the eye and towards

@@ -81,7 +81,7 @@ impl PyramidSettings {
         }
     }
 }
-/// The summed-area table of the normals, at the scene's exaggeration.
+/// The pyramid of the normals, at the scene's exaggeration.
 #[derive(Clone, Debug, PartialEq)]
 pub(super) struct NormalTableSettings {
     pub(super) exaggeration: f64,

@@ -41,7 +41,7 @@ use super::keys::{
     ShadowSettings, ShadowSource, SunRaySettings, SunSettings,
 };
 
-/// The normals' summed-area table takes at most this share of the memory budget (beyond it,
+/// The normals' pyramid takes at most this share of the memory budget (beyond it,
 /// it is made over blocks of cells).
 const NORMAL_TABLE_SHARE: u64 = 8;
 
