@@ -100,8 +100,11 @@ stages! {
     /// depends on the DEM and the exaggeration alone.
     NormalTable => "normal_table",
     /// The mean normal under every pixel's footprint: neither a light nor a material change
-    /// reruns it.
+    /// reruns it. Not on the GPU back end where the pyramid fits it: shading reads them there.
     FootprintNormals => "footprint_normals",
+    /// The normals' pyramid copied to the GPU, which shading reads each pixel's footprint
+    /// from there (the GPU back end only).
+    GpuNormalTable => "gpu_normal_table",
     /// The share of every pixel's footprint the sun reaches, where a cast shadow's edge may
     /// cross it (the default method under a sun): neither a material change nor the normals
     /// rerun it.

@@ -560,12 +560,14 @@ fn samples_at_rest_drawn_by_the_gpu_reach_the_cpus_still() {
 /// tile's G-buffer and shadow mask from the CPU, its footprints' normals and shares of the
 /// sun, shaded under lights and materials that take every branch of `shade.wgsl` (display
 /// and linear light, water, a point light, flat normals, faces turned away taking their
-/// neighbours' light, sky light), colour for colour.
+/// neighbours' light, sky light), colour for colour; and with the footprints' normals read
+/// by the GPU from the pyramid as it shades.
 #[test]
 #[ignore = "needs a Vulkan driver (mesa-vulkan-drivers)"]
 fn the_gpus_shading_gives_the_cpus_colours() {
     use demray::accel::mean_normals::MeanNormals;
     use demray::accel::sun_sweep::SunSweep;
+    use demray::gpu::GpuNormalTable;
     use demray::look::atmosphere::Atmosphere;
     use demray::pipeline::footprint_shadows::{FootprintLight, sunlit_over_footprints};
     use demray::pipeline::light_pass::LightSource;
@@ -601,8 +603,10 @@ fn the_gpus_shading_gives_the_cpus_colours() {
         std::path::Path::new("ramp.txt"),
     )
     .expect("a ramp");
-    let normals = MeanNormals::build(&dem, renderer.surface(), 1.0, u64::MAX)
-        .under_pixels(&gbuffer, 1.0, None);
+    let table = MeanNormals::build(&dem, renderer.surface(), 1.0, u64::MAX);
+    let normals = table.under_pixels(&gbuffer, 1.0, None);
+    // Over blocks of 16 x 16 cells: a pyramid small enough for the device of a few rows.
+    let small_table = MeanNormals::build(&dem, renderer.surface(), 1.0, 400_000);
     let light = FootprintLight {
         scale: 1.0,
         disc: SunDisc::degrees(0.0),
@@ -651,7 +655,7 @@ fn the_gpus_shading_gives_the_cpus_colours() {
         ..lighting
     };
     let footprints = |shared: bool| Footprints {
-        normals: &normals,
+        normals: Some(&normals),
         sunlit: shared.then_some(shares.as_slice()),
     };
     let cases = [
@@ -701,6 +705,15 @@ fn the_gpus_shading_gives_the_cpus_colours() {
     // A device whose buffers hold ten rows of pixels shades eight a dispatch, with the rows
     // either side that a face turned away reads its neighbours' light from.
     let few_rows = Gpu::open_within(Some(96 * 640 * 10)).expect("a device with small buffers");
+    let on_gpu = GpuNormalTable::upload(&gpu, &table).expect("the pyramid fits the device");
+    let small_on = |gpu: &Gpu| GpuNormalTable::upload(gpu, &small_table).expect("it fits");
+    let (small_on_gpu, small_on_few_rows) = (small_on(&gpu), small_on(&few_rows));
+    let apart_by = |a: &[glam::Vec3], b: &[glam::Vec3]| -> Vec<f32> {
+        a.iter()
+            .zip(b)
+            .map(|(g, c)| (*g - *c).abs().max_element())
+            .collect()
+    };
     for (name, lighting, footprints, with_sky_light) in cases {
         let settings = ColourSettings {
             tints: Some(ramp.tints((500.0, 2900.0))),
@@ -724,14 +737,9 @@ fn the_gpus_shading_gives_the_cpus_colours() {
         if let Some(air) = &lighting.atmosphere {
             through_air(&mut cpu, &gbuffer, air);
         }
-        let (shaded, _) = gpu.shade(&inputs).expect("the GPU shades");
+        let (shaded, _) = gpu.shade(&inputs, None).expect("the GPU shades");
         assert_eq!(shaded.pixels.len(), cpu.pixels.len());
-        let apart: Vec<f32> = shaded
-            .pixels
-            .iter()
-            .zip(&cpu.pixels)
-            .map(|(g, c)| (*g - *c).abs().max_element())
-            .collect();
+        let apart = apart_by(&shaded.pixels, &cpu.pixels);
         assert!(
             shaded.pixels.iter().all(|c| c.is_finite()),
             "{name}: a colour not finite"
@@ -755,7 +763,42 @@ fn the_gpus_shading_gives_the_cpus_colours() {
         );
         // The water cases shade water.
         assert_eq!(water > 0, lighting.water_level.is_some(), "{name}");
-        let (in_rows, _) = (few_rows.shade(&inputs)).expect("the GPU shades a few rows at a time");
+        let (in_rows, _) =
+            (few_rows.shade(&inputs, None)).expect("the GPU shades a few rows at a time");
         assert!(in_rows.pixels == shaded.pixels, "{name}: shaded in rows");
+        // The footprints' normals read by the GPU from the pyramid as it shades, in f32:
+        // the CPU's colours, but where a footprint's f32 sides round to another probe or
+        // level; and the same pixels in rows.
+        let Some(given) = footprints else { continue };
+        let read_here = ShadeInputs {
+            footprints: Some(Footprints {
+                normals: None,
+                ..given
+            }),
+            ..inputs
+        };
+        let (read, _) = gpu
+            .shade(&read_here, Some((&on_gpu, 1.0)))
+            .expect("the GPU reads");
+        let apart = apart_by(&read.pixels, &cpu.pixels);
+        let largest = apart.iter().copied().fold(0.0, f32::max);
+        let off = apart.iter().filter(|d| **d > 1e-3).count();
+        let rms = (apart.iter().map(|d| d * d).sum::<f32>() / apart.len() as f32).sqrt();
+        eprintln!(
+            "{name}, the footprints read by the GPU: {off} pixels more than 1e-3 apart, the \
+             most {largest:.2e}, RMS {rms:.2e}"
+        );
+        assert!(
+            read.pixels.iter().all(|c| c.is_finite()),
+            "{name}: not finite"
+        );
+        assert!(
+            off * 10_000 <= apart.len() && rms < 5e-4,
+            "{name}, the footprints read by the GPU: {off} pixels apart, RMS {rms}"
+        );
+        let small = |gpu: &Gpu, table| gpu.shade(&read_here, Some((table, 1.0))).map(|r| r.0);
+        let whole = small(&gpu, &small_on_gpu).expect("the GPU reads a small pyramid");
+        let in_rows = small(&few_rows, &small_on_few_rows).expect("and a few rows at a time");
+        assert!(in_rows.pixels == whole.pixels, "{name}: read in rows");
     }
 }

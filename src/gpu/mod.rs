@@ -11,12 +11,15 @@
 //! compute shader ([`GpuHeights`]): from the eye to the nearest face
 //! ([`GpuHeights::eye_hits`]) and toward the sun ([`GpuHeights::sun_shares`]). Shading
 //! ([`Gpu::shade`]) runs the CPU's formulas per pixel in a compute shader, on the
-//! G-buffer, footprints and colours the CPU made, and sees the terrain through the air.
+//! G-buffer, footprints' shares of the sun and colours the CPU made, reads the normals under
+//! each footprint from the pyramid in the adapter's memory ([`GpuNormalTable`]), and sees
+//! the terrain through the air.
 //!
 //! Only with the `gpu` feature; the core builds and renders without it.
 
 mod eye_rays;
 mod heights;
+mod normal_table;
 mod shading;
 mod shadow_rays;
 mod zbuffers;
@@ -26,6 +29,7 @@ use std::sync::atomic::{AtomicU64, Ordering::Relaxed};
 
 pub use eye_rays::EyeHits;
 pub use heights::GpuHeights;
+pub use normal_table::GpuNormalTable;
 pub use shadow_rays::SunShares;
 pub use zbuffers::{GpuMesh, PassError};
 

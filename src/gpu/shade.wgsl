@@ -50,7 +50,33 @@ struct Lighting {
     sunlit_from: u32,
     // 1 under haze: the sky is the air's, and the terrain is seen through it.
     hazy: u32,
+    // The image row of `pixels`' first.
+    image_row: u32,
+}
+
+// What the footprints are read with where the shader reads them (`MeanNormals::under_pixels`):
+// the eye's view and the normals' pyramid's layout.
+struct Reading {
+    // The eye's frame: the image's right and up, and the line of sight.
+    right: vec4<f32>,
+    up: vec4<f32>,
+    forward: vec4<f32>,
+    // Pixels per unit of x / z and y / z; the image's width and height in pixels.
+    scale_and_size: vec4<f32>,
+    // The line of sight's point right of and below the image's centre, in pixels; z the
+    // footprint's width in pixels; w the smaller of a cell's sides, metres.
+    offset: vec4<f32>,
+    // The eye in sample coordinates (u east, v south); z, w metres a sample east and north.
+    eye: vec4<f32>,
+    // x the finest texel's side in samples; y the most samples a footprint spans.
+    table: vec4<f32>,
+    // 1 where the shader reads the footprints.
+    on: u32,
+    level_count: u32,
+    most_probes: u32,
     unused: u32,
+    // Each level's first value in `table`, its columns and rows, finest first.
+    levels: array<vec4<u32>, 32>,
 }
 
 // A pixel as the CPU hands it over.
@@ -58,7 +84,8 @@ struct Pixel {
     // The point less the eye, metres; at the sky under haze, the eye's ray.
     offset: vec3<f32>,
     // Bit 0: a texel (terrain or a wall of the base); 1: faces away from the light (the
-    // mask's); 2: under water.
+    // mask's); 2: under water; 3: the footprint's normals are read here, `mean` the
+    // surface's normal at the point.
     flags: u32,
     // The normals under the pixel: their mean (not normalised) and the mean of n n^T.
     mean: vec3<f32>,
@@ -79,10 +106,14 @@ struct Pixel {
 @group(0) @binding(0) var<uniform> lighting: Lighting;
 @group(0) @binding(1) var<storage, read> pixels: array<Pixel>;
 @group(0) @binding(2) var<storage, read_write> radiance: array<vec4<f32>>;
+@group(0) @binding(3) var<uniform> reading: Reading;
+// The normals' pyramid: each texel's nine moments (n, then xx, yy, zz, xy, xz, yz).
+@group(0) @binding(4) var<storage, read> table: array<f32>;
 
 const TEXEL: u32 = 1u;
 const FACES_AWAY: u32 = 2u;
 const UNDER_WATER: u32 = 4u;
+const FOOTPRINT: u32 = 8u;
 
 fn unit_or_up(v: vec3<f32>) -> vec3<f32> {
     let len = length(v);
@@ -300,7 +331,137 @@ fn shade(@builtin(global_invocation_id) at: vec3<u32>, @builtin(num_workgroups) 
         }
         return;
     }
-    radiance[k] = vec4<f32>(seen(p, x, y), 1.0);
+    var q = p;
+    if (p.flags & FOOTPRINT) != 0u {
+        let pixel = vec2<f32>(f32(x) + 0.5, f32(lighting.image_row + y) + 0.5);
+        let m = over_footprint(pixel, p.offset, p.mean);
+        q.mean = m.mean;
+        q.squares = m.squares;
+        q.products = m.products;
+    }
+    radiance[k] = vec4<f32>(seen(q, x, y), 1.0);
+}
+
+// The normals' moments: their mean, and the means of their squares and products (xy, xz, yz).
+struct Moments {
+    mean: vec3<f32>,
+    squares: vec3<f32>,
+    products: vec3<f32>,
+}
+
+fn moments_of(n: vec3<f32>) -> Moments {
+    return Moments(n, n * n, vec3<f32>(n.x * n.y, n.x * n.z, n.y * n.z));
+}
+
+// `View::ray`'s direction through image point `s` (pixels) of the eye's view.
+fn eye_ray(s: vec2<f32>) -> vec3<f32> {
+    let size = reading.scale_and_size;
+    let dx = (s.x - 0.5 * size.z - reading.offset.x) / size.x;
+    let dy = (0.5 * size.w + reading.offset.y - s.y) / size.y;
+    return normalize(reading.right.xyz * dx + reading.up.xyz * dy + reading.forward.xyz);
+}
+
+// `View::footprint_on_plane`'s side along `step` pixels, in samples (v south): from the
+// point at `offset` from the eye on the plane of normal `n`; edge-on, or behind, the
+// terrain's whole length.
+fn side_in_samples(pixel: vec2<f32>, step: vec2<f32>, offset: vec3<f32>, n: vec3<f32>) -> vec2<f32> {
+    let most = reading.table.y;
+    let dir = eye_ray(pixel + step * reading.offset.z);
+    let along = dot(n, dir);
+    let t = dot(n, offset) / along;
+    let d = dir * t - offset;
+    if !(abs(along) >= 1e-9 && t > 0.0 && all(abs(d) < vec3<f32>(3.4e38))) {
+        return vec2<f32>(most, 0.0);
+    }
+    return clamp(vec2<f32>(d.x / reading.eye.z, -d.y / reading.eye.w), vec2<f32>(-most), vec2<f32>(most));
+}
+
+// `MeanNormals::over_footprint`: the normals over the footprint of the pixel centred at
+// `pixel`, on the plane through the point at `offset` from the eye of the surface's own
+// normal `exact` there.
+fn over_footprint(pixel: vec2<f32>, offset: vec3<f32>, exact: vec3<f32>) -> Moments {
+    let exact_moments = moments_of(exact);
+    // `View::footprint_reach`: within a sample for certain, the rays need not be traced.
+    let distance = length(offset);
+    let angle = reading.offset.z / min(reading.scale_and_size.x, reading.scale_and_size.y);
+    let grazing = asin(min(abs(dot(exact, offset)) / distance, 1.0));
+    if grazing > angle && distance > 0.0 {
+        let reach = distance * sin(angle) / sin(grazing - angle) * (1.0 + 1e-4);
+        if reach < reading.offset.w {
+            return exact_moments;
+        }
+    }
+    let a = side_in_samples(pixel, vec2<f32>(1.0, 0.0), offset, exact);
+    let b = side_in_samples(pixel, vec2<f32>(0.0, 1.0), offset, exact);
+    let la = length(a);
+    let lb = length(b);
+    var major = a;
+    var minor = b;
+    var major_len = la;
+    if lb > la {
+        major = b;
+        minor = a;
+        major_len = lb;
+    }
+    if major_len <= 1.0 {
+        return exact_moments;
+    }
+    let at = vec2<f32>(reading.eye.x + offset.x / reading.eye.z, reading.eye.y - offset.y / reading.eye.w);
+    let probes = u32(clamp(ceil(major_len / max(min(la, lb), 1e-9)), 1.0, f32(reading.most_probes)));
+    let n = f32(probes);
+    let half = (abs(major) / n + abs(minor)) / 2.0;
+    var sum = Moments(vec3<f32>(0.0), vec3<f32>(0.0), vec3<f32>(0.0));
+    for (var k = 0u; k < probes; k++) {
+        let t = (f32(k) + 0.5) / n - 0.5;
+        add_box_mean(&sum, at + major * t, half, 1.0 / n);
+    }
+    // From the exact normal at a sample's width to the filtered one at two.
+    let w = min(major_len - 1.0, 1.0);
+    return Moments(
+        mix(exact_moments.mean, sum.mean, w),
+        mix(exact_moments.squares, sum.squares, w),
+        mix(exact_moments.products, sum.products, w),
+    );
+}
+
+// `MeanNormals::add_box_mean`: `weight` times the mean over the box centred on `at` (sample
+// coordinates) with half-sides `half`, from the two levels nearest its shorter half-side.
+fn add_box_mean(sum: ptr<function, Moments>, at: vec2<f32>, half: vec2<f32>, weight: f32) {
+    let finest = reading.table.x;
+    let top = f32(reading.level_count - 1u);
+    let lod = min(log2(max(min(half.x, half.y) / finest, 1.0)), top);
+    let level = u32(lod);
+    let t = lod - f32(level);
+    add_bilinear(sum, level, finest * exp2(f32(level)), at, (1.0 - t) * weight);
+    if t > 0.0 {
+        add_bilinear(sum, level + 1u, finest * exp2(f32(level + 1u)), at, t * weight);
+    }
+}
+
+// `MeanNormals::bilinear`: `weight` times the bilinear read at `at` of `level`, whose texels
+// are `size` samples wide, the edge's texels held beyond it.
+fn add_bilinear(sum: ptr<function, Moments>, level: u32, size: f32, at: vec2<f32>, weight: f32) {
+    let info = reading.levels[level];
+    let cols = info.y;
+    let rows = info.z;
+    let x = clamp(at.x / size - 0.5, 0.0, f32(cols - 1u));
+    let y = clamp(at.y / size - 0.5, 0.0, f32(rows - 1u));
+    let i0 = min(u32(x), max(cols, 2u) - 2u);
+    let j0 = min(u32(y), max(rows, 2u) - 2u);
+    let i1 = min(i0 + 1u, cols - 1u);
+    let j1 = min(j0 + 1u, rows - 1u);
+    let fx = x - f32(i0);
+    let fy = y - f32(j0);
+    add_texel(sum, info.x + 9u * (j0 * cols + i0), (1.0 - fx) * (1.0 - fy) * weight);
+    add_texel(sum, info.x + 9u * (j0 * cols + i1), fx * (1.0 - fy) * weight);
+    add_texel(sum, info.x + 9u * (j1 * cols + i0), (1.0 - fx) * fy * weight);
+    add_texel(sum, info.x + 9u * (j1 * cols + i1), fx * fy * weight);
+}
+
+fn add_texel(sum: ptr<function, Moments>, first: u32, weight: f32) {
+    (*sum).mean += weight * vec3<f32>(table[first], table[first + 1u], table[first + 2u]);
+    (*sum).squares += weight * vec3<f32>(table[first + 3u], table[first + 4u], table[first + 5u]);
+    (*sum).products += weight * vec3<f32>(table[first + 6u], table[first + 7u], table[first + 8u]);
 }
 
 // The terrain's colour at pixel `p` (at `x`, `y`), through the air under haze.

@@ -9,6 +9,7 @@ use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 use wgpu::util::DeviceExt;
 
+use super::normal_table::{GpuNormalTable, Reading};
 use super::zbuffers::Stopwatch;
 use super::{Gpu, GpuError};
 use crate::look::atmosphere::{
@@ -17,7 +18,8 @@ use crate::look::atmosphere::{
 };
 use crate::pipeline::light_pass::LightSource;
 use crate::pipeline::shade::{
-    LightSpace, Lighting, PLAIN_SKY, Radiance, ShadeInputs, WATER_BODY, WATER_F0, WATER_GLOSS,
+    Footprints, LightSpace, Lighting, Normals, PLAIN_SKY, Radiance, ShadeInputs, WATER_BODY,
+    WATER_F0, WATER_GLOSS,
 };
 
 /// Invocations a workgroup (`shade.wgsl`).
@@ -42,6 +44,7 @@ struct Pixel {
 const TEXEL: u32 = 1;
 const FACES_AWAY: u32 = 2;
 const UNDER_WATER: u32 = 4;
+const FOOTPRINT: u32 = 8;
 
 /// `Lighting` of `shade.wgsl`.
 #[repr(C)]
@@ -56,7 +59,7 @@ struct LightingUniform {
     linear: u32,
     sunlit_from: u32,
     hazy: u32,
-    unused: u32,
+    image_row: u32,
 }
 
 /// The bytes a pixel takes in and out.
@@ -74,13 +77,31 @@ pub(super) fn shading_pipeline(device: &wgpu::Device) -> wgpu::ComputePipeline {
 impl Gpu {
     /// What [`shade`](crate::pipeline::shade::shade) makes of the same inputs, and under
     /// haze [`through_air`](crate::pipeline::shade::through_air) after it, shaded by the
-    /// adapter; and the adapter's milliseconds where it times its compute passes.
-    pub fn shade(&self, inputs: &ShadeInputs) -> Result<(Radiance, Option<f64>), GpuError> {
+    /// adapter; and the adapter's milliseconds where it times its compute passes. With
+    /// `table`, the normals' pyramid on this device, and footprints `scale` pixels wide,
+    /// the shader reads the normals under each pixel's footprint itself, as
+    /// [`MeanNormals::under_pixels`](crate::accel::mean_normals::MeanNormals::under_pixels)
+    /// does, where `inputs` has none.
+    pub fn shade(
+        &self,
+        inputs: &ShadeInputs,
+        table: Option<(&GpuNormalTable, f64)>,
+    ) -> Result<(Radiance, Option<f64>), GpuError> {
         let ShadeInputs {
             gbuffer, lighting, ..
         } = *inputs;
         let (width, height) = (gbuffer.width as usize, gbuffer.height as usize);
-        let pixels = pixels(inputs);
+        let reading = match (table, inputs.footprints) {
+            (Some((table, scale)), Some(Footprints { normals: None, .. }))
+                if lighting.normals == Normals::Smooth =>
+            {
+                table
+                    .reading(&gbuffer.view, gbuffer.eye, scale)
+                    .map(|reading| (table, reading))
+            }
+            _ => None,
+        };
+        let pixels = pixels(inputs, reading.is_some());
         let sunlit_from = match inputs.footprints.map(|f| f.sunlit) {
             None => 0,
             Some(None) => 1,
@@ -103,8 +124,9 @@ impl Gpu {
             let last = (first + rows_a_dispatch).min(height);
             let (from, to) = (first.saturating_sub(1), (last + 1).min(height));
             let rows = [width, to - from, first - from, last - first];
-            let uniform = uniform(lighting, gbuffer.eye, sunlit_from, rows);
-            let (colours, ms) = self.shade_rows(&uniform, &pixels[from * width..to * width])?;
+            let uniform = uniform(lighting, gbuffer.eye, sunlit_from, rows, from);
+            let (colours, ms) =
+                self.shade_rows(&uniform, reading, &pixels[from * width..to * width])?;
             shaded.extend(colours.iter().map(|c| Vec3::new(c[0], c[1], c[2])));
             if let Some(ms) = ms {
                 *gpu_ms.get_or_insert(0.0) += ms;
@@ -120,10 +142,12 @@ impl Gpu {
         ))
     }
 
-    /// One dispatch: the rows `uniform` names of `pixels`, shaded.
+    /// One dispatch: the rows `uniform` names of `pixels`, shaded, their footprints' normals
+    /// read from the pyramid where `reading` is given.
     fn shade_rows(
         &self,
         uniform: &LightingUniform,
+        reading: Option<(&GpuNormalTable, Reading)>,
         pixels: &[Pixel],
     ) -> Result<(Vec<[f32; 4]>, Option<f64>), GpuError> {
         let count = (uniform.shaded * uniform.width) as usize;
@@ -150,6 +174,24 @@ impl Gpu {
                 usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
                 mapped_at_creation: false,
             });
+            let read_with = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("shading footprints"),
+                contents: bytemuck::bytes_of(&reading.map_or(Reading::off(), |r| r.1)),
+                usage: wgpu::BufferUsages::UNIFORM,
+            });
+            // Bound whether read or not: a texel of zeros where the host read the normals.
+            let unread;
+            let table = match reading {
+                Some((table, _)) => table.texels(),
+                None => {
+                    unread = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                        label: Some("no normals' pyramid"),
+                        contents: &[0; 36],
+                        usage: wgpu::BufferUsages::STORAGE,
+                    });
+                    &unread
+                }
+            };
             let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("shading"),
                 layout: &self.shading.get_bind_group_layout(0),
@@ -165,6 +207,14 @@ impl Gpu {
                     wgpu::BindGroupEntry {
                         binding: 2,
                         resource: out.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 3,
+                        resource: read_with.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 4,
+                        resource: table.as_entire_binding(),
                     },
                 ],
             });
@@ -186,8 +236,9 @@ impl Gpu {
 }
 
 /// What the shader reads at each pixel, chosen as [`shade`](crate::pipeline::shade::shade)
-/// chooses it.
-fn pixels(inputs: &ShadeInputs) -> Vec<Pixel> {
+/// chooses it: at the terrain, where `read_here`, the surface's normal for the shader to
+/// read the footprint's normals around.
+fn pixels(inputs: &ShadeInputs, read_here: bool) -> Vec<Pixel> {
     let &ShadeInputs {
         gbuffer,
         mask,
@@ -217,9 +268,11 @@ fn pixels(inputs: &ShadeInputs) -> Vec<Pixel> {
                 };
             };
             let point = gbuffer.point(t);
+            let read_here = read_here && !t.wall;
             let normals = lighting.normals_at(footprints, t, i);
             let [xx, yy, zz, xy, xz, yz] = normals.second;
             let flags = TEXEL
+                | if read_here { FOOTPRINT } else { 0 }
                 | if mask.faces_away[i] { FACES_AWAY } else { 0 }
                 | if lighting.under_water(t) {
                     UNDER_WATER
@@ -243,12 +296,14 @@ fn pixels(inputs: &ShadeInputs) -> Vec<Pixel> {
 }
 
 /// The shader's uniform for `lighting` seen from `eye`, the light's share from `sunlit_from`
-/// (`Lighting::sunlit_from` of `shade.wgsl`), over `[width, rows, first, shaded]` rows.
+/// (`Lighting::sunlit_from` of `shade.wgsl`), over `[width, rows, first, shaded]` rows from
+/// the image's row `image_row`.
 fn uniform(
     lighting: &Lighting,
     eye: DVec3,
     sunlit_from: u32,
     [width, rows, first, shaded]: [usize; 4],
+    image_row: usize,
 ) -> LightingUniform {
     let with = |c: Vec3, w: f32| [c.x, c.y, c.z, w];
     let m = &lighting.material;
@@ -282,7 +337,7 @@ fn uniform(
         linear: (lighting.space == LightSpace::Linear) as u32,
         sunlit_from,
         hazy: lighting.atmosphere.is_some() as u32,
-        unused: 0,
+        image_row: image_row as u32,
     }
 }
 

@@ -353,8 +353,14 @@ impl Lighting {
         i: usize,
     ) -> FootprintNormal {
         match (self.normals, footprints) {
-            (Normals::Smooth, Some(under)) => under.normals[i],
-            (Normals::Smooth, None) => FootprintNormal::of(t.smooth_normal),
+            (
+                Normals::Smooth,
+                Some(Footprints {
+                    normals: Some(under),
+                    ..
+                }),
+            ) => under[i],
+            (Normals::Smooth, _) => FootprintNormal::of(t.smooth_normal),
             (Normals::Flat, _) => FootprintNormal::of(t.flat_normal),
         }
     }
@@ -478,8 +484,9 @@ pub type AmbientShare<'a> = dyn Fn(DVec3) -> f32 + Sync + 'a;
 /// What shading reads over each pixel's footprint rather than at its centre.
 #[derive(Clone, Copy)]
 pub struct Footprints<'a> {
-    /// The normals under each pixel (used with smooth normals).
-    pub normals: &'a [FootprintNormal],
+    /// The normals under each pixel (used with smooth normals); none where the GPU reads
+    /// them as it shades, and the surface's own normal elsewhere.
+    pub normals: Option<&'a [FootprintNormal]>,
     /// The share of each pixel's footprint the light reaches, faces turned from it counted
     /// unlit (see [`crate::pipeline::footprint_shadows`]); none: the mask's decision, a face
     /// turned away taking its neighbours' cast light.

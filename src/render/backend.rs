@@ -6,6 +6,7 @@
 //! without a `cfg`, and their arms compile away.
 
 use crate::accel::max_mipmap::MaxMipmap;
+use crate::accel::mean_normals::MeanNormals;
 #[cfg(not(feature = "gpu"))]
 use crate::accel::sample_grid::Meeting;
 use crate::accel::sample_grid::SampleGrid;
@@ -32,7 +33,7 @@ use super::keys::{EyeRays, SunRaySettings};
 pub use crate::gpu::{Gpu, GpuError, GpuHandle};
 
 #[cfg(feature = "gpu")]
-pub(super) use crate::gpu::{EyeHits, GpuHeights, GpuMesh, SunShares};
+pub(super) use crate::gpu::{EyeHits, GpuHeights, GpuMesh, GpuNormalTable, SunShares};
 
 /// The mesh in a GPU's memory (none without the `gpu` feature).
 #[cfg(not(feature = "gpu"))]
@@ -77,6 +78,17 @@ pub(super) enum GpuHeights {}
 
 #[cfg(not(feature = "gpu"))]
 impl crate::stage::Bytes for GpuHeights {
+    fn bytes(&self) -> usize {
+        match *self {}
+    }
+}
+
+/// The normals' pyramid in a GPU's memory (none without the `gpu` feature).
+#[cfg(not(feature = "gpu"))]
+pub(super) enum GpuNormalTable {}
+
+#[cfg(not(feature = "gpu"))]
+impl crate::stage::Bytes for GpuNormalTable {
     fn bytes(&self) -> usize {
         match *self {}
     }
@@ -266,6 +278,34 @@ fn gpu_heights(
                 },
             )?;
             Ok(Some(heights))
+        }
+    }
+}
+
+/// The normals' pyramid in the GPU's memory, copied once per pyramid, which shading reads
+/// each pixel's footprint from there; none on the CPU, and where the pyramid is larger than
+/// the adapter binds (the CPU reads the footprints then).
+#[cfg_attr(not(feature = "gpu"), expect(unused_variables))]
+pub(super) fn gpu_normal_table(
+    run: &mut Run,
+    backend: &Backend,
+    table: &Product<MeanNormals>,
+) -> Result<Option<Product<GpuNormalTable>>, RenderError> {
+    match backend {
+        Backend::Cpu => Ok(None),
+        #[cfg(feature = "gpu")]
+        Backend::Gpu(gpu) => {
+            let copied = run.run(
+                Stage::GpuNormalTable,
+                table,
+                gpu.clone(),
+                |table, gpu, _, _| GpuNormalTable::upload(&gpu.0, table),
+            );
+            match copied {
+                Ok(copied) => Ok(Some(copied)),
+                Err(GpuError::TooLarge { .. }) => Ok(None),
+                Err(e) => Err(RenderError::Gpu(e)),
+            }
         }
     }
 }

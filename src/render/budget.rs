@@ -53,16 +53,20 @@ impl Renderer {
         self.memory_of(self.cache.bytes_with(&other.cache))
     }
 
-    /// What the GPU back end's cached mesh, heights and pyramid hold in the adapter's memory.
+    /// What the GPU back end's cached mesh, heights, pyramid and normals' pyramid hold in
+    /// the adapter's memory.
     fn gpu_bytes(&self) -> u64 {
         #[cfg(feature = "gpu")]
         {
             use super::GpuHandle;
-            use super::backend::{GpuHeights, GpuMesh};
+            use super::backend::{GpuHeights, GpuMesh, GpuNormalTable};
             let cache = &self.cache;
             let mesh = cache.current::<GpuHandle, GpuMesh>(Stage::GpuMesh);
             let heights = cache.current::<GpuHandle, GpuHeights>(Stage::GpuHeights);
-            mesh.map_or(0, |m| m.device_bytes()) + heights.map_or(0, |h| h.device_bytes())
+            let normals = cache.current::<GpuHandle, GpuNormalTable>(Stage::GpuNormalTable);
+            mesh.map_or(0, |m| m.device_bytes())
+                + heights.map_or(0, |h| h.device_bytes())
+                + normals.map_or(0, |n| n.device_bytes())
         }
         #[cfg(not(feature = "gpu"))]
         0

@@ -116,8 +116,20 @@ pub(super) struct Eye {
 
 /// What shading reads over the pixels' footprints (see [`Pass::footprints`]).
 pub(super) struct FootprintProducts {
-    normals: Product<Vec<FootprintNormal>>,
+    normals: FootprintNormals,
     sunlit: Option<Product<Vec<f32>>>,
+}
+
+/// The normals under the pixels' footprints: read by the CPU, or by the GPU as it shades,
+/// from the pyramid in its memory over footprints `scale` pixels wide.
+enum FootprintNormals {
+    Read(Product<Vec<FootprintNormal>>),
+    // Only the GPU back end makes it.
+    #[cfg_attr(not(feature = "gpu"), expect(dead_code))]
+    OnGpu {
+        table: Product<backend::GpuNormalTable>,
+        scale: f64,
+    },
 }
 
 /// What the shadow stages made.
@@ -535,14 +547,20 @@ impl Pass<'_> {
             },
         );
         let scale = 1.0 / scene.samples.max(1) as f64;
-        let Ok(normals) = self.run.run(
-            Stage::FootprintNormals,
-            (&eye.gbuffer, &table),
-            FootprintSettings { scale },
-            |(gbuffer, table), s, old, _| {
-                Ok::<_, Infallible>(table.under_pixels(gbuffer, s.scale, old))
-            },
-        );
+        let normals = match backend::gpu_normal_table(&mut self.run, self.backend, &table)? {
+            Some(table) => FootprintNormals::OnGpu { table, scale },
+            None => {
+                let Ok(normals) = self.run.run(
+                    Stage::FootprintNormals,
+                    (&eye.gbuffer, &table),
+                    FootprintSettings { scale },
+                    |(gbuffer, table), s, old, _| {
+                        Ok::<_, Infallible>(table.under_pixels(gbuffer, s.scale, old))
+                    },
+                );
+                FootprintNormals::Read(normals)
+            }
+        };
         let horizon = match &shadows.source {
             ShadowSource::Horizon(horizon, _) | ShadowSource::HorizonOverSamples(horizon, ..) => {
                 Some(horizon)
@@ -598,9 +616,18 @@ impl Pass<'_> {
         let rays = sky_rays(&eye.view, eye.view.width);
         let gbuffer = &eye.gbuffer;
         let backend = self.backend;
+        // The pyramid on the GPU and the footprints' width, where the GPU reads them.
+        #[cfg(feature = "gpu")]
+        let read_on_gpu = footprints.as_ref().and_then(|f| match &f.normals {
+            FootprintNormals::OnGpu { table, scale } => Some((&**table, *scale)),
+            FootprintNormals::Read(_) => None,
+        });
         let (mut radiance, gpu_ms, seen_through_air) = self.run.always(Stage::Shading, || {
             let footprints = footprints.as_ref().map(|f| Footprints {
-                normals: &f.normals,
+                normals: match &f.normals {
+                    FootprintNormals::Read(normals) => Some(normals.as_slice()),
+                    FootprintNormals::OnGpu { .. } => None,
+                },
                 sunlit: f.sunlit.as_deref().map(|s| s.as_slice()),
             });
             let inputs = ShadeInputs {
@@ -615,7 +642,7 @@ impl Pass<'_> {
             match backend {
                 // The GPU sees the terrain through the air as it shades.
                 #[cfg(feature = "gpu")]
-                Backend::Gpu(gpu) => (gpu.0.shade(&inputs))
+                Backend::Gpu(gpu) => (gpu.0.shade(&inputs, read_on_gpu))
                     .map(|(radiance, ms)| (radiance, ms, true))
                     .map_err(RenderError::Gpu),
                 _ => Ok::<_, RenderError>((shade(&inputs), None, false)),
