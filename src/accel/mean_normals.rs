@@ -513,6 +513,49 @@ mod tests {
     }
 
     #[test]
+    fn each_level_is_the_mean_of_the_cells_it_covers() {
+        // 36 x 19 cells of rough ground: blocks cut by the edge at every level.
+        let (w, h) = (37, 20);
+        let heights = (0..w * h)
+            .map(|i| ((i * 7919) % 97) as f32 * 0.4 + (i % w) as f32)
+            .collect();
+        let dem = Dem::from_heights(w, h, heights, [10.0, 10.0]);
+        let surface = Surface::fit(&dem);
+        let normals = MeanNormals::build(&dem, &surface, 1.0, u64::MAX);
+        let cells: Vec<Moments> = (0..h - 1)
+            .flat_map(|r| (0..w - 1).map(move |c| (c, r)))
+            .map(|(c, r)| cell_moments(&surface, &dem, 1.0, 0, c, r))
+            .collect();
+        let mean_of = |texel: &[f32; 9], block: usize, (i, j): (usize, usize)| {
+            let mut sum = [0.0; 9];
+            let mut n = 0;
+            for r in j * block..((j + 1) * block).min(h - 1) {
+                for c in i * block..((i + 1) * block).min(w - 1) {
+                    sum = add(sum, &cells[r * (w - 1) + c]);
+                    n += 1;
+                }
+            }
+            (0..9).all(|k| (sum[k] / n as f64 - texel[k] as f64).abs() < 1e-5)
+        };
+        assert_eq!(
+            normals.levels.len(),
+            7,
+            "36 x 19 cells halve to one in six steps"
+        );
+        for (k, level) in normals.levels.iter().enumerate() {
+            for j in 0..level.rows {
+                for i in 0..level.cols {
+                    let texel = &level.texels[j * level.cols + i];
+                    assert!(
+                        mean_of(texel, 1 << k, (i, j)),
+                        "level {k}, texel ({i}, {j})"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
     fn a_dem_beyond_the_table_s_cells_is_summed_over_blocks() {
         // 4096 x 4098 cells, just over the table's 2^24: blocks of 2 x 2.
         let dem = Dem::from_heights(4097, 4099, vec![0.0; 4097 * 4099], [1.0, 1.0]);
