@@ -49,8 +49,8 @@ pub fn sample_position(per_side: u32, k: u32) -> [f64; 2] {
 
 /// Whether the picture after the first `samples` of `of` is worth showing while they
 /// accumulate ([`Accumulation::image_at_rest`]): only pairs, whose mean lies on the pixels'
-/// centres, and the last. On the Pyrenees, against the change's frame's 2.77 grey levels,
-/// two stand at 2.23, three at 2.85, four at 1.48, five at 2.14
+/// centres, and the last. On the Pyrenees, against the change's frame's 2.61 grey levels,
+/// two stand at 2.31, three at 2.88, four at 1.53, five at 2.16
 /// (benches/results/at_rest_pyrenees_1280x720.md).
 pub fn worth_showing(samples: u32, of: u32) -> bool {
     samples == of || (samples >= 2 && samples.is_multiple_of(2))
