@@ -31,7 +31,7 @@ impl crate::stage::Bytes for GpuNormalTable {
 }
 
 /// `Reading` of `shade.wgsl`: the eye's view and the pyramid's layout, for the footprints
-/// read as the pixels are shaded (`on` 0: the host read them).
+/// read as the pixels are shaded (zeros where the host read them).
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 pub(super) struct Reading {
@@ -42,10 +42,9 @@ pub(super) struct Reading {
     offset: [f32; 4],
     eye: [f32; 4],
     table: [f32; 4],
-    on: u32,
     level_count: u32,
     most_probes: u32,
-    unused: u32,
+    unused: [u32; 2],
     levels: [[u32; 4]; MOST_LEVELS],
 }
 
@@ -103,11 +102,17 @@ impl GpuNormalTable {
     }
 
     /// What the shader reads footprints `scale` pixels wide of `view`, the G-buffer's, with,
-    /// the pixels' points given less `eye`: none for an orthographic view, whose footprints
-    /// the host reads.
-    pub(super) fn reading(&self, view: &View, eye: DVec3, scale: f64) -> Option<Reading> {
+    /// the pixels' points given less `eye`. The shader's rays leave the eye: an orthographic
+    /// view (the eye's never is) is refused, and the CPU draws.
+    pub(super) fn reading(
+        &self,
+        gpu: &Gpu,
+        view: &View,
+        eye: DVec3,
+        scale: f64,
+    ) -> Result<Reading, GpuError> {
         let Projection::Perspective { f, .. } = view.projection else {
-            return None;
+            return Err(gpu.failure("the footprints' normals are read only in a perspective view"));
         };
         let pixels_per_unit = f * view.width as f64;
         let with = |v: DVec3| [v.x as f32, v.y as f32, v.z as f32, 0.0];
@@ -118,7 +123,7 @@ impl GpuNormalTable {
         );
         let mut levels = [[0; 4]; MOST_LEVELS];
         levels[..self.levels.len()].copy_from_slice(&self.levels);
-        Some(Reading {
+        Ok(Reading {
             right: with(view.frame.right),
             up: with(view.frame.up),
             forward: with(view.frame.forward),
@@ -146,10 +151,9 @@ impl GpuNormalTable {
                 0.0,
                 0.0,
             ],
-            on: 1,
             level_count: self.levels.len() as u32,
             most_probes: MAX_PROBES as u32,
-            unused: 0,
+            unused: [0; 2],
             levels,
         })
     }

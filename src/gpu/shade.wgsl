@@ -70,11 +70,9 @@ struct Reading {
     eye: vec4<f32>,
     // x the finest texel's side in samples; y the most samples a footprint spans.
     table: vec4<f32>,
-    // 1 where the shader reads the footprints.
-    on: u32,
     level_count: u32,
     most_probes: u32,
-    unused: u32,
+    unused: vec2<u32>,
     // Each level's first value in `table`, its columns and rows, finest first.
     levels: array<vec4<u32>, 32>,
 }

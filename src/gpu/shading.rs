@@ -95,9 +95,8 @@ impl Gpu {
             (Some((table, scale)), Some(Footprints { normals: None, .. }))
                 if lighting.normals == Normals::Smooth =>
             {
-                table
-                    .reading(&gbuffer.view, gbuffer.eye, scale)
-                    .map(|reading| (table, reading))
+                let reading = table.reading(self, &gbuffer.view, gbuffer.eye, scale)?;
+                Some((table, reading))
             }
             _ => None,
         };
