@@ -509,6 +509,40 @@ fn a_mesh_larger_than_the_gpus_buffers_is_drawn_by_the_cpu_which_says_why() {
     assert!(frame.image.pixels == own.image.pixels);
 }
 
+/// A normals' pyramid beyond the GPU's largest binding is read by the CPU while the GPU
+/// draws the rest; where it fits, the GPU reads the footprints itself as it shades, and the
+/// two pictures agree within a tenth of a grey level.
+#[test]
+#[ignore = "needs a Vulkan driver (mesa-vulkan-drivers)"]
+fn a_normals_pyramid_beyond_the_gpus_binding_is_read_by_the_cpu() {
+    let (dem, scene) = pyrenees(ShadowMethod::Horizon);
+    let drawn_on = |gpu: Arc<Gpu>| {
+        let mut renderer = Renderer::new(dem.clone());
+        renderer.set_backend(Backend::Gpu(GpuHandle(gpu)));
+        let frame = renderer
+            .render(&scene, &demray::Cancel::never(), &mut |_| {})
+            .expect("renders");
+        assert!(
+            frame.stats.backend.starts_with("GPU: "),
+            "{}",
+            frame.stats.backend
+        );
+        let ran = frame.stats.ran();
+        let read_here = ran.contains(&"gpu_normal_table");
+        assert_ne!(read_here, ran.contains(&"footprint_normals"), "{ran:?}");
+        (frame.image, read_here)
+    };
+    // Buffers of 40 MB: the mesh's 17 MB fit, the tile's pyramid (69 MB) does not.
+    let (by_the_cpu, read_on_gpu) =
+        drawn_on(Gpu::open_within(Some(40 << 20)).expect("a GPU adapter (lavapipe at least)"));
+    assert!(!read_on_gpu, "the pyramid is beyond the binding");
+    let (by_the_gpu, read_on_gpu) = drawn_on(device());
+    assert!(read_on_gpu, "the pyramid fits the device");
+    let error = picture_error(&by_the_gpu, &by_the_cpu, |_| true);
+    eprintln!("the footprints read by the GPU against the CPU's: {error:?}");
+    assert!(error.rmse < 0.1, "{error:?}");
+}
+
 /// The view at rest refined on the GPU back end: each jittered sample drawn by the GPU, and
 /// their mean within the bounds of the CPU's still of as many samples a pixel.
 #[test]
