@@ -31,9 +31,9 @@ pub const MAX_PROBES: usize = 8;
 
 /// The most texels the pyramid's finest level holds (0.8 GB with the coarser levels, and
 /// within its share of the memory budget): a larger DEM's is made over blocks of 2 x 2,
-/// 4 x 4, ... cells. A footprint narrower than a block reads the blocks' means, too smooth: at 20000^2 blocks of
-/// 16 x 16 left the default 3.48 grey levels from the truth (8 x 8 samples), and 2.82 at
-/// 4 x 4 samples a pixel; blocks of 8 x 8, 2.67 and 1.23.
+/// 4 x 4, ... cells. A footprint narrower than a block reads the blocks' means, too smooth:
+/// at 20000^2 blocks of 16 x 16 left the default 3.48 grey levels from the truth (8 x 8
+/// samples), and 2.82 at 4 x 4 samples a pixel; blocks of 8 x 8, 2.67 and 1.23.
 const MOST_TABLE_CELLS: usize = 1 << 24;
 
 /// The bytes a cell of the finest level takes with its share of the coarser levels: 36, and
@@ -210,9 +210,9 @@ impl MeanNormals {
     /// edge's texels held beyond it) from the two levels whose texels are nearest the box's
     /// shorter half-side, so that the tent of a bilinear read spans the box across. (The
     /// probes along a footprint cut its longer side.) On the bundled tile's default frame,
-    /// against 8 x 8 exact samples over the whole image, that read is 2.08 grey levels RMSE; levels by the longer
-    /// side 2.18, by the whole longer side 3.33; the exact box means of a summed-area table
-    /// 2.22.
+    /// against 8 x 8 exact samples over the whole image, that read is 2.08 grey levels RMSE;
+    /// levels by the longer half-side 2.18, by the whole longer side 3.33; the exact box
+    /// means of a summed-area table 2.22.
     fn add_box_mean(
         &self,
         acc: &mut Moments,
