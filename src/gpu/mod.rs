@@ -183,6 +183,19 @@ impl Gpu {
             .min(limits.max_buffer_size)
     }
 
+    /// A storage buffer holding `contents`, made with the device's errors caught.
+    fn storage_buffer(&self, label: &str, contents: &[f32]) -> Result<wgpu::Buffer, GpuError> {
+        use wgpu::util::DeviceExt;
+        self.checked(|| {
+            self.device
+                .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                    label: Some(label),
+                    contents: bytemuck::cast_slice(contents),
+                    usage: wgpu::BufferUsages::STORAGE,
+                })
+        })
+    }
+
     /// Runs `work` with the device's validation and memory errors caught, naming the adapter.
     fn checked<T>(&self, work: impl FnOnce() -> T) -> Result<T, GpuError> {
         let memory = self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);

@@ -3,7 +3,6 @@
 //! no footprint normals from the host.
 
 use glam::DVec3;
-use wgpu::util::DeviceExt;
 
 use super::{Gpu, GpuError};
 use crate::accel::mean_normals::{MAX_PROBES, MeanNormals};
@@ -74,14 +73,7 @@ impl GpuNormalTable {
             levels.push([flat.len() as u32, level.cols as u32, level.rows as u32, 0]);
             flat.extend(level.texels.iter().flatten());
         }
-        let texels = gpu.checked(|| {
-            gpu.device
-                .create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                    label: Some("normals' pyramid"),
-                    contents: bytemuck::cast_slice(&flat),
-                    usage: wgpu::BufferUsages::STORAGE,
-                })
-        })?;
+        let texels = gpu.storage_buffer("normals' pyramid", &flat)?;
         Ok(GpuNormalTable {
             texels,
             levels,

@@ -309,14 +309,7 @@ impl GpuMesh {
             });
         }
         let flat: Vec<f32> = mesh.positions.iter().flat_map(|p| p.to_array()).collect();
-        let positions = gpu.checked(|| {
-            gpu.device
-                .create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                    label: Some("mesh positions"),
-                    contents: bytemuck::cast_slice(&flat),
-                    usage: wgpu::BufferUsages::STORAGE,
-                })
-        })?;
+        let positions = gpu.storage_buffer("mesh positions", &flat)?;
         Ok(GpuMesh {
             gpu: gpu.clone(),
             positions,
