@@ -24,7 +24,6 @@ use crate::dem::Dem;
 use crate::pipeline::camera::View;
 use crate::pipeline::eye_pass::GBuffer;
 use crate::pipeline::surface::Surface;
-use crate::support::prefetch;
 
 /// The most probes along a footprint's longer axis: a longer one is read blurrier across.
 pub const MAX_PROBES: usize = 8;
@@ -57,6 +56,10 @@ fn moments(n: DVec3) -> Moments {
     ]
 }
 
+/// The moments read over a footprint, in f32 as a GPU sums them: weighted means of a few
+/// texels of f32 moments, at most 1 apiece.
+type Sums = [f32; 9];
+
 fn add(a: Moments, b: &Moments) -> Moments {
     std::array::from_fn(|k| a[k] + b[k])
 }
@@ -74,6 +77,13 @@ impl FootprintNormal {
     /// are the f32 products.)
     pub fn of(n: Vec3) -> FootprintNormal {
         FootprintNormal::from_moments(&moments(n.as_dvec3()))
+    }
+
+    fn from_sums(m: &Sums) -> FootprintNormal {
+        FootprintNormal {
+            mean: Vec3::new(m[0], m[1], m[2]),
+            second: std::array::from_fn(|k| m[k + 3]),
+        }
     }
 
     fn from_moments(m: &Moments) -> FootprintNormal {
@@ -213,37 +223,51 @@ impl MeanNormals {
     /// against 8 x 8 exact samples over the whole image, that read is 2.08 grey levels RMSE;
     /// levels by the longer half-side 2.18, by the whole longer side 3.33; the exact box
     /// means of a summed-area table 2.22.
-    fn add_box_mean(
-        &self,
-        acc: &mut Moments,
-        (u, v): (f64, f64),
-        (hu, hv): (f64, f64),
-        weight: f64,
-    ) {
-        let finest = self.finest_texel();
-        let top = (self.levels.len() - 1) as f64;
-        // (A NaN side, of a degenerate box, reads the finest level.)
-        let lod = (hu.min(hv) / finest).max(1.0).log2().min(top);
-        let level = lod as usize;
-        let t = lod - level as f64;
-        let finer = self.bilinear(level, finest * (1u64 << level) as f64, (u, v), 1.0 - t);
-        let coarser =
-            (t > 0.0).then(|| self.bilinear(level + 1, finest * (2u64 << level) as f64, (u, v), t));
-        // The texels asked for together: on a large DEM each is a cache miss of its own.
-        let reads = [Some(finer), coarser];
-        for (l, texels, _) in reads.iter().flatten() {
-            for &k in texels {
-                prefetch::run(&self.levels[*l].texels[k][..]);
-            }
-        }
-        for (l, texels, weights) in reads.into_iter().flatten() {
+    fn add_box_mean(&self, acc: &mut Sums, centre: (f64, f64), half: (f64, f64), weight: f32) {
+        for (l, texels, weights) in self.box_reads(centre, half, weight).into_iter().flatten() {
             for (k, w) in texels.into_iter().zip(weights) {
-                let w = w * weight;
                 for (sum, m) in acc.iter_mut().zip(&self.levels[l].texels[k]) {
-                    *sum += w * *m as f64;
+                    *sum += w * m;
                 }
             }
         }
+    }
+
+    /// The bilinear reads of [`Self::add_box_mean`]: of the finer level, and of the coarser
+    /// where the box lies between the two.
+    fn box_reads(
+        &self,
+        (u, v): (f64, f64),
+        (hu, hv): (f64, f64),
+        weight: f32,
+    ) -> [Option<(usize, [usize; 4], [f32; 4])>; 2] {
+        let finest = self.finest_texel();
+        let shorter = hu.min(hv);
+        // Within the finest texels (as nearly every footprint of a one-sample frame of a DEM
+        // of the image's size): no level to choose. (A NaN side, of a degenerate box, reads
+        // the finest level.)
+        if !(shorter > finest) {
+            return [Some(self.bilinear(0, finest, (u, v), weight)), None];
+        }
+        let top = (self.levels.len() - 1) as f64;
+        let lod = (shorter / finest).log2().min(top);
+        let level = lod as usize;
+        let t = (lod - level as f64) as f32;
+        let finer = self.bilinear(
+            level,
+            finest * (1u64 << level) as f64,
+            (u, v),
+            (1.0 - t) * weight,
+        );
+        let coarser = (t > 0.0).then(|| {
+            self.bilinear(
+                level + 1,
+                finest * (2u64 << level) as f64,
+                (u, v),
+                t * weight,
+            )
+        });
+        [Some(finer), coarser]
     }
 
     /// The four texels of `level`, each `size` samples wide, around (u, v) in sample
@@ -253,13 +277,13 @@ impl MeanNormals {
         level: usize,
         size: f64,
         (u, v): (f64, f64),
-        weight: f64,
-    ) -> (usize, [usize; 4], [f64; 4]) {
+        weight: f32,
+    ) -> (usize, [usize; 4], [f32; 4]) {
         let Level { cols, rows, .. } = self.levels[level];
         let at = |c: f64, n: usize| {
             let x = (c / size - 0.5).clamp(0.0, (n - 1) as f64);
             let i = (x as usize).min(n.saturating_sub(2));
-            (i, (i + 1).min(n - 1), x - i as f64)
+            (i, (i + 1).min(n - 1), (x - i as f64) as f32)
         };
         let (i0, i1, fx) = at(u, cols);
         let (j0, j1, fy) = at(v, rows);
@@ -309,25 +333,23 @@ impl MeanNormals {
         (p.x / self.cell[0] + half_u, half_v - p.y / self.cell[1])
     }
 
-    /// The normals over the footprint, on the plane through `p` of the surface's own normal
-    /// there, `exact`, of the region of `view`'s image around pixel centre (sx, sy) `scale`
-    /// pixels wide; `exact` itself where the footprint is within a sample.
-    fn over_footprint(
+    /// The boxes to read over the footprint, on the plane through `p` of the surface's own
+    /// normal there, `exact`, of the region of `view`'s image around pixel centre (sx, sy)
+    /// `scale` pixels wide; none where the footprint is within a sample, `exact` its normal.
+    fn footprint_boxes(
         &self,
         view: &View,
         (sx, sy): (f64, f64),
         p: DVec3,
         scale: f64,
         exact: Vec3,
-    ) -> FootprintNormal {
-        let exact_normal = FootprintNormal::of(exact);
+    ) -> Option<Boxes> {
         // Within a sample for certain (with room for the f32 normal's rounding): the rays
         // need not be traced, as for most pixels of a still's narrowed samples.
         let reach = view.footprint_reach(p, exact.as_dvec3(), scale) * (1.0 + 1e-4);
         if reach < self.cell[0].min(self.cell[1]) {
-            return exact_normal;
+            return None;
         }
-        let (u, v) = self.sample_coordinates(p);
         // Ray differentials in samples (v south); edge-on, or behind, the footprint is as long
         // as the terrain.
         let most = self.longest_footprint();
@@ -346,23 +368,32 @@ impl MeanNormals {
         let (la, lb) = (length(a), length(b));
         let (major, minor, major_len) = if la >= lb { (a, b, la) } else { (b, a, lb) };
         if major_len <= 1.0 {
-            return exact_normal;
+            return None;
         }
         // Boxes along the longer axis, each bounding its slice of the parallelogram.
-        let probes = ((major_len / la.min(lb).max(1e-9)).ceil() as usize).clamp(1, MAX_PROBES);
-        let n = probes as f64;
-        let half = (
-            (major.0.abs() / n + minor.0.abs()) / 2.0,
-            (major.1.abs() / n + minor.1.abs()) / 2.0,
-        );
+        let count = ((major_len / la.min(lb).max(1e-9)).ceil() as usize).clamp(1, MAX_PROBES);
+        let n = count as f64;
+        Some(Boxes {
+            centre: self.sample_coordinates(p),
+            major,
+            half: (
+                (major.0.abs() / n + minor.0.abs()) / 2.0,
+                (major.1.abs() / n + minor.1.abs()) / 2.0,
+            ),
+            count,
+            // From the exact normal at a sample's width to the filtered one at two.
+            blend: ((major_len - 1.0) as f32).min(1.0),
+        })
+    }
+
+    /// The normals over a footprint's boxes, blended from the exact normal.
+    fn read_boxes(&self, boxes: &Boxes, exact: Vec3) -> FootprintNormal {
         let mut mean = [0.0; 9];
-        for k in 0..probes {
-            let t = (k as f64 + 0.5) / n - 0.5;
-            self.add_box_mean(&mut mean, (u + major.0 * t, v + major.1 * t), half, 1.0 / n);
+        let weight = 1.0 / boxes.count as f32;
+        for centre in boxes.centres() {
+            self.add_box_mean(&mut mean, centre, boxes.half, weight);
         }
-        let filtered = FootprintNormal::from_moments(&mean);
-        // From the exact normal at a sample's width to the filtered one at two.
-        exact_normal.lerp(filtered, ((major_len - 1.0) as f32).min(1.0))
+        FootprintNormal::of(exact).lerp(FootprintNormal::from_sums(&mean), boxes.blend)
     }
 
     /// The normals under every pixel of `gbuffer` seen through regions `scale` pixels wide
@@ -388,11 +419,40 @@ impl MeanNormals {
                 Some(t) => {
                     let centre = ((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
                     let p = gbuffer.point(t);
-                    self.over_footprint(view, centre, p, scale, t.smooth_normal)
+                    match self.footprint_boxes(view, centre, p, scale, t.smooth_normal) {
+                        Some(boxes) => self.read_boxes(&boxes, t.smooth_normal),
+                        None => FootprintNormal::of(t.smooth_normal),
+                    }
                 }
             })
             .collect_into_vec(&mut out);
         out
+    }
+}
+
+/// The boxes read along a footprint's longer axis, in sample coordinates.
+struct Boxes {
+    /// The footprint's centre, and its longer side.
+    centre: (f64, f64),
+    major: (f64, f64),
+    /// Each box's half-sides.
+    half: (f64, f64),
+    count: usize,
+    /// How far from the exact normal toward the boxes' mean (the footprint within two
+    /// samples is read only in part).
+    blend: f32,
+}
+
+impl Boxes {
+    fn centres(&self) -> impl Iterator<Item = (f64, f64)> + '_ {
+        let n = self.count as f64;
+        (0..self.count).map(move |k| {
+            let t = (k as f64 + 0.5) / n - 0.5;
+            (
+                self.centre.0 + self.major.0 * t,
+                self.centre.1 + self.major.1 * t,
+            )
+        })
     }
 }
 
@@ -444,10 +504,10 @@ mod tests {
     use super::*;
 
     impl MeanNormals {
-        fn box_mean(&self, centre: (f64, f64), half: (f64, f64)) -> Moments {
+        fn box_mean(&self, centre: (f64, f64), half: (f64, f64)) -> FootprintNormal {
             let mut mean = [0.0; 9];
             self.add_box_mean(&mut mean, centre, half, 1.0);
-            mean
+            FootprintNormal::from_sums(&mean)
         }
     }
 
@@ -473,9 +533,7 @@ mod tests {
         for most_bytes in [u64::MAX, 18 * 9 * TABLE_CELL_BYTES] {
             let normals = MeanNormals::build(&dem, &surface, 1.0, most_bytes);
             for half in [0.3, 1.0, 2.7, 9.0, 40.0] {
-                let m = FootprintNormal::from_moments(
-                    &normals.box_mean((17.3, 8.6), (half, half * 0.5)),
-                );
+                let m = normals.box_mean((17.3, 8.6), (half, half * 0.5));
                 let level = normals.base;
                 assert!(
                     (m.mean - n).length() < 1e-5,
@@ -498,7 +556,7 @@ mod tests {
         assert_eq!(normals.base, 1);
         // Blocks of 2 x 2 cells: one up, one down. Their mean normal points up, shortened to
         // cos 45 degrees, where either leans by 45 degrees.
-        let m = FootprintNormal::from_moments(&normals.box_mean((60.0, 30.0), (4.0, 4.0)));
+        let m = normals.box_mean((60.0, 30.0), (4.0, 4.0));
         let cos = 0.5f32.sqrt();
         assert!((m.mean - Vec3::new(0.0, 0.0, cos)).length() < 1e-6, "{m:?}");
         // n . l for a light from the east at 45 degrees is 1 or 0 in turn: variance 1/4.
@@ -565,7 +623,8 @@ mod tests {
             (normals.base, normals.levels[0].cols, normals.levels[0].rows),
             (1, 2048, 2049)
         );
-        let m = FootprintNormal::from_moments(&normals.box_mean((100.0, 100.0), (3.0, 3.0)));
-        assert!((m.mean - Vec3::Z).length() < 1e-9);
+        let m = normals.box_mean((100.0, 100.0), (3.0, 3.0));
+        // (Read in f32: a few roundings of the bilinear weights.)
+        assert!((m.mean - Vec3::Z).length() < 1e-6, "{m:?}");
     }
 }

@@ -382,9 +382,10 @@ fn over_footprint(pixel: vec2<f32>, offset: vec3<f32>, exact: vec3<f32>) -> Mome
     // `View::footprint_reach`: within a sample for certain, the rays need not be traced.
     let distance = length(offset);
     let angle = reading.offset.z / min(reading.scale_and_size.x, reading.scale_and_size.y);
-    let grazing = asin(min(abs(dot(exact, offset)) / distance, 1.0));
-    if grazing > angle && distance > 0.0 {
-        let reach = distance * sin(angle) / sin(grazing - angle) * (1.0 + 1e-4);
+    let sin_b = min(abs(dot(exact, offset)) / distance, 1.0);
+    let sin_b_less_d = sin_b * cos(angle) - sqrt(1.0 - sin_b * sin_b) * sin(angle);
+    if sin_b_less_d > 0.0 && distance > 0.0 {
+        let reach = distance * sin(angle) / sin_b_less_d * (1.0 + 1e-4);
         if reach < reading.offset.w {
             return exact_moments;
         }

@@ -299,12 +299,14 @@ impl View {
         let to_p = p - self.origin;
         let distance = to_p.length();
         let [scale_x, scale_y] = self.scale();
-        let angle = scale / scale_x.min(scale_y);
-        let grazing = (normal.dot(to_p).abs() / distance).min(1.0).asin();
-        if !(grazing > angle && distance > 0.0) {
+        let (sin_d, cos_d) = (scale / scale_x.min(scale_y)).sin_cos();
+        // sin(b - d) from sin b, with no angle taken: it is positive where b > d.
+        let sin_b = (normal.dot(to_p).abs() / distance).min(1.0);
+        let sin_b_less_d = sin_b * cos_d - (1.0 - sin_b * sin_b).sqrt() * sin_d;
+        if !(sin_b_less_d > 0.0 && distance > 0.0) {
             return f64::INFINITY;
         }
-        distance * angle.sin() / (grazing - angle).sin()
+        distance * sin_d / sin_b_less_d
     }
 
     /// Where the rays `scale` pixels right of and below image point (sx, sy) meet the plane
