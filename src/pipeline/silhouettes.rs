@@ -41,8 +41,12 @@ pub fn outline_pixels(gbuffer: &GBuffer, meets: &Meets, scale: f64) -> Vec<Outli
     let seen: Vec<bool> = gbuffer.texels.par_iter().map(Option::is_some).collect();
     // Beyond the image's edge as sky.
     let terrain = |x: isize, y: isize| inside(x, y) && seen[y as usize * w + x as usize];
-    (0..w * h)
+    (0..h)
         .into_par_iter()
+        .flat_map_iter(|y| {
+            let mixed = beside_the_other_kind(&seen, [w, h], y);
+            (0..w).filter(move |&x| mixed[x]).map(move |x| y * w + x)
+        })
         .filter_map(|i| {
             let (x, y) = ((i % w) as isize, (i / w) as isize);
             let own = seen[i];
@@ -115,6 +119,29 @@ pub fn outline_pixels(gbuffer: &GBuffer, meets: &Meets, scale: f64) -> Vec<Outli
         .collect()
 }
 
+/// Which pixels of row `y` of the `w` x `h` mask `terrain` have a pixel of the other kind
+/// among their eight neighbours, beyond the image's edge counting as sky: the only ones
+/// the outline may cross. Found from each column's three pixels, whether all or any are
+/// terrain, rather than from each pixel's neighbours apart: most pixels are none of them.
+fn beside_the_other_kind(terrain: &[bool], [w, h]: [usize; 2], y: usize) -> Vec<bool> {
+    let at = |r: usize, x: usize| r < h && terrain[r * w + x];
+    let columns: Vec<(bool, bool)> = (0..w)
+        .map(|x| {
+            let (up, here, down) = (y > 0 && at(y - 1, x), at(y, x), at(y + 1, x));
+            (up && here && down, up || here || down)
+        })
+        .collect();
+    (0..w)
+        .map(|x| {
+            let around = &columns[x.saturating_sub(1)..(x + 2).min(w)];
+            match terrain[y * w + x] {
+                true => x == 0 || x + 1 == w || !around.iter().all(|c| c.0),
+                false => around.iter().any(|c| c.1),
+            }
+        })
+        .collect()
+}
+
 /// Covers each pixel of `radiance` on the outline by its share of terrain: the terrain's
 /// colour and the sky's, one the pixel's own, the other its neighbour's across the outline.
 pub fn cover_outline(radiance: &mut Radiance, outline: &[OutlinePixel]) {
@@ -170,6 +197,36 @@ fn share_beyond(n: DVec2, d: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Against each pixel's eight neighbours looked at one by one, on a mask of blobs and
+    /// lone pixels that touches the image's edges.
+    #[test]
+    fn the_pixels_beside_the_other_kind_are_found_from_columns() {
+        let (w, h) = (23, 11);
+        let terrain: Vec<bool> = (0..w * h)
+            .map(|i| {
+                let (x, y) = ((i % w) as f64, (i / w) as f64);
+                (x * 0.7).sin() + (y * 1.3).cos() > 0.3 || (i * 7919) % 13 == 0
+            })
+            .collect();
+        let kind = |x: isize, y: isize| {
+            x >= 0
+                && y >= 0
+                && x < w as isize
+                && y < h as isize
+                && terrain[y as usize * w + x as usize]
+        };
+        for y in 0..h {
+            let found = beside_the_other_kind(&terrain, [w, h], y);
+            for (x, found) in found.into_iter().enumerate() {
+                let (x, y) = (x as isize, y as isize);
+                let own = kind(x, y);
+                let beside = (-1..=1).any(|dy| (-1..=1).any(|dx| kind(x + dx, y + dy) != own));
+                assert_eq!(found, beside, "pixel ({x}, {y}), terrain {own}");
+            }
+        }
+        assert!(terrain.iter().any(|t| *t) && terrain.iter().any(|t| !*t));
+    }
 
     #[test]
     fn a_line_cuts_the_square_in_the_share_of_its_area() {
