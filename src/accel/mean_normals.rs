@@ -24,6 +24,7 @@ use crate::dem::Dem;
 use crate::pipeline::camera::View;
 use crate::pipeline::eye_pass::GBuffer;
 use crate::pipeline::surface::Surface;
+use crate::support::prefetch;
 
 /// The most probes along a footprint's longer axis: a longer one is read blurrier across.
 pub const MAX_PROBES: usize = 8;
@@ -233,6 +234,15 @@ impl MeanNormals {
         }
     }
 
+    /// Asks for the texels [`Self::add_box_mean`] reads to be brought into the cache.
+    fn prefetch_box(&self, centre: (f64, f64), half: (f64, f64)) {
+        for (l, texels, _) in self.box_reads(centre, half, 1.0).iter().flatten() {
+            for &k in texels {
+                prefetch::run(&self.levels[*l].texels[k][..]);
+            }
+        }
+    }
+
     /// The bilinear reads of [`Self::add_box_mean`]: of the finer level, and of the coarser
     /// where the box lies between the two.
     fn box_reads(
@@ -408,27 +418,39 @@ impl MeanNormals {
         let w = gbuffer.width.max(1) as usize;
         let view = &gbuffer.view;
         let mut out = reuse.unwrap_or_default();
-        gbuffer
-            .texels
-            .par_iter()
+        out.resize(gbuffer.texels.len(), FootprintNormal::default());
+        // A batch of pixels' boxes first, then their reads: the texels, a cache miss each on
+        // all but a small DEM, are asked for together (on the tile, 71 -> 62 ms a frame).
+        out.par_chunks_mut(READ_BATCH)
+            .zip(gbuffer.texels.par_chunks(READ_BATCH))
             .enumerate()
-            .map(|(i, texel)| match texel {
-                None => FootprintNormal::default(),
-                // A wall of the base is a plane: its own normal.
-                Some(t) if t.wall => FootprintNormal::of(t.smooth_normal),
-                Some(t) => {
+            .for_each(|(batch, (out, texels))| {
+                let boxes: [Option<Boxes>; READ_BATCH] = std::array::from_fn(|k| {
+                    let i = batch * READ_BATCH + k;
+                    // A wall of the base is a plane: its own normal.
+                    let t = texels.get(k)?.as_ref().filter(|t| !t.wall)?;
                     let centre = ((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
-                    let p = gbuffer.point(t);
-                    match self.footprint_boxes(view, centre, p, scale, t.smooth_normal) {
-                        Some(boxes) => self.read_boxes(&boxes, t.smooth_normal),
-                        None => FootprintNormal::of(t.smooth_normal),
-                    }
+                    self.footprint_boxes(view, centre, gbuffer.point(t), scale, t.smooth_normal)
+                });
+                for boxes in boxes.iter().flatten() {
+                    boxes
+                        .centres()
+                        .for_each(|c| self.prefetch_box(c, boxes.half));
                 }
-            })
-            .collect_into_vec(&mut out);
+                for ((out, texel), boxes) in out.iter_mut().zip(texels).zip(&boxes) {
+                    *out = match (texel, boxes) {
+                        (None, _) => FootprintNormal::default(),
+                        (Some(t), None) => FootprintNormal::of(t.smooth_normal),
+                        (Some(t), Some(boxes)) => self.read_boxes(boxes, t.smooth_normal),
+                    };
+                }
+            });
         out
     }
 }
+
+/// Pixels whose footprints [`MeanNormals::under_pixels`] finds before it reads them.
+const READ_BATCH: usize = 32;
 
 /// The boxes read along a footprint's longer axis, in sample coordinates.
 struct Boxes {
