@@ -250,13 +250,13 @@ impl MeanNormals {
         (u, v): (f64, f64),
         (hu, hv): (f64, f64),
         weight: f32,
-    ) -> [Option<(usize, [usize; 4], [f32; 4])>; 2] {
+    ) -> [Option<BilinearRead>; 2] {
         let finest = self.finest_texel();
         let shorter = hu.min(hv);
         // Within the finest texels (as nearly every footprint of a one-sample frame of a DEM
         // of the image's size): no level to choose. (A NaN side, of a degenerate box, reads
         // the finest level.)
-        if !(shorter > finest) {
+        if shorter.is_nan() || shorter <= finest {
             return [Some(self.bilinear(0, finest, (u, v), weight)), None];
         }
         let top = (self.levels.len() - 1) as f64;
@@ -282,13 +282,7 @@ impl MeanNormals {
 
     /// The four texels of `level`, each `size` samples wide, around (u, v) in sample
     /// coordinates, with their bilinear weights times `weight`.
-    fn bilinear(
-        &self,
-        level: usize,
-        size: f64,
-        (u, v): (f64, f64),
-        weight: f32,
-    ) -> (usize, [usize; 4], [f32; 4]) {
+    fn bilinear(&self, level: usize, size: f64, (u, v): (f64, f64), weight: f32) -> BilinearRead {
         let Level { cols, rows, .. } = self.levels[level];
         let at = |c: f64, n: usize| {
             let x = (c / size - 0.5).clamp(0.0, (n - 1) as f64);
@@ -448,6 +442,9 @@ impl MeanNormals {
         out
     }
 }
+
+/// A bilinear read of the pyramid: the level, its four texels and their weights.
+type BilinearRead = (usize, [usize; 4], [f32; 4]);
 
 /// Pixels whose footprints [`MeanNormals::under_pixels`] finds before it reads them.
 const READ_BATCH: usize = 32;
