@@ -414,7 +414,8 @@ impl MeanNormals {
         let mut out = reuse.unwrap_or_default();
         out.resize(gbuffer.texels.len(), FootprintNormal::default());
         // A batch of pixels' boxes first, then their reads: the texels, a cache miss each on
-        // all but a small DEM, are asked for together (on the tile, 71 -> 62 ms a frame).
+        // all but a small DEM, are asked for together (on the tile at 1280 x 720, the stage's
+        // 71 ms fell to 62).
         out.par_chunks_mut(READ_BATCH)
             .zip(gbuffer.texels.par_chunks(READ_BATCH))
             .enumerate()
