@@ -374,9 +374,9 @@ fn side_in_samples(pixel: vec2<f32>, step: vec2<f32>, offset: vec3<f32>, n: vec3
     return clamp(vec2<f32>(d.x / reading.eye.z, -d.y / reading.eye.w), vec2<f32>(-most), vec2<f32>(most));
 }
 
-// `MeanNormals::footprint_boxes`, then `read_boxes`: the normals over the footprint of the pixel centred at
-// `pixel`, on the plane through the point at `offset` from the eye of the surface's own
-// normal `exact` there.
+// `MeanNormals::footprint_boxes`, then `read_boxes`: the normals over the footprint of the
+// pixel centred at `pixel`, on the plane through the point at `offset` from the eye of the
+// surface's own normal `exact` there.
 fn over_footprint(pixel: vec2<f32>, offset: vec3<f32>, exact: vec3<f32>) -> Moments {
     let exact_moments = moments_of(exact);
     // `View::footprint_reach`: within a sample for certain, the rays need not be traced.

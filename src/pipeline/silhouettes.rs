@@ -41,6 +41,7 @@ pub fn outline_pixels(gbuffer: &GBuffer, meets: &Meets, scale: f64) -> Vec<Outli
     let seen: Vec<bool> = gbuffer.texels.par_iter().map(Option::is_some).collect();
     // Beyond the image's edge as sky.
     let terrain = |x: isize, y: isize| inside(x, y) && seen[y as usize * w + x as usize];
+    // Only pixels beside one of the other kind: the outline crosses no others.
     (0..h)
         .into_par_iter()
         .flat_map_iter(|y| {
@@ -52,20 +53,13 @@ pub fn outline_pixels(gbuffer: &GBuffer, meets: &Meets, scale: f64) -> Vec<Outli
             let own = seen[i];
             // The gradient of the terrain mask over the 3 x 3 around: toward the terrain.
             let mut gradient = DVec2::ZERO;
-            let mut mixed = false;
             for dy in -1..=1 {
                 for dx in -1..=1 {
-                    let here = terrain(x + dx, y + dy);
-                    mixed |= here != own;
                     let weight = if dx == 0 || dy == 0 { 2.0 } else { 1.0 };
-                    if here {
+                    if terrain(x + dx, y + dy) {
                         gradient += DVec2::new(dx as f64, dy as f64) * weight;
                     }
                 }
-            }
-            // Most pixels lie wholly on one side.
-            if !mixed {
-                return None;
             }
             let normal = gradient.try_normalize()?;
             let centre = DVec2::new(x as f64 + 0.5, y as f64 + 0.5);
