@@ -1,7 +1,7 @@
 // Shading pixel by pixel: the lighting model of `shade.rs` (`Working::point`, `water`,
-// `clamped_cosine`, `facing_sun`, `widened_lobe`, `neighbours_cast_light`), in f32 as the
-// CPU's is, so that the two back ends give the same colours to rounding; and the air of
-// `atmosphere.rs` (its sky and `through_air`), which the CPU works in f64.
+// `Incidence`, `widened_lobe`, `neighbours_cast_light`), in f32 as the CPU's is, so that the
+// two back ends give the same colours to rounding; and the air of `atmosphere.rs` (its sky
+// and `through_air`), which the CPU works in f64.
 
 // `Atmosphere`'s terms and constants.
 struct Air {
@@ -233,44 +233,42 @@ fn sky(dir: vec3<f32>) -> vec3<f32> {
     return c;
 }
 
-// Abramowitz and Stegun 7.1.26, as `normal_cdf`.
-fn normal_cdf(x: f32) -> f32 {
+// Abramowitz and Stegun 7.1.26, as `normal_cdf`: `gaussian` is exp(-x^2 / 2).
+fn normal_cdf(x: f32, gaussian: f32) -> f32 {
     let z = abs(x) / 1.4142135;
     let t = 1.0 / (1.0 + 0.3275911 * z);
     let poly = t * (0.2548296 + t * (-0.28449674 + t * (1.4214137 + t * (-1.4531521 + t * 1.0614054))));
-    let erf = 1.0 - poly * exp(-z * z);
+    let erf = 1.0 - poly * gaussian;
     if x >= 0.0 {
         return 0.5 * (1.0 + erf);
     }
     return 0.5 * (1.0 - erf);
 }
 
-// The mean of n . l over the pixel's normals and its standard deviation.
-fn cosine_spread(p: Pixel, l: vec3<f32>) -> vec2<f32> {
+// `Incidence`: n . l over the pixel's normals, its mean and standard deviation, the share
+// facing the light and the density at 0, from one exponential.
+struct Incidence {
+    mu: f32,
+    sigma: f32,
+    facing: f32,
+    density: f32,
+}
+
+fn incidence(p: Pixel, l: vec3<f32>) -> Incidence {
     let mu = dot(p.mean, l);
     let second = p.squares.x * l.x * l.x + p.squares.y * l.y * l.y + p.squares.z * l.z * l.z
         + 2.0 * (p.products.x * l.x * l.y + p.products.y * l.x * l.z + p.products.z * l.y * l.z);
-    return vec2<f32>(mu, sqrt(max(second - mu * mu, 0.0)));
-}
-
-fn clamped_cosine(p: Pixel, l: vec3<f32>) -> f32 {
-    let spread = cosine_spread(p, l);
-    let mu = spread.x;
-    let sigma = spread.y;
+    let sigma = sqrt(max(second - mu * mu, 0.0));
     if sigma < 1e-4 {
-        return max(mu, 0.0);
+        return Incidence(mu, 0.0, select(0.0, 1.0, mu > 0.0), 0.0);
     }
     let x = mu / sigma;
-    let density = exp(-0.5 * x * x) / sqrt(2.0 * 3.14159265);
-    return max(mu * normal_cdf(x) + sigma * density, 0.0);
+    let gaussian = exp(-0.5 * x * x);
+    return Incidence(mu, sigma, normal_cdf(x, gaussian), gaussian / sqrt(2.0 * 3.14159265));
 }
 
-fn facing_sun(p: Pixel, l: vec3<f32>) -> f32 {
-    let spread = cosine_spread(p, l);
-    if spread.y < 1e-4 {
-        return select(0.0, 1.0, spread.x > 0.0);
-    }
-    return normal_cdf(spread.x / spread.y);
+fn clamped_cosine(i: Incidence) -> f32 {
+    return max(i.mu * i.facing + i.sigma * i.density, 0.0);
 }
 
 // The mean light cast on the eight neighbours that face the light (none: in shadow).
@@ -479,10 +477,11 @@ fn lit(p: Pixel, x: u32, y: u32) -> vec3<f32> {
     if lighting.light.w == 1.0 {
         l = unit_or_up(lighting.light.xyz - p.offset);
     }
+    let incident = incidence(p, l);
     var sunlit = p.sunlit;
     if lighting.sunlit_from == 2u {
         // The clamped cosine leaves out the faces turned away already.
-        let facing = facing_sun(p, l);
+        let facing = incident.facing;
         sunlit = select(p.share, min(p.share / facing, 1.0), facing > 1e-3);
     } else if lighting.sunlit_from == 1u && (p.flags & FACES_AWAY) != 0u {
         sunlit = neighbours_cast_light(x, y);
@@ -494,7 +493,7 @@ fn lit(p: Pixel, x: u32, y: u32) -> vec3<f32> {
     var c = lighting.ambient.xyz * albedo * p.ambient_share;
     if sunlit > 0.0 {
         let light = lighting.light_colour.xyz * sunlit;
-        let n_dot_l = clamped_cosine(p, l);
+        let n_dot_l = clamped_cosine(incident);
         c += lighting.diffuse.xyz * albedo * light * n_dot_l;
         let ks = lighting.specular.xyz;
         if any(ks != vec3<f32>(0.0)) && n_dot_l > 0.0 {

@@ -169,43 +169,63 @@ fn plain_sky(dir: DVec3) -> Vec3 {
     PLAIN_SKY[0].lerp(PLAIN_SKY[1], up.sqrt())
 }
 
-/// The mean of max(0, n . l) over the normals under a footprint: for one normal n . l
-/// clamped; for several, n . l spread as a normal distribution of their mean and variance
-/// along l, clamped at 0, whose mean is mu Phi(mu / sigma) + sigma phi(mu / sigma).
-fn clamped_cosine(normals: &FootprintNormal, l: Vec3) -> f32 {
-    let (mu, sigma) = cosine_spread(normals, l);
-    if sigma < 1e-4 {
-        return mu.max(0.0);
+/// The light's direction `l` at a point, and n . l over the normals under its footprint,
+/// spread as a normal distribution of their mean `mu` and standard deviation `sigma` along l
+/// (for one normal, its n . l alone), with the two values of the distribution at 0 that the
+/// shading reads: its cumulative function there and its density. Both take the same
+/// exponential.
+struct Incidence {
+    l: Vec3,
+    mu: f32,
+    sigma: f32,
+    /// The share of the normals facing the light: Phi(mu / sigma).
+    facing: f32,
+    /// phi(mu / sigma).
+    density: f32,
+}
+
+impl Incidence {
+    fn new(normals: &FootprintNormal, l: Vec3) -> Incidence {
+        let mu = normals.mean.dot(l);
+        let sigma = normals.variance_along(l).sqrt();
+        if sigma < 1e-4 {
+            let facing = if mu > 0.0 { 1.0 } else { 0.0 };
+            return Incidence {
+                l,
+                mu,
+                sigma: 0.0,
+                facing,
+                density: 0.0,
+            };
+        }
+        let x = mu / sigma;
+        let gaussian = (-0.5 * x * x).exp();
+        Incidence {
+            l,
+            mu,
+            sigma,
+            facing: normal_cdf(x, gaussian),
+            density: gaussian / (2.0 * std::f32::consts::PI).sqrt(),
+        }
     }
-    let x = mu / sigma;
-    let density = (-0.5 * x * x).exp() / (2.0 * std::f32::consts::PI).sqrt();
-    (mu * normal_cdf(x) + sigma * density).max(0.0)
-}
 
-/// The share of a footprint's normals that face the light along `l`, by the same normal
-/// distribution of n . l.
-fn facing_sun(normals: &FootprintNormal, l: Vec3) -> f32 {
-    let (mu, sigma) = cosine_spread(normals, l);
-    if sigma < 1e-4 {
-        return if mu > 0.0 { 1.0 } else { 0.0 };
+    /// The mean of max(0, n . l): for one normal n . l clamped; for several, the spread's
+    /// mean clamped at 0, mu Phi(mu / sigma) + sigma phi(mu / sigma).
+    fn clamped_cosine(&self) -> f32 {
+        (self.mu * self.facing + self.sigma * self.density).max(0.0)
     }
-    normal_cdf(mu / sigma)
 }
 
-/// The mean of n . l over a footprint's normals and its standard deviation.
-fn cosine_spread(normals: &FootprintNormal, l: Vec3) -> (f32, f32) {
-    (normals.mean.dot(l), normals.variance_along(l).sqrt())
-}
-
-/// The standard normal distribution's cumulative function (Abramowitz and Stegun 7.1.26 for
-/// erf, within 1.5e-7).
-fn normal_cdf(x: f32) -> f32 {
+/// The standard normal distribution's cumulative function at `x`, given `gaussian`, its
+/// exp(-x^2 / 2) (Abramowitz and Stegun 7.1.26 for erf, within 1.5e-7).
+fn normal_cdf(x: f32, gaussian: f32) -> f32 {
     let z = x.abs() / std::f32::consts::SQRT_2;
     let t = 1.0 / (1.0 + 0.327_591_1 * z);
     let poly = t
         * (0.254_829_6
             + t * (-0.284_496_74 + t * (1.421_413_7 + t * (-1.453_152_1 + t * 1.061_405_4))));
-    let erf = 1.0 - poly * (-z * z).exp();
+    // exp(-z^2) is exp(-x^2 / 2).
+    let erf = 1.0 - poly * gaussian;
     if x >= 0.0 {
         0.5 * (1.0 + erf)
     } else {
@@ -261,14 +281,15 @@ impl<'a> Working<'a> {
     }
 
     /// The colour of one terrain point of colour `albedo` (working values), flat water where
-    /// `under_water`. `sunlit` is the
-    /// share of the light that reaches it; `to_eye` points at the eye. `normals` may be a
-    /// footprint's, whose mean is shorter than 1: the diffuse term is then the footprint's
-    /// mean, and the specular lobe is widened by Toksvig's factor.
+    /// `under_water`. `sunlit` is the share of the light that reaches it, `incidence` the
+    /// light's direction there and n . l over `normals`; `to_eye` points at the eye. `normals` may
+    /// be a footprint's, whose mean is shorter than 1: the diffuse term is then the
+    /// footprint's mean, and the specular lobe is widened by Toksvig's factor.
     fn point(
         &self,
         point: DVec3,
         normals: FootprintNormal,
+        incidence: &Incidence,
         to_eye: Vec3,
         under_water: bool,
         sunlit: f32,
@@ -276,7 +297,7 @@ impl<'a> Working<'a> {
     ) -> Vec3 {
         let lighting = self.lighting;
         if under_water {
-            return self.water(point, to_eye, sunlit);
+            return self.water(incidence.l, to_eye, sunlit);
         }
         let m = &lighting.material;
         let mut c = Vec3::from(m.ambient) * albedo;
@@ -284,14 +305,13 @@ impl<'a> Working<'a> {
             c *= share(point);
         }
         if sunlit > 0.0 {
-            let l = lighting.light.toward(point).as_vec3();
             let light = self.light * sunlit;
-            let normal = normals.mean;
-            let n_dot_l = clamped_cosine(&normals, l);
+            let n_dot_l = incidence.clamped_cosine();
+            let l = incidence.l;
             c += Vec3::from(m.diffuse) * albedo * light * n_dot_l;
             let ks = Vec3::from(m.specular);
             if ks != Vec3::ZERO && n_dot_l > 0.0 {
-                let (normal, gloss, gain) = widened_lobe(normal, m.gloss.max(0.0));
+                let (normal, gloss, gain) = widened_lobe(normals.mean, m.gloss.max(0.0));
                 let r = 2.0 * normal.dot(l) * normal - l;
                 let r_dot_v = r.dot(to_eye);
                 if r_dot_v > 0.0 {
@@ -302,8 +322,8 @@ impl<'a> Working<'a> {
         c
     }
 
-    /// Flat water at `point`: its body lit as the terrain is, the sky it reflects, the glint.
-    fn water(&self, point: DVec3, to_eye: Vec3, sunlit: f32) -> Vec3 {
+    /// Flat water lit along `l`: its body lit as the terrain is, the sky it reflects, the glint.
+    fn water(&self, l: Vec3, to_eye: Vec3, sunlit: f32) -> Vec3 {
         let m = &self.lighting.material;
         let cos_view = to_eye.z.clamp(0.0, 1.0);
         let fresnel = WATER_F0 + (1.0 - WATER_F0) * (1.0 - cos_view).powi(5);
@@ -311,7 +331,6 @@ impl<'a> Working<'a> {
         let mut body = Vec3::from(m.ambient) * self.water_body;
         let mut glint = Vec3::ZERO;
         if sunlit > 0.0 {
-            let l = self.lighting.light.toward(point).as_vec3();
             let light = self.light * sunlit;
             body += Vec3::from(m.diffuse) * self.water_body * light * l.z.max(0.0);
             let r_dot_l = reflected.as_vec3().dot(l);
@@ -536,22 +555,26 @@ pub fn shade(inputs: &ShadeInputs) -> Radiance {
                 let point = gbuffer.point(t);
                 let normal = lighting.normals_at(footprints, t, i);
                 let to_eye = (gbuffer.eye - point).normalize_or(DVec3::Z).as_vec3();
+                let incidence = Incidence::new(&normal, lighting.light.toward(point).as_vec3());
                 let sunlit = match footprints.map(|f| f.sunlit) {
                     // The clamped cosine leaves out the faces turned away already.
-                    Some(Some(share)) => {
-                        let l = lighting.light.toward(point).as_vec3();
-                        let facing = facing_sun(&normal, l);
-                        if facing > 1e-3 {
-                            (share[i] / facing).min(1.0)
-                        } else {
-                            share[i]
-                        }
+                    Some(Some(share)) if incidence.facing > 1e-3 => {
+                        (share[i] / incidence.facing).min(1.0)
                     }
+                    Some(Some(share)) => share[i],
                     Some(None) if mask.faces_away[i] => neighbours_cast_light(gbuffer, mask, i),
                     _ => mask.sunlit[i],
                 };
                 let under_water = lighting.under_water(t);
-                working.point(point, normal, to_eye, under_water, sunlit, colours[i])
+                working.point(
+                    point,
+                    normal,
+                    &incidence,
+                    to_eye,
+                    under_water,
+                    sunlit,
+                    colours[i],
+                )
             }
         })
         .collect();
