@@ -169,13 +169,15 @@ fn plain_sky(dir: DVec3) -> Vec3 {
     PLAIN_SKY[0].lerp(PLAIN_SKY[1], up.sqrt())
 }
 
-/// The light's direction `l` at a point, and n . l over the normals under its footprint,
+/// The light's direction `l` at a point, the mean of the normals under its footprint
+/// (shorter than 1 where they vary), and n . l over them,
 /// spread as a normal distribution of their mean `mu` and standard deviation `sigma` along l
 /// (for one normal, its n . l alone), with the two values of the distribution at 0 that the
 /// shading reads: its cumulative function there and its density. Both take the same
 /// exponential.
 struct Incidence {
     l: Vec3,
+    mean_normal: Vec3,
     mu: f32,
     sigma: f32,
     /// The share of the normals facing the light: Phi(mu / sigma).
@@ -192,6 +194,7 @@ impl Incidence {
             let facing = if mu > 0.0 { 1.0 } else { 0.0 };
             return Incidence {
                 l,
+                mean_normal: normals.mean,
                 mu,
                 sigma: 0.0,
                 facing,
@@ -202,6 +205,7 @@ impl Incidence {
         let gaussian = (-0.5 * x * x).exp();
         Incidence {
             l,
+            mean_normal: normals.mean,
             mu,
             sigma,
             facing: normal_cdf(x, gaussian),
@@ -282,13 +286,12 @@ impl<'a> Working<'a> {
 
     /// The colour of one terrain point of colour `albedo` (working values), flat water where
     /// `under_water`. `sunlit` is the share of the light that reaches it, `incidence` the
-    /// light's direction there and n . l over `normals`; `to_eye` points at the eye. `normals` may
-    /// be a footprint's, whose mean is shorter than 1: the diffuse term is then the
-    /// footprint's mean, and the specular lobe is widened by Toksvig's factor.
+    /// light's direction there and n . l over its normals; `to_eye` points at the eye. The
+    /// normals may be a footprint's, whose mean is shorter than 1: the diffuse term is then
+    /// the footprint's mean, and the specular lobe is widened by Toksvig's factor.
     fn point(
         &self,
         point: DVec3,
-        normals: FootprintNormal,
         incidence: &Incidence,
         to_eye: Vec3,
         under_water: bool,
@@ -311,7 +314,7 @@ impl<'a> Working<'a> {
             c += Vec3::from(m.diffuse) * albedo * light * n_dot_l;
             let ks = Vec3::from(m.specular);
             if ks != Vec3::ZERO && n_dot_l > 0.0 {
-                let (normal, gloss, gain) = widened_lobe(normals.mean, m.gloss.max(0.0));
+                let (normal, gloss, gain) = widened_lobe(incidence.mean_normal, m.gloss.max(0.0));
                 let r = 2.0 * normal.dot(l) * normal - l;
                 let r_dot_v = r.dot(to_eye);
                 if r_dot_v > 0.0 {
@@ -566,15 +569,7 @@ pub fn shade(inputs: &ShadeInputs) -> Radiance {
                     _ => mask.sunlit[i],
                 };
                 let under_water = lighting.under_water(t);
-                working.point(
-                    point,
-                    normal,
-                    &incidence,
-                    to_eye,
-                    under_water,
-                    sunlit,
-                    colours[i],
-                )
+                working.point(point, &incidence, to_eye, under_water, sunlit, colours[i])
             }
         })
         .collect();
