@@ -174,7 +174,9 @@ impl GBuffer {
         let mut texels = reuse.map(|g| g.texels).unwrap_or_default();
         texels.resize(visibility.buffer.len(), None);
         let e = mesh.exaggeration;
-        let texel_at = |i: usize| -> Option<Texel> {
+        // Where pixel i's ray meets the mesh: the triangle, its corners, the point and its
+        // sample coordinates.
+        let hit_at = |i: usize| -> Option<MeshHit> {
             let sample = visibility.buffer.at(i)?;
             let ray = view.ray((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
             // A block drawn coarser: find the mesh's own triangle under the point seen, which
@@ -222,11 +224,24 @@ impl GBuffer {
             let bary = plane_barycentrics(a, b, c, ray.origin, ray.dir);
             let point = a * bary[0] + b * bary[1] + c * bary[2];
             let at = mesh.surface_param(t, bary);
-            Some(texel(t as u32, corners, point, at, surface, dem, e))
+            Some((t as u32, corners, point, at))
         };
+        // A batch of pixels' hits first, then their texels, whose surface coefficients are
+        // asked for as soon as the batch's hits are found, as the traced G-buffer does.
         let fill_row = |y: usize, row: &mut [Option<Texel>]| {
-            for (x, out) in row.iter_mut().enumerate() {
-                *out = texel_at(y * w + x);
+            for (batch, first) in row.chunks_mut(HIT_BATCH).zip((0..).step_by(HIT_BATCH)) {
+                let mut hits = [None; HIT_BATCH];
+                for (x, hit) in (first..).zip(&mut hits[..batch.len()]) {
+                    *hit = hit_at(y * w + x);
+                    if let Some((.., at)) = hit {
+                        prefetch_texel(*at, surface, dem);
+                    }
+                }
+                for (out, hit) in batch.iter_mut().zip(&hits) {
+                    *out = hit.map(|(t, corners, point, at)| {
+                        texel(t, corners, point, at, surface, dem, e)
+                    });
+                }
             }
         };
         match GBuffer::of(view, texels, &Cancel::never(), fill_row) {
@@ -326,6 +341,9 @@ fn texels_for(view: &View, reuse: Option<GBuffer>) -> Vec<Option<Texel>> {
     texels.resize(view.width as usize * view.height as usize, None);
     texels
 }
+
+/// Where a ray meets the mesh: the triangle, its corners, the point, its sample coordinates.
+type MeshHit = (u32, [DVec3; 3], DVec3, (f64, f64));
 
 /// The texel of `hit` on the samples' triangles of a grid `cells` cells wide, its point over
 /// DEM sample coordinates `at`.
