@@ -170,11 +170,10 @@ fn plain_sky(dir: DVec3) -> Vec3 {
 }
 
 /// The light's direction `l` at a point, the mean of the normals under its footprint
-/// (shorter than 1 where they vary), and n . l over them,
-/// spread as a normal distribution of their mean `mu` and standard deviation `sigma` along l
-/// (for one normal, its n . l alone), with the two values of the distribution at 0 that the
-/// shading reads: its cumulative function there and its density. Both take the same
-/// exponential.
+/// (shorter than 1 where they vary), and n . l over them, spread as a normal distribution of
+/// mean `mu` and standard deviation `sigma` (for one normal, its n . l alone), with what the
+/// shading reads of that distribution: its share above 0 and its density at 0, which take
+/// one exponential between them.
 struct Incidence {
     l: Vec3,
     mean_normal: Vec3,
