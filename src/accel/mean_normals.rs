@@ -21,7 +21,7 @@ use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 
 use crate::dem::Dem;
-use crate::pipeline::camera::View;
+use crate::pipeline::camera::{FootprintReach, View};
 use crate::pipeline::eye_pass::GBuffer;
 use crate::pipeline::surface::Surface;
 use crate::support::prefetch;
@@ -339,10 +339,12 @@ impl MeanNormals {
 
     /// The boxes to read over the footprint, on the plane through `p` of the surface's own
     /// normal there, `exact`, of the region of `view`'s image around pixel centre (sx, sy)
-    /// `scale` pixels wide; none where the footprint is within a sample, `exact` its normal.
+    /// `scale` pixels wide, whose sides `reach` bounds; none where the footprint is within a
+    /// sample, `exact` its normal.
     fn footprint_boxes(
         &self,
         view: &View,
+        reach: &FootprintReach,
         (sx, sy): (f64, f64),
         p: DVec3,
         scale: f64,
@@ -350,7 +352,7 @@ impl MeanNormals {
     ) -> Option<Boxes> {
         // Within a sample for certain (with room for the f32 normal's rounding): the rays
         // need not be traced, as for most pixels of a still's narrowed samples.
-        let reach = view.footprint_reach(p, exact.as_dvec3(), scale) * (1.0 + 1e-4);
+        let reach = reach.at(p, exact.as_dvec3()) * (1.0 + 1e-4);
         if reach < self.cell[0].min(self.cell[1]) {
             return None;
         }
@@ -411,6 +413,7 @@ impl MeanNormals {
     ) -> Vec<FootprintNormal> {
         let w = gbuffer.width.max(1) as usize;
         let view = &gbuffer.view;
+        let reach = view.footprint_reaches(scale);
         let mut out = reuse.unwrap_or_default();
         out.resize(gbuffer.texels.len(), FootprintNormal::default());
         // A batch of pixels' boxes first, then their reads: the texels, a cache miss each on
@@ -425,7 +428,14 @@ impl MeanNormals {
                     // A wall of the base is a plane: its own normal.
                     let t = texels.get(k)?.as_ref().filter(|t| !t.wall)?;
                     let centre = ((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
-                    self.footprint_boxes(view, centre, gbuffer.point(t), scale, t.smooth_normal)
+                    self.footprint_boxes(
+                        view,
+                        &reach,
+                        centre,
+                        gbuffer.point(t),
+                        scale,
+                        t.smooth_normal,
+                    )
                 });
                 for boxes in boxes.iter().flatten() {
                     boxes

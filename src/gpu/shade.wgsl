@@ -377,7 +377,7 @@ fn side_in_samples(pixel: vec2<f32>, step: vec2<f32>, offset: vec3<f32>, n: vec3
 // surface's own normal `exact` there.
 fn over_footprint(pixel: vec2<f32>, offset: vec3<f32>, exact: vec3<f32>) -> Moments {
     let exact_moments = moments_of(exact);
-    // `View::footprint_reach`: within a sample for certain, the rays need not be traced.
+    // `FootprintReach::at`: within a sample for certain, the rays need not be traced.
     let distance = length(offset);
     let angle = reading.offset.z / min(reading.scale_and_size.x, reading.scale_and_size.y);
     let sin_b = min(abs(dot(exact, offset)) / distance, 1.0);

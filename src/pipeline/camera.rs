@@ -286,27 +286,20 @@ impl View {
         if step.is_nan() { f64::INFINITY } else { step }
     }
 
-    /// The most metres that either side of [`View::footprint_on_plane`]'s parallelogram
-    /// at `p` on the plane with unit `normal` can span, without tracing its rays: infinite
-    /// where the plane is seen within the rays' angle of edge-on, or the view is orthographic.
-    /// The rays leave the eye at most `scale` / (f W) radians from the ray through `p`,
-    /// which meets the plane at the grazing angle b; by the law of sines a side is then at
-    /// most D sin(d) / sin(b - d) long, D the distance to `p` and d that angle.
-    pub fn footprint_reach(&self, p: DVec3, normal: DVec3, scale: f64) -> f64 {
-        let Projection::Perspective { .. } = self.projection else {
-            return f64::INFINITY;
+    /// The bound of [`FootprintReach::at`] for regions `scale` pixels wide anywhere in the
+    /// image: the rays' angle, the same for every pixel, taken once.
+    pub fn footprint_reaches(&self, scale: f64) -> FootprintReach {
+        let angle = match self.projection {
+            Projection::Perspective { .. } => {
+                let [scale_x, scale_y] = self.scale();
+                Some((scale / scale_x.min(scale_y)).sin_cos())
+            }
+            Projection::Orthographic { .. } => None,
         };
-        let to_p = p - self.origin;
-        let distance = to_p.length();
-        let [scale_x, scale_y] = self.scale();
-        let (sin_d, cos_d) = (scale / scale_x.min(scale_y)).sin_cos();
-        // sin(b - d) from sin b, with no angle taken: it is positive where b > d.
-        let sin_b = (normal.dot(to_p).abs() / distance).min(1.0);
-        let sin_b_less_d = sin_b * cos_d - (1.0 - sin_b * sin_b).sqrt() * sin_d;
-        if !(sin_b_less_d > 0.0 && distance > 0.0) {
-            return f64::INFINITY;
+        FootprintReach {
+            eye: self.origin,
+            angle,
         }
-        distance * sin_d / sin_b_less_d
     }
 
     /// Where the rays `scale` pixels right of and below image point (sx, sy) meet the plane
@@ -372,6 +365,37 @@ pub fn box_corners(lo: DVec3, hi: DVec3) -> [DVec3; 8] {
             pick(4, lo.z, hi.z),
         )
     })
+}
+
+/// How far the sides of [`View::footprint_on_plane`]'s parallelogram can reach, for regions
+/// of one size: the eye, and the sine and cosine of the largest angle d between the rays
+/// that bound a region and the ray through its centre (None for an orthographic view).
+#[derive(Clone, Copy, Debug)]
+pub struct FootprintReach {
+    eye: DVec3,
+    angle: Option<(f64, f64)>,
+}
+
+impl FootprintReach {
+    /// The most metres that either side of the parallelogram at `p` on the plane with unit
+    /// `normal` can span, without tracing its rays: infinite where the plane is seen within
+    /// the rays' angle of edge-on, or the view is orthographic. The ray through `p` meets the
+    /// plane at the grazing angle b; by the law of sines a side is then at most
+    /// D sin(d) / sin(b - d) long, D the distance to `p`.
+    pub fn at(&self, p: DVec3, normal: DVec3) -> f64 {
+        let Some((sin_d, cos_d)) = self.angle else {
+            return f64::INFINITY;
+        };
+        let to_p = p - self.eye;
+        let distance = to_p.length();
+        // sin(b - d) from sin b, with no angle taken: it is positive where b > d.
+        let sin_b = (normal.dot(to_p).abs() / distance).min(1.0);
+        let sin_b_less_d = sin_b * cos_d - (1.0 - sin_b * sin_b).sqrt() * sin_d;
+        if !(sin_b_less_d > 0.0 && distance > 0.0) {
+            return f64::INFINITY;
+        }
+        distance * sin_d / sin_b_less_d
+    }
 }
 
 #[cfg(test)]
@@ -461,7 +485,7 @@ mod tests {
                     let across = side.0 * turn.cos() + side.1 * turn.sin();
                     let normal = -ray.dir * tilt.cos() + across * tilt.sin();
                     for scale in [1.0, 0.25] {
-                        let reach = v.footprint_reach(p, normal, scale);
+                        let reach = v.footprint_reaches(scale).at(p, normal);
                         let sides = v.footprint_on_plane((sx, sy), p, normal, scale);
                         let longest = sides
                             .iter()
