@@ -287,7 +287,8 @@ impl View {
     }
 
     /// The bound of [`FootprintReach::at`] for regions `scale` pixels wide anywhere in the
-    /// image: the rays' angle, the same for every pixel, taken once.
+    /// image: the rays leave the eye at most d = `scale` / (f W) radians from the ray through
+    /// a region's centre, the same angle for every pixel, its sine and cosine taken once.
     pub fn footprint_reaches(&self, scale: f64) -> FootprintReach {
         let angle = match self.projection {
             Projection::Perspective { .. } => {
